@@ -1,0 +1,39 @@
+//! # controller
+//!
+//! The platoon-joining decision core that links into ECU firmware. It is `no_std`, never
+//! allocates and never panics: bad input gives a typed error or a safe fallback that
+//! names its reason.
+//!
+//! What lives here, one definition each, shared by training, simulation and firmware:
+//!
+//! - [`perception`]: what the vehicle knows about itself and the seven surrounding roles.
+//! - [`observation`]: the 15-value observation vector of the policy (SPEC section 3).
+//! - [`ttc`]: time-to-collision with SUMO's SSM definition (SPEC section 6).
+//! - [`action`]: the six discrete actions (SPEC section 4).
+//!
+//! Units are SI throughout (m, m/s, m/s², s), in `f32` because the target
+//! (Cortex-M4F) has a single-precision FPU.
+#![cfg_attr(not(feature = "std"), no_std)]
+#![cfg_attr(
+    test,
+    allow(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::indexing_slicing,
+        clippy::panic
+    )
+)]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
+pub mod action;
+pub mod observation;
+pub mod perception;
+pub mod ttc;
+
+pub use action::Action;
+pub use observation::{observe, Observation, ObservationError, OBSERVATION_LEN};
+pub use perception::{Perception, RoadConfig, Role, VehicleState};

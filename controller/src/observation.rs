@@ -1,0 +1,208 @@
+//! The 15-value observation of the policy: the one definition that training, simulation
+//! and firmware all use (SPEC section 3).
+//!
+//! Order: `v_e, v_pm, v_fm, v_pp, v_fp, v_target, v_lf, d_pm, d_fm, d_pp, d_fp, d_target,
+//! d_int, l_e, l_p`.
+//!
+//! - Distances are head distances (front bumper to front bumper), absolute, except
+//!   `d_target` (signed: target position minus joiner position, negative when the
+//!   target is behind) and `d_int` (absolute distance from the rear of the target to the
+//!   front of `lf`).
+//! - A missing vehicle contributes its lane's speed limit and the communication radius R.
+//!   A vehicle whose head distance to the joiner exceeds R counts as missing (it is out
+//!   of V2V range), so a simulator that sees farther gives the same vector as the car.
+//!   `d_int` is R when the target or `lf` is missing.
+//! - `l_e` and `l_p` are the lane indices of the joiner and of the platoon lane.
+
+use crate::perception::{Perception, RoadConfig, Role, VehicleState};
+
+/// Length of the observation vector.
+pub const OBSERVATION_LEN: usize = 15;
+
+/// Names of the observation features, in vector order (for logs and CSV headers).
+pub const FEATURE_NAMES: [&str; OBSERVATION_LEN] = [
+    "v_e", "v_pm", "v_fm", "v_pp", "v_fp", "v_target", "v_lf", "d_pm", "d_fm", "d_pp", "d_fp",
+    "d_target", "d_int", "l_e", "l_p",
+];
+
+/// The observation vector.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Observation(pub [f32; OBSERVATION_LEN]);
+
+impl Observation {
+    /// The values in vector order.
+    pub fn as_array(&self) -> &[f32; OBSERVATION_LEN] {
+        &self.0
+    }
+}
+
+/// Why no observation could be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObservationError {
+    /// A field of the joiner (`None`) or of the vehicle in a role is NaN or infinite.
+    NonFinite(Option<Role>),
+    /// The road configuration has a non-finite or non-positive speed limit or radius.
+    InvalidRoad,
+}
+
+impl core::fmt::Display for ObservationError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ObservationError::NonFinite(None) => write!(f, "joiner state is not finite"),
+            ObservationError::NonFinite(Some(role)) => {
+                write!(f, "state of vehicle `{}` is not finite", role.short_name())
+            }
+            ObservationError::InvalidRoad => {
+                write!(
+                    f,
+                    "road config needs finite, positive speed limits and radius"
+                )
+            }
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ObservationError {}
+
+/// Builds the observation from a perception (see the module docs for the exact rules).
+pub fn observe(
+    perception: &Perception,
+    road: &RoadConfig,
+) -> Result<Observation, ObservationError> {
+    let valid = |x: f32| x.is_finite() && x > 0.0;
+    if !(valid(road.mixed_speed_limit)
+        && valid(road.platoon_speed_limit)
+        && valid(road.comm_radius))
+    {
+        return Err(ObservationError::InvalidRoad);
+    }
+    perception
+        .check_finite()
+        .map_err(ObservationError::NonFinite)?;
+
+    let ego = &perception.ego;
+    let radius = road.comm_radius;
+    // A role is perceived only within R (head distance) of the joiner.
+    let in_range = |role: Role| -> Option<&VehicleState> {
+        perception
+            .get(role)
+            .filter(|v| libm::fabsf(v.position - ego.position) <= radius)
+    };
+    let speed = |role: Role| in_range(role).map_or(road.speed_limit_for(role), |v| v.speed);
+    let distance =
+        |role: Role| in_range(role).map_or(radius, |v| libm::fabsf(v.position - ego.position));
+
+    let target = in_range(Role::Target);
+    let following_leader = in_range(Role::FollowingLeader);
+    let d_target = target.map_or(radius, |t| t.position - ego.position);
+    let d_int = match (target, following_leader) {
+        (Some(t), Some(lf)) => libm::fabsf(t.rear() - lf.position),
+        _ => radius,
+    };
+
+    Ok(Observation([
+        ego.speed,
+        speed(Role::PredecessorMixed),
+        speed(Role::FollowerMixed),
+        speed(Role::PredecessorPlatoon),
+        speed(Role::FollowerPlatoon),
+        speed(Role::Target),
+        speed(Role::FollowingLeader),
+        distance(Role::PredecessorMixed),
+        distance(Role::FollowerMixed),
+        distance(Role::PredecessorPlatoon),
+        distance(Role::FollowerPlatoon),
+        d_target,
+        d_int,
+        f32::from(ego.lane),
+        f32::from(road.platoon_lane),
+    ]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
+        VehicleState {
+            position,
+            speed,
+            acceleration: 0.0,
+            length: 4.0,
+            lane,
+        }
+    }
+
+    #[test]
+    fn joiner_alone_gets_limits_and_radius() {
+        let p = Perception::alone(car(1000.0, 25.0, 0));
+        let o = observe(&p, &RoadConfig::DEFAULT).unwrap();
+        let lm = 100.0 / 3.6;
+        let lp = 120.0 / 3.6;
+        assert_eq!(
+            o.0,
+            [25.0, lm, lm, lp, lp, lp, lp, 200.0, 200.0, 200.0, 200.0, 200.0, 200.0, 0.0, 1.0]
+        );
+    }
+
+    #[test]
+    fn full_scene_by_hand() {
+        let mut p = Perception::alone(car(1000.0, 25.0, 0));
+        p.predecessor_mixed = Some(car(1030.0, 24.0, 0));
+        p.follower_mixed = Some(car(980.0, 26.0, 0));
+        p.predecessor_platoon = Some(car(1012.0, 33.0, 1));
+        p.follower_platoon = Some(car(960.0, 32.0, 1));
+        p.target = Some(car(990.0, 31.0, 1)); // behind the joiner: d_target < 0
+        p.following_leader = Some(car(950.0, 30.0, 1));
+        let o = observe(&p, &RoadConfig::DEFAULT).unwrap();
+        // d_int = |(990 - 4) - 950| = 36
+        assert_eq!(
+            o.0,
+            [
+                25.0, 24.0, 26.0, 33.0, 32.0, 31.0, 30.0, 30.0, 20.0, 12.0, 40.0, -10.0, 36.0, 0.0,
+                1.0
+            ]
+        );
+    }
+
+    #[test]
+    fn vehicles_beyond_radius_count_as_missing() {
+        let mut p = Perception::alone(car(1000.0, 25.0, 0));
+        p.predecessor_mixed = Some(car(1200.5, 10.0, 0));
+        p.target = Some(car(1150.0, 31.0, 1));
+        p.following_leader = Some(car(790.0, 30.0, 1)); // 210 m behind: missing
+        let o = observe(&p, &RoadConfig::DEFAULT).unwrap();
+        assert_eq!(o.0[1], 100.0 / 3.6);
+        assert_eq!(o.0[7], 200.0);
+        assert_eq!(o.0[11], 150.0);
+        assert_eq!(o.0[6], 120.0 / 3.6);
+        assert_eq!(
+            o.0[12], 200.0,
+            "d_int falls back to R when lf is out of range"
+        );
+    }
+
+    #[test]
+    fn non_finite_input_names_the_role() {
+        let mut p = Perception::alone(car(1000.0, 25.0, 0));
+        p.follower_platoon = Some(car(f32::NAN, 25.0, 1));
+        assert_eq!(
+            observe(&p, &RoadConfig::DEFAULT),
+            Err(ObservationError::NonFinite(Some(Role::FollowerPlatoon)))
+        );
+        p.ego.speed = f32::INFINITY;
+        assert_eq!(
+            observe(&p, &RoadConfig::DEFAULT),
+            Err(ObservationError::NonFinite(None))
+        );
+        let road = RoadConfig {
+            comm_radius: 0.0,
+            ..RoadConfig::DEFAULT
+        };
+        assert_eq!(
+            observe(&Perception::default(), &road),
+            Err(ObservationError::InvalidRoad)
+        );
+    }
+}

@@ -1,0 +1,102 @@
+//! Time-to-collision, SUMO's SSM definition (SPEC section 6): the one TTC of the project.
+//!
+//! For a follower F and a leader L: `gap = x_L - x_F - length_L` (bumper to bumper);
+//! `TTC = gap / (v_F - v_L)` when `v_F > v_L`, otherwise infinite; `gap <= 0` gives 0.
+//! Lanes are ignored: for a lane change the joiner is projected onto the target lane.
+//! Non-finite input gives 0 s, the most conservative answer, so a shield that compares
+//! against a threshold refuses rather than allows.
+
+use crate::perception::VehicleState;
+
+/// Bumper-to-bumper gap from the follower's front to the leader's rear, m.
+pub fn gap(follower: &VehicleState, leader: &VehicleState) -> f32 {
+    leader.position - leader.length - follower.position
+}
+
+/// TTC of `follower` closing on `leader`, s (`f32::INFINITY` when not closing).
+pub fn ttc(follower: &VehicleState, leader: &VehicleState) -> f32 {
+    if !(follower.is_finite() && leader.is_finite()) {
+        return 0.0;
+    }
+    let gap = gap(follower, leader);
+    if gap <= 0.0 {
+        return 0.0;
+    }
+    let closing_speed = follower.speed - leader.speed;
+    if closing_speed > 0.0 {
+        gap / closing_speed
+    } else {
+        f32::INFINITY
+    }
+}
+
+/// TTC between two vehicles whose order is not known: the one farther ahead (by front
+/// position; `a` on a tie) is the leader.
+pub fn ttc_between(a: &VehicleState, b: &VehicleState) -> f32 {
+    if a.position >= b.position {
+        ttc(b, a)
+    } else {
+        ttc(a, b)
+    }
+}
+
+/// Bumper-to-bumper gap between two vehicles whose order is not known (see [`ttc_between`]).
+pub fn gap_between(a: &VehicleState, b: &VehicleState) -> f32 {
+    if a.position >= b.position {
+        gap(b, a)
+    } else {
+        gap(a, b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn car(position: f32, speed: f32) -> VehicleState {
+        VehicleState {
+            position,
+            speed,
+            acceleration: 0.0,
+            length: 4.0,
+            lane: 0,
+        }
+    }
+
+    #[test]
+    fn closing_follower() {
+        // gap = 100 - 4 - 50 = 46 m, closing at 2 m/s -> 23 s
+        assert_eq!(ttc(&car(50.0, 30.0), &car(100.0, 28.0)), 23.0);
+        assert_eq!(gap(&car(50.0, 30.0), &car(100.0, 28.0)), 46.0);
+    }
+
+    #[test]
+    fn not_closing_is_infinite() {
+        assert_eq!(ttc(&car(50.0, 28.0), &car(100.0, 28.0)), f32::INFINITY);
+        assert_eq!(ttc(&car(50.0, 20.0), &car(100.0, 28.0)), f32::INFINITY);
+    }
+
+    #[test]
+    fn overlap_is_zero() {
+        assert_eq!(ttc(&car(97.0, 20.0), &car(100.0, 28.0)), 0.0);
+        assert_eq!(
+            ttc(&car(96.0, 20.0), &car(100.0, 28.0)),
+            0.0,
+            "gap exactly 0"
+        );
+    }
+
+    #[test]
+    fn unordered_pair_picks_the_leader() {
+        let (a, b) = (car(100.0, 28.0), car(50.0, 30.0));
+        assert_eq!(ttc_between(&a, &b), 23.0);
+        assert_eq!(ttc_between(&b, &a), 23.0);
+        assert_eq!(gap_between(&b, &a), 46.0);
+    }
+
+    #[test]
+    fn non_finite_is_conservative() {
+        assert_eq!(ttc(&car(f32::NAN, 30.0), &car(100.0, 28.0)), 0.0);
+        assert_eq!(ttc(&car(50.0, 30.0), &car(100.0, f32::INFINITY)), 0.0);
+    }
+}

@@ -1,0 +1,4 @@
+//! # sim-bridge
+//!
+//! Drives the real SUMO simulator from Rust for training and software-in-the-loop runs.
+#![warn(missing_docs)]

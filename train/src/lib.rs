@@ -1,0 +1,4 @@
+//! # train
+//!
+//! The platoon-joining environment on real SUMO, the scripted baseline and evaluation.
+#![warn(missing_docs)]
