@@ -10,6 +10,7 @@
 //! - [`observation`]: the 15-value observation vector of the policy (SPEC section 3).
 //! - [`ttc`]: time-to-collision with SUMO's SSM definition (SPEC section 6).
 //! - [`action`]: the six discrete actions (SPEC section 4).
+//! - [`policy`]: the [`Policy`] trait that the MLP and the rule-based baseline implement.
 //!
 //! Units are SI throughout (m, m/s, m/s², s), in `f32` because the target
 //! (Cortex-M4F) has a single-precision FPU.
@@ -32,6 +33,7 @@ extern crate alloc;
 pub mod action;
 pub mod observation;
 pub mod perception;
+pub mod policy;
 pub mod ttc;
 
 pub use action::Action;
