@@ -2,3 +2,5 @@
 //!
 //! The platoon-joining environment on real SUMO, the scripted baseline and evaluation.
 #![warn(missing_docs)]
+
+pub mod reward;
