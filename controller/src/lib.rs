@@ -11,6 +11,7 @@
 //! - [`ttc`]: time-to-collision with SUMO's SSM definition (SPEC section 6).
 //! - [`action`]: the six discrete actions (SPEC section 4).
 //! - [`policy`]: the [`Policy`] trait that the MLP and the rule-based baseline implement.
+//! - [`mlp`]: the 15-32-64-64-32-6 policy network [`Mlp`] in static arrays.
 //!
 //! Units are SI throughout (m, m/s, m/s², s), in `f32` because the target
 //! (Cortex-M4F) has a single-precision FPU.
@@ -31,11 +32,13 @@
 extern crate alloc;
 
 pub mod action;
+pub mod mlp;
 pub mod observation;
 pub mod perception;
 pub mod policy;
 pub mod ttc;
 
 pub use action::Action;
+pub use mlp::{Mlp, Normalisation};
 pub use observation::{observe, Observation, ObservationError, OBSERVATION_LEN};
 pub use perception::{Perception, RoadConfig, Role, VehicleState};
