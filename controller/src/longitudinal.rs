@@ -1,0 +1,258 @@
+//! Longitudinal control: CC, ACC and CACC with the equations and defaults of SUMO's
+//! `MSCFModel_CC` (the Plexe model; SPEC section 10), the first-order engine lag, and a
+//! jerk limit.
+//!
+//! The equations are SUMO's, term for term, so a later comparison against SUMO's own
+//! CACC can expect the same numbers:
+//!
+//! - CC (Rajamani eq. 5.5, `Ki = 0`): `a = min(ccAccel, max(-ccDecel, -kp (v - v_des)))`.
+//! - ACC (eq. 6.18): `a = -(1/h) (v - v_front + λ (-gap + h v + 2))`, where `gap` is
+//!   SUMO's `gap2pred`: front car's rear bumper minus ego's front bumper (the CAVs have
+//!   minGap 0). The 2 m standstill distance is the constant inside the formula, not part
+//!   of the gap. SUMO takes CC when `gap > 250 m` (radar range) or when CC asks for less,
+//!   i.e. `min(CC, ACC)` within range; with no front car it is CC alone.
+//! - CACC (eq. 7.39): `a = α1 a_front + α2 a_leader + α3 (v - v_front) + α4 (v - v_leader)
+//!   + α5 (spacing - gap)`, α1 = 1 - C1, α2 = C1, α3 = -(2ξ - C1 (ξ + √(ξ² - 1))) ωn,
+//!   α4 = -C1 (ξ + √(ξ² - 1)) ωn, α5 = -ωn². With ξ < 1 the root is NaN, as in SUMO.
+//! - Engine (`FirstOrderLagModel`): `a_next = min(accel, max(-decel, α u + (1 - α) a))`,
+//!   `α = dt / (τ + dt)`; `accel`/`decel` are the vType limits (2.5 / 4 for the CAV).
+//!
+//! The controller acceleration itself is not clamped before the lag (SUMO's `uMin`/`uMax`
+//! are unbounded by default); the limits apply in [`engine_lag`] and [`limit_command`].
+//! Nothing here panics: limits are applied with `max`/`min`, never `f32::clamp` (which
+//! panics on a bad range), so a misconfigured limit gives a wrong number, not a crash.
+
+use crate::perception::VehicleState;
+use crate::ttc::gap;
+
+/// Gains and limits of the longitudinal controllers (SUMO's CC-model defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LongitudinalParams {
+    /// CC proportional gain `kp`, 1/s.
+    pub cc_kp: f32,
+    /// CC acceleration bound `ccAccel`, m/s².
+    pub cc_accel: f32,
+    /// CC deceleration bound `ccDecel`, m/s² (positive).
+    pub cc_decel: f32,
+    /// ACC headway `h`, s.
+    pub acc_headway: f32,
+    /// ACC gain `λ`, 1/s.
+    pub acc_lambda: f32,
+    /// Radar range: beyond this gap ACC yields to CC, m.
+    pub radar_range: f32,
+    /// CACC `C1` (weight of the leader).
+    pub cacc_c1: f32,
+    /// CACC damping ratio `ξ`.
+    pub cacc_xi: f32,
+    /// CACC bandwidth `ωn`, rad/s.
+    pub cacc_omega_n: f32,
+    /// CACC constant spacing (bumper to bumper), m.
+    pub cacc_spacing: f32,
+    /// Engine lag time constant `τ`, s.
+    pub engine_tau: f32,
+    /// Control step `dt`, s (SUMO's step length).
+    pub step: f32,
+    /// vType maximum acceleration, m/s².
+    pub max_accel: f32,
+    /// vType maximum deceleration, m/s² (positive).
+    pub max_decel: f32,
+    /// Maximum |jerk| of the commanded acceleration, m/s³ (`f32::INFINITY`: no limit).
+    pub max_jerk: f32,
+}
+
+impl LongitudinalParams {
+    /// SUMO's CC-model defaults and the CAV vType of SPEC section 1; no jerk limit.
+    pub const DEFAULT: LongitudinalParams = LongitudinalParams {
+        cc_kp: 1.0,
+        cc_accel: 1.5,
+        cc_decel: 1.5,
+        acc_headway: 1.5,
+        acc_lambda: 0.1,
+        radar_range: 250.0,
+        cacc_c1: 0.5,
+        cacc_xi: 1.0,
+        cacc_omega_n: 0.2,
+        cacc_spacing: 5.0,
+        engine_tau: 0.5,
+        step: 0.1,
+        max_accel: 2.5,
+        max_decel: 4.0,
+        max_jerk: f32::INFINITY,
+    };
+}
+
+impl Default for LongitudinalParams {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// Cruise control towards `desired_speed`, m/s².
+pub fn cc(ego_speed: f32, desired_speed: f32, params: &LongitudinalParams) -> f32 {
+    let a = -params.cc_kp * (ego_speed - desired_speed);
+    a.max(-params.cc_decel).min(params.cc_accel)
+}
+
+/// The bare ACC law for a bumper-to-bumper `gap` to a front car at `front_speed`, m/s².
+pub fn acc_law(ego_speed: f32, front_speed: f32, gap: f32, params: &LongitudinalParams) -> f32 {
+    let h = params.acc_headway;
+    -1.0 / h * (ego_speed - front_speed + params.acc_lambda * (-gap + h * ego_speed + 2.0))
+}
+
+/// ACC as SUMO applies it: CC towards `desired_speed`, limited by the ACC law behind
+/// `front` when its gap is within radar range.
+pub fn acc(
+    ego: &VehicleState,
+    front: Option<&VehicleState>,
+    desired_speed: f32,
+    params: &LongitudinalParams,
+) -> f32 {
+    let cruise = cc(ego.speed, desired_speed, params);
+    let Some(front) = front else {
+        return cruise;
+    };
+    let gap = gap(ego, front);
+    let follow = acc_law(ego.speed, front.speed, gap, params);
+    // SUMO: `if (gap2pred > 250 || cc < acc) cc else acc`.
+    if gap > params.radar_range || cruise < follow {
+        cruise
+    } else {
+        follow
+    }
+}
+
+/// The CACC gains α1..α5 (see the module docs).
+pub fn cacc_gains(params: &LongitudinalParams) -> [f32; 5] {
+    let (c1, xi, wn) = (params.cacc_c1, params.cacc_xi, params.cacc_omega_n);
+    let root = libm::sqrtf(xi * xi - 1.0);
+    [
+        1.0 - c1,
+        c1,
+        -(2.0 * xi - c1 * (xi + root)) * wn,
+        -(xi + root) * wn * c1,
+        -wn * wn,
+    ]
+}
+
+/// CACC behind `front` in a platoon led by `leader` (both with speed and acceleration,
+/// from V2V), m/s².
+pub fn cacc(
+    ego: &VehicleState,
+    front: &VehicleState,
+    leader: &VehicleState,
+    params: &LongitudinalParams,
+) -> f32 {
+    let [a1, a2, a3, a4, a5] = cacc_gains(params);
+    let spacing_error = -gap(ego, front) + params.cacc_spacing;
+    a1 * front.acceleration
+        + a2 * leader.acceleration
+        + a3 * (ego.speed - front.speed)
+        + a4 * (ego.speed - leader.speed)
+        + a5 * spacing_error
+}
+
+/// One step of the first-order engine lag: the acceleration the vehicle reaches after
+/// one `step` from `current` when `commanded` is asked for, within the vType limits.
+pub fn engine_lag(current: f32, commanded: f32, params: &LongitudinalParams) -> f32 {
+    let alpha = params.step / (params.engine_tau + params.step);
+    (alpha * commanded + (1.0 - alpha) * current)
+        .max(-params.max_decel)
+        .min(params.max_accel)
+}
+
+/// Limits the change from `previous` to `requested` to `max_jerk * step`.
+pub fn limit_jerk(previous: f32, requested: f32, params: &LongitudinalParams) -> f32 {
+    let max_change = params.max_jerk * params.step;
+    if !(max_change >= 0.0) || max_change.is_infinite() {
+        return requested;
+    }
+    requested
+        .max(previous - max_change)
+        .min(previous + max_change)
+}
+
+/// A commanded acceleration after the jerk limit and the vType limits.
+pub fn limit_command(previous: f32, requested: f32, params: &LongitudinalParams) -> f32 {
+    limit_jerk(previous, requested, params)
+        .max(-params.max_decel)
+        .min(params.max_accel)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: LongitudinalParams = LongitudinalParams::DEFAULT;
+
+    fn car(position: f32, speed: f32, acceleration: f32) -> VehicleState {
+        VehicleState {
+            position,
+            speed,
+            acceleration,
+            length: 4.0,
+            lane: 0,
+        }
+    }
+
+    fn close(a: f32, b: f32) {
+        assert!((a - b).abs() < 1e-5, "{a} != {b}");
+    }
+
+    #[test]
+    fn cc_is_proportional_and_bounded() {
+        close(cc(27.0, 27.5, &P), 0.5);
+        close(cc(20.0, 27.5, &P), 1.5);
+        close(cc(33.0, 27.5, &P), -1.5);
+    }
+
+    #[test]
+    fn acc_by_hand() {
+        // v 30, front 28, gap 40: -(1/1.5)(2 + 0.1(-40 + 45 + 2)) = -(2.7)/1.5 = -1.8
+        close(acc_law(30.0, 28.0, 40.0, &P), -1.8);
+        let ego = car(1000.0, 30.0, 0.0);
+        let front = car(1044.0, 28.0, 0.0); // gap 1044 - 4 - 1000 = 40
+        close(acc(&ego, Some(&front), 27.78, &P), -1.8);
+        // Far ahead (gap 260 > 250): CC alone even though the ACC law would brake.
+        let far = car(1264.0, 10.0, 0.0);
+        close(acc(&ego, Some(&far), 33.0, &P), 1.5);
+        // Within range but CC asks for less: CC. v 30 -> desired 25: -1.5; ACC for a
+        // gap of 100 m at equal speed: -(1/1.5)(0.1(-100 + 47)) = 3.5333.
+        let fast = car(1104.0, 30.0, 0.0);
+        close(acc_law(30.0, 30.0, 100.0, &P), 5.3 / 1.5);
+        close(acc(&ego, Some(&fast), 25.0, &P), -1.5);
+        close(acc(&ego, None, 25.0, &P), -1.5);
+    }
+
+    #[test]
+    fn cacc_gains_and_law_by_hand() {
+        // ξ = 1: root 0; α3 = -(2 - 0.5) 0.2 = -0.3, α4 = -0.5 * 0.2 = -0.1, α5 = -0.04.
+        let g = cacc_gains(&P);
+        for (x, y) in g.iter().zip([0.5, 0.5, -0.3, -0.1, -0.04]) {
+            close(*x, y);
+        }
+        // ego v 30, front v 31 a 0.2 at gap 7 m, leader v 32 a 0.4:
+        // 0.5*0.2 + 0.5*0.4 - 0.3*(-1) - 0.1*(-2) - 0.04*(5 - 7) = 0.1+0.2+0.3+0.2+0.08
+        let ego = car(1000.0, 30.0, 0.0);
+        let front = car(1011.0, 31.0, 0.2);
+        let leader = car(1040.0, 32.0, 0.4);
+        close(cacc(&ego, &front, &leader, &P), 0.88);
+    }
+
+    #[test]
+    fn engine_lag_and_limits() {
+        // α = 0.1 / 0.6 = 1/6: from 0 towards 3: 0.5; towards -30: limited to -4.
+        close(engine_lag(0.0, 3.0, &P), 0.5);
+        close(engine_lag(-3.0, -30.0, &P), -4.0);
+        close(engine_lag(2.4, 3.0, &P), 2.5);
+    }
+
+    #[test]
+    fn jerk_limit() {
+        let p = LongitudinalParams { max_jerk: 4.0, ..P };
+        close(limit_jerk(0.0, 2.0, &p), 0.4);
+        close(limit_jerk(1.0, -2.0, &p), 0.6);
+        close(limit_jerk(1.0, 1.1, &p), 1.1);
+        close(limit_jerk(0.0, 2.0, &P), 2.0);
+        close(limit_command(0.0, -9.0, &P), -4.0);
+    }
+}

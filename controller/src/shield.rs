@@ -1,0 +1,693 @@
+//! The safety shield: checks an action against the current perception before it is
+//! applied (SPEC section 7), and in substitute mode picks a safer action instead.
+//!
+//! Two rule sets, selectable alone or together ([`RuleSet`]):
+//!
+//! - **TTC** (the paper's rules, with [`crate::ttc`]'s SUMO definition):
+//!   - lane change (action 0): the joiner is projected onto the platoon lane; both
+//!     bumper-to-bumper gaps to `target` and to `lf` must be positive, and
+//!     `min(TTC(e, lf), TTC(e, target)) >= 2 s`;
+//!   - keep lane (actions 1..5): `min(TTC(e, fm), TTC(e, pm)) >= 1 s`.
+//! - **RSS** (Shalev-Shwartz et al. 2017, longitudinal safe distance): for each pair the
+//!   gap from the rear car's front to the front car's rear must be at least
+//!   `d_min = v_r ρ + ½ a_max ρ² + (v_r + ρ a_max)² / (2 b_min) - v_f² / (2 b_max)`,
+//!   clamped at 0. The lane-change rule checks the joiner against `target`, `lf` and
+//!   (stronger than the paper) the platoon-lane neighbours `pp` and `fp`; the
+//!   keep-lane rule checks it against `pm` and `fm`.
+//!
+//! A missing vehicle passes every rule. Non-finite data fails (TTC gives 0 s for it,
+//! and a NaN comparison never passes); a non-finite joiner state fails with
+//! [`Rule::InvalidInput`].
+//!
+//! Choices where the SPEC is silent:
+//!
+//! - The rules look at the state **now**, as the paper does. Every lane-keeping action
+//!   therefore gets the same verdict, so substitution needs a look-ahead: each
+//!   lane-keeping candidate is checked again on the state predicted at the end of the
+//!   decision interval (everyone at constant acceleration, speeds not below 0).
+//! - **Substitute** = among the five lane-keeping actions, the one whose acceleration is
+//!   closest to the requested one (0 m/s² for a refused lane change; ties go to the
+//!   lower acceleration) that passes the predicted check. When none passes, the one with
+//!   the best predicted worst margin (measured / required, over all checks) is taken,
+//!   still "the safest admissible". The substitute can be the requested lane-keeping
+//!   action itself when its own acceleration clears the conflict within the interval.
+
+use crate::action::Action;
+use crate::perception::{Perception, Role, VehicleState};
+use crate::ttc::{gap_between, ttc_between};
+
+/// What the shield does with a refused action (SPEC section 7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ShieldMode {
+    /// No checks: every action is allowed.
+    Off,
+    /// A refused action is vetoed (the paper: the attempt ends as an abandonment).
+    Veto,
+    /// A refused action is replaced by the safest admissible one (see the module docs).
+    Substitute,
+}
+
+/// Which rules the shield applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RuleSet {
+    /// The paper's TTC rules only.
+    Ttc,
+    /// The RSS safe-distance rules only.
+    Rss,
+    /// Both; an action must pass every rule.
+    Both,
+}
+
+impl RuleSet {
+    const fn uses_ttc(self) -> bool {
+        matches!(self, RuleSet::Ttc | RuleSet::Both)
+    }
+    const fn uses_rss(self) -> bool {
+        matches!(self, RuleSet::Rss | RuleSet::Both)
+    }
+}
+
+/// TTC thresholds, s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TtcThresholds {
+    /// Minimum TTC to `target` and `lf` before a lane change (SPEC: 2 s).
+    pub lane_change: f32,
+    /// Minimum TTC to `pm` and `fm` before a lane-keeping action (SPEC: 1 s).
+    pub keep_lane: f32,
+}
+
+impl TtcThresholds {
+    /// SPEC section 7: 2 s and 1 s.
+    pub const DEFAULT: TtcThresholds = TtcThresholds {
+        lane_change: 2.0,
+        keep_lane: 1.0,
+    };
+}
+
+/// RSS longitudinal parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RssParams {
+    /// Response time ρ of the rear car, s.
+    pub response_time: f32,
+    /// Maximum acceleration of the rear car during the response time, m/s².
+    pub max_accel: f32,
+    /// Minimum braking the rear car applies after the response time, m/s² (positive).
+    pub min_brake: f32,
+    /// Maximum braking of the front car, m/s² (positive).
+    pub max_brake: f32,
+}
+
+impl RssParams {
+    /// ρ = 0.5 s, a_max = 2.5 m/s² (the CAV's accel), b_min = b_max = 4 m/s² (the decel
+    /// of both vTypes in SPEC section 1: nobody brakes harder than their vType allows).
+    pub const DEFAULT: RssParams = RssParams {
+        response_time: 0.5,
+        max_accel: 2.5,
+        min_brake: 4.0,
+        max_brake: 4.0,
+    };
+}
+
+/// Everything the shield needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShieldConfig {
+    /// What happens to a refused action.
+    pub mode: ShieldMode,
+    /// Which rules apply.
+    pub rules: RuleSet,
+    /// TTC thresholds.
+    pub ttc: TtcThresholds,
+    /// RSS parameters.
+    pub rss: RssParams,
+    /// Look-ahead of the substitute check, s (the decision interval, SPEC: 0.5 s).
+    pub decision_interval: f32,
+}
+
+impl ShieldConfig {
+    /// The paper's shield: veto mode, TTC rules, SPEC thresholds.
+    pub const DEFAULT: ShieldConfig = ShieldConfig {
+        mode: ShieldMode::Veto,
+        rules: RuleSet::Ttc,
+        ttc: TtcThresholds::DEFAULT,
+        rss: RssParams::DEFAULT,
+        decision_interval: 0.5,
+    };
+}
+
+impl Default for ShieldConfig {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// The rule that refused an action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Rule {
+    /// Lane change: the bumper-to-bumper gap to the vehicle is not positive (m).
+    LaneChangeGap,
+    /// Lane change: TTC below the lane-change threshold (s).
+    LaneChangeTtc,
+    /// Keep lane: TTC below the keep-lane threshold (s).
+    KeepLaneTtc,
+    /// Lane change: gap below the RSS safe distance (m).
+    LaneChangeRss,
+    /// Keep lane: gap below the RSS safe distance (m).
+    KeepLaneRss,
+    /// The joiner's (`vehicle == None`) or a vehicle's state is not finite.
+    InvalidInput,
+}
+
+impl Rule {
+    /// Short name for logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Rule::LaneChangeGap => "lane-change gap",
+            Rule::LaneChangeTtc => "lane-change TTC",
+            Rule::KeepLaneTtc => "keep-lane TTC",
+            Rule::LaneChangeRss => "lane-change RSS distance",
+            Rule::KeepLaneRss => "keep-lane RSS distance",
+            Rule::InvalidInput => "invalid input",
+        }
+    }
+}
+
+/// Why an action was refused: the rule, the vehicle, what was measured and what was
+/// required (s for TTC rules, m for gap and RSS rules; NaN for invalid input).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verdict {
+    /// The rule that failed.
+    pub rule: Rule,
+    /// The vehicle it failed against; `None` is the joiner itself (invalid input only).
+    pub vehicle: Option<Role>,
+    /// The measured TTC (s) or gap (m).
+    pub measured: f32,
+    /// The threshold it had to reach.
+    pub required: f32,
+}
+
+impl core::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let who = self.vehicle.map_or("joiner", Role::short_name);
+        match self.rule {
+            Rule::InvalidInput => write!(f, "{}: state of {} is not finite", self.rule.name(), who),
+            Rule::LaneChangeTtc | Rule::KeepLaneTtc => write!(
+                f,
+                "{} to {}: {:.2} s < {:.2} s",
+                self.rule.name(),
+                who,
+                self.measured,
+                self.required
+            ),
+            _ => write!(
+                f,
+                "{} to {}: {:.2} m < {:.2} m",
+                self.rule.name(),
+                who,
+                self.measured,
+                self.required
+            ),
+        }
+    }
+}
+
+/// What the shield did with a requested action.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ShieldOutcome {
+    /// The action passes (or the shield is off).
+    Allowed,
+    /// Veto mode: the action was refused.
+    Vetoed(Verdict),
+    /// Substitute mode: the requested action was refused (verdict) and this one applies.
+    Substituted(Action, Verdict),
+}
+
+impl ShieldOutcome {
+    /// The action to apply, or `None` after a veto.
+    pub fn applied(&self, requested: Action) -> Option<Action> {
+        match self {
+            ShieldOutcome::Allowed => Some(requested),
+            ShieldOutcome::Vetoed(_) => None,
+            ShieldOutcome::Substituted(action, _) => Some(*action),
+        }
+    }
+}
+
+/// RSS minimum safe distance, m, for a rear car at `rear_speed` behind a front car at
+/// `front_speed` (clamped at 0; NaN in, NaN out, which fails every comparison).
+pub fn rss_safe_distance(rear_speed: f32, front_speed: f32, params: &RssParams) -> f32 {
+    let rho = params.response_time;
+    let speed_after_response = rear_speed + rho * params.max_accel;
+    let d = rear_speed * rho
+        + 0.5 * params.max_accel * rho * rho
+        + speed_after_response * speed_after_response / (2.0 * params.min_brake)
+        - front_speed * front_speed / (2.0 * params.max_brake);
+    if d < 0.0 {
+        0.0
+    } else {
+        d
+    }
+}
+
+/// The shield: a configuration plus the checks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shield {
+    /// Mode, rules and thresholds.
+    pub config: ShieldConfig,
+}
+
+impl Shield {
+    /// A shield with this configuration.
+    pub const fn new(config: ShieldConfig) -> Self {
+        Shield { config }
+    }
+
+    /// What the environment and the controller call: checks `requested` against the
+    /// perception and, depending on the mode, allows, vetoes or substitutes it.
+    pub fn filter(&self, perception: &Perception, requested: Action) -> ShieldOutcome {
+        if self.config.mode == ShieldMode::Off {
+            return ShieldOutcome::Allowed;
+        }
+        let verdict = match self.check(perception, requested) {
+            Ok(()) => return ShieldOutcome::Allowed,
+            Err(verdict) => verdict,
+        };
+        match self.config.mode {
+            ShieldMode::Off => ShieldOutcome::Allowed,
+            ShieldMode::Veto => ShieldOutcome::Vetoed(verdict),
+            ShieldMode::Substitute => {
+                ShieldOutcome::Substituted(self.substitute(perception, requested), verdict)
+            }
+        }
+    }
+
+    /// Checks one action against the current state with the configured rules (the mode
+    /// is ignored); `Err` names the first rule and vehicle that failed.
+    pub fn check(&self, perception: &Perception, action: Action) -> Result<(), Verdict> {
+        self.evaluate(perception, action, &mut |_| {})
+    }
+
+    /// Runs every check of `action`, reporting each margin (measured / required) to
+    /// `margin`, and returns the first failure.
+    fn evaluate(
+        &self,
+        perception: &Perception,
+        action: Action,
+        margin: &mut dyn FnMut(f32),
+    ) -> Result<(), Verdict> {
+        if let Err(vehicle) = perception.check_finite() {
+            margin(0.0);
+            return Err(Verdict {
+                rule: Rule::InvalidInput,
+                vehicle,
+                measured: f32::NAN,
+                required: f32::NAN,
+            });
+        }
+        let ego = &perception.ego;
+        let rules = self.config.rules;
+        let mut first_failure: Option<Verdict> = None;
+        // Records one check: its margin, and the verdict when it is the first failure.
+        let mut record = |verdict: Verdict, passed: bool, margin_value: f32| {
+            margin(margin_value);
+            if !passed && first_failure.is_none() {
+                first_failure = Some(verdict);
+            }
+        };
+        let threshold = |verdict: Verdict| {
+            (
+                verdict,
+                verdict.measured >= verdict.required,
+                ratio(verdict.measured, verdict.required),
+            )
+        };
+
+        if action.keeps_lane() {
+            for role in [Role::FollowerMixed, Role::PredecessorMixed] {
+                let Some(other) = perception.get(role) else {
+                    continue;
+                };
+                if rules.uses_ttc() {
+                    let (v, passed, m) = threshold(Verdict {
+                        rule: Rule::KeepLaneTtc,
+                        vehicle: Some(role),
+                        measured: ttc_between(ego, other),
+                        required: self.config.ttc.keep_lane,
+                    });
+                    record(v, passed, m);
+                }
+                if rules.uses_rss() {
+                    let (v, passed, m) =
+                        threshold(self.rss_verdict(Rule::KeepLaneRss, role, ego, other));
+                    record(v, passed, m);
+                }
+            }
+        } else {
+            // Project the joiner onto the platoon lane: TTC and gaps use positions only.
+            if rules.uses_ttc() {
+                for role in [Role::FollowingLeader, Role::Target] {
+                    let Some(other) = perception.get(role) else {
+                        continue;
+                    };
+                    let gap = Verdict {
+                        rule: Rule::LaneChangeGap,
+                        vehicle: Some(role),
+                        measured: gap_between(ego, other),
+                        required: 0.0,
+                    };
+                    // "Positive" is strict: a zero gap fails.
+                    let passed = gap.measured > 0.0;
+                    record(gap, passed, if passed { f32::INFINITY } else { 0.0 });
+                }
+                for role in [Role::FollowingLeader, Role::Target] {
+                    let Some(other) = perception.get(role) else {
+                        continue;
+                    };
+                    let (v, passed, m) = threshold(Verdict {
+                        rule: Rule::LaneChangeTtc,
+                        vehicle: Some(role),
+                        measured: ttc_between(ego, other),
+                        required: self.config.ttc.lane_change,
+                    });
+                    record(v, passed, m);
+                }
+            }
+            if rules.uses_rss() {
+                for role in [
+                    Role::FollowingLeader,
+                    Role::Target,
+                    Role::PredecessorPlatoon,
+                    Role::FollowerPlatoon,
+                ] {
+                    let Some(other) = perception.get(role) else {
+                        continue;
+                    };
+                    let (v, passed, m) =
+                        threshold(self.rss_verdict(Rule::LaneChangeRss, role, ego, other));
+                    record(v, passed, m);
+                }
+            }
+        }
+        match first_failure {
+            Some(verdict) => Err(verdict),
+            None => Ok(()),
+        }
+    }
+
+    fn rss_verdict(
+        &self,
+        rule: Rule,
+        role: Role,
+        ego: &VehicleState,
+        other: &VehicleState,
+    ) -> Verdict {
+        let (rear, front) = if ego.position >= other.position {
+            (other, ego)
+        } else {
+            (ego, other)
+        };
+        Verdict {
+            rule,
+            vehicle: Some(role),
+            measured: gap_between(ego, other),
+            required: rss_safe_distance(rear.speed, front.speed, &self.config.rss),
+        }
+    }
+
+    /// The substitute for a refused action (module docs).
+    fn substitute(&self, perception: &Perception, requested: Action) -> Action {
+        let wanted = requested.acceleration().unwrap_or(0.0);
+        // Lane-keeping actions by closeness to the wanted acceleration, ties to the lower
+        // acceleration (the later, i.e. more braking, action in index order).
+        let mut candidates = [
+            Action::Accelerate2,
+            Action::Accelerate1,
+            Action::Hold,
+            Action::Brake1,
+            Action::Brake2,
+        ];
+        let distance = |a: &Action| libm::fabsf(a.acceleration().unwrap_or(0.0) - wanted);
+        // Insertion sort by distance; stable, and the list is fixed at five.
+        for i in 1..candidates.len() {
+            let mut j = i;
+            while j > 0 {
+                let (Some(prev), Some(cur)) = (candidates.get(j - 1), candidates.get(j)) else {
+                    break;
+                };
+                if distance(cur) <= distance(prev) {
+                    candidates.swap(j - 1, j);
+                    j -= 1;
+                } else {
+                    break;
+                }
+            }
+        }
+        let mut best = Action::Brake2;
+        let mut best_margin = f32::NEG_INFINITY;
+        for candidate in candidates {
+            let Some(accel) = candidate.acceleration() else {
+                continue;
+            };
+            let predicted = predict(perception, accel, self.config.decision_interval);
+            let mut worst = f32::INFINITY;
+            let passes = self
+                .evaluate(&predicted, candidate, &mut |m| {
+                    if !(m >= worst) {
+                        worst = m;
+                    }
+                })
+                .is_ok();
+            if passes {
+                return candidate;
+            }
+            if worst > best_margin {
+                best_margin = worst;
+                best = candidate;
+            }
+        }
+        best
+    }
+}
+
+impl Default for Shield {
+    fn default() -> Self {
+        Shield::new(ShieldConfig::DEFAULT)
+    }
+}
+
+/// measured / required as a dimensionless margin (>= 1 passes); NaN gives 0.
+fn ratio(measured: f32, required: f32) -> f32 {
+    if measured.is_nan() || required.is_nan() {
+        0.0
+    } else if required <= 0.0 {
+        if measured >= required {
+            f32::INFINITY
+        } else {
+            0.0
+        }
+    } else {
+        measured / required
+    }
+}
+
+/// The perception `horizon` seconds ahead: the joiner at `ego_accel`, everyone else at
+/// their own acceleration, nobody reversing.
+fn predict(perception: &Perception, ego_accel: f32, horizon: f32) -> Perception {
+    let advance = |v: &VehicleState, accel: f32| -> VehicleState {
+        let mut next = *v;
+        let end_speed = v.speed + accel * horizon;
+        if end_speed >= 0.0 {
+            next.position = v.position + (v.speed + end_speed) * 0.5 * horizon;
+            next.speed = end_speed;
+        } else {
+            // Stops within the horizon: distance v² / (2 |a|).
+            next.position = v.position + v.speed * v.speed / (2.0 * -accel);
+            next.speed = 0.0;
+        }
+        next.acceleration = accel;
+        next
+    };
+    let mut out = Perception::alone(advance(&perception.ego, ego_accel));
+    for role in Role::ALL {
+        out.set(
+            role,
+            perception.get(role).map(|v| advance(v, v.acceleration)),
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
+        VehicleState {
+            position,
+            speed,
+            acceleration: 0.0,
+            length: 4.0,
+            lane,
+        }
+    }
+
+    fn shield(mode: ShieldMode, rules: RuleSet) -> Shield {
+        Shield::new(ShieldConfig {
+            mode,
+            rules,
+            ..ShieldConfig::DEFAULT
+        })
+    }
+
+    #[test]
+    fn lane_change_into_a_safe_gap_is_allowed() {
+        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        p.target = Some(car(1015.0, 30.0, 1)); // gap 11 m, not closing
+        p.following_leader = Some(car(960.0, 31.0, 1)); // gap 36 m, closing 1 m/s: 36 s
+        let s = shield(ShieldMode::Veto, RuleSet::Ttc);
+        assert_eq!(s.filter(&p, Action::ChangeLane), ShieldOutcome::Allowed);
+    }
+
+    #[test]
+    fn fast_following_leader_is_refused_with_its_ttc() {
+        let mut p = Perception::alone(car(1000.0, 27.0, 0));
+        p.target = Some(car(1015.0, 30.0, 1));
+        // gap = 1000 - 4 - 980 = 16 m, closing at 33 - 27 = 6 m/s: TTC 2.667 s (passes);
+        p.following_leader = Some(car(980.0, 33.0, 1));
+        let s = shield(ShieldMode::Veto, RuleSet::Ttc);
+        assert_eq!(s.check(&p, Action::ChangeLane), Ok(()));
+        // ... at 36 m/s: 16 / 9 = 1.778 s < 2 s.
+        p.following_leader = Some(car(980.0, 36.0, 1));
+        match s.filter(&p, Action::ChangeLane) {
+            ShieldOutcome::Vetoed(v) => {
+                assert_eq!(v.rule, Rule::LaneChangeTtc);
+                assert_eq!(v.vehicle, Some(Role::FollowingLeader));
+                assert!((v.measured - 16.0 / 9.0).abs() < 1e-5);
+                assert_eq!(v.required, 2.0);
+            }
+            other => panic!("expected a veto, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn overlapping_target_fails_the_gap_rule_first() {
+        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        p.target = Some(car(1003.0, 30.0, 1)); // its rear at 999: overlap
+        let v = Shield::default().check(&p, Action::ChangeLane).unwrap_err();
+        assert_eq!(v.rule, Rule::LaneChangeGap);
+        assert_eq!(v.vehicle, Some(Role::Target));
+        assert_eq!(v.measured, -1.0);
+    }
+
+    #[test]
+    fn keep_lane_rule_uses_pm_and_fm_and_thresholds_are_configurable() {
+        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        // fm: gap 1000 - 4 - 990 = 6 m, closing 5 m/s: 1.2 s.
+        p.follower_mixed = Some(car(990.0, 35.0, 0));
+        let mut s = shield(ShieldMode::Veto, RuleSet::Ttc);
+        assert_eq!(s.check(&p, Action::Hold), Ok(()));
+        s.config.ttc.keep_lane = 1.5;
+        let v = s.check(&p, Action::Hold).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle),
+            (Rule::KeepLaneTtc, Some(Role::FollowerMixed))
+        );
+        assert!((v.measured - 1.2).abs() < 1e-5);
+        // The lane-keeping rule ignores platoon-lane vehicles and vice versa.
+        assert_eq!(s.check(&p, Action::ChangeLane), Ok(()));
+    }
+
+    #[test]
+    fn missing_vehicles_pass_and_off_allows_everything() {
+        let p = Perception::alone(car(1000.0, 30.0, 0));
+        let s = shield(ShieldMode::Veto, RuleSet::Both);
+        for a in Action::ALL {
+            assert_eq!(s.filter(&p, a), ShieldOutcome::Allowed);
+        }
+        let mut bad = p;
+        bad.target = Some(car(1003.0, 30.0, 1));
+        assert_eq!(
+            shield(ShieldMode::Off, RuleSet::Both).filter(&bad, Action::ChangeLane),
+            ShieldOutcome::Allowed
+        );
+    }
+
+    #[test]
+    fn rss_distance_by_hand() {
+        // v_r = v_f = 30, ρ 0.5, a 2.5, b 4/4:
+        // 15 + 0.3125 + 31.25² / 8 - 900 / 8 = 15.3125 + 122.0703 - 112.5 = 24.8828
+        let d = rss_safe_distance(30.0, 30.0, &RssParams::DEFAULT);
+        assert!((d - 24.882_8).abs() < 1e-3, "{d}");
+        // A much faster front car: clamped at 0.
+        assert_eq!(rss_safe_distance(5.0, 40.0, &RssParams::DEFAULT), 0.0);
+    }
+
+    #[test]
+    fn rss_is_stronger_than_ttc_for_a_short_gap_at_equal_speed() {
+        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        p.target = Some(car(1015.0, 30.0, 1)); // gap 11 m < 24.88 m
+        assert_eq!(
+            shield(ShieldMode::Veto, RuleSet::Ttc).check(&p, Action::ChangeLane),
+            Ok(())
+        );
+        let v = shield(ShieldMode::Veto, RuleSet::Rss)
+            .check(&p, Action::ChangeLane)
+            .unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle),
+            (Rule::LaneChangeRss, Some(Role::Target))
+        );
+        assert_eq!(v.measured, 11.0);
+        let v = shield(ShieldMode::Veto, RuleSet::Both)
+            .check(&p, Action::ChangeLane)
+            .unwrap_err();
+        assert_eq!(v.rule, Rule::LaneChangeRss);
+    }
+
+    #[test]
+    fn refused_lane_change_is_substituted_by_hold_when_that_is_safe() {
+        let mut p = Perception::alone(car(1000.0, 27.0, 0));
+        p.following_leader = Some(car(980.0, 36.0, 1));
+        let s = shield(ShieldMode::Substitute, RuleSet::Ttc);
+        match s.filter(&p, Action::ChangeLane) {
+            ShieldOutcome::Substituted(a, v) => {
+                assert_eq!(a, Action::Hold);
+                assert_eq!(v.vehicle, Some(Role::FollowingLeader));
+            }
+            other => panic!("expected a substitute, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn substitute_escapes_a_closing_follower_by_accelerating() {
+        // fm: gap 6 m, closing 7 m/s -> TTC 0.857 s now. After 0.5 s with ego at +a:
+        // gap = 6 - 7*0.5 + 0.5*a*0.25, closing 7 - 0.5a. a=-1: gap 2.375 closing 7.5
+        // (0.32 s); a=+2: gap 2.75, closing 6 -> 0.458 s. Nothing reaches 1 s, so the
+        // best margin wins: +2.
+        let mut p = Perception::alone(car(1000.0, 28.0, 0));
+        p.follower_mixed = Some(car(990.0, 35.0, 0));
+        let s = shield(ShieldMode::Substitute, RuleSet::Ttc);
+        match s.filter(&p, Action::Brake1) {
+            ShieldOutcome::Substituted(a, v) => {
+                assert_eq!(a, Action::Accelerate2);
+                assert_eq!(v.rule, Rule::KeepLaneTtc);
+            }
+            other => panic!("expected a substitute, got {other:?}"),
+        }
+        // fm 0.9 m behind, closing 1 m/s: 0.9 s now. After 0.5 s, gap' = 0.9 - 0.5 +
+        // 0.125 a, closing' = 1 - 0.5 a: a = 0 gives 0.4 s, a = +1 gives 0.525 / 0.5 =
+        // 1.05 s (passes), a = +2 never closes. Requested -1: the closest passing is +1.
+        p.follower_mixed = Some(car(995.1, 29.0, 0));
+        assert!(s.check(&p, Action::Brake1).is_err());
+        assert_eq!(
+            s.filter(&p, Action::Brake1).applied(Action::Brake1),
+            Some(Action::Accelerate1)
+        );
+    }
+
+    #[test]
+    fn non_finite_joiner_is_refused() {
+        let p = Perception::alone(car(f32::NAN, 30.0, 0));
+        let v = Shield::default().check(&p, Action::Hold).unwrap_err();
+        assert_eq!((v.rule, v.vehicle), (Rule::InvalidInput, None));
+    }
+}
