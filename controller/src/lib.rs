@@ -32,13 +32,16 @@
 extern crate alloc;
 
 pub mod action;
+pub mod longitudinal;
 pub mod mlp;
 pub mod observation;
 pub mod perception;
 pub mod policy;
+pub mod shield;
 pub mod ttc;
 
 pub use action::Action;
 pub use mlp::{Mlp, Normalisation};
 pub use observation::{observe, Observation, ObservationError, OBSERVATION_LEN};
 pub use perception::{Perception, RoadConfig, Role, VehicleState};
+pub use shield::{Shield, ShieldConfig, ShieldMode, ShieldOutcome};
