@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The project's test command (README quick start, and what CI runs): installs what the
+# tests need (firmware target, SUMO venv), then lints, builds the firmware and runs every test.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "==> toolchain and firmware target"
+rustup show active-toolchain
+rustup target add thumbv7em-none-eabihf >/dev/null
+
+echo "==> SUMO"
+bash scripts/setup-sumo.sh
+
+echo "==> format and lints"
+cargo fmt --all --check
+cargo clippy --workspace --all-targets --locked -- -D warnings
+
+echo "==> controller for the ECU target (no_std)"
+cargo build -p controller --release --locked --target thumbv7em-none-eabihf
+(cd hil/firmware && cargo build --release --target thumbv7em-none-eabihf)
+
+echo "==> tests"
+cargo test --workspace --locked
