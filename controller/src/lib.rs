@@ -32,6 +32,7 @@
 extern crate alloc;
 
 pub mod action;
+pub mod baseline;
 pub mod longitudinal;
 pub mod mlp;
 pub mod observation;
@@ -41,6 +42,7 @@ pub mod shield;
 pub mod ttc;
 
 pub use action::Action;
+pub use baseline::{Baseline, BaselineParams};
 pub use mlp::{Mlp, Normalisation};
 pub use observation::{observe, Observation, ObservationError, OBSERVATION_LEN};
 pub use perception::{Perception, RoadConfig, Role, VehicleState};

@@ -1,0 +1,315 @@
+//! The rule-based baseline policy: the paper's rule-based comparison point and the
+//! sanity check of the simulated world (issue 3, section 6). It sees only the 15-value
+//! observation, like the learned policies.
+//!
+//! Idea: the joiner must end up directly behind the target (the platoon's tail), ideally
+//! 10..20 m behind its front (the reward's sweet spot for `r_u`), and ahead of `lf`.
+//!
+//! - **Speed**: track a desired speed `v_target + clamp(k (d_target - d*), ±Δv)` with
+//!   `d* = 15 m`: while the target is behind or alongside, the joiner drives up to Δv
+//!   slower so the target passes; as it approaches `d*` the joiner matches its speed.
+//!   The acceleration asked for is `(v_des - v_e) / T`, never more than the ACC law
+//!   (SUMO's, [`crate::longitudinal::acc_law`]) allows behind `pm`, braking hard when
+//!   `pm` is less than 2 s away, and not braking when `fm` is less than 2 s away (unless
+//!   `pm` demands it). The nearest of the five lane-keeping accelerations is chosen.
+//! - **Lane change** when all hold: the joiner is on another lane than the platoon lane;
+//!   the target is known and `d_target` is in the window [11, 19] m; TTC to the target
+//!   and to `lf` (and to `fp`) at least 3 s (a margin over the shield's 2 s); the
+//!   bumper-to-bumper gaps to `lf` and `fp` at least 5 m; and no platoon-lane vehicle
+//!   (`pp`) sits between the joiner and the target.
+//!
+//! From the observation alone, `lf`'s gap to the joiner's rear is `d_int - d_target`
+//! (both lengths are the SPEC's 4 m), and a role at distance `>= R` is missing (that is
+//! how [`crate::observe`] encodes it).
+
+use crate::action::{Action, ACTION_COUNT};
+use crate::longitudinal::{acc_law, LongitudinalParams};
+use crate::observation::Observation;
+use crate::policy::{Decision, Policy};
+
+/// Indices into the observation vector (SPEC section 3 order).
+mod idx {
+    pub const V_E: usize = 0;
+    pub const V_PM: usize = 1;
+    pub const V_FM: usize = 2;
+    pub const V_FP: usize = 4;
+    pub const V_TARGET: usize = 5;
+    pub const V_LF: usize = 6;
+    pub const D_PM: usize = 7;
+    pub const D_FM: usize = 8;
+    pub const D_PP: usize = 9;
+    pub const D_FP: usize = 10;
+    pub const D_TARGET: usize = 11;
+    pub const D_INT: usize = 12;
+    pub const L_E: usize = 13;
+    pub const L_P: usize = 14;
+}
+
+/// Settings of the rule-based policy.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaselineParams {
+    /// Head distance to the target the joiner steers towards, m.
+    pub desired_gap: f32,
+    /// Smallest `d_target` at which the lane change is taken, m.
+    pub window_min: f32,
+    /// Largest `d_target` at which the lane change is taken, m.
+    pub window_max: f32,
+    /// Minimum TTC to target, `lf` and `fp` for a lane change, s.
+    pub min_ttc: f32,
+    /// Minimum bumper-to-bumper gap behind the joiner (to `lf`, `fp`) for a lane change, m.
+    pub min_rear_gap: f32,
+    /// Desired relative speed per metre of distance error, 1/s.
+    pub gap_gain: f32,
+    /// Largest desired speed difference to the target, m/s.
+    pub max_relative_speed: f32,
+    /// Time to reach the desired speed, s.
+    pub speed_time: f32,
+    /// Time-to-collision below which `pm` forces braking and `fm` forbids it, s.
+    pub mixed_lane_ttc: f32,
+    /// Assumed vehicle length, m (the observation has none).
+    pub vehicle_length: f32,
+    /// Communication radius R of the observation (a distance `>= R` is a missing role), m.
+    pub comm_radius: f32,
+    /// ACC gains for the limit behind `pm`.
+    pub longitudinal: LongitudinalParams,
+}
+
+impl BaselineParams {
+    /// The defaults described in the module docs.
+    pub const DEFAULT: BaselineParams = BaselineParams {
+        desired_gap: 15.0,
+        window_min: 11.0,
+        window_max: 19.0,
+        min_ttc: 3.0,
+        min_rear_gap: 5.0,
+        gap_gain: 0.25,
+        max_relative_speed: 4.0,
+        speed_time: 1.0,
+        mixed_lane_ttc: 2.0,
+        vehicle_length: 4.0,
+        comm_radius: 200.0,
+        longitudinal: LongitudinalParams::DEFAULT,
+    };
+}
+
+impl Default for BaselineParams {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// The rule-based policy (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Baseline {
+    /// Its settings.
+    pub params: BaselineParams,
+}
+
+impl Baseline {
+    /// A baseline with these settings.
+    pub const fn new(params: BaselineParams) -> Self {
+        Baseline { params }
+    }
+
+    /// The action for this observation.
+    pub fn choose(&self, observation: &Observation) -> Action {
+        if self.lane_change_is_good(observation) {
+            Action::ChangeLane
+        } else {
+            nearest_lane_keeping(self.wanted_acceleration(observation))
+        }
+    }
+
+    fn known(&self, distance: f32) -> bool {
+        distance < self.params.comm_radius
+    }
+
+    fn lane_change_is_good(&self, o: &Observation) -> bool {
+        let p = &self.params;
+        let x = o.as_array();
+        let get = |i: usize| x.get(i).copied().unwrap_or(f32::NAN);
+        let (v_e, d_target) = (get(idx::V_E), get(idx::D_TARGET));
+        if get(idx::L_E) == get(idx::L_P) || !self.known(d_target) {
+            return false;
+        }
+        if !(d_target >= p.window_min && d_target <= p.window_max) {
+            return false;
+        }
+        let ttc_ok = |gap: f32, closing: f32| closing <= 0.0 || gap / closing >= p.min_ttc;
+        // Target ahead: the joiner closes on it at v_e - v_target.
+        if !ttc_ok(d_target - p.vehicle_length, v_e - get(idx::V_TARGET)) {
+            return false;
+        }
+        // lf behind: its front to the joiner's rear is d_int - d_target.
+        let d_int = get(idx::D_INT);
+        if self.known(d_int) {
+            let gap = d_int - d_target;
+            if !(gap >= p.min_rear_gap && ttc_ok(gap, get(idx::V_LF) - v_e)) {
+                return false;
+            }
+        }
+        let d_fp = get(idx::D_FP);
+        if self.known(d_fp) {
+            let gap = d_fp - p.vehicle_length;
+            if !(gap >= p.min_rear_gap && ttc_ok(gap, get(idx::V_FP) - v_e)) {
+                return false;
+            }
+        }
+        // The vehicle directly ahead on the platoon lane must be the target itself.
+        let d_pp = get(idx::D_PP);
+        !(self.known(d_pp) && d_pp < d_target - 0.5)
+    }
+
+    fn wanted_acceleration(&self, o: &Observation) -> f32 {
+        let p = &self.params;
+        let x = o.as_array();
+        let get = |i: usize| x.get(i).copied().unwrap_or(f32::NAN);
+        let v_e = get(idx::V_E);
+        let d_target = get(idx::D_TARGET);
+        let mut accel = if self.known(d_target) {
+            let correction = (p.gap_gain * (d_target - p.desired_gap))
+                .max(-p.max_relative_speed)
+                .min(p.max_relative_speed);
+            (get(idx::V_TARGET) + correction - v_e) / p.speed_time
+        } else {
+            0.0
+        };
+        let d_fm = get(idx::D_FM);
+        if self.known(d_fm) {
+            let closing = get(idx::V_FM) - v_e;
+            let gap = d_fm - p.vehicle_length;
+            if closing > 0.0 && gap / closing < p.mixed_lane_ttc {
+                accel = accel.max(0.0);
+            }
+        }
+        let d_pm = get(idx::D_PM);
+        if self.known(d_pm) {
+            let gap = d_pm - p.vehicle_length;
+            accel = accel.min(acc_law(v_e, get(idx::V_PM), gap, &p.longitudinal));
+            let closing = v_e - get(idx::V_PM);
+            if closing > 0.0 && gap / closing < p.mixed_lane_ttc {
+                accel = accel.min(-2.0);
+            }
+        }
+        accel
+    }
+}
+
+/// The lane-keeping action whose acceleration is nearest to `accel` (ties to the lower
+/// acceleration; NaN gives Hold).
+fn nearest_lane_keeping(accel: f32) -> Action {
+    if accel.is_nan() {
+        return Action::Hold;
+    }
+    let mut best = Action::Hold;
+    let mut best_distance = f32::INFINITY;
+    for action in Action::ALL {
+        let Some(a) = action.acceleration() else {
+            continue;
+        };
+        let distance = libm::fabsf(a - accel);
+        if distance <= best_distance {
+            best = action;
+            best_distance = distance;
+        }
+    }
+    best
+}
+
+impl Policy for Baseline {
+    fn decide(&self, observation: &Observation) -> Decision {
+        let action = self.choose(observation);
+        let mut outputs = [0.0; ACTION_COUNT];
+        if let Some(slot) = outputs.get_mut(action.index()) {
+            *slot = 1.0;
+        }
+        Decision { action, outputs }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observation::observe;
+    use crate::perception::{Perception, RoadConfig, VehicleState};
+
+    fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
+        VehicleState {
+            position,
+            speed,
+            acceleration: 0.0,
+            length: 4.0,
+            lane,
+        }
+    }
+
+    fn decide(p: &Perception) -> Decision {
+        Baseline::default().decide(&observe(p, &RoadConfig::DEFAULT).unwrap())
+    }
+
+    #[test]
+    fn target_just_ahead_in_a_safe_gap_changes_lane() {
+        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        p.target = Some(car(1015.0, 30.0, 1));
+        p.predecessor_platoon = p.target;
+        // lf front at 965: gap to the joiner's rear 31 m, closing 1 m/s.
+        p.following_leader = Some(car(965.0, 31.0, 1));
+        p.follower_platoon = p.following_leader;
+        let d = decide(&p);
+        assert_eq!(d.action, Action::ChangeLane);
+        assert_eq!(d.outputs, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn target_behind_is_let_pass() {
+        // Target 30 m behind at 33 m/s, joiner at 30: v_des = 33 - 4 = 29: -1 m/s².
+        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        p.target = Some(car(970.0, 33.0, 1));
+        assert_eq!(decide(&p).action, Action::Brake1);
+    }
+
+    #[test]
+    fn target_far_ahead_is_caught_up_with() {
+        // 40 m ahead at equal speed: v_des = 30 + min(0.25 * 25, 4) = 34: +4 -> +2.
+        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        p.target = Some(car(1040.0, 30.0, 1));
+        assert_eq!(decide(&p).action, Action::Accelerate2);
+        // 17 m ahead but closing at 4 m/s: TTC 13/4 = 3.25 s passes; at 6 m/s, 2.17 s no.
+        p.target = Some(car(1017.0, 26.0, 1));
+        assert_eq!(decide(&p).action, Action::ChangeLane);
+        p.target = Some(car(1017.0, 24.0, 1));
+        assert_ne!(decide(&p).action, Action::ChangeLane);
+    }
+
+    #[test]
+    fn close_or_fast_following_leader_blocks_the_change() {
+        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        p.target = Some(car(1015.0, 30.0, 1));
+        // gap 996 - 985 = 11 m, closing 4 m/s: 2.75 s < 3 s.
+        p.following_leader = Some(car(985.0, 34.0, 1));
+        assert_ne!(decide(&p).action, Action::ChangeLane);
+        // A third vehicle between joiner and target on the platoon lane.
+        p.following_leader = None;
+        p.predecessor_platoon = Some(car(1005.0, 30.0, 1));
+        assert_ne!(decide(&p).action, Action::ChangeLane);
+    }
+
+    #[test]
+    fn slow_predecessor_forces_braking_and_no_target_never_changes() {
+        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        p.predecessor_mixed = Some(car(1030.0, 20.0, 0)); // gap 26 m closing 10: 2.6 s
+                                                          // ACC law: -(1/1.5)(10 + 0.1(-26 + 45 + 2)) = -8.07: strongest braking.
+        assert_eq!(decide(&p).action, Action::Brake2);
+        let alone = Perception::alone(car(1000.0, 30.0, 0));
+        assert_eq!(decide(&alone).action, Action::Hold);
+    }
+
+    #[test]
+    fn already_on_the_platoon_lane_or_nan_never_changes() {
+        let mut p = Perception::alone(car(1000.0, 30.0, 1));
+        p.target = Some(car(1015.0, 30.0, 1));
+        assert_ne!(decide(&p).action, Action::ChangeLane);
+        let nan = Observation([f32::NAN; 15]);
+        assert_eq!(Baseline::default().decide(&nan).action, Action::Hold);
+    }
+}
