@@ -2,4 +2,5 @@
 //!
 //! Drives the real SUMO simulator from Rust for training and software-in-the-loop runs.
 #![warn(missing_docs)]
+pub mod scenario;
 pub mod sumo;

@@ -1,0 +1,262 @@
+//! The generated scenario against the real netconvert and sumo (run as child processes).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use sim_bridge::scenario::{
+    LoadPair, PlatoonSlot, Scenario, ScenarioConfig, EDGE_ID, HDV_TYPE, MIXED_CAV_TYPE,
+    PLATOON_CAV_TYPE,
+};
+use sim_bridge::sumo;
+
+const END_S: f64 = 300.0;
+
+/// The attributes of every `<tag .../>` element (SUMO writes one element per line).
+fn elements(xml: &str, tag: &str) -> Vec<HashMap<String, String>> {
+    let open = format!("<{tag} ");
+    xml.lines()
+        .filter_map(|line| line.trim_start().strip_prefix(open.as_str()))
+        .map(|rest| {
+            let mut attributes = HashMap::new();
+            let mut rest = rest;
+            while let Some((name, after)) = rest.split_once("=\"") {
+                let Some((value, tail)) = after.split_once('"') else {
+                    break;
+                };
+                attributes.insert(name.trim().to_string(), value.to_string());
+                rest = tail;
+            }
+            attributes
+        })
+        .collect()
+}
+
+fn number(element: &HashMap<String, String>, name: &str) -> f64 {
+    element[name].parse().unwrap()
+}
+
+struct Run {
+    tripinfos: Vec<HashMap<String, String>>,
+    fcd: Vec<HashMap<String, String>>,
+    waiting: f64,
+}
+
+fn run_sumo(scenario: &Scenario) -> Run {
+    let files = scenario.files();
+    let out = |name: &str| files.dir.join(name);
+    let sumo = sumo::find_sumo().unwrap();
+    let output = sumo::command(&sumo)
+        .arg("-c")
+        .arg(&files.sumocfg)
+        .args(["--end", &END_S.to_string()])
+        .arg("--tripinfo-output")
+        .arg(out("tripinfo.xml"))
+        .args(["--tripinfo-output.write-unfinished", "true"])
+        .arg("--fcd-output")
+        .arg(out("fcd.xml"))
+        .args(["--device.fcd.period", "1"])
+        .arg("--statistic-output")
+        .arg(out("statistics.xml"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "sumo failed: {stderr}");
+    // Warnings (emergency braking, collisions of uncontrolled CC vehicles) are expected;
+    // errors are not.
+    assert!(
+        !stderr.lines().any(|line| line.contains("Error")),
+        "sumo reported errors: {stderr}"
+    );
+    let read = |name: &str| std::fs::read_to_string(out(name)).unwrap();
+    let statistics = read("statistics.xml");
+    let vehicles = elements(&statistics, "vehicles");
+    Run {
+        tripinfos: elements(&read("tripinfo.xml"), "tripinfo"),
+        fcd: elements(&read("fcd.xml"), "vehicle"),
+        waiting: number(&vehicles[0], "waiting"),
+    }
+}
+
+fn check_load(load: LoadPair) {
+    let config = ScenarioConfig {
+        load,
+        seed: 11,
+        ..ScenarioConfig::default()
+    };
+    let scenario = Scenario::generate(&config).unwrap();
+    let run = run_sumo(&scenario);
+
+    // Platoon lane: every planned vehicle that was due well before the end departed, on
+    // lane 1, at its planned position; nothing else departed there.
+    let planned: Vec<_> = scenario
+        .files()
+        .platoons
+        .iter()
+        .filter(|p| p.depart_s <= END_S - 10.0)
+        .flat_map(|p| {
+            (0..p.size).map(move |position| {
+                PlatoonSlot {
+                    platoon: p.index,
+                    position,
+                }
+                .vehicle_id()
+            })
+        })
+        .collect();
+    let by_id: HashMap<&str, &HashMap<String, String>> = run
+        .tripinfos
+        .iter()
+        .map(|t| (t["id"].as_str(), t))
+        .collect();
+    for id in &planned {
+        let trip = by_id
+            .get(id.as_str())
+            .unwrap_or_else(|| panic!("{id} never departed"));
+        assert_eq!(trip["departLane"], format!("{EDGE_ID}_1"), "{id}");
+        assert_eq!(trip["vType"], PLATOON_CAV_TYPE);
+        let slot = PlatoonSlot::from_vehicle_id(id).unwrap();
+        let expected_pos = 31.0 - 9.0 * f64::from(slot.position);
+        assert!(
+            (number(trip, "departPos") - expected_pos).abs() < 0.01,
+            "{id}"
+        );
+    }
+    let platoon_vehicles = run
+        .tripinfos
+        .iter()
+        .filter(|t| t["departLane"] == format!("{EDGE_ID}_1"))
+        .count();
+    assert!(platoon_vehicles >= planned.len());
+    assert!(run
+        .tripinfos
+        .iter()
+        .filter(|t| t["departLane"] == format!("{EDGE_ID}_1"))
+        .all(|t| PlatoonSlot::from_vehicle_id(&t["id"]).is_some()));
+    // The platoon lane really carries about its load: planned vehicles per hour.
+    let planned_rate = planned.len() as f64 / ((END_S - 10.0) / 3600.0);
+    let platoon_load = f64::from(load.platoon_veh_per_h);
+    assert!(
+        (planned_rate - platoon_load).abs() < 0.35 * platoon_load,
+        "platoon lane {planned_rate:.0} veh/h for load {platoon_load}"
+    );
+
+    // Mixed lane: Poisson departures, so the count is within 4 standard deviations of the
+    // load (plus whatever still waits for insertion), and half of them are CAVs.
+    let count = |vtype: &str| {
+        run.tripinfos
+            .iter()
+            .filter(|t| t["vType"] == vtype)
+            .inspect(|t| assert_eq!(t["departLane"], format!("{EDGE_ID}_0")))
+            .count() as f64
+    };
+    let (hdvs, cavs) = (count(HDV_TYPE), count(MIXED_CAV_TYPE));
+    let expected = f64::from(load.mixed_veh_per_h) * END_S / 3600.0;
+    let mixed = hdvs + cavs;
+    assert!(
+        (mixed + run.waiting - expected).abs() <= 4.0 * expected.sqrt(),
+        "mixed departures {mixed} (+{} waiting), expected {expected:.0}",
+        run.waiting
+    );
+    let share = cavs / mixed;
+    assert!(
+        (share - 0.5).abs() <= 4.0 * (0.25 / mixed).sqrt(),
+        "CAV share {share:.2} of {mixed}"
+    );
+
+    // Lane 1 carries only CAVs, and it does carry them; HDVs exist and stay on lane 0.
+    let on_lane = |lane: u8| {
+        let name = format!("{EDGE_ID}_{lane}");
+        run.fcd
+            .iter()
+            .filter(move |record| record.get("lane") == Some(&name))
+    };
+    assert!(on_lane(1).all(|record| record["type"] != HDV_TYPE));
+    assert!(on_lane(1).any(|record| record["type"] == PLATOON_CAV_TYPE));
+    assert!(on_lane(0).any(|record| record["type"] == HDV_TYPE));
+    assert!(run.fcd.iter().any(|record| record["type"] == HDV_TYPE));
+}
+
+#[test]
+fn heaviest_load_pair_runs_in_sumo() {
+    check_load(LoadPair::new(2000, 2000));
+}
+
+#[test]
+fn light_mixed_heavy_platoon_load_runs_in_sumo() {
+    check_load(LoadPair::new(500, 1500));
+}
+
+#[test]
+fn network_is_the_spec_road() {
+    let config = ScenarioConfig::default();
+    let dir = tempfile::tempdir().unwrap();
+    let files = sim_bridge::scenario::ScenarioFiles::write(&config, dir.path()).unwrap();
+    let net = std::fs::read_to_string(&files.net).unwrap();
+    let lanes = elements(&net, "lane");
+    let lane = |id: &str| {
+        lanes
+            .iter()
+            .find(|l| l["id"] == id)
+            .unwrap_or_else(|| panic!("no lane {id}"))
+    };
+    let mixed = lane("road_0");
+    let platoon = lane("road_1");
+    assert_eq!(lanes.len(), 2);
+    assert_eq!(number(mixed, "length"), 5000.0);
+    assert_eq!(number(platoon, "length"), 5000.0);
+    assert_eq!(number(mixed, "speed"), 27.78);
+    assert_eq!(number(platoon, "speed"), 33.33);
+    assert_eq!(mixed["allow"], "passenger custom1");
+    assert_eq!(platoon["allow"], "custom1");
+}
+
+#[test]
+fn invalid_config_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = dir.path().join("scenario");
+    let config = ScenarioConfig {
+        mixed_cav_share: 2.0,
+        ..ScenarioConfig::default()
+    };
+    let err = sim_bridge::scenario::ScenarioFiles::write(&config, &target).unwrap_err();
+    assert!(err.to_string().contains("mixed_cav_share"), "{err}");
+    assert!(!Path::new(&target).exists());
+}
+
+#[test]
+fn sumocfg_alone_sets_step_collision_and_seed() {
+    // Two runs of the same files are identical (seeded flows), and the step length is 0.1 s.
+    let config = ScenarioConfig {
+        load: LoadPair::new(1000, 1000),
+        ..ScenarioConfig::default()
+    };
+    let scenario = Scenario::generate(&config).unwrap();
+    let sumo = sumo::find_sumo().unwrap();
+    let run = |name: &str| {
+        let path = scenario.files().dir.join(name);
+        let status = sumo::command(&sumo)
+            .arg("-c")
+            .arg(&scenario.files().sumocfg)
+            .args(["--end", "60", "--fcd-output"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert!(status.status.success());
+        std::fs::read_to_string(path).unwrap()
+    };
+    let first = run("a.xml");
+    let second = run("b.xml");
+    let times = |xml: &str| {
+        elements(xml, "timestep")
+            .iter()
+            .map(|t| number(t, "time"))
+            .collect::<Vec<_>>()
+    };
+    let first_times = times(&first);
+    assert!((first_times[1] - first_times[0] - 0.1).abs() < 1e-9);
+    assert_eq!(
+        elements(&first, "vehicle"),
+        elements(&second, "vehicle"),
+        "same seed, same trajectories"
+    );
+}
