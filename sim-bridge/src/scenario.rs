@@ -10,7 +10,9 @@
 //!   to [`CAV_CLASS`] only, so SUMO itself keeps HDVs off the platoon lane.
 //! - Mixed lane: two SUMO flows ([`HDV_FLOW_ID`], [`MIXED_CAV_FLOW_ID`]) with Poisson
 //!   arrivals (`period="exp(rate)"`, drawn by SUMO from its `--seed`), departing on lane 0
-//!   at the highest safe speed. Vehicle ids are `hdv.<n>` and `cav.<n>`.
+//!   at their desired speed; SUMO delays an insertion until that is safe. (`"max"` would
+//!   insert a CC vehicle at full speed a few metres behind a slow HDV: CC's secure gap is
+//!   tiny, and rear-end collisions followed.) Vehicle ids are `hdv.<n>` and `cav.<n>`.
 //! - Platoon lane: whole platoons are inserted at once as explicit vehicles, because a
 //!   SUMO flow cannot insert groups. Platoon arrivals are a shifted Poisson process drawn
 //!   from [`ScenarioConfig::seed`]: a platoon never starts closer than
@@ -34,8 +36,9 @@
 //!   or events could not be accounted for. Command-line options given to SUMO override it.
 //! - Bare SUMO (no world attached) is only a load test: CC's default mode drives through
 //!   the engine lag with `minGap` 0, so its CAVs now and then rear-end a braking HDV or a
-//!   vehicle cutting in (about 10 collisions in 300 s at (2000, 2000), seen as SUMO
-//!   warnings). The world switches every CAV to ACC/CACC at departure.
+//!   mixed-lane CAV cutting into the platoon lane (3 collisions in 300 s at (2000, 2000),
+//!   seen as SUMO warnings). The world switches every CAV to ACC/CACC at departure and
+//!   decides which mixed-lane CAVs may change lanes.
 //! - HDVs keep SUMO's default speed distribution for passenger cars (speed factor deviation
 //!   0.1 around the lane limit); CAVs have no deviation (their desired speed is set by CC).
 
@@ -437,6 +440,18 @@ impl ScenarioConfig {
         Ok(())
     }
 
+    /// The controller's view of this road, with communication radius `comm_radius_m`.
+    pub fn road_config(&self, comm_radius_m: f32) -> controller::RoadConfig {
+        controller::RoadConfig {
+            mixed_lane: MIXED_LANE,
+            platoon_lane: PLATOON_LANE,
+            // f32 is what the controller computes in; m/s values lose nothing that matters.
+            mixed_speed_limit: self.mixed_lane_speed_mps as f32,
+            platoon_speed_limit: self.platoon_lane_speed_mps as f32,
+            comm_radius: comm_radius_m,
+        }
+    }
+
     /// Front of the leader to rear of the tail of an `n`-vehicle platoon, m.
     pub fn platoon_length_m(&self, n: u8) -> f64 {
         let n = f64::from(n);
@@ -708,7 +723,7 @@ fn mixed_routes_xml(config: &ScenarioConfig) -> String {
         if rate_per_s > 0.0 {
             xml.push_str(&format!(
                 "    <flow id=\"{id}\" type=\"{vtype}\" route=\"{ROUTE_ID}\" begin=\"0\" end=\"{}\" \
-                 period=\"exp({rate_per_s})\" departLane=\"{MIXED_LANE}\" departSpeed=\"max\"/>\n",
+                 period=\"exp({rate_per_s})\" departLane=\"{MIXED_LANE}\" departSpeed=\"desired\"/>\n",
                 config.demand_duration_s
             ));
         }
@@ -826,6 +841,15 @@ mod tests {
         assert_eq!(c.platoons.max_size, 8);
         assert_eq!(c.step_length_s, 0.1);
         c.validate().unwrap();
+        let road = c.road_config(200.0);
+        let spec = controller::RoadConfig::DEFAULT;
+        assert_eq!(
+            (road.mixed_lane, road.platoon_lane),
+            (spec.mixed_lane, spec.platoon_lane)
+        );
+        assert!((road.mixed_speed_limit - spec.mixed_speed_limit).abs() < 1e-5);
+        assert!((road.platoon_speed_limit - spec.platoon_speed_limit).abs() < 1e-5);
+        assert_eq!(road.comm_radius, 200.0);
     }
 
     #[test]
