@@ -1,0 +1,246 @@
+//! Starting SUMO as a child process on a free loopback port, and reaping it.
+
+use std::ffi::OsString;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::net::{Ipv4Addr, SocketAddr, TcpListener};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use super::error::{Error, Result};
+
+/// What SUMO does with the vehicles of a collision (`--collision.action`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CollisionAction {
+    /// Remove both vehicles (the project default: a collision ends the vehicles' trips).
+    #[default]
+    Remove,
+    /// Only report; the vehicles drive on overlapping.
+    Warn,
+    /// Teleport the collider ahead.
+    Teleport,
+    /// No detection at all.
+    None,
+}
+
+impl CollisionAction {
+    /// The option value SUMO expects.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CollisionAction::Remove => "remove",
+            CollisionAction::Warn => "warn",
+            CollisionAction::Teleport => "teleport",
+            CollisionAction::None => "none",
+        }
+    }
+}
+
+/// How to start SUMO. [`SumoConfig::new`] gives the SPEC defaults.
+#[derive(Debug, Clone)]
+pub struct SumoConfig {
+    /// The `sumo` binary; `None` finds it with [`crate::sumo::find_sumo`].
+    pub binary: Option<PathBuf>,
+    /// The `.sumocfg` file (`-c`).
+    pub config_file: PathBuf,
+    /// Random seed (`--seed`).
+    pub seed: u64,
+    /// Simulation step in s (`--step-length`), 0.1 by default.
+    pub step_length: f64,
+    /// `--collision.action`, remove by default.
+    pub collision_action: CollisionAction,
+    /// `--collision.mingap-factor`, 0 by default: only a real overlap is a collision.
+    pub collision_mingap_factor: f64,
+    /// Pass `--no-warnings` (off by default: collision warnings are useful in the log).
+    pub no_warnings: bool,
+    /// Further arguments appended as given.
+    pub extra_args: Vec<OsString>,
+    /// File for SUMO's stdout and stderr; `None` uses a temporary file removed with the
+    /// client (its tail goes into [`Error::SumoExited`] either way).
+    pub log_file: Option<PathBuf>,
+    /// How long to keep trying to connect while SUMO starts up.
+    pub connect_timeout: Duration,
+    /// Socket read and write timeout for every round trip.
+    pub reply_timeout: Duration,
+}
+
+impl SumoConfig {
+    /// The defaults for `config_file`: seed 42, step 0.1 s, collisions removed with
+    /// min-gap factor 0, 10 s to connect, 60 s per reply.
+    pub fn new(config_file: impl Into<PathBuf>) -> Self {
+        SumoConfig {
+            binary: None,
+            config_file: config_file.into(),
+            seed: 42,
+            step_length: 0.1,
+            collision_action: CollisionAction::Remove,
+            collision_mingap_factor: 0.0,
+            no_warnings: false,
+            extra_args: Vec::new(),
+            log_file: None,
+            connect_timeout: Duration::from_secs(10),
+            reply_timeout: Duration::from_secs(60),
+        }
+    }
+
+    /// The command-line arguments for a SUMO listening on `port`.
+    pub fn args(&self, port: u16) -> Vec<OsString> {
+        let mut args: Vec<OsString> = vec![
+            "-c".into(),
+            self.config_file.clone().into(),
+            "--remote-port".into(),
+            port.to_string().into(),
+            "--seed".into(),
+            self.seed.to_string().into(),
+            "--step-length".into(),
+            self.step_length.to_string().into(),
+            "--collision.action".into(),
+            self.collision_action.as_str().into(),
+            "--collision.mingap-factor".into(),
+            self.collision_mingap_factor.to_string().into(),
+            "--no-step-log".into(),
+        ];
+        if self.no_warnings {
+            args.push("--no-warnings".into());
+        }
+        args.extend(self.extra_args.iter().cloned());
+        args
+    }
+}
+
+/// Where SUMO's output goes.
+#[derive(Debug)]
+enum Log {
+    Kept(PathBuf),
+    Temporary(tempfile::NamedTempFile),
+}
+
+impl Log {
+    fn path(&self) -> &Path {
+        match self {
+            Log::Kept(path) => path,
+            Log::Temporary(file) => file.path(),
+        }
+    }
+}
+
+/// A running SUMO child; killed and reaped on drop.
+#[derive(Debug)]
+pub(crate) struct SumoProcess {
+    child: Child,
+    log: Log,
+    exit: Option<ExitStatus>,
+}
+
+/// Most of SUMO's log kept for an error message.
+const LOG_TAIL_BYTES: u64 = 4096;
+
+impl SumoProcess {
+    /// Starts SUMO for `config` and returns it with the address it listens on.
+    pub(crate) fn start(config: &SumoConfig) -> Result<(SumoProcess, SocketAddr)> {
+        let binary = match &config.binary {
+            Some(binary) => binary.clone(),
+            None => crate::sumo::find_sumo().map_err(|e| Error::Spawn(e.to_string()))?,
+        };
+        let port = free_loopback_port()?;
+        let log = match &config.log_file {
+            Some(path) => Log::Kept(path.clone()),
+            None => Log::Temporary(
+                tempfile::Builder::new()
+                    .prefix("sumo-")
+                    .suffix(".log")
+                    .tempfile()?,
+            ),
+        };
+        let out = File::create(log.path())?;
+        let err = out.try_clone()?;
+        let child = crate::sumo::command(&binary)
+            .args(config.args(port))
+            .stdin(Stdio::null())
+            .stdout(Stdio::from(out))
+            .stderr(Stdio::from(err))
+            .spawn()
+            .map_err(|e| Error::Spawn(format!("{}: {e}", binary.display())))?;
+        let process = SumoProcess {
+            child,
+            log,
+            exit: None,
+        };
+        Ok((process, SocketAddr::from((Ipv4Addr::LOCALHOST, port))))
+    }
+
+    pub(crate) fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    pub(crate) fn log_path(&self) -> &Path {
+        self.log.path()
+    }
+
+    /// The exit status if SUMO has ended (reaping it).
+    pub(crate) fn try_exit(&mut self) -> Option<ExitStatus> {
+        if self.exit.is_none() {
+            self.exit = self.child.try_wait().ok().flatten();
+        }
+        self.exit
+    }
+
+    /// Waits up to `limit` for SUMO to end.
+    pub(crate) fn wait_exit(&mut self, limit: Duration) -> Option<ExitStatus> {
+        let deadline = Instant::now() + limit;
+        loop {
+            if let Some(status) = self.try_exit() {
+                return Some(status);
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// [`Error::SumoExited`] for an ended SUMO.
+    pub(crate) fn exited_error(&self, status: ExitStatus) -> Error {
+        Error::SumoExited {
+            status: status.to_string(),
+            log_tail: self.log_tail(),
+        }
+    }
+
+    /// The last lines of the log (at most 4 KiB).
+    pub(crate) fn log_tail(&self) -> String {
+        let mut text = String::new();
+        if let Ok(mut file) = File::open(self.log.path()) {
+            let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+            let from = len.saturating_sub(LOG_TAIL_BYTES);
+            let mut bytes = Vec::new();
+            if file.seek(SeekFrom::Start(from)).is_ok() && file.read_to_end(&mut bytes).is_ok() {
+                text = String::from_utf8_lossy(&bytes).into_owned();
+            }
+        }
+        text
+    }
+
+    /// Kills SUMO (if still running) and reaps it.
+    pub(crate) fn kill(&mut self) {
+        if self.try_exit().is_none() {
+            // Fails only if it has just exited; the wait below reaps it either way.
+            let _ = self.child.kill();
+            self.exit = self.child.wait().ok();
+        }
+    }
+}
+
+impl Drop for SumoProcess {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// A loopback port that was free a moment ago: bind port 0, read it, release it. Another
+/// process could take it before SUMO binds it; SUMO then exits and the connect loop
+/// reports [`Error::SumoExited`] with its log.
+fn free_loopback_port() -> Result<u16> {
+    let listener = TcpListener::bind((Ipv4Addr::LOCALHOST, 0))?;
+    Ok(listener.local_addr()?.port())
+}
