@@ -12,6 +12,7 @@
 //! - [`action`]: the six discrete actions (SPEC section 4).
 //! - [`policy`]: the [`Policy`] trait that the MLP and the rule-based baseline implement.
 //! - [`mlp`]: the 15-32-64-64-32-6 policy network [`Mlp`] in static arrays.
+//! - [`blob`]: the versioned, CRC-checked flash blob that carries a trained [`Mlp`].
 //!
 //! Units are SI throughout (m, m/s, m/s², s), in `f32` because the target
 //! (Cortex-M4F) has a single-precision FPU.
@@ -33,6 +34,7 @@ extern crate alloc;
 
 pub mod action;
 pub mod baseline;
+pub mod blob;
 pub mod longitudinal;
 pub mod mlp;
 pub mod observation;

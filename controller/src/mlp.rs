@@ -62,10 +62,26 @@ impl<const IN: usize, const OUT: usize> Dense<IN, OUT> {
     /// use SIMD without changing the summation order.
     #[inline(always)]
     fn forward(&self, x: &[f32; IN], out: &mut [f32; OUT]) {
-        *out = self.bias;
-        for (column, &xi) in self.columns.iter().zip(x.iter()) {
-            for (acc, &w) in out.iter_mut().zip(column.iter()) {
-                *acc += w * xi;
+        // Blocks of 16 outputs (four SSE / two AVX registers) stay in registers while
+        // all inputs stream past, so the only memory traffic is the weights.
+        for (block, (out_block, bias_block)) in out
+            .chunks_mut(BLOCK)
+            .zip(self.bias.chunks(BLOCK))
+            .enumerate()
+        {
+            let mut acc = [0.0f32; BLOCK];
+            for (a, &b) in acc.iter_mut().zip(bias_block.iter()) {
+                *a = b;
+            }
+            for (column, &xi) in self.columns.iter().zip(x.iter()) {
+                if let Some(w_block) = column.chunks(BLOCK).nth(block) {
+                    for (a, &w) in acc.iter_mut().zip(w_block.iter()) {
+                        *a += w * xi;
+                    }
+                }
+            }
+            for (o, &a) in out_block.iter_mut().zip(acc.iter()) {
+                *o = a;
             }
         }
     }
@@ -84,6 +100,29 @@ impl<const IN: usize, const OUT: usize> Dense<IN, OUT> {
         for (row, b) in self.bias.iter_mut().enumerate() {
             *b = bias(layer, row);
         }
+    }
+
+    /// Index of the first NaN or infinite parameter in PyTorch order (`weight` row-major,
+    /// then `bias`).
+    pub(crate) fn first_non_finite(&self) -> Option<usize> {
+        for row in 0..OUT {
+            for (col, column) in self.columns.iter().enumerate() {
+                if column.get(row).is_some_and(|w| !w.is_finite()) {
+                    return Some(row * IN + col);
+                }
+            }
+        }
+        self.bias
+            .iter()
+            .position(|b| !b.is_finite())
+            .map(|i| IN * OUT + i)
+    }
+
+    fn clear(&mut self) {
+        for column in self.columns.iter_mut() {
+            column.fill(0.0);
+        }
+        self.bias.fill(0.0);
     }
 
     fn weight(&self, row: usize, col: usize) -> Option<f32> {
@@ -110,6 +149,9 @@ impl XorShift {
         ((bits as f32) + 0.5) / ((1u32 << 23) as f32) * 2.0 - 1.0
     }
 }
+
+/// Outputs accumulated together in [`Dense::forward`].
+const BLOCK: usize = 16;
 
 #[inline(always)]
 fn leaky_relu<const N: usize>(values: &mut [f32; N]) {
@@ -237,6 +279,16 @@ impl Mlp {
             |layer, _, _| weights.next_symmetric_unit() * bound(layer),
             |layer, _| biases.next_symmetric_unit() * bound(layer),
         )
+    }
+
+    /// Resets to [`Mlp::zeroed`] in place (no 35 KiB temporary on the stack).
+    pub(crate) fn clear(&mut self) {
+        self.normalisation = None;
+        self.l0.clear();
+        self.l1.clear();
+        self.l2.clear();
+        self.l3.clear();
+        self.l4.clear();
     }
 
     /// The same network with this input normalisation (or none).
