@@ -35,7 +35,9 @@ extern crate alloc;
 pub mod action;
 pub mod baseline;
 pub mod blob;
+pub mod controller;
 pub mod longitudinal;
+pub mod messages;
 pub mod mlp;
 pub mod observation;
 pub mod perception;
@@ -45,6 +47,8 @@ pub mod ttc;
 
 pub use action::Action;
 pub use baseline::{Baseline, BaselineParams};
+pub use controller::{Command, Controller, ControllerConfig, JoinState, Reason};
+pub use messages::{Message, MessageError, PlatoonInfo, SensorRole};
 pub use mlp::{Mlp, Normalisation};
 pub use observation::{observe, Observation, ObservationError, OBSERVATION_LEN};
 pub use perception::{Perception, RoadConfig, Role, VehicleState};

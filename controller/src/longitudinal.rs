@@ -11,8 +11,9 @@
 //!   minGap 0). The 2 m standstill distance is the constant inside the formula, not part
 //!   of the gap. SUMO takes CC when `gap > 250 m` (radar range) or when CC asks for less,
 //!   i.e. `min(CC, ACC)` within range; with no front car it is CC alone.
-//! - CACC (eq. 7.39): `a = α1 a_front + α2 a_leader + α3 (v - v_front) + α4 (v - v_leader)
-//!   + α5 (spacing - gap)`, α1 = 1 - C1, α2 = C1, α3 = -(2ξ - C1 (ξ + √(ξ² - 1))) ωn,
+//! - CACC (eq. 7.39):
+//!   `a = α1 a_front + α2 a_leader + α3 (v - v_front) + α4 (v - v_leader) + α5 (spacing - gap)`
+//!   with α1 = 1 - C1, α2 = C1, α3 = -(2ξ - C1 (ξ + √(ξ² - 1))) ωn,
 //!   α4 = -C1 (ξ + √(ξ² - 1)) ωn, α5 = -ωn². With ξ < 1 the root is NaN, as in SUMO.
 //! - Engine (`FirstOrderLagModel`): `a_next = min(accel, max(-decel, α u + (1 - α) a))`,
 //!   `α = dt / (τ + dt)`; `accel`/`decel` are the vType limits (2.5 / 4 for the CAV).
@@ -163,7 +164,7 @@ pub fn engine_lag(current: f32, commanded: f32, params: &LongitudinalParams) -> 
 /// Limits the change from `previous` to `requested` to `max_jerk * step`.
 pub fn limit_jerk(previous: f32, requested: f32, params: &LongitudinalParams) -> f32 {
     let max_change = params.max_jerk * params.step;
-    if !(max_change >= 0.0) || max_change.is_infinite() {
+    if !max_change.is_finite() || max_change < 0.0 {
         return requested;
     }
     requested

@@ -451,7 +451,7 @@ impl Shield {
             let mut worst = f32::INFINITY;
             let passes = self
                 .evaluate(&predicted, candidate, &mut |m| {
-                    if !(m >= worst) {
+                    if m.is_nan() || m < worst {
                         worst = m;
                     }
                 })
