@@ -45,3 +45,6 @@ pub use error::{CommandFailed, DecodeError, Error, FailureKind, Problem, Result}
 pub use process::{CollisionAction, SumoConfig};
 pub use reply::{Answer, ContextResults, Replies, StepResults, SubscriptionResponse, VarValues};
 pub use value::{Collision, Value};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,319 @@
+//! Byte-array tests: requests against the bytes the reference Python client produces,
+//! replies against bytes captured from SUMO 1.28.
+
+use super::*;
+
+fn hex(s: &str) -> Vec<u8> {
+    s.split_whitespace()
+        .map(|b| u8::from_str_radix(b, 16).unwrap())
+        .collect()
+}
+
+fn message(batch: &Batch) -> Vec<u8> {
+    let mut out = Vec::new();
+    batch.encode_message(&mut out).unwrap();
+    out
+}
+
+// ---- requests (expected bytes printed by traci.connection._sendCmd) -----------------
+
+#[test]
+fn set_speed_matches_reference_client() {
+    let mut b = Batch::new();
+    b.set_vehicle_speed("v1", 12.5);
+    assert_eq!(
+        message(&b),
+        hex("00 00 00 16 12 c4 40 00 00 00 02 76 31 0b 40 29 00 00 00 00 00 00")
+    );
+}
+
+#[test]
+fn set_parameter_matches_reference_client() {
+    let mut b = Batch::new();
+    b.set_vehicle_parameter("c0", "carFollowModel.ccds", "30");
+    assert_eq!(
+        message(&b),
+        hex("00 00 00 31 2d c4 7e 00 00 00 02 63 30 0f 00 00 00 02 0c 00 00 00 13 63 61 72 46 6f 6c 6c 6f 77 4d 6f 64 65 6c 2e 63 63 64 73 0c 00 00 00 02 33 30")
+    );
+}
+
+#[test]
+fn change_lane_matches_reference_client() {
+    let mut b = Batch::new();
+    b.change_lane("v0", 1, 2.0);
+    assert_eq!(
+        message(&b),
+        hex("00 00 00 1d 19 c4 13 00 00 00 02 76 30 0f 00 00 00 02 08 01 0b 40 00 00 00 00 00 00 00")
+    );
+}
+
+#[test]
+fn get_leader_matches_reference_client() {
+    let mut b = Batch::new();
+    b.get_vehicle_leader("c0", 100.0);
+    assert_eq!(
+        message(&b),
+        hex("00 00 00 16 12 a4 68 00 00 00 02 63 30 0b 40 59 00 00 00 00 00 00")
+    );
+}
+
+#[test]
+fn subscriptions_match_reference_client() {
+    let mut b = Batch::new();
+    b.subscribe_vehicle("v0", &[ids::vehicle::SPEED, ids::vehicle::LANE_POSITION]);
+    assert_eq!(
+        message(&b),
+        hex("00 00 00 1f 1b d4 c1 d0 00 00 00 00 00 00 c1 d0 00 00 00 00 00 00 00 00 00 02 76 30 02 40 56")
+    );
+    b.clear();
+    b.subscribe_context(
+        ids::cmd::SUBSCRIBE_VEHICLE_CONTEXT,
+        "c0",
+        ids::cmd::GET_VEHICLE_VARIABLE,
+        50.0,
+        &[(ids::vehicle::SPEED, None)],
+    );
+    assert_eq!(
+        message(&b),
+        hex("00 00 00 27 23 84 c1 d0 00 00 00 00 00 00 c1 d0 00 00 00 00 00 00 00 00 00 02 63 30 a4 40 49 00 00 00 00 00 00 01 40")
+    );
+}
+
+#[test]
+fn simulation_step_matches_reference_client() {
+    let mut b = Batch::new();
+    b.simulation_step(0.0);
+    assert_eq!(
+        message(&b),
+        hex("00 00 00 0e 0a 02 00 00 00 00 00 00 00 00")
+    );
+}
+
+#[test]
+fn long_command_uses_extended_length_like_reference_client() {
+    let key = "k".repeat(150);
+    let value = "v".repeat(150);
+    let mut b = Batch::new();
+    b.set_vehicle_parameter("c0", &key, &value);
+    let bytes = message(&b);
+    let mut expected =
+        hex("00 00 01 4c 00 00 00 01 48 c4 7e 00 00 00 02 63 30 0f 00 00 00 02 0c 00 00 00 96");
+    expected.extend(key.as_bytes());
+    expected.extend(hex("0c 00 00 00 96"));
+    expected.extend(value.as_bytes());
+    assert_eq!(bytes, expected);
+}
+
+#[test]
+fn step_is_sent_last_whatever_the_call_order() {
+    let mut b = Batch::new();
+    let step = b.simulation_step(0.0);
+    let set = b.set_vehicle_speed("v1", 12.5);
+    assert_eq!((step, set), (0, 0), "indices are taken at call time");
+    assert_eq!(b.len(), 2);
+    let bytes = message(&b);
+    // set first, then the step
+    assert_eq!(bytes.get(4..6), Some(&[0x12, 0xc4][..]));
+    assert_eq!(
+        bytes.get(bytes.len() - 10..bytes.len() - 8),
+        Some(&[0x0a, 0x02][..])
+    );
+}
+
+// ---- replies (bytes captured from SUMO 1.28 with the Python client) ----------------
+
+#[test]
+fn decodes_leader_reply() {
+    let mut b = Batch::new();
+    b.get_vehicle_leader("c0", 100.0);
+    let reply = hex("07 a4 00 00 00 00 00 1e b4 68 00 00 00 02 63 30 0f 00 00 00 02 0c 00 00 00 02 76 31 0b 40 49 c0 d5 98 ce 38 00");
+    let mut r = Replies::new();
+    r.decode(&b, &reply).unwrap();
+    let (id, gap) = r.value(0).unwrap().as_leader().unwrap();
+    assert_eq!(id, "v1");
+    assert_eq!(gap, 51.506518459980725);
+}
+
+#[test]
+fn decodes_empty_neighbors_reply() {
+    let mut b = Batch::new();
+    b.get(
+        ids::cmd::GET_VEHICLE_VARIABLE,
+        ids::vehicle::NEIGHBORS,
+        "c0",
+        Some(Arg::UByte(2)),
+    );
+    let reply = hex("07 a4 00 00 00 00 00 0e b4 bf 00 00 00 02 63 30 0f 00 00 00 00");
+    let mut r = Replies::new();
+    r.decode(&b, &reply).unwrap();
+    assert_eq!(r.value(0).unwrap(), &Value::Neighbors(vec![]));
+}
+
+const COLLISION_REPLY: &str = "07 ab 00 00 00 00 00 60 bb 23 00 00 00 00 0f 00 00 00 05 09 00 00 00 01 0c 00 00 00 02 76 31 0c 00 00 00 02 76 30 0c 00 00 00 03 68 64 76 0c 00 00 00 03 68 64 76 0b 40 44 00 00 00 00 00 00 0b 40 36 f2 87 42 29 d3 29 0c 00 00 00 09 63 6f 6c 6c 69 73 69 6f 6e 0c 00 00 00 03 65 5f 30 0b 40 62 c0 00 00 00 00 00";
+
+#[test]
+fn decodes_collisions_reply() {
+    let mut b = Batch::new();
+    b.get_simulation(ids::simulation::COLLISIONS);
+    let mut r = Replies::new();
+    r.decode(&b, &hex(COLLISION_REPLY)).unwrap();
+    let list = r.value(0).unwrap().as_collisions().unwrap();
+    assert_eq!(
+        list,
+        &[Collision {
+            collider: "v1".into(),
+            victim: "v0".into(),
+            collider_type: "hdv".into(),
+            victim_type: "hdv".into(),
+            collider_speed: 40.0,
+            victim_speed: 22.947376380168098,
+            kind: "collision".into(),
+            lane: "e_0".into(),
+            pos: 150.0,
+        }]
+    );
+}
+
+#[test]
+fn every_truncation_of_a_reply_is_an_error() {
+    let mut b = Batch::new();
+    b.get_simulation(ids::simulation::COLLISIONS);
+    let full = hex(COLLISION_REPLY);
+    let mut r = Replies::new();
+    for cut in 0..full.len() {
+        let err = r.decode(&b, &full[..cut]).unwrap_err();
+        assert!(
+            matches!(
+                err.problem,
+                Problem::Truncated { .. } | Problem::BadLength(_)
+            ),
+            "cut {cut}: {err}"
+        );
+    }
+}
+
+#[test]
+fn error_status_becomes_a_failed_answer_and_later_answers_still_decode() {
+    let mut b = Batch::new();
+    b.set_vehicle_speed("nope", 1.0);
+    b.close();
+    let msg = b"Vehicle 'nope' is not known.";
+    let mut reply = vec![7 + msg.len() as u8, 0xc4, 0xff, 0, 0, 0, msg.len() as u8];
+    reply.extend(msg);
+    reply.extend(hex("07 7f 00 00 00 00 00"));
+    let mut r = Replies::new();
+    r.decode(&b, &reply).unwrap();
+    match r.get(0) {
+        Some(Answer::Failed(f)) => {
+            assert_eq!(f.command, 0xc4);
+            assert_eq!(f.kind, FailureKind::Error);
+            assert_eq!(f.message, "Vehicle 'nope' is not known.");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(r.get(1), Some(&Answer::Done));
+    assert!(r.check().is_err());
+}
+
+#[test]
+fn answer_for_another_command_is_rejected() {
+    let mut b = Batch::new();
+    b.close();
+    let err = Replies::new()
+        .decode(&b, &hex("07 c4 00 00 00 00 00"))
+        .unwrap_err();
+    assert_eq!(
+        err.problem,
+        Problem::UnexpectedCommand {
+            expected: 0x7f,
+            found: 0xc4
+        }
+    );
+    assert_eq!(err.offset, 1);
+}
+
+#[test]
+fn trailing_bytes_are_rejected() {
+    let mut b = Batch::new();
+    b.close();
+    let err = Replies::new()
+        .decode(&b, &hex("07 7f 00 00 00 00 00 99"))
+        .unwrap_err();
+    assert_eq!(err.problem, Problem::TrailingBytes(1));
+}
+
+/// A step reply with one vehicle variable subscription (speed 0x40 = 12.5, lane index
+/// 0x52 = 1) and one simulation subscription (departed ids ["a"]), laid out as
+/// TraCIServer::processSingleSubscription writes them.
+fn step_reply() -> Vec<u8> {
+    let mut v = hex("07 02 00 00 00 00 00 00 00 00 02");
+    // vehicle: [0][len][e4]["v0"][2 vars] [40 00 0b 12.5] [52 00 09 1]
+    let body = hex("e4 00 00 00 02 76 30 02 40 00 0b 40 29 00 00 00 00 00 00 52 00 09 00 00 00 01");
+    v.push(0);
+    v.extend(((body.len() + 5) as i32).to_be_bytes());
+    v.extend(&body);
+    let body = hex("eb 00 00 00 00 01 74 00 0e 00 00 00 01 00 00 00 01 61");
+    v.push(0);
+    v.extend(((body.len() + 5) as i32).to_be_bytes());
+    v.extend(&body);
+    v
+}
+
+#[test]
+fn decodes_step_subscription_results() {
+    let mut b = Batch::new();
+    b.simulation_step(0.0);
+    let mut r = Replies::new();
+    r.decode(&b, &step_reply()).unwrap();
+    assert_eq!(r.answers(), &[Answer::Stepped]);
+    let v0 = r.step().vehicle("v0").unwrap();
+    assert_eq!(v0.f64(ids::vehicle::SPEED), Some(12.5));
+    assert_eq!(v0.i32(ids::vehicle::LANE_INDEX), Some(1));
+    let sim = r.step().simulation().unwrap();
+    assert_eq!(
+        sim.string_list(ids::simulation::DEPARTED_IDS),
+        Some(&["a".to_string()][..])
+    );
+    // Decoding again reuses the entries and gives the same result.
+    r.decode(&b, &step_reply()).unwrap();
+    assert_eq!(r.step().responses().len(), 2);
+    for cut in 0..step_reply().len() {
+        assert!(r.decode(&b, &step_reply()[..cut]).is_err());
+    }
+}
+
+#[test]
+fn subscription_variable_error_is_kept_per_variable() {
+    let mut b = Batch::new();
+    b.simulation_step(0.0);
+    let mut v = hex("07 02 00 00 00 00 00 00 00 00 01");
+    let body = hex("e4 00 00 00 02 76 30 01 40 ff 0c 00 00 00 03 62 61 64");
+    v.push(0);
+    v.extend(((body.len() + 5) as i32).to_be_bytes());
+    v.extend(&body);
+    let mut r = Replies::new();
+    r.decode(&b, &v).unwrap();
+    let vars = r.step().vehicle("v0").unwrap();
+    assert_eq!(vars.get(ids::vehicle::SPEED), None);
+    assert_eq!(vars.iter().next(), Some((ids::vehicle::SPEED, Err("bad"))));
+}
+
+#[test]
+fn reader_rejects_huge_counts_without_allocating() {
+    let mut r = Reader::new(&[0x7f, 0xff, 0xff, 0xff, 0, 0]);
+    let err = r.count(1, "n").unwrap_err();
+    assert_eq!(err.problem, Problem::BadLength(i64::from(i32::MAX)));
+    let mut r = Reader::new(&[0xff, 0xff, 0xff, 0xff]);
+    assert_eq!(r.string("s").unwrap_err().problem, Problem::BadLength(-1));
+}
+
+#[test]
+fn deeply_nested_compounds_are_refused() {
+    let mut bytes = Vec::new();
+    for _ in 0..100 {
+        bytes.extend(hex("0f 00 00 00 01"));
+    }
+    bytes.extend(hex("09 00 00 00 01"));
+    let err = Value::decode(&mut Reader::new(&bytes)).unwrap_err();
+    assert_eq!(err.problem, Problem::TooDeep);
+}
