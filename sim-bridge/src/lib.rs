@@ -8,3 +8,4 @@
 pub mod scenario;
 pub mod sumo;
 pub mod traci;
+pub mod world;

@@ -1,0 +1,630 @@
+//! The platoon world on the real SUMO: platoons on the platoon lane, cruising CAVs and HDVs
+//! on the mixed lane, and one joiner at a time under outside control.
+//!
+//! One [`World::step`] is one simulation step and one TraCI round trip: the control
+//! changes of the step (CC parameters, lane-change and speed modes, subscriptions of new
+//! vehicles) travel in the same message as the step, and the vehicle states come back as
+//! subscription results (speed, lane position, lane index, acceleration), together with
+//! the departed and arrived ids and the collision list.
+//!
+//! Platoons (SPEC sections 1 and 2):
+//! - The scenario inserts whole platoons as `platoon<k>.<i>`; at departure `.0` leads (ACC,
+//!   `ccac` 1, `ccds` the platoon-lane speed) and every later member runs CACC (`ccac` 2,
+//!   `ccsp` 5 m) fed automatically by SUMO (`ccaf = "1:<leader>:<front>"`), so no V2V data
+//!   passes through TraCI.
+//! - Members get a CC desired speed above the platoon speed
+//!   ([`WorldConfig::member_desired_speed`]), otherwise CACC (which takes the smaller of
+//!   its CC and CACC accelerations while the gap is over 20 m) could never close a gap.
+//! - A member that leaves (arrival at the end, removal after a collision) is taken out and
+//!   its platoon repaired: the next member leads, or the one behind it is fed by its new
+//!   front. A platoon is available to a joiner only once all its members departed.
+//! - Mixed-lane CAVs cruise with ACC at the mixed-lane speed. Choice: no CAV changes lanes
+//!   on its own (lane-change mode 0 for every CAV); only the joiner does, on command.
+//!   The SPEC's optional "CAV with no platoon in range may change lanes and become a
+//!   one-vehicle platoon" is therefore not used: the platoon lane stays fully managed.
+//!
+//! The joiner ([`World::start_join`]): speed mode 0 (no SUMO safety speed), acceleration
+//! imposed with `ccfa` for the lane-keeping actions; the lane change is a TraCI
+//! `changeLane` with lane-change mode 0, which SUMO carries out in one step without looking
+//! at the platoon lane, so a bad decision can really collide. What happens after the change
+//! is decided by the caller through [`World::finish_join`].
+
+mod fleet;
+mod select;
+
+pub use fleet::{Control, Fleet, Platoon, PlatoonId, Slot, Vehicle, VehicleKind};
+pub use select::{available, choose_join, nearest_on_lane, perceive, SelectionRules};
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use controller::{Perception, RoadConfig};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::scenario::{PlatoonSlot, Scenario, ScenarioConfig, HDV_FLOW_ID};
+use crate::traci::ids::{simulation as sim, vehicle as var};
+use crate::traci::{self, Answer, Batch, Client, SumoConfig, Value};
+
+/// The vehicle variables every vehicle is subscribed to.
+const VEHICLE_VARS: [u8; 4] = [
+    var::SPEED,
+    var::LANE_POSITION,
+    var::LANE_INDEX,
+    var::ACCELERATION,
+];
+/// SUMO's default speed mode (all checks on).
+const DEFAULT_SPEED_MODE: i32 = 31;
+
+/// How the world runs its vehicles. [`WorldConfig::from_scenario`] gives the SPEC values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldConfig {
+    /// Lanes, limits and the communication radius.
+    pub road: RoadConfig,
+    /// Joiner/target selection.
+    pub selection: SelectionRules,
+    /// ACC desired speed of platoon leaders, m/s (120 km/h).
+    pub platoon_speed: f64,
+    /// CC desired speed of platoon members, m/s (above the platoon speed so CACC can close
+    /// gaps; the leader still sets the pace).
+    pub member_desired_speed: f64,
+    /// ACC desired speed of mixed-lane CAVs, m/s (100 km/h).
+    pub mixed_cav_speed: f64,
+    /// CACC spacing (bumper to bumper), m.
+    pub cacc_spacing: f64,
+    /// Length of every vehicle, m (both types are 4 m in the SPEC).
+    pub vehicle_length: f32,
+    /// How long SUMO keeps trying a commanded lane change, s.
+    pub lane_change_duration: f64,
+}
+
+impl WorldConfig {
+    /// The SPEC values for a scenario.
+    pub fn from_scenario(s: &ScenarioConfig) -> WorldConfig {
+        let road = RoadConfig {
+            mixed_lane: crate::scenario::MIXED_LANE,
+            platoon_lane: crate::scenario::PLATOON_LANE,
+            mixed_speed_limit: s.mixed_lane_speed_mps as f32,
+            platoon_speed_limit: s.platoon_lane_speed_mps as f32,
+            comm_radius: RoadConfig::DEFAULT.comm_radius,
+        };
+        WorldConfig {
+            road,
+            selection: SelectionRules {
+                mixed_lane: road.mixed_lane,
+                platoon_lane: road.platoon_lane,
+                window_behind: 150.0,
+                window_ahead: 5.0,
+                max_platoon_size: usize::from(s.platoons.max_size),
+            },
+            platoon_speed: s.platoon_lane_speed_mps,
+            member_desired_speed: s.platoon_lane_speed_mps + 20.0 / 3.6,
+            mixed_cav_speed: s.mixed_lane_speed_mps,
+            cacc_spacing: s.platoons.spacing_m,
+            vehicle_length: s.cav.length_m as f32,
+            lane_change_duration: 0.5,
+        }
+    }
+}
+
+/// The world failed; after any of these the world is unusable (restart it).
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// Generating the scenario failed.
+    #[error(transparent)]
+    Scenario(#[from] crate::scenario::ScenarioError),
+    /// Talking to SUMO failed (it died, timed out or sent garbage).
+    #[error(transparent)]
+    Traci(#[from] traci::Error),
+}
+
+/// What the current join is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Join {
+    /// The joiner.
+    pub joiner: Slot,
+    /// The target platoon.
+    pub platoon: PlatoonId,
+    /// The target: the platoon's tail when the join started.
+    pub target: Slot,
+}
+
+/// Where the joiner ended up after its lane change.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Landing {
+    /// Right behind the target: head distance joiner to target, m.
+    BehindTarget(f32),
+    /// Ahead of the target.
+    AheadOfTarget,
+    /// Behind some other vehicle.
+    BehindOther,
+}
+
+/// How a join ends, as far as the world's vehicles are concerned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JoinEnd {
+    /// The joiner becomes the target platoon's tail (CACC behind the old tail).
+    Joined,
+    /// The joiner goes back to cruising: ACC on the mixed lane, or, when it is on the
+    /// platoon lane, a one-vehicle platoon (a platoon it cut into is split behind it).
+    Released,
+}
+
+/// What one simulation step brought that concerns the join and the counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StepReport {
+    /// The joiner was in a collision this step (it is gone).
+    pub joiner_collided: bool,
+    /// The joiner left the network without a collision.
+    pub joiner_left: bool,
+    /// The target left the network or was removed after a collision.
+    pub target_lost: bool,
+    /// The joiner is on the platoon lane (its lane change is done).
+    pub joiner_on_platoon_lane: bool,
+    /// Collisions this step that did not involve the joiner.
+    pub other_collisions: u32,
+}
+
+/// Where the wall-clock time of the world went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WorldTiming {
+    /// Inside TraCI round trips: encoding, SUMO computing the step, the socket, decoding.
+    pub traci: Duration,
+    /// In the world's own code around the round trips.
+    pub world: Duration,
+    /// Simulation steps run.
+    pub steps: u64,
+}
+
+/// The running world: one SUMO, its vehicles and platoons, and at most one join.
+pub struct World {
+    client: Client,
+    scenario: Scenario,
+    cfg: WorldConfig,
+    fleet: Fleet,
+    rng: ChaCha8Rng,
+    batch: Batch,
+    controls: Vec<Control>,
+    /// Planned size of each scenario platoon `k`.
+    planned_sizes: HashMap<u32, u8>,
+    join: Option<Join>,
+    report: StepReport,
+    time_steps: u64,
+    timing: WorldTiming,
+    scratch_candidates: Vec<Slot>,
+    scratch_platoons: Vec<PlatoonId>,
+    scratch_ids: Vec<String>,
+    other_collisions_total: u64,
+}
+
+impl World {
+    /// Starts SUMO on `scenario` with SUMO seed `sumo_seed`; joiner selection draws from an
+    /// RNG seeded with `selection_seed`.
+    pub fn start(
+        scenario: Scenario,
+        cfg: WorldConfig,
+        sumo_seed: u64,
+        selection_seed: u64,
+    ) -> Result<World, WorldError> {
+        let mut sumo = SumoConfig::new(scenario.files().sumocfg.clone());
+        sumo.seed = sumo_seed;
+        sumo.step_length = scenario.config().step_length_s;
+        sumo.no_warnings = true;
+        let client = Client::spawn(&sumo)?;
+        let planned_sizes = scenario
+            .files()
+            .platoons
+            .iter()
+            .map(|p| (p.index, p.size))
+            .collect();
+        let mut world = World {
+            client,
+            scenario,
+            cfg,
+            fleet: Fleet::new(),
+            rng: ChaCha8Rng::seed_from_u64(selection_seed),
+            batch: Batch::new(),
+            controls: Vec::new(),
+            planned_sizes,
+            join: None,
+            report: StepReport::default(),
+            time_steps: 0,
+            timing: WorldTiming::default(),
+            scratch_candidates: Vec::new(),
+            scratch_platoons: Vec::new(),
+            scratch_ids: Vec::new(),
+            other_collisions_total: 0,
+        };
+        world
+            .batch
+            .subscribe_simulation(&[sim::DEPARTED_IDS, sim::ARRIVED_IDS, sim::COLLISIONS]);
+        Ok(world)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &WorldConfig {
+        &self.cfg
+    }
+
+    /// The scenario it runs.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Vehicles and platoons.
+    pub fn fleet(&self) -> &Fleet {
+        &self.fleet
+    }
+
+    /// Simulation time, s.
+    pub fn time(&self) -> f64 {
+        self.time_steps as f64 * self.scenario.config().step_length_s
+    }
+
+    /// Simulation steps run.
+    pub fn steps(&self) -> u64 {
+        self.time_steps
+    }
+
+    /// Collisions not involving a joiner, since the start.
+    pub fn other_collisions(&self) -> u64 {
+        self.other_collisions_total
+    }
+
+    /// Where the time went.
+    pub fn timing(&self) -> WorldTiming {
+        self.timing
+    }
+
+    /// The join under way.
+    pub fn join(&self) -> Option<Join> {
+        self.join
+    }
+
+    /// The TraCI client, for checks and tests (reading a CC parameter, say). Commands sent
+    /// through it bypass the world's bookkeeping.
+    pub fn client(&mut self) -> &mut Client {
+        &mut self.client
+    }
+
+    /// Runs one simulation step: sends the pending control changes with the step, then
+    /// takes in departures, arrivals, collisions and the new vehicle states.
+    pub fn step(&mut self) -> Result<StepReport, WorldError> {
+        let started = Instant::now();
+        self.queue_controls();
+        self.batch.simulation_step(0.0);
+        let traci_started = Instant::now();
+        let replies = self.client.execute(&self.batch);
+        let traci_time = traci_started.elapsed();
+        let replies = replies?;
+        self.batch.clear();
+        self.time_steps += 1;
+        self.report = StepReport::default();
+
+        // Answers to commands about vehicles that left in the same step are refusals;
+        // everything else must have worked.
+        for answer in replies.answers() {
+            if let Answer::Failed(failed) = answer {
+                tracing::debug!(?failed, "command refused");
+            }
+        }
+
+        let step = replies.step();
+        let simulation = step.simulation();
+        let departed = simulation
+            .and_then(|s| s.string_list(sim::DEPARTED_IDS))
+            .unwrap_or(&[]);
+        let arrived = simulation
+            .and_then(|s| s.string_list(sim::ARRIVED_IDS))
+            .unwrap_or(&[]);
+        let collisions = simulation
+            .and_then(|s| s.get(sim::COLLISIONS))
+            .and_then(Value::as_collisions)
+            .unwrap_or(&[]);
+
+        let joiner_id = self
+            .join
+            .and_then(|j| self.fleet.vehicle(j.joiner))
+            .map(|v| v.id.as_str());
+        for c in collisions {
+            if joiner_id.is_some_and(|j| c.collider == j || c.victim == j) {
+                self.report.joiner_collided = true;
+            } else {
+                self.report.other_collisions += 1;
+            }
+        }
+        self.other_collisions_total += u64::from(self.report.other_collisions);
+
+        // Arrivals (collision removals included) first: a slot may be reused by a departure.
+        let (joiner, target) = match self.join {
+            Some(j) => (Some(j.joiner), Some(j.target)),
+            None => (None, None),
+        };
+        for id in arrived {
+            if let Some(slot) = self.fleet.remove(id, &mut self.controls) {
+                if Some(slot) == joiner && !self.report.joiner_collided {
+                    self.report.joiner_left = true;
+                }
+                if Some(slot) == target {
+                    self.report.target_lost = true;
+                }
+            }
+        }
+
+        for (id, values) in step.vehicles() {
+            let Some(slot) = self.fleet.slot(id) else {
+                continue;
+            };
+            if let Some(v) = self.fleet.vehicle_mut(slot) {
+                let st = &mut v.state;
+                if let Some(x) = values.f64(var::SPEED) {
+                    st.speed = x as f32;
+                }
+                if let Some(x) = values.f64(var::LANE_POSITION) {
+                    st.position = x as f32;
+                }
+                if let Some(x) = values.i32(var::LANE_INDEX) {
+                    st.lane = u8::try_from(x).unwrap_or(u8::MAX);
+                }
+                if let Some(x) = values.f64(var::ACCELERATION) {
+                    st.acceleration = x as f32;
+                }
+                v.known = true;
+            }
+        }
+
+        self.scratch_ids.clear();
+        self.scratch_ids.extend(departed.iter().cloned());
+        let departed = std::mem::take(&mut self.scratch_ids);
+        for id in &departed {
+            self.on_departure(id);
+        }
+        self.scratch_ids = departed;
+
+        if let Some(j) = self.join {
+            if let Some(state) = self.fleet.state(j.joiner) {
+                self.report.joiner_on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
+            }
+        }
+        self.timing.traci += traci_time;
+        self.timing.world += started.elapsed().saturating_sub(traci_time);
+        self.timing.steps += 1;
+        Ok(self.report)
+    }
+
+    /// Runs `n` steps, ignoring what they report (warm-up).
+    pub fn run(&mut self, n: u32) -> Result<(), WorldError> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    fn on_departure(&mut self, id: &str) {
+        let is_hdv = id
+            .strip_prefix(HDV_FLOW_ID)
+            .is_some_and(|rest| rest.starts_with('.'));
+        let kind = if is_hdv {
+            VehicleKind::Hdv
+        } else {
+            VehicleKind::Cav
+        };
+        let slot = self.fleet.insert(id, kind, self.cfg.vehicle_length);
+        self.batch.subscribe_vehicle(id, &VEHICLE_VARS);
+        if kind == VehicleKind::Hdv {
+            return;
+        }
+        self.batch.set_lane_change_mode(id, 0);
+        match PlatoonSlot::from_vehicle_id(id) {
+            Some(ps) => {
+                let existing = self
+                    .fleet
+                    .platoon_by_origin(ps.platoon)
+                    .filter(|&p| self.fleet.platoon(p).is_some_and(|p| p.still_departing > 0));
+                match existing {
+                    Some(p) => {
+                        self.fleet.append(p, slot, &mut self.controls);
+                        self.fleet.member_departed(p);
+                    }
+                    None => {
+                        let size = self.planned_sizes.get(&ps.platoon).copied().unwrap_or(1);
+                        let rest = size.saturating_sub(ps.position).saturating_sub(1);
+                        self.fleet
+                            .new_platoon(slot, Some(ps.platoon), rest, &mut self.controls);
+                    }
+                }
+            }
+            None => self.controls.push(Control::Cruise(slot)),
+        }
+    }
+
+    fn queue_controls(&mut self) {
+        for control in self.controls.drain(..) {
+            queue_control(&mut self.batch, &self.fleet, &self.cfg, control);
+        }
+    }
+
+    /// Picks a joiner and a target platoon (SPEC section 2) and takes control of the
+    /// joiner; `None` when there is no candidate or a join is already under way.
+    pub fn start_join(&mut self) -> Option<Join> {
+        if self.join.is_some() {
+            return None;
+        }
+        let (joiner, platoon, target) = choose_join(
+            &self.fleet,
+            &self.cfg.selection,
+            &mut self.rng,
+            &mut self.scratch_candidates,
+            &mut self.scratch_platoons,
+        )?;
+        self.fleet.set_busy(platoon, true);
+        let join = Join {
+            joiner,
+            platoon,
+            target,
+        };
+        self.join = Some(join);
+        if let Some(v) = self.fleet.vehicle(joiner) {
+            self.batch.set_speed_mode(&v.id, 0);
+        }
+        // ACC off: hold the speed until the first action.
+        self.controls.push(Control::FixedAcceleration(joiner, 0.0));
+        Some(join)
+    }
+
+    /// The joiner's perception (for `controller::observe`).
+    pub fn perception(&self) -> Option<Perception> {
+        let j = self.join?;
+        perceive(
+            &self.fleet,
+            &self.cfg.selection,
+            j.joiner,
+            j.platoon,
+            j.target,
+        )
+    }
+
+    /// Imposes an acceleration on the joiner for the coming steps (actions 1-5).
+    pub fn accelerate_joiner(&mut self, acceleration: f32) {
+        if let Some(j) = self.join {
+            self.controls
+                .push(Control::FixedAcceleration(j.joiner, acceleration));
+        }
+    }
+
+    /// Sends the joiner to the platoon lane now, keeping its speed (action 0).
+    pub fn change_lane_joiner(&mut self) {
+        if let Some(j) = self.join {
+            self.controls
+                .push(Control::FixedAcceleration(j.joiner, 0.0));
+            self.controls.push(Control::ChangeToPlatoonLane(j.joiner));
+        }
+    }
+
+    /// Where the joiner is after its lane change, judged by its leader on the platoon lane.
+    pub fn landing(&self) -> Option<Landing> {
+        let j = self.join?;
+        let ego = self.fleet.state(j.joiner)?;
+        let target = self.fleet.state(j.target);
+        let leader = nearest_on_lane(
+            &self.fleet,
+            self.cfg.road.platoon_lane,
+            ego.position,
+            true,
+            j.joiner,
+        );
+        Some(match (leader, target) {
+            (Some((slot, t)), _) if slot == j.target => BehindTarget(t.position - ego.position),
+            (_, Some(t)) if ego.position > t.position => Landing::AheadOfTarget,
+            _ => Landing::BehindOther,
+        })
+    }
+
+    /// Ends the join: the joiner joins the target platoon or is released (see [`JoinEnd`]);
+    /// a joiner that is gone (collision, left the network) is simply forgotten.
+    pub fn finish_join(&mut self, end: JoinEnd) {
+        let Some(j) = self.join.take() else {
+            return;
+        };
+        self.fleet.set_busy(j.platoon, false);
+        let Some(state) = self.fleet.state(j.joiner).copied() else {
+            return;
+        };
+        if let Some(v) = self.fleet.vehicle(j.joiner) {
+            self.batch.set_speed_mode(&v.id, DEFAULT_SPEED_MODE);
+        }
+        let on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
+        match end {
+            JoinEnd::Joined if self.fleet.platoon(j.platoon).is_some() => {
+                self.fleet.append(j.platoon, j.joiner, &mut self.controls);
+            }
+            _ if on_platoon_lane => {
+                // Split a platoon the joiner cut into, so nobody is fed "through" it.
+                let lane = self.cfg.road.platoon_lane;
+                let ahead = nearest_on_lane(&self.fleet, lane, state.position, true, j.joiner);
+                let behind = nearest_on_lane(&self.fleet, lane, state.position, false, j.joiner);
+                if let (Some((a, _)), Some((b, _))) = (ahead, behind) {
+                    let pa = self.fleet.vehicle(a).and_then(|v| v.platoon);
+                    let pb = self.fleet.vehicle(b).and_then(|v| v.platoon);
+                    if let (Some(pa), true) = (pa, pa == pb) {
+                        let at = self
+                            .fleet
+                            .platoon(pa)
+                            .and_then(|p| p.members.iter().position(|&m| m == b));
+                        if let Some(at) = at {
+                            self.fleet.split(pa, at, &mut self.controls);
+                        }
+                    }
+                }
+                self.fleet
+                    .new_platoon(j.joiner, None, 0, &mut self.controls);
+            }
+            _ => self.controls.push(Control::Cruise(j.joiner)),
+        }
+    }
+
+    /// Closes SUMO (it is also killed when the world is dropped).
+    pub fn close(self) -> Result<(), WorldError> {
+        Ok(self.client.close()?)
+    }
+}
+
+use Landing::BehindTarget;
+
+fn cc(batch: &mut Batch, id: &str, key: &str, value: &str) {
+    let mut full = String::with_capacity(16 + key.len());
+    full.push_str("carFollowModel.");
+    full.push_str(key);
+    batch.set_vehicle_parameter(id, &full, value);
+}
+
+fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig, control: Control) {
+    let id = |slot: Slot| {
+        fleet
+            .vehicle(slot)
+            .filter(|v| v.alive)
+            .map(|v| v.id.as_str())
+    };
+    match control {
+        Control::Leader(s) => {
+            if let Some(v) = id(s) {
+                cc(batch, v, "ccaf", "0");
+                cc(batch, v, "ccfa", "0:0");
+                cc(batch, v, "ccds", &cfg.platoon_speed.to_string());
+                cc(batch, v, "ccac", "1");
+            }
+        }
+        Control::Member {
+            vehicle,
+            leader,
+            front,
+        } => {
+            if let (Some(v), Some(l), Some(f)) = (id(vehicle), id(leader), id(front)) {
+                cc(batch, v, "ccfa", "0:0");
+                cc(batch, v, "ccaf", &format!("1:{l}:{f}"));
+                cc(batch, v, "ccsp", &cfg.cacc_spacing.to_string());
+                cc(batch, v, "ccds", &cfg.member_desired_speed.to_string());
+                cc(batch, v, "ccac", "2");
+            }
+        }
+        Control::Cruise(s) => {
+            if let Some(v) = id(s) {
+                cc(batch, v, "ccfa", "0:0");
+                cc(batch, v, "ccds", &cfg.mixed_cav_speed.to_string());
+                cc(batch, v, "ccac", "1");
+            }
+        }
+        Control::FixedAcceleration(s, a) => {
+            if let Some(v) = id(s) {
+                cc(batch, v, "ccfa", &format!("1:{a}"));
+            }
+        }
+        Control::ChangeToPlatoonLane(s) => {
+            if let Some(v) = id(s) {
+                // u8 -> i8: lane indices are tiny; an absurd index simply fails in SUMO.
+                let lane = i8::try_from(cfg.road.platoon_lane).unwrap_or(i8::MAX);
+                batch.change_lane(v, lane, cfg.lane_change_duration);
+            }
+        }
+    }
+}

@@ -1,0 +1,320 @@
+//! Joiner and target selection (SPEC section 2) and the joiner's perception (SPEC section
+//! 3), computed from the [`Fleet`] alone.
+//!
+//! Everything here is a linear scan over the live vehicles (a few hundred at most), which is
+//! cheaper than keeping sorted lane lists up to date every simulation step.
+
+use controller::{Perception, VehicleState};
+use rand::Rng;
+
+use super::fleet::{Fleet, Platoon, PlatoonId, Slot, VehicleKind};
+
+/// The selection rules.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SelectionRules {
+    /// Mixed lane index.
+    pub mixed_lane: u8,
+    /// Platoon lane index.
+    pub platoon_lane: u8,
+    /// The target's tail may be this far behind the joiner (head positions), m (150).
+    pub window_behind: f32,
+    /// ... and this far ahead of it, m (5).
+    pub window_ahead: f32,
+    /// A platoon with this many members is full (8).
+    pub max_platoon_size: usize,
+}
+
+/// A platoon is available when it is complete (all members departed), no join or split is
+/// under way in it and it is not full. With one destination for everybody the SPEC's
+/// destination-order rule always holds, so it is not checked.
+pub fn available(platoon: &Platoon, rules: &SelectionRules) -> bool {
+    !platoon.busy && platoon.still_departing == 0 && platoon.members.len() < rules.max_platoon_size
+}
+
+fn tail_in_window(fleet: &Fleet, platoon: &Platoon, x: f32, rules: &SelectionRules) -> bool {
+    platoon
+        .tail()
+        .and_then(|t| fleet.state(t))
+        .is_some_and(|t| {
+            t.position >= x - rules.window_behind && t.position <= x + rules.window_ahead
+        })
+}
+
+/// Picks a joiner uniformly among the candidates (mixed-lane CAVs outside platoons with at
+/// least one available platoon whose tail is in the window), then one of its available
+/// platoons uniformly. `scratch` buffers are reused to keep the step loop allocation-free.
+/// Returns the joiner, the platoon and its tail (the target).
+pub fn choose_join(
+    fleet: &Fleet,
+    rules: &SelectionRules,
+    rng: &mut impl Rng,
+    candidates: &mut Vec<Slot>,
+    platoons: &mut Vec<PlatoonId>,
+) -> Option<(Slot, PlatoonId, Slot)> {
+    candidates.clear();
+    let open = |p: &&Platoon| available(p, rules);
+    for (slot, v) in fleet.live() {
+        if v.kind != VehicleKind::Cav || v.platoon.is_some() || v.state.lane != rules.mixed_lane {
+            continue;
+        }
+        let x = v.state.position;
+        if fleet
+            .platoons()
+            .iter()
+            .filter(open)
+            .any(|p| tail_in_window(fleet, p, x, rules))
+        {
+            candidates.push(slot);
+        }
+    }
+    if candidates.is_empty() {
+        return None;
+    }
+    let joiner = *candidates.get(rng.gen_range(0..candidates.len()))?;
+    let x = fleet.state(joiner)?.position;
+    platoons.clear();
+    platoons.extend(
+        fleet
+            .platoons()
+            .iter()
+            .filter(open)
+            .filter(|p| tail_in_window(fleet, p, x, rules))
+            .map(|p| p.id),
+    );
+    let platoon = *platoons.get(rng.gen_range(0..platoons.len()))?;
+    let target = fleet.platoon(platoon)?.tail()?;
+    Some((joiner, platoon, target))
+}
+
+/// The nearest live vehicle on `lane` strictly ahead of (`ahead`) or at/behind position `x`,
+/// other than `except`.
+pub fn nearest_on_lane(
+    fleet: &Fleet,
+    lane: u8,
+    x: f32,
+    ahead: bool,
+    except: Slot,
+) -> Option<(Slot, VehicleState)> {
+    let mut best: Option<(Slot, VehicleState)> = None;
+    for (slot, v) in fleet.live() {
+        if slot == except || v.state.lane != lane {
+            continue;
+        }
+        let p = v.state.position;
+        let on_side = if ahead { p > x } else { p <= x };
+        if !on_side {
+            continue;
+        }
+        let closer = best.is_none_or(|(_, b)| {
+            if ahead {
+                p < b.position
+            } else {
+                p > b.position
+            }
+        });
+        if closer {
+            best = Some((slot, v.state));
+        }
+    }
+    best
+}
+
+/// The joiner's perception: pm/fm on the mixed lane and pp/fp on the platoon lane around
+/// its position, the target, the target platoon's leader (`lt`) and the leader of the
+/// platoon behind the target (`lf`: the platoon of the first platoon-lane vehicle behind
+/// the target). Range limits are applied later by `controller::observe`.
+pub fn perceive(
+    fleet: &Fleet,
+    rules: &SelectionRules,
+    joiner: Slot,
+    target_platoon: PlatoonId,
+    target: Slot,
+) -> Option<Perception> {
+    let ego = *fleet.state(joiner)?;
+    let x = ego.position;
+    let near = |lane, ahead| nearest_on_lane(fleet, lane, x, ahead, joiner).map(|(_, s)| s);
+    let target_state = fleet.state(target).copied();
+    let target_leader = fleet
+        .platoon(target_platoon)
+        .and_then(Platoon::leader)
+        .and_then(|l| fleet.state(l))
+        .copied();
+    let following_leader = target_state.and_then(|t| {
+        let (behind, state) =
+            nearest_on_lane(fleet, rules.platoon_lane, t.position, false, target)?;
+        let leader = fleet
+            .vehicle(behind)
+            .and_then(|v| v.platoon)
+            .and_then(|p| fleet.platoon(p))
+            .and_then(Platoon::leader)
+            .and_then(|l| fleet.state(l))
+            .copied();
+        Some(leader.unwrap_or(state))
+    });
+    Some(Perception {
+        ego,
+        predecessor_mixed: near(rules.mixed_lane, true),
+        follower_mixed: near(rules.mixed_lane, false),
+        predecessor_platoon: near(rules.platoon_lane, true),
+        follower_platoon: near(rules.platoon_lane, false),
+        target: target_state,
+        target_leader,
+        following_leader,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    const RULES: SelectionRules = SelectionRules {
+        mixed_lane: 0,
+        platoon_lane: 1,
+        window_behind: 150.0,
+        window_ahead: 5.0,
+        max_platoon_size: 8,
+    };
+
+    fn put(fleet: &mut Fleet, id: &str, kind: VehicleKind, lane: u8, x: f32, v: f32) -> Slot {
+        let s = fleet.insert(id, kind, 4.0);
+        fleet.vehicle_mut(s).unwrap().known = true;
+        let st = &mut fleet.vehicle_mut(s).unwrap().state;
+        st.lane = lane;
+        st.position = x;
+        st.speed = v;
+        s
+    }
+
+    /// Platoon A: 3 members, tail at 1000; platoon B: 2 members, leader at 960.
+    fn scene() -> (Fleet, PlatoonId, PlatoonId, Vec<Slot>) {
+        let mut f = Fleet::new();
+        let mut c = Vec::new();
+        let a: Vec<Slot> = [1018.0, 1009.0, 1000.0]
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| put(&mut f, &format!("a{i}"), VehicleKind::Cav, 1, x, 33.0))
+            .collect();
+        let pa = f.new_platoon(a[0], None, 0, &mut c);
+        f.append(pa, a[1], &mut c);
+        f.append(pa, a[2], &mut c);
+        let b0 = put(&mut f, "b0", VehicleKind::Cav, 1, 960.0, 32.0);
+        let b1 = put(&mut f, "b1", VehicleKind::Cav, 1, 951.0, 32.0);
+        let pb = f.new_platoon(b0, None, 0, &mut c);
+        f.append(pb, b1, &mut c);
+        (f, pa, pb, vec![a[0], a[1], a[2], b0, b1])
+    }
+
+    #[test]
+    fn window_and_availability_decide_candidates() {
+        let (mut f, pa, pb, s) = scene();
+        // Joiner at 1100: A's tail 1000 in [950, 1105], B's tail 951 in it too.
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 1100.0, 27.0);
+        // An HDV and a CAV too far ahead (tails must be >= x - 150 = 1250): not candidates.
+        put(&mut f, "hdv.1", VehicleKind::Hdv, 0, 1050.0, 25.0);
+        put(&mut f, "cav.2", VehicleKind::Cav, 0, 1400.0, 27.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut cand, mut plat) = (Vec::new(), Vec::new());
+        let mut seen = std::collections::HashSet::new();
+        for _ in 0..50 {
+            let (joiner, p, target) =
+                choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).unwrap();
+            assert_eq!(joiner, j);
+            assert_eq!(target, f.platoon(p).unwrap().tail().unwrap());
+            seen.insert(p);
+        }
+        assert_eq!(seen.len(), 2, "both platoons in the window get picked");
+        // A busy, B full: nothing available.
+        f.set_busy(pa, true);
+        let mut c = Vec::new();
+        for i in 0..6 {
+            let m = put(
+                &mut f,
+                &format!("b{}", i + 2),
+                VehicleKind::Cav,
+                1,
+                940.0 - 9.0 * i as f32,
+                32.0,
+            );
+            f.append(pb, m, &mut c);
+        }
+        assert_eq!(f.platoon(pb).unwrap().members.len(), 8);
+        assert!(choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).is_none());
+        f.set_busy(pa, false);
+        assert_eq!(
+            choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).map(|x| x.1),
+            Some(pa)
+        );
+        let _ = s;
+    }
+
+    #[test]
+    fn window_edges() {
+        let (mut f, pa, _, _) = scene();
+        // Tail of A at 1000: joiner at 995 is exactly at x + 5; at 994.9 the tail is too far ahead.
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 995.0, 27.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (mut cand, mut plat) = (Vec::new(), Vec::new());
+        let got = choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat);
+        assert_eq!(got.map(|g| (g.0, g.1)), Some((j, pa)));
+        f.vehicle_mut(j).unwrap().state.position = 994.9;
+        // B's tail (951) is still in [844.9, 999.9].
+        assert_ne!(
+            choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).map(|g| g.1),
+            Some(pa)
+        );
+        f.vehicle_mut(j).unwrap().state.position = 1150.0; // A's tail exactly 150 behind
+        let got = choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat);
+        assert_eq!(got.map(|g| g.1), Some(pa));
+        f.vehicle_mut(j).unwrap().state.position = 1150.1;
+        assert!(choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).is_none());
+    }
+
+    #[test]
+    fn perception_roles() {
+        let (mut f, pa, _, s) = scene();
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 1005.0, 27.0);
+        let pm = put(&mut f, "hdv.1", VehicleKind::Hdv, 0, 1040.0, 26.0);
+        let fm = put(&mut f, "cav.2", VehicleKind::Cav, 0, 980.0, 27.5);
+        put(&mut f, "hdv.2", VehicleKind::Hdv, 0, 900.0, 26.0); // farther behind: not fm
+        let p = perceive(&f, &RULES, j, pa, s[2]).unwrap();
+        let at = |slot| *f.state(slot).unwrap();
+        assert_eq!(p.ego, at(j));
+        assert_eq!(p.predecessor_mixed, Some(at(pm)));
+        assert_eq!(p.follower_mixed, Some(at(fm)));
+        assert_eq!(
+            p.predecessor_platoon,
+            Some(at(s[1])),
+            "a1 at 1009 is ahead of 1005"
+        );
+        assert_eq!(
+            p.follower_platoon,
+            Some(at(s[2])),
+            "the tail at 1000 is behind"
+        );
+        assert_eq!(p.target, Some(at(s[2])));
+        assert_eq!(p.target_leader, Some(at(s[0])));
+        assert_eq!(p.following_leader, Some(at(s[3])), "B's leader follows A");
+    }
+
+    #[test]
+    fn perception_without_neighbours() {
+        let mut f = Fleet::new();
+        let mut c = Vec::new();
+        let t = put(&mut f, "t", VehicleKind::Cav, 1, 500.0, 33.0);
+        let pt = f.new_platoon(t, None, 0, &mut c);
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 520.0, 27.0);
+        let p = perceive(&f, &RULES, j, pt, t).unwrap();
+        assert_eq!(p.predecessor_mixed, None);
+        assert_eq!(p.follower_mixed, None);
+        assert_eq!(p.predecessor_platoon, None);
+        assert_eq!(p.follower_platoon.map(|v| v.position), Some(500.0));
+        assert_eq!(
+            p.target_leader.map(|v| v.position),
+            Some(500.0),
+            "a one-vehicle platoon leads itself"
+        );
+        assert_eq!(p.following_leader, None);
+    }
+}
