@@ -3,4 +3,5 @@
 //! The platoon-joining environment on real SUMO, the scripted baseline and evaluation.
 #![warn(missing_docs)]
 
+pub mod report;
 pub mod reward;

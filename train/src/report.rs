@@ -1,0 +1,658 @@
+//! Evaluation statistics and the files `train eval` writes.
+//!
+//! [`summarize`] turns one [`EventRecord`] per finished join attempt into a
+//! [`LoadSummary`] per load pair (pure, no I/O). [`write_eval_outputs`] writes them into an
+//! output folder: `summary.csv`, `summary.md` (a markdown table), `summary.json`,
+//! `events.csv` (one row per event) and `rates.svg` (stacked outcome rates per load pair).
+//! Every file is written atomically: into a temporary file in the same folder, then renamed,
+//! so a reader never sees half a file and an interrupted run leaves the old one intact.
+//!
+//! Choices: rates are shares of all events of a load pair, every outcome included (also
+//! simulator faults and events cut off when the run ended), so the rates of a row add up
+//! to 1. Standard deviations are sample deviations (n - 1) and absent below two values.
+//! Join distances are over successes only: no other outcome has one.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use sim_bridge::scenario::LoadPair;
+
+/// How one join attempt ended, as the report counts it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutcomeKind {
+    /// Joined behind the target.
+    Success,
+    /// Ended in the wrong place, lost its target or ran out of decision steps.
+    Failure,
+    /// The joiner collided.
+    Collision,
+    /// The shield vetoed the attempt (veto mode only).
+    Abandoned,
+    /// SUMO or TraCI failed during the event.
+    Fault,
+    /// Still running when the episode or the run ended.
+    Interrupted,
+}
+
+impl OutcomeKind {
+    /// All kinds, in report column order.
+    pub const ALL: [OutcomeKind; 6] = [
+        OutcomeKind::Success,
+        OutcomeKind::Failure,
+        OutcomeKind::Collision,
+        OutcomeKind::Abandoned,
+        OutcomeKind::Fault,
+        OutcomeKind::Interrupted,
+    ];
+
+    /// Lower-case name used in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            OutcomeKind::Success => "success",
+            OutcomeKind::Failure => "failure",
+            OutcomeKind::Collision => "collision",
+            OutcomeKind::Abandoned => "abandoned",
+            OutcomeKind::Fault => "fault",
+            OutcomeKind::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// One finished join attempt.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EventRecord {
+    /// Load pair it ran under.
+    pub load: LoadPair,
+    /// How it ended.
+    pub outcome: OutcomeKind,
+    /// Decision steps it took.
+    pub decision_steps: u32,
+    /// Head distance joiner to target right after the lane change (successes only), m.
+    pub join_distance_m: Option<f64>,
+}
+
+/// Count, mean and sample standard deviation of a list of values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stats {
+    /// Number of values.
+    pub count: usize,
+    /// Mean; `None` without values.
+    pub mean: Option<f64>,
+    /// Sample standard deviation (n - 1); `None` below two values.
+    pub std: Option<f64>,
+}
+
+impl Stats {
+    /// Statistics of `values`.
+    pub fn of(values: &[f64]) -> Stats {
+        let count = values.len();
+        if count == 0 {
+            return Stats {
+                count,
+                mean: None,
+                std: None,
+            };
+        }
+        let n = count as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let std = (count >= 2).then(|| {
+            let squares: f64 = values.iter().map(|v| (v - mean).powi(2)).sum();
+            (squares / (n - 1.0)).sqrt()
+        });
+        Stats {
+            count,
+            mean: Some(mean),
+            std,
+        }
+    }
+}
+
+/// Outcome counts of one load pair.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct OutcomeCounts {
+    /// Successes.
+    pub success: u64,
+    /// Failures.
+    pub failure: u64,
+    /// Collisions of the joiner.
+    pub collision: u64,
+    /// Abandoned attempts.
+    pub abandoned: u64,
+    /// Simulator faults.
+    pub fault: u64,
+    /// Cut off at the end.
+    pub interrupted: u64,
+}
+
+impl OutcomeCounts {
+    /// The count of one kind.
+    pub fn get(&self, kind: OutcomeKind) -> u64 {
+        match kind {
+            OutcomeKind::Success => self.success,
+            OutcomeKind::Failure => self.failure,
+            OutcomeKind::Collision => self.collision,
+            OutcomeKind::Abandoned => self.abandoned,
+            OutcomeKind::Fault => self.fault,
+            OutcomeKind::Interrupted => self.interrupted,
+        }
+    }
+
+    fn add(&mut self, kind: OutcomeKind) {
+        let slot = match kind {
+            OutcomeKind::Success => &mut self.success,
+            OutcomeKind::Failure => &mut self.failure,
+            OutcomeKind::Collision => &mut self.collision,
+            OutcomeKind::Abandoned => &mut self.abandoned,
+            OutcomeKind::Fault => &mut self.fault,
+            OutcomeKind::Interrupted => &mut self.interrupted,
+        };
+        *slot += 1;
+    }
+
+    /// All events.
+    pub fn total(&self) -> u64 {
+        OutcomeKind::ALL.iter().map(|&kind| self.get(kind)).sum()
+    }
+
+    /// Share of `kind` among all events; `None` without events.
+    pub fn rate(&self, kind: OutcomeKind) -> Option<f64> {
+        let total = self.total();
+        (total > 0).then(|| self.get(kind) as f64 / total as f64)
+    }
+}
+
+/// The evaluation result of one load pair.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LoadSummary {
+    /// The load pair.
+    pub load: LoadPair,
+    /// Events per outcome.
+    pub counts: OutcomeCounts,
+    /// Decision steps per event, all outcomes.
+    pub decision_steps: Stats,
+    /// Join distance over successes, m.
+    pub join_distance_m: Stats,
+}
+
+impl LoadSummary {
+    /// Share of `kind` among this load pair's events.
+    pub fn rate(&self, kind: OutcomeKind) -> Option<f64> {
+        self.counts.rate(kind)
+    }
+}
+
+/// Groups `records` by load pair (rows sorted by load pair) and computes the statistics.
+pub fn summarize(records: &[EventRecord]) -> Vec<LoadSummary> {
+    let mut loads: Vec<LoadPair> = records.iter().map(|r| r.load).collect();
+    loads.sort();
+    loads.dedup();
+    loads
+        .into_iter()
+        .map(|load| {
+            let mut counts = OutcomeCounts::default();
+            let mut steps = Vec::new();
+            let mut distances = Vec::new();
+            for record in records.iter().filter(|r| r.load == load) {
+                counts.add(record.outcome);
+                steps.push(f64::from(record.decision_steps));
+                if record.outcome == OutcomeKind::Success {
+                    distances.extend(record.join_distance_m);
+                }
+            }
+            LoadSummary {
+                load,
+                counts,
+                decision_steps: Stats::of(&steps),
+                join_distance_m: Stats::of(&distances),
+            }
+        })
+        .collect()
+}
+
+/// One flat CSV row of a [`LoadSummary`].
+#[derive(Debug, Serialize)]
+struct SummaryRow {
+    load_mixed_veh_per_h: u32,
+    load_platoon_veh_per_h: u32,
+    events: u64,
+    success: u64,
+    failure: u64,
+    collision: u64,
+    abandoned: u64,
+    fault: u64,
+    interrupted: u64,
+    success_rate: Option<f64>,
+    failure_rate: Option<f64>,
+    collision_rate: Option<f64>,
+    abandonment_rate: Option<f64>,
+    fault_rate: Option<f64>,
+    interrupted_rate: Option<f64>,
+    decision_steps_mean: Option<f64>,
+    decision_steps_std: Option<f64>,
+    join_distance_mean_m: Option<f64>,
+    join_distance_std_m: Option<f64>,
+}
+
+impl From<&LoadSummary> for SummaryRow {
+    fn from(s: &LoadSummary) -> Self {
+        SummaryRow {
+            load_mixed_veh_per_h: s.load.mixed_veh_per_h,
+            load_platoon_veh_per_h: s.load.platoon_veh_per_h,
+            events: s.counts.total(),
+            success: s.counts.success,
+            failure: s.counts.failure,
+            collision: s.counts.collision,
+            abandoned: s.counts.abandoned,
+            fault: s.counts.fault,
+            interrupted: s.counts.interrupted,
+            success_rate: s.rate(OutcomeKind::Success),
+            failure_rate: s.rate(OutcomeKind::Failure),
+            collision_rate: s.rate(OutcomeKind::Collision),
+            abandonment_rate: s.rate(OutcomeKind::Abandoned),
+            fault_rate: s.rate(OutcomeKind::Fault),
+            interrupted_rate: s.rate(OutcomeKind::Interrupted),
+            decision_steps_mean: s.decision_steps.mean,
+            decision_steps_std: s.decision_steps.std,
+            join_distance_mean_m: s.join_distance_m.mean,
+            join_distance_std_m: s.join_distance_m.std,
+        }
+    }
+}
+
+/// One flat CSV row of an [`EventRecord`].
+#[derive(Debug, Serialize)]
+struct EventRow {
+    load_mixed_veh_per_h: u32,
+    load_platoon_veh_per_h: u32,
+    outcome: &'static str,
+    decision_steps: u32,
+    join_distance_m: Option<f64>,
+}
+
+/// Writing the outputs failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A file or folder could not be written.
+    #[error("cannot write {path:?}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// CSV encoding failed.
+    #[error("cannot encode CSV for {path:?}: {source}")]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: csv::Error,
+    },
+    /// JSON encoding failed.
+    #[error("cannot encode JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// Drawing the plot failed.
+    #[error("cannot draw {path:?}: {message}")]
+    Plot {
+        /// The file.
+        path: PathBuf,
+        /// What the plotting library said.
+        message: String,
+    },
+}
+
+/// The summary CSV.
+pub fn summary_csv(summaries: &[LoadSummary]) -> Result<String, ReportError> {
+    to_csv(
+        summaries.iter().map(SummaryRow::from),
+        Path::new("summary.csv"),
+    )
+}
+
+/// The per-event CSV.
+pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
+    to_csv(
+        records.iter().map(|r| EventRow {
+            load_mixed_veh_per_h: r.load.mixed_veh_per_h,
+            load_platoon_veh_per_h: r.load.platoon_veh_per_h,
+            outcome: r.outcome.name(),
+            decision_steps: r.decision_steps,
+            join_distance_m: r.join_distance_m,
+        }),
+        Path::new("events.csv"),
+    )
+}
+
+fn to_csv<T: Serialize>(rows: impl Iterator<Item = T>, name: &Path) -> Result<String, ReportError> {
+    let csv_error = |source| ReportError::Csv {
+        path: name.to_path_buf(),
+        source,
+    };
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    for row in rows {
+        writer.serialize(row).map_err(csv_error)?;
+    }
+    let bytes = writer
+        .into_inner()
+        .map_err(|err| csv_error(err.into_error().into()))?;
+    Ok(String::from_utf8_lossy(&bytes).into_owned())
+}
+
+fn percent(rate: Option<f64>) -> String {
+    rate.map_or_else(|| "-".to_string(), |r| format!("{:.1} %", 100.0 * r))
+}
+
+fn mean_std(stats: &Stats, decimals: usize) -> String {
+    match (stats.mean, stats.std) {
+        (Some(mean), Some(std)) => format!("{mean:.decimals$} ± {std:.decimals$}"),
+        (Some(mean), None) => format!("{mean:.decimals$}"),
+        _ => "-".to_string(),
+    }
+}
+
+/// The markdown table: one row per load pair.
+pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
+    let mut table = String::from(
+        "| load (mixed, platoon) veh/h | events | success | failure | collision | abandoned | fault | interrupted | decision steps / event | join distance (m) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for s in summaries {
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            s.load,
+            s.counts.total(),
+            percent(s.rate(OutcomeKind::Success)),
+            percent(s.rate(OutcomeKind::Failure)),
+            percent(s.rate(OutcomeKind::Collision)),
+            percent(s.rate(OutcomeKind::Abandoned)),
+            percent(s.rate(OutcomeKind::Fault)),
+            percent(s.rate(OutcomeKind::Interrupted)),
+            mean_std(&s.decision_steps, 1),
+            mean_std(&s.join_distance_m, 2),
+        ));
+    }
+    table
+}
+
+/// Writes `contents` to `path` atomically (temporary file in the same folder, then rename).
+pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
+    let io = |source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(parent) if !parent.as_os_str().is_empty() => parent,
+        _ => Path::new("."),
+    };
+    let mut file = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
+    file.write_all(contents).map_err(io)?;
+    file.as_file().sync_all().map_err(io)?;
+    file.persist(path).map_err(|err| io(err.error))?;
+    Ok(())
+}
+
+/// Draws the outcome rates per load pair as stacked bars into an SVG document.
+pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, String> {
+    use plotters::prelude::*;
+
+    const COLOURS: [RGBColor; 6] = [
+        RGBColor(46, 139, 87),
+        RGBColor(230, 159, 0),
+        RGBColor(213, 44, 44),
+        RGBColor(120, 120, 200),
+        RGBColor(90, 90, 90),
+        RGBColor(190, 190, 190),
+    ];
+    let mut svg = String::new();
+    {
+        let width = 160 + 70 * u32::try_from(summaries.len()).unwrap_or(u32::MAX).min(40);
+        let root = SVGBackend::with_string(&mut svg, (width.max(480), 420)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let bars = summaries.len().max(1);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(60)
+            .y_label_area_size(50)
+            .build_cartesian_2d(-0.5f64..bars as f64 - 0.5, 0f64..1f64)
+            .map_err(|e| e.to_string())?;
+        let labels: Vec<String> = summaries.iter().map(|s| s.load.to_string()).collect();
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(bars)
+            .x_label_formatter(&|x| {
+                let index = x.round();
+                if (x - index).abs() < 1e-6 && index >= 0.0 {
+                    labels.get(index as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .y_desc("share of events")
+            .x_desc("load (mixed, platoon) veh/h")
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (kind, colour) in OutcomeKind::ALL.iter().zip(COLOURS) {
+            let rectangles = summaries.iter().enumerate().map(|(i, s)| {
+                let below: f64 = OutcomeKind::ALL
+                    .iter()
+                    .take_while(|k| *k != kind)
+                    .map(|&k| s.rate(k).unwrap_or(0.0))
+                    .sum();
+                let top = below + s.rate(*kind).unwrap_or(0.0);
+                let x = i as f64;
+                Rectangle::new([(x - 0.35, below), (x + 0.35, top)], colour.filled())
+            });
+            chart
+                .draw_series(rectangles)
+                .map_err(|e| e.to_string())?
+                .label(kind.name())
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 10, y + 5)], colour.filled())
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(svg)
+}
+
+/// Paths of the files [`write_eval_outputs`] wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalOutputs {
+    /// The output folder.
+    pub dir: PathBuf,
+    /// `summary.csv`.
+    pub summary_csv: PathBuf,
+    /// `summary.md`.
+    pub summary_markdown: PathBuf,
+    /// `summary.json`.
+    pub summary_json: PathBuf,
+    /// `events.csv`.
+    pub events_csv: PathBuf,
+    /// `rates.svg`.
+    pub plot: PathBuf,
+}
+
+/// Writes all evaluation outputs into `dir` (created if needed). `summary_json` is the
+/// whole report as the caller wants it serialized (run settings plus the summaries).
+pub fn write_eval_outputs(
+    dir: &Path,
+    records: &[EventRecord],
+    summaries: &[LoadSummary],
+    summary_json: &impl Serialize,
+    plot_title: &str,
+) -> Result<EvalOutputs, ReportError> {
+    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let outputs = EvalOutputs {
+        dir: dir.to_path_buf(),
+        summary_csv: dir.join("summary.csv"),
+        summary_markdown: dir.join("summary.md"),
+        summary_json: dir.join("summary.json"),
+        events_csv: dir.join("events.csv"),
+        plot: dir.join("rates.svg"),
+    };
+    write_atomic(&outputs.summary_csv, summary_csv(summaries)?.as_bytes())?;
+    write_atomic(
+        &outputs.summary_markdown,
+        summary_markdown(summaries).as_bytes(),
+    )?;
+    let mut json = serde_json::to_vec_pretty(summary_json)?;
+    json.push(b'\n');
+    write_atomic(&outputs.summary_json, &json)?;
+    write_atomic(&outputs.events_csv, events_csv(records)?.as_bytes())?;
+    let svg = rates_svg(summaries, plot_title).map_err(|message| ReportError::Plot {
+        path: outputs.plot.clone(),
+        message,
+    })?;
+    write_atomic(&outputs.plot, svg.as_bytes())?;
+    Ok(outputs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(
+        load: (u32, u32),
+        outcome: OutcomeKind,
+        steps: u32,
+        distance: Option<f64>,
+    ) -> EventRecord {
+        EventRecord {
+            load: LoadPair::new(load.0, load.1),
+            outcome,
+            decision_steps: steps,
+            join_distance_m: distance,
+        }
+    }
+
+    fn sample() -> Vec<EventRecord> {
+        vec![
+            record((1000, 500), OutcomeKind::Success, 10, Some(12.0)),
+            record((500, 2000), OutcomeKind::Success, 4, Some(10.0)),
+            record((500, 2000), OutcomeKind::Success, 6, Some(14.0)),
+            record((500, 2000), OutcomeKind::Failure, 60, None),
+            record((500, 2000), OutcomeKind::Collision, 2, None),
+        ]
+    }
+
+    #[test]
+    fn stats_are_mean_and_sample_std() {
+        let s = Stats::of(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]);
+        assert_eq!(s.count, 8);
+        assert_eq!(s.mean, Some(5.0));
+        // Sum of squares 32, over n - 1 = 7.
+        assert!((s.std.unwrap() - (32.0f64 / 7.0).sqrt()).abs() < 1e-12);
+        assert_eq!(Stats::of(&[3.0]).std, None);
+        assert_eq!(Stats::of(&[3.0]).mean, Some(3.0));
+        assert_eq!(Stats::of(&[]).mean, None);
+    }
+
+    #[test]
+    fn summaries_group_by_load_and_rates_add_up() {
+        let summaries = summarize(&sample());
+        assert_eq!(summaries.len(), 2);
+        // Sorted by load pair: (500, 2000) before (1000, 500).
+        let heavy = &summaries[0];
+        assert_eq!(heavy.load, LoadPair::new(500, 2000));
+        assert_eq!(heavy.counts.total(), 4);
+        assert_eq!(heavy.rate(OutcomeKind::Success), Some(0.5));
+        assert_eq!(heavy.rate(OutcomeKind::Failure), Some(0.25));
+        assert_eq!(heavy.rate(OutcomeKind::Collision), Some(0.25));
+        assert_eq!(heavy.rate(OutcomeKind::Abandoned), Some(0.0));
+        let total: f64 = OutcomeKind::ALL
+            .iter()
+            .map(|&k| heavy.rate(k).unwrap())
+            .sum();
+        assert!((total - 1.0).abs() < 1e-12);
+        // Steps over all outcomes: (4 + 6 + 60 + 2) / 4 = 18.
+        assert_eq!(heavy.decision_steps.mean, Some(18.0));
+        // Distances over successes only: 10 and 14 -> mean 12, std sqrt(8).
+        assert_eq!(heavy.join_distance_m.count, 2);
+        assert_eq!(heavy.join_distance_m.mean, Some(12.0));
+        assert!((heavy.join_distance_m.std.unwrap() - 8f64.sqrt()).abs() < 1e-12);
+        let light = &summaries[1];
+        assert_eq!(light.counts.success, 1);
+        assert_eq!(light.join_distance_m.std, None);
+    }
+
+    #[test]
+    fn no_events_give_no_rates() {
+        assert!(summarize(&[]).is_empty());
+        assert_eq!(OutcomeCounts::default().rate(OutcomeKind::Success), None);
+    }
+
+    #[test]
+    fn csv_has_one_row_per_load_and_empty_missing_values() {
+        let csv = summary_csv(&summarize(&sample())).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 3);
+        assert!(lines[0].starts_with("load_mixed_veh_per_h,load_platoon_veh_per_h,events,success,"));
+        assert!(lines[1].starts_with("500,2000,4,2,1,1,0,0,0,0.5,0.25,0.25,0.0,0.0,0.0,18.0,"));
+        // One success: join distance mean 12, no std.
+        assert!(lines[2].ends_with(",12.0,"), "{}", lines[2]);
+        let events = events_csv(&sample()).unwrap();
+        assert_eq!(events.lines().nth(4), Some("500,2000,failure,60,"));
+    }
+
+    #[test]
+    fn markdown_table_shows_percentages_and_mean_std() {
+        let table = summary_markdown(&summarize(&sample()));
+        let rows: Vec<&str> = table.lines().collect();
+        assert_eq!(rows.len(), 4);
+        assert_eq!(
+            rows[2],
+            "| (500, 2000) | 4 | 50.0 % | 25.0 % | 25.0 % | 0.0 % | 0.0 % | 0.0 % | 18.0 ± 28.0 | 12.00 ± 2.83 |"
+        );
+    }
+
+    #[test]
+    fn outputs_are_written_atomically_and_replace_old_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("eval");
+        let records = sample();
+        let summaries = summarize(&records);
+        let outputs = write_eval_outputs(&out, &records, &summaries, &summaries, "test").unwrap();
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&outputs.summary_json).unwrap()).unwrap();
+        assert_eq!(json[0]["counts"]["success"], 2);
+        let svg = std::fs::read_to_string(&outputs.plot).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.contains("(500, 2000)") && svg.contains("collision")
+        );
+        // Second write replaces, and no temporary files are left behind.
+        write_eval_outputs(&out, &records[..1], &summarize(&records[..1]), &(), "test").unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&outputs.summary_json).unwrap(),
+            "null\n"
+        );
+        let mut names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            [
+                "events.csv",
+                "rates.svg",
+                "summary.csv",
+                "summary.json",
+                "summary.md"
+            ]
+        );
+    }
+}
