@@ -1,0 +1,309 @@
+//! Property tests: no message sequence, tick sequence or input value makes the
+//! controller, the shield, the longitudinal laws or the baseline panic, and every
+//! command stays within its contract.
+
+use controller::longitudinal::{acc, cacc, engine_lag, limit_command, LongitudinalParams};
+use controller::policy::Policy;
+use controller::shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
+use controller::{
+    Action, Baseline, Controller, ControllerConfig, JoinState, Message, Mlp, Observation,
+    Perception, PlatoonInfo, Reason, SensorRole, VehicleState,
+};
+use proptest::prelude::*;
+
+/// Any f32, NaN and infinities included, with plausible values over-represented.
+fn any_f32() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        4 => -50.0f32..2000.0,
+        1 => any::<f32>(),
+        1 => Just(f32::NAN),
+        1 => Just(f32::INFINITY),
+    ]
+}
+
+fn vehicle() -> impl Strategy<Value = VehicleState> {
+    (any_f32(), any_f32(), any_f32(), any_f32(), 0u8..4).prop_map(
+        |(position, speed, acceleration, length, lane)| VehicleState {
+            position,
+            speed,
+            acceleration,
+            length,
+            lane,
+        },
+    )
+}
+
+/// Vehicles near the joiner with plausible values, so that joins really happen.
+fn plausible_vehicle() -> impl Strategy<Value = VehicleState> {
+    (900.0f32..1100.0, 0.0f32..40.0, -3.0f32..3.0, 0u8..2).prop_map(
+        |(position, speed, acceleration, lane)| VehicleState {
+            position,
+            speed,
+            acceleration,
+            length: 4.0,
+            lane,
+        },
+    )
+}
+
+fn sensor_role() -> impl Strategy<Value = SensorRole> {
+    prop::sample::select(SensorRole::ALL.to_vec())
+}
+
+fn message() -> impl Strategy<Value = Message> {
+    let state = prop_oneof![3 => plausible_vehicle(), 1 => vehicle()];
+    let time = 0u64..5_000;
+    prop_oneof![
+        (time.clone(), state.clone())
+            .prop_map(|(time_ms, state)| Message::EgoState { time_ms, state }),
+        (time.clone(), sensor_role(), prop::option::of(state.clone())).prop_map(
+            |(time_ms, role, state)| Message::Sensor {
+                time_ms,
+                role,
+                state
+            }
+        ),
+        (
+            time.clone(),
+            0u32..40,
+            state,
+            0u32..4,
+            any::<u8>(),
+            any::<u8>()
+        )
+            .prop_map(|(time_ms, vehicle_id, state, platoon_id, index, size)| {
+                Message::V2v {
+                    time_ms,
+                    vehicle_id,
+                    state,
+                    platoon: PlatoonInfo {
+                        platoon_id,
+                        index: index % 10,
+                        size: size % 10,
+                    },
+                }
+            }),
+        (time.clone(), 0u32..4).prop_map(|(time_ms, platoon_id)| Message::JoinRequest {
+            time_ms,
+            platoon_id
+        }),
+        time.prop_map(|time_ms| Message::CancelJoin { time_ms }),
+    ]
+}
+
+/// A step of the run: a message, or a tick that advances the clock.
+#[derive(Debug, Clone)]
+enum Step {
+    Receive(Message),
+    Tick(u64),
+}
+
+fn steps() -> impl Strategy<Value = Vec<Step>> {
+    prop::collection::vec(
+        prop_oneof![
+            2 => message().prop_map(Step::Receive),
+            1 => (0u64..300).prop_map(Step::Tick),
+        ],
+        0..200,
+    )
+}
+
+fn shield_config() -> impl Strategy<Value = ShieldConfig> {
+    (
+        prop::sample::select(vec![
+            ShieldMode::Off,
+            ShieldMode::Veto,
+            ShieldMode::Substitute,
+        ]),
+        prop::sample::select(vec![RuleSet::Ttc, RuleSet::Rss, RuleSet::Both]),
+    )
+        .prop_map(|(mode, rules)| ShieldConfig {
+            mode,
+            rules,
+            ..ShieldConfig::DEFAULT
+        })
+}
+
+fn run<P: Policy>(controller: &mut Controller<P>, steps: &[Step]) -> Result<(), TestCaseError> {
+    let config = *controller.config();
+    let limits = config.longitudinal;
+    let mut now = 0u64;
+    for step in steps {
+        match step {
+            Step::Receive(message) => {
+                let _ = controller.receive(*message);
+            }
+            Step::Tick(dt) => {
+                now += dt;
+                let command = controller.tick(now);
+                prop_assert!(command.acceleration.is_finite());
+                prop_assert!(command.acceleration >= -limits.max_decel);
+                prop_assert!(command.acceleration <= limits.max_accel);
+                prop_assert_eq!(command.state, controller.state());
+                if let Some(lane) = command.lane_change {
+                    prop_assert_eq!(lane, config.road.platoon_lane);
+                    prop_assert_eq!(command.state, JoinState::ChangingLane);
+                    prop_assert!(!matches!(
+                        command.reason,
+                        Reason::Fallback(_) | Reason::Abandoned(_)
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    #[test]
+    fn controller_with_baseline_never_panics(steps in steps(), shield in shield_config()) {
+        let config = ControllerConfig { shield, ..ControllerConfig::DEFAULT };
+        let mut c = Controller::new(config, Baseline::default());
+        run(&mut c, &steps)?;
+    }
+
+    #[test]
+    fn controller_with_mlp_never_panics(steps in steps(), shield in shield_config(), seed in any::<u64>()) {
+        let config = ControllerConfig { shield, decision_every: 1, ..ControllerConfig::DEFAULT };
+        let mut c = Controller::new(config, Mlp::seeded(seed));
+        run(&mut c, &steps)?;
+    }
+
+    #[test]
+    fn shield_never_panics_and_substitutes_keep_the_lane(
+        ego in vehicle(),
+        others in prop::collection::vec(prop::option::of(vehicle()), 7),
+        shield in shield_config(),
+        action in 0usize..6,
+    ) {
+        let mut p = Perception::alone(ego);
+        for (role, v) in controller::Role::ALL.into_iter().zip(others) {
+            p.set(role, v);
+        }
+        let action = Action::from_index(action).unwrap();
+        match Shield::new(shield).filter(&p, action) {
+            ShieldOutcome::Substituted(a, _) => prop_assert!(a.keeps_lane()),
+            ShieldOutcome::Vetoed(_) => prop_assert_eq!(shield.mode, ShieldMode::Veto),
+            ShieldOutcome::Allowed => {}
+        }
+    }
+
+    #[test]
+    fn longitudinal_and_baseline_never_panic(
+        ego in vehicle(), front in vehicle(), leader in vehicle(),
+        a in any_f32(), b in any_f32(), obs in prop::collection::vec(any_f32(), 15),
+    ) {
+        let p = LongitudinalParams { max_jerk: 4.0, ..LongitudinalParams::DEFAULT };
+        let _ = acc(&ego, Some(&front), a, &p);
+        let _ = cacc(&ego, &front, &leader, &p);
+        let lagged = engine_lag(a, b, &p);
+        prop_assert!(lagged.is_nan() || (lagged >= -p.max_decel && lagged <= p.max_accel));
+        let _ = limit_command(a, b, &p);
+        let mut o = [0.0f32; 15];
+        o.copy_from_slice(&obs);
+        let _ = Baseline::default().decide(&Observation(o));
+    }
+}
+
+/// A consistent moving scene (joiner, a 3-car target platoon, the next platoon's leader),
+/// fed every 100 ms with random drops and corruptions: the controller gets deep into
+/// the state machine, and the command contract still holds on every tick.
+#[derive(Debug, Clone)]
+struct Scene {
+    ego_speed: f32,
+    target_offset: f32,
+    platoon_speed: f32,
+    lf_gap: f32,
+    lf_speed: f32,
+}
+
+fn scene() -> impl Strategy<Value = Scene> {
+    (
+        20.0f32..34.0,
+        -80.0f32..60.0,
+        25.0f32..34.0,
+        3.0f32..80.0,
+        25.0f32..40.0,
+    )
+        .prop_map(
+            |(ego_speed, target_offset, platoon_speed, lf_gap, lf_speed)| Scene {
+                ego_speed,
+                target_offset,
+                platoon_speed,
+                lf_gap,
+                lf_speed,
+            },
+        )
+}
+
+fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
+    VehicleState {
+        position,
+        speed,
+        acceleration: 0.0,
+        length: 4.0,
+        lane,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    #[test]
+    fn moving_scene_with_drops_and_corruption(
+        s in scene(),
+        drops in prop::collection::vec(0u8..20, 120),
+        shield in shield_config(),
+    ) {
+        let config = ControllerConfig { shield, ..ControllerConfig::DEFAULT };
+        let limits = config.longitudinal;
+        let mut c = Controller::new(config, Baseline::default());
+        let (mut ego_x, mut ego_v, mut ego_lane) = (1000.0f32, s.ego_speed, 0u8);
+        let mut tail_x = 1000.0 + s.target_offset;
+        let mut lf_x = tail_x - 4.0 - s.lf_gap;
+        for (tick, drop) in drops.iter().enumerate() {
+            let now = tick as u64 * 100;
+            if tick == 1 {
+                let _ = c.receive(Message::JoinRequest { time_ms: now, platoon_id: 1 });
+            }
+            let mut ego = car(ego_x, ego_v, ego_lane);
+            if *drop == 0 {
+                ego.speed = f32::NAN;
+            }
+            if *drop != 1 {
+                let _ = c.receive(Message::EgoState { time_ms: now, state: ego });
+            }
+            let pm = (ego_lane == 0).then(|| car(ego_x + 60.0, 27.0, 0));
+            let (pp, fp) = if tail_x > ego_x { (Some(car(tail_x, s.platoon_speed, 1)), Some(car(lf_x, s.lf_speed, 1))) } else { (None, Some(car(tail_x, s.platoon_speed, 1))) };
+            for (role, state) in SensorRole::ALL.into_iter().zip([pm, None, pp, fp]) {
+                if *drop != 2 {
+                    let _ = c.receive(Message::Sensor { time_ms: now, role, state });
+                }
+            }
+            if *drop != 3 {
+                for (id, x, speed, platoon_id, index, size) in [
+                    (10, tail_x + 20.0, s.platoon_speed, 1, 0, 3),
+                    (11, tail_x + 10.0, s.platoon_speed, 1, 1, 3),
+                    (12, tail_x, s.platoon_speed, 1, 2, 3),
+                    (20, lf_x, s.lf_speed, 2, 0, 1),
+                ] {
+                    let platoon = PlatoonInfo { platoon_id, index, size };
+                    let _ = c.receive(Message::V2v { time_ms: now, vehicle_id: id, state: car(x, speed, 1), platoon });
+                }
+            }
+            let command = c.tick(now);
+            prop_assert!(command.acceleration.is_finite());
+            prop_assert!(command.acceleration >= -limits.max_decel && command.acceleration <= limits.max_accel);
+            if command.lane_change.is_some() {
+                prop_assert_eq!(command.state, JoinState::ChangingLane);
+                ego_lane = 1; // the lane change completes at once, as in SUMO
+            }
+            ego_v = (ego_v + command.acceleration * 0.1).max(0.0);
+            ego_x += ego_v * 0.1;
+            tail_x += s.platoon_speed * 0.1;
+            lf_x += s.lf_speed * 0.1;
+        }
+    }
+}
