@@ -2,7 +2,12 @@
 //! controller, the shield, the longitudinal laws or the baseline panic, and every
 //! command stays within its contract.
 
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing, clippy::panic)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
 
 use controller::longitudinal::{acc, cacc, engine_lag, limit_command, LongitudinalParams};
 use controller::policy::Policy;
