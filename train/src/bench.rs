@@ -1,0 +1,263 @@
+//! Timing pieces of `train bench-env`: bare SUMO on the same scenario, and the arithmetic
+//! that turns raw durations into the figures the report prints.
+//!
+//! Bare SUMO is measured two ways, both on the scenario the environment runs (same load
+//! pair, same seed) for the same number of simulation steps:
+//! - through our TraCI client, stepping only (one round trip per step, no subscriptions):
+//!   the floor any TraCI-driven environment can reach; start-up is timed apart;
+//! - as a plain `sumo -c ... --end T` child process: SUMO's own speed, no socket at all,
+//!   start-up included (it cannot be separated from outside).
+//!
+//! The headline ratio is environment wall time over bare (TraCI) stepping time for the
+//! same simulated time: 1.0 would mean our side costs nothing, 2.0 that it costs as much as
+//! SUMO itself.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use sim_bridge::traci::{Client, SumoConfig};
+
+/// Bare SUMO could not be timed.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// The TraCI client failed.
+    #[error("bare SUMO via TraCI: {0}")]
+    Traci(#[from] sim_bridge::traci::Error),
+    /// The sumo binary is missing.
+    #[error(transparent)]
+    Find(#[from] sim_bridge::sumo::FindError),
+    /// The child process could not be run.
+    #[error("cannot run sumo: {0}")]
+    Spawn(std::io::Error),
+    /// The child process failed.
+    #[error("sumo exited with {status}: {stderr}")]
+    Exit {
+        /// Exit status.
+        status: String,
+        /// The end of its standard error.
+        stderr: String,
+    },
+}
+
+/// Bare SUMO stepped through TraCI.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BareTraciTiming {
+    /// Simulation steps run.
+    pub sim_steps: u64,
+    /// Spawn and connect, s.
+    pub startup_s: f64,
+    /// The stepping loop, s.
+    pub stepping_s: f64,
+}
+
+impl BareTraciTiming {
+    /// Simulation steps per second of the stepping loop.
+    pub fn steps_per_s(&self) -> f64 {
+        rate(self.sim_steps as f64, self.stepping_s)
+    }
+}
+
+/// `count / seconds`, 0 when no time passed (nothing to divide).
+pub fn rate(count: f64, seconds: f64) -> f64 {
+    if seconds > 0.0 {
+        count / seconds
+    } else {
+        0.0
+    }
+}
+
+/// Steps SUMO `sim_steps` times through TraCI with nothing else in the messages.
+pub fn time_bare_sumo_traci(
+    sumocfg: &Path,
+    seed: u64,
+    sim_steps: u64,
+) -> Result<BareTraciTiming, BenchError> {
+    let mut config = SumoConfig::new(sumocfg);
+    config.seed = seed;
+    // Time the simulation, not the writing of collision/braking warnings to the log.
+    config.no_warnings = true;
+    let start = Instant::now();
+    let mut client = Client::spawn(&config)?;
+    let started = Instant::now();
+    for _ in 0..sim_steps {
+        client.step()?;
+    }
+    let stepping = started.elapsed();
+    client.close()?;
+    Ok(BareTraciTiming {
+        sim_steps,
+        startup_s: (started - start).as_secs_f64(),
+        stepping_s: stepping.as_secs_f64(),
+    })
+}
+
+/// Runs `sumo -c sumocfg --end <sim_steps * step>` as a plain child process; the wall time
+/// of the whole run (start-up included).
+pub fn time_bare_sumo_process(
+    sumocfg: &Path,
+    seed: u64,
+    sim_steps: u64,
+    step_length_s: f64,
+) -> Result<Duration, BenchError> {
+    let sumo = sim_bridge::sumo::find_sumo()?;
+    let end = sim_steps as f64 * step_length_s;
+    let start = Instant::now();
+    let output = sim_bridge::sumo::command(&sumo)
+        .arg("-c")
+        .arg(sumocfg)
+        .args(["--end", &format!("{end}"), "--seed", &seed.to_string()])
+        .args(["--no-step-log", "true", "--no-warnings", "true"])
+        .output()
+        .map_err(BenchError::Spawn)?;
+    let elapsed = start.elapsed();
+    if output.status.success() {
+        Ok(elapsed)
+    } else {
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let tail: Vec<&str> = stderr.lines().rev().take(10).collect();
+        Err(BenchError::Exit {
+            status: output.status.to_string(),
+            stderr: tail.into_iter().rev().collect::<Vec<_>>().join("\n"),
+        })
+    }
+}
+
+/// Where one environment's time went, in seconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Breakdown {
+    /// Wall time of the run.
+    pub wall_s: f64,
+    /// Waiting for SUMO's replies (SUMO computing plus the socket).
+    pub sumo_s: f64,
+    /// Encoding and decoding TraCI messages.
+    pub traci_codec_s: f64,
+    /// World and environment logic.
+    pub env_logic_s: f64,
+    /// The rest: policy, bookkeeping of the benchmark, thread hand-over (wall minus the
+    /// three above, never negative).
+    pub other_s: f64,
+}
+
+impl Breakdown {
+    /// Splits `wall` given the three measured parts.
+    pub fn new(wall: Duration, sumo: Duration, codec: Duration, env_logic: Duration) -> Self {
+        let measured = sumo + codec + env_logic;
+        Breakdown {
+            wall_s: wall.as_secs_f64(),
+            sumo_s: sumo.as_secs_f64(),
+            traci_codec_s: codec.as_secs_f64(),
+            env_logic_s: env_logic.as_secs_f64(),
+            other_s: wall.saturating_sub(measured).as_secs_f64(),
+        }
+    }
+
+    /// Shares of the wall time: (sumo, codec, env logic, other).
+    pub fn shares(&self) -> (f64, f64, f64, f64) {
+        let share = |part: f64| rate(part, self.wall_s);
+        (
+            share(self.sumo_s),
+            share(self.traci_codec_s),
+            share(self.env_logic_s),
+            share(self.other_s),
+        )
+    }
+}
+
+/// Environment figures against bare SUMO.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Comparison {
+    /// Decision steps per second of the environment(s), all together.
+    pub env_decision_steps_per_s: f64,
+    /// Simulation steps per second of one environment.
+    pub env_sim_steps_per_s: f64,
+    /// Bare SUMO (TraCI stepping) simulation steps per second.
+    pub bare_sim_steps_per_s: f64,
+    /// Bare SUMO in decision steps per second (5 simulation steps each): the ceiling.
+    pub bare_decision_steps_per_s: f64,
+    /// One environment's wall time over bare stepping time for the same simulated time.
+    pub env_over_bare_time: f64,
+}
+
+impl Comparison {
+    /// `env_wall` ran `env_sim_steps` (one environment) and, with all environments,
+    /// `decision_steps`; bare SUMO stepped `bare.sim_steps`.
+    pub fn new(
+        decision_steps: u64,
+        env_sim_steps: u64,
+        env_wall: Duration,
+        bare: &BareTraciTiming,
+        steps_per_decision: u32,
+    ) -> Self {
+        let env_wall_s = env_wall.as_secs_f64();
+        let env_sim_steps_per_s = rate(env_sim_steps as f64, env_wall_s);
+        let bare_sim_steps_per_s = bare.steps_per_s();
+        Comparison {
+            env_decision_steps_per_s: rate(decision_steps as f64, env_wall_s),
+            env_sim_steps_per_s,
+            bare_sim_steps_per_s,
+            bare_decision_steps_per_s: rate(bare_sim_steps_per_s, f64::from(steps_per_decision)),
+            env_over_bare_time: rate(bare_sim_steps_per_s, env_sim_steps_per_s),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn breakdown_splits_wall_time() {
+        let b = Breakdown::new(
+            Duration::from_millis(1000),
+            Duration::from_millis(500),
+            Duration::from_millis(100),
+            Duration::from_millis(250),
+        );
+        assert!((b.other_s - 0.15).abs() < 1e-9);
+        let (sumo, codec, logic, other) = b.shares();
+        assert!((sumo - 0.5).abs() < 1e-9 && (codec - 0.1).abs() < 1e-9);
+        assert!((logic - 0.25).abs() < 1e-9 && (other - 0.15).abs() < 1e-9);
+        // Measured parts over the wall (clock granularity) leave no negative rest.
+        let over = Breakdown::new(
+            Duration::from_millis(10),
+            Duration::from_millis(11),
+            Duration::ZERO,
+            Duration::ZERO,
+        );
+        assert_eq!(over.other_s, 0.0);
+    }
+
+    #[test]
+    fn comparison_against_bare_sumo() {
+        // Bare: 12000 steps in 2 s = 6000 steps/s = 1200 decision steps/s.
+        let bare = BareTraciTiming {
+            sim_steps: 12_000,
+            startup_s: 0.3,
+            stepping_s: 2.0,
+        };
+        // Env: 12000 sim steps and 2000 decision steps in 4 s.
+        let c = Comparison::new(2000, 12_000, Duration::from_secs(4), &bare, 5);
+        assert_eq!(c.bare_sim_steps_per_s, 6000.0);
+        assert_eq!(c.bare_decision_steps_per_s, 1200.0);
+        assert_eq!(c.env_decision_steps_per_s, 500.0);
+        assert_eq!(c.env_sim_steps_per_s, 3000.0);
+        assert_eq!(c.env_over_bare_time, 2.0);
+        assert_eq!(rate(5.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn bare_sumo_runs_on_the_real_scenario() {
+        use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
+        let scenario = Scenario::generate(&ScenarioConfig {
+            load: LoadPair::new(1000, 1000),
+            ..ScenarioConfig::default()
+        })
+        .unwrap();
+        let traci = time_bare_sumo_traci(&scenario.files().sumocfg, 3, 600).unwrap();
+        assert_eq!(traci.sim_steps, 600);
+        assert!(traci.stepping_s > 0.0 && traci.steps_per_s() > 0.0);
+        let process = time_bare_sumo_process(&scenario.files().sumocfg, 3, 600, 0.1).unwrap();
+        assert!(process > Duration::ZERO);
+    }
+}
