@@ -1,6 +1,14 @@
 //! The MLP against an independent pure-Python reference (`fixtures/mlp_reference.py`):
 //! same f32 parameters and inputs, forward pass in double precision there.
 
+// A failing test panics; that is its job.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+
 use controller::mlp::{Mlp, Normalisation, LAYER_SIZES};
 use controller::policy::Policy;
 use controller::{Observation, OBSERVATION_LEN};
