@@ -24,6 +24,14 @@ pub trait Policy {
     fn decide(&self, observation: &Observation) -> Decision;
 }
 
+/// A shared reference decides like the policy it points to, so one network can serve
+/// several controllers or environments without a copy of its weights.
+impl<P: Policy + ?Sized> Policy for &P {
+    fn decide(&self, observation: &Observation) -> Decision {
+        (**self).decide(observation)
+    }
+}
+
 /// The index of the largest value, ties to the lowest index; NaN entries are never
 /// chosen unless every entry is NaN (then index 0).
 pub fn argmax(values: &[f32; ACTION_COUNT]) -> usize {

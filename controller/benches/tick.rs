@@ -1,0 +1,149 @@
+//! One full controller tick with a policy decision (observation, MLP forward pass,
+//! shield, command), plus a tick between decisions and the shield alone.
+//! Run: `cargo bench -p controller --bench tick`.
+
+use controller::policy::Policy;
+use controller::shield::{RuleSet, Shield, ShieldConfig, ShieldMode};
+use controller::{
+    Action, Baseline, Controller, ControllerConfig, JoinState, Message, Mlp, Perception,
+    PlatoonInfo, Role, SensorRole, VehicleState,
+};
+use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
+
+fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
+    VehicleState {
+        position,
+        speed,
+        acceleration: 0.0,
+        length: 4.0,
+        lane,
+    }
+}
+
+/// A controller in Joining, fed a full scene at t = 0, whose next tick decides.
+fn ready_to_decide<P: Policy + Clone>(policy: P, config: ControllerConfig) -> Controller<P> {
+    let mut c = Controller::new(config, policy);
+    let ego = car(1000.0, 28.0, 0);
+    let sensors = [
+        Some(car(1040.0, 27.0, 0)),
+        Some(car(970.0, 28.0, 0)),
+        Some(car(1012.0, 31.0, 1)),
+        Some(car(975.0, 31.5, 1)),
+    ];
+    let info = |platoon_id, index, size| PlatoonInfo {
+        platoon_id,
+        index,
+        size,
+    };
+    let beacons = [
+        (10, car(1032.0, 31.0, 1), info(7, 0, 3)),
+        (11, car(1022.0, 31.0, 1), info(7, 1, 3)),
+        (12, car(1012.0, 31.0, 1), info(7, 2, 3)),
+        (20, car(975.0, 31.5, 1), info(8, 0, 4)),
+    ];
+    let feed = |c: &mut Controller<P>, t: u64| {
+        let _ = c.receive(Message::EgoState {
+            time_ms: t,
+            state: ego,
+        });
+        for (role, state) in SensorRole::ALL.into_iter().zip(sensors) {
+            let _ = c.receive(Message::Sensor {
+                time_ms: t,
+                role,
+                state,
+            });
+        }
+        for (vehicle_id, state, platoon) in beacons {
+            let _ = c.receive(Message::V2v {
+                time_ms: t,
+                vehicle_id,
+                state,
+                platoon,
+            });
+        }
+    };
+    feed(&mut c, 0);
+    let _ = c.receive(Message::JoinRequest {
+        time_ms: 0,
+        platoon_id: 7,
+    });
+    c
+}
+
+fn tick(c: &mut Criterion) {
+    let config = ControllerConfig::DEFAULT;
+    let mut group = c.benchmark_group("controller");
+
+    // The controller borrows the network: cloning the controller for each sample then
+    // copies its 1.5 KB of state, not the 35 KB of weights, which stay warm in cache.
+    let network = Mlp::seeded(7);
+    let mlp = ready_to_decide(&network, config);
+    // Make sure the benchmarked tick really is a decision.
+    let mut probe = mlp.clone();
+    let first = probe.tick(0);
+    assert!(matches!(
+        first.state,
+        JoinState::Joining | JoinState::ChangingLane
+    ));
+    group.bench_function("tick_decision_mlp", |b| {
+        b.iter_batched_ref(
+            || mlp.clone(),
+            |c| c.tick(black_box(0)),
+            BatchSize::SmallInput,
+        )
+    });
+
+    let substitute = ControllerConfig {
+        shield: ShieldConfig {
+            mode: ShieldMode::Substitute,
+            rules: RuleSet::Both,
+            ..ShieldConfig::DEFAULT
+        },
+        ..config
+    };
+    let mlp_both = ready_to_decide(&network, substitute);
+    group.bench_function("tick_decision_mlp_substitute_both_rules", |b| {
+        b.iter_batched_ref(
+            || mlp_both.clone(),
+            |c| c.tick(black_box(0)),
+            BatchSize::SmallInput,
+        )
+    });
+
+    let baseline = ready_to_decide(Baseline::default(), config);
+    group.bench_function("tick_decision_baseline", |b| {
+        b.iter_batched_ref(
+            || baseline.clone(),
+            |c| c.tick(black_box(0)),
+            BatchSize::SmallInput,
+        )
+    });
+
+    // Between decisions: the tick after a decision holds the action.
+    let mut holding = ready_to_decide(Baseline::default(), config);
+    let _ = holding.tick(0);
+    group.bench_function("tick_holding", |b| {
+        b.iter_batched_ref(
+            || holding.clone(),
+            |c| c.tick(black_box(100)),
+            BatchSize::SmallInput,
+        )
+    });
+
+    let mut p = Perception::alone(car(1000.0, 28.0, 0));
+    p.set(Role::Target, Some(car(1012.0, 31.0, 1)));
+    p.set(Role::FollowingLeader, Some(car(975.0, 35.0, 1)));
+    p.set(Role::FollowerMixed, Some(car(990.0, 33.0, 0)));
+    let veto = Shield::new(ShieldConfig::DEFAULT);
+    group.bench_function("shield_filter_ttc", |b| {
+        b.iter(|| veto.filter(black_box(&p), black_box(Action::ChangeLane)))
+    });
+    let sub = Shield::new(substitute.shield);
+    group.bench_function("shield_filter_substitute_both", |b| {
+        b.iter(|| sub.filter(black_box(&p), black_box(Action::Brake1)))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, tick);
+criterion_main!(benches);
