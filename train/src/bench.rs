@@ -8,9 +8,9 @@
 //! - as a plain `sumo -c ... --end T` child process: SUMO's own speed, no socket at all,
 //!   start-up included (it cannot be separated from outside).
 //!
-//! The headline ratio is environment wall time over bare (TraCI) stepping time for the
-//! same simulated time: 1.0 would mean our side costs nothing, 2.0 that it costs as much as
-//! SUMO itself.
+//! The headline ratio is environment wall time over bare SUMO's (TraCI, start-up plus
+//! stepping) for the same simulated time: 1.0 would mean our side costs nothing, 2.0 that
+//! it costs as much as SUMO itself.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -124,43 +124,54 @@ pub fn time_bare_sumo_process(
 }
 
 /// Where one environment's time went, in seconds.
+///
+/// The environment measures its TraCI round trips as a whole (SUMO computing, the socket,
+/// our encoding and decoding). SUMO's own share is estimated by bare SUMO stepping the same
+/// number of steps through TraCI with empty messages; the rest of the round-trip time is
+/// the exchange (subscriptions, commands, their bytes) that the environment adds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Breakdown {
     /// Wall time of the run.
     pub wall_s: f64,
-    /// Waiting for SUMO's replies (SUMO computing plus the socket).
-    pub sumo_s: f64,
-    /// Encoding and decoding TraCI messages.
-    pub traci_codec_s: f64,
-    /// World and environment logic.
-    pub env_logic_s: f64,
-    /// The rest: policy, bookkeeping of the benchmark, thread hand-over (wall minus the
-    /// three above, never negative).
+    /// Inside TraCI round trips.
+    pub traci_s: f64,
+    /// Of that, SUMO simulating (bare stepping time, capped at the round-trip time).
+    pub sumo_estimate_s: Option<f64>,
+    /// Of that, the rest: the exchange our messages add.
+    pub exchange_estimate_s: Option<f64>,
+    /// World bookkeeping (platoons, joiner selection, perception).
+    pub world_s: f64,
+    /// Environment logic (shield, observation, reward, events) and SUMO start-up.
+    pub env_s: f64,
+    /// The rest: policy, the benchmark loop, thread hand-over (never negative).
     pub other_s: f64,
 }
 
 impl Breakdown {
-    /// Splits `wall` given the three measured parts.
-    pub fn new(wall: Duration, sumo: Duration, codec: Duration, env_logic: Duration) -> Self {
-        let measured = sumo + codec + env_logic;
+    /// Splits `wall` given the measured parts and, if timed, bare SUMO's stepping time for
+    /// the same number of steps.
+    pub fn new(
+        wall: Duration,
+        traci: Duration,
+        world: Duration,
+        env: Duration,
+        bare_stepping: Option<Duration>,
+    ) -> Self {
+        let sumo = bare_stepping.map(|bare| bare.min(traci));
         Breakdown {
             wall_s: wall.as_secs_f64(),
-            sumo_s: sumo.as_secs_f64(),
-            traci_codec_s: codec.as_secs_f64(),
-            env_logic_s: env_logic.as_secs_f64(),
-            other_s: wall.saturating_sub(measured).as_secs_f64(),
+            traci_s: traci.as_secs_f64(),
+            sumo_estimate_s: sumo.map(|d| d.as_secs_f64()),
+            exchange_estimate_s: sumo.map(|d| (traci - d).as_secs_f64()),
+            world_s: world.as_secs_f64(),
+            env_s: env.as_secs_f64(),
+            other_s: wall.saturating_sub(traci + world + env).as_secs_f64(),
         }
     }
 
-    /// Shares of the wall time: (sumo, codec, env logic, other).
-    pub fn shares(&self) -> (f64, f64, f64, f64) {
-        let share = |part: f64| rate(part, self.wall_s);
-        (
-            share(self.sumo_s),
-            share(self.traci_codec_s),
-            share(self.env_logic_s),
-            share(self.other_s),
-        )
+    /// `part` as a share of the wall time.
+    pub fn share(&self, part: f64) -> f64 {
+        rate(part, self.wall_s)
     }
 }
 
@@ -169,19 +180,21 @@ impl Breakdown {
 pub struct Comparison {
     /// Decision steps per second of the environment(s), all together.
     pub env_decision_steps_per_s: f64,
-    /// Simulation steps per second of one environment.
+    /// Simulation steps per second of one environment (start-up and warm-up included).
     pub env_sim_steps_per_s: f64,
-    /// Bare SUMO (TraCI stepping) simulation steps per second.
+    /// Bare SUMO (TraCI stepping) simulation steps per second, start-up excluded.
     pub bare_sim_steps_per_s: f64,
-    /// Bare SUMO in decision steps per second (5 simulation steps each): the ceiling.
+    /// Bare SUMO in decision steps per second (one per `steps_per_decision` simulation
+    /// steps): the ceiling of one environment.
     pub bare_decision_steps_per_s: f64,
-    /// One environment's wall time over bare stepping time for the same simulated time.
+    /// One environment's wall time over bare SUMO's (start-up plus stepping) for the same
+    /// simulated time.
     pub env_over_bare_time: f64,
 }
 
 impl Comparison {
-    /// `env_wall` ran `env_sim_steps` (one environment) and, with all environments,
-    /// `decision_steps`; bare SUMO stepped `bare.sim_steps`.
+    /// `env_wall` ran `env_sim_steps` in one environment and `decision_steps` over all
+    /// environments; `bare` stepped the same number of simulation steps.
     pub fn new(
         decision_steps: u64,
         env_sim_steps: u64,
@@ -190,14 +203,13 @@ impl Comparison {
         steps_per_decision: u32,
     ) -> Self {
         let env_wall_s = env_wall.as_secs_f64();
-        let env_sim_steps_per_s = rate(env_sim_steps as f64, env_wall_s);
         let bare_sim_steps_per_s = bare.steps_per_s();
         Comparison {
             env_decision_steps_per_s: rate(decision_steps as f64, env_wall_s),
-            env_sim_steps_per_s,
+            env_sim_steps_per_s: rate(env_sim_steps as f64, env_wall_s),
             bare_sim_steps_per_s,
             bare_decision_steps_per_s: rate(bare_sim_steps_per_s, f64::from(steps_per_decision)),
-            env_over_bare_time: rate(bare_sim_steps_per_s, env_sim_steps_per_s),
+            env_over_bare_time: rate(env_wall_s, bare.startup_s + bare.stepping_s),
         }
     }
 }
@@ -208,40 +220,36 @@ mod tests {
 
     #[test]
     fn breakdown_splits_wall_time() {
-        let b = Breakdown::new(
-            Duration::from_millis(1000),
-            Duration::from_millis(500),
-            Duration::from_millis(100),
-            Duration::from_millis(250),
-        );
+        let ms = Duration::from_millis;
+        let b = Breakdown::new(ms(1000), ms(600), ms(100), ms(150), Some(ms(450)));
         assert!((b.other_s - 0.15).abs() < 1e-9);
-        let (sumo, codec, logic, other) = b.shares();
-        assert!((sumo - 0.5).abs() < 1e-9 && (codec - 0.1).abs() < 1e-9);
-        assert!((logic - 0.25).abs() < 1e-9 && (other - 0.15).abs() < 1e-9);
+        assert_eq!(b.sumo_estimate_s, Some(0.45));
+        assert!((b.exchange_estimate_s.unwrap() - 0.15).abs() < 1e-9);
+        assert!((b.share(b.traci_s) - 0.6).abs() < 1e-9);
+        // Bare stepping slower than the round trips (noise): SUMO's share is capped.
+        let capped = Breakdown::new(ms(1000), ms(400), ms(0), ms(0), Some(ms(450)));
+        assert_eq!(capped.sumo_estimate_s, Some(0.4));
+        assert_eq!(capped.exchange_estimate_s, Some(0.0));
         // Measured parts over the wall (clock granularity) leave no negative rest.
-        let over = Breakdown::new(
-            Duration::from_millis(10),
-            Duration::from_millis(11),
-            Duration::ZERO,
-            Duration::ZERO,
-        );
+        let over = Breakdown::new(ms(10), ms(11), ms(0), ms(0), None);
         assert_eq!(over.other_s, 0.0);
+        assert_eq!(over.sumo_estimate_s, None);
     }
 
     #[test]
     fn comparison_against_bare_sumo() {
-        // Bare: 12000 steps in 2 s = 6000 steps/s = 1200 decision steps/s.
+        // Bare: 0.5 s start-up, 12000 steps in 2 s = 6000 steps/s = 1200 decision steps/s.
         let bare = BareTraciTiming {
             sim_steps: 12_000,
-            startup_s: 0.3,
+            startup_s: 0.5,
             stepping_s: 2.0,
         };
-        // Env: 12000 sim steps and 2000 decision steps in 4 s.
-        let c = Comparison::new(2000, 12_000, Duration::from_secs(4), &bare, 5);
+        // Env: 12000 sim steps and 2000 decision steps in 5 s.
+        let c = Comparison::new(2000, 12_000, Duration::from_secs(5), &bare, 5);
         assert_eq!(c.bare_sim_steps_per_s, 6000.0);
         assert_eq!(c.bare_decision_steps_per_s, 1200.0);
-        assert_eq!(c.env_decision_steps_per_s, 500.0);
-        assert_eq!(c.env_sim_steps_per_s, 3000.0);
+        assert_eq!(c.env_decision_steps_per_s, 400.0);
+        assert_eq!(c.env_sim_steps_per_s, 2400.0);
         assert_eq!(c.env_over_bare_time, 2.0);
         assert_eq!(rate(5.0, 0.0), 0.0);
     }

@@ -7,9 +7,11 @@
 //! Every file is written atomically: into a temporary file in the same folder, then renamed,
 //! so a reader never sees half a file and an interrupted run leaves the old one intact.
 //!
-//! Choices: rates are shares of all events of a load pair, every outcome included (also
-//! simulator faults and events cut off when the run ended), so the rates of a row add up
-//! to 1. Standard deviations are sample deviations (n - 1) and absent below two values.
+//! Choices: rates are shares of the finished events of a load pair, simulator faults
+//! included (SPEC section 5: counted, never dropped), so the five rates of a row add up to
+//! 1. Events cut off because an episode or the run ended are counted and shown, but they
+//! are an artefact of the episode length, not an outcome of the policy, so they are kept
+//! out of the rates. Standard deviations are sample deviations (n - 1) and absent below two values.
 //! Join distances are over successes only: no other outcome has one.
 
 use std::io::Write as _;
@@ -45,6 +47,15 @@ impl OutcomeKind {
         OutcomeKind::Abandoned,
         OutcomeKind::Fault,
         OutcomeKind::Interrupted,
+    ];
+
+    /// The kinds that are outcomes of a finished event (rates are shares of these).
+    pub const FINISHED: [OutcomeKind; 5] = [
+        OutcomeKind::Success,
+        OutcomeKind::Failure,
+        OutcomeKind::Collision,
+        OutcomeKind::Abandoned,
+        OutcomeKind::Fault,
     ];
 
     /// Lower-case name used in files.
@@ -151,15 +162,20 @@ impl OutcomeCounts {
         *slot += 1;
     }
 
-    /// All events.
-    pub fn total(&self) -> u64 {
-        OutcomeKind::ALL.iter().map(|&kind| self.get(kind)).sum()
+    /// Events that ended in an outcome (all but the interrupted ones).
+    pub fn finished(&self) -> u64 {
+        OutcomeKind::FINISHED
+            .iter()
+            .map(|&kind| self.get(kind))
+            .sum()
     }
 
-    /// Share of `kind` among all events; `None` without events.
+    /// Share of `kind` among the finished events; `None` without any, and for
+    /// [`OutcomeKind::Interrupted`].
     pub fn rate(&self, kind: OutcomeKind) -> Option<f64> {
-        let total = self.total();
-        (total > 0).then(|| self.get(kind) as f64 / total as f64)
+        let finished = self.finished();
+        (finished > 0 && kind != OutcomeKind::Interrupted)
+            .then(|| self.get(kind) as f64 / finished as f64)
     }
 }
 
@@ -170,7 +186,7 @@ pub struct LoadSummary {
     pub load: LoadPair,
     /// Events per outcome.
     pub counts: OutcomeCounts,
-    /// Decision steps per event, all outcomes.
+    /// Decision steps per finished event, all outcomes.
     pub decision_steps: Stats,
     /// Join distance over successes, m.
     pub join_distance_m: Stats,
@@ -196,7 +212,9 @@ pub fn summarize(records: &[EventRecord]) -> Vec<LoadSummary> {
             let mut distances = Vec::new();
             for record in records.iter().filter(|r| r.load == load) {
                 counts.add(record.outcome);
-                steps.push(f64::from(record.decision_steps));
+                if record.outcome != OutcomeKind::Interrupted {
+                    steps.push(f64::from(record.decision_steps));
+                }
                 if record.outcome == OutcomeKind::Success {
                     distances.extend(record.join_distance_m);
                 }
@@ -216,6 +234,7 @@ pub fn summarize(records: &[EventRecord]) -> Vec<LoadSummary> {
 struct SummaryRow {
     load_mixed_veh_per_h: u32,
     load_platoon_veh_per_h: u32,
+    /// Finished events (the denominator of the rates).
     events: u64,
     success: u64,
     failure: u64,
@@ -228,7 +247,6 @@ struct SummaryRow {
     collision_rate: Option<f64>,
     abandonment_rate: Option<f64>,
     fault_rate: Option<f64>,
-    interrupted_rate: Option<f64>,
     decision_steps_mean: Option<f64>,
     decision_steps_std: Option<f64>,
     join_distance_mean_m: Option<f64>,
@@ -240,7 +258,7 @@ impl From<&LoadSummary> for SummaryRow {
         SummaryRow {
             load_mixed_veh_per_h: s.load.mixed_veh_per_h,
             load_platoon_veh_per_h: s.load.platoon_veh_per_h,
-            events: s.counts.total(),
+            events: s.counts.finished(),
             success: s.counts.success,
             failure: s.counts.failure,
             collision: s.counts.collision,
@@ -252,7 +270,6 @@ impl From<&LoadSummary> for SummaryRow {
             collision_rate: s.rate(OutcomeKind::Collision),
             abandonment_rate: s.rate(OutcomeKind::Abandoned),
             fault_rate: s.rate(OutcomeKind::Fault),
-            interrupted_rate: s.rate(OutcomeKind::Interrupted),
             decision_steps_mean: s.decision_steps.mean,
             decision_steps_std: s.decision_steps.std,
             join_distance_mean_m: s.join_distance_m.mean,
@@ -355,22 +372,22 @@ fn mean_std(stats: &Stats, decimals: usize) -> String {
 /// The markdown table: one row per load pair.
 pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
     let mut table = String::from(
-        "| load (mixed, platoon) veh/h | events | success | failure | collision | abandoned | fault | interrupted | decision steps / event | join distance (m) |\n\
+        "| load (mixed, platoon) veh/h | events | success | failure | collision | abandoned | fault | decision steps / event | join distance (m) | interrupted |\n\
          |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in summaries {
         table.push_str(&format!(
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             s.load,
-            s.counts.total(),
+            s.counts.finished(),
             percent(s.rate(OutcomeKind::Success)),
             percent(s.rate(OutcomeKind::Failure)),
             percent(s.rate(OutcomeKind::Collision)),
             percent(s.rate(OutcomeKind::Abandoned)),
             percent(s.rate(OutcomeKind::Fault)),
-            percent(s.rate(OutcomeKind::Interrupted)),
             mean_std(&s.decision_steps, 1),
             mean_std(&s.join_distance_m, 2),
+            s.counts.interrupted,
         ));
     }
     table
@@ -397,13 +414,12 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
 pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, String> {
     use plotters::prelude::*;
 
-    const COLOURS: [RGBColor; 6] = [
+    const COLOURS: [RGBColor; 5] = [
         RGBColor(46, 139, 87),
         RGBColor(230, 159, 0),
         RGBColor(213, 44, 44),
         RGBColor(120, 120, 200),
         RGBColor(90, 90, 90),
-        RGBColor(190, 190, 190),
     ];
     let mut svg = String::new();
     {
@@ -435,9 +451,9 @@ pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, Strin
             .x_desc("load (mixed, platoon) veh/h")
             .draw()
             .map_err(|e| e.to_string())?;
-        for (kind, colour) in OutcomeKind::ALL.iter().zip(COLOURS) {
+        for (kind, colour) in OutcomeKind::FINISHED.iter().zip(COLOURS) {
             let rectangles = summaries.iter().enumerate().map(|(i, s)| {
-                let below: f64 = OutcomeKind::ALL
+                let below: f64 = OutcomeKind::FINISHED
                     .iter()
                     .take_while(|k| *k != kind)
                     .map(|&k| s.rate(k).unwrap_or(0.0))
@@ -546,6 +562,7 @@ mod tests {
             record((500, 2000), OutcomeKind::Success, 6, Some(14.0)),
             record((500, 2000), OutcomeKind::Failure, 60, None),
             record((500, 2000), OutcomeKind::Collision, 2, None),
+            record((500, 2000), OutcomeKind::Interrupted, 30, None),
         ]
     }
 
@@ -568,17 +585,19 @@ mod tests {
         // Sorted by load pair: (500, 2000) before (1000, 500).
         let heavy = &summaries[0];
         assert_eq!(heavy.load, LoadPair::new(500, 2000));
-        assert_eq!(heavy.counts.total(), 4);
+        assert_eq!(heavy.counts.finished(), 4);
+        assert_eq!(heavy.counts.interrupted, 1);
+        assert_eq!(heavy.rate(OutcomeKind::Interrupted), None);
         assert_eq!(heavy.rate(OutcomeKind::Success), Some(0.5));
         assert_eq!(heavy.rate(OutcomeKind::Failure), Some(0.25));
         assert_eq!(heavy.rate(OutcomeKind::Collision), Some(0.25));
         assert_eq!(heavy.rate(OutcomeKind::Abandoned), Some(0.0));
-        let total: f64 = OutcomeKind::ALL
+        let total: f64 = OutcomeKind::FINISHED
             .iter()
             .map(|&k| heavy.rate(k).unwrap())
             .sum();
         assert!((total - 1.0).abs() < 1e-12);
-        // Steps over all outcomes: (4 + 6 + 60 + 2) / 4 = 18.
+        // Steps over the finished events: (4 + 6 + 60 + 2) / 4 = 18.
         assert_eq!(heavy.decision_steps.mean, Some(18.0));
         // Distances over successes only: 10 and 14 -> mean 12, std sqrt(8).
         assert_eq!(heavy.join_distance_m.count, 2);
@@ -601,7 +620,7 @@ mod tests {
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines.len(), 3);
         assert!(lines[0].starts_with("load_mixed_veh_per_h,load_platoon_veh_per_h,events,success,"));
-        assert!(lines[1].starts_with("500,2000,4,2,1,1,0,0,0,0.5,0.25,0.25,0.0,0.0,0.0,18.0,"));
+        assert!(lines[1].starts_with("500,2000,4,2,1,1,0,0,1,0.5,0.25,0.25,0.0,0.0,18.0,"));
         // One success: join distance mean 12, no std.
         assert!(lines[2].ends_with(",12.0,"), "{}", lines[2]);
         let events = events_csv(&sample()).unwrap();
@@ -615,7 +634,7 @@ mod tests {
         assert_eq!(rows.len(), 4);
         assert_eq!(
             rows[2],
-            "| (500, 2000) | 4 | 50.0 % | 25.0 % | 25.0 % | 0.0 % | 0.0 % | 0.0 % | 18.0 ± 28.0 | 12.00 ± 2.83 |"
+            "| (500, 2000) | 4 | 50.0 % | 25.0 % | 25.0 % | 0.0 % | 0.0 % | 18.0 ± 28.0 | 12.00 ± 2.83 | 1 |"
         );
     }
 
