@@ -4,5 +4,6 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod env;
 pub mod report;
 pub mod reward;

@@ -511,7 +511,7 @@ impl World {
             self.cfg.road.platoon_lane,
             ego.position,
             true,
-            j.joiner,
+            &[j.joiner],
         );
         Some(match (leader, target) {
             (Some((slot, t)), _) if slot == j.target => BehindTarget(t.position - ego.position),
@@ -541,8 +541,8 @@ impl World {
             _ if on_platoon_lane => {
                 // Split a platoon the joiner cut into, so nobody is fed "through" it.
                 let lane = self.cfg.road.platoon_lane;
-                let ahead = nearest_on_lane(&self.fleet, lane, state.position, true, j.joiner);
-                let behind = nearest_on_lane(&self.fleet, lane, state.position, false, j.joiner);
+                let ahead = nearest_on_lane(&self.fleet, lane, state.position, true, &[j.joiner]);
+                let behind = nearest_on_lane(&self.fleet, lane, state.position, false, &[j.joiner]);
                 if let (Some((a, _)), Some((b, _))) = (ahead, behind) {
                     let pa = self.fleet.vehicle(a).and_then(|v| v.platoon);
                     let pb = self.fleet.vehicle(b).and_then(|v| v.platoon);

@@ -87,17 +87,17 @@ pub fn choose_join(
 }
 
 /// The nearest live vehicle on `lane` strictly ahead of (`ahead`) or at/behind position `x`,
-/// other than `except`.
+/// other than those in `except`.
 pub fn nearest_on_lane(
     fleet: &Fleet,
     lane: u8,
     x: f32,
     ahead: bool,
-    except: Slot,
+    except: &[Slot],
 ) -> Option<(Slot, VehicleState)> {
     let mut best: Option<(Slot, VehicleState)> = None;
     for (slot, v) in fleet.live() {
-        if slot == except || v.state.lane != lane {
+        if except.contains(&slot) || v.state.lane != lane {
             continue;
         }
         let p = v.state.position;
@@ -132,7 +132,7 @@ pub fn perceive(
 ) -> Option<Perception> {
     let ego = *fleet.state(joiner)?;
     let x = ego.position;
-    let near = |lane, ahead| nearest_on_lane(fleet, lane, x, ahead, joiner).map(|(_, s)| s);
+    let near = |lane, ahead| nearest_on_lane(fleet, lane, x, ahead, &[joiner]).map(|(_, s)| s);
     let target_state = fleet.state(target).copied();
     let target_leader = fleet
         .platoon(target_platoon)
@@ -140,8 +140,13 @@ pub fn perceive(
         .and_then(|l| fleet.state(l))
         .copied();
     let following_leader = target_state.and_then(|t| {
-        let (behind, state) =
-            nearest_on_lane(fleet, rules.platoon_lane, t.position, false, target)?;
+        let (behind, state) = nearest_on_lane(
+            fleet,
+            rules.platoon_lane,
+            t.position,
+            false,
+            &[target, joiner],
+        )?;
         let leader = fleet
             .vehicle(behind)
             .and_then(|v| v.platoon)
@@ -296,6 +301,17 @@ mod tests {
         assert_eq!(p.target, Some(at(s[2])));
         assert_eq!(p.target_leader, Some(at(s[0])));
         assert_eq!(p.following_leader, Some(at(s[3])), "B's leader follows A");
+    }
+
+    #[test]
+    fn joiner_on_the_platoon_lane_is_never_its_own_lf() {
+        let (mut f, pa, _, s) = scene();
+        // Just landed 12 m behind A's tail (1000), ahead of B's leader (960).
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 1, 988.0, 30.0);
+        let p = perceive(&f, &RULES, j, pa, s[2]).unwrap();
+        assert_eq!(p.following_leader, Some(*f.state(s[3]).unwrap()));
+        assert_eq!(p.predecessor_platoon, Some(*f.state(s[2]).unwrap()));
+        assert_eq!(p.follower_platoon, Some(*f.state(s[3]).unwrap()));
     }
 
     #[test]

@@ -1,0 +1,148 @@
+//! The platoon world on the real SUMO: platoons form and hold their CACC gaps, the CC keys
+//! the world uses take effect, joins start with a target in the SPEC window.
+
+use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
+use sim_bridge::world::{World, WorldConfig};
+
+const WARMUP: u32 = 1200;
+
+fn world(mixed: u32, platoon: u32, seed: u64) -> World {
+    let cfg = ScenarioConfig {
+        load: LoadPair::new(mixed, platoon),
+        seed,
+        ..ScenarioConfig::default()
+    };
+    let wc = WorldConfig::from_scenario(&cfg);
+    let scenario = Scenario::generate(&cfg).expect("scenario");
+    World::start(scenario, wc, seed, seed).expect("SUMO starts")
+}
+
+/// After warm-up at several load pairs, platoons of 2+ members exist, every platoon-lane
+/// vehicle belongs to a platoon, and settled members hold 5 m (+-0.5) to their front.
+#[test]
+fn platoons_form_and_hold_their_gaps() {
+    for (mixed, platoon) in [(500, 500), (2000, 2000), (500, 2000), (2000, 1000)] {
+        let mut w = world(mixed, platoon, 3);
+        w.run(WARMUP).unwrap();
+        let fleet = w.fleet();
+        let multi = fleet
+            .platoons()
+            .iter()
+            .filter(|p| p.members.len() >= 2)
+            .count();
+        assert!(
+            multi >= 2,
+            "({mixed},{platoon}): {multi} platoons with 2+ members"
+        );
+        for (_, v) in fleet.live() {
+            if v.state.lane == 1 {
+                assert!(
+                    v.platoon.is_some(),
+                    "{} on the platoon lane outside platoons",
+                    v.id
+                );
+            }
+        }
+        // Settled platoons (leader past 2000 m: more than 60 s on the road) hold 5 m gaps.
+        let mut checked = 0;
+        for p in fleet.platoons() {
+            let lead = fleet.state(p.members[0]).unwrap();
+            if lead.position < 2000.0 {
+                continue;
+            }
+            for pair in p.members.windows(2) {
+                let (front, back) = (fleet.state(pair[0]).unwrap(), fleet.state(pair[1]).unwrap());
+                let gap = front.position - front.length - back.position;
+                assert!((gap - 5.0).abs() < 0.5, "({mixed},{platoon}) gap {gap}");
+                checked += 1;
+            }
+            assert!(
+                (lead.speed - 33.33).abs() < 0.5,
+                "leader speed {}",
+                lead.speed
+            );
+        }
+        assert!(
+            checked >= 2,
+            "({mixed},{platoon}): only {checked} settled gaps"
+        );
+    }
+}
+
+/// SUMO ignores unknown CC keys silently: read back what the world set.
+#[test]
+fn cc_keys_took_effect() {
+    let mut w = world(1000, 1000, 5);
+    w.run(600).unwrap();
+    let p = w
+        .fleet()
+        .platoons()
+        .iter()
+        .find(|p| p.members.len() >= 2)
+        .cloned()
+        .expect("a platoon");
+    let leader = w.fleet().vehicle(p.members[0]).unwrap().id.clone();
+    let member = w.fleet().vehicle(p.members[1]).unwrap().id.clone();
+    let c = w.client();
+    assert_eq!(
+        c.vehicle_parameter(&leader, "carFollowModel.ccac").unwrap(),
+        "1"
+    );
+    assert_eq!(
+        c.vehicle_parameter(&member, "carFollowModel.ccac").unwrap(),
+        "2"
+    );
+    let ds: f64 = c
+        .vehicle_parameter(&leader, "carFollowModel.ccds")
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((ds - 33.333).abs() < 0.01, "leader ccds {ds}");
+    let sp: f64 = c
+        .vehicle_parameter(&member, "carFollowModel.ccsp")
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(sp, 5.0);
+    // ccaf/ccfa cannot be read back; their effects are checked by the gap test above and the
+    // joiner test below.
+}
+
+/// A join starts with the target's tail in [x - 150, x + 5]; an imposed acceleration
+/// (`ccfa`) shows up in the joiner's acceleration.
+#[test]
+fn join_starts_in_window_and_fixed_acceleration_acts() {
+    let mut w = world(1500, 1500, 11);
+    w.run(WARMUP).unwrap();
+    let mut join = None;
+    for _ in 0..600 {
+        join = w.start_join();
+        if join.is_some() {
+            break;
+        }
+        w.step().unwrap();
+    }
+    let join = join.expect("a joiner within 60 s");
+    let p = w.perception().unwrap();
+    let t = p.target.unwrap();
+    assert!(t.position >= p.ego.position - 150.0 && t.position <= p.ego.position + 5.0);
+    assert_eq!(p.ego.lane, 0);
+    assert_eq!(
+        w.fleet().platoon(join.platoon).unwrap().tail(),
+        Some(join.target)
+    );
+    w.accelerate_joiner(-1.0);
+    let v0 = p.ego.speed;
+    for _ in 0..20 {
+        let r = w.step().unwrap();
+        assert!(!r.joiner_collided);
+    }
+    let p = w.perception().unwrap();
+    // Engine lag tau 0.5 s: after 2 s the acceleration is within 2 % of -1.
+    assert!(
+        (p.ego.acceleration + 1.0).abs() < 0.05,
+        "acc {}",
+        p.ego.acceleration
+    );
+    assert!(p.ego.speed < v0 - 1.0, "speed {} -> {}", v0, p.ego.speed);
+}

@@ -1,0 +1,785 @@
+//! The platoon-joining environment on the real SUMO (issue 3 section 5, SPEC sections 4-7).
+//!
+//! One [`Env`] drives one SUMO through a [`sim_bridge::world::World`]. A decision step
+//! applies one action (after the safety shield) for the decision interval (5 simulation
+//! steps) and returns the next observation, the SPEC section 6 reward and, when the join
+//! attempt (the *event*) ended, its [`Outcome`]. Simulation steps without a candidate
+//! joiner are not decision steps: the environment runs the simulation on until the next
+//! event starts, so [`Step::observation`] is always one the agent can act on.
+//!
+//! Choices where the SPEC is silent:
+//! - The lane change is judged right after SUMO carries it out (the step the joiner is on
+//!   the platoon lane): behind the target is a success (join distance measured then), else
+//!   a failure. The rest of the decision interval still runs with the joiner holding its
+//!   speed, and a collision of the joiner in it makes the event a collision. Then the
+//!   joiner becomes the target's follower (CACC) or, after a failure, a one-vehicle
+//!   platoon; after an abandonment, timeout or lost target it cruises again.
+//! - A lane change that SUMO did not carry out within the interval counts as a lane-keeping
+//!   step at 0 m/s².
+//! - A timeout ends the event after [`EnvConfig::max_event_decision_steps`] decision steps.
+//! - An event still running when the episode is truncated is counted as
+//!   [`EventCounts::interrupted`], never given an outcome; the reward of a veto
+//!   (abandonment) or a fault is 0.
+//! - When SUMO dies or TraCI fails inside a step, the running event ends as
+//!   [`Outcome::Fault`] and the step is truncated; [`Env::reset`] starts a new SUMO. A
+//!   failure outside any event is counted in [`EventCounts::sumo_failures`].
+//! - Seeds: episode `e` of an env with seed `s` uses SUMO seed and scenario seed
+//!   `mix(s, e)` and a joiner RNG seeded with `mix(s, e) + 1`, so the same seed and the
+//!   same actions give the same trajectory.
+
+use std::time::{Duration, Instant};
+
+use controller::shield::{Shield, ShieldConfig, ShieldMode, ShieldOutcome};
+use controller::{observe, Action, Observation, Perception};
+use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
+use sim_bridge::world::{JoinEnd, Landing, World, WorldConfig, WorldError};
+
+use crate::reward::{reward, RewardConfig, RewardTerms, StepKind};
+
+mod vec;
+pub use vec::{VecEnv, VecStep};
+
+/// Chooses the load pair of each episode (the curriculum hook).
+pub trait LoadSchedule: Send {
+    /// The load pair for episode `episode` (0-based).
+    fn loads_for_episode(&mut self, episode: u64) -> LoadPair;
+}
+
+impl<F: FnMut(u64) -> LoadPair + Send> LoadSchedule for F {
+    fn loads_for_episode(&mut self, episode: u64) -> LoadPair {
+        self(episode)
+    }
+}
+
+/// Everything that defines an environment.
+#[derive(Debug, Clone)]
+pub struct EnvConfig {
+    /// Road, vehicles and demand; `load` and `seed` are replaced per episode.
+    pub scenario: ScenarioConfig,
+    /// How the world runs its vehicles; `None` derives it from the scenario.
+    pub world: Option<WorldConfig>,
+    /// Master seed.
+    pub seed: u64,
+    /// Loads when no [`LoadSchedule`] is set.
+    pub loads: LoadPair,
+    /// Simulation steps before the first decision (SPEC: 1200).
+    pub warmup_steps: u32,
+    /// Simulation steps per decision step (SPEC: 5).
+    pub decision_interval: u32,
+    /// Decision steps per episode (SPEC: 1000); `None` never truncates.
+    pub episode_decision_steps: Option<u32>,
+    /// Decision steps after which an event fails as a timeout.
+    pub max_event_decision_steps: u32,
+    /// Simulation steps without any candidate joiner before giving up with an error.
+    pub max_idle_steps: u32,
+    /// The safety shield (mode off by default).
+    pub shield: ShieldConfig,
+    /// Reward switches.
+    pub reward: RewardConfig,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            scenario: ScenarioConfig::default(),
+            world: None,
+            seed: 0,
+            loads: LoadPair::new(2000, 2000),
+            warmup_steps: 1200,
+            decision_interval: 5,
+            episode_decision_steps: Some(1000),
+            max_event_decision_steps: 60,
+            max_idle_steps: 36_000,
+            shield: ShieldConfig {
+                mode: ShieldMode::Off,
+                ..ShieldConfig::DEFAULT
+            },
+            reward: RewardConfig::default(),
+        }
+    }
+}
+
+/// Why a join failed (SPEC section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FailureReason {
+    /// On the platoon lane behind a vehicle other than the target.
+    BehindOtherVehicle,
+    /// On the platoon lane ahead of the target.
+    AheadOfTarget,
+    /// The joiner left the network before joining.
+    JoinerLeft,
+    /// The target left the network (or was removed after a collision of others).
+    TargetLost,
+    /// No join within the maximum number of decision steps.
+    Timeout,
+}
+
+impl FailureReason {
+    /// All reasons, in the order of [`EventCounts::failure_by_reason`].
+    pub const ALL: [FailureReason; 5] = [
+        FailureReason::BehindOtherVehicle,
+        FailureReason::AheadOfTarget,
+        FailureReason::JoinerLeft,
+        FailureReason::TargetLost,
+        FailureReason::Timeout,
+    ];
+
+    fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Short name for tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            FailureReason::BehindOtherVehicle => "behind-other",
+            FailureReason::AheadOfTarget => "ahead-of-target",
+            FailureReason::JoinerLeft => "joiner-left",
+            FailureReason::TargetLost => "target-lost",
+            FailureReason::Timeout => "timeout",
+        }
+    }
+}
+
+/// How an event ended: exactly one per event.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// Joined behind the target; head distance joiner to target right after the change, m.
+    Success {
+        /// `d` of the reward's `r_u(d)`.
+        join_distance: f32,
+    },
+    /// The join failed.
+    Failure(FailureReason),
+    /// The joiner collided.
+    Collision,
+    /// Veto mode: the shield refused the action and the attempt was given up.
+    Abandoned,
+    /// The simulator failed during the event.
+    Fault,
+}
+
+/// Counts over the life of an environment; `started = finished() + running`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EventCounts {
+    /// Events begun.
+    pub started: u64,
+    /// Successes.
+    pub success: u64,
+    /// Failures, all reasons.
+    pub failure: u64,
+    /// Failures by [`FailureReason::ALL`] order.
+    pub failure_by_reason: [u64; 5],
+    /// Collisions of the joiner.
+    pub collision: u64,
+    /// Abandonments (shield veto).
+    pub abandoned: u64,
+    /// Events ended by a simulator fault.
+    pub fault: u64,
+    /// Events cut off by the end of an episode.
+    pub interrupted: u64,
+    /// Collisions not involving the joiner.
+    pub other_collisions: u64,
+    /// SUMO/TraCI failures outside any event (the episode was truncated).
+    pub sumo_failures: u64,
+    /// Decision steps taken.
+    pub decision_steps: u64,
+    /// Decision steps on which the shield refused the requested action.
+    pub shield_refusals: u64,
+    /// Episodes begun.
+    pub episodes: u64,
+    /// Sum of the join distances of the successes, m.
+    pub join_distance_sum: f64,
+}
+
+impl EventCounts {
+    /// Events that ended (any outcome) or were interrupted.
+    pub fn finished(&self) -> u64 {
+        self.success
+            + self.failure
+            + self.collision
+            + self.abandoned
+            + self.fault
+            + self.interrupted
+    }
+
+    /// Adds another set of counts (for [`VecEnv`]).
+    pub fn add(&mut self, o: &EventCounts) {
+        self.started += o.started;
+        self.success += o.success;
+        self.failure += o.failure;
+        for (a, b) in self.failure_by_reason.iter_mut().zip(o.failure_by_reason) {
+            *a += b;
+        }
+        self.collision += o.collision;
+        self.abandoned += o.abandoned;
+        self.fault += o.fault;
+        self.interrupted += o.interrupted;
+        self.other_collisions += o.other_collisions;
+        self.sumo_failures += o.sumo_failures;
+        self.decision_steps += o.decision_steps;
+        self.shield_refusals += o.shield_refusals;
+        self.episodes += o.episodes;
+        self.join_distance_sum += o.join_distance_sum;
+    }
+
+    fn record(&mut self, outcome: &Outcome) {
+        match *outcome {
+            Outcome::Success { join_distance } => {
+                self.success += 1;
+                self.join_distance_sum += f64::from(join_distance);
+            }
+            Outcome::Failure(reason) => {
+                self.failure += 1;
+                if let Some(n) = self.failure_by_reason.get_mut(reason.index()) {
+                    *n += 1;
+                }
+            }
+            Outcome::Collision => self.collision += 1,
+            Outcome::Abandoned => self.abandoned += 1,
+            Outcome::Fault => self.fault += 1,
+        }
+    }
+}
+
+/// Where the wall-clock time went (for `bench-env`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Timing {
+    /// Inside TraCI round trips: SUMO computing its steps, the socket, our encode/decode.
+    pub traci: Duration,
+    /// In the world's bookkeeping around the round trips.
+    pub world: Duration,
+    /// In the environment (shield, observation, reward, events) and SUMO start-up
+    /// (scenario generation, process start) outside round trips.
+    pub env: Duration,
+    /// Simulation steps run (warm-up and idle steps included).
+    pub sim_steps: u64,
+    /// Decision steps taken.
+    pub decision_steps: u64,
+}
+
+/// Extra facts about a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// Event id (0-based over the environment's life) the action belonged to.
+    pub event: u64,
+    /// Decision step of the event (1 = its first).
+    pub event_decision_step: u32,
+    /// The action the agent asked for.
+    pub requested: Action,
+    /// The action applied (`None` after a veto).
+    pub applied: Option<Action>,
+    /// The shield refused the requested action.
+    pub shield_refused: bool,
+    /// The reward by term.
+    pub terms: RewardTerms,
+    /// Simulation time at the end of the step, s.
+    pub sim_time: f64,
+}
+
+/// What one decision step gave.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// The observation to act on next (see [`Env::step`]).
+    pub observation: Observation,
+    /// The reward.
+    pub reward: f32,
+    /// Set exactly when the event ended at this step.
+    pub outcome: Option<Outcome>,
+    /// The event ended (success, failure, collision, abandonment): do not bootstrap.
+    pub terminated: bool,
+    /// The episode ended (decision-step budget or a fault): bootstrap, then [`Env::reset`].
+    pub truncated: bool,
+    /// Details.
+    pub info: StepInfo,
+}
+
+/// The environment cannot go on.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// `step` after truncation (or before the first reset) without `reset`.
+    #[error("the episode is over: call reset() first")]
+    NeedsReset,
+    /// SUMO could not be started (after retries).
+    #[error("cannot start the simulation after {attempts} attempts: {source}")]
+    Start {
+        /// Attempts made.
+        attempts: u32,
+        /// The last error.
+        source: WorldError,
+    },
+    /// No joiner appeared for `max_idle_steps` simulation steps.
+    #[error("no candidate joiner for {0} simulation steps (load too low?)")]
+    NoJoiner(u32),
+    /// A worker thread of a [`VecEnv`] is gone.
+    #[error("environment worker {0} stopped")]
+    Worker(usize),
+    /// Wrong number of actions for a [`VecEnv`].
+    #[error("expected {expected} actions, got {got}")]
+    ActionCount {
+        /// Number of environments.
+        expected: usize,
+        /// Actions given.
+        got: usize,
+    },
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Event {
+    id: u64,
+    decision_steps: u32,
+    previous_acceleration: f32,
+}
+
+/// What a lane change looked like right after it happened.
+#[derive(Debug, Clone, Copy)]
+struct LandingSnapshot {
+    landing: Landing,
+    perception: Perception,
+}
+
+/// How many times [`Env::reset`] tries to start SUMO.
+const START_ATTEMPTS: u32 = 3;
+
+/// One environment, one SUMO.
+pub struct Env {
+    cfg: EnvConfig,
+    shield: Shield,
+    schedule: Option<Box<dyn LoadSchedule>>,
+    world: Option<World>,
+    loads: LoadPair,
+    episode: u64,
+    episode_steps: u32,
+    event: Option<Event>,
+    next_event_id: u64,
+    needs_reset: bool,
+    last_observation: Observation,
+    counts: EventCounts,
+    timing: Timing,
+    /// Timing of worlds already closed.
+    closed_worlds: sim_bridge::world::WorldTiming,
+}
+
+impl Env {
+    /// A new environment; SUMO starts at the first [`Env::reset`].
+    pub fn new(cfg: EnvConfig) -> Result<Env, EnvError> {
+        Ok(Env {
+            shield: Shield::new(cfg.shield),
+            loads: cfg.loads,
+            cfg,
+            schedule: None,
+            world: None,
+            episode: 0,
+            episode_steps: 0,
+            event: None,
+            next_event_id: 0,
+            needs_reset: true,
+            last_observation: Observation::default(),
+            counts: EventCounts::default(),
+            timing: Timing::default(),
+            closed_worlds: Default::default(),
+        })
+    }
+
+    /// Sets the load curriculum (applies from the next reset).
+    pub fn set_load_schedule(&mut self, schedule: Box<dyn LoadSchedule>) {
+        self.schedule = Some(schedule);
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// Load pair of the running (or last) episode.
+    pub fn loads(&self) -> LoadPair {
+        self.loads
+    }
+
+    /// The counts so far.
+    pub fn counters(&self) -> &EventCounts {
+        &self.counts
+    }
+
+    /// The world of the running episode (for tests and tools).
+    pub fn world(&self) -> Option<&World> {
+        self.world.as_ref()
+    }
+
+    /// The joiner's current perception, when an event is running.
+    pub fn perception(&self) -> Option<Perception> {
+        self.world.as_ref().and_then(World::perception)
+    }
+
+    /// Where the time went so far.
+    pub fn timing(&self) -> Timing {
+        let mut t = self.timing;
+        let mut w = self.closed_worlds;
+        if let Some(world) = &self.world {
+            let live = world.timing();
+            w.traci += live.traci;
+            w.world += live.world;
+            w.steps += live.steps;
+        }
+        t.traci = w.traci;
+        t.world = w.world;
+        t.sim_steps = w.steps;
+        t.env = t.env.saturating_sub(w.traci + w.world);
+        t
+    }
+
+    fn close_world(&mut self) {
+        if let Some(world) = self.world.take() {
+            let t = world.timing();
+            self.closed_worlds.traci += t.traci;
+            self.closed_worlds.world += t.world;
+            self.closed_worlds.steps += t.steps;
+            self.counts.other_collisions += world.other_collisions();
+            // Dropping the world kills and reaps SUMO; a polite close is not worth the wait.
+            drop(world);
+        }
+    }
+
+    /// Starts a new episode: a new SUMO with the episode's loads and seed, the warm-up, and
+    /// the simulation run on until the first joiner is chosen; returns its observation.
+    pub fn reset(&mut self) -> Result<Observation, EnvError> {
+        let started = Instant::now();
+        let result = self.reset_inner();
+        self.timing.env += started.elapsed();
+        result
+    }
+
+    fn reset_inner(&mut self) -> Result<Observation, EnvError> {
+        if self.event.take().is_some() {
+            self.counts.interrupted += 1;
+        }
+        self.close_world();
+        let mut attempt = 0;
+        loop {
+            attempt += 1;
+            match self.start_episode() {
+                Ok(obs) => return Ok(obs),
+                Err(EpisodeStart::NoJoiner(n)) => return Err(EnvError::NoJoiner(n)),
+                Err(EpisodeStart::World(e)) => {
+                    self.close_world();
+                    self.counts.sumo_failures += 1;
+                    tracing::warn!(attempt, error = %e, "starting the simulation failed");
+                    if attempt >= START_ATTEMPTS {
+                        return Err(EnvError::Start {
+                            attempts: attempt,
+                            source: e,
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    fn start_episode(&mut self) -> Result<Observation, EpisodeStart> {
+        let episode = self.episode;
+        self.episode += 1;
+        self.loads = match self.schedule.as_mut() {
+            Some(s) => s.loads_for_episode(episode),
+            None => self.cfg.loads,
+        };
+        let seed = mix(self.cfg.seed, episode);
+        let scenario_cfg = ScenarioConfig {
+            load: self.loads,
+            seed,
+            ..self.cfg.scenario.clone()
+        };
+        let world_cfg = self
+            .cfg
+            .world
+            .clone()
+            .unwrap_or_else(|| WorldConfig::from_scenario(&scenario_cfg));
+        let scenario = Scenario::generate(&scenario_cfg).map_err(WorldError::from)?;
+        let mut world = World::start(scenario, world_cfg, seed, seed.wrapping_add(1))?;
+        world.run(self.cfg.warmup_steps)?;
+        self.world = Some(world);
+        self.counts.episodes += 1;
+        self.episode_steps = 0;
+        self.needs_reset = false;
+        let obs = self.advance_to_event()?;
+        Ok(obs)
+    }
+
+    /// Runs the simulation until a joiner is chosen and returns its first observation.
+    fn advance_to_event(&mut self) -> Result<Observation, EpisodeStart> {
+        let max_idle = self.cfg.max_idle_steps;
+        let world = self.world.as_mut().ok_or(EpisodeStart::NoJoiner(0))?;
+        let mut idle = 0;
+        loop {
+            if world.start_join().is_some() {
+                if let Some(obs) = world
+                    .perception()
+                    .and_then(|p| observe(&p, &world.config().road).ok())
+                {
+                    self.event = Some(Event {
+                        id: self.next_event_id,
+                        decision_steps: 0,
+                        previous_acceleration: 0.0,
+                    });
+                    self.next_event_id += 1;
+                    self.counts.started += 1;
+                    self.last_observation = obs;
+                    return Ok(obs);
+                }
+                // A joiner without a usable observation is not an event: let it go.
+                world.finish_join(JoinEnd::Released);
+            }
+            if idle >= max_idle {
+                return Err(EpisodeStart::NoJoiner(max_idle));
+            }
+            world.step()?;
+            idle += 1;
+        }
+    }
+
+    /// Applies `action` (after the shield) for one decision interval.
+    ///
+    /// `Step::observation` is the observation to act on next: after an event ended
+    /// (`terminated` without `truncated`) the first one of the next event; on truncation
+    /// the one after this step. After `truncated`, call [`Env::reset`].
+    pub fn step(&mut self, action: Action) -> Result<Step, EnvError> {
+        let started = Instant::now();
+        let result = self.step_inner(action);
+        self.timing.env += started.elapsed();
+        result
+    }
+
+    fn step_inner(&mut self, requested: Action) -> Result<Step, EnvError> {
+        let (Some(mut event), false) = (self.event, self.needs_reset) else {
+            return Err(EnvError::NeedsReset);
+        };
+        event.decision_steps += 1;
+        self.counts.decision_steps += 1;
+        self.timing.decision_steps += 1;
+        self.episode_steps += 1;
+
+        let (mut outcome, kind, applied, refused) = match self.run_decision(requested, &mut event) {
+            Ok(r) => r,
+            Err(e) => {
+                tracing::warn!(error = %e, "simulation failed during an event");
+                (Some(Outcome::Fault), StepKind::Neutral, None, false)
+            }
+        };
+        if refused {
+            self.counts.shield_refusals += 1;
+        }
+        let terms = reward(&kind, &self.cfg.reward);
+        let mut truncated = outcome == Some(Outcome::Fault);
+        if let Some(o) = &outcome {
+            self.counts.record(o);
+            self.event = None;
+        } else {
+            self.event = Some(event);
+        }
+        let episode_over = self
+            .cfg
+            .episode_decision_steps
+            .is_some_and(|n| self.episode_steps >= n);
+        if episode_over {
+            truncated = true;
+        }
+
+        let sim_time = self.world.as_ref().map_or(0.0, World::time);
+        let mut observation = self.last_observation;
+        if !truncated {
+            let next = if outcome.is_some() {
+                self.advance_to_event().map_err(Some)
+            } else {
+                self.current_observation().ok_or(None)
+            };
+            match next {
+                Ok(obs) => observation = obs,
+                Err(Some(EpisodeStart::NoJoiner(n))) => return Err(EnvError::NoJoiner(n)),
+                Err(cause) => {
+                    if let Some(EpisodeStart::World(e)) = &cause {
+                        tracing::warn!(error = %e, "simulation failed between events");
+                    }
+                    if self.event.take().is_some() {
+                        // The running event lost its observation: a fault of the simulator.
+                        self.counts.record(&Outcome::Fault);
+                        outcome = Some(Outcome::Fault);
+                    } else {
+                        self.counts.sumo_failures += 1;
+                    }
+                    truncated = true;
+                }
+            }
+        }
+        if truncated {
+            if self.event.take().is_some() {
+                self.counts.interrupted += 1;
+            }
+            self.needs_reset = true;
+            self.close_world();
+        }
+        self.last_observation = observation;
+        Ok(Step {
+            observation,
+            reward: terms.total(),
+            outcome,
+            terminated: outcome.is_some_and(|o| o != Outcome::Fault),
+            truncated,
+            info: StepInfo {
+                event: event.id,
+                event_decision_step: event.decision_steps,
+                requested,
+                applied,
+                shield_refused: refused,
+                terms,
+                sim_time,
+            },
+        })
+    }
+
+    fn current_observation(&self) -> Option<Observation> {
+        let world = self.world.as_ref()?;
+        observe(&world.perception()?, &world.config().road).ok()
+    }
+
+    /// The decision proper: shield, action, the interval's simulation steps, the outcome.
+    #[allow(clippy::type_complexity)]
+    fn run_decision(
+        &mut self,
+        requested: Action,
+        event: &mut Event,
+    ) -> Result<(Option<Outcome>, StepKind, Option<Action>, bool), WorldError> {
+        let interval = self.cfg.decision_interval;
+        let max_steps = self.cfg.max_event_decision_steps;
+        let Some(world) = self.world.as_mut() else {
+            return Ok((Some(Outcome::Fault), StepKind::Neutral, None, false));
+        };
+        let Some(before) = world.perception() else {
+            return Ok((Some(Outcome::Fault), StepKind::Neutral, None, false));
+        };
+        let (applied, refused) = match self.shield.filter(&before, requested) {
+            ShieldOutcome::Allowed => (requested, false),
+            ShieldOutcome::Substituted(a, _) => (a, true),
+            ShieldOutcome::Vetoed(_) => {
+                world.finish_join(JoinEnd::Released);
+                return Ok((Some(Outcome::Abandoned), StepKind::Neutral, None, true));
+            }
+        };
+        match applied.acceleration() {
+            Some(a) => world.accelerate_joiner(a),
+            None => world.change_lane_joiner(),
+        }
+
+        let mut landing: Option<LandingSnapshot> = None;
+        for _ in 0..interval {
+            let report = world.step()?;
+            if report.joiner_collided {
+                world.finish_join(JoinEnd::Released);
+                return Ok((
+                    Some(Outcome::Collision),
+                    StepKind::Collision,
+                    Some(applied),
+                    refused,
+                ));
+            }
+            if report.joiner_left {
+                world.finish_join(JoinEnd::Released);
+                let o = Outcome::Failure(FailureReason::JoinerLeft);
+                return Ok((Some(o), StepKind::Failure, Some(applied), refused));
+            }
+            if landing.is_none() && report.joiner_on_platoon_lane {
+                if let (Some(l), Some(p)) = (world.landing(), world.perception()) {
+                    landing = Some(LandingSnapshot {
+                        landing: l,
+                        perception: p,
+                    });
+                }
+            }
+            if report.target_lost && landing.is_none() {
+                world.finish_join(JoinEnd::Released);
+                let o = Outcome::Failure(FailureReason::TargetLost);
+                return Ok((Some(o), StepKind::Failure, Some(applied), refused));
+            }
+        }
+
+        if let Some(snap) = landing {
+            return Ok(match snap.landing {
+                Landing::BehindTarget(d) => {
+                    world.finish_join(JoinEnd::Joined);
+                    let p = snap.perception;
+                    let kind = match p.target {
+                        Some(target) => StepKind::Success {
+                            joiner: p.ego,
+                            target,
+                            following_leader: p.following_leader,
+                        },
+                        None => StepKind::Neutral,
+                    };
+                    (
+                        Some(Outcome::Success { join_distance: d }),
+                        kind,
+                        Some(applied),
+                        refused,
+                    )
+                }
+                other => {
+                    world.finish_join(JoinEnd::Released);
+                    let reason = if other == Landing::AheadOfTarget {
+                        FailureReason::AheadOfTarget
+                    } else {
+                        FailureReason::BehindOtherVehicle
+                    };
+                    (
+                        Some(Outcome::Failure(reason)),
+                        StepKind::Failure,
+                        Some(applied),
+                        refused,
+                    )
+                }
+            });
+        }
+
+        if event.decision_steps >= max_steps {
+            world.finish_join(JoinEnd::Released);
+            let o = Outcome::Failure(FailureReason::Timeout);
+            return Ok((Some(o), StepKind::Failure, Some(applied), refused));
+        }
+        let Some(after) = world.perception() else {
+            return Ok((
+                Some(Outcome::Fault),
+                StepKind::Neutral,
+                Some(applied),
+                refused,
+            ));
+        };
+        let acceleration = applied.acceleration().unwrap_or(0.0);
+        let kind = StepKind::KeepLane {
+            joiner: after.ego,
+            predecessor_mixed: after.predecessor_mixed,
+            follower_mixed: after.follower_mixed,
+            acceleration,
+            previous_acceleration: event.previous_acceleration,
+        };
+        event.previous_acceleration = acceleration;
+        Ok((None, kind, Some(applied), refused))
+    }
+}
+
+enum EpisodeStart {
+    World(WorldError),
+    NoJoiner(u32),
+}
+
+impl From<WorldError> for EpisodeStart {
+    fn from(e: WorldError) -> Self {
+        EpisodeStart::World(e)
+    }
+}
+
+/// SplitMix64 of the seed and episode: well-spread, reproducible per-episode seeds.
+/// Kept below 2^31 because SUMO reads `--seed` as an int.
+fn mix(seed: u64, episode: u64) -> u64 {
+    let mut z = seed
+        .wrapping_add(episode.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)) & 0x7FFF_FFFF
+}

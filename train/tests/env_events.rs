@@ -1,0 +1,210 @@
+//! The environment on the real SUMO: collisions, successful joins that CACC then closes to
+//! 5 m, determinism, and event accounting. Tests take a lock so at most two SUMOs run at
+//! once (the determinism test runs two).
+
+use std::sync::Mutex;
+
+use controller::baseline::Baseline;
+use controller::{Action, Observation};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sim_bridge::scenario::LoadPair;
+use train::env::{Env, EnvConfig, EventCounts, Outcome};
+
+static SUMO: Mutex<()> = Mutex::new(());
+
+const D_TARGET: usize = 11;
+
+fn env(mixed: u32, platoon: u32, seed: u64) -> Env {
+    Env::new(EnvConfig {
+        loads: LoadPair::new(mixed, platoon),
+        seed,
+        episode_decision_steps: None,
+        ..EnvConfig::default()
+    })
+    .unwrap()
+}
+
+fn consistent(c: &EventCounts, running: bool) {
+    assert_eq!(
+        c.started,
+        c.finished() + u64::from(running),
+        "every event has exactly one end: {c:?}"
+    );
+    assert_eq!(c.failure, c.failure_by_reason.iter().sum::<u64>());
+}
+
+/// Waiting until the target is alongside and then changing lanes must crash.
+#[test]
+fn lane_change_into_the_target_is_a_collision() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut e = env(1000, 1500, 1);
+    let mut obs = e.reset().unwrap();
+    let mut collisions = 0;
+    for _ in 0..600 {
+        let d = obs.0[D_TARGET];
+        let action = if d.abs() <= 2.0 {
+            Action::ChangeLane
+        } else {
+            Action::Hold
+        };
+        let s = e.step(action).unwrap();
+        if action == Action::ChangeLane {
+            assert_eq!(s.outcome, Some(Outcome::Collision), "d_target {d}");
+            assert_eq!(s.reward, -10_000.0);
+            assert!(s.terminated && !s.truncated);
+            collisions += 1;
+            if collisions == 2 {
+                break;
+            }
+        }
+        obs = s.observation;
+    }
+    assert_eq!(collisions, 2);
+    assert_eq!(e.counters().collision, 2);
+    consistent(e.counters(), true);
+}
+
+/// The rule-based baseline joins; the joined vehicle's gap to its front is 5 m +- 0.5 m
+/// 45 s later (CACC with auto-feed closing the gap).
+#[test]
+fn baseline_joins_and_cacc_closes_the_gap() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut e = env(1000, 1000, 2);
+    let policy = Baseline::default();
+    let mut obs = e.reset().unwrap();
+    let mut joined: Option<String> = None;
+    let mut events = 0;
+    let mut successes = 0;
+    let mut after_join = 0;
+    for _ in 0..3000 {
+        let joiner = e
+            .world()
+            .and_then(|w| w.join())
+            .and_then(|j| e.world()?.fleet().vehicle(j.joiner).map(|v| v.id.clone()));
+        let s = e.step(policy.choose(&obs)).unwrap();
+        if let Some(o) = s.outcome {
+            events += 1;
+            assert_ne!(o, Outcome::Collision, "the baseline must not crash");
+            if let Outcome::Success { join_distance } = o {
+                successes += 1;
+                assert!(
+                    join_distance > 4.0 && join_distance < 40.0,
+                    "d {join_distance}"
+                );
+                assert!(s.reward > 0.0, "success reward {}", s.reward);
+                if joined.is_none() {
+                    joined = joiner;
+                }
+            }
+        }
+        if joined.is_some() {
+            after_join += 1;
+            if after_join == 90 {
+                break;
+            }
+        }
+        obs = s.observation;
+    }
+    let id = joined.expect("a success");
+    assert_eq!(after_join, 90, "45 s after the join");
+    let w = e.world().unwrap();
+    let fleet = w.fleet();
+    let slot = fleet.slot(&id).expect("joined vehicle still on the road");
+    let p = fleet
+        .platoon(fleet.vehicle(slot).unwrap().platoon.expect("in a platoon"))
+        .unwrap();
+    let i = p.members.iter().position(|&m| m == slot).unwrap();
+    assert!(i > 0, "a joiner is never the leader right after joining");
+    let front = fleet.state(p.members[i - 1]).unwrap();
+    let me = fleet.state(slot).unwrap();
+    let gap = front.position - front.length - me.position;
+    assert!((gap - 5.0).abs() <= 0.5, "gap {gap} m");
+    assert!(events >= 3, "{events} events");
+    let rate = successes as f64 / events as f64;
+    assert!(
+        rate >= 0.5,
+        "baseline success rate {rate} over {events} events"
+    );
+    consistent(e.counters(), e.world().unwrap().join().is_some());
+}
+
+fn trajectory(seed: u64, steps: usize) -> (Vec<Observation>, Vec<f32>, EventCounts) {
+    let mut e = env(2000, 2000, seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    let mut obs = vec![e.reset().unwrap()];
+    let mut rewards = Vec::new();
+    for _ in 0..steps {
+        // Mostly lane keeping so events last a few steps.
+        let a = if rng.gen_bool(0.1) {
+            Action::ChangeLane
+        } else {
+            Action::from_index(rng.gen_range(1..6)).unwrap()
+        };
+        let s = e.step(a).unwrap();
+        obs.push(s.observation);
+        rewards.push(s.reward);
+    }
+    (obs, rewards, *e.counters())
+}
+
+/// Same seed, same actions: the same observations, rewards and counts.
+#[test]
+fn same_seed_same_trajectory() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let a = std::thread::spawn(|| trajectory(7, 150));
+    let b = trajectory(7, 150);
+    let a = a.join().unwrap();
+    assert_eq!(a.0, b.0);
+    assert_eq!(a.1, b.1);
+    assert_eq!(a.2, b.2);
+    assert!(a.2.started >= 5, "{:?}", a.2);
+    let c = trajectory(8, 20);
+    assert_ne!(c.0[..5], b.0[..5], "another seed gives another world");
+}
+
+/// Random actions with the shield in veto mode, episodes of 100 decision steps: every event
+/// ends in exactly one outcome (or is interrupted by the episode end), counts add up, the
+/// shield refuses risky actions as abandonments. (The SPEC's TTC shield looks at the target
+/// and `lf` only, so random lane changes into `pp`/`fp` can still crash.)
+#[test]
+fn counts_add_up_with_random_policy_and_veto_shield() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cfg = EnvConfig {
+        loads: LoadPair::new(1500, 1500),
+        seed: 3,
+        episode_decision_steps: Some(100),
+        ..EnvConfig::default()
+    };
+    cfg.shield.mode = controller::shield::ShieldMode::Veto;
+    let mut e = Env::new(cfg).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    e.reset().unwrap();
+    let mut outcomes = 0;
+    let mut truncations = 0;
+    for _ in 0..250 {
+        let s = e
+            .step(Action::from_index(rng.gen_range(0..6)).unwrap())
+            .unwrap();
+        if s.outcome.is_some() {
+            outcomes += 1;
+        }
+        if s.outcome == Some(Outcome::Abandoned) {
+            assert!(s.info.shield_refused && s.reward == 0.0);
+        }
+        if s.truncated {
+            truncations += 1;
+            e.reset().unwrap();
+        }
+    }
+    let c = *e.counters();
+    assert_eq!(truncations, 2);
+    assert_eq!(c.episodes, 3);
+    assert_eq!(c.decision_steps, 250);
+    assert_eq!(
+        c.success + c.failure + c.collision + c.abandoned + c.fault,
+        outcomes
+    );
+    consistent(&c, e.world().and_then(|w| w.join()).is_some());
+    assert!(c.abandoned > 0, "random lane changes get vetoed: {c:?}");
+}
