@@ -597,6 +597,17 @@ mod tests {
         assert_eq!(Some(w01), mlp.weight(0, 0, 1));
     }
 
+    #[cfg(feature = "alloc")]
+    #[test]
+    fn to_vec_matches_write() {
+        let mlp = Mlp::seeded(3);
+        let v = to_vec(&mlp, &info()).unwrap();
+        let mut buf = [0u8; MAX_BLOB_LEN];
+        let n = write(&mlp, &info(), &mut buf).unwrap();
+        assert_eq!(v.as_slice(), &buf[..n]);
+        assert_eq!(load(&v).unwrap().0, mlp);
+    }
+
     #[test]
     fn failed_load_leaves_a_zeroed_network() {
         let mut mlp = Mlp::seeded(9);

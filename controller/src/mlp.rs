@@ -9,9 +9,10 @@
 //!   ([`crate::blob`]) all use that order, so exporting from `tch`/PyTorch is a plain
 //!   copy of each `weight` tensor (already row-major `[out][in]`) and each `bias`.
 //! - Internally each layer keeps its weights transposed (`[in][out]`), so the forward
-//!   pass is a run of `out += w_column * x[i]` updates over contiguous outputs. The
-//!   compiler vectorises those without reordering any sum: each output is accumulated in
-//!   the order `bias + w[0]x[0] + w[1]x[1] + ...`, the same on every target.
+//!   pass is a run of `out += w_column * x[i]` updates over contiguous outputs, in
+//!   register-resident blocks of 32 outputs. The compiler vectorises those without
+//!   reordering any sum: each output is accumulated in the order
+//!   `bias + w[0]x[0] + w[1]x[1] + ...` (no FMA contraction), the same on every target.
 //! - Hidden layers use LeakyReLU with slope [`LEAKY_RELU_SLOPE`] (PyTorch's default);
 //!   the output layer is linear (Q-values or logits).
 //! - Optional input [`Normalisation`] (`x' = (x - mean) / std` per feature) belongs to the
@@ -25,7 +26,9 @@
 //! An [`Mlp`] is [`MLP_BYTES`] (about 35.5 KiB) of `f32`s. On a microcontroller keep it
 //! in a `static` built with [`Mlp::zeroed`] (a `const fn`) and fill it in place with
 //! [`crate::blob::load_into`]; no second copy of the weights is ever made. The forward
-//! pass itself needs two 64-float scratch buffers on the stack (512 bytes).
+//! pass itself needs under 1 KiB of stack for its activations. [`Mlp::from_fn`] and
+//! [`Mlp::seeded`] return the network by value, a 35.5 KiB stack temporary: meant for
+//! hosts, tests and benchmarks.
 
 use crate::action::{Action, ACTION_COUNT};
 use crate::observation::{Observation, OBSERVATION_LEN};
@@ -62,8 +65,9 @@ impl<const IN: usize, const OUT: usize> Dense<IN, OUT> {
     /// use SIMD without changing the summation order.
     #[inline(always)]
     fn forward(&self, x: &[f32; IN], out: &mut [f32; OUT]) {
-        // Blocks of 16 outputs (four SSE / two AVX registers) stay in registers while
-        // all inputs stream past, so the only memory traffic is the weights.
+        // A block of 32 outputs (eight SSE registers) stays in registers while all inputs
+        // stream past: the only memory traffic is the weights, and eight independent
+        // add chains hide the FP-add latency. 16 was measurably slower, 64 spills.
         for (block, (out_block, bias_block)) in out
             .chunks_mut(BLOCK)
             .zip(self.bias.chunks(BLOCK))
@@ -151,7 +155,7 @@ impl XorShift {
 }
 
 /// Outputs accumulated together in [`Dense::forward`].
-const BLOCK: usize = 16;
+const BLOCK: usize = 32;
 
 #[inline(always)]
 fn leaky_relu<const N: usize>(values: &mut [f32; N]) {
