@@ -1,1 +1,107 @@
-fn main() {}
+//! The `train` binary: `train eval` and `train bench-env` (see `train --help`).
+//!
+//! Logs go to stderr (tracing), progress bars to stderr when it is a terminal, the human
+//! summary to stdout; with `--json` the last stdout line is one JSON object with the
+//! results, or `{"error": ...}` on failure. Exit status: 0 done, 1 failed, 2 usage error.
+
+mod cli;
+mod commands;
+
+use std::io::IsTerminal as _;
+use std::process::ExitCode;
+
+use clap::Parser as _;
+use tracing_subscriber::EnvFilter;
+
+use cli::{Cli, Command};
+use train::report;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = EnvFilter::try_from_default_env()
+        .or_else(|_| EnvFilter::try_new(&cli.log))
+        .unwrap_or_else(|_| EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .init();
+    let show_progress = std::io::stderr().is_terminal();
+
+    let result = match &cli.command {
+        Command::Eval(args) => commands::eval(args, show_progress).map(|report| {
+            print!("{}", report::summary_markdown(&report.loads));
+            if let Some(outputs) = &report.outputs {
+                println!("outputs in {}", outputs.dir.display());
+            }
+            serde_json::to_value(&report)
+        }),
+        Command::BenchEnv(args) => commands::bench_env(args, show_progress).map(|report| {
+            print_bench(&report);
+            serde_json::to_value(&report)
+        }),
+    };
+    match result {
+        Ok(Ok(json)) => {
+            if cli.json {
+                println!("{json}");
+            }
+            ExitCode::SUCCESS
+        }
+        Ok(Err(err)) => fail(
+            cli.json,
+            &format!("cannot encode the result as JSON: {err}"),
+        ),
+        Err(err) => fail(cli.json, &err.to_string()),
+    }
+}
+
+fn fail(json: bool, message: &str) -> ExitCode {
+    tracing::error!("{message}");
+    if json {
+        println!("{}", serde_json::json!({ "error": message }));
+    }
+    ExitCode::FAILURE
+}
+
+fn print_bench(report: &commands::BenchReport) {
+    println!(
+        "load {}, {} env(s), {} policy: {} decision steps in {:.2} s = {:.0} decision steps/s",
+        report.load,
+        report.envs,
+        match report.policy {
+            cli::PolicyKind::Scripted => "scripted",
+            cli::PolicyKind::Random => "random",
+        },
+        report.decision_steps,
+        report.wall_s,
+        report.decision_steps_per_s
+    );
+    for (i, b) in report.breakdown.iter().enumerate() {
+        let part = |seconds: f64| format!("{:.2} s ({:.0} %)", seconds, 100.0 * b.share(seconds));
+        let estimate = |value: Option<f64>| value.map_or_else(|| "-".to_string(), part);
+        println!(
+            "env {i}: TraCI round trips {} [SUMO ~{}, exchange ~{}], world {}, env {}, other {}",
+            part(b.traci_s),
+            estimate(b.sumo_estimate_s),
+            estimate(b.exchange_estimate_s),
+            part(b.world_s),
+            part(b.env_s),
+            part(b.other_s),
+        );
+    }
+    if let (Some(bare), Some(c)) = (&report.bare_sumo, &report.comparison) {
+        println!(
+            "bare SUMO, same scenario, {} steps: TraCI stepping {:.0} steps/s (= {:.0} decision steps/s), start-up {:.2} s; plain process {:.2} s",
+            bare.traci.sim_steps,
+            bare.traci_sim_steps_per_s,
+            c.bare_decision_steps_per_s,
+            bare.traci.startup_s,
+            bare.process_wall_s
+        );
+        println!(
+            "env {:.0} sim steps/s vs bare {:.0}: env time / bare time = {:.2}",
+            c.env_sim_steps_per_s, c.bare_sim_steps_per_s, c.env_over_bare_time
+        );
+    }
+}

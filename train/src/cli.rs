@@ -1,0 +1,255 @@
+//! Command line of the `train` binary (clap derive) and the parsing of its values.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use sim_bridge::scenario::{LoadPair, LoadParseError};
+
+/// Platoon joining on real SUMO: evaluation and environment benchmarks.
+#[derive(Debug, Parser)]
+#[command(name = "train", version, about)]
+pub struct Cli {
+    /// End with one line of JSON on stdout holding the results (or the error).
+    #[arg(long, global = true)]
+    pub json: bool,
+    /// Log filter in tracing's env-filter syntax (RUST_LOG wins when set).
+    #[arg(long, global = true, default_value = "info", value_name = "FILTER")]
+    pub log: String,
+    /// What to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Runs a fixed policy for N join events per load pair and reports the outcome rates.
+    Eval(EvalArgs),
+    /// Measures environment decision steps per second against bare SUMO.
+    BenchEnv(BenchArgs),
+}
+
+/// Which policy drives the joiner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PolicyKind {
+    /// The rule-based baseline (controller::baseline).
+    Scripted,
+    /// Uniformly random actions from a seeded RNG.
+    Random,
+}
+
+/// Safety shield mode (SPEC section 7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShieldArg {
+    /// No shield.
+    Off,
+    /// A refused action ends the attempt as abandoned (the paper).
+    Veto,
+    /// A refused action is replaced by the safest admissible one.
+    Substitute,
+}
+
+/// `train eval` arguments.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Policy to evaluate.
+    #[arg(long, value_enum)]
+    pub policy: PolicyKind,
+    /// Load pairs: `all` (the 16 of SPEC section 1), `M,P`, or several `M,P;M,P`.
+    #[arg(long, value_parser = parse_loads, value_name = "all|M,P[;M,P...]")]
+    pub loads: LoadSelection,
+    /// Join events to finish per load pair.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
+    pub events: u64,
+    /// Safety shield mode.
+    #[arg(long, value_enum, default_value_t = ShieldArg::Off, value_name = "MODE")]
+    pub shield: ShieldArg,
+    /// Output folder (created; files in it are replaced).
+    #[arg(long, default_value = "out/eval", value_name = "DIR")]
+    pub out: PathBuf,
+    /// Master seed (SUMO seeds, joiner choice, random policy).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// `train bench-env` arguments.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// The load pair `M,P`.
+    #[arg(long, value_parser = parse_load, value_name = "M,P")]
+    pub loads: LoadPair,
+    /// Decision steps to run in total (over all environments).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
+    pub decision_steps: u64,
+    /// Policy that picks the actions.
+    #[arg(long, value_enum, default_value_t = PolicyKind::Random)]
+    pub policy: PolicyKind,
+    /// Environments in parallel (one SUMO each).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), default_value_t = 1, value_name = "K")]
+    pub envs: u16,
+    /// Master seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Skip timing bare SUMO.
+    #[arg(long)]
+    pub no_bare_sumo: bool,
+}
+
+/// The load pairs of one evaluation, in the order given, without repeats.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LoadSelection(pub Vec<LoadPair>);
+
+/// A `--loads` value is not usable.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LoadsError {
+    /// A pair does not parse.
+    #[error(transparent)]
+    Parse(#[from] LoadParseError),
+    /// A lane has no traffic.
+    #[error("load pair {0} has a lane with 0 veh/h; both loads must be positive")]
+    Zero(LoadPair),
+    /// The same pair twice.
+    #[error("load pair {0} is listed twice")]
+    Repeated(LoadPair),
+    /// Nothing given.
+    #[error("no load pair given; use `all` or M,P such as 500,2000")]
+    Empty,
+}
+
+/// Parses one `M,P` with positive loads.
+pub fn parse_load(text: &str) -> Result<LoadPair, LoadsError> {
+    let load: LoadPair = text.parse()?;
+    if load.mixed_veh_per_h == 0 || load.platoon_veh_per_h == 0 {
+        return Err(LoadsError::Zero(load));
+    }
+    Ok(load)
+}
+
+/// Parses `all` or `M,P[;M,P...]`.
+pub fn parse_loads(text: &str) -> Result<LoadSelection, LoadsError> {
+    if text.trim().eq_ignore_ascii_case("all") {
+        return Ok(LoadSelection(LoadPair::spec_grid()));
+    }
+    let mut loads = Vec::new();
+    for part in text.split(';').filter(|p| !p.trim().is_empty()) {
+        let load = parse_load(part)?;
+        if loads.contains(&load) {
+            return Err(LoadsError::Repeated(load));
+        }
+        loads.push(load);
+    }
+    if loads.is_empty() {
+        return Err(LoadsError::Empty);
+    }
+    Ok(LoadSelection(loads))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::error::ErrorKind;
+
+    #[test]
+    fn loads_parse() {
+        assert_eq!(parse_loads("all").unwrap().0.len(), 16);
+        assert_eq!(
+            parse_loads("500,2000").unwrap().0,
+            vec![LoadPair::new(500, 2000)]
+        );
+        assert_eq!(
+            parse_loads("500,2000; 1000,1000").unwrap().0,
+            vec![LoadPair::new(500, 2000), LoadPair::new(1000, 1000)]
+        );
+        assert_eq!(
+            parse_loads("500,0"),
+            Err(LoadsError::Zero(LoadPair::new(500, 0)))
+        );
+        assert_eq!(
+            parse_loads("500,2000;500,2000"),
+            Err(LoadsError::Repeated(LoadPair::new(500, 2000)))
+        );
+        assert_eq!(parse_loads(" ; "), Err(LoadsError::Empty));
+        assert!(matches!(parse_loads("500"), Err(LoadsError::Parse(_))));
+        assert!(parse_loads("fast").unwrap_err().to_string().contains("M,P"));
+    }
+
+    #[test]
+    fn eval_command_line() {
+        let cli = Cli::try_parse_from([
+            "train", "eval", "--policy", "scripted", "--loads", "all", "--events", "20",
+            "--shield", "veto", "--json",
+        ])
+        .unwrap();
+        assert!(cli.json);
+        let Command::Eval(args) = cli.command else {
+            panic!("not eval")
+        };
+        assert_eq!(args.policy, PolicyKind::Scripted);
+        assert_eq!(args.shield, ShieldArg::Veto);
+        assert_eq!(args.events, 20);
+        assert_eq!(args.loads.0.len(), 16);
+        assert_eq!(args.out, PathBuf::from("out/eval"));
+    }
+
+    #[test]
+    fn bench_command_line_and_defaults() {
+        let cli = Cli::try_parse_from([
+            "train",
+            "bench-env",
+            "--loads",
+            "2000,2000",
+            "--decision-steps",
+            "1000",
+        ])
+        .unwrap();
+        let Command::BenchEnv(args) = cli.command else {
+            panic!("not bench-env")
+        };
+        assert_eq!(args.loads, LoadPair::new(2000, 2000));
+        assert_eq!(args.policy, PolicyKind::Random);
+        assert_eq!(args.envs, 1);
+        assert!(!args.no_bare_sumo);
+    }
+
+    #[test]
+    fn bad_values_are_usage_errors() {
+        let err = |args: &[&str]| Cli::try_parse_from(args).unwrap_err();
+        let e = err(&[
+            "train", "eval", "--policy", "scripted", "--loads", "1,2,3", "--events", "5",
+        ]);
+        assert_eq!(e.kind(), ErrorKind::ValueValidation);
+        assert!(e.to_string().contains("M,P"), "{e}");
+        let e = err(&[
+            "train", "eval", "--policy", "scripted", "--loads", "all", "--events", "0",
+        ]);
+        assert_eq!(e.kind(), ErrorKind::ValueValidation);
+        let e = err(&[
+            "train", "eval", "--policy", "greedy", "--loads", "all", "--events", "5",
+        ]);
+        assert_eq!(e.kind(), ErrorKind::InvalidValue);
+        let e = err(&[
+            "train",
+            "bench-env",
+            "--loads",
+            "all",
+            "--decision-steps",
+            "5",
+        ]);
+        assert_eq!(e.kind(), ErrorKind::ValueValidation);
+        let e = err(&[
+            "train",
+            "bench-env",
+            "--loads",
+            "1,1",
+            "--decision-steps",
+            "5",
+            "--envs",
+            "0",
+        ]);
+        assert_eq!(e.kind(), ErrorKind::ValueValidation);
+        let e = err(&["train", "eval", "--loads", "all", "--events", "5"]);
+        assert_eq!(e.kind(), ErrorKind::MissingRequiredArgument);
+    }
+}

@@ -1,0 +1,495 @@
+//! What `train eval` and `train bench-env` do, on the real environment.
+
+use std::time::{Duration, Instant};
+
+use controller::policy::Policy;
+use controller::shield::{ShieldConfig, ShieldMode};
+use controller::{Action, Observation};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
+use train::bench::{self, BareTraciTiming, Breakdown, Comparison};
+use train::env::{Env, EnvConfig, EnvError, EventCounts, Outcome, Timing, VecEnv};
+use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind};
+
+use crate::cli::{BenchArgs, EvalArgs, PolicyKind, ShieldArg};
+
+/// A command failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The environment cannot go on.
+    #[error("environment: {0}")]
+    Env(#[from] EnvError),
+    /// The outputs could not be written.
+    #[error(transparent)]
+    Report(#[from] report::ReportError),
+    /// Timing bare SUMO failed.
+    #[error(transparent)]
+    Bench(#[from] bench::BenchError),
+    /// The bare-SUMO scenario could not be generated.
+    #[error(transparent)]
+    Scenario(#[from] sim_bridge::scenario::ScenarioError),
+    /// The event records and the environment's own counters disagree.
+    #[error("event bookkeeping mismatch at load {load}: the run recorded {ours:?}, the environment counted {env:?}")]
+    Bookkeeping {
+        /// Load pair.
+        load: LoadPair,
+        /// Our counts (success, failure, collision, abandoned, fault, interrupted).
+        ours: [u64; 6],
+        /// The environment's.
+        env: [u64; 6],
+    },
+}
+
+/// The policy driving the joiner.
+enum Driver {
+    Scripted(controller::baseline::Baseline),
+    Random(Box<ChaCha8Rng>),
+}
+
+impl Driver {
+    fn new(kind: PolicyKind, seed: u64) -> Self {
+        match kind {
+            PolicyKind::Scripted => Driver::Scripted(controller::baseline::Baseline::default()),
+            PolicyKind::Random => Driver::Random(Box::new(ChaCha8Rng::seed_from_u64(seed))),
+        }
+    }
+
+    fn act(&mut self, observation: &Observation) -> Action {
+        match self {
+            Driver::Scripted(baseline) => baseline.decide(observation).action,
+            Driver::Random(rng) => {
+                let index = rng.gen_range(0..Action::ALL.len());
+                Action::ALL.get(index).copied().unwrap_or(Action::Hold)
+            }
+        }
+    }
+}
+
+fn shield_mode(arg: ShieldArg) -> ShieldMode {
+    match arg {
+        ShieldArg::Off => ShieldMode::Off,
+        ShieldArg::Veto => ShieldMode::Veto,
+        ShieldArg::Substitute => ShieldMode::Substitute,
+    }
+}
+
+/// Seed of the `index`-th load pair or environment, spread so neighbours differ widely.
+fn derive_seed(seed: u64, index: u64) -> u64 {
+    seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+fn progress(total: u64, unit: &str, shown: bool) -> ProgressBar {
+    if !shown {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(total);
+    let template = format!("{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {unit} ({{per_sec}}, eta {{eta}}) {{msg}}");
+    if let Ok(style) = ProgressStyle::with_template(&template) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
+
+fn outcome_record(load: LoadPair, outcome: &Outcome, decision_steps: u32) -> EventRecord {
+    let (kind, join_distance_m) = match *outcome {
+        Outcome::Success { join_distance } => {
+            (OutcomeKind::Success, Some(f64::from(join_distance)))
+        }
+        Outcome::Failure(_) => (OutcomeKind::Failure, None),
+        Outcome::Collision => (OutcomeKind::Collision, None),
+        Outcome::Abandoned => (OutcomeKind::Abandoned, None),
+        Outcome::Fault => (OutcomeKind::Fault, None),
+    };
+    EventRecord {
+        load,
+        outcome: kind,
+        decision_steps,
+        join_distance_m,
+    }
+}
+
+/// What `train eval --json` prints and `summary.json` holds.
+#[derive(Debug, Serialize)]
+pub struct EvalReport {
+    /// "eval".
+    pub command: &'static str,
+    /// The policy.
+    pub policy: PolicyKind,
+    /// The shield mode.
+    pub shield: ShieldArg,
+    /// Master seed.
+    pub seed: u64,
+    /// Finished events asked for per load pair.
+    pub events_per_load: u64,
+    /// Results per load pair.
+    pub loads: Vec<LoadSummary>,
+    /// Decision steps run, all load pairs.
+    pub decision_steps: u64,
+    /// Collisions between vehicles other than the joiner, all load pairs.
+    pub other_collisions: u64,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Files written (absent in `summary.json` itself, which is written before).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outputs: Option<EvalOutputs>,
+}
+
+/// Runs `train eval`.
+pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError> {
+    let started = Instant::now();
+    let loads = &args.loads.0;
+    let bar = progress(args.events * loads.len() as u64, "events", show_progress);
+    let mut records = Vec::new();
+    let mut decision_steps = 0;
+    let mut other_collisions = 0;
+    for (index, &load) in loads.iter().enumerate() {
+        bar.set_message(load.to_string());
+        let seed = derive_seed(args.seed, index as u64);
+        let config = EnvConfig {
+            seed,
+            loads: load,
+            shield: ShieldConfig {
+                mode: shield_mode(args.shield),
+                ..ShieldConfig::DEFAULT
+            },
+            ..EnvConfig::default()
+        };
+        let mut env = Env::new(config)?;
+        let mut driver = Driver::new(args.policy, seed);
+        let first = records.len();
+        let mut finished = 0;
+        let mut observation = env.reset()?;
+        while finished < args.events {
+            let step = env.step(driver.act(&observation))?;
+            if let Some(outcome) = &step.outcome {
+                records.push(outcome_record(load, outcome, step.info.event_decision_step));
+                finished += 1;
+                bar.inc(1);
+            } else if step.truncated {
+                // The episode ended with this event still running (SPEC: counted, never
+                // dropped); it is not one of the N finished events.
+                records.push(EventRecord {
+                    load,
+                    outcome: OutcomeKind::Interrupted,
+                    decision_steps: step.info.event_decision_step,
+                    join_distance_m: None,
+                });
+            }
+            observation = if step.truncated {
+                env.reset()?
+            } else {
+                step.observation
+            };
+        }
+        let counts = env.counters();
+        check_bookkeeping(load, records.get(first..).unwrap_or_default(), counts)?;
+        decision_steps += counts.decision_steps;
+        other_collisions += counts.other_collisions;
+        tracing::info!(%load, decision_steps = counts.decision_steps, episodes = counts.episodes, "load pair done");
+    }
+    bar.finish_and_clear();
+    let summaries = report::summarize(&records);
+    let mut eval_report = EvalReport {
+        command: "eval",
+        policy: args.policy,
+        shield: args.shield,
+        seed: args.seed,
+        events_per_load: args.events,
+        loads: summaries,
+        decision_steps,
+        other_collisions,
+        wall_s: started.elapsed().as_secs_f64(),
+        outputs: None,
+    };
+    let title = format!(
+        "{} policy, shield {}: outcome rates",
+        policy_name(args.policy),
+        shield_name(args.shield)
+    );
+    let outputs = report::write_eval_outputs(
+        &args.out,
+        &records,
+        &eval_report.loads,
+        &eval_report,
+        &title,
+    )?;
+    eval_report.outputs = Some(outputs);
+    Ok(eval_report)
+}
+
+fn policy_name(kind: PolicyKind) -> &'static str {
+    match kind {
+        PolicyKind::Scripted => "scripted",
+        PolicyKind::Random => "random",
+    }
+}
+
+fn shield_name(arg: ShieldArg) -> &'static str {
+    match arg {
+        ShieldArg::Off => "off",
+        ShieldArg::Veto => "veto",
+        ShieldArg::Substitute => "substitute",
+    }
+}
+
+/// Our event records of one load pair must agree with the environment's own counters:
+/// every event ended in exactly one outcome and none went missing.
+fn check_bookkeeping(
+    load: LoadPair,
+    records: &[EventRecord],
+    env: &EventCounts,
+) -> Result<(), RunError> {
+    let mut ours = [0u64; 6];
+    for record in records {
+        let slot = OutcomeKind::ALL.iter().position(|&k| k == record.outcome);
+        if let Some(count) = slot.and_then(|i| ours.get_mut(i)) {
+            *count += 1;
+        }
+    }
+    let env_counts = [
+        env.success,
+        env.failure,
+        env.collision,
+        env.abandoned,
+        env.fault,
+        env.interrupted,
+    ];
+    if ours == env_counts {
+        Ok(())
+    } else {
+        Err(RunError::Bookkeeping {
+            load,
+            ours,
+            env: env_counts,
+        })
+    }
+}
+
+/// Bare-SUMO figures of a benchmark.
+#[derive(Debug, Serialize)]
+pub struct BareReport {
+    /// Through TraCI, stepping only.
+    pub traci: BareTraciTiming,
+    /// Simulation steps per second of that.
+    pub traci_sim_steps_per_s: f64,
+    /// As a plain process, start-up included, s.
+    pub process_wall_s: f64,
+}
+
+/// What `train bench-env --json` prints.
+#[derive(Debug, Serialize)]
+pub struct BenchReport {
+    /// "bench-env".
+    pub command: &'static str,
+    /// Load pair.
+    pub load: LoadPair,
+    /// Policy.
+    pub policy: PolicyKind,
+    /// Environments in parallel.
+    pub envs: u16,
+    /// Decision steps run, all environments.
+    pub decision_steps: u64,
+    /// Simulation steps run by environment 0.
+    pub sim_steps: u64,
+    /// Wall time of the environment run, s.
+    pub wall_s: f64,
+    /// Decision steps per second, all environments.
+    pub decision_steps_per_s: f64,
+    /// Where each environment's time went.
+    pub breakdown: Vec<Breakdown>,
+    /// Bare SUMO on the same scenario for the same simulated time.
+    pub bare_sumo: Option<BareReport>,
+    /// Environment against bare SUMO.
+    pub comparison: Option<Comparison>,
+    /// Events finished during the run, all environments.
+    pub events: u64,
+}
+
+/// Runs `train bench-env`.
+pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, RunError> {
+    let config = EnvConfig {
+        seed: args.seed,
+        loads: args.loads,
+        ..EnvConfig::default()
+    };
+    let envs = usize::from(args.envs);
+    let bar = progress(args.decision_steps, "decision steps", show_progress);
+    let started = Instant::now();
+    let (reports, decision_steps) = if envs == 1 {
+        run_single(&config, args, &bar)?
+    } else {
+        run_vec(&config, envs, args, &bar)?
+    };
+    let wall = started.elapsed();
+    bar.finish_and_clear();
+
+    let sim_steps = reports.first().map_or(0, |(_, t)| t.sim_steps);
+    let bare = if args.no_bare_sumo || sim_steps == 0 {
+        None
+    } else {
+        Some(time_bare(&config, sim_steps)?)
+    };
+    let bare_stepping = bare
+        .as_ref()
+        .map(|b| Duration::from_secs_f64(b.traci.stepping_s));
+    let breakdown = reports
+        .iter()
+        .map(|(_, t)| Breakdown::new(wall, t.traci, t.world, t.env, bare_stepping))
+        .collect();
+    let comparison = bare.as_ref().map(|b| {
+        Comparison::new(
+            decision_steps,
+            sim_steps,
+            wall,
+            &b.traci,
+            config.decision_interval,
+        )
+    });
+    Ok(BenchReport {
+        command: "bench-env",
+        load: args.loads,
+        policy: args.policy,
+        envs: args.envs,
+        decision_steps,
+        sim_steps,
+        wall_s: wall.as_secs_f64(),
+        decision_steps_per_s: bench::rate(decision_steps as f64, wall.as_secs_f64()),
+        breakdown,
+        bare_sumo: bare,
+        comparison,
+        events: reports.iter().map(|(c, _)| c.finished()).sum(),
+    })
+}
+
+type EnvReports = Vec<(EventCounts, Timing)>;
+
+fn run_single(
+    config: &EnvConfig,
+    args: &BenchArgs,
+    bar: &ProgressBar,
+) -> Result<(EnvReports, u64), RunError> {
+    let mut env = Env::new(config.clone())?;
+    let mut driver = Driver::new(args.policy, config.seed);
+    let mut observation = env.reset()?;
+    let mut steps = 0;
+    while steps < args.decision_steps {
+        let step = env.step(driver.act(&observation))?;
+        steps += 1;
+        bar.inc(1);
+        observation = if step.truncated {
+            env.reset()?
+        } else {
+            step.observation
+        };
+    }
+    Ok((vec![(*env.counters(), env.timing())], steps))
+}
+
+fn run_vec(
+    config: &EnvConfig,
+    envs: usize,
+    args: &BenchArgs,
+    bar: &ProgressBar,
+) -> Result<(EnvReports, u64), RunError> {
+    let mut vec_env = VecEnv::new(config.clone(), envs)?;
+    let mut drivers: Vec<Driver> = (0..envs)
+        .map(|i| Driver::new(args.policy, derive_seed(config.seed, i as u64)))
+        .collect();
+    let mut observations = vec_env.reset()?;
+    let mut steps = 0;
+    while steps < args.decision_steps {
+        let actions: Vec<Action> = drivers
+            .iter_mut()
+            .zip(&observations)
+            .map(|(driver, observation)| driver.act(observation))
+            .collect();
+        let results = vec_env.step(&actions)?;
+        for (observation, result) in observations.iter_mut().zip(results) {
+            *observation = result.reset_observation.unwrap_or(result.step.observation);
+        }
+        steps += envs as u64;
+        bar.inc(envs as u64);
+    }
+    Ok((vec_env.reports()?, steps))
+}
+
+fn time_bare(config: &EnvConfig, sim_steps: u64) -> Result<BareReport, RunError> {
+    // The same scenario the environment ran: its road and vehicles, the same load pair.
+    let scenario_config = ScenarioConfig {
+        load: config.loads,
+        seed: config.seed,
+        demand_duration_s: config
+            .scenario
+            .demand_duration_s
+            .max(sim_steps as f64 * config.scenario.step_length_s + 60.0),
+        ..config.scenario.clone()
+    };
+    let scenario = Scenario::generate(&scenario_config)?;
+    let sumocfg = &scenario.files().sumocfg;
+    let traci = bench::time_bare_sumo_traci(sumocfg, config.seed, sim_steps)?;
+    let process = bench::time_bare_sumo_process(
+        sumocfg,
+        config.seed,
+        sim_steps,
+        scenario_config.step_length_s,
+    )?;
+    Ok(BareReport {
+        traci_sim_steps_per_s: traci.steps_per_s(),
+        traci,
+        process_wall_s: process.as_secs_f64(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_driver_is_seeded_and_covers_all_actions() {
+        let observation = Observation::default();
+        let run = |seed| {
+            let mut driver = Driver::new(PolicyKind::Random, seed);
+            (0..600)
+                .map(|_| driver.act(&observation))
+                .collect::<Vec<_>>()
+        };
+        let actions = run(3);
+        assert_eq!(actions, run(3));
+        assert_ne!(actions, run(4));
+        for action in Action::ALL {
+            let share = actions.iter().filter(|&&a| a == action).count() as f64 / 600.0;
+            // 1/6 each; 600 draws keep every share within 0.1 of it with overwhelming odds.
+            assert!((share - 1.0 / 6.0).abs() < 0.1, "{action:?}: {share}");
+        }
+    }
+
+    #[test]
+    fn bookkeeping_mismatch_is_an_error() {
+        let load = LoadPair::new(500, 500);
+        let records = vec![EventRecord {
+            load,
+            outcome: OutcomeKind::Success,
+            decision_steps: 3,
+            join_distance_m: Some(11.0),
+        }];
+        let mut counts = EventCounts {
+            success: 1,
+            ..EventCounts::default()
+        };
+        check_bookkeeping(load, &records, &counts).unwrap();
+        counts.collision = 1;
+        assert!(matches!(
+            check_bookkeeping(load, &records, &counts),
+            Err(RunError::Bookkeeping { .. })
+        ));
+    }
+
+    #[test]
+    fn seeds_differ_per_index() {
+        assert_ne!(derive_seed(1, 0), derive_seed(1, 1));
+        assert_ne!(derive_seed(1, 0), derive_seed(2, 0));
+    }
+}
