@@ -458,20 +458,16 @@ impl<P: Policy> Controller<P> {
             return Ok(());
         }
         if self.v2v.is_full() {
-            // Make room by dropping the oldest beacon if it has been forgotten anyway.
+            // Make room by replacing the oldest beacon if it has been forgotten anyway
+            // (in place: `swap_remove` would carry a bounds-check panic path).
             let forget = Millis::from(self.config.v2v_forget_ms);
-            let oldest = self
-                .v2v
-                .iter()
-                .enumerate()
-                .min_by_key(|(_, e)| e.time_ms)
-                .map(|(i, e)| (i, e.time_ms));
-            match oldest {
-                Some((i, t)) if entry.time_ms.saturating_sub(t) > forget => {
-                    self.v2v.swap_remove(i);
+            return match self.v2v.iter_mut().min_by_key(|e| e.time_ms) {
+                Some(oldest) if entry.time_ms.saturating_sub(oldest.time_ms) > forget => {
+                    *oldest = entry;
+                    Ok(())
                 }
-                _ => return Err(MessageError::V2vTableFull),
-            }
+                _ => Err(MessageError::V2vTableFull),
+            };
         }
         self.v2v.push(entry).map_err(|_| MessageError::V2vTableFull)
     }

@@ -1,0 +1,112 @@
+//! no_std link check of the `controller` crate on a Cortex-M4F (thumbv7em-none-eabihf).
+//!
+//! It builds the observation, runs the shield and ticks a `Controller` driven by the
+//! MLP (a zeroed network in a `static`, as a firmware would hold a model loaded from a
+//! flash blob) and by the rule-based baseline. Any use of `std` or of an allocator
+//! anywhere in the controller breaks this build. With `--features deny-panic`, the panic
+//! handler calls a symbol that does not exist, so any panic path left after
+//! optimisation becomes a link error.
+
+#![no_std]
+#![no_main]
+
+use core::hint::black_box;
+use core::panic::PanicInfo;
+
+use controller::{
+    observe, Action, Baseline, Controller, ControllerConfig, Message, Mlp, Perception, PlatoonInfo,
+    RoadConfig, SensorRole, Shield, ShieldConfig, VehicleState,
+};
+use cortex_m_rt::entry;
+
+/// The policy network lives in flash-backed static memory, not on the stack.
+static MODEL: Mlp = Mlp::zeroed();
+
+fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
+    VehicleState {
+        position,
+        speed,
+        acceleration: 0.0,
+        length: 4.0,
+        lane,
+    }
+}
+
+/// One tick's worth of input: own state, four sensor roles, the target platoon's tail.
+fn feed<P: controller::policy::Policy>(c: &mut Controller<P>, t: u64, ego: VehicleState) {
+    let _ = c.receive(Message::EgoState {
+        time_ms: t,
+        state: ego,
+    });
+    for role in SensorRole::ALL {
+        let _ = c.receive(Message::Sensor {
+            time_ms: t,
+            role,
+            state: None,
+        });
+    }
+    let platoon = PlatoonInfo {
+        platoon_id: 1,
+        index: 0,
+        size: 1,
+    };
+    let tail = car(ego.position + 15.0, ego.speed, 1);
+    let _ = c.receive(Message::V2v {
+        time_ms: t,
+        vehicle_id: 2,
+        state: tail,
+        platoon,
+    });
+}
+
+#[entry]
+fn main() -> ! {
+    let ego = car(black_box(1000.0), black_box(30.0), 0);
+    let mut perception = Perception::alone(ego);
+    perception.target = Some(car(1015.0, 30.0, 1));
+    let observation = observe(&perception, &RoadConfig::DEFAULT);
+    let outcome = Shield::new(ShieldConfig::DEFAULT).filter(&perception, Action::ChangeLane);
+    let _ = black_box((observation, outcome));
+
+    // black_box: the optimiser must not see the (zero) weights and fold the network away.
+    let model: &Mlp = black_box(&MODEL);
+    let config: ControllerConfig = black_box(ControllerConfig::DEFAULT);
+    let mut with_mlp = Controller::new(config, model);
+    let mut with_baseline = Controller::new(config, black_box(Baseline::default()));
+    let _ = with_mlp.receive(Message::JoinRequest {
+        time_ms: 0,
+        platoon_id: 1,
+    });
+    let _ = with_baseline.receive(Message::JoinRequest {
+        time_ms: 0,
+        platoon_id: 1,
+    });
+    let mut t = 0u64;
+    loop {
+        let ego = black_box(ego);
+        feed(&mut with_mlp, t, ego);
+        feed(&mut with_baseline, t, ego);
+        black_box(with_mlp.tick(t));
+        black_box(with_baseline.tick(t));
+        t = black_box(t.wrapping_add(100));
+    }
+}
+
+#[cfg(not(feature = "deny-panic"))]
+#[panic_handler]
+fn panic(_: &PanicInfo) -> ! {
+    loop {
+        core::hint::spin_loop();
+    }
+}
+
+#[cfg(feature = "deny-panic")]
+#[panic_handler]
+fn panic(_: &PanicInfo) -> ! {
+    extern "Rust" {
+        /// Deliberately undefined: referenced only if a panic path is linked in.
+        fn controller_has_a_reachable_panic_path() -> !;
+    }
+    // SAFETY: never defined; the program does not link if this call is reachable.
+    unsafe { controller_has_a_reachable_panic_path() }
+}
