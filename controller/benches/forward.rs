@@ -1,6 +1,7 @@
 //! Forward pass of the 15-32-64-64-32-6 policy MLP (8,864 multiply-adds), and loading
 //! it from a flash blob. Run: `cargo bench -p controller --bench forward`.
 
+use controller::blob;
 use controller::mlp::{Mlp, Normalisation, MULTIPLY_ADDS};
 use controller::policy::Policy;
 use controller::{Observation, OBSERVATION_LEN};
@@ -39,5 +40,21 @@ fn forward(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, forward);
+fn blob_load(c: &mut Criterion) {
+    let mlp = normalised(Mlp::seeded(7));
+    let info = blob::ModelInfo {
+        kind: blob::ModelKind::Ddqn,
+        name: blob::ModelName::try_from("bench").unwrap_or_default(),
+        training: blob::TrainingMetadata::default(),
+    };
+    let mut bytes = vec![0u8; blob::MAX_BLOB_LEN];
+    let n = blob::write(&mlp, &info, &mut bytes).unwrap_or(0);
+    bytes.truncate(n);
+    let mut target = Mlp::zeroed();
+    c.bench_function("blob/load_into", |b| {
+        b.iter(|| blob::load_into(black_box(&bytes), &mut target))
+    });
+}
+
+criterion_group!(benches, forward, blob_load);
 criterion_main!(benches);
