@@ -1,0 +1,102 @@
+//! The `train` binary end to end on the real SUMO: a short scripted evaluation and a short
+//! benchmark, checked through their `--json` line and the files they write.
+
+use std::process::Command;
+
+fn run(args: &[&str]) -> (serde_json::Value, String) {
+    let output = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(args)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
+    assert!(
+        output.status.success(),
+        "train {args:?} failed: {}\n{stdout}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let last = stdout.lines().last().unwrap_or_default();
+    (serde_json::from_str(last).unwrap(), stdout)
+}
+
+#[test]
+fn scripted_eval_writes_consistent_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let (json, stdout) = run(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "2000,2000;1000,500",
+        "--events",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(json["command"], "eval");
+    let loads = json["loads"].as_array().unwrap();
+    assert_eq!(loads.len(), 2);
+    for load in loads {
+        let counts = &load["counts"];
+        let finished: u64 = ["success", "failure", "collision", "abandoned", "fault"]
+            .iter()
+            .map(|k| counts[*k].as_u64().unwrap())
+            .sum();
+        // Exactly the events asked for finished, each with one outcome.
+        assert_eq!(finished, 4, "{load}");
+        assert_eq!(load["decision_steps"]["count"], 4);
+        let successes = counts["success"].as_u64().unwrap();
+        assert_eq!(
+            load["join_distance_m"]["count"].as_u64().unwrap(),
+            successes
+        );
+    }
+    // The markdown table went to stdout and into the folder, with the CSV and the plot.
+    let table = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(stdout.contains(&table));
+    assert!(table.contains("| (1000, 500) | 4 |") && table.contains("| (2000, 2000) | 4 |"));
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3);
+    let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
+    assert!(events.lines().count() >= 9);
+    let svg = std::fs::read_to_string(out.join("rates.svg")).unwrap();
+    assert!(svg.contains("(2000, 2000)"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["loads"], json["loads"]);
+}
+
+#[test]
+fn bench_env_reports_rates_and_bare_sumo() {
+    let (json, stdout) = run(&[
+        "bench-env",
+        "--loads",
+        "1000,1000",
+        "--decision-steps",
+        "50",
+    ]);
+    assert_eq!(json["decision_steps"], 50);
+    let sim_steps = json["sim_steps"].as_u64().unwrap();
+    // The warm-up alone is 1200 steps; decision steps add up to 5 each.
+    assert!((1200..=1200 + 50 * 5 + 10_000).contains(&sim_steps), "{sim_steps}");
+    assert_eq!(
+        json["bare_sumo"]["traci"]["sim_steps"].as_u64(),
+        Some(sim_steps)
+    );
+    assert!(json["decision_steps_per_s"].as_f64().unwrap() > 0.0);
+    assert!(json["comparison"]["env_over_bare_time"].as_f64().unwrap() > 0.0);
+    assert!(stdout.contains("decision steps/s"));
+}
+
+#[test]
+fn usage_errors_exit_with_2_and_say_why() {
+    let output = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args([
+            "eval", "--policy", "scripted", "--loads", "500,0", "--events", "3",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("both loads must be positive"));
+}
