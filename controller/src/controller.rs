@@ -17,8 +17,11 @@
 //!   lane-keeping action's acceleration is held until the next decision. A veto
 //!   abandons the join (the paper's shield); a substitute is applied instead.
 //! - **ChangingLane**: the lane change is commanded at constant speed (acceleration 0)
-//!   until the ego state reports the platoon lane. The target (old tail) and its leader
-//!   are latched by vehicle id here, so later platoon-size updates cannot swap them.
+//!   until the ego state reports the platoon lane. It is re-checked on every tick: with
+//!   stale data it is not commanded (fallback), and a shield refusal aborts it (even in
+//!   substitute mode: there is no action to substitute half-way). The target (old tail)
+//!   and its leader are latched by vehicle id here, so later platoon-size updates cannot
+//!   swap them.
 //! - **GapClosing** / **Platooning**: CACC behind the latched target, led by its leader;
 //!   Platooning once the gap is within `gap_tolerance` of the spacing and the speed
 //!   within `speed_tolerance` of the target's.
@@ -35,7 +38,10 @@
 //! `v2v_forget_ms`, then forgotten (the vehicle left range). The fallback ACC follows the
 //! fresh predecessor; when it is stale it follows the last one dead-reckoned at constant
 //! speed and never accelerates; without a fresh ego state it holds the acceleration at 0.
-//! More than `max_fallback_ticks` fallbacks in a row during a join abandon it.
+//! More than `max_fallback_ticks` fallbacks in a row during a join abandon it. A
+//! timestamp beyond the clock (last tick + one period + `max_clock_skew_ms`) is rejected,
+//! and held data stamped in the future is dropped at the tick, so a bogus clock cannot
+//! keep data "fresh".
 //! Every commanded acceleration passes the jerk limit and the vType limits
 //! ([`crate::longitudinal::limit_command`]); the default jerk limit is off, so that the
 //! actions mean what they meant in training.
@@ -48,7 +54,7 @@ use crate::messages::{InputLimits, Message, MessageError, Millis, PlatoonInfo, S
 use crate::observation::{observe, ObservationError};
 use crate::perception::{Perception, RoadConfig, Role, VehicleState};
 use crate::policy::Policy;
-use crate::shield::{Shield, ShieldConfig, ShieldOutcome, Verdict};
+use crate::shield::{Shield, ShieldConfig, ShieldMode, ShieldOutcome, Verdict};
 use crate::ttc::gap;
 
 /// How many V2V senders the controller tracks at once.
@@ -256,6 +262,11 @@ pub struct ControllerConfig {
     pub lane_change_timeout_ms: u32,
     /// Consecutive fallback ticks tolerated during a join.
     pub max_fallback_ticks: u8,
+    /// How far ahead of the controller's clock a timestamp may be, ms: a message stamped
+    /// later than the last tick + one tick period + this is rejected, and held data
+    /// stamped later than the current tick + this is dropped (a bogus future timestamp
+    /// must not keep data "fresh").
+    pub max_clock_skew_ms: u32,
     /// Gap error below which gap closing is done, m.
     pub gap_tolerance: f32,
     /// Speed difference below which gap closing is done, m/s.
@@ -278,6 +289,7 @@ impl ControllerConfig {
         max_decisions: 120,
         lane_change_timeout_ms: 3000,
         max_fallback_ticks: 5,
+        max_clock_skew_ms: 100,
         gap_tolerance: 0.5,
         speed_tolerance: 0.5,
     };
@@ -337,6 +349,7 @@ pub struct Controller<P: Policy> {
     pending_fault: Option<Fault>,
     fallback_ticks: u8,
     last_acceleration: f32,
+    last_tick_ms: Option<Millis>,
 }
 
 impl<P: Policy> Controller<P> {
@@ -354,6 +367,7 @@ impl<P: Policy> Controller<P> {
             pending_fault: None,
             fallback_ticks: 0,
             last_acceleration: 0.0,
+            last_tick_ms: None,
         }
     }
 
@@ -385,6 +399,14 @@ impl<P: Policy> Controller<P> {
     }
 
     fn store(&mut self, message: Message) -> Result<(), MessageError> {
+        if let Some(last) = self.last_tick_ms {
+            let latest = last
+                .saturating_add(Millis::from(self.config.tick_ms))
+                .saturating_add(Millis::from(self.config.max_clock_skew_ms));
+            if message_time(&message) > latest {
+                return Err(MessageError::FromTheFuture);
+            }
+        }
         match message {
             Message::EgoState { time_ms, state } => {
                 self.config.limits.check(&state)?;
@@ -474,9 +496,19 @@ impl<P: Policy> Controller<P> {
 
     /// Runs one control step at `now_ms` and returns the command.
     pub fn tick(&mut self, now_ms: Millis) -> Command {
+        self.last_tick_ms = Some(now_ms);
         let forget = Millis::from(self.config.v2v_forget_ms);
+        let latest = now_ms.saturating_add(Millis::from(self.config.max_clock_skew_ms));
         self.v2v
-            .retain(|e| now_ms.saturating_sub(e.time_ms) <= forget);
+            .retain(|e| now_ms.saturating_sub(e.time_ms) <= forget && e.time_ms <= latest);
+        if self.ego.is_some_and(|e| e.time_ms > latest) {
+            self.ego = None;
+        }
+        for slot in &mut self.sensors {
+            if slot.is_some_and(|s| s.time_ms > latest) {
+                *slot = None;
+            }
+        }
 
         let (state, accel, lane_change, reason) = self.step(now_ms);
         let acceleration = limit_command(self.last_acceleration, accel, &self.tick_params());
@@ -633,6 +665,18 @@ impl<P: Policy> Controller<P> {
         let elapsed = now.saturating_sub(join.lane_change_started_ms);
         if elapsed > Millis::from(self.config.lane_change_timeout_ms) {
             return self.abandon(now, Some(ego), AbandonCause::LaneChangeTimeout);
+        }
+        // The lane change is re-checked on every tick until it completes: without
+        // fresh data it is not commanded, and a shield refusal aborts it.
+        let perception = match self.perception(now, ego, join.platoon_id) {
+            Ok(p) => p.perception,
+            Err(Some(fault)) => return self.join_fallback(now, Some(ego), fault),
+            Err(None) => return self.abandon(now, Some(ego), AbandonCause::TargetLost),
+        };
+        if self.config.shield.mode != ShieldMode::Off {
+            if let Err(verdict) = self.shield.check(&perception, Action::ChangeLane) {
+                return self.abandon(now, Some(ego), AbandonCause::ShieldVeto(verdict));
+            }
         }
         (
             JoinState::ChangingLane,
@@ -866,6 +910,17 @@ struct DecisionInput {
     perception: Perception,
     target_id: u32,
     leader_id: u32,
+}
+
+/// The timestamp of any message.
+fn message_time(message: &Message) -> Millis {
+    match *message {
+        Message::EgoState { time_ms, .. }
+        | Message::Sensor { time_ms, .. }
+        | Message::V2v { time_ms, .. }
+        | Message::JoinRequest { time_ms, .. }
+        | Message::CancelJoin { time_ms } => time_ms,
+    }
 }
 
 /// Keeps the newer of the held and the new datum.
@@ -1264,6 +1319,54 @@ mod tests {
             c.tick(100).reason,
             Reason::Abandoned(AbandonCause::Cancelled)
         );
+    }
+
+    #[test]
+    fn future_timestamps_cannot_keep_data_fresh() {
+        let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+        let scene = Scene::new();
+        // Before the first tick nothing can be checked on arrival...
+        c.receive(Message::EgoState {
+            time_ms: 1_000_000,
+            state: scene.ego,
+        })
+        .unwrap();
+        // ... but the first tick drops it, and data from now on is accepted again.
+        assert_eq!(c.tick(0).reason, Reason::Fallback(Fault::EgoStale));
+        scene.feed(&mut c, 100);
+        assert_eq!(c.tick(100).reason, Reason::Cruise);
+        // After a tick, a message beyond tick + period + skew (100 + 100 + 100) is refused.
+        assert_eq!(
+            c.receive(Message::EgoState {
+                time_ms: 301,
+                state: scene.ego
+            }),
+            Err(MessageError::FromTheFuture)
+        );
+        assert_eq!(
+            c.tick(200).reason,
+            Reason::Fallback(Fault::Rejected(MessageError::FromTheFuture))
+        );
+    }
+
+    #[test]
+    fn a_slow_lane_change_is_rechecked_and_aborted_when_it_turns_unsafe() {
+        let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::ChangeLane));
+        let mut scene = Scene::new();
+        scene.feed(&mut c, 0);
+        request_join(&mut c, 0);
+        assert_eq!(c.tick(0).state, JoinState::ChangingLane);
+        scene.feed(&mut c, 100);
+        assert_eq!(c.tick(100).lane_change, Some(1));
+        // The ego is still on lane 0 when the next platoon's leader speeds up.
+        scene.beacons[3].1 = car(980.0, 39.0, 1);
+        scene.feed(&mut c, 200);
+        let cmd = c.tick(200);
+        assert_eq!((cmd.state, cmd.lane_change), (JoinState::Abandoned, None));
+        assert!(matches!(
+            cmd.reason,
+            Reason::Abandoned(AbandonCause::ShieldVeto(v)) if v.vehicle == Some(Role::FollowingLeader)
+        ));
     }
 
     #[test]

@@ -146,6 +146,8 @@ pub enum MessageError {
     V2vTableFull,
     /// A join request while a join is already under way.
     JoinInProgress,
+    /// Stamped further ahead of the controller's clock than the allowed skew.
+    FromTheFuture,
 }
 
 impl MessageError {
@@ -164,6 +166,7 @@ impl core::fmt::Display for MessageError {
             MessageError::Outdated => write!(f, "older than the data held"),
             MessageError::V2vTableFull => write!(f, "V2V table full"),
             MessageError::JoinInProgress => write!(f, "a join is already under way"),
+            MessageError::FromTheFuture => write!(f, "timestamp ahead of the clock"),
         }
     }
 }
