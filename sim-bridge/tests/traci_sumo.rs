@@ -384,3 +384,32 @@ fn a_bad_configuration_reports_sumo_exiting_with_its_log() {
         other => panic!("expected SumoExited, got {other:?}"),
     }
 }
+
+#[test]
+fn edge_context_subscription_reports_every_vehicle_on_the_road() {
+    let w = world(2000.0, "");
+    let mut c = spawn(&w);
+    c.step().unwrap();
+    let mut b = Batch::new();
+    b.subscribe_context(
+        cmd::SUBSCRIBE_EDGE_CONTEXT,
+        "e",
+        cmd::GET_VEHICLE_VARIABLE,
+        10.0,
+        &[(vehicle::SPEED, None), (vehicle::LANE_POSITION, None)],
+    );
+    c.execute(&b).unwrap().check().unwrap();
+    for _ in 0..5 {
+        let step = c.step().unwrap().clone();
+        let context = step.context(cmd::SUBSCRIBE_EDGE_CONTEXT, "e").unwrap();
+        let ids: Vec<&str> = context.objects.iter().map(|(id, _)| id.as_str()).collect();
+        assert_eq!(ids, ["c0", "v0", "v1"]);
+        for (id, vars) in &context.objects {
+            assert_eq!(vars.f64(vehicle::SPEED), Some(c.vehicle_speed(id).unwrap()));
+            assert_eq!(
+                vars.f64(vehicle::LANE_POSITION),
+                Some(c.vehicle_lane_position(id).unwrap())
+            );
+        }
+    }
+}

@@ -25,6 +25,9 @@ pub mod cmd {
     pub const SUBSCRIBE_VEHICLE_VARIABLE: u8 = 0xd4;
     /// Vehicle domain: context subscription (objects around a vehicle).
     pub const SUBSCRIBE_VEHICLE_CONTEXT: u8 = 0x84;
+    /// Edge domain: context subscription (e.g. every vehicle on an edge, with a range of a
+    /// few metres: range 0 returned only part of them, checked with SUMO 1.28).
+    pub const SUBSCRIBE_EDGE_CONTEXT: u8 = 0x8a;
     /// Simulation domain: get a variable.
     pub const GET_SIM_VARIABLE: u8 = 0xab;
     /// Simulation domain: set a variable.

@@ -158,10 +158,16 @@ impl StepResults {
 
     /// The context results around `id` (vehicle context subscription).
     pub fn vehicle_context(&self, id: &str) -> Option<&ContextResults> {
-        const RESPONSE: u8 = cmd::SUBSCRIBE_VEHICLE_CONTEXT + cmd::SUBSCRIBE_RESPONSE_OFFSET;
+        self.context(cmd::SUBSCRIBE_VEHICLE_CONTEXT, id)
+    }
+
+    /// The results of the context subscription `context_command` (e.g.
+    /// [`cmd::SUBSCRIBE_EDGE_CONTEXT`]) around `object`.
+    pub fn context(&self, context_command: u8, object: &str) -> Option<&ContextResults> {
+        let response = context_command.wrapping_add(cmd::SUBSCRIBE_RESPONSE_OFFSET);
         self.responses()
             .iter()
-            .find(|r| r.response == RESPONSE && r.object == id)
+            .find(|r| r.response == response && r.object == object)
             .and_then(|r| r.context.as_ref())
     }
 
