@@ -170,6 +170,7 @@ fn blob_stays_under_37_kb() {
     );
     let bytes = to_bytes(&mlp, &longest);
     assert_eq!(bytes.len(), MAX_BLOB_LEN);
+    assert_eq!(MAX_BLOB_LEN, 36_476); // the figure in the blob module docs
     assert!(bytes.len() < 37_000, "{} bytes", bytes.len());
     assert_eq!(blob::encoded_len(&mlp, &longest).unwrap(), bytes.len());
 
