@@ -307,6 +307,9 @@ fn refused_commands_do_not_spoil_the_rest_of_the_batch() {
     let bad = b.set_vehicle_speed("no-such-vehicle", 3.0);
     let good = b.get_vehicle(vehicle::SPEED, "v0");
     let bad_get = b.get_vehicle(vehicle::SPEED, "ghost");
+    // SUMO follows a refused subscription's status with a partial response: skipped.
+    let bad_subscription = b.subscribe_vehicle("ghost", &[vehicle::SPEED]);
+    let good_after = b.get_vehicle(vehicle::LANE_INDEX, "v0");
     let step = b.simulation_step(0.0);
     let replies = c.execute(&b).unwrap();
     match replies.get(bad) {
@@ -315,6 +318,11 @@ fn refused_commands_do_not_spoil_the_rest_of_the_batch() {
     }
     assert!(replies.value(good).unwrap().as_f64().unwrap() > 0.0);
     assert!(matches!(replies.value(bad_get), Err(Error::Command(_))));
+    match replies.get(bad_subscription) {
+        Some(Answer::Failed(f)) => assert_eq!(f.command, cmd::SUBSCRIBE_VEHICLE_VARIABLE),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(replies.value(good_after).unwrap(), &Value::Int(0));
     assert_eq!(replies.get(step), Some(&Answer::Stepped));
     assert!((c.simulation_time().unwrap() - 0.2).abs() < 1e-9);
 }

@@ -317,3 +317,31 @@ fn deeply_nested_compounds_are_refused() {
     let err = Value::decode(&mut Reader::new(&bytes)).unwrap_err();
     assert_eq!(err.problem, Problem::TooDeep);
 }
+
+#[test]
+fn clients_and_batches_can_move_to_worker_threads() {
+    fn assert_send<T: Send>() {}
+    assert_send::<Client>();
+    assert_send::<Batch>();
+    assert_send::<Replies>();
+}
+
+#[test]
+fn refused_subscription_skips_the_partial_response_sumo_appends() {
+    // Captured: subscribe("ghost", [speed]) then close.
+    let mut b = Batch::new();
+    b.subscribe_vehicle("ghost", &[ids::vehicle::SPEED]);
+    b.close();
+    let mut reply = hex("40 d4 ff 00 00 00 39 43 6f 75 6c 64 20 6e 6f 74 20 61 64 64 20 73 75 62 73 63 72 69 70 74 69 6f 6e 2e 20 56 65 68 69 63 6c 65 20 27 67 68 6f 73 74 27 20 69 73 20 6e 6f 74 20 6b 6e 6f 77 6e 2e 00 00 00 00 34 e4 00 00 00 05 67 68 6f 73 74 01 40 ff 0c 00 00 00 1d 56 65 68 69 63 6c 65 20 27 67 68 6f 73 74 27 20 69 73 20 6e 6f 74 20 6b 6e 6f 77 6e 2e");
+    reply.extend(hex("07 7f 00 00 00 00 00"));
+    let mut r = Replies::new();
+    r.decode(&b, &reply).unwrap();
+    match r.get(0) {
+        Some(Answer::Failed(f)) => assert_eq!(
+            f.message,
+            "Could not add subscription. Vehicle 'ghost' is not known."
+        ),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(r.get(1), Some(&Answer::Done));
+}
