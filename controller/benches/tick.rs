@@ -21,12 +21,17 @@ fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
 }
 
 /// A controller in Joining, fed a full scene at t = 0, whose next tick decides.
-fn ready_to_decide<P: Policy + Clone>(policy: P, config: ControllerConfig) -> Controller<P> {
+/// `follower_mixed` is the position of `fm` (28 m/s), the one input the variants change.
+fn ready_to_decide<P: Policy + Clone>(
+    policy: P,
+    config: ControllerConfig,
+    follower_mixed: f32,
+) -> Controller<P> {
     let mut c = Controller::new(config, policy);
     let ego = car(1000.0, 28.0, 0);
     let sensors = [
         Some(car(1040.0, 27.0, 0)),
-        Some(car(970.0, 28.0, 0)),
+        Some(car(follower_mixed, 28.0, 0)),
         Some(car(1012.0, 31.0, 1)),
         Some(car(975.0, 31.5, 1)),
     ];
@@ -77,14 +82,14 @@ fn tick(c: &mut Criterion) {
     // The controller borrows the network: cloning the controller for each sample then
     // copies its 1.5 KB of state, not the 35 KB of weights, which stay warm in cache.
     let network = Mlp::seeded(7);
-    let mlp = ready_to_decide(&network, config);
+    let mlp = ready_to_decide(&network, config, 970.0);
     // Make sure the benchmarked tick really is a decision.
-    let mut probe = mlp.clone();
-    let first = probe.tick(0);
+    let first = mlp.clone().tick(0);
     assert!(matches!(
         first.state,
         JoinState::Joining | JoinState::ChangingLane
     ));
+    eprintln!("tick_decision_mlp decides: {}", first.reason);
     group.bench_function("tick_decision_mlp", |b| {
         b.iter_batched_ref(
             || mlp.clone(),
@@ -101,7 +106,13 @@ fn tick(c: &mut Criterion) {
         },
         ..config
     };
-    let mlp_both = ready_to_decide(&network, substitute);
+    // fm 11 m behind (RSS wants 23.3 m): every lane-keeping action is refused now, so
+    // the tick runs the full substitution search.
+    let mlp_both = ready_to_decide(&network, substitute, 985.0);
+    eprintln!(
+        "tick_decision_mlp_substitute_both_rules decides: {}",
+        mlp_both.clone().tick(0).reason
+    );
     group.bench_function("tick_decision_mlp_substitute_both_rules", |b| {
         b.iter_batched_ref(
             || mlp_both.clone(),
@@ -110,7 +121,7 @@ fn tick(c: &mut Criterion) {
         )
     });
 
-    let baseline = ready_to_decide(Baseline::default(), config);
+    let baseline = ready_to_decide(Baseline::default(), config, 970.0);
     group.bench_function("tick_decision_baseline", |b| {
         b.iter_batched_ref(
             || baseline.clone(),
@@ -120,7 +131,7 @@ fn tick(c: &mut Criterion) {
     });
 
     // Between decisions: the tick after a decision holds the action.
-    let mut holding = ready_to_decide(Baseline::default(), config);
+    let mut holding = ready_to_decide(Baseline::default(), config, 970.0);
     let _ = holding.tick(0);
     group.bench_function("tick_holding", |b| {
         b.iter_batched_ref(

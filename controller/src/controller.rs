@@ -200,6 +200,15 @@ impl core::fmt::Display for Reason {
                 requested,
                 applied,
                 verdict,
+            } if requested == applied => write!(
+                f,
+                "policy chose {requested:?}, shield refused it on the current state \
+                 ({verdict}) but kept it as the safest over the decision interval"
+            ),
+            Reason::Substituted {
+                requested,
+                applied,
+                verdict,
             } => write!(
                 f,
                 "policy chose {requested:?}, shield refused ({verdict}), applied {applied:?}"
