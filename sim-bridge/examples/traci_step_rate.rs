@@ -1,8 +1,10 @@
 //! Prints, as one JSON line, simulation steps per second through the TraCI client with
 //! 103 vehicles on the road (100 placed here plus the test world's 3), 100 of them
-//! observed: bare steps, steps delivering subscriptions, steps plus the same values
-//! polled in one batched message, and steps plus per-vehicle polling (one round trip per
-//! value, what a naive client does).
+//! observed: bare steps; steps delivering per-vehicle subscriptions (one and five
+//! simulation steps per round trip, with and without the leader); one edge context
+//! subscription; steps plus the same values as gets in the step's message; and steps plus
+//! per-value polling (one round trip per value, what a naive client does). Also the share
+//! of wall time the client process itself spent on a CPU.
 //!
 //! `cargo run --release -p sim-bridge --example traci_step_rate [steps]`
 
@@ -70,6 +72,19 @@ fn main() {
     // Share of the wall time this process (the client: encode, syscalls, decode) was on a CPU.
     let client_cpu_share = (own_cpu_seconds() - cpu_before) / wall.elapsed().as_secs_f64();
     assert_eq!(c.step_results().vehicles().count(), 100);
+    // The same subscriptions, 5 simulation steps per round trip (a step to an absolute
+    // target time): SUMO evaluates the subscriptions once per round trip.
+    let mut time = c.simulation_time().unwrap();
+    let five_steps = (steps / 5).max(1);
+    let t = Instant::now();
+    let mut five = Batch::new();
+    for _ in 0..five_steps {
+        time += 0.5;
+        five.clear();
+        five.simulation_step(time);
+        c.execute(&five).unwrap();
+    }
+    let subscribed_5_per_trip = f64::from(five_steps * 5) / t.elapsed().as_secs_f64();
     drop(c);
 
     let mut c = start();
@@ -139,7 +154,7 @@ fn main() {
     drop(c);
 
     println!(
-        "{{\"vehicles_on_road\":103,\"vehicles_subscribed\":100,\"steps\":{steps},\"steps_per_s\":{{\"bare_step\":{bare:.0},\"step_with_100_subscriptions_5_vars\":{subscribed:.0},\"step_with_100_subscriptions_5_vars_plus_leader\":{subscribed_leader:.0},\"step_with_edge_context_subscription_5_vars\":{edge_context:.0},\"step_plus_500_gets_one_message\":{batched_gets:.0},\"step_plus_500_gets_separate_round_trips\":{polled:.1}}},\"client_cpu_share_with_subscriptions\":{client_cpu_share:.3}}}"
+        "{{\"vehicles_on_road\":103,\"vehicles_subscribed\":100,\"steps\":{steps},\"steps_per_s\":{{\"bare_step\":{bare:.0},\"step_with_100_subscriptions_5_vars\":{subscribed:.0},\"sim_steps_with_100_subscriptions_5_vars_5_steps_per_round_trip\":{subscribed_5_per_trip:.0},\"step_with_100_subscriptions_5_vars_plus_leader\":{subscribed_leader:.0},\"step_with_edge_context_subscription_5_vars\":{edge_context:.0},\"step_plus_500_gets_one_message\":{batched_gets:.0},\"step_plus_500_gets_separate_round_trips\":{polled:.1}}},\"client_cpu_share_with_subscriptions\":{client_cpu_share:.3}}}"
     );
 }
 
