@@ -18,6 +18,12 @@
 //! - Engine (`FirstOrderLagModel`): `a_next = min(accel, max(-decel, α u + (1 - α) a))`,
 //!   `α = dt / (τ + dt)`; `accel`/`decel` are the vType limits (2.5 / 4 for the CAV).
 //!
+//! CACC's `a_front`/`a_leader` are the [`VehicleState::acceleration`] of `front` and
+//! `leader`. SUMO feeds CACC, by default (`useControllerAcceleration` on), the
+//! *commanded* acceleration `u` of those vehicles, not their actual one: to reproduce
+//! SUMO, fill that field with `u` (the `u` of `ccsa`, or what a member's V2V beacon
+//! announces), as a real platoon member's beacon would.
+//!
 //! The controller acceleration itself is not clamped before the lag (SUMO's `uMin`/`uMax`
 //! are unbounded by default); the limits apply in [`engine_lag`] and [`limit_command`].
 //! Nothing here panics: limits are applied with `max`/`min`, never `f32::clamp` (which

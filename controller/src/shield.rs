@@ -190,6 +190,13 @@ impl core::fmt::Display for Verdict {
         let who = self.vehicle.map_or("joiner", Role::short_name);
         match self.rule {
             Rule::InvalidInput => write!(f, "{}: state of {} is not finite", self.rule.name(), who),
+            Rule::LaneChangeGap => write!(
+                f,
+                "{} to {}: {:.2} m, must be positive",
+                self.rule.name(),
+                who,
+                self.measured
+            ),
             Rule::LaneChangeTtc | Rule::KeepLaneTtc => write!(
                 f,
                 "{} to {}: {:.2} s < {:.2} s",
