@@ -39,8 +39,24 @@ pub struct Client {
 }
 
 impl Client {
-    /// Starts SUMO for `config`, connects to it and checks the API version.
+    /// Starts SUMO for `config`, connects to it and checks the API version. If another
+    /// process took the chosen port before SUMO could bind it, SUMO is started again on a
+    /// new port (up to 3 attempts).
     pub fn spawn(config: &SumoConfig) -> Result<Client> {
+        let mut attempt = 1;
+        loop {
+            match Client::spawn_once(config) {
+                Err(Error::SumoExited { log_tail, .. })
+                    if attempt < SPAWN_ATTEMPTS && is_port_clash(&log_tail) =>
+                {
+                    attempt += 1;
+                }
+                result => return result,
+            }
+        }
+    }
+
+    fn spawn_once(config: &SumoConfig) -> Result<Client> {
         let (mut process, addr) = SumoProcess::start(config)?;
         let deadline = Instant::now() + config.connect_timeout;
         let stream = loop {
@@ -483,10 +499,34 @@ impl Client {
     }
 }
 
+/// Attempts at starting SUMO when the free port was taken in between.
+const SPAWN_ATTEMPTS: u32 = 3;
+
+/// True when SUMO's log says it could not listen on its port (SUMO 1.28 prints
+/// "Unable to create listening socket: Address already in use").
+fn is_port_clash(log: &str) -> bool {
+    log.contains("Unable to create listening socket")
+}
+
 fn type_error(what: &'static str, value: &Value) -> Error {
     Error::Decode(DecodeError {
         what,
         offset: 0,
         problem: Problem::UnexpectedValue(format!("{value:?}")),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_port_clash;
+
+    #[test]
+    fn recognises_sumos_port_clash_message() {
+        // Printed by SUMO 1.28 started on a port that is already listened on.
+        let log = "Error: tcpip::Socket::accept() Unable to create listening socket: Address already in use\nQuitting (on error).\n";
+        assert!(is_port_clash(log));
+        assert!(!is_port_clash(
+            "Error: Could not load net 'missing.net.xml'.\nQuitting (on error).\n"
+        ));
+    }
 }
