@@ -22,7 +22,12 @@ fn version_round_trip() {
     let (api, software) = c.version().unwrap();
     assert_eq!(api, 22);
     assert!(software.contains("1.28"), "{software}");
+    let pid = c.sumo_pid().unwrap();
     c.close().unwrap();
+    assert!(
+        !traci_common::process_exists(pid),
+        "SUMO {pid} is still there after close"
+    );
 }
 
 #[test]

@@ -167,8 +167,9 @@ pub enum Error {
     /// The SUMO binary or its options are not usable.
     #[error("cannot start SUMO: {0}")]
     Spawn(String),
-    /// The connection was closed (by [`crate::traci::Client::close`] or by SUMO).
-    #[error("the TraCI connection is closed")]
+    /// An earlier I/O error or timeout left the connection unusable (the framing of the
+    /// stream is lost); start a new client.
+    #[error("the TraCI connection is unusable after an earlier I/O error or timeout")]
     Closed,
     /// A request this client cannot encode (for example a string longer than 2 GiB).
     #[error("cannot encode request: {0}")]
