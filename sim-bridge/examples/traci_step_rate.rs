@@ -66,11 +66,15 @@ fn main() {
         subscribe.subscribe_vehicle(id, &PLAIN_VARS);
     }
     c.execute(&subscribe).unwrap().check().unwrap();
-    let cpu_before = own_cpu_seconds();
+    let sumo_stat = format!("/proc/{}/stat", c.sumo_pid().unwrap());
+    let cpu_before = cpu_seconds("/proc/self/stat");
+    let sumo_before = cpu_seconds(&sumo_stat);
     let wall = Instant::now();
     let subscribed = rate(&mut c, &step_only, steps);
     // Share of the wall time this process (the client: encode, syscalls, decode) was on a CPU.
-    let client_cpu_share = (own_cpu_seconds() - cpu_before) / wall.elapsed().as_secs_f64();
+    let wall_s = wall.elapsed().as_secs_f64();
+    let client_cpu_share = (cpu_seconds("/proc/self/stat") - cpu_before) / wall_s;
+    let sumo_cpu_share = (cpu_seconds(&sumo_stat) - sumo_before) / wall_s;
     assert_eq!(c.step_results().vehicles().count(), 100);
     // The same subscriptions, 5 simulation steps per round trip (a step to an absolute
     // target time): SUMO evaluates the subscriptions once per round trip.
@@ -154,13 +158,13 @@ fn main() {
     drop(c);
 
     println!(
-        "{{\"vehicles_on_road\":103,\"vehicles_subscribed\":100,\"steps\":{steps},\"steps_per_s\":{{\"bare_step\":{bare:.0},\"step_with_100_subscriptions_5_vars\":{subscribed:.0},\"sim_steps_with_100_subscriptions_5_vars_5_steps_per_round_trip\":{subscribed_5_per_trip:.0},\"step_with_100_subscriptions_5_vars_plus_leader\":{subscribed_leader:.0},\"step_with_edge_context_subscription_5_vars\":{edge_context:.0},\"step_plus_500_gets_one_message\":{batched_gets:.0},\"step_plus_500_gets_separate_round_trips\":{polled:.1}}},\"client_cpu_share_with_subscriptions\":{client_cpu_share:.3}}}"
+        "{{\"vehicles_on_road\":103,\"vehicles_subscribed\":100,\"steps\":{steps},\"steps_per_s\":{{\"bare_step\":{bare:.0},\"step_with_100_subscriptions_5_vars\":{subscribed:.0},\"sim_steps_with_100_subscriptions_5_vars_5_steps_per_round_trip\":{subscribed_5_per_trip:.0},\"step_with_100_subscriptions_5_vars_plus_leader\":{subscribed_leader:.0},\"step_with_edge_context_subscription_5_vars\":{edge_context:.0},\"step_plus_500_gets_one_message\":{batched_gets:.0},\"step_plus_500_gets_separate_round_trips\":{polled:.1}}},\"cpu_share_of_wall_time_with_subscriptions\":{{\"client\":{client_cpu_share:.3},\"sumo\":{sumo_cpu_share:.3}}}}}"
     );
 }
 
-/// User + system CPU time of this process (from /proc/self/stat, 100 ticks per second).
-fn own_cpu_seconds() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap();
+/// User + system CPU time of a process, from its /proc stat file (100 ticks per second).
+fn cpu_seconds(stat_path: &str) -> f64 {
+    let stat = std::fs::read_to_string(stat_path).unwrap();
     let fields: Vec<&str> = stat
         .rsplit(')')
         .next()
