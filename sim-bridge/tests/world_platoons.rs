@@ -3,6 +3,14 @@
 
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use sim_bridge::world::{World, WorldConfig};
+use std::sync::{Mutex, MutexGuard};
+
+/// One SUMO at a time (the machine has two cores shared by everyone).
+static SUMO: Mutex<()> = Mutex::new(());
+
+fn one_sumo() -> MutexGuard<'static, ()> {
+    SUMO.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 const WARMUP: u32 = 1200;
 
@@ -21,9 +29,11 @@ fn world(mixed: u32, platoon: u32, seed: u64) -> World {
 /// vehicle belongs to a platoon, and settled members hold 5 m (+-0.5) to their front.
 #[test]
 fn platoons_form_and_hold_their_gaps() {
+    let _g = one_sumo();
     for (mixed, platoon) in [(500, 500), (2000, 2000), (500, 2000), (2000, 1000)] {
         let mut w = world(mixed, platoon, 3);
         w.run(WARMUP).unwrap();
+        w.refresh_all().unwrap();
         let fleet = w.fleet();
         let multi = fleet
             .platoons()
@@ -72,6 +82,7 @@ fn platoons_form_and_hold_their_gaps() {
 /// SUMO ignores unknown CC keys silently: read back what the world set.
 #[test]
 fn cc_keys_took_effect() {
+    let _g = one_sumo();
     let mut w = world(1000, 1000, 5);
     w.run(600).unwrap();
     let p = w
@@ -112,11 +123,12 @@ fn cc_keys_took_effect() {
 /// (`ccfa`) shows up in the joiner's acceleration.
 #[test]
 fn join_starts_in_window_and_fixed_acceleration_acts() {
+    let _g = one_sumo();
     let mut w = world(1500, 1500, 11);
     w.run(WARMUP).unwrap();
     let mut join = None;
     for _ in 0..600 {
-        join = w.start_join();
+        join = w.start_join().unwrap();
         if join.is_some() {
             break;
         }

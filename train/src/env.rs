@@ -20,6 +20,8 @@
 //! - An event still running when the episode is truncated is counted as
 //!   [`EventCounts::interrupted`], never given an outcome; the reward of a veto
 //!   (abandonment) or a fault is 0.
+//! - Between events a joiner is looked for every decision interval (not every simulation
+//!   step): each look is a TraCI round trip.
 //! - When SUMO dies or TraCI fails inside a step, the running event ends as
 //!   [`Outcome::Fault`] and the step is truncated; [`Env::reset`] starts a new SUMO. A
 //!   failure outside any event is counted in [`EventCounts::sumo_failures`].
@@ -405,6 +407,12 @@ impl Env {
         self.world.as_ref()
     }
 
+    /// Mutable access to the world, for tests and tools (e.g. [`World::refresh_all`] to
+    /// read every vehicle); changing vehicles through it bypasses the environment.
+    pub fn world_mut(&mut self) -> Option<&mut World> {
+        self.world.as_mut()
+    }
+
     /// The joiner's current perception, when an event is running.
     pub fn perception(&self) -> Option<Perception> {
         self.world.as_ref().and_then(World::perception)
@@ -507,9 +515,11 @@ impl Env {
     fn advance_to_event(&mut self) -> Result<Observation, EpisodeStart> {
         let max_idle = self.cfg.max_idle_steps;
         let world = self.world.as_mut().ok_or(EpisodeStart::NoJoiner(0))?;
+        let interval = self.cfg.decision_interval.max(1);
         let mut idle = 0;
         loop {
-            if world.start_join().is_some() {
+            // Candidates are looked for at the decision rate (each check is a round trip).
+            if idle % interval == 0 && world.start_join()?.is_some() {
                 if let Some(obs) = world
                     .perception()
                     .and_then(|p| observe(&p, &world.config().road).ok())

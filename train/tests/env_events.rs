@@ -108,7 +108,9 @@ fn baseline_joins_and_cacc_closes_the_gap() {
     }
     let id = joined.expect("a success");
     assert_eq!(after_join, 90, "45 s after the join");
-    let w = e.world().unwrap();
+    let running = e.world().unwrap().join().is_some();
+    let w = e.world_mut().unwrap();
+    w.refresh_all().unwrap();
     let fleet = w.fleet();
     let slot = fleet.slot(&id).expect("joined vehicle still on the road");
     let p = fleet
@@ -126,7 +128,7 @@ fn baseline_joins_and_cacc_closes_the_gap() {
         rate >= 0.5,
         "baseline success rate {rate} over {events} events"
     );
-    consistent(e.counters(), e.world().unwrap().join().is_some());
+    consistent(e.counters(), running);
 }
 
 fn trajectory(seed: u64, steps: usize) -> (Vec<Observation>, Vec<f32>, EventCounts) {

@@ -40,8 +40,9 @@ pub struct Vehicle {
     pub platoon: Option<PlatoonId>,
     /// False once it left the network (the slot is free for reuse).
     pub alive: bool,
-    /// True once its state came in (the step after its departure).
-    pub known: bool,
+    /// Simulation step of the last state update; only vehicles updated in the fleet's
+    /// current snapshot are visible to selection and perception.
+    pub stamp: Option<u64>,
 }
 
 /// A platoon on the platoon lane: members front to back, `members[0]` is the leader.
@@ -102,6 +103,7 @@ pub struct Fleet {
     /// Ordered by id (creation order), so iteration is deterministic.
     platoons: Vec<Platoon>,
     next_platoon: u32,
+    snapshot: u64,
 }
 
 impl Fleet {
@@ -124,7 +126,7 @@ impl Fleet {
             },
             platoon: None,
             alive: true,
-            known: false,
+            stamp: None,
         };
         let slot = match self.free.pop() {
             Some(slot) => {
@@ -157,19 +159,39 @@ impl Fleet {
         self.vehicles.get_mut(slot as usize)
     }
 
-    /// A live vehicle's state, once known.
+    /// A live vehicle's state, when it is part of the current snapshot.
     pub fn state(&self, slot: Slot) -> Option<&VehicleState> {
         self.vehicle(slot)
-            .filter(|v| v.alive && v.known)
+            .filter(|v| v.alive && v.stamp == Some(self.snapshot))
             .map(|v| &v.state)
     }
 
-    /// All live vehicles whose state is known, with their slots, in slot order.
-    pub fn live(&self) -> impl Iterator<Item = (Slot, &Vehicle)> {
+    /// The step whose states are current (see [`Vehicle::stamp`]).
+    pub fn snapshot(&self) -> u64 {
+        self.snapshot
+    }
+
+    /// Makes the states stamped `stamp` the current ones.
+    pub fn set_snapshot(&mut self, stamp: u64) {
+        self.snapshot = stamp;
+    }
+
+    /// All live vehicles, whether or not their state is current, in slot order.
+    pub fn all_live(&self) -> impl Iterator<Item = (Slot, &Vehicle)> {
         self.vehicles
             .iter()
             .enumerate()
-            .filter(|(_, v)| v.alive && v.known)
+            .filter(|(_, v)| v.alive)
+            .map(|(i, v)| (i as Slot, v))
+    }
+
+    /// Live vehicles in the current snapshot, with their slots, in slot order.
+    pub fn live(&self) -> impl Iterator<Item = (Slot, &Vehicle)> {
+        let snapshot = self.snapshot;
+        self.vehicles
+            .iter()
+            .enumerate()
+            .filter(move |(_, v)| v.alive && v.stamp == Some(snapshot))
             .map(|(i, v)| (i as Slot, v))
     }
 

@@ -43,15 +43,15 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::scenario::{PlatoonSlot, Scenario, ScenarioConfig, HDV_FLOW_ID};
-use crate::traci::ids::{simulation as sim, vehicle as var};
+use crate::traci::ids::{cmd, simulation as sim, vehicle as var};
 use crate::traci::{self, Answer, Batch, Client, SumoConfig, Value};
 
-/// The vehicle variables every vehicle is subscribed to.
-const VEHICLE_VARS: [u8; 4] = [
-    var::SPEED,
-    var::LANE_POSITION,
-    var::LANE_INDEX,
-    var::ACCELERATION,
+/// The variables of the vehicles around the joiner (its context subscription).
+const CONTEXT_VARS: [(u8, Option<traci::Arg<'static>>); 4] = [
+    (var::SPEED, None),
+    (var::LANE_POSITION, None),
+    (var::LANE_INDEX, None),
+    (var::ACCELERATION, None),
 ];
 /// SUMO's default speed mode (all checks on).
 const DEFAULT_SPEED_MODE: i32 = 31;
@@ -76,6 +76,9 @@ pub struct WorldConfig {
     pub vehicle_length: f32,
     /// How long SUMO keeps trying a commanded lane change, s.
     pub lane_change_duration: f64,
+    /// Radius of the joiner's context subscription, m: the vehicles the world sees
+    /// during a join (more than R, so the target stays in view).
+    pub context_range: f64,
 }
 
 impl WorldConfig {
@@ -103,6 +106,7 @@ impl WorldConfig {
             cacc_spacing: s.platoons.spacing_m,
             vehicle_length: s.cav.length_m as f32,
             lane_change_duration: 0.5,
+            context_range: 300.0,
         }
     }
 }
@@ -194,6 +198,7 @@ pub struct World {
     scratch_candidates: Vec<Slot>,
     scratch_platoons: Vec<PlatoonId>,
     scratch_ids: Vec<String>,
+    scratch_polled: Vec<(usize, Slot, u8)>,
     other_collisions_total: u64,
 }
 
@@ -233,6 +238,7 @@ impl World {
             scratch_candidates: Vec::new(),
             scratch_platoons: Vec::new(),
             scratch_ids: Vec::new(),
+            scratch_polled: Vec::new(),
             other_collisions_total: 0,
         };
         world
@@ -351,25 +357,19 @@ impl World {
             }
         }
 
-        for (id, values) in step.vehicles() {
-            let Some(slot) = self.fleet.slot(id) else {
-                continue;
-            };
-            if let Some(v) = self.fleet.vehicle_mut(slot) {
-                let st = &mut v.state;
-                if let Some(x) = values.f64(var::SPEED) {
-                    st.speed = x as f32;
-                }
-                if let Some(x) = values.f64(var::LANE_POSITION) {
-                    st.position = x as f32;
-                }
-                if let Some(x) = values.i32(var::LANE_INDEX) {
-                    st.lane = u8::try_from(x).unwrap_or(u8::MAX);
-                }
-                if let Some(x) = values.f64(var::ACCELERATION) {
-                    st.acceleration = x as f32;
-                }
-                v.known = true;
+        // The joiner's surroundings (its context subscription) are the step's snapshot.
+        if let Some(joiner_id) = joiner
+            .and_then(|j| self.fleet.vehicle(j))
+            .map(|v| v.id.as_str())
+        {
+            if let Some(ctx) = step.vehicle_context(joiner_id) {
+                let stamp = self.time_steps;
+                update_states(
+                    &mut self.fleet,
+                    ctx.objects.iter().map(|(id, v)| (id.as_str(), v)),
+                    stamp,
+                );
+                self.fleet.set_snapshot(stamp);
             }
         }
 
@@ -410,7 +410,6 @@ impl World {
             VehicleKind::Cav
         };
         let slot = self.fleet.insert(id, kind, self.cfg.vehicle_length);
-        self.batch.subscribe_vehicle(id, &VEHICLE_VARS);
         if kind == VehicleKind::Hdv {
             return;
         }
@@ -446,17 +445,24 @@ impl World {
 
     /// Picks a joiner and a target platoon (SPEC section 2) and takes control of the
     /// joiner; `None` when there is no candidate or a join is already under way.
-    pub fn start_join(&mut self) -> Option<Join> {
+    ///
+    /// Costs one or two round trips without a simulation step: the positions of the
+    /// mixed-lane CAVs and of the available platoons' tails, then (when a joiner is chosen)
+    /// the context subscription around the joiner, whose first answer is the perception.
+    pub fn start_join(&mut self) -> Result<Option<Join>, WorldError> {
         if self.join.is_some() {
-            return None;
+            return Ok(None);
         }
-        let (joiner, platoon, target) = choose_join(
+        self.poll_selection()?;
+        let Some((joiner, platoon, target)) = choose_join(
             &self.fleet,
             &self.cfg.selection,
             &mut self.rng,
             &mut self.scratch_candidates,
             &mut self.scratch_platoons,
-        )?;
+        ) else {
+            return Ok(None);
+        };
         self.fleet.set_busy(platoon, true);
         let join = Join {
             joiner,
@@ -464,12 +470,121 @@ impl World {
             target,
         };
         self.join = Some(join);
-        if let Some(v) = self.fleet.vehicle(joiner) {
-            self.batch.set_speed_mode(&v.id, 0);
-        }
+        let Some(id) = self.fleet.vehicle(joiner).map(|v| v.id.clone()) else {
+            return Ok(None);
+        };
+        // Queued controls (e.g. of this step's departures) go along.
+        self.queue_controls();
+        self.batch.set_speed_mode(&id, 0);
         // ACC off: hold the speed until the first action.
-        self.controls.push(Control::FixedAcceleration(joiner, 0.0));
-        Some(join)
+        cc(&mut self.batch, &id, "ccfa", "1:0");
+        self.batch.subscribe_context(
+            cmd::SUBSCRIBE_VEHICLE_CONTEXT,
+            &id,
+            cmd::GET_VEHICLE_VARIABLE,
+            self.cfg.context_range,
+            &CONTEXT_VARS,
+        );
+        let started = Instant::now();
+        let replies = self.client.execute(&self.batch);
+        self.timing.traci += started.elapsed();
+        let replies = replies?;
+        self.batch.clear();
+        let stamp = self.time_steps;
+        for answer in replies.answers() {
+            if let Answer::Subscribed(resp) = answer {
+                if let Some(ctx) = &resp.context {
+                    update_states(
+                        &mut self.fleet,
+                        ctx.objects.iter().map(|(id, v)| (id.as_str(), v)),
+                        stamp,
+                    );
+                }
+            }
+        }
+        self.fleet.set_snapshot(stamp);
+        Ok(Some(join))
+    }
+
+    /// Reads the positions selection needs (one round trip, no step): every CAV outside
+    /// platoons (on the mixed lane by construction: CAVs change lanes only as joiners) and
+    /// the tail of every available platoon (on the platoon lane).
+    fn poll_selection(&mut self) -> Result<(), WorldError> {
+        let rules = self.cfg.selection;
+        self.scratch_polled.clear();
+        // Commands already queued (e.g. releasing the last joiner) travel along.
+        self.queue_controls();
+        for (slot, v) in self.fleet.all_live() {
+            if v.kind == VehicleKind::Cav && v.platoon.is_none() {
+                let answer = self.batch.get_vehicle(var::LANE_POSITION, &v.id);
+                self.scratch_polled.push((answer, slot, rules.mixed_lane));
+            }
+        }
+        for p in self.fleet.platoons() {
+            if !available(p, &rules) {
+                continue;
+            }
+            if let Some(v) = p.tail().and_then(|t| self.fleet.vehicle(t)) {
+                let answer = self.batch.get_vehicle(var::LANE_POSITION, &v.id);
+                if let Some(t) = p.tail() {
+                    self.scratch_polled.push((answer, t, rules.platoon_lane));
+                }
+            }
+        }
+        let stamp = self.time_steps;
+        if !self.batch.is_empty() {
+            let started = Instant::now();
+            let replies = self.client.execute(&self.batch);
+            self.timing.traci += started.elapsed();
+            let replies = replies?;
+            for &(answer, slot, lane) in &self.scratch_polled {
+                let Some(Answer::Value(value)) = replies.get(answer) else {
+                    continue;
+                };
+                if let (Some(x), Some(v)) = (value.as_f64(), self.fleet.vehicle_mut(slot)) {
+                    v.state.position = x as f32;
+                    v.state.lane = lane;
+                    v.stamp = Some(stamp);
+                }
+            }
+        }
+        self.batch.clear();
+        self.fleet.set_snapshot(stamp);
+        Ok(())
+    }
+
+    /// Reads speed, position, lane and acceleration of every vehicle (one round trip, no
+    /// step) and makes them the snapshot: for tests and tools, not for the step loop.
+    pub fn refresh_all(&mut self) -> Result<(), WorldError> {
+        self.queue_controls();
+        self.scratch_polled.clear();
+        for (slot, v) in self.fleet.all_live() {
+            let first = self.batch.get_vehicle(var::SPEED, &v.id);
+            for &var_id in &CONTEXT_VARS[1..] {
+                self.batch.get_vehicle(var_id.0, &v.id);
+            }
+            self.scratch_polled.push((first, slot, 0));
+        }
+        let replies = self.client.execute(&self.batch)?;
+        let stamp = self.time_steps;
+        for &(first, slot, _) in &self.scratch_polled {
+            let f = |i: usize| match replies.get(first + i) {
+                Some(Answer::Value(v)) => v.as_f64().or_else(|| v.as_i32().map(f64::from)),
+                _ => None,
+            };
+            if let (Some(speed), Some(pos), Some(lane), Some(acc), Some(v)) =
+                (f(0), f(1), f(2), f(3), self.fleet.vehicle_mut(slot))
+            {
+                v.state.speed = speed as f32;
+                v.state.position = pos as f32;
+                v.state.lane = u8::try_from(lane as i64).unwrap_or(u8::MAX);
+                v.state.acceleration = acc as f32;
+                v.stamp = Some(stamp);
+            }
+        }
+        self.batch.clear();
+        self.fleet.set_snapshot(stamp);
+        Ok(())
     }
 
     /// The joiner's perception (for `controller::observe`).
@@ -532,6 +647,13 @@ impl World {
         };
         if let Some(v) = self.fleet.vehicle(j.joiner) {
             self.batch.set_speed_mode(&v.id, DEFAULT_SPEED_MODE);
+            self.batch.subscribe_context(
+                cmd::SUBSCRIBE_VEHICLE_CONTEXT,
+                &v.id,
+                cmd::GET_VEHICLE_VARIABLE,
+                self.cfg.context_range,
+                &[],
+            );
         }
         let on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
         match end {
@@ -626,5 +748,35 @@ fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig, control: C
                 batch.change_lane(v, lane, cfg.lane_change_duration);
             }
         }
+    }
+}
+
+/// Copies subscription values into the fleet, stamping the vehicles.
+fn update_states<'a>(
+    fleet: &mut Fleet,
+    objects: impl Iterator<Item = (&'a str, &'a traci::VarValues)>,
+    stamp: u64,
+) {
+    for (id, values) in objects {
+        let Some(slot) = fleet.slot(id) else {
+            continue;
+        };
+        let Some(v) = fleet.vehicle_mut(slot) else {
+            continue;
+        };
+        let st = &mut v.state;
+        if let Some(x) = values.f64(var::SPEED) {
+            st.speed = x as f32;
+        }
+        if let Some(x) = values.f64(var::LANE_POSITION) {
+            st.position = x as f32;
+        }
+        if let Some(x) = values.i32(var::LANE_INDEX) {
+            st.lane = u8::try_from(x).unwrap_or(u8::MAX);
+        }
+        if let Some(x) = values.f64(var::ACCELERATION) {
+            st.acceleration = x as f32;
+        }
+        v.stamp = Some(stamp);
     }
 }

@@ -184,7 +184,7 @@ mod tests {
 
     fn put(fleet: &mut Fleet, id: &str, kind: VehicleKind, lane: u8, x: f32, v: f32) -> Slot {
         let s = fleet.insert(id, kind, 4.0);
-        fleet.vehicle_mut(s).unwrap().known = true;
+        fleet.vehicle_mut(s).unwrap().stamp = Some(0);
         let st = &mut fleet.vehicle_mut(s).unwrap().state;
         st.lane = lane;
         st.position = x;
