@@ -248,6 +248,9 @@ impl EventCounts {
 pub struct Timing {
     /// Inside TraCI round trips: SUMO computing its steps, the socket, our encode/decode.
     pub traci: Duration,
+    /// CPU time of the SUMO processes (part of `traci`; `traci - sumo_cpu` is the
+    /// exchange); zero where `/proc` is not available.
+    pub sumo_cpu: Duration,
     /// In the world's bookkeeping around the round trips.
     pub world: Duration,
     /// In the environment (shield, observation, reward, events) and SUMO start-up
@@ -359,6 +362,8 @@ pub struct Env {
     timing: Timing,
     /// Timing of worlds already closed.
     closed_worlds: sim_bridge::world::WorldTiming,
+    /// SUMO CPU time of worlds already closed.
+    closed_sumo_cpu: Duration,
 }
 
 impl Env {
@@ -379,6 +384,7 @@ impl Env {
             counts: EventCounts::default(),
             timing: Timing::default(),
             closed_worlds: Default::default(),
+            closed_sumo_cpu: Duration::ZERO,
         })
     }
 
@@ -419,10 +425,12 @@ impl Env {
     }
 
     /// Where the time went so far.
-    pub fn timing(&self) -> Timing {
+    pub fn timing(&mut self) -> Timing {
         let mut t = self.timing;
         let mut w = self.closed_worlds;
-        if let Some(world) = &self.world {
+        t.sumo_cpu = self.closed_sumo_cpu;
+        if let Some(world) = &mut self.world {
+            t.sumo_cpu += world.sumo_cpu_time().unwrap_or_default();
             let live = world.timing();
             w.traci += live.traci;
             w.world += live.world;
@@ -436,7 +444,8 @@ impl Env {
     }
 
     fn close_world(&mut self) {
-        if let Some(world) = self.world.take() {
+        if let Some(mut world) = self.world.take() {
+            self.closed_sumo_cpu += world.sumo_cpu_time().unwrap_or_default();
             let t = world.timing();
             self.closed_worlds.traci += t.traci;
             self.closed_worlds.world += t.world;

@@ -282,6 +282,20 @@ impl World {
         self.timing
     }
 
+    /// CPU time the SUMO process used so far (user + system), read from
+    /// `/proc/<pid>/stat`; `None` where that is not available. It separates SUMO's own
+    /// work from the exchange inside [`WorldTiming::traci`].
+    pub fn sumo_cpu_time(&mut self) -> Option<Duration> {
+        let pid = self.client.sumo_pid()?;
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+        // Fields after the parenthesised command name; utime and stime are the 12th and
+        // 13th of them, in clock ticks (100 per second on Linux).
+        let mut fields = stat.rsplit_once(')')?.1.split_whitespace().skip(11);
+        let utime: u64 = fields.next()?.parse().ok()?;
+        let stime: u64 = fields.next()?.parse().ok()?;
+        Some(Duration::from_millis((utime + stime) * 10))
+    }
+
     /// The join under way.
     pub fn join(&self) -> Option<Join> {
         self.join
