@@ -424,7 +424,7 @@ impl Serialize for Payload<'_> {
     }
 }
 
-/// Bytes [`write`] needs for this model.
+/// Bytes [`write()`] needs for this model.
 pub fn encoded_len(mlp: &Mlp, info: &ModelInfo) -> Result<usize, BlobError> {
     let payload = postcard::serialize_with_flavor(
         &Payload { mlp, info },
