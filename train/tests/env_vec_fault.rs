@@ -63,7 +63,10 @@ fn vec_env_matches_separate_envs() {
     assert_eq!(c.episodes, 4, "each env auto-reset once");
     assert!(matches!(
         v.step(&[Action::Hold]),
-        Err(train::env::EnvError::ActionCount { expected: 2, got: 1 })
+        Err(train::env::EnvError::ActionCount {
+            expected: 2,
+            got: 1
+        })
     ));
     drop(v);
     assert_eq!(got[0], single(10, steps));
