@@ -104,6 +104,9 @@ pub enum Fault {
     Rejected(MessageError),
     /// The observation could not be built.
     Observation(ObservationError),
+    /// The policy returned a NaN or infinite output (e.g. weights that overflow), so its
+    /// argmax means nothing.
+    PolicyOutput,
 }
 
 impl core::fmt::Display for Fault {
@@ -114,6 +117,7 @@ impl core::fmt::Display for Fault {
             Fault::V2vStale(r) => write!(f, "V2V data for `{}` stale", r.short_name()),
             Fault::Rejected(e) => write!(f, "message rejected: {e}"),
             Fault::Observation(e) => write!(f, "observation: {e}"),
+            Fault::PolicyOutput => write!(f, "policy output is not finite"),
         }
     }
 }
@@ -187,6 +191,7 @@ impl Reason {
             Reason::Fallback(Fault::V2vStale(_)) => 22,
             Reason::Fallback(Fault::Rejected(_)) => 23,
             Reason::Fallback(Fault::Observation(_)) => 24,
+            Reason::Fallback(Fault::PolicyOutput) => 25,
         }
     }
 }
@@ -628,9 +633,13 @@ impl<P: Policy> Controller<P> {
         if join.decisions >= self.config.max_decisions {
             return self.abandon(now, Some(ego), AbandonCause::DecisionLimit);
         }
+        let decision = self.policy.decide(&observation);
+        if !decision.outputs.iter().all(|v| v.is_finite()) {
+            return self.join_fallback(now, Some(ego), Fault::PolicyOutput);
+        }
         join.decisions = join.decisions.saturating_add(1);
         join.ticks_to_decision = self.config.decision_every.saturating_sub(1);
-        let requested = self.policy.decide(&observation).action;
+        let requested = decision.action;
         let (applied, reason) = match self.shield.filter(&perception.perception, requested) {
             ShieldOutcome::Allowed => (requested, Reason::Decision(requested)),
             ShieldOutcome::Vetoed(verdict) => {
@@ -1163,6 +1172,31 @@ mod tests {
                 ..
             }
         ));
+    }
+
+    /// A policy whose outputs overflowed: its argmax (ChangeLane) must not be obeyed.
+    struct Overflowed;
+
+    impl Policy for Overflowed {
+        fn decide(&self, _: &Observation) -> Decision {
+            Decision {
+                action: Action::ChangeLane,
+                outputs: [f32::NAN, f32::INFINITY, 0.0, 0.0, 0.0, 0.0],
+            }
+        }
+    }
+
+    #[test]
+    fn non_finite_policy_output_falls_back_without_lane_change() {
+        let mut c = Controller::new(ControllerConfig::DEFAULT, Overflowed);
+        let scene = Scene::new();
+        scene.feed(&mut c, 0);
+        request_join(&mut c, 0);
+        let cmd = c.tick(0);
+        assert_eq!(cmd.lane_change, None);
+        assert_eq!(cmd.reason, Reason::Fallback(Fault::PolicyOutput));
+        assert_eq!(cmd.reason.code(), 25);
+        assert!(cmd.acceleration.is_finite());
     }
 
     #[test]
