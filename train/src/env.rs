@@ -16,7 +16,9 @@
 //!   platoon; after an abandonment, timeout or lost target it cruises again.
 //! - A lane change that SUMO did not carry out within the interval counts as a lane-keeping
 //!   step at 0 m/s².
-//! - A timeout ends the event after [`EnvConfig::max_event_decision_steps`] decision steps.
+//! - A timeout ends the event after [`EnvConfig::max_event_decision_steps`] decision steps,
+//!   100 (50 s) by default: a target 150 m behind at the lanes' speed difference of 5.6 m/s
+//!   needs 27 s just to come alongside, so 30 s would fail joins that are merely patient.
 //! - An event still running when the episode is truncated is counted as
 //!   [`EventCounts::interrupted`], never given an outcome; the reward of a veto
 //!   (abandonment) or a fault is 0.
@@ -90,7 +92,7 @@ impl Default for EnvConfig {
             warmup_steps: 1200,
             decision_interval: 5,
             episode_decision_steps: Some(1000),
-            max_event_decision_steps: 60,
+            max_event_decision_steps: 100,
             max_idle_steps: 36_000,
             shield: ShieldConfig {
                 mode: ShieldMode::Off,
