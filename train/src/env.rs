@@ -366,6 +366,8 @@ pub struct Env {
     closed_worlds: sim_bridge::world::WorldTiming,
     /// SUMO CPU time of worlds already closed.
     closed_sumo_cpu: Duration,
+    /// Collisions of others in worlds already closed.
+    closed_other_collisions: u64,
 }
 
 impl Env {
@@ -387,6 +389,7 @@ impl Env {
             timing: Timing::default(),
             closed_worlds: Default::default(),
             closed_sumo_cpu: Duration::ZERO,
+            closed_other_collisions: 0,
         })
     }
 
@@ -452,7 +455,8 @@ impl Env {
             self.closed_worlds.traci += t.traci;
             self.closed_worlds.world += t.world;
             self.closed_worlds.steps += t.steps;
-            self.counts.other_collisions += world.other_collisions();
+            self.closed_other_collisions += world.other_collisions();
+            self.counts.other_collisions = self.closed_other_collisions;
             // Dropping the world kills and reaps SUMO; a polite close is not worth the wait.
             drop(world);
         }
@@ -463,8 +467,14 @@ impl Env {
     pub fn reset(&mut self) -> Result<Observation, EnvError> {
         let started = Instant::now();
         let result = self.reset_inner();
+        self.sync_other_collisions();
         self.timing.env += started.elapsed();
         result
+    }
+
+    fn sync_other_collisions(&mut self) {
+        let live = self.world.as_ref().map_or(0, World::other_collisions);
+        self.counts.other_collisions = self.closed_other_collisions + live;
     }
 
     fn reset_inner(&mut self) -> Result<Observation, EnvError> {
@@ -564,6 +574,7 @@ impl Env {
     pub fn step(&mut self, action: Action) -> Result<Step, EnvError> {
         let started = Instant::now();
         let result = self.step_inner(action);
+        self.sync_other_collisions();
         self.timing.env += started.elapsed();
         result
     }

@@ -65,8 +65,8 @@ fn lane_change_into_the_target_is_a_collision() {
     consistent(e.counters(), true);
 }
 
-/// The rule-based baseline joins; the joined vehicle's gap to its front is 5 m +- 0.5 m
-/// 45 s later (CACC with auto-feed closing the gap).
+/// The rule-based baseline joins without crashing; the first joined vehicle's gap to its
+/// front is 5 m +- 0.5 m 45 s later (CACC with auto-feed closing the gap).
 #[test]
 fn baseline_joins_and_cacc_closes_the_gap() {
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
@@ -74,15 +74,15 @@ fn baseline_joins_and_cacc_closes_the_gap() {
     let policy = Baseline::default();
     let mut obs = e.reset().unwrap();
     let mut joined: Option<String> = None;
-    let mut events = 0;
-    let mut successes = 0;
-    let mut after_join = 0;
+    let (mut events, mut successes, mut after_join) = (0, 0, 0);
+    let mut gap_checked = false;
     for _ in 0..3000 {
         let joiner = e
             .world()
             .and_then(|w| w.join())
             .and_then(|j| e.world()?.fleet().vehicle(j.joiner).map(|v| v.id.clone()));
         let s = e.step(policy.choose(&obs)).unwrap();
+        obs = s.observation;
         if let Some(o) = s.outcome {
             events += 1;
             assert_ne!(o, Outcome::Collision, "the baseline must not crash");
@@ -98,36 +98,39 @@ fn baseline_joins_and_cacc_closes_the_gap() {
                 }
             }
         }
-        if joined.is_some() {
+        if let Some(id) = &joined {
             after_join += 1;
             if after_join == 90 {
-                break;
+                let w = e.world_mut().unwrap();
+                w.refresh_all().unwrap();
+                let fleet = w.fleet();
+                let slot = fleet.slot(id).expect("joined vehicle still on the road");
+                let p = fleet
+                    .platoon(fleet.vehicle(slot).unwrap().platoon.expect("in a platoon"))
+                    .unwrap();
+                let i = p.members.iter().position(|&m| m == slot).unwrap();
+                assert!(i > 0, "a joiner is never the leader right after joining");
+                let front = fleet.state(p.members[i - 1]).unwrap();
+                let me = fleet.state(slot).unwrap();
+                let gap = front.position - front.length - me.position;
+                assert!((gap - 5.0).abs() <= 0.5, "gap {gap} m 45 s after the join");
+                gap_checked = true;
             }
         }
-        obs = s.observation;
+        if gap_checked && events >= 8 {
+            break;
+        }
     }
-    let id = joined.expect("a success");
-    assert_eq!(after_join, 90, "45 s after the join");
-    let running = e.world().unwrap().join().is_some();
-    let w = e.world_mut().unwrap();
-    w.refresh_all().unwrap();
-    let fleet = w.fleet();
-    let slot = fleet.slot(&id).expect("joined vehicle still on the road");
-    let p = fleet
-        .platoon(fleet.vehicle(slot).unwrap().platoon.expect("in a platoon"))
-        .unwrap();
-    let i = p.members.iter().position(|&m| m == slot).unwrap();
-    assert!(i > 0, "a joiner is never the leader right after joining");
-    let front = fleet.state(p.members[i - 1]).unwrap();
-    let me = fleet.state(slot).unwrap();
-    let gap = front.position - front.length - me.position;
-    assert!((gap - 5.0).abs() <= 0.5, "gap {gap} m");
-    assert!(events >= 3, "{events} events");
+    assert!(
+        gap_checked && events >= 8,
+        "{events} events, gap checked {gap_checked}"
+    );
     let rate = successes as f64 / events as f64;
     assert!(
-        rate >= 0.5,
+        rate >= 0.6,
         "baseline success rate {rate} over {events} events"
     );
+    let running = e.world().unwrap().join().is_some();
     consistent(e.counters(), running);
 }
 

@@ -2,10 +2,21 @@
 //! on the mixed lane, and one joiner at a time under outside control.
 //!
 //! One [`World::step`] is one simulation step and one TraCI round trip: the control
-//! changes of the step (CC parameters, lane-change and speed modes, subscriptions of new
-//! vehicles) travel in the same message as the step, and the vehicle states come back as
-//! subscription results (speed, lane position, lane index, acceleration), together with
-//! the departed and arrived ids and the collision list.
+//! changes of the step (CC parameters, lane-change and speed modes) travel in the same
+//! message as the step, and the reply brings the departed and arrived ids and the collision
+//! list (a simulation subscription) and, during a join, the joiner's surroundings.
+//!
+//! What the world sees, and why: SUMO's cost of variable subscriptions grows with every
+//! subscribed vehicle and variable, and subscribing all ~190 vehicles at (2000, 2000)
+//! made SUMO about 2.5 times slower. So no vehicle is subscribed on its own:
+//! - during a join, a context subscription around the joiner
+//!   ([`WorldConfig::context_range`], more than the communication radius) delivers speed,
+//!   lane position, lane index and acceleration of every vehicle near it, every step;
+//! - to choose a joiner, one round trip without a step reads the positions of the CAVs
+//!   outside platoons and of the available platoons' tails ([`World::start_join`]);
+//! - [`World::refresh_all`] reads everybody, for tests and tools.
+//! The fleet keeps the last state of every vehicle with the step it was read; selection
+//! and perception only use the current snapshot, so nothing stale leaks in.
 //!
 //! Platoons (SPEC sections 1 and 2):
 //! - The scenario inserts whole platoons as `platoon<k>.<i>`; at departure `.0` leads (ACC,
