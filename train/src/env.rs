@@ -372,7 +372,12 @@ pub struct Env {
 
 impl Env {
     /// A new environment; SUMO starts at the first [`Env::reset`].
-    pub fn new(cfg: EnvConfig) -> Result<Env, EnvError> {
+    /// The decision interval in seconds (from the steps and the step length) is written
+    /// into the reward's and the shield's settings, so the three cannot disagree.
+    pub fn new(mut cfg: EnvConfig) -> Result<Env, EnvError> {
+        let interval_s = (f64::from(cfg.decision_interval) * cfg.scenario.step_length_s) as f32;
+        cfg.reward.decision_interval_s = interval_s;
+        cfg.shield.decision_interval = interval_s;
         Ok(Env {
             shield: Shield::new(cfg.shield),
             loads: cfg.loads,

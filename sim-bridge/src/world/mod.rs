@@ -83,8 +83,10 @@ pub struct WorldConfig {
     pub mixed_cav_speed: f64,
     /// CACC spacing (bumper to bumper), m.
     pub cacc_spacing: f64,
-    /// Length of every vehicle, m (both types are 4 m in the SPEC).
-    pub vehicle_length: f32,
+    /// Length of a CAV, m.
+    pub cav_length: f32,
+    /// Length of an HDV, m.
+    pub hdv_length: f32,
     /// How long SUMO keeps trying a commanded lane change, s.
     pub lane_change_duration: f64,
     /// Radius of the joiner's context subscription, m: the vehicles the world sees
@@ -115,7 +117,8 @@ impl WorldConfig {
             member_desired_speed: s.platoon_lane_speed_mps + 20.0 / 3.6,
             mixed_cav_speed: s.mixed_lane_speed_mps,
             cacc_spacing: s.platoons.spacing_m,
-            vehicle_length: s.cav.length_m as f32,
+            cav_length: s.cav.length_m as f32,
+            hdv_length: s.hdv.length_m as f32,
             lane_change_duration: 0.5,
             context_range: 300.0,
         }
@@ -434,7 +437,11 @@ impl World {
         } else {
             VehicleKind::Cav
         };
-        let slot = self.fleet.insert(id, kind, self.cfg.vehicle_length);
+        let length = match kind {
+            VehicleKind::Hdv => self.cfg.hdv_length,
+            VehicleKind::Cav => self.cfg.cav_length,
+        };
+        let slot = self.fleet.insert(id, kind, length);
         if kind == VehicleKind::Hdv {
             return;
         }
