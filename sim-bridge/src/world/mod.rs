@@ -15,6 +15,7 @@
 //! - to choose a joiner, one round trip without a step reads the positions of the CAVs
 //!   outside platoons and of the available platoons' tails ([`World::start_join`]);
 //! - [`World::refresh_all`] reads everybody, for tests and tools.
+//!
 //! The fleet keeps the last state of every vehicle with the step it was read; selection
 //! and perception only use the current snapshot, so nothing stale leaks in.
 //!
