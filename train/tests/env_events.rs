@@ -150,7 +150,9 @@ fn trajectory(seed: u64, steps: usize) -> (Vec<Observation>, Vec<f32>, EventCoun
         obs.push(s.observation);
         rewards.push(s.reward);
     }
-    (obs, rewards, *e.counters())
+    let counts = *e.counters();
+    platoon_lane_is_consistent(&mut e);
+    (obs, rewards, counts)
 }
 
 /// Same seed, same actions: the same observations, rewards and counts.
@@ -212,4 +214,52 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
     );
     consistent(&c, e.world().and_then(|w| w.join()).is_some());
     assert!(c.abandoned > 0, "random lane changes get vetoed: {c:?}");
+    assert!(
+        c.failure_by_reason[1] > 0,
+        "random lane changes land ahead of targets: {c:?}"
+    );
+    platoon_lane_is_consistent(&mut e);
+}
+
+/// After messy joins: every platoon-lane vehicle is in exactly one platoon, platoon members
+/// are ordered front to back, and no other vehicle sits between two members.
+fn platoon_lane_is_consistent(e: &mut Env) {
+    let w = e.world_mut().unwrap();
+    w.refresh_all().unwrap();
+    let fleet = w.fleet();
+    let joiner = w.join().map(|j| j.joiner);
+    let mut lane1: Vec<(f32, u32)> = fleet
+        .live()
+        .filter(|(s, v)| v.state.lane == 1 && Some(*s) != joiner)
+        .map(|(s, v)| (v.state.position, s))
+        .collect();
+    lane1.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for (_, s) in &lane1 {
+        let v = fleet.vehicle(*s).unwrap();
+        let p = fleet.platoon(
+            v.platoon
+                .unwrap_or_else(|| panic!("{} outside platoons", v.id)),
+        );
+        assert!(p.unwrap().members.contains(s));
+    }
+    for p in fleet.platoons() {
+        let at: Vec<usize> = p
+            .members
+            .iter()
+            .map(|m| {
+                lane1
+                    .iter()
+                    .position(|(_, s)| s == m)
+                    .expect("member on lane 1")
+            })
+            .collect();
+        for w in at.windows(2) {
+            assert_eq!(
+                w[1],
+                w[0] + 1,
+                "platoon {:?} is not contiguous front to back",
+                p.id
+            );
+        }
+    }
 }
