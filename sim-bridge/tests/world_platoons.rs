@@ -158,3 +158,33 @@ fn join_starts_in_window_and_fixed_acceleration_acts() {
     );
     assert!(p.ego.speed < v0 - 1.0, "speed {} -> {}", v0, p.ego.speed);
 }
+
+/// The joiner's context subscription delivers the same states that polling every vehicle
+/// gives at the same moment.
+#[test]
+fn context_states_match_polled_states() {
+    let _g = one_sumo();
+    let mut w = world(2000, 2000, 13);
+    w.run(WARMUP).unwrap();
+    let mut join = None;
+    for _ in 0..600 {
+        join = w.start_join().unwrap();
+        if join.is_some() {
+            break;
+        }
+        w.step().unwrap();
+    }
+    let join = join.expect("a joiner");
+    w.accelerate_joiner(1.0);
+    for _ in 0..7 {
+        w.step().unwrap();
+    }
+    let seen: Vec<(u32, controller::VehicleState)> =
+        w.fleet().live().map(|(s, v)| (s, v.state)).collect();
+    assert!(seen.len() >= 5, "{} vehicles around the joiner", seen.len());
+    assert!(seen.iter().any(|(s, _)| *s == join.joiner));
+    w.refresh_all().unwrap();
+    for (slot, state) in seen {
+        assert_eq!(w.fleet().state(slot), Some(&state), "vehicle {slot}");
+    }
+}
