@@ -79,7 +79,10 @@ fn bench_env_reports_rates_and_bare_sumo() {
     assert_eq!(json["decision_steps"], 50);
     let sim_steps = json["sim_steps"].as_u64().unwrap();
     // The warm-up alone is 1200 steps; decision steps add up to 5 each.
-    assert!((1200..=1200 + 50 * 5 + 10_000).contains(&sim_steps), "{sim_steps}");
+    assert!(
+        (1200..=1200 + 50 * 5 + 10_000).contains(&sim_steps),
+        "{sim_steps}"
+    );
     assert_eq!(
         json["bare_sumo"]["traci"]["sim_steps"].as_u64(),
         Some(sim_steps)
