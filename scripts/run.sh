@@ -8,4 +8,3 @@ cd "$(dirname "$0")/.."
 bash scripts/setup-sumo.sh
 cargo run --release --locked -q -p train -- eval --policy scripted \
   --loads '500,500;500,2000;2000,500;2000,2000' --events 20 --out out/eval "$@"
-cat out/eval/summary.md
