@@ -5,7 +5,10 @@ use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let dir = PathBuf::from(args.next().ok_or("usage: write_scenario OUT_DIR [M,P] [SEED]")?);
+    let dir = PathBuf::from(
+        args.next()
+            .ok_or("usage: write_scenario OUT_DIR [M,P] [SEED]")?,
+    );
     let mut config = ScenarioConfig::default();
     if let Some(load) = args.next() {
         config.load = load.parse::<LoadPair>()?;
