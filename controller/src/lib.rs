@@ -1,10 +1,10 @@
-//! # controller
+// The README (with its example, compiled and run as a doctest) opens the crate docs.
+#![doc = include_str!("../README.md")]
 //!
-//! The platoon-joining decision core that links into ECU firmware. It is `no_std`, never
-//! allocates and never panics: bad input gives a typed error or a safe fallback that
-//! names its reason.
+//! ## What lives here
 //!
-//! What lives here, one definition each, shared by training, simulation and firmware:
+//! One definition each, shared by training, simulation and firmware. Bad input gives a
+//! typed error or a safe fallback that names its reason.
 //!
 //! - [`perception`]: what the vehicle knows about itself and the seven surrounding roles.
 //! - [`observation`]: the 15-value observation vector of the policy (SPEC section 3).
