@@ -17,7 +17,13 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 
 echo "==> controller for the ECU target (no_std)"
 cargo build -p controller --release --locked --target thumbv7em-none-eabihf
-(cd hil/firmware && cargo build --release --target thumbv7em-none-eabihf)
+# The firmware image links the controller with its own panic handler (std leaks break it);
+# with deny-panic it links only if no panic path is reachable.
+(cd hil/firmware && cargo build --release --locked --target thumbv7em-none-eabihf \
+  && cargo build --release --locked --target thumbv7em-none-eabihf --features deny-panic)
+
+echo "==> docs (broken intra-doc links fail)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked -q
 
 echo "==> tests"
 cargo test --workspace --locked
