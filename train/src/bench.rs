@@ -92,6 +92,35 @@ pub fn time_bare_sumo_traci(
     })
 }
 
+/// Steps `processes` bare SUMOs through TraCI at the same time, one thread each (seeds
+/// `seed + i`): what the machine gives K environments' SUMOs when nothing else runs.
+pub fn time_bare_sumo_traci_concurrent(
+    sumocfg: &Path,
+    seed: u64,
+    sim_steps: u64,
+    processes: usize,
+) -> Result<Vec<BareTraciTiming>, BenchError> {
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..processes)
+            .map(|i| {
+                scope.spawn(move || {
+                    time_bare_sumo_traci(sumocfg, seed.wrapping_add(i as u64), sim_steps)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(BenchError::Spawn(std::io::Error::other(
+                        "bare SUMO thread panicked",
+                    )))
+                })
+            })
+            .collect()
+    })
+}
+
 /// Runs `sumo -c sumocfg --end <sim_steps * step>` as a plain child process; the wall time
 /// of the whole run (start-up included).
 pub fn time_bare_sumo_process(
@@ -126,46 +155,55 @@ pub fn time_bare_sumo_process(
 /// Where one environment's time went, in seconds.
 ///
 /// The environment measures its TraCI round trips as a whole (SUMO computing, the socket,
-/// our encoding and decoding). SUMO's own share is estimated by bare SUMO stepping the same
-/// number of steps through TraCI with empty messages; the rest of the round-trip time is
-/// the exchange (subscriptions, commands, their bytes) that the environment adds.
+/// our encoding and decoding) and reads the SUMO process's CPU time. SUMO's bare stepping
+/// share is estimated by bare SUMO stepping the same number of steps through TraCI with
+/// empty messages; the rest of the round-trip time is the exchange (subscriptions,
+/// commands, their bytes, the extra round trips) that the environment adds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Breakdown {
     /// Wall time of the run.
     pub wall_s: f64,
     /// Inside TraCI round trips.
     pub traci_s: f64,
-    /// Of that, SUMO simulating (bare stepping time, capped at the round-trip time).
+    /// CPU time of the environment's SUMO processes (measured, /proc; 0 where unknown).
+    pub sumo_cpu_s: f64,
+    /// Of the round trips, SUMO simulating (bare stepping time, capped at the round-trip time).
     pub sumo_estimate_s: Option<f64>,
     /// Of that, the rest: the exchange our messages add.
     pub exchange_estimate_s: Option<f64>,
     /// World bookkeeping (platoons, joiner selection, perception).
     pub world_s: f64,
-    /// Environment logic (shield, observation, reward, events) and SUMO start-up.
+    /// Environment logic (shield, observation, reward, events) and SUMO start-up
+    /// (scenario generation, process start).
     pub env_s: f64,
     /// The rest: policy, the benchmark loop, thread hand-over (never negative).
     pub other_s: f64,
+    /// Simulation steps per decision step (warm-up and idle steps between events included).
+    pub sim_steps_per_decision: f64,
 }
 
 impl Breakdown {
-    /// Splits `wall` given the measured parts and, if timed, bare SUMO's stepping time for
-    /// the same number of steps.
+    /// Splits `wall` given the environment's timing and, if timed, bare SUMO's stepping
+    /// time for the same number of steps.
     pub fn new(
         wall: Duration,
-        traci: Duration,
-        world: Duration,
-        env: Duration,
+        timing: &crate::env::Timing,
         bare_stepping: Option<Duration>,
     ) -> Self {
+        let traci = timing.traci;
         let sumo = bare_stepping.map(|bare| bare.min(traci));
         Breakdown {
             wall_s: wall.as_secs_f64(),
             traci_s: traci.as_secs_f64(),
+            sumo_cpu_s: timing.sumo_cpu.as_secs_f64(),
             sumo_estimate_s: sumo.map(|d| d.as_secs_f64()),
             exchange_estimate_s: sumo.map(|d| (traci - d).as_secs_f64()),
-            world_s: world.as_secs_f64(),
-            env_s: env.as_secs_f64(),
-            other_s: wall.saturating_sub(traci + world + env).as_secs_f64(),
+            world_s: timing.world.as_secs_f64(),
+            env_s: timing.env.as_secs_f64(),
+            other_s: wall
+                .saturating_sub(traci + timing.world + timing.env)
+                .as_secs_f64(),
+            sim_steps_per_decision: rate(timing.sim_steps as f64, timing.decision_steps as f64),
         }
     }
 
@@ -221,17 +259,27 @@ mod tests {
     #[test]
     fn breakdown_splits_wall_time() {
         let ms = Duration::from_millis;
-        let b = Breakdown::new(ms(1000), ms(600), ms(100), ms(150), Some(ms(450)));
+        let timing = |traci, world, env| crate::env::Timing {
+            traci: ms(traci),
+            sumo_cpu: ms(400),
+            world: ms(world),
+            env: ms(env),
+            sim_steps: 700,
+            decision_steps: 100,
+        };
+        let b = Breakdown::new(ms(1000), &timing(600, 100, 150), Some(ms(450)));
+        assert_eq!(b.sumo_cpu_s, 0.4);
+        assert_eq!(b.sim_steps_per_decision, 7.0);
         assert!((b.other_s - 0.15).abs() < 1e-9);
         assert_eq!(b.sumo_estimate_s, Some(0.45));
         assert!((b.exchange_estimate_s.unwrap() - 0.15).abs() < 1e-9);
         assert!((b.share(b.traci_s) - 0.6).abs() < 1e-9);
         // Bare stepping slower than the round trips (noise): SUMO's share is capped.
-        let capped = Breakdown::new(ms(1000), ms(400), ms(0), ms(0), Some(ms(450)));
+        let capped = Breakdown::new(ms(1000), &timing(400, 0, 0), Some(ms(450)));
         assert_eq!(capped.sumo_estimate_s, Some(0.4));
         assert_eq!(capped.exchange_estimate_s, Some(0.0));
         // Measured parts over the wall (clock granularity) leave no negative rest.
-        let over = Breakdown::new(ms(10), ms(11), ms(0), ms(0), None);
+        let over = Breakdown::new(ms(10), &timing(11, 0, 0), None);
         assert_eq!(over.other_s, 0.0);
         assert_eq!(over.sumo_estimate_s, None);
     }
@@ -265,6 +313,11 @@ mod tests {
         let traci = time_bare_sumo_traci(&scenario.files().sumocfg, 3, 600).unwrap();
         assert_eq!(traci.sim_steps, 600);
         assert!(traci.stepping_s > 0.0 && traci.steps_per_s() > 0.0);
+        let both = time_bare_sumo_traci_concurrent(&scenario.files().sumocfg, 3, 300, 2).unwrap();
+        assert_eq!(both.len(), 2);
+        assert!(both
+            .iter()
+            .all(|t| t.sim_steps == 300 && t.stepping_s > 0.0));
         let process = time_bare_sumo_process(&scenario.files().sumocfg, 3, 600, 0.1).unwrap();
         assert!(process > Duration::ZERO);
     }

@@ -66,6 +66,10 @@ pub struct EvalArgs {
     /// Safety shield mode.
     #[arg(long, value_enum, default_value_t = ShieldArg::Off, value_name = "MODE")]
     pub shield: ShieldArg,
+    /// Environments in parallel per load pair (independent, one SUMO each); they share
+    /// the events, environment i running seed + i.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), default_value_t = 1, value_name = "K")]
+    pub envs: u16,
     /// Output folder (created; files in it are replaced).
     #[arg(long, default_value = "out/eval", value_name = "DIR")]
     pub out: PathBuf,
@@ -86,7 +90,7 @@ pub struct BenchArgs {
     /// Policy that picks the actions.
     #[arg(long, value_enum, default_value_t = PolicyKind::Random)]
     pub policy: PolicyKind,
-    /// Environments in parallel (one SUMO each).
+    /// Environments in parallel (independent: one thread and one SUMO each).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), default_value_t = 1, value_name = "K")]
     pub envs: u16,
     /// Master seed.
@@ -95,6 +99,9 @@ pub struct BenchArgs {
     /// Skip timing bare SUMO.
     #[arg(long)]
     pub no_bare_sumo: bool,
+    /// With several environments, skip the run of one environment alone (the scaling).
+    #[arg(long)]
+    pub no_baseline: bool,
 }
 
 /// The load pairs of one evaluation, in the order given, without repeats.

@@ -11,7 +11,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use train::bench::{self, BareTraciTiming, Breakdown, Comparison};
-use train::env::{Env, EnvConfig, EnvError, EventCounts, Outcome, Timing, VecEnv};
+use train::env::{
+    run_parallel, Actor, Budget, EnvConfig, EnvError, EnvJob, EnvRun, EventCounts, Outcome, Step,
+};
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind};
 
 use crate::cli::{BenchArgs, EvalArgs, PolicyKind, ShieldArg};
@@ -57,13 +59,51 @@ impl Driver {
         }
     }
 
-    fn act(&mut self, observation: &Observation) -> Action {
+    fn choose(&mut self, observation: &Observation) -> Action {
         match self {
             Driver::Scripted(baseline) => baseline.decide(observation).action,
             Driver::Random(rng) => {
                 let index = rng.gen_range(0..Action::ALL.len());
                 Action::ALL.get(index).copied().unwrap_or(Action::Hold)
             }
+        }
+    }
+}
+
+impl Actor for Driver {
+    fn act(&mut self, observation: &Observation) -> Action {
+        self.choose(observation)
+    }
+}
+
+/// A driver that also writes down every event of its environment (for `train eval`).
+struct Recorder {
+    driver: Driver,
+    load: LoadPair,
+    records: Vec<EventRecord>,
+}
+
+impl Actor for Recorder {
+    fn act(&mut self, observation: &Observation) -> Action {
+        self.driver.choose(observation)
+    }
+
+    fn observe(&mut self, step: &Step) {
+        if let Some(outcome) = &step.outcome {
+            self.records.push(outcome_record(
+                self.load,
+                outcome,
+                step.info.event_decision_step,
+            ));
+        } else if step.truncated {
+            // The episode ended with this event still running (SPEC: counted, never
+            // dropped); it is not one of the N finished events.
+            self.records.push(EventRecord {
+                load: self.load,
+                outcome: OutcomeKind::Interrupted,
+                decision_steps: step.info.event_decision_step,
+                join_distance_m: None,
+            });
         }
     }
 }
@@ -124,6 +164,8 @@ pub struct EvalReport {
     pub seed: u64,
     /// Finished events asked for per load pair.
     pub events_per_load: u64,
+    /// Environments run in parallel per load pair (they share the events).
+    pub envs: u16,
     /// Results per load pair.
     pub loads: Vec<LoadSummary>,
     /// Decision steps run, all load pairs.
@@ -157,35 +199,29 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
             },
             ..EnvConfig::default()
         };
-        let mut env = Env::new(config)?;
-        let mut driver = Driver::new(args.policy, seed);
+        // Environment i runs seed + i with its own driver seeded alike: with one environment
+        // the run is exactly the sequential one.
+        let jobs = EnvJob::split(&config, usize::from(args.envs), Budget::Events(args.events));
+        let runs = run_parallel(
+            jobs,
+            |i| Recorder {
+                driver: Driver::new(args.policy, seed.wrapping_add(i as u64)),
+                load,
+                records: Vec::new(),
+            },
+            |_, step| {
+                if step.outcome.is_some() {
+                    bar.inc(1);
+                }
+            },
+        )?;
         let first = records.len();
-        let mut finished = 0;
-        let mut observation = env.reset()?;
-        while finished < args.events {
-            let step = env.step(driver.act(&observation))?;
-            if let Some(outcome) = &step.outcome {
-                records.push(outcome_record(load, outcome, step.info.event_decision_step));
-                finished += 1;
-                bar.inc(1);
-            } else if step.truncated {
-                // The episode ended with this event still running (SPEC: counted, never
-                // dropped); it is not one of the N finished events.
-                records.push(EventRecord {
-                    load,
-                    outcome: OutcomeKind::Interrupted,
-                    decision_steps: step.info.event_decision_step,
-                    join_distance_m: None,
-                });
-            }
-            observation = if step.truncated {
-                env.reset()?
-            } else {
-                step.observation
-            };
+        let mut counts = EventCounts::default();
+        for run in runs {
+            counts.add(&run.counts);
+            records.extend(run.actor.records);
         }
-        let counts = env.counters();
-        check_bookkeeping(load, records.get(first..).unwrap_or_default(), counts)?;
+        check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)?;
         decision_steps += counts.decision_steps;
         other_collisions += counts.other_collisions;
         tracing::info!(%load, decision_steps = counts.decision_steps, episodes = counts.episodes, "load pair done");
@@ -198,6 +234,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         shield: args.shield,
         seed: args.seed,
         events_per_load: args.events,
+        envs: args.envs,
         loads: summaries,
         decision_steps,
         other_collisions,
@@ -271,12 +308,41 @@ fn check_bookkeeping(
 /// Bare-SUMO figures of a benchmark.
 #[derive(Debug, Serialize)]
 pub struct BareReport {
-    /// Through TraCI, stepping only.
+    /// Through TraCI, stepping only, one process alone.
     pub traci: BareTraciTiming,
     /// Simulation steps per second of that.
     pub traci_sim_steps_per_s: f64,
+    /// K processes stepped through TraCI at the same time (K = the number of
+    /// environments; absent for one): each one's simulation steps per second.
+    pub concurrent_sim_steps_per_s: Option<Vec<f64>>,
     /// As a plain process, start-up included, s.
     pub process_wall_s: f64,
+}
+
+/// One environment of a benchmark.
+#[derive(Debug, Serialize)]
+pub struct EnvBench {
+    /// Decision steps it ran.
+    pub decision_steps: u64,
+    /// Simulation steps it ran (warm-up and idle steps between events included).
+    pub sim_steps: u64,
+    /// Its wall time, s.
+    pub wall_s: f64,
+    /// Its decision steps per second.
+    pub decision_steps_per_s: f64,
+    /// Where its time went.
+    pub breakdown: Breakdown,
+}
+
+/// One environment alone, run first when the benchmark has several, for the scaling.
+#[derive(Debug, Serialize)]
+pub struct SingleBaseline {
+    /// Decision steps (those of environment 0 of the parallel run, same seed).
+    pub decision_steps: u64,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Decision steps per second.
+    pub decision_steps_per_s: f64,
 }
 
 /// What `train bench-env --json` prints.
@@ -288,7 +354,7 @@ pub struct BenchReport {
     pub load: LoadPair,
     /// Policy.
     pub policy: PolicyKind,
-    /// Environments in parallel.
+    /// Environments in parallel (independent, one thread and one SUMO each).
     pub envs: u16,
     /// Decision steps run, all environments.
     pub decision_steps: u64,
@@ -298,11 +364,18 @@ pub struct BenchReport {
     pub wall_s: f64,
     /// Decision steps per second, all environments.
     pub decision_steps_per_s: f64,
-    /// Where each environment's time went.
+    /// Decision steps per second, per environment.
+    pub per_env: Vec<EnvBench>,
+    /// Where each environment's time went (the same as in `per_env`).
     pub breakdown: Vec<Breakdown>,
+    /// With several environments: one alone on environment 0's work (absent with
+    /// `--no-baseline` or one environment).
+    pub single_env: Option<SingleBaseline>,
+    /// `decision_steps_per_s` over the single environment's.
+    pub scaling: Option<f64>,
     /// Bare SUMO on the same scenario for the same simulated time.
     pub bare_sumo: Option<BareReport>,
-    /// Environment against bare SUMO.
+    /// Environment 0 against bare SUMO.
     pub comparison: Option<Comparison>,
     /// Events finished during the run, all environments.
     pub events: u64,
@@ -316,38 +389,69 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
         ..EnvConfig::default()
     };
     let envs = usize::from(args.envs);
+    let jobs = EnvJob::split(&config, envs, Budget::DecisionSteps(args.decision_steps));
+
+    let single_env = match (envs > 1 && !args.no_baseline, jobs.first()) {
+        (true, Some(job)) => {
+            tracing::info!("one environment alone first, for the scaling");
+            let bar = progress(job_steps(job), "decision steps (1 env)", show_progress);
+            let runs = run_bench(vec![job.clone()], args.policy, &bar)?;
+            bar.finish_and_clear();
+            runs.first().map(|r| SingleBaseline {
+                decision_steps: r.counts.decision_steps,
+                wall_s: r.wall.as_secs_f64(),
+                decision_steps_per_s: bench::rate(
+                    r.counts.decision_steps as f64,
+                    r.wall.as_secs_f64(),
+                ),
+            })
+        }
+        _ => None,
+    };
+
     let bar = progress(args.decision_steps, "decision steps", show_progress);
     let started = Instant::now();
-    let (reports, decision_steps) = if envs == 1 {
-        run_single(&config, args, &bar)?
-    } else {
-        run_vec(&config, envs, args, &bar)?
-    };
+    let runs = run_bench(jobs, args.policy, &bar)?;
     let wall = started.elapsed();
     bar.finish_and_clear();
+    let decision_steps: u64 = runs.iter().map(|r| r.counts.decision_steps).sum();
+    let decision_steps_per_s = bench::rate(decision_steps as f64, wall.as_secs_f64());
 
-    let sim_steps = reports.first().map_or(0, |(_, t)| t.sim_steps);
+    let sim_steps = runs.first().map_or(0, |r| r.timing.sim_steps);
     let bare = if args.no_bare_sumo || sim_steps == 0 {
         None
     } else {
-        Some(time_bare(&config, sim_steps)?)
+        Some(time_bare(&config, sim_steps, envs)?)
     };
     let bare_stepping = bare
         .as_ref()
         .map(|b| Duration::from_secs_f64(b.traci.stepping_s));
-    let breakdown = reports
+    let per_env: Vec<EnvBench> = runs
         .iter()
-        .map(|(_, t)| Breakdown::new(wall, t.traci, t.world, t.env, bare_stepping))
+        .map(|r| EnvBench {
+            decision_steps: r.counts.decision_steps,
+            sim_steps: r.timing.sim_steps,
+            wall_s: r.wall.as_secs_f64(),
+            decision_steps_per_s: bench::rate(r.counts.decision_steps as f64, r.wall.as_secs_f64()),
+            // Bare stepping time scaled to this environment's own number of steps.
+            breakdown: Breakdown::new(
+                r.wall,
+                &r.timing,
+                bare_stepping
+                    .map(|b| b.mul_f64(bench::rate(r.timing.sim_steps as f64, sim_steps as f64))),
+            ),
+        })
         .collect();
-    let comparison = bare.as_ref().map(|b| {
-        Comparison::new(
-            decision_steps,
+    let comparison = match (&bare, runs.first()) {
+        (Some(b), Some(r)) => Some(Comparison::new(
+            r.counts.decision_steps,
             sim_steps,
-            wall,
+            r.wall,
             &b.traci,
             config.decision_interval,
-        )
-    });
+        )),
+        _ => None,
+    };
     Ok(BenchReport {
         command: "bench-env",
         load: args.loads,
@@ -356,67 +460,40 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
         decision_steps,
         sim_steps,
         wall_s: wall.as_secs_f64(),
-        decision_steps_per_s: bench::rate(decision_steps as f64, wall.as_secs_f64()),
-        breakdown,
+        decision_steps_per_s,
+        breakdown: per_env.iter().map(|e| e.breakdown).collect(),
+        per_env,
+        scaling: single_env
+            .as_ref()
+            .map(|s| bench::rate(decision_steps_per_s, s.decision_steps_per_s)),
+        single_env,
         bare_sumo: bare,
         comparison,
-        events: reports.iter().map(|(c, _)| c.finished()).sum(),
+        events: runs.iter().map(|r| r.counts.finished()).sum(),
     })
 }
 
-type EnvReports = Vec<(EventCounts, Timing)>;
-
-fn run_single(
-    config: &EnvConfig,
-    args: &BenchArgs,
-    bar: &ProgressBar,
-) -> Result<(EnvReports, u64), RunError> {
-    let mut env = Env::new(config.clone())?;
-    let mut driver = Driver::new(args.policy, config.seed);
-    let mut observation = env.reset()?;
-    let mut steps = 0;
-    while steps < args.decision_steps {
-        let step = env.step(driver.act(&observation))?;
-        steps += 1;
-        bar.inc(1);
-        observation = if step.truncated {
-            env.reset()?
-        } else {
-            step.observation
-        };
+fn job_steps(job: &EnvJob) -> u64 {
+    match job.budget {
+        Budget::DecisionSteps(n) | Budget::Events(n) => n,
     }
-    Ok((vec![(*env.counters(), env.timing())], steps))
 }
 
-fn run_vec(
-    config: &EnvConfig,
-    envs: usize,
-    args: &BenchArgs,
+fn run_bench(
+    jobs: Vec<EnvJob>,
+    policy: PolicyKind,
     bar: &ProgressBar,
-) -> Result<(EnvReports, u64), RunError> {
-    let mut vec_env = VecEnv::new(config.clone(), envs)?;
-    let mut drivers: Vec<Driver> = (0..envs)
-        .map(|i| Driver::new(args.policy, derive_seed(config.seed, i as u64)))
-        .collect();
-    let mut observations = vec_env.reset()?;
-    let mut steps = 0;
-    while steps < args.decision_steps {
-        let actions: Vec<Action> = drivers
-            .iter_mut()
-            .zip(&observations)
-            .map(|(driver, observation)| driver.act(observation))
-            .collect();
-        let results = vec_env.step(&actions)?;
-        for (observation, result) in observations.iter_mut().zip(results) {
-            *observation = result.reset_observation.unwrap_or(result.step.observation);
-        }
-        steps += envs as u64;
-        bar.inc(envs as u64);
-    }
-    Ok((vec_env.reports()?, steps))
+) -> Result<Vec<EnvRun<Driver>>, RunError> {
+    let seeds: Vec<u64> = jobs.iter().map(|j| j.config.seed).collect();
+    let runs = run_parallel(
+        jobs,
+        |i| Driver::new(policy, seeds.get(i).copied().unwrap_or_default()),
+        |_, _| bar.inc(1),
+    )?;
+    Ok(runs)
 }
 
-fn time_bare(config: &EnvConfig, sim_steps: u64) -> Result<BareReport, RunError> {
+fn time_bare(config: &EnvConfig, sim_steps: u64, processes: usize) -> Result<BareReport, RunError> {
     // The same scenario the environment ran: its road and vehicles, the same load pair.
     let scenario_config = ScenarioConfig {
         load: config.loads,
@@ -430,6 +507,13 @@ fn time_bare(config: &EnvConfig, sim_steps: u64) -> Result<BareReport, RunError>
     let scenario = Scenario::generate(&scenario_config)?;
     let sumocfg = &scenario.files().sumocfg;
     let traci = bench::time_bare_sumo_traci(sumocfg, config.seed, sim_steps)?;
+    let concurrent = if processes > 1 {
+        let timings =
+            bench::time_bare_sumo_traci_concurrent(sumocfg, config.seed, sim_steps, processes)?;
+        Some(timings.iter().map(BareTraciTiming::steps_per_s).collect())
+    } else {
+        None
+    };
     let process = bench::time_bare_sumo_process(
         sumocfg,
         config.seed,
@@ -439,6 +523,7 @@ fn time_bare(config: &EnvConfig, sim_steps: u64) -> Result<BareReport, RunError>
     Ok(BareReport {
         traci_sim_steps_per_s: traci.steps_per_s(),
         traci,
+        concurrent_sim_steps_per_s: concurrent,
         process_wall_s: process.as_secs_f64(),
     })
 }

@@ -40,7 +40,9 @@ use sim_bridge::world::{JoinEnd, Landing, World, WorldConfig, WorldError};
 
 use crate::reward::{reward, RewardConfig, RewardTerms, StepKind};
 
+mod pool;
 mod vec;
+pub use pool::{run_parallel, Actor, Budget, EnvJob, EnvRun};
 pub use vec::{VecEnv, VecStep};
 
 /// Chooses the load pair of each episode (the curriculum hook).

@@ -77,14 +77,24 @@ fn print_bench(report: &commands::BenchReport) {
         report.wall_s,
         report.decision_steps_per_s
     );
-    for (i, b) in report.breakdown.iter().enumerate() {
+    if let (Some(single), Some(scaling)) = (&report.single_env, report.scaling) {
+        println!(
+            "one env alone on env 0's work: {:.0} decision steps/s; {} envs: {:.2}x",
+            single.decision_steps_per_s, report.envs, scaling
+        );
+    }
+    for (i, e) in report.per_env.iter().enumerate() {
+        let b = &e.breakdown;
         let part = |seconds: f64| format!("{:.2} s ({:.0} %)", seconds, 100.0 * b.share(seconds));
         let estimate = |value: Option<f64>| value.map_or_else(|| "-".to_string(), part);
         println!(
-            "env {i}: TraCI round trips {} [SUMO ~{}, exchange ~{}], world {}, env {}, other {}",
+            "env {i}: {:.0} decision steps/s, {:.1} sim steps per decision step; TraCI round trips {} [SUMO ~{}, exchange ~{}; SUMO CPU {}], world {}, env {}, other {}",
+            e.decision_steps_per_s,
+            b.sim_steps_per_decision,
             part(b.traci_s),
             estimate(b.sumo_estimate_s),
             estimate(b.exchange_estimate_s),
+            part(b.sumo_cpu_s),
             part(b.world_s),
             part(b.env_s),
             part(b.other_s),
@@ -92,15 +102,26 @@ fn print_bench(report: &commands::BenchReport) {
     }
     if let (Some(bare), Some(c)) = (&report.bare_sumo, &report.comparison) {
         println!(
-            "bare SUMO, same scenario, {} steps: TraCI stepping {:.0} steps/s (= {:.0} decision steps/s), start-up {:.2} s; plain process {:.2} s",
+            "bare SUMO, same scenario, {} steps: TraCI stepping {:.0} steps/s (= {:.0} decision steps/s at 5 steps each, {:.0} at env 0's {:.1}), start-up {:.2} s; plain process {:.2} s",
             bare.traci.sim_steps,
             bare.traci_sim_steps_per_s,
             c.bare_decision_steps_per_s,
+            train::bench::rate(bare.traci_sim_steps_per_s, report.per_env.first().map_or(0.0, |e| e.breakdown.sim_steps_per_decision)),
+            report.per_env.first().map_or(0.0, |e| e.breakdown.sim_steps_per_decision),
             bare.traci.startup_s,
             bare.process_wall_s
         );
+        if let Some(concurrent) = &bare.concurrent_sim_steps_per_s {
+            let rates: Vec<String> = concurrent.iter().map(|r| format!("{r:.0}")).collect();
+            println!(
+                "bare SUMO, {} processes at once: {} steps/s each ({:.2}x one alone in total)",
+                concurrent.len(),
+                rates.join(", "),
+                train::bench::rate(concurrent.iter().sum(), bare.traci_sim_steps_per_s)
+            );
+        }
         println!(
-            "env {:.0} sim steps/s vs bare {:.0}: env time / bare time = {:.2}",
+            "env 0: {:.0} sim steps/s vs bare {:.0}: env time / bare time = {:.2}",
             c.env_sim_steps_per_s, c.bare_sim_steps_per_s, c.env_over_bare_time
         );
     }
