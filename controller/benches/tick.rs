@@ -10,16 +10,6 @@ use controller::{
 };
 use criterion::{black_box, criterion_group, criterion_main, BatchSize, Criterion};
 
-fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
-    VehicleState {
-        position,
-        speed,
-        acceleration: 0.0,
-        length: 4.0,
-        lane,
-    }
-}
-
 /// A controller in Joining, fed a full scene at t = 0, whose next tick decides.
 /// `follower_mixed` is the position of `fm` (28 m/s), the one input the variants change.
 fn ready_to_decide<P: Policy + Clone>(
@@ -28,12 +18,12 @@ fn ready_to_decide<P: Policy + Clone>(
     follower_mixed: f32,
 ) -> Controller<P> {
     let mut c = Controller::new(config, policy);
-    let ego = car(1000.0, 28.0, 0);
+    let ego = VehicleState::car(1000.0, 28.0, 0);
     let sensors = [
-        Some(car(1040.0, 27.0, 0)),
-        Some(car(follower_mixed, 28.0, 0)),
-        Some(car(1012.0, 31.0, 1)),
-        Some(car(975.0, 31.5, 1)),
+        Some(VehicleState::car(1040.0, 27.0, 0)),
+        Some(VehicleState::car(follower_mixed, 28.0, 0)),
+        Some(VehicleState::car(1012.0, 31.0, 1)),
+        Some(VehicleState::car(975.0, 31.5, 1)),
     ];
     let info = |platoon_id, index, size| PlatoonInfo {
         platoon_id,
@@ -41,10 +31,10 @@ fn ready_to_decide<P: Policy + Clone>(
         size,
     };
     let beacons = [
-        (10, car(1032.0, 31.0, 1), info(7, 0, 3)),
-        (11, car(1022.0, 31.0, 1), info(7, 1, 3)),
-        (12, car(1012.0, 31.0, 1), info(7, 2, 3)),
-        (20, car(975.0, 31.5, 1), info(8, 0, 4)),
+        (10, VehicleState::car(1032.0, 31.0, 1), info(7, 0, 3)),
+        (11, VehicleState::car(1022.0, 31.0, 1), info(7, 1, 3)),
+        (12, VehicleState::car(1012.0, 31.0, 1), info(7, 2, 3)),
+        (20, VehicleState::car(975.0, 31.5, 1), info(8, 0, 4)),
     ];
     let feed = |c: &mut Controller<P>, t: u64| {
         let _ = c.receive(Message::EgoState {
@@ -141,10 +131,13 @@ fn tick(c: &mut Criterion) {
         )
     });
 
-    let mut p = Perception::alone(car(1000.0, 28.0, 0));
-    p.set(Role::Target, Some(car(1012.0, 31.0, 1)));
-    p.set(Role::FollowingLeader, Some(car(975.0, 35.0, 1)));
-    p.set(Role::FollowerMixed, Some(car(990.0, 33.0, 0)));
+    let mut p = Perception::alone(VehicleState::car(1000.0, 28.0, 0));
+    p.set(Role::Target, Some(VehicleState::car(1012.0, 31.0, 1)));
+    p.set(
+        Role::FollowingLeader,
+        Some(VehicleState::car(975.0, 35.0, 1)),
+    );
+    p.set(Role::FollowerMixed, Some(VehicleState::car(990.0, 33.0, 0)));
     let veto = Shield::new(ShieldConfig::DEFAULT);
     group.bench_function("shield_filter_ttc", |b| {
         b.iter(|| veto.filter(black_box(&p), black_box(Action::ChangeLane)))

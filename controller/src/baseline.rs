@@ -233,27 +233,17 @@ mod tests {
     use crate::observation::observe;
     use crate::perception::{Perception, RoadConfig, VehicleState};
 
-    fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
-        VehicleState {
-            position,
-            speed,
-            acceleration: 0.0,
-            length: 4.0,
-            lane,
-        }
-    }
-
     fn decide(p: &Perception) -> Decision {
         Baseline::default().decide(&observe(p, &RoadConfig::DEFAULT).unwrap())
     }
 
     #[test]
     fn target_just_ahead_in_a_safe_gap_changes_lane() {
-        let mut p = Perception::alone(car(1000.0, 30.0, 0));
-        p.target = Some(car(1015.0, 30.0, 1));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        p.target = Some(VehicleState::car(1015.0, 30.0, 1));
         p.predecessor_platoon = p.target;
         // lf front at 965: gap to the joiner's rear 31 m, closing 1 m/s.
-        p.following_leader = Some(car(965.0, 31.0, 1));
+        p.following_leader = Some(VehicleState::car(965.0, 31.0, 1));
         p.follower_platoon = p.following_leader;
         let d = decide(&p);
         assert_eq!(d.action, Action::ChangeLane);
@@ -263,51 +253,51 @@ mod tests {
     #[test]
     fn target_behind_is_let_pass() {
         // Target 30 m behind at 33 m/s, joiner at 30: v_des = 33 - 4 = 29: -1 m/s².
-        let mut p = Perception::alone(car(1000.0, 30.0, 0));
-        p.target = Some(car(970.0, 33.0, 1));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        p.target = Some(VehicleState::car(970.0, 33.0, 1));
         assert_eq!(decide(&p).action, Action::Brake1);
     }
 
     #[test]
     fn target_far_ahead_is_caught_up_with() {
         // 40 m ahead at equal speed: v_des = 30 + min(0.25 * 25, 4) = 34: +4 -> +2.
-        let mut p = Perception::alone(car(1000.0, 30.0, 0));
-        p.target = Some(car(1040.0, 30.0, 1));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        p.target = Some(VehicleState::car(1040.0, 30.0, 1));
         assert_eq!(decide(&p).action, Action::Accelerate2);
         // 17 m ahead but closing at 4 m/s: TTC 13/4 = 3.25 s passes; at 6 m/s, 2.17 s no.
-        p.target = Some(car(1017.0, 26.0, 1));
+        p.target = Some(VehicleState::car(1017.0, 26.0, 1));
         assert_eq!(decide(&p).action, Action::ChangeLane);
-        p.target = Some(car(1017.0, 24.0, 1));
+        p.target = Some(VehicleState::car(1017.0, 24.0, 1));
         assert_ne!(decide(&p).action, Action::ChangeLane);
     }
 
     #[test]
     fn close_or_fast_following_leader_blocks_the_change() {
-        let mut p = Perception::alone(car(1000.0, 30.0, 0));
-        p.target = Some(car(1015.0, 30.0, 1));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        p.target = Some(VehicleState::car(1015.0, 30.0, 1));
         // gap 996 - 985 = 11 m, closing 4 m/s: 2.75 s < 3 s.
-        p.following_leader = Some(car(985.0, 34.0, 1));
+        p.following_leader = Some(VehicleState::car(985.0, 34.0, 1));
         assert_ne!(decide(&p).action, Action::ChangeLane);
         // A third vehicle between joiner and target on the platoon lane.
         p.following_leader = None;
-        p.predecessor_platoon = Some(car(1005.0, 30.0, 1));
+        p.predecessor_platoon = Some(VehicleState::car(1005.0, 30.0, 1));
         assert_ne!(decide(&p).action, Action::ChangeLane);
     }
 
     #[test]
     fn slow_predecessor_forces_braking_and_no_target_never_changes() {
-        let mut p = Perception::alone(car(1000.0, 30.0, 0));
-        p.predecessor_mixed = Some(car(1030.0, 20.0, 0)); // gap 26 m closing 10: 2.6 s
-                                                          // ACC law: -(1/1.5)(10 + 0.1(-26 + 45 + 2)) = -8.07: strongest braking.
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        p.predecessor_mixed = Some(VehicleState::car(1030.0, 20.0, 0)); // gap 26 m closing 10: 2.6 s
+                                                                        // ACC law: -(1/1.5)(10 + 0.1(-26 + 45 + 2)) = -8.07: strongest braking.
         assert_eq!(decide(&p).action, Action::Brake2);
-        let alone = Perception::alone(car(1000.0, 30.0, 0));
+        let alone = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
         assert_eq!(decide(&alone).action, Action::Hold);
     }
 
     #[test]
     fn already_on_the_platoon_lane_or_nan_never_changes() {
-        let mut p = Perception::alone(car(1000.0, 30.0, 1));
-        p.target = Some(car(1015.0, 30.0, 1));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 1));
+        p.target = Some(VehicleState::car(1015.0, 30.0, 1));
         assert_ne!(decide(&p).action, Action::ChangeLane);
         let nan = Observation([f32::NAN; 15]);
         assert_eq!(Baseline::default().decide(&nan).action, Action::Hold);

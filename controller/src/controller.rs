@@ -977,16 +977,6 @@ mod tests {
         }
     }
 
-    fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
-        VehicleState {
-            position,
-            speed,
-            acceleration: 0.0,
-            length: 4.0,
-            lane,
-        }
-    }
-
     const PLATOON: u32 = 7;
 
     /// Joiner at 1000 m, 30 m/s on the mixed lane; a 3-car platoon whose tail (id 12)
@@ -1006,18 +996,18 @@ mod tests {
                 size,
             };
             Scene {
-                ego: car(1000.0, 30.0, 0),
+                ego: VehicleState::car(1000.0, 30.0, 0),
                 sensors: [
                     None,
                     None,
-                    Some(car(1015.0, 30.0, 1)),
-                    Some(car(960.0, 30.0, 1)),
+                    Some(VehicleState::car(1015.0, 30.0, 1)),
+                    Some(VehicleState::car(960.0, 30.0, 1)),
                 ],
                 beacons: [
-                    (10, car(1035.0, 30.0, 1), info(PLATOON, 0, 3)),
-                    (11, car(1025.0, 30.0, 1), info(PLATOON, 1, 3)),
-                    (12, car(1015.0, 30.0, 1), info(PLATOON, 2, 3)),
-                    (20, car(960.0, 30.0, 1), info(8, 0, 2)),
+                    (10, VehicleState::car(1035.0, 30.0, 1), info(PLATOON, 0, 3)),
+                    (11, VehicleState::car(1025.0, 30.0, 1), info(PLATOON, 1, 3)),
+                    (12, VehicleState::car(1015.0, 30.0, 1), info(PLATOON, 2, 3)),
+                    (20, VehicleState::car(960.0, 30.0, 1), info(8, 0, 2)),
                 ],
             }
         }
@@ -1065,7 +1055,7 @@ mod tests {
         let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
         let mut scene = Scene::new();
         scene.ego.speed = 25.0;
-        scene.sensors[0] = Some(car(1044.0, 25.0, 0)); // gap 40 m
+        scene.sensors[0] = Some(VehicleState::car(1044.0, 25.0, 0)); // gap 40 m
         scene.feed(&mut c, 0);
         let cmd = c.tick(0);
         // CC: min(1.5, 27.78 - 25) = 1.5; ACC: -(1/1.5)(0.1 (-40 + 37.5 + 2)) = 0.0333.
@@ -1139,7 +1129,7 @@ mod tests {
     fn veto_abandons_and_substitute_replaces() {
         let mut scene = Scene::new();
         // Following leader 16 m behind the joiner's rear closing at 9 m/s: TTC 1.78 s.
-        scene.beacons[3].1 = car(980.0, 39.0, 1);
+        scene.beacons[3].1 = VehicleState::car(980.0, 39.0, 1);
         let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::ChangeLane));
         scene.feed(&mut c, 0);
         request_join(&mut c, 0);
@@ -1402,7 +1392,7 @@ mod tests {
         scene.feed(&mut c, 100);
         assert_eq!(c.tick(100).lane_change, Some(1));
         // The ego is still on lane 0 when the next platoon's leader speeds up.
-        scene.beacons[3].1 = car(980.0, 39.0, 1);
+        scene.beacons[3].1 = VehicleState::car(980.0, 39.0, 1);
         scene.feed(&mut c, 200);
         let cmd = c.tick(200);
         assert_eq!((cmd.state, cmd.lane_change), (JoinState::Abandoned, None));
@@ -1424,7 +1414,7 @@ mod tests {
             c.receive(Message::V2v {
                 time_ms: 0,
                 vehicle_id: id,
-                state: car(0.0, 1.0, 1),
+                state: VehicleState::car(0.0, 1.0, 1),
                 platoon: info,
             })
             .unwrap();
@@ -1432,7 +1422,7 @@ mod tests {
         let extra = Message::V2v {
             time_ms: 100,
             vehicle_id: 999,
-            state: car(0.0, 1.0, 1),
+            state: VehicleState::car(0.0, 1.0, 1),
             platoon: info,
         };
         assert_eq!(c.receive(extra), Err(MessageError::V2vTableFull));
@@ -1440,14 +1430,14 @@ mod tests {
         let later = Message::V2v {
             time_ms: 2500,
             vehicle_id: 999,
-            state: car(0.0, 1.0, 1),
+            state: VehicleState::car(0.0, 1.0, 1),
             platoon: info,
         };
         assert_eq!(c.receive(later), Ok(()));
         let older = Message::V2v {
             time_ms: 2000,
             vehicle_id: 999,
-            state: car(0.0, 1.0, 1),
+            state: VehicleState::car(0.0, 1.0, 1),
             platoon: info,
         };
         assert_eq!(c.receive(older), Err(MessageError::Outdated));
@@ -1456,7 +1446,7 @@ mod tests {
             c.receive(Message::V2v {
                 time_ms: 0,
                 vehicle_id: 5,
-                state: car(0.0, 1.0, 1),
+                state: VehicleState::car(0.0, 1.0, 1),
                 platoon: bad
             }),
             Err(MessageError::InvalidPlatoonInfo)

@@ -124,19 +124,9 @@ pub fn observe(
 mod tests {
     use super::*;
 
-    fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
-        VehicleState {
-            position,
-            speed,
-            acceleration: 0.0,
-            length: 4.0,
-            lane,
-        }
-    }
-
     #[test]
     fn joiner_alone_gets_limits_and_radius() {
-        let p = Perception::alone(car(1000.0, 25.0, 0));
+        let p = Perception::alone(VehicleState::car(1000.0, 25.0, 0));
         let o = observe(&p, &RoadConfig::DEFAULT).unwrap();
         let lm = 100.0 / 3.6;
         let lp = 120.0 / 3.6;
@@ -148,13 +138,13 @@ mod tests {
 
     #[test]
     fn full_scene_by_hand() {
-        let mut p = Perception::alone(car(1000.0, 25.0, 0));
-        p.predecessor_mixed = Some(car(1030.0, 24.0, 0));
-        p.follower_mixed = Some(car(980.0, 26.0, 0));
-        p.predecessor_platoon = Some(car(1012.0, 33.0, 1));
-        p.follower_platoon = Some(car(960.0, 32.0, 1));
-        p.target = Some(car(990.0, 31.0, 1)); // behind the joiner: d_target < 0
-        p.following_leader = Some(car(950.0, 30.0, 1));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 25.0, 0));
+        p.predecessor_mixed = Some(VehicleState::car(1030.0, 24.0, 0));
+        p.follower_mixed = Some(VehicleState::car(980.0, 26.0, 0));
+        p.predecessor_platoon = Some(VehicleState::car(1012.0, 33.0, 1));
+        p.follower_platoon = Some(VehicleState::car(960.0, 32.0, 1));
+        p.target = Some(VehicleState::car(990.0, 31.0, 1)); // behind the joiner: d_target < 0
+        p.following_leader = Some(VehicleState::car(950.0, 30.0, 1));
         let o = observe(&p, &RoadConfig::DEFAULT).unwrap();
         // d_int = |(990 - 4) - 950| = 36
         assert_eq!(
@@ -168,10 +158,10 @@ mod tests {
 
     #[test]
     fn vehicles_beyond_radius_count_as_missing() {
-        let mut p = Perception::alone(car(1000.0, 25.0, 0));
-        p.predecessor_mixed = Some(car(1200.5, 10.0, 0));
-        p.target = Some(car(1150.0, 31.0, 1));
-        p.following_leader = Some(car(790.0, 30.0, 1)); // 210 m behind: missing
+        let mut p = Perception::alone(VehicleState::car(1000.0, 25.0, 0));
+        p.predecessor_mixed = Some(VehicleState::car(1200.5, 10.0, 0));
+        p.target = Some(VehicleState::car(1150.0, 31.0, 1));
+        p.following_leader = Some(VehicleState::car(790.0, 30.0, 1)); // 210 m behind: missing
         let o = observe(&p, &RoadConfig::DEFAULT).unwrap();
         assert_eq!(o.0[1], 100.0 / 3.6);
         assert_eq!(o.0[7], 200.0);
@@ -185,8 +175,8 @@ mod tests {
 
     #[test]
     fn non_finite_input_names_the_role() {
-        let mut p = Perception::alone(car(1000.0, 25.0, 0));
-        p.follower_platoon = Some(car(f32::NAN, 25.0, 1));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 25.0, 0));
+        p.follower_platoon = Some(VehicleState::car(f32::NAN, 25.0, 1));
         assert_eq!(
             observe(&p, &RoadConfig::DEFAULT),
             Err(ObservationError::NonFinite(Some(Role::FollowerPlatoon)))

@@ -20,6 +20,21 @@ pub struct VehicleState {
 }
 
 impl VehicleState {
+    /// Length of the SPEC's vehicles (HDVs and CAVs), m.
+    pub const CAR_LENGTH: f32 = 4.0;
+
+    /// A 4 m car ([`Self::CAR_LENGTH`]) at `position` with `speed` on `lane`, not
+    /// accelerating: the usual vehicle of scenes built by hand.
+    pub const fn car(position: f32, speed: f32, lane: u8) -> Self {
+        VehicleState {
+            position,
+            speed,
+            acceleration: 0.0,
+            length: Self::CAR_LENGTH,
+            lane,
+        }
+    }
+
     /// Position of the rear bumper, m.
     pub fn rear(&self) -> f32 {
         self.position - self.length

@@ -527,16 +527,6 @@ fn predict(perception: &Perception, ego_accel: f32, horizon: f32) -> Perception 
 mod tests {
     use super::*;
 
-    fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
-        VehicleState {
-            position,
-            speed,
-            acceleration: 0.0,
-            length: 4.0,
-            lane,
-        }
-    }
-
     fn shield(mode: ShieldMode, rules: RuleSet) -> Shield {
         Shield::new(ShieldConfig {
             mode,
@@ -547,23 +537,23 @@ mod tests {
 
     #[test]
     fn lane_change_into_a_safe_gap_is_allowed() {
-        let mut p = Perception::alone(car(1000.0, 30.0, 0));
-        p.target = Some(car(1015.0, 30.0, 1)); // gap 11 m, not closing
-        p.following_leader = Some(car(960.0, 31.0, 1)); // gap 36 m, closing 1 m/s: 36 s
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        p.target = Some(VehicleState::car(1015.0, 30.0, 1)); // gap 11 m, not closing
+        p.following_leader = Some(VehicleState::car(960.0, 31.0, 1)); // gap 36 m, closing 1 m/s: 36 s
         let s = shield(ShieldMode::Veto, RuleSet::Ttc);
         assert_eq!(s.filter(&p, Action::ChangeLane), ShieldOutcome::Allowed);
     }
 
     #[test]
     fn fast_following_leader_is_refused_with_its_ttc() {
-        let mut p = Perception::alone(car(1000.0, 27.0, 0));
-        p.target = Some(car(1015.0, 30.0, 1));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 27.0, 0));
+        p.target = Some(VehicleState::car(1015.0, 30.0, 1));
         // gap = 1000 - 4 - 980 = 16 m, closing at 33 - 27 = 6 m/s: TTC 2.667 s (passes);
-        p.following_leader = Some(car(980.0, 33.0, 1));
+        p.following_leader = Some(VehicleState::car(980.0, 33.0, 1));
         let s = shield(ShieldMode::Veto, RuleSet::Ttc);
         assert_eq!(s.check(&p, Action::ChangeLane), Ok(()));
         // ... at 36 m/s: 16 / 9 = 1.778 s < 2 s.
-        p.following_leader = Some(car(980.0, 36.0, 1));
+        p.following_leader = Some(VehicleState::car(980.0, 36.0, 1));
         match s.filter(&p, Action::ChangeLane) {
             ShieldOutcome::Vetoed(v) => {
                 assert_eq!(v.rule, Rule::LaneChangeTtc);
@@ -577,8 +567,8 @@ mod tests {
 
     #[test]
     fn overlapping_target_fails_the_gap_rule_first() {
-        let mut p = Perception::alone(car(1000.0, 30.0, 0));
-        p.target = Some(car(1003.0, 30.0, 1)); // its rear at 999: overlap
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        p.target = Some(VehicleState::car(1003.0, 30.0, 1)); // its rear at 999: overlap
         let v = Shield::default().check(&p, Action::ChangeLane).unwrap_err();
         assert_eq!(v.rule, Rule::LaneChangeGap);
         assert_eq!(v.vehicle, Some(Role::Target));
@@ -587,9 +577,9 @@ mod tests {
 
     #[test]
     fn keep_lane_rule_uses_pm_and_fm_and_thresholds_are_configurable() {
-        let mut p = Perception::alone(car(1000.0, 30.0, 0));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
         // fm: gap 1000 - 4 - 990 = 6 m, closing 5 m/s: 1.2 s.
-        p.follower_mixed = Some(car(990.0, 35.0, 0));
+        p.follower_mixed = Some(VehicleState::car(990.0, 35.0, 0));
         let mut s = shield(ShieldMode::Veto, RuleSet::Ttc);
         assert_eq!(s.check(&p, Action::Hold), Ok(()));
         s.config.ttc.keep_lane = 1.5;
@@ -605,13 +595,13 @@ mod tests {
 
     #[test]
     fn missing_vehicles_pass_and_off_allows_everything() {
-        let p = Perception::alone(car(1000.0, 30.0, 0));
+        let p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
         let s = shield(ShieldMode::Veto, RuleSet::Both);
         for a in Action::ALL {
             assert_eq!(s.filter(&p, a), ShieldOutcome::Allowed);
         }
         let mut bad = p;
-        bad.target = Some(car(1003.0, 30.0, 1));
+        bad.target = Some(VehicleState::car(1003.0, 30.0, 1));
         assert_eq!(
             shield(ShieldMode::Off, RuleSet::Both).filter(&bad, Action::ChangeLane),
             ShieldOutcome::Allowed
@@ -630,8 +620,8 @@ mod tests {
 
     #[test]
     fn rss_is_stronger_than_ttc_for_a_short_gap_at_equal_speed() {
-        let mut p = Perception::alone(car(1000.0, 30.0, 0));
-        p.target = Some(car(1015.0, 30.0, 1)); // gap 11 m < 24.88 m
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        p.target = Some(VehicleState::car(1015.0, 30.0, 1)); // gap 11 m < 24.88 m
         assert_eq!(
             shield(ShieldMode::Veto, RuleSet::Ttc).check(&p, Action::ChangeLane),
             Ok(())
@@ -652,8 +642,8 @@ mod tests {
 
     #[test]
     fn refused_lane_change_is_substituted_by_hold_when_that_is_safe() {
-        let mut p = Perception::alone(car(1000.0, 27.0, 0));
-        p.following_leader = Some(car(980.0, 36.0, 1));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 27.0, 0));
+        p.following_leader = Some(VehicleState::car(980.0, 36.0, 1));
         let s = shield(ShieldMode::Substitute, RuleSet::Ttc);
         match s.filter(&p, Action::ChangeLane) {
             ShieldOutcome::Substituted(a, v) => {
@@ -670,8 +660,8 @@ mod tests {
         // gap = 6 - 7*0.5 + 0.5*a*0.25, closing 7 - 0.5a. a=-1: gap 2.375 closing 7.5
         // (0.32 s); a=+2: gap 2.75, closing 6 -> 0.458 s. Nothing reaches 1 s, so the
         // best margin wins: +2.
-        let mut p = Perception::alone(car(1000.0, 28.0, 0));
-        p.follower_mixed = Some(car(990.0, 35.0, 0));
+        let mut p = Perception::alone(VehicleState::car(1000.0, 28.0, 0));
+        p.follower_mixed = Some(VehicleState::car(990.0, 35.0, 0));
         let s = shield(ShieldMode::Substitute, RuleSet::Ttc);
         match s.filter(&p, Action::Brake1) {
             ShieldOutcome::Substituted(a, v) => {
@@ -683,7 +673,7 @@ mod tests {
         // fm 0.9 m behind, closing 1 m/s: 0.9 s now. After 0.5 s, gap' = 0.9 - 0.5 +
         // 0.125 a, closing' = 1 - 0.5 a: a = 0 gives 0.4 s, a = +1 gives 0.525 / 0.5 =
         // 1.05 s (passes), a = +2 never closes. Requested -1: the closest passing is +1.
-        p.follower_mixed = Some(car(995.1, 29.0, 0));
+        p.follower_mixed = Some(VehicleState::car(995.1, 29.0, 0));
         assert!(s.check(&p, Action::Brake1).is_err());
         assert_eq!(
             s.filter(&p, Action::Brake1).applied(Action::Brake1),
@@ -693,7 +683,7 @@ mod tests {
 
     #[test]
     fn non_finite_joiner_is_refused() {
-        let p = Perception::alone(car(f32::NAN, 30.0, 0));
+        let p = Perception::alone(VehicleState::car(f32::NAN, 30.0, 0));
         let v = Shield::default().check(&p, Action::Hold).unwrap_err();
         assert_eq!((v.rule, v.vehicle), (Rule::InvalidInput, None));
     }

@@ -245,16 +245,6 @@ fn scene() -> impl Strategy<Value = Scene> {
         )
 }
 
-fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
-    VehicleState {
-        position,
-        speed,
-        acceleration: 0.0,
-        length: 4.0,
-        lane,
-    }
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
@@ -275,15 +265,15 @@ proptest! {
             if tick == 1 {
                 let _ = c.receive(Message::JoinRequest { time_ms: now, platoon_id: 1 });
             }
-            let mut ego = car(ego_x, ego_v, ego_lane);
+            let mut ego = VehicleState::car(ego_x, ego_v, ego_lane);
             if *drop == 0 {
                 ego.speed = f32::NAN;
             }
             if *drop != 1 {
                 let _ = c.receive(Message::EgoState { time_ms: now, state: ego });
             }
-            let pm = (ego_lane == 0).then(|| car(ego_x + 60.0, 27.0, 0));
-            let (pp, fp) = if tail_x > ego_x { (Some(car(tail_x, s.platoon_speed, 1)), Some(car(lf_x, s.lf_speed, 1))) } else { (None, Some(car(tail_x, s.platoon_speed, 1))) };
+            let pm = (ego_lane == 0).then(|| VehicleState::car(ego_x + 60.0, 27.0, 0));
+            let (pp, fp) = if tail_x > ego_x { (Some(VehicleState::car(tail_x, s.platoon_speed, 1)), Some(VehicleState::car(lf_x, s.lf_speed, 1))) } else { (None, Some(VehicleState::car(tail_x, s.platoon_speed, 1))) };
             for (role, state) in SensorRole::ALL.into_iter().zip([pm, None, pp, fp]) {
                 if *drop != 2 {
                     let _ = c.receive(Message::Sensor { time_ms: now, role, state });
@@ -297,7 +287,7 @@ proptest! {
                     (20, lf_x, s.lf_speed, 2, 0, 1),
                 ] {
                     let platoon = PlatoonInfo { platoon_id, index, size };
-                    let _ = c.receive(Message::V2v { time_ms: now, vehicle_id: id, state: car(x, speed, 1), platoon });
+                    let _ = c.receive(Message::V2v { time_ms: now, vehicle_id: id, state: VehicleState::car(x, speed, 1), platoon });
                 }
             }
             let command = c.tick(now);

@@ -187,16 +187,6 @@ pub fn reward(kind: &StepKind, cfg: &RewardConfig) -> RewardTerms {
 mod tests {
     use super::*;
 
-    fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
-        VehicleState {
-            position,
-            speed,
-            acceleration: 0.0,
-            length: 4.0,
-            lane,
-        }
-    }
-
     const ALL_ON: RewardConfig = RewardConfig {
         ttc_penalty: true,
         delay_penalty: true,
@@ -222,9 +212,9 @@ mod tests {
         // Joiner at 1000 (30 m/s), target 15 m ahead at 31 m/s: d = 15 -> r_u = 0.
         // lf 40 m behind at 30 m/s: not closing -> TTC infinite. r = 100.
         let kind = StepKind::Success {
-            joiner: car(1000.0, 30.0, 1),
-            target: car(1015.0, 31.0, 1),
-            following_leader: Some(car(960.0, 30.0, 1)),
+            joiner: VehicleState::car(1000.0, 30.0, 1),
+            target: VehicleState::car(1015.0, 31.0, 1),
+            following_leader: Some(VehicleState::car(960.0, 30.0, 1)),
         };
         let t = reward(&kind, &ALL_ON);
         assert_eq!(t.success, 100.0);
@@ -239,9 +229,9 @@ mod tests {
         // (not < 2). lf 10 m behind at 34 m/s: gap = 1000 - 4 - 990 = 6 m, closing
         // 4 m/s -> TTC 1.5 s < 2 -> r_r = -100. d = 8 -> r_u = -2 (10 - 8) = -4.
         let kind = StepKind::Success {
-            joiner: car(1000.0, 30.0, 1),
-            target: car(1008.0, 28.0, 1),
-            following_leader: Some(car(990.0, 34.0, 1)),
+            joiner: VehicleState::car(1000.0, 30.0, 1),
+            target: VehicleState::car(1008.0, 28.0, 1),
+            following_leader: Some(VehicleState::car(990.0, 34.0, 1)),
         };
         let t = reward(&kind, &ALL_ON);
         assert_eq!(t.risk, -100.0);
@@ -255,8 +245,8 @@ mod tests {
     fn success_risk_from_target_alone() {
         // Target gap 25 - 4 = 21 m, closing at 12 m/s: TTC 1.75 s < 2. d = 25: r_u = -2.5.
         let kind = StepKind::Success {
-            joiner: car(1000.0, 40.0, 1),
-            target: car(1025.0, 28.0, 1),
+            joiner: VehicleState::car(1000.0, 40.0, 1),
+            target: VehicleState::car(1025.0, 28.0, 1),
             following_leader: None,
         };
         let t = reward(&kind, &ALL_ON);
@@ -275,7 +265,7 @@ mod tests {
 
     fn keep(acc: f32, prev: f32, pm: Option<VehicleState>, fm: Option<VehicleState>) -> StepKind {
         StepKind::KeepLane {
-            joiner: car(1000.0, 25.0, 0),
+            joiner: VehicleState::car(1000.0, 25.0, 0),
             predecessor_mixed: pm,
             follower_mixed: fm,
             acceleration: acc,
@@ -289,8 +279,8 @@ mod tests {
         let kind = keep(
             1.0,
             0.0,
-            Some(car(1030.0, 26.0, 0)),
-            Some(car(980.0, 25.0, 0)),
+            Some(VehicleState::car(1030.0, 26.0, 0)),
+            Some(VehicleState::car(980.0, 25.0, 0)),
         );
         let t = reward(&kind, &ALL_ON);
         assert_eq!(t.delay, -1.0);
@@ -304,7 +294,7 @@ mod tests {
     fn keep_lane_jerk_and_risk() {
         // +2 after -2: jerk = 4 / 0.5 = 8 > 4 -> -8.
         // fm 6 m behind (gap 1000 - 4 - 994 = 2 m) at 28 m/s vs 25: TTC 2/3 s < 1 -> -50.
-        let kind = keep(2.0, -2.0, None, Some(car(994.0, 28.0, 0)));
+        let kind = keep(2.0, -2.0, None, Some(VehicleState::car(994.0, 28.0, 0)));
         let t = reward(&kind, &ALL_ON);
         assert_eq!(t.jerk, -8.0);
         assert_eq!(t.risk, -50.0);
@@ -317,13 +307,13 @@ mod tests {
     fn keep_lane_risk_from_predecessor() {
         // pm gap 1010 - 4 - 1000 = 6 m, joiner 25 vs pm 18: TTC 6/7 s < 1 -> -50.
         // 1 -> 0: jerk -2, |jerk| <= 4.
-        let kind = keep(0.0, 1.0, Some(car(1010.0, 18.0, 0)), None);
+        let kind = keep(0.0, 1.0, Some(VehicleState::car(1010.0, 18.0, 0)), None);
         let t = reward(&kind, &ALL_ON);
         assert_eq!(t.risk, -50.0);
         assert_eq!(t.jerk, 0.0);
         assert_eq!(t.total(), -51.0);
         // Exactly at the threshold is not risky: gap 7 m, closing 7 m/s -> TTC 1 s.
-        let kind = keep(0.0, 0.0, Some(car(1011.0, 18.0, 0)), None);
+        let kind = keep(0.0, 0.0, Some(VehicleState::car(1011.0, 18.0, 0)), None);
         assert_eq!(reward(&kind, &ALL_ON).risk, 0.0);
     }
 

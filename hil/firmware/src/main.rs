@@ -22,16 +22,6 @@ use cortex_m_rt::entry;
 /// The policy network lives in flash-backed static memory, not on the stack.
 static MODEL: Mlp = Mlp::zeroed();
 
-fn car(position: f32, speed: f32, lane: u8) -> VehicleState {
-    VehicleState {
-        position,
-        speed,
-        acceleration: 0.0,
-        length: 4.0,
-        lane,
-    }
-}
-
 /// One tick's worth of input: own state, four sensor roles, the target platoon's tail.
 fn feed<P: controller::policy::Policy>(c: &mut Controller<P>, t: u64, ego: VehicleState) {
     let _ = c.receive(Message::EgoState {
@@ -50,7 +40,7 @@ fn feed<P: controller::policy::Policy>(c: &mut Controller<P>, t: u64, ego: Vehic
         index: 0,
         size: 1,
     };
-    let tail = car(ego.position + 15.0, ego.speed, 1);
+    let tail = VehicleState::car(ego.position + 15.0, ego.speed, 1);
     let _ = c.receive(Message::V2v {
         time_ms: t,
         vehicle_id: 2,
@@ -61,9 +51,9 @@ fn feed<P: controller::policy::Policy>(c: &mut Controller<P>, t: u64, ego: Vehic
 
 #[entry]
 fn main() -> ! {
-    let ego = car(black_box(1000.0), black_box(30.0), 0);
+    let ego = VehicleState::car(black_box(1000.0), black_box(30.0), 0);
     let mut perception = Perception::alone(ego);
-    perception.target = Some(car(1015.0, 30.0, 1));
+    perception.target = Some(VehicleState::car(1015.0, 30.0, 1));
     let observation = observe(&perception, &RoadConfig::DEFAULT);
     let outcome = Shield::new(ShieldConfig::DEFAULT).filter(&perception, Action::ChangeLane);
     let _ = black_box((observation, outcome));
