@@ -262,6 +262,7 @@ mod tests {
         let timing = |traci, world, env| crate::env::Timing {
             traci: ms(traci),
             sumo_cpu: ms(400),
+            background: Duration::ZERO,
             world: ms(world),
             env: ms(env),
             sim_steps: 700,

@@ -102,6 +102,12 @@ pub struct BenchArgs {
     /// With several environments, skip the run of one environment alone (the scaling).
     #[arg(long)]
     pub no_baseline: bool,
+    /// Pin environment i and its SUMO to CPU i (modulo the CPU count).
+    #[arg(long)]
+    pub pin: bool,
+    /// Do not prepare the next episode in the background (one SUMO per env strictly).
+    #[arg(long)]
+    pub no_prefetch: bool,
 }
 
 /// The load pairs of one evaluation, in the order given, without repeats.

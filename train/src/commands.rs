@@ -356,6 +356,10 @@ pub struct BenchReport {
     pub policy: PolicyKind,
     /// Environments in parallel (independent, one thread and one SUMO each).
     pub envs: u16,
+    /// Environment i and its SUMO pinned to CPU i.
+    pub pinned: bool,
+    /// The next episode was prepared in the background.
+    pub prefetch: bool,
     /// Decision steps run, all environments.
     pub decision_steps: u64,
     /// Simulation steps run by environment 0.
@@ -386,10 +390,17 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
     let config = EnvConfig {
         seed: args.seed,
         loads: args.loads,
+        prefetch_episode: !args.no_prefetch,
         ..EnvConfig::default()
     };
     let envs = usize::from(args.envs);
-    let jobs = EnvJob::split(&config, envs, Budget::DecisionSteps(args.decision_steps));
+    let mut jobs = EnvJob::split(&config, envs, Budget::DecisionSteps(args.decision_steps));
+    if args.pin {
+        let cpus = std::thread::available_parallelism().map_or(1, usize::from);
+        for (i, job) in jobs.iter_mut().enumerate() {
+            job.config.pin_cpu = Some(i % cpus);
+        }
+    }
 
     let single_env = match (envs > 1 && !args.no_baseline, jobs.first()) {
         (true, Some(job)) => {
@@ -457,6 +468,8 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
         load: args.loads,
         policy: args.policy,
         envs: args.envs,
+        pinned: args.pin,
+        prefetch: !args.no_prefetch,
         decision_steps,
         sim_steps,
         wall_s: wall.as_secs_f64(),

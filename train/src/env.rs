@@ -7,6 +7,10 @@
 //! joiner are not decision steps: the environment runs the simulation on until the next
 //! event starts, so [`Step::observation`] is always one the agent can act on.
 //!
+//! Several environments: [`run_parallel`] runs K of them fully independently (one thread,
+//! one SUMO and one [`Actor`] each; the way to go for per-environment policies), and
+//! [`VecEnv`] steps K in lockstep for batched acting.
+//!
 //! Choices where the SPEC is silent:
 //! - The lane change is judged right after SUMO carries it out (the step the joiner is on
 //!   the platoon lane): behind the target is a success (join distance measured then), else
@@ -30,7 +34,20 @@
 //! - Seeds: episode `e` of an env with seed `s` uses SUMO seed and scenario seed
 //!   `mix(s, e)` and a joiner RNG seeded with `mix(s, e) + 1`, so the same seed and the
 //!   same actions give the same trajectory.
+//! - CPU pinning ([`EnvConfig::pin_cpu`], off by default): the stepping thread and each
+//!   episode's SUMO are pinned to one CPU, so their strict turn-taking stays on one core
+//!   (a prefetching SUMO is pinned only when its episode begins).
+//! - Episode prefetch ([`EnvConfig::prefetch_episode`], on by default): when an episode
+//!   starts, a background thread already prepares the next one (scenario files, SUMO
+//!   start, the 1200-step warm-up; nothing there depends on the agent), so a reset only
+//!   waits for what is not done yet. The load schedule is therefore asked for episode
+//!   `e + 1` when episode `e` starts. The trajectory is the same with or without it; a
+//!   second SUMO runs during the prefetch, so turn it off to measure one SUMO strictly
+//!   alone, or when there are fewer free cores than environments.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use controller::shield::{Shield, ShieldConfig, ShieldMode, ShieldOutcome};
@@ -40,6 +57,7 @@ use sim_bridge::world::{JoinEnd, Landing, World, WorldConfig, WorldError};
 
 use crate::reward::{reward, RewardConfig, RewardTerms, StepKind};
 
+mod affinity;
 mod pool;
 mod vec;
 pub use pool::{run_parallel, Actor, Budget, EnvJob, EnvRun};
@@ -82,6 +100,12 @@ pub struct EnvConfig {
     pub shield: ShieldConfig,
     /// Reward switches.
     pub reward: RewardConfig,
+    /// Prepare the next episode (scenario, SUMO start, warm-up) in the background while
+    /// this one runs (see the module docs).
+    pub prefetch_episode: bool,
+    /// Pin the thread that steps the environment, and its SUMO, to this CPU (Linux; see
+    /// the module docs). `None` (default) leaves scheduling to the OS.
+    pub pin_cpu: Option<usize>,
 }
 
 impl Default for EnvConfig {
@@ -101,6 +125,8 @@ impl Default for EnvConfig {
                 ..ShieldConfig::DEFAULT
             },
             reward: RewardConfig::default(),
+            prefetch_episode: true,
+            pin_cpu: None,
         }
     }
 }
@@ -260,6 +286,10 @@ pub struct Timing {
     /// In the environment (shield, observation, reward, events) and SUMO start-up
     /// (scenario generation, process start) outside round trips.
     pub env: Duration,
+    /// Preparing episodes in the background (scenario, SUMO start, warm-up), wall time;
+    /// its round trips and steps are in `traci` and `sim_steps` only when done in the
+    /// foreground (without prefetch).
+    pub background: Duration,
     /// Simulation steps run (warm-up and idle steps included).
     pub sim_steps: u64,
     /// Decision steps taken.
@@ -349,6 +379,83 @@ struct LandingSnapshot {
 /// How many times [`Env::reset`] tries to start SUMO.
 const START_ATTEMPTS: u32 = 3;
 
+/// An episode being prepared on another thread.
+struct Prefetch {
+    episode: u64,
+    loads: LoadPair,
+    cancel: Arc<AtomicBool>,
+    handle: JoinHandle<Prepared>,
+}
+
+/// A world after its warm-up, and what preparing it cost.
+struct Prepared {
+    world: Result<World, WorldError>,
+    wall: Duration,
+}
+
+impl Prefetch {
+    fn start(cfg: &EnvConfig, episode: u64, loads: LoadPair) -> Option<Prefetch> {
+        let cancel = Arc::new(AtomicBool::new(false));
+        let (cfg, flag) = (cfg.clone(), Arc::clone(&cancel));
+        let handle = std::thread::Builder::new()
+            .name(format!("env-prefetch-{episode}"))
+            .spawn(move || {
+                // Off the environment's CPU: the warm-up runs on whatever core is free.
+                if cfg.pin_cpu.is_some() {
+                    affinity::set(0, None);
+                }
+                let started = Instant::now();
+                let world = prepare_world(&cfg, episode, loads, &flag);
+                Prepared {
+                    world,
+                    wall: started.elapsed(),
+                }
+            })
+            .ok()?;
+        Some(Prefetch {
+            episode,
+            loads,
+            cancel,
+            handle,
+        })
+    }
+
+    /// Stops the preparation and waits for the thread (its SUMO is killed and reaped).
+    fn cancel(self) {
+        self.cancel.store(true, Ordering::Relaxed);
+        let _ = self.handle.join();
+    }
+}
+
+/// The scenario of episode `episode`, its SUMO, and the warm-up; `cancel` stops the
+/// warm-up early (the world is then dropped by the caller).
+fn prepare_world(
+    cfg: &EnvConfig,
+    episode: u64,
+    loads: LoadPair,
+    cancel: &AtomicBool,
+) -> Result<World, WorldError> {
+    let seed = mix(cfg.seed, episode);
+    let scenario_cfg = ScenarioConfig {
+        load: loads,
+        seed,
+        ..cfg.scenario.clone()
+    };
+    let world_cfg = cfg
+        .world
+        .clone()
+        .unwrap_or_else(|| WorldConfig::from_scenario(&scenario_cfg));
+    let scenario = Scenario::generate(&scenario_cfg)?;
+    let mut world = World::start(scenario, world_cfg, seed, seed.wrapping_add(1))?;
+    for _ in 0..cfg.warmup_steps {
+        if cancel.load(Ordering::Relaxed) {
+            break;
+        }
+        world.step()?;
+    }
+    Ok(world)
+}
+
 /// One environment, one SUMO.
 pub struct Env {
     cfg: EnvConfig,
@@ -370,6 +477,18 @@ pub struct Env {
     closed_sumo_cpu: Duration,
     /// Collisions of others in worlds already closed.
     closed_other_collisions: u64,
+    /// The next episode, being prepared.
+    prefetch: Option<Prefetch>,
+    /// Round trips and world time of prefetched worlds before they were handed over.
+    background_worlds: sim_bridge::world::WorldTiming,
+}
+
+impl Drop for Env {
+    fn drop(&mut self) {
+        if let Some(p) = self.prefetch.take() {
+            p.cancel();
+        }
+    }
 }
 
 impl Env {
@@ -397,6 +516,8 @@ impl Env {
             closed_worlds: Default::default(),
             closed_sumo_cpu: Duration::ZERO,
             closed_other_collisions: 0,
+            prefetch: None,
+            background_worlds: Default::default(),
         })
     }
 
@@ -448,10 +569,10 @@ impl Env {
             w.world += live.world;
             w.steps += live.steps;
         }
-        t.traci = w.traci;
-        t.world = w.world;
+        t.traci = w.traci.saturating_sub(self.background_worlds.traci);
+        t.world = w.world.saturating_sub(self.background_worlds.world);
         t.sim_steps = w.steps;
-        t.env = t.env.saturating_sub(w.traci + w.world);
+        t.env = t.env.saturating_sub(t.traci + t.world);
         t
     }
 
@@ -510,27 +631,51 @@ impl Env {
         }
     }
 
+    fn loads_for(&mut self, episode: u64) -> LoadPair {
+        match self.schedule.as_mut() {
+            Some(s) => s.loads_for_episode(episode),
+            None => self.cfg.loads,
+        }
+    }
+
     fn start_episode(&mut self) -> Result<Observation, EpisodeStart> {
         let episode = self.episode;
         self.episode += 1;
-        self.loads = match self.schedule.as_mut() {
-            Some(s) => s.loads_for_episode(episode),
-            None => self.cfg.loads,
+        let mut world = match self.prefetch.take() {
+            Some(p) if p.episode == episode => {
+                self.loads = p.loads;
+                let prepared = p.handle.join().map_err(|_| {
+                    WorldError::Traci(sim_bridge::traci::Error::Io(std::io::Error::other(
+                        "the episode prefetch thread panicked",
+                    )))
+                })?;
+                self.timing.background += prepared.wall;
+                let world = prepared.world?;
+                let t = world.timing();
+                self.background_worlds.traci += t.traci;
+                self.background_worlds.world += t.world;
+                world
+            }
+            other => {
+                if let Some(p) = other {
+                    p.cancel();
+                }
+                self.loads = self.loads_for(episode);
+                prepare_world(&self.cfg, episode, self.loads, &AtomicBool::new(false))?
+            }
         };
-        let seed = mix(self.cfg.seed, episode);
-        let scenario_cfg = ScenarioConfig {
-            load: self.loads,
-            seed,
-            ..self.cfg.scenario.clone()
-        };
-        let world_cfg = self
-            .cfg
-            .world
-            .clone()
-            .unwrap_or_else(|| WorldConfig::from_scenario(&scenario_cfg));
-        let scenario = Scenario::generate(&scenario_cfg).map_err(WorldError::from)?;
-        let mut world = World::start(scenario, world_cfg, seed, seed.wrapping_add(1))?;
-        world.run(self.cfg.warmup_steps)?;
+        if let Some(cpu) = self.cfg.pin_cpu {
+            let sumo = world.client().sumo_pid();
+            if !(affinity::set(0, Some(cpu))
+                && sumo.is_some_and(|pid| affinity::set(pid, Some(cpu))))
+            {
+                tracing::debug!(cpu, "pinning to the CPU failed; running unpinned");
+            }
+        }
+        if self.cfg.prefetch_episode {
+            let loads = self.loads_for(episode + 1);
+            self.prefetch = Prefetch::start(&self.cfg, episode + 1, loads);
+        }
         self.world = Some(world);
         self.counts.episodes += 1;
         self.episode_steps = 0;

@@ -3,6 +3,9 @@
 //! The calling thread sends every worker its command, then collects the answers in env
 //! order, so results are deterministic whatever the thread timing. A worker auto-resets its
 //! environment after a truncated step and hands back the new episode's first observation.
+//! Lockstep means every step waits for the slowest environment; the auto-reset is cheap
+//! because the next episode was prepared in the background (`EnvConfig::prefetch_episode`),
+//! but policies that act per environment are better served by [`super::run_parallel`].
 
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::thread::JoinHandle;
