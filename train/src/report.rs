@@ -424,11 +424,15 @@ pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, Strin
     ];
     let mut svg = String::new();
     {
+        const LEGEND_WIDTH: u32 = 110;
         let width = 160 + 70 * u32::try_from(summaries.len()).unwrap_or(u32::MAX).min(40);
-        let root = SVGBackend::with_string(&mut svg, (width.max(480), 420)).into_drawing_area();
+        let width = width.max(480) + LEGEND_WIDTH;
+        let root = SVGBackend::with_string(&mut svg, (width, 420)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
+        // The legend gets its own column so it never hides a bar.
+        let (plot_area, legend_area) = root.split_horizontally(width - LEGEND_WIDTH);
         let bars = summaries.len().max(1);
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(&plot_area)
             .caption(title, ("sans-serif", 18))
             .margin(10)
             .x_label_area_size(60)
@@ -463,21 +467,22 @@ pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, Strin
                 let x = i as f64;
                 Rectangle::new([(x - 0.35, below), (x + 0.35, top)], colour.filled())
             });
-            chart
-                .draw_series(rectangles)
-                .map_err(|e| e.to_string())?
-                .label(kind.name())
-                .legend(move |(x, y)| {
-                    Rectangle::new([(x, y - 5), (x + 10, y + 5)], colour.filled())
-                });
+            chart.draw_series(rectangles).map_err(|e| e.to_string())?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        // Topmost stack segment first, as the bars read from top to bottom.
+        for (row, (kind, colour)) in OutcomeKind::FINISHED.iter().zip(COLOURS).rev().enumerate() {
+            let y = 50 + 22 * i32::try_from(row).unwrap_or(0);
+            legend_area
+                .draw(&Rectangle::new([(8, y - 6), (20, y + 6)], colour.filled()))
+                .map_err(|e| e.to_string())?;
+            legend_area
+                .draw(&Text::new(
+                    kind.name(),
+                    (26, y - 7),
+                    ("sans-serif", 13).into_font(),
+                ))
+                .map_err(|e| e.to_string())?;
+        }
         root.present().map_err(|e| e.to_string())?;
     }
     Ok(svg)
