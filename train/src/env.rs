@@ -26,6 +26,11 @@
 //! - An event still running when the episode is truncated is counted as
 //!   [`EventCounts::interrupted`], never given an outcome; the reward of a veto
 //!   (abandonment) or a fault is 0.
+//! - A veto ends the event at once, without simulated time; the next joiner is looked for
+//!   one decision interval later (the released joiner cruising meanwhile), never at the
+//!   same instant, where the same joiner and observation would simply be vetoed again.
+//! - On a step truncated by the episode budget in the middle of an event, the observation
+//!   is the state the action led to (the one to bootstrap from).
 //! - Between events a joiner is looked for every decision interval (not every simulation
 //!   step): each look is a TraCI round trip.
 //! - When SUMO dies or TraCI fails inside a step, the running event ends as
@@ -680,19 +685,23 @@ impl Env {
         self.counts.episodes += 1;
         self.episode_steps = 0;
         self.needs_reset = false;
-        let obs = self.advance_to_event()?;
+        let obs = self.advance_to_event(true)?;
         Ok(obs)
     }
 
     /// Runs the simulation until a joiner is chosen and returns its first observation.
-    fn advance_to_event(&mut self) -> Result<Observation, EpisodeStart> {
+    /// `look_now`: look for a joiner before the first simulation step; false after an
+    /// event that ended without simulated time (a veto), so the next decision comes at
+    /// least one decision interval later and not at the same instant with the same joiner.
+    fn advance_to_event(&mut self, look_now: bool) -> Result<Observation, EpisodeStart> {
         let max_idle = self.cfg.max_idle_steps;
         let world = self.world.as_mut().ok_or(EpisodeStart::NoJoiner(0))?;
         let interval = self.cfg.decision_interval.max(1);
         let mut idle = 0;
         loop {
             // Candidates are looked for at the decision rate (each check is a round trip).
-            if idle % interval == 0 && world.start_join()?.is_some() {
+            let look = idle % interval == 0 && (look_now || idle > 0);
+            if look && world.start_join()?.is_some() {
                 if let Some(obs) = world
                     .perception()
                     .and_then(|p| observe(&p, &world.config().road).ok())
@@ -769,8 +778,8 @@ impl Env {
         let sim_time = self.world.as_ref().map_or(0.0, World::time);
         let mut observation = self.last_observation;
         if !truncated {
-            let next = if outcome.is_some() {
-                self.advance_to_event().map_err(Some)
+            let next = if let Some(o) = outcome {
+                self.advance_to_event(o != Outcome::Abandoned).map_err(Some)
             } else {
                 self.current_observation().ok_or(None)
             };
@@ -790,6 +799,12 @@ impl Env {
                     }
                     truncated = true;
                 }
+            }
+        } else if outcome.is_none() {
+            // Cut off by the episode budget mid-event: the learner bootstraps from the
+            // state the action led to (SPEC section 9), read before SUMO is closed.
+            if let Some(obs) = self.current_observation() {
+                observation = obs;
             }
         }
         if truncated {

@@ -263,3 +263,73 @@ fn platoon_lane_is_consistent(e: &mut Env) {
         }
     }
 }
+
+/// SPEC section 9: truncation is not termination, so the learner bootstraps from the
+/// observation the step hands back; on a truncated step in the middle of an event that
+/// must be the state the action led to, not the one it was taken in.
+#[test]
+fn truncation_hands_back_the_state_after_the_action() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut e = Env::new(EnvConfig {
+        loads: LoadPair::new(1500, 1500),
+        seed: 4,
+        episode_decision_steps: Some(3),
+        ..EnvConfig::default()
+    })
+    .unwrap();
+    let mut checked = 0;
+    for _ in 0..3 {
+        let mut before = e.reset().unwrap();
+        loop {
+            let s = e.step(Action::Brake1).unwrap();
+            if s.truncated {
+                if s.outcome.is_none() {
+                    // 0.5 s later at different speeds, the target is somewhere else.
+                    let (d0, d1) = (before.0[D_TARGET], s.observation.0[D_TARGET]);
+                    assert!((d1 - d0).abs() > 0.5, "d_target {d0} -> {d1}");
+                    assert!(
+                        s.observation.0[0] < before.0[0],
+                        "braking slowed the joiner"
+                    );
+                    checked += 1;
+                }
+                break;
+            }
+            before = s.observation;
+        }
+    }
+    assert!(checked >= 2, "{checked} truncations mid-event");
+}
+
+/// A veto ends the event without any simulation step; the next decision must still come
+/// at least one decision interval later, or a deterministic policy is vetoed again and
+/// again at the same instant with the same joiner.
+#[test]
+fn simulated_time_moves_on_after_a_veto() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cfg = EnvConfig {
+        loads: LoadPair::new(1500, 1500),
+        seed: 3,
+        episode_decision_steps: None,
+        ..EnvConfig::default()
+    };
+    cfg.shield.mode = controller::shield::ShieldMode::Veto;
+    let mut e = Env::new(cfg).unwrap();
+    e.reset().unwrap();
+    let mut last_time = None::<f64>;
+    for _ in 0..60 {
+        let s = e.step(Action::ChangeLane).unwrap();
+        // A vetoed step takes no simulated time: its time is that of its decision.
+        if let Some(veto_time) = last_time {
+            assert!(
+                s.info.sim_time >= veto_time + 0.5 - 1e-6,
+                "decision at {} s right after a veto at {veto_time} s",
+                s.info.sim_time
+            );
+        }
+        let vetoed = s.outcome == Some(Outcome::Abandoned);
+        last_time = vetoed.then_some(s.info.sim_time);
+    }
+    assert!(e.counters().abandoned > 0, "{:?}", e.counters());
+    consistent(e.counters(), true);
+}
