@@ -188,3 +188,57 @@ fn context_states_match_polled_states() {
         assert_eq!(w.fleet().state(slot), Some(&state), "vehicle {slot}");
     }
 }
+
+/// Near the start of the road vehicles enter the joiner's surroundings every few seconds:
+/// after every step of a join, each vehicle within 250 m of the joiner (by polling them
+/// all) is in the snapshot the perception is built from, departures of that step included.
+#[test]
+fn snapshot_holds_every_vehicle_near_the_joiner_including_new_ones() {
+    use sim_bridge::world::JoinEnd;
+    let _g = one_sumo();
+    let mut w = world(2000, 2000, 17);
+    w.run(WARMUP).unwrap();
+    let mut checked_steps = 0;
+    let mut newcomers_seen = 0;
+    for _ in 0..3000 {
+        if checked_steps >= 60 {
+            break;
+        }
+        let Some(join) = w.start_join().unwrap() else {
+            w.step().unwrap();
+            continue;
+        };
+        if w.fleet().state(join.joiner).unwrap().position > 60.0 {
+            w.finish_join(JoinEnd::Released);
+            w.step().unwrap();
+            continue;
+        }
+        for _ in 0..30 {
+            let report = w.step().unwrap();
+            if report.joiner_collided || report.joiner_left {
+                break;
+            }
+            let seen: Vec<u32> = w.fleet().live().map(|(s, _)| s).collect();
+            let steps = w.steps();
+            w.refresh_all().unwrap();
+            let fleet = w.fleet();
+            let x = fleet.state(join.joiner).unwrap().position;
+            for (slot, v) in fleet.live() {
+                if (v.state.position - x).abs() <= 250.0 {
+                    assert!(
+                        seen.contains(&slot),
+                        "{} at {} m, joiner at {x} m, step {steps}: not in the snapshot",
+                        v.id,
+                        v.state.position
+                    );
+                    newcomers_seen += usize::from(v.state.position < 30.0);
+                }
+            }
+            checked_steps += 1;
+        }
+        w.finish_join(JoinEnd::Released);
+        w.step().unwrap();
+    }
+    assert!(checked_steps >= 60, "{checked_steps} steps checked");
+    assert!(newcomers_seen > 0, "no vehicle entered near the joiner");
+}

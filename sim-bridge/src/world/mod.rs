@@ -214,6 +214,7 @@ pub struct World {
     scratch_platoons: Vec<PlatoonId>,
     scratch_ids: Vec<String>,
     scratch_polled: Vec<(usize, Slot, u8)>,
+    scratch_joiner_id: String,
     other_collisions_total: u64,
 }
 
@@ -254,6 +255,7 @@ impl World {
             scratch_platoons: Vec::new(),
             scratch_ids: Vec::new(),
             scratch_polled: Vec::new(),
+            scratch_joiner_id: String::new(),
             other_collisions_total: 0,
         };
         world
@@ -386,12 +388,35 @@ impl World {
             }
         }
 
-        // The joiner's surroundings (its context subscription) are the step's snapshot.
-        if let Some(joiner_id) = joiner
+        // Departures before the snapshot, so a vehicle that entered the joiner's
+        // surroundings in this step is part of it.
+        let mut joiner_id = std::mem::take(&mut self.scratch_joiner_id);
+        joiner_id.clear();
+        if let Some(v) = joiner
             .and_then(|j| self.fleet.vehicle(j))
-            .map(|v| v.id.as_str())
+            .filter(|v| v.alive)
         {
-            if let Some(ctx) = step.vehicle_context(joiner_id) {
+            // Before a departure can reuse the slot of a joiner that just left.
+            joiner_id.push_str(&v.id);
+        }
+        self.scratch_ids.clear();
+        self.scratch_ids.extend(departed.iter().cloned());
+        let departed = std::mem::take(&mut self.scratch_ids);
+        for id in &departed {
+            on_departure(
+                &mut self.fleet,
+                &mut self.batch,
+                &mut self.controls,
+                &self.planned_sizes,
+                &self.cfg,
+                id,
+            );
+        }
+        self.scratch_ids = departed;
+
+        // The joiner's surroundings (its context subscription) are the step's snapshot.
+        if !joiner_id.is_empty() {
+            if let Some(ctx) = step.vehicle_context(&joiner_id) {
                 let stamp = self.time_steps;
                 update_states(
                     &mut self.fleet,
@@ -401,14 +426,7 @@ impl World {
                 self.fleet.set_snapshot(stamp);
             }
         }
-
-        self.scratch_ids.clear();
-        self.scratch_ids.extend(departed.iter().cloned());
-        let departed = std::mem::take(&mut self.scratch_ids);
-        for id in &departed {
-            self.on_departure(id);
-        }
-        self.scratch_ids = departed;
+        self.scratch_joiner_id = joiner_id;
 
         if let Some(j) = self.join {
             if let Some(state) = self.fleet.state(j.joiner) {
@@ -427,47 +445,6 @@ impl World {
             self.step()?;
         }
         Ok(())
-    }
-
-    fn on_departure(&mut self, id: &str) {
-        let is_hdv = id
-            .strip_prefix(HDV_FLOW_ID)
-            .is_some_and(|rest| rest.starts_with('.'));
-        let kind = if is_hdv {
-            VehicleKind::Hdv
-        } else {
-            VehicleKind::Cav
-        };
-        let length = match kind {
-            VehicleKind::Hdv => self.cfg.hdv_length,
-            VehicleKind::Cav => self.cfg.cav_length,
-        };
-        let slot = self.fleet.insert(id, kind, length);
-        if kind == VehicleKind::Hdv {
-            return;
-        }
-        self.batch.set_lane_change_mode(id, 0);
-        match PlatoonSlot::from_vehicle_id(id) {
-            Some(ps) => {
-                let existing = self
-                    .fleet
-                    .platoon_by_origin(ps.platoon)
-                    .filter(|&p| self.fleet.platoon(p).is_some_and(|p| p.still_departing > 0));
-                match existing {
-                    Some(p) => {
-                        self.fleet.append(p, slot, &mut self.controls);
-                        self.fleet.member_departed(p);
-                    }
-                    None => {
-                        let size = self.planned_sizes.get(&ps.platoon).copied().unwrap_or(1);
-                        let rest = size.saturating_sub(ps.position).saturating_sub(1);
-                        self.fleet
-                            .new_platoon(slot, Some(ps.platoon), rest, &mut self.controls);
-                    }
-                }
-            }
-            None => self.controls.push(Control::Cruise(slot)),
-        }
     }
 
     fn queue_controls(&mut self) {
@@ -731,6 +708,54 @@ fn cc(batch: &mut Batch, id: &str, key: &str, value: &str) {
     full.push_str("carFollowModel.");
     full.push_str(key);
     batch.set_vehicle_parameter(id, &full, value);
+}
+
+/// Registers a vehicle that entered the network and queues its controller (see the
+/// module docs on platoons).
+fn on_departure(
+    fleet: &mut Fleet,
+    batch: &mut Batch,
+    controls: &mut Vec<Control>,
+    planned_sizes: &HashMap<u32, u8>,
+    cfg: &WorldConfig,
+    id: &str,
+) {
+    let is_hdv = id
+        .strip_prefix(HDV_FLOW_ID)
+        .is_some_and(|rest| rest.starts_with('.'));
+    let kind = if is_hdv {
+        VehicleKind::Hdv
+    } else {
+        VehicleKind::Cav
+    };
+    let length = match kind {
+        VehicleKind::Hdv => cfg.hdv_length,
+        VehicleKind::Cav => cfg.cav_length,
+    };
+    let slot = fleet.insert(id, kind, length);
+    if kind == VehicleKind::Hdv {
+        return;
+    }
+    batch.set_lane_change_mode(id, 0);
+    match PlatoonSlot::from_vehicle_id(id) {
+        Some(ps) => {
+            let existing = fleet
+                .platoon_by_origin(ps.platoon)
+                .filter(|&p| fleet.platoon(p).is_some_and(|p| p.still_departing > 0));
+            match existing {
+                Some(p) => {
+                    fleet.append(p, slot, controls);
+                    fleet.member_departed(p);
+                }
+                None => {
+                    let size = planned_sizes.get(&ps.platoon).copied().unwrap_or(1);
+                    let rest = size.saturating_sub(ps.position).saturating_sub(1);
+                    fleet.new_platoon(slot, Some(ps.platoon), rest, controls);
+                }
+            }
+        }
+        None => controls.push(Control::Cruise(slot)),
+    }
 }
 
 fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig, control: Control) {
