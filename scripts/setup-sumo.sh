@@ -37,7 +37,10 @@ fi
 
 SUMO="$VENV/bin/sumo"
 [ -x "$SUMO" ] || fail "$SUMO missing after install; remove $VENV and run this script again"
-VERSION_LINE="$("$SUMO" --version 2>&1 | head -n 1)" || fail "'$SUMO --version' failed: $VERSION_LINE"
+# Whole output first: piping into `head -n 1` can kill sumo with SIGPIPE, which pipefail
+# then reports as a failure.
+VERSION_OUTPUT="$("$SUMO" --version 2>&1)" || fail "'$SUMO --version' failed: $VERSION_OUTPUT"
+VERSION_LINE="${VERSION_OUTPUT%%$'\n'*}"
 case "$VERSION_LINE" in
     *" $SUMO_VERSION"*) ;;
     *) fail "expected SUMO $SUMO_VERSION, '$SUMO --version' says: $VERSION_LINE" ;;
