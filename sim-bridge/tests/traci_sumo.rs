@@ -3,7 +3,9 @@
 mod traci_common;
 
 use sim_bridge::traci::ids::{cmd, simulation, vehicle};
-use sim_bridge::traci::{Answer, Arg, Batch, Client, ContextFilter, Error, Value};
+use sim_bridge::traci::{
+    Answer, Arg, Batch, Client, ContextFilter, DecodeError, Error, Problem, Value,
+};
 use traci_common::{config, spawn, world};
 
 const STATE_VARS: [u8; 6] = [
@@ -425,4 +427,54 @@ fn edge_context_subscription_reports_every_vehicle_on_the_road() {
             );
         }
     }
+}
+
+#[test]
+fn a_multi_step_reports_the_departures_of_all_its_steps() {
+    let w = world(2000.0, "");
+    let mut c = spawn(&w);
+    let mut b = Batch::new();
+    b.subscribe_simulation(&[simulation::DEPARTED_IDS, simulation::ARRIVED_IDS]);
+    c.execute(&b).unwrap().check().unwrap();
+    // Bare stepping to 0.5 s: five steps in one round trip.
+    let mut b = Batch::new();
+    b.simulation_step(0.5);
+    let replies = c.execute(&b).unwrap();
+    replies.check().unwrap();
+    let mut departed = replies
+        .step()
+        .simulation()
+        .and_then(|s| s.string_list(simulation::DEPARTED_IDS))
+        .unwrap()
+        .to_vec();
+    departed.sort();
+    // All three depart at 0 s, i.e. on the first of the five steps.
+    assert_eq!(departed, ["c0", "v0", "v1"]);
+    assert!((c.simulation_time().unwrap() - 0.5).abs() < 1e-9);
+}
+
+/// SUMO 1.28 quirk the world relies on knowing: a command sharing a message with a step
+/// of more than one simulation step loses its answer (it is still carried out). If a
+/// SUMO update changes this, the world's coarse windows can carry their commands along.
+#[test]
+fn commands_before_a_multi_step_lose_their_answers() {
+    let w = world(2000.0, "");
+    let mut c = spawn(&w);
+    let mut b = Batch::new();
+    b.subscribe_simulation(&[simulation::DEPARTED_IDS]);
+    b.simulation_step(0.5);
+    let result = c.execute(&b).map(|_| ());
+    assert!(
+        matches!(
+            &result,
+            Err(Error::Decode(DecodeError {
+                problem: Problem::UnexpectedCommand {
+                    expected: cmd::SUBSCRIBE_SIM_VARIABLE,
+                    found: cmd::SIMULATION_STEP
+                },
+                ..
+            }))
+        ),
+        "{result:?}"
+    );
 }

@@ -242,3 +242,63 @@ fn snapshot_holds_every_vehicle_near_the_joiner_including_new_ones() {
     assert!(checked_steps >= 60, "{checked_steps} steps checked");
     assert!(newcomers_seen > 0, "no vehicle entered near the joiner");
 }
+
+/// Coarse windows: a joiner pushed into its predecessor collides inside windows of five
+/// steps per round trip, and the world reports the collision (not a departure from the
+/// network); the same run stepped singly agrees on the outcome.
+#[test]
+fn a_collision_inside_a_coarse_window_is_reported() {
+    let _g = one_sumo();
+    let mut outcomes = Vec::new();
+    for max_coarse_steps in [5, 1] {
+        let cfg = ScenarioConfig {
+            load: LoadPair::new(2000, 1000),
+            seed: 5,
+            ..ScenarioConfig::default()
+        };
+        let wc = WorldConfig {
+            max_coarse_steps,
+            ..WorldConfig::from_scenario(&cfg)
+        };
+        let mut w = World::start(Scenario::generate(&cfg).unwrap(), wc, 5, 5).unwrap();
+        w.run(WARMUP).unwrap();
+        let mut joined = false;
+        for _ in 0..120 {
+            if w.start_join().unwrap().is_some() {
+                joined = true;
+                break;
+            }
+            w.advance(5).unwrap();
+        }
+        assert!(joined, "a joiner within 60 s");
+        let before = w.timing();
+        let mut outcome = None;
+        for _ in 0..200 {
+            w.accelerate_joiner(2.5);
+            let mut ran = 0;
+            while ran < 5 {
+                let a = w.advance(5 - ran).unwrap();
+                ran += a.steps;
+                if a.report.joiner_collided || a.report.joiner_left {
+                    outcome = Some((a.report.joiner_collided, a.report.joiner_left));
+                    break;
+                }
+            }
+            if outcome.is_some() {
+                break;
+            }
+        }
+        let after = w.timing();
+        let (steps, trips) = (
+            after.steps - before.steps,
+            after.step_round_trips - before.step_round_trips,
+        );
+        if max_coarse_steps == 5 {
+            assert!(trips * 2 < steps, "{trips} round trips for {steps} steps");
+        } else {
+            assert_eq!(trips, steps);
+        }
+        outcomes.push(outcome);
+    }
+    assert_eq!(outcomes, [Some((true, false)), Some((true, false))]);
+}

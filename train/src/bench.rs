@@ -155,10 +155,11 @@ pub fn time_bare_sumo_process(
 /// Where one environment's time went, in seconds.
 ///
 /// The environment measures its TraCI round trips as a whole (SUMO computing, the socket,
-/// our encoding and decoding) and reads the SUMO process's CPU time. SUMO's bare stepping
-/// share is estimated by bare SUMO stepping the same number of steps through TraCI with
-/// empty messages; the rest of the round-trip time is the exchange (subscriptions,
-/// commands, their bytes, the extra round trips) that the environment adds.
+/// our encoding and decoding) and reads the SUMO process's CPU time. SUMO's simulating
+/// share is estimated by bare SUMO running the same number of steps as a plain process
+/// (start-up included, so the estimate is high and the exchange estimate low); the rest of
+/// the round-trip time is the exchange (subscriptions, commands, their bytes, the round
+/// trips themselves) that the environment adds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Breakdown {
     /// Wall time of the run.
@@ -167,7 +168,7 @@ pub struct Breakdown {
     pub traci_s: f64,
     /// CPU time of the environment's SUMO processes (measured, /proc; 0 where unknown).
     pub sumo_cpu_s: f64,
-    /// Of the round trips, SUMO simulating (bare stepping time, capped at the round-trip time).
+    /// Of the round trips, SUMO simulating (bare process time, capped at the round-trip time).
     pub sumo_estimate_s: Option<f64>,
     /// Of that, the rest: the exchange our messages add.
     pub exchange_estimate_s: Option<f64>,
@@ -180,11 +181,13 @@ pub struct Breakdown {
     pub other_s: f64,
     /// Simulation steps per decision step (warm-up and idle steps between events included).
     pub sim_steps_per_decision: f64,
+    /// TraCI round trips that stepped the simulation, per decision step.
+    pub step_round_trips_per_decision: f64,
 }
 
 impl Breakdown {
-    /// Splits `wall` given the environment's timing and, if timed, bare SUMO's stepping
-    /// time for the same number of steps.
+    /// Splits `wall` given the environment's timing and, if timed, bare SUMO's time for the
+    /// same number of steps.
     pub fn new(
         wall: Duration,
         timing: &crate::env::Timing,
@@ -204,6 +207,10 @@ impl Breakdown {
                 .saturating_sub(traci + timing.world + timing.env)
                 .as_secs_f64(),
             sim_steps_per_decision: rate(timing.sim_steps as f64, timing.decision_steps as f64),
+            step_round_trips_per_decision: rate(
+                timing.step_round_trips as f64,
+                timing.decision_steps as f64,
+            ),
         }
     }
 
@@ -266,11 +273,13 @@ mod tests {
             world: ms(world),
             env: ms(env),
             sim_steps: 700,
+            step_round_trips: 250,
             decision_steps: 100,
         };
         let b = Breakdown::new(ms(1000), &timing(600, 100, 150), Some(ms(450)));
         assert_eq!(b.sumo_cpu_s, 0.4);
         assert_eq!(b.sim_steps_per_decision, 7.0);
+        assert_eq!(b.step_round_trips_per_decision, 2.5);
         assert!((b.other_s - 0.15).abs() < 1e-9);
         assert_eq!(b.sumo_estimate_s, Some(0.45));
         assert!((b.exchange_estimate_s.unwrap() - 0.15).abs() < 1e-9);

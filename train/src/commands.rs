@@ -436,7 +436,7 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
     };
     let bare_stepping = bare
         .as_ref()
-        .map(|b| Duration::from_secs_f64(b.traci.stepping_s));
+        .map(|b| Duration::from_secs_f64(b.process_wall_s));
     let per_env: Vec<EnvBench> = runs
         .iter()
         .map(|r| EnvBench {
@@ -444,7 +444,7 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
             sim_steps: r.timing.sim_steps,
             wall_s: r.wall.as_secs_f64(),
             decision_steps_per_s: bench::rate(r.counts.decision_steps as f64, r.wall.as_secs_f64()),
-            // Bare stepping time scaled to this environment's own number of steps.
+            // Bare process time scaled to this environment's own number of steps.
             breakdown: Breakdown::new(
                 r.wall,
                 &r.timing,

@@ -297,6 +297,9 @@ pub struct Timing {
     pub background: Duration,
     /// Simulation steps run (warm-up and idle steps included).
     pub sim_steps: u64,
+    /// TraCI round trips that ran simulation steps (fewer than `sim_steps` thanks to the
+    /// world's coarse windows).
+    pub step_round_trips: u64,
     /// Decision steps taken.
     pub decision_steps: u64,
 }
@@ -452,11 +455,9 @@ fn prepare_world(
         .unwrap_or_else(|| WorldConfig::from_scenario(&scenario_cfg));
     let scenario = Scenario::generate(&scenario_cfg)?;
     let mut world = World::start(scenario, world_cfg, seed, seed.wrapping_add(1))?;
-    for _ in 0..cfg.warmup_steps {
-        if cancel.load(Ordering::Relaxed) {
-            break;
-        }
-        world.step()?;
+    let mut left = cfg.warmup_steps;
+    while left > 0 && !cancel.load(Ordering::Relaxed) {
+        left = left.saturating_sub(world.advance(left)?.steps);
     }
     Ok(world)
 }
@@ -573,10 +574,12 @@ impl Env {
             w.traci += live.traci;
             w.world += live.world;
             w.steps += live.steps;
+            w.step_round_trips += live.step_round_trips;
         }
         t.traci = w.traci.saturating_sub(self.background_worlds.traci);
         t.world = w.world.saturating_sub(self.background_worlds.world);
         t.sim_steps = w.steps;
+        t.step_round_trips = w.step_round_trips;
         t.env = t.env.saturating_sub(t.traci + t.world);
         t
     }
@@ -588,6 +591,7 @@ impl Env {
             self.closed_worlds.traci += t.traci;
             self.closed_worlds.world += t.world;
             self.closed_worlds.steps += t.steps;
+            self.closed_worlds.step_round_trips += t.step_round_trips;
             self.closed_other_collisions += world.other_collisions();
             self.counts.other_collisions = self.closed_other_collisions;
             // Dropping the world kills and reaps SUMO; a polite close is not worth the wait.
@@ -722,8 +726,8 @@ impl Env {
             if idle >= max_idle {
                 return Err(EpisodeStart::NoJoiner(max_idle));
             }
-            world.step()?;
-            idle += 1;
+            // Up to the next look, in one round trip when the world can.
+            idle += world.advance(interval - idle % interval)?.steps;
         }
     }
 
@@ -867,8 +871,11 @@ impl Env {
         }
 
         let mut landing: Option<LandingSnapshot> = None;
-        for _ in 0..interval {
-            let report = world.step()?;
+        let mut ran = 0;
+        while ran < interval {
+            let advance = world.advance(interval - ran)?;
+            ran += advance.steps;
+            let report = advance.report;
             if report.joiner_collided {
                 world.finish_join(JoinEnd::Released);
                 return Ok((

@@ -92,6 +92,8 @@ pub enum Control {
     FixedAcceleration(Slot, f32),
     /// The joiner: change to the platoon lane now, SUMO's safety checks off.
     ChangeToPlatoonLane(Slot),
+    /// A CAV that just departed: no lane changes of its own (lane-change mode 0).
+    NoLaneChanges(Slot),
 }
 
 /// Vehicles and platoons.

@@ -6,6 +6,23 @@
 //! message as the step, and the reply brings the departed and arrived ids and the collision
 //! list (a simulation subscription) and, during a join, the joiner's surroundings.
 //!
+//! Coarse steps ([`World::advance`]): on this VM a TraCI round trip costs about as much as
+//! SUMO computing a step, so when nothing in between needs us the world asks SUMO for up
+//! to [`WorldConfig::max_coarse_steps`] steps in one `simulationStep(target time)`
+//! command. SUMO accumulates the departed and arrived ids over those steps (checked on
+//! 1.28.0) but reports collisions and subscriptions of the last step only, so a window is
+//! coarse only when that loses nothing the join depends on:
+//! - collisions remove vehicles ([`CollisionAction::Remove`]), so a joiner that collided
+//!   mid-window shows up among the arrivals;
+//! - the joiner (if any) is on the mixed lane, has not been ordered to change lanes during
+//!   this join (the landing is judged on the step it reaches the platoon lane), and cannot
+//!   reach the end of the road within the window, so its arrival can only be a collision.
+//! The costs, documented choices: vehicles that depart inside a window get their
+//! controllers at its end (at most 0.4 s late with the default 5 steps), and collisions
+//! not involving the joiner are counted only when they happen on a window's last step
+//! ([`World::other_collisions`] is a lower bound then). `max_coarse_steps = 1` restores
+//! exact single stepping.
+//!
 //! What the world sees, and why: SUMO's cost of variable subscriptions grows with every
 //! subscribed vehicle and variable, and subscribing all ~190 vehicles at (2000, 2000)
 //! made SUMO about 2.5 times slower. So no vehicle is subscribed on its own:
@@ -54,7 +71,7 @@ use controller::{Perception, RoadConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::scenario::{PlatoonSlot, Scenario, ScenarioConfig, HDV_FLOW_ID};
+use crate::scenario::{CollisionAction, PlatoonSlot, Scenario, ScenarioConfig, HDV_FLOW_ID};
 use crate::traci::ids::{cmd, simulation as sim, vehicle as var};
 use crate::traci::{self, Answer, Batch, Client, SumoConfig, Value};
 
@@ -93,6 +110,9 @@ pub struct WorldConfig {
     /// Radius of the joiner's context subscription, m: the vehicles the world sees
     /// during a join (more than R, so the target stays in view).
     pub context_range: f64,
+    /// Most simulation steps [`World::advance`] runs in one round trip (1: always single
+    /// steps). See the module docs on coarse steps.
+    pub max_coarse_steps: u32,
 }
 
 impl WorldConfig {
@@ -122,6 +142,7 @@ impl WorldConfig {
             hdv_length: s.hdv.length_m as f32,
             lane_change_duration: 0.5,
             context_range: 300.0,
+            max_coarse_steps: 5,
         }
     }
 }
@@ -184,6 +205,22 @@ pub struct StepReport {
     pub other_collisions: u32,
 }
 
+impl StepReport {
+    /// True when the step(s) brought something about the current join.
+    pub fn concerns_join(&self) -> bool {
+        self.joiner_collided || self.joiner_left || self.target_lost || self.joiner_on_platoon_lane
+    }
+}
+
+/// What one [`World::advance`] ran.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Advance {
+    /// What the steps reported, together.
+    pub report: StepReport,
+    /// Simulation steps run (at least 1).
+    pub steps: u32,
+}
+
 /// Where the wall-clock time of the world went.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct WorldTiming {
@@ -193,6 +230,8 @@ pub struct WorldTiming {
     pub world: Duration,
     /// Simulation steps run.
     pub steps: u64,
+    /// TraCI round trips that ran a step (fewer than `steps` with coarse steps).
+    pub step_round_trips: u64,
 }
 
 /// The running world: one SUMO, its vehicles and platoons, and at most one join.
@@ -207,6 +246,8 @@ pub struct World {
     /// Planned size of each scenario platoon `k`.
     planned_sizes: HashMap<u32, u8>,
     join: Option<Join>,
+    /// The current joiner was ordered to change lanes (no coarse steps until the join ends).
+    lane_change_ordered: bool,
     report: StepReport,
     time_steps: u64,
     timing: WorldTiming,
@@ -248,6 +289,7 @@ impl World {
             controls: Vec::new(),
             planned_sizes,
             join: None,
+            lane_change_ordered: false,
             report: StepReport::default(),
             time_steps: 0,
             timing: WorldTiming::default(),
@@ -327,16 +369,105 @@ impl World {
     /// Runs one simulation step: sends the pending control changes with the step, then
     /// takes in departures, arrivals, collisions and the new vehicle states.
     pub fn step(&mut self) -> Result<StepReport, WorldError> {
+        Ok(self.step_window(1)?.report)
+    }
+
+    /// Runs up to `steps` simulation steps (at least one): all of them in one round trip
+    /// when that loses nothing (see the module docs on coarse steps), otherwise exactly
+    /// one, so the caller sees every step that may matter to the join.
+    pub fn advance(&mut self, steps: u32) -> Result<Advance, WorldError> {
+        let window = steps.min(self.cfg.max_coarse_steps).max(1);
+        let window = if window > 1 && self.can_coarsen(window) {
+            window
+        } else {
+            1
+        };
+        self.step_window(window)
+    }
+
+    /// True when `window` steps in one round trip lose nothing the join depends on.
+    fn can_coarsen(&self, window: u32) -> bool {
+        let scenario = self.scenario.config();
+        if scenario.collision_action != CollisionAction::Remove || self.lane_change_ordered {
+            return false;
+        }
+        if self
+            .controls
+            .iter()
+            .any(|c| matches!(c, Control::ChangeToPlatoonLane(_)))
+        {
+            return false;
+        }
+        let Some(join) = self.join else {
+            return true;
+        };
+        let Some(joiner) = self.fleet.state(join.joiner) else {
+            return false;
+        };
+        if joiner.lane != self.cfg.road.mixed_lane {
+            return false;
+        }
+        // Generous bound on the distance the joiner can cover in the window.
+        const SPEED_MARGIN_MPS: f64 = 15.0;
+        const DISTANCE_MARGIN_M: f64 = 20.0;
+        let horizon = f64::from(window) * scenario.step_length_s;
+        let reach = f64::from(joiner.position)
+            + (f64::from(joiner.speed.max(0.0)) + SPEED_MARGIN_MPS) * horizon
+            + DISTANCE_MARGIN_M;
+        reach < scenario.road_length_m
+    }
+
+    /// Runs `window` steps (`window` > 1 only when [`Self::can_coarsen`]): one round trip,
+    /// or two when control changes are pending. SUMO 1.28 answers a message whose step has
+    /// a target further than one step with the step's answer only, dropping the answers of
+    /// the commands before it (test `commands_before_a_multi_step_lose_their_answers`), so
+    /// pending commands go with a single first step and the rest of the window follows
+    /// bare. A first step that concerns the join ends the window early.
+    fn step_window(&mut self, window: u32) -> Result<Advance, WorldError> {
         let started = Instant::now();
+        self.report = StepReport::default();
+        let mut traci_time = Duration::ZERO;
         self.queue_controls();
-        self.batch.simulation_step(0.0);
+        let mut ran = 0;
+        while ran < window && !self.report.concerns_join() {
+            // Controls queued by this window's replies wait for the next window.
+            let steps = if self.batch.is_empty() {
+                window - ran
+            } else {
+                1
+            };
+            traci_time += self.round_trip_step(steps)?;
+            ran += steps;
+        }
+        self.timing.traci += traci_time;
+        self.timing.world += started.elapsed().saturating_sub(traci_time);
+        Ok(Advance {
+            report: self.report,
+            steps: ran,
+        })
+    }
+
+    /// One round trip with the queued commands and a step of `steps` simulation steps
+    /// (more than one only inside a coarse window, with nothing else in the message); adds
+    /// what it brought to `self.report`. Returns the time spent in the exchange.
+    fn round_trip_step(&mut self, steps: u32) -> Result<Duration, WorldError> {
+        let window = steps;
+        // The collision list covers the last step only; in a coarse window the joiner
+        // cannot reach the exit, so its removal means a collision.
+        let coarse = steps > 1;
+        let target_time = if window > 1 {
+            // SUMO rounds the target to whole milliseconds.
+            (self.time_steps + u64::from(window)) as f64 * self.scenario.config().step_length_s
+        } else {
+            0.0
+        };
+        self.batch.simulation_step(target_time);
         let traci_started = Instant::now();
         let replies = self.client.execute(&self.batch);
         let traci_time = traci_started.elapsed();
         let replies = replies?;
         self.batch.clear();
-        self.time_steps += 1;
-        self.report = StepReport::default();
+        self.time_steps += u64::from(window);
 
         // Answers to commands about vehicles that left in the same step are refusals;
         // everything else must have worked.
@@ -363,14 +494,16 @@ impl World {
             .join
             .and_then(|j| self.fleet.vehicle(j.joiner))
             .map(|v| v.id.as_str());
+        let mut other_collisions = 0;
         for c in collisions {
             if joiner_id.is_some_and(|j| c.collider == j || c.victim == j) {
                 self.report.joiner_collided = true;
             } else {
-                self.report.other_collisions += 1;
+                other_collisions += 1;
             }
         }
-        self.other_collisions_total += u64::from(self.report.other_collisions);
+        self.report.other_collisions += other_collisions;
+        self.other_collisions_total += u64::from(other_collisions);
 
         // Arrivals (collision removals included) first: a slot may be reused by a departure.
         let (joiner, target) = match self.join {
@@ -380,7 +513,13 @@ impl World {
         for id in arrived {
             if let Some(slot) = self.fleet.remove(id, &mut self.controls) {
                 if Some(slot) == joiner && !self.report.joiner_collided {
-                    self.report.joiner_left = true;
+                    // In a coarse window the joiner could not reach the exit: its removal
+                    // was a collision on an earlier step of the window.
+                    if coarse {
+                        self.report.joiner_collided = true;
+                    } else {
+                        self.report.joiner_left = true;
+                    }
                 }
                 if Some(slot) == target {
                     self.report.target_lost = true;
@@ -405,7 +544,6 @@ impl World {
         for id in &departed {
             on_departure(
                 &mut self.fleet,
-                &mut self.batch,
                 &mut self.controls,
                 &self.planned_sizes,
                 &self.cfg,
@@ -433,16 +571,16 @@ impl World {
                 self.report.joiner_on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
             }
         }
-        self.timing.traci += traci_time;
-        self.timing.world += started.elapsed().saturating_sub(traci_time);
-        self.timing.steps += 1;
-        Ok(self.report)
+        self.timing.steps += u64::from(window);
+        self.timing.step_round_trips += 1;
+        Ok(traci_time)
     }
 
-    /// Runs `n` steps, ignoring what they report (warm-up).
+    /// Runs `n` steps, ignoring what they report (warm-up), coarse where possible.
     pub fn run(&mut self, n: u32) -> Result<(), WorldError> {
-        for _ in 0..n {
-            self.step()?;
+        let mut left = n;
+        while left > 0 {
+            left -= self.advance(left)?.steps;
         }
         Ok(())
     }
@@ -623,6 +761,7 @@ impl World {
             self.controls
                 .push(Control::FixedAcceleration(j.joiner, 0.0));
             self.controls.push(Control::ChangeToPlatoonLane(j.joiner));
+            self.lane_change_ordered = true;
         }
     }
 
@@ -651,6 +790,7 @@ impl World {
         let Some(j) = self.join.take() else {
             return;
         };
+        self.lane_change_ordered = false;
         self.fleet.set_busy(j.platoon, false);
         let Some(state) = self.fleet.state(j.joiner).copied() else {
             return;
@@ -714,7 +854,6 @@ fn cc(batch: &mut Batch, id: &str, key: &str, value: &str) {
 /// module docs on platoons).
 fn on_departure(
     fleet: &mut Fleet,
-    batch: &mut Batch,
     controls: &mut Vec<Control>,
     planned_sizes: &HashMap<u32, u8>,
     cfg: &WorldConfig,
@@ -736,7 +875,7 @@ fn on_departure(
     if kind == VehicleKind::Hdv {
         return;
     }
-    batch.set_lane_change_mode(id, 0);
+    controls.push(Control::NoLaneChanges(slot));
     match PlatoonSlot::from_vehicle_id(id) {
         Some(ps) => {
             let existing = fleet
@@ -797,6 +936,11 @@ fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig, control: C
         Control::FixedAcceleration(s, a) => {
             if let Some(v) = id(s) {
                 cc(batch, v, "ccfa", &format!("1:{a}"));
+            }
+        }
+        Control::NoLaneChanges(s) => {
+            if let Some(v) = id(s) {
+                batch.set_lane_change_mode(v, 0);
             }
         }
         Control::ChangeToPlatoonLane(s) => {
