@@ -17,6 +17,7 @@
 //! - the joiner (if any) is on the mixed lane, has not been ordered to change lanes during
 //!   this join (the landing is judged on the step it reaches the platoon lane), and cannot
 //!   reach the end of the road within the window, so its arrival can only be a collision.
+//!
 //! The costs, documented choices: vehicles that depart inside a window get their
 //! controllers at its end (at most 0.4 s late with the default 5 steps), and collisions
 //! not involving the joiner are counted only when they happen on a window's last step
