@@ -478,3 +478,37 @@ fn commands_before_a_multi_step_lose_their_answers() {
         "{result:?}"
     );
 }
+
+/// The counterpart the world relies on: those unanswered commands are carried out before
+/// the steps, and [`Batch::simulation_steps_unanswered`] decodes the reply.
+#[test]
+fn commands_before_a_multi_step_take_effect() {
+    let w = world(2000.0, "");
+    let mut c = spawn(&w);
+    for _ in 0..10 {
+        c.step().unwrap();
+    }
+    let mut b = Batch::new();
+    b.set_speed_mode("v0", 0);
+    let set = b.set_vehicle_speed("v0", 0.0);
+    // Refused by SUMO, silently: the reply carries no answers to look at.
+    b.set_vehicle_speed("no-such-vehicle", 1.0);
+    b.simulation_steps_unanswered(1.5);
+    let replies = c.execute(&b).unwrap();
+    assert!(matches!(replies.get(set), Some(Answer::Unanswered)));
+    assert!(matches!(replies.answers().last(), Some(Answer::Stepped)));
+    assert!((c.simulation_time().unwrap() - 1.5).abs() < 1e-9);
+    // Speed mode 0 and speed 0: stopped on the first of the five steps.
+    let speed = c
+        .execute(&{
+            let mut b = Batch::new();
+            b.get_vehicle(vehicle::SPEED, "v0");
+            b
+        })
+        .unwrap()
+        .value(0)
+        .unwrap()
+        .as_f64()
+        .unwrap();
+    assert_eq!(speed, 0.0);
+}

@@ -102,6 +102,8 @@ pub struct Batch {
     pub(crate) bytes: Vec<u8>,
     pub(crate) expects: Vec<Expect>,
     step: Option<f64>,
+    /// The step spans several simulation steps and SUMO answers it alone.
+    step_unanswered: bool,
     encode_error: Option<EncodeProblem>,
 }
 
@@ -120,6 +122,7 @@ impl Batch {
         self.bytes.clear();
         self.expects.clear();
         self.step = None;
+        self.step_unanswered = false;
         self.encode_error = None;
     }
 
@@ -137,7 +140,30 @@ impl Batch {
     /// last; its answer is the last one. Calling it again replaces the target.
     pub fn simulation_step(&mut self, target_time: f64) -> usize {
         self.step = Some(target_time);
+        self.step_unanswered = false;
         self.expects.len()
+    }
+
+    /// Requests the simulation steps up to `target_time` seconds, which must be more than
+    /// one step ahead, in the same message as the queued commands. SUMO 1.28 carries those
+    /// commands out first but sends only the step's answer when the step spans several
+    /// simulation steps (tests `commands_before_a_multi_step_lose_their_answers` and
+    /// `commands_before_a_multi_step_take_effect`), so their answers decode as
+    /// [`Answer::Unanswered`](super::Answer::Unanswered): meant for set commands whose
+    /// refusals the caller would ignore anyway. With [`Batch::simulation_step`] such a
+    /// batch fails to decode instead.
+    pub fn simulation_steps_unanswered(&mut self, target_time: f64) -> usize {
+        self.step = Some(target_time);
+        self.step_unanswered = true;
+        self.expects.len()
+    }
+
+    /// True when every queued command only answers with a status (sets, unsubscriptions,
+    /// filters): losing the answers loses no value.
+    pub fn only_status_commands(&self) -> bool {
+        self.expects
+            .iter()
+            .all(|e| matches!(e, Expect::Status { .. }))
     }
 
     /// True when the batch ends with a simulation step.
@@ -453,6 +479,10 @@ impl Batch {
 
     pub(crate) fn step_target(&self) -> Option<f64> {
         self.step
+    }
+
+    pub(crate) fn step_unanswered(&self) -> bool {
+        self.step.is_some() && self.step_unanswered
     }
 
     fn subscribe_plain(&mut self, command: u8, object: &str, vars: &[u8]) -> usize {

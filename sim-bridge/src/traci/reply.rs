@@ -27,6 +27,8 @@ pub enum Answer {
     Stepped,
     /// SUMO refused the command; later commands of the batch still ran.
     Failed(CommandFailed),
+    /// Sent with [`Batch::simulation_steps_unanswered`]: carried out, answer not sent.
+    Unanswered,
 }
 
 impl Answer {
@@ -256,9 +258,14 @@ impl Replies {
         self.answers.clear();
         self.step.clear();
         let mut r = Reader::new(reply);
-        for expect in batch.expects.iter().copied() {
-            let answer = decode_answer(&mut r, batch, expect, &mut self.step)?;
-            self.answers.push(answer);
+        if batch.step_unanswered() {
+            self.answers
+                .extend(batch.expects.iter().map(|_| Answer::Unanswered));
+        } else {
+            for expect in batch.expects.iter().copied() {
+                let answer = decode_answer(&mut r, batch, expect, &mut self.step)?;
+                self.answers.push(answer);
+            }
         }
         if batch.step_target().is_some() {
             let answer = decode_answer(&mut r, batch, Expect::Step, &mut self.step)?;

@@ -14,9 +14,10 @@
 //! coarse only when that loses nothing the join depends on:
 //! - collisions remove vehicles ([`CollisionAction::Remove`]), so a joiner that collided
 //!   mid-window shows up among the arrivals;
-//! - the joiner (if any) is on the mixed lane, has not been ordered to change lanes during
-//!   this join (the landing is judged on the step it reaches the platoon lane), and cannot
-//!   reach the end of the road within the window, so its arrival can only be a collision.
+//! - the joiner (if any) is on the mixed lane and has not been ordered to change lanes, or
+//!   a step already reported it on the platoon lane (the landing is judged on the step it
+//!   gets there, so that step is always single), and it cannot reach the end of the road
+//!   within the window, so its arrival can only be a collision.
 //!
 //! The costs, documented choices: vehicles that depart inside a window get their
 //! controllers at its end (at most 0.4 s late with the default 5 steps), and collisions
@@ -247,8 +248,10 @@ pub struct World {
     /// Planned size of each scenario platoon `k`.
     planned_sizes: HashMap<u32, u8>,
     join: Option<Join>,
-    /// The current joiner was ordered to change lanes (no coarse steps until the join ends).
+    /// The current joiner was ordered to change lanes (no coarse steps until it landed).
     lane_change_ordered: bool,
+    /// A step reported the current joiner on the platoon lane (its landing was seen).
+    joiner_landed: bool,
     report: StepReport,
     time_steps: u64,
     timing: WorldTiming,
@@ -291,6 +294,7 @@ impl World {
             planned_sizes,
             join: None,
             lane_change_ordered: false,
+            joiner_landed: false,
             report: StepReport::default(),
             time_steps: 0,
             timing: WorldTiming::default(),
@@ -389,7 +393,9 @@ impl World {
     /// True when `window` steps in one round trip lose nothing the join depends on.
     fn can_coarsen(&self, window: u32) -> bool {
         let scenario = self.scenario.config();
-        if scenario.collision_action != CollisionAction::Remove || self.lane_change_ordered {
+        if scenario.collision_action != CollisionAction::Remove
+            || (self.lane_change_ordered && !self.joiner_landed)
+        {
             return false;
         }
         if self
@@ -405,7 +411,7 @@ impl World {
         let Some(joiner) = self.fleet.state(join.joiner) else {
             return false;
         };
-        if joiner.lane != self.cfg.road.mixed_lane {
+        if joiner.lane != self.cfg.road.mixed_lane && !self.joiner_landed {
             return false;
         }
         // Generous bound on the distance the joiner can cover in the window.
@@ -418,12 +424,12 @@ impl World {
         reach < scenario.road_length_m
     }
 
-    /// Runs `window` steps (`window` > 1 only when [`Self::can_coarsen`]): one round trip,
-    /// or two when control changes are pending. SUMO 1.28 answers a message whose step has
-    /// a target further than one step with the step's answer only, dropping the answers of
-    /// the commands before it (test `commands_before_a_multi_step_lose_their_answers`), so
-    /// pending commands go with a single first step and the rest of the window follows
-    /// bare. A first step that concerns the join ends the window early.
+    /// Runs `window` steps (`window` > 1 only when [`Self::can_coarsen`]) in one round
+    /// trip. SUMO 1.28 carries out the commands sent with a step of several simulation
+    /// steps but answers only the step ([`Batch::simulation_steps_unanswered`]); the
+    /// world's pending commands are sets whose refusals (a vehicle that just left) it
+    /// ignores anyway. Should a command with a value be queued, it goes with a single
+    /// first step instead, and a first step that concerns the join ends the window early.
     fn step_window(&mut self, window: u32) -> Result<Advance, WorldError> {
         let started = Instant::now();
         self.report = StepReport::default();
@@ -432,7 +438,7 @@ impl World {
         let mut ran = 0;
         while ran < window && !self.report.concerns_join() {
             // Controls queued by this window's replies wait for the next window.
-            let steps = if self.batch.is_empty() {
+            let steps = if self.batch.only_status_commands() {
                 window - ran
             } else {
                 1
@@ -449,20 +455,21 @@ impl World {
     }
 
     /// One round trip with the queued commands and a step of `steps` simulation steps
-    /// (more than one only inside a coarse window, with nothing else in the message); adds
-    /// what it brought to `self.report`. Returns the time spent in the exchange.
+    /// (more than one only inside a coarse window, with status-only commands); adds what
+    /// it brought to `self.report`. Returns the time spent in the exchange.
     fn round_trip_step(&mut self, steps: u32) -> Result<Duration, WorldError> {
         let window = steps;
         // The collision list covers the last step only; in a coarse window the joiner
         // cannot reach the exit, so its removal means a collision.
         let coarse = steps > 1;
-        let target_time = if window > 1 {
+        if window > 1 {
             // SUMO rounds the target to whole milliseconds.
-            (self.time_steps + u64::from(window)) as f64 * self.scenario.config().step_length_s
+            let target_time =
+                (self.time_steps + u64::from(window)) as f64 * self.scenario.config().step_length_s;
+            self.batch.simulation_steps_unanswered(target_time);
         } else {
-            0.0
-        };
-        self.batch.simulation_step(target_time);
+            self.batch.simulation_step(0.0);
+        }
         let traci_started = Instant::now();
         let replies = self.client.execute(&self.batch);
         let traci_time = traci_started.elapsed();
@@ -570,6 +577,7 @@ impl World {
         if let Some(j) = self.join {
             if let Some(state) = self.fleet.state(j.joiner) {
                 self.report.joiner_on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
+                self.joiner_landed |= self.report.joiner_on_platoon_lane;
             }
         }
         self.timing.steps += u64::from(window);
@@ -792,6 +800,7 @@ impl World {
             return;
         };
         self.lane_change_ordered = false;
+        self.joiner_landed = false;
         self.fleet.set_busy(j.platoon, false);
         let Some(state) = self.fleet.state(j.joiner).copied() else {
             return;
