@@ -4,6 +4,8 @@
 //! Files written into one directory (names are fixed, see [`ScenarioFiles`]):
 //! `road.nod.xml` + `road.edg.xml` (converted by the venv's `netconvert` into
 //! `road.net.xml`), `vtypes.add.xml`, `mixed.rou.xml`, `platoon.rou.xml`, `scenario.sumocfg`.
+//! netconvert runs once per distinct road in a process; later scenarios with the same
+//! road get a copy of its output (episodes change the flows, not the road).
 //!
 //! Choices where the SPEC is silent:
 //! - One straight edge [`EDGE_ID`], lane 0 open to [`HDV_CLASS`] and [`CAV_CLASS`], lane 1
@@ -46,6 +48,7 @@ use std::fmt;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use std::sync::Mutex;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -569,9 +572,11 @@ impl ScenarioFiles {
         })?;
         let file = |name: &str| dir.join(name);
 
-        write_file(&file(NODES_FILE), &nodes_xml(config))?;
-        write_file(&file(EDGES_FILE), &edges_xml(config))?;
-        run_netconvert(&netconvert, dir)?;
+        let nodes = nodes_xml(config);
+        let edges = edges_xml(config);
+        write_file(&file(NODES_FILE), &nodes)?;
+        write_file(&file(EDGES_FILE), &edges)?;
+        write_network(&netconvert, dir, &nodes, &edges)?;
         write_file(&file(VTYPES_FILE), &vtypes_xml(config))?;
         write_file(&file(MIXED_ROUTES_FILE), &mixed_routes_xml(config))?;
         let platoons = plan_platoons(config);
@@ -640,9 +645,62 @@ fn write_file(path: &Path, contents: &str) -> Result<(), ScenarioError> {
         path: path.to_path_buf(),
         source,
     };
+    // No fsync: these are inputs SUMO reads right away through the page cache, and a
+    // scenario is regenerated from its config rather than recovered after a crash.
     let mut file = std::fs::File::create(path).map_err(io)?;
-    file.write_all(contents.as_bytes()).map_err(io)?;
-    file.sync_all().map_err(io)
+    file.write_all(contents.as_bytes()).map_err(io)
+}
+
+/// Networks built so far in this process, by netconvert binary and input files: the road
+/// is the same for every episode while the flows change, and netconvert costs about
+/// 0.2 s of CPU per run (a tenth of an episode's work at 600 decision steps/s).
+static NETWORKS: Mutex<Vec<(NetworkKey, String)>> = Mutex::new(Vec::new());
+/// Enough for every road a run uses; the oldest is forgotten first.
+const NETWORKS_KEPT: usize = 8;
+
+#[derive(PartialEq, Eq)]
+struct NetworkKey {
+    netconvert: PathBuf,
+    nodes: String,
+    edges: String,
+}
+
+/// Writes the network file into `dir`: from the cache when netconvert already converted
+/// these inputs in this process, otherwise by running it (and caching its output).
+fn write_network(
+    netconvert: &Path,
+    dir: &Path,
+    nodes: &str,
+    edges: &str,
+) -> Result<(), ScenarioError> {
+    let key = NetworkKey {
+        netconvert: netconvert.to_path_buf(),
+        nodes: nodes.to_owned(),
+        edges: edges.to_owned(),
+    };
+    let net_path = dir.join(NET_FILE);
+    let cached = NETWORKS
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .iter()
+        .find(|(k, _)| *k == key)
+        .map(|(_, net)| net.clone());
+    if let Some(net) = cached {
+        return write_file(&net_path, &net);
+    }
+    run_netconvert(netconvert, dir)?;
+    let net = std::fs::read_to_string(&net_path).map_err(|source| ScenarioError::Io {
+        path: net_path.clone(),
+        source,
+    })?;
+    let mut networks = NETWORKS.lock().unwrap_or_else(|e| e.into_inner());
+    if !networks.iter().any(|(k, _)| *k == key) {
+        if networks.len() >= NETWORKS_KEPT {
+            networks.remove(0);
+        }
+        networks.push((key, net));
+    }
+    Ok(())
 }
 
 fn run_netconvert(netconvert: &Path, dir: &Path) -> Result<(), ScenarioError> {

@@ -260,3 +260,28 @@ fn sumocfg_alone_sets_step_collision_and_seed() {
         "same seed, same trajectories"
     );
 }
+
+#[test]
+fn the_network_is_converted_once_per_road() {
+    let first = Scenario::generate(&ScenarioConfig::default()).unwrap();
+    let other_flows = Scenario::generate(&ScenarioConfig {
+        load: LoadPair::new(500, 500),
+        seed: 9,
+        ..ScenarioConfig::default()
+    })
+    .unwrap();
+    let longer = Scenario::generate(&ScenarioConfig {
+        road_length_m: 6000.0,
+        ..ScenarioConfig::default()
+    })
+    .unwrap();
+    let net = |s: &Scenario| std::fs::read_to_string(&s.files().net).unwrap();
+    // netconvert stamps each output with its time: equal bytes mean a copy.
+    assert_eq!(net(&first), net(&other_flows));
+    assert_ne!(net(&first), net(&longer));
+    let lengths: Vec<f64> = elements(&net(&longer), "lane")
+        .iter()
+        .map(|l| number(l, "length"))
+        .collect();
+    assert_eq!(lengths, [6000.0, 6000.0]);
+}
