@@ -2,6 +2,8 @@
 //! the world uses take effect, joins start with a target in the SPEC window.
 
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
+use sim_bridge::traci::ids::simulation;
+use sim_bridge::traci::Value;
 use sim_bridge::world::{World, WorldConfig};
 use std::sync::{Mutex, MutexGuard};
 
@@ -301,4 +303,37 @@ fn a_collision_inside_a_coarse_window_is_reported() {
         outcomes.push(outcome);
     }
     assert_eq!(outcomes, [Some((true, false)), Some((true, false))]);
+}
+
+/// Collisions away from the joiner are counted from SUMO's running count, so coarse
+/// windows miss none: single-stepped, the per-step collision lists give the same number.
+#[test]
+fn other_collisions_match_the_per_step_lists() {
+    let _g = one_sumo();
+    let cfg = ScenarioConfig {
+        load: LoadPair::new(2000, 2000),
+        seed: 3,
+        ..ScenarioConfig::default()
+    };
+    let wc = WorldConfig {
+        max_coarse_steps: 1,
+        ..WorldConfig::from_scenario(&cfg)
+    };
+    let mut w = World::start(Scenario::generate(&cfg).unwrap(), wc, 3, 3).unwrap();
+    let mut listed = 0;
+    let mut reported = 0;
+    for _ in 0..3000 {
+        reported += u64::from(w.step().unwrap().other_collisions);
+        listed += w
+            .client()
+            .step_results()
+            .simulation()
+            .and_then(|s| s.get(simulation::COLLISIONS))
+            .and_then(Value::as_collisions)
+            .map_or(0, |c| c.len() as u64);
+    }
+    // (2000, 2000) has a few HDV rear-end collisions on the mixed lane in 300 s.
+    assert!(listed > 0, "no collisions to compare");
+    assert_eq!(reported, listed);
+    assert_eq!(w.other_collisions(), listed);
 }

@@ -107,6 +107,12 @@ pub mod simulation {
     pub const COLLIDING_IDS: u8 = 0x81;
     /// The collisions of the last step (see [`crate::traci::Collision`]).
     pub const COLLISIONS: u8 = 0x23;
+    /// A generic parameter (get: typed string key; string). Key [`COLLISION_COUNT_KEY`]
+    /// gives the collisions since the start.
+    pub const PARAMETER: u8 = 0x7e;
+    /// Key of [`PARAMETER`]: collisions since the start of the run (a decimal string;
+    /// checked on SUMO 1.28.0).
+    pub const COLLISION_COUNT_KEY: &str = "stats.safety.collisions";
 }
 
 /// Type tags that precede typed values.

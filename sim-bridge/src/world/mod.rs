@@ -19,11 +19,11 @@
 //!   gets there, so that step is always single), and it cannot reach the end of the road
 //!   within the window, so its arrival can only be a collision.
 //!
-//! The costs, documented choices: vehicles that depart inside a window get their
-//! controllers at its end (at most 0.4 s late with the default 5 steps), and collisions
-//! not involving the joiner are counted only when they happen on a window's last step
-//! ([`World::other_collisions`] is a lower bound then). `max_coarse_steps = 1` restores
-//! exact single stepping.
+//! Collisions away from the joiner are counted from SUMO's running count (simulation
+//! parameter [`COLLISION_COUNT_KEY`](crate::traci::ids::simulation::COLLISION_COUNT_KEY),
+//! subscribed), which covers every step of a window. The cost, a documented choice:
+//! vehicles that depart inside a window get their controllers at its end (at most 0.4 s
+//! late with the default 5 steps). `max_coarse_steps = 1` restores exact single stepping.
 //!
 //! What the world sees, and why: SUMO's cost of variable subscriptions grows with every
 //! subscribed vehicle and variable, and subscribing all ~190 vehicles at (2000, 2000)
@@ -261,6 +261,8 @@ pub struct World {
     scratch_polled: Vec<(usize, Slot, u8)>,
     scratch_joiner_id: String,
     other_collisions_total: u64,
+    /// SUMO's running collision count at the last step.
+    collisions_counted: u64,
 }
 
 impl World {
@@ -304,10 +306,21 @@ impl World {
             scratch_polled: Vec::new(),
             scratch_joiner_id: String::new(),
             other_collisions_total: 0,
+            collisions_counted: 0,
         };
-        world
-            .batch
-            .subscribe_simulation(&[sim::DEPARTED_IDS, sim::ARRIVED_IDS, sim::COLLISIONS]);
+        world.batch.subscribe(
+            cmd::SUBSCRIBE_SIM_VARIABLE,
+            "",
+            &[
+                (sim::DEPARTED_IDS, None),
+                (sim::ARRIVED_IDS, None),
+                (sim::COLLISIONS, None),
+                (
+                    sim::PARAMETER,
+                    Some(traci::Arg::String(sim::COLLISION_COUNT_KEY)),
+                ),
+            ],
+        );
         Ok(world)
     }
 
@@ -502,16 +515,20 @@ impl World {
             .join
             .and_then(|j| self.fleet.vehicle(j.joiner))
             .map(|v| v.id.as_str());
-        let mut other_collisions = 0;
+        let mut listed_other_collisions: u64 = 0;
+        let joiner_collided_before = self.report.joiner_collided;
         for c in collisions {
             if joiner_id.is_some_and(|j| c.collider == j || c.victim == j) {
                 self.report.joiner_collided = true;
             } else {
-                other_collisions += 1;
+                listed_other_collisions += 1;
             }
         }
-        self.report.other_collisions += other_collisions;
-        self.other_collisions_total += u64::from(other_collisions);
+        // SUMO's running count covers every step of a window; the list only its last.
+        let collisions_total = simulation
+            .and_then(|s| s.get(sim::PARAMETER))
+            .and_then(Value::as_str)
+            .and_then(|s| s.trim().parse::<u64>().ok());
 
         // Arrivals (collision removals included) first: a slot may be reused by a departure.
         let (joiner, target) = match self.join {
@@ -534,6 +551,20 @@ impl World {
                 }
             }
         }
+        let joiner_collisions = u64::from(self.report.joiner_collided && !joiner_collided_before);
+        let other_collisions = match collisions_total {
+            Some(total) => {
+                let new = total.saturating_sub(self.collisions_counted);
+                self.collisions_counted = total;
+                new.saturating_sub(joiner_collisions)
+            }
+            None => listed_other_collisions,
+        };
+        self.report.other_collisions = self
+            .report
+            .other_collisions
+            .saturating_add(u32::try_from(other_collisions).unwrap_or(u32::MAX));
+        self.other_collisions_total += other_collisions;
 
         // Departures before the snapshot, so a vehicle that entered the joiner's
         // surroundings in this step is part of it.
