@@ -43,6 +43,12 @@
 //!   decides which mixed-lane CAVs may change lanes.
 //! - HDVs keep SUMO's default speed distribution for passenger cars (speed factor deviation
 //!   0.1 around the lane limit); CAVs have no deviation (their desired speed is set by CC).
+//! - HDV `sigma` (SPEC: IDM with imperfection 0.5) is written into the vType, but SUMO
+//!   1.28's IDM has no driver imperfection: with the same seed, sigma 0.5 and 0 give
+//!   identical trajectories (test `sumo_idm_ignores_hdv_sigma`). HDVs are therefore
+//!   deterministic IDM drivers; the traffic's randomness is the Poisson arrivals and the
+//!   speed-factor spread. We keep IDM as the SPEC says rather than switch to Krauss (whose
+//!   sigma does act) and say so here.
 
 use std::fmt;
 use std::io::Write as _;

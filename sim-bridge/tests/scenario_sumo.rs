@@ -285,3 +285,37 @@ fn the_network_is_converted_once_per_road() {
         .collect();
     assert_eq!(lengths, [6000.0, 6000.0]);
 }
+
+/// A SUMO fact the scenario docs rely on: SUMO's IDM has no driver imperfection, so the
+/// SPEC's HDV sigma 0.5 changes nothing (HDV randomness comes from the Poisson arrivals
+/// and the speed-factor spread). Same seed, sigma 0.5 or 0: identical HDV trajectories.
+/// If a SUMO update starts honouring sigma under IDM, this fails and the docs must change.
+#[test]
+fn sumo_idm_ignores_hdv_sigma() {
+    let fcd = |sigma: f64| {
+        let mut config = ScenarioConfig {
+            load: LoadPair::new(2000, 500),
+            seed: 4,
+            ..ScenarioConfig::default()
+        };
+        config.hdv.sigma = sigma;
+        let scenario = Scenario::generate(&config).unwrap();
+        let vtypes = std::fs::read_to_string(scenario.files().dir.join("vtypes.add.xml")).unwrap();
+        assert!(vtypes.contains(&format!("sigma=\"{sigma}\"")), "{vtypes}");
+        run_sumo(&scenario)
+            .fcd
+            .into_iter()
+            .filter(|record| record["type"] == HDV_TYPE)
+            .map(|record| {
+                (
+                    record["id"].clone(),
+                    record["x"].clone(),
+                    record["speed"].clone(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let imperfect = fcd(0.5);
+    assert!(imperfect.len() > 1000, "{} HDV records", imperfect.len());
+    assert_eq!(imperfect, fcd(0.0));
+}
