@@ -512,3 +512,135 @@ fn commands_before_a_multi_step_take_effect() {
         .unwrap();
     assert_eq!(speed, 0.0);
 }
+
+const KILLED_CLIENT_CHILD: &str = "SIM_BRIDGE_KILLED_CLIENT_CHILD";
+
+/// Child half of the `sumo_dies_with_a_killed_client_*` tests (does nothing in a normal
+/// test run). It starts SUMO from a short-lived thread, as the episode prefetch does,
+/// prints SUMO's pid and SIGKILLs its own process, so no destructor runs: once the client
+/// is connected (`connected`), or while SUMO is still loading (`starting`).
+#[test]
+fn killed_client_child() {
+    let Some(mode) = std::env::var_os(KILLED_CLIENT_CHILD) else {
+        return;
+    };
+    // The process dies without destructors: the parent removes the scenario directory.
+    let (pid, dir) = if mode == "connected" {
+        let w = world(2000.0, "");
+        let client = std::thread::scope(|s| s.spawn(|| spawn(&w)).join().unwrap());
+        let pid = client.sumo_pid().unwrap();
+        std::mem::forget(client);
+        (pid, w.dir.keep())
+    } else {
+        // 100,000 vehicles to parse: SUMO loads for a while before it listens.
+        let vehicles: String = (0..100_000)
+            .map(|i| {
+                format!(
+                    "<vehicle id=\"x{i}\" type=\"hdv\" route=\"r\" depart=\"{}\"/>\n",
+                    i / 10
+                )
+            })
+            .collect();
+        let w = world(2000.0, &vehicles);
+        let mut config = config(&w);
+        config.connect_timeout = std::time::Duration::from_secs(60);
+        std::thread::spawn(move || {
+            let _ = Client::spawn(&config);
+        });
+        (wait_for_child_named("sumo"), w.dir.keep())
+    };
+    println!("dir {}", dir.display());
+    println!("sumo-pid {pid}");
+    use std::io::Write as _;
+    std::io::stdout().flush().unwrap();
+    // SAFETY: plain syscalls; the process ends here.
+    unsafe {
+        libc::kill(libc::getpid(), libc::SIGKILL);
+    }
+}
+
+/// The pid of this process's first child called `name`, waiting up to 10 s for it.
+fn wait_for_child_named(name: &str) -> u32 {
+    let me = std::process::id().to_string();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    loop {
+        for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+            let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else {
+                continue;
+            };
+            let Some((head, rest)) = stat.rsplit_once(')') else {
+                continue;
+            };
+            let comm = head.split_once('(').map_or("", |(_, c)| c);
+            let ppid = rest.split_whitespace().nth(1).unwrap_or("");
+            if comm == name && ppid == me {
+                return entry.file_name().to_string_lossy().parse().unwrap();
+            }
+        }
+        assert!(std::time::Instant::now() < deadline, "no {name} child");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+}
+
+/// Kills a client child in `mode` and checks that its SUMO stops running.
+fn sumo_dies_with_a_killed_client(mode: &str) {
+    let output = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "killed_client_child", "--nocapture"])
+        .env(KILLED_CLIENT_CHILD, mode)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    if let Some(dir) = stdout.lines().find_map(|l| l.strip_prefix("dir ")) {
+        let _ = std::fs::remove_dir_all(dir.trim());
+    }
+    assert!(
+        !output.status.success(),
+        "the child was not killed: {stdout}"
+    );
+    let pid: u32 = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("sumo-pid "))
+        .unwrap_or_else(|| panic!("no SUMO pid in {stdout:?}"))
+        .trim()
+        .parse()
+        .unwrap();
+    // Gone, or a zombie waiting for whoever inherited it: either way no longer running.
+    let running = || {
+        std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .ok()
+            .and_then(|stat| {
+                let state = stat
+                    .rsplit_once(')')?
+                    .1
+                    .split_whitespace()
+                    .next()?
+                    .to_owned();
+                Some(state != "Z" && state != "X")
+            })
+            .unwrap_or(false)
+    };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    while running() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    if running() {
+        // SAFETY: plain syscall on the leaked process, so the test leaves nothing behind.
+        unsafe {
+            libc::kill(pid as i32, libc::SIGKILL);
+        }
+        panic!("SUMO {pid} outlived its killed client ({mode})");
+    }
+}
+
+/// SUMO quits by itself when its client's socket closes.
+#[test]
+fn sumo_dies_with_a_killed_client_once_connected() {
+    sumo_dies_with_a_killed_client("connected");
+}
+
+/// Before the client connects only the parent-death signal can stop SUMO (it would wait
+/// for a client forever).
+#[test]
+fn sumo_dies_with_a_killed_client_while_starting() {
+    sumo_dies_with_a_killed_client("starting");
+}

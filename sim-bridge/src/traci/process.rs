@@ -1,11 +1,18 @@
 //! Starting SUMO as a child process on a free loopback port, and reaping it.
+//!
+//! SUMO is killed and reaped when its [`SumoProcess`] drops, which covers returns, errors
+//! and panics. On Linux it also dies with our process when that is killed outright
+//! (SIGKILL, the OOM killer), where no destructor runs: the child asks the kernel for
+//! SIGKILL when its parent goes (`PR_SET_PDEATHSIG`). The kernel means the parent
+//! *thread*, and environments start SUMO on short-lived threads (episode prefetch), so
+//! every SUMO is spawned by one spawner thread that lives as long as the process.
 
 use std::ffi::OsString;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::net::{Ipv4Addr, SocketAddr, TcpListener};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ExitStatus, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use super::error::{Error, Result};
@@ -154,12 +161,13 @@ impl SumoProcess {
         };
         let out = File::create(log.path())?;
         let err = out.try_clone()?;
-        let child = crate::sumo::command(&binary)
+        let mut command = crate::sumo::command(&binary);
+        command
             .args(config.args(port))
             .stdin(Stdio::null())
             .stdout(Stdio::from(out))
-            .stderr(Stdio::from(err))
-            .spawn()
+            .stderr(Stdio::from(err));
+        let child = spawn_tied_to_process(command)
             .map_err(|e| Error::Spawn(format!("{}: {e}", binary.display())))?;
         let process = SumoProcess {
             child,
@@ -235,6 +243,73 @@ impl Drop for SumoProcess {
     fn drop(&mut self) {
         self.kill();
     }
+}
+
+/// Spawns `command` so that the child dies with this process (see the module docs).
+#[cfg(target_os = "linux")]
+fn spawn_tied_to_process(command: Command) -> std::io::Result<Child> {
+    use std::sync::mpsc::{channel, SendError, Sender};
+    use std::sync::{Mutex, OnceLock};
+
+    type Request = (Command, Sender<std::io::Result<Child>>);
+    static SPAWNER: OnceLock<Mutex<Sender<Request>>> = OnceLock::new();
+
+    let spawner = SPAWNER.get_or_init(|| {
+        let (requests, incoming) = channel::<Request>();
+        let started = std::thread::Builder::new()
+            .name("sumo-spawner".into())
+            .spawn(move || {
+                // Every SUMO's parent-death link: the loop ends only with the process
+                // (the sender lives in a static).
+                for (mut command, reply) in incoming {
+                    die_with_parent(&mut command);
+                    let _ = reply.send(command.spawn());
+                }
+            });
+        if let Err(e) = started {
+            tracing::warn!(error = %e, "no SUMO spawner thread; SUMO may outlive a killed run");
+        }
+        Mutex::new(requests)
+    });
+    let (reply, answer) = channel();
+    let sent = spawner
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .send((command, reply));
+    match sent {
+        Ok(()) => answer
+            .recv()
+            .unwrap_or_else(|_| Err(std::io::Error::other("the SUMO spawner thread is gone"))),
+        // No spawner thread: spawn here, without the link (this thread may be short-lived).
+        Err(SendError((mut command, _))) => command.spawn(),
+    }
+}
+
+/// Makes the child of `command` receive SIGKILL when the spawning thread ends.
+#[cfg(target_os = "linux")]
+fn die_with_parent(command: &mut Command) {
+    use std::os::unix::process::CommandExt as _;
+    // SAFETY: getpid has no preconditions.
+    let parent = unsafe { libc::getpid() };
+    // SAFETY: the hook runs in the forked child before exec and makes only
+    // async-signal-safe calls (prctl, getppid).
+    unsafe {
+        command.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The parent may have died before the request took effect.
+            if libc::getppid() != parent {
+                return Err(std::io::Error::other("parent exited during spawn"));
+            }
+            Ok(())
+        });
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn spawn_tied_to_process(mut command: Command) -> std::io::Result<Child> {
+    command.spawn()
 }
 
 /// A loopback port that was free a moment ago: bind port 0, read it, release it. Another
