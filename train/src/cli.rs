@@ -73,6 +73,10 @@ pub struct EvalArgs {
     /// Output folder (created; files in it are replaced).
     #[arg(long, default_value = "out/eval", value_name = "DIR")]
     pub out: PathBuf,
+    /// Most simulation steps per TraCI round trip (1: exact single stepping; default: the
+    /// world's, 5).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=50), value_name = "N")]
+    pub coarse_steps: Option<u32>,
     /// Master seed (SUMO seeds, joiner choice, random policy).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -108,6 +112,10 @@ pub struct BenchArgs {
     /// Do not prepare the next episode in the background (one SUMO per env strictly).
     #[arg(long)]
     pub no_prefetch: bool,
+    /// Most simulation steps per TraCI round trip (1: exact single stepping; default: the
+    /// world's, 5).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=50), value_name = "N")]
+    pub coarse_steps: Option<u32>,
 }
 
 /// The load pairs of one evaluation, in the order given, without repeats.

@@ -166,6 +166,8 @@ pub struct EvalReport {
     pub events_per_load: u64,
     /// Environments run in parallel per load pair (they share the events).
     pub envs: u16,
+    /// Most simulation steps per TraCI round trip (`null`: the world's default, 5).
+    pub coarse_steps: Option<u32>,
     /// Results per load pair.
     pub loads: Vec<LoadSummary>,
     /// Decision steps run, all load pairs.
@@ -197,6 +199,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
                 mode: shield_mode(args.shield),
                 ..ShieldConfig::DEFAULT
             },
+            max_coarse_steps: args.coarse_steps,
             ..EnvConfig::default()
         };
         // Environment i runs seed + i with its own driver seeded alike: with one environment
@@ -235,6 +238,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         seed: args.seed,
         events_per_load: args.events,
         envs: args.envs,
+        coarse_steps: args.coarse_steps,
         loads: summaries,
         decision_steps,
         other_collisions,
@@ -360,6 +364,8 @@ pub struct BenchReport {
     pub pinned: bool,
     /// The next episode was prepared in the background.
     pub prefetch: bool,
+    /// Most simulation steps per TraCI round trip (`null`: the world's default, 5).
+    pub coarse_steps: Option<u32>,
     /// Decision steps run, all environments.
     pub decision_steps: u64,
     /// Simulation steps run by environment 0.
@@ -391,6 +397,7 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
         seed: args.seed,
         loads: args.loads,
         prefetch_episode: !args.no_prefetch,
+        max_coarse_steps: args.coarse_steps,
         ..EnvConfig::default()
     };
     let envs = usize::from(args.envs);
@@ -470,6 +477,7 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
         envs: args.envs,
         pinned: args.pin,
         prefetch: !args.no_prefetch,
+        coarse_steps: args.coarse_steps,
         decision_steps,
         sim_steps,
         wall_s: wall.as_secs_f64(),

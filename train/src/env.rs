@@ -111,6 +111,9 @@ pub struct EnvConfig {
     /// Pin the thread that steps the environment, and its SUMO, to this CPU (Linux; see
     /// the module docs). `None` (default) leaves scheduling to the OS.
     pub pin_cpu: Option<usize>,
+    /// Overrides the world's [`WorldConfig::max_coarse_steps`] (1: exact single
+    /// stepping); `None` keeps the world's.
+    pub max_coarse_steps: Option<u32>,
 }
 
 impl Default for EnvConfig {
@@ -132,6 +135,7 @@ impl Default for EnvConfig {
             reward: RewardConfig::default(),
             prefetch_episode: true,
             pin_cpu: None,
+            max_coarse_steps: None,
         }
     }
 }
@@ -449,10 +453,13 @@ fn prepare_world(
         seed,
         ..cfg.scenario.clone()
     };
-    let world_cfg = cfg
+    let mut world_cfg = cfg
         .world
         .clone()
         .unwrap_or_else(|| WorldConfig::from_scenario(&scenario_cfg));
+    if let Some(n) = cfg.max_coarse_steps {
+        world_cfg.max_coarse_steps = n;
+    }
     let scenario = Scenario::generate(&scenario_cfg)?;
     let mut world = World::start(scenario, world_cfg, seed, seed.wrapping_add(1))?;
     let mut left = cfg.warmup_steps;

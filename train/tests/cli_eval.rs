@@ -103,3 +103,45 @@ fn usage_errors_exit_with_2_and_say_why() {
     assert_eq!(output.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&output.stderr).contains("both loads must be positive"));
 }
+
+/// `--coarse-steps 1` (exact single stepping) runs one round trip per simulation step,
+/// the default far fewer; 0 is refused with the allowed range.
+#[test]
+fn coarse_steps_select_round_trips_per_step() {
+    let round_trips = |extra: &[&str]| {
+        let mut args = vec![
+            "bench-env",
+            "--loads",
+            "1000,1000",
+            "--decision-steps",
+            "40",
+            "--no-bare-sumo",
+        ];
+        args.extend_from_slice(extra);
+        let (json, _) = run(&args);
+        let b = &json["breakdown"][0];
+        (
+            json["coarse_steps"].clone(),
+            b["step_round_trips_per_decision"].as_f64().unwrap(),
+            b["sim_steps_per_decision"].as_f64().unwrap(),
+        )
+    };
+    let (flag, trips, steps) = round_trips(&["--coarse-steps", "1"]);
+    assert_eq!(flag, 1);
+    assert!((trips - steps).abs() < 1e-9, "{trips} vs {steps}");
+    let (flag, trips, steps) = round_trips(&[]);
+    assert!(flag.is_null());
+    assert!(trips * 2.0 < steps, "{trips} round trips for {steps} steps");
+
+    let output = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["bench-env", "--loads", "1000,1000", "--decision-steps", "5"])
+        .args(["--coarse-steps", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("--coarse-steps") && stderr.contains("1..=50"),
+        "{stderr}"
+    );
+}
