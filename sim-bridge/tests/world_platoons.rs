@@ -198,7 +198,15 @@ fn context_states_match_polled_states() {
 fn snapshot_holds_every_vehicle_near_the_joiner_including_new_ones() {
     use sim_bridge::world::JoinEnd;
     let _g = one_sumo();
-    let mut w = world(2000, 2000, 17);
+    // Joiners right at the entry, where vehicles appear: without the cruise delay.
+    let cfg = ScenarioConfig {
+        load: LoadPair::new(2000, 2000),
+        seed: 17,
+        ..ScenarioConfig::default()
+    };
+    let mut wc = WorldConfig::from_scenario(&cfg);
+    wc.selection.min_cruise_steps = 0;
+    let mut w = World::start(Scenario::generate(&cfg).unwrap(), wc, 17, 17).unwrap();
     w.run(WARMUP).unwrap();
     let mut checked_steps = 0;
     let mut newcomers_seen = 0;

@@ -43,6 +43,9 @@ pub struct Vehicle {
     /// Simulation step of the last state update; only vehicles updated in the fleet's
     /// current snapshot are visible to selection and perception.
     pub stamp: Option<u64>,
+    /// Simulation step at which the world registered its departure (and queued its
+    /// controller).
+    pub departed: u64,
 }
 
 /// A platoon on the platoon lane: members front to back, `members[0]` is the leader.
@@ -115,7 +118,7 @@ impl Fleet {
     }
 
     /// Registers a departed vehicle and returns its slot (the existing one if known).
-    pub fn insert(&mut self, id: &str, kind: VehicleKind, length: f32) -> Slot {
+    pub fn insert(&mut self, id: &str, kind: VehicleKind, length: f32, step: u64) -> Slot {
         if let Some(&slot) = self.by_id.get(id) {
             return slot;
         }
@@ -129,6 +132,7 @@ impl Fleet {
             platoon: None,
             alive: true,
             stamp: None,
+            departed: step,
         };
         let slot = match self.free.pop() {
             Some(slot) => {
@@ -402,7 +406,7 @@ mod tests {
         let mut fleet = Fleet::new();
         let mut controls = Vec::new();
         let slots: Vec<Slot> = (0..n)
-            .map(|i| fleet.insert(&format!("platoon0.{i}"), VehicleKind::Cav, 4.0))
+            .map(|i| fleet.insert(&format!("platoon0.{i}"), VehicleKind::Cav, 4.0, 0))
             .collect();
         let pid = fleet.new_platoon(slots[0], Some(0), 0, &mut controls);
         for &s in &slots[1..] {
@@ -415,9 +419,9 @@ mod tests {
     fn append_feeds_leader_and_old_tail() {
         let mut fleet = Fleet::new();
         let mut c = Vec::new();
-        let a = fleet.insert("a", VehicleKind::Cav, 4.0);
-        let b = fleet.insert("b", VehicleKind::Cav, 4.0);
-        let j = fleet.insert("j", VehicleKind::Cav, 4.0);
+        let a = fleet.insert("a", VehicleKind::Cav, 4.0, 0);
+        let b = fleet.insert("b", VehicleKind::Cav, 4.0, 0);
+        let j = fleet.insert("j", VehicleKind::Cav, 4.0, 0);
         let p = fleet.new_platoon(a, None, 0, &mut c);
         fleet.append(p, b, &mut c);
         fleet.append(p, j, &mut c);
@@ -492,7 +496,7 @@ mod tests {
         fleet.remove("platoon0.0", &mut c);
         assert!(fleet.platoon(pid).is_none());
         assert!(fleet.platoons().is_empty());
-        let again = fleet.insert("x", VehicleKind::Hdv, 4.0);
+        let again = fleet.insert("x", VehicleKind::Hdv, 4.0, 0);
         assert_eq!(again, s[0]);
         assert!(fleet.vehicle(again).unwrap().alive);
         assert_eq!(fleet.vehicle(again).unwrap().platoon, None);

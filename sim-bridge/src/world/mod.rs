@@ -54,6 +54,10 @@
 //!   The SPEC's optional "CAV with no platoon in range may change lanes and become a
 //!   one-vehicle platoon" is therefore not used: the platoon lane stays fully managed.
 //!
+//! Candidates must have been on the road for [`SelectionRules::min_cruise_steps`] (5 s):
+//! taking over a CAV straight after SUMO inserted it, still tight behind its predecessor,
+//! can make a collision certain before the first decision.
+//!
 //! The joiner ([`World::start_join`]): speed mode 0 (no SUMO safety speed), acceleration
 //! imposed with `ccfa` for the lane-keeping actions; the lane change is a TraCI
 //! `changeLane` with lane-change mode 0, which SUMO carries out in one step without looking
@@ -135,6 +139,7 @@ impl WorldConfig {
                 window_behind: 150.0,
                 window_ahead: 5.0,
                 max_platoon_size: usize::from(s.platoons.max_size),
+                min_cruise_steps: (5.0 / s.step_length_s).round() as u64,
             },
             platoon_speed: s.platoon_lane_speed_mps,
             member_desired_speed: s.platoon_lane_speed_mps + 20.0 / 3.6,
@@ -587,6 +592,7 @@ impl World {
                 &self.planned_sizes,
                 &self.cfg,
                 id,
+                self.time_steps,
             );
         }
         self.scratch_ids = departed;
@@ -899,6 +905,7 @@ fn on_departure(
     planned_sizes: &HashMap<u32, u8>,
     cfg: &WorldConfig,
     id: &str,
+    step: u64,
 ) {
     let is_hdv = id
         .strip_prefix(HDV_FLOW_ID)
@@ -912,7 +919,7 @@ fn on_departure(
         VehicleKind::Hdv => cfg.hdv_length,
         VehicleKind::Cav => cfg.cav_length,
     };
-    let slot = fleet.insert(id, kind, length);
+    let slot = fleet.insert(id, kind, length, step);
     if kind == VehicleKind::Hdv {
         return;
     }

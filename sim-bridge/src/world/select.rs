@@ -22,6 +22,11 @@ pub struct SelectionRules {
     pub window_ahead: f32,
     /// A platoon with this many members is full (8).
     pub max_platoon_size: usize,
+    /// A CAV is a candidate only this many simulation steps after its departure (50 =
+    /// 5 s): SUMO inserts CC vehicles with tiny gaps that only its own safe-speed check
+    /// keeps apart, and taking such a vehicle over (speed mode 0) before its ACC has
+    /// opened the gap can make a collision certain whatever the agent does.
+    pub min_cruise_steps: u64,
 }
 
 /// A platoon is available when it is complete (all members departed), no join or split is
@@ -55,6 +60,9 @@ pub fn choose_join(
     let open = |p: &&Platoon| available(p, rules);
     for (slot, v) in fleet.live() {
         if v.kind != VehicleKind::Cav || v.platoon.is_some() || v.state.lane != rules.mixed_lane {
+            continue;
+        }
+        if fleet.snapshot().saturating_sub(v.departed) < rules.min_cruise_steps {
             continue;
         }
         let x = v.state.position;
@@ -180,10 +188,11 @@ mod tests {
         window_behind: 150.0,
         window_ahead: 5.0,
         max_platoon_size: 8,
+        min_cruise_steps: 0,
     };
 
     fn put(fleet: &mut Fleet, id: &str, kind: VehicleKind, lane: u8, x: f32, v: f32) -> Slot {
-        let s = fleet.insert(id, kind, 4.0);
+        let s = fleet.insert(id, kind, 4.0, 0);
         fleet.vehicle_mut(s).unwrap().stamp = Some(0);
         let st = &mut fleet.vehicle_mut(s).unwrap().state;
         st.lane = lane;
@@ -209,6 +218,33 @@ mod tests {
         let pb = f.new_platoon(b0, None, 0, &mut c);
         f.append(pb, b1, &mut c);
         (f, pa, pb, vec![a[0], a[1], a[2], b0, b1])
+    }
+
+    #[test]
+    fn a_cav_is_a_candidate_only_after_cruising_a_while() {
+        let rules = SelectionRules {
+            min_cruise_steps: 50,
+            ..RULES
+        };
+        let (mut f, _, _, mut slots) = scene();
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 1100.0, 27.0);
+        slots.push(j);
+        f.vehicle_mut(j).unwrap().departed = 10;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut cand, mut plat) = (Vec::new(), Vec::new());
+        let at = |f: &mut Fleet, step: u64| {
+            for &s in &slots {
+                f.vehicle_mut(s).unwrap().stamp = Some(step);
+            }
+            f.set_snapshot(step);
+        };
+        at(&mut f, 59);
+        assert!(choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).is_none());
+        at(&mut f, 60);
+        assert_eq!(
+            choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).map(|x| x.0),
+            Some(j)
+        );
     }
 
     #[test]
