@@ -158,8 +158,10 @@ pub fn time_bare_sumo_process(
 /// our encoding and decoding) and reads the SUMO process's CPU time. SUMO's simulating
 /// share is estimated by bare SUMO running the same number of steps as a plain process
 /// (start-up included, so the estimate is high and the exchange estimate low); the rest of
-/// the round-trip time is the exchange (subscriptions, commands, their bytes, the round
-/// trips themselves) that the environment adds.
+/// the round-trip time is what the environment adds: the exchange (subscriptions,
+/// commands, their bytes, the round trips themselves) and the extra simulation work SUMO
+/// does for it (ACC/CACC controllers, the context subscription), which the SUMO CPU time
+/// shows apart from the socket.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Breakdown {
     /// Wall time of the run.

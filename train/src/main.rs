@@ -88,7 +88,7 @@ fn print_bench(report: &commands::BenchReport) {
         let part = |seconds: f64| format!("{:.2} s ({:.0} %)", seconds, 100.0 * b.share(seconds));
         let estimate = |value: Option<f64>| value.map_or_else(|| "-".to_string(), part);
         println!(
-            "env {i}: {:.0} decision steps/s, {:.1} sim steps and {:.1} stepping round trips per decision step; TraCI round trips {} [SUMO ~{}, exchange ~{}; SUMO CPU {}], world {}, env {}, other {}",
+            "env {i}: {:.0} decision steps/s, {:.1} sim steps and {:.1} stepping round trips per decision step; TraCI round trips {} [bare-SUMO work ~{}, the rest ~{} (exchange and SUMO's extra work for us); SUMO CPU {}], world {}, env {}, other {}",
             e.decision_steps_per_s,
             b.sim_steps_per_decision,
             b.step_round_trips_per_decision,
