@@ -17,12 +17,18 @@ fn one_sumo() -> MutexGuard<'static, ()> {
 const WARMUP: u32 = 1200;
 
 fn world(mixed: u32, platoon: u32, seed: u64) -> World {
+    world_with(mixed, platoon, seed, |_| {})
+}
+
+/// [`world`] with the SPEC world configuration changed by `tweak`.
+fn world_with(mixed: u32, platoon: u32, seed: u64, tweak: impl FnOnce(&mut WorldConfig)) -> World {
     let cfg = ScenarioConfig {
         load: LoadPair::new(mixed, platoon),
         seed,
         ..ScenarioConfig::default()
     };
-    let wc = WorldConfig::from_scenario(&cfg);
+    let mut wc = WorldConfig::from_scenario(&cfg);
+    tweak(&mut wc);
     let scenario = Scenario::generate(&cfg).expect("scenario");
     World::start(scenario, wc, seed, seed).expect("SUMO starts")
 }
@@ -199,14 +205,7 @@ fn snapshot_holds_every_vehicle_near_the_joiner_including_new_ones() {
     use sim_bridge::world::JoinEnd;
     let _g = one_sumo();
     // Joiners right at the entry, where vehicles appear: without the cruise delay.
-    let cfg = ScenarioConfig {
-        load: LoadPair::new(2000, 2000),
-        seed: 17,
-        ..ScenarioConfig::default()
-    };
-    let mut wc = WorldConfig::from_scenario(&cfg);
-    wc.selection.min_cruise_steps = 0;
-    let mut w = World::start(Scenario::generate(&cfg).unwrap(), wc, 17, 17).unwrap();
+    let mut w = world_with(2000, 2000, 17, |wc| wc.selection.min_cruise_steps = 0);
     w.run(WARMUP).unwrap();
     let mut checked_steps = 0;
     let mut newcomers_seen = 0;
@@ -261,16 +260,7 @@ fn a_collision_inside_a_coarse_window_is_reported() {
     let _g = one_sumo();
     let mut outcomes = Vec::new();
     for max_coarse_steps in [5, 1] {
-        let cfg = ScenarioConfig {
-            load: LoadPair::new(2000, 1000),
-            seed: 5,
-            ..ScenarioConfig::default()
-        };
-        let wc = WorldConfig {
-            max_coarse_steps,
-            ..WorldConfig::from_scenario(&cfg)
-        };
-        let mut w = World::start(Scenario::generate(&cfg).unwrap(), wc, 5, 5).unwrap();
+        let mut w = world_with(2000, 1000, 5, |wc| wc.max_coarse_steps = max_coarse_steps);
         w.run(WARMUP).unwrap();
         let mut joined = false;
         for _ in 0..120 {
@@ -318,16 +308,7 @@ fn a_collision_inside_a_coarse_window_is_reported() {
 #[test]
 fn other_collisions_match_the_per_step_lists() {
     let _g = one_sumo();
-    let cfg = ScenarioConfig {
-        load: LoadPair::new(2000, 2000),
-        seed: 3,
-        ..ScenarioConfig::default()
-    };
-    let wc = WorldConfig {
-        max_coarse_steps: 1,
-        ..WorldConfig::from_scenario(&cfg)
-    };
-    let mut w = World::start(Scenario::generate(&cfg).unwrap(), wc, 3, 3).unwrap();
+    let mut w = world_with(2000, 2000, 3, |wc| wc.max_coarse_steps = 1);
     let mut listed = 0;
     let mut reported = 0;
     for _ in 0..3000 {
