@@ -253,10 +253,9 @@ pub struct World {
     /// Planned size of each scenario platoon `k`.
     planned_sizes: HashMap<u32, u8>,
     join: Option<Join>,
-    /// The current joiner was ordered to change lanes (no coarse steps until it landed).
-    lane_change_ordered: bool,
-    /// A step reported the current joiner on the platoon lane (its landing was seen).
-    joiner_landed: bool,
+    /// The current joiner was ordered to change lanes and no step has reported it on the
+    /// platoon lane yet: single steps, so the landing is judged on the step it happens.
+    lane_change_pending: bool,
     report: StepReport,
     time_steps: u64,
     timing: WorldTiming,
@@ -300,8 +299,7 @@ impl World {
             controls: Vec::new(),
             planned_sizes,
             join: None,
-            lane_change_ordered: false,
-            joiner_landed: false,
+            lane_change_pending: false,
             report: StepReport::default(),
             time_steps: 0,
             timing: WorldTiming::default(),
@@ -411,16 +409,7 @@ impl World {
     /// True when `window` steps in one round trip lose nothing the join depends on.
     fn can_coarsen(&self, window: u32) -> bool {
         let scenario = self.scenario.config();
-        if scenario.collision_action != CollisionAction::Remove
-            || (self.lane_change_ordered && !self.joiner_landed)
-        {
-            return false;
-        }
-        if self
-            .controls
-            .iter()
-            .any(|c| matches!(c, Control::ChangeToPlatoonLane(_)))
-        {
+        if scenario.collision_action != CollisionAction::Remove || self.lane_change_pending {
             return false;
         }
         let Some(join) = self.join else {
@@ -429,9 +418,6 @@ impl World {
         let Some(joiner) = self.fleet.state(join.joiner) else {
             return false;
         };
-        if joiner.lane != self.cfg.road.mixed_lane && !self.joiner_landed {
-            return false;
-        }
         // Generous bound on the distance the joiner can cover in the window.
         const SPEED_MARGIN_MPS: f64 = 15.0;
         const DISTANCE_MARGIN_M: f64 = 20.0;
@@ -476,14 +462,13 @@ impl World {
     /// (more than one only inside a coarse window, with status-only commands); adds what
     /// it brought to `self.report`. Returns the time spent in the exchange.
     fn round_trip_step(&mut self, steps: u32) -> Result<Duration, WorldError> {
-        let window = steps;
         // The collision list covers the last step only; in a coarse window the joiner
         // cannot reach the exit, so its removal means a collision.
         let coarse = steps > 1;
-        if window > 1 {
+        if coarse {
             // SUMO rounds the target to whole milliseconds.
             let target_time =
-                (self.time_steps + u64::from(window)) as f64 * self.scenario.config().step_length_s;
+                (self.time_steps + u64::from(steps)) as f64 * self.scenario.config().step_length_s;
             self.batch.simulation_steps_unanswered(target_time);
         } else {
             self.batch.simulation_step(0.0);
@@ -493,7 +478,7 @@ impl World {
         let traci_time = traci_started.elapsed();
         let replies = replies?;
         self.batch.clear();
-        self.time_steps += u64::from(window);
+        self.time_steps += u64::from(steps);
 
         // Answers to commands about vehicles that left in the same step are refusals;
         // everything else must have worked.
@@ -614,10 +599,12 @@ impl World {
         if let Some(j) = self.join {
             if let Some(state) = self.fleet.state(j.joiner) {
                 self.report.joiner_on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
-                self.joiner_landed |= self.report.joiner_on_platoon_lane;
+                if self.report.joiner_on_platoon_lane {
+                    self.lane_change_pending = false;
+                }
             }
         }
-        self.timing.steps += u64::from(window);
+        self.timing.steps += u64::from(steps);
         self.timing.step_round_trips += 1;
         Ok(traci_time)
     }
@@ -807,7 +794,7 @@ impl World {
             self.controls
                 .push(Control::FixedAcceleration(j.joiner, 0.0));
             self.controls.push(Control::ChangeToPlatoonLane(j.joiner));
-            self.lane_change_ordered = true;
+            self.lane_change_pending = true;
         }
     }
 
@@ -836,8 +823,7 @@ impl World {
         let Some(j) = self.join.take() else {
             return;
         };
-        self.lane_change_ordered = false;
-        self.joiner_landed = false;
+        self.lane_change_pending = false;
         self.fleet.set_busy(j.platoon, false);
         let Some(state) = self.fleet.state(j.joiner).copied() else {
             return;
