@@ -101,10 +101,17 @@ pub(crate) enum Expect {
 pub struct Batch {
     pub(crate) bytes: Vec<u8>,
     pub(crate) expects: Vec<Expect>,
-    step: Option<f64>,
-    /// The step spans several simulation steps and SUMO answers it alone.
-    step_unanswered: bool,
+    step: Option<StepRequest>,
     encode_error: Option<EncodeProblem>,
+}
+
+/// The simulation step a batch ends with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StepRequest {
+    target_time: f64,
+    /// SUMO answers only the step (several steps at once; see
+    /// [`Batch::simulation_steps_unanswered`]).
+    unanswered: bool,
 }
 
 /// An encoding error remembered until the batch is sent (keeps the queueing API infallible).
@@ -122,7 +129,6 @@ impl Batch {
         self.bytes.clear();
         self.expects.clear();
         self.step = None;
-        self.step_unanswered = false;
         self.encode_error = None;
     }
 
@@ -139,8 +145,10 @@ impl Batch {
     /// Requests a simulation step to `target_time` seconds (0 = exactly one step), sent
     /// last; its answer is the last one. Calling it again replaces the target.
     pub fn simulation_step(&mut self, target_time: f64) -> usize {
-        self.step = Some(target_time);
-        self.step_unanswered = false;
+        self.step = Some(StepRequest {
+            target_time,
+            unanswered: false,
+        });
         self.expects.len()
     }
 
@@ -153,8 +161,10 @@ impl Batch {
     /// refusals the caller would ignore anyway. With [`Batch::simulation_step`] such a
     /// batch fails to decode instead.
     pub fn simulation_steps_unanswered(&mut self, target_time: f64) -> usize {
-        self.step = Some(target_time);
-        self.step_unanswered = true;
+        self.step = Some(StepRequest {
+            target_time,
+            unanswered: true,
+        });
         self.expects.len()
     }
 
@@ -461,9 +471,9 @@ impl Batch {
         let start = out.len();
         out.extend_from_slice(&[0; 4]);
         out.extend_from_slice(&self.bytes);
-        if let Some(target) = self.step {
+        if let Some(step) = self.step {
             out.extend_from_slice(&[1 + 1 + 8, cmd::SIMULATION_STEP]);
-            put::f64(out, target);
+            put::f64(out, step.target_time);
         }
         let total = put::len_i32(out.len() - start)?.to_be_bytes();
         if let Some(field) = out.get_mut(start..start + 4) {
@@ -478,11 +488,11 @@ impl Batch {
     }
 
     pub(crate) fn step_target(&self) -> Option<f64> {
-        self.step
+        self.step.map(|s| s.target_time)
     }
 
     pub(crate) fn step_unanswered(&self) -> bool {
-        self.step.is_some() && self.step_unanswered
+        self.step.is_some_and(|s| s.unanswered)
     }
 
     fn subscribe_plain(&mut self, command: u8, object: &str, vars: &[u8]) -> usize {
