@@ -433,9 +433,8 @@ fn edge_context_subscription_reports_every_vehicle_on_the_road() {
 fn a_multi_step_reports_the_departures_of_all_its_steps() {
     let w = world(2000.0, "");
     let mut c = spawn(&w);
-    let mut b = Batch::new();
-    b.subscribe_simulation(&[simulation::DEPARTED_IDS, simulation::ARRIVED_IDS]);
-    c.execute(&b).unwrap().check().unwrap();
+    c.subscribe_simulation(&[simulation::DEPARTED_IDS, simulation::ARRIVED_IDS])
+        .unwrap();
     // Bare stepping to 0.5 s: five steps in one round trip.
     let mut b = Batch::new();
     b.simulation_step(0.5);
@@ -499,18 +498,7 @@ fn commands_before_a_multi_step_take_effect() {
     assert!(matches!(replies.answers().last(), Some(Answer::Stepped)));
     assert!((c.simulation_time().unwrap() - 1.5).abs() < 1e-9);
     // Speed mode 0 and speed 0: stopped on the first of the five steps.
-    let speed = c
-        .execute(&{
-            let mut b = Batch::new();
-            b.get_vehicle(vehicle::SPEED, "v0");
-            b
-        })
-        .unwrap()
-        .value(0)
-        .unwrap()
-        .as_f64()
-        .unwrap();
-    assert_eq!(speed, 0.0);
+    assert_eq!(c.vehicle_speed("v0").unwrap(), 0.0);
 }
 
 const KILLED_CLIENT_CHILD: &str = "SIM_BRIDGE_KILLED_CLIENT_CHILD";
