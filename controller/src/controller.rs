@@ -270,7 +270,10 @@ pub struct ControllerConfig {
     pub v2v_timeout_ms: u32,
     /// V2V data older than this is forgotten, ms.
     pub v2v_forget_ms: u32,
-    /// Decisions per join before it is abandoned.
+    /// Decisions per join before it ends as a timeout: 100 (50 s) by default, which the
+    /// simulation environment reads too. A target 150 m behind at the lanes' speed
+    /// difference of 5.6 m/s needs 27 s just to come alongside; with 60 decisions a
+    /// quarter of the rule-based baseline's low-load attempts timed out that way.
     pub max_decisions: u16,
     /// Time allowed for the lane change, ms.
     pub lane_change_timeout_ms: u32,
@@ -300,7 +303,7 @@ impl ControllerConfig {
         sensor_timeout_ms: 300,
         v2v_timeout_ms: 500,
         v2v_forget_ms: 2000,
-        max_decisions: 120,
+        max_decisions: 100,
         lane_change_timeout_ms: 3000,
         max_fallback_ticks: 5,
         max_clock_skew_ms: 100,

@@ -24,6 +24,15 @@
 //! SUMO, fill that field with `u` (the `u` of `ccsa`, or what a member's V2V beacon
 //! announces), as a real platoon member's beacon would.
 //!
+//! Speed limiter ([`speed_limited_command`]): through the lag, a vehicle holding a
+//! positive acceleration keeps speeding up after the command drops to 0, so capping the
+//! command only when the limit is reached overshoots it. The lag has an exact invariant:
+//! the *settling speed* `s = v + τ a` (where the speed ends up if the command goes to 0
+//! now) moves by `u dt` per step, `s' = s + u dt`, whatever `a` is (from
+//! `a' = a + α (u - a)`, `v' = v + dt a'` and `(τ + dt) α = dt`). Keeping `s` at or below
+//! the limit keeps `v` there too (while `a >= 0`, `v <= s`; while `a < 0` the speed
+//! falls), so the limiter caps the command at `(v_max - s) / horizon`.
+//!
 //! The controller acceleration itself is not clamped before the lag (SUMO's `uMin`/`uMax`
 //! are unbounded by default); the limits apply in [`engine_lag`] and [`limit_command`].
 //! Nothing here panics: limits are applied with `max`/`min`, never `f32::clamp` (which
@@ -167,6 +176,37 @@ pub fn engine_lag(current: f32, commanded: f32, params: &LongitudinalParams) -> 
         .min(params.max_accel)
 }
 
+/// The speed the vehicle settles at when its command drops to 0 now: `v + τ a`, m/s
+/// (see the module docs).
+pub fn settling_speed(speed: f32, acceleration: f32, params: &LongitudinalParams) -> f32 {
+    speed + params.engine_tau * acceleration
+}
+
+/// The speed limiter: the command to hold for the next `horizon` s (one or more steps)
+/// instead of `requested`, so that the speed stays at or below `max_speed` then and
+/// afterwards. It is `requested` when that is safe, never more, and at least the vType's
+/// deceleration limit (a vehicle already above the limit brakes back towards it). A
+/// non-positive or non-finite `horizon` counts as one step.
+pub fn speed_limited_command(
+    speed: f32,
+    acceleration: f32,
+    requested: f32,
+    max_speed: f32,
+    horizon: f32,
+    params: &LongitudinalParams,
+) -> f32 {
+    let horizon = if horizon.is_finite() && horizon > 0.0 {
+        horizon
+    } else {
+        params.step
+    };
+    let headroom = max_speed - settling_speed(speed, acceleration, params);
+    requested
+        .min(headroom / horizon)
+        .max(-params.max_decel)
+        .min(params.max_accel)
+}
+
 /// Limits the change from `previous` to `requested` to `max_jerk * step`.
 pub fn limit_jerk(previous: f32, requested: f32, params: &LongitudinalParams) -> f32 {
     let max_change = params.max_jerk * params.step;
@@ -251,6 +291,58 @@ mod tests {
         close(engine_lag(0.0, 3.0, &P), 0.5);
         close(engine_lag(-3.0, -30.0, &P), -4.0);
         close(engine_lag(2.4, 3.0, &P), 2.5);
+    }
+
+    /// SUMO's engine: the command clamped to the vType limits, then the lag; speed >= 0.
+    fn sumo_step(v: f32, a: f32, u: f32) -> (f32, f32) {
+        let alpha = P.step / (P.engine_tau + P.step);
+        let u = u.max(-P.max_decel).min(P.max_accel);
+        let a = alpha * u + (1.0 - alpha) * a;
+        ((v + P.step * a).max(0.0), a)
+    }
+
+    #[test]
+    fn settling_speed_moves_by_the_command_only() {
+        // s' = s + u dt for any a: from v 20, a 1.8 with u -2 for one step:
+        // a' = (1/6)(-2) + (5/6)(1.8) = 1.1667, v' = 20.11667, s' = 20.11667 + 0.58333 = 20.7
+        // = (20 + 0.9) - 0.2.
+        let (v, a) = sumo_step(20.0, 1.8, -2.0);
+        close(v, 20.116_667);
+        close(settling_speed(v, a, &P), settling_speed(20.0, 1.8, &P) - 0.2);
+    }
+
+    #[test]
+    fn speed_limiter_holds_the_limit_through_the_lag() {
+        // +2 m/s² held from 25 m/s under a 27.78 m/s limit, re-planned every 5 steps (a
+        // decision interval) and every step: never above the limit, and it gets there.
+        for window in [1_u32, 5] {
+            let (mut v, mut a) = (25.0_f32, 0.0_f32);
+            let mut top = 0.0_f32;
+            for _ in 0..40 {
+                let u = speed_limited_command(v, a, 2.0, 27.78, window as f32 * P.step, &P);
+                for _ in 0..window {
+                    (v, a) = sumo_step(v, a, u);
+                    top = top.max(v);
+                }
+            }
+            assert!(top <= 27.78 + 1e-4, "window {window}: top speed {top}");
+            assert!(v > 27.7, "window {window}: ends at {v}");
+        }
+        // Without it the same command overshoots (the case it exists for).
+        let (mut v, mut a) = (25.0_f32, 0.0_f32);
+        for _ in 0..20 {
+            (v, a) = sumo_step(v, a, 2.0);
+        }
+        assert!(v > 27.78);
+        // Braking requests pass unchanged; far below the limit so do accelerations.
+        close(speed_limited_command(27.0, 0.5, -2.0, 27.78, 0.5, &P), -2.0);
+        close(speed_limited_command(10.0, 0.0, 2.0, 27.78, 0.5, &P), 2.0);
+        // Above the limit: brake back, within the vType's deceleration.
+        close(speed_limited_command(30.0, 0.0, 0.0, 27.78, 0.5, &P), -4.0);
+        // Headroom by hand: v 27, a 1 -> s 27.5; (27.78 - 27.5) / 0.5 = 0.56.
+        close(speed_limited_command(27.0, 1.0, 2.0, 27.78, 0.5, &P), 0.56);
+        // A bad horizon counts as one step: 0.28 / 0.1 = 2.8 -> requested 2.
+        close(speed_limited_command(27.0, 1.0, 2.0, 27.78, f32::NAN, &P), 2.0);
     }
 
     #[test]

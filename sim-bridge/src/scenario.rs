@@ -41,6 +41,16 @@
 //!   mixed-lane CAV cutting into the platoon lane (3 collisions in 300 s at (2000, 2000),
 //!   seen as SUMO warnings). The world switches every CAV to ACC/CACC at departure and
 //!   decides which mixed-lane CAVs may change lanes.
+//! - Mixed-lane CAVs are inserted with a safe gap: SUMO's CC model declares every insertion
+//!   speed safe (`MSCFModel_CC::insertionFollowSpeed` returns the speed itself), so with
+//!   `minGap` 0 SUMO put a CAV at the desired speed centimetres behind a slower vehicle,
+//!   and the engine lag made the rear-end collision certain (all background collisions
+//!   seen were such, within the first 50 m). The mixed-lane CAV type therefore has
+//!   `minGap` = [`CavParams::insertion_gap_m`] (15 m: a 8 m/s closing speed, a 20 m/s
+//!   HDV ahead of a 27.8 m/s CAV, costs 11 m under full braking through the 0.5 s lag),
+//!   which SUMO's insertion check does respect; the world sets each one back to the
+//!   SPEC's `minGap` 0 when it takes the vehicle over at departure. Platoons are inserted
+//!   at their spacing with `minGap` 0.
 //! - HDVs keep SUMO's default speed distribution for passenger cars (speed factor deviation
 //!   0.1 around the lane limit); CAVs have no deviation (their desired speed is set by CC).
 //! - HDV `sigma` (SPEC: IDM with imperfection 0.5) is written into the vType, but SUMO
@@ -202,6 +212,12 @@ pub struct CavParams {
     pub decel_mps2: f64,
     /// Top speed, m/s; above the platoon-lane limit so a member can close a gap.
     pub max_speed_mps: f64,
+    /// `minGap` of the mixed-lane CAV type, m: the least bumper-to-bumper gap SUMO
+    /// inserts such a CAV at. The world sets it back to `min_gap_m` at departure (see the
+    /// module docs on insertion).
+    pub insertion_gap_m: f64,
+    /// Engine lag time constant `tauEngine` of the CC model, s.
+    pub engine_tau_s: f64,
 }
 
 impl Default for CavParams {
@@ -212,6 +228,8 @@ impl Default for CavParams {
             accel_mps2: 2.5,
             decel_mps2: 4.0,
             max_speed_mps: 40.0,
+            insertion_gap_m: 15.0,
+            engine_tau_s: 0.5,
         }
     }
 }
@@ -390,6 +408,7 @@ impl ScenarioConfig {
             ("cav.accel_mps2", self.cav.accel_mps2),
             ("cav.decel_mps2", self.cav.decel_mps2),
             ("cav.max_speed_mps", self.cav.max_speed_mps),
+            ("cav.engine_tau_s", self.cav.engine_tau_s),
             ("platoons.spacing_m", self.platoons.spacing_m),
             ("platoons.min_headway_s", self.platoons.min_headway_s),
             ("demand_duration_s", self.demand_duration_s),
@@ -403,6 +422,7 @@ impl ScenarioConfig {
         let non_negative = [
             ("hdv.sigma", self.hdv.sigma),
             ("cav.min_gap_m", self.cav.min_gap_m),
+            ("cav.insertion_gap_m", self.cav.insertion_gap_m),
         ];
         for (field, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
@@ -752,18 +772,18 @@ fn vtypes_xml(config: &ScenarioConfig) -> String {
     // CC attributes: engine lag and the CACC gains of SPEC section 10 (SUMO's defaults,
     // written out so the files say what runs); lanesCount is mandatory for CC.
     let cc = format!(
-        "vClass=\"{CAV_CLASS}\" carFollowModel=\"CC\" length=\"{}\" minGap=\"{}\" accel=\"{}\" \
+        "vClass=\"{CAV_CLASS}\" carFollowModel=\"CC\" length=\"{}\" accel=\"{}\" \
          decel=\"{}\" maxSpeed=\"{}\" speedFactor=\"1\" speedDev=\"0\" lanesCount=\"2\" \
-         tauEngine=\"0.5\" omegaN=\"0.2\" xi=\"1\" c1=\"0.5\" ccAccel=\"1.5\" ccDecel=\"1.5\"",
-        cav.length_m, cav.min_gap_m, cav.accel_mps2, cav.decel_mps2, cav.max_speed_mps
+         tauEngine=\"{}\" omegaN=\"0.2\" xi=\"1\" c1=\"0.5\" ccAccel=\"1.5\" ccDecel=\"1.5\"",
+        cav.length_m, cav.accel_mps2, cav.decel_mps2, cav.max_speed_mps, cav.engine_tau_s
     );
     format!(
         "<additional>\n    <vType id=\"{HDV_TYPE}\" vClass=\"{HDV_CLASS}\" carFollowModel=\"IDM\" \
          sigma=\"{}\" length=\"{}\" accel=\"{}\" decel=\"{}\" color=\"0.6,0.6,0.6\"/>\n    \
-         <vType id=\"{MIXED_CAV_TYPE}\" {cc} color=\"0,0.6,1\"/>\n    \
-         <vType id=\"{PLATOON_CAV_TYPE}\" {cc} lcKeepRight=\"0\" lcSpeedGain=\"0\" color=\"0,0.8,0\"/>\n    \
+         <vType id=\"{MIXED_CAV_TYPE}\" {cc} minGap=\"{}\" color=\"0,0.6,1\"/>\n    \
+         <vType id=\"{PLATOON_CAV_TYPE}\" {cc} minGap=\"{}\" lcKeepRight=\"0\" lcSpeedGain=\"0\" color=\"0,0.8,0\"/>\n    \
          <route id=\"{ROUTE_ID}\" edges=\"{EDGE_ID}\"/>\n</additional>\n",
-        hdv.sigma, hdv.length_m, hdv.accel_mps2, hdv.decel_mps2
+        hdv.sigma, hdv.length_m, hdv.accel_mps2, hdv.decel_mps2, cav.insertion_gap_m, cav.min_gap_m
     )
 }
 

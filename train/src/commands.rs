@@ -4,7 +4,7 @@ use std::time::{Duration, Instant};
 
 use controller::policy::Policy;
 use controller::shield::{ShieldConfig, ShieldMode};
-use controller::{Action, Observation};
+use controller::{Action, ControllerConfig, Observation};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -195,9 +195,12 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         let config = EnvConfig {
             seed,
             loads: load,
-            shield: ShieldConfig {
-                mode: shield_mode(args.shield),
-                ..ShieldConfig::DEFAULT
+            controller: ControllerConfig {
+                shield: ShieldConfig {
+                    mode: shield_mode(args.shield),
+                    ..ShieldConfig::DEFAULT
+                },
+                ..ControllerConfig::DEFAULT
             },
             max_coarse_steps: args.coarse_steps,
             ..EnvConfig::default()

@@ -20,12 +20,16 @@
 //!   platoon; after an abandonment, timeout or lost target it cruises again.
 //! - A lane change that SUMO did not carry out within the interval counts as a lane-keeping
 //!   step at 0 m/s².
-//! - A timeout ends the event after [`EnvConfig::max_event_decision_steps`] decision steps,
-//!   100 (50 s) by default: a target 150 m behind at the lanes' speed difference of 5.6 m/s
-//!   needs 27 s just to come alongside, so 30 s would fail joins that are merely patient.
+//! - A timeout ends the event after the vehicle controller's own limit,
+//!   [`ControllerConfig::max_decisions`] of [`EnvConfig::controller`] (100 decisions, 50 s),
+//!   so the simulated join and the car give up at the same point.
 //! - An event still running when the episode is truncated is counted as
-//!   [`EventCounts::interrupted`], never given an outcome; the reward of a veto
-//!   (abandonment) or a fault is 0.
+//!   [`EventCounts::interrupted`], never given an outcome. A veto (abandonment) earns
+//!   [`RewardConfig::abandonment`] (the failure reward by default), a fault 0.
+//! - A simulator-fault step ([`Step::fault`]) is no transition: its observation is the one
+//!   from before the step (the simulator could not give another), it is neither terminal
+//!   nor a truncation to bootstrap from, and a learner must drop it. It still ends the
+//!   event ([`Outcome::Fault`]) and the episode (call [`Env::reset`]).
 //! - A veto ends the event at once, without simulated time; the next joiner is looked for
 //!   one decision interval later (the released joiner cruising meanwhile), never at the
 //!   same instant, where the same joiner and observation would simply be vetoed again.
@@ -56,11 +60,11 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use controller::shield::{Shield, ShieldConfig, ShieldMode, ShieldOutcome};
-use controller::{observe, Action, Observation, Perception};
+use controller::{observe, Action, ControllerConfig, Observation, Perception};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use sim_bridge::world::{JoinEnd, Landing, World, WorldConfig, WorldError};
 
-use crate::reward::{reward, RewardConfig, RewardTerms, StepKind};
+use crate::reward::{reward, JerkSource, RewardConfig, RewardTerms, StepKind};
 
 mod affinity;
 mod pool;
@@ -97,12 +101,12 @@ pub struct EnvConfig {
     pub decision_interval: u32,
     /// Decision steps per episode (SPEC: 1000); `None` never truncates.
     pub episode_decision_steps: Option<u32>,
-    /// Decision steps after which an event fails as a timeout.
-    pub max_event_decision_steps: u32,
     /// Simulation steps without any candidate joiner before giving up with an error.
     pub max_idle_steps: u32,
-    /// The safety shield (mode off by default).
-    pub shield: ShieldConfig,
+    /// The vehicle controller's configuration; the environment takes from it what the car
+    /// and the simulated join must share: the safety shield (`shield`; mode off by
+    /// default here) and the event's decision limit (`max_decisions`, a timeout after it).
+    pub controller: ControllerConfig,
     /// Reward switches.
     pub reward: RewardConfig,
     /// Prepare the next episode (scenario, SUMO start, warm-up) in the background while
@@ -126,11 +130,13 @@ impl Default for EnvConfig {
             warmup_steps: 1200,
             decision_interval: 5,
             episode_decision_steps: Some(1000),
-            max_event_decision_steps: 100,
             max_idle_steps: 36_000,
-            shield: ShieldConfig {
-                mode: ShieldMode::Off,
-                ..ShieldConfig::DEFAULT
+            controller: ControllerConfig {
+                shield: ShieldConfig {
+                    mode: ShieldMode::Off,
+                    ..ShieldConfig::DEFAULT
+                },
+                ..ControllerConfig::DEFAULT
             },
             reward: RewardConfig::default(),
             prefetch_episode: true,
@@ -226,6 +232,13 @@ pub struct EventCounts {
     pub decision_steps: u64,
     /// Decision steps on which the shield refused the requested action.
     pub shield_refusals: u64,
+    /// Commands SUMO refused in its answers (see `World::refused_commands`).
+    pub refused_commands: u64,
+    /// Error lines in SUMO's logs (see `World::sumo_error_lines`); counted when a world
+    /// closes (episode end, [`Env::close`]).
+    pub sumo_error_lines: u64,
+    /// The most the joiner's speed was seen above its limit, m/s (a maximum, not a sum).
+    pub joiner_overspeed_max_mps: f32,
     /// Episodes begun.
     pub episodes: u64,
     /// Sum of the join distances of the successes, m.
@@ -259,6 +272,9 @@ impl EventCounts {
         self.sumo_failures += o.sumo_failures;
         self.decision_steps += o.decision_steps;
         self.shield_refusals += o.shield_refusals;
+        self.refused_commands += o.refused_commands;
+        self.sumo_error_lines += o.sumo_error_lines;
+        self.joiner_overspeed_max_mps = self.joiner_overspeed_max_mps.max(o.joiner_overspeed_max_mps);
         self.episodes += o.episodes;
         self.join_distance_sum += o.join_distance_sum;
     }
@@ -338,8 +354,12 @@ pub struct Step {
     pub outcome: Option<Outcome>,
     /// The event ended (success, failure, collision, abandonment): do not bootstrap.
     pub terminated: bool,
-    /// The episode ended (decision-step budget or a fault): bootstrap, then [`Env::reset`].
+    /// The episode ended (decision-step budget or a fault): bootstrap (unless `fault`),
+    /// then [`Env::reset`].
     pub truncated: bool,
+    /// The simulator failed during the step: not a transition (see the module docs); the
+    /// observation is the stale one from before the step. Always with `truncated`.
+    pub fault: bool,
     /// Details.
     pub info: StepInfo,
 }
@@ -490,6 +510,8 @@ pub struct Env {
     closed_sumo_cpu: Duration,
     /// Collisions of others in worlds already closed.
     closed_other_collisions: u64,
+    /// Refused commands in worlds already closed.
+    closed_refused_commands: u64,
     /// The next episode, being prepared.
     prefetch: Option<Prefetch>,
     /// Round trips and world time of prefetched worlds before they were handed over.
@@ -511,9 +533,9 @@ impl Env {
     pub fn new(mut cfg: EnvConfig) -> Result<Env, EnvError> {
         let interval_s = (f64::from(cfg.decision_interval) * cfg.scenario.step_length_s) as f32;
         cfg.reward.decision_interval_s = interval_s;
-        cfg.shield.decision_interval = interval_s;
+        cfg.controller.shield.decision_interval = interval_s;
         Ok(Env {
-            shield: Shield::new(cfg.shield),
+            shield: Shield::new(cfg.controller.shield),
             loads: cfg.loads,
             cfg,
             schedule: None,
@@ -529,6 +551,7 @@ impl Env {
             closed_worlds: Default::default(),
             closed_sumo_cpu: Duration::ZERO,
             closed_other_collisions: 0,
+            closed_refused_commands: 0,
             prefetch: None,
             background_worlds: Default::default(),
         })
@@ -601,6 +624,16 @@ impl Env {
             self.closed_worlds.step_round_trips += t.step_round_trips;
             self.closed_other_collisions += world.other_collisions();
             self.counts.other_collisions = self.closed_other_collisions;
+            self.closed_refused_commands += world.refused_commands();
+            self.counts.refused_commands = self.closed_refused_commands;
+            self.counts.joiner_overspeed_max_mps = self
+                .counts
+                .joiner_overspeed_max_mps
+                .max(world.joiner_overspeed_max());
+            match world.sumo_error_lines() {
+                Some(n) => self.counts.sumo_error_lines += n,
+                None => tracing::debug!("SUMO's log could not be read"),
+            }
             // Dropping the world kills and reaps SUMO; a polite close is not worth the wait.
             drop(world);
         }
@@ -611,14 +644,29 @@ impl Env {
     pub fn reset(&mut self) -> Result<Observation, EnvError> {
         let started = Instant::now();
         let result = self.reset_inner();
-        self.sync_other_collisions();
+        self.sync_world_counts();
         self.timing.env += started.elapsed();
         result
     }
 
-    fn sync_other_collisions(&mut self) {
-        let live = self.world.as_ref().map_or(0, World::other_collisions);
-        self.counts.other_collisions = self.closed_other_collisions + live;
+    /// Brings the counters the live world keeps into [`Env::counters`].
+    fn sync_world_counts(&mut self) {
+        let world = self.world.as_ref();
+        self.counts.other_collisions =
+            self.closed_other_collisions + world.map_or(0, World::other_collisions);
+        self.counts.refused_commands =
+            self.closed_refused_commands + world.map_or(0, World::refused_commands);
+        if let Some(w) = world {
+            self.counts.joiner_overspeed_max_mps =
+                self.counts.joiner_overspeed_max_mps.max(w.joiner_overspeed_max());
+        }
+    }
+
+    /// Ends the running episode's SUMO (its log's error lines go into the counters); a
+    /// running event stays counted as running. The next [`Env::step`] needs a reset.
+    pub fn close(&mut self) {
+        self.close_world();
+        self.needs_reset = true;
     }
 
     fn reset_inner(&mut self) -> Result<Observation, EnvError> {
@@ -717,10 +765,14 @@ impl Env {
                     .perception()
                     .and_then(|p| observe(&p, &world.config().road).ok())
                 {
+                    let previous_acceleration = match self.cfg.reward.jerk_source {
+                        JerkSource::Commanded => 0.0,
+                        JerkSource::Realised => world.perception().map_or(0.0, |p| p.ego.acceleration),
+                    };
                     self.event = Some(Event {
                         id: self.next_event_id,
                         decision_steps: 0,
-                        previous_acceleration: 0.0,
+                        previous_acceleration,
                     });
                     self.next_event_id += 1;
                     self.counts.started += 1;
@@ -746,7 +798,7 @@ impl Env {
     pub fn step(&mut self, action: Action) -> Result<Step, EnvError> {
         let started = Instant::now();
         let result = self.step_inner(action);
-        self.sync_other_collisions();
+        self.sync_world_counts();
         self.timing.env += started.elapsed();
         result
     }
@@ -832,6 +884,7 @@ impl Env {
             outcome,
             terminated: outcome.is_some_and(|o| o != Outcome::Fault),
             truncated,
+            fault: outcome == Some(Outcome::Fault),
             info: StepInfo {
                 event: event.id,
                 event_decision_step: event.decision_steps,
@@ -857,7 +910,7 @@ impl Env {
         event: &mut Event,
     ) -> Result<(Option<Outcome>, StepKind, Option<Action>, bool), WorldError> {
         let interval = self.cfg.decision_interval;
-        let max_steps = self.cfg.max_event_decision_steps;
+        let max_steps = u32::from(self.cfg.controller.max_decisions);
         let Some(world) = self.world.as_mut() else {
             return Ok((Some(Outcome::Fault), StepKind::Neutral, None, false));
         };
@@ -869,7 +922,7 @@ impl Env {
             ShieldOutcome::Substituted(a, _) => (a, true),
             ShieldOutcome::Vetoed(_) => {
                 world.finish_join(JoinEnd::Released);
-                return Ok((Some(Outcome::Abandoned), StepKind::Neutral, None, true));
+                return Ok((Some(Outcome::Abandoned), StepKind::Abandoned, None, true));
             }
         };
         match applied.acceleration() {
@@ -962,7 +1015,10 @@ impl Env {
                 refused,
             ));
         };
-        let acceleration = applied.acceleration().unwrap_or(0.0);
+        let acceleration = match self.cfg.reward.jerk_source {
+            JerkSource::Commanded => applied.acceleration().unwrap_or(0.0),
+            JerkSource::Realised => after.ego.acceleration,
+        };
         let kind = StepKind::KeepLane {
             joiner: after.ego,
             predecessor_mixed: after.predecessor_mixed,

@@ -8,13 +8,47 @@
 //!
 //! Choices where the SPEC is silent:
 //! - A missing vehicle (no `lf`, no `pm`, ...) poses no risk: its TTC is infinite.
-//! - The previous acceleration of the jerk term starts at 0 m/s² in every event, so the
-//!   first step of an event can never exceed the 4 m/s³ threshold with the ±2 m/s² actions.
-//! - An abandoned attempt (shield veto) and a simulator fault earn 0: neither is the
-//!   agent's outcome in the formula.
+//! - Which acceleration the jerk term differences is a setting ([`JerkSource`]). The
+//!   default is the *commanded* one, the action's acceleration (the paper's
+//!   `(a_t - a_{t-1}) / 0.5 s` over the agent's choices): what the agent controls. The
+//!   *realised* one is the joiner's measured acceleration at the end of each decision
+//!   interval; through the CC model's 0.5 s engine lag it changes by at most about 60 % of
+//!   a command step within an interval (a -2 m/s² action after holding gave -0.33 to
+//!   -1.20 m/s² over the five steps), so with the ±2 m/s² actions it almost never
+//!   passes the 4 m/s³ threshold and the term all but vanishes.
+//! - The previous acceleration of the jerk term starts each event at 0 m/s² (commanded)
+//!   or at the joiner's measured acceleration when the event began (realised), so the
+//!   first commanded step of an event can never exceed the threshold.
+//! - An abandoned attempt (shield veto) earns [`RewardConfig::abandonment`], by default
+//!   the failure reward: a free abandonment would beat every lane-keeping step and teach
+//!   a veto-mode learner to provoke vetoes. A simulator fault earns 0 and is no
+//!   transition at all (the environment marks it).
 
 use controller::ttc::ttc_between;
 use controller::VehicleState;
+
+/// Which acceleration the jerk term `r_j` differences (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum JerkSource {
+    /// The action's acceleration (the agent's decision; the paper's reading).
+    #[default]
+    Commanded,
+    /// The joiner's measured acceleration at the end of the decision interval.
+    Realised,
+}
+
+impl JerkSource {
+    /// Both, in CLI order.
+    pub const ALL: [JerkSource; 2] = [JerkSource::Commanded, JerkSource::Realised];
+
+    /// The name used on the command line and in reports.
+    pub const fn name(self) -> &'static str {
+        match self {
+            JerkSource::Commanded => "commanded",
+            JerkSource::Realised => "realised",
+        }
+    }
+}
 
 /// Reward switches and constants (SPEC section 6 defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,6 +59,10 @@ pub struct RewardConfig {
     pub delay_penalty: bool,
     /// Decision interval in seconds, the denominator of the jerk.
     pub decision_interval_s: f32,
+    /// The acceleration the jerk term uses.
+    pub jerk_source: JerkSource,
+    /// Reward of an abandoned attempt (shield veto); default [`FAILURE_REWARD`].
+    pub abandonment: f32,
 }
 
 impl Default for RewardConfig {
@@ -33,6 +71,8 @@ impl Default for RewardConfig {
             ttc_penalty: true,
             delay_penalty: true,
             decision_interval_s: 0.5,
+            jerk_source: JerkSource::Commanded,
+            abandonment: FAILURE_REWARD,
         }
     }
 }
@@ -80,12 +120,16 @@ pub enum StepKind {
         predecessor_mixed: Option<VehicleState>,
         /// Its follower on the mixed lane, if any.
         follower_mixed: Option<VehicleState>,
-        /// The acceleration imposed in this step, m/s².
+        /// This step's acceleration for the jerk term (commanded or realised, as
+        /// [`RewardConfig::jerk_source`] says), m/s².
         acceleration: f32,
-        /// The acceleration imposed in the previous step of this event (0 at its start).
+        /// The same acceleration one decision step earlier (see the module docs for the
+        /// first step of an event).
         previous_acceleration: f32,
     },
-    /// The shield refused the action in veto mode, or the simulator failed: no reward.
+    /// The shield refused the action in veto mode: the attempt is abandoned.
+    Abandoned,
+    /// The simulator failed: no reward (and no transition).
     Neutral,
 }
 
@@ -106,6 +150,8 @@ pub struct RewardTerms {
     pub jerk: f32,
     /// `r_d`.
     pub delay: f32,
+    /// The abandonment reward (not a SPEC term: the paper leaves it at 0).
+    pub abandonment: f32,
 }
 
 impl RewardTerms {
@@ -118,6 +164,7 @@ impl RewardTerms {
             + self.collision
             + self.jerk
             + self.delay
+            + self.abandonment
     }
 }
 
@@ -178,6 +225,7 @@ pub fn reward(kind: &StepKind, cfg: &RewardConfig) -> RewardTerms {
                 terms.delay = DELAY_REWARD;
             }
         }
+        StepKind::Abandoned => terms.abandonment = cfg.abandonment,
         StepKind::Neutral => {}
     }
     terms
@@ -191,11 +239,15 @@ mod tests {
         ttc_penalty: true,
         delay_penalty: true,
         decision_interval_s: 0.5,
+        jerk_source: JerkSource::Commanded,
+        abandonment: FAILURE_REWARD,
     };
     const ALL_OFF: RewardConfig = RewardConfig {
         ttc_penalty: false,
         delay_penalty: false,
         decision_interval_s: 0.5,
+        jerk_source: JerkSource::Commanded,
+        abandonment: 0.0,
     };
 
     #[test]
@@ -261,6 +313,19 @@ mod tests {
         assert_eq!(reward(&StepKind::Collision, &ALL_ON).total(), -10_000.0);
         assert_eq!(reward(&StepKind::Collision, &ALL_OFF).total(), -10_000.0);
         assert_eq!(reward(&StepKind::Neutral, &ALL_ON).total(), 0.0);
+    }
+
+    #[test]
+    fn abandonment_costs_the_failure_reward_by_default_and_is_a_setting() {
+        let t = reward(&StepKind::Abandoned, &RewardConfig::default());
+        assert_eq!(t.abandonment, -50.0);
+        assert_eq!(t.total(), -50.0);
+        assert_eq!(reward(&StepKind::Abandoned, &ALL_OFF).total(), 0.0);
+        let cfg = RewardConfig {
+            abandonment: -7.5,
+            ..ALL_ON
+        };
+        assert_eq!(reward(&StepKind::Abandoned, &cfg).total(), -7.5);
     }
 
     fn keep(acc: f32, prev: f32, pm: Option<VehicleState>, fm: Option<VehicleState>) -> StepKind {

@@ -387,6 +387,16 @@ impl Batch {
         )
     }
 
+    /// Queues setMinGap (m): the vehicle's own minimum gap to its leader.
+    pub fn set_min_gap(&mut self, vehicle_id: &str, min_gap: f64) -> usize {
+        self.set(
+            cmd::SET_VEHICLE_VARIABLE,
+            vehicle::MIN_GAP,
+            vehicle_id,
+            Arg::Double(min_gap),
+        )
+    }
+
     /// Queues the speed mode bit set (0 = no safety checks at all; 31 = SUMO's default).
     pub fn set_speed_mode(&mut self, vehicle_id: &str, mode: i32) -> usize {
         self.set(

@@ -61,6 +61,9 @@ pub mod vehicle {
     pub const LENGTH: u8 = 0x44;
     /// Maximum acceleration of the vType in m/s^2 (double).
     pub const ACCEL: u8 = 0x46;
+    /// Minimum gap to the leader in m (double; setting it gives the vehicle its own
+    /// copy of its vType).
+    pub const MIN_GAP: u8 = 0x4c;
     /// Type id (string).
     pub const TYPE: u8 = 0x4f;
     /// Edge id (string).

@@ -3,7 +3,15 @@
 //!
 //! Vehicles live in slots (dense `u32` indices reused after a vehicle leaves), so the
 //! per-step code works with integers and touches the id map only for departures, arrivals
-//! and subscription results. Every operation that changes who follows whom returns the
+//! and subscription results.
+//!
+//! Slot identity: a [`Control`] names vehicles by slot, so a slot must not change hands
+//! while a control naming it may still be queued. A slot freed by [`Fleet::remove`] is
+//! therefore only *released*; it becomes reusable when the owner of the control queue
+//! calls [`Fleet::recycle_released`] after sending every queued control. Without this, a
+//! departure in the same step (or coarse window) as an arrival took the freed slot, and
+//! the controls queued for the vehicle that left (say `Control::Leader` for a member
+//! promoted just before it left too) reached the newcomer, an HDV among them. Every operation that changes who follows whom returns the
 //! [`Control`] changes the simulator must apply, in order; the SUMO side turns them into
 //! CC parameters.
 
@@ -46,6 +54,9 @@ pub struct Vehicle {
     /// Simulation step at which the world registered its departure (and queued its
     /// controller).
     pub departed: u64,
+    /// Simulation step at which a join attempt of this vehicle last ended with it released
+    /// back to cruising (the selection's cool-down counts from here).
+    pub released_at: Option<u64>,
 }
 
 /// A platoon on the platoon lane: members front to back, `members[0]` is the leader.
@@ -97,6 +108,9 @@ pub enum Control {
     ChangeToPlatoonLane(Slot),
     /// A CAV that just departed: no lane changes of its own (lane-change mode 0).
     NoLaneChanges(Slot),
+    /// A mixed-lane CAV that just departed: its `minGap` back to the driving value (it
+    /// was inserted with the larger insertion gap, see `scenario`).
+    DrivingMinGap(Slot),
 }
 
 /// Vehicles and platoons.
@@ -104,6 +118,8 @@ pub enum Control {
 pub struct Fleet {
     vehicles: Vec<Vehicle>,
     free: Vec<Slot>,
+    /// Slots of vehicles that left since the last [`Fleet::recycle_released`].
+    released: Vec<Slot>,
     by_id: HashMap<String, Slot>,
     /// Ordered by id (creation order), so iteration is deterministic.
     platoons: Vec<Platoon>,
@@ -133,6 +149,7 @@ impl Fleet {
             alive: true,
             stamp: None,
             departed: step,
+            released_at: None,
         };
         let slot = match self.free.pop() {
             Some(slot) => {
@@ -369,15 +386,22 @@ impl Fleet {
     }
 
     /// Forgets a vehicle that left the network (arrival or collision removal): it leaves
-    /// its platoon (see [`Fleet::leave_platoon`]) and its slot becomes free.
+    /// its platoon (see [`Fleet::leave_platoon`]) and its slot is released, reusable after
+    /// the next [`Fleet::recycle_released`] (see the module docs on slot identity).
     pub fn remove(&mut self, id: &str, controls: &mut Vec<Control>) -> Option<Slot> {
         let slot = self.by_id.remove(id)?;
         self.leave_platoon(slot, controls);
         if let Some(v) = self.vehicle_mut(slot) {
             v.alive = false;
         }
-        self.free.push(slot);
+        self.released.push(slot);
         Some(slot)
+    }
+
+    /// Makes the slots released since the last call reusable. Call it only when no queued
+    /// control can name them any more (right after the control queue was sent).
+    pub fn recycle_released(&mut self) {
+        self.free.append(&mut self.released);
     }
 }
 
@@ -496,10 +520,32 @@ mod tests {
         fleet.remove("platoon0.0", &mut c);
         assert!(fleet.platoon(pid).is_none());
         assert!(fleet.platoons().is_empty());
+        fleet.recycle_released();
         let again = fleet.insert("x", VehicleKind::Hdv, 4.0, 0);
         assert_eq!(again, s[0]);
         assert!(fleet.vehicle(again).unwrap().alive);
         assert_eq!(fleet.vehicle(again).unwrap().platoon, None);
+    }
+
+    #[test]
+    fn a_freed_slot_is_not_reused_before_the_controls_naming_it_are_sent() {
+        // The leader and then the promoted second member leave in one window; an HDV
+        // departs in the same window.
+        let (mut fleet, _, s) = fleet_with_platoon(3);
+        let mut c = Vec::new();
+        fleet.remove("platoon0.0", &mut c);
+        assert!(c.contains(&Control::Leader(s[1])));
+        fleet.remove("platoon0.1", &mut c);
+        let hdv = fleet.insert("hdv.7", VehicleKind::Hdv, 4.0, 1);
+        assert!(
+            !s.contains(&hdv),
+            "the newcomer must not take a slot a queued control names: {c:?}"
+        );
+        // After the queue is sent the slots are reused.
+        c.clear();
+        fleet.recycle_released();
+        let next = fleet.insert("hdv.8", VehicleKind::Hdv, 4.0, 2);
+        assert!(next == s[0] || next == s[1]);
     }
 
     #[test]

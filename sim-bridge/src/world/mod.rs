@@ -73,6 +73,7 @@ pub use select::{available, choose_join, nearest_on_lane, perceive, SelectionRul
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
+use controller::longitudinal::{speed_limited_command, LongitudinalParams};
 use controller::{Perception, RoadConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -111,6 +112,15 @@ pub struct WorldConfig {
     pub cav_length: f32,
     /// Length of an HDV, m.
     pub hdv_length: f32,
+    /// `minGap` of a CAV while driving, m (SPEC: 0); mixed-lane CAVs are inserted with a
+    /// larger one (see the scenario's insertion gap) and set to this at departure.
+    pub cav_min_gap: f64,
+    /// Top speed of a CAV (its vType `maxSpeed`), m/s: with the lane's limit, the joiner's
+    /// speed limiter keeps it under this.
+    pub cav_max_speed: f32,
+    /// Engine lag and vType limits of a CAV (the joiner's speed limiter plans through
+    /// them; see `controller::longitudinal`).
+    pub cav_longitudinal: LongitudinalParams,
     /// How long SUMO keeps trying a commanded lane change, s.
     pub lane_change_duration: f64,
     /// Radius of the joiner's context subscription, m: the vehicles the world sees
@@ -140,6 +150,7 @@ impl WorldConfig {
                 window_ahead: 5.0,
                 max_platoon_size: usize::from(s.platoons.max_size),
                 min_cruise_steps: (5.0 / s.step_length_s).round() as u64,
+                release_cooldown_steps: (10.0 / s.step_length_s).round() as u64,
             },
             platoon_speed: s.platoon_lane_speed_mps,
             member_desired_speed: s.platoon_lane_speed_mps + 20.0 / 3.6,
@@ -147,6 +158,15 @@ impl WorldConfig {
             cacc_spacing: s.platoons.spacing_m,
             cav_length: s.cav.length_m as f32,
             hdv_length: s.hdv.length_m as f32,
+            cav_min_gap: s.cav.min_gap_m,
+            cav_max_speed: s.cav.max_speed_mps as f32,
+            cav_longitudinal: LongitudinalParams {
+                engine_tau: s.cav.engine_tau_s as f32,
+                step: s.step_length_s as f32,
+                max_accel: s.cav.accel_mps2 as f32,
+                max_decel: s.cav.decel_mps2 as f32,
+                ..LongitudinalParams::DEFAULT
+            },
             lane_change_duration: 0.5,
             context_range: 300.0,
             max_coarse_steps: 5,
@@ -267,6 +287,14 @@ pub struct World {
     other_collisions_total: u64,
     /// SUMO's running collision count at the last step.
     collisions_counted: u64,
+    /// The acceleration the joiner's current action asks for (before the speed limiter).
+    joiner_order: Option<f32>,
+    /// The fixed acceleration last sent to the joiner (after the limiter).
+    joiner_sent: Option<f32>,
+    /// Commands SUMO answered with an error (see [`World::refused_commands`]).
+    refused_commands: u64,
+    /// The most the joiner's speed was seen above its limit, m/s.
+    joiner_overspeed_max: f32,
 }
 
 impl World {
@@ -310,6 +338,10 @@ impl World {
             scratch_joiner_id: String::new(),
             other_collisions_total: 0,
             collisions_counted: 0,
+            joiner_order: None,
+            joiner_sent: None,
+            refused_commands: 0,
+            joiner_overspeed_max: 0.0,
         };
         world.batch.subscribe(
             cmd::SUBSCRIBE_SIM_VARIABLE,
@@ -360,6 +392,33 @@ impl World {
     /// Where the time went.
     pub fn timing(&self) -> WorldTiming {
         self.timing
+    }
+
+    /// Commands SUMO refused (answered with an error) since the start, among those whose
+    /// answers it sends; each is also logged as a warning. SUMO does not answer the
+    /// commands of a multi-step window, so their refusals only show in its log
+    /// ([`World::sumo_error_lines`]).
+    pub fn refused_commands(&self) -> u64 {
+        self.refused_commands
+    }
+
+    /// The lines of SUMO's log (stdout and stderr) so far that report an error (they start
+    /// with `Error:`), e.g. a command for a vehicle SUMO does not know; `None` when the
+    /// log cannot be read.
+    pub fn sumo_error_lines(&self) -> Option<u64> {
+        let text = std::fs::read(self.client.log_path()?).ok()?;
+        let count = text
+            .split(|&b| b == b'\n')
+            .filter(|line| line.starts_with(b"Error:"))
+            .count();
+        Some(count as u64)
+    }
+
+    /// The most the joiner's speed was seen above its limit (the lower of its lane's speed
+    /// limit and its top speed) since the start, m/s; 0 when never above. Read on every
+    /// step the joiner's state arrives (every round trip during a join).
+    pub fn joiner_overspeed_max(&self) -> f32 {
+        self.joiner_overspeed_max
     }
 
     /// CPU time the SUMO process used so far (user + system), read from
@@ -465,6 +524,7 @@ impl World {
         // The collision list covers the last step only; in a coarse window the joiner
         // cannot reach the exit, so its removal means a collision.
         let coarse = steps > 1;
+        self.queue_joiner_command(steps);
         if coarse {
             // SUMO rounds the target to whole milliseconds.
             let target_time =
@@ -484,7 +544,8 @@ impl World {
         // everything else must have worked.
         for answer in replies.answers() {
             if let Answer::Failed(failed) = answer {
-                tracing::debug!(?failed, "command refused");
+                self.refused_commands += 1;
+                tracing::warn!(?failed, "SUMO refused a command");
             }
         }
 
@@ -597,11 +658,13 @@ impl World {
         self.scratch_joiner_id = joiner_id;
 
         if let Some(j) = self.join {
-            if let Some(state) = self.fleet.state(j.joiner) {
+            if let Some(state) = self.fleet.state(j.joiner).copied() {
                 self.report.joiner_on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
                 if self.report.joiner_on_platoon_lane {
                     self.lane_change_pending = false;
                 }
+                let over = state.speed - self.joiner_speed_limit(state.lane);
+                self.joiner_overspeed_max = self.joiner_overspeed_max.max(over);
             }
         }
         self.timing.steps += u64::from(steps);
@@ -621,6 +684,51 @@ impl World {
     fn queue_controls(&mut self) {
         for control in self.controls.drain(..) {
             queue_control(&mut self.batch, &self.fleet, &self.cfg, control);
+        }
+        // Nothing queued names a released slot any more (see `fleet` on slot identity).
+        self.fleet.recycle_released();
+    }
+
+    /// The joiner's speed limit on `lane`: the lane's limit, at most its top speed, m/s.
+    fn joiner_speed_limit(&self, lane: u8) -> f32 {
+        let road = &self.cfg.road;
+        let lane_limit = if lane == road.platoon_lane {
+            road.platoon_speed_limit
+        } else {
+            road.mixed_speed_limit
+        };
+        lane_limit.min(self.cfg.cav_max_speed)
+    }
+
+    /// The joiner's speed limiter, before each round trip of `steps` steps: the ordered
+    /// acceleration, capped so the speed stays under the limit through the engine lag
+    /// (`controller::longitudinal::speed_limited_command`), sent when it changed. SUMO's
+    /// own speed checks are off for the joiner (speed mode 0), and without this a held
+    /// +2 m/s² took it to 39 m/s on the 27.8 m/s lane.
+    fn queue_joiner_command(&mut self, steps: u32) {
+        let (Some(join), Some(order)) = (self.join, self.joiner_order) else {
+            return;
+        };
+        let Some(state) = self.fleet.state(join.joiner).copied() else {
+            return;
+        };
+        let horizon = steps as f32 * self.cfg.cav_longitudinal.step;
+        let command = speed_limited_command(
+            state.speed,
+            state.acceleration,
+            order,
+            self.joiner_speed_limit(state.lane),
+            horizon,
+            &self.cfg.cav_longitudinal,
+        );
+        if self.joiner_sent != Some(command) {
+            self.joiner_sent = Some(command);
+            queue_control(
+                &mut self.batch,
+                &self.fleet,
+                &self.cfg,
+                Control::FixedAcceleration(join.joiner, command),
+            );
         }
     }
 
@@ -657,8 +765,10 @@ impl World {
         // Queued controls (e.g. of this step's departures) go along.
         self.queue_controls();
         self.batch.set_speed_mode(&id, 0);
-        // ACC off: hold the speed until the first action.
+        // ACC off: hold the speed until the first action (the limiter takes it from here).
         cc(&mut self.batch, &id, "ccfa", "1:0");
+        self.joiner_order = Some(0.0);
+        self.joiner_sent = Some(0.0);
         self.batch.subscribe_context(
             cmd::SUBSCRIBE_VEHICLE_CONTEXT,
             &id,
@@ -780,19 +890,20 @@ impl World {
         )
     }
 
-    /// Imposes an acceleration on the joiner for the coming steps (actions 1-5).
+    /// Imposes an acceleration on the joiner for the coming steps (actions 1-5), through
+    /// the speed limiter: the joiner stays at or below the lower of its lane's limit and
+    /// its top speed (SUMO's checks are off for it), the way a vehicle's speed limiter
+    /// would hold it.
     pub fn accelerate_joiner(&mut self, acceleration: f32) {
-        if let Some(j) = self.join {
-            self.controls
-                .push(Control::FixedAcceleration(j.joiner, acceleration));
+        if self.join.is_some() {
+            self.joiner_order = Some(acceleration);
         }
     }
 
     /// Sends the joiner to the platoon lane now, keeping its speed (action 0).
     pub fn change_lane_joiner(&mut self) {
         if let Some(j) = self.join {
-            self.controls
-                .push(Control::FixedAcceleration(j.joiner, 0.0));
+            self.joiner_order = Some(0.0);
             self.controls.push(Control::ChangeToPlatoonLane(j.joiner));
             self.lane_change_pending = true;
         }
@@ -824,6 +935,8 @@ impl World {
             return;
         };
         self.lane_change_pending = false;
+        self.joiner_order = None;
+        self.joiner_sent = None;
         self.fleet.set_busy(j.platoon, false);
         let Some(state) = self.fleet.state(j.joiner).copied() else {
             return;
@@ -864,7 +977,12 @@ impl World {
                 self.fleet
                     .new_platoon(j.joiner, None, 0, &mut self.controls);
             }
-            _ => self.controls.push(Control::Cruise(j.joiner)),
+            _ => {
+                if let Some(v) = self.fleet.vehicle_mut(j.joiner) {
+                    v.released_at = Some(self.time_steps);
+                }
+                self.controls.push(Control::Cruise(j.joiner));
+            }
         }
     }
 
@@ -927,7 +1045,10 @@ fn on_departure(
                 }
             }
         }
-        None => controls.push(Control::Cruise(slot)),
+        None => {
+            controls.push(Control::DrivingMinGap(slot));
+            controls.push(Control::Cruise(slot));
+        }
     }
 }
 
@@ -975,6 +1096,11 @@ fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig, control: C
         Control::NoLaneChanges(s) => {
             if let Some(v) = id(s) {
                 batch.set_lane_change_mode(v, 0);
+            }
+        }
+        Control::DrivingMinGap(s) => {
+            if let Some(v) = id(s) {
+                batch.set_min_gap(v, cfg.cav_min_gap);
             }
         }
         Control::ChangeToPlatoonLane(s) => {

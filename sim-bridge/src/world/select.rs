@@ -27,6 +27,10 @@ pub struct SelectionRules {
     /// keeps apart, and taking such a vehicle over (speed mode 0) before its ACC has
     /// opened the gap can make a collision certain whatever the agent does.
     pub min_cruise_steps: u64,
+    /// A CAV released from a join attempt (abandonment, timeout, lost target) is a
+    /// candidate again only this many simulation steps later (100 = 10 s), so one vehicle
+    /// cannot make a string of attempts, e.g. of vetoed ones, in a row.
+    pub release_cooldown_steps: u64,
 }
 
 /// A platoon is available when it is complete (all members departed), no join or split is
@@ -63,6 +67,11 @@ pub fn choose_join(
             continue;
         }
         if fleet.snapshot().saturating_sub(v.departed) < rules.min_cruise_steps {
+            continue;
+        }
+        if v.released_at.is_some_and(|at| {
+            fleet.snapshot().saturating_sub(at) < rules.release_cooldown_steps
+        }) {
             continue;
         }
         let x = v.state.position;
@@ -189,6 +198,7 @@ mod tests {
         window_ahead: 5.0,
         max_platoon_size: 8,
         min_cruise_steps: 0,
+        release_cooldown_steps: 0,
     };
 
     fn put(fleet: &mut Fleet, id: &str, kind: VehicleKind, lane: u8, x: f32, v: f32) -> Slot {
@@ -241,6 +251,33 @@ mod tests {
         at(&mut f, 59);
         assert!(choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).is_none());
         at(&mut f, 60);
+        assert_eq!(
+            choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).map(|x| x.0),
+            Some(j)
+        );
+    }
+
+    #[test]
+    fn a_released_cav_is_a_candidate_again_only_after_the_cool_down() {
+        let rules = SelectionRules {
+            release_cooldown_steps: 100,
+            ..RULES
+        };
+        let (mut f, _, _, mut slots) = scene();
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 1100.0, 27.0);
+        slots.push(j);
+        f.vehicle_mut(j).unwrap().released_at = Some(200);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut cand, mut plat) = (Vec::new(), Vec::new());
+        let at = |f: &mut Fleet, step: u64| {
+            for &s in &slots {
+                f.vehicle_mut(s).unwrap().stamp = Some(step);
+            }
+            f.set_snapshot(step);
+        };
+        at(&mut f, 299);
+        assert!(choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).is_none());
+        at(&mut f, 300);
         assert_eq!(
             choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).map(|x| x.0),
             Some(j)

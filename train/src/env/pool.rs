@@ -168,6 +168,8 @@ fn run_one<A: Actor>(
             };
         }
     }
+    // Closing counts the last SUMO's log into the counters.
+    env.close();
     Ok(EnvRun {
         actor,
         counts: *env.counters(),
