@@ -138,9 +138,19 @@ fn tick(c: &mut Criterion) {
         Some(VehicleState::car(975.0, 35.0, 1)),
     );
     p.set(Role::FollowerMixed, Some(VehicleState::car(990.0, 33.0, 0)));
+    // Just behind the target: the landing neighbours pp and fp are the target and lf.
+    p.set(Role::PredecessorPlatoon, p.get(Role::Target).copied());
+    p.set(Role::FollowerPlatoon, p.get(Role::FollowingLeader).copied());
     let veto = Shield::new(ShieldConfig::DEFAULT);
     group.bench_function("shield_filter_ttc", |b| {
         b.iter(|| veto.filter(black_box(&p), black_box(Action::ChangeLane)))
+    });
+    let paper = Shield::new(ShieldConfig {
+        rules: RuleSet::PaperTtc,
+        ..ShieldConfig::DEFAULT
+    });
+    group.bench_function("shield_filter_paper_ttc", |b| {
+        b.iter(|| paper.filter(black_box(&p), black_box(Action::ChangeLane)))
     });
     let sub = Shield::new(substitute.shield);
     group.bench_function("shield_filter_substitute_both", |b| {

@@ -278,7 +278,8 @@ fn main() {
 
     // 3. A policy that insists on changing lane while the next platoon's leader closes
     //    fast on the platoon lane (16 m behind the joiner's rear, 9 m/s faster: TTC
-    //    1.8 s < 2 s). Veto mode abandons the join; substitute mode holds instead.
+    //    1.8 s < 2 s; it is the joiner's landing follower fp, which the default rules
+    //    check). Veto mode abandons the join; substitute mode holds instead.
     let fast_follower = |mode_title: &str, cfg: ControllerConfig| {
         let mut others = World::platoon(10, TARGET_PLATOON, 1015.0, 30.0, 3);
         others.push(Car {

@@ -1015,6 +1015,12 @@ mod tests {
             }
         }
 
+        /// Moves the next platoon's leader (id 20), which is also the sensed `fp`.
+        fn set_following_leader(&mut self, state: VehicleState) {
+            self.beacons[3].1 = state;
+            self.sensors[3] = Some(state);
+        }
+
         fn feed<P: Policy>(&self, c: &mut Controller<P>, t: Millis) {
             c.receive(Message::EgoState {
                 time_ms: t,
@@ -1132,7 +1138,8 @@ mod tests {
     fn veto_abandons_and_substitute_replaces() {
         let mut scene = Scene::new();
         // Following leader 16 m behind the joiner's rear closing at 9 m/s: TTC 1.78 s.
-        scene.beacons[3].1 = VehicleState::car(980.0, 39.0, 1);
+        // It is also the joiner's landing follower fp, which the default rules check.
+        scene.set_following_leader(VehicleState::car(980.0, 39.0, 1));
         let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::ChangeLane));
         scene.feed(&mut c, 0);
         request_join(&mut c, 0);
@@ -1144,7 +1151,7 @@ mod tests {
         };
         assert_eq!(
             (v.rule, v.vehicle),
-            (Rule::LaneChangeTtc, Some(Role::FollowingLeader))
+            (Rule::LaneChangeTtc, Some(Role::FollowerPlatoon))
         );
         scene.feed(&mut c, 100);
         assert_eq!(c.tick(100).state, JoinState::Cruising);
@@ -1394,14 +1401,14 @@ mod tests {
         assert_eq!(c.tick(0).state, JoinState::ChangingLane);
         scene.feed(&mut c, 100);
         assert_eq!(c.tick(100).lane_change, Some(1));
-        // The ego is still on lane 0 when the next platoon's leader speeds up.
-        scene.beacons[3].1 = VehicleState::car(980.0, 39.0, 1);
+        // The ego is still on lane 0 when the next platoon's leader (fp) speeds up.
+        scene.set_following_leader(VehicleState::car(980.0, 39.0, 1));
         scene.feed(&mut c, 200);
         let cmd = c.tick(200);
         assert_eq!((cmd.state, cmd.lane_change), (JoinState::Abandoned, None));
         assert!(matches!(
             cmd.reason,
-            Reason::Abandoned(AbandonCause::ShieldVeto(v)) if v.vehicle == Some(Role::FollowingLeader)
+            Reason::Abandoned(AbandonCause::ShieldVeto(v)) if v.vehicle == Some(Role::FollowerPlatoon)
         ));
     }
 

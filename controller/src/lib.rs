@@ -13,8 +13,9 @@
 //! - [`policy`]: the [`Policy`] trait that the MLP and the rule-based baseline implement.
 //! - [`mlp`]: the 15-32-64-64-32-6 policy network [`Mlp`] in static arrays.
 //! - [`blob`]: the versioned, CRC-checked flash blob that carries a trained [`Mlp`].
-//! - [`shield`]: the safety [`Shield`] (the paper's TTC rules, RSS safe distance; off,
-//!   veto or substitute).
+//! - [`shield`]: the safety [`Shield`] (TTC rules on the lane change's landing
+//!   neighbours by default, the paper's TTC rules, RSS safe distance; off, veto or
+//!   substitute).
 //! - [`longitudinal`]: CC, ACC, CACC, engine lag and jerk limit, SUMO's CC-model equations.
 //! - [`baseline`]: the rule-based [`Baseline`] policy.
 //! - [`messages`] and [`controller`]: the timestamped inputs and the run-time
@@ -60,4 +61,4 @@ pub use mlp::{Mlp, Normalisation};
 pub use observation::{observe, Observation, ObservationError, OBSERVATION_LEN};
 pub use perception::{Perception, RoadConfig, Role, VehicleState};
 pub use policy::{Decision, Policy};
-pub use shield::{Shield, ShieldConfig, ShieldMode, ShieldOutcome};
+pub use shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};

@@ -1,19 +1,30 @@
 //! The safety shield: checks an action against the current perception before it is
 //! applied (SPEC section 7), and in substitute mode picks a safer action instead.
 //!
-//! Two rule sets, selectable alone or together ([`RuleSet`]):
+//! Four rule sets ([`RuleSet`]), TTC with [`crate::ttc`]'s SUMO definition (the one TTC
+//! of the project) and RSS:
 //!
-//! - **TTC** (the paper's rules, with [`crate::ttc`]'s SUMO definition):
+//! - **[`RuleSet::Ttc`]** (the default): the TTC rules on the vehicles that will
+//!   actually be around the joiner after a lane change:
 //!   - lane change (action 0): the joiner is projected onto the platoon lane; both
-//!     bumper-to-bumper gaps to `target` and to `lf` must be positive, and
-//!     `min(TTC(e, lf), TTC(e, target)) >= 2 s`;
+//!     bumper-to-bumper gaps to its landing neighbours `pp` and `fp` must be positive,
+//!     and `min(TTC(e, pp), TTC(e, fp)) >= 2 s`;
 //!   - keep lane (actions 1..5): `min(TTC(e, fm), TTC(e, pm)) >= 1 s`.
-//! - **RSS** (Shalev-Shwartz et al. 2017, longitudinal safe distance): for each pair the
-//!   gap from the rear car's front to the front car's rear must be at least
+//! - **[`RuleSet::PaperTtc`]** (the paper's rules, kept to reproduce it): the same
+//!   keep-lane rule, but the lane change is checked against `target` and `lf`. Those are
+//!   the joiner's landing neighbours only when it changes lanes just behind the target
+//!   with nothing between the target and `lf`. A lane change anywhere else lands in
+//!   front of a platoon-lane vehicle (`fp`) this rule never looks at, and a policy that
+//!   changes lanes anywhere (a random one, early in training) is rear-ended by it. Where
+//!   the paper's rule is right, `pp` is the target and `fp` is `lf`, so the default
+//!   checks the same pair there.
+//! - **[`RuleSet::Rss`]** (Shalev-Shwartz et al. 2017, longitudinal safe distance): for
+//!   each pair the gap from the rear car's front to the front car's rear must be at least
 //!   `d_min = v_r ρ + ½ a_max ρ² + (v_r + ρ a_max)² / (2 b_min) - v_f² / (2 b_max)`,
-//!   clamped at 0. The lane-change rule checks the joiner against `target`, `lf` and
-//!   (stronger than the paper) the platoon-lane neighbours `pp` and `fp`; the
-//!   keep-lane rule checks it against `pm` and `fm`.
+//!   clamped at 0. The lane-change rule checks the joiner against `target`, `lf`, `pp`
+//!   and `fp`; the keep-lane rule checks it against `pm` and `fm`.
+//! - **[`RuleSet::Both`]**: [`RuleSet::Ttc`] and [`RuleSet::Rss`]; an action must pass
+//!   every rule of both.
 //!
 //! A missing vehicle passes every rule. Non-finite data fails (TTC gives 0 s for it,
 //! and a NaN comparison never passes); a non-finite joiner state fails with
@@ -24,7 +35,9 @@
 //! - The rules look at the state **now**, as the paper does. Every lane-keeping action
 //!   therefore gets the same verdict, so substitution needs a look-ahead: each
 //!   lane-keeping candidate is checked again on the state predicted at the end of the
-//!   decision interval (everyone at constant acceleration, speeds not below 0).
+//!   decision interval (everyone at constant acceleration, speeds not below 0). Only
+//!   keep-lane rules take part, and those are the same in [`RuleSet::Ttc`] and
+//!   [`RuleSet::PaperTtc`].
 //! - **Substitute** = among the five lane-keeping actions, the one whose acceleration is
 //!   closest to the requested one (0 m/s² for a refused lane change; ties go to the
 //!   lower acceleration) that passes the predicted check. When none passes, the one with
@@ -47,30 +60,198 @@ pub enum ShieldMode {
     Substitute,
 }
 
-/// Which rules the shield applies.
+impl ShieldMode {
+    /// All modes, in declaration order.
+    pub const ALL: [ShieldMode; 3] = [ShieldMode::Off, ShieldMode::Veto, ShieldMode::Substitute];
+
+    /// The command-line spelling: `"off"`, `"veto"` or `"substitute"` (what
+    /// [`str::parse`] accepts).
+    pub const fn name(self) -> &'static str {
+        match self {
+            ShieldMode::Off => "off",
+            ShieldMode::Veto => "veto",
+            ShieldMode::Substitute => "substitute",
+        }
+    }
+}
+
+impl core::fmt::Display for ShieldMode {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl core::str::FromStr for ShieldMode {
+    type Err = ParseNameError;
+
+    /// Parses a [`ShieldMode::name`] (exact, case-sensitive).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ShieldMode::ALL
+            .into_iter()
+            .find(|mode| mode.name() == s)
+            .ok_or_else(|| ParseNameError::new(NameKind::ShieldMode, s))
+    }
+}
+
+/// Which rules the shield applies (see the module docs for each set).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum RuleSet {
-    /// The paper's TTC rules only.
+    /// The paper's TTC rules: a lane change is checked against `target` and `lf`, lane
+    /// keeping against `pm` and `fm`. Kept to reproduce the paper.
+    PaperTtc,
+    /// The default TTC rules: a lane change is checked against the landing neighbours
+    /// `pp` and `fp`, lane keeping against `pm` and `fm` (as in [`RuleSet::PaperTtc`]).
     Ttc,
-    /// The RSS safe-distance rules only.
+    /// The RSS safe-distance rules only (lane change: `target`, `lf`, `pp`, `fp`; lane
+    /// keeping: `pm`, `fm`).
     Rss,
-    /// Both; an action must pass every rule.
+    /// [`RuleSet::Ttc`] and [`RuleSet::Rss`]; an action must pass every rule.
     Both,
 }
 
 impl RuleSet {
-    const fn uses_ttc(self) -> bool {
-        matches!(self, RuleSet::Ttc | RuleSet::Both)
+    /// All rule sets, in declaration order.
+    pub const ALL: [RuleSet; 4] = [RuleSet::PaperTtc, RuleSet::Ttc, RuleSet::Rss, RuleSet::Both];
+
+    /// The command-line spelling: `"paper-ttc"`, `"ttc"`, `"rss"` or `"both"` (what
+    /// [`str::parse`] accepts).
+    pub const fn name(self) -> &'static str {
+        match self {
+            RuleSet::PaperTtc => "paper-ttc",
+            RuleSet::Ttc => "ttc",
+            RuleSet::Rss => "rss",
+            RuleSet::Both => "both",
+        }
     }
+
+    /// The vehicles of the TTC lane-change rule (none when the set has no TTC rules).
+    const fn lane_change_ttc_roles(self) -> &'static [Role] {
+        match self {
+            RuleSet::PaperTtc => &[Role::FollowingLeader, Role::Target],
+            RuleSet::Ttc | RuleSet::Both => &[Role::FollowerPlatoon, Role::PredecessorPlatoon],
+            RuleSet::Rss => &[],
+        }
+    }
+
+    /// Whether the TTC keep-lane rule applies (the same in every set with TTC rules).
+    const fn uses_ttc(self) -> bool {
+        matches!(self, RuleSet::PaperTtc | RuleSet::Ttc | RuleSet::Both)
+    }
+
     const fn uses_rss(self) -> bool {
         matches!(self, RuleSet::Rss | RuleSet::Both)
     }
 }
 
+impl core::fmt::Display for RuleSet {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl core::str::FromStr for RuleSet {
+    type Err = ParseNameError;
+
+    /// Parses a [`RuleSet::name`] (exact, case-sensitive).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        RuleSet::ALL
+            .into_iter()
+            .find(|rules| rules.name() == s)
+            .ok_or_else(|| ParseNameError::new(NameKind::RuleSet, s))
+    }
+}
+
+/// How many bytes of a refused name a [`ParseNameError`] keeps (longer ones are cut at a
+/// character boundary and shown with `...`).
+const SHOWN_NAME_LEN: usize = 32;
+
+/// What a [`ParseNameError`] failed to parse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum NameKind {
+    ShieldMode,
+    RuleSet,
+}
+
+/// A string that is not the name of a [`ShieldMode`] or [`RuleSet`]. Its message names
+/// the refused value (its first 32 bytes) and lists the accepted ones.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct ParseNameError {
+    kind: NameKind,
+    value: heapless::String<SHOWN_NAME_LEN>,
+    truncated: bool,
+}
+
+impl ParseNameError {
+    fn new(kind: NameKind, value: &str) -> Self {
+        let mut shown = heapless::String::new();
+        let mut truncated = false;
+        for c in value.chars() {
+            if shown.push(c).is_err() {
+                truncated = true;
+                break;
+            }
+        }
+        ParseNameError {
+            kind,
+            value: shown,
+            truncated,
+        }
+    }
+
+    /// The refused value, cut to its first 32 bytes (at a character boundary).
+    pub fn value(&self) -> &str {
+        self.value.as_str()
+    }
+
+    /// The names that would have been accepted.
+    pub fn accepted(&self) -> &'static [&'static str] {
+        match self.kind {
+            NameKind::ShieldMode => &SHIELD_MODE_NAMES,
+            NameKind::RuleSet => &RULE_SET_NAMES,
+        }
+    }
+}
+
+const SHIELD_MODE_NAMES: [&str; 3] = [
+    ShieldMode::Off.name(),
+    ShieldMode::Veto.name(),
+    ShieldMode::Substitute.name(),
+];
+
+const RULE_SET_NAMES: [&str; 4] = [
+    RuleSet::PaperTtc.name(),
+    RuleSet::Ttc.name(),
+    RuleSet::Rss.name(),
+    RuleSet::Both.name(),
+];
+
+impl core::fmt::Display for ParseNameError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let what = match self.kind {
+            NameKind::ShieldMode => "shield mode",
+            NameKind::RuleSet => "shield rule set",
+        };
+        let ellipsis = if self.truncated { "..." } else { "" };
+        write!(f, "unknown {what} \"{}{ellipsis}\" (expected ", self.value)?;
+        for (i, name) in self.accepted().iter().enumerate() {
+            let separator = match i {
+                0 => "",
+                _ => ", ",
+            };
+            write!(f, "{separator}\"{name}\"")?;
+        }
+        f.write_str(")")
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ParseNameError {}
+
 /// TTC thresholds, s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TtcThresholds {
-    /// Minimum TTC to `target` and `lf` before a lane change (SPEC: 2 s).
+    /// Minimum TTC to the lane-change rule's vehicles before a lane change (`pp` and
+    /// `fp`; `target` and `lf` with [`RuleSet::PaperTtc`]) (SPEC: 2 s).
     pub lane_change: f32,
     /// Minimum TTC to `pm` and `fm` before a lane-keeping action (SPEC: 1 s).
     pub keep_lane: f32,
@@ -124,7 +305,8 @@ pub struct ShieldConfig {
 }
 
 impl ShieldConfig {
-    /// The paper's shield: veto mode, TTC rules, SPEC thresholds.
+    /// Veto mode, the landing-neighbour TTC rules ([`RuleSet::Ttc`]), SPEC thresholds.
+    /// The paper's shield is this with [`RuleSet::PaperTtc`].
     pub const DEFAULT: ShieldConfig = ShieldConfig {
         mode: ShieldMode::Veto,
         rules: RuleSet::Ttc,
@@ -350,33 +532,32 @@ impl Shield {
             }
         } else {
             // Project the joiner onto the platoon lane: TTC and gaps use positions only.
-            if rules.uses_ttc() {
-                for role in [Role::FollowingLeader, Role::Target] {
-                    let Some(other) = perception.get(role) else {
-                        continue;
-                    };
-                    let gap = Verdict {
-                        rule: Rule::LaneChangeGap,
-                        vehicle: Some(role),
-                        measured: gap_between(ego, other),
-                        required: 0.0,
-                    };
-                    // "Positive" is strict: a zero gap fails.
-                    let passed = gap.measured > 0.0;
-                    record(gap, passed, if passed { f32::INFINITY } else { 0.0 });
-                }
-                for role in [Role::FollowingLeader, Role::Target] {
-                    let Some(other) = perception.get(role) else {
-                        continue;
-                    };
-                    let (v, passed, m) = threshold(Verdict {
-                        rule: Rule::LaneChangeTtc,
-                        vehicle: Some(role),
-                        measured: ttc_between(ego, other),
-                        required: self.config.ttc.lane_change,
-                    });
-                    record(v, passed, m);
-                }
+            let ttc_roles = rules.lane_change_ttc_roles();
+            for &role in ttc_roles {
+                let Some(other) = perception.get(role) else {
+                    continue;
+                };
+                let gap = Verdict {
+                    rule: Rule::LaneChangeGap,
+                    vehicle: Some(role),
+                    measured: gap_between(ego, other),
+                    required: 0.0,
+                };
+                // "Positive" is strict: a zero gap fails.
+                let passed = gap.measured > 0.0;
+                record(gap, passed, if passed { f32::INFINITY } else { 0.0 });
+            }
+            for &role in ttc_roles {
+                let Some(other) = perception.get(role) else {
+                    continue;
+                };
+                let (v, passed, m) = threshold(Verdict {
+                    rule: Rule::LaneChangeTtc,
+                    vehicle: Some(role),
+                    measured: ttc_between(ego, other),
+                    required: self.config.ttc.lane_change,
+                });
+                record(v, passed, m);
             }
             if rules.uses_rss() {
                 for role in [
@@ -526,6 +707,7 @@ fn predict(perception: &Perception, ego_accel: f32, horizon: f32) -> Perception 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use core::fmt::Write;
 
     fn shield(mode: ShieldMode, rules: RuleSet) -> Shield {
         Shield::new(ShieldConfig {
@@ -535,13 +717,26 @@ mod tests {
         })
     }
 
+    /// The `Display` text of `value`, in a fixed buffer (no allocation in this crate).
+    fn text(value: &dyn core::fmt::Display) -> heapless::String<256> {
+        let mut out = heapless::String::new();
+        write!(out, "{value}").unwrap();
+        out
+    }
+
     #[test]
     fn lane_change_into_a_safe_gap_is_allowed() {
         let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
-        p.target = Some(VehicleState::car(1015.0, 30.0, 1)); // gap 11 m, not closing
-        p.following_leader = Some(VehicleState::car(960.0, 31.0, 1)); // gap 36 m, closing 1 m/s: 36 s
-        let s = shield(ShieldMode::Veto, RuleSet::Ttc);
-        assert_eq!(s.filter(&p, Action::ChangeLane), ShieldOutcome::Allowed);
+        // target: gap 11 m, not closing; lf: gap 36 m, closing 1 m/s: 36 s.
+        p.target = Some(VehicleState::car(1015.0, 30.0, 1));
+        p.following_leader = Some(VehicleState::car(960.0, 31.0, 1));
+        // Just behind the target: the landing neighbours are the target and lf.
+        p.predecessor_platoon = p.target;
+        p.follower_platoon = p.following_leader;
+        for rules in [RuleSet::PaperTtc, RuleSet::Ttc] {
+            let s = shield(ShieldMode::Veto, rules);
+            assert_eq!(s.filter(&p, Action::ChangeLane), ShieldOutcome::Allowed);
+        }
     }
 
     #[test]
@@ -550,7 +745,7 @@ mod tests {
         p.target = Some(VehicleState::car(1015.0, 30.0, 1));
         // gap = 1000 - 4 - 980 = 16 m, closing at 33 - 27 = 6 m/s: TTC 2.667 s (passes);
         p.following_leader = Some(VehicleState::car(980.0, 33.0, 1));
-        let s = shield(ShieldMode::Veto, RuleSet::Ttc);
+        let s = shield(ShieldMode::Veto, RuleSet::PaperTtc);
         assert_eq!(s.check(&p, Action::ChangeLane), Ok(()));
         // ... at 36 m/s: 16 / 9 = 1.778 s < 2 s.
         p.following_leader = Some(VehicleState::car(980.0, 36.0, 1));
@@ -566,13 +761,114 @@ mod tests {
     }
 
     #[test]
-    fn overlapping_target_fails_the_gap_rule_first() {
+    fn overlapping_target_fails_the_paper_gap_rule_first() {
         let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
         p.target = Some(VehicleState::car(1003.0, 30.0, 1)); // its rear at 999: overlap
-        let v = Shield::default().check(&p, Action::ChangeLane).unwrap_err();
+        let v = shield(ShieldMode::Veto, RuleSet::PaperTtc)
+            .check(&p, Action::ChangeLane)
+            .unwrap_err();
         assert_eq!(v.rule, Rule::LaneChangeGap);
         assert_eq!(v.vehicle, Some(Role::Target));
         assert_eq!(v.measured, -1.0);
+    }
+
+    #[test]
+    fn the_default_is_veto_with_the_landing_neighbour_ttc_rules() {
+        assert_eq!(ShieldConfig::DEFAULT.mode, ShieldMode::Veto);
+        assert_eq!(ShieldConfig::DEFAULT.rules, RuleSet::Ttc);
+        assert_eq!(ShieldConfig::DEFAULT.ttc, TtcThresholds::DEFAULT);
+        assert_eq!(Shield::default().config, ShieldConfig::DEFAULT);
+    }
+
+    #[test]
+    fn closing_platoon_follower_is_refused_by_ttc_but_not_by_the_paper_rules() {
+        // The joiner changes lanes well ahead of the target's following platoon, right in
+        // front of a platoon-lane car.
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        // Target 11 m ahead at equal speed (TTC infinite), lf 46 m behind the joiner's rear
+        // (1000 - 4 - 950) at equal speed (infinite): no conflict for the paper's rule.
+        p.target = Some(VehicleState::car(1015.0, 30.0, 1));
+        p.following_leader = Some(VehicleState::car(950.0, 30.0, 1));
+        p.predecessor_platoon = p.target;
+        // fp: front at 993, gap 1000 - 4 - 993 = 3 m, closing 36 - 30 = 6 m/s: 0.5 s.
+        p.follower_platoon = Some(VehicleState::car(993.0, 36.0, 1));
+        assert_eq!(
+            shield(ShieldMode::Veto, RuleSet::PaperTtc).filter(&p, Action::ChangeLane),
+            ShieldOutcome::Allowed
+        );
+        let expected = Verdict {
+            rule: Rule::LaneChangeTtc,
+            vehicle: Some(Role::FollowerPlatoon),
+            measured: 0.5,
+            required: 2.0,
+        };
+        assert_eq!(
+            shield(ShieldMode::Veto, RuleSet::Ttc).filter(&p, Action::ChangeLane),
+            ShieldOutcome::Vetoed(expected)
+        );
+        assert_eq!(
+            Shield::default().check(&p, Action::ChangeLane),
+            Err(expected)
+        );
+        assert_eq!(text(&expected), "lane-change TTC to fp: 0.50 s < 2.00 s");
+        // Both: the TTC rules come first.
+        assert_eq!(
+            shield(ShieldMode::Veto, RuleSet::Both).check(&p, Action::ChangeLane),
+            Err(expected)
+        );
+    }
+
+    #[test]
+    fn overlapping_platoon_predecessor_fails_the_gap_rule() {
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        // A target far ahead (gap 36 m, equal speed): the paper's rule sees no conflict.
+        p.target = Some(VehicleState::car(1040.0, 30.0, 1));
+        // pp: rear at 1003 - 4 = 999, one metre behind the joiner's front: gap -1 m.
+        p.predecessor_platoon = Some(VehicleState::car(1003.0, 30.0, 1));
+        p.follower_platoon = Some(VehicleState::car(900.0, 30.0, 1)); // 96 m, not closing
+        assert_eq!(
+            shield(ShieldMode::Veto, RuleSet::PaperTtc).check(&p, Action::ChangeLane),
+            Ok(())
+        );
+        let v = Shield::default().check(&p, Action::ChangeLane).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle, v.measured, v.required),
+            (
+                Rule::LaneChangeGap,
+                Some(Role::PredecessorPlatoon),
+                -1.0,
+                0.0
+            )
+        );
+        // Touching (gap exactly 0) fails too: "positive" is strict.
+        p.predecessor_platoon = Some(VehicleState::car(1004.0, 30.0, 1));
+        let v = Shield::default().check(&p, Action::ChangeLane).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle, v.measured),
+            (Rule::LaneChangeGap, Some(Role::PredecessorPlatoon), 0.0)
+        );
+    }
+
+    #[test]
+    fn lane_change_with_distant_landing_neighbours_passes_ttc() {
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        // pp: gap 1040 - 4 - 1000 = 36 m, 1 m/s slower: 36 s.
+        p.predecessor_platoon = Some(VehicleState::car(1040.0, 29.0, 1));
+        // fp: gap 1000 - 4 - 950 = 46 m, closing 1 m/s: 46 s.
+        p.follower_platoon = Some(VehicleState::car(950.0, 31.0, 1));
+        let s = shield(ShieldMode::Veto, RuleSet::Ttc);
+        assert_eq!(s.filter(&p, Action::ChangeLane), ShieldOutcome::Allowed);
+        // The threshold is the configured one: 36 s passes 30 s, fails 40 s.
+        let mut strict = s;
+        strict.config.ttc.lane_change = 30.0;
+        assert_eq!(strict.check(&p, Action::ChangeLane), Ok(()));
+        strict.config.ttc.lane_change = 40.0;
+        let v = strict.check(&p, Action::ChangeLane).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle),
+            (Rule::LaneChangeTtc, Some(Role::PredecessorPlatoon))
+        );
+        assert!((v.measured - 36.0).abs() < 1e-4);
     }
 
     #[test]
@@ -580,28 +876,34 @@ mod tests {
         let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
         // fm: gap 1000 - 4 - 990 = 6 m, closing 5 m/s: 1.2 s.
         p.follower_mixed = Some(VehicleState::car(990.0, 35.0, 0));
-        let mut s = shield(ShieldMode::Veto, RuleSet::Ttc);
-        assert_eq!(s.check(&p, Action::Hold), Ok(()));
-        s.config.ttc.keep_lane = 1.5;
-        let v = s.check(&p, Action::Hold).unwrap_err();
-        assert_eq!(
-            (v.rule, v.vehicle),
-            (Rule::KeepLaneTtc, Some(Role::FollowerMixed))
-        );
-        assert!((v.measured - 1.2).abs() < 1e-5);
-        // The lane-keeping rule ignores platoon-lane vehicles and vice versa.
-        assert_eq!(s.check(&p, Action::ChangeLane), Ok(()));
+        // The keep-lane rule is the same in both TTC sets.
+        for rules in [RuleSet::PaperTtc, RuleSet::Ttc] {
+            let mut s = shield(ShieldMode::Veto, rules);
+            assert_eq!(s.check(&p, Action::Hold), Ok(()));
+            s.config.ttc.keep_lane = 1.5;
+            let v = s.check(&p, Action::Hold).unwrap_err();
+            assert_eq!(
+                (v.rule, v.vehicle),
+                (Rule::KeepLaneTtc, Some(Role::FollowerMixed))
+            );
+            assert!((v.measured - 1.2).abs() < 1e-5);
+            // The lane-keeping rule ignores platoon-lane vehicles and vice versa.
+            assert_eq!(s.check(&p, Action::ChangeLane), Ok(()));
+        }
     }
 
     #[test]
     fn missing_vehicles_pass_and_off_allows_everything() {
         let p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
-        let s = shield(ShieldMode::Veto, RuleSet::Both);
-        for a in Action::ALL {
-            assert_eq!(s.filter(&p, a), ShieldOutcome::Allowed);
+        for rules in RuleSet::ALL {
+            let s = shield(ShieldMode::Veto, rules);
+            for a in Action::ALL {
+                assert_eq!(s.filter(&p, a), ShieldOutcome::Allowed);
+            }
         }
         let mut bad = p;
         bad.target = Some(VehicleState::car(1003.0, 30.0, 1));
+        bad.predecessor_platoon = bad.target;
         assert_eq!(
             shield(ShieldMode::Off, RuleSet::Both).filter(&bad, Action::ChangeLane),
             ShieldOutcome::Allowed
@@ -622,10 +924,13 @@ mod tests {
     fn rss_is_stronger_than_ttc_for_a_short_gap_at_equal_speed() {
         let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
         p.target = Some(VehicleState::car(1015.0, 30.0, 1)); // gap 11 m < 24.88 m
-        assert_eq!(
-            shield(ShieldMode::Veto, RuleSet::Ttc).check(&p, Action::ChangeLane),
-            Ok(())
-        );
+        p.predecessor_platoon = p.target;
+        for rules in [RuleSet::PaperTtc, RuleSet::Ttc] {
+            assert_eq!(
+                shield(ShieldMode::Veto, rules).check(&p, Action::ChangeLane),
+                Ok(())
+            );
+        }
         let v = shield(ShieldMode::Veto, RuleSet::Rss)
             .check(&p, Action::ChangeLane)
             .unwrap_err();
@@ -643,14 +948,21 @@ mod tests {
     #[test]
     fn refused_lane_change_is_substituted_by_hold_when_that_is_safe() {
         let mut p = Perception::alone(VehicleState::car(1000.0, 27.0, 0));
-        p.following_leader = Some(VehicleState::car(980.0, 36.0, 1));
-        let s = shield(ShieldMode::Substitute, RuleSet::Ttc);
-        match s.filter(&p, Action::ChangeLane) {
-            ShieldOutcome::Substituted(a, v) => {
-                assert_eq!(a, Action::Hold);
-                assert_eq!(v.vehicle, Some(Role::FollowingLeader));
+        // fp: gap 1000 - 4 - 980 = 16 m, closing 9 m/s: 1.78 s < 2 s.
+        p.follower_platoon = Some(VehicleState::car(980.0, 36.0, 1));
+        p.following_leader = p.follower_platoon;
+        for (rules, role) in [
+            (RuleSet::Ttc, Role::FollowerPlatoon),
+            (RuleSet::PaperTtc, Role::FollowingLeader),
+        ] {
+            let s = shield(ShieldMode::Substitute, rules);
+            match s.filter(&p, Action::ChangeLane) {
+                ShieldOutcome::Substituted(a, v) => {
+                    assert_eq!(a, Action::Hold);
+                    assert_eq!((v.rule, v.vehicle), (Rule::LaneChangeTtc, Some(role)));
+                }
+                other => panic!("expected a substitute, got {other:?}"),
             }
-            other => panic!("expected a substitute, got {other:?}"),
         }
     }
 
@@ -659,26 +971,28 @@ mod tests {
         // fm: gap 6 m, closing 7 m/s -> TTC 0.857 s now. After 0.5 s with ego at +a:
         // gap = 6 - 7*0.5 + 0.5*a*0.25, closing 7 - 0.5a. a=-1: gap 2.375 closing 7.5
         // (0.32 s); a=+2: gap 2.75, closing 6 -> 0.458 s. Nothing reaches 1 s, so the
-        // best margin wins: +2.
-        let mut p = Perception::alone(VehicleState::car(1000.0, 28.0, 0));
-        p.follower_mixed = Some(VehicleState::car(990.0, 35.0, 0));
-        let s = shield(ShieldMode::Substitute, RuleSet::Ttc);
-        match s.filter(&p, Action::Brake1) {
-            ShieldOutcome::Substituted(a, v) => {
-                assert_eq!(a, Action::Accelerate2);
-                assert_eq!(v.rule, Rule::KeepLaneTtc);
+        // best margin wins: +2. The same with either TTC set (same keep-lane rule).
+        for rules in [RuleSet::Ttc, RuleSet::PaperTtc] {
+            let mut p = Perception::alone(VehicleState::car(1000.0, 28.0, 0));
+            p.follower_mixed = Some(VehicleState::car(990.0, 35.0, 0));
+            let s = shield(ShieldMode::Substitute, rules);
+            match s.filter(&p, Action::Brake1) {
+                ShieldOutcome::Substituted(a, v) => {
+                    assert_eq!(a, Action::Accelerate2);
+                    assert_eq!(v.rule, Rule::KeepLaneTtc);
+                }
+                other => panic!("expected a substitute, got {other:?}"),
             }
-            other => panic!("expected a substitute, got {other:?}"),
+            // fm 0.9 m behind, closing 1 m/s: 0.9 s now. After 0.5 s, gap' = 0.9 - 0.5 +
+            // 0.125 a, closing' = 1 - 0.5 a: a = 0 gives 0.4 s, a = +1 gives 0.525 / 0.5 =
+            // 1.05 s (passes), a = +2 never closes. Requested -1: the closest passing is +1.
+            p.follower_mixed = Some(VehicleState::car(995.1, 29.0, 0));
+            assert!(s.check(&p, Action::Brake1).is_err());
+            assert_eq!(
+                s.filter(&p, Action::Brake1).applied(Action::Brake1),
+                Some(Action::Accelerate1)
+            );
         }
-        // fm 0.9 m behind, closing 1 m/s: 0.9 s now. After 0.5 s, gap' = 0.9 - 0.5 +
-        // 0.125 a, closing' = 1 - 0.5 a: a = 0 gives 0.4 s, a = +1 gives 0.525 / 0.5 =
-        // 1.05 s (passes), a = +2 never closes. Requested -1: the closest passing is +1.
-        p.follower_mixed = Some(VehicleState::car(995.1, 29.0, 0));
-        assert!(s.check(&p, Action::Brake1).is_err());
-        assert_eq!(
-            s.filter(&p, Action::Brake1).applied(Action::Brake1),
-            Some(Action::Accelerate1)
-        );
     }
 
     #[test]
@@ -686,5 +1000,63 @@ mod tests {
         let p = Perception::alone(VehicleState::car(f32::NAN, 30.0, 0));
         let v = Shield::default().check(&p, Action::Hold).unwrap_err();
         assert_eq!((v.rule, v.vehicle), (Rule::InvalidInput, None));
+    }
+
+    #[test]
+    fn names_round_trip_through_from_str() {
+        let rule_names: [&str; 4] = RuleSet::ALL.map(RuleSet::name);
+        assert_eq!(rule_names, ["paper-ttc", "ttc", "rss", "both"]);
+        for rules in RuleSet::ALL {
+            assert_eq!(rules.name().parse::<RuleSet>(), Ok(rules));
+            assert_eq!(text(&rules).as_str(), rules.name());
+        }
+        let mode_names: [&str; 3] = ShieldMode::ALL.map(ShieldMode::name);
+        assert_eq!(mode_names, ["off", "veto", "substitute"]);
+        for mode in ShieldMode::ALL {
+            assert_eq!(mode.name().parse::<ShieldMode>(), Ok(mode));
+            assert_eq!(text(&mode).as_str(), mode.name());
+        }
+    }
+
+    #[test]
+    fn unknown_names_are_refused_with_the_value_and_the_accepted_ones() {
+        let e = "paper".parse::<RuleSet>().unwrap_err();
+        assert_eq!(e.value(), "paper");
+        assert_eq!(e.accepted(), RuleSet::ALL.map(RuleSet::name));
+        assert_eq!(
+            text(&e),
+            r#"unknown shield rule set "paper" (expected "paper-ttc", "ttc", "rss", "both")"#
+        );
+        // Exact spelling only: no case folding, no trimming, no empty name.
+        for bad in ["TTC", " ttc", "ttc ", "", "paper_ttc"] {
+            assert_eq!(bad.parse::<RuleSet>().unwrap_err().value(), bad);
+        }
+        let e = "Veto".parse::<ShieldMode>().unwrap_err();
+        assert_eq!(e.accepted(), ShieldMode::ALL.map(ShieldMode::name));
+        assert_eq!(
+            text(&e),
+            r#"unknown shield mode "Veto" (expected "off", "veto", "substitute")"#
+        );
+        assert!("ttc".parse::<ShieldMode>().is_err());
+        assert!("veto".parse::<RuleSet>().is_err());
+    }
+
+    #[test]
+    fn a_long_unknown_name_is_cut_at_a_character_boundary() {
+        // 40 ASCII bytes: the first 32 are kept.
+        let long = "abcdefghijklmnopqrstuvwxyz0123456789ABCD";
+        let e = long.parse::<RuleSet>().unwrap_err();
+        assert_eq!(e.value(), "abcdefghijklmnopqrstuvwxyz012345");
+        assert!(text(&e)
+            .starts_with(r#"unknown shield rule set "abcdefghijklmnopqrstuvwxyz012345..." "#));
+        // 11 three-byte characters (33 bytes): 10 fit, the 11th would split.
+        let wide = "€€€€€€€€€€€";
+        let e = wide.parse::<ShieldMode>().unwrap_err();
+        assert_eq!(e.value(), "€€€€€€€€€€");
+        // Exactly 32 bytes: kept whole, no ellipsis.
+        let exact = "abcdefghijklmnopqrstuvwxyz012345";
+        let e = exact.parse::<ShieldMode>().unwrap_err();
+        assert_eq!(e.value(), exact);
+        assert!(!text(&e).contains("..."));
     }
 }

@@ -117,12 +117,8 @@ fn steps() -> impl Strategy<Value = Vec<Step>> {
 
 fn shield_config() -> impl Strategy<Value = ShieldConfig> {
     (
-        prop::sample::select(vec![
-            ShieldMode::Off,
-            ShieldMode::Veto,
-            ShieldMode::Substitute,
-        ]),
-        prop::sample::select(vec![RuleSet::Ttc, RuleSet::Rss, RuleSet::Both]),
+        prop::sample::select(ShieldMode::ALL.to_vec()),
+        prop::sample::select(RuleSet::ALL.to_vec()),
     )
         .prop_map(|(mode, rules)| ShieldConfig {
             mode,
@@ -194,6 +190,31 @@ proptest! {
             ShieldOutcome::Substituted(a, _) => prop_assert!(a.keeps_lane()),
             ShieldOutcome::Vetoed(_) => prop_assert_eq!(shield.mode, ShieldMode::Veto),
             ShieldOutcome::Allowed => {}
+        }
+    }
+
+    #[test]
+    fn both_rule_sets_pass_exactly_when_ttc_and_rss_pass(
+        ego in vehicle(),
+        others in prop::collection::vec(prop::option::of(vehicle()), 7),
+        action in 0usize..6,
+    ) {
+        let mut p = Perception::alone(ego);
+        for (role, v) in controller::Role::ALL.into_iter().zip(others) {
+            p.set(role, v);
+        }
+        let action = Action::from_index(action).unwrap();
+        let passes = |rules| {
+            let config = ShieldConfig { rules, ..ShieldConfig::DEFAULT };
+            Shield::new(config).check(&p, action).is_ok()
+        };
+        prop_assert_eq!(
+            passes(RuleSet::Both),
+            passes(RuleSet::Ttc) && passes(RuleSet::Rss)
+        );
+        // Lane keeping: both TTC sets apply the same rule.
+        if action.keeps_lane() {
+            prop_assert_eq!(passes(RuleSet::Ttc), passes(RuleSet::PaperTtc));
         }
     }
 
