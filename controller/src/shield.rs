@@ -40,10 +40,13 @@
 //!   [`RuleSet::PaperTtc`].
 //! - **Substitute** = among the five lane-keeping actions, the one whose acceleration is
 //!   closest to the requested one (0 m/s² for a refused lane change; ties go to the
-//!   lower acceleration) that passes the predicted check. When none passes, the one with
-//!   the best predicted worst margin (measured / required, over all checks) is taken,
-//!   still "the safest admissible". The substitute can be the requested lane-keeping
-//!   action itself when its own acceleration clears the conflict within the interval.
+//!   lower acceleration) that passes the predicted check. The substitute can be the
+//!   requested lane-keeping action itself when its own acceleration clears the conflict
+//!   within the interval. When none passes, no action is admissible and substitute mode
+//!   vetoes like veto mode: the attempt is given up and the car's ACC, which brakes up to
+//!   the vType's limit (harder than the -2 m/s² action), takes over. (Taking the action
+//!   with the best predicted margin instead let a random policy rear-end a slower car on
+//!   the mixed lane: -2 m/s² through the engine lag could not shed a 3 m/s closing speed.)
 
 use crate::action::Action;
 use crate::perception::{Perception, Role, VehicleState};
@@ -463,9 +466,10 @@ impl Shield {
         match self.config.mode {
             ShieldMode::Off => ShieldOutcome::Allowed,
             ShieldMode::Veto => ShieldOutcome::Vetoed(verdict),
-            ShieldMode::Substitute => {
-                ShieldOutcome::Substituted(self.substitute(perception, requested), verdict)
-            }
+            ShieldMode::Substitute => match self.substitute(perception, requested) {
+                Some(action) => ShieldOutcome::Substituted(action, verdict),
+                None => ShieldOutcome::Vetoed(verdict),
+            },
         }
     }
 
@@ -601,8 +605,9 @@ impl Shield {
         }
     }
 
-    /// The substitute for a refused action (module docs).
-    fn substitute(&self, perception: &Perception, requested: Action) -> Action {
+    /// The substitute for a refused action, `None` when no lane-keeping action passes the
+    /// predicted check (module docs).
+    fn substitute(&self, perception: &Perception, requested: Action) -> Option<Action> {
         let wanted = requested.acceleration().unwrap_or(0.0);
         // Lane-keeping actions by closeness to the wanted acceleration, ties to the lower
         // acceleration (the later, i.e. more braking, action in index order).
@@ -629,30 +634,16 @@ impl Shield {
                 }
             }
         }
-        let mut best = Action::Brake2;
-        let mut best_margin = f32::NEG_INFINITY;
         for candidate in candidates {
             let Some(accel) = candidate.acceleration() else {
                 continue;
             };
             let predicted = predict(perception, accel, self.config.decision_interval);
-            let mut worst = f32::INFINITY;
-            let passes = self
-                .evaluate(&predicted, candidate, &mut |m| {
-                    if m.is_nan() || m < worst {
-                        worst = m;
-                    }
-                })
-                .is_ok();
-            if passes {
-                return candidate;
-            }
-            if worst > best_margin {
-                best_margin = worst;
-                best = candidate;
+            if self.evaluate(&predicted, candidate, &mut |_| {}).is_ok() {
+                return Some(candidate);
             }
         }
-        best
+        None
     }
 }
 
@@ -970,18 +961,15 @@ mod tests {
     fn substitute_escapes_a_closing_follower_by_accelerating() {
         // fm: gap 6 m, closing 7 m/s -> TTC 0.857 s now. After 0.5 s with ego at +a:
         // gap = 6 - 7*0.5 + 0.5*a*0.25, closing 7 - 0.5a. a=-1: gap 2.375 closing 7.5
-        // (0.32 s); a=+2: gap 2.75, closing 6 -> 0.458 s. Nothing reaches 1 s, so the
-        // best margin wins: +2. The same with either TTC set (same keep-lane rule).
+        // (0.32 s); a=+2: gap 2.75, closing 6 -> 0.458 s. Nothing reaches 1 s, so no
+        // action is admissible: a veto. The same with either TTC set (same keep-lane rule).
         for rules in [RuleSet::Ttc, RuleSet::PaperTtc] {
             let mut p = Perception::alone(VehicleState::car(1000.0, 28.0, 0));
             p.follower_mixed = Some(VehicleState::car(990.0, 35.0, 0));
             let s = shield(ShieldMode::Substitute, rules);
             match s.filter(&p, Action::Brake1) {
-                ShieldOutcome::Substituted(a, v) => {
-                    assert_eq!(a, Action::Accelerate2);
-                    assert_eq!(v.rule, Rule::KeepLaneTtc);
-                }
-                other => panic!("expected a substitute, got {other:?}"),
+                ShieldOutcome::Vetoed(v) => assert_eq!(v.rule, Rule::KeepLaneTtc),
+                other => panic!("expected a veto, got {other:?}"),
             }
             // fm 0.9 m behind, closing 1 m/s: 0.9 s now. After 0.5 s, gap' = 0.9 - 0.5 +
             // 0.125 a, closing' = 1 - 0.5 a: a = 0 gives 0.4 s, a = +1 gives 0.525 / 0.5 =

@@ -188,7 +188,7 @@ proptest! {
         let action = Action::from_index(action).unwrap();
         match Shield::new(shield).filter(&p, action) {
             ShieldOutcome::Substituted(a, _) => prop_assert!(a.keeps_lane()),
-            ShieldOutcome::Vetoed(_) => prop_assert_eq!(shield.mode, ShieldMode::Veto),
+            ShieldOutcome::Vetoed(_) => prop_assert_ne!(shield.mode, ShieldMode::Off),
             ShieldOutcome::Allowed => {}
         }
     }

@@ -27,6 +27,12 @@ fn world_with(mixed: u32, platoon: u32, seed: u64, tweak: impl FnOnce(&mut World
         seed,
         ..ScenarioConfig::default()
     };
+    world_of(cfg, tweak)
+}
+
+/// The world of a scenario, its world configuration changed by `tweak`.
+fn world_of(cfg: ScenarioConfig, tweak: impl FnOnce(&mut WorldConfig)) -> World {
+    let seed = cfg.seed;
     let mut wc = WorldConfig::from_scenario(&cfg);
     tweak(&mut wc);
     let scenario = Scenario::generate(&cfg).expect("scenario");
@@ -308,7 +314,15 @@ fn a_collision_inside_a_coarse_window_is_reported() {
 #[test]
 fn other_collisions_match_the_per_step_lists() {
     let _g = one_sumo();
-    let mut w = world_with(2000, 2000, 3, |wc| wc.max_coarse_steps = 1);
+    // Mixed-lane CAVs inserted without the insertion gap (the old scenario) rear-end
+    // slower vehicles now and then: collisions to count.
+    let mut cfg = ScenarioConfig {
+        load: LoadPair::new(2000, 2000),
+        seed: 3,
+        ..ScenarioConfig::default()
+    };
+    cfg.cav.insertion_gap_m = 0.0;
+    let mut w = world_of(cfg, |wc| wc.max_coarse_steps = 1);
     let mut listed = 0;
     let mut reported = 0;
     for _ in 0..3000 {
@@ -321,8 +335,144 @@ fn other_collisions_match_the_per_step_lists() {
             .and_then(Value::as_collisions)
             .map_or(0, |c| c.len() as u64);
     }
-    // (2000, 2000) has a few HDV rear-end collisions on the mixed lane in 300 s.
     assert!(listed > 0, "no collisions to compare");
     assert_eq!(reported, listed);
     assert_eq!(w.other_collisions(), listed);
+}
+
+/// Runs the world until a joiner is chosen (at most 60 s).
+fn start_a_join(w: &mut World) -> sim_bridge::world::Join {
+    for _ in 0..600 {
+        if let Some(join) = w.start_join().unwrap() {
+            return join;
+        }
+        w.step().unwrap();
+    }
+    panic!("no joiner within 60 s");
+}
+
+const MIXED_LIMIT: f32 = 100.0 / 3.6;
+const PLATOON_LIMIT: f32 = 120.0 / 3.6;
+
+/// A joiner holding +2 m/s² (SUMO's own speed checks off) stays at or under the mixed
+/// lane's 27.78 m/s, in single steps and in coarse windows, and after a lane change under
+/// the platoon lane's 33.33 m/s; it gets within 0.2 m/s of each limit, so the limiter
+/// does not simply hold it back. (Before the limiter: 39 m/s and 51 m/s.)
+#[test]
+fn the_joiners_speed_stays_under_its_lanes_limit() {
+    let _g = one_sumo();
+    for coarse in [1, 5] {
+        let mut w = world_with(1500, 1500, 11, |c| c.max_coarse_steps = coarse);
+        w.run(WARMUP).unwrap();
+        start_a_join(&mut w);
+        w.accelerate_joiner(2.0);
+        let mut top = 0.0_f32;
+        let mut ran = 0;
+        while ran < 300 {
+            let a = w.advance(5).unwrap();
+            ran += a.steps;
+            assert!(!a.report.joiner_collided && !a.report.joiner_left);
+            let ego = w.perception().unwrap().ego;
+            assert_eq!(ego.lane, 0);
+            top = top.max(ego.speed);
+        }
+        assert!(top <= MIXED_LIMIT + 1e-3, "coarse {coarse}: mixed lane top speed {top}");
+        assert!(top > MIXED_LIMIT - 0.2, "coarse {coarse}: only reached {top}");
+        w.change_lane_joiner();
+        w.accelerate_joiner(2.0);
+        let mut top = 0.0_f32;
+        for _ in 0..300 {
+            let r = w.step().unwrap();
+            if r.joiner_collided || r.joiner_left {
+                break;
+            }
+            if let Some(p) = w.perception() {
+                if p.ego.lane == 1 {
+                    top = top.max(p.ego.speed);
+                }
+            }
+        }
+        assert!(top <= PLATOON_LIMIT + 1e-3, "coarse {coarse}: platoon lane top speed {top}");
+        assert!(
+            w.joiner_overspeed_max() <= 1e-3,
+            "coarse {coarse}: the world saw {} m/s over",
+            w.joiner_overspeed_max()
+        );
+    }
+}
+
+/// A refused command is counted (and warned about) when SUMO answers it, and shows up in
+/// SUMO's log either way; a clean run has neither.
+#[test]
+fn refused_commands_and_sumo_errors_are_counted() {
+    let _g = one_sumo();
+    let mut w = world(1000, 1000, 5);
+    w.run(300).unwrap();
+    assert_eq!(w.refused_commands(), 0);
+    assert_eq!(w.sumo_error_lines(), Some(0));
+    let mut batch = sim_bridge::traci::Batch::new();
+    batch.set_speed_mode("ghost.1", 0);
+    let replies = w.client().execute(&batch).unwrap();
+    assert!(replies.first_failure().is_some(), "SUMO refuses an unknown vehicle");
+    w.step().unwrap();
+    assert_eq!(w.sumo_error_lines(), Some(1));
+}
+
+/// Mixed-lane CAVs are inserted with the insertion gap as their minGap and driven with
+/// the SPEC's minGap 0 once the world has taken them over.
+#[test]
+fn mixed_lane_cavs_enter_with_a_safe_gap_and_drive_with_min_gap_zero() {
+    let _g = one_sumo();
+    let mut w = world(2000, 1000, 8);
+    w.run(600).unwrap();
+    let cavs: Vec<String> = w
+        .fleet()
+        .all_live()
+        .filter(|(_, v)| v.id.starts_with("cav."))
+        .map(|(_, v)| v.id.clone())
+        .collect();
+    assert!(cavs.len() >= 5, "{} mixed-lane CAVs", cavs.len());
+    let mut batch = sim_bridge::traci::Batch::new();
+    for id in &cavs {
+        batch.get_vehicle(sim_bridge::traci::ids::vehicle::MIN_GAP, id);
+    }
+    let replies = w.client().execute(&batch).unwrap();
+    for (i, id) in cavs.iter().enumerate() {
+        let Some(sim_bridge::traci::Answer::Value(v)) = replies.get(i) else {
+            panic!("no minGap for {id}");
+        };
+        assert_eq!(v.as_f64(), Some(0.0), "{id}");
+    }
+    let vtypes = std::fs::read_to_string(w.scenario().files().dir.join("vtypes.add.xml")).unwrap();
+    let mixed = vtypes
+        .lines()
+        .find(|l| l.contains(&format!("id=\"{}\"", sim_bridge::scenario::MIXED_CAV_TYPE)))
+        .unwrap();
+    assert!(mixed.contains("minGap=\"15\""), "{mixed}");
+}
+
+/// Over a long run in coarse windows at the highest load, with joins starting and ending
+/// (vehicles leaving and entering in the same windows): no collision among the other
+/// vehicles, no command SUMO refuses, nothing in SUMO's error log.
+#[test]
+fn a_long_coarse_run_is_clean() {
+    let _g = one_sumo();
+    let mut w = world(2000, 2000, 21);
+    w.run(WARMUP).unwrap();
+    let mut ran = 0;
+    while ran < 6000 {
+        if w.join().is_none() {
+            w.start_join().unwrap();
+            w.accelerate_joiner(0.0);
+        }
+        let a = w.advance(5).unwrap();
+        ran += a.steps;
+        if a.report.concerns_join() || ran % 200 == 0 {
+            w.finish_join(sim_bridge::world::JoinEnd::Released);
+        }
+    }
+    assert!(w.steps() >= 7200);
+    assert_eq!(w.other_collisions(), 0);
+    assert_eq!(w.refused_commands(), 0);
+    assert_eq!(w.sumo_error_lines(), Some(0));
 }

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use controller::shield::{RuleSet, ShieldMode, TtcThresholds};
 use sim_bridge::scenario::{LoadPair, LoadParseError};
 
 /// Platoon joining on real SUMO: evaluation and environment benchmarks.
@@ -39,18 +40,6 @@ pub enum PolicyKind {
     Random,
 }
 
-/// Safety shield mode (SPEC section 7).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ShieldArg {
-    /// No shield.
-    Off,
-    /// A refused action ends the attempt as abandoned (the paper).
-    Veto,
-    /// A refused action is replaced by the safest admissible one.
-    Substitute,
-}
-
 /// `train eval` arguments.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -63,9 +52,21 @@ pub struct EvalArgs {
     /// Join events to finish per load pair.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
     pub events: u64,
-    /// Safety shield mode.
-    #[arg(long, value_enum, default_value_t = ShieldArg::Off, value_name = "MODE")]
-    pub shield: ShieldArg,
+    /// Safety shield mode: off, veto (a refused action abandons the attempt, the paper)
+    /// or substitute (the safest admissible action replaces it).
+    #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]
+    pub shield: ShieldMode,
+    /// The shield's rules: ttc (TTC and positive gaps to the landing neighbours pp and fp
+    /// before a lane change), paper-ttc (the paper's: to the target and lf), rss, or both
+    /// (ttc and rss). Keep-lane rules are the same TTC rule in all but rss.
+    #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
+    pub shield_rules: RuleSet,
+    /// Least TTC before a lane change, s.
+    #[arg(long, default_value_t = TtcThresholds::DEFAULT.lane_change, value_parser = parse_seconds, value_name = "S")]
+    pub ttc_lane_change: f32,
+    /// Least TTC to the mixed-lane neighbours before a lane-keeping action, s.
+    #[arg(long, default_value_t = TtcThresholds::DEFAULT.keep_lane, value_parser = parse_seconds, value_name = "S")]
+    pub ttc_keep_lane: f32,
     /// Environments in parallel per load pair (independent, one SUMO each); they share
     /// the events, environment i running seed + i.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), default_value_t = 1, value_name = "K")]
@@ -139,6 +140,19 @@ pub enum LoadsError {
     Empty,
 }
 
+/// Parses a threshold in seconds: finite and not negative.
+pub fn parse_seconds(text: &str) -> Result<f32, String> {
+    let value: f32 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(format!("{text:?}: a threshold must be finite and not negative"))
+    }
+}
+
 /// Parses one `M,P` with positive loads.
 pub fn parse_load(text: &str) -> Result<LoadPair, LoadsError> {
     let load: LoadPair = text.parse()?;
@@ -208,10 +222,40 @@ mod tests {
             panic!("not eval")
         };
         assert_eq!(args.policy, PolicyKind::Scripted);
-        assert_eq!(args.shield, ShieldArg::Veto);
+        assert_eq!(args.shield, ShieldMode::Veto);
+        assert_eq!(args.shield_rules, RuleSet::Ttc);
+        assert_eq!(args.ttc_lane_change, 2.0);
+        assert_eq!(args.ttc_keep_lane, 1.0);
         assert_eq!(args.events, 20);
         assert_eq!(args.loads.0.len(), 16);
         assert_eq!(args.out, PathBuf::from("out/eval"));
+    }
+
+    #[test]
+    fn shield_options_parse_and_bad_values_are_named() {
+        let parse = |extra: &[&str]| {
+            let mut argv = vec!["train", "eval", "--policy", "random", "--loads", "500,2000"];
+            argv.extend_from_slice(&["--events", "5"]);
+            argv.extend_from_slice(extra);
+            Cli::try_parse_from(argv)
+        };
+        let cli = parse(&[
+            "--shield", "substitute", "--shield-rules", "paper-ttc", "--ttc-lane-change", "3.5",
+            "--ttc-keep-lane", "0.5",
+        ])
+        .unwrap();
+        let Command::Eval(args) = cli.command else {
+            panic!("not eval")
+        };
+        assert_eq!(args.shield, ShieldMode::Substitute);
+        assert_eq!(args.shield_rules, RuleSet::PaperTtc);
+        assert_eq!((args.ttc_lane_change, args.ttc_keep_lane), (3.5, 0.5));
+        let err = parse(&["--shield-rules", "paper"]).unwrap_err().to_string();
+        assert!(err.contains("\"paper\"") && err.contains("paper-ttc"), "{err}");
+        let err = parse(&["--shield", "on"]).unwrap_err().to_string();
+        assert!(err.contains("\"on\"") && err.contains("substitute"), "{err}");
+        let err = parse(&["--ttc-keep-lane", "-1"]).unwrap_err().to_string();
+        assert!(err.contains("not negative"), "{err}");
     }
 
     #[test]

@@ -3,7 +3,7 @@
 use std::time::{Duration, Instant};
 
 use controller::policy::Policy;
-use controller::shield::{ShieldConfig, ShieldMode};
+use controller::shield::{ShieldConfig, TtcThresholds};
 use controller::{Action, ControllerConfig, Observation};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{Rng, SeedableRng};
@@ -14,9 +14,9 @@ use train::bench::{self, BareTraciTiming, Breakdown, Comparison};
 use train::env::{
     run_parallel, Actor, Budget, EnvConfig, EnvError, EnvJob, EnvRun, EventCounts, Outcome, Step,
 };
-use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind};
+use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
 
-use crate::cli::{BenchArgs, EvalArgs, PolicyKind, ShieldArg};
+use crate::cli::{BenchArgs, EvalArgs, PolicyKind};
 
 /// A command failed.
 #[derive(Debug, thiserror::Error)]
@@ -103,16 +103,9 @@ impl Actor for Recorder {
                 outcome: OutcomeKind::Interrupted,
                 decision_steps: step.info.event_decision_step,
                 join_distance_m: None,
+                failure_reason: None,
             });
         }
-    }
-}
-
-fn shield_mode(arg: ShieldArg) -> ShieldMode {
-    match arg {
-        ShieldArg::Off => ShieldMode::Off,
-        ShieldArg::Veto => ShieldMode::Veto,
-        ShieldArg::Substitute => ShieldMode::Substitute,
     }
 }
 
@@ -138,7 +131,15 @@ fn outcome_record(load: LoadPair, outcome: &Outcome, decision_steps: u32) -> Eve
         Outcome::Success { join_distance } => {
             (OutcomeKind::Success, Some(f64::from(join_distance)))
         }
-        Outcome::Failure(_) => (OutcomeKind::Failure, None),
+        Outcome::Failure(reason) => {
+            return EventRecord {
+                load,
+                outcome: OutcomeKind::Failure,
+                decision_steps,
+                join_distance_m: None,
+                failure_reason: Some(reason),
+            }
+        }
         Outcome::Collision => (OutcomeKind::Collision, None),
         Outcome::Abandoned => (OutcomeKind::Abandoned, None),
         Outcome::Fault => (OutcomeKind::Fault, None),
@@ -148,6 +149,31 @@ fn outcome_record(load: LoadPair, outcome: &Outcome, decision_steps: u32) -> Eve
         outcome: kind,
         decision_steps,
         join_distance_m,
+        failure_reason: None,
+    }
+}
+
+/// The shield an evaluation ran with, as the reports record it.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ShieldSettings {
+    /// off, veto or substitute.
+    pub mode: &'static str,
+    /// The rule set (ttc, paper-ttc, rss, both).
+    pub rules: &'static str,
+    /// Least TTC before a lane change, s.
+    pub ttc_lane_change_s: f32,
+    /// Least TTC before a lane-keeping action, s.
+    pub ttc_keep_lane_s: f32,
+}
+
+impl ShieldSettings {
+    fn of(config: &ShieldConfig) -> ShieldSettings {
+        ShieldSettings {
+            mode: config.mode.name(),
+            rules: config.rules.name(),
+            ttc_lane_change_s: config.ttc.lane_change,
+            ttc_keep_lane_s: config.ttc.keep_lane,
+        }
     }
 }
 
@@ -158,8 +184,8 @@ pub struct EvalReport {
     pub command: &'static str,
     /// The policy.
     pub policy: PolicyKind,
-    /// The shield mode.
-    pub shield: ShieldArg,
+    /// The shield: mode, rules, thresholds.
+    pub shield: ShieldSettings,
     /// Master seed.
     pub seed: u64,
     /// Finished events asked for per load pair.
@@ -174,6 +200,8 @@ pub struct EvalReport {
     pub decision_steps: u64,
     /// Collisions between vehicles other than the joiner, all load pairs.
     pub other_collisions: u64,
+    /// The world's health over all load pairs (per pair in `loads`).
+    pub world: WorldHealth,
     /// Wall time, s.
     pub wall_s: f64,
     /// Files written (absent in `summary.json` itself, which is written before).
@@ -188,7 +216,16 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
     let bar = progress(args.events * loads.len() as u64, "events", show_progress);
     let mut records = Vec::new();
     let mut decision_steps = 0;
-    let mut other_collisions = 0;
+    let mut health = Vec::new();
+    let shield = ShieldConfig {
+        mode: args.shield,
+        rules: args.shield_rules,
+        ttc: TtcThresholds {
+            lane_change: args.ttc_lane_change,
+            keep_lane: args.ttc_keep_lane,
+        },
+        ..ShieldConfig::DEFAULT
+    };
     for (index, &load) in loads.iter().enumerate() {
         bar.set_message(load.to_string());
         let seed = derive_seed(args.seed, index as u64);
@@ -196,10 +233,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
             seed,
             loads: load,
             controller: ControllerConfig {
-                shield: ShieldConfig {
-                    mode: shield_mode(args.shield),
-                    ..ShieldConfig::DEFAULT
-                },
+                shield,
                 ..ControllerConfig::DEFAULT
             },
             max_coarse_steps: args.coarse_steps,
@@ -229,29 +263,41 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         }
         check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)?;
         decision_steps += counts.decision_steps;
-        other_collisions += counts.other_collisions;
+        health.push((load, WorldHealth::of(&counts)));
         tracing::info!(%load, decision_steps = counts.decision_steps, episodes = counts.episodes, "load pair done");
     }
     bar.finish_and_clear();
-    let summaries = report::summarize(&records);
+    let mut summaries = report::summarize(&records);
+    let mut world = WorldHealth::default();
+    for (load, h) in &health {
+        if let Some(s) = summaries.iter_mut().find(|s| s.load == *load) {
+            s.world = *h;
+        }
+        world.other_collisions += h.other_collisions;
+        world.refused_commands += h.refused_commands;
+        world.sumo_error_lines += h.sumo_error_lines;
+        world.joiner_overspeed_max_mps = world.joiner_overspeed_max_mps.max(h.joiner_overspeed_max_mps);
+    }
     let mut eval_report = EvalReport {
         command: "eval",
         policy: args.policy,
-        shield: args.shield,
+        shield: ShieldSettings::of(&shield),
         seed: args.seed,
         events_per_load: args.events,
         envs: args.envs,
         coarse_steps: args.coarse_steps,
         loads: summaries,
         decision_steps,
-        other_collisions,
+        other_collisions: world.other_collisions,
+        world,
         wall_s: started.elapsed().as_secs_f64(),
         outputs: None,
     };
     let title = format!(
-        "{} policy, shield {}: outcome rates",
+        "{} policy, shield {} ({}): outcome rates",
         policy_name(args.policy),
-        shield_name(args.shield)
+        args.shield.name(),
+        args.shield_rules.name()
     );
     let outputs = report::write_eval_outputs(
         &args.out,
@@ -268,14 +314,6 @@ fn policy_name(kind: PolicyKind) -> &'static str {
     match kind {
         PolicyKind::Scripted => "scripted",
         PolicyKind::Random => "random",
-    }
-}
-
-fn shield_name(arg: ShieldArg) -> &'static str {
-    match arg {
-        ShieldArg::Off => "off",
-        ShieldArg::Veto => "veto",
-        ShieldArg::Substitute => "substitute",
     }
 }
 

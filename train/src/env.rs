@@ -161,6 +161,12 @@ pub enum FailureReason {
     Timeout,
 }
 
+impl serde::Serialize for FailureReason {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
 impl FailureReason {
     /// All reasons, in the order of [`EventCounts::failure_by_reason`].
     pub const ALL: [FailureReason; 5] = [

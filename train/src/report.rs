@@ -14,12 +14,20 @@
 //! kept out of the rates. Standard deviations are sample deviations (n - 1) and absent
 //! below two values.
 //! Join distances are over successes only: no other outcome has one.
+//!
+//! Next to the joiner's outcomes every output shows whether the world behaved
+//! ([`WorldHealth`]): collisions among the other vehicles, commands SUMO refused, error
+//! lines in SUMO's log, and how far the joiner's speed ever went above its limit; and the
+//! failures broken down by [`FailureReason`]. A policy's numbers mean something only when
+//! the first three are 0.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
+
+use crate::env::{EventCounts, FailureReason};
 
 /// How one join attempt ended, as the report counts it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -83,6 +91,88 @@ pub struct EventRecord {
     pub decision_steps: u32,
     /// Head distance joiner to target right after the lane change (successes only), m.
     pub join_distance_m: Option<f64>,
+    /// Why it failed (failures only).
+    pub failure_reason: Option<FailureReason>,
+}
+
+/// Whether the simulated world behaved during the events of a load pair (from the
+/// environments' counters).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct WorldHealth {
+    /// Collisions between vehicles other than the joiner.
+    pub other_collisions: u64,
+    /// Commands SUMO refused in its answers.
+    pub refused_commands: u64,
+    /// Error lines in SUMO's logs.
+    pub sumo_error_lines: u64,
+    /// The most the joiner's speed was seen above its limit (lane limit, at most its top
+    /// speed), m/s; 0 when never above.
+    pub joiner_overspeed_max_mps: f64,
+}
+
+impl WorldHealth {
+    /// The health figures of an environment's counters.
+    pub fn of(counts: &EventCounts) -> WorldHealth {
+        WorldHealth {
+            other_collisions: counts.other_collisions,
+            refused_commands: counts.refused_commands,
+            sumo_error_lines: counts.sumo_error_lines,
+            joiner_overspeed_max_mps: f64::from(counts.joiner_overspeed_max_mps.max(0.0)),
+        }
+    }
+}
+
+/// Failures of one load pair by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct FailureCounts {
+    /// On the platoon lane behind a vehicle other than the target.
+    pub behind_other: u64,
+    /// On the platoon lane ahead of the target.
+    pub ahead_of_target: u64,
+    /// The joiner left the road before joining.
+    pub joiner_left: u64,
+    /// The target left the road (or was removed after a collision of others).
+    pub target_lost: u64,
+    /// No join within the decision limit.
+    pub timeout: u64,
+}
+
+impl FailureCounts {
+    fn add(&mut self, reason: FailureReason) {
+        let count = match reason {
+            FailureReason::BehindOtherVehicle => &mut self.behind_other,
+            FailureReason::AheadOfTarget => &mut self.ahead_of_target,
+            FailureReason::JoinerLeft => &mut self.joiner_left,
+            FailureReason::TargetLost => &mut self.target_lost,
+            FailureReason::Timeout => &mut self.timeout,
+        };
+        *count += 1;
+    }
+
+    /// The count of one reason.
+    pub fn get(&self, reason: FailureReason) -> u64 {
+        match reason {
+            FailureReason::BehindOtherVehicle => self.behind_other,
+            FailureReason::AheadOfTarget => self.ahead_of_target,
+            FailureReason::JoinerLeft => self.joiner_left,
+            FailureReason::TargetLost => self.target_lost,
+            FailureReason::Timeout => self.timeout,
+        }
+    }
+
+    /// `reason count, ...` for the non-zero reasons, `-` when there are none.
+    fn describe(&self) -> String {
+        let parts: Vec<String> = FailureReason::ALL
+            .iter()
+            .filter(|&&r| self.get(r) > 0)
+            .map(|&r| format!("{} {}", r.name(), self.get(r)))
+            .collect();
+        if parts.is_empty() {
+            "-".to_string()
+        } else {
+            parts.join(", ")
+        }
+    }
 }
 
 /// Count, mean and sample standard deviation of a list of values.
@@ -191,6 +281,11 @@ pub struct LoadSummary {
     pub decision_steps: Stats,
     /// Join distance over successes, m.
     pub join_distance_m: Stats,
+    /// Failures by reason.
+    pub failure_reasons: FailureCounts,
+    /// How the world behaved (filled in by the caller from the environments' counters;
+    /// [`summarize`] sees only the events).
+    pub world: WorldHealth,
 }
 
 impl LoadSummary {
@@ -211,8 +306,12 @@ pub fn summarize(records: &[EventRecord]) -> Vec<LoadSummary> {
             let mut counts = OutcomeCounts::default();
             let mut steps = Vec::new();
             let mut distances = Vec::new();
+            let mut failure_reasons = FailureCounts::default();
             for record in records.iter().filter(|r| r.load == load) {
                 counts.add(record.outcome);
+                if let Some(reason) = record.failure_reason {
+                    failure_reasons.add(reason);
+                }
                 if record.outcome != OutcomeKind::Interrupted {
                     steps.push(f64::from(record.decision_steps));
                 }
@@ -225,6 +324,8 @@ pub fn summarize(records: &[EventRecord]) -> Vec<LoadSummary> {
                 counts,
                 decision_steps: Stats::of(&steps),
                 join_distance_m: Stats::of(&distances),
+                failure_reasons,
+                world: WorldHealth::default(),
             }
         })
         .collect()
@@ -252,6 +353,15 @@ struct SummaryRow {
     decision_steps_std: Option<f64>,
     join_distance_mean_m: Option<f64>,
     join_distance_std_m: Option<f64>,
+    failure_behind_other: u64,
+    failure_ahead_of_target: u64,
+    failure_joiner_left: u64,
+    failure_target_lost: u64,
+    failure_timeout: u64,
+    other_collisions: u64,
+    refused_commands: u64,
+    sumo_error_lines: u64,
+    joiner_overspeed_max_mps: f64,
 }
 
 impl From<&LoadSummary> for SummaryRow {
@@ -275,6 +385,15 @@ impl From<&LoadSummary> for SummaryRow {
             decision_steps_std: s.decision_steps.std,
             join_distance_mean_m: s.join_distance_m.mean,
             join_distance_std_m: s.join_distance_m.std,
+            failure_behind_other: s.failure_reasons.behind_other,
+            failure_ahead_of_target: s.failure_reasons.ahead_of_target,
+            failure_joiner_left: s.failure_reasons.joiner_left,
+            failure_target_lost: s.failure_reasons.target_lost,
+            failure_timeout: s.failure_reasons.timeout,
+            other_collisions: s.world.other_collisions,
+            refused_commands: s.world.refused_commands,
+            sumo_error_lines: s.world.sumo_error_lines,
+            joiner_overspeed_max_mps: s.world.joiner_overspeed_max_mps,
         }
     }
 }
@@ -287,6 +406,7 @@ struct EventRow {
     outcome: &'static str,
     decision_steps: u32,
     join_distance_m: Option<f64>,
+    failure_reason: Option<&'static str>,
 }
 
 /// Writing the outputs failed.
@@ -338,6 +458,7 @@ pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
             outcome: r.outcome.name(),
             decision_steps: r.decision_steps,
             join_distance_m: r.join_distance_m,
+            failure_reason: r.failure_reason.map(FailureReason::name),
         }),
         Path::new("events.csv"),
     )
@@ -370,15 +491,17 @@ fn mean_std(stats: &Stats, decimals: usize) -> String {
     }
 }
 
-/// The markdown table: one row per load pair.
+/// The markdown table: one row per load pair, the joiner's outcomes, then the failure
+/// reasons and the world's health (other collisions, refused commands, SUMO error lines,
+/// the joiner's worst overspeed).
 pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
     let mut table = String::from(
-        "| load (mixed, platoon) veh/h | events | success | failure | collision | abandoned | fault | decision steps / event | join distance (m) | interrupted |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| load (mixed, platoon) veh/h | events | success | failure | collision | abandoned | fault | decision steps / event | join distance (m) | interrupted | failure reasons | other collisions | refused cmds | SUMO errors | max overspeed (m/s) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|\n",
     );
     for s in summaries {
         table.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |\n",
             s.load,
             s.counts.finished(),
             percent(s.rate(OutcomeKind::Success)),
@@ -389,6 +512,11 @@ pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
             mean_std(&s.decision_steps, 1),
             mean_std(&s.join_distance_m, 2),
             s.counts.interrupted,
+            s.failure_reasons.describe(),
+            s.world.other_collisions,
+            s.world.refused_commands,
+            s.world.sumo_error_lines,
+            s.world.joiner_overspeed_max_mps,
         ));
     }
     table
@@ -558,6 +686,7 @@ mod tests {
             outcome,
             decision_steps: steps,
             join_distance_m: distance,
+            failure_reason: (outcome == OutcomeKind::Failure).then_some(FailureReason::Timeout),
         }
     }
 
@@ -570,6 +699,42 @@ mod tests {
             record((500, 2000), OutcomeKind::Collision, 2, None),
             record((500, 2000), OutcomeKind::Interrupted, 30, None),
         ]
+    }
+
+    #[test]
+    fn failure_reasons_and_world_health_are_in_every_output() {
+        let mut records = sample();
+        records.push(EventRecord {
+            failure_reason: Some(FailureReason::BehindOtherVehicle),
+            ..record((500, 2000), OutcomeKind::Failure, 3, None)
+        });
+        let mut summaries = summarize(&records);
+        assert_eq!(summaries[0].failure_reasons.timeout, 1);
+        assert_eq!(summaries[0].failure_reasons.behind_other, 1);
+        assert_eq!(summaries[1].failure_reasons, FailureCounts::default());
+        summaries[0].world = WorldHealth {
+            other_collisions: 3,
+            refused_commands: 4,
+            sumo_error_lines: 5,
+            joiner_overspeed_max_mps: 0.25,
+        };
+        let table = summary_markdown(&summaries);
+        let row = table.lines().nth(2).unwrap();
+        assert!(
+            row.ends_with("| behind-other 1, timeout 1 | 3 | 4 | 5 | 0.250 |"),
+            "{row}"
+        );
+        assert!(table.lines().nth(3).unwrap().ends_with("| - | 0 | 0 | 0 | 0.000 |"));
+        let csv = summary_csv(&summaries).unwrap();
+        let header = csv.lines().next().unwrap();
+        assert!(header.ends_with(
+            "failure_behind_other,failure_ahead_of_target,failure_joiner_left,failure_target_lost,\
+             failure_timeout,other_collisions,refused_commands,sumo_error_lines,joiner_overspeed_max_mps"
+        ), "{header}");
+        assert!(csv.lines().nth(1).unwrap().ends_with(",1,0,0,0,1,3,4,5,0.25"));
+        let events = events_csv(&records).unwrap();
+        assert!(events.lines().next().unwrap().ends_with(",failure_reason"));
+        assert_eq!(events.lines().last(), Some("500,2000,failure,3,,behind-other"));
     }
 
     #[test]
@@ -628,9 +793,9 @@ mod tests {
         assert!(lines[0].starts_with("load_mixed_veh_per_h,load_platoon_veh_per_h,events,success,"));
         assert!(lines[1].starts_with("500,2000,4,2,1,1,0,0,1,0.5,0.25,0.25,0.0,0.0,18.0,"));
         // One success: join distance mean 12, no std.
-        assert!(lines[2].ends_with(",12.0,"), "{}", lines[2]);
+        assert!(lines[2].contains(",12.0,,0,"), "{}", lines[2]);
         let events = events_csv(&sample()).unwrap();
-        assert_eq!(events.lines().nth(4), Some("500,2000,failure,60,"));
+        assert_eq!(events.lines().nth(4), Some("500,2000,failure,60,,timeout"));
     }
 
     #[test]
@@ -640,7 +805,7 @@ mod tests {
         assert_eq!(rows.len(), 4);
         assert_eq!(
             rows[2],
-            "| (500, 2000) | 4 | 50.0 % | 25.0 % | 25.0 % | 0.0 % | 0.0 % | 18.0 ± 28.0 | 12.00 ± 2.83 | 1 |"
+            "| (500, 2000) | 4 | 50.0 % | 25.0 % | 25.0 % | 0.0 % | 0.0 % | 18.0 ± 28.0 | 12.00 ± 2.83 | 1 | timeout 1 | 0 | 0 | 0 | 0.000 |"
         );
     }
 
