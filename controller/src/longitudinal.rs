@@ -308,7 +308,10 @@ mod tests {
         // = (20 + 0.9) - 0.2.
         let (v, a) = sumo_step(20.0, 1.8, -2.0);
         close(v, 20.116_667);
-        close(settling_speed(v, a, &P), settling_speed(20.0, 1.8, &P) - 0.2);
+        close(
+            settling_speed(v, a, &P),
+            settling_speed(20.0, 1.8, &P) - 0.2,
+        );
     }
 
     #[test]
@@ -342,7 +345,10 @@ mod tests {
         // Headroom by hand: v 27, a 1 -> s 27.5; (27.78 - 27.5) / 0.5 = 0.56.
         close(speed_limited_command(27.0, 1.0, 2.0, 27.78, 0.5, &P), 0.56);
         // A bad horizon counts as one step: 0.28 / 0.1 = 2.8 -> requested 2.
-        close(speed_limited_command(27.0, 1.0, 2.0, 27.78, f32::NAN, &P), 2.0);
+        close(
+            speed_limited_command(27.0, 1.0, 2.0, 27.78, f32::NAN, &P),
+            2.0,
+        );
     }
 
     #[test]

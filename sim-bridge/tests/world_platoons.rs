@@ -376,8 +376,14 @@ fn the_joiners_speed_stays_under_its_lanes_limit() {
             assert_eq!(ego.lane, 0);
             top = top.max(ego.speed);
         }
-        assert!(top <= MIXED_LIMIT + 1e-3, "coarse {coarse}: mixed lane top speed {top}");
-        assert!(top > MIXED_LIMIT - 0.2, "coarse {coarse}: only reached {top}");
+        assert!(
+            top <= MIXED_LIMIT + 1e-3,
+            "coarse {coarse}: mixed lane top speed {top}"
+        );
+        assert!(
+            top > MIXED_LIMIT - 0.2,
+            "coarse {coarse}: only reached {top}"
+        );
         w.change_lane_joiner();
         w.accelerate_joiner(2.0);
         let mut top = 0.0_f32;
@@ -392,7 +398,10 @@ fn the_joiners_speed_stays_under_its_lanes_limit() {
                 }
             }
         }
-        assert!(top <= PLATOON_LIMIT + 1e-3, "coarse {coarse}: platoon lane top speed {top}");
+        assert!(
+            top <= PLATOON_LIMIT + 1e-3,
+            "coarse {coarse}: platoon lane top speed {top}"
+        );
         assert!(
             w.joiner_overspeed_max() <= 1e-3,
             "coarse {coarse}: the world saw {} m/s over",
@@ -413,7 +422,10 @@ fn refused_commands_and_sumo_errors_are_counted() {
     let mut batch = sim_bridge::traci::Batch::new();
     batch.set_speed_mode("ghost.1", 0);
     let replies = w.client().execute(&batch).unwrap();
-    assert!(replies.first_failure().is_some(), "SUMO refuses an unknown vehicle");
+    assert!(
+        replies.first_failure().is_some(),
+        "SUMO refuses an unknown vehicle"
+    );
     w.step().unwrap();
     assert_eq!(w.sumo_error_lines(), Some(1));
 }

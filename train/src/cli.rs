@@ -149,7 +149,9 @@ pub fn parse_seconds(text: &str) -> Result<f32, String> {
     if value.is_finite() && value >= 0.0 {
         Ok(value)
     } else {
-        Err(format!("{text:?}: a threshold must be finite and not negative"))
+        Err(format!(
+            "{text:?}: a threshold must be finite and not negative"
+        ))
     }
 }
 
@@ -240,8 +242,14 @@ mod tests {
             Cli::try_parse_from(argv)
         };
         let cli = parse(&[
-            "--shield", "substitute", "--shield-rules", "paper-ttc", "--ttc-lane-change", "3.5",
-            "--ttc-keep-lane", "0.5",
+            "--shield",
+            "substitute",
+            "--shield-rules",
+            "paper-ttc",
+            "--ttc-lane-change",
+            "3.5",
+            "--ttc-keep-lane",
+            "0.5",
         ])
         .unwrap();
         let Command::Eval(args) = cli.command else {
@@ -251,10 +259,16 @@ mod tests {
         assert_eq!(args.shield_rules, RuleSet::PaperTtc);
         assert_eq!((args.ttc_lane_change, args.ttc_keep_lane), (3.5, 0.5));
         let err = parse(&["--shield-rules", "paper"]).unwrap_err().to_string();
-        assert!(err.contains("\"paper\"") && err.contains("paper-ttc"), "{err}");
+        assert!(
+            err.contains("\"paper\"") && err.contains("paper-ttc"),
+            "{err}"
+        );
         let err = parse(&["--shield", "on"]).unwrap_err().to_string();
-        assert!(err.contains("\"on\"") && err.contains("substitute"), "{err}");
-        let err = parse(&["--ttc-keep-lane", "-1"]).unwrap_err().to_string();
+        assert!(
+            err.contains("\"on\"") && err.contains("substitute"),
+            "{err}"
+        );
+        let err = parse(&["--ttc-keep-lane=-1"]).unwrap_err().to_string();
         assert!(err.contains("not negative"), "{err}");
     }
 

@@ -276,7 +276,9 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         world.other_collisions += h.other_collisions;
         world.refused_commands += h.refused_commands;
         world.sumo_error_lines += h.sumo_error_lines;
-        world.joiner_overspeed_max_mps = world.joiner_overspeed_max_mps.max(h.joiner_overspeed_max_mps);
+        world.joiner_overspeed_max_mps = world
+            .joiner_overspeed_max_mps
+            .max(h.joiner_overspeed_max_mps);
     }
     let mut eval_report = EvalReport {
         command: "eval",
@@ -621,6 +623,7 @@ mod tests {
             outcome: OutcomeKind::Success,
             decision_steps: 3,
             join_distance_m: Some(11.0),
+            failure_reason: None,
         }];
         let mut counts = EventCounts {
             success: 1,

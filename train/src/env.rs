@@ -280,7 +280,9 @@ impl EventCounts {
         self.shield_refusals += o.shield_refusals;
         self.refused_commands += o.refused_commands;
         self.sumo_error_lines += o.sumo_error_lines;
-        self.joiner_overspeed_max_mps = self.joiner_overspeed_max_mps.max(o.joiner_overspeed_max_mps);
+        self.joiner_overspeed_max_mps = self
+            .joiner_overspeed_max_mps
+            .max(o.joiner_overspeed_max_mps);
         self.episodes += o.episodes;
         self.join_distance_sum += o.join_distance_sum;
     }
@@ -663,8 +665,10 @@ impl Env {
         self.counts.refused_commands =
             self.closed_refused_commands + world.map_or(0, World::refused_commands);
         if let Some(w) = world {
-            self.counts.joiner_overspeed_max_mps =
-                self.counts.joiner_overspeed_max_mps.max(w.joiner_overspeed_max());
+            self.counts.joiner_overspeed_max_mps = self
+                .counts
+                .joiner_overspeed_max_mps
+                .max(w.joiner_overspeed_max());
         }
     }
 
@@ -773,7 +777,9 @@ impl Env {
                 {
                     let previous_acceleration = match self.cfg.reward.jerk_source {
                         JerkSource::Commanded => 0.0,
-                        JerkSource::Realised => world.perception().map_or(0.0, |p| p.ego.acceleration),
+                        JerkSource::Realised => {
+                            world.perception().map_or(0.0, |p| p.ego.acceleration)
+                        }
                     };
                     self.event = Some(Event {
                         id: self.next_event_id,

@@ -724,17 +724,28 @@ mod tests {
             row.ends_with("| behind-other 1, timeout 1 | 3 | 4 | 5 | 0.250 |"),
             "{row}"
         );
-        assert!(table.lines().nth(3).unwrap().ends_with("| - | 0 | 0 | 0 | 0.000 |"));
+        assert!(table
+            .lines()
+            .nth(3)
+            .unwrap()
+            .ends_with("| - | 0 | 0 | 0 | 0.000 |"));
         let csv = summary_csv(&summaries).unwrap();
         let header = csv.lines().next().unwrap();
         assert!(header.ends_with(
             "failure_behind_other,failure_ahead_of_target,failure_joiner_left,failure_target_lost,\
              failure_timeout,other_collisions,refused_commands,sumo_error_lines,joiner_overspeed_max_mps"
         ), "{header}");
-        assert!(csv.lines().nth(1).unwrap().ends_with(",1,0,0,0,1,3,4,5,0.25"));
+        assert!(csv
+            .lines()
+            .nth(1)
+            .unwrap()
+            .ends_with(",1,0,0,0,1,3,4,5,0.25"));
         let events = events_csv(&records).unwrap();
         assert!(events.lines().next().unwrap().ends_with(",failure_reason"));
-        assert_eq!(events.lines().last(), Some("500,2000,failure,3,,behind-other"));
+        assert_eq!(
+            events.lines().last(),
+            Some("500,2000,failure,3,,behind-other")
+        );
     }
 
     #[test]

@@ -51,7 +51,16 @@ fn scripted_eval_writes_consistent_outputs() {
             load["join_distance_m"]["count"].as_u64().unwrap(),
             successes
         );
+        // The world behaved: no background collision, no refused command, no SUMO error.
+        let world = &load["world"];
+        for key in ["other_collisions", "refused_commands", "sumo_error_lines"] {
+            assert_eq!(world[key], 0, "{key}: {load}");
+        }
+        assert!(world["joiner_overspeed_max_mps"].as_f64().unwrap() < 1e-3);
     }
+    assert_eq!(json["shield"]["mode"], "off");
+    assert_eq!(json["shield"]["rules"], "ttc");
+    assert_eq!(json["shield"]["ttc_lane_change_s"], 2.0);
     // The markdown table went to stdout and into the folder, with the CSV and the plot.
     let table = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(stdout.contains(&table));

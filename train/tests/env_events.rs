@@ -172,8 +172,7 @@ fn same_seed_same_trajectory() {
 
 /// Random actions with the shield in veto mode, episodes of 100 decision steps: every event
 /// ends in exactly one outcome (or is interrupted by the episode end), counts add up, the
-/// shield refuses risky actions as abandonments. (The SPEC's TTC shield looks at the target
-/// and `lf` only, so random lane changes into `pp`/`fp` can still crash.)
+/// shield refuses risky actions as abandonments, each costing the failure reward.
 #[test]
 fn counts_add_up_with_random_policy_and_veto_shield() {
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
@@ -183,7 +182,7 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
         episode_decision_steps: Some(100),
         ..EnvConfig::default()
     };
-    cfg.shield.mode = controller::shield::ShieldMode::Veto;
+    cfg.controller.shield.mode = controller::shield::ShieldMode::Veto;
     let mut e = Env::new(cfg).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     e.reset().unwrap();
@@ -197,7 +196,8 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
             outcomes += 1;
         }
         if s.outcome == Some(Outcome::Abandoned) {
-            assert!(s.info.shield_refused && s.reward == 0.0);
+            assert!(s.info.shield_refused && s.reward == -50.0);
+            assert_eq!(s.info.terms.abandonment, -50.0);
         }
         if s.truncated {
             truncations += 1;
@@ -313,7 +313,7 @@ fn simulated_time_moves_on_after_a_veto() {
         episode_decision_steps: None,
         ..EnvConfig::default()
     };
-    cfg.shield.mode = controller::shield::ShieldMode::Veto;
+    cfg.controller.shield.mode = controller::shield::ShieldMode::Veto;
     let mut e = Env::new(cfg).unwrap();
     e.reset().unwrap();
     let mut last_time = None::<f64>;
@@ -332,4 +332,44 @@ fn simulated_time_moves_on_after_a_veto() {
     }
     assert!(e.counters().abandoned > 0, "{:?}", e.counters());
     consistent(e.counters(), true);
+}
+
+/// The jerk term differences the commanded acceleration by default and the measured one
+/// when asked: +2 then -2 m/s² is a commanded jerk of 8 m/s³ (penalised), but through the
+/// engine lag the measured acceleration moves by less than 2 m/s² in the interval, under
+/// the 4 m/s³ threshold.
+#[test]
+fn the_jerk_term_uses_the_chosen_acceleration() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut jerks = Vec::new();
+    for source in train::reward::JerkSource::ALL {
+        let mut cfg = EnvConfig {
+            loads: LoadPair::new(1500, 1500),
+            seed: 4,
+            episode_decision_steps: None,
+            ..EnvConfig::default()
+        };
+        cfg.reward.jerk_source = source;
+        let mut e = Env::new(cfg).unwrap();
+        e.reset().unwrap();
+        let first = e.step(Action::Accelerate2).unwrap();
+        assert!(first.outcome.is_none(), "{source:?}: {:?}", first.outcome);
+        assert_eq!(
+            first.info.terms.jerk, 0.0,
+            "{source:?}: from 0 to +2 is 4 m/s³"
+        );
+        let second = e.step(Action::Brake2).unwrap();
+        assert!(second.outcome.is_none(), "{source:?}: {:?}", second.outcome);
+        let measured = e.perception().unwrap().ego.acceleration;
+        jerks.push((source, second.info.terms.jerk, measured));
+    }
+    let [(_, commanded, _), (_, realised, measured)] = jerks[..] else {
+        panic!("{jerks:?}");
+    };
+    assert_eq!(commanded, -8.0, "(-2 - 2) / 0.5 s");
+    assert_eq!(realised, 0.0, "{jerks:?}");
+    assert!(
+        measured < 0.0 && measured > -2.0,
+        "the lag: measured {measured}"
+    );
 }

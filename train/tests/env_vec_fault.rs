@@ -92,9 +92,11 @@ fn sumo_death_is_a_fault_and_the_run_goes_on() {
         .status()
         .unwrap();
     assert!(killed.success());
-    let s = e.step(Action::Hold).unwrap();
+    let before = e.step(Action::Hold);
+    let s = before.unwrap();
     assert_eq!(s.outcome, Some(Outcome::Fault));
-    assert!(s.truncated && !s.terminated);
+    // No transition: marked, neither terminal nor a plain truncation to bootstrap from.
+    assert!(s.fault && s.truncated && !s.terminated);
     assert_eq!(s.reward, 0.0);
     assert!(matches!(
         e.step(Action::Hold),
@@ -105,6 +107,7 @@ fn sumo_death_is_a_fault_and_the_run_goes_on() {
     e.reset().unwrap();
     let s = e.step(Action::Hold).unwrap();
     assert_ne!(s.outcome, Some(Outcome::Fault));
+    assert!(!s.fault);
     assert_eq!(e.counters().episodes, 2);
     assert_eq!(e.counters().started, 2);
 }

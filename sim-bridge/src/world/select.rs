@@ -69,9 +69,9 @@ pub fn choose_join(
         if fleet.snapshot().saturating_sub(v.departed) < rules.min_cruise_steps {
             continue;
         }
-        if v.released_at.is_some_and(|at| {
-            fleet.snapshot().saturating_sub(at) < rules.release_cooldown_steps
-        }) {
+        if v.released_at
+            .is_some_and(|at| fleet.snapshot().saturating_sub(at) < rules.release_cooldown_steps)
+        {
             continue;
         }
         let x = v.state.position;
