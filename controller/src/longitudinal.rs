@@ -296,7 +296,7 @@ mod tests {
     /// SUMO's engine: the command clamped to the vType limits, then the lag; speed >= 0.
     fn sumo_step(v: f32, a: f32, u: f32) -> (f32, f32) {
         let alpha = P.step / (P.engine_tau + P.step);
-        let u = u.max(-P.max_decel).min(P.max_accel);
+        let u = u.clamp(-P.max_decel, P.max_accel);
         let a = alpha * u + (1.0 - alpha) * a;
         ((v + P.step * a).max(0.0), a)
     }
