@@ -373,3 +373,49 @@ fn the_jerk_term_uses_the_chosen_acceleration() {
         "the lag: measured {measured}"
     );
 }
+
+/// A vehicle whose attempt was vetoed is not picked again within the 10 s cool-down, so a
+/// policy that keeps asking for a refused lane change cannot make one vehicle abandon
+/// again and again.
+#[test]
+fn a_released_joiner_waits_out_the_cool_down() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cfg = EnvConfig {
+        loads: LoadPair::new(1500, 1500),
+        seed: 3,
+        episode_decision_steps: None,
+        ..EnvConfig::default()
+    };
+    cfg.controller.shield.mode = controller::shield::ShieldMode::Veto;
+    let mut e = Env::new(cfg).unwrap();
+    e.reset().unwrap();
+    let joiner = |e: &Env| {
+        let w = e.world().unwrap();
+        let slot = w.join().unwrap().joiner;
+        (w.fleet().vehicle(slot).unwrap().id.clone(), w.time())
+    };
+    let mut released: Vec<(String, f64)> = Vec::new();
+    let mut current = joiner(&e);
+    let mut vetoes = 0;
+    for _ in 0..80 {
+        let s = e.step(Action::ChangeLane).unwrap();
+        if s.outcome.is_none() {
+            continue;
+        }
+        if s.outcome == Some(Outcome::Abandoned) {
+            vetoes += 1;
+            released.push((current.0.clone(), s.info.sim_time));
+        }
+        current = joiner(&e);
+        for (id, at) in &released {
+            if *id == current.0 {
+                assert!(
+                    current.1 >= at + 10.0 - 1e-6,
+                    "{id} released at {at} s and picked again at {} s",
+                    current.1
+                );
+            }
+        }
+    }
+    assert!(vetoes >= 3, "{vetoes} vetoes: {:?}", e.counters());
+}
