@@ -419,3 +419,29 @@ fn a_released_joiner_waits_out_the_cool_down() {
     }
     assert!(vetoes >= 3, "{vetoes} vetoes: {:?}", e.counters());
 }
+
+/// The event's decision limit is the vehicle controller's (`ControllerConfig::max_decisions`):
+/// with 3, holding the lane times out on the third decision, never later.
+#[test]
+fn the_decision_limit_is_the_controllers() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cfg = EnvConfig {
+        loads: LoadPair::new(1500, 1500),
+        seed: 6,
+        episode_decision_steps: None,
+        ..EnvConfig::default()
+    };
+    cfg.controller.max_decisions = 3;
+    let mut e = Env::new(cfg).unwrap();
+    e.reset().unwrap();
+    let mut timeouts = 0;
+    for _ in 0..20 {
+        let s = e.step(Action::Hold).unwrap();
+        assert!(s.info.event_decision_step <= 3, "{:?}", s.info);
+        if s.outcome == Some(Outcome::Failure(train::env::FailureReason::Timeout)) {
+            assert_eq!(s.info.event_decision_step, 3);
+            timeouts += 1;
+        }
+    }
+    assert!(timeouts >= 4, "{timeouts} timeouts: {:?}", e.counters());
+}
