@@ -7,11 +7,13 @@
 //! - **[`RuleSet::Ttc`]** (the default): the TTC rules on the vehicles that will
 //!   actually be around the joiner after a lane change:
 //!   - lane change (action 0): the joiner is projected onto the platoon lane; both
-//!     bumper-to-bumper gaps to its landing neighbours `pp` and `fp` must be positive,
-//!     and `min(TTC(e, pp), TTC(e, fp)) >= 2 s`;
+//!     bumper-to-bumper gaps to its landing neighbours `pp` and `fp` must be at least
+//!     [`ShieldConfig::lane_change_min_gap`] (the 5 m CACC spacing), and
+//!     `min(TTC(e, pp), TTC(e, fp)) >= 2 s`;
 //!   - keep lane (actions 1..5): `min(TTC(e, fm), TTC(e, pm)) >= 1 s`.
 //! - **[`RuleSet::PaperTtc`]** (the paper's rules, kept to reproduce it): the same
-//!   keep-lane rule, but the lane change is checked against `target` and `lf`. Those are
+//!   keep-lane rule, but the lane change is checked against `target` and `lf`, with
+//!   positive gaps. Those are
 //!   the joiner's landing neighbours only when it changes lanes just behind the target
 //!   with nothing between the target and `lf`. A lane change anywhere else lands in
 //!   front of a platoon-lane vehicle (`fp`) this rule never looks at, and a policy that
@@ -305,6 +307,13 @@ pub struct ShieldConfig {
     pub rss: RssParams,
     /// Look-ahead of the substitute check, s (the decision interval, SPEC: 0.5 s).
     pub decision_interval: f32,
+    /// Least bumper-to-bumper gap to each landing neighbour (`pp`, `fp`) before a lane
+    /// change in [`RuleSet::Ttc`] and [`RuleSet::Both`], m: the CACC spacing, 5 m. A
+    /// positive gap is not enough: a joiner that landed 2.1 m behind a target that was
+    /// pulling away (TTC infinite) became its CACC follower, the platoon braked, and the
+    /// soft CACC gains could not open the gap in time. [`RuleSet::PaperTtc`] keeps the
+    /// paper's "positive".
+    pub lane_change_min_gap: f32,
 }
 
 impl ShieldConfig {
@@ -316,6 +325,7 @@ impl ShieldConfig {
         ttc: TtcThresholds::DEFAULT,
         rss: RssParams::DEFAULT,
         decision_interval: 0.5,
+        lane_change_min_gap: 5.0,
     };
 }
 
@@ -375,6 +385,14 @@ impl core::fmt::Display for Verdict {
         let who = self.vehicle.map_or("joiner", Role::short_name);
         match self.rule {
             Rule::InvalidInput => write!(f, "{}: state of {} is not finite", self.rule.name(), who),
+            Rule::LaneChangeGap if self.required > 0.0 => write!(
+                f,
+                "{} to {}: {:.2} m < {:.2} m",
+                self.rule.name(),
+                who,
+                self.measured,
+                self.required
+            ),
             Rule::LaneChangeGap => write!(
                 f,
                 "{} to {}: {:.2} m, must be positive",
@@ -537,6 +555,11 @@ impl Shield {
         } else {
             // Project the joiner onto the platoon lane: TTC and gaps use positions only.
             let ttc_roles = rules.lane_change_ttc_roles();
+            // The paper asks for positive gaps; the landing rule for the CACC spacing.
+            let min_gap = match rules {
+                RuleSet::PaperTtc => 0.0,
+                _ => self.config.lane_change_min_gap,
+            };
             for &role in ttc_roles {
                 let Some(other) = perception.get(role) else {
                     continue;
@@ -545,10 +568,14 @@ impl Shield {
                     rule: Rule::LaneChangeGap,
                     vehicle: Some(role),
                     measured: gap_between(ego, other),
-                    required: 0.0,
+                    required: min_gap,
                 };
-                // "Positive" is strict: a zero gap fails.
-                let passed = gap.measured > 0.0;
+                // "Positive" is strict (a zero gap fails); a minimum gap is "at least".
+                let passed = if min_gap > 0.0 {
+                    gap.measured >= min_gap
+                } else {
+                    gap.measured > 0.0
+                };
                 record(gap, passed, if passed { f32::INFINITY } else { 0.0 });
             }
             for &role in ttc_roles {
@@ -781,8 +808,9 @@ mod tests {
         p.target = Some(VehicleState::car(1015.0, 30.0, 1));
         p.following_leader = Some(VehicleState::car(950.0, 30.0, 1));
         p.predecessor_platoon = p.target;
-        // fp: front at 993, gap 1000 - 4 - 993 = 3 m, closing 36 - 30 = 6 m/s: 0.5 s.
-        p.follower_platoon = Some(VehicleState::car(993.0, 36.0, 1));
+        // fp: front at 990, gap 1000 - 4 - 990 = 6 m (above the 5 m minimum), closing
+        // 42 - 30 = 12 m/s: 0.5 s.
+        p.follower_platoon = Some(VehicleState::car(990.0, 42.0, 1));
         assert_eq!(
             shield(ShieldMode::Veto, RuleSet::PaperTtc).filter(&p, Action::ChangeLane),
             ShieldOutcome::Allowed
@@ -828,15 +856,35 @@ mod tests {
                 Rule::LaneChangeGap,
                 Some(Role::PredecessorPlatoon),
                 -1.0,
-                0.0
+                5.0
             )
         );
-        // Touching (gap exactly 0) fails too: "positive" is strict.
-        p.predecessor_platoon = Some(VehicleState::car(1004.0, 30.0, 1));
+        assert_eq!(text(&v), "lane-change gap to pp: -1.00 m < 5.00 m");
+        // A positive gap under the CACC spacing fails the landing rule, not the paper's:
+        // pp rear at 1008.9 - 4, 4.9 m ahead (not closing, TTC infinite).
+        p.predecessor_platoon = Some(VehicleState::car(1008.9, 30.0, 1));
         let v = Shield::default().check(&p, Action::ChangeLane).unwrap_err();
         assert_eq!(
-            (v.rule, v.vehicle, v.measured),
-            (Rule::LaneChangeGap, Some(Role::PredecessorPlatoon), 0.0)
+            (v.rule, v.vehicle),
+            (Rule::LaneChangeGap, Some(Role::PredecessorPlatoon))
+        );
+        assert!((v.measured - 4.9).abs() < 1e-3);
+        let paper = shield(ShieldMode::Veto, RuleSet::PaperTtc);
+        assert_eq!(paper.check(&p, Action::ChangeLane), Ok(()));
+        // Exactly the minimum passes.
+        p.predecessor_platoon = Some(VehicleState::car(1009.0, 30.0, 1));
+        assert_eq!(Shield::default().check(&p, Action::ChangeLane), Ok(()));
+        // The paper's "positive" is strict: with pp and the target touching, it fails.
+        p.predecessor_platoon = Some(VehicleState::car(1004.0, 30.0, 1));
+        p.target = p.predecessor_platoon;
+        let v = paper.check(&p, Action::ChangeLane).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle, v.measured, v.required),
+            (Rule::LaneChangeGap, Some(Role::Target), 0.0, 0.0)
+        );
+        assert_eq!(
+            text(&v),
+            "lane-change gap to target: 0.00 m, must be positive"
         );
     }
 

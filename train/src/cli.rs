@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use controller::shield::{RuleSet, ShieldMode, TtcThresholds};
+use controller::shield::{RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
 use sim_bridge::scenario::{LoadPair, LoadParseError};
 
 /// Platoon joining on real SUMO: evaluation and environment benchmarks.
@@ -64,6 +64,10 @@ pub struct EvalArgs {
     /// Least TTC before a lane change, s.
     #[arg(long, default_value_t = TtcThresholds::DEFAULT.lane_change, value_parser = parse_seconds, value_name = "S")]
     pub ttc_lane_change: f32,
+    /// Least bumper-to-bumper gap to the landing neighbours before a lane change, m (ttc
+    /// and both rule sets; paper-ttc only asks for a positive gap).
+    #[arg(long, default_value_t = ShieldConfig::DEFAULT.lane_change_min_gap, value_parser = parse_metres, value_name = "M")]
+    pub lane_change_min_gap: f32,
     /// Least TTC to the mixed-lane neighbours before a lane-keeping action, s.
     #[arg(long, default_value_t = TtcThresholds::DEFAULT.keep_lane, value_parser = parse_seconds, value_name = "S")]
     pub ttc_keep_lane: f32,
@@ -155,6 +159,19 @@ pub fn parse_seconds(text: &str) -> Result<f32, String> {
     }
 }
 
+/// Parses a distance in metres: finite and not negative.
+pub fn parse_metres(text: &str) -> Result<f32, String> {
+    let value: f32 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of metres"))?;
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(format!("{text:?}: a gap must be finite and not negative"))
+    }
+}
+
 /// Parses one `M,P` with positive loads.
 pub fn parse_load(text: &str) -> Result<LoadPair, LoadsError> {
     let load: LoadPair = text.parse()?;
@@ -228,6 +245,7 @@ mod tests {
         assert_eq!(args.shield_rules, RuleSet::Ttc);
         assert_eq!(args.ttc_lane_change, 2.0);
         assert_eq!(args.ttc_keep_lane, 1.0);
+        assert_eq!(args.lane_change_min_gap, 5.0);
         assert_eq!(args.events, 20);
         assert_eq!(args.loads.0.len(), 16);
         assert_eq!(args.out, PathBuf::from("out/eval"));

@@ -164,6 +164,8 @@ pub struct ShieldSettings {
     pub ttc_lane_change_s: f32,
     /// Least TTC before a lane-keeping action, s.
     pub ttc_keep_lane_s: f32,
+    /// Least gap to the landing neighbours before a lane change (ttc, both), m.
+    pub lane_change_min_gap_m: f32,
 }
 
 impl ShieldSettings {
@@ -173,6 +175,7 @@ impl ShieldSettings {
             rules: config.rules.name(),
             ttc_lane_change_s: config.ttc.lane_change,
             ttc_keep_lane_s: config.ttc.keep_lane,
+            lane_change_min_gap_m: config.lane_change_min_gap,
         }
     }
 }
@@ -224,6 +227,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
             lane_change: args.ttc_lane_change,
             keep_lane: args.ttc_keep_lane,
         },
+        lane_change_min_gap: args.lane_change_min_gap,
         ..ShieldConfig::DEFAULT
     };
     for (index, &load) in loads.iter().enumerate() {
