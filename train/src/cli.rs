@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use controller::shield::{RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
-use sim_bridge::scenario::{LoadPair, LoadParseError};
+use sim_bridge::scenario::LoadPair;
+use train::loads::{parse_load, parse_loads, LoadSelection};
 
 /// Platoon joining on real SUMO: evaluation and environment benchmarks.
 #[derive(Debug, Parser)]
@@ -123,27 +124,6 @@ pub struct BenchArgs {
     pub coarse_steps: Option<u32>,
 }
 
-/// The load pairs of one evaluation, in the order given, without repeats.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct LoadSelection(pub Vec<LoadPair>);
-
-/// A `--loads` value is not usable.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum LoadsError {
-    /// A pair does not parse.
-    #[error(transparent)]
-    Parse(#[from] LoadParseError),
-    /// A lane has no traffic.
-    #[error("load pair {0} has a lane with 0 veh/h; both loads must be positive")]
-    Zero(LoadPair),
-    /// The same pair twice.
-    #[error("load pair {0} is listed twice")]
-    Repeated(LoadPair),
-    /// Nothing given.
-    #[error("no load pair given; use `all` or M,P such as 500,2000")]
-    Empty,
-}
-
 /// Parses a threshold in seconds: finite and not negative.
 pub fn parse_seconds(text: &str) -> Result<f32, String> {
     let value: f32 = text
@@ -172,62 +152,10 @@ pub fn parse_metres(text: &str) -> Result<f32, String> {
     }
 }
 
-/// Parses one `M,P` with positive loads.
-pub fn parse_load(text: &str) -> Result<LoadPair, LoadsError> {
-    let load: LoadPair = text.parse()?;
-    if load.mixed_veh_per_h == 0 || load.platoon_veh_per_h == 0 {
-        return Err(LoadsError::Zero(load));
-    }
-    Ok(load)
-}
-
-/// Parses `all` or `M,P[;M,P...]`.
-pub fn parse_loads(text: &str) -> Result<LoadSelection, LoadsError> {
-    if text.trim().eq_ignore_ascii_case("all") {
-        return Ok(LoadSelection(LoadPair::spec_grid()));
-    }
-    let mut loads = Vec::new();
-    for part in text.split(';').filter(|p| !p.trim().is_empty()) {
-        let load = parse_load(part)?;
-        if loads.contains(&load) {
-            return Err(LoadsError::Repeated(load));
-        }
-        loads.push(load);
-    }
-    if loads.is_empty() {
-        return Err(LoadsError::Empty);
-    }
-    Ok(LoadSelection(loads))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use clap::error::ErrorKind;
-
-    #[test]
-    fn loads_parse() {
-        assert_eq!(parse_loads("all").unwrap().0.len(), 16);
-        assert_eq!(
-            parse_loads("500,2000").unwrap().0,
-            vec![LoadPair::new(500, 2000)]
-        );
-        assert_eq!(
-            parse_loads("500,2000; 1000,1000").unwrap().0,
-            vec![LoadPair::new(500, 2000), LoadPair::new(1000, 1000)]
-        );
-        assert_eq!(
-            parse_loads("500,0"),
-            Err(LoadsError::Zero(LoadPair::new(500, 0)))
-        );
-        assert_eq!(
-            parse_loads("500,2000;500,2000"),
-            Err(LoadsError::Repeated(LoadPair::new(500, 2000)))
-        );
-        assert_eq!(parse_loads(" ; "), Err(LoadsError::Empty));
-        assert!(matches!(parse_loads("500"), Err(LoadsError::Parse(_))));
-        assert!(parse_loads("fast").unwrap_err().to_string().contains("M,P"));
-    }
 
     #[test]
     fn eval_command_line() {

@@ -1,9 +1,12 @@
 //! # train
 //!
-//! The platoon-joining environment on real SUMO, the scripted baseline and evaluation.
+//! The platoon-joining environment on real SUMO, the scripted baseline, evaluation, and
+//! (behind the `training` feature, with libtorch) the learners.
 #![warn(missing_docs)]
 
 pub mod bench;
 pub mod env;
+pub mod learn;
+pub mod loads;
 pub mod report;
 pub mod reward;

@@ -1,0 +1,601 @@
+//! The learning run's configuration: one TOML file, every hyperparameter in it, defaults
+//! from the paper's appendix (the project's docs restate them), unknown keys an error that
+//! names the key.
+//!
+//! Settings the paper leaves open, and what is used (each one a key):
+//! - `reward_scale` (0.01): rewards are multiplied by it before learning. The collision
+//!   penalty of -10,000 next to per-step terms of -1 gives value targets four orders of
+//!   magnitude apart; scaled, the critic and the Q-targets stay near 1. The reports show
+//!   the unscaled rewards.
+//! - `dqn.target_update_every` (1 decision step): the paper's table says 1000 with
+//!   `tau` 1e-3, which hardly moves the target network; the period is a setting and the
+//!   run folder's `config.toml` records which one ran.
+//! - `observation`: a fixed normalisation (speeds around 28 m/s, distances around 100 m,
+//!   lane indices around 0.5) stored with the exported blob, so the car normalises the
+//!   same way.
+//! - The load curriculum (`curriculum`): each episode's load pair is drawn from the 16 of
+//!   the SPEC, with weights that move linearly from `start_weights` to `end_weights`
+//!   (over the 4x4 grid, mixed-lane load major) as training progresses; `fixed_load`
+//!   pins one pair instead.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use sim_bridge::scenario::LoadPair;
+
+/// Which learner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    /// Deep Q-network.
+    Dqn,
+    /// Double DQN: the online network picks the next action, the target network rates it.
+    Ddqn,
+    /// Proximal policy optimisation with separate actor and critic.
+    Ppo,
+}
+
+impl Algo {
+    /// The name on the command line and in files.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Algo::Dqn => "dqn",
+            Algo::Ddqn => "ddqn",
+            Algo::Ppo => "ppo",
+        }
+    }
+}
+
+impl std::str::FromStr for Algo {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        match text {
+            "dqn" => Ok(Algo::Dqn),
+            "ddqn" => Ok(Algo::Ddqn),
+            "ppo" => Ok(Algo::Ppo),
+            other => Err(format!(
+                "unknown algorithm {other:?} (expected dqn, ddqn or ppo)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for Algo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Everything a learning run needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LearnConfig {
+    /// Master seed (environments, network initialisation, exploration).
+    pub seed: u64,
+    /// Decision steps to train for, over all environments.
+    pub decision_steps: u64,
+    /// Environments stepped in parallel (the command line's `--envs` overrides it).
+    pub envs: usize,
+    /// Write a checkpoint every this many decision steps.
+    pub checkpoint_every: u64,
+    /// Write a metrics row every this many decision steps.
+    pub log_every: u64,
+    /// Multiply rewards by this before learning (see the module docs).
+    pub reward_scale: f32,
+    /// libtorch intra-op threads (1: the SUMO processes keep the other cores).
+    pub torch_threads: usize,
+    /// The environment.
+    pub env: EnvSettings,
+    /// Load pairs per episode.
+    pub curriculum: Curriculum,
+    /// Input normalisation (stored in the exported blob).
+    pub observation: ObservationNormalisation,
+    /// Periodic evaluation on held-out seeds.
+    pub evaluation: EvaluationSettings,
+    /// DQN and Double DQN.
+    pub dqn: DqnConfig,
+    /// PPO.
+    pub ppo: PpoConfig,
+}
+
+impl Default for LearnConfig {
+    fn default() -> Self {
+        LearnConfig {
+            seed: 1,
+            decision_steps: 1_000_000,
+            envs: 2,
+            checkpoint_every: 20_000,
+            log_every: 2_048,
+            reward_scale: 0.01,
+            torch_threads: 1,
+            env: EnvSettings::default(),
+            curriculum: Curriculum::default(),
+            observation: ObservationNormalisation::default(),
+            evaluation: EvaluationSettings::default(),
+            dqn: DqnConfig::default(),
+            ppo: PpoConfig::default(),
+        }
+    }
+}
+
+/// The environment the learner trains in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvSettings {
+    /// Decision steps per episode (SPEC: 1000).
+    pub episode_decision_steps: u32,
+    /// The risk term `r_r` ("with TTC penalty").
+    pub ttc_penalty: bool,
+    /// The delay term `r_d`.
+    pub delay_penalty: bool,
+    /// `commanded` or `realised`: the acceleration the jerk term uses.
+    pub jerk_source: String,
+    /// Reward of an abandonment (only with a veto shield).
+    pub abandonment_reward: f32,
+    /// Shield mode during training: `off`, `veto` or `substitute`.
+    pub shield: String,
+    /// Most simulation steps per TraCI round trip.
+    pub coarse_steps: u32,
+}
+
+impl Default for EnvSettings {
+    fn default() -> Self {
+        EnvSettings {
+            episode_decision_steps: 1000,
+            ttc_penalty: true,
+            delay_penalty: true,
+            jerk_source: "commanded".into(),
+            abandonment_reward: crate::reward::FAILURE_REWARD,
+            shield: "off".into(),
+            coarse_steps: 5,
+        }
+    }
+}
+
+/// The load pairs of the training episodes (see the module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Curriculum {
+    /// Train on this pair only, `"M,P"` (empty: the curriculum).
+    pub fixed_load: String,
+    /// Weights of the 16 SPEC pairs at the start (mixed-lane load major).
+    pub start_weights: Vec<f64>,
+    /// Weights at the end of training.
+    pub end_weights: Vec<f64>,
+}
+
+impl Default for Curriculum {
+    fn default() -> Self {
+        // Light traffic first (the easier joins), all pairs equally at the end.
+        let start = LoadPair::spec_grid()
+            .iter()
+            .map(|l| {
+                let heavy = f64::from(l.mixed_veh_per_h + l.platoon_veh_per_h) / 4000.0;
+                2.0 - heavy
+            })
+            .collect();
+        Curriculum {
+            fixed_load: String::new(),
+            start_weights: start,
+            end_weights: vec![1.0; 16],
+        }
+    }
+}
+
+impl Curriculum {
+    /// The fixed pair, when one is set.
+    pub fn fixed(&self) -> Result<Option<LoadPair>, ConfigError> {
+        if self.fixed_load.trim().is_empty() {
+            return Ok(None);
+        }
+        crate::loads::parse_load(&self.fixed_load)
+            .map(Some)
+            .map_err(|e| ConfigError::Invalid {
+                key: "curriculum.fixed_load",
+                message: e.to_string(),
+            })
+    }
+
+    /// The weights of the 16 pairs at training progress `progress` in [0, 1].
+    pub fn weights_at(&self, progress: f64) -> Vec<f64> {
+        let p = progress.clamp(0.0, 1.0);
+        self.start_weights
+            .iter()
+            .zip(&self.end_weights)
+            .map(|(a, b)| a + (b - a) * p)
+            .collect()
+    }
+}
+
+/// A fixed input normalisation: `(x - mean) / std` per feature.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObservationNormalisation {
+    /// Apply it.
+    pub enabled: bool,
+    /// Means, in observation order.
+    pub mean: Vec<f32>,
+    /// Standard deviations, in observation order.
+    pub std: Vec<f32>,
+}
+
+impl Default for ObservationNormalisation {
+    fn default() -> Self {
+        // v_e v_pm v_fm v_pp v_fp v_target v_lf, d_pm d_fm d_pp d_fp d_target d_int, l_e l_p
+        let mean = [
+            28.0, 28.0, 28.0, 30.0, 30.0, 30.0, 30.0, 100.0, 100.0, 100.0, 100.0, -50.0, 100.0,
+            0.5, 0.5,
+        ];
+        let std = [
+            5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 60.0, 60.0, 60.0, 60.0, 60.0, 60.0, 0.5, 0.5,
+        ];
+        ObservationNormalisation {
+            enabled: true,
+            mean: mean.to_vec(),
+            std: std.to_vec(),
+        }
+    }
+}
+
+/// Evaluation during training.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvaluationSettings {
+    /// Evaluate every this many decision steps (0: never during training).
+    pub every: u64,
+    /// Finished events per load pair.
+    pub events_per_load: u64,
+    /// Load pairs: `all` or `M,P;M,P`.
+    pub loads: String,
+    /// Seed of the evaluation environments (kept apart from the training seeds).
+    pub seed: u64,
+}
+
+impl Default for EvaluationSettings {
+    fn default() -> Self {
+        EvaluationSettings {
+            every: 100_000,
+            events_per_load: 20,
+            loads: "500,500;500,2000;2000,500;2000,2000".into(),
+            seed: 1_000_003,
+        }
+    }
+}
+
+/// DQN and Double DQN (the paper's appendix).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnConfig {
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Discount.
+    pub gamma: f32,
+    /// Minibatch size.
+    pub batch: usize,
+    /// Replay capacity, transitions.
+    pub replay: usize,
+    /// Transitions collected before the first update.
+    pub warmup: usize,
+    /// Exploration at the start.
+    pub epsilon_start: f64,
+    /// Exploration at the end of the decay.
+    pub epsilon_end: f64,
+    /// Decision steps of the exponential decay from start to end.
+    pub epsilon_decay_steps: u64,
+    /// Soft target update rate.
+    pub tau: f64,
+    /// Decision steps between soft target updates.
+    pub target_update_every: u64,
+    /// Decision steps (over all environments) between gradient updates.
+    pub train_every: u64,
+    /// SmoothL1 (Huber) beta.
+    pub huber_beta: f64,
+    /// Gradient-norm clip (0: none).
+    pub max_grad_norm: f64,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        DqnConfig {
+            lr: 2e-4,
+            gamma: 0.9,
+            batch: 64,
+            replay: 20_000,
+            warmup: 1_200,
+            epsilon_start: 1.0,
+            epsilon_end: 0.01,
+            epsilon_decay_steps: 600_000,
+            tau: 1e-3,
+            target_update_every: 1,
+            train_every: 1,
+            huber_beta: 1.0,
+            max_grad_norm: 10.0,
+        }
+    }
+}
+
+impl DqnConfig {
+    /// Exploration after `step` decision steps: exponential from start to end over the
+    /// decay steps, then constant.
+    pub fn epsilon(&self, step: u64) -> f64 {
+        let (a, b) = (self.epsilon_start, self.epsilon_end);
+        if self.epsilon_decay_steps == 0 || a <= 0.0 || b <= 0.0 {
+            return b;
+        }
+        let t = (step as f64 / self.epsilon_decay_steps as f64).min(1.0);
+        a * (b / a).powf(t)
+    }
+}
+
+/// PPO (the paper's appendix).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PpoConfig {
+    /// Actor learning rate.
+    pub actor_lr: f64,
+    /// Critic learning rate.
+    pub critic_lr: f64,
+    /// Discount.
+    pub gamma: f32,
+    /// GAE lambda.
+    pub gae_lambda: f32,
+    /// Clipping of the probability ratio.
+    pub clip: f64,
+    /// Weight of the value loss.
+    pub value_coef: f64,
+    /// Weight of the entropy bonus.
+    pub entropy_coef: f64,
+    /// Passes over each rollout.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub minibatch: usize,
+    /// Decision steps per rollout, over all environments.
+    pub rollout: usize,
+    /// Gradient-norm clip (0: none).
+    pub max_grad_norm: f64,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            actor_lr: 1e-4,
+            critic_lr: 1e-3,
+            gamma: 0.9,
+            gae_lambda: 0.95,
+            clip: 0.1,
+            value_coef: 0.5,
+            entropy_coef: 0.01,
+            epochs: 5,
+            minibatch: 256,
+            rollout: 2048,
+            max_grad_norm: 0.5,
+        }
+    }
+}
+
+/// The configuration is not usable.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Not valid TOML, an unknown key or a value of the wrong type (the message names it).
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// What the TOML parser said.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("config key {key}: {message}")]
+    Invalid {
+        /// The key.
+        key: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl LearnConfig {
+    /// Parses a TOML text (`path` names it in errors) and checks the values.
+    pub fn from_toml(text: &str, path: &str) -> Result<LearnConfig, ConfigError> {
+        let config: LearnConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_string(),
+            message: e.to_string(),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads and checks a TOML file.
+    pub fn load(path: &Path) -> Result<LearnConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// The configuration as TOML (what the run folder keeps).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Checks every value; the first problem is returned.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let invalid = |key: &'static str, message: &str| {
+            Err(ConfigError::Invalid {
+                key,
+                message: message.to_string(),
+            })
+        };
+        if self.decision_steps == 0 {
+            return invalid("decision_steps", "must be positive");
+        }
+        if self.envs == 0 || self.envs > 64 {
+            return invalid("envs", "must be in 1..=64");
+        }
+        if self.checkpoint_every == 0 {
+            return invalid("checkpoint_every", "must be positive");
+        }
+        if self.log_every == 0 {
+            return invalid("log_every", "must be positive");
+        }
+        if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
+            return invalid("reward_scale", "must be positive");
+        }
+        if self.torch_threads == 0 {
+            return invalid("torch_threads", "must be positive");
+        }
+        if self.env.episode_decision_steps == 0 {
+            return invalid("env.episode_decision_steps", "must be positive");
+        }
+        if !["commanded", "realised"].contains(&self.env.jerk_source.as_str()) {
+            return invalid("env.jerk_source", "must be commanded or realised");
+        }
+        if self.env.shield.parse::<controller::ShieldMode>().is_err() {
+            return invalid("env.shield", "must be off, veto or substitute");
+        }
+        if self.env.coarse_steps == 0 || self.env.coarse_steps > 50 {
+            return invalid("env.coarse_steps", "must be in 1..=50");
+        }
+        self.curriculum.fixed()?;
+        for (key, w) in [
+            ("curriculum.start_weights", &self.curriculum.start_weights),
+            ("curriculum.end_weights", &self.curriculum.end_weights),
+        ] {
+            if w.len() != 16 || w.iter().any(|x| !x.is_finite() || *x < 0.0) {
+                return invalid(key, "needs 16 weights, finite and not negative");
+            }
+            if w.iter().sum::<f64>() <= 0.0 {
+                return invalid(key, "needs a positive weight");
+            }
+        }
+        let n = &self.observation;
+        if n.mean.len() != controller::OBSERVATION_LEN || n.std.len() != controller::OBSERVATION_LEN
+        {
+            return invalid("observation", "mean and std need 15 values each");
+        }
+        if n.std.iter().any(|s| !(s.is_finite() && *s > 0.0))
+            || n.mean.iter().any(|m| !m.is_finite())
+        {
+            return invalid("observation", "means must be finite and stds positive");
+        }
+        if self.evaluation.events_per_load == 0 {
+            return invalid("evaluation.events_per_load", "must be positive");
+        }
+        crate::loads::parse_loads(&self.evaluation.loads).map_err(|e| ConfigError::Invalid {
+            key: "evaluation.loads",
+            message: e.to_string(),
+        })?;
+        let d = &self.dqn;
+        if !(d.lr > 0.0) || d.batch == 0 || d.replay < d.batch || d.warmup < d.batch {
+            return invalid(
+                "dqn",
+                "lr > 0, batch > 0, replay >= batch and warmup >= batch",
+            );
+        }
+        if !(0.0..=1.0).contains(&d.gamma) || !(0.0..=1.0).contains(&d.tau) {
+            return invalid("dqn", "gamma and tau must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&d.epsilon_start) || !(0.0..=1.0).contains(&d.epsilon_end) {
+            return invalid("dqn", "epsilon_start and epsilon_end must be in [0, 1]");
+        }
+        if d.target_update_every == 0 || d.train_every == 0 {
+            return invalid(
+                "dqn",
+                "target_update_every and train_every must be positive",
+            );
+        }
+        let p = &self.ppo;
+        if !(p.actor_lr > 0.0 && p.critic_lr > 0.0) || p.epochs == 0 || p.minibatch == 0 {
+            return invalid(
+                "ppo",
+                "learning rates, epochs and minibatch must be positive",
+            );
+        }
+        if p.rollout < p.minibatch || p.rollout % self.envs != 0 {
+            return invalid(
+                "ppo.rollout",
+                "must be at least the minibatch and a multiple of envs",
+            );
+        }
+        if !(0.0..=1.0).contains(&p.gamma) || !(0.0..=1.0).contains(&p.gae_lambda) {
+            return invalid("ppo", "gamma and gae_lambda must be in [0, 1]");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_and_round_trip_through_toml() {
+        let c = LearnConfig::default();
+        c.validate().unwrap();
+        assert_eq!(
+            (c.dqn.lr, c.dqn.gamma, c.dqn.batch, c.dqn.replay),
+            (2e-4, 0.9, 64, 20_000)
+        );
+        assert_eq!(
+            (c.ppo.actor_lr, c.ppo.critic_lr, c.ppo.clip),
+            (1e-4, 1e-3, 0.1)
+        );
+        assert_eq!(
+            (c.ppo.epochs, c.ppo.minibatch, c.ppo.rollout),
+            (5, 256, 2048)
+        );
+        let again = LearnConfig::from_toml(&c.to_toml(), "x.toml").unwrap();
+        assert_eq!(again, c);
+        // An empty file is the defaults.
+        assert_eq!(LearnConfig::from_toml("", "empty.toml").unwrap(), c);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_named() {
+        let err = LearnConfig::from_toml("[ppo]\nclipp = 0.2\n", "run.toml").unwrap_err();
+        let text = err.to_string();
+        assert!(
+            text.contains("run.toml") && text.contains("clipp"),
+            "{text}"
+        );
+        let err = LearnConfig::from_toml("decision_steps = 0\n", "r.toml").unwrap_err();
+        assert!(err.to_string().contains("decision_steps"), "{err}");
+        let err = LearnConfig::from_toml("[env]\nshield = \"on\"\n", "r.toml").unwrap_err();
+        assert!(err.to_string().contains("env.shield"), "{err}");
+        let err =
+            LearnConfig::from_toml("[curriculum]\nfixed_load = \"500\"\n", "r.toml").unwrap_err();
+        assert!(err.to_string().contains("curriculum.fixed_load"), "{err}");
+        let err = LearnConfig::from_toml("[dqn]\ngamma = \"high\"\n", "r.toml").unwrap_err();
+        assert!(err.to_string().contains("gamma"), "{err}");
+    }
+
+    #[test]
+    fn epsilon_decays_exponentially_then_stays() {
+        let d = DqnConfig::default();
+        assert!((d.epsilon(0) - 1.0).abs() < 1e-12);
+        // Half-way: sqrt(1 * 0.01) = 0.1.
+        assert!((d.epsilon(300_000) - 0.1).abs() < 1e-9);
+        assert!((d.epsilon(600_000) - 0.01).abs() < 1e-12);
+        assert!((d.epsilon(5_000_000) - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn curriculum_moves_from_start_to_end_weights() {
+        let c = Curriculum::default();
+        let start = c.weights_at(0.0);
+        // (500, 500) starts heavier than (2000, 2000): 2 - 0.25 vs 2 - 1.
+        assert!((start[0] - 1.75).abs() < 1e-12 && (start[15] - 1.0).abs() < 1e-12);
+        assert_eq!(c.weights_at(1.0), vec![1.0; 16]);
+        assert!((c.weights_at(0.5)[0] - 1.375).abs() < 1e-12);
+        assert_eq!(c.fixed().unwrap(), None);
+    }
+}
