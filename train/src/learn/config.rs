@@ -495,7 +495,7 @@ impl LearnConfig {
             message: e.to_string(),
         })?;
         let d = &self.dqn;
-        if !(d.lr > 0.0) || d.batch == 0 || d.replay < d.batch || d.warmup < d.batch {
+        if !(d.lr.is_finite() && d.lr > 0.0) || d.batch == 0 || d.replay < d.batch || d.warmup < d.batch {
             return invalid(
                 "dqn",
                 "lr > 0, batch > 0, replay >= batch and warmup >= batch",
@@ -520,7 +520,7 @@ impl LearnConfig {
                 "learning rates, epochs and minibatch must be positive",
             );
         }
-        if p.rollout < p.minibatch || p.rollout % self.envs != 0 {
+        if p.rollout < p.minibatch || !p.rollout.is_multiple_of(self.envs) {
             return invalid(
                 "ppo.rollout",
                 "must be at least the minibatch and a multiple of envs",
