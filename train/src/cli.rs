@@ -7,7 +7,8 @@ use controller::shield::{RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
 use sim_bridge::scenario::LoadPair;
 use train::loads::{parse_load, parse_loads, LoadSelection};
 
-/// Platoon joining on real SUMO: evaluation and environment benchmarks.
+/// Platoon joining on real SUMO: evaluation, environment benchmarks and (with the
+/// `training` feature) learning.
 #[derive(Debug, Parser)]
 #[command(name = "train", version, about)]
 pub struct Cli {
@@ -29,6 +30,101 @@ pub enum Command {
     Eval(EvalArgs),
     /// Measures environment decision steps per second against bare SUMO.
     BenchEnv(BenchArgs),
+    /// Trains DQN, Double DQN or PPO on the environment (needs the `training` feature).
+    Learn(LearnArgs),
+    /// Draws a run's training curves (SVG) into its folder (needs `training`).
+    Plot(PlotArgs),
+    /// Writes a run's policy as the controller's flash blob plus a `.safetensors` copy
+    /// (needs `training`).
+    Export(ExportArgs),
+}
+
+/// `train learn` arguments.
+#[derive(Debug, Args)]
+pub struct LearnArgs {
+    /// The learner.
+    #[arg(long, value_name = "dqn|ddqn|ppo")]
+    pub algo: train::learn::Algo,
+    /// The run's configuration (TOML; every key optional, defaults from the paper).
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Environments in parallel (overrides the config's `envs`).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), value_name = "K")]
+    pub envs: Option<u16>,
+    /// Decision steps to train for (overrides the config's `decision_steps`).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
+    pub decision_steps: Option<u64>,
+    /// The run folder.
+    #[arg(long, default_value = "runs/learn", value_name = "DIR")]
+    pub out: PathBuf,
+    /// Continue the run in `--out` from its last checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// `train plot` arguments.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// The run folder.
+    pub run: PathBuf,
+}
+
+/// `train export` arguments.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The run folder.
+    pub run: PathBuf,
+    /// The blob to write (the `.safetensors` copy goes next to it).
+    #[arg(long, value_name = "FILE.blob")]
+    pub out: PathBuf,
+    /// Which policy: the best by evaluation, or the last.
+    #[arg(long, default_value = "best", value_name = "best|last")]
+    pub which: String,
+    /// The model's name in the blob (at most 32 bytes; default: the file stem).
+    #[arg(long)]
+    pub name: Option<String>,
+}
+
+/// The policy `train eval` runs.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum EvalPolicy {
+    /// The rule-based baseline.
+    Scripted,
+    /// Uniformly random actions.
+    Random,
+    /// A trained network from a flash blob, acting greedily.
+    Model(PathBuf),
+}
+
+impl EvalPolicy {
+    /// The name in reports: `scripted`, `random` or `model:PATH`.
+    pub fn name(&self) -> String {
+        match self {
+            EvalPolicy::Scripted => "scripted".into(),
+            EvalPolicy::Random => "random".into(),
+            EvalPolicy::Model(path) => format!("model:{}", path.display()),
+        }
+    }
+}
+
+impl serde::Serialize for EvalPolicy {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.name())
+    }
+}
+
+/// Parses `scripted`, `random` or `model:PATH`.
+pub fn parse_policy(text: &str) -> Result<EvalPolicy, String> {
+    match text {
+        "scripted" => Ok(EvalPolicy::Scripted),
+        "random" => Ok(EvalPolicy::Random),
+        other => match other.strip_prefix("model:") {
+            Some(path) if !path.is_empty() => Ok(EvalPolicy::Model(PathBuf::from(path))),
+            _ => Err(format!(
+                "unknown policy {other:?}: use scripted, random or model:PATH (a flash blob)"
+            )),
+        },
+    }
 }
 
 /// Which policy drives the joiner.
@@ -44,9 +140,9 @@ pub enum PolicyKind {
 /// `train eval` arguments.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Policy to evaluate.
-    #[arg(long, value_enum)]
-    pub policy: PolicyKind,
+    /// Policy to evaluate: scripted, random, or model:PATH (a trained flash blob).
+    #[arg(long, value_parser = parse_policy, value_name = "scripted|random|model:PATH")]
+    pub policy: EvalPolicy,
     /// Load pairs: `all` (the 16 of SPEC section 1), `M,P`, or several `M,P;M,P`.
     #[arg(long, value_parser = parse_loads, value_name = "all|M,P[;M,P...]")]
     pub loads: LoadSelection,
@@ -168,7 +264,13 @@ mod tests {
         let Command::Eval(args) = cli.command else {
             panic!("not eval")
         };
-        assert_eq!(args.policy, PolicyKind::Scripted);
+        assert_eq!(args.policy, EvalPolicy::Scripted);
+        assert_eq!(
+            parse_policy("model:models/ppo.blob"),
+            Ok(EvalPolicy::Model("models/ppo.blob".into()))
+        );
+        assert!(parse_policy("model:").unwrap_err().contains("model:PATH"));
+        assert!(parse_policy("greedy").unwrap_err().contains("\"greedy\""));
         assert_eq!(args.shield, ShieldMode::Veto);
         assert_eq!(args.shield_rules, RuleSet::Ttc);
         assert_eq!(args.ttc_lane_change, 2.0);

@@ -12,11 +12,11 @@ use serde::Serialize;
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use train::bench::{self, BareTraciTiming, Breakdown, Comparison};
 use train::env::{
-    run_parallel, Actor, Budget, EnvConfig, EnvError, EnvJob, EnvRun, EventCounts, Outcome, Step,
+    run_parallel, Actor, Budget, EnvConfig, EnvError, EnvJob, EnvRun, EventCounts, Step,
 };
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
 
-use crate::cli::{BenchArgs, EvalArgs, PolicyKind};
+use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind};
 
 /// A command failed.
 #[derive(Debug, thiserror::Error)]
@@ -33,6 +33,14 @@ pub enum RunError {
     /// The bare-SUMO scenario could not be generated.
     #[error(transparent)]
     Scenario(#[from] sim_bridge::scenario::ScenarioError),
+    /// A model blob could not be used.
+    #[error("model {path:?}: {message}")]
+    Model {
+        /// The blob.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// The event records and the environment's own counters disagree.
     #[error("event bookkeeping mismatch at load {load}: the run recorded {ours:?}, the environment counted {env:?}")]
     Bookkeeping {
@@ -49,9 +57,18 @@ pub enum RunError {
 enum Driver {
     Scripted(controller::baseline::Baseline),
     Random(Box<ChaCha8Rng>),
+    Model(Box<controller::Mlp>),
 }
 
 impl Driver {
+    fn for_eval(policy: &EvalPolicy, model: Option<&controller::Mlp>, seed: u64) -> Self {
+        match (policy, model) {
+            (EvalPolicy::Model(_), Some(mlp)) => Driver::Model(Box::new(mlp.clone())),
+            (EvalPolicy::Random, _) => Driver::new(PolicyKind::Random, seed),
+            _ => Driver::new(PolicyKind::Scripted, seed),
+        }
+    }
+
     fn new(kind: PolicyKind, seed: u64) -> Self {
         match kind {
             PolicyKind::Scripted => Driver::Scripted(controller::baseline::Baseline::default()),
@@ -62,6 +79,7 @@ impl Driver {
     fn choose(&mut self, observation: &Observation) -> Action {
         match self {
             Driver::Scripted(baseline) => baseline.decide(observation).action,
+            Driver::Model(mlp) => mlp.decide(observation).action,
             Driver::Random(rng) => {
                 let index = rng.gen_range(0..Action::ALL.len());
                 Action::ALL.get(index).copied().unwrap_or(Action::Hold)
@@ -90,7 +108,7 @@ impl Actor for Recorder {
 
     fn observe(&mut self, step: &Step) {
         if let Some(outcome) = &step.outcome {
-            self.records.push(outcome_record(
+            self.records.push(EventRecord::of(
                 self.load,
                 outcome,
                 step.info.event_decision_step,
@@ -126,31 +144,46 @@ fn progress(total: u64, unit: &str, shown: bool) -> ProgressBar {
     bar
 }
 
-fn outcome_record(load: LoadPair, outcome: &Outcome, decision_steps: u32) -> EventRecord {
-    let (kind, join_distance_m) = match *outcome {
-        Outcome::Success { join_distance } => {
-            (OutcomeKind::Success, Some(f64::from(join_distance)))
-        }
-        Outcome::Failure(reason) => {
-            return EventRecord {
-                load,
-                outcome: OutcomeKind::Failure,
-                decision_steps,
-                join_distance_m: None,
-                failure_reason: Some(reason),
-            }
-        }
-        Outcome::Collision => (OutcomeKind::Collision, None),
-        Outcome::Abandoned => (OutcomeKind::Abandoned, None),
-        Outcome::Fault => (OutcomeKind::Fault, None),
+/// What a `model:` policy's blob says about itself.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelSummary {
+    /// The blob's file.
+    pub path: std::path::PathBuf,
+    /// dqn, ddqn or ppo-actor.
+    pub kind: &'static str,
+    /// Its name.
+    pub name: String,
+    /// Decision steps it was trained for.
+    pub decision_steps: u64,
+    /// The source revision that trained it.
+    pub source_revision: String,
+}
+
+/// Reads and checks a flash blob.
+fn load_model(path: &std::path::Path) -> Result<(controller::Mlp, ModelSummary), RunError> {
+    let bytes = std::fs::read(path).map_err(|e| RunError::Model {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let (mlp, info) = controller::blob::load(&bytes).map_err(|e| RunError::Model {
+        path: path.to_path_buf(),
+        message: format!("not a valid model blob: {e}"),
+    })?;
+    let kind = match info.kind {
+        controller::blob::ModelKind::Dqn => "dqn",
+        controller::blob::ModelKind::Ddqn => "ddqn",
+        controller::blob::ModelKind::PpoActor => "ppo-actor",
     };
-    EventRecord {
-        load,
-        outcome: kind,
-        decision_steps,
-        join_distance_m,
-        failure_reason: None,
-    }
+    Ok((
+        mlp,
+        ModelSummary {
+            path: path.to_path_buf(),
+            kind,
+            name: info.name.to_string(),
+            decision_steps: info.training.decision_steps,
+            source_revision: info.training.source_revision.to_string(),
+        },
+    ))
 }
 
 /// The shield an evaluation ran with, as the reports record it.
@@ -186,7 +219,10 @@ pub struct EvalReport {
     /// "eval".
     pub command: &'static str,
     /// The policy.
-    pub policy: PolicyKind,
+    pub policy: EvalPolicy,
+    /// The model's name and training metadata, for `model:` policies.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model: Option<ModelSummary>,
     /// The shield: mode, rules, thresholds.
     pub shield: ShieldSettings,
     /// Master seed.
@@ -215,6 +251,13 @@ pub struct EvalReport {
 /// Runs `train eval`.
 pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError> {
     let started = Instant::now();
+    let (model, model_summary) = match &args.policy {
+        EvalPolicy::Model(path) => {
+            let (mlp, summary) = load_model(path)?;
+            (Some(mlp), Some(summary))
+        }
+        _ => (None, None),
+    };
     let loads = &args.loads.0;
     let bar = progress(args.events * loads.len() as u64, "events", show_progress);
     let mut records = Vec::new();
@@ -249,7 +292,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         let runs = run_parallel(
             jobs,
             |i| Recorder {
-                driver: Driver::new(args.policy, seed.wrapping_add(i as u64)),
+                driver: Driver::for_eval(&args.policy, model.as_ref(), seed.wrapping_add(i as u64)),
                 load,
                 records: Vec::new(),
             },
@@ -286,7 +329,8 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
     }
     let mut eval_report = EvalReport {
         command: "eval",
-        policy: args.policy,
+        policy: args.policy.clone(),
+        model: model_summary,
         shield: ShieldSettings::of(&shield),
         seed: args.seed,
         events_per_load: args.events,
@@ -301,7 +345,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
     };
     let title = format!(
         "{} policy, shield {} ({}): outcome rates",
-        policy_name(args.policy),
+        args.policy.name(),
         args.shield.name(),
         args.shield_rules.name()
     );
@@ -314,13 +358,6 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
     )?;
     eval_report.outputs = Some(outputs);
     Ok(eval_report)
-}
-
-fn policy_name(kind: PolicyKind) -> &'static str {
-    match kind {
-        PolicyKind::Scripted => "scripted",
-        PolicyKind::Random => "random",
-    }
 }
 
 /// Our event records of one load pair must agree with the environment's own counters:

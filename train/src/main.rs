@@ -1,4 +1,5 @@
-//! The `train` binary: `train eval` and `train bench-env` (see `train --help`).
+//! The `train` binary: `train eval`, `train bench-env`, and with the `training` feature
+//! `train learn`, `train plot` and `train export` (see `train --help`).
 //!
 //! Logs go to stderr (tracing), progress bars to stderr when it is a terminal, the human
 //! summary to stdout; with `--json` the last stdout line is one JSON object with the
@@ -6,6 +7,7 @@
 
 mod cli;
 mod commands;
+mod learning;
 
 use std::io::IsTerminal as _;
 use std::process::ExitCode;
@@ -40,6 +42,9 @@ fn main() -> ExitCode {
             print_bench(&report);
             serde_json::to_value(&report)
         }),
+        Command::Learn(args) => return finish(cli.json, learning::learn(args, show_progress)),
+        Command::Plot(args) => return finish(cli.json, learning::plot(args)),
+        Command::Export(args) => return finish(cli.json, learning::export(args)),
     };
     match result {
         Ok(Ok(json)) => {
@@ -53,6 +58,18 @@ fn main() -> ExitCode {
             &format!("cannot encode the result as JSON: {err}"),
         ),
         Err(err) => fail(cli.json, &err.to_string()),
+    }
+}
+
+fn finish(json: bool, result: Result<serde_json::Value, String>) -> ExitCode {
+    match result {
+        Ok(value) => {
+            if json {
+                println!("{value}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(message) => fail(json, &message),
     }
 }
 

@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 
-use crate::env::{EventCounts, FailureReason};
+use crate::env::{EventCounts, FailureReason, Outcome};
 
 /// How one join attempt ended, as the report counts it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -93,6 +93,28 @@ pub struct EventRecord {
     pub join_distance_m: Option<f64>,
     /// Why it failed (failures only).
     pub failure_reason: Option<FailureReason>,
+}
+
+impl EventRecord {
+    /// The record of an event that ended with `outcome` after `decision_steps`.
+    pub fn of(load: LoadPair, outcome: &Outcome, decision_steps: u32) -> EventRecord {
+        let (kind, join_distance_m, failure_reason) = match *outcome {
+            Outcome::Success { join_distance } => {
+                (OutcomeKind::Success, Some(f64::from(join_distance)), None)
+            }
+            Outcome::Failure(reason) => (OutcomeKind::Failure, None, Some(reason)),
+            Outcome::Collision => (OutcomeKind::Collision, None, None),
+            Outcome::Abandoned => (OutcomeKind::Abandoned, None, None),
+            Outcome::Fault => (OutcomeKind::Fault, None, None),
+        };
+        EventRecord {
+            load,
+            outcome: kind,
+            decision_steps,
+            join_distance_m,
+            failure_reason,
+        }
+    }
 }
 
 /// Whether the simulated world behaved during the events of a load pair (from the

@@ -495,7 +495,11 @@ impl LearnConfig {
             message: e.to_string(),
         })?;
         let d = &self.dqn;
-        if !(d.lr.is_finite() && d.lr > 0.0) || d.batch == 0 || d.replay < d.batch || d.warmup < d.batch {
+        if !(d.lr.is_finite() && d.lr > 0.0)
+            || d.batch == 0
+            || d.replay < d.batch
+            || d.warmup < d.batch
+        {
             return invalid(
                 "dqn",
                 "lr > 0, batch > 0, replay >= batch and warmup >= batch",

@@ -11,6 +11,18 @@ pub mod gae;
 pub mod replay;
 
 #[cfg(feature = "training")]
+pub mod adam;
+#[cfg(feature = "training")]
+pub mod dqn;
+#[cfg(feature = "training")]
 pub mod net;
+#[cfg(feature = "training")]
+pub mod plot;
+#[cfg(feature = "training")]
+pub mod ppo;
+#[cfg(feature = "training")]
+pub mod run;
+#[cfg(feature = "training")]
+pub mod trainer;
 
 pub use config::{Algo, ConfigError, LearnConfig};

@@ -107,7 +107,7 @@ impl Net {
                     .unwrap_or(0.0)
             },
         )
-        .with_normalisation(self.normalisation.clone())
+        .with_normalisation(self.normalisation)
     }
 
     /// The weights and biases by name (`l<i>.weight`, `l<i>.bias`), for export.

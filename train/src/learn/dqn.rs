@@ -1,0 +1,364 @@
+//! DQN (Mnih et al. 2015) and Double DQN (van Hasselt et al. 2016), the paper's appendix:
+//! experience replay, an epsilon-greedy policy with exponentially decaying epsilon, the
+//! SmoothL1 loss, Adam, and a target network that follows the online one by soft updates
+//! (`tau`, every `target_update_every` decision steps).
+//!
+//! Targets: `y = r + γ (1 - terminal) Q_target(s', a')` with `a' = argmax Q_target(s')`
+//! (DQN) or `a' = argmax Q_online(s')` (Double DQN: the online network picks, the target
+//! network rates). A terminal transition (the attempt ended) does not bootstrap; a
+//! truncated one does, from the state after its action; a simulator-fault step never
+//! enters the replay buffer.
+//!
+//! Acting is greedy on the vehicle's own network (`controller::Mlp`, refreshed from the
+//! online network after every update), random with probability epsilon.
+
+use std::time::Instant;
+
+use controller::action::ACTION_COUNT;
+use controller::{Action, Mlp, Observation, Policy as _};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use tch::nn;
+use tch::{Kind, Tensor};
+
+use super::adam::Adam;
+use super::config::LearnConfig;
+use super::net::{observation_batch, Net};
+use super::replay::{Replay, Transition};
+use super::run::{Environments, Interval, LearnError, LearnerStats};
+
+/// The online and target networks, the optimiser and the replay buffer.
+pub struct Dqn {
+    double: bool,
+    online_vs: nn::VarStore,
+    target_vs: nn::VarStore,
+    online: Net,
+    target: Net,
+    opt: Adam,
+    /// The replay buffer.
+    pub replay: Replay,
+    /// The acting copy of the online network.
+    pub policy: Mlp,
+    /// Decision steps seen (drives epsilon and the update schedule).
+    pub steps: u64,
+}
+
+impl Dqn {
+    /// Fresh networks (the target a copy of the online one); `double` for Double DQN.
+    pub fn new(cfg: &LearnConfig, seed: u64, double: bool) -> Dqn {
+        tch::manual_seed(seed as i64);
+        let online_vs = nn::VarStore::new(tch::Device::Cpu);
+        let mut target_vs = nn::VarStore::new(tch::Device::Cpu);
+        let online = Net::new(&online_vs.root(), ACTION_COUNT as i64, &cfg.observation);
+        let target = Net::new(&target_vs.root(), ACTION_COUNT as i64, &cfg.observation);
+        let _ = target_vs.copy(&online_vs);
+        let opt = Adam::new(online_vs.trainable_variables(), cfg.dqn.lr);
+        let policy = online.to_mlp();
+        Dqn {
+            double,
+            online_vs,
+            target_vs,
+            online,
+            target,
+            opt,
+            replay: Replay::new(cfg.dqn.replay),
+            policy,
+            steps: 0,
+        }
+    }
+
+    /// The TD targets of a batch (no gradient).
+    pub fn targets(
+        &self,
+        rewards: &Tensor,
+        next: &Tensor,
+        terminal: &Tensor,
+        gamma: f64,
+    ) -> Tensor {
+        tch::no_grad(|| {
+            let q_target = self.target.forward(next);
+            let best = if self.double {
+                self.online.forward(next).argmax(1, true)
+            } else {
+                q_target.argmax(1, true)
+            };
+            let q_next = q_target.gather(1, &best, false).squeeze_dim(1);
+            rewards + q_next * (1.0 - terminal) * gamma
+        })
+    }
+
+    fn update(&mut self, cfg: &LearnConfig, rng: &mut ChaCha8Rng) -> f64 {
+        let d = &cfg.dqn;
+        let batch = self.replay.sample(d.batch, rng);
+        let obs = observation_batch(&batch.iter().map(|t| t.observation).collect::<Vec<_>>());
+        let next = observation_batch(&batch.iter().map(|t| t.next_observation).collect::<Vec<_>>());
+        let actions = Tensor::from_slice(
+            &batch
+                .iter()
+                .map(|t| i64::from(t.action))
+                .collect::<Vec<_>>(),
+        );
+        let rewards = Tensor::from_slice(&batch.iter().map(|t| t.reward).collect::<Vec<_>>());
+        let terminal = Tensor::from_slice(
+            &batch
+                .iter()
+                .map(|t| f32::from(u8::from(t.terminal)))
+                .collect::<Vec<_>>(),
+        );
+        let y = self.targets(&rewards, &next, &terminal, f64::from(d.gamma));
+        let q = self
+            .online
+            .forward(&obs)
+            .gather(1, &actions.unsqueeze(1), false)
+            .squeeze_dim(1);
+        let loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, d.huber_beta);
+        self.opt.zero_grad();
+        loss.backward();
+        self.opt.clip_grad_norm(d.max_grad_norm);
+        self.opt.step();
+        loss.double_value(&[])
+    }
+
+    /// `target = tau * online + (1 - tau) * target`.
+    pub fn soft_update(&mut self, tau: f64) {
+        let online = self.online_vs.variables();
+        let mut target = self.target_vs.variables();
+        tch::no_grad(|| {
+            for (name, t) in target.iter_mut() {
+                if let Some(o) = online.get(name) {
+                    let mixed = o * tau + &*t * (1.0 - tau);
+                    t.copy_(&mixed);
+                }
+            }
+        });
+    }
+
+    /// Epsilon-greedy on the acting network.
+    pub fn act(&self, observation: &Observation, epsilon: f64, rng: &mut impl Rng) -> Action {
+        if rng.gen::<f64>() < epsilon {
+            Action::from_index(rng.gen_range(0..ACTION_COUNT)).unwrap_or(Action::Hold)
+        } else {
+            self.policy.decide(observation).action
+        }
+    }
+
+    /// Runs `vec_steps` steps of all environments, learning as it goes.
+    #[allow(clippy::too_many_arguments)]
+    pub fn iteration(
+        &mut self,
+        cfg: &LearnConfig,
+        envs: &mut dyn Environments,
+        observations: &mut [Observation],
+        rng: &mut ChaCha8Rng,
+        on_step: &mut dyn FnMut(usize, &crate::env::VecStep),
+        timing: &mut Interval,
+        vec_steps: usize,
+    ) -> Result<LearnerStats, LearnError> {
+        let d = &cfg.dqn;
+        let (mut loss_sum, mut losses) = (0.0, 0u64);
+        let mut epsilon = d.epsilon(self.steps);
+        for _ in 0..vec_steps {
+            epsilon = d.epsilon(self.steps);
+            let actions: Vec<Action> = observations
+                .iter()
+                .map(|o| self.act(o, epsilon, rng))
+                .collect();
+            let started = Instant::now();
+            let results = envs.step(&actions)?;
+            timing.env += started.elapsed();
+            timing.steps += results.len() as u64;
+            let learn_started = Instant::now();
+            for (i, result) in results.iter().enumerate() {
+                on_step(i, result);
+                let s = &result.step;
+                let (Some(obs), Some(action)) = (observations.get_mut(i), actions.get(i)) else {
+                    continue;
+                };
+                if !s.fault {
+                    self.replay.push(Transition {
+                        observation: *obs.as_array(),
+                        action: action.index() as u8,
+                        reward: s.reward * cfg.reward_scale,
+                        next_observation: *s.observation.as_array(),
+                        terminal: s.terminated,
+                    });
+                }
+                *obs = result.reset_observation.unwrap_or(s.observation);
+                self.steps += 1;
+                if self.replay.len() >= d.warmup && self.steps.is_multiple_of(d.train_every) {
+                    loss_sum += self.update(cfg, rng);
+                    losses += 1;
+                    self.policy = self.online.to_mlp();
+                }
+                if self.steps.is_multiple_of(d.target_update_every) {
+                    self.soft_update(d.tau);
+                }
+            }
+            timing.learn += learn_started.elapsed();
+        }
+        Ok(LearnerStats {
+            policy_loss: None,
+            value_loss: (losses > 0).then(|| loss_sum / losses as f64),
+            entropy: None,
+            epsilon: Some(epsilon),
+        })
+    }
+
+    /// Networks, optimiser moments and the replay buffer as named tensors.
+    pub fn tensors(&self) -> Vec<(String, Tensor)> {
+        let mut out = Vec::new();
+        for (name, t) in self.online_vs.variables() {
+            out.push((format!("online.{name}"), t));
+        }
+        for (name, t) in self.target_vs.variables() {
+            out.push((format!("target.{name}"), t));
+        }
+        out.extend(self.opt.state("opt"));
+        let (items, next) = self.replay.parts();
+        let n = items.len() as i64;
+        let obs: Vec<f32> = items.iter().flat_map(|t| t.observation).collect();
+        let next_obs: Vec<f32> = items.iter().flat_map(|t| t.next_observation).collect();
+        let width = controller::OBSERVATION_LEN as i64;
+        out.push((
+            "replay.observation".into(),
+            Tensor::from_slice(&obs).view([n, width]),
+        ));
+        out.push((
+            "replay.next_observation".into(),
+            Tensor::from_slice(&next_obs).view([n, width]),
+        ));
+        out.push((
+            "replay.action".into(),
+            Tensor::from_slice(
+                &items
+                    .iter()
+                    .map(|t| i64::from(t.action))
+                    .collect::<Vec<_>>(),
+            ),
+        ));
+        out.push((
+            "replay.reward".into(),
+            Tensor::from_slice(&items.iter().map(|t| t.reward).collect::<Vec<_>>()),
+        ));
+        out.push((
+            "replay.terminal".into(),
+            Tensor::from_slice(
+                &items
+                    .iter()
+                    .map(|t| i64::from(t.terminal))
+                    .collect::<Vec<_>>(),
+            ),
+        ));
+        out.push(("replay.next".into(), Tensor::from(next as i64)));
+        out.push(("steps".into(), Tensor::from(self.steps as i64)));
+        out
+    }
+
+    /// Restores what [`Dqn::tensors`] wrote.
+    pub fn restore(&mut self, tensors: &[(String, Tensor)]) -> Result<(), String> {
+        let find = |name: &str| tensors.iter().find(|(n, _)| n == name).map(|(_, t)| t);
+        for (prefix, vs) in [
+            ("online.", &mut self.online_vs),
+            ("target.", &mut self.target_vs),
+        ] {
+            let mut vars = vs.variables();
+            for (name, t) in vars.iter_mut() {
+                let key = format!("{prefix}{name}");
+                let saved = find(&key).ok_or(format!("{key} missing"))?;
+                if saved.size() != t.size() {
+                    return Err(format!("{key} has the wrong shape"));
+                }
+                tch::no_grad(|| t.copy_(saved));
+            }
+        }
+        if !self.opt.restore("opt", tensors) {
+            return Err("optimiser state missing or of the wrong shape".into());
+        }
+        let get = |name: &str| find(name).ok_or(format!("{name} missing"));
+        let obs = Vec::<f32>::try_from(get("replay.observation")?.flatten(0, -1))
+            .map_err(|e| e.to_string())?;
+        let next_obs = Vec::<f32>::try_from(get("replay.next_observation")?.flatten(0, -1))
+            .map_err(|e| e.to_string())?;
+        let actions = Vec::<i64>::try_from(get("replay.action")?).map_err(|e| e.to_string())?;
+        let rewards = Vec::<f32>::try_from(get("replay.reward")?).map_err(|e| e.to_string())?;
+        let terminal = Vec::<i64>::try_from(get("replay.terminal")?).map_err(|e| e.to_string())?;
+        let width = controller::OBSERVATION_LEN;
+        let mut items = Vec::with_capacity(actions.len());
+        for (i, ((&a, &r), &t)) in actions.iter().zip(&rewards).zip(&terminal).enumerate() {
+            let mut o = [0.0; controller::OBSERVATION_LEN];
+            let mut n = [0.0; controller::OBSERVATION_LEN];
+            o.copy_from_slice(
+                obs.get(i * width..(i + 1) * width)
+                    .ok_or("replay observations short")?,
+            );
+            n.copy_from_slice(
+                next_obs
+                    .get(i * width..(i + 1) * width)
+                    .ok_or("replay next observations short")?,
+            );
+            items.push(Transition {
+                observation: o,
+                action: u8::try_from(a).unwrap_or(0),
+                reward: r,
+                next_observation: n,
+                terminal: t != 0,
+            });
+        }
+        let next = get("replay.next")?.int64_value(&[]) as usize;
+        self.replay = Replay::from_parts(self.replay.capacity(), items, next);
+        self.steps = get("steps")?.int64_value(&[]) as u64;
+        self.policy = self.online.to_mlp();
+        Ok(())
+    }
+
+    /// The online network as named tensors (export).
+    pub fn online_tensors(&self) -> Vec<(String, Tensor)> {
+        self.online.named_tensors()
+    }
+}
+
+/// Kind of the targets' dtype (f32 throughout).
+const _: Kind = Kind::Float;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The DDQN target by hand: the online network's argmax, rated by the target network.
+    #[test]
+    fn double_dqn_rates_the_online_choice_with_the_target_network() {
+        let cfg = LearnConfig::default();
+        let mut d = Dqn::new(&cfg, 1, true);
+        // Make the two networks differ.
+        tch::manual_seed(99);
+        let other = nn::VarStore::new(tch::Device::Cpu);
+        let _ = Net::new(&other.root(), ACTION_COUNT as i64, &cfg.observation);
+        let _ = d.target_vs.copy(&other);
+        let s = [[
+            27.0_f32, 26.0, 28.0, 33.0, 33.0, 33.0, 33.0, 40.0, 30.0, 20.0, 15.0, -30.0, 60.0, 0.0,
+            1.0,
+        ]];
+        let next = observation_batch(&s);
+        let q_online: Vec<f32> = Vec::try_from(d.online.forward(&next).flatten(0, -1)).unwrap();
+        let q_target: Vec<f32> = Vec::try_from(d.target.forward(&next).flatten(0, -1)).unwrap();
+        let pick = |q: &[f32]| {
+            q.iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap()
+                .0
+        };
+        let r = Tensor::from_slice(&[1.5_f32]);
+        let alive = Tensor::from_slice(&[0.0_f32]);
+        let y: Vec<f32> = Vec::try_from(d.targets(&r, &next, &alive, 0.9)).unwrap();
+        assert!((y[0] - (1.5 + 0.9 * q_target[pick(&q_online)])).abs() < 1e-5);
+        // DQN takes the target network's own maximum.
+        d.double = false;
+        let y: Vec<f32> = Vec::try_from(d.targets(&r, &next, &alive, 0.9)).unwrap();
+        assert!((y[0] - (1.5 + 0.9 * q_target[pick(&q_target)])).abs() < 1e-5);
+        // A terminal transition does not bootstrap.
+        let done = Tensor::from_slice(&[1.0_f32]);
+        let y: Vec<f32> = Vec::try_from(d.targets(&r, &next, &done, 0.9)).unwrap();
+        assert!((y[0] - 1.5).abs() < 1e-6);
+    }
+}

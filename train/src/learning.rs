@@ -1,0 +1,115 @@
+//! `train learn`, `train plot` and `train export`: thin wrappers over `train::learn`, which
+//! needs the `training` feature (libtorch). Without it they fail with a message that says
+//! how to build them.
+
+use crate::cli::{ExportArgs, LearnArgs, PlotArgs};
+
+#[cfg(not(feature = "training"))]
+const NO_TRAINING: &str = "this train binary was built without the `training` feature (libtorch); build it with `bash scripts/cargo-training.sh build --release -p train --features training`";
+
+/// Runs `train learn`.
+#[cfg(not(feature = "training"))]
+pub fn learn(_: &LearnArgs, _: bool) -> Result<serde_json::Value, String> {
+    Err(NO_TRAINING.into())
+}
+
+/// Runs `train plot`.
+#[cfg(not(feature = "training"))]
+pub fn plot(_: &PlotArgs) -> Result<serde_json::Value, String> {
+    Err(NO_TRAINING.into())
+}
+
+/// Runs `train export`.
+#[cfg(not(feature = "training"))]
+pub fn export(_: &ExportArgs) -> Result<serde_json::Value, String> {
+    Err(NO_TRAINING.into())
+}
+
+/// Runs `train learn`: the configuration (the run's own `config.toml` on `--resume`
+/// unless `--config` is given), the command line's overrides, then the run.
+#[cfg(feature = "training")]
+pub fn learn(args: &LearnArgs, show_progress: bool) -> Result<serde_json::Value, String> {
+    use train::learn::LearnConfig;
+    let saved = args.out.join("config.toml");
+    let mut cfg = match (&args.config, args.resume && saved.exists()) {
+        (Some(path), _) => LearnConfig::load(path).map_err(|e| e.to_string())?,
+        (None, true) => LearnConfig::load(&saved).map_err(|e| e.to_string())?,
+        (None, false) => LearnConfig::default(),
+    };
+    if let Some(k) = args.envs {
+        cfg.envs = usize::from(k);
+    }
+    if let Some(n) = args.decision_steps {
+        cfg.decision_steps = n;
+    }
+    cfg.validate().map_err(|e| e.to_string())?;
+    let summary =
+        train::learn::trainer::train(args.algo, &cfg, &args.out, args.resume, show_progress)
+            .map_err(|e| e.to_string())?;
+    println!(
+        "{} trained for {} decision steps ({} events) in {:.0} s; run folder {}",
+        summary.algo,
+        summary.decision_steps,
+        summary.events,
+        summary.wall_s,
+        summary.out.display()
+    );
+    if !summary.evaluation.is_empty() {
+        print!("{}", train::report::summary_markdown(&summary.evaluation));
+    }
+    serde_json::to_value(&summary).map_err(|e| e.to_string())
+}
+
+/// Runs `train plot`.
+#[cfg(feature = "training")]
+pub fn plot(args: &PlotArgs) -> Result<serde_json::Value, String> {
+    let files = train::learn::plot::plot_run(&args.run).map_err(|e| e.to_string())?;
+    for f in &files {
+        println!("{}", f.display());
+    }
+    Ok(serde_json::json!({ "command": "plot", "files": files }))
+}
+
+/// Runs `train export`: the run's best (or last) policy blob, renamed, to `--out`, with the
+/// `.safetensors` copy next to it.
+#[cfg(feature = "training")]
+pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
+    use controller::blob;
+    if !["best", "last"].contains(&args.which.as_str()) {
+        return Err(format!("--which {:?}: use best or last", args.which));
+    }
+    let source = args.run.join(format!("policy-{}.blob", args.which));
+    let bytes = std::fs::read(&source).map_err(|e| format!("{}: {e}", source.display()))?;
+    let (mlp, mut info) = blob::load(&bytes).map_err(|e| format!("{}: {e}", source.display()))?;
+    let name = args.name.clone().unwrap_or_else(|| {
+        args.out
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "model".into())
+    });
+    info.name = blob::ModelName::try_from(name.as_str())
+        .map_err(|_| format!("--name {name:?}: at most {} bytes", blob::NAME_CAPACITY))?;
+    let out_bytes = blob::to_vec(&mlp, &info).map_err(|e| format!("{e:?}"))?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    train::report::write_atomic(&args.out, &out_bytes).map_err(|e| e.to_string())?;
+    let tensors = args.run.join(format!("policy-{}.safetensors", args.which));
+    let tensors_out = args.out.with_extension("safetensors");
+    std::fs::read(&tensors)
+        .map_err(|e| format!("{}: {e}", tensors.display()))
+        .and_then(|b| train::report::write_atomic(&tensors_out, &b).map_err(|e| e.to_string()))?;
+    println!(
+        "{} ({} bytes) and {}",
+        args.out.display(),
+        out_bytes.len(),
+        tensors_out.display()
+    );
+    Ok(serde_json::json!({
+        "command": "export",
+        "blob": args.out,
+        "safetensors": tensors_out,
+        "bytes": out_bytes.len(),
+        "decision_steps": info.training.decision_steps,
+    }))
+}
