@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The project's test command (README quick start, and what CI runs): installs what the
-# tests need (firmware target, SUMO venv), then lints, builds the firmware and runs every test.
+# tests need (firmware target, SUMO and PyTorch in the venv), then lints, builds the
+# firmware and runs every test, the learners' with libtorch.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -10,6 +11,9 @@ rustup target add thumbv7em-none-eabihf >/dev/null
 
 echo "==> SUMO"
 bash scripts/setup-sumo.sh
+
+echo "==> PyTorch (the train crate's training feature)"
+bash scripts/setup-torch.sh
 
 echo "==> format and lints"
 cargo fmt --all --check
@@ -27,3 +31,7 @@ RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked -q
 
 echo "==> tests"
 cargo test --workspace --locked
+
+echo "==> learners (tch on the venv's libtorch): lints, unit tests, toy and SUMO runs"
+bash scripts/cargo-training.sh clippy -p train --features training --all-targets --locked -- -D warnings
+bash scripts/cargo-training.sh test -p train --features training --locked --lib --test learners --test learn_sumo
