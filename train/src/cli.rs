@@ -83,6 +83,15 @@ pub struct ExportArgs {
     /// The model's name in the blob (at most 32 bytes; default: the file stem).
     #[arg(long)]
     pub name: Option<String>,
+    /// Also evaluate it over the 16 load pairs and write its model card (`NAME.md`).
+    #[arg(long)]
+    pub card: bool,
+    /// Finished events per load pair for the card.
+    #[arg(long, default_value_t = 100, value_name = "N")]
+    pub card_events: u64,
+    /// Seed of the card's evaluation (held out from training's seeds).
+    #[arg(long, default_value_t = 20_261_215)]
+    pub card_seed: u64,
 }
 
 /// The policy `train eval` runs.

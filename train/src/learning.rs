@@ -70,6 +70,84 @@ pub fn plot(args: &PlotArgs) -> Result<serde_json::Value, String> {
     Ok(serde_json::json!({ "command": "plot", "files": files }))
 }
 
+/// Evaluates the exported policy over the 16 load pairs and writes `NAME.md` next to the
+/// blob: how it was trained and what it achieves.
+#[cfg(feature = "training")]
+fn write_card(
+    args: &ExportArgs,
+    name: &str,
+    mlp: &controller::Mlp,
+    info: &controller::blob::ModelInfo,
+) -> Result<(), String> {
+    use controller::blob::ModelKind;
+    use train::learn::LearnConfig;
+    let config_path = args.run.join("config.toml");
+    let config_text = std::fs::read_to_string(&config_path)
+        .map_err(|e| format!("{}: {e}", config_path.display()))?;
+    let cfg = LearnConfig::from_toml(&config_text, &config_path.display().to_string())
+        .map_err(|e| e.to_string())?;
+    let rows = train::learn::run::RunDir {
+        dir: args.run.clone(),
+    }
+    .read_metrics()
+    .map_err(|e| e.to_string())?;
+    let wall = rows.last().map_or(0.0, |r| r.wall_s);
+    let eval_dir = args.run.join(format!("card-{name}"));
+    let grid = sim_bridge::scenario::LoadPair::spec_grid();
+    let started = std::time::Instant::now();
+    let summaries = train::learn::run::evaluate_policy(
+        &cfg,
+        mlp,
+        &grid,
+        args.card_events,
+        args.card_seed,
+        &eval_dir,
+    )
+    .map_err(|e| e.to_string())?;
+    let (kind, algo) = match info.kind {
+        ModelKind::Dqn => ("DQN", "dqn"),
+        ModelKind::Ddqn => ("Double DQN", "ddqn"),
+        ModelKind::PpoActor => ("PPO (the actor)", "ppo"),
+    };
+    let bytes = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
+    let mut card = format!("# {name}\n\n| | |\n|---|---|\n");
+    card.push_str(&format!("| algorithm | {kind} |\n"));
+    card.push_str(&format!(
+        "| decision steps trained | {} |\n",
+        info.training.decision_steps
+    ));
+    card.push_str(&format!(
+        "| training wall time | {wall:.0} s ({:.2} h), 2-core VM |\n",
+        wall / 3600.0
+    ));
+    card.push_str(&format!(
+        "| source revision | {} |\n",
+        info.training.source_revision
+    ));
+    card.push_str(&format!(
+        "| blob | `{}` ({bytes} bytes) |\n\n",
+        args.out.display()
+    ));
+    card.push_str(&format!(
+        "Evaluation: greedy actions, shield off, {} finished events per load pair on held-out \
+         seeds (`--card-seed {}`), {:.0} s. Rates are over finished events, with Wilson 95 % \
+         intervals.\n\n",
+        args.card_events,
+        args.card_seed,
+        started.elapsed().as_secs_f64()
+    ));
+    card.push_str(&train::report::card_table(&summaries));
+    card.push_str(&format!(
+        "\nReproduce: `train learn --algo {algo} --config CONFIG --out RUN` with the configuration \
+         below, then `train export RUN --out models/{name}.blob --card`.\n\n\
+         ## Training configuration\n\n```toml\n{config_text}```\n"
+    ));
+    let card_out = args.out.with_extension("md");
+    train::report::write_atomic(&card_out, card.as_bytes()).map_err(|e| e.to_string())?;
+    println!("{}", card_out.display());
+    Ok(())
+}
+
 /// Runs `train export`: the run's best (or last) policy blob, renamed, to `--out`, with the
 /// `.safetensors` copy next to it.
 #[cfg(feature = "training")]
@@ -99,11 +177,23 @@ pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
     std::fs::read(&tensors)
         .map_err(|e| format!("{}: {e}", tensors.display()))
         .and_then(|b| train::report::write_atomic(&tensors_out, &b).map_err(|e| e.to_string()))?;
+    // The greedy decisions on the probe observations, which the models crate's tests check.
+    let mut decisions = String::new();
+    for obs in models::probe_observations() {
+        use controller::Policy as _;
+        decisions.push_str(&format!("{}\n", mlp.decide(&obs).action.index()));
+    }
+    let decisions_out = args.out.with_extension("decisions");
+    train::report::write_atomic(&decisions_out, decisions.as_bytes()).map_err(|e| e.to_string())?;
+    if args.card {
+        write_card(args, &name, &mlp, &info)?;
+    }
     println!(
-        "{} ({} bytes) and {}",
+        "{} ({} bytes), {} and {}",
         args.out.display(),
         out_bytes.len(),
-        tensors_out.display()
+        tensors_out.display(),
+        decisions_out.display()
     );
     Ok(serde_json::json!({
         "command": "export",

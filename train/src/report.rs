@@ -544,6 +544,75 @@ pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
     table
 }
 
+/// The Wilson score interval (95 % for `z` = 1.96) of `k` successes in `n` trials;
+/// `None` without trials.
+pub fn wilson(k: u64, n: u64, z: f64) -> Option<(f64, f64)> {
+    if n == 0 {
+        return None;
+    }
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let z2 = z * z;
+    let denominator = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / denominator;
+    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denominator;
+    Some(((centre - half).max(0.0), (centre + half).min(1.0)))
+}
+
+fn percent_with_interval(k: u64, n: u64) -> String {
+    match wilson(k, n, 1.96) {
+        Some((lo, hi)) => format!(
+            "{:.1} % [{:.1}, {:.1}]",
+            100.0 * k as f64 / n as f64,
+            100.0 * lo,
+            100.0 * hi
+        ),
+        None => "-".into(),
+    }
+}
+
+/// The evaluation table of a model card: per load pair the rates with their Wilson 95 %
+/// intervals, then all pairs together.
+pub fn card_table(summaries: &[LoadSummary]) -> String {
+    let mut table = String::from(
+        "| load (mixed, platoon) veh/h | events | success [95 % CI] | failure | collision [95 % CI] | abandoned | other collisions |\n\
+         |---|---:|---:|---:|---:|---:|---:|\n",
+    );
+    let mut total = OutcomeCounts::default();
+    let mut others = 0;
+    for s in summaries {
+        let n = s.counts.finished();
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} |\n",
+            s.load,
+            n,
+            percent_with_interval(s.counts.success, n),
+            percent(s.rate(OutcomeKind::Failure)),
+            percent_with_interval(s.counts.collision, n),
+            percent(s.rate(OutcomeKind::Abandoned)),
+            s.world.other_collisions,
+        ));
+        total.success += s.counts.success;
+        total.failure += s.counts.failure;
+        total.collision += s.counts.collision;
+        total.abandoned += s.counts.abandoned;
+        total.fault += s.counts.fault;
+        total.interrupted += s.counts.interrupted;
+        others += s.world.other_collisions;
+    }
+    let n = total.finished();
+    table.push_str(&format!(
+        "| all | {} | {} | {} | {} | {} | {} |\n",
+        n,
+        percent_with_interval(total.success, n),
+        percent(total.rate(OutcomeKind::Failure)),
+        percent_with_interval(total.collision, n),
+        percent(total.rate(OutcomeKind::Abandoned)),
+        others,
+    ));
+    table
+}
+
 /// Writes `contents` to `path` atomically (temporary file in the same folder, then rename).
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
     let io = |source| ReportError::Io {
@@ -767,6 +836,32 @@ mod tests {
         assert_eq!(
             events.lines().last(),
             Some("500,2000,failure,3,,behind-other")
+        );
+    }
+
+    #[test]
+    fn wilson_interval_by_hand() {
+        // 98 of 100: centre (0.98 + 1.9208 / 100) / 1.038416 = 0.962241, half-width
+        // 1.96 sqrt(0.000196 + 0.00009604) / 1.038416 = 0.032256.
+        let (lo, hi) = wilson(98, 100, 1.96).unwrap();
+        assert!(
+            (lo - 0.929985).abs() < 1e-5 && (hi - 0.994497).abs() < 1e-5,
+            "{lo} {hi}"
+        );
+        // 0 of 50: [0, z^2 / (n + z^2)] = [0, 0.071348].
+        let (lo, hi) = wilson(0, 50, 1.96).unwrap();
+        assert_eq!(lo, 0.0);
+        assert!((hi - 3.8416 / 53.8416).abs() < 1e-9);
+        assert_eq!(wilson(0, 0, 1.96), None);
+        let table = card_table(&summarize(&sample()));
+        assert!(table.contains("| (500, 2000) | 4 | 50.0 % ["), "{table}");
+        assert!(
+            table
+                .lines()
+                .last()
+                .unwrap()
+                .starts_with("| all | 5 | 60.0 % ["),
+            "{table}"
         );
     }
 

@@ -1,0 +1,29 @@
+//! Every shipped blob loads with the controller's checked loader, carries its own name, and
+//! decides on the probe observations exactly as recorded when it was exported.
+
+use controller::Policy as _;
+
+#[test]
+fn every_shipped_model_loads_and_decides_as_recorded() {
+    for model in models::ALL {
+        let (mlp, info) =
+            controller::blob::load(model.blob).unwrap_or_else(|e| panic!("{}: {e}", model.name));
+        assert_eq!(info.name.as_str(), model.name);
+        assert!(info.training.decision_steps > 0, "{}", model.name);
+        assert!(model.card.contains(model.name), "{}: card", model.name);
+        let recorded: Vec<usize> = model
+            .decisions
+            .lines()
+            .map(|l| l.trim().parse().unwrap())
+            .collect();
+        assert_eq!(recorded.len(), models::PROBES, "{}", model.name);
+        for (i, (obs, &want)) in models::probe_observations()
+            .iter()
+            .zip(&recorded)
+            .enumerate()
+        {
+            let got = mlp.decide(obs).action.index();
+            assert_eq!(got, want, "{}: probe {i}", model.name);
+        }
+    }
+}
