@@ -1,5 +1,6 @@
 //! Every shipped blob loads with the controller's checked loader, carries its own name, and
 //! decides on the probe observations exactly as recorded when it was exported.
+#![allow(clippy::unwrap_used, clippy::panic)] // a test fails by panicking
 
 use controller::Policy as _;
 
