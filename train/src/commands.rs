@@ -320,12 +320,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         if let Some(s) = summaries.iter_mut().find(|s| s.load == *load) {
             s.world = *h;
         }
-        world.other_collisions += h.other_collisions;
-        world.refused_commands += h.refused_commands;
-        world.sumo_error_lines += h.sumo_error_lines;
-        world.joiner_overspeed_max_mps = world
-            .joiner_overspeed_max_mps
-            .max(h.joiner_overspeed_max_mps);
+        world.add(h);
     }
     let mut eval_report = EvalReport {
         command: "eval",

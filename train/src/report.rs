@@ -133,6 +133,16 @@ pub struct WorldHealth {
 }
 
 impl WorldHealth {
+    /// Adds another load pair's figures (counts add up, the overspeed is the larger).
+    pub fn add(&mut self, other: &WorldHealth) {
+        self.other_collisions += other.other_collisions;
+        self.refused_commands += other.refused_commands;
+        self.sumo_error_lines += other.sumo_error_lines;
+        self.joiner_overspeed_max_mps = self
+            .joiner_overspeed_max_mps
+            .max(other.joiner_overspeed_max_mps);
+    }
+
     /// The health figures of an environment's counters.
     pub fn of(counts: &EventCounts) -> WorldHealth {
         WorldHealth {

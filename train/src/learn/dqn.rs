@@ -23,7 +23,7 @@ use tch::{Kind, Tensor};
 
 use super::adam::Adam;
 use super::config::LearnConfig;
-use super::net::{observation_batch, Net};
+use super::net::{observation_batch, restore_store, store_tensors, Net};
 use super::replay::{Replay, Transition};
 use super::run::{Environments, Interval, LearnError, LearnerStats};
 
@@ -206,13 +206,8 @@ impl Dqn {
 
     /// Networks, optimiser moments and the replay buffer as named tensors.
     pub fn tensors(&self) -> Vec<(String, Tensor)> {
-        let mut out = Vec::new();
-        for (name, t) in self.online_vs.variables() {
-            out.push((format!("online.{name}"), t));
-        }
-        for (name, t) in self.target_vs.variables() {
-            out.push((format!("target.{name}"), t));
-        }
+        let mut out = store_tensors("online", &self.online_vs);
+        out.extend(store_tensors("target", &self.target_vs));
         out.extend(self.opt.state("opt"));
         let (items, next) = self.replay.parts();
         let n = items.len() as i64;
@@ -257,20 +252,8 @@ impl Dqn {
     /// Restores what [`Dqn::tensors`] wrote.
     pub fn restore(&mut self, tensors: &[(String, Tensor)]) -> Result<(), String> {
         let find = |name: &str| tensors.iter().find(|(n, _)| n == name).map(|(_, t)| t);
-        for (prefix, vs) in [
-            ("online.", &mut self.online_vs),
-            ("target.", &mut self.target_vs),
-        ] {
-            let mut vars = vs.variables();
-            for (name, t) in vars.iter_mut() {
-                let key = format!("{prefix}{name}");
-                let saved = find(&key).ok_or(format!("{key} missing"))?;
-                if saved.size() != t.size() {
-                    return Err(format!("{key} has the wrong shape"));
-                }
-                tch::no_grad(|| t.copy_(saved));
-            }
-        }
+        restore_store("online", &mut self.online_vs, tensors)?;
+        restore_store("target", &mut self.target_vs, tensors)?;
         if !self.opt.restore("opt", tensors) {
             return Err("optimiser state missing or of the wrong shape".into());
         }

@@ -128,6 +128,39 @@ impl Net {
 /// LeakyReLU's slope in tch is PyTorch's default, the controller's constant.
 const _: () = assert!(LEAKY_RELU_SLOPE == 0.01);
 
+/// A VarStore's variables as named tensors under `prefix` (for checkpoints).
+pub fn store_tensors(prefix: &str, vs: &nn::VarStore) -> Vec<(String, Tensor)> {
+    vs.variables()
+        .into_iter()
+        .map(|(name, t)| (format!("{prefix}.{name}"), t))
+        .collect()
+}
+
+/// Copies the tensors [`store_tensors`] wrote under `prefix` back into `vs`; an error
+/// names a missing tensor or a wrong shape (then `vs` may be partly restored).
+pub fn restore_store(
+    prefix: &str,
+    vs: &mut nn::VarStore,
+    tensors: &[(String, Tensor)],
+) -> Result<(), String> {
+    let mut vars = vs.variables();
+    for (name, t) in vars.iter_mut() {
+        let key = format!("{prefix}.{name}");
+        let Some((_, saved)) = tensors.iter().find(|(n, _)| *n == key) else {
+            return Err(format!("{key} missing"));
+        };
+        if saved.size() != t.size() {
+            return Err(format!(
+                "{key} has shape {:?}, expected {:?}",
+                saved.size(),
+                t.size()
+            ));
+        }
+        tch::no_grad(|| t.copy_(saved));
+    }
+    Ok(())
+}
+
 /// A batch tensor `[n, 15]` of observations.
 pub fn observation_batch(observations: &[[f32; OBSERVATION_LEN]]) -> Tensor {
     let flat: Vec<f32> = observations.iter().flatten().copied().collect();

@@ -26,7 +26,7 @@ use tch::{Kind, Tensor};
 use super::adam::Adam;
 use super::config::LearnConfig;
 use super::gae;
-use super::net::{observation_batch, Net};
+use super::net::{observation_batch, restore_store, store_tensors, Net};
 use super::run::{Environments, LearnError, LearnerStats};
 
 /// The actor, the critic and their optimisers.
@@ -118,13 +118,8 @@ impl Ppo {
 
     /// Networks and optimiser moments as named tensors (a checkpoint's `tensors.ot`).
     pub fn tensors(&self) -> Vec<(String, Tensor)> {
-        let mut out = Vec::new();
-        for (name, t) in self.actor_vs.variables() {
-            out.push((format!("actor.{name}"), t));
-        }
-        for (name, t) in self.critic_vs.variables() {
-            out.push((format!("critic.{name}"), t));
-        }
+        let mut out = store_tensors("actor", &self.actor_vs);
+        out.extend(store_tensors("critic", &self.critic_vs));
         out.extend(self.actor_opt.state("actor_opt"));
         out.extend(self.critic_opt.state("critic_opt"));
         out
@@ -132,26 +127,8 @@ impl Ppo {
 
     /// Restores what [`Ppo::tensors`] wrote.
     pub fn restore(&mut self, tensors: &[(String, Tensor)]) -> Result<(), String> {
-        for (prefix, vs) in [
-            ("actor.", &mut self.actor_vs),
-            ("critic.", &mut self.critic_vs),
-        ] {
-            let mut vars = vs.variables();
-            for (name, t) in vars.iter_mut() {
-                let key = format!("{prefix}{name}");
-                let Some((_, saved)) = tensors.iter().find(|(n, _)| *n == key) else {
-                    return Err(format!("{key} missing"));
-                };
-                if saved.size() != t.size() {
-                    return Err(format!(
-                        "{key} has shape {:?}, expected {:?}",
-                        saved.size(),
-                        t.size()
-                    ));
-                }
-                tch::no_grad(|| t.copy_(saved));
-            }
-        }
+        restore_store("actor", &mut self.actor_vs, tensors)?;
+        restore_store("critic", &mut self.critic_vs, tensors)?;
         if !self.actor_opt.restore("actor_opt", tensors)
             || !self.critic_opt.restore("critic_opt", tensors)
         {
