@@ -364,7 +364,8 @@ mod tests {
         let e = err(&[
             "train", "eval", "--policy", "greedy", "--loads", "all", "--events", "5",
         ]);
-        assert_eq!(e.kind(), ErrorKind::InvalidValue);
+        assert_eq!(e.kind(), ErrorKind::ValueValidation);
+        assert!(e.to_string().contains("model:PATH"), "{e}");
         let e = err(&[
             "train",
             "bench-env",

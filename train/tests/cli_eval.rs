@@ -154,3 +154,64 @@ fn coarse_steps_select_round_trips_per_step() {
         "{stderr}"
     );
 }
+
+/// `--policy model:PATH` evaluates a flash blob like the scripted policy; a file that is
+/// no blob is an error naming it.
+#[test]
+fn a_model_blob_is_evaluated_and_a_bad_one_named() {
+    use controller::blob::{ModelInfo, ModelKind, ModelName, TrainingMetadata};
+    let dir = tempfile::tempdir().unwrap();
+    let blob = dir.path().join("seeded.blob");
+    let info = ModelInfo {
+        kind: ModelKind::PpoActor,
+        name: ModelName::try_from("seeded-test").unwrap(),
+        training: TrainingMetadata {
+            decision_steps: 123,
+            ..TrainingMetadata::default()
+        },
+    };
+    let bytes = controller::blob::to_vec(&controller::Mlp::seeded(5), &info).unwrap();
+    std::fs::write(&blob, bytes).unwrap();
+    let policy = format!("model:{}", blob.display());
+    let out = dir.path().join("eval");
+    let (json, _) = run(&[
+        "eval",
+        "--policy",
+        &policy,
+        "--loads",
+        "2000,2000",
+        "--events",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(json["policy"], policy);
+    assert_eq!(json["model"]["name"], "seeded-test");
+    assert_eq!(json["model"]["decision_steps"], 123);
+    let counts = &json["loads"][0]["counts"];
+    let finished: u64 = ["success", "failure", "collision", "abandoned", "fault"]
+        .iter()
+        .map(|k| counts[*k].as_u64().unwrap())
+        .sum();
+    assert_eq!(finished, 3);
+    let junk = dir.path().join("junk.blob");
+    std::fs::write(&junk, b"not a blob").unwrap();
+    let output = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args([
+            "eval",
+            "--policy",
+            &format!("model:{}", junk.display()),
+            "--loads",
+            "2000,2000",
+            "--events",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("junk.blob") && stderr.contains("not a valid model blob"),
+        "{stderr}"
+    );
+}
