@@ -20,7 +20,7 @@ cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
 echo "==> controller for the ECU target (no_std)"
-cargo build -p controller --release --locked --target thumbv7em-none-eabihf
+cargo build -p controller -p models --release --locked --target thumbv7em-none-eabihf
 # The firmware image links the controller with its own panic handler (std leaks break it);
 # with deny-panic it links only if no panic path is reachable.
 (cd hil/firmware && cargo build --release --locked --target thumbv7em-none-eabihf \
