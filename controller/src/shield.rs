@@ -494,19 +494,12 @@ impl Shield {
     /// Checks one action against the current state with the configured rules (the mode
     /// is ignored); `Err` names the first rule and vehicle that failed.
     pub fn check(&self, perception: &Perception, action: Action) -> Result<(), Verdict> {
-        self.evaluate(perception, action, &mut |_| {})
+        self.evaluate(perception, action)
     }
 
-    /// Runs every check of `action`, reporting each margin (measured / required) to
-    /// `margin`, and returns the first failure.
-    fn evaluate(
-        &self,
-        perception: &Perception,
-        action: Action,
-        margin: &mut dyn FnMut(f32),
-    ) -> Result<(), Verdict> {
+    /// Runs every check of `action` and returns the first failure.
+    fn evaluate(&self, perception: &Perception, action: Action) -> Result<(), Verdict> {
         if let Err(vehicle) = perception.check_finite() {
-            margin(0.0);
             return Err(Verdict {
                 rule: Rule::InvalidInput,
                 vehicle,
@@ -517,20 +510,13 @@ impl Shield {
         let ego = &perception.ego;
         let rules = self.config.rules;
         let mut first_failure: Option<Verdict> = None;
-        // Records one check: its margin, and the verdict when it is the first failure.
-        let mut record = |verdict: Verdict, passed: bool, margin_value: f32| {
-            margin(margin_value);
+        // Records one check: the verdict when it is the first failure.
+        let mut record = |verdict: Verdict, passed: bool| {
             if !passed && first_failure.is_none() {
                 first_failure = Some(verdict);
             }
         };
-        let threshold = |verdict: Verdict| {
-            (
-                verdict,
-                verdict.measured >= verdict.required,
-                ratio(verdict.measured, verdict.required),
-            )
-        };
+        let threshold = |verdict: Verdict| (verdict, verdict.measured >= verdict.required);
 
         if action.keeps_lane() {
             for role in [Role::FollowerMixed, Role::PredecessorMixed] {
@@ -538,18 +524,18 @@ impl Shield {
                     continue;
                 };
                 if rules.uses_ttc() {
-                    let (v, passed, m) = threshold(Verdict {
+                    let (v, passed) = threshold(Verdict {
                         rule: Rule::KeepLaneTtc,
                         vehicle: Some(role),
                         measured: ttc_between(ego, other),
                         required: self.config.ttc.keep_lane,
                     });
-                    record(v, passed, m);
+                    record(v, passed);
                 }
                 if rules.uses_rss() {
-                    let (v, passed, m) =
+                    let (v, passed) =
                         threshold(self.rss_verdict(Rule::KeepLaneRss, role, ego, other));
-                    record(v, passed, m);
+                    record(v, passed);
                 }
             }
         } else {
@@ -576,19 +562,19 @@ impl Shield {
                 } else {
                     gap.measured > 0.0
                 };
-                record(gap, passed, if passed { f32::INFINITY } else { 0.0 });
+                record(gap, passed);
             }
             for &role in ttc_roles {
                 let Some(other) = perception.get(role) else {
                     continue;
                 };
-                let (v, passed, m) = threshold(Verdict {
+                let (v, passed) = threshold(Verdict {
                     rule: Rule::LaneChangeTtc,
                     vehicle: Some(role),
                     measured: ttc_between(ego, other),
                     required: self.config.ttc.lane_change,
                 });
-                record(v, passed, m);
+                record(v, passed);
             }
             if rules.uses_rss() {
                 for role in [
@@ -600,9 +586,9 @@ impl Shield {
                     let Some(other) = perception.get(role) else {
                         continue;
                     };
-                    let (v, passed, m) =
+                    let (v, passed) =
                         threshold(self.rss_verdict(Rule::LaneChangeRss, role, ego, other));
-                    record(v, passed, m);
+                    record(v, passed);
                 }
             }
         }
@@ -666,7 +652,7 @@ impl Shield {
                 continue;
             };
             let predicted = predict(perception, accel, self.config.decision_interval);
-            if self.evaluate(&predicted, candidate, &mut |_| {}).is_ok() {
+            if self.evaluate(&predicted, candidate).is_ok() {
                 return Some(candidate);
             }
         }
@@ -677,21 +663,6 @@ impl Shield {
 impl Default for Shield {
     fn default() -> Self {
         Shield::new(ShieldConfig::DEFAULT)
-    }
-}
-
-/// measured / required as a dimensionless margin (>= 1 passes); NaN gives 0.
-fn ratio(measured: f32, required: f32) -> f32 {
-    if measured.is_nan() || required.is_nan() {
-        0.0
-    } else if required <= 0.0 {
-        if measured >= required {
-            f32::INFINITY
-        } else {
-            0.0
-        }
-    } else {
-        measured / required
     }
 }
 
