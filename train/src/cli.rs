@@ -34,6 +34,9 @@ pub enum Command {
     Learn(LearnArgs),
     /// Draws a run's training curves (SVG) into its folder (needs `training`).
     Plot(PlotArgs),
+    /// Times a short learning run: wall time per 1e5 decision steps and the shares of the
+    /// environments, the updates and the weight copies (needs `training`).
+    BenchLearn(BenchLearnArgs),
     /// Writes a run's policy as the controller's flash blob plus a `.safetensors` copy
     /// (needs `training`).
     Export(ExportArgs),
@@ -60,6 +63,20 @@ pub struct LearnArgs {
     /// Continue the run in `--out` from its last checkpoint.
     #[arg(long)]
     pub resume: bool,
+}
+
+/// `train bench-learn` arguments.
+#[derive(Debug, Args)]
+pub struct BenchLearnArgs {
+    /// The learner.
+    #[arg(long, value_name = "dqn|ddqn|ppo")]
+    pub algo: train::learn::Algo,
+    /// Decision steps to time (after DQN's replay warm-up, updates run every step).
+    #[arg(long, default_value_t = 20_480, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
+    pub decision_steps: u64,
+    /// Environments in parallel.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=64), value_name = "K")]
+    pub envs: u16,
 }
 
 /// `train plot` arguments.

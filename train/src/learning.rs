@@ -2,7 +2,7 @@
 //! needs the `training` feature (libtorch). Without it they fail with a message that says
 //! how to build them.
 
-use crate::cli::{ExportArgs, LearnArgs, PlotArgs};
+use crate::cli::{BenchLearnArgs, ExportArgs, LearnArgs, PlotArgs};
 
 #[cfg(not(feature = "training"))]
 const NO_TRAINING: &str = "this train binary was built without the `training` feature (libtorch); build it with `bash scripts/cargo-training.sh build --release -p train --features training`";
@@ -16,6 +16,12 @@ pub fn learn(_: &LearnArgs, _: bool) -> Result<serde_json::Value, String> {
 /// Runs `train plot`.
 #[cfg(not(feature = "training"))]
 pub fn plot(_: &PlotArgs) -> Result<serde_json::Value, String> {
+    Err(NO_TRAINING.into())
+}
+
+/// Runs `train bench-learn`.
+#[cfg(not(feature = "training"))]
+pub fn bench_learn(_: &BenchLearnArgs) -> Result<serde_json::Value, String> {
     Err(NO_TRAINING.into())
 }
 
@@ -58,6 +64,52 @@ pub fn learn(args: &LearnArgs, show_progress: bool) -> Result<serde_json::Value,
         print!("{}", train::report::summary_markdown(&summary.evaluation));
     }
     serde_json::to_value(&summary).map_err(|e| e.to_string())
+}
+
+/// Runs `train bench-learn`: a learning run of the paper's configuration in a temporary
+/// folder (no evaluation, one checkpoint at the end), timed.
+#[cfg(feature = "training")]
+pub fn bench_learn(args: &BenchLearnArgs) -> Result<serde_json::Value, String> {
+    let mut cfg = train::learn::LearnConfig {
+        decision_steps: args.decision_steps,
+        envs: usize::from(args.envs),
+        log_every: args.decision_steps,
+        checkpoint_every: args.decision_steps,
+        ..Default::default()
+    };
+    cfg.evaluation.every = 0;
+    if !cfg.ppo.rollout.is_multiple_of(cfg.envs) {
+        cfg.ppo.rollout -= cfg.ppo.rollout % cfg.envs;
+    }
+    cfg.validate().map_err(|e| e.to_string())?;
+    let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+    let summary = train::learn::trainer::train(args.algo, &cfg, dir.path(), false, false)
+        .map_err(|e| e.to_string())?;
+    let row = summary.last.ok_or("the run wrote no metrics row")?;
+    let per_1e5 = summary.wall_s / summary.decision_steps as f64 * 1e5;
+    println!(
+        "{}: {} decision steps in {:.1} s = {:.0} steps/s, {:.0} s per 1e5 steps; environments {:.1} %, updates {:.1} % (weight copies {:.2} %)",
+        args.algo,
+        summary.decision_steps,
+        summary.wall_s,
+        row.steps_per_s,
+        per_1e5,
+        100.0 * row.env_share,
+        100.0 * row.learn_share,
+        100.0 * row.copy_share,
+    );
+    Ok(serde_json::json!({
+        "command": "bench-learn",
+        "algo": args.algo,
+        "envs": args.envs,
+        "decision_steps": summary.decision_steps,
+        "wall_s": summary.wall_s,
+        "wall_per_1e5_steps_s": per_1e5,
+        "steps_per_s": row.steps_per_s,
+        "env_share": row.env_share,
+        "learn_share": row.learn_share,
+        "copy_share": row.copy_share,
+    }))
 }
 
 /// Runs `train plot`.

@@ -44,6 +44,7 @@ fn main() -> ExitCode {
         }),
         Command::Learn(args) => return finish(cli.json, learning::learn(args, show_progress)),
         Command::Plot(args) => return finish(cli.json, learning::plot(args)),
+        Command::BenchLearn(args) => return finish(cli.json, learning::bench_learn(args)),
         Command::Export(args) => return finish(cli.json, learning::export(args)),
     };
     match result {

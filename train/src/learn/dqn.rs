@@ -188,7 +188,9 @@ impl Dqn {
                 if self.replay.len() >= d.warmup && self.steps.is_multiple_of(d.train_every) {
                     loss_sum += self.update(cfg, rng);
                     losses += 1;
+                    let copy_started = Instant::now();
                     self.policy = self.online.to_mlp();
+                    timing.copy += copy_started.elapsed();
                 }
                 if self.steps.is_multiple_of(d.target_update_every) {
                     self.soft_update(d.tau);

@@ -200,7 +200,9 @@ impl Ppo {
         }
         let started = Instant::now();
         let stats = self.update(cfg, &buffers, rng);
+        let copy_started = Instant::now();
         self.policy = self.actor.to_mlp();
+        timing.copy += copy_started.elapsed();
         timing.learn += started.elapsed();
         Ok(stats)
     }

@@ -206,6 +206,9 @@ pub struct MetricsRow {
     pub env_share: f64,
     /// Share spent in learner updates (weight copies included).
     pub learn_share: f64,
+    /// Share spent copying weights into the acting network (part of `learn_share`).
+    #[serde(default)]
+    pub copy_share: f64,
     /// Decision steps per second over the interval.
     pub steps_per_s: f64,
 }
@@ -318,6 +321,7 @@ impl Tracker {
             wall_s: self.wall_before_s + wall,
             env_share: interval.env.as_secs_f64() / total,
             learn_share: interval.learn.as_secs_f64() / total,
+            copy_share: interval.copy.as_secs_f64() / total,
             steps_per_s: interval.steps as f64 / total,
         }
     }
@@ -352,6 +356,8 @@ pub struct Interval {
     pub env: Duration,
     /// In learner updates and weight copies.
     pub learn: Duration,
+    /// In weight copies into the acting `controller::Mlp` (part of `learn`).
+    pub copy: Duration,
     /// Decision steps.
     pub steps: u64,
 }
