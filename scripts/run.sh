@@ -1,10 +1,18 @@
 #!/usr/bin/env bash
-# The main job (README quick start): installs SUMO if needed, then runs a short evaluation
-# of the rule-based joining policy on the real SUMO at four load pairs and prints the
-# table. Results (CSV, markdown, JSON, SVG plot) land in out/eval/. Extra arguments go to
-# `train eval` (e.g. `--events 100 --shield veto`).
+# The main job (README quick start): installs SUMO if needed, then evaluates on the real
+# SUMO, at four load pairs, the shipped PPO policy (models/ppo-ttc.blob, run through the
+# vehicle controller's own network) next to the rule-based baseline, and prints both
+# tables. Results (CSV, markdown, JSON, SVG plot) land in out/eval/ppo-ttc/ and
+# out/eval/scripted/. Extra arguments go to both `train eval` runs (e.g. `--events 100
+# --shield veto`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup-sumo.sh
-cargo run --release --locked -q -p train -- eval --policy scripted \
-  --loads '500,500;500,2000;2000,500;2000,2000' --events 20 --out out/eval "$@"
+LOADS='500,500;500,2000;2000,500;2000,2000'
+cargo build --release --locked -q -p train
+echo "== shipped PPO policy (models/ppo-ttc.blob; card: models/ppo-ttc.md)"
+./target/release/train eval --policy model:models/ppo-ttc.blob \
+  --loads "$LOADS" --events 20 --out out/eval/ppo-ttc "$@"
+echo "== rule-based baseline"
+./target/release/train eval --policy scripted \
+  --loads "$LOADS" --events 20 --out out/eval/scripted "$@"

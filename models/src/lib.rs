@@ -31,8 +31,16 @@ pub struct ShippedModel {
     pub decisions: &'static str,
 }
 
+/// PPO with the TTC penalty (see its card, `ppo-ttc.md`).
+pub const PPO_TTC: ShippedModel = ShippedModel {
+    name: "ppo-ttc",
+    blob: include_bytes!("../ppo-ttc.blob"),
+    card: include_str!("../ppo-ttc.md"),
+    decisions: include_str!("../ppo-ttc.decisions"),
+};
+
 /// Every shipped model.
-pub const ALL: &[ShippedModel] = &[];
+pub const ALL: &[ShippedModel] = &[PPO_TTC];
 
 /// How many probe observations there are.
 pub const PROBES: usize = 64;

@@ -143,7 +143,12 @@ fn write_card(
     }
     .read_metrics()
     .map_err(|e| e.to_string())?;
-    let wall = rows.last().map_or(0.0, |r| r.wall_s);
+    // The wall time when the exported policy was taken (its decision steps).
+    let wall = rows
+        .iter()
+        .find(|r| r.decision_steps >= info.training.decision_steps)
+        .or(rows.last())
+        .map_or(0.0, |r| r.wall_s);
     let eval_dir = args.run.join(format!("card-{name}"));
     let grid = sim_bridge::scenario::LoadPair::spec_grid();
     let started = std::time::Instant::now();

@@ -634,6 +634,14 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
         _ => Path::new("."),
     };
     let mut file = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
+    // A temporary file is private (0600); what we write is meant to be read (0644).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        file.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))
+            .map_err(io)?;
+    }
     file.write_all(contents).map_err(io)?;
     file.as_file().sync_all().map_err(io)?;
     file.persist(path).map_err(|err| io(err.error))?;
@@ -957,6 +965,15 @@ mod tests {
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&outputs.summary_json).unwrap()).unwrap();
         assert_eq!(json[0]["counts"]["success"], 2);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt as _;
+            let mode = std::fs::metadata(&outputs.summary_json)
+                .unwrap()
+                .permissions()
+                .mode();
+            assert_eq!(mode & 0o777, 0o644, "{mode:o}");
+        }
         let svg = std::fs::read_to_string(&outputs.plot).unwrap();
         assert!(
             svg.starts_with("<svg") && svg.contains("(500, 2000)") && svg.contains("collision")
