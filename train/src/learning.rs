@@ -5,7 +5,7 @@
 use crate::cli::{BenchLearnArgs, ExportArgs, LearnArgs, PlotArgs};
 
 #[cfg(not(feature = "training"))]
-const NO_TRAINING: &str = "this train binary was built without the `training` feature (libtorch); build it with `bash scripts/cargo-training.sh build --release -p train --features training`";
+const NO_TRAINING: &str = "this train binary was built without the `training` feature (libtorch); build it with `bash scripts/cargo-training.sh build --release -p train --features training` and run target/training/release/train";
 
 /// Runs `train learn`.
 #[cfg(not(feature = "training"))]
