@@ -109,6 +109,9 @@ pub struct ExportArgs {
     /// Seed of the card's evaluation (held out from training's seeds).
     #[arg(long, default_value_t = 20_261_215)]
     pub card_seed: u64,
+    /// A paragraph for the card (say, that the run stopped short of its budget).
+    #[arg(long, value_name = "TEXT")]
+    pub note: Option<String>,
 }
 
 /// The policy `train eval` runs.

@@ -185,6 +185,9 @@ fn write_card(
         "| blob | `{}` ({bytes} bytes) |\n\n",
         args.out.display()
     ));
+    if let Some(note) = &args.note {
+        card.push_str(&format!("{note}\n\n"));
+    }
     card.push_str(&format!(
         "Evaluation: greedy actions, shield off, {} finished events per load pair on held-out \
          seeds (`--card-seed {}`), {:.0} s. Rates are over finished events, with Wilson 95 % \
