@@ -107,12 +107,8 @@ impl Actor for Recorder {
     }
 
     fn observe(&mut self, step: &Step) {
-        if let Some(outcome) = &step.outcome {
-            self.records.push(EventRecord::of(
-                self.load,
-                outcome,
-                step.info.event_decision_step,
-            ));
+        if let Some(record) = EventRecord::of_step(self.load, step) {
+            self.records.push(record);
         } else if step.truncated {
             // The episode ended with this event still running (SPEC: counted, never
             // dropped); it is not one of the N finished events.
@@ -122,6 +118,7 @@ impl Actor for Recorder {
                 decision_steps: step.info.event_decision_step,
                 join_distance_m: None,
                 failure_reason: None,
+                veto: None,
             });
         }
     }
@@ -660,6 +657,7 @@ mod tests {
             decision_steps: 3,
             join_distance_m: Some(11.0),
             failure_reason: None,
+            veto: None,
         }];
         let mut counts = EventCounts {
             success: 1,

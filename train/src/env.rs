@@ -59,7 +59,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use controller::shield::{Shield, ShieldConfig, ShieldMode, ShieldOutcome};
+use controller::shield::{Shield, ShieldConfig, ShieldMode, ShieldOutcome, Verdict};
 use controller::{observe, Action, ControllerConfig, Observation, Perception};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use sim_bridge::world::{JoinEnd, Landing, World, WorldConfig, WorldError};
@@ -345,6 +345,8 @@ pub struct StepInfo {
     pub applied: Option<Action>,
     /// The shield refused the requested action.
     pub shield_refused: bool,
+    /// Why, when it did: the rule, the vehicle, the measured and required values.
+    pub shield_verdict: Option<Verdict>,
     /// The reward by term.
     pub terms: RewardTerms,
     /// Simulation time at the end of the step, s.
@@ -520,6 +522,8 @@ pub struct Env {
     closed_other_collisions: u64,
     /// Refused commands in worlds already closed.
     closed_refused_commands: u64,
+    /// The shield's verdict of the step being taken (None when it allowed the action).
+    step_verdict: Option<Verdict>,
     /// The next episode, being prepared.
     prefetch: Option<Prefetch>,
     /// Round trips and world time of prefetched worlds before they were handed over.
@@ -560,6 +564,7 @@ impl Env {
             closed_sumo_cpu: Duration::ZERO,
             closed_other_collisions: 0,
             closed_refused_commands: 0,
+            step_verdict: None,
             prefetch: None,
             background_worlds: Default::default(),
         })
@@ -824,6 +829,7 @@ impl Env {
         self.timing.decision_steps += 1;
         self.episode_steps += 1;
 
+        self.step_verdict = None;
         let (mut outcome, kind, applied, refused) = match self.run_decision(requested, &mut event) {
             Ok(r) => r,
             Err(e) => {
@@ -903,6 +909,7 @@ impl Env {
                 requested,
                 applied,
                 shield_refused: refused,
+                shield_verdict: self.step_verdict.take(),
                 terms,
                 sim_time,
             },
@@ -929,7 +936,12 @@ impl Env {
         let Some(before) = world.perception() else {
             return Ok((Some(Outcome::Fault), StepKind::Neutral, None, false));
         };
-        let (applied, refused) = match self.shield.filter(&before, requested) {
+        let outcome = self.shield.filter(&before, requested);
+        self.step_verdict = match outcome {
+            ShieldOutcome::Allowed => None,
+            ShieldOutcome::Substituted(_, v) | ShieldOutcome::Vetoed(v) => Some(v),
+        };
+        let (applied, refused) = match outcome {
             ShieldOutcome::Allowed => (requested, false),
             ShieldOutcome::Substituted(a, _) => (a, true),
             ShieldOutcome::Vetoed(_) => {

@@ -93,6 +93,9 @@ pub struct EventRecord {
     pub join_distance_m: Option<f64>,
     /// Why it failed (failures only).
     pub failure_reason: Option<FailureReason>,
+    /// The shield rule and vehicle that vetoed it (abandonments only), e.g.
+    /// `lane-change gap to pp`.
+    pub veto: Option<String>,
 }
 
 impl EventRecord {
@@ -113,7 +116,21 @@ impl EventRecord {
             decision_steps,
             join_distance_m,
             failure_reason,
+            veto: None,
         }
+    }
+
+    /// The record of a step that ended an event, with the shield's verdict of a veto.
+    pub fn of_step(load: LoadPair, step: &crate::env::Step) -> Option<EventRecord> {
+        let outcome = step.outcome.as_ref()?;
+        let mut record = EventRecord::of(load, outcome, step.info.event_decision_step);
+        if *outcome == Outcome::Abandoned {
+            record.veto = step.info.shield_verdict.map(|v| {
+                let who = v.vehicle.map_or("joiner", controller::Role::short_name);
+                format!("{} to {who}", v.rule.name())
+            });
+        }
+        Some(record)
     }
 }
 
@@ -315,6 +332,8 @@ pub struct LoadSummary {
     pub join_distance_m: Stats,
     /// Failures by reason.
     pub failure_reasons: FailureCounts,
+    /// Abandonments by the shield rule and vehicle that vetoed them.
+    pub veto_reasons: std::collections::BTreeMap<String, u64>,
     /// How the world behaved (filled in by the caller from the environments' counters;
     /// [`summarize`] sees only the events).
     pub world: WorldHealth,
@@ -339,8 +358,12 @@ pub fn summarize(records: &[EventRecord]) -> Vec<LoadSummary> {
             let mut steps = Vec::new();
             let mut distances = Vec::new();
             let mut failure_reasons = FailureCounts::default();
+            let mut veto_reasons = std::collections::BTreeMap::new();
             for record in records.iter().filter(|r| r.load == load) {
                 counts.add(record.outcome);
+                if let Some(v) = &record.veto {
+                    *veto_reasons.entry(v.clone()).or_insert(0) += 1;
+                }
                 if let Some(reason) = record.failure_reason {
                     failure_reasons.add(reason);
                 }
@@ -357,6 +380,7 @@ pub fn summarize(records: &[EventRecord]) -> Vec<LoadSummary> {
                 decision_steps: Stats::of(&steps),
                 join_distance_m: Stats::of(&distances),
                 failure_reasons,
+                veto_reasons,
                 world: WorldHealth::default(),
             }
         })
@@ -394,6 +418,8 @@ struct SummaryRow {
     refused_commands: u64,
     sumo_error_lines: u64,
     joiner_overspeed_max_mps: f64,
+    /// `rule to vehicle: count; ...`.
+    veto_reasons: String,
 }
 
 impl From<&LoadSummary> for SummaryRow {
@@ -426,6 +452,7 @@ impl From<&LoadSummary> for SummaryRow {
             refused_commands: s.world.refused_commands,
             sumo_error_lines: s.world.sumo_error_lines,
             joiner_overspeed_max_mps: s.world.joiner_overspeed_max_mps,
+            veto_reasons: describe_vetoes(&s.veto_reasons, "; "),
         }
     }
 }
@@ -439,6 +466,7 @@ struct EventRow {
     decision_steps: u32,
     join_distance_m: Option<f64>,
     failure_reason: Option<&'static str>,
+    veto: Option<String>,
 }
 
 /// Writing the outputs failed.
@@ -491,6 +519,7 @@ pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
             decision_steps: r.decision_steps,
             join_distance_m: r.join_distance_m,
             failure_reason: r.failure_reason.map(FailureReason::name),
+            veto: r.veto.clone(),
         }),
         Path::new("events.csv"),
     )
@@ -511,6 +540,20 @@ fn to_csv<T: Serialize>(rows: impl Iterator<Item = T>, name: &Path) -> Result<St
     Ok(String::from_utf8_lossy(&bytes).into_owned())
 }
 
+/// `rule to vehicle N` joined by `separator`, most frequent first; `-` for none.
+fn describe_vetoes(vetoes: &std::collections::BTreeMap<String, u64>, separator: &str) -> String {
+    if vetoes.is_empty() {
+        return "-".into();
+    }
+    let mut by_count: Vec<(&String, &u64)> = vetoes.iter().collect();
+    by_count.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+    by_count
+        .iter()
+        .map(|(reason, n)| format!("{reason} {n}"))
+        .collect::<Vec<_>>()
+        .join(separator)
+}
+
 fn percent(rate: Option<f64>) -> String {
     rate.map_or_else(|| "-".to_string(), |r| format!("{:.1} %", 100.0 * r))
 }
@@ -528,12 +571,12 @@ fn mean_std(stats: &Stats, decimals: usize) -> String {
 /// the joiner's worst overspeed).
 pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
     let mut table = String::from(
-        "| load (mixed, platoon) veh/h | events | success | failure | collision | abandoned | fault | decision steps / event | join distance (m) | interrupted | failure reasons | other collisions | refused cmds | SUMO errors | max overspeed (m/s) |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|\n",
+        "| load (mixed, platoon) veh/h | events | success | failure | collision | abandoned | fault | decision steps / event | join distance (m) | interrupted | failure reasons | veto reasons | other collisions | refused cmds | SUMO errors | max overspeed (m/s) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|---:|---:|\n",
     );
     for s in summaries {
         table.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |\n",
             s.load,
             s.counts.finished(),
             percent(s.rate(OutcomeKind::Success)),
@@ -545,6 +588,7 @@ pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
             mean_std(&s.join_distance_m, 2),
             s.counts.interrupted,
             s.failure_reasons.describe(),
+            describe_vetoes(&s.veto_reasons, ", "),
             s.world.other_collisions,
             s.world.refused_commands,
             s.world.sumo_error_lines,
@@ -796,6 +840,7 @@ mod tests {
             decision_steps: steps,
             join_distance_m: distance,
             failure_reason: (outcome == OutcomeKind::Failure).then_some(FailureReason::Timeout),
+            veto: (outcome == OutcomeKind::Abandoned).then(|| "keep-lane TTC to pm".to_string()),
         }
     }
 
@@ -808,6 +853,31 @@ mod tests {
             record((500, 2000), OutcomeKind::Collision, 2, None),
             record((500, 2000), OutcomeKind::Interrupted, 30, None),
         ]
+    }
+
+    #[test]
+    fn veto_reasons_are_counted_most_frequent_first() {
+        let mut records = sample();
+        for reason in [
+            "lane-change gap to pp",
+            "lane-change TTC to fp",
+            "lane-change gap to pp",
+        ] {
+            records.push(EventRecord {
+                veto: Some(reason.to_string()),
+                ..record((500, 2000), OutcomeKind::Abandoned, 1, None)
+            });
+        }
+        let summaries = summarize(&records);
+        assert_eq!(
+            summaries[0].veto_reasons.get("lane-change gap to pp"),
+            Some(&2)
+        );
+        let table = summary_markdown(&summaries);
+        assert!(
+            table.contains("| lane-change gap to pp 2, lane-change TTC to fp 1 |"),
+            "{table}"
+        );
     }
 
     #[test]
@@ -830,30 +900,35 @@ mod tests {
         let table = summary_markdown(&summaries);
         let row = table.lines().nth(2).unwrap();
         assert!(
-            row.ends_with("| behind-other 1, timeout 1 | 3 | 4 | 5 | 0.250 |"),
+            row.ends_with("| behind-other 1, timeout 1 | - | 3 | 4 | 5 | 0.250 |"),
             "{row}"
         );
         assert!(table
             .lines()
             .nth(3)
             .unwrap()
-            .ends_with("| - | 0 | 0 | 0 | 0.000 |"));
+            .ends_with("| - | - | 0 | 0 | 0 | 0.000 |"));
         let csv = summary_csv(&summaries).unwrap();
         let header = csv.lines().next().unwrap();
         assert!(header.ends_with(
             "failure_behind_other,failure_ahead_of_target,failure_joiner_left,failure_target_lost,\
-             failure_timeout,other_collisions,refused_commands,sumo_error_lines,joiner_overspeed_max_mps"
+             failure_timeout,other_collisions,refused_commands,sumo_error_lines,joiner_overspeed_max_mps,\
+             veto_reasons"
         ), "{header}");
         assert!(csv
             .lines()
             .nth(1)
             .unwrap()
-            .ends_with(",1,0,0,0,1,3,4,5,0.25"));
+            .ends_with(",1,0,0,0,1,3,4,5,0.25,-"));
         let events = events_csv(&records).unwrap();
-        assert!(events.lines().next().unwrap().ends_with(",failure_reason"));
+        assert!(events
+            .lines()
+            .next()
+            .unwrap()
+            .ends_with(",failure_reason,veto"));
         assert_eq!(
             events.lines().last(),
-            Some("500,2000,failure,3,,behind-other")
+            Some("500,2000,failure,3,,behind-other,")
         );
     }
 
@@ -941,7 +1016,7 @@ mod tests {
         // One success: join distance mean 12, no std.
         assert!(lines[2].contains(",12.0,,0,"), "{}", lines[2]);
         let events = events_csv(&sample()).unwrap();
-        assert_eq!(events.lines().nth(4), Some("500,2000,failure,60,,timeout"));
+        assert_eq!(events.lines().nth(4), Some("500,2000,failure,60,,timeout,"));
     }
 
     #[test]
@@ -951,7 +1026,7 @@ mod tests {
         assert_eq!(rows.len(), 4);
         assert_eq!(
             rows[2],
-            "| (500, 2000) | 4 | 50.0 % | 25.0 % | 25.0 % | 0.0 % | 0.0 % | 18.0 ± 28.0 | 12.00 ± 2.83 | 1 | timeout 1 | 0 | 0 | 0 | 0.000 |"
+            "| (500, 2000) | 4 | 50.0 % | 25.0 % | 25.0 % | 0.0 % | 0.0 % | 18.0 ± 28.0 | 12.00 ± 2.83 | 1 | timeout 1 | - | 0 | 0 | 0 | 0.000 |"
         );
     }
 

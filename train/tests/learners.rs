@@ -103,6 +103,7 @@ impl Environments for Chain {
                         requested: action,
                         applied: Some(action),
                         shield_refused: false,
+                        shield_verdict: None,
                         terms: RewardTerms::default(),
                         sim_time: 0.0,
                     },

@@ -654,13 +654,8 @@ impl crate::env::Actor for EvalActor {
         self.mlp.decide(observation).action
     }
     fn observe(&mut self, step: &crate::env::Step) {
-        if let Some(outcome) = &step.outcome {
-            self.records.push(report::EventRecord::of(
-                self.load,
-                outcome,
-                step.info.event_decision_step,
-            ));
-        }
+        self.records
+            .extend(report::EventRecord::of_step(self.load, step));
     }
 }
 
