@@ -39,8 +39,24 @@ pub const PPO_TTC: ShippedModel = ShippedModel {
     decisions: include_str!("../ppo-ttc.decisions"),
 };
 
+/// Double DQN with the TTC penalty (see its card, `ddqn-ttc.md`).
+pub const DDQN_TTC: ShippedModel = ShippedModel {
+    name: "ddqn-ttc",
+    blob: include_bytes!("../ddqn-ttc.blob"),
+    card: include_str!("../ddqn-ttc.md"),
+    decisions: include_str!("../ddqn-ttc.decisions"),
+};
+
+/// DQN with the TTC penalty (see its card, `dqn-ttc.md`).
+pub const DQN_TTC: ShippedModel = ShippedModel {
+    name: "dqn-ttc",
+    blob: include_bytes!("../dqn-ttc.blob"),
+    card: include_str!("../dqn-ttc.md"),
+    decisions: include_str!("../dqn-ttc.decisions"),
+};
+
 /// Every shipped model.
-pub const ALL: &[ShippedModel] = &[PPO_TTC];
+pub const ALL: &[ShippedModel] = &[PPO_TTC, DDQN_TTC, DQN_TTC];
 
 /// How many probe observations there are.
 pub const PROBES: usize = 64;
