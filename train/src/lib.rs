@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod env;
+pub mod figure;
 pub mod learn;
 pub mod loads;
 pub mod report;

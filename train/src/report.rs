@@ -784,6 +784,8 @@ pub struct EvalOutputs {
     pub events_csv: PathBuf,
     /// `rates.svg`.
     pub plot: PathBuf,
+    /// `rates.png`, the same figure rasterised.
+    pub plot_png: PathBuf,
 }
 
 /// Writes all evaluation outputs into `dir` (created if needed). `summary_json` is the
@@ -806,6 +808,7 @@ pub fn write_eval_outputs(
         summary_json: dir.join("summary.json"),
         events_csv: dir.join("events.csv"),
         plot: dir.join("rates.svg"),
+        plot_png: dir.join("rates.png"),
     };
     write_atomic(&outputs.summary_csv, summary_csv(summaries)?.as_bytes())?;
     write_atomic(
@@ -820,7 +823,7 @@ pub fn write_eval_outputs(
         path: outputs.plot.clone(),
         message,
     })?;
-    write_atomic(&outputs.plot, svg.as_bytes())?;
+    crate::figure::write_svg_and_png(&outputs.plot, &svg)?;
     Ok(outputs)
 }
 
@@ -1068,6 +1071,7 @@ mod tests {
             names,
             [
                 "events.csv",
+                "rates.png",
                 "rates.svg",
                 "summary.csv",
                 "summary.json",

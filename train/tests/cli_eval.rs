@@ -71,6 +71,8 @@ fn scripted_eval_writes_consistent_outputs() {
     assert!(events.lines().count() >= 9);
     let svg = std::fs::read_to_string(out.join("rates.svg")).unwrap();
     assert!(svg.contains("(2000, 2000)"));
+    let png = std::fs::read(out.join("rates.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000, "{} bytes", png.len());
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["loads"], json["loads"]);

@@ -62,6 +62,8 @@ fn check_run_folder(dir: &Path, steps: u64) {
         "policy-last.safetensors",
         "curves-rates.svg",
         "curves-reward.svg",
+        "curves-rates.png",
+        "curves-reward.png",
         "checkpoints/latest",
     ] {
         assert!(

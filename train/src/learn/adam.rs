@@ -34,6 +34,11 @@ impl Adam {
         }
     }
 
+    /// Sets the learning rate (a schedule's value for the next steps).
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = lr;
+    }
+
     /// Clears the gradients.
     pub fn zero_grad(&mut self) {
         for p in &mut self.params {

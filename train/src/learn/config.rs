@@ -353,6 +353,18 @@ pub struct PpoConfig {
     pub rollout: usize,
     /// Gradient-norm clip (0: none).
     pub max_grad_norm: f64,
+    /// Both learning rates fall linearly over the run to this fraction of their start
+    /// value at `decision_steps` (1: constant, the paper's).
+    pub lr_final_fraction: f64,
+}
+
+impl PpoConfig {
+    /// The factor on both learning rates at `progress` (decision steps done over the
+    /// budget, clamped to [0, 1]).
+    pub fn lr_factor(&self, progress: f64) -> f64 {
+        let progress = progress.clamp(0.0, 1.0);
+        1.0 - (1.0 - self.lr_final_fraction) * progress
+    }
 }
 
 impl Default for PpoConfig {
@@ -369,6 +381,7 @@ impl Default for PpoConfig {
             minibatch: 256,
             rollout: 2048,
             max_grad_norm: 0.5,
+            lr_final_fraction: 1.0,
         }
     }
 }
@@ -533,6 +546,9 @@ impl LearnConfig {
         if !(0.0..=1.0).contains(&p.gamma) || !(0.0..=1.0).contains(&p.gae_lambda) {
             return invalid("ppo", "gamma and gae_lambda must be in [0, 1]");
         }
+        if !(0.0..=1.0).contains(&p.lr_final_fraction) {
+            return invalid("ppo.lr_final_fraction", "must be in [0, 1]");
+        }
         Ok(())
     }
 }
@@ -561,6 +577,25 @@ mod tests {
         assert_eq!(again, c);
         // An empty file is the defaults.
         assert_eq!(LearnConfig::from_toml("", "empty.toml").unwrap(), c);
+    }
+
+    #[test]
+    fn the_ppo_learning_rate_schedule_falls_linearly_to_its_final_fraction() {
+        let constant = PpoConfig::default();
+        assert_eq!(constant.lr_factor(0.0), 1.0);
+        assert_eq!(constant.lr_factor(0.7), 1.0);
+        let falling = PpoConfig {
+            lr_final_fraction: 0.1,
+            ..PpoConfig::default()
+        };
+        assert_eq!(falling.lr_factor(0.0), 1.0);
+        assert!((falling.lr_factor(0.5) - 0.55).abs() < 1e-12);
+        assert!((falling.lr_factor(1.0) - 0.1).abs() < 1e-12);
+        // Past the budget (a resumed run given more steps) it stays at the end value.
+        assert!((falling.lr_factor(1.5) - 0.1).abs() < 1e-12);
+        let bad =
+            LearnConfig::from_toml("[ppo]\nlr_final_fraction = 1.5\n", "x.toml").unwrap_err();
+        assert!(bad.to_string().contains("ppo.lr_final_fraction"), "{bad}");
     }
 
     #[test]

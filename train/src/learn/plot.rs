@@ -1,11 +1,11 @@
 //! `train plot RUN_DIR`: the paper's training figures from a run's `metrics.jsonl`, as SVG
-//! (`curves-rates.svg`: success, failure, collision and abandonment over the last 100
+//! and PNG (`curves-rates.svg`: success, failure, collision and abandonment over the last 100
 //! events; `curves-reward.svg`: the mean episode reward), both against decision steps.
 
 use std::path::Path;
 
 use super::run::{LearnError, MetricsRow, RunDir};
-use crate::report;
+use crate::figure;
 
 /// Picks one curve's value out of a metrics row.
 type Pick = fn(&MetricsRow) -> Option<f64>;
@@ -31,8 +31,8 @@ pub fn plot_run(dir: &Path) -> Result<Vec<std::path::PathBuf>, LearnError> {
         Some((0.0, 1.0)),
     )
     .map_err(|e| LearnError::io(&path, e))?;
-    report::write_atomic(&path, svg.as_bytes())?;
-    written.push(path);
+    let png = figure::write_svg_and_png(&path, &svg)?;
+    written.extend([path, png]);
     let reward: [(&str, Pick); 1] = [("episode reward", |r| r.episode_reward)];
     let path = dir.join("curves-reward.svg");
     let svg = lines_svg(
@@ -42,8 +42,8 @@ pub fn plot_run(dir: &Path) -> Result<Vec<std::path::PathBuf>, LearnError> {
         None,
     )
     .map_err(|e| LearnError::io(&path, e))?;
-    report::write_atomic(&path, svg.as_bytes())?;
-    written.push(path);
+    let png = figure::write_svg_and_png(&path, &svg)?;
+    written.extend([path, png]);
     Ok(written)
 }
 
@@ -81,9 +81,13 @@ fn lines_svg(
     });
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (720, 420)).into_drawing_area();
+        const WIDTH: u32 = 820;
+        const LEGEND_WIDTH: u32 = 130;
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, 420)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let mut chart = ChartBuilder::on(&root)
+        // The legend gets its own column so it never hides a curve.
+        let (plot_area, legend_area) = root.split_horizontally(WIDTH - LEGEND_WIDTH);
+        let mut chart = ChartBuilder::on(&plot_area)
             .caption(title, ("sans-serif", 18))
             .margin(10)
             .x_label_area_size(45)
@@ -93,26 +97,54 @@ fn lines_svg(
         chart
             .configure_mesh()
             .x_desc("decision steps")
+            .x_label_formatter(&|x| steps_label(*x))
             .draw()
             .map_err(|e| e.to_string())?;
-        for ((name, pick), colour) in series.iter().zip(COLOURS) {
+        for (row, ((name, pick), colour)) in series.iter().zip(COLOURS).enumerate() {
             let points: Vec<(f64, f64)> = rows
                 .iter()
                 .filter_map(|r| pick(r).map(|y| (r.decision_steps as f64, y)))
                 .collect();
             chart
                 .draw_series(LineSeries::new(points, colour.stroke_width(2)))
-                .map_err(|e| e.to_string())?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+                .map_err(|e| e.to_string())?;
+            let y = 50 + 22 * i32::try_from(row).unwrap_or(0);
+            legend_area
+                .draw(&PathElement::new(
+                    vec![(6, y), (26, y)],
+                    colour.stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?;
+            legend_area
+                .draw(&Text::new(*name, (32, y - 7), ("sans-serif", 13).into_font()))
+                .map_err(|e| e.to_string())?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
         root.present().map_err(|e| e.to_string())?;
     }
     Ok(svg)
+}
+
+/// A decision-step count as an axis label: `0`, `250k`, `1.5M`.
+fn steps_label(steps: f64) -> String {
+    if steps >= 1e6 {
+        format!("{}M", (steps / 1e5).round() / 10.0)
+    } else if steps >= 1e3 {
+        format!("{}k", (steps / 1e3).round())
+    } else {
+        format!("{}", steps.round())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::steps_label;
+
+    #[test]
+    fn step_labels_are_short() {
+        assert_eq!(steps_label(0.0), "0");
+        assert_eq!(steps_label(20_000.0), "20k");
+        assert_eq!(steps_label(250_000.0), "250k");
+        assert_eq!(steps_label(1_000_000.0), "1M");
+        assert_eq!(steps_label(1_500_000.0), "1.5M");
+    }
 }

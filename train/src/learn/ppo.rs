@@ -144,10 +144,13 @@ impl Ppo {
     }
 
     /// Gathers one rollout from `envs` (starting at `observations`, which it advances) and
-    /// learns from it. `on_step` sees every environment's step result.
+    /// learns from it at the learning rates of `progress` (the share of the budget done).
+    /// `on_step` sees every environment's step result.
+    #[allow(clippy::too_many_arguments)]
     pub fn iteration(
         &mut self,
         cfg: &LearnConfig,
+        progress: f64,
         envs: &mut dyn Environments,
         observations: &mut [Observation],
         rng: &mut ChaCha8Rng,
@@ -199,6 +202,9 @@ impl Ppo {
             }
         }
         let started = Instant::now();
+        let factor = cfg.ppo.lr_factor(progress);
+        self.actor_opt.set_lr(cfg.ppo.actor_lr * factor);
+        self.critic_opt.set_lr(cfg.ppo.critic_lr * factor);
         let stats = self.update(cfg, &buffers, rng);
         let copy_started = Instant::now();
         self.policy = self.actor.to_mlp();

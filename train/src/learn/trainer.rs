@@ -49,9 +49,12 @@ impl Learner {
     }
 
     /// One iteration: a PPO rollout and its update, or `log_every` decision steps of DQN.
+    /// `progress` is the share of the decision-step budget done (learning-rate schedules).
+    #[allow(clippy::too_many_arguments)]
     pub fn iteration(
         &mut self,
         cfg: &LearnConfig,
+        progress: f64,
         envs: &mut dyn Environments,
         observations: &mut [controller::Observation],
         rng: &mut ChaCha8Rng,
@@ -59,7 +62,7 @@ impl Learner {
         timing: &mut Interval,
     ) -> Result<LearnerStats, LearnError> {
         match self {
-            Learner::Ppo(p) => p.iteration(cfg, envs, observations, rng, on_step, timing),
+            Learner::Ppo(p) => p.iteration(cfg, progress, envs, observations, rng, on_step, timing),
             Learner::Dqn(d) => {
                 let k = envs.len().max(1) as u64;
                 let vec_steps = (cfg.log_every / k).max(1) as usize;
@@ -252,6 +255,7 @@ pub fn train_with(
             };
             learner.iteration(
                 cfg,
+                before as f64 / cfg.decision_steps.max(1) as f64,
                 envs,
                 &mut observations,
                 &mut rng,

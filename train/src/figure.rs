@@ -1,0 +1,122 @@
+//! Figures as SVG and PNG from one drawing: every plot is drawn once by plotters into an
+//! SVG document, and the PNG is that document rasterised by resvg at twice its size, so
+//! the two files never disagree.
+//!
+//! Text in the PNG needs a system font: fontconfig's usual folders are searched and
+//! `sans-serif` is mapped to DejaVu Sans (Debian's `fonts-dejavu-core`) when it is there,
+//! else to the first face found. With no font at all the PNG is still written, without
+//! its text, and a warning says so; the SVG keeps its text either way.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use resvg::{tiny_skia, usvg};
+
+use crate::report::{write_atomic, ReportError};
+
+/// The PNG's pixels per SVG unit.
+const PNG_SCALE: f32 = 2.0;
+
+/// The font database, loaded once per process (scanning the system fonts takes a while).
+fn fonts() -> &'static std::sync::Arc<usvg::fontdb::Database> {
+    static FONTS: OnceLock<std::sync::Arc<usvg::fontdb::Database>> = OnceLock::new();
+    FONTS.get_or_init(|| {
+        let mut db = usvg::fontdb::Database::new();
+        db.load_system_fonts();
+        let family = db
+            .faces()
+            .flat_map(|face| face.families.iter().map(|(name, _)| name.clone()))
+            .find(|name| name == "DejaVu Sans")
+            .or_else(|| {
+                db.faces()
+                    .find_map(|face| face.families.first().map(|(name, _)| name.clone()))
+            });
+        match family {
+            Some(family) => db.set_sans_serif_family(family),
+            None => tracing::warn!("no system font found: PNG figures are written without text"),
+        }
+        std::sync::Arc::new(db)
+    })
+}
+
+/// Rasterises an SVG document into PNG bytes.
+pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, String> {
+    let options = usvg::Options {
+        fontdb: std::sync::Arc::clone(fonts()),
+        ..usvg::Options::default()
+    };
+    let tree = usvg::Tree::from_str(svg, &options).map_err(|e| format!("SVG not readable: {e}"))?;
+    let size = tree.size();
+    let width = (size.width() * PNG_SCALE).ceil() as u32;
+    let height = (size.height() * PNG_SCALE).ceil() as u32;
+    let mut pixmap = tiny_skia::Pixmap::new(width.max(1), height.max(1))
+        .ok_or_else(|| format!("no {width}x{height} pixel buffer"))?;
+    resvg::render(
+        &tree,
+        tiny_skia::Transform::from_scale(PNG_SCALE, PNG_SCALE),
+        &mut pixmap.as_mut(),
+    );
+    pixmap.encode_png().map_err(|e| format!("PNG encoding: {e}"))
+}
+
+/// Writes `svg` to `svg_path` and its rasterised copy next to it (same name, `.png`),
+/// each atomically; returns the PNG's path.
+pub fn write_svg_and_png(svg_path: &Path, svg: &str) -> Result<PathBuf, ReportError> {
+    write_atomic(svg_path, svg.as_bytes())?;
+    let png_path = svg_path.with_extension("png");
+    let png = svg_to_png(svg).map_err(|message| ReportError::Plot {
+        path: png_path.clone(),
+        message,
+    })?;
+    write_atomic(&png_path, &png)?;
+    Ok(png_path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_drawing_becomes_a_png_of_twice_its_size_with_its_pixels() {
+        let svg = r##"<svg xmlns="http://www.w3.org/2000/svg" width="40" height="30">
+            <rect x="0" y="0" width="40" height="30" fill="#ffffff"/>
+            <rect x="10" y="5" width="10" height="10" fill="#d52c2c"/></svg>"##;
+        let png = svg_to_png(svg).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        // IHDR: width and height, big-endian, right after the 8-byte signature and header.
+        let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
+        let height = u32::from_be_bytes(png[20..24].try_into().unwrap());
+        assert_eq!((width, height), (80, 60));
+        let pixmap = tiny_skia::Pixmap::decode_png(&png).unwrap();
+        let red = pixmap.pixel(30, 20).unwrap();
+        assert_eq!((red.red(), red.green(), red.blue()), (213, 44, 44));
+        let white = pixmap.pixel(5, 5).unwrap();
+        assert_eq!((white.red(), white.green(), white.blue()), (255, 255, 255));
+    }
+
+    #[test]
+    fn text_is_drawn_when_a_system_font_is_there() {
+        if fonts().faces().next().is_none() {
+            // Nothing to draw text with on this machine; the module doc says so.
+            return;
+        }
+        let blank = r##"<svg xmlns="http://www.w3.org/2000/svg" width="120" height="40">
+            <rect width="120" height="40" fill="#ffffff"/></svg>"##;
+        let text = r##"<svg xmlns="http://www.w3.org/2000/svg" width="120" height="40">
+            <rect width="120" height="40" fill="#ffffff"/>
+            <text x="4" y="28" font-family="sans-serif" font-size="20">success</text></svg>"##;
+        let dark = |svg: &str| {
+            let pixmap = tiny_skia::Pixmap::decode_png(&svg_to_png(svg).unwrap()).unwrap();
+            pixmap.pixels().iter().filter(|p| p.red() < 128).count()
+        };
+        assert_eq!(dark(blank), 0);
+        assert!(dark(text) > 100, "the text left {} dark pixels", dark(text));
+    }
+
+    #[test]
+    fn a_broken_document_is_an_error_naming_the_png() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = write_svg_and_png(&dir.path().join("rates.svg"), "<svg").unwrap_err();
+        assert!(err.to_string().contains("rates.png"), "{err}");
+    }
+}
