@@ -2,9 +2,9 @@
 # The main job (README quick start): installs SUMO if needed, then evaluates on the real
 # SUMO, at four load pairs, the shipped PPO policy (models/ppo-ttc.blob, run through the
 # vehicle controller's own network) next to the rule-based baseline, and prints both
-# tables. Results (CSV, markdown, JSON, SVG plot) land in out/eval/ppo-ttc/ and
-# out/eval/scripted/. Extra arguments go to both `train eval` runs (e.g. `--events 100
-# --shield veto`).
+# tables and the two side by side. Results (CSV, markdown, JSON, SVG and PNG plots) land in
+# out/eval/ppo-ttc/ and out/eval/scripted/, the comparison in out/eval/compare/. Extra
+# arguments go to both `train eval` runs (e.g. `--events 100 --shield veto`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup-sumo.sh
@@ -16,3 +16,5 @@ echo "== shipped PPO policy (models/ppo-ttc.blob; card: models/ppo-ttc.md)"
 echo "== rule-based baseline"
 ./target/release/train eval --policy scripted \
   --loads "$LOADS" --events 20 --out out/eval/scripted "$@"
+echo "== side by side (figure: out/eval/compare/compare.png)"
+./target/release/train compare out/eval/ppo-ttc out/eval/scripted --out out/eval/compare

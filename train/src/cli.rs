@@ -28,6 +28,9 @@ pub struct Cli {
 pub enum Command {
     /// Runs a fixed policy for N join events per load pair and reports the outcome rates.
     Eval(EvalArgs),
+    /// Puts `train eval` results side by side: success and collision rates per load pair
+    /// with Wilson 95 % intervals (markdown) and a success-rate figure (SVG and PNG).
+    Compare(CompareArgs),
     /// Measures environment decision steps per second against bare SUMO.
     BenchEnv(BenchArgs),
     /// Trains DQN, Double DQN or PPO on the environment (needs the `training` feature).
@@ -40,6 +43,17 @@ pub enum Command {
     /// Writes a run's policy as the controller's flash blob plus a `.safetensors` copy
     /// (needs `training`).
     Export(ExportArgs),
+}
+
+/// `train compare` arguments.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// `train eval` output folders (each holds a `summary.json`), in column order.
+    #[arg(required = true, num_args = 1.., value_name = "EVAL_DIR")]
+    pub evals: Vec<PathBuf>,
+    /// Where `compare.md`, `compare.json`, `compare.svg` and `compare.png` go.
+    #[arg(long, default_value = "out/compare", value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 /// `train learn` arguments.

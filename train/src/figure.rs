@@ -56,7 +56,9 @@ pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, String> {
         tiny_skia::Transform::from_scale(PNG_SCALE, PNG_SCALE),
         &mut pixmap.as_mut(),
     );
-    pixmap.encode_png().map_err(|e| format!("PNG encoding: {e}"))
+    pixmap
+        .encode_png()
+        .map_err(|e| format!("PNG encoding: {e}"))
 }
 
 /// Writes `svg` to `svg_path` and its rasterised copy next to it (same name, `.png`),

@@ -155,6 +155,7 @@ fn write_card(
     let summaries = train::learn::run::evaluate_policy(
         &cfg,
         mlp,
+        name,
         &grid,
         args.card_events,
         args.card_seed,

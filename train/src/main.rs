@@ -1,4 +1,4 @@
-//! The `train` binary: `train eval`, `train bench-env`, and with the `training` feature
+//! The `train` binary: `train eval`, `train compare`, `train bench-env`, and with the `training` feature
 //! `train learn`, `train plot` and `train export` (see `train --help`).
 //!
 //! Logs go to stderr (tracing), progress bars to stderr when it is a terminal, the human
@@ -38,6 +38,11 @@ fn main() -> ExitCode {
             }
             serde_json::to_value(&report)
         }),
+        Command::Compare(args) => compare(args).map(|(table, outputs)| {
+            print!("{table}");
+            println!("outputs in {}", args.out.display());
+            serde_json::to_value(&outputs)
+        }),
         Command::BenchEnv(args) => commands::bench_env(args, show_progress).map(|report| {
             print_bench(&report);
             serde_json::to_value(&report)
@@ -60,6 +65,18 @@ fn main() -> ExitCode {
         ),
         Err(err) => fail(cli.json, &err.to_string()),
     }
+}
+
+fn compare(
+    args: &cli::CompareArgs,
+) -> Result<(String, train::compare::ComparisonOutputs), commands::RunError> {
+    let evaluations = args
+        .evals
+        .iter()
+        .map(|dir| train::compare::Evaluation::read(dir))
+        .collect::<Result<Vec<_>, _>>()?;
+    let outputs = train::compare::write_comparison(&args.out, &evaluations)?;
+    Ok((train::compare::compare_markdown(&evaluations), outputs))
 }
 
 fn finish(json: bool, result: Result<serde_json::Value, String>) -> ExitCode {

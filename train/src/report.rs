@@ -261,7 +261,7 @@ impl Stats {
 }
 
 /// Outcome counts of one load pair.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct OutcomeCounts {
     /// Successes.
     pub success: u64,
@@ -491,6 +491,14 @@ pub enum ReportError {
     /// JSON encoding failed.
     #[error("cannot encode JSON: {0}")]
     Json(#[from] serde_json::Error),
+    /// An input file is not what it should be.
+    #[error("cannot read {path:?}: {message}")]
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// Drawing the plot failed.
     #[error("cannot draw {path:?}: {message}")]
     Plot {
@@ -613,7 +621,8 @@ pub fn wilson(k: u64, n: u64, z: f64) -> Option<(f64, f64)> {
     Some(((centre - half).max(0.0), (centre + half).min(1.0)))
 }
 
-fn percent_with_interval(k: u64, n: u64) -> String {
+/// `k` of `n` as a percentage with its Wilson 95 % interval, `-` without trials.
+pub fn percent_with_interval(k: u64, n: u64) -> String {
     match wilson(k, n, 1.96) {
         Some((lo, hi)) => format!(
             "{:.1} % [{:.1}, {:.1}]",

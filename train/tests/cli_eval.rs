@@ -72,10 +72,36 @@ fn scripted_eval_writes_consistent_outputs() {
     let svg = std::fs::read_to_string(out.join("rates.svg")).unwrap();
     assert!(svg.contains("(2000, 2000)"));
     let png = std::fs::read(out.join("rates.png")).unwrap();
-    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000, "{} bytes", png.len());
+    assert!(
+        png.starts_with(b"\x89PNG") && png.len() > 10_000,
+        "{} bytes",
+        png.len()
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["loads"], json["loads"]);
+
+    // `train compare` reads the folder back: its counts, in a table and a figure.
+    let compared = dir.path().join("compare");
+    let (_, stdout) = run(&[
+        "compare",
+        out.to_str().unwrap(),
+        "--out",
+        compared.to_str().unwrap(),
+    ]);
+    let heavy = loads
+        .iter()
+        .find(|l| l["load"]["mixed_veh_per_h"] == 2000)
+        .unwrap();
+    let successes = heavy["counts"]["success"].as_u64().unwrap();
+    let row = format!(
+        "| (2000, 2000) | 4 | {:.1} %",
+        100.0 * successes as f64 / 4.0
+    );
+    assert!(stdout.contains(&row), "{row} not in\n{stdout}");
+    assert!(std::fs::read(compared.join("compare.png"))
+        .unwrap()
+        .starts_with(b"\x89PNG"));
 }
 
 #[test]

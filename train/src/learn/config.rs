@@ -593,8 +593,7 @@ mod tests {
         assert!((falling.lr_factor(1.0) - 0.1).abs() < 1e-12);
         // Past the budget (a resumed run given more steps) it stays at the end value.
         assert!((falling.lr_factor(1.5) - 0.1).abs() < 1e-12);
-        let bad =
-            LearnConfig::from_toml("[ppo]\nlr_final_fraction = 1.5\n", "x.toml").unwrap_err();
+        let bad = LearnConfig::from_toml("[ppo]\nlr_final_fraction = 1.5\n", "x.toml").unwrap_err();
         assert!(bad.to_string().contains("ppo.lr_final_fraction"), "{bad}");
     }
 

@@ -116,7 +116,11 @@ fn lines_svg(
                 ))
                 .map_err(|e| e.to_string())?;
             legend_area
-                .draw(&Text::new(*name, (32, y - 7), ("sans-serif", 13).into_font()))
+                .draw(&Text::new(
+                    *name,
+                    (32, y - 7),
+                    ("sans-serif", 13).into_font(),
+                ))
                 .map_err(|e| e.to_string())?;
         }
         root.present().map_err(|e| e.to_string())?;

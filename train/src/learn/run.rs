@@ -582,6 +582,7 @@ pub fn evaluate(
     evaluate_policy(
         cfg,
         mlp,
+        "policy under training",
         &loads,
         cfg.evaluation.events_per_load,
         cfg.evaluation.seed,
@@ -589,18 +590,37 @@ pub fn evaluate(
     )
 }
 
-/// Runs `mlp` greedily for `events` finished events per load pair and writes the reports
-/// into `out`.
+/// What an evaluation's `summary.json` holds: the fields of `train eval`'s that apply
+/// (so `train compare` reads both).
+#[derive(Serialize)]
+struct EvaluationSummary<'a> {
+    command: &'static str,
+    policy: &'a str,
+    shield: ShieldSummary,
+    seed: u64,
+    events_per_load: u64,
+    envs: usize,
+    loads: &'a [report::LoadSummary],
+}
+
+#[derive(Serialize)]
+struct ShieldSummary {
+    mode: &'static str,
+}
+
+/// Runs `mlp` greedily, shield off, for `events` finished events per load pair and writes
+/// the reports into `out`; `policy` names it in them.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_policy(
     cfg: &LearnConfig,
     mlp: &Mlp,
+    policy: &str,
     loads: &[LoadPair],
     events: u64,
     seed: u64,
     out: &Path,
 ) -> Result<Vec<report::LoadSummary>, LearnError> {
     use crate::env::{run_parallel, Budget, EnvJob};
-    use controller::Policy as _;
     let mut records = Vec::new();
     let mut health = Vec::new();
     for (index, &load) in loads.iter().enumerate() {
@@ -630,15 +650,24 @@ pub fn evaluate_policy(
             s.world = *h;
         }
     }
+    let summary = EvaluationSummary {
+        command: "learn-eval",
+        policy,
+        shield: ShieldSummary {
+            mode: ShieldMode::Off.name(),
+        },
+        seed,
+        events_per_load: events,
+        envs: cfg.envs,
+        loads: &summaries,
+    };
     report::write_eval_outputs(
         out,
         &records,
         &summaries,
-        &summaries,
-        "policy under training: outcome rates",
+        &summary,
+        &format!("{policy}: outcome rates"),
     )?;
-    // The greedy decision is the controller's own argmax.
-    let _ = mlp.decide(&Observation::default());
     Ok(summaries)
 }
 

@@ -1,0 +1,388 @@
+//! `train compare EVAL_DIR...`: several `train eval` results side by side, per load pair:
+//! one markdown table (success and collision rates with Wilson 95 % intervals) and one
+//! figure (success rate bars with their intervals, one colour per evaluation), as SVG and
+//! PNG.
+//!
+//! It reads each folder's `summary.json` and nothing else, so it compares any evaluations
+//! that were written, whenever. Load pairs missing from one evaluation are blank in its
+//! columns; the rows are the union, sorted.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sim_bridge::scenario::LoadPair;
+
+use crate::figure;
+use crate::report::{percent_with_interval, wilson, write_atomic, OutcomeCounts, ReportError};
+
+/// What is read from one evaluation's `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// The policy as `train eval` names it, or the model's name for a `model:` policy.
+    pub label: String,
+    /// The shield mode it ran with.
+    pub shield: String,
+    /// Outcome counts per load pair.
+    pub loads: Vec<(LoadPair, OutcomeCounts)>,
+}
+
+#[derive(Deserialize)]
+struct SummaryFile {
+    policy: String,
+    #[serde(default)]
+    model: Option<ModelName>,
+    shield: ShieldName,
+    loads: Vec<LoadCounts>,
+}
+
+#[derive(Deserialize)]
+struct ModelName {
+    name: String,
+}
+
+#[derive(Deserialize)]
+struct ShieldName {
+    mode: String,
+}
+
+#[derive(Deserialize)]
+struct LoadCounts {
+    load: LoadPair,
+    counts: OutcomeCounts,
+}
+
+impl Evaluation {
+    /// Reads `dir/summary.json`.
+    pub fn read(dir: &Path) -> Result<Evaluation, ReportError> {
+        let path = dir.join("summary.json");
+        let text = std::fs::read_to_string(&path).map_err(|source| ReportError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let file: SummaryFile =
+            serde_json::from_str(&text).map_err(|e| ReportError::Unreadable {
+                path: path.clone(),
+                message: format!("not a `train eval` summary: {e}"),
+            })?;
+        Ok(Evaluation {
+            label: file.model.map_or(file.policy, |m| m.name),
+            shield: file.shield.mode,
+            loads: file.loads.into_iter().map(|l| (l.load, l.counts)).collect(),
+        })
+    }
+
+    fn counts(&self, load: LoadPair) -> Option<&OutcomeCounts> {
+        self.loads.iter().find(|(l, _)| *l == load).map(|(_, c)| c)
+    }
+
+    fn total(&self) -> OutcomeCounts {
+        let mut total = OutcomeCounts::default();
+        for (_, c) in &self.loads {
+            total.success += c.success;
+            total.failure += c.failure;
+            total.collision += c.collision;
+            total.abandoned += c.abandoned;
+            total.fault += c.fault;
+            total.interrupted += c.interrupted;
+        }
+        total
+    }
+
+    /// The column heading: label, and the shield unless it is off.
+    fn heading(&self) -> String {
+        if self.shield == "off" {
+            self.label.clone()
+        } else {
+            format!("{} (shield {})", self.label, self.shield)
+        }
+    }
+}
+
+/// The load pairs of all evaluations, sorted, each once.
+fn all_loads(evaluations: &[Evaluation]) -> Vec<LoadPair> {
+    let mut loads: Vec<LoadPair> = evaluations
+        .iter()
+        .flat_map(|e| e.loads.iter().map(|(l, _)| *l))
+        .collect();
+    loads.sort();
+    loads.dedup();
+    loads
+}
+
+/// The side-by-side table: per load pair and evaluation, success and collision rates over
+/// the finished events with their Wilson 95 % intervals; the last row is all pairs.
+pub fn compare_markdown(evaluations: &[Evaluation]) -> String {
+    let mut table = String::from("| load (mixed, platoon) veh/h |");
+    let mut rule = String::from("|---|");
+    for e in evaluations {
+        let h = e.heading();
+        table.push_str(&format!(" {h}: events | {h}: success | {h}: collision |"));
+        rule.push_str("---:|---:|---:|");
+    }
+    table.push('\n');
+    table.push_str(&rule);
+    table.push('\n');
+    let cells = |c: Option<&OutcomeCounts>| match c {
+        Some(c) => {
+            let n = c.finished();
+            format!(
+                " {n} | {} | {} |",
+                percent_with_interval(c.success, n),
+                percent_with_interval(c.collision, n)
+            )
+        }
+        None => " | | |".to_string(),
+    };
+    for load in all_loads(evaluations) {
+        table.push_str(&format!("| {load} |"));
+        for e in evaluations {
+            table.push_str(&cells(e.counts(load)));
+        }
+        table.push('\n');
+    }
+    table.push_str("| all |");
+    for e in evaluations {
+        table.push_str(&cells(Some(&e.total())));
+    }
+    table.push('\n');
+    table
+}
+
+/// The figure: per load pair one success-rate bar per evaluation, with its Wilson 95 %
+/// interval as a whisker.
+pub fn compare_svg(evaluations: &[Evaluation], title: &str) -> Result<String, String> {
+    use plotters::prelude::*;
+    const COLOURS: [RGBColor; 6] = [
+        RGBColor(46, 139, 87),
+        RGBColor(90, 90, 90),
+        RGBColor(230, 159, 0),
+        RGBColor(120, 120, 200),
+        RGBColor(213, 44, 44),
+        RGBColor(160, 100, 60),
+    ];
+    let loads = all_loads(evaluations);
+    let groups = loads.len().max(1);
+    let per_group = evaluations.len().max(1);
+    let mut svg = String::new();
+    {
+        const LEGEND_WIDTH: u32 = 220;
+        let width = (160
+            + 40 * u32::try_from(groups * per_group)
+                .unwrap_or(u32::MAX)
+                .min(200))
+        .max(480)
+            + LEGEND_WIDTH;
+        let root = SVGBackend::with_string(&mut svg, (width, 420)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let (plot_area, legend_area) = root.split_horizontally(width - LEGEND_WIDTH);
+        let mut chart = ChartBuilder::on(&plot_area)
+            .caption(title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(60)
+            .y_label_area_size(50)
+            .build_cartesian_2d(-0.5f64..groups as f64 - 0.5, 0f64..1f64)
+            .map_err(|e| e.to_string())?;
+        let labels: Vec<String> = loads.iter().map(|l| l.to_string()).collect();
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(groups)
+            .x_label_formatter(&|x| {
+                let index = x.round();
+                if (x - index).abs() < 1e-6 && index >= 0.0 {
+                    labels.get(index as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .y_desc("success (share of finished events)")
+            .x_desc("load (mixed, platoon) veh/h")
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let slot = 0.8 / per_group as f64;
+        for (j, (e, colour)) in evaluations.iter().zip(COLOURS.iter().cycle()).enumerate() {
+            let offset = -0.4 + slot * (j as f64 + 0.5);
+            for (i, &load) in loads.iter().enumerate() {
+                let Some(c) = e.counts(load) else { continue };
+                let n = c.finished();
+                let Some((lo, hi)) = wilson(c.success, n, 1.96) else {
+                    continue;
+                };
+                let x = i as f64 + offset;
+                let rate = c.success as f64 / n as f64;
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(x - 0.42 * slot, 0.0), (x + 0.42 * slot, rate)],
+                        colour.filled(),
+                    )))
+                    .map_err(|e| e.to_string())?;
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        vec![(x, lo), (x, hi)],
+                        BLACK.stroke_width(1),
+                    )))
+                    .map_err(|e| e.to_string())?;
+            }
+            let y = 50 + 22 * i32::try_from(j).unwrap_or(0);
+            legend_area
+                .draw(&Rectangle::new([(8, y - 6), (20, y + 6)], colour.filled()))
+                .map_err(|e| e.to_string())?;
+            legend_area
+                .draw(&Text::new(
+                    e.heading(),
+                    (26, y - 7),
+                    ("sans-serif", 13).into_font(),
+                ))
+                .map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(svg)
+}
+
+/// The files [`write_comparison`] wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct ComparisonOutputs {
+    /// `compare.md`.
+    pub markdown: PathBuf,
+    /// `compare.json`: the evaluations' counts as read.
+    pub json: PathBuf,
+    /// `compare.svg`.
+    pub svg: PathBuf,
+    /// `compare.png`.
+    pub png: PathBuf,
+}
+
+/// Writes the table, the counts and the figure into `dir` (created if needed).
+pub fn write_comparison(
+    dir: &Path,
+    evaluations: &[Evaluation],
+) -> Result<ComparisonOutputs, ReportError> {
+    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let markdown = dir.join("compare.md");
+    write_atomic(&markdown, compare_markdown(evaluations).as_bytes())?;
+    let json = dir.join("compare.json");
+    let mut bytes = serde_json::to_vec_pretty(evaluations)?;
+    bytes.push(b'\n');
+    write_atomic(&json, &bytes)?;
+    let svg_path = dir.join("compare.svg");
+    let svg = compare_svg(
+        evaluations,
+        "join success per load pair, Wilson 95 % intervals",
+    )
+    .map_err(|message| ReportError::Plot {
+        path: svg_path.clone(),
+        message,
+    })?;
+    let png = figure::write_svg_and_png(&svg_path, &svg)?;
+    Ok(ComparisonOutputs {
+        markdown,
+        json,
+        svg: svg_path,
+        png,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn counts(success: u64, failure: u64, collision: u64) -> OutcomeCounts {
+        OutcomeCounts {
+            success,
+            failure,
+            collision,
+            ..OutcomeCounts::default()
+        }
+    }
+
+    fn load(mixed: u32, platoon: u32) -> LoadPair {
+        LoadPair {
+            mixed_veh_per_h: mixed,
+            platoon_veh_per_h: platoon,
+        }
+    }
+
+    #[test]
+    fn the_table_puts_evaluations_side_by_side_with_totals_and_blanks() {
+        let model = Evaluation {
+            label: "ppo-ttc".into(),
+            shield: "off".into(),
+            loads: vec![
+                (load(500, 500), counts(98, 1, 1)),
+                (load(2000, 2000), counts(9, 1, 0)),
+            ],
+        };
+        let baseline = Evaluation {
+            label: "scripted".into(),
+            shield: "veto".into(),
+            loads: vec![(load(2000, 2000), counts(19, 1, 0))],
+        };
+        let table = compare_markdown(&[model, baseline]);
+        let lines: Vec<&str> = table.lines().collect();
+        assert!(
+            lines[0].contains("ppo-ttc: success")
+                && lines[0].contains("scripted (shield veto): collision")
+        );
+        assert_eq!(lines.len(), 5, "{table}");
+        assert!(
+            lines[2].starts_with("| (500, 500) | 100 | 98.0 % [93.0, 99.4] | 1.0 %"),
+            "{}",
+            lines[2]
+        );
+        assert!(lines[2].ends_with("| | | |"), "{}", lines[2]);
+        assert!(lines[3].contains("| 20 | 95.0 %"), "{}", lines[3]);
+        assert!(lines[4].starts_with("| all | 110 | 97.3 %"), "{}", lines[4]);
+    }
+
+    #[test]
+    fn an_eval_folder_is_read_back_with_its_model_name_and_shield() {
+        let dir = tempfile::tempdir().unwrap();
+        let summary = serde_json::json!({
+            "command": "eval",
+            "policy": "model:models/ppo-ttc.blob",
+            "model": {"path": "models/ppo-ttc.blob", "kind": "ppo-actor", "name": "ppo-ttc",
+                      "decision_steps": 1, "source_revision": "x"},
+            "shield": {"mode": "veto", "rules": "ttc"},
+            "loads": [{"load": {"mixed_veh_per_h": 500, "platoon_veh_per_h": 2000},
+                       "counts": {"success": 3, "failure": 1, "collision": 0, "abandoned": 0,
+                                  "fault": 0, "interrupted": 2}}]
+        });
+        std::fs::write(dir.path().join("summary.json"), summary.to_string()).unwrap();
+        let e = Evaluation::read(dir.path()).unwrap();
+        assert_eq!(e.label, "ppo-ttc");
+        assert_eq!(e.shield, "veto");
+        assert_eq!(
+            e.loads,
+            vec![(
+                load(500, 2000),
+                OutcomeCounts {
+                    interrupted: 2,
+                    ..counts(3, 1, 0)
+                }
+            )]
+        );
+        let out = tempfile::tempdir().unwrap();
+        let written = write_comparison(out.path(), &[e]).unwrap();
+        assert!(std::fs::read_to_string(&written.svg)
+            .unwrap()
+            .contains("ppo-ttc (shield veto)"));
+        assert!(std::fs::read(&written.png).unwrap().starts_with(b"\x89PNG"));
+    }
+
+    #[test]
+    fn a_folder_without_a_summary_is_an_error_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = Evaluation::read(dir.path()).unwrap_err();
+        assert!(err.to_string().contains("summary.json"), "{err}");
+        std::fs::write(dir.path().join("summary.json"), "{\"policy\": 3}").unwrap();
+        let err = Evaluation::read(dir.path()).unwrap_err();
+        assert!(
+            err.to_string().contains("not a `train eval` summary"),
+            "{err}"
+        );
+    }
+}
