@@ -196,9 +196,9 @@ pub struct EvalArgs {
     /// or substitute (the safest admissible action replaces it).
     #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]
     pub shield: ShieldMode,
-    /// The shield's rules: ttc (TTC and positive gaps to the landing neighbours pp and fp
-    /// before a lane change), paper-ttc (the paper's: to the target and lf), rss, or both
-    /// (ttc and rss). Keep-lane rules are the same TTC rule in all but rss.
+    /// The shield's rules: ttc (TTC and at least --lane-change-min-gap to the landing
+    /// neighbours pp and fp before a lane change), paper-ttc (the paper's: to the target and
+    /// lf), rss, or both (ttc and rss). Keep-lane rules are the same TTC rule in all but rss.
     #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
     pub shield_rules: RuleSet,
     /// Least TTC before a lane change, s.

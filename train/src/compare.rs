@@ -210,12 +210,15 @@ pub fn compare_svg(evaluations: &[Evaluation], title: &str) -> Result<String, St
                 };
                 let x = i as f64 + offset;
                 let rate = c.success as f64 / n as f64;
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(x - 0.42 * slot, 0.0), (x + 0.42 * slot, rate)],
-                        colour.filled(),
-                    )))
-                    .map_err(|e| e.to_string())?;
+                // No bar for 0 (a zero-height rectangle is invalid SVG); the whisker stays.
+                if rate > 0.0 {
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(x - 0.42 * slot, 0.0), (x + 0.42 * slot, rate)],
+                            colour.filled(),
+                        )))
+                        .map_err(|e| e.to_string())?;
+                }
                 chart
                     .draw_series(std::iter::once(PathElement::new(
                         vec![(x, lo), (x, hi)],

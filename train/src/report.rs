@@ -747,15 +747,22 @@ pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, Strin
             .draw()
             .map_err(|e| e.to_string())?;
         for (kind, colour) in OutcomeKind::FINISHED.iter().zip(COLOURS) {
-            let rectangles = summaries.iter().enumerate().map(|(i, s)| {
+            // Empty segments are left out: a zero-height rectangle is invalid SVG.
+            let rectangles = summaries.iter().enumerate().filter_map(|(i, s)| {
+                let share = s.rate(*kind).unwrap_or(0.0);
+                if share <= 0.0 {
+                    return None;
+                }
                 let below: f64 = OutcomeKind::FINISHED
                     .iter()
                     .take_while(|k| *k != kind)
                     .map(|&k| s.rate(k).unwrap_or(0.0))
                     .sum();
-                let top = below + s.rate(*kind).unwrap_or(0.0);
                 let x = i as f64;
-                Rectangle::new([(x - 0.35, below), (x + 0.35, top)], colour.filled())
+                Some(Rectangle::new(
+                    [(x - 0.35, below), (x + 0.35, below + share)],
+                    colour.filled(),
+                ))
             });
             chart.draw_series(rectangles).map_err(|e| e.to_string())?;
         }
