@@ -24,26 +24,8 @@
 
 use crate::action::{Action, ACTION_COUNT};
 use crate::longitudinal::{acc_law, LongitudinalParams};
-use crate::observation::Observation;
+use crate::observation::{Feature, Observation};
 use crate::policy::{Decision, Policy};
-
-/// Indices into the observation vector (SPEC section 3 order).
-mod idx {
-    pub const V_E: usize = 0;
-    pub const V_PM: usize = 1;
-    pub const V_FM: usize = 2;
-    pub const V_FP: usize = 4;
-    pub const V_TARGET: usize = 5;
-    pub const V_LF: usize = 6;
-    pub const D_PM: usize = 7;
-    pub const D_FM: usize = 8;
-    pub const D_PP: usize = 9;
-    pub const D_FP: usize = 10;
-    pub const D_TARGET: usize = 11;
-    pub const D_INT: usize = 12;
-    pub const L_E: usize = 13;
-    pub const L_P: usize = 14;
-}
 
 /// Settings of the rule-based policy.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -126,10 +108,9 @@ impl Baseline {
 
     fn lane_change_is_good(&self, o: &Observation) -> bool {
         let p = &self.params;
-        let x = o.as_array();
-        let get = |i: usize| x.get(i).copied().unwrap_or(f32::NAN);
-        let (v_e, d_target) = (get(idx::V_E), get(idx::D_TARGET));
-        if get(idx::L_E) == get(idx::L_P) || !self.known(d_target) {
+        let get = |feature: Feature| o.get(feature);
+        let (v_e, d_target) = (get(Feature::SpeedEgo), get(Feature::DistanceTarget));
+        if get(Feature::LaneEgo) == get(Feature::LanePlatoon) || !self.known(d_target) {
             return false;
         }
         if !(d_target >= p.window_min && d_target <= p.window_max) {
@@ -137,56 +118,55 @@ impl Baseline {
         }
         let ttc_ok = |gap: f32, closing: f32| closing <= 0.0 || gap / closing >= p.min_ttc;
         // Target ahead: the joiner closes on it at v_e - v_target.
-        if !ttc_ok(d_target - p.vehicle_length, v_e - get(idx::V_TARGET)) {
+        if !ttc_ok(d_target - p.vehicle_length, v_e - get(Feature::SpeedTarget)) {
             return false;
         }
         // lf behind: its front to the joiner's rear is d_int - d_target.
-        let d_int = get(idx::D_INT);
+        let d_int = get(Feature::DistanceInterval);
         if self.known(d_int) {
             let gap = d_int - d_target;
-            if !(gap >= p.min_rear_gap && ttc_ok(gap, get(idx::V_LF) - v_e)) {
+            if !(gap >= p.min_rear_gap && ttc_ok(gap, get(Feature::SpeedLf) - v_e)) {
                 return false;
             }
         }
-        let d_fp = get(idx::D_FP);
+        let d_fp = get(Feature::DistanceFp);
         if self.known(d_fp) {
             let gap = d_fp - p.vehicle_length;
-            if !(gap >= p.min_rear_gap && ttc_ok(gap, get(idx::V_FP) - v_e)) {
+            if !(gap >= p.min_rear_gap && ttc_ok(gap, get(Feature::SpeedFp) - v_e)) {
                 return false;
             }
         }
         // The vehicle directly ahead on the platoon lane must be the target itself.
-        let d_pp = get(idx::D_PP);
+        let d_pp = get(Feature::DistancePp);
         !(self.known(d_pp) && d_pp < d_target - 0.5)
     }
 
     fn wanted_acceleration(&self, o: &Observation) -> f32 {
         let p = &self.params;
-        let x = o.as_array();
-        let get = |i: usize| x.get(i).copied().unwrap_or(f32::NAN);
-        let v_e = get(idx::V_E);
-        let d_target = get(idx::D_TARGET);
+        let get = |feature: Feature| o.get(feature);
+        let v_e = get(Feature::SpeedEgo);
+        let d_target = get(Feature::DistanceTarget);
         let mut accel = if self.known(d_target) {
             let correction = (p.gap_gain * (d_target - p.desired_gap))
                 .max(-p.max_relative_speed)
                 .min(p.max_relative_speed);
-            (get(idx::V_TARGET) + correction - v_e) / p.speed_time
+            (get(Feature::SpeedTarget) + correction - v_e) / p.speed_time
         } else {
             0.0
         };
-        let d_fm = get(idx::D_FM);
+        let d_fm = get(Feature::DistanceFm);
         if self.known(d_fm) {
-            let closing = get(idx::V_FM) - v_e;
+            let closing = get(Feature::SpeedFm) - v_e;
             let gap = d_fm - p.vehicle_length;
             if closing > 0.0 && gap / closing < p.mixed_lane_ttc {
                 accel = accel.max(0.0);
             }
         }
-        let d_pm = get(idx::D_PM);
+        let d_pm = get(Feature::DistancePm);
         if self.known(d_pm) {
             let gap = d_pm - p.vehicle_length;
-            accel = accel.min(acc_law(v_e, get(idx::V_PM), gap, &p.longitudinal));
-            let closing = v_e - get(idx::V_PM);
+            accel = accel.min(acc_law(v_e, get(Feature::SpeedPm), gap, &p.longitudinal));
+            let closing = v_e - get(Feature::SpeedPm);
             if closing > 0.0 && gap / closing < p.mixed_lane_ttc {
                 accel = accel.min(-2.0);
             }

@@ -58,7 +58,7 @@ pub use baseline::{Baseline, BaselineParams};
 pub use controller::{Command, Controller, ControllerConfig, JoinState, Reason};
 pub use messages::{Message, MessageError, PlatoonInfo, SensorRole};
 pub use mlp::{Mlp, Normalisation};
-pub use observation::{observe, Observation, ObservationError, OBSERVATION_LEN};
+pub use observation::{observe, Feature, Observation, ObservationError, OBSERVATION_LEN};
 pub use perception::{Perception, RoadConfig, Role, VehicleState};
 pub use policy::{Decision, Policy};
 pub use shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};

@@ -2,7 +2,8 @@
 //! and firmware all use (SPEC section 3).
 //!
 //! Order: `v_e, v_pm, v_fm, v_pp, v_fp, v_target, v_lf, d_pm, d_fm, d_pp, d_fp, d_target,
-//! d_int, l_e, l_p`.
+//! d_int, l_e, l_p`, written once, as [`Feature::ALL`]: every index and name of a feature
+//! comes from [`Feature`].
 //!
 //! - Distances are head distances (front bumper to front bumper), absolute, except
 //!   `d_target` (signed: target position minus joiner position, negative when the
@@ -19,11 +20,88 @@ use crate::perception::{Perception, RoadConfig, Role, VehicleState};
 /// Length of the observation vector.
 pub const OBSERVATION_LEN: usize = 15;
 
-/// Names of the observation features, in vector order (for logs and CSV headers).
-pub const FEATURE_NAMES: [&str; OBSERVATION_LEN] = [
-    "v_e", "v_pm", "v_fm", "v_pp", "v_fp", "v_target", "v_lf", "d_pm", "d_fm", "d_pp", "d_fp",
-    "d_target", "d_int", "l_e", "l_p",
-];
+/// One value of the observation; its discriminant is its index in the vector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum Feature {
+    /// `v_e`: the joiner's speed, m/s.
+    SpeedEgo = 0,
+    /// `v_pm`: speed of the predecessor on the mixed lane, m/s.
+    SpeedPm,
+    /// `v_fm`: speed of the follower on the mixed lane, m/s.
+    SpeedFm,
+    /// `v_pp`: speed of the predecessor on the platoon lane, m/s.
+    SpeedPp,
+    /// `v_fp`: speed of the follower on the platoon lane, m/s.
+    SpeedFp,
+    /// `v_target`: speed of the target (the platoon's last member), m/s.
+    SpeedTarget,
+    /// `v_lf`: speed of `lf`, the vehicle behind the target, m/s.
+    SpeedLf,
+    /// `d_pm`: head distance to the mixed-lane predecessor, m.
+    DistancePm,
+    /// `d_fm`: head distance to the mixed-lane follower, m.
+    DistanceFm,
+    /// `d_pp`: head distance to the platoon-lane predecessor, m.
+    DistancePp,
+    /// `d_fp`: head distance to the platoon-lane follower, m.
+    DistanceFp,
+    /// `d_target`: target position minus joiner position (signed), m.
+    DistanceTarget,
+    /// `d_int`: from the rear of the target to the front of `lf`, m.
+    DistanceInterval,
+    /// `l_e`: the joiner's lane index.
+    LaneEgo,
+    /// `l_p`: the platoon lane's index.
+    LanePlatoon,
+}
+
+impl Feature {
+    /// Every feature, in vector order (`ALL[i].index() == i`).
+    pub const ALL: [Feature; OBSERVATION_LEN] = [
+        Feature::SpeedEgo,
+        Feature::SpeedPm,
+        Feature::SpeedFm,
+        Feature::SpeedPp,
+        Feature::SpeedFp,
+        Feature::SpeedTarget,
+        Feature::SpeedLf,
+        Feature::DistancePm,
+        Feature::DistanceFm,
+        Feature::DistancePp,
+        Feature::DistanceFp,
+        Feature::DistanceTarget,
+        Feature::DistanceInterval,
+        Feature::LaneEgo,
+        Feature::LanePlatoon,
+    ];
+
+    /// Its index in the observation vector.
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Its short name (`v_e`, `d_int`, ...), for logs and CSV headers.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Feature::SpeedEgo => "v_e",
+            Feature::SpeedPm => "v_pm",
+            Feature::SpeedFm => "v_fm",
+            Feature::SpeedPp => "v_pp",
+            Feature::SpeedFp => "v_fp",
+            Feature::SpeedTarget => "v_target",
+            Feature::SpeedLf => "v_lf",
+            Feature::DistancePm => "d_pm",
+            Feature::DistanceFm => "d_fm",
+            Feature::DistancePp => "d_pp",
+            Feature::DistanceFp => "d_fp",
+            Feature::DistanceTarget => "d_target",
+            Feature::DistanceInterval => "d_int",
+            Feature::LaneEgo => "l_e",
+            Feature::LanePlatoon => "l_p",
+        }
+    }
+}
 
 /// The observation vector.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -33,6 +111,12 @@ impl Observation {
     /// The values in vector order.
     pub fn as_array(&self) -> &[f32; OBSERVATION_LEN] {
         &self.0
+    }
+
+    /// The value of one feature.
+    pub fn get(&self, feature: Feature) -> f32 {
+        // The discriminants are 0..OBSERVATION_LEN, so this is never the fallback.
+        self.0.get(feature.index()).copied().unwrap_or(f32::NAN)
     }
 }
 
@@ -101,28 +185,43 @@ pub fn observe(
         _ => radius,
     };
 
-    Ok(Observation([
-        ego.speed,
-        speed(Role::PredecessorMixed),
-        speed(Role::FollowerMixed),
-        speed(Role::PredecessorPlatoon),
-        speed(Role::FollowerPlatoon),
-        speed(Role::Target),
-        speed(Role::FollowingLeader),
-        distance(Role::PredecessorMixed),
-        distance(Role::FollowerMixed),
-        distance(Role::PredecessorPlatoon),
-        distance(Role::FollowerPlatoon),
-        d_target,
-        d_int,
-        f32::from(ego.lane),
-        f32::from(road.platoon_lane),
-    ]))
+    Ok(Observation(Feature::ALL.map(|feature| match feature {
+        Feature::SpeedEgo => ego.speed,
+        Feature::SpeedPm => speed(Role::PredecessorMixed),
+        Feature::SpeedFm => speed(Role::FollowerMixed),
+        Feature::SpeedPp => speed(Role::PredecessorPlatoon),
+        Feature::SpeedFp => speed(Role::FollowerPlatoon),
+        Feature::SpeedTarget => speed(Role::Target),
+        Feature::SpeedLf => speed(Role::FollowingLeader),
+        Feature::DistancePm => distance(Role::PredecessorMixed),
+        Feature::DistanceFm => distance(Role::FollowerMixed),
+        Feature::DistancePp => distance(Role::PredecessorPlatoon),
+        Feature::DistanceFp => distance(Role::FollowerPlatoon),
+        Feature::DistanceTarget => d_target,
+        Feature::DistanceInterval => d_int,
+        Feature::LaneEgo => f32::from(ego.lane),
+        Feature::LanePlatoon => f32::from(road.platoon_lane),
+    })))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn features_are_in_vector_order_with_distinct_names() {
+        for (i, feature) in Feature::ALL.iter().enumerate() {
+            assert_eq!(feature.index(), i);
+            let o = Observation(core::array::from_fn(|j| j as f32));
+            assert_eq!(o.get(*feature), i as f32);
+            for other in &Feature::ALL[..i] {
+                assert_ne!(feature.name(), other.name());
+            }
+        }
+        assert_eq!(Feature::ALL[0].name(), "v_e");
+        assert_eq!(Feature::ALL[12].name(), "d_int");
+        assert_eq!(Feature::ALL[14].name(), "l_p");
+    }
 
     #[test]
     fn joiner_alone_gets_limits_and_radius() {
