@@ -134,13 +134,7 @@ pub struct WorldConfig {
 impl WorldConfig {
     /// The SPEC values for a scenario.
     pub fn from_scenario(s: &ScenarioConfig) -> WorldConfig {
-        let road = RoadConfig {
-            mixed_lane: crate::scenario::MIXED_LANE,
-            platoon_lane: crate::scenario::PLATOON_LANE,
-            mixed_speed_limit: s.mixed_lane_speed_mps as f32,
-            platoon_speed_limit: s.platoon_lane_speed_mps as f32,
-            comm_radius: RoadConfig::DEFAULT.comm_radius,
-        };
+        let road = s.road_config(RoadConfig::DEFAULT.comm_radius);
         WorldConfig {
             road,
             selection: SelectionRules {
