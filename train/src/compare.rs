@@ -162,15 +162,26 @@ pub fn compare_svg(evaluations: &[Evaluation], title: &str) -> Result<String, St
     ];
     let loads = all_loads(evaluations);
     let groups = loads.len().max(1);
+    // Rates near 1 differ by a few points: the axis starts at the tenth below the lowest
+    // interval (0 when any is below a half), and says so by its labels.
+    let lowest = evaluations
+        .iter()
+        .flat_map(|e| e.loads.iter())
+        .filter_map(|(_, c)| wilson(c.success, c.finished(), 1.96).map(|(lo, _)| lo))
+        .fold(1.0f64, f64::min);
+    let y_min = if lowest < 0.5 {
+        0.0
+    } else {
+        (lowest * 10.0).floor() / 10.0
+    };
     let per_group = evaluations.len().max(1);
     let mut svg = String::new();
     {
         const LEGEND_WIDTH: u32 = 220;
-        let width = (160
-            + 40 * u32::try_from(groups * per_group)
-                .unwrap_or(u32::MAX)
-                .min(200))
-        .max(480)
+        // 14 px per bar and 16 px between groups keep 16 pairs x 4 evaluations readable.
+        let group_width = 16 + 14 * u32::try_from(per_group).unwrap_or(u32::MAX).min(20);
+        let width = (160 + group_width * u32::try_from(groups).unwrap_or(u32::MAX).min(64))
+            .max(480)
             + LEGEND_WIDTH;
         let root = SVGBackend::with_string(&mut svg, (width, 420)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
@@ -180,7 +191,7 @@ pub fn compare_svg(evaluations: &[Evaluation], title: &str) -> Result<String, St
             .margin(10)
             .x_label_area_size(60)
             .y_label_area_size(50)
-            .build_cartesian_2d(-0.5f64..groups as f64 - 0.5, 0f64..1f64)
+            .build_cartesian_2d(-0.5f64..groups as f64 - 0.5, y_min..1f64)
             .map_err(|e| e.to_string())?;
         let labels: Vec<String> = loads.iter().map(|l| l.to_string()).collect();
         chart
@@ -210,11 +221,12 @@ pub fn compare_svg(evaluations: &[Evaluation], title: &str) -> Result<String, St
                 };
                 let x = i as f64 + offset;
                 let rate = c.success as f64 / n as f64;
-                // No bar for 0 (a zero-height rectangle is invalid SVG); the whisker stays.
-                if rate > 0.0 {
+                // No bar at the axis' foot (a zero-height rectangle is invalid SVG); the
+                // whisker stays.
+                if rate > y_min {
                     chart
                         .draw_series(std::iter::once(Rectangle::new(
-                            [(x - 0.42 * slot, 0.0), (x + 0.42 * slot, rate)],
+                            [(x - 0.42 * slot, y_min), (x + 0.42 * slot, rate.max(y_min))],
                             colour.filled(),
                         )))
                         .map_err(|e| e.to_string())?;
