@@ -78,12 +78,7 @@ impl Evaluation {
     fn total(&self) -> OutcomeCounts {
         let mut total = OutcomeCounts::default();
         for (_, c) in &self.loads {
-            total.success += c.success;
-            total.failure += c.failure;
-            total.collision += c.collision;
-            total.abandoned += c.abandoned;
-            total.fault += c.fault;
-            total.interrupted += c.interrupted;
+            total.add_counts(c);
         }
         total
     }
@@ -238,17 +233,13 @@ pub fn compare_svg(evaluations: &[Evaluation], title: &str) -> Result<String, St
                     )))
                     .map_err(|e| e.to_string())?;
             }
-            let y = 50 + 22 * i32::try_from(j).unwrap_or(0);
-            legend_area
-                .draw(&Rectangle::new([(8, y - 6), (20, y + 6)], colour.filled()))
-                .map_err(|e| e.to_string())?;
-            legend_area
-                .draw(&Text::new(
-                    e.heading(),
-                    (26, y - 7),
-                    ("sans-serif", 13).into_font(),
-                ))
-                .map_err(|e| e.to_string())?;
+            figure::legend_entry(
+                &legend_area,
+                j,
+                figure::LegendMark::Box,
+                *colour,
+                &e.heading(),
+            )?;
         }
         root.present().map_err(|e| e.to_string())?;
     }

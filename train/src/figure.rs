@@ -39,6 +39,44 @@ fn fonts() -> &'static std::sync::Arc<usvg::fontdb::Database> {
     })
 }
 
+/// How a legend entry shows its series.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LegendMark {
+    /// A filled square (bars).
+    Box,
+    /// A short line (curves).
+    Line,
+}
+
+/// Draws legend entry number `row` (from the top) into a figure's legend column.
+pub fn legend_entry(
+    area: &plotters::drawing::DrawingArea<
+        plotters::backend::SVGBackend<'_>,
+        plotters::coord::Shift,
+    >,
+    row: usize,
+    mark: LegendMark,
+    colour: plotters::style::RGBColor,
+    label: &str,
+) -> Result<(), String> {
+    use plotters::prelude::*;
+    let y = 50 + 22 * i32::try_from(row).unwrap_or(0);
+    match mark {
+        LegendMark::Box => area.draw(&Rectangle::new([(8, y - 6), (20, y + 6)], colour.filled())),
+        LegendMark::Line => area.draw(&PathElement::new(
+            vec![(6, y), (26, y)],
+            colour.stroke_width(2),
+        )),
+    }
+    .map_err(|e| e.to_string())?;
+    area.draw(&Text::new(
+        label,
+        (32, y - 7),
+        ("sans-serif", 13).into_font(),
+    ))
+    .map_err(|e| e.to_string())
+}
+
 /// Rasterises an SVG document into PNG bytes.
 pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, String> {
     let options = usvg::Options {

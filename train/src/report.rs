@@ -290,6 +290,16 @@ impl OutcomeCounts {
         }
     }
 
+    /// Adds `other`'s counts to these.
+    pub fn add_counts(&mut self, other: &OutcomeCounts) {
+        self.success += other.success;
+        self.failure += other.failure;
+        self.collision += other.collision;
+        self.abandoned += other.abandoned;
+        self.fault += other.fault;
+        self.interrupted += other.interrupted;
+    }
+
     fn add(&mut self, kind: OutcomeKind) {
         let slot = match kind {
             OutcomeKind::Success => &mut self.success,
@@ -768,17 +778,13 @@ pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, Strin
         }
         // Topmost stack segment first, as the bars read from top to bottom.
         for (row, (kind, colour)) in OutcomeKind::FINISHED.iter().zip(COLOURS).rev().enumerate() {
-            let y = 50 + 22 * i32::try_from(row).unwrap_or(0);
-            legend_area
-                .draw(&Rectangle::new([(8, y - 6), (20, y + 6)], colour.filled()))
-                .map_err(|e| e.to_string())?;
-            legend_area
-                .draw(&Text::new(
-                    kind.name(),
-                    (26, y - 7),
-                    ("sans-serif", 13).into_font(),
-                ))
-                .map_err(|e| e.to_string())?;
+            crate::figure::legend_entry(
+                &legend_area,
+                row,
+                crate::figure::LegendMark::Box,
+                colour,
+                kind.name(),
+            )?;
         }
         root.present().map_err(|e| e.to_string())?;
     }

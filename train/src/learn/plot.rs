@@ -108,20 +108,7 @@ fn lines_svg(
             chart
                 .draw_series(LineSeries::new(points, colour.stroke_width(2)))
                 .map_err(|e| e.to_string())?;
-            let y = 50 + 22 * i32::try_from(row).unwrap_or(0);
-            legend_area
-                .draw(&PathElement::new(
-                    vec![(6, y), (26, y)],
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| e.to_string())?;
-            legend_area
-                .draw(&Text::new(
-                    *name,
-                    (32, y - 7),
-                    ("sans-serif", 13).into_font(),
-                ))
-                .map_err(|e| e.to_string())?;
+            figure::legend_entry(&legend_area, row, figure::LegendMark::Line, colour, name)?;
         }
         root.present().map_err(|e| e.to_string())?;
     }
