@@ -3,7 +3,8 @@
 //!
 //! Logs go to stderr (tracing), progress bars to stderr when it is a terminal, the human
 //! summary to stdout; with `--json` the last stdout line is one JSON object with the
-//! results, or `{"error": ...}` on failure. Exit status: 0 done, 1 failed, 2 usage error.
+//! results, or `{"error": ...}` on failure, bad arguments included. Exit status: 0 done, 1
+//! failed, 2 usage error (arguments, log filter).
 
 mod cli;
 mod commands;
@@ -19,10 +20,38 @@ use cli::{Cli, Command};
 use train::report;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let filter = EnvFilter::try_from_default_env()
-        .or_else(|_| EnvFilter::try_new(&cli.log))
-        .unwrap_or_else(|_| EnvFilter::new("info"));
+    // `--json` asks for a JSON line even when the arguments themselves are wrong.
+    let json_wanted = std::env::args_os().any(|a| a == "--json");
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(err) => {
+            use clap::error::ErrorKind;
+            if json_wanted
+                && !matches!(
+                    err.kind(),
+                    ErrorKind::DisplayHelp | ErrorKind::DisplayVersion
+                )
+            {
+                let _ = err.print();
+                println!(
+                    "{}",
+                    serde_json::json!({ "error": err.render().to_string() })
+                );
+                return ExitCode::from(2);
+            }
+            err.exit();
+        }
+    };
+    let filter = match log_filter(&cli.log) {
+        Ok(filter) => filter,
+        Err(message) => {
+            eprintln!("error: {message}");
+            if cli.json {
+                println!("{}", serde_json::json!({ "error": message }));
+            }
+            return ExitCode::from(2);
+        }
+    };
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -77,6 +106,17 @@ fn compare(
         .collect::<Result<Vec<_>, _>>()?;
     let outputs = train::compare::write_comparison(&args.out, &evaluations)?;
     Ok((train::compare::compare_markdown(&evaluations), outputs))
+}
+
+/// The log filter: `RUST_LOG` when it is set, else `--log`; either must parse.
+fn log_filter(flag: &str) -> Result<EnvFilter, String> {
+    match std::env::var("RUST_LOG") {
+        Ok(text) if !text.is_empty() => EnvFilter::try_new(&text)
+            .map_err(|e| format!("RUST_LOG={text:?} is not a log filter: {e}")),
+        _ => {
+            EnvFilter::try_new(flag).map_err(|e| format!("--log {flag:?} is not a log filter: {e}"))
+        }
+    }
 }
 
 fn finish(json: bool, result: Result<serde_json::Value, String>) -> ExitCode {

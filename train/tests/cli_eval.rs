@@ -243,3 +243,58 @@ fn a_model_blob_is_evaluated_and_a_bad_one_named() {
         "{stderr}"
     );
 }
+
+fn run_failing(args: &[&str]) -> (i32, String, String) {
+    let output = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(args)
+        .env_remove("RUST_LOG")
+        .output()
+        .unwrap();
+    (
+        output.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&output.stdout).into_owned(),
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn bad_arguments_are_a_usage_error_with_a_json_line_when_asked() {
+    let (code, stdout, stderr) = run_failing(&["eval", "--policy", "nonsense", "--json"]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("nonsense"), "{stderr}");
+    let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert!(
+        last["error"].as_str().unwrap().contains("nonsense"),
+        "{last}"
+    );
+
+    // Without --json: clap's message only, nothing on stdout.
+    let (code, stdout, _) = run_failing(&["eval", "--policy", "nonsense"]);
+    assert_eq!((code, stdout.as_str()), (2, ""));
+}
+
+#[test]
+fn a_log_filter_that_does_not_parse_is_named_not_replaced() {
+    let (code, stdout, stderr) = run_failing(&[
+        "--log",
+        "train=loudest",
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "500,500",
+        "--events",
+        "1",
+        "--json",
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("--log \"train=loudest\" is not a log filter"),
+        "{stderr}"
+    );
+    let last: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert!(
+        last["error"].as_str().unwrap().contains("train=loudest"),
+        "{last}"
+    );
+}
