@@ -699,7 +699,7 @@ impl Env {
                     self.close_world();
                     self.counts.sumo_failures += 1;
                     tracing::warn!(attempt, error = %e, "starting the simulation failed");
-                    if attempt >= START_ATTEMPTS {
+                    if e.is_permanent() || attempt >= START_ATTEMPTS {
                         return Err(EnvError::Start {
                             attempts: attempt,
                             source: e,

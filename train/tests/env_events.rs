@@ -5,15 +5,13 @@
 use std::sync::Mutex;
 
 use controller::baseline::Baseline;
-use controller::{Action, Observation};
+use controller::{Action, Feature, Observation};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sim_bridge::scenario::LoadPair;
 use train::env::{Env, EnvConfig, EventCounts, Outcome};
 
 static SUMO: Mutex<()> = Mutex::new(());
-
-const D_TARGET: usize = 11;
 
 fn env(mixed: u32, platoon: u32, seed: u64) -> Env {
     Env::new(EnvConfig {
@@ -42,7 +40,7 @@ fn lane_change_into_the_target_is_a_collision() {
     let mut obs = e.reset().unwrap();
     let mut collisions = 0;
     for _ in 0..600 {
-        let d = obs.0[D_TARGET];
+        let d = obs.get(Feature::DistanceTarget);
         let action = if d.abs() <= 2.0 {
             Action::ChangeLane
         } else {
@@ -285,10 +283,13 @@ fn truncation_hands_back_the_state_after_the_action() {
             if s.truncated {
                 if s.outcome.is_none() {
                     // 0.5 s later at different speeds, the target is somewhere else.
-                    let (d0, d1) = (before.0[D_TARGET], s.observation.0[D_TARGET]);
+                    let (d0, d1) = (
+                        before.get(Feature::DistanceTarget),
+                        s.observation.get(Feature::DistanceTarget),
+                    );
                     assert!((d1 - d0).abs() > 0.5, "d_target {d0} -> {d1}");
                     assert!(
-                        s.observation.0[0] < before.0[0],
+                        s.observation.get(Feature::SpeedEgo) < before.get(Feature::SpeedEgo),
                         "braking slowed the joiner"
                     );
                     checked += 1;
@@ -444,4 +445,18 @@ fn the_decision_limit_is_the_controllers() {
         }
     }
     assert!(timeouts >= 4, "{timeouts} timeouts: {:?}", e.counters());
+}
+
+/// A scenario that cannot be built fails at once: retrying cannot help.
+#[test]
+fn an_invalid_scenario_is_not_retried() {
+    let mut e = Env::new(EnvConfig {
+        loads: LoadPair::new(500, 0),
+        ..EnvConfig::default()
+    })
+    .unwrap();
+    let err = e.reset().unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("after 1 attempts"), "{text}");
+    assert!(text.contains("invalid scenario config"), "{text}");
 }

@@ -179,6 +179,19 @@ pub enum WorldError {
     Traci(#[from] traci::Error),
 }
 
+impl WorldError {
+    /// Whether trying again cannot help: the scenario's configuration is invalid or a tool
+    /// is missing. SUMO failing, files and netconvert runs may be passing trouble.
+    pub fn is_permanent(&self) -> bool {
+        matches!(
+            self,
+            WorldError::Scenario(
+                crate::scenario::ScenarioError::Config(_) | crate::scenario::ScenarioError::Find(_)
+            )
+        )
+    }
+}
+
 /// What the current join is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Join {
