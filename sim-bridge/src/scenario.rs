@@ -376,6 +376,15 @@ pub enum ConfigError {
         /// The most the insertion scheme can insert.
         capacity: f64,
     },
+    /// The mixed lane cannot carry the load: vehicles would queue for insertion without
+    /// end (SUMO's memory grows while the simulation stands still).
+    #[error("mixed-lane load {load} veh/h exceeds what the lane carries at its speed limit with these vehicles' insertion gaps ({capacity:.0} veh/h)")]
+    MixedLaneOverCapacity {
+        /// Requested mixed-lane load.
+        load: u32,
+        /// The most the lane carries.
+        capacity: f64,
+    },
     /// The road is too short for the platoon insertion zone.
     #[error("road_length_m {length} is too short: inserting a platoon needs {needed} m")]
     RoadTooShort {
@@ -459,6 +468,13 @@ impl ScenarioConfig {
                 step: self.step_length_s,
             });
         }
+        let capacity = self.mixed_lane_capacity_veh_per_h();
+        if f64::from(self.load.mixed_veh_per_h) >= capacity {
+            return Err(ConfigError::MixedLaneOverCapacity {
+                load: self.load.mixed_veh_per_h,
+                capacity,
+            });
+        }
         let capacity = self.platoon_lane_capacity_veh_per_h();
         if f64::from(self.load.platoon_veh_per_h) >= capacity {
             return Err(ConfigError::PlatoonLaneOverCapacity {
@@ -498,6 +514,21 @@ impl ScenarioConfig {
         let mean_length = self.mean_platoon_size() * (self.cav.length_m + self.platoons.spacing_m)
             - self.platoons.spacing_m;
         mean_length / self.platoon_lane_speed_mps + self.platoons.min_headway_s
+    }
+
+    /// The largest mixed-lane load (veh/h): every vehicle at the lane's speed limit,
+    /// following at the gap it is inserted with. A CAV keeps `cav.insertion_gap_m`; an HDV
+    /// SUMO's IDM defaults, which its vType leaves alone (minGap 2.5 m plus 1 s of time
+    /// headway).
+    pub fn mixed_lane_capacity_veh_per_h(&self) -> f64 {
+        const HDV_IDM_MIN_GAP_M: f64 = 2.5;
+        const HDV_IDM_TAU_S: f64 = 1.0;
+        let v = self.mixed_lane_speed_mps;
+        let cav_spacing = self.cav.length_m + self.cav.insertion_gap_m;
+        let hdv_spacing = self.hdv.length_m + HDV_IDM_MIN_GAP_M + v * HDV_IDM_TAU_S;
+        let spacing =
+            self.mixed_cav_share * cav_spacing + (1.0 - self.mixed_cav_share) * hdv_spacing;
+        3600.0 * v / spacing
     }
 
     /// The largest platoon-lane load (veh/h) the insertion scheme can produce.
@@ -1022,6 +1053,22 @@ mod tests {
         // = 2.16 s per platoon, so 3600 * 3 / 2.16 = 5000 veh/h.
         let config = ScenarioConfig::default();
         assert!((config.platoon_lane_capacity_veh_per_h() - 5000.0).abs() < 1e-6);
+        // Mixed lane by hand: half CAVs at 4 + 15 m, half HDVs at length + 2.5 m + 1 s x v.
+        let v = config.mixed_lane_speed_mps;
+        let spacing = 0.5 * (config.cav.length_m + config.cav.insertion_gap_m)
+            + 0.5 * (config.hdv.length_m + 2.5 + v);
+        assert!((config.mixed_lane_capacity_veh_per_h() - 3600.0 * v / spacing).abs() < 1e-6);
+        assert!(
+            config.mixed_lane_capacity_veh_per_h() > 2000.0,
+            "the grid's top load fits"
+        );
+        assert!(matches!(
+            invalid(|c| c.load.mixed_veh_per_h = 99_999_999),
+            ConfigError::MixedLaneOverCapacity {
+                load: 99_999_999,
+                ..
+            }
+        ));
         assert!(matches!(
             invalid(|c| c.load.platoon_veh_per_h = 5000),
             ConfigError::PlatoonLaneOverCapacity { load: 5000, .. }

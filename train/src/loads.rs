@@ -23,6 +23,14 @@ pub enum LoadsError {
     /// Nothing given.
     #[error("no load pair given; use `all` or M,P such as 500,2000")]
     Empty,
+    /// The road cannot carry the pair (the scenario's own check, with its limit).
+    #[error("load pair {load}: {reason}")]
+    OverCapacity {
+        /// The pair.
+        load: LoadPair,
+        /// What the scenario says, naming the limit.
+        reason: String,
+    },
 }
 
 /// Parses one `M,P` with positive loads.
@@ -31,6 +39,15 @@ pub fn parse_load(text: &str) -> Result<LoadPair, LoadsError> {
     if load.mixed_veh_per_h == 0 || load.platoon_veh_per_h == 0 {
         return Err(LoadsError::Zero(load));
     }
+    // The default scenario is the one every command runs; its check names the lane's limit.
+    let scenario = sim_bridge::scenario::ScenarioConfig {
+        load,
+        ..sim_bridge::scenario::ScenarioConfig::default()
+    };
+    scenario.validate().map_err(|e| LoadsError::OverCapacity {
+        load,
+        reason: e.to_string(),
+    })?;
     Ok(load)
 }
 
@@ -79,5 +96,15 @@ mod tests {
         assert_eq!(parse_loads(" ; "), Err(LoadsError::Empty));
         assert!(matches!(parse_loads("500"), Err(LoadsError::Parse(_))));
         assert!(parse_loads("fast").unwrap_err().to_string().contains("M,P"));
+        let over = parse_loads("99999999,1").unwrap_err().to_string();
+        assert!(
+            over.contains("mixed-lane load 99999999 veh/h exceeds"),
+            "{over}"
+        );
+        let over = parse_loads("500,99999").unwrap_err().to_string();
+        assert!(
+            over.contains("platoon-lane load 99999 veh/h exceeds"),
+            "{over}"
+        );
     }
 }
