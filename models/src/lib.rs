@@ -39,6 +39,15 @@ pub const PPO_TTC: ShippedModel = ShippedModel {
     decisions: include_str!("../ppo-ttc.decisions"),
 };
 
+/// PPO with the TTC penalty, trained under the veto shield (see its card,
+/// `ppo-ttc-veto.md`).
+pub const PPO_TTC_VETO: ShippedModel = ShippedModel {
+    name: "ppo-ttc-veto",
+    blob: include_bytes!("../ppo-ttc-veto.blob"),
+    card: include_str!("../ppo-ttc-veto.md"),
+    decisions: include_str!("../ppo-ttc-veto.decisions"),
+};
+
 /// Double DQN with the TTC penalty (see its card, `ddqn-ttc.md`).
 pub const DDQN_TTC: ShippedModel = ShippedModel {
     name: "ddqn-ttc",
@@ -56,7 +65,7 @@ pub const DQN_TTC: ShippedModel = ShippedModel {
 };
 
 /// Every shipped model.
-pub const ALL: &[ShippedModel] = &[PPO_TTC, DDQN_TTC, DQN_TTC];
+pub const ALL: &[ShippedModel] = &[PPO_TTC_VETO, PPO_TTC, DDQN_TTC, DQN_TTC];
 
 /// How many probe observations there are.
 pub const PROBES: usize = 64;
