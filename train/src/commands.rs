@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 use controller::policy::Policy;
 use controller::shield::{ShieldConfig, TtcThresholds};
 use controller::{Action, ControllerConfig, Observation};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -129,18 +129,6 @@ fn derive_seed(seed: u64, index: u64) -> u64 {
     seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15)
 }
 
-fn progress(total: u64, unit: &str, shown: bool) -> ProgressBar {
-    if !shown {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(total);
-    let template = format!("{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {unit} ({{per_sec}}, eta {{eta}}) {{msg}}");
-    if let Ok(style) = ProgressStyle::with_template(&template) {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar
-}
-
 /// What a `model:` policy's blob says about itself.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelSummary {
@@ -256,7 +244,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         _ => (None, None),
     };
     let loads = &args.loads.0;
-    let bar = progress(args.events * loads.len() as u64, "events", show_progress);
+    let bar = train::progress::bar(args.events * loads.len() as u64, "events", show_progress);
     let mut records = Vec::new();
     let mut decision_steps = 0;
     let mut health = Vec::new();
@@ -488,7 +476,7 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
     let single_env = match (envs > 1 && !args.no_baseline, jobs.first()) {
         (true, Some(job)) => {
             tracing::info!("one environment alone first, for the scaling");
-            let bar = progress(job_steps(job), "decision steps (1 env)", show_progress);
+            let bar = train::progress::bar(job_steps(job), "decision steps (1 env)", show_progress);
             let runs = run_bench(vec![job.clone()], args.policy, &bar)?;
             bar.finish_and_clear();
             runs.first().map(|r| SingleBaseline {
@@ -503,7 +491,7 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
         _ => None,
     };
 
-    let bar = progress(args.decision_steps, "decision steps", show_progress);
+    let bar = train::progress::bar(args.decision_steps, "decision steps", show_progress);
     let started = Instant::now();
     let runs = run_bench(jobs, args.policy, &bar)?;
     let wall = started.elapsed();

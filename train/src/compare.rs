@@ -193,14 +193,7 @@ pub fn compare_svg(evaluations: &[Evaluation], title: &str) -> Result<String, St
             .configure_mesh()
             .disable_x_mesh()
             .x_labels(groups)
-            .x_label_formatter(&|x| {
-                let index = x.round();
-                if (x - index).abs() < 1e-6 && index >= 0.0 {
-                    labels.get(index as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&|x| figure::category_label(&labels, *x))
             .y_desc("success (share of finished events)")
             .x_desc("load (mixed, platoon) veh/h")
             .draw()

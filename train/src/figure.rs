@@ -39,6 +39,17 @@ fn fonts() -> &'static std::sync::Arc<usvg::fontdb::Database> {
     })
 }
 
+/// The x-axis label of a bar chart with one category per integer position: `labels[i]`
+/// at `x == i`, nothing between.
+pub fn category_label(labels: &[String], x: f64) -> String {
+    let index = x.round();
+    if (x - index).abs() < 1e-6 && index >= 0.0 {
+        labels.get(index as usize).cloned().unwrap_or_default()
+    } else {
+        String::new()
+    }
+}
+
 /// How a legend entry shows its series.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LegendMark {

@@ -10,5 +10,6 @@ pub mod env;
 pub mod figure;
 pub mod learn;
 pub mod loads;
+pub mod progress;
 pub mod report;
 pub mod reward;

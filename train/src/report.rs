@@ -744,14 +744,7 @@ pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, Strin
             .configure_mesh()
             .disable_x_mesh()
             .x_labels(bars)
-            .x_label_formatter(&|x| {
-                let index = x.round();
-                if (x - index).abs() < 1e-6 && index >= 0.0 {
-                    labels.get(index as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&|x| crate::figure::category_label(&labels, *x))
             .y_desc("share of events")
             .x_desc("load (mixed, platoon) veh/h")
             .draw()

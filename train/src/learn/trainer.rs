@@ -8,7 +8,6 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use controller::Mlp;
-use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -218,7 +217,7 @@ pub fn train_with(
         );
     }
     progress.store(tracker.decision_steps, Ordering::Relaxed);
-    let bar = progress_bar(cfg.decision_steps, show_progress);
+    let bar = crate::progress::bar(cfg.decision_steps, "decision steps", show_progress);
     bar.set_position(tracker.decision_steps);
 
     let started = Instant::now();
@@ -338,17 +337,4 @@ fn configure_threads(threads: usize) {
         tch::set_num_interop_threads(1);
         tch::set_num_threads(i32::try_from(threads).unwrap_or(1));
     });
-}
-
-fn progress_bar(total: u64, shown: bool) -> ProgressBar {
-    if !shown {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(total);
-    if let Ok(style) = ProgressStyle::with_template(
-        "{elapsed_precise} [{bar:40}] {pos}/{len} decision steps ({per_sec}, eta {eta}) {msg}",
-    ) {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar
 }
