@@ -141,18 +141,24 @@ fn tick(c: &mut Criterion) {
     // Just behind the target: the landing neighbours pp and fp are the target and lf.
     p.set(Role::PredecessorPlatoon, p.get(Role::Target).copied());
     p.set(Role::FollowerPlatoon, p.get(Role::FollowingLeader).copied());
-    let veto = Shield::new(ShieldConfig::DEFAULT);
+    let veto = Shield::new(
+        ShieldConfig::DEFAULT,
+        ControllerConfig::DEFAULT.decision_interval_s(),
+    );
     group.bench_function("shield_filter_ttc", |b| {
         b.iter(|| veto.filter(black_box(&p), black_box(Action::ChangeLane)))
     });
-    let paper = Shield::new(ShieldConfig {
-        rules: RuleSet::PaperTtc,
-        ..ShieldConfig::DEFAULT
-    });
+    let paper = Shield::new(
+        ShieldConfig {
+            rules: RuleSet::PaperTtc,
+            ..ShieldConfig::DEFAULT
+        },
+        ControllerConfig::DEFAULT.decision_interval_s(),
+    );
     group.bench_function("shield_filter_paper_ttc", |b| {
         b.iter(|| paper.filter(black_box(&p), black_box(Action::ChangeLane)))
     });
-    let sub = Shield::new(substitute.shield);
+    let sub = Shield::new(substitute.shield, substitute.decision_interval_s());
     group.bench_function("shield_filter_substitute_both", |b| {
         b.iter(|| sub.filter(black_box(&p), black_box(Action::Brake1)))
     });

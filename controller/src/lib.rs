@@ -18,7 +18,7 @@
 //!   substitute).
 //! - [`longitudinal`]: CC, ACC, CACC, engine lag and jerk limit, SUMO's CC-model equations.
 //! - [`baseline`]: the rule-based [`Baseline`] policy.
-//! - [`messages`] and [`controller`]: the timestamped inputs and the run-time
+//! - [`messages`] and [`state_machine`]: the timestamped inputs and the run-time
 //!   [`Controller`] state machine (Cruising, Joining, ChangingLane, GapClosing,
 //!   Platooning, Abandoned) with its safe fallback.
 //!
@@ -43,7 +43,6 @@ extern crate alloc;
 pub mod action;
 pub mod baseline;
 pub mod blob;
-pub mod controller;
 pub mod longitudinal;
 pub mod messages;
 pub mod mlp;
@@ -51,14 +50,15 @@ pub mod observation;
 pub mod perception;
 pub mod policy;
 pub mod shield;
+pub mod state_machine;
 pub mod ttc;
 
 pub use action::Action;
 pub use baseline::{Baseline, BaselineParams};
-pub use controller::{Command, Controller, ControllerConfig, JoinState, Reason};
 pub use messages::{Message, MessageError, PlatoonInfo, SensorRole};
 pub use mlp::{Mlp, Normalisation};
 pub use observation::{observe, Feature, Observation, ObservationError, OBSERVATION_LEN};
 pub use perception::{Perception, RoadConfig, Role, VehicleState};
 pub use policy::{Decision, Policy};
 pub use shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
+pub use state_machine::{Command, Controller, ControllerConfig, JoinState, Reason};

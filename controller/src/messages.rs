@@ -1,4 +1,4 @@
-//! The inputs of the [`crate::controller::Controller`]: timestamped messages from the
+//! The inputs of the [`crate::state_machine::Controller`]: timestamped messages from the
 //! vehicle's own odometry, its perception sensors and V2V, plus the join commands of the
 //! (external) planner that picks the target platoon (SPEC section 2).
 //!
@@ -148,6 +148,19 @@ pub enum MessageError {
     JoinInProgress,
     /// Stamped further ahead of the controller's clock than the allowed skew.
     FromTheFuture,
+}
+
+impl Message {
+    /// When the message's data was valid (every message carries its timestamp).
+    pub fn time_ms(&self) -> Millis {
+        match *self {
+            Message::EgoState { time_ms, .. }
+            | Message::Sensor { time_ms, .. }
+            | Message::V2v { time_ms, .. }
+            | Message::JoinRequest { time_ms, .. }
+            | Message::CancelJoin { time_ms } => time_ms,
+        }
+    }
 }
 
 impl MessageError {

@@ -305,8 +305,6 @@ pub struct ShieldConfig {
     pub ttc: TtcThresholds,
     /// RSS parameters.
     pub rss: RssParams,
-    /// Look-ahead of the substitute check, s (the decision interval, SPEC: 0.5 s).
-    pub decision_interval: f32,
     /// Least bumper-to-bumper gap to each landing neighbour (`pp`, `fp`) before a lane
     /// change in [`RuleSet::Ttc`] and [`RuleSet::Both`], m: the CACC spacing, 5 m. A
     /// positive gap is not enough: a joiner that landed 2.1 m behind a target that was
@@ -324,7 +322,6 @@ impl ShieldConfig {
         rules: RuleSet::Ttc,
         ttc: TtcThresholds::DEFAULT,
         rss: RssParams::DEFAULT,
-        decision_interval: 0.5,
         lane_change_min_gap: 5.0,
     };
 }
@@ -463,12 +460,25 @@ pub fn rss_safe_distance(rear_speed: f32, front_speed: f32, params: &RssParams) 
 pub struct Shield {
     /// Mode, rules and thresholds.
     pub config: ShieldConfig,
+    /// How far ahead the substitute check predicts, s: the time one action lasts, the
+    /// decision interval of whoever runs the shield (not a setting of its own, so it
+    /// cannot disagree with the decision rate).
+    look_ahead_s: f32,
 }
 
 impl Shield {
-    /// A shield with this configuration.
-    pub const fn new(config: ShieldConfig) -> Self {
-        Shield { config }
+    /// A shield with this configuration for actions that each last `decision_interval_s`
+    /// (e.g. [`ControllerConfig::decision_interval_s`](crate::ControllerConfig::decision_interval_s)).
+    pub const fn new(config: ShieldConfig, decision_interval_s: f32) -> Self {
+        Shield {
+            config,
+            look_ahead_s: decision_interval_s,
+        }
+    }
+
+    /// The look-ahead of the substitute check, s.
+    pub const fn decision_interval_s(&self) -> f32 {
+        self.look_ahead_s
     }
 
     /// What the environment and the controller call: checks `requested` against the
@@ -651,7 +661,7 @@ impl Shield {
             let Some(accel) = candidate.acceleration() else {
                 continue;
             };
-            let predicted = predict(perception, accel, self.config.decision_interval);
+            let predicted = predict(perception, accel, self.look_ahead_s);
             if self.evaluate(&predicted, candidate).is_ok() {
                 return Some(candidate);
             }
@@ -661,8 +671,12 @@ impl Shield {
 }
 
 impl Default for Shield {
+    /// The default controller's shield: [`ShieldConfig::DEFAULT`] at its decision rate.
     fn default() -> Self {
-        Shield::new(ShieldConfig::DEFAULT)
+        Shield::new(
+            ShieldConfig::DEFAULT,
+            crate::ControllerConfig::DEFAULT.decision_interval_s(),
+        )
     }
 }
 
@@ -699,11 +713,14 @@ mod tests {
     use core::fmt::Write;
 
     fn shield(mode: ShieldMode, rules: RuleSet) -> Shield {
-        Shield::new(ShieldConfig {
-            mode,
-            rules,
-            ..ShieldConfig::DEFAULT
-        })
+        Shield::new(
+            ShieldConfig {
+                mode,
+                rules,
+                ..ShieldConfig::DEFAULT
+            },
+            crate::ControllerConfig::DEFAULT.decision_interval_s(),
+        )
     }
 
     /// The `Display` text of `value`, in a fixed buffer (no allocation in this crate).

@@ -186,7 +186,7 @@ proptest! {
             p.set(role, v);
         }
         let action = Action::from_index(action).unwrap();
-        match Shield::new(shield).filter(&p, action) {
+        match Shield::new(shield, ControllerConfig::DEFAULT.decision_interval_s()).filter(&p, action) {
             ShieldOutcome::Substituted(a, _) => prop_assert!(a.keeps_lane()),
             ShieldOutcome::Vetoed(_) => prop_assert_ne!(shield.mode, ShieldMode::Off),
             ShieldOutcome::Allowed => {}
@@ -206,7 +206,7 @@ proptest! {
         let action = Action::from_index(action).unwrap();
         let passes = |rules| {
             let config = ShieldConfig { rules, ..ShieldConfig::DEFAULT };
-            Shield::new(config).check(&p, action).is_ok()
+            Shield::new(config, ControllerConfig::DEFAULT.decision_interval_s()).check(&p, action).is_ok()
         };
         prop_assert_eq!(
             passes(RuleSet::Both),

@@ -35,7 +35,9 @@
 //! - The sumocfg holds the step length, the collision options of SPEC section 1
 //!   (`collision.mingap-factor 0`, action [`ScenarioConfig::collision_action`]), the seed
 //!   and `time-to-teleport -1`: a jammed vehicle must not silently jump ahead or vanish,
-//!   or events could not be accounted for. Command-line options given to SUMO override it.
+//!   or events could not be accounted for. The sumocfg is the one owner of these:
+//!   [`Scenario::sumo_config`] starts SUMO on it without repeating any of them on the
+//!   command line (where they would win).
 //! - Bare SUMO (no world attached) is only a load test: CC's default mode drives through
 //!   the engine lag with `minGap` 0, so its CAVs now and then rear-end a braking HDV or a
 //!   mixed-lane CAV cutting into the platoon lane (3 collisions in 300 s at (2000, 2000),
@@ -67,6 +69,8 @@ use std::str::FromStr;
 use std::sync::Mutex;
 
 use rand::{Rng, SeedableRng};
+
+use crate::traci::SumoConfig;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -259,26 +263,39 @@ impl Default for PlatoonInsertion {
     }
 }
 
-/// What SUMO does with vehicles in a collision (`--collision.action`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// What SUMO does with the vehicles of a collision (`collision.action` in the sumocfg;
+/// the only place SUMO gets it from).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum CollisionAction {
-    /// Remove both vehicles (SUMO's default).
+    /// Remove both vehicles (the project's choice: a collision ends both trips, and the
+    /// world relies on it for coarse steps, see [`crate::world`]).
+    #[default]
     Remove,
-    /// Stop both vehicles for `collision.stoptime`.
+    /// Report it; the vehicles drive on (after `collision.stoptime`, 0 by default).
     Warn,
-    /// Keep both, report only.
+    /// Report it and teleport the collider ahead (SUMO's own default).
+    Teleport,
+    /// Neither act nor report.
     None,
 }
 
 impl CollisionAction {
-    fn sumo_name(self) -> &'static str {
+    /// The option value SUMO expects.
+    pub fn sumo_name(self) -> &'static str {
         match self {
             CollisionAction::Remove => "remove",
             CollisionAction::Warn => "warn",
+            CollisionAction::Teleport => "teleport",
             CollisionAction::None => "none",
         }
     }
+}
+
+/// SUMO's `--seed` for a scenario seed: SUMO's seed is a C `int`, so the seed is reduced
+/// modulo `i32::MAX`.
+pub fn sumo_seed(seed: u64) -> i32 {
+    i32::try_from(seed % i32::MAX as u64).unwrap_or(0)
 }
 
 /// Everything that defines a scenario. `Default` is SPEC section 1 at load (2000, 2000).
@@ -687,6 +704,12 @@ impl Scenario {
     pub fn config(&self) -> &ScenarioConfig {
         &self.config
     }
+
+    /// How to start SUMO on this scenario: its sumocfg as written, so step length,
+    /// collision handling and seed are the config's.
+    pub fn sumo_config(&self) -> SumoConfig {
+        SumoConfig::new(self.files.sumocfg.clone())
+    }
 }
 
 const NODES_FILE: &str = "road.nod.xml";
@@ -912,8 +935,7 @@ fn sumocfg_xml(config: &ScenarioConfig) -> String {
          <no-step-log value=\"true\"/>\n    </report>\n</configuration>\n",
         config.step_length_s,
         config.collision_action.sumo_name(),
-        // SUMO's seed is an int.
-        config.seed % (i32::MAX as u64),
+        sumo_seed(config.seed),
     )
 }
 

@@ -1,7 +1,7 @@
 //! The platoon world on the real SUMO: platoons form and hold their CACC gaps, the CC keys
 //! the world uses take effect, joins start with a target in the SPEC window.
 
-use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
+use sim_bridge::scenario::{CollisionAction, LoadPair, Scenario, ScenarioConfig};
 use sim_bridge::traci::ids::simulation;
 use sim_bridge::traci::Value;
 use sim_bridge::world::{World, WorldConfig};
@@ -36,7 +36,7 @@ fn world_of(cfg: ScenarioConfig, tweak: impl FnOnce(&mut WorldConfig)) -> World 
     let mut wc = WorldConfig::from_scenario(&cfg);
     tweak(&mut wc);
     let scenario = Scenario::generate(&cfg).expect("scenario");
-    World::start(scenario, wc, seed, seed).expect("SUMO starts")
+    World::start(scenario, wc, seed).expect("SUMO starts")
 }
 
 /// After warm-up at several load pairs, platoons of 2+ members exist, every platoon-lane
@@ -131,6 +131,31 @@ fn cc_keys_took_effect() {
     assert_eq!(sp, 5.0);
     // ccaf/ccfa cannot be read back; their effects are checked by the gap test above and the
     // joiner test below.
+}
+
+/// SUMO runs with the scenario's collision action, seed and step length (the sumocfg
+/// owns them; nothing on the command line overrides them), here non-default ones.
+#[test]
+fn sumo_runs_with_the_scenarios_simulation_options() {
+    let _g = one_sumo();
+    let cfg = ScenarioConfig {
+        load: LoadPair::new(500, 500),
+        collision_action: CollisionAction::Warn,
+        step_length_s: 0.05,
+        seed: 4_000_000_123,
+        ..ScenarioConfig::default()
+    };
+    let mut w = world_of(cfg.clone(), |_| {});
+    let c = w.client();
+    assert_eq!(c.sumo_option("collision.action").unwrap(), "warn");
+    assert_eq!(
+        c.sumo_option("seed").unwrap(),
+        sim_bridge::scenario::sumo_seed(cfg.seed).to_string()
+    );
+    assert_eq!(c.sumo_option("seed").unwrap(), "1852516476");
+    let step: f64 = c.sumo_option("step-length").unwrap().parse().unwrap();
+    assert_eq!(step, 0.05);
+    assert_eq!(c.sumo_option("collision.mingap-factor").unwrap(), "0");
 }
 
 /// A join starts with the target's tail in [x - 150, x + 5]; an imposed acceleration

@@ -74,7 +74,7 @@ pub fn time_bare_sumo_traci(
     sim_steps: u64,
 ) -> Result<BareTraciTiming, BenchError> {
     let mut config = SumoConfig::new(sumocfg);
-    config.seed = seed;
+    config.seed = Some(sim_bridge::scenario::sumo_seed(seed));
     // Time the simulation, not the writing of collision/braking warnings to the log.
     config.no_warnings = true;
     let start = Instant::now();

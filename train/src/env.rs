@@ -120,6 +120,14 @@ pub struct EnvConfig {
     pub max_coarse_steps: Option<u32>,
 }
 
+impl EnvConfig {
+    /// Time one decision step lasts, s: [`EnvConfig::decision_interval`] simulation steps of
+    /// the scenario's step length. Derived, never stored, so nothing can disagree with it.
+    pub fn decision_interval_s(&self) -> f32 {
+        (f64::from(self.decision_interval) * self.scenario.step_length_s) as f32
+    }
+}
+
 impl Default for EnvConfig {
     fn default() -> Self {
         EnvConfig {
@@ -491,7 +499,7 @@ fn prepare_world(
         world_cfg.max_coarse_steps = n;
     }
     let scenario = Scenario::generate(&scenario_cfg)?;
-    let mut world = World::start(scenario, world_cfg, seed, seed.wrapping_add(1))?;
+    let mut world = World::start(scenario, world_cfg, seed.wrapping_add(1))?;
     let mut left = cfg.warmup_steps;
     while left > 0 && !cancel.load(Ordering::Relaxed) {
         left = left.saturating_sub(world.advance(left)?.steps);
@@ -542,12 +550,10 @@ impl Env {
     /// A new environment; SUMO starts at the first [`Env::reset`].
     /// The decision interval in seconds (from the steps and the step length) is written
     /// into the reward's and the shield's settings, so the three cannot disagree.
-    pub fn new(mut cfg: EnvConfig) -> Result<Env, EnvError> {
-        let interval_s = (f64::from(cfg.decision_interval) * cfg.scenario.step_length_s) as f32;
-        cfg.reward.decision_interval_s = interval_s;
-        cfg.controller.shield.decision_interval = interval_s;
+    pub fn new(cfg: EnvConfig) -> Result<Env, EnvError> {
+        let decision_interval_s = cfg.decision_interval_s();
         Ok(Env {
-            shield: Shield::new(cfg.controller.shield),
+            shield: Shield::new(cfg.controller.shield, decision_interval_s),
             loads: cfg.loads,
             cfg,
             schedule: None,
@@ -1049,6 +1055,7 @@ impl Env {
             follower_mixed: after.follower_mixed,
             acceleration,
             previous_acceleration: event.previous_acceleration,
+            duration_s: self.cfg.decision_interval_s(),
         };
         event.previous_acceleration = acceleration;
         Ok((None, kind, Some(applied), refused))
@@ -1075,4 +1082,25 @@ fn mix(seed: u64, episode: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     (z ^ (z >> 31)) & 0x7FFF_FFFF
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The decision interval in seconds is derived from the steps per decision and the
+    /// scenario's step length, and the shield predicts exactly that far (it is not a
+    /// setting of its own that could disagree).
+    #[test]
+    fn the_shield_looks_ahead_one_decision_interval() {
+        let mut cfg = EnvConfig {
+            decision_interval: 4,
+            ..EnvConfig::default()
+        };
+        cfg.scenario.step_length_s = 0.05;
+        assert!((cfg.decision_interval_s() - 0.2).abs() < 1e-6);
+        let env = Env::new(cfg).unwrap();
+        assert!((env.shield.decision_interval_s() - 0.2).abs() < 1e-6);
+        assert!((EnvConfig::default().decision_interval_s() - 0.5).abs() < 1e-6);
+    }
 }

@@ -57,8 +57,6 @@ pub struct RewardConfig {
     pub ttc_penalty: bool,
     /// Apply `r_d = -1` per lane-keeping step (the paper's delayed-joining penalty).
     pub delay_penalty: bool,
-    /// Decision interval in seconds, the denominator of the jerk.
-    pub decision_interval_s: f32,
     /// The acceleration the jerk term uses.
     pub jerk_source: JerkSource,
     /// Reward of an abandoned attempt (shield veto); default [`FAILURE_REWARD`].
@@ -70,7 +68,6 @@ impl Default for RewardConfig {
         RewardConfig {
             ttc_penalty: true,
             delay_penalty: true,
-            decision_interval_s: 0.5,
             jerk_source: JerkSource::Commanded,
             abandonment: FAILURE_REWARD,
         }
@@ -126,6 +123,8 @@ pub enum StepKind {
         /// The same acceleration one decision step earlier (see the module docs for the
         /// first step of an event).
         previous_acceleration: f32,
+        /// How long the step lasted (the decision interval), s: the jerk's denominator.
+        duration_s: f32,
     },
     /// The shield refused the action in veto mode: the attempt is abandoned.
     Abandoned,
@@ -211,13 +210,14 @@ pub fn reward(kind: &StepKind, cfg: &RewardConfig) -> RewardTerms {
             follower_mixed,
             acceleration,
             previous_acceleration,
+            duration_s,
         } => {
             if cfg.ttc_penalty
                 && min_ttc(joiner, predecessor_mixed.as_ref(), follower_mixed.as_ref()) < KEEP_TTC_S
             {
                 terms.risk = KEEP_RISK_PENALTY;
             }
-            let jerk = (acceleration - previous_acceleration) / cfg.decision_interval_s;
+            let jerk = (acceleration - previous_acceleration) / duration_s;
             if jerk.abs() > JERK_THRESHOLD {
                 terms.jerk = -jerk.abs();
             }
@@ -238,14 +238,12 @@ mod tests {
     const ALL_ON: RewardConfig = RewardConfig {
         ttc_penalty: true,
         delay_penalty: true,
-        decision_interval_s: 0.5,
         jerk_source: JerkSource::Commanded,
         abandonment: FAILURE_REWARD,
     };
     const ALL_OFF: RewardConfig = RewardConfig {
         ttc_penalty: false,
         delay_penalty: false,
-        decision_interval_s: 0.5,
         jerk_source: JerkSource::Commanded,
         abandonment: 0.0,
     };
@@ -335,6 +333,7 @@ mod tests {
             follower_mixed: fm,
             acceleration: acc,
             previous_acceleration: prev,
+            duration_s: 0.5,
         }
     }
 

@@ -55,7 +55,8 @@ fn main() -> ! {
     let mut perception = Perception::alone(ego);
     perception.target = Some(VehicleState::car(1015.0, 30.0, 1));
     let observation = observe(&perception, &RoadConfig::DEFAULT);
-    let outcome = Shield::new(ShieldConfig::DEFAULT).filter(&perception, Action::ChangeLane);
+    let outcome = Shield::new(ShieldConfig::DEFAULT, ControllerConfig::DEFAULT.decision_interval_s())
+        .filter(&perception, Action::ChangeLane);
     let _ = black_box((observation, outcome));
 
     // black_box: the optimiser must not see the (zero) weights and fold the network away.

@@ -373,6 +373,16 @@ impl Client {
             .ok_or_else(|| type_error("simulation time", &value))
     }
 
+    /// The value SUMO runs with for option `name` (e.g. `"collision.action"`), as a
+    /// string.
+    pub fn sumo_option(&mut self, name: &str) -> Result<String> {
+        let value = self.get(cmd::GET_SIM_VARIABLE, simulation::OPTION, name, None)?;
+        value
+            .as_str()
+            .map(str::to_owned)
+            .ok_or_else(|| type_error("option", &value))
+    }
+
     /// Vehicles in the network plus those waiting to be inserted.
     pub fn min_expected_number(&mut self) -> Result<i32> {
         let value = self.get(

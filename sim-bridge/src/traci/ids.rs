@@ -113,6 +113,9 @@ pub mod simulation {
     /// A generic parameter (get: typed string key; string). Key [`COLLISION_COUNT_KEY`]
     /// gives the collisions since the start.
     pub const PARAMETER: u8 = 0x7e;
+    /// The value of one of SUMO's options (get: the option's name as the object id; string), as
+    /// SUMO runs with it (config file and command line combined).
+    pub const OPTION: u8 = 0x32;
     /// Key of [`PARAMETER`]: collisions since the start of the run (a decimal string;
     /// checked on SUMO 1.28.0).
     pub const COLLISION_COUNT_KEY: &str = "stats.safety.collisions";

@@ -42,7 +42,7 @@ pub use batch::{Arg, Batch, ContextFilter};
 pub use client::Client;
 pub use codec::Reader;
 pub use error::{CommandFailed, DecodeError, Error, FailureKind, Problem, Result};
-pub use process::{CollisionAction, SumoConfig};
+pub use process::SumoConfig;
 pub use reply::{Answer, ContextResults, Replies, StepResults, SubscriptionResponse, VarValues};
 pub use value::{Collision, Value};
 

@@ -17,47 +17,18 @@ use std::time::{Duration, Instant};
 
 use super::error::{Error, Result};
 
-/// What SUMO does with the vehicles of a collision (`--collision.action`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum CollisionAction {
-    /// Remove both vehicles (the project default: a collision ends the vehicles' trips).
-    #[default]
-    Remove,
-    /// Only report; the vehicles drive on overlapping.
-    Warn,
-    /// Teleport the collider ahead.
-    Teleport,
-    /// No detection at all.
-    None,
-}
-
-impl CollisionAction {
-    /// The option value SUMO expects.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            CollisionAction::Remove => "remove",
-            CollisionAction::Warn => "warn",
-            CollisionAction::Teleport => "teleport",
-            CollisionAction::None => "none",
-        }
-    }
-}
-
-/// How to start SUMO. [`SumoConfig::new`] gives the SPEC defaults.
+/// How to start SUMO: the process, not the simulation. What the simulation is (step
+/// length, collision handling, seed) belongs to the `.sumocfg` file, which the scenario
+/// writes ([`crate::scenario`]); nothing here repeats it, so the file is what SUMO runs.
+/// [`SumoConfig::seed`] is the one override, for runs of one scenario with several seeds.
 #[derive(Debug, Clone)]
 pub struct SumoConfig {
     /// The `sumo` binary; `None` finds it with [`crate::sumo::find_sumo`].
     pub binary: Option<PathBuf>,
     /// The `.sumocfg` file (`-c`).
     pub config_file: PathBuf,
-    /// Random seed (`--seed`).
-    pub seed: u64,
-    /// Simulation step in s (`--step-length`), 0.1 by default.
-    pub step_length: f64,
-    /// `--collision.action`, remove by default.
-    pub collision_action: CollisionAction,
-    /// `--collision.mingap-factor`, 0 by default: only a real overlap is a collision.
-    pub collision_mingap_factor: f64,
+    /// `--seed`, overriding the file's; `None` keeps the file's. SUMO's seed is a C `int`.
+    pub seed: Option<i32>,
     /// Pass `--no-warnings` (off by default: collision warnings are useful in the log).
     pub no_warnings: bool,
     /// Further arguments appended as given.
@@ -72,16 +43,13 @@ pub struct SumoConfig {
 }
 
 impl SumoConfig {
-    /// The defaults for `config_file`: seed 42, step 0.1 s, collisions removed with
-    /// min-gap factor 0, 10 s to connect, 60 s per reply.
+    /// `config_file` as it is: the file's seed, warnings on, 10 s to connect, 60 s per
+    /// reply.
     pub fn new(config_file: impl Into<PathBuf>) -> Self {
         SumoConfig {
             binary: None,
             config_file: config_file.into(),
-            seed: 42,
-            step_length: 0.1,
-            collision_action: CollisionAction::Remove,
-            collision_mingap_factor: 0.0,
+            seed: None,
             no_warnings: false,
             extra_args: Vec::new(),
             log_file: None,
@@ -97,16 +65,12 @@ impl SumoConfig {
             self.config_file.clone().into(),
             "--remote-port".into(),
             port.to_string().into(),
-            "--seed".into(),
-            self.seed.to_string().into(),
-            "--step-length".into(),
-            self.step_length.to_string().into(),
-            "--collision.action".into(),
-            self.collision_action.as_str().into(),
-            "--collision.mingap-factor".into(),
-            self.collision_mingap_factor.to_string().into(),
             "--no-step-log".into(),
         ];
+        if let Some(seed) = self.seed {
+            args.push("--seed".into());
+            args.push(seed.to_string().into());
+        }
         if self.no_warnings {
             args.push("--no-warnings".into());
         }

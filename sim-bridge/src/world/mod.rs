@@ -80,7 +80,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::scenario::{CollisionAction, PlatoonSlot, Scenario, ScenarioConfig, HDV_FLOW_ID};
 use crate::traci::ids::{cmd, simulation as sim, vehicle as var};
-use crate::traci::{self, Answer, Batch, Client, SumoConfig, Value};
+use crate::traci::{self, Answer, Batch, Client, Value};
 
 /// The variables of the vehicles around the joiner (its context subscription).
 const CONTEXT_VARS: [(u8, Option<traci::Arg<'static>>); 4] = [
@@ -305,17 +305,17 @@ pub struct World {
 }
 
 impl World {
-    /// Starts SUMO on `scenario` with SUMO seed `sumo_seed`; joiner selection draws from an
-    /// RNG seeded with `selection_seed`.
+    /// Starts SUMO on `scenario` as the scenario configures it (its sumocfg: seed, step
+    /// length, collision handling); joiner selection draws from an RNG seeded with
+    /// `selection_seed`.
     pub fn start(
         scenario: Scenario,
         cfg: WorldConfig,
-        sumo_seed: u64,
         selection_seed: u64,
     ) -> Result<World, WorldError> {
-        let mut sumo = SumoConfig::new(scenario.files().sumocfg.clone());
-        sumo.seed = sumo_seed;
-        sumo.step_length = scenario.config().step_length_s;
+        let mut sumo = scenario.sumo_config();
+        // The warnings (collisions, emergency braking) cost time to write; the world
+        // counts collisions from SUMO's own statistics.
         sumo.no_warnings = true;
         let client = Client::spawn(&sumo)?;
         let planned_sizes = scenario

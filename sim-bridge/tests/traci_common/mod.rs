@@ -67,7 +67,11 @@ pub fn world(length_m: f64, extra_vehicles: &str) -> World {
     write(
         p,
         "s.sumocfg",
-        r#"<configuration><input><net-file value="net.xml"/><route-files value="r.rou.xml"/></input></configuration>"#,
+        // The simulation's options live in the config file (SumoConfig passes none of them).
+        r#"<configuration><input><net-file value="net.xml"/><route-files value="r.rou.xml"/></input>
+<time><step-length value="0.1"/></time>
+<processing><collision.action value="remove"/><collision.mingap-factor value="0"/></processing>
+<random_number><seed value="42"/></random_number></configuration>"#,
     );
     let sumocfg = p.join("s.sumocfg");
     World { dir, sumocfg }

@@ -134,6 +134,9 @@ pub struct EnvSettings {
     pub abandonment_reward: f32,
     /// Shield mode during training: `off`, `veto` or `substitute`.
     pub shield: String,
+    /// The shield's rules during training: `ttc`, `paper-ttc`, `rss` or `both` (see
+    /// `controller::shield::RuleSet`).
+    pub shield_rules: String,
     /// Most simulation steps per TraCI round trip.
     pub coarse_steps: u32,
 }
@@ -147,6 +150,7 @@ impl Default for EnvSettings {
             jerk_source: "commanded".into(),
             abandonment_reward: crate::reward::FAILURE_REWARD,
             shield: "off".into(),
+            shield_rules: "ttc".into(),
             coarse_steps: 5,
         }
     }
@@ -475,6 +479,14 @@ impl LearnConfig {
         if self.env.shield.parse::<controller::ShieldMode>().is_err() {
             return invalid("env.shield", "must be off, veto or substitute");
         }
+        if self
+            .env
+            .shield_rules
+            .parse::<controller::RuleSet>()
+            .is_err()
+        {
+            return invalid("env.shield_rules", "must be ttc, paper-ttc, rss or both");
+        }
         if self.env.coarse_steps == 0 || self.env.coarse_steps > 50 {
             return invalid("env.coarse_steps", "must be in 1..=50");
         }
@@ -609,6 +621,8 @@ mod tests {
         assert!(err.to_string().contains("decision_steps"), "{err}");
         let err = LearnConfig::from_toml("[env]\nshield = \"on\"\n", "r.toml").unwrap_err();
         assert!(err.to_string().contains("env.shield"), "{err}");
+        let err = LearnConfig::from_toml("[env]\nshield_rules = \"rs\"\n", "r.toml").unwrap_err();
+        assert!(err.to_string().contains("env.shield_rules"), "{err}");
         let err =
             LearnConfig::from_toml("[curriculum]\nfixed_load = \"500\"\n", "r.toml").unwrap_err();
         assert!(err.to_string().contains("curriculum.fixed_load"), "{err}");

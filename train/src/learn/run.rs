@@ -125,11 +125,13 @@ pub fn env_config(cfg: &LearnConfig, seed: u64) -> EnvConfig {
                 JerkSource::Commanded
             },
             abandonment: cfg.env.abandonment_reward,
-            ..RewardConfig::default()
         },
         ..EnvConfig::default()
     };
     env.controller.shield.mode = cfg.env.shield.parse().unwrap_or(ShieldMode::Off);
+    if let Ok(rules) = cfg.env.shield_rules.parse() {
+        env.controller.shield.rules = rules;
+    }
     env
 }
 

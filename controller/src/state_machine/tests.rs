@@ -1,0 +1,504 @@
+//! The state machine's unit tests.
+
+use super::*;
+use crate::baseline::Baseline;
+use crate::messages::PlatoonInfo;
+use crate::policy::Decision;
+use crate::shield::{Rule, ShieldMode};
+use crate::Observation;
+
+/// A policy that always asks for the same action.
+#[derive(Debug, Clone, Copy)]
+struct Always(Action);
+
+impl Policy for Always {
+    fn decide(&self, _: &Observation) -> Decision {
+        Decision {
+            action: self.0,
+            outputs: [0.0; 6],
+        }
+    }
+}
+
+const PLATOON: u32 = 7;
+
+/// Joiner at 1000 m, 30 m/s on the mixed lane; a 3-car platoon whose tail (id 12)
+/// is 15 m ahead, leader (id 10) 35 m ahead; the next platoon's leader (id 20) at
+/// 960 m (gap 36 m to the joiner's rear), all at 30 m/s.
+struct Scene {
+    ego: VehicleState,
+    sensors: [Option<VehicleState>; 4],
+    beacons: [(u32, VehicleState, PlatoonInfo); 4],
+}
+
+impl Scene {
+    fn new() -> Self {
+        let info = |platoon_id, index, size| PlatoonInfo {
+            platoon_id,
+            index,
+            size,
+        };
+        Scene {
+            ego: VehicleState::car(1000.0, 30.0, 0),
+            sensors: [
+                None,
+                None,
+                Some(VehicleState::car(1015.0, 30.0, 1)),
+                Some(VehicleState::car(960.0, 30.0, 1)),
+            ],
+            beacons: [
+                (10, VehicleState::car(1035.0, 30.0, 1), info(PLATOON, 0, 3)),
+                (11, VehicleState::car(1025.0, 30.0, 1), info(PLATOON, 1, 3)),
+                (12, VehicleState::car(1015.0, 30.0, 1), info(PLATOON, 2, 3)),
+                (20, VehicleState::car(960.0, 30.0, 1), info(8, 0, 2)),
+            ],
+        }
+    }
+
+    /// Moves the next platoon's leader (id 20), which is also the sensed `fp`.
+    fn set_following_leader(&mut self, state: VehicleState) {
+        self.beacons[3].1 = state;
+        self.sensors[3] = Some(state);
+    }
+
+    fn feed<P: Policy>(&self, c: &mut Controller<P>, t: Millis) {
+        c.receive(Message::EgoState {
+            time_ms: t,
+            state: self.ego,
+        })
+        .unwrap();
+        for (role, state) in SensorRole::ALL.into_iter().zip(self.sensors) {
+            c.receive(Message::Sensor {
+                time_ms: t,
+                role,
+                state,
+            })
+            .unwrap();
+        }
+        for (vehicle_id, state, platoon) in self.beacons {
+            c.receive(Message::V2v {
+                time_ms: t,
+                vehicle_id,
+                state,
+                platoon,
+            })
+            .unwrap();
+        }
+    }
+}
+
+fn request_join<P: Policy>(c: &mut Controller<P>, t: Millis) {
+    c.receive(Message::JoinRequest {
+        time_ms: t,
+        platoon_id: PLATOON,
+    })
+    .unwrap();
+}
+
+fn close(a: f32, b: f32) {
+    assert!((a - b).abs() < 1e-4, "{a} != {b}");
+}
+
+#[test]
+fn cruising_is_acc_behind_the_mixed_lane_predecessor() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    let mut scene = Scene::new();
+    scene.ego.speed = 25.0;
+    scene.sensors[0] = Some(VehicleState::car(1044.0, 25.0, 0)); // gap 40 m
+    scene.feed(&mut c, 0);
+    let cmd = c.tick(0);
+    // CC: min(1.5, 27.78 - 25) = 1.5; ACC: -(1/1.5)(0.1 (-40 + 37.5 + 2)) = 0.0333.
+    close(cmd.acceleration, 0.05 / 1.5);
+    assert_eq!(
+        (cmd.state, cmd.reason, cmd.lane_change),
+        (JoinState::Cruising, Reason::Cruise, None)
+    );
+}
+
+#[test]
+fn well_placed_target_goes_all_the_way_to_platooning() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    let mut scene = Scene::new();
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    let cmd = c.tick(0);
+    assert_eq!(cmd.state, JoinState::ChangingLane);
+    assert_eq!(cmd.lane_change, Some(1));
+    assert_eq!(cmd.reason, Reason::Decision(Action::ChangeLane));
+    assert_eq!(cmd.acceleration, 0.0);
+    // Still on lane 0: the lane change is commanded again.
+    scene.feed(&mut c, 100);
+    let cmd = c.tick(100);
+    assert_eq!(
+        (cmd.state, cmd.lane_change),
+        (JoinState::ChangingLane, Some(1))
+    );
+    // On the platoon lane: CACC behind the tail (gap 11 m, spacing 5 m):
+    // a5 (5 - 11) = -0.04 * -6 = 0.24, all speeds equal.
+    scene.ego.lane = 1;
+    scene.feed(&mut c, 200);
+    let cmd = c.tick(200);
+    assert_eq!(
+        (cmd.state, cmd.reason, cmd.lane_change),
+        (JoinState::GapClosing, Reason::GapClosing, None)
+    );
+    close(cmd.acceleration, 0.24);
+    // The gap closes to 5.3 m: Platooning, and it stays there.
+    scene.ego.position = 1005.7;
+    scene.feed(&mut c, 300);
+    assert_eq!(c.tick(300).state, JoinState::Platooning);
+    scene.ego.position = 1003.0;
+    scene.feed(&mut c, 400);
+    assert_eq!(c.tick(400).state, JoinState::Platooning);
+}
+
+#[test]
+fn decisions_come_every_fifth_tick_and_actions_are_held() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::Brake1));
+    let scene = Scene::new();
+    request_join(&mut c, 0);
+    let mut reasons = [Reason::Cruise; 11];
+    for (i, reason) in reasons.iter_mut().enumerate() {
+        let t = i as Millis * 100;
+        scene.feed(&mut c, t);
+        let cmd = c.tick(t);
+        assert_eq!(cmd.state, JoinState::Joining);
+        close(cmd.acceleration, -1.0);
+        *reason = cmd.reason;
+    }
+    let decided: [bool; 11] = reasons.map(|r| r == Reason::Decision(Action::Brake1));
+    assert_eq!(
+        decided,
+        [true, false, false, false, false, true, false, false, false, false, true]
+    );
+    assert_eq!(reasons[1], Reason::Holding(Action::Brake1));
+}
+
+#[test]
+fn veto_abandons_and_substitute_replaces() {
+    let mut scene = Scene::new();
+    // Following leader 16 m behind the joiner's rear closing at 9 m/s: TTC 1.78 s.
+    // It is also the joiner's landing follower fp, which the default rules check.
+    scene.set_following_leader(VehicleState::car(980.0, 39.0, 1));
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::ChangeLane));
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    let cmd = c.tick(0);
+    assert_eq!(cmd.state, JoinState::Abandoned);
+    assert_eq!(cmd.lane_change, None);
+    let Reason::Abandoned(AbandonCause::ShieldVeto(v)) = cmd.reason else {
+        panic!("{:?}", cmd.reason)
+    };
+    assert_eq!(
+        (v.rule, v.vehicle),
+        (Rule::LaneChangeTtc, Some(Role::FollowerPlatoon))
+    );
+    scene.feed(&mut c, 100);
+    assert_eq!(c.tick(100).state, JoinState::Cruising);
+
+    let mut config = ControllerConfig::DEFAULT;
+    config.shield.mode = ShieldMode::Substitute;
+    let mut c = Controller::new(config, Always(Action::ChangeLane));
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    let cmd = c.tick(0);
+    assert_eq!(cmd.state, JoinState::Joining);
+    assert_eq!(cmd.lane_change, None);
+    assert!(matches!(
+        cmd.reason,
+        Reason::Substituted {
+            requested: Action::ChangeLane,
+            applied: Action::Hold,
+            ..
+        }
+    ));
+}
+
+/// A policy whose outputs overflowed: its argmax (ChangeLane) must not be obeyed.
+struct Overflowed;
+
+impl Policy for Overflowed {
+    fn decide(&self, _: &Observation) -> Decision {
+        Decision {
+            action: Action::ChangeLane,
+            outputs: [f32::NAN, f32::INFINITY, 0.0, 0.0, 0.0, 0.0],
+        }
+    }
+}
+
+#[test]
+fn non_finite_policy_output_falls_back_without_lane_change() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Overflowed);
+    let scene = Scene::new();
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    let cmd = c.tick(0);
+    assert_eq!(cmd.lane_change, None);
+    assert_eq!(cmd.reason, Reason::Fallback(Fault::PolicyOutput));
+    assert_eq!(cmd.reason.code(), 25);
+    assert!(cmd.acceleration.is_finite());
+}
+
+#[test]
+fn stale_sensor_falls_back_then_abandons() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::ChangeLane));
+    let scene = Scene::new();
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    // Only ego and V2V keep coming; the sensors last reported at t = 0.
+    let mut last = None;
+    for i in 4..=10 {
+        let t = i * 100;
+        c.receive(Message::EgoState {
+            time_ms: t,
+            state: scene.ego,
+        })
+        .unwrap();
+        for (vehicle_id, state, platoon) in scene.beacons {
+            c.receive(Message::V2v {
+                time_ms: t,
+                vehicle_id,
+                state,
+                platoon,
+            })
+            .unwrap();
+        }
+        let cmd = c.tick(t);
+        assert_eq!(cmd.lane_change, None);
+        last = Some(cmd);
+        if i < 9 {
+            assert_eq!(
+                cmd.reason,
+                Reason::Fallback(Fault::SensorStale(Role::PredecessorMixed))
+            );
+            assert_eq!(cmd.state, JoinState::Joining);
+        }
+    }
+    // 5 fallbacks (t = 400..800) are tolerated; the 6th abandons.
+    let cmd = last.unwrap();
+    assert_eq!(
+        cmd.state,
+        JoinState::Cruising,
+        "abandoned at t = 900, cruising at 1000"
+    );
+}
+
+#[test]
+fn nan_message_is_rejected_and_the_next_tick_falls_back() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::ChangeLane));
+    let scene = Scene::new();
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    let mut bad = scene.ego;
+    bad.speed = f32::NAN;
+    let err = c
+        .receive(Message::EgoState {
+            time_ms: 0,
+            state: bad,
+        })
+        .unwrap_err();
+    assert_eq!(err, MessageError::NonFinite(crate::messages::Field::Speed));
+    let cmd = c.tick(0);
+    assert_eq!(cmd.reason, Reason::Fallback(Fault::Rejected(err)));
+    assert_eq!(cmd.lane_change, None);
+    // Out of range is caught too, and the data held is the last good one.
+    bad.speed = 120.0;
+    assert_eq!(
+        c.receive(Message::EgoState {
+            time_ms: 50,
+            state: bad
+        }),
+        Err(MessageError::OutOfRange(crate::messages::Field::Speed))
+    );
+    let cmd = c.tick(100);
+    assert!(matches!(cmd.reason, Reason::Fallback(Fault::Rejected(_))));
+    // Then the decision goes through (the ego state of t = 0 is still fresh).
+    let cmd = c.tick(200);
+    assert_eq!(cmd.state, JoinState::ChangingLane);
+}
+
+#[test]
+fn stale_ego_holds_zero_acceleration_through_the_jerk_limit() {
+    let mut config = ControllerConfig::DEFAULT;
+    config.longitudinal.max_jerk = 10.0; // 1 m/s² per 100 ms tick
+    let mut c = Controller::new(config, Always(Action::Accelerate2));
+    let scene = Scene::new();
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    close(c.tick(0).acceleration, 1.0);
+    scene.feed(&mut c, 100);
+    close(c.tick(100).acceleration, 2.0);
+    let cmd = c.tick(500); // ego last seen at 100: 400 ms > 300 ms
+    assert_eq!(cmd.reason, Reason::Fallback(Fault::EgoStale));
+    close(cmd.acceleration, 1.0);
+}
+
+#[test]
+fn lost_target_decision_limit_timeout_and_cancel_abandon() {
+    // Target lost: no beacon from the requested platoon's tail.
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::Hold));
+    let mut scene = Scene::new();
+    scene.beacons[2].2.platoon_id = 99;
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    assert_eq!(
+        c.tick(0).reason,
+        Reason::Abandoned(AbandonCause::TargetLost)
+    );
+
+    // Decision limit.
+    let config = ControllerConfig {
+        max_decisions: 2,
+        decision_every: 1,
+        ..ControllerConfig::DEFAULT
+    };
+    let mut c = Controller::new(config, Always(Action::Hold));
+    let scene = Scene::new();
+    request_join(&mut c, 0);
+    for t in [0, 100] {
+        scene.feed(&mut c, t);
+        assert_eq!(c.tick(t).reason, Reason::Decision(Action::Hold));
+    }
+    scene.feed(&mut c, 200);
+    assert_eq!(
+        c.tick(200).reason,
+        Reason::Abandoned(AbandonCause::DecisionLimit)
+    );
+
+    // Lane change never completes.
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::ChangeLane));
+    request_join(&mut c, 0);
+    let mut t = 0;
+    let mut cmd = None;
+    while t <= 3100 {
+        scene.feed(&mut c, t);
+        let this = c.tick(t);
+        if t <= 3000 {
+            assert_eq!(this.state, JoinState::ChangingLane, "t = {t}");
+        }
+        cmd = Some(this);
+        t += 100;
+    }
+    assert_eq!(
+        cmd.unwrap().reason,
+        Reason::Abandoned(AbandonCause::LaneChangeTimeout)
+    );
+
+    // Cancel while joining.
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::Hold));
+    request_join(&mut c, 0);
+    scene.feed(&mut c, 0);
+    assert_eq!(c.tick(0).state, JoinState::Joining);
+    assert_eq!(
+        c.receive(Message::JoinRequest {
+            time_ms: 0,
+            platoon_id: 1
+        }),
+        Err(MessageError::JoinInProgress)
+    );
+    c.receive(Message::CancelJoin { time_ms: 50 }).unwrap();
+    scene.feed(&mut c, 100);
+    assert_eq!(
+        c.tick(100).reason,
+        Reason::Abandoned(AbandonCause::Cancelled)
+    );
+}
+
+#[test]
+fn future_timestamps_cannot_keep_data_fresh() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    let scene = Scene::new();
+    // Before the first tick nothing can be checked on arrival...
+    c.receive(Message::EgoState {
+        time_ms: 1_000_000,
+        state: scene.ego,
+    })
+    .unwrap();
+    // ... but the first tick drops it, and data from now on is accepted again.
+    assert_eq!(c.tick(0).reason, Reason::Fallback(Fault::EgoStale));
+    scene.feed(&mut c, 100);
+    assert_eq!(c.tick(100).reason, Reason::Cruise);
+    // After a tick, a message beyond tick + period + skew (100 + 100 + 100) is refused.
+    assert_eq!(
+        c.receive(Message::EgoState {
+            time_ms: 301,
+            state: scene.ego
+        }),
+        Err(MessageError::FromTheFuture)
+    );
+    assert_eq!(
+        c.tick(200).reason,
+        Reason::Fallback(Fault::Rejected(MessageError::FromTheFuture))
+    );
+}
+
+#[test]
+fn a_slow_lane_change_is_rechecked_and_aborted_when_it_turns_unsafe() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::ChangeLane));
+    let mut scene = Scene::new();
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    assert_eq!(c.tick(0).state, JoinState::ChangingLane);
+    scene.feed(&mut c, 100);
+    assert_eq!(c.tick(100).lane_change, Some(1));
+    // The ego is still on lane 0 when the next platoon's leader (fp) speeds up.
+    scene.set_following_leader(VehicleState::car(980.0, 39.0, 1));
+    scene.feed(&mut c, 200);
+    let cmd = c.tick(200);
+    assert_eq!((cmd.state, cmd.lane_change), (JoinState::Abandoned, None));
+    assert!(matches!(
+        cmd.reason,
+        Reason::Abandoned(AbandonCause::ShieldVeto(v)) if v.vehicle == Some(Role::FollowerPlatoon)
+    ));
+}
+
+#[test]
+fn v2v_table_is_bounded_and_outdated_messages_are_ignored() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    let info = PlatoonInfo {
+        platoon_id: 1,
+        index: 0,
+        size: 1,
+    };
+    for id in 0..V2V_CAPACITY as u32 {
+        c.receive(Message::V2v {
+            time_ms: 0,
+            vehicle_id: id,
+            state: VehicleState::car(0.0, 1.0, 1),
+            platoon: info,
+        })
+        .unwrap();
+    }
+    let extra = Message::V2v {
+        time_ms: 100,
+        vehicle_id: 999,
+        state: VehicleState::car(0.0, 1.0, 1),
+        platoon: info,
+    };
+    assert_eq!(c.receive(extra), Err(MessageError::V2vTableFull));
+    // Once the oldest beacon is past the forget horizon it makes room.
+    let later = Message::V2v {
+        time_ms: 2500,
+        vehicle_id: 999,
+        state: VehicleState::car(0.0, 1.0, 1),
+        platoon: info,
+    };
+    assert_eq!(c.receive(later), Ok(()));
+    let older = Message::V2v {
+        time_ms: 2000,
+        vehicle_id: 999,
+        state: VehicleState::car(0.0, 1.0, 1),
+        platoon: info,
+    };
+    assert_eq!(c.receive(older), Err(MessageError::Outdated));
+    let bad = PlatoonInfo { index: 3, ..info };
+    assert_eq!(
+        c.receive(Message::V2v {
+            time_ms: 0,
+            vehicle_id: 5,
+            state: VehicleState::car(0.0, 1.0, 1),
+            platoon: bad
+        }),
+        Err(MessageError::InvalidPlatoonInfo)
+    );
+}
