@@ -541,10 +541,10 @@ fn killed_client_child() {
     println!("sumo-pid {pid}");
     use std::io::Write as _;
     std::io::stdout().flush().unwrap();
-    // SAFETY: plain syscalls; the process ends here.
-    unsafe {
-        libc::kill(libc::getpid(), libc::SIGKILL);
-    }
+    // The process ends here, without running any destructor.
+    use rustix::process::{getpid, kill_process, Signal};
+    let _ = kill_process(getpid(), Signal::KILL);
+    unreachable!("SIGKILL returned");
 }
 
 /// The pid of this process's first child called `name`, waiting up to 10 s for it.
@@ -612,9 +612,12 @@ fn sumo_dies_with_a_killed_client(mode: &str) {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     if running() {
-        // SAFETY: plain syscall on the leaked process, so the test leaves nothing behind.
-        unsafe {
-            libc::kill(pid as i32, libc::SIGKILL);
+        // Kill the leaked process, so the test leaves nothing behind.
+        if let Some(leaked) = i32::try_from(pid)
+            .ok()
+            .and_then(rustix::process::Pid::from_raw)
+        {
+            let _ = rustix::process::kill_process(leaked, rustix::process::Signal::KILL);
         }
         panic!("SUMO {pid} outlived its killed client ({mode})");
     }

@@ -1,62 +1,15 @@
-//! Timing pieces of `train bench-env`: bare SUMO on the same scenario, and the arithmetic
-//! that turns raw durations into the figures the report prints.
-//!
-//! Bare SUMO is measured two ways, both on the scenario the environment runs (same load
-//! pair, same seed) for the same number of simulation steps:
-//! - through our TraCI client, stepping only (one round trip per step, no subscriptions):
-//!   the floor any TraCI-driven environment can reach; start-up is timed apart;
-//! - as a plain `sumo -c ... --end T` child process: SUMO's own speed, no socket at all,
-//!   start-up included (it cannot be separated from outside).
+//! The arithmetic of `train bench-env`: raw durations of the environment and of bare SUMO
+//! on the same scenario ([`sim_bridge::bare`]: same load pair, same seed, the same number
+//! of simulation steps) turned into the figures the report prints.
 //!
 //! The headline ratio is environment wall time over bare SUMO's (TraCI, start-up plus
 //! stepping) for the same simulated time: 1.0 would mean our side costs nothing, 2.0 that
 //! it costs as much as SUMO itself.
 
-use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde::Serialize;
-use sim_bridge::traci::{Client, SumoConfig};
-
-/// Bare SUMO could not be timed.
-#[derive(Debug, thiserror::Error)]
-pub enum BenchError {
-    /// The TraCI client failed.
-    #[error("bare SUMO via TraCI: {0}")]
-    Traci(#[from] sim_bridge::traci::Error),
-    /// The sumo binary is missing.
-    #[error(transparent)]
-    Find(#[from] sim_bridge::sumo::FindError),
-    /// The child process could not be run.
-    #[error("cannot run sumo: {0}")]
-    Spawn(std::io::Error),
-    /// The child process failed.
-    #[error("sumo exited with {status}: {stderr}")]
-    Exit {
-        /// Exit status.
-        status: String,
-        /// The end of its standard error.
-        stderr: String,
-    },
-}
-
-/// Bare SUMO stepped through TraCI.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct BareTraciTiming {
-    /// Simulation steps run.
-    pub sim_steps: u64,
-    /// Spawn and connect, s.
-    pub startup_s: f64,
-    /// The stepping loop, s.
-    pub stepping_s: f64,
-}
-
-impl BareTraciTiming {
-    /// Simulation steps per second of the stepping loop.
-    pub fn steps_per_s(&self) -> f64 {
-        rate(self.sim_steps as f64, self.stepping_s)
-    }
-}
+use sim_bridge::bare::TraciTiming;
 
 /// `count / seconds`, 0 when no time passed (nothing to divide).
 pub fn rate(count: f64, seconds: f64) -> f64 {
@@ -64,91 +17,6 @@ pub fn rate(count: f64, seconds: f64) -> f64 {
         count / seconds
     } else {
         0.0
-    }
-}
-
-/// Steps SUMO `sim_steps` times through TraCI with nothing else in the messages.
-pub fn time_bare_sumo_traci(
-    sumocfg: &Path,
-    seed: u64,
-    sim_steps: u64,
-) -> Result<BareTraciTiming, BenchError> {
-    let mut config = SumoConfig::new(sumocfg);
-    config.seed = Some(sim_bridge::scenario::sumo_seed(seed));
-    // Time the simulation, not the writing of collision/braking warnings to the log.
-    config.no_warnings = true;
-    let start = Instant::now();
-    let mut client = Client::spawn(&config)?;
-    let started = Instant::now();
-    for _ in 0..sim_steps {
-        client.step()?;
-    }
-    let stepping = started.elapsed();
-    client.close()?;
-    Ok(BareTraciTiming {
-        sim_steps,
-        startup_s: (started - start).as_secs_f64(),
-        stepping_s: stepping.as_secs_f64(),
-    })
-}
-
-/// Steps `processes` bare SUMOs through TraCI at the same time, one thread each (seeds
-/// `seed + i`): what the machine gives K environments' SUMOs when nothing else runs.
-pub fn time_bare_sumo_traci_concurrent(
-    sumocfg: &Path,
-    seed: u64,
-    sim_steps: u64,
-    processes: usize,
-) -> Result<Vec<BareTraciTiming>, BenchError> {
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..processes)
-            .map(|i| {
-                scope.spawn(move || {
-                    time_bare_sumo_traci(sumocfg, seed.wrapping_add(i as u64), sim_steps)
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join().unwrap_or_else(|_| {
-                    Err(BenchError::Spawn(std::io::Error::other(
-                        "bare SUMO thread panicked",
-                    )))
-                })
-            })
-            .collect()
-    })
-}
-
-/// Runs `sumo -c sumocfg --end <sim_steps * step>` as a plain child process; the wall time
-/// of the whole run (start-up included).
-pub fn time_bare_sumo_process(
-    sumocfg: &Path,
-    seed: u64,
-    sim_steps: u64,
-    step_length_s: f64,
-) -> Result<Duration, BenchError> {
-    let sumo = sim_bridge::sumo::find_sumo()?;
-    let end = sim_steps as f64 * step_length_s;
-    let start = Instant::now();
-    let output = sim_bridge::sumo::command(&sumo)
-        .arg("-c")
-        .arg(sumocfg)
-        .args(["--end", &format!("{end}"), "--seed", &seed.to_string()])
-        .args(["--no-step-log", "true", "--no-warnings", "true"])
-        .output()
-        .map_err(BenchError::Spawn)?;
-    let elapsed = start.elapsed();
-    if output.status.success() {
-        Ok(elapsed)
-    } else {
-        let stderr = String::from_utf8_lossy(&output.stderr);
-        let tail: Vec<&str> = stderr.lines().rev().take(10).collect();
-        Err(BenchError::Exit {
-            status: output.status.to_string(),
-            stderr: tail.into_iter().rev().collect::<Vec<_>>().join("\n"),
-        })
     }
 }
 
@@ -246,7 +114,7 @@ impl Comparison {
         decision_steps: u64,
         env_sim_steps: u64,
         env_wall: Duration,
-        bare: &BareTraciTiming,
+        bare: &TraciTiming,
         steps_per_decision: u32,
     ) -> Self {
         let env_wall_s = env_wall.as_secs_f64();
@@ -299,7 +167,7 @@ mod tests {
     #[test]
     fn comparison_against_bare_sumo() {
         // Bare: 0.5 s start-up, 12000 steps in 2 s = 6000 steps/s = 1200 decision steps/s.
-        let bare = BareTraciTiming {
+        let bare = TraciTiming {
             sim_steps: 12_000,
             startup_s: 0.5,
             stepping_s: 2.0,
@@ -312,25 +180,5 @@ mod tests {
         assert_eq!(c.env_sim_steps_per_s, 2400.0);
         assert_eq!(c.env_over_bare_time, 2.0);
         assert_eq!(rate(5.0, 0.0), 0.0);
-    }
-
-    #[test]
-    fn bare_sumo_runs_on_the_real_scenario() {
-        use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
-        let scenario = Scenario::generate(&ScenarioConfig {
-            load: LoadPair::new(1000, 1000),
-            ..ScenarioConfig::default()
-        })
-        .unwrap();
-        let traci = time_bare_sumo_traci(&scenario.files().sumocfg, 3, 600).unwrap();
-        assert_eq!(traci.sim_steps, 600);
-        assert!(traci.stepping_s > 0.0 && traci.steps_per_s() > 0.0);
-        let both = time_bare_sumo_traci_concurrent(&scenario.files().sumocfg, 3, 300, 2).unwrap();
-        assert_eq!(both.len(), 2);
-        assert!(both
-            .iter()
-            .all(|t| t.sim_steps == 300 && t.stepping_s > 0.0));
-        let process = time_bare_sumo_process(&scenario.files().sumocfg, 3, 600, 0.1).unwrap();
-        assert!(process > Duration::ZERO);
     }
 }

@@ -9,8 +9,9 @@ use indicatif::ProgressBar;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
-use train::bench::{self, BareTraciTiming, Breakdown, Comparison};
+use train::bench::{self, Breakdown, Comparison};
 use train::env::{
     run_parallel, Actor, Budget, EnvConfig, EnvError, EnvJob, EnvRun, EventCounts, Step,
 };
@@ -29,7 +30,7 @@ pub enum RunError {
     Report(#[from] report::ReportError),
     /// Timing bare SUMO failed.
     #[error(transparent)]
-    Bench(#[from] bench::BenchError),
+    Bench(#[from] bare::BareError),
     /// The bare-SUMO scenario could not be generated.
     #[error(transparent)]
     Scenario(#[from] sim_bridge::scenario::ScenarioError),
@@ -377,7 +378,7 @@ fn check_bookkeeping(
 #[derive(Debug, Serialize)]
 pub struct BareReport {
     /// Through TraCI, stepping only, one process alone.
-    pub traci: BareTraciTiming,
+    pub traci: TraciTiming,
     /// Simulation steps per second of that.
     pub traci_sim_steps_per_s: f64,
     /// K processes stepped through TraCI at the same time (K = the number of
@@ -591,15 +592,14 @@ fn time_bare(config: &EnvConfig, sim_steps: u64, processes: usize) -> Result<Bar
     };
     let scenario = Scenario::generate(&scenario_config)?;
     let sumocfg = &scenario.files().sumocfg;
-    let traci = bench::time_bare_sumo_traci(sumocfg, config.seed, sim_steps)?;
+    let traci = bare::time_traci(sumocfg, config.seed, sim_steps)?;
     let concurrent = if processes > 1 {
-        let timings =
-            bench::time_bare_sumo_traci_concurrent(sumocfg, config.seed, sim_steps, processes)?;
-        Some(timings.iter().map(BareTraciTiming::steps_per_s).collect())
+        let timings = bare::time_traci_concurrent(sumocfg, config.seed, sim_steps, processes)?;
+        Some(timings.iter().map(TraciTiming::steps_per_s).collect())
     } else {
         None
     };
-    let process = bench::time_bare_sumo_process(
+    let process = bare::time_process(
         sumocfg,
         config.seed,
         sim_steps,

@@ -726,14 +726,19 @@ impl Env {
     fn start_episode(&mut self) -> Result<Observation, EpisodeStart> {
         let episode = self.episode;
         self.episode += 1;
-        let mut world = match self.prefetch.take() {
+        let world = match self.prefetch.take() {
             Some(p) if p.episode == episode => {
                 self.loads = p.loads;
-                let prepared = p.handle.join().map_err(|_| {
-                    WorldError::Traci(sim_bridge::traci::Error::Io(std::io::Error::other(
-                        "the episode prefetch thread panicked",
-                    )))
-                })?;
+                let prepared = p.handle.join().unwrap_or_else(|_| {
+                    // A bug, not a SUMO fault: prepare the episode here instead.
+                    tracing::error!(episode, "the episode prefetch thread panicked");
+                    let started = Instant::now();
+                    let world = prepare_world(&self.cfg, episode, p.loads, &AtomicBool::new(false));
+                    Prepared {
+                        world,
+                        wall: started.elapsed(),
+                    }
+                });
                 self.timing.background += prepared.wall;
                 let world = prepared.world?;
                 let t = world.timing();
@@ -750,7 +755,7 @@ impl Env {
             }
         };
         if let Some(cpu) = self.cfg.pin_cpu {
-            let sumo = world.client().sumo_pid();
+            let sumo = world.sumo_pid();
             if !(affinity::set(0, Some(cpu))
                 && sumo.is_some_and(|pid| affinity::set(pid, Some(cpu))))
             {

@@ -86,7 +86,7 @@ fn sumo_death_is_a_fault_and_the_run_goes_on() {
     .unwrap();
     e.reset().unwrap();
     e.step(Action::Hold).unwrap();
-    let pid = e.world_mut().unwrap().client().sumo_pid().unwrap();
+    let pid = e.world_mut().unwrap().sumo_pid().unwrap();
     let killed = std::process::Command::new("kill")
         .args(["-9", &pid.to_string()])
         .status()

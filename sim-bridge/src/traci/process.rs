@@ -252,18 +252,16 @@ fn spawn_tied_to_process(command: Command) -> std::io::Result<Child> {
 /// Makes the child of `command` receive SIGKILL when the spawning thread ends.
 #[cfg(target_os = "linux")]
 fn die_with_parent(command: &mut Command) {
+    use rustix::process::{getpid, getppid, set_parent_process_death_signal, Signal};
     use std::os::unix::process::CommandExt as _;
-    // SAFETY: getpid has no preconditions.
-    let parent = unsafe { libc::getpid() };
+    let parent = getpid();
     // SAFETY: the hook runs in the forked child before exec and makes only
-    // async-signal-safe calls (prctl, getppid).
+    // async-signal-safe calls (the prctl and getppid system calls, no allocation).
     unsafe {
         command.pre_exec(move || {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
+            set_parent_process_death_signal(Some(Signal::KILL))?;
             // The parent may have died before the request took effect.
-            if libc::getppid() != parent {
+            if getppid() != Some(parent) {
                 return Err(std::io::Error::other("parent exited during spawn"));
             }
             Ok(())

@@ -428,18 +428,30 @@ impl World {
         self.joiner_overspeed_max
     }
 
-    /// CPU time the SUMO process used so far (user + system), read from
-    /// `/proc/<pid>/stat`; `None` where that is not available. It separates SUMO's own
-    /// work from the exchange inside [`WorldTiming::traci`].
+    /// CPU time the SUMO process used so far (user + system, from `/proc`); `None` where
+    /// that is not available. It separates SUMO's own work from the exchange inside
+    /// [`WorldTiming::traci`].
+    #[cfg(target_os = "linux")]
     pub fn sumo_cpu_time(&mut self) -> Option<Duration> {
-        let pid = self.client.sumo_pid()?;
-        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-        // Fields after the parenthesised command name; utime and stime are the 12th and
-        // 13th of them, in clock ticks (100 per second on Linux).
-        let mut fields = stat.rsplit_once(')')?.1.split_whitespace().skip(11);
-        let utime: u64 = fields.next()?.parse().ok()?;
-        let stime: u64 = fields.next()?.parse().ok()?;
-        Some(Duration::from_millis((utime + stime) * 10))
+        let pid = i32::try_from(self.client.sumo_pid()?).ok()?;
+        let stat = procfs::process::Process::new(pid).ok()?.stat().ok()?;
+        let ticks = procfs::ticks_per_second();
+        if ticks == 0 {
+            return None;
+        }
+        let cpu_ticks = stat.utime.saturating_add(stat.stime);
+        Some(Duration::from_secs_f64(cpu_ticks as f64 / ticks as f64))
+    }
+
+    /// Not available off Linux.
+    #[cfg(not(target_os = "linux"))]
+    pub fn sumo_cpu_time(&mut self) -> Option<Duration> {
+        None
+    }
+
+    /// The SUMO process's id, while it runs.
+    pub fn sumo_pid(&self) -> Option<u32> {
+        self.client.sumo_pid()
     }
 
     /// The join under way.

@@ -9,28 +9,50 @@
 /// with `None`. False when the system refused.
 #[cfg(target_os = "linux")]
 pub(crate) fn set(pid: u32, cpu: Option<usize>) -> bool {
-    let Ok(pid) = libc::pid_t::try_from(pid) else {
-        return false;
+    use rustix::process::Pid;
+    use rustix::thread::{sched_setaffinity, CpuSet};
+    // Pid 0 (not a valid Pid) means the calling thread, which rustix spells `None`.
+    let target = match i32::try_from(pid) {
+        Ok(0) => None,
+        Ok(raw) => match Pid::from_raw(raw) {
+            Some(pid) => Some(pid),
+            None => return false,
+        },
+        Err(_) => return false,
     };
-    // SAFETY: cpu_set_t is plain data; zeroed is the empty set, the CPU_* helpers stay in
-    // the set's bounds (CPU_SET ignores indices past CPU_SETSIZE), and sched_setaffinity
-    // only reads the set we pass with its exact size.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        match cpu {
-            Some(c) => libc::CPU_SET(c % libc::CPU_SETSIZE as usize, &mut set),
-            None => {
-                for c in 0..libc::CPU_SETSIZE as usize {
-                    libc::CPU_SET(c, &mut set);
-                }
-            }
-        }
-        libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    let mut set = CpuSet::new();
+    match cpu {
+        Some(c) => set.set(c % CpuSet::MAX_CPU),
+        None => (0..CpuSet::MAX_CPU).for_each(|c| set.set(c)),
     }
+    sched_setaffinity(target, &set).is_ok()
 }
 
 /// Pinning is not available here.
 #[cfg(not(target_os = "linux"))]
 pub(crate) fn set(_pid: u32, _cpu: Option<usize>) -> bool {
     false
+}
+
+#[cfg(all(test, target_os = "linux"))]
+mod tests {
+    use rustix::thread::sched_getaffinity;
+
+    /// Pinning the calling thread leaves it exactly one CPU; unpinning gives it back
+    /// every CPU it may use.
+    #[test]
+    fn pins_and_unpins_the_calling_thread() {
+        std::thread::spawn(|| {
+            let allowed = sched_getaffinity(None).unwrap().count();
+            assert!(super::set(0, Some(0)));
+            let pinned = sched_getaffinity(None).unwrap();
+            assert_eq!(pinned.count(), 1);
+            assert!(pinned.is_set(0));
+            assert!(super::set(0, None));
+            assert_eq!(sched_getaffinity(None).unwrap().count(), allowed);
+            assert!(!super::set(u32::MAX, Some(0)), "no such pid");
+        })
+        .join()
+        .unwrap();
+    }
 }
