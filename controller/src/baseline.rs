@@ -19,7 +19,7 @@
 //!   (`pp`) sits between the joiner and the target.
 //!
 //! From the observation alone, `lf`'s gap to the joiner's rear is `d_int - d_target`
-//! (both lengths are the SPEC's 4 m), and a role at distance `>= R` is missing (that is
+//! (both lengths are 4 m, docs/MDP.md section 1), and a role at distance `>= R` is missing (that is
 //! how [`crate::observe`] encodes it).
 
 use crate::action::{Action, ACTION_COUNT};

@@ -7,9 +7,9 @@
 //! typed error or a safe fallback that names its reason.
 //!
 //! - [`perception`]: what the vehicle knows about itself and the seven surrounding roles.
-//! - [`observation`]: the 15-value observation vector of the policy (SPEC section 3).
-//! - [`ttc`]: time-to-collision with SUMO's SSM definition (SPEC section 6).
-//! - [`action`]: the six discrete actions (SPEC section 4).
+//! - [`observation`]: the 15-value observation vector of the policy (docs/MDP.md section 3).
+//! - [`ttc`]: time-to-collision with SUMO's SSM definition (docs/MDP.md section 6).
+//! - [`action`]: the six discrete actions (docs/MDP.md section 4).
 //! - [`policy`]: the [`Policy`] trait that the MLP and the rule-based baseline implement.
 //! - [`mlp`]: the 15-32-64-64-32-6 policy network [`Mlp`] in static arrays.
 //! - [`blob`]: the versioned, CRC-checked flash blob that carries a trained [`Mlp`].

@@ -1,5 +1,5 @@
 //! Longitudinal control: CC, ACC and CACC with the equations and defaults of SUMO's
-//! `MSCFModel_CC` (the Plexe model; SPEC section 10), the first-order engine lag, and a
+//! `MSCFModel_CC` (the Plexe model; docs/MDP.md section 10), the first-order engine lag, and a
 //! jerk limit.
 //!
 //! The equations are SUMO's, term for term, so a later comparison against SUMO's own
@@ -77,7 +77,7 @@ pub struct LongitudinalParams {
 }
 
 impl LongitudinalParams {
-    /// SUMO's CC-model defaults and the CAV vType of SPEC section 1; no jerk limit.
+    /// SUMO's CC-model defaults and the CAV vType of docs/MDP.md section 1; no jerk limit.
     pub const DEFAULT: LongitudinalParams = LongitudinalParams {
         cc_kp: 1.0,
         cc_accel: 1.5,

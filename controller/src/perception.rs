@@ -20,7 +20,7 @@ pub struct VehicleState {
 }
 
 impl VehicleState {
-    /// Length of the SPEC's vehicles (HDVs and CAVs), m.
+    /// Length of the vehicles of docs/MDP.md section 1 (HDVs and CAVs), m.
     pub const CAR_LENGTH: f32 = 4.0;
 
     /// A 4 m car ([`Self::CAR_LENGTH`]) at `position` with `speed` on `lane`, not
@@ -49,7 +49,7 @@ impl VehicleState {
     }
 }
 
-/// The roles of the surrounding vehicles (SPEC section 3; `TargetLeader` is the paper's
+/// The roles of the surrounding vehicles (docs/MDP.md section 3; `TargetLeader` is the paper's
 /// `V_lt`, used by CACC after the join).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Role {
@@ -100,7 +100,7 @@ impl Role {
     }
 }
 
-/// Road facts the observation needs (SPEC section 1 defaults).
+/// Road facts the observation needs (docs/MDP.md section 1 defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RoadConfig {
     /// Index of the mixed lane (HDVs and CAVs).
@@ -117,7 +117,7 @@ pub struct RoadConfig {
 }
 
 impl RoadConfig {
-    /// SPEC section 1: lane 0 mixed at 100 km/h, lane 1 platoon at 120 km/h, R = 200 m.
+    /// docs/MDP.md section 1: lane 0 mixed at 100 km/h, lane 1 platoon at 120 km/h, R = 200 m.
     pub const DEFAULT: RoadConfig = RoadConfig {
         mixed_lane: 0,
         platoon_lane: 1,

@@ -1,5 +1,5 @@
 //! The safety shield: checks an action against the current perception before it is
-//! applied (SPEC section 7), and in substitute mode picks a safer action instead.
+//! applied (docs/MDP.md section 7), and in substitute mode picks a safer action instead.
 //!
 //! Four rule sets ([`RuleSet`]), TTC with [`crate::ttc`]'s SUMO definition (the one TTC
 //! of the project) and RSS:
@@ -32,7 +32,7 @@
 //! and a NaN comparison never passes); a non-finite joiner state fails with
 //! [`Rule::InvalidInput`].
 //!
-//! Choices where the SPEC is silent:
+//! Choices where the paper is silent:
 //!
 //! - The rules look at the state **now**, as the paper does. Every lane-keeping action
 //!   therefore gets the same verdict, so substitution needs a look-ahead: each
@@ -54,7 +54,7 @@ use crate::action::Action;
 use crate::perception::{Perception, Role, VehicleState};
 use crate::ttc::{gap_between, ttc_between};
 
-/// What the shield does with a refused action (SPEC section 7).
+/// What the shield does with a refused action (docs/MDP.md section 7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ShieldMode {
     /// No checks: every action is allowed.
@@ -256,14 +256,14 @@ impl std::error::Error for ParseNameError {}
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TtcThresholds {
     /// Minimum TTC to the lane-change rule's vehicles before a lane change (`pp` and
-    /// `fp`; `target` and `lf` with [`RuleSet::PaperTtc`]) (SPEC: 2 s).
+    /// `fp`; `target` and `lf` with [`RuleSet::PaperTtc`]) (docs/MDP.md: 2 s).
     pub lane_change: f32,
-    /// Minimum TTC to `pm` and `fm` before a lane-keeping action (SPEC: 1 s).
+    /// Minimum TTC to `pm` and `fm` before a lane-keeping action (docs/MDP.md: 1 s).
     pub keep_lane: f32,
 }
 
 impl TtcThresholds {
-    /// SPEC section 7: 2 s and 1 s.
+    /// docs/MDP.md section 7: 2 s and 1 s.
     pub const DEFAULT: TtcThresholds = TtcThresholds {
         lane_change: 2.0,
         keep_lane: 1.0,
@@ -285,7 +285,7 @@ pub struct RssParams {
 
 impl RssParams {
     /// ρ = 0.5 s, a_max = 2.5 m/s² (the CAV's accel), b_min = b_max = 4 m/s² (the decel
-    /// of both vTypes in SPEC section 1: nobody brakes harder than their vType allows).
+    /// of both vTypes in docs/MDP.md section 1: nobody brakes harder than their vType allows).
     pub const DEFAULT: RssParams = RssParams {
         response_time: 0.5,
         max_accel: 2.5,
@@ -315,7 +315,7 @@ pub struct ShieldConfig {
 }
 
 impl ShieldConfig {
-    /// Veto mode, the landing-neighbour TTC rules ([`RuleSet::Ttc`]), SPEC thresholds.
+    /// Veto mode, the landing-neighbour TTC rules ([`RuleSet::Ttc`]), docs/MDP.md thresholds.
     /// The paper's shield is this with [`RuleSet::PaperTtc`].
     pub const DEFAULT: ShieldConfig = ShieldConfig {
         mode: ShieldMode::Veto,

@@ -1,4 +1,4 @@
-//! Time-to-collision, SUMO's SSM definition (SPEC section 6): the one TTC of the project.
+//! Time-to-collision, SUMO's SSM definition (docs/MDP.md section 6): the one TTC of the project.
 //!
 //! For a follower F and a leader L: `gap = x_L - x_F - length_L` (bumper to bumper);
 //! `TTC = gap / (v_F - v_L)` when `v_F > v_L`, otherwise infinite; `gap <= 0` gives 0.

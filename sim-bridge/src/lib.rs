@@ -10,6 +10,7 @@
 //! - [`bare`]: bare SUMO on a scenario, timed (the floor for benchmarks).
 #![warn(missing_docs)]
 pub mod bare;
+mod leftovers;
 pub mod scenario;
 pub mod sumo;
 pub mod traci;

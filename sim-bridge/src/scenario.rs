@@ -1,4 +1,4 @@
-//! The highway scenario of SPEC section 1, generated from a [`ScenarioConfig`] into SUMO
+//! The highway scenario of docs/MDP.md section 1, generated from a [`ScenarioConfig`] into SUMO
 //! input files.
 //!
 //! Files written into one directory (names are fixed, see [`ScenarioFiles`]):
@@ -7,7 +7,7 @@
 //! netconvert runs once per distinct road in a process; later scenarios with the same
 //! road get a copy of its output (episodes change the flows, not the road).
 //!
-//! Choices where the SPEC is silent:
+//! Choices where the paper is silent:
 //! - One straight edge [`EDGE_ID`], lane 0 open to [`HDV_CLASS`] and [`CAV_CLASS`], lane 1
 //!   to [`CAV_CLASS`] only, so SUMO itself keeps HDVs off the platoon lane.
 //! - Mixed lane: two SUMO flows ([`HDV_FLOW_ID`], [`MIXED_CAV_FLOW_ID`]) with Poisson
@@ -32,7 +32,7 @@
 //!   only lets gaps grow, never shrink. The platoon-lane type [`PLATOON_CAV_TYPE`] already
 //!   has SUMO's keep-right and speed-gain lane changes off, so bare SUMO (no world) also
 //!   keeps the platoons on lane 1.
-//! - The sumocfg holds the step length, the collision options of SPEC section 1
+//! - The sumocfg holds the step length, the collision options of docs/MDP.md section 1
 //!   (`collision.mingap-factor 0`, action [`ScenarioConfig::collision_action`]), the seed
 //!   and `time-to-teleport -1`: a jammed vehicle must not silently jump ahead or vanish,
 //!   or events could not be accounted for. The sumocfg is the one owner of these:
@@ -51,15 +51,15 @@
 //!   `minGap` = [`CavParams::insertion_gap_m`] (15 m: a 8 m/s closing speed, a 20 m/s
 //!   HDV ahead of a 27.8 m/s CAV, costs 11 m under full braking through the 0.5 s lag),
 //!   which SUMO's insertion check does respect; the world sets each one back to the
-//!   SPEC's `minGap` 0 when it takes the vehicle over at departure. Platoons are inserted
+//!   `minGap` 0 of docs/MDP.md when it takes the vehicle over at departure. Platoons are inserted
 //!   at their spacing with `minGap` 0.
 //! - HDVs keep SUMO's default speed distribution for passenger cars (speed factor deviation
 //!   0.1 around the lane limit); CAVs have no deviation (their desired speed is set by CC).
-//! - HDV `sigma` (SPEC: IDM with imperfection 0.5) is written into the vType, but SUMO
+//! - HDV `sigma` (docs/MDP.md: IDM with imperfection 0.5) is written into the vType, but SUMO
 //!   1.28's IDM has no driver imperfection: with the same seed, sigma 0.5 and 0 give
 //!   identical trajectories (test `sumo_idm_ignores_hdv_sigma`). HDVs are therefore
 //!   deterministic IDM drivers; the traffic's randomness is the Poisson arrivals and the
-//!   speed-factor spread. We keep IDM as the SPEC says rather than switch to Krauss (whose
+//!   speed-factor spread. We keep IDM as the paper says rather than switch to Krauss (whose
 //!   sigma does act) and say so here.
 
 use std::fmt;
@@ -100,8 +100,8 @@ pub const HDV_FLOW_ID: &str = "hdv";
 pub const MIXED_CAV_FLOW_ID: &str = "cav";
 /// Prefix of platoon vehicle ids, `platoon<k>.<i>`.
 pub const PLATOON_ID_PREFIX: &str = "platoon";
-/// Per-lane loads of SPEC section 1, veh/h.
-pub const SPEC_LANE_LOADS: [u32; 4] = [500, 1000, 1500, 2000];
+/// Per-lane loads of docs/MDP.md section 1, veh/h.
+pub const GRID_LANE_LOADS: [u32; 4] = [500, 1000, 1500, 2000];
 
 /// Traffic load of the two lanes, vehicles per hour. Written `(mixed, platoon)`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -121,17 +121,17 @@ impl LoadPair {
         }
     }
 
-    /// The 16 pairs of SPEC section 1, mixed load major: (500, 500), (500, 1000), ...
-    pub fn spec_grid() -> Vec<LoadPair> {
-        SPEC_LANE_LOADS
+    /// The 16 pairs of docs/MDP.md section 1, mixed load major: (500, 500), (500, 1000), ...
+    pub fn grid() -> Vec<LoadPair> {
+        GRID_LANE_LOADS
             .iter()
-            .flat_map(|&m| SPEC_LANE_LOADS.iter().map(move |&p| LoadPair::new(m, p)))
+            .flat_map(|&m| GRID_LANE_LOADS.iter().map(move |&p| LoadPair::new(m, p)))
             .collect()
     }
 }
 
 impl Default for LoadPair {
-    /// (2000, 2000), the heaviest pair, the one the SPEC's performance figures use.
+    /// (2000, 2000), the heaviest pair, the one the README performance figures use.
     fn default() -> Self {
         LoadPair::new(2000, 2000)
     }
@@ -298,7 +298,7 @@ pub fn sumo_seed(seed: u64) -> i32 {
     i32::try_from(seed % i32::MAX as u64).unwrap_or(0)
 }
 
-/// Everything that defines a scenario. `Default` is SPEC section 1 at load (2000, 2000).
+/// Everything that defines a scenario. `Default` is docs/MDP.md section 1 at load (2000, 2000).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScenarioConfig {
@@ -680,8 +680,9 @@ pub struct Scenario {
 impl Scenario {
     /// Writes `config` into a fresh temporary directory.
     pub fn generate(config: &ScenarioConfig) -> Result<Scenario, ScenarioError> {
+        crate::leftovers::clean_once();
         let dir = tempfile::Builder::new()
-            .prefix("platoon-scenario-")
+            .prefix(&crate::leftovers::scenario_prefix())
             .tempdir()
             .map_err(|source| ScenarioError::Io {
                 path: std::env::temp_dir(),
@@ -823,7 +824,7 @@ fn edges_xml(config: &ScenarioConfig) -> String {
 fn vtypes_xml(config: &ScenarioConfig) -> String {
     let hdv = &config.hdv;
     let cav = &config.cav;
-    // CC attributes: engine lag and the CACC gains of SPEC section 10 (SUMO's defaults,
+    // CC attributes: engine lag and the CACC gains of docs/MDP.md section 10 (SUMO's defaults,
     // written out so the files say what runs); lanesCount is mandatory for CC.
     let cc = format!(
         "vClass=\"{CAV_CLASS}\" carFollowModel=\"CC\" length=\"{}\" accel=\"{}\" \
@@ -991,7 +992,7 @@ mod tests {
 
     #[test]
     fn every_spec_load_pair_is_valid() {
-        let grid = LoadPair::spec_grid();
+        let grid = LoadPair::grid();
         assert_eq!(grid.len(), 16);
         assert_eq!(grid[1], LoadPair::new(500, 1000));
         for load in grid {

@@ -287,7 +287,7 @@ fn the_network_is_converted_once_per_road() {
 }
 
 /// A SUMO fact the scenario docs rely on: SUMO's IDM has no driver imperfection, so the
-/// SPEC's HDV sigma 0.5 changes nothing (HDV randomness comes from the Poisson arrivals
+/// the paper's HDV sigma 0.5 changes nothing (HDV randomness comes from the Poisson arrivals
 /// and the speed-factor spread). Same seed, sigma 0.5 or 0: identical HDV trajectories.
 /// If a SUMO update starts honouring sigma under IDM, this fails and the docs must change.
 #[test]

@@ -1,5 +1,5 @@
 //! The platoon world on the real SUMO: platoons form and hold their CACC gaps, the CC keys
-//! the world uses take effect, joins start with a target in the SPEC window.
+//! the world uses take effect, joins start with a target in the selection window (docs/MDP.md section 2).
 
 use sim_bridge::scenario::{CollisionAction, LoadPair, Scenario, ScenarioConfig};
 use sim_bridge::traci::ids::simulation;
@@ -20,7 +20,7 @@ fn world(mixed: u32, platoon: u32, seed: u64) -> World {
     world_with(mixed, platoon, seed, |_| {})
 }
 
-/// [`world`] with the SPEC world configuration changed by `tweak`.
+/// [`world`] with the default world configuration changed by `tweak`.
 fn world_with(mixed: u32, platoon: u32, seed: u64, tweak: impl FnOnce(&mut WorldConfig)) -> World {
     let cfg = ScenarioConfig {
         load: LoadPair::new(mixed, platoon),
@@ -456,7 +456,7 @@ fn refused_commands_and_sumo_errors_are_counted() {
 }
 
 /// Mixed-lane CAVs are inserted with the insertion gap as their minGap and driven with
-/// the SPEC's minGap 0 once the world has taken them over.
+/// the minGap 0 of docs/MDP.md once the world has taken them over.
 #[test]
 fn mixed_lane_cavs_enter_with_a_safe_gap_and_drive_with_min_gap_zero() {
     let _g = one_sumo();

@@ -186,7 +186,7 @@ pub struct EvalArgs {
     /// Policy to evaluate: scripted, random, or model:PATH (a trained flash blob).
     #[arg(long, value_parser = parse_policy, value_name = "scripted|random|model:PATH")]
     pub policy: EvalPolicy,
-    /// Load pairs: `all` (the 16 of SPEC section 1), `M,P`, or several `M,P;M,P`.
+    /// Load pairs: `all` (the 16 of docs/MDP.md section 1), `M,P`, or several `M,P;M,P`.
     #[arg(long, value_parser = parse_loads, value_name = "all|M,P[;M,P...]")]
     pub loads: LoadSelection,
     /// Join events to finish per load pair.
@@ -215,7 +215,9 @@ pub struct EvalArgs {
     /// the events, environment i running seed + i.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), default_value_t = 1, value_name = "K")]
     pub envs: u16,
-    /// Output folder (created; files in it are replaced).
+    /// Output folder: created and checked before anything runs; the result files are
+    /// written again as one set after every finished load pair, so an error or Ctrl-C
+    /// later (exit code 130) keeps the pairs already done.
     #[arg(long, default_value = "out/eval", value_name = "DIR")]
     pub out: PathBuf,
     /// Most simulation steps per TraCI round trip (1: exact single stepping; default: the

@@ -1,5 +1,6 @@
 //! What `train eval` and `train bench-env` do, on the real environment.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use controller::policy::Policy;
@@ -13,8 +14,10 @@ use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use train::bench::{self, Breakdown, Comparison};
 use train::env::{
-    run_parallel, Actor, Budget, EnvConfig, EnvError, EnvJob, EnvRun, EventCounts, Step,
+    run_parallel, run_parallel_until, Actor, Budget, EnvConfig, EnvError, EnvJob, EnvRun,
+    EventCounts, Step,
 };
+use train::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
 
 use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind};
@@ -41,6 +44,28 @@ pub enum RunError {
         path: std::path::PathBuf,
         /// What is wrong.
         message: String,
+    },
+    /// A later load pair failed; the pairs before it are saved.
+    #[error("{source} (the {saved} of {total} load pairs finished before are saved in {dir:?})")]
+    Unfinished {
+        /// Load pairs finished and saved.
+        saved: usize,
+        /// Load pairs asked for.
+        total: usize,
+        /// Where they are.
+        dir: std::path::PathBuf,
+        /// What failed.
+        source: Box<RunError>,
+    },
+    /// Stopped by a signal; the pairs finished before are saved.
+    #[error("interrupted: {saved} of {total} load pairs finished and saved in {dir:?}")]
+    Interrupted {
+        /// Load pairs finished and saved.
+        saved: usize,
+        /// Load pairs asked for.
+        total: usize,
+        /// Where they are.
+        dir: std::path::PathBuf,
     },
     /// The event records and the environment's own counters disagree.
     #[error("event bookkeeping mismatch at load {load}: the run recorded {ours:?}, the environment counted {env:?}")]
@@ -111,7 +136,7 @@ impl Actor for Recorder {
         if let Some(record) = EventRecord::of_step(self.load, step) {
             self.records.push(record);
         } else if step.truncated {
-            // The episode ended with this event still running (SPEC: counted, never
+            // The episode ended with this event still running (docs/MDP.md: counted, never
             // dropped); it is not one of the N finished events.
             self.records.push(EventRecord {
                 load: self.load,
@@ -221,6 +246,9 @@ pub struct EvalReport {
     pub coarse_steps: Option<u32>,
     /// Results per load pair.
     pub loads: Vec<LoadSummary>,
+    /// Load pairs asked for but not (yet) run: empty once the evaluation is complete.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub unfinished_loads: Vec<LoadPair>,
     /// Decision steps run, all load pairs.
     pub decision_steps: u64,
     /// Collisions between vehicles other than the joiner, all load pairs.
@@ -234,9 +262,17 @@ pub struct EvalReport {
     pub outputs: Option<EvalOutputs>,
 }
 
-/// Runs `train eval`.
-pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError> {
+/// Runs `train eval`. The output folder is checked before anything runs, and the outputs
+/// are written again after every finished load pair, so a failure or an interruption
+/// (`cancel` set, e.g. by SIGINT) later keeps every pair already done; the report's
+/// `unfinished_loads` lists the rest.
+pub fn eval(
+    args: &EvalArgs,
+    show_progress: bool,
+    cancel: &AtomicBool,
+) -> Result<EvalReport, RunError> {
     let started = Instant::now();
+    let out = OutputDir::prepare(&args.out)?;
     let (model, model_summary) = match &args.policy {
         EvalPolicy::Model(path) => {
             let (mlp, summary) = load_model(path)?;
@@ -259,6 +295,53 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         lane_change_min_gap: args.lane_change_min_gap,
         ..ShieldConfig::DEFAULT
     };
+    let title = format!(
+        "{} policy, shield {} ({}): outcome rates",
+        args.policy.name(),
+        args.shield.name(),
+        args.shield_rules.name()
+    );
+    let save = |records: &[EventRecord],
+                health: &[(LoadPair, WorldHealth)],
+                decision_steps: u64|
+     -> Result<EvalReport, RunError> {
+        let mut summaries = report::summarize(records);
+        let mut world = WorldHealth::default();
+        for (load, h) in health {
+            if let Some(s) = summaries.iter_mut().find(|s| s.load == *load) {
+                s.world = *h;
+            }
+            world.add(h);
+        }
+        let mut eval_report = EvalReport {
+            command: "eval",
+            policy: args.policy.clone(),
+            model: model_summary.clone(),
+            shield: ShieldSettings::of(&shield),
+            seed: args.seed,
+            events_per_load: args.events,
+            envs: args.envs,
+            coarse_steps: args.coarse_steps,
+            loads: summaries,
+            unfinished_loads: loads.get(health.len()..).unwrap_or_default().to_vec(),
+            decision_steps,
+            other_collisions: world.other_collisions,
+            world,
+            wall_s: started.elapsed().as_secs_f64(),
+            outputs: None,
+        };
+        let outputs =
+            report::write_eval_outputs(&out, records, &eval_report.loads, &eval_report, &title)?;
+        eval_report.outputs = Some(outputs);
+        Ok(eval_report)
+    };
+    let unfinished = |source: RunError, saved: usize| RunError::Unfinished {
+        saved,
+        total: loads.len(),
+        dir: out.path().to_path_buf(),
+        source: Box::new(source),
+    };
+    let mut last_saved = None;
     for (index, &load) in loads.iter().enumerate() {
         bar.set_message(load.to_string());
         let seed = derive_seed(args.seed, index as u64);
@@ -275,7 +358,7 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
         // Environment i runs seed + i with its own driver seeded alike: with one environment
         // the run is exactly the sequential one.
         let jobs = EnvJob::split(&config, usize::from(args.envs), Budget::Events(args.events));
-        let runs = run_parallel(
+        let runs = run_parallel_until(
             jobs,
             |i| Recorder {
                 driver: Driver::for_eval(&args.policy, model.as_ref(), seed.wrapping_add(i as u64)),
@@ -287,58 +370,36 @@ pub fn eval(args: &EvalArgs, show_progress: bool) -> Result<EvalReport, RunError
                     bar.inc(1);
                 }
             },
-        )?;
+            cancel,
+        )
+        .map_err(|e| unfinished(e.into(), index))?;
+        if cancel.load(Ordering::Relaxed) {
+            // This pair was cut short: only the finished ones count.
+            bar.finish_and_clear();
+            return Err(RunError::Interrupted {
+                saved: index,
+                total: loads.len(),
+                dir: out.path().to_path_buf(),
+            });
+        }
         let first = records.len();
         let mut counts = EventCounts::default();
         for run in runs {
             counts.add(&run.counts);
             records.extend(run.actor.records);
         }
-        check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)?;
+        check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)
+            .map_err(|e| unfinished(e, index))?;
         decision_steps += counts.decision_steps;
         health.push((load, WorldHealth::of(&counts)));
+        last_saved = Some(save(&records, &health, decision_steps)?);
         tracing::info!(%load, decision_steps = counts.decision_steps, episodes = counts.episodes, "load pair done");
     }
     bar.finish_and_clear();
-    let mut summaries = report::summarize(&records);
-    let mut world = WorldHealth::default();
-    for (load, h) in &health {
-        if let Some(s) = summaries.iter_mut().find(|s| s.load == *load) {
-            s.world = *h;
-        }
-        world.add(h);
+    match last_saved {
+        Some(report) => Ok(report),
+        None => save(&records, &health, decision_steps),
     }
-    let mut eval_report = EvalReport {
-        command: "eval",
-        policy: args.policy.clone(),
-        model: model_summary,
-        shield: ShieldSettings::of(&shield),
-        seed: args.seed,
-        events_per_load: args.events,
-        envs: args.envs,
-        coarse_steps: args.coarse_steps,
-        loads: summaries,
-        decision_steps,
-        other_collisions: world.other_collisions,
-        world,
-        wall_s: started.elapsed().as_secs_f64(),
-        outputs: None,
-    };
-    let title = format!(
-        "{} policy, shield {} ({}): outcome rates",
-        args.policy.name(),
-        args.shield.name(),
-        args.shield_rules.name()
-    );
-    let outputs = report::write_eval_outputs(
-        &args.out,
-        &records,
-        &eval_report.loads,
-        &eval_report,
-        &title,
-    )?;
-    eval_report.outputs = Some(outputs);
-    Ok(eval_report)
 }
 
 /// Our event records of one load pair must agree with the environment's own counters:

@@ -1,8 +1,8 @@
-//! The platoon-joining environment on the real SUMO (issue 3 section 5, SPEC sections 4-7).
+//! The platoon-joining environment on the real SUMO (issue 3 section 5, docs/MDP.md sections 4-7).
 //!
 //! One [`Env`] drives one SUMO through a [`sim_bridge::world::World`]. A decision step
 //! applies one action (after the safety shield) for the decision interval (5 simulation
-//! steps) and returns the next observation, the SPEC section 6 reward and, when the join
+//! steps) and returns the next observation, the docs/MDP.md section 6 reward and, when the join
 //! attempt (the *event*) ended, its [`Outcome`]. Simulation steps without a candidate
 //! joiner are not decision steps: the environment runs the simulation on until the next
 //! event starts, so [`Step::observation`] is always one the agent can act on.
@@ -11,7 +11,7 @@
 //! one SUMO and one [`Actor`] each; the way to go for per-environment policies), and
 //! [`VecEnv`] steps K in lockstep for batched acting.
 //!
-//! Choices where the SPEC is silent:
+//! Choices where the paper is silent:
 //! - The lane change is judged right after SUMO carries it out (the step the joiner is on
 //!   the platoon lane): behind the target is a success (join distance measured then), else
 //!   a failure. The rest of the decision interval still runs with the joiner holding its
@@ -69,7 +69,7 @@ use crate::reward::{reward, JerkSource, RewardConfig, RewardTerms, StepKind};
 mod affinity;
 mod pool;
 mod vec;
-pub use pool::{run_parallel, Actor, Budget, EnvJob, EnvRun};
+pub use pool::{run_parallel, run_parallel_until, Actor, Budget, EnvJob, EnvRun};
 pub use vec::{VecEnv, VecStep};
 
 /// Chooses the load pair of each episode (the curriculum hook).
@@ -95,11 +95,11 @@ pub struct EnvConfig {
     pub seed: u64,
     /// Loads when no [`LoadSchedule`] is set.
     pub loads: LoadPair,
-    /// Simulation steps before the first decision (SPEC: 1200).
+    /// Simulation steps before the first decision (docs/MDP.md: 1200).
     pub warmup_steps: u32,
-    /// Simulation steps per decision step (SPEC: 5).
+    /// Simulation steps per decision step (docs/MDP.md: 5).
     pub decision_interval: u32,
-    /// Decision steps per episode (SPEC: 1000); `None` never truncates.
+    /// Decision steps per episode (docs/MDP.md: 1000); `None` never truncates.
     pub episode_decision_steps: Option<u32>,
     /// Simulation steps without any candidate joiner before giving up with an error.
     pub max_idle_steps: u32,
@@ -154,7 +154,7 @@ impl Default for EnvConfig {
     }
 }
 
-/// Why a join failed (SPEC section 5).
+/// Why a join failed (docs/MDP.md section 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FailureReason {
     /// On the platoon lane behind a vehicle other than the target.
@@ -894,7 +894,7 @@ impl Env {
             }
         } else if outcome.is_none() {
             // Cut off by the episode budget mid-event: the learner bootstraps from the
-            // state the action led to (SPEC section 9), read before SUMO is closed.
+            // state the action led to (docs/MDP.md section 9), read before SUMO is closed.
             if let Some(obs) = self.current_observation() {
                 observation = obs;
             }

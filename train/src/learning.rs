@@ -150,7 +150,7 @@ fn write_card(
         .or(rows.last())
         .map_or(0.0, |r| r.wall_s);
     let eval_dir = args.run.join(format!("card-{name}"));
-    let grid = sim_bridge::scenario::LoadPair::spec_grid();
+    let grid = sim_bridge::scenario::LoadPair::grid();
     let started = std::time::Instant::now();
     let summaries = train::learn::run::evaluate_policy(
         &cfg,

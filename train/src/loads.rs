@@ -1,5 +1,5 @@
 //! Load pairs as people write them: `M,P` (mixed-lane and platoon-lane veh/h), several as
-//! `M,P;M,P`, or `all` for the 16 pairs of the SPEC grid. One parser for the command line
+//! `M,P;M,P`, or `all` for the 16 pairs of the evaluation grid (docs/MDP.md section 1). One parser for the command line
 //! and the learning configuration.
 
 use sim_bridge::scenario::{LoadPair, LoadParseError};
@@ -54,7 +54,7 @@ pub fn parse_load(text: &str) -> Result<LoadPair, LoadsError> {
 /// Parses `all` or `M,P[;M,P...]`.
 pub fn parse_loads(text: &str) -> Result<LoadSelection, LoadsError> {
     if text.trim().eq_ignore_ascii_case("all") {
-        return Ok(LoadSelection(LoadPair::spec_grid()));
+        return Ok(LoadSelection(LoadPair::grid()));
     }
     let mut loads = Vec::new();
     for part in text.split(';').filter(|p| !p.trim().is_empty()) {

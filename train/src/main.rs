@@ -12,6 +12,8 @@ mod learning;
 
 use std::io::IsTerminal as _;
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 use clap::Parser as _;
 use tracing_subscriber::EnvFilter;
@@ -60,13 +62,24 @@ fn main() -> ExitCode {
     let show_progress = std::io::stderr().is_terminal();
 
     let result = match &cli.command {
-        Command::Eval(args) => commands::eval(args, show_progress).map(|report| {
-            print!("{}", report::summary_markdown(&report.loads));
-            if let Some(outputs) = &report.outputs {
-                println!("outputs in {}", outputs.dir.display());
+        Command::Eval(args) => {
+            let interrupted = match stop_flag_on_signals() {
+                Ok(flag) => flag,
+                Err(err) => return fail(cli.json, &format!("cannot handle signals: {err}")),
+            };
+            let result = commands::eval(args, show_progress, &interrupted);
+            if let Err(err @ commands::RunError::Interrupted { .. }) = &result {
+                fail(cli.json, &err.to_string());
+                return ExitCode::from(130);
             }
-            serde_json::to_value(&report)
-        }),
+            result.map(|report| {
+                print!("{}", report::summary_markdown(&report.loads));
+                if let Some(outputs) = &report.outputs {
+                    println!("outputs in {}", outputs.dir.display());
+                }
+                serde_json::to_value(&report)
+            })
+        }
         Command::Compare(args) => compare(args).map(|(table, outputs)| {
             print!("{table}");
             println!("outputs in {}", args.out.display());
@@ -106,6 +119,19 @@ fn compare(
         .collect::<Result<Vec<_>, _>>()?;
     let outputs = train::compare::write_comparison(&args.out, &evaluations)?;
     Ok((train::compare::compare_markdown(&evaluations), outputs))
+}
+
+/// A flag that SIGINT and SIGTERM set (the run then stops cleanly and keeps what is done);
+/// a second signal ends the process at once.
+fn stop_flag_on_signals() -> std::io::Result<Arc<AtomicBool>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = Arc::new(AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        // Registered first, so it sees the flag as the previous signal left it.
+        signal_hook::flag::register_conditional_shutdown(signal, 130, Arc::clone(&flag))?;
+        signal_hook::flag::register(signal, Arc::clone(&flag))?;
+    }
+    Ok(flag)
 }
 
 /// The log filter: `RUST_LOG` when it is set, else `--log`; either must parse.

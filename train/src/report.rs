@@ -8,7 +8,7 @@
 //! so a reader never sees half a file and an interrupted run leaves the old one intact.
 //!
 //! Choices: rates are shares of the finished events of a load pair, simulator faults
-//! included (SPEC section 5: counted, never dropped), so the five rates of a row add up
+//! included (docs/MDP.md section 5: counted, never dropped), so the five rates of a row add up
 //! to one. Events cut off because an episode or the run ended are counted and shown, but
 //! they are an artefact of the episode length, not an outcome of the policy, so they are
 //! kept out of the rates. Standard deviations are sample deviations (n - 1) and absent
@@ -28,6 +28,7 @@ use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 
 use crate::env::{EventCounts, FailureReason, Outcome};
+use crate::output::OutputDir;
 
 /// How one join attempt ended, as the report counts it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -696,15 +697,15 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
         Some(parent) if !parent.as_os_str().is_empty() => parent,
         _ => Path::new("."),
     };
-    let mut file = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
-    // A temporary file is private (0600); what we write is meant to be read (0644).
+    // A temporary file is private (0600) by default; what we write is meant to be read,
+    // so it gets the mode of any new file: 0666 less the user's umask.
+    let mut builder = tempfile::Builder::new();
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt as _;
-        file.as_file()
-            .set_permissions(std::fs::Permissions::from_mode(0o644))
-            .map_err(io)?;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
     }
+    let mut file = builder.tempfile_in(dir).map_err(io)?;
     file.write_all(contents).map_err(io)?;
     file.as_file().sync_all().map_err(io)?;
     file.persist(path).map_err(|err| io(err.error))?;
@@ -803,42 +804,46 @@ pub struct EvalOutputs {
     pub plot_png: PathBuf,
 }
 
-/// Writes all evaluation outputs into `dir` (created if needed). `summary_json` is the
-/// whole report as the caller wants it serialized (run settings plus the summaries).
+/// Writes all evaluation outputs into `out` as one set (see [`OutputDir::write_set`]).
+/// `summary_json` is the whole report as the caller wants it serialized (run settings plus
+/// the summaries).
 pub fn write_eval_outputs(
-    dir: &Path,
+    out: &OutputDir,
     records: &[EventRecord],
     summaries: &[LoadSummary],
     summary_json: &impl Serialize,
     plot_title: &str,
 ) -> Result<EvalOutputs, ReportError> {
-    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
-        path: dir.to_path_buf(),
-        source,
-    })?;
     let outputs = EvalOutputs {
-        dir: dir.to_path_buf(),
-        summary_csv: dir.join("summary.csv"),
-        summary_markdown: dir.join("summary.md"),
-        summary_json: dir.join("summary.json"),
-        events_csv: dir.join("events.csv"),
-        plot: dir.join("rates.svg"),
-        plot_png: dir.join("rates.png"),
+        dir: out.path().to_path_buf(),
+        summary_csv: out.file("summary.csv"),
+        summary_markdown: out.file("summary.md"),
+        summary_json: out.file("summary.json"),
+        events_csv: out.file("events.csv"),
+        plot: out.file("rates.svg"),
+        plot_png: out.file("rates.png"),
     };
-    write_atomic(&outputs.summary_csv, summary_csv(summaries)?.as_bytes())?;
-    write_atomic(
-        &outputs.summary_markdown,
-        summary_markdown(summaries).as_bytes(),
-    )?;
+    let csv = summary_csv(summaries)?;
+    let markdown = summary_markdown(summaries);
     let mut json = serde_json::to_vec_pretty(summary_json)?;
     json.push(b'\n');
-    write_atomic(&outputs.summary_json, &json)?;
-    write_atomic(&outputs.events_csv, events_csv(records)?.as_bytes())?;
+    let events = events_csv(records)?;
     let svg = rates_svg(summaries, plot_title).map_err(|message| ReportError::Plot {
         path: outputs.plot.clone(),
         message,
     })?;
-    crate::figure::write_svg_and_png(&outputs.plot, &svg)?;
+    let png = crate::figure::svg_to_png(&svg).map_err(|message| ReportError::Plot {
+        path: outputs.plot_png.clone(),
+        message,
+    })?;
+    out.write_set(&[
+        ("summary.csv", csv.as_bytes()),
+        ("summary.md", markdown.as_bytes()),
+        ("summary.json", &json),
+        ("events.csv", events.as_bytes()),
+        ("rates.svg", svg.as_bytes()),
+        ("rates.png", &png),
+    ])?;
     Ok(outputs)
 }
 
@@ -1054,6 +1059,7 @@ mod tests {
         let out = dir.path().join("eval");
         let records = sample();
         let summaries = summarize(&records);
+        let out = OutputDir::prepare(&out).unwrap();
         let outputs = write_eval_outputs(&out, &records, &summaries, &summaries, "test").unwrap();
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&outputs.summary_json).unwrap()).unwrap();
@@ -1065,7 +1071,7 @@ mod tests {
                 .unwrap()
                 .permissions()
                 .mode();
-            assert_eq!(mode & 0o777, 0o644, "{mode:o}");
+            assert_eq!(mode & 0o044, 0o044, "readable by others: {mode:o}");
         }
         let svg = std::fs::read_to_string(&outputs.plot).unwrap();
         assert!(
@@ -1077,7 +1083,7 @@ mod tests {
             std::fs::read_to_string(&outputs.summary_json).unwrap(),
             "null\n"
         );
-        let mut names: Vec<String> = std::fs::read_dir(&out)
+        let mut names: Vec<String> = std::fs::read_dir(out.path())
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();

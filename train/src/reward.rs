@@ -1,4 +1,4 @@
-//! The reward of SPEC section 6 as a pure function of what happened in one decision step.
+//! The reward of docs/MDP.md section 6 as a pure function of what happened in one decision step.
 //!
 //! `r = a_s (r_s + r_r + r_u) + a_f r_f + a_c r_c + a_k (r_r + r_j + r_d)`
 //!
@@ -6,7 +6,7 @@
 //! the step) and [`reward`] turns it into [`RewardTerms`]. TTCs come from
 //! [`controller::ttc`], the project's one TTC definition.
 //!
-//! Choices where the SPEC is silent:
+//! Choices where the paper is silent:
 //! - A missing vehicle (no `lf`, no `pm`, ...) poses no risk: its TTC is infinite.
 //! - Which acceleration the jerk term differences is a setting ([`JerkSource`]). The
 //!   default is the *commanded* one, the action's acceleration (the paper's
@@ -50,7 +50,7 @@ impl JerkSource {
     }
 }
 
-/// Reward switches and constants (SPEC section 6 defaults).
+/// Reward switches and constants (docs/MDP.md section 6 defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RewardConfig {
     /// Apply the risk term `r_r` (the "with TTC penalty" variants).
@@ -105,7 +105,7 @@ pub enum StepKind {
         /// The leader of the platoon behind the target platoon, if any.
         following_leader: Option<VehicleState>,
     },
-    /// The join failed (SPEC section 5).
+    /// The join failed (docs/MDP.md section 5).
     Failure,
     /// The joiner collided.
     Collision,
@@ -132,7 +132,7 @@ pub enum StepKind {
     Neutral,
 }
 
-/// The reward split into its SPEC terms (0 where a term does not apply).
+/// The reward split into its terms (docs/MDP.md section 6) (0 where a term does not apply).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RewardTerms {
     /// `r_s`.
@@ -149,7 +149,7 @@ pub struct RewardTerms {
     pub jerk: f32,
     /// `r_d`.
     pub delay: f32,
-    /// The abandonment reward (not a SPEC term: the paper leaves it at 0).
+    /// The abandonment reward (not a term of the paper, which leaves it at 0).
     pub abandonment: f32,
 }
 

@@ -298,3 +298,114 @@ fn a_log_filter_that_does_not_parse_is_named_not_replaced() {
         "{last}"
     );
 }
+
+/// A bad `--out` is refused before any simulation runs, naming the path.
+#[test]
+fn a_bad_output_folder_is_refused_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let out = file.to_string_lossy().into_owned();
+    let (code, _, stderr) = run_failing(&[
+        "eval", "--policy", "scripted", "--loads", "500,500", "--events", "5", "--out", &out,
+    ]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(
+        stderr.contains("a-file") && stderr.contains("not a folder"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("load pair done"), "{stderr}");
+}
+
+/// SIGINT stops an evaluation cleanly: the load pairs finished before it are in the
+/// output folder (written as each finished), the report lists the rest as unfinished,
+/// the exit code is 130, and no SUMO or staging folder is left behind.
+#[cfg(target_os = "linux")]
+#[test]
+fn an_interrupted_evaluation_keeps_the_finished_load_pairs() {
+    use rustix::process::{kill_process, Pid, Signal};
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let child = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["eval", "--policy", "scripted", "--events", "40"])
+        .args(["--loads", "2000,2000;1500,1500;1000,1000;500,500"])
+        .arg("--out")
+        .arg(&out)
+        .env_remove("RUST_LOG")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let summary = out.join("summary.json");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !summary.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        summary.exists(),
+        "the first load pair was not saved in time"
+    );
+    // The next pair's SUMO starts a moment after the first pair is saved.
+    let mut sumos = children_of(child.id());
+    while sumos.is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+        sumos = children_of(child.id());
+    }
+    assert!(!sumos.is_empty(), "no SUMO running at the signal");
+    let pid = Pid::from_raw(child.id() as i32).unwrap();
+    kill_process(pid, Signal::INT).unwrap();
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{stderr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let done = json["loads"].as_array().unwrap().len();
+    let unfinished = json["unfinished_loads"].as_array().map_or(0, Vec::len);
+    assert!((1..4).contains(&done), "{json}");
+    assert_eq!(done + unfinished, 4, "{json}");
+    assert_eq!(json["loads"][0]["load"]["mixed_veh_per_h"], 2000);
+    assert!(
+        stderr.contains(&format!("interrupted: {done} of 4 load pairs")),
+        "{stderr}"
+    );
+    let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
+    assert_eq!(events.lines().count(), 1 + 40 * done, "{events}");
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        left,
+        [std::ffi::OsString::from("eval")],
+        "a staging folder was left"
+    );
+    // The SUMOs running at the signal died with the run.
+    for sumo in sumos {
+        assert!(
+            !std::path::Path::new(&format!("/proc/{sumo}")).exists(),
+            "SUMO {sumo} outlived the interrupted run"
+        );
+    }
+}
+
+/// The processes whose parent is `parent`.
+#[cfg(target_os = "linux")]
+fn children_of(parent: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| {
+            let pid: u32 = e.file_name().to_str()?.parse().ok()?;
+            let stat = std::fs::read_to_string(e.path().join("stat")).ok()?;
+            let ppid: u32 = stat
+                .rsplit_once(')')?
+                .1
+                .split_whitespace()
+                .nth(1)?
+                .parse()
+                .ok()?;
+            (ppid == parent).then_some(pid)
+        })
+        .collect()
+}

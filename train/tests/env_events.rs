@@ -262,7 +262,7 @@ fn platoon_lane_is_consistent(e: &mut Env) {
     }
 }
 
-/// SPEC section 9: truncation is not termination, so the learner bootstraps from the
+/// docs/MDP.md section 9: truncation is not termination, so the learner bootstraps from the
 /// observation the step hands back; on a truncated step in the middle of an event that
 /// must be the state the action led to, not the one it was taken in.
 #[test]

@@ -16,11 +16,11 @@ pub struct ControllerConfig {
     pub longitudinal: LongitudinalParams,
     /// Plausibility limits of received states.
     pub limits: InputLimits,
-    /// ACC desired speed on the mixed lane, m/s (SPEC: 100 km/h).
+    /// ACC desired speed on the mixed lane, m/s (docs/MDP.md: 100 km/h).
     pub cruise_speed: f32,
     /// Tick period, ms (also the jerk limit's step).
     pub tick_ms: u32,
-    /// A decision every this many ticks (SPEC: 5 x 100 ms = 0.5 s).
+    /// A decision every this many ticks (docs/MDP.md: 5 x 100 ms = 0.5 s).
     pub decision_every: u8,
     /// Sensor and ego data older than this is stale, ms.
     pub sensor_timeout_ms: u32,
@@ -49,7 +49,7 @@ pub struct ControllerConfig {
 }
 
 impl ControllerConfig {
-    /// SPEC defaults; 300 ms sensor, 500 ms V2V timeouts.
+    /// docs/MDP.md defaults; 300 ms sensor, 500 ms V2V timeouts.
     pub const DEFAULT: ControllerConfig = ControllerConfig {
         road: RoadConfig::DEFAULT,
         shield: ShieldConfig::DEFAULT,

@@ -11,7 +11,7 @@
 //!   started SUMO itself ([`Client::spawn`] with a [`SumoConfig`]), the child process,
 //!   killed and reaped on drop.
 //!
-//! Choices where the protocol or the SPEC leave room:
+//! Choices where the protocol or the task (docs/MDP.md) leave room:
 //! - A simulation step always travels last in its message. SUMO executes commands that
 //!   follow a step in the same message before the step but answers them after its
 //!   results, so the pairing of answers would break; [`Batch::simulation_step`] therefore

@@ -6,6 +6,9 @@
 //! SIGKILL when its parent goes (`PR_SET_PDEATHSIG`). The kernel means the parent
 //! *thread*, and environments start SUMO on short-lived threads (episode prefetch), so
 //! every SUMO is spawned by one spawner thread that lives as long as the process.
+//! SUMO runs in its own process group, so a terminal's Ctrl-C reaches only our process;
+//! a program that handles SIGINT (`train eval`) can then stop between steps and close
+//! its SUMOs itself.
 
 use std::ffi::OsString;
 use std::fs::File;
@@ -109,6 +112,7 @@ const LOG_TAIL_BYTES: u64 = 4096;
 impl SumoProcess {
     /// Starts SUMO for `config` and returns it with the address it listens on.
     pub(crate) fn start(config: &SumoConfig) -> Result<(SumoProcess, SocketAddr)> {
+        crate::leftovers::clean_once();
         let binary = match &config.binary {
             Some(binary) => binary.clone(),
             None => crate::sumo::find_sumo().map_err(|e| Error::Spawn(e.to_string()))?,
@@ -118,7 +122,7 @@ impl SumoProcess {
             Some(path) => Log::Kept(path.clone()),
             None => Log::Temporary(
                 tempfile::Builder::new()
-                    .prefix("sumo-")
+                    .prefix(&crate::leftovers::sumo_log_prefix())
                     .suffix(".log")
                     .tempfile()?,
             ),
@@ -131,6 +135,13 @@ impl SumoProcess {
             .stdin(Stdio::null())
             .stdout(Stdio::from(out))
             .stderr(Stdio::from(err));
+        // Its own process group: a Ctrl-C in the terminal goes to our process, which
+        // decides how to stop (and SUMO dies with it in any case, see the module docs).
+        #[cfg(unix)]
+        {
+            use std::os::unix::process::CommandExt as _;
+            command.process_group(0);
+        }
         let child = spawn_tied_to_process(command)
             .map_err(|e| Error::Spawn(format!("{}: {e}", binary.display())))?;
         let process = SumoProcess {

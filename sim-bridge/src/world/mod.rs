@@ -38,7 +38,7 @@
 //! The fleet keeps the last state of every vehicle with the step it was read; selection
 //! and perception only use the current snapshot, so nothing stale leaks in.
 //!
-//! Platoons (SPEC sections 1 and 2):
+//! Platoons (docs/MDP.md sections 1 and 2):
 //! - The scenario inserts whole platoons as `platoon<k>.<i>`; at departure `.0` leads (ACC,
 //!   `ccac` 1, `ccds` the platoon-lane speed) and every later member runs CACC (`ccac` 2,
 //!   `ccsp` 5 m) fed automatically by SUMO (`ccaf = "1:<leader>:<front>"`), so no V2V data
@@ -51,7 +51,7 @@
 //!   front. A platoon is available to a joiner only once all its members departed.
 //! - Mixed-lane CAVs cruise with ACC at the mixed-lane speed. Choice: no CAV changes lanes
 //!   on its own (lane-change mode 0 for every CAV); only the joiner does, on command.
-//!   The SPEC's optional "CAV with no platoon in range may change lanes and become a
+//!   The paper's optional "CAV with no platoon in range may change lanes and become a
 //!   one-vehicle platoon" is therefore not used: the platoon lane stays fully managed.
 //!
 //! Candidates must have been on the road for [`SelectionRules::min_cruise_steps`] (5 s):
@@ -64,6 +64,7 @@
 //! at the platoon lane, so a bad decision can really collide. What happens after the change
 //! is decided by the caller through [`World::finish_join`].
 
+mod cc;
 mod fleet;
 mod select;
 
@@ -71,6 +72,8 @@ pub use fleet::{Control, Fleet, Platoon, PlatoonId, Slot, Vehicle, VehicleKind};
 pub use select::{available, choose_join, nearest_on_lane, perceive, SelectionRules};
 
 use std::collections::HashMap;
+
+use cc::{ActiveController, CcSetting};
 use std::time::{Duration, Instant};
 
 use controller::longitudinal::{speed_limited_command, LongitudinalParams};
@@ -92,7 +95,7 @@ const CONTEXT_VARS: [(u8, Option<traci::Arg<'static>>); 4] = [
 /// SUMO's default speed mode (all checks on).
 const DEFAULT_SPEED_MODE: i32 = 31;
 
-/// How the world runs its vehicles. [`WorldConfig::from_scenario`] gives the SPEC values.
+/// How the world runs its vehicles. [`WorldConfig::from_scenario`] gives the docs/MDP.md values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorldConfig {
     /// Lanes, limits and the communication radius.
@@ -112,7 +115,7 @@ pub struct WorldConfig {
     pub cav_length: f32,
     /// Length of an HDV, m.
     pub hdv_length: f32,
-    /// `minGap` of a CAV while driving, m (SPEC: 0); mixed-lane CAVs are inserted with a
+    /// `minGap` of a CAV while driving, m (docs/MDP.md: 0); mixed-lane CAVs are inserted with a
     /// larger one (see the scenario's insertion gap) and set to this at departure.
     pub cav_min_gap: f64,
     /// Top speed of a CAV (its vType `maxSpeed`), m/s: with the lane's limit, the joiner's
@@ -132,7 +135,7 @@ pub struct WorldConfig {
 }
 
 impl WorldConfig {
-    /// The SPEC values for a scenario.
+    /// The docs/MDP.md values for a scenario.
     pub fn from_scenario(s: &ScenarioConfig) -> WorldConfig {
         let road = s.road_config(RoadConfig::DEFAULT.comm_radius);
         WorldConfig {
@@ -751,7 +754,7 @@ impl World {
         }
     }
 
-    /// Picks a joiner and a target platoon (SPEC section 2) and takes control of the
+    /// Picks a joiner and a target platoon (docs/MDP.md section 2) and takes control of the
     /// joiner; `None` when there is no candidate or a join is already under way.
     ///
     /// Costs one or two round trips without a simulation step: the positions of the
@@ -785,7 +788,7 @@ impl World {
         self.queue_controls();
         self.batch.set_speed_mode(&id, 0);
         // ACC off: hold the speed until the first action (the limiter takes it from here).
-        cc(&mut self.batch, &id, "ccfa", "1:0");
+        CcSetting::FixedAcceleration(Some(0.0)).queue(&mut self.batch, &id);
         self.joiner_order = Some(0.0);
         self.joiner_sent = Some(0.0);
         self.batch.subscribe_context(
@@ -1013,13 +1016,6 @@ impl World {
 
 use Landing::BehindTarget;
 
-fn cc(batch: &mut Batch, id: &str, key: &str, value: &str) {
-    let mut full = String::with_capacity(16 + key.len());
-    full.push_str("carFollowModel.");
-    full.push_str(key);
-    batch.set_vehicle_parameter(id, &full, value);
-}
-
 /// Registers a vehicle that entered the network and queues its controller (see the
 /// module docs on platoons).
 fn on_departure(
@@ -1081,10 +1077,14 @@ fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig, control: C
     match control {
         Control::Leader(s) => {
             if let Some(v) = id(s) {
-                cc(batch, v, "ccaf", "0");
-                cc(batch, v, "ccfa", "0:0");
-                cc(batch, v, "ccds", &cfg.platoon_speed.to_string());
-                cc(batch, v, "ccac", "1");
+                for setting in [
+                    CcSetting::AutoFeed(None),
+                    CcSetting::FixedAcceleration(None),
+                    CcSetting::DesiredSpeed(cfg.platoon_speed),
+                    CcSetting::Controller(ActiveController::Acc),
+                ] {
+                    setting.queue(batch, v);
+                }
             }
         }
         Control::Member {
@@ -1093,23 +1093,31 @@ fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig, control: C
             front,
         } => {
             if let (Some(v), Some(l), Some(f)) = (id(vehicle), id(leader), id(front)) {
-                cc(batch, v, "ccfa", "0:0");
-                cc(batch, v, "ccaf", &format!("1:{l}:{f}"));
-                cc(batch, v, "ccsp", &cfg.cacc_spacing.to_string());
-                cc(batch, v, "ccds", &cfg.member_desired_speed.to_string());
-                cc(batch, v, "ccac", "2");
+                for setting in [
+                    CcSetting::FixedAcceleration(None),
+                    CcSetting::AutoFeed(Some((l, f))),
+                    CcSetting::CaccSpacing(cfg.cacc_spacing),
+                    CcSetting::DesiredSpeed(cfg.member_desired_speed),
+                    CcSetting::Controller(ActiveController::Cacc),
+                ] {
+                    setting.queue(batch, v);
+                }
             }
         }
         Control::Cruise(s) => {
             if let Some(v) = id(s) {
-                cc(batch, v, "ccfa", "0:0");
-                cc(batch, v, "ccds", &cfg.mixed_cav_speed.to_string());
-                cc(batch, v, "ccac", "1");
+                for setting in [
+                    CcSetting::FixedAcceleration(None),
+                    CcSetting::DesiredSpeed(cfg.mixed_cav_speed),
+                    CcSetting::Controller(ActiveController::Acc),
+                ] {
+                    setting.queue(batch, v);
+                }
             }
         }
         Control::FixedAcceleration(s, a) => {
             if let Some(v) = id(s) {
-                cc(batch, v, "ccfa", &format!("1:{a}"));
+                CcSetting::FixedAcceleration(Some(a)).queue(batch, v);
             }
         }
         Control::NoLaneChanges(s) => {

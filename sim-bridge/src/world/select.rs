@@ -1,5 +1,5 @@
-//! Joiner and target selection (SPEC section 2) and the joiner's perception (SPEC section
-//! 3), computed from the [`Fleet`] alone.
+//! Joiner and target selection (docs/MDP.md section 2) and the joiner's perception (docs/MDP.md
+//! section 3), computed from the [`Fleet`] alone.
 //!
 //! Everything here is a linear scan over the live vehicles (a few hundred at most), which is
 //! cheaper than keeping sorted lane lists up to date every simulation step.
@@ -34,7 +34,7 @@ pub struct SelectionRules {
 }
 
 /// A platoon is available when it is complete (all members departed), no join or split is
-/// under way in it and it is not full. With one destination for everybody the SPEC's
+/// under way in it and it is not full. With one destination for everybody the paper's
 /// destination-order rule always holds, so it is not checked.
 pub fn available(platoon: &Platoon, rules: &SelectionRules) -> bool {
     !platoon.busy && platoon.still_departing == 0 && platoon.members.len() < rules.max_platoon_size

@@ -110,6 +110,23 @@ where
     F: Fn(usize) -> A + Sync,
     S: Fn(usize, &Step) + Sync,
 {
+    run_parallel_until(jobs, make_actor, on_step, &AtomicBool::new(false))
+}
+
+/// [`run_parallel`] that also stops every job after its current step once `cancel` is
+/// set (a signal handler's flag); the runs then hold what was done until then, short of
+/// their budgets.
+pub fn run_parallel_until<A, F, S>(
+    jobs: Vec<EnvJob>,
+    make_actor: F,
+    on_step: S,
+    cancel: &AtomicBool,
+) -> Result<Vec<EnvRun<A>>, EnvError>
+where
+    A: Actor,
+    F: Fn(usize) -> A + Sync,
+    S: Fn(usize, &Step) + Sync,
+{
     let stop = AtomicBool::new(false);
     let results: Vec<Result<EnvRun<A>, EnvError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = jobs
@@ -117,10 +134,12 @@ where
             .enumerate()
             .map(|(i, job)| {
                 let (make_actor, on_step, stop) = (&make_actor, &on_step, &stop);
+                let stopped =
+                    move || stop.load(Ordering::Relaxed) || cancel.load(Ordering::Relaxed);
                 std::thread::Builder::new()
                     .name(format!("env-{i}"))
                     .spawn_scoped(scope, move || {
-                        let run = run_one(job, make_actor(i), |s| on_step(i, s), stop);
+                        let run = run_one(job, make_actor(i), |s| on_step(i, s), stopped);
                         if run.is_err() {
                             stop.store(true, Ordering::Relaxed);
                         }
@@ -144,7 +163,7 @@ fn run_one<A: Actor>(
     job: EnvJob,
     mut actor: A,
     on_step: impl Fn(&Step),
-    stop: &AtomicBool,
+    stopped: impl Fn() -> bool,
 ) -> Result<EnvRun<A>, EnvError> {
     let started = Instant::now();
     let mut env = Env::new(job.config)?;
@@ -155,7 +174,7 @@ fn run_one<A: Actor>(
     };
     if !done(steps, events) {
         let mut observation = env.reset()?;
-        while !done(steps, events) && !stop.load(Ordering::Relaxed) {
+        while !done(steps, events) && !stopped() {
             let step = env.step(actor.act(&observation))?;
             steps += 1;
             events += u64::from(step.outcome.is_some());

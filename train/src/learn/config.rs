@@ -14,7 +14,7 @@
 //!   lane indices around 0.5) stored with the exported blob, so the car normalises the
 //!   same way.
 //! - The load curriculum (`curriculum`): each episode's load pair is drawn from the 16 of
-//!   the SPEC, with weights that move linearly from `start_weights` to `end_weights`
+//!   docs/MDP.md section 1, with weights that move linearly from `start_weights` to `end_weights`
 //!   (over the 4x4 grid, mixed-lane load major) as training progresses; `fixed_load`
 //!   pins one pair instead.
 
@@ -122,7 +122,7 @@ impl Default for LearnConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EnvSettings {
-    /// Decision steps per episode (SPEC: 1000).
+    /// Decision steps per episode (docs/MDP.md: 1000).
     pub episode_decision_steps: u32,
     /// The risk term `r_r` ("with TTC penalty").
     pub ttc_penalty: bool,
@@ -162,7 +162,7 @@ impl Default for EnvSettings {
 pub struct Curriculum {
     /// Train on this pair only, `"M,P"` (empty: the curriculum).
     pub fixed_load: String,
-    /// Weights of the 16 SPEC pairs at the start (mixed-lane load major).
+    /// Weights of the 16 grid pairs at the start (mixed-lane load major).
     pub start_weights: Vec<f64>,
     /// Weights at the end of training.
     pub end_weights: Vec<f64>,
@@ -171,7 +171,7 @@ pub struct Curriculum {
 impl Default for Curriculum {
     fn default() -> Self {
         // Light traffic first (the easier joins), all pairs equally at the end.
-        let start = LoadPair::spec_grid()
+        let start = LoadPair::grid()
             .iter()
             .map(|l| {
                 let heavy = f64::from(l.mixed_veh_per_h + l.platoon_veh_per_h) / 4000.0;

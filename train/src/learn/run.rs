@@ -144,7 +144,7 @@ pub fn training_envs(
 ) -> Result<VecEnv, LearnError> {
     let fixed = cfg.curriculum.fixed()?;
     let env_cfg = env_config(cfg, seed);
-    let grid = LoadPair::spec_grid();
+    let grid = LoadPair::grid();
     let budget = cfg.decision_steps.max(1);
     let curriculum = cfg.curriculum.clone();
     Ok(VecEnv::with_schedules(env_cfg, cfg.envs, move |i| {
