@@ -733,8 +733,8 @@ fn write_file(path: &Path, contents: &str) -> Result<(), ScenarioError> {
 }
 
 /// Networks built so far in this process, by netconvert binary and input files: the road
-/// is the same for every episode while the flows change, and netconvert costs about
-/// 0.2 s of CPU per run (a tenth of an episode's work at 600 decision steps/s).
+/// is the same for every episode while the flows change, and a netconvert run costs a
+/// good part of an episode's work.
 static NETWORKS: Mutex<Vec<(NetworkKey, String)>> = Mutex::new(Vec::new());
 /// Enough for every road a run uses; the oldest is forgotten first.
 const NETWORKS_KEPT: usize = 8;

@@ -841,11 +841,21 @@ impl Env {
         self.episode_steps += 1;
 
         self.step_verdict = None;
-        let (mut outcome, kind, applied, refused) = match self.run_decision(requested, &mut event) {
+        let Decided {
+            mut outcome,
+            kind,
+            applied,
+            refused,
+        } = match self.run_decision(requested, &mut event) {
             Ok(r) => r,
             Err(e) => {
                 tracing::warn!(error = %e, "simulation failed during an event");
-                (Some(Outcome::Fault), StepKind::Neutral, None, false)
+                Decided {
+                    outcome: Some(Outcome::Fault),
+                    kind: StepKind::Neutral,
+                    applied: None,
+                    refused: false,
+                }
             }
         };
         if refused {
@@ -933,19 +943,28 @@ impl Env {
     }
 
     /// The decision proper: shield, action, the interval's simulation steps, the outcome.
-    #[allow(clippy::type_complexity)]
     fn run_decision(
         &mut self,
         requested: Action,
         event: &mut Event,
-    ) -> Result<(Option<Outcome>, StepKind, Option<Action>, bool), WorldError> {
+    ) -> Result<Decided, WorldError> {
         let interval = self.cfg.decision_interval;
         let max_steps = u32::from(self.cfg.controller.max_decisions);
         let Some(world) = self.world.as_mut() else {
-            return Ok((Some(Outcome::Fault), StepKind::Neutral, None, false));
+            return Ok(Decided {
+                outcome: Some(Outcome::Fault),
+                kind: StepKind::Neutral,
+                applied: None,
+                refused: false,
+            });
         };
         let Some(before) = world.perception() else {
-            return Ok((Some(Outcome::Fault), StepKind::Neutral, None, false));
+            return Ok(Decided {
+                outcome: Some(Outcome::Fault),
+                kind: StepKind::Neutral,
+                applied: None,
+                refused: false,
+            });
         };
         let outcome = self.shield.filter(&before, requested);
         self.step_verdict = match outcome {
@@ -957,7 +976,12 @@ impl Env {
             ShieldOutcome::Substituted(a, _) => (a, true),
             ShieldOutcome::Vetoed(_) => {
                 world.finish_join(JoinEnd::Released);
-                return Ok((Some(Outcome::Abandoned), StepKind::Abandoned, None, true));
+                return Ok(Decided {
+                    outcome: Some(Outcome::Abandoned),
+                    kind: StepKind::Abandoned,
+                    applied: None,
+                    refused: true,
+                });
             }
         };
         match applied.acceleration() {
@@ -973,17 +997,22 @@ impl Env {
             let report = advance.report;
             if report.joiner_collided {
                 world.finish_join(JoinEnd::Released);
-                return Ok((
-                    Some(Outcome::Collision),
-                    StepKind::Collision,
-                    Some(applied),
+                return Ok(Decided {
+                    outcome: Some(Outcome::Collision),
+                    kind: StepKind::Collision,
+                    applied: Some(applied),
                     refused,
-                ));
+                });
             }
             if report.joiner_left {
                 world.finish_join(JoinEnd::Released);
                 let o = Outcome::Failure(FailureReason::JoinerLeft);
-                return Ok((Some(o), StepKind::Failure, Some(applied), refused));
+                return Ok(Decided {
+                    outcome: Some(o),
+                    kind: StepKind::Failure,
+                    applied: Some(applied),
+                    refused,
+                });
             }
             if landing.is_none() && report.joiner_on_platoon_lane {
                 if let (Some(l), Some(p)) = (world.landing(), world.perception()) {
@@ -996,7 +1025,12 @@ impl Env {
             if report.target_lost && landing.is_none() {
                 world.finish_join(JoinEnd::Released);
                 let o = Outcome::Failure(FailureReason::TargetLost);
-                return Ok((Some(o), StepKind::Failure, Some(applied), refused));
+                return Ok(Decided {
+                    outcome: Some(o),
+                    kind: StepKind::Failure,
+                    applied: Some(applied),
+                    refused,
+                });
             }
         }
 
@@ -1013,12 +1047,12 @@ impl Env {
                         },
                         None => StepKind::Neutral,
                     };
-                    (
-                        Some(Outcome::Success { join_distance: d }),
+                    Decided {
+                        outcome: Some(Outcome::Success { join_distance: d }),
                         kind,
-                        Some(applied),
+                        applied: Some(applied),
                         refused,
-                    )
+                    }
                 }
                 other => {
                     world.finish_join(JoinEnd::Released);
@@ -1027,12 +1061,12 @@ impl Env {
                     } else {
                         FailureReason::BehindOtherVehicle
                     };
-                    (
-                        Some(Outcome::Failure(reason)),
-                        StepKind::Failure,
-                        Some(applied),
+                    Decided {
+                        outcome: Some(Outcome::Failure(reason)),
+                        kind: StepKind::Failure,
+                        applied: Some(applied),
                         refused,
-                    )
+                    }
                 }
             });
         }
@@ -1040,15 +1074,20 @@ impl Env {
         if event.decision_steps >= max_steps {
             world.finish_join(JoinEnd::Released);
             let o = Outcome::Failure(FailureReason::Timeout);
-            return Ok((Some(o), StepKind::Failure, Some(applied), refused));
+            return Ok(Decided {
+                outcome: Some(o),
+                kind: StepKind::Failure,
+                applied: Some(applied),
+                refused,
+            });
         }
         let Some(after) = world.perception() else {
-            return Ok((
-                Some(Outcome::Fault),
-                StepKind::Neutral,
-                Some(applied),
+            return Ok(Decided {
+                outcome: Some(Outcome::Fault),
+                kind: StepKind::Neutral,
+                applied: Some(applied),
                 refused,
-            ));
+            });
         };
         let acceleration = match self.cfg.reward.jerk_source {
             JerkSource::Commanded => applied.acceleration().unwrap_or(0.0),
@@ -1063,8 +1102,25 @@ impl Env {
             duration_s: self.cfg.decision_interval_s(),
         };
         event.previous_acceleration = acceleration;
-        Ok((None, kind, Some(applied), refused))
+        Ok(Decided {
+            outcome: None,
+            kind,
+            applied: Some(applied),
+            refused,
+        })
     }
+}
+
+/// What one decision step came to.
+struct Decided {
+    /// How the event ended, if it did.
+    outcome: Option<Outcome>,
+    /// What the reward is computed from.
+    kind: StepKind,
+    /// The action carried out (after the shield), if any.
+    applied: Option<Action>,
+    /// The shield refused the requested action.
+    refused: bool,
 }
 
 enum EpisodeStart {

@@ -262,8 +262,13 @@ impl<P: Policy> Controller<P> {
             }
         }
 
-        let (state, accel, lane_change, reason) = self.step(now_ms);
-        let acceleration = limit_command(self.last_acceleration, accel, &self.tick_params());
+        let Command {
+            state,
+            acceleration: wanted,
+            lane_change,
+            reason,
+        } = self.step(now_ms);
+        let acceleration = limit_command(self.last_acceleration, wanted, &self.tick_params());
         // A NaN command (impossible with valid data, but never sent) becomes 0.
         let acceleration = if acceleration.is_finite() {
             acceleration
@@ -292,8 +297,9 @@ impl<P: Policy> Controller<P> {
         }
     }
 
-    /// The state machine: next state, wanted acceleration, lane change, reason.
-    fn step(&mut self, now: Millis) -> (JoinState, f32, Option<u8>, Reason) {
+    /// The state machine: next state, wanted acceleration (before the jerk and vType
+    /// limits of [`Controller::tick`]), lane change, reason.
+    fn step(&mut self, now: Millis) -> Command {
         let Some(ego) = self.ego_at(now) else {
             return self.join_fallback(now, None, Fault::EgoStale);
         };
@@ -321,9 +327,9 @@ impl<P: Policy> Controller<P> {
         result
     }
 
-    fn cruise(&self, now: Millis, ego: &VehicleState) -> (JoinState, f32, Option<u8>, Reason) {
+    fn cruise(&self, now: Millis, ego: &VehicleState) -> Command {
         match self.front_on_lane(now, ego) {
-            Freshness::Fresh((_, front)) => (
+            Freshness::Fresh((_, front)) => Command::keep_lane(
                 JoinState::Cruising,
                 acc(
                     ego,
@@ -331,32 +337,21 @@ impl<P: Policy> Controller<P> {
                     self.desired_speed(ego),
                     &self.config.longitudinal,
                 ),
-                None,
                 Reason::Cruise,
             ),
             Freshness::Stale(_) | Freshness::Unknown => {
                 let role = self.front_role(ego).role();
-                let (_, a, _, r) = self.fallback(now, Some(*ego), Fault::SensorStale(role));
-                (JoinState::Cruising, a, None, r)
+                let fallback = self.fallback(now, Some(*ego), Fault::SensorStale(role));
+                Command::keep_lane(JoinState::Cruising, fallback.acceleration, fallback.reason)
             }
         }
     }
 
-    fn joining(
-        &mut self,
-        now: Millis,
-        ego: &VehicleState,
-        join: &mut Join,
-    ) -> (JoinState, f32, Option<u8>, Reason) {
+    fn joining(&mut self, now: Millis, ego: &VehicleState, join: &mut Join) -> Command {
         if join.ticks_to_decision > 0 {
             join.ticks_to_decision -= 1;
             let accel = join.action.acceleration().unwrap_or(0.0);
-            return (
-                JoinState::Joining,
-                accel,
-                None,
-                Reason::Holding(join.action),
-            );
+            return Command::keep_lane(JoinState::Joining, accel, Reason::Holding(join.action));
         }
         // A decision tick: every input must be fresh.
         let perception = match self.perception(now, ego, join.platoon_id) {
@@ -394,27 +389,17 @@ impl<P: Policy> Controller<P> {
         };
         join.action = applied;
         match applied.acceleration() {
-            Some(accel) => (JoinState::Joining, accel, None, reason),
+            Some(accel) => Command::keep_lane(JoinState::Joining, accel, reason),
             None => {
                 join.lane_change_started_ms = now;
                 join.target_id = perception.target_id;
                 join.leader_id = perception.leader_id;
-                (
-                    JoinState::ChangingLane,
-                    0.0,
-                    Some(self.config.road.platoon_lane),
-                    reason,
-                )
+                self.change_lane(reason)
             }
         }
     }
 
-    fn changing_lane(
-        &mut self,
-        now: Millis,
-        ego: &VehicleState,
-        join: &Join,
-    ) -> (JoinState, f32, Option<u8>, Reason) {
+    fn changing_lane(&mut self, now: Millis, ego: &VehicleState, join: &Join) -> Command {
         if ego.lane == self.config.road.platoon_lane {
             return self.platooning(now, ego, join);
         }
@@ -434,30 +419,30 @@ impl<P: Policy> Controller<P> {
                 return self.abandon(now, Some(ego), AbandonCause::ShieldVeto(verdict));
             }
         }
-        (
-            JoinState::ChangingLane,
-            0.0,
-            Some(self.config.road.platoon_lane),
-            Reason::ChangingLane,
-        )
+        self.change_lane(Reason::ChangingLane)
     }
 
-    fn platooning(
-        &mut self,
-        now: Millis,
-        ego: &VehicleState,
-        join: &Join,
-    ) -> (JoinState, f32, Option<u8>, Reason) {
+    /// The lane change, at constant speed.
+    fn change_lane(&self, reason: Reason) -> Command {
+        Command {
+            state: JoinState::ChangingLane,
+            acceleration: 0.0,
+            lane_change: Some(self.config.road.platoon_lane),
+            reason,
+        }
+    }
+
+    fn platooning(&mut self, now: Millis, ego: &VehicleState, join: &Join) -> Command {
         let front = match self.v2v_by_id(now, join.target_id) {
             Freshness::Fresh(v) => v,
             Freshness::Stale(_) | Freshness::Unknown => {
-                let (_, a, _, r) = self.fallback(now, Some(*ego), Fault::V2vStale(Role::Target));
+                let fallback = self.fallback(now, Some(*ego), Fault::V2vStale(Role::Target));
                 let state = if self.state == JoinState::Platooning {
                     JoinState::Platooning
                 } else {
                     JoinState::GapClosing
                 };
-                return (state, a, None, r);
+                return Command::keep_lane(state, fallback.acceleration, fallback.reason);
             }
         };
         // A one-vehicle target platoon is its own leader.
@@ -471,9 +456,9 @@ impl<P: Policy> Controller<P> {
         let settled = libm::fabsf(gap_error) <= self.config.gap_tolerance
             && libm::fabsf(ego.speed - front.speed) <= self.config.speed_tolerance;
         if self.state == JoinState::Platooning || settled {
-            (JoinState::Platooning, accel, None, Reason::Platooning)
+            Command::keep_lane(JoinState::Platooning, accel, Reason::Platooning)
         } else {
-            (JoinState::GapClosing, accel, None, Reason::GapClosing)
+            Command::keep_lane(JoinState::GapClosing, accel, Reason::GapClosing)
         }
     }
 
@@ -483,25 +468,15 @@ impl<P: Policy> Controller<P> {
     }
 
     /// Ends the join; this tick is ACC, the next one Cruising.
-    fn abandon(
-        &mut self,
-        now: Millis,
-        ego: Option<&VehicleState>,
-        cause: AbandonCause,
-    ) -> (JoinState, f32, Option<u8>, Reason) {
+    fn abandon(&mut self, now: Millis, ego: Option<&VehicleState>, cause: AbandonCause) -> Command {
         self.join = None;
         let accel = self.fallback_acceleration(now, ego);
-        (JoinState::Abandoned, accel, None, Reason::Abandoned(cause))
+        Command::keep_lane(JoinState::Abandoned, accel, Reason::Abandoned(cause))
     }
 
     /// A fallback; during Joining or ChangingLane it abandons the join after more than
     /// `max_fallback_ticks` in a row.
-    fn join_fallback(
-        &mut self,
-        now: Millis,
-        ego: Option<&VehicleState>,
-        fault: Fault,
-    ) -> (JoinState, f32, Option<u8>, Reason) {
+    fn join_fallback(&mut self, now: Millis, ego: Option<&VehicleState>, fault: Fault) -> Command {
         let joining = matches!(self.state, JoinState::Joining | JoinState::ChangingLane);
         if joining && self.join.is_some() && self.fallback_ticks >= self.config.max_fallback_ticks {
             return self.abandon(now, ego, AbandonCause::PersistentFault(fault));
@@ -511,18 +486,13 @@ impl<P: Policy> Controller<P> {
 
     /// The safe fallback: no lane change, ACC (see the module docs). The state is kept,
     /// except that a lane change not yet under way is not started.
-    fn fallback(
-        &self,
-        now: Millis,
-        ego: Option<VehicleState>,
-        fault: Fault,
-    ) -> (JoinState, f32, Option<u8>, Reason) {
+    fn fallback(&self, now: Millis, ego: Option<VehicleState>, fault: Fault) -> Command {
         let state = match self.state {
             JoinState::Abandoned => JoinState::Cruising,
             s => s,
         };
         let accel = self.fallback_acceleration(now, ego.as_ref());
-        (state, accel, None, Reason::Fallback(fault))
+        Command::keep_lane(state, accel, Reason::Fallback(fault))
     }
 
     fn fallback_acceleration(&self, now: Millis, ego: Option<&VehicleState>) -> f32 {

@@ -193,3 +193,15 @@ pub struct Command {
     /// Why.
     pub reason: Reason,
 }
+
+impl Command {
+    /// A command without a lane change.
+    pub(crate) const fn keep_lane(state: JoinState, acceleration: f32, reason: Reason) -> Self {
+        Command {
+            acceleration,
+            lane_change: None,
+            state,
+            reason,
+        }
+    }
+}

@@ -6,8 +6,9 @@
 //! message as the step, and the reply brings the departed and arrived ids and the collision
 //! list (a simulation subscription) and, during a join, the joiner's surroundings.
 //!
-//! Coarse steps ([`World::advance`]): on this VM a TraCI round trip costs about as much as
-//! SUMO computing a step, so when nothing in between needs us the world asks SUMO for up
+//! Coarse steps ([`World::advance`]): a TraCI round trip can cost as much as SUMO
+//! computing a step (README, Performance), so when nothing in between needs us the world
+//! asks SUMO for up
 //! to [`WorldConfig::max_coarse_steps`] steps in one `simulationStep(target time)`
 //! command. SUMO accumulates the departed and arrived ids over those steps (checked on
 //! 1.28.0) but reports collisions and subscriptions of the last step only, so a window is
@@ -26,8 +27,8 @@
 //! late with the default 5 steps). `max_coarse_steps = 1` restores exact single stepping.
 //!
 //! What the world sees, and why: SUMO's cost of variable subscriptions grows with every
-//! subscribed vehicle and variable, and subscribing all ~190 vehicles at (2000, 2000)
-//! made SUMO about 2.5 times slower. So no vehicle is subscribed on its own:
+//! subscribed vehicle and variable (subscribing all of them made SUMO several times
+//! slower, see docs/DESIGN.md). So no vehicle is subscribed on its own:
 //! - during a join, a context subscription around the joiner
 //!   ([`WorldConfig::context_range`], more than the communication radius) delivers speed,
 //!   lane position, lane index and acceleration of every vehicle near it, every step;
