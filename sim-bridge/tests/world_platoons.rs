@@ -46,7 +46,7 @@ fn platoons_form_and_hold_their_gaps() {
     let _g = one_sumo();
     for (mixed, platoon) in [(500, 500), (2000, 2000), (500, 2000), (2000, 1000)] {
         let mut w = world(mixed, platoon, 3);
-        w.run(WARMUP).unwrap();
+        w.run_steps(WARMUP).unwrap();
         w.refresh_all().unwrap();
         let fleet = w.fleet();
         let multi = fleet
@@ -58,7 +58,7 @@ fn platoons_form_and_hold_their_gaps() {
             multi >= 2,
             "({mixed},{platoon}): {multi} platoons with 2+ members"
         );
-        for (_, v) in fleet.live() {
+        for (_, v) in fleet.in_snapshot() {
             if v.state.lane == 1 {
                 assert!(
                     v.platoon.is_some(),
@@ -98,7 +98,7 @@ fn platoons_form_and_hold_their_gaps() {
 fn cc_keys_took_effect() {
     let _g = one_sumo();
     let mut w = world(1000, 1000, 5);
-    w.run(600).unwrap();
+    w.run_steps(600).unwrap();
     let p = w
         .fleet()
         .platoons()
@@ -164,7 +164,7 @@ fn sumo_runs_with_the_scenarios_simulation_options() {
 fn join_starts_in_window_and_fixed_acceleration_acts() {
     let _g = one_sumo();
     let mut w = world(1500, 1500, 11);
-    w.run(WARMUP).unwrap();
+    w.run_steps(WARMUP).unwrap();
     let mut join = None;
     for _ in 0..600 {
         join = w.start_join().unwrap();
@@ -204,7 +204,7 @@ fn join_starts_in_window_and_fixed_acceleration_acts() {
 fn context_states_match_polled_states() {
     let _g = one_sumo();
     let mut w = world(2000, 2000, 13);
-    w.run(WARMUP).unwrap();
+    w.run_steps(WARMUP).unwrap();
     let mut join = None;
     for _ in 0..600 {
         join = w.start_join().unwrap();
@@ -219,7 +219,7 @@ fn context_states_match_polled_states() {
         w.step().unwrap();
     }
     let seen: Vec<(u32, controller::VehicleState)> =
-        w.fleet().live().map(|(s, v)| (s, v.state)).collect();
+        w.fleet().in_snapshot().map(|(s, v)| (s, v.state)).collect();
     assert!(seen.len() >= 5, "{} vehicles around the joiner", seen.len());
     assert!(seen.iter().any(|(s, _)| *s == join.joiner));
     w.refresh_all().unwrap();
@@ -237,7 +237,7 @@ fn snapshot_holds_every_vehicle_near_the_joiner_including_new_ones() {
     let _g = one_sumo();
     // Joiners right at the entry, where vehicles appear: without the cruise delay.
     let mut w = world_with(2000, 2000, 17, |wc| wc.selection.min_cruise_steps = 0);
-    w.run(WARMUP).unwrap();
+    w.run_steps(WARMUP).unwrap();
     let mut checked_steps = 0;
     let mut newcomers_seen = 0;
     for _ in 0..3000 {
@@ -258,12 +258,12 @@ fn snapshot_holds_every_vehicle_near_the_joiner_including_new_ones() {
             if report.joiner_collided || report.joiner_left {
                 break;
             }
-            let seen: Vec<u32> = w.fleet().live().map(|(s, _)| s).collect();
+            let seen: Vec<u32> = w.fleet().in_snapshot().map(|(s, _)| s).collect();
             let steps = w.steps();
             w.refresh_all().unwrap();
             let fleet = w.fleet();
             let x = fleet.state(join.joiner).unwrap().position;
-            for (slot, v) in fleet.live() {
+            for (slot, v) in fleet.in_snapshot() {
                 if (v.state.position - x).abs() <= 250.0 {
                     assert!(
                         seen.contains(&slot),
@@ -292,7 +292,7 @@ fn a_collision_inside_a_coarse_window_is_reported() {
     let mut outcomes = Vec::new();
     for max_coarse_steps in [5, 1] {
         let mut w = world_with(2000, 1000, 5, |wc| wc.max_coarse_steps = max_coarse_steps);
-        w.run(WARMUP).unwrap();
+        w.run_steps(WARMUP).unwrap();
         let mut joined = false;
         for _ in 0..120 {
             if w.start_join().unwrap().is_some() {
@@ -388,7 +388,7 @@ fn the_joiners_speed_stays_under_its_lanes_limit() {
     let _g = one_sumo();
     for coarse in [1, 5] {
         let mut w = world_with(1500, 1500, 11, |c| c.max_coarse_steps = coarse);
-        w.run(WARMUP).unwrap();
+        w.run_steps(WARMUP).unwrap();
         start_a_join(&mut w);
         w.accelerate_joiner(2.0);
         let mut top = 0.0_f32;
@@ -441,7 +441,7 @@ fn the_joiners_speed_stays_under_its_lanes_limit() {
 fn refused_commands_and_sumo_errors_are_counted() {
     let _g = one_sumo();
     let mut w = world(1000, 1000, 5);
-    w.run(300).unwrap();
+    w.run_steps(300).unwrap();
     assert_eq!(w.refused_commands(), 0);
     assert_eq!(w.sumo_error_lines(), Some(0));
     let mut batch = sim_bridge::traci::Batch::new();
@@ -461,10 +461,10 @@ fn refused_commands_and_sumo_errors_are_counted() {
 fn mixed_lane_cavs_enter_with_a_safe_gap_and_drive_with_min_gap_zero() {
     let _g = one_sumo();
     let mut w = world(2000, 1000, 8);
-    w.run(600).unwrap();
+    w.run_steps(600).unwrap();
     let cavs: Vec<String> = w
         .fleet()
-        .all_live()
+        .alive()
         .filter(|(_, v)| v.id.starts_with("cav."))
         .map(|(_, v)| v.id.clone())
         .collect();
@@ -495,7 +495,7 @@ fn mixed_lane_cavs_enter_with_a_safe_gap_and_drive_with_min_gap_zero() {
 fn a_long_coarse_run_is_clean() {
     let _g = one_sumo();
     let mut w = world(2000, 2000, 21);
-    w.run(WARMUP).unwrap();
+    w.run_steps(WARMUP).unwrap();
     let mut ran = 0;
     while ran < 6000 {
         if w.join().is_none() {

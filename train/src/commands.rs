@@ -14,7 +14,7 @@ use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use train::bench::{self, Breakdown, Comparison};
 use train::env::{
-    run_parallel, run_parallel_until, Actor, Budget, EnvConfig, EnvError, EnvJob, EnvRun,
+    run_parallel, run_parallel_until, Agent, Budget, EnvConfig, EnvError, EnvJob, EnvRun,
     EventCounts, Step,
 };
 use train::output::OutputDir;
@@ -80,33 +80,35 @@ pub enum RunError {
 }
 
 /// The policy driving the joiner.
-enum Driver {
+enum JoinerPolicy {
     Scripted(controller::baseline::Baseline),
     Random(Box<ChaCha8Rng>),
     Model(Box<controller::Mlp>),
 }
 
-impl Driver {
+impl JoinerPolicy {
     fn for_eval(policy: &EvalPolicy, model: Option<&controller::Mlp>, seed: u64) -> Self {
         match (policy, model) {
-            (EvalPolicy::Model(_), Some(mlp)) => Driver::Model(Box::new(mlp.clone())),
-            (EvalPolicy::Random, _) => Driver::new(PolicyKind::Random, seed),
-            _ => Driver::new(PolicyKind::Scripted, seed),
+            (EvalPolicy::Model(_), Some(mlp)) => JoinerPolicy::Model(Box::new(mlp.clone())),
+            (EvalPolicy::Random, _) => JoinerPolicy::new(PolicyKind::Random, seed),
+            _ => JoinerPolicy::new(PolicyKind::Scripted, seed),
         }
     }
 
     fn new(kind: PolicyKind, seed: u64) -> Self {
         match kind {
-            PolicyKind::Scripted => Driver::Scripted(controller::baseline::Baseline::default()),
-            PolicyKind::Random => Driver::Random(Box::new(ChaCha8Rng::seed_from_u64(seed))),
+            PolicyKind::Scripted => {
+                JoinerPolicy::Scripted(controller::baseline::Baseline::default())
+            }
+            PolicyKind::Random => JoinerPolicy::Random(Box::new(ChaCha8Rng::seed_from_u64(seed))),
         }
     }
 
     fn choose(&mut self, observation: &Observation) -> Action {
         match self {
-            Driver::Scripted(baseline) => baseline.decide(observation).action,
-            Driver::Model(mlp) => mlp.decide(observation).action,
-            Driver::Random(rng) => {
+            JoinerPolicy::Scripted(baseline) => baseline.decide(observation).action,
+            JoinerPolicy::Model(mlp) => mlp.decide(observation).action,
+            JoinerPolicy::Random(rng) => {
                 let index = rng.gen_range(0..Action::ALL.len());
                 Action::ALL.get(index).copied().unwrap_or(Action::Hold)
             }
@@ -114,22 +116,22 @@ impl Driver {
     }
 }
 
-impl Actor for Driver {
+impl Agent for JoinerPolicy {
     fn act(&mut self, observation: &Observation) -> Action {
         self.choose(observation)
     }
 }
 
-/// A driver that also writes down every event of its environment (for `train eval`).
+/// A joiner policy that also writes down every event of its environment (for `train eval`).
 struct Recorder {
-    driver: Driver,
+    policy: JoinerPolicy,
     load: LoadPair,
     records: Vec<EventRecord>,
 }
 
-impl Actor for Recorder {
+impl Agent for Recorder {
     fn act(&mut self, observation: &Observation) -> Action {
-        self.driver.choose(observation)
+        self.policy.choose(observation)
     }
 
     fn observe(&mut self, step: &Step) {
@@ -355,13 +357,17 @@ pub fn eval(
             max_coarse_steps: args.coarse_steps,
             ..EnvConfig::default()
         };
-        // Environment i runs seed + i with its own driver seeded alike: with one environment
+        // Environment i runs seed + i with its own policy seeded alike: with one environment
         // the run is exactly the sequential one.
         let jobs = EnvJob::split(&config, usize::from(args.envs), Budget::Events(args.events));
         let runs = run_parallel_until(
             jobs,
             |i| Recorder {
-                driver: Driver::for_eval(&args.policy, model.as_ref(), seed.wrapping_add(i as u64)),
+                policy: JoinerPolicy::for_eval(
+                    &args.policy,
+                    model.as_ref(),
+                    seed.wrapping_add(i as u64),
+                ),
                 load,
                 records: Vec::new(),
             },
@@ -386,7 +392,7 @@ pub fn eval(
         let mut counts = EventCounts::default();
         for run in runs {
             counts.add(&run.counts);
-            records.extend(run.actor.records);
+            records.extend(run.agent.records);
         }
         check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)
             .map_err(|e| unfinished(e, index))?;
@@ -630,11 +636,11 @@ fn run_bench(
     jobs: Vec<EnvJob>,
     policy: PolicyKind,
     bar: &ProgressBar,
-) -> Result<Vec<EnvRun<Driver>>, RunError> {
+) -> Result<Vec<EnvRun<JoinerPolicy>>, RunError> {
     let seeds: Vec<u64> = jobs.iter().map(|j| j.config.seed).collect();
     let runs = run_parallel(
         jobs,
-        |i| Driver::new(policy, seeds.get(i).copied().unwrap_or_default()),
+        |i| JoinerPolicy::new(policy, seeds.get(i).copied().unwrap_or_default()),
         |_, _| bar.inc(1),
     )?;
     Ok(runs)
@@ -679,12 +685,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn random_driver_is_seeded_and_covers_all_actions() {
+    fn random_policy_is_seeded_and_covers_all_actions() {
         let observation = Observation::default();
         let run = |seed| {
-            let mut driver = Driver::new(PolicyKind::Random, seed);
+            let mut policy = JoinerPolicy::new(PolicyKind::Random, seed);
             (0..600)
-                .map(|_| driver.act(&observation))
+                .map(|_| policy.act(&observation))
                 .collect::<Vec<_>>()
         };
         let actions = run(3);

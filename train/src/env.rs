@@ -8,7 +8,7 @@
 //! event starts, so [`Step::observation`] is always one the agent can act on.
 //!
 //! Several environments: [`run_parallel`] runs K of them fully independently (one thread,
-//! one SUMO and one [`Actor`] each; the way to go for per-environment policies), and
+//! one SUMO and one [`Agent`] each; the way to go for per-environment policies), and
 //! [`VecEnv`] steps K in lockstep for batched acting.
 //!
 //! Choices where the paper is silent:
@@ -69,7 +69,7 @@ use crate::reward::{reward, JerkSource, RewardConfig, RewardTerms, StepKind};
 mod affinity;
 mod pool;
 mod vec;
-pub use pool::{run_parallel, run_parallel_until, Actor, Budget, EnvJob, EnvRun};
+pub use pool::{run_parallel, run_parallel_until, Agent, Budget, EnvJob, EnvRun};
 pub use vec::{VecEnv, VecStep};
 
 /// Chooses the load pair of each episode (the curriculum hook).
@@ -500,10 +500,7 @@ fn prepare_world(
     }
     let scenario = Scenario::generate(&scenario_cfg)?;
     let mut world = World::start(scenario, world_cfg, seed.wrapping_add(1))?;
-    let mut left = cfg.warmup_steps;
-    while left > 0 && !cancel.load(Ordering::Relaxed) {
-        left = left.saturating_sub(world.advance(left)?.steps);
-    }
+    world.run_steps_while(cfg.warmup_steps, || !cancel.load(Ordering::Relaxed))?;
     Ok(world)
 }
 

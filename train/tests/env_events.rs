@@ -227,7 +227,7 @@ fn platoon_lane_is_consistent(e: &mut Env) {
     let fleet = w.fleet();
     let joiner = w.join().map(|j| j.joiner);
     let mut lane1: Vec<(f32, u32)> = fleet
-        .live()
+        .in_snapshot()
         .filter(|(s, v)| v.state.lane == 1 && Some(*s) != joiner)
         .map(|(s, v)| (v.state.position, s))
         .collect();

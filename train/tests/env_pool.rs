@@ -5,7 +5,7 @@ use std::sync::Mutex;
 
 use controller::{Action, Observation};
 use sim_bridge::scenario::LoadPair;
-use train::env::{run_parallel, Actor, Budget, Env, EnvConfig, EnvJob, Step};
+use train::env::{run_parallel, Agent, Budget, Env, EnvConfig, EnvJob, Step};
 
 static SUMO: Mutex<()> = Mutex::new(());
 
@@ -34,7 +34,7 @@ struct Player {
     seen: Vec<Observation>,
 }
 
-impl Actor for Player {
+impl Agent for Player {
     fn act(&mut self, observation: &Observation) -> Action {
         self.seen.push(*observation);
         let a = PLAN[self.next % PLAN.len()];
@@ -79,9 +79,9 @@ fn parallel_envs_match_lone_envs_and_prefetch_changes_nothing() {
     assert_eq!(runs[1].counts.decision_steps, 35);
     assert_eq!(runs[0].counts.episodes, 2);
     assert!(runs[0].timing.background > std::time::Duration::ZERO);
-    assert_eq!(runs[0].actor.seen, lone(cfg(20, false), 36));
-    assert_eq!(runs[1].actor.seen, lone(cfg(21, true), 35));
-    assert_ne!(runs[0].actor.seen[..35], runs[1].actor.seen[..]);
+    assert_eq!(runs[0].agent.seen, lone(cfg(20, false), 36));
+    assert_eq!(runs[1].agent.seen, lone(cfg(21, true), 35));
+    assert_ne!(runs[0].agent.seen[..35], runs[1].agent.seen[..]);
 }
 
 #[test]

@@ -129,12 +129,12 @@ pub struct Fleet {
 
 impl Fleet {
     /// An empty fleet.
-    pub fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self::default()
     }
 
     /// Registers a departed vehicle and returns its slot (the existing one if known).
-    pub fn insert(&mut self, id: &str, kind: VehicleKind, length: f32, step: u64) -> Slot {
+    pub(crate) fn insert(&mut self, id: &str, kind: VehicleKind, length: f32, step: u64) -> Slot {
         if let Some(&slot) = self.by_id.get(id) {
             return slot;
         }
@@ -178,7 +178,7 @@ impl Fleet {
     }
 
     /// Mutable access to a vehicle by slot.
-    pub fn vehicle_mut(&mut self, slot: Slot) -> Option<&mut Vehicle> {
+    pub(crate) fn vehicle_mut(&mut self, slot: Slot) -> Option<&mut Vehicle> {
         self.vehicles.get_mut(slot as usize)
     }
 
@@ -195,12 +195,12 @@ impl Fleet {
     }
 
     /// Makes the states stamped `stamp` the current ones.
-    pub fn set_snapshot(&mut self, stamp: u64) {
+    pub(crate) fn set_snapshot(&mut self, stamp: u64) {
         self.snapshot = stamp;
     }
 
     /// All live vehicles, whether or not their state is current, in slot order.
-    pub fn all_live(&self) -> impl Iterator<Item = (Slot, &Vehicle)> {
+    pub fn alive(&self) -> impl Iterator<Item = (Slot, &Vehicle)> {
         self.vehicles
             .iter()
             .enumerate()
@@ -209,7 +209,7 @@ impl Fleet {
     }
 
     /// Live vehicles in the current snapshot, with their slots, in slot order.
-    pub fn live(&self) -> impl Iterator<Item = (Slot, &Vehicle)> {
+    pub fn in_snapshot(&self) -> impl Iterator<Item = (Slot, &Vehicle)> {
         let snapshot = self.snapshot;
         self.vehicles
             .iter()
@@ -244,14 +244,14 @@ impl Fleet {
     }
 
     /// Marks a platoon as busy (a join under way) or free again.
-    pub fn set_busy(&mut self, id: PlatoonId, busy: bool) {
+    pub(crate) fn set_busy(&mut self, id: PlatoonId, busy: bool) {
         if let Some(p) = self.platoon_mut(id) {
             p.busy = busy;
         }
     }
 
     /// Starts a new platoon led by `leader`.
-    pub fn new_platoon(
+    pub(crate) fn new_platoon(
         &mut self,
         leader: Slot,
         origin: Option<u32>,
@@ -284,7 +284,7 @@ impl Fleet {
 
     /// Appends `vehicle` as the new tail of `platoon` (CACC behind the old tail).
     /// Returns false (and changes nothing) when the platoon does not exist.
-    pub fn append(
+    pub(crate) fn append(
         &mut self,
         platoon: PlatoonId,
         vehicle: Slot,
@@ -309,7 +309,7 @@ impl Fleet {
     }
 
     /// Records that one more scenario member of `platoon` has departed.
-    pub fn member_departed(&mut self, platoon: PlatoonId) {
+    pub(crate) fn member_departed(&mut self, platoon: PlatoonId) {
         if let Some(p) = self.platoon_mut(platoon) {
             p.still_departing = p.still_departing.saturating_sub(1);
         }
@@ -318,7 +318,7 @@ impl Fleet {
     /// Takes `vehicle` out of its platoon, repairing the platoon: a new leader when the
     /// leader left, a new front for the member behind a member that left; the platoon
     /// disappears with its last member.
-    pub fn leave_platoon(&mut self, vehicle: Slot, controls: &mut Vec<Control>) {
+    pub(crate) fn leave_platoon(&mut self, vehicle: Slot, controls: &mut Vec<Control>) {
         let Some(pid) = self.vehicle(vehicle).and_then(|v| v.platoon) else {
             return;
         };
@@ -356,7 +356,7 @@ impl Fleet {
     /// Splits `platoon` so that its members from index `at` on form a new platoon (led by
     /// the member at `at`). Returns the new platoon's id, `None` when `at` is 0 or past the
     /// tail.
-    pub fn split(
+    pub(crate) fn split(
         &mut self,
         platoon: PlatoonId,
         at: usize,
@@ -388,7 +388,7 @@ impl Fleet {
     /// Forgets a vehicle that left the network (arrival or collision removal): it leaves
     /// its platoon (see [`Fleet::leave_platoon`]) and its slot is released, reusable after
     /// the next [`Fleet::recycle_released`] (see the module docs on slot identity).
-    pub fn remove(&mut self, id: &str, controls: &mut Vec<Control>) -> Option<Slot> {
+    pub(crate) fn remove(&mut self, id: &str, controls: &mut Vec<Control>) -> Option<Slot> {
         let slot = self.by_id.remove(id)?;
         self.leave_platoon(slot, controls);
         if let Some(v) = self.vehicle_mut(slot) {
@@ -400,7 +400,7 @@ impl Fleet {
 
     /// Makes the slots released since the last call reusable. Call it only when no queued
     /// control can name them any more (right after the control queue was sent).
-    pub fn recycle_released(&mut self) {
+    pub(crate) fn recycle_released(&mut self) {
         self.free.append(&mut self.released);
     }
 }

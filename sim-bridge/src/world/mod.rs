@@ -70,7 +70,8 @@ mod fleet;
 mod select;
 
 pub use fleet::{Control, Fleet, Platoon, PlatoonId, Slot, Vehicle, VehicleKind};
-pub use select::{available, choose_join, nearest_on_lane, perceive, SelectionRules};
+pub use select::SelectionRules;
+use select::{available, choose_join, nearest_on_lane, perceive};
 
 use std::collections::HashMap;
 
@@ -695,13 +696,24 @@ impl World {
         Ok(traci_time)
     }
 
-    /// Runs `n` steps, ignoring what they report (warm-up), coarse where possible.
-    pub fn run(&mut self, n: u32) -> Result<(), WorldError> {
+    /// Runs `n` simulation steps, coarse where possible, ignoring what they report (a
+    /// warm-up, say).
+    pub fn run_steps(&mut self, n: u32) -> Result<(), WorldError> {
+        self.run_steps_while(n, || true).map(|_| ())
+    }
+
+    /// [`World::run_steps`] that stops early once `go_on` says no (checked before each
+    /// round trip); returns the steps run.
+    pub fn run_steps_while(
+        &mut self,
+        n: u32,
+        mut go_on: impl FnMut() -> bool,
+    ) -> Result<u32, WorldError> {
         let mut left = n;
-        while left > 0 {
-            left -= self.advance(left)?.steps;
+        while left > 0 && go_on() {
+            left = left.saturating_sub(self.advance(left)?.steps);
         }
-        Ok(())
+        Ok(n - left)
     }
 
     fn queue_controls(&mut self) {
@@ -828,7 +840,7 @@ impl World {
         self.scratch_polled.clear();
         // Commands already queued (e.g. releasing the last joiner) travel along.
         self.queue_controls();
-        for (slot, v) in self.fleet.all_live() {
+        for (slot, v) in self.fleet.alive() {
             if v.kind == VehicleKind::Cav && v.platoon.is_none() {
                 let answer = self.batch.get_vehicle(var::LANE_POSITION, &v.id);
                 self.scratch_polled.push((answer, slot, rules.mixed_lane));
@@ -872,7 +884,7 @@ impl World {
     pub fn refresh_all(&mut self) -> Result<(), WorldError> {
         self.queue_controls();
         self.scratch_polled.clear();
-        for (slot, v) in self.fleet.all_live() {
+        for (slot, v) in self.fleet.alive() {
             let first = self.batch.get_vehicle(var::SPEED, &v.id);
             for &var_id in &CONTEXT_VARS[1..] {
                 self.batch.get_vehicle(var_id.0, &v.id);

@@ -36,7 +36,7 @@ pub struct SelectionRules {
 /// A platoon is available when it is complete (all members departed), no join or split is
 /// under way in it and it is not full. With one destination for everybody the paper's
 /// destination-order rule always holds, so it is not checked.
-pub fn available(platoon: &Platoon, rules: &SelectionRules) -> bool {
+pub(crate) fn available(platoon: &Platoon, rules: &SelectionRules) -> bool {
     !platoon.busy && platoon.still_departing == 0 && platoon.members.len() < rules.max_platoon_size
 }
 
@@ -53,7 +53,7 @@ fn tail_in_window(fleet: &Fleet, platoon: &Platoon, x: f32, rules: &SelectionRul
 /// least one available platoon whose tail is in the window), then one of its available
 /// platoons uniformly. `scratch` buffers are reused to keep the step loop allocation-free.
 /// Returns the joiner, the platoon and its tail (the target).
-pub fn choose_join(
+pub(crate) fn choose_join(
     fleet: &Fleet,
     rules: &SelectionRules,
     rng: &mut impl Rng,
@@ -62,7 +62,7 @@ pub fn choose_join(
 ) -> Option<(Slot, PlatoonId, Slot)> {
     candidates.clear();
     let open = |p: &&Platoon| available(p, rules);
-    for (slot, v) in fleet.live() {
+    for (slot, v) in fleet.in_snapshot() {
         if v.kind != VehicleKind::Cav || v.platoon.is_some() || v.state.lane != rules.mixed_lane {
             continue;
         }
@@ -105,7 +105,7 @@ pub fn choose_join(
 
 /// The nearest live vehicle on `lane` strictly ahead of (`ahead`) or at/behind position `x`,
 /// other than those in `except`.
-pub fn nearest_on_lane(
+pub(crate) fn nearest_on_lane(
     fleet: &Fleet,
     lane: u8,
     x: f32,
@@ -113,7 +113,7 @@ pub fn nearest_on_lane(
     except: &[Slot],
 ) -> Option<(Slot, VehicleState)> {
     let mut best: Option<(Slot, VehicleState)> = None;
-    for (slot, v) in fleet.live() {
+    for (slot, v) in fleet.in_snapshot() {
         if except.contains(&slot) || v.state.lane != lane {
             continue;
         }
@@ -140,7 +140,7 @@ pub fn nearest_on_lane(
 /// its position, the target, the target platoon's leader (`lt`) and the leader of the
 /// platoon behind the target (`lf`: the platoon of the first platoon-lane vehicle behind
 /// the target). Range limits are applied later by `controller::observe`.
-pub fn perceive(
+pub(crate) fn perceive(
     fleet: &Fleet,
     rules: &SelectionRules,
     joiner: Slot,

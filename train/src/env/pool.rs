@@ -1,11 +1,11 @@
 //! K environments run fully independently: one thread each, owning its [`Env`] (one SUMO)
-//! and its own [`Actor`], results merged at the end.
+//! and its own [`Agent`], results merged at the end.
 //!
 //! Unlike the lockstep [`super::VecEnv`], no environment ever waits for another (a 1200-step
 //! warm-up after one env's reset stalls nobody), so K environments on K free cores run
-//! about K times as fast as one. This suits every actor that decides per environment: the
-//! random and scripted policies, or a training actor running `controller::Mlp` on a weight
-//! snapshot. Each environment's run is deterministic (its seed, its actor), whatever the
+//! about K times as fast as one. This suits every agent that decides per environment: the
+//! random and scripted policies, or a training agent running `controller::Mlp` on a weight
+//! snapshot. Each environment's run is deterministic (its seed, its agent), whatever the
 //! thread timing; only the order in which `on_step` is called across threads varies.
 //!
 //! Choices: environment `i` of [`EnvJob::split`] gets seed `config.seed + i` (as in
@@ -20,14 +20,14 @@ use controller::{Action, Observation};
 use super::{Env, EnvConfig, EnvError, EventCounts, Step, Timing};
 
 /// Decides the actions of one environment.
-pub trait Actor: Send {
+pub trait Agent: Send {
     /// The action for `observation`.
     fn act(&mut self, observation: &Observation) -> Action;
     /// Sees every step result of its environment (records, learning); nothing by default.
     fn observe(&mut self, _step: &Step) {}
 }
 
-impl<F: FnMut(&Observation) -> Action + Send> Actor for F {
+impl<F: FnMut(&Observation) -> Action + Send> Agent for F {
     fn act(&mut self, observation: &Observation) -> Action {
         self(observation)
     }
@@ -87,8 +87,8 @@ impl EnvJob {
 /// What one environment's run gave.
 #[derive(Debug)]
 pub struct EnvRun<A> {
-    /// The actor, with whatever it recorded.
-    pub actor: A,
+    /// The agent, with whatever it recorded.
+    pub agent: A,
     /// The environment's counters at the end.
     pub counts: EventCounts,
     /// Where its time went.
@@ -97,20 +97,20 @@ pub struct EnvRun<A> {
     pub wall: Duration,
 }
 
-/// Runs every job on its own thread until its budget is spent; `make_actor(i)` builds the
-/// actor of job `i` on that thread, and `on_step(i, step)` sees every step (progress bars).
+/// Runs every job on its own thread until its budget is spent; `make_agent(i)` builds the
+/// agent of job `i` on that thread, and `on_step(i, step)` sees every step (progress bars).
 /// After a truncated step the environment is reset and the run goes on.
 pub fn run_parallel<A, F, S>(
     jobs: Vec<EnvJob>,
-    make_actor: F,
+    make_agent: F,
     on_step: S,
 ) -> Result<Vec<EnvRun<A>>, EnvError>
 where
-    A: Actor,
+    A: Agent,
     F: Fn(usize) -> A + Sync,
     S: Fn(usize, &Step) + Sync,
 {
-    run_parallel_until(jobs, make_actor, on_step, &AtomicBool::new(false))
+    run_parallel_until(jobs, make_agent, on_step, &AtomicBool::new(false))
 }
 
 /// [`run_parallel`] that also stops every job after its current step once `cancel` is
@@ -118,12 +118,12 @@ where
 /// their budgets.
 pub fn run_parallel_until<A, F, S>(
     jobs: Vec<EnvJob>,
-    make_actor: F,
+    make_agent: F,
     on_step: S,
     cancel: &AtomicBool,
 ) -> Result<Vec<EnvRun<A>>, EnvError>
 where
-    A: Actor,
+    A: Agent,
     F: Fn(usize) -> A + Sync,
     S: Fn(usize, &Step) + Sync,
 {
@@ -133,13 +133,13 @@ where
             .into_iter()
             .enumerate()
             .map(|(i, job)| {
-                let (make_actor, on_step, stop) = (&make_actor, &on_step, &stop);
+                let (make_agent, on_step, stop) = (&make_agent, &on_step, &stop);
                 let stopped =
                     move || stop.load(Ordering::Relaxed) || cancel.load(Ordering::Relaxed);
                 std::thread::Builder::new()
                     .name(format!("env-{i}"))
                     .spawn_scoped(scope, move || {
-                        let run = run_one(job, make_actor(i), |s| on_step(i, s), stopped);
+                        let run = run_one(job, make_agent(i), |s| on_step(i, s), stopped);
                         if run.is_err() {
                             stop.store(true, Ordering::Relaxed);
                         }
@@ -159,9 +159,9 @@ where
     results.into_iter().collect()
 }
 
-fn run_one<A: Actor>(
+fn run_one<A: Agent>(
     job: EnvJob,
-    mut actor: A,
+    mut agent: A,
     on_step: impl Fn(&Step),
     stopped: impl Fn() -> bool,
 ) -> Result<EnvRun<A>, EnvError> {
@@ -175,10 +175,10 @@ fn run_one<A: Actor>(
     if !done(steps, events) {
         let mut observation = env.reset()?;
         while !done(steps, events) && !stopped() {
-            let step = env.step(actor.act(&observation))?;
+            let step = env.step(agent.act(&observation))?;
             steps += 1;
             events += u64::from(step.outcome.is_some());
-            actor.observe(&step);
+            agent.observe(&step);
             on_step(&step);
             observation = if step.truncated && !done(steps, events) {
                 env.reset()?
@@ -190,7 +190,7 @@ fn run_one<A: Actor>(
     // Closing counts the last SUMO's log into the counters.
     env.close();
     Ok(EnvRun {
-        actor,
+        agent,
         counts: *env.counters(),
         timing: env.timing(),
         wall: started.elapsed(),

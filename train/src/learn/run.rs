@@ -632,7 +632,7 @@ pub fn evaluate_policy(
         let jobs = EnvJob::split(&env, cfg.envs, Budget::Events(events));
         let runs = run_parallel(
             jobs,
-            |_| EvalActor {
+            |_| EvalAgent {
                 mlp: mlp.clone(),
                 load,
                 records: Vec::new(),
@@ -642,7 +642,7 @@ pub fn evaluate_policy(
         let mut counts = EventCounts::default();
         for run in runs {
             counts.add(&run.counts);
-            records.extend(run.actor.records);
+            records.extend(run.agent.records);
         }
         health.push((load, report::WorldHealth::of(&counts)));
     }
@@ -673,13 +673,13 @@ pub fn evaluate_policy(
     Ok(summaries)
 }
 
-struct EvalActor {
+struct EvalAgent {
     mlp: Mlp,
     load: LoadPair,
     records: Vec<report::EventRecord>,
 }
 
-impl crate::env::Actor for EvalActor {
+impl crate::env::Agent for EvalAgent {
     fn act(&mut self, observation: &Observation) -> Action {
         use controller::Policy as _;
         self.mlp.decide(observation).action
