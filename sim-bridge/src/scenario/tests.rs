@@ -1,0 +1,260 @@
+//! Scenario unit tests.
+
+use super::*;
+
+fn invalid(edit: impl FnOnce(&mut ScenarioConfig)) -> ConfigError {
+    let mut config = ScenarioConfig::default();
+    edit(&mut config);
+    config.validate().unwrap_err()
+}
+
+#[test]
+fn defaults_are_spec_section_1() {
+    let c = ScenarioConfig::default();
+    assert_eq!(c.road_length_m, 5000.0);
+    assert!((c.mixed_lane_speed_mps - 27.78).abs() < 0.01);
+    assert!((c.platoon_lane_speed_mps - 33.33).abs() < 0.01);
+    assert_eq!(c.mixed_cav_share, 0.5);
+    assert_eq!(
+        (
+            c.hdv.sigma,
+            c.hdv.length_m,
+            c.hdv.accel_mps2,
+            c.hdv.decel_mps2
+        ),
+        (0.5, 4.0, 1.5, 4.0)
+    );
+    assert_eq!(
+        (
+            c.cav.length_m,
+            c.cav.min_gap_m,
+            c.cav.accel_mps2,
+            c.cav.decel_mps2
+        ),
+        (4.0, 0.0, 2.5, 4.0)
+    );
+    assert_eq!(c.platoons.size_range, (2, 4));
+    assert_eq!(c.platoons.max_size, 8);
+    assert_eq!(c.step_length_s, 0.1);
+    c.validate().unwrap();
+    let road = c.road_config(200.0);
+    let spec = controller::RoadConfig::DEFAULT;
+    assert_eq!(
+        (road.mixed_lane, road.platoon_lane),
+        (spec.mixed_lane, spec.platoon_lane)
+    );
+    assert!((road.mixed_speed_limit - spec.mixed_speed_limit).abs() < 1e-5);
+    assert!((road.platoon_speed_limit - spec.platoon_speed_limit).abs() < 1e-5);
+    assert_eq!(road.comm_radius, 200.0);
+}
+
+#[test]
+fn every_spec_load_pair_is_valid() {
+    let grid = LoadPair::grid();
+    assert_eq!(grid.len(), 16);
+    assert_eq!(grid[1], LoadPair::new(500, 1000));
+    for load in grid {
+        ScenarioConfig {
+            load,
+            ..ScenarioConfig::default()
+        }
+        .validate()
+        .unwrap();
+    }
+}
+
+#[test]
+fn validation_names_the_bad_field() {
+    assert_eq!(
+        invalid(|c| c.road_length_m = 0.0),
+        ConfigError::NotPositive {
+            field: "road_length_m",
+            value: 0.0
+        }
+    );
+    assert!(matches!(
+        invalid(|c| c.platoon_lane_speed_mps = f64::NAN),
+        ConfigError::NotPositive {
+            field: "platoon_lane_speed_mps",
+            ..
+        }
+    ));
+    assert_eq!(
+        invalid(|c| c.hdv.sigma = -0.1),
+        ConfigError::Negative {
+            field: "hdv.sigma",
+            value: -0.1
+        }
+    );
+    assert_eq!(
+        invalid(|c| c.load.mixed_veh_per_h = 0),
+        ConfigError::ZeroLoad { lane: "mixed" }
+    );
+    assert_eq!(
+        invalid(|c| c.load.platoon_veh_per_h = 0),
+        ConfigError::ZeroLoad { lane: "platoon" }
+    );
+    assert_eq!(
+        invalid(|c| c.mixed_cav_share = 1.5),
+        ConfigError::ShareOutOfRange(1.5)
+    );
+    assert_eq!(
+        invalid(|c| c.mixed_cav_share = -0.01),
+        ConfigError::ShareOutOfRange(-0.01)
+    );
+    assert!(matches!(
+        invalid(|c| c.platoons.size_range = (0, 3)),
+        ConfigError::PlatoonSizes { .. }
+    ));
+    assert!(matches!(
+        invalid(|c| c.platoons.size_range = (4, 3)),
+        ConfigError::PlatoonSizes { .. }
+    ));
+    assert!(matches!(
+        invalid(|c| c.platoons.size_range = (2, 9)),
+        ConfigError::PlatoonSizes { .. }
+    ));
+    // 4 vehicles of 4 m with 5 m spacing: 31 m.
+    assert_eq!(
+        invalid(|c| c.road_length_m = 31.0),
+        ConfigError::RoadTooShort {
+            length: 31.0,
+            needed: 31.0
+        }
+    );
+    assert!(matches!(
+        invalid(|c| c.demand_duration_s = 0.05),
+        ConfigError::DemandTooShort { .. }
+    ));
+}
+
+#[test]
+fn platoon_lane_capacity_is_enforced() {
+    // Mean size 3, mean platoon length 3*9-5 = 22 m, at 33.33 m/s: 0.66 s + 1.5 s headway
+    // = 2.16 s per platoon, so 3600 * 3 / 2.16 = 5000 veh/h.
+    let config = ScenarioConfig::default();
+    assert!((config.platoon_lane_capacity_veh_per_h() - 5000.0).abs() < 1e-6);
+    // Mixed lane by hand: half CAVs at 4 + 15 m, half HDVs at length + 2.5 m + 1 s x v.
+    let v = config.mixed_lane_speed_mps;
+    let spacing = 0.5 * (config.cav.length_m + config.cav.insertion_gap_m)
+        + 0.5 * (config.hdv.length_m + 2.5 + v);
+    assert!((config.mixed_lane_capacity_veh_per_h() - 3600.0 * v / spacing).abs() < 1e-6);
+    assert!(
+        config.mixed_lane_capacity_veh_per_h() > 2000.0,
+        "the grid's top load fits"
+    );
+    assert!(matches!(
+        invalid(|c| c.load.mixed_veh_per_h = 99_999_999),
+        ConfigError::MixedLaneOverCapacity {
+            load: 99_999_999,
+            ..
+        }
+    ));
+    assert!(matches!(
+        invalid(|c| c.load.platoon_veh_per_h = 5000),
+        ConfigError::PlatoonLaneOverCapacity { load: 5000, .. }
+    ));
+    ScenarioConfig {
+        load: LoadPair::new(500, 4999),
+        ..config
+    }
+    .validate()
+    .unwrap();
+}
+
+#[test]
+fn load_pairs_parse_and_print() {
+    assert_eq!("500,2000".parse::<LoadPair>(), Ok(LoadPair::new(500, 2000)));
+    assert_eq!(
+        " (1000, 1500) ".parse::<LoadPair>(),
+        Ok(LoadPair::new(1000, 1500))
+    );
+    assert_eq!(LoadPair::new(500, 2000).to_string(), "(500, 2000)");
+    assert_eq!(
+        "500".parse::<LoadPair>(),
+        Err(LoadParseError::Shape("500".into()))
+    );
+    assert_eq!(
+        "1,2,3".parse::<LoadPair>(),
+        Err(LoadParseError::Shape("1,2,3".into()))
+    );
+    assert_eq!(
+        "500,x".parse::<LoadPair>(),
+        Err(LoadParseError::NotANumber("x".into()))
+    );
+    assert_eq!(
+        "-5,10".parse::<LoadPair>(),
+        Err(LoadParseError::NotANumber("-5".into()))
+    );
+}
+
+#[test]
+fn platoon_slots_round_trip_and_reject_other_ids() {
+    let slot = PlatoonSlot {
+        platoon: 12,
+        position: 3,
+    };
+    assert_eq!(slot.vehicle_id(), "platoon12.3");
+    assert_eq!(PlatoonSlot::from_vehicle_id("platoon12.3"), Some(slot));
+    for other in [
+        "cav.3",
+        "hdv.0",
+        "platoon",
+        "platoon1",
+        "platoon.1",
+        "platoon1.",
+        "platoon1.x",
+        "platoon1.999",
+        "platoon+1.2",
+    ] {
+        assert_eq!(PlatoonSlot::from_vehicle_id(other), None, "{other}");
+    }
+}
+
+#[test]
+fn platoon_plan_matches_the_load_and_keeps_headways() {
+    let config = ScenarioConfig {
+        load: LoadPair::new(1000, 1500),
+        demand_duration_s: 36_000.0,
+        seed: 7,
+        ..ScenarioConfig::default()
+    };
+    let plan = plan_platoons(&config);
+    let vehicles: u32 = plan.iter().map(|p| u32::from(p.size)).sum();
+    // 10 h at 1500 veh/h = 15000 expected; the Poisson-type spread over ~5000 platoons
+    // is well under 3 %.
+    let rate = f64::from(vehicles) / 10.0;
+    assert!((rate - 1500.0).abs() < 45.0, "rate {rate}");
+    for pair in plan.windows(2) {
+        let gap_s = pair[1].depart_s - pair[0].depart_s;
+        let tail_s = config.platoon_length_m(pair[0].size) / config.platoon_lane_speed_mps;
+        // Rounding to the 0.1 s step can take away at most one step.
+        assert!(
+            gap_s >= tail_s + config.platoons.min_headway_s - 0.1 - 1e-9,
+            "{pair:?}"
+        );
+    }
+    assert!(plan.iter().all(|p| (2..=4).contains(&p.size)));
+    assert!(plan.iter().any(|p| p.size == 2) && plan.iter().any(|p| p.size == 4));
+    // Same seed, same plan; other seed, other plan.
+    assert_eq!(plan, plan_platoons(&config));
+    assert_ne!(plan, plan_platoons(&ScenarioConfig { seed: 8, ..config }));
+}
+
+#[test]
+fn config_round_trips_through_json_and_fills_defaults() {
+    let config = ScenarioConfig {
+        load: LoadPair::new(500, 2000),
+        ..ScenarioConfig::default()
+    };
+    let json = serde_json::to_string(&config).unwrap();
+    assert_eq!(
+        serde_json::from_str::<ScenarioConfig>(&json).unwrap(),
+        config
+    );
+    let partial: ScenarioConfig =
+        serde_json::from_str(r#"{"load":{"mixed_veh_per_h":500,"platoon_veh_per_h":2000}}"#)
+            .unwrap();
+    assert_eq!(partial, config);
+    assert!(serde_json::from_str::<ScenarioConfig>(r#"{"road_lenght_m":1}"#).is_err());
+}

@@ -1,0 +1,154 @@
+//! The SUMO input files of a scenario, as text.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::*;
+
+/// One platoon planned for insertion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlannedPlatoon {
+    /// `k` in the vehicle ids `platoon<k>.<i>`.
+    pub index: u32,
+    /// Departure time, s (a multiple of the step length).
+    pub depart_s: f64,
+    /// Number of vehicles.
+    pub size: u8,
+}
+
+pub(super) fn nodes_xml(config: &ScenarioConfig) -> String {
+    format!(
+        "<nodes>\n    <node id=\"start\" x=\"0\" y=\"0\"/>\n    <node id=\"end\" x=\"{}\" y=\"0\"/>\n</nodes>\n",
+        config.road_length_m
+    )
+}
+
+pub(super) fn edges_xml(config: &ScenarioConfig) -> String {
+    let mixed = config.mixed_lane_speed_mps;
+    let platoon = config.platoon_lane_speed_mps;
+    format!(
+        "<edges>\n    <edge id=\"{EDGE_ID}\" from=\"start\" to=\"end\" numLanes=\"2\" speed=\"{mixed}\">\n        \
+         <lane index=\"{MIXED_LANE}\" allow=\"{HDV_CLASS} {CAV_CLASS}\" speed=\"{mixed}\"/>\n        \
+         <lane index=\"{PLATOON_LANE}\" allow=\"{CAV_CLASS}\" speed=\"{platoon}\"/>\n    </edge>\n</edges>\n"
+    )
+}
+
+pub(super) fn vtypes_xml(config: &ScenarioConfig) -> String {
+    let hdv = &config.hdv;
+    let cav = &config.cav;
+    // CC attributes: engine lag and the CACC gains of docs/MDP.md section 10 (SUMO's defaults,
+    // written out so the files say what runs); lanesCount is mandatory for CC.
+    let cc = format!(
+        "vClass=\"{CAV_CLASS}\" carFollowModel=\"CC\" length=\"{}\" accel=\"{}\" \
+         decel=\"{}\" maxSpeed=\"{}\" speedFactor=\"1\" speedDev=\"0\" lanesCount=\"2\" \
+         tauEngine=\"{}\" omegaN=\"0.2\" xi=\"1\" c1=\"0.5\" ccAccel=\"1.5\" ccDecel=\"1.5\"",
+        cav.length_m, cav.accel_mps2, cav.decel_mps2, cav.max_speed_mps, cav.engine_tau_s
+    );
+    format!(
+        "<additional>\n    <vType id=\"{HDV_TYPE}\" vClass=\"{HDV_CLASS}\" carFollowModel=\"IDM\" \
+         sigma=\"{}\" length=\"{}\" accel=\"{}\" decel=\"{}\" color=\"0.6,0.6,0.6\"/>\n    \
+         <vType id=\"{MIXED_CAV_TYPE}\" {cc} minGap=\"{}\" color=\"0,0.6,1\"/>\n    \
+         <vType id=\"{PLATOON_CAV_TYPE}\" {cc} minGap=\"{}\" lcKeepRight=\"0\" lcSpeedGain=\"0\" color=\"0,0.8,0\"/>\n    \
+         <route id=\"{ROUTE_ID}\" edges=\"{EDGE_ID}\"/>\n</additional>\n",
+        hdv.sigma, hdv.length_m, hdv.accel_mps2, hdv.decel_mps2, cav.insertion_gap_m, cav.min_gap_m
+    )
+}
+
+pub(super) fn mixed_routes_xml(config: &ScenarioConfig) -> String {
+    let total = f64::from(config.load.mixed_veh_per_h) / 3600.0;
+    let flows = [
+        (
+            HDV_FLOW_ID,
+            HDV_TYPE,
+            total * (1.0 - config.mixed_cav_share),
+        ),
+        (
+            MIXED_CAV_FLOW_ID,
+            MIXED_CAV_TYPE,
+            total * config.mixed_cav_share,
+        ),
+    ];
+    let mut xml = String::from("<routes>\n");
+    for (id, vtype, rate_per_s) in flows {
+        // A share of exactly 0 or 1 leaves one flow empty; SUMO rejects exp(0).
+        if rate_per_s > 0.0 {
+            xml.push_str(&format!(
+                "    <flow id=\"{id}\" type=\"{vtype}\" route=\"{ROUTE_ID}\" begin=\"0\" end=\"{}\" \
+                 period=\"exp({rate_per_s})\" departLane=\"{MIXED_LANE}\" departSpeed=\"desired\"/>\n",
+                config.demand_duration_s
+            ));
+        }
+    }
+    xml.push_str("</routes>\n");
+    xml
+}
+
+/// Draws the platoon-lane demand (see the module docs).
+pub(super) fn plan_platoons(config: &ScenarioConfig) -> Vec<PlannedPlatoon> {
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let (min, max) = config.platoons.size_range;
+    let mean_interval =
+        3600.0 * config.mean_platoon_size() / f64::from(config.load.platoon_veh_per_h);
+    // validate() guarantees this is positive.
+    let mean_extra = mean_interval - config.min_mean_platoon_interval_s();
+    let step = config.step_length_s;
+    let exponential = |rng: &mut ChaCha8Rng| -mean_extra * (1.0 - rng.gen::<f64>()).ln();
+
+    let mut platoons = Vec::new();
+    let mut time = exponential(&mut rng);
+    while time < config.demand_duration_s {
+        let size = rng.gen_range(min..=max);
+        platoons.push(PlannedPlatoon {
+            index: u32::try_from(platoons.len()).unwrap_or(u32::MAX),
+            // SUMO inserts at step boundaries; the plan says when it really happens (the
+            // rounding to microseconds only removes floating-point noise from the file).
+            depart_s: ((time / step).ceil() * step * 1e6).round() / 1e6,
+            size,
+        });
+        time += config.platoon_length_m(size) / config.platoon_lane_speed_mps
+            + config.platoons.min_headway_s
+            + exponential(&mut rng);
+    }
+    platoons
+}
+
+pub(super) fn platoon_routes_xml(config: &ScenarioConfig, platoons: &[PlannedPlatoon]) -> String {
+    let pitch = config.cav.length_m + config.platoons.spacing_m;
+    // Every leader starts where the longest initial platoon just fits on the road.
+    let leader_front = config.platoon_length_m(config.platoons.size_range.1);
+    let mut xml = String::from("<routes>\n");
+    for platoon in platoons {
+        for position in 0..platoon.size {
+            let slot = PlatoonSlot {
+                platoon: platoon.index,
+                position,
+            };
+            xml.push_str(&format!(
+                "    <vehicle id=\"{}\" type=\"{PLATOON_CAV_TYPE}\" route=\"{ROUTE_ID}\" depart=\"{:.3}\" \
+                 departLane=\"{PLATOON_LANE}\" departPos=\"{:.3}\" departSpeed=\"desired\"/>\n",
+                slot.vehicle_id(),
+                platoon.depart_s,
+                leader_front - f64::from(position) * pitch,
+            ));
+        }
+    }
+    xml.push_str("</routes>\n");
+    xml
+}
+
+pub(super) fn sumocfg_xml(config: &ScenarioConfig) -> String {
+    format!(
+        "<configuration>\n    <input>\n        <net-file value=\"{NET_FILE}\"/>\n        \
+         <additional-files value=\"{VTYPES_FILE}\"/>\n        \
+         <route-files value=\"{MIXED_ROUTES_FILE},{PLATOON_ROUTES_FILE}\"/>\n    </input>\n    \
+         <time>\n        <step-length value=\"{}\"/>\n    </time>\n    <processing>\n        \
+         <collision.mingap-factor value=\"0\"/>\n        <collision.action value=\"{}\"/>\n        \
+         <time-to-teleport value=\"-1\"/>\n    </processing>\n    <random_number>\n        \
+         <seed value=\"{}\"/>\n    </random_number>\n    <report>\n        \
+         <no-step-log value=\"true\"/>\n    </report>\n</configuration>\n",
+        config.step_length_s,
+        config.collision_action.sumo_name(),
+        sumo_seed(config.seed),
+    )
+}
