@@ -293,7 +293,10 @@ pub struct World {
     timing: WorldTiming,
     scratch_candidates: Vec<Slot>,
     scratch_platoons: Vec<PlatoonId>,
+    /// Ids that departed in the last round trip.
     scratch_ids: Vec<String>,
+    /// Ids that arrived (or were removed) in the last round trip.
+    scratch_arrived: Vec<String>,
     scratch_polled: Vec<(usize, Slot, u8)>,
     scratch_joiner_id: String,
     other_collisions_total: u64,
@@ -346,6 +349,7 @@ impl World {
             scratch_candidates: Vec::new(),
             scratch_platoons: Vec::new(),
             scratch_ids: Vec::new(),
+            scratch_arrived: Vec::new(),
             scratch_polled: Vec::new(),
             scratch_joiner_id: String::new(),
             other_collisions_total: 0,
@@ -572,104 +576,54 @@ impl World {
                 tracing::warn!(?failed, "SUMO refused a command");
             }
         }
-
-        let step = replies.step();
-        let simulation = step.simulation();
-        let departed = simulation
-            .and_then(|s| s.string_list(sim::DEPARTED_IDS))
-            .unwrap_or(&[]);
-        let arrived = simulation
-            .and_then(|s| s.string_list(sim::ARRIVED_IDS))
-            .unwrap_or(&[]);
-        let collisions = simulation
-            .and_then(|s| s.get(sim::COLLISIONS))
-            .and_then(Value::as_collisions)
-            .unwrap_or(&[]);
-
+        let simulation = replies.step().simulation();
+        let ids = |var| simulation.and_then(|s| s.string_list(var)).unwrap_or(&[]);
+        self.scratch_arrived.clear();
+        self.scratch_arrived
+            .extend(ids(sim::ARRIVED_IDS).iter().cloned());
+        self.scratch_ids.clear();
+        self.scratch_ids
+            .extend(ids(sim::DEPARTED_IDS).iter().cloned());
         let joiner_id = self
             .join
             .and_then(|j| self.fleet.vehicle(j.joiner))
             .map(|v| v.id.as_str());
-        let mut listed_other_collisions: u64 = 0;
-        let joiner_collided_before = self.report.joiner_collided;
-        for c in collisions {
-            if joiner_id.is_some_and(|j| c.collider == j || c.victim == j) {
-                self.report.joiner_collided = true;
-            } else {
-                listed_other_collisions += 1;
-            }
-        }
+        let listed = simulation
+            .and_then(|s| s.get(sim::COLLISIONS))
+            .and_then(Value::as_collisions)
+            .map_or(ListedCollisions::default(), |list| {
+                ListedCollisions::of(list, joiner_id)
+            });
         // SUMO's running count covers every step of a window; the list only its last.
         let collisions_total = simulation
             .and_then(|s| s.get(sim::PARAMETER))
             .and_then(Value::as_str)
             .and_then(|s| s.trim().parse::<u64>().ok());
 
+        let joiner_collided_before = self.report.joiner_collided;
+        self.report.joiner_collided |= listed.joiner;
         // Arrivals (collision removals included) first: a slot may be reused by a departure.
-        let (joiner, target) = match self.join {
-            Some(j) => (Some(j.joiner), Some(j.target)),
-            None => (None, None),
-        };
-        for id in arrived {
-            if let Some(slot) = self.fleet.remove(id, &mut self.controls) {
-                if Some(slot) == joiner && !self.report.joiner_collided {
-                    // In a coarse window the joiner could not reach the exit: its removal
-                    // was a collision on an earlier step of the window.
-                    if coarse {
-                        self.report.joiner_collided = true;
-                    } else {
-                        self.report.joiner_left = true;
-                    }
-                }
-                if Some(slot) == target {
-                    self.report.target_lost = true;
-                }
-            }
-        }
+        let joiner = self.join.map(|j| j.joiner);
+        self.account_arrivals(coarse);
         let joiner_collisions = u64::from(self.report.joiner_collided && !joiner_collided_before);
-        let other_collisions = match collisions_total {
-            Some(total) => {
-                let new = total.saturating_sub(self.collisions_counted);
-                self.collisions_counted = total;
-                new.saturating_sub(joiner_collisions)
-            }
-            None => listed_other_collisions,
-        };
-        self.report.other_collisions = self
-            .report
-            .other_collisions
-            .saturating_add(u32::try_from(other_collisions).unwrap_or(u32::MAX));
-        self.other_collisions_total += other_collisions;
+        self.account_other_collisions(collisions_total, listed.others, joiner_collisions);
 
         // Departures before the snapshot, so a vehicle that entered the joiner's
-        // surroundings in this step is part of it.
+        // surroundings in this step is part of it. The joiner's id is taken first: a
+        // departure may reuse the slot of a joiner that just left.
         let mut joiner_id = std::mem::take(&mut self.scratch_joiner_id);
         joiner_id.clear();
         if let Some(v) = joiner
             .and_then(|j| self.fleet.vehicle(j))
             .filter(|v| v.alive)
         {
-            // Before a departure can reuse the slot of a joiner that just left.
             joiner_id.push_str(&v.id);
         }
-        self.scratch_ids.clear();
-        self.scratch_ids.extend(departed.iter().cloned());
-        let departed = std::mem::take(&mut self.scratch_ids);
-        for id in &departed {
-            on_departure(
-                &mut self.fleet,
-                &mut self.controls,
-                &self.planned_sizes,
-                &self.cfg,
-                id,
-                self.time_steps,
-            );
-        }
-        self.scratch_ids = departed;
+        self.register_departures();
 
         // The joiner's surroundings (its context subscription) are the step's snapshot.
         if !joiner_id.is_empty() {
-            if let Some(ctx) = step.vehicle_context(&joiner_id) {
+            if let Some(ctx) = self.client.step_results().vehicle_context(&joiner_id) {
                 let stamp = self.time_steps;
                 update_states(
                     &mut self.fleet,
@@ -680,20 +634,85 @@ impl World {
             }
         }
         self.scratch_joiner_id = joiner_id;
-
-        if let Some(j) = self.join {
-            if let Some(state) = self.fleet.state(j.joiner).copied() {
-                self.report.joiner_on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
-                if self.report.joiner_on_platoon_lane {
-                    self.lane_change_pending = false;
-                }
-                let over = state.speed - self.joiner_speed_limit(state.lane);
-                self.joiner_overspeed_max = self.joiner_overspeed_max.max(over);
-            }
-        }
+        self.update_joiner_flags();
         self.timing.steps += u64::from(steps);
         self.timing.step_round_trips += 1;
         Ok(traci_time)
+    }
+
+    /// Takes the vehicles of `scratch_arrived` out of the fleet and notes what their going
+    /// means for the join.
+    fn account_arrivals(&mut self, coarse: bool) {
+        let (joiner, target) = match self.join {
+            Some(j) => (Some(j.joiner), Some(j.target)),
+            None => (None, None),
+        };
+        for id in &self.scratch_arrived {
+            let Some(slot) = self.fleet.remove(id, &mut self.controls) else {
+                continue;
+            };
+            if Some(slot) == joiner && !self.report.joiner_collided {
+                // In a coarse window the joiner could not reach the exit: its removal was
+                // a collision on an earlier step of the window.
+                if coarse {
+                    self.report.joiner_collided = true;
+                } else {
+                    self.report.joiner_left = true;
+                }
+            }
+            if Some(slot) == target {
+                self.report.target_lost = true;
+            }
+        }
+    }
+
+    /// Counts the collisions of others in this round trip: from SUMO's running count when
+    /// it came (it covers every step of a coarse window), else from the last step's list.
+    fn account_other_collisions(&mut self, total: Option<u64>, listed: u64, joiner: u64) {
+        let others = match total {
+            Some(total) => {
+                let new = total.saturating_sub(self.collisions_counted);
+                self.collisions_counted = total;
+                new.saturating_sub(joiner)
+            }
+            None => listed,
+        };
+        self.report.other_collisions = self
+            .report
+            .other_collisions
+            .saturating_add(u32::try_from(others).unwrap_or(u32::MAX));
+        self.other_collisions_total += others;
+    }
+
+    /// Registers the vehicles of `scratch_ids` that entered the road and queues their
+    /// controllers.
+    fn register_departures(&mut self) {
+        for id in &self.scratch_ids {
+            on_departure(
+                &mut self.fleet,
+                &mut self.controls,
+                &self.planned_sizes,
+                &self.cfg,
+                id,
+                self.time_steps,
+            );
+        }
+    }
+
+    /// The joiner's lane flags and speed watch after a step.
+    fn update_joiner_flags(&mut self) {
+        let Some(j) = self.join else {
+            return;
+        };
+        let Some(state) = self.fleet.state(j.joiner).copied() else {
+            return;
+        };
+        self.report.joiner_on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
+        if self.report.joiner_on_platoon_lane {
+            self.lane_change_pending = false;
+        }
+        let over = state.speed - self.joiner_speed_limit(state.lane);
+        self.joiner_overspeed_max = self.joiner_overspeed_max.max(over);
     }
 
     /// Runs `n` simulation steps, coarse where possible, ignoring what they report (a
@@ -1028,6 +1047,29 @@ impl World {
 }
 
 use Landing::BehindTarget;
+
+/// The collision list of a step, split by whether the joiner is in it.
+#[derive(Debug, Default, Clone, Copy)]
+struct ListedCollisions {
+    /// The joiner collided.
+    joiner: bool,
+    /// Collisions without the joiner.
+    others: u64,
+}
+
+impl ListedCollisions {
+    fn of(list: &[traci::Collision], joiner_id: Option<&str>) -> Self {
+        let mut listed = ListedCollisions::default();
+        for c in list {
+            if joiner_id.is_some_and(|j| c.collider == j || c.victim == j) {
+                listed.joiner = true;
+            } else {
+                listed.others += 1;
+            }
+        }
+        listed
+    }
+}
 
 /// Registers a vehicle that entered the network and queues its controller (see the
 /// module docs on platoons).
