@@ -21,11 +21,11 @@
 //! - A lane change that SUMO did not carry out within the interval counts as a lane-keeping
 //!   step at 0 m/s².
 //! - A timeout ends the event after the vehicle controller's own limit,
-//!   [`ControllerConfig::max_decisions`] of [`EnvConfig::controller`] (100 decisions, 50 s),
+//!   [`ControllerConfig::max_decisions`](controller::ControllerConfig::max_decisions) of [`EnvConfig::controller`] (100 decisions, 50 s),
 //!   so the simulated join and the car give up at the same point.
 //! - An event still running when the episode is truncated is counted as
 //!   [`EventCounts::interrupted`], never given an outcome. A veto (abandonment) earns
-//!   [`RewardConfig::abandonment`] (the failure reward by default), a fault 0.
+//!   [`RewardConfig::abandonment`](crate::reward::RewardConfig::abandonment) (the failure reward by default), a fault 0.
 //! - A simulator-fault step ([`Step::fault`]) is no transition: its observation is the one
 //!   from before the step (the simulator could not give another), it is neither terminal
 //!   nor a truncation to bootstrap from, and a learner must drop it. It still ends the
@@ -54,333 +54,31 @@
 //!   second SUMO runs during the prefetch, so turn it off to measure one SUMO strictly
 //!   alone, or when there are fewer free cores than environments.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::thread::JoinHandle;
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use controller::shield::{Shield, ShieldConfig, ShieldMode, ShieldOutcome, Verdict};
-use controller::{observe, Action, ControllerConfig, Observation, Perception};
-use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
-use sim_bridge::world::{JoinEnd, Landing, World, WorldConfig, WorldError};
+use controller::shield::{Shield, ShieldOutcome, Verdict};
+use controller::{observe, Action, Observation, Perception};
+use sim_bridge::scenario::LoadPair;
+use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
 
-use crate::reward::{reward, JerkSource, RewardConfig, RewardTerms, StepKind};
+use crate::reward::{reward, JerkSource, StepKind};
 
 mod affinity;
+mod config;
+mod outcome;
 mod pool;
+mod prefetch;
+mod step;
 mod vec;
+
+pub use config::{EnvConfig, LoadSchedule};
+pub use outcome::{EventCounts, FailureReason, Outcome};
+pub use step::{Step, StepInfo, Timing};
+
 pub use pool::{run_parallel, run_parallel_until, Agent, Budget, EnvJob, EnvRun};
+use prefetch::{prepare_world, Prefetch, Prepared};
 pub use vec::{VecEnv, VecStep};
-
-/// Chooses the load pair of each episode (the curriculum hook).
-pub trait LoadSchedule: Send {
-    /// The load pair for episode `episode` (0-based).
-    fn loads_for_episode(&mut self, episode: u64) -> LoadPair;
-}
-
-impl<F: FnMut(u64) -> LoadPair + Send> LoadSchedule for F {
-    fn loads_for_episode(&mut self, episode: u64) -> LoadPair {
-        self(episode)
-    }
-}
-
-/// Everything that defines an environment.
-#[derive(Debug, Clone)]
-pub struct EnvConfig {
-    /// Road, vehicles and demand; `load` and `seed` are replaced per episode.
-    pub scenario: ScenarioConfig,
-    /// How the world runs its vehicles; `None` derives it from the scenario.
-    pub world: Option<WorldConfig>,
-    /// Master seed.
-    pub seed: u64,
-    /// Loads when no [`LoadSchedule`] is set.
-    pub loads: LoadPair,
-    /// Simulation steps before the first decision (docs/MDP.md: 1200).
-    pub warmup_steps: u32,
-    /// Simulation steps per decision step (docs/MDP.md: 5).
-    pub decision_interval: u32,
-    /// Decision steps per episode (docs/MDP.md: 1000); `None` never truncates.
-    pub episode_decision_steps: Option<u32>,
-    /// Simulation steps without any candidate joiner before giving up with an error.
-    pub max_idle_steps: u32,
-    /// The vehicle controller's configuration; the environment takes from it what the car
-    /// and the simulated join must share: the safety shield (`shield`; mode off by
-    /// default here) and the event's decision limit (`max_decisions`, a timeout after it).
-    pub controller: ControllerConfig,
-    /// Reward switches.
-    pub reward: RewardConfig,
-    /// Prepare the next episode (scenario, SUMO start, warm-up) in the background while
-    /// this one runs (see the module docs).
-    pub prefetch_episode: bool,
-    /// Pin the thread that steps the environment, and its SUMO, to this CPU (Linux; see
-    /// the module docs). `None` (default) leaves scheduling to the OS.
-    pub pin_cpu: Option<usize>,
-    /// Overrides the world's [`WorldConfig::max_coarse_steps`] (1: exact single
-    /// stepping); `None` keeps the world's.
-    pub max_coarse_steps: Option<u32>,
-}
-
-impl EnvConfig {
-    /// Time one decision step lasts, s: [`EnvConfig::decision_interval`] simulation steps of
-    /// the scenario's step length. Derived, never stored, so nothing can disagree with it.
-    pub fn decision_interval_s(&self) -> f32 {
-        (f64::from(self.decision_interval) * self.scenario.step_length_s) as f32
-    }
-}
-
-impl Default for EnvConfig {
-    fn default() -> Self {
-        EnvConfig {
-            scenario: ScenarioConfig::default(),
-            world: None,
-            seed: 0,
-            loads: LoadPair::new(2000, 2000),
-            warmup_steps: 1200,
-            decision_interval: 5,
-            episode_decision_steps: Some(1000),
-            max_idle_steps: 36_000,
-            controller: ControllerConfig {
-                shield: ShieldConfig {
-                    mode: ShieldMode::Off,
-                    ..ShieldConfig::DEFAULT
-                },
-                ..ControllerConfig::DEFAULT
-            },
-            reward: RewardConfig::default(),
-            prefetch_episode: true,
-            pin_cpu: None,
-            max_coarse_steps: None,
-        }
-    }
-}
-
-/// Why a join failed (docs/MDP.md section 5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum FailureReason {
-    /// On the platoon lane behind a vehicle other than the target.
-    BehindOtherVehicle,
-    /// On the platoon lane ahead of the target.
-    AheadOfTarget,
-    /// The joiner left the network before joining.
-    JoinerLeft,
-    /// The target left the network (or was removed after a collision of others).
-    TargetLost,
-    /// No join within the maximum number of decision steps.
-    Timeout,
-}
-
-impl serde::Serialize for FailureReason {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        serializer.serialize_str(self.name())
-    }
-}
-
-impl FailureReason {
-    /// All reasons, in the order of [`EventCounts::failure_by_reason`].
-    pub const ALL: [FailureReason; 5] = [
-        FailureReason::BehindOtherVehicle,
-        FailureReason::AheadOfTarget,
-        FailureReason::JoinerLeft,
-        FailureReason::TargetLost,
-        FailureReason::Timeout,
-    ];
-
-    fn index(self) -> usize {
-        self as usize
-    }
-
-    /// Short name for tables.
-    pub fn name(self) -> &'static str {
-        match self {
-            FailureReason::BehindOtherVehicle => "behind-other",
-            FailureReason::AheadOfTarget => "ahead-of-target",
-            FailureReason::JoinerLeft => "joiner-left",
-            FailureReason::TargetLost => "target-lost",
-            FailureReason::Timeout => "timeout",
-        }
-    }
-}
-
-/// How an event ended: exactly one per event.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Outcome {
-    /// Joined behind the target; head distance joiner to target right after the change, m.
-    Success {
-        /// `d` of the reward's `r_u(d)`.
-        join_distance: f32,
-    },
-    /// The join failed.
-    Failure(FailureReason),
-    /// The joiner collided.
-    Collision,
-    /// Veto mode: the shield refused the action and the attempt was given up.
-    Abandoned,
-    /// The simulator failed during the event.
-    Fault,
-}
-
-/// Counts over the life of an environment; `started = finished() + running`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct EventCounts {
-    /// Events begun.
-    pub started: u64,
-    /// Successes.
-    pub success: u64,
-    /// Failures, all reasons.
-    pub failure: u64,
-    /// Failures by [`FailureReason::ALL`] order.
-    pub failure_by_reason: [u64; 5],
-    /// Collisions of the joiner.
-    pub collision: u64,
-    /// Abandonments (shield veto).
-    pub abandoned: u64,
-    /// Events ended by a simulator fault.
-    pub fault: u64,
-    /// Events cut off by the end of an episode.
-    pub interrupted: u64,
-    /// Collisions not involving the joiner.
-    pub other_collisions: u64,
-    /// SUMO/TraCI failures outside any event (the episode was truncated).
-    pub sumo_failures: u64,
-    /// Decision steps taken.
-    pub decision_steps: u64,
-    /// Decision steps on which the shield refused the requested action.
-    pub shield_refusals: u64,
-    /// Commands SUMO refused in its answers (see `World::refused_commands`).
-    pub refused_commands: u64,
-    /// Error lines in SUMO's logs (see `World::sumo_error_lines`); counted when a world
-    /// closes (episode end, [`Env::close`]).
-    pub sumo_error_lines: u64,
-    /// The most the joiner's speed was seen above its limit, m/s (a maximum, not a sum).
-    pub joiner_overspeed_max_mps: f32,
-    /// Episodes begun.
-    pub episodes: u64,
-    /// Sum of the join distances of the successes, m.
-    pub join_distance_sum: f64,
-}
-
-impl EventCounts {
-    /// Events that ended (any outcome) or were interrupted.
-    pub fn finished(&self) -> u64 {
-        self.success
-            + self.failure
-            + self.collision
-            + self.abandoned
-            + self.fault
-            + self.interrupted
-    }
-
-    /// Adds another set of counts (for [`VecEnv`]).
-    pub fn add(&mut self, o: &EventCounts) {
-        self.started += o.started;
-        self.success += o.success;
-        self.failure += o.failure;
-        for (a, b) in self.failure_by_reason.iter_mut().zip(o.failure_by_reason) {
-            *a += b;
-        }
-        self.collision += o.collision;
-        self.abandoned += o.abandoned;
-        self.fault += o.fault;
-        self.interrupted += o.interrupted;
-        self.other_collisions += o.other_collisions;
-        self.sumo_failures += o.sumo_failures;
-        self.decision_steps += o.decision_steps;
-        self.shield_refusals += o.shield_refusals;
-        self.refused_commands += o.refused_commands;
-        self.sumo_error_lines += o.sumo_error_lines;
-        self.joiner_overspeed_max_mps = self
-            .joiner_overspeed_max_mps
-            .max(o.joiner_overspeed_max_mps);
-        self.episodes += o.episodes;
-        self.join_distance_sum += o.join_distance_sum;
-    }
-
-    fn record(&mut self, outcome: &Outcome) {
-        match *outcome {
-            Outcome::Success { join_distance } => {
-                self.success += 1;
-                self.join_distance_sum += f64::from(join_distance);
-            }
-            Outcome::Failure(reason) => {
-                self.failure += 1;
-                if let Some(n) = self.failure_by_reason.get_mut(reason.index()) {
-                    *n += 1;
-                }
-            }
-            Outcome::Collision => self.collision += 1,
-            Outcome::Abandoned => self.abandoned += 1,
-            Outcome::Fault => self.fault += 1,
-        }
-    }
-}
-
-/// Where the wall-clock time went (for `bench-env`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Timing {
-    /// Inside TraCI round trips: SUMO computing its steps, the socket, our encode/decode.
-    pub traci: Duration,
-    /// CPU time of the SUMO processes (part of `traci`; `traci - sumo_cpu` is the
-    /// exchange); zero where `/proc` is not available.
-    pub sumo_cpu: Duration,
-    /// In the world's bookkeeping around the round trips.
-    pub world: Duration,
-    /// In the environment (shield, observation, reward, events) and SUMO start-up
-    /// (scenario generation, process start) outside round trips.
-    pub env: Duration,
-    /// Preparing episodes in the background (scenario, SUMO start, warm-up), wall time;
-    /// its round trips and steps are in `traci` and `sim_steps` only when done in the
-    /// foreground (without prefetch).
-    pub background: Duration,
-    /// Simulation steps run (warm-up and idle steps included).
-    pub sim_steps: u64,
-    /// TraCI round trips that ran simulation steps (fewer than `sim_steps` thanks to the
-    /// world's coarse windows).
-    pub step_round_trips: u64,
-    /// Decision steps taken.
-    pub decision_steps: u64,
-}
-
-/// Extra facts about a step.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepInfo {
-    /// Event id (0-based over the environment's life) the action belonged to.
-    pub event: u64,
-    /// Decision step of the event (1 = its first).
-    pub event_decision_step: u32,
-    /// The action the agent asked for.
-    pub requested: Action,
-    /// The action applied (`None` after a veto).
-    pub applied: Option<Action>,
-    /// The shield refused the requested action.
-    pub shield_refused: bool,
-    /// Why, when it did: the rule, the vehicle, the measured and required values.
-    pub shield_verdict: Option<Verdict>,
-    /// The reward by term.
-    pub terms: RewardTerms,
-    /// Simulation time at the end of the step, s.
-    pub sim_time: f64,
-}
-
-/// What one decision step gave.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Step {
-    /// The observation to act on next (see [`Env::step`]).
-    pub observation: Observation,
-    /// The reward.
-    pub reward: f32,
-    /// Set exactly when the event ended at this step.
-    pub outcome: Option<Outcome>,
-    /// The event ended (success, failure, collision, abandonment): do not bootstrap.
-    pub terminated: bool,
-    /// The episode ended (decision-step budget or a fault): bootstrap (unless `fault`),
-    /// then [`Env::reset`].
-    pub truncated: bool,
-    /// The simulator failed during the step: not a transition (see the module docs); the
-    /// observation is the stale one from before the step. Always with `truncated`.
-    pub fault: bool,
-    /// Details.
-    pub info: StepInfo,
-}
 
 /// The environment cannot go on.
 #[derive(Debug, thiserror::Error)]
@@ -428,81 +126,6 @@ struct LandingSnapshot {
 
 /// How many times [`Env::reset`] tries to start SUMO.
 const START_ATTEMPTS: u32 = 3;
-
-/// An episode being prepared on another thread.
-struct Prefetch {
-    episode: u64,
-    loads: LoadPair,
-    cancel: Arc<AtomicBool>,
-    handle: JoinHandle<Prepared>,
-}
-
-/// A world after its warm-up, and what preparing it cost.
-struct Prepared {
-    world: Result<World, WorldError>,
-    wall: Duration,
-}
-
-impl Prefetch {
-    fn start(cfg: &EnvConfig, episode: u64, loads: LoadPair) -> Option<Prefetch> {
-        let cancel = Arc::new(AtomicBool::new(false));
-        let (cfg, flag) = (cfg.clone(), Arc::clone(&cancel));
-        let handle = std::thread::Builder::new()
-            .name(format!("env-prefetch-{episode}"))
-            .spawn(move || {
-                // Off the environment's CPU: the warm-up runs on whatever core is free.
-                if cfg.pin_cpu.is_some() {
-                    affinity::set(0, None);
-                }
-                let started = Instant::now();
-                let world = prepare_world(&cfg, episode, loads, &flag);
-                Prepared {
-                    world,
-                    wall: started.elapsed(),
-                }
-            })
-            .ok()?;
-        Some(Prefetch {
-            episode,
-            loads,
-            cancel,
-            handle,
-        })
-    }
-
-    /// Stops the preparation and waits for the thread (its SUMO is killed and reaped).
-    fn cancel(self) {
-        self.cancel.store(true, Ordering::Relaxed);
-        let _ = self.handle.join();
-    }
-}
-
-/// The scenario of episode `episode`, its SUMO, and the warm-up; `cancel` stops the
-/// warm-up early (the world is then dropped by the caller).
-fn prepare_world(
-    cfg: &EnvConfig,
-    episode: u64,
-    loads: LoadPair,
-    cancel: &AtomicBool,
-) -> Result<World, WorldError> {
-    let seed = mix(cfg.seed, episode);
-    let scenario_cfg = ScenarioConfig {
-        load: loads,
-        seed,
-        ..cfg.scenario.clone()
-    };
-    let mut world_cfg = cfg
-        .world
-        .clone()
-        .unwrap_or_else(|| WorldConfig::from_scenario(&scenario_cfg));
-    if let Some(n) = cfg.max_coarse_steps {
-        world_cfg.max_coarse_steps = n;
-    }
-    let scenario = Scenario::generate(&scenario_cfg)?;
-    let mut world = World::start(scenario, world_cfg, seed.wrapping_add(1))?;
-    world.run_steps_while(cfg.warmup_steps, || !cancel.load(Ordering::Relaxed))?;
-    Ok(world)
-}
 
 /// One environment, one SUMO.
 pub struct Env {
@@ -1129,17 +752,6 @@ impl From<WorldError> for EpisodeStart {
     fn from(e: WorldError) -> Self {
         EpisodeStart::World(e)
     }
-}
-
-/// SplitMix64 of the seed and episode: well-spread, reproducible per-episode seeds.
-/// Kept below 2^31 because SUMO reads `--seed` as an int.
-fn mix(seed: u64, episode: u64) -> u64 {
-    let mut z = seed
-        .wrapping_add(episode.wrapping_mul(0x9E37_79B9_7F4A_7C15))
-        .wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    (z ^ (z >> 31)) & 0x7FFF_FFFF
 }
 
 #[cfg(test)]

@@ -664,7 +664,7 @@ pub fn evaluate_policy(
         loads: &summaries,
     };
     report::write_eval_outputs(
-        out,
+        &crate::output::OutputDir::prepare(out)?,
         &records,
         &summaries,
         &summary,

@@ -1,0 +1,161 @@
+//! How events end, and the counts of them.
+
+/// Why a join failed (docs/MDP.md section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FailureReason {
+    /// On the platoon lane behind a vehicle other than the target.
+    BehindOtherVehicle,
+    /// On the platoon lane ahead of the target.
+    AheadOfTarget,
+    /// The joiner left the network before joining.
+    JoinerLeft,
+    /// The target left the network (or was removed after a collision of others).
+    TargetLost,
+    /// No join within the maximum number of decision steps.
+    Timeout,
+}
+
+impl serde::Serialize for FailureReason {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
+impl FailureReason {
+    /// All reasons, in the order of [`EventCounts::failure_by_reason`].
+    pub const ALL: [FailureReason; 5] = [
+        FailureReason::BehindOtherVehicle,
+        FailureReason::AheadOfTarget,
+        FailureReason::JoinerLeft,
+        FailureReason::TargetLost,
+        FailureReason::Timeout,
+    ];
+
+    fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Short name for tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            FailureReason::BehindOtherVehicle => "behind-other",
+            FailureReason::AheadOfTarget => "ahead-of-target",
+            FailureReason::JoinerLeft => "joiner-left",
+            FailureReason::TargetLost => "target-lost",
+            FailureReason::Timeout => "timeout",
+        }
+    }
+}
+
+/// How an event ended: exactly one per event.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// Joined behind the target; head distance joiner to target right after the change, m.
+    Success {
+        /// `d` of the reward's `r_u(d)`.
+        join_distance: f32,
+    },
+    /// The join failed.
+    Failure(FailureReason),
+    /// The joiner collided.
+    Collision,
+    /// Veto mode: the shield refused the action and the attempt was given up.
+    Abandoned,
+    /// The simulator failed during the event.
+    Fault,
+}
+
+/// Counts over the life of an environment; `started = finished() + running`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EventCounts {
+    /// Events begun.
+    pub started: u64,
+    /// Successes.
+    pub success: u64,
+    /// Failures, all reasons.
+    pub failure: u64,
+    /// Failures by [`FailureReason::ALL`] order.
+    pub failure_by_reason: [u64; 5],
+    /// Collisions of the joiner.
+    pub collision: u64,
+    /// Abandonments (shield veto).
+    pub abandoned: u64,
+    /// Events ended by a simulator fault.
+    pub fault: u64,
+    /// Events cut off by the end of an episode.
+    pub interrupted: u64,
+    /// Collisions not involving the joiner.
+    pub other_collisions: u64,
+    /// SUMO/TraCI failures outside any event (the episode was truncated).
+    pub sumo_failures: u64,
+    /// Decision steps taken.
+    pub decision_steps: u64,
+    /// Decision steps on which the shield refused the requested action.
+    pub shield_refusals: u64,
+    /// Commands SUMO refused in its answers (see `World::refused_commands`).
+    pub refused_commands: u64,
+    /// Error lines in SUMO's logs (see `World::sumo_error_lines`); counted when a world
+    /// closes (episode end, [`Env::close`](super::Env::close)).
+    pub sumo_error_lines: u64,
+    /// The most the joiner's speed was seen above its limit, m/s (a maximum, not a sum).
+    pub joiner_overspeed_max_mps: f32,
+    /// Episodes begun.
+    pub episodes: u64,
+    /// Sum of the join distances of the successes, m.
+    pub join_distance_sum: f64,
+}
+
+impl EventCounts {
+    /// Events that ended (any outcome) or were interrupted.
+    pub fn finished(&self) -> u64 {
+        self.success
+            + self.failure
+            + self.collision
+            + self.abandoned
+            + self.fault
+            + self.interrupted
+    }
+
+    /// Adds another set of counts (for [`VecEnv`](super::VecEnv)).
+    pub fn add(&mut self, o: &EventCounts) {
+        self.started += o.started;
+        self.success += o.success;
+        self.failure += o.failure;
+        for (a, b) in self.failure_by_reason.iter_mut().zip(o.failure_by_reason) {
+            *a += b;
+        }
+        self.collision += o.collision;
+        self.abandoned += o.abandoned;
+        self.fault += o.fault;
+        self.interrupted += o.interrupted;
+        self.other_collisions += o.other_collisions;
+        self.sumo_failures += o.sumo_failures;
+        self.decision_steps += o.decision_steps;
+        self.shield_refusals += o.shield_refusals;
+        self.refused_commands += o.refused_commands;
+        self.sumo_error_lines += o.sumo_error_lines;
+        self.joiner_overspeed_max_mps = self
+            .joiner_overspeed_max_mps
+            .max(o.joiner_overspeed_max_mps);
+        self.episodes += o.episodes;
+        self.join_distance_sum += o.join_distance_sum;
+    }
+
+    pub(super) fn record(&mut self, outcome: &Outcome) {
+        match *outcome {
+            Outcome::Success { join_distance } => {
+                self.success += 1;
+                self.join_distance_sum += f64::from(join_distance);
+            }
+            Outcome::Failure(reason) => {
+                self.failure += 1;
+                if let Some(n) = self.failure_by_reason.get_mut(reason.index()) {
+                    *n += 1;
+                }
+            }
+            Outcome::Collision => self.collision += 1,
+            Outcome::Abandoned => self.abandoned += 1,
+            Outcome::Fault => self.fault += 1,
+        }
+    }
+}

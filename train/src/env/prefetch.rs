@@ -1,0 +1,98 @@
+//! Preparing an episode (scenario files, SUMO start, warm-up), in the background while
+//! the previous one runs (see the `env` module docs).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
+use sim_bridge::world::{World, WorldConfig, WorldError};
+
+use super::{affinity, EnvConfig};
+
+/// An episode being prepared on another thread.
+pub(super) struct Prefetch {
+    pub(super) episode: u64,
+    pub(super) loads: LoadPair,
+    pub(super) cancel: Arc<AtomicBool>,
+    pub(super) handle: JoinHandle<Prepared>,
+}
+
+/// A world after its warm-up, and what preparing it cost.
+pub(super) struct Prepared {
+    pub(super) world: Result<World, WorldError>,
+    pub(super) wall: Duration,
+}
+
+impl Prefetch {
+    pub(super) fn start(cfg: &EnvConfig, episode: u64, loads: LoadPair) -> Option<Prefetch> {
+        let cancel = Arc::new(AtomicBool::new(false));
+        let (cfg, flag) = (cfg.clone(), Arc::clone(&cancel));
+        let handle = std::thread::Builder::new()
+            .name(format!("env-prefetch-{episode}"))
+            .spawn(move || {
+                // Off the environment's CPU: the warm-up runs on whatever core is free.
+                if cfg.pin_cpu.is_some() {
+                    affinity::set(0, None);
+                }
+                let started = Instant::now();
+                let world = prepare_world(&cfg, episode, loads, &flag);
+                Prepared {
+                    world,
+                    wall: started.elapsed(),
+                }
+            })
+            .ok()?;
+        Some(Prefetch {
+            episode,
+            loads,
+            cancel,
+            handle,
+        })
+    }
+
+    /// Stops the preparation and waits for the thread (its SUMO is killed and reaped).
+    pub(super) fn cancel(self) {
+        self.cancel.store(true, Ordering::Relaxed);
+        let _ = self.handle.join();
+    }
+}
+
+/// The scenario of episode `episode`, its SUMO, and the warm-up; `cancel` stops the
+/// warm-up early (the world is then dropped by the caller).
+pub(super) fn prepare_world(
+    cfg: &EnvConfig,
+    episode: u64,
+    loads: LoadPair,
+    cancel: &AtomicBool,
+) -> Result<World, WorldError> {
+    let seed = mix(cfg.seed, episode);
+    let scenario_cfg = ScenarioConfig {
+        load: loads,
+        seed,
+        ..cfg.scenario.clone()
+    };
+    let mut world_cfg = cfg
+        .world
+        .clone()
+        .unwrap_or_else(|| WorldConfig::from_scenario(&scenario_cfg));
+    if let Some(n) = cfg.max_coarse_steps {
+        world_cfg.max_coarse_steps = n;
+    }
+    let scenario = Scenario::generate(&scenario_cfg)?;
+    let mut world = World::start(scenario, world_cfg, seed.wrapping_add(1))?;
+    world.run_steps_while(cfg.warmup_steps, || !cancel.load(Ordering::Relaxed))?;
+    Ok(world)
+}
+
+/// SplitMix64 of the seed and episode: well-spread, reproducible per-episode seeds.
+/// Kept below 2^31 because SUMO reads `--seed` as an int.
+pub(super) fn mix(seed: u64, episode: u64) -> u64 {
+    let mut z = seed
+        .wrapping_add(episode.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)) & 0x7FFF_FFFF
+}
