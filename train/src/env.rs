@@ -62,7 +62,7 @@ use controller::{observe, Action, Observation, Perception};
 use sim_bridge::scenario::LoadPair;
 use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
 
-use crate::reward::{reward, JerkSource, StepKind};
+use crate::reward::{reward, JerkSource, RewardCase};
 
 mod affinity;
 mod config;
@@ -472,7 +472,7 @@ impl Env {
                 tracing::warn!(error = %e, "simulation failed during an event");
                 Decided {
                     outcome: Some(Outcome::Fault),
-                    kind: StepKind::Neutral,
+                    kind: RewardCase::Neutral,
                     applied: None,
                     refused: false,
                 }
@@ -573,7 +573,7 @@ impl Env {
         let Some(world) = self.world.as_mut() else {
             return Ok(Decided {
                 outcome: Some(Outcome::Fault),
-                kind: StepKind::Neutral,
+                kind: RewardCase::Neutral,
                 applied: None,
                 refused: false,
             });
@@ -581,7 +581,7 @@ impl Env {
         let Some(before) = world.perception() else {
             return Ok(Decided {
                 outcome: Some(Outcome::Fault),
-                kind: StepKind::Neutral,
+                kind: RewardCase::Neutral,
                 applied: None,
                 refused: false,
             });
@@ -598,7 +598,7 @@ impl Env {
                 world.finish_join(JoinEnd::Released);
                 return Ok(Decided {
                     outcome: Some(Outcome::Abandoned),
-                    kind: StepKind::Abandoned,
+                    kind: RewardCase::Abandoned,
                     applied: None,
                     refused: true,
                 });
@@ -619,7 +619,7 @@ impl Env {
                 world.finish_join(JoinEnd::Released);
                 return Ok(Decided {
                     outcome: Some(Outcome::Collision),
-                    kind: StepKind::Collision,
+                    kind: RewardCase::Collision,
                     applied: Some(applied),
                     refused,
                 });
@@ -629,7 +629,7 @@ impl Env {
                 let o = Outcome::Failure(FailureReason::JoinerLeft);
                 return Ok(Decided {
                     outcome: Some(o),
-                    kind: StepKind::Failure,
+                    kind: RewardCase::Failure,
                     applied: Some(applied),
                     refused,
                 });
@@ -647,7 +647,7 @@ impl Env {
                 let o = Outcome::Failure(FailureReason::TargetLost);
                 return Ok(Decided {
                     outcome: Some(o),
-                    kind: StepKind::Failure,
+                    kind: RewardCase::Failure,
                     applied: Some(applied),
                     refused,
                 });
@@ -660,12 +660,12 @@ impl Env {
                     world.finish_join(JoinEnd::Joined);
                     let p = snap.perception;
                     let kind = match p.target {
-                        Some(target) => StepKind::Success {
+                        Some(target) => RewardCase::Success {
                             joiner: p.ego,
                             target,
                             following_leader: p.following_leader,
                         },
-                        None => StepKind::Neutral,
+                        None => RewardCase::Neutral,
                     };
                     Decided {
                         outcome: Some(Outcome::Success { join_distance: d }),
@@ -683,7 +683,7 @@ impl Env {
                     };
                     Decided {
                         outcome: Some(Outcome::Failure(reason)),
-                        kind: StepKind::Failure,
+                        kind: RewardCase::Failure,
                         applied: Some(applied),
                         refused,
                     }
@@ -696,7 +696,7 @@ impl Env {
             let o = Outcome::Failure(FailureReason::Timeout);
             return Ok(Decided {
                 outcome: Some(o),
-                kind: StepKind::Failure,
+                kind: RewardCase::Failure,
                 applied: Some(applied),
                 refused,
             });
@@ -704,7 +704,7 @@ impl Env {
         let Some(after) = world.perception() else {
             return Ok(Decided {
                 outcome: Some(Outcome::Fault),
-                kind: StepKind::Neutral,
+                kind: RewardCase::Neutral,
                 applied: Some(applied),
                 refused,
             });
@@ -713,7 +713,7 @@ impl Env {
             JerkSource::Commanded => applied.acceleration().unwrap_or(0.0),
             JerkSource::Realised => after.ego.acceleration,
         };
-        let kind = StepKind::KeepLane {
+        let kind = RewardCase::KeepLane {
             joiner: after.ego,
             predecessor_mixed: after.predecessor_mixed,
             follower_mixed: after.follower_mixed,
@@ -736,7 +736,7 @@ struct Decided {
     /// How the event ended, if it did.
     outcome: Option<Outcome>,
     /// What the reward is computed from.
-    kind: StepKind,
+    kind: RewardCase,
     /// The action carried out (after the shield), if any.
     applied: Option<Action>,
     /// The shield refused the requested action.

@@ -2,7 +2,7 @@
 //!
 //! `r = a_s (r_s + r_r + r_u) + a_f r_f + a_c r_c + a_k (r_r + r_j + r_d)`
 //!
-//! The environment describes the step with a [`StepKind`] (the vehicle states right after
+//! The environment describes the step with a [`RewardCase`] (the vehicle states right after
 //! the step) and [`reward`] turns it into [`RewardTerms`]. TTCs come from
 //! [`controller::ttc`], the project's one TTC definition.
 //!
@@ -93,9 +93,10 @@ pub const JERK_THRESHOLD: f32 = 4.0;
 /// Delay penalty `r_d` per lane-keeping step.
 pub const DELAY_REWARD: f32 = -1.0;
 
-/// What one decision step amounted to, with the states the terms need.
+/// The case the reward of one decision step is computed for, with the states its terms
+/// need.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum StepKind {
+pub enum RewardCase {
     /// The join succeeded; states right after the lane change.
     Success {
         /// The joiner.
@@ -186,10 +187,10 @@ fn min_ttc(joiner: &VehicleState, a: Option<&VehicleState>, b: Option<&VehicleSt
 }
 
 /// The reward terms of one step.
-pub fn reward(kind: &StepKind, cfg: &RewardConfig) -> RewardTerms {
+pub fn reward(kind: &RewardCase, cfg: &RewardConfig) -> RewardTerms {
     let mut terms = RewardTerms::default();
     match kind {
-        StepKind::Success {
+        RewardCase::Success {
             joiner,
             target,
             following_leader,
@@ -202,9 +203,9 @@ pub fn reward(kind: &StepKind, cfg: &RewardConfig) -> RewardTerms {
             }
             terms.join_distance = join_distance_term(target.position - joiner.position);
         }
-        StepKind::Failure => terms.failure = FAILURE_REWARD,
-        StepKind::Collision => terms.collision = COLLISION_REWARD,
-        StepKind::KeepLane {
+        RewardCase::Failure => terms.failure = FAILURE_REWARD,
+        RewardCase::Collision => terms.collision = COLLISION_REWARD,
+        RewardCase::KeepLane {
             joiner,
             predecessor_mixed,
             follower_mixed,
@@ -225,8 +226,8 @@ pub fn reward(kind: &StepKind, cfg: &RewardConfig) -> RewardTerms {
                 terms.delay = DELAY_REWARD;
             }
         }
-        StepKind::Abandoned => terms.abandonment = cfg.abandonment,
-        StepKind::Neutral => {}
+        RewardCase::Abandoned => terms.abandonment = cfg.abandonment,
+        RewardCase::Neutral => {}
     }
     terms
 }
@@ -261,7 +262,7 @@ mod tests {
     fn safe_success_in_band() {
         // Joiner at 1000 (30 m/s), target 15 m ahead at 31 m/s: d = 15 -> r_u = 0.
         // lf 40 m behind at 30 m/s: not closing -> TTC infinite. r = 100.
-        let kind = StepKind::Success {
+        let kind = RewardCase::Success {
             joiner: VehicleState::car(1000.0, 30.0, 1),
             target: VehicleState::car(1015.0, 31.0, 1),
             following_leader: Some(VehicleState::car(960.0, 30.0, 1)),
@@ -278,7 +279,7 @@ mod tests {
         // Target 8 m ahead (gap 8 - 4 = 4 m) at 28 m/s, joiner 30 m/s: TTC = 4 / 2 = 2 s
         // (not < 2). lf 10 m behind at 34 m/s: gap = 1000 - 4 - 990 = 6 m, closing
         // 4 m/s -> TTC 1.5 s < 2 -> r_r = -100. d = 8 -> r_u = -2 (10 - 8) = -4.
-        let kind = StepKind::Success {
+        let kind = RewardCase::Success {
             joiner: VehicleState::car(1000.0, 30.0, 1),
             target: VehicleState::car(1008.0, 28.0, 1),
             following_leader: Some(VehicleState::car(990.0, 34.0, 1)),
@@ -294,7 +295,7 @@ mod tests {
     #[test]
     fn success_risk_from_target_alone() {
         // Target gap 25 - 4 = 21 m, closing at 12 m/s: TTC 1.75 s < 2. d = 25: r_u = -2.5.
-        let kind = StepKind::Success {
+        let kind = RewardCase::Success {
             joiner: VehicleState::car(1000.0, 40.0, 1),
             target: VehicleState::car(1025.0, 28.0, 1),
             following_leader: None,
@@ -307,27 +308,27 @@ mod tests {
 
     #[test]
     fn failure_and_collision() {
-        assert_eq!(reward(&StepKind::Failure, &ALL_ON).total(), -50.0);
-        assert_eq!(reward(&StepKind::Collision, &ALL_ON).total(), -10_000.0);
-        assert_eq!(reward(&StepKind::Collision, &ALL_OFF).total(), -10_000.0);
-        assert_eq!(reward(&StepKind::Neutral, &ALL_ON).total(), 0.0);
+        assert_eq!(reward(&RewardCase::Failure, &ALL_ON).total(), -50.0);
+        assert_eq!(reward(&RewardCase::Collision, &ALL_ON).total(), -10_000.0);
+        assert_eq!(reward(&RewardCase::Collision, &ALL_OFF).total(), -10_000.0);
+        assert_eq!(reward(&RewardCase::Neutral, &ALL_ON).total(), 0.0);
     }
 
     #[test]
     fn abandonment_costs_the_failure_reward_by_default_and_is_a_setting() {
-        let t = reward(&StepKind::Abandoned, &RewardConfig::default());
+        let t = reward(&RewardCase::Abandoned, &RewardConfig::default());
         assert_eq!(t.abandonment, -50.0);
         assert_eq!(t.total(), -50.0);
-        assert_eq!(reward(&StepKind::Abandoned, &ALL_OFF).total(), 0.0);
+        assert_eq!(reward(&RewardCase::Abandoned, &ALL_OFF).total(), 0.0);
         let cfg = RewardConfig {
             abandonment: -7.5,
             ..ALL_ON
         };
-        assert_eq!(reward(&StepKind::Abandoned, &cfg).total(), -7.5);
+        assert_eq!(reward(&RewardCase::Abandoned, &cfg).total(), -7.5);
     }
 
-    fn keep(acc: f32, prev: f32, pm: Option<VehicleState>, fm: Option<VehicleState>) -> StepKind {
-        StepKind::KeepLane {
+    fn keep(acc: f32, prev: f32, pm: Option<VehicleState>, fm: Option<VehicleState>) -> RewardCase {
+        RewardCase::KeepLane {
             joiner: VehicleState::car(1000.0, 25.0, 0),
             predecessor_mixed: pm,
             follower_mixed: fm,

@@ -66,8 +66,13 @@
 //! is decided by the caller through [`World::finish_join`].
 
 mod cc;
+mod config;
+mod controls;
 mod fleet;
 mod select;
+
+pub use config::WorldConfig;
+use controls::{on_departure, queue_control};
 
 pub use fleet::{Control, Fleet, Platoon, PlatoonId, Slot, Vehicle, VehicleKind};
 pub use select::SelectionRules;
@@ -75,15 +80,15 @@ use select::{available, choose_join, nearest_on_lane, perceive};
 
 use std::collections::HashMap;
 
-use cc::{ActiveController, CcSetting};
+use cc::CcSetting;
 use std::time::{Duration, Instant};
 
-use controller::longitudinal::{speed_limited_command, LongitudinalParams};
-use controller::{Perception, RoadConfig};
+use controller::longitudinal::speed_limited_command;
+use controller::Perception;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::scenario::{CollisionAction, PlatoonSlot, Scenario, ScenarioConfig, HDV_FLOW_ID};
+use crate::scenario::{CollisionAction, Scenario};
 use crate::traci::ids::{cmd, simulation as sim, vehicle as var};
 use crate::traci::{self, Answer, Batch, Client, Value};
 
@@ -96,82 +101,6 @@ const CONTEXT_VARS: [(u8, Option<traci::Arg<'static>>); 4] = [
 ];
 /// SUMO's default speed mode (all checks on).
 const DEFAULT_SPEED_MODE: i32 = 31;
-
-/// How the world runs its vehicles. [`WorldConfig::from_scenario`] gives the docs/MDP.md values.
-#[derive(Debug, Clone, PartialEq)]
-pub struct WorldConfig {
-    /// Lanes, limits and the communication radius.
-    pub road: RoadConfig,
-    /// Joiner/target selection.
-    pub selection: SelectionRules,
-    /// ACC desired speed of platoon leaders, m/s (120 km/h).
-    pub platoon_speed: f64,
-    /// CC desired speed of platoon members, m/s (above the platoon speed so CACC can close
-    /// gaps; the leader still sets the pace).
-    pub member_desired_speed: f64,
-    /// ACC desired speed of mixed-lane CAVs, m/s (100 km/h).
-    pub mixed_cav_speed: f64,
-    /// CACC spacing (bumper to bumper), m.
-    pub cacc_spacing: f64,
-    /// Length of a CAV, m.
-    pub cav_length: f32,
-    /// Length of an HDV, m.
-    pub hdv_length: f32,
-    /// `minGap` of a CAV while driving, m (docs/MDP.md: 0); mixed-lane CAVs are inserted with a
-    /// larger one (see the scenario's insertion gap) and set to this at departure.
-    pub cav_min_gap: f64,
-    /// Top speed of a CAV (its vType `maxSpeed`), m/s: with the lane's limit, the joiner's
-    /// speed limiter keeps it under this.
-    pub cav_max_speed: f32,
-    /// Engine lag and vType limits of a CAV (the joiner's speed limiter plans through
-    /// them; see `controller::longitudinal`).
-    pub cav_longitudinal: LongitudinalParams,
-    /// How long SUMO keeps trying a commanded lane change, s.
-    pub lane_change_duration: f64,
-    /// Radius of the joiner's context subscription, m: the vehicles the world sees
-    /// during a join (more than R, so the target stays in view).
-    pub context_range: f64,
-    /// Most simulation steps [`World::advance`] runs in one round trip (1: always single
-    /// steps). See the module docs on coarse steps.
-    pub max_coarse_steps: u32,
-}
-
-impl WorldConfig {
-    /// The docs/MDP.md values for a scenario.
-    pub fn from_scenario(s: &ScenarioConfig) -> WorldConfig {
-        let road = s.road_config(RoadConfig::DEFAULT.comm_radius);
-        WorldConfig {
-            road,
-            selection: SelectionRules {
-                mixed_lane: road.mixed_lane,
-                platoon_lane: road.platoon_lane,
-                window_behind: 150.0,
-                window_ahead: 5.0,
-                max_platoon_size: usize::from(s.platoons.max_size),
-                min_cruise_steps: (5.0 / s.step_length_s).round() as u64,
-                release_cooldown_steps: (10.0 / s.step_length_s).round() as u64,
-            },
-            platoon_speed: s.platoon_lane_speed_mps,
-            member_desired_speed: s.platoon_lane_speed_mps + 20.0 / 3.6,
-            mixed_cav_speed: s.mixed_lane_speed_mps,
-            cacc_spacing: s.platoons.spacing_m,
-            cav_length: s.cav.length_m as f32,
-            hdv_length: s.hdv.length_m as f32,
-            cav_min_gap: s.cav.min_gap_m,
-            cav_max_speed: s.cav.max_speed_mps as f32,
-            cav_longitudinal: LongitudinalParams {
-                engine_tau: s.cav.engine_tau_s as f32,
-                step: s.step_length_s as f32,
-                max_accel: s.cav.accel_mps2 as f32,
-                max_decel: s.cav.decel_mps2 as f32,
-                ..LongitudinalParams::DEFAULT
-            },
-            lane_change_duration: 0.5,
-            context_range: 300.0,
-            max_coarse_steps: 5,
-        }
-    }
-}
 
 /// The world failed; after any of these the world is unusable (restart it).
 #[derive(Debug, thiserror::Error)]
@@ -229,9 +158,10 @@ pub enum JoinEnd {
     Released,
 }
 
-/// What one simulation step brought that concerns the join and the counts.
+/// What the simulation steps of one [`World::advance`] brought that concerns the join,
+/// and the collisions of others.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct StepReport {
+pub struct JoinReport {
     /// The joiner was in a collision this step (it is gone).
     pub joiner_collided: bool,
     /// The joiner left the network without a collision.
@@ -244,7 +174,7 @@ pub struct StepReport {
     pub other_collisions: u32,
 }
 
-impl StepReport {
+impl JoinReport {
     /// True when the step(s) brought something about the current join.
     pub fn concerns_join(&self) -> bool {
         self.joiner_collided || self.joiner_left || self.target_lost || self.joiner_on_platoon_lane
@@ -255,7 +185,7 @@ impl StepReport {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Advance {
     /// What the steps reported, together.
-    pub report: StepReport,
+    pub report: JoinReport,
     /// Simulation steps run (at least 1).
     pub steps: u32,
 }
@@ -288,7 +218,7 @@ pub struct World {
     /// The current joiner was ordered to change lanes and no step has reported it on the
     /// platoon lane yet: single steps, so the landing is judged on the step it happens.
     lane_change_pending: bool,
-    report: StepReport,
+    report: JoinReport,
     time_steps: u64,
     timing: WorldTiming,
     scratch_candidates: Vec<Slot>,
@@ -343,7 +273,7 @@ impl World {
             planned_sizes,
             join: None,
             lane_change_pending: false,
-            report: StepReport::default(),
+            report: JoinReport::default(),
             time_steps: 0,
             timing: WorldTiming::default(),
             scratch_candidates: Vec::new(),
@@ -476,7 +406,7 @@ impl World {
 
     /// Runs one simulation step: sends the pending control changes with the step, then
     /// takes in departures, arrivals, collisions and the new vehicle states.
-    pub fn step(&mut self) -> Result<StepReport, WorldError> {
+    pub fn step(&mut self) -> Result<JoinReport, WorldError> {
         Ok(self.step_window(1)?.report)
     }
 
@@ -523,7 +453,7 @@ impl World {
     /// first step instead, and a first step that concerns the join ends the window early.
     fn step_window(&mut self, window: u32) -> Result<Advance, WorldError> {
         let started = Instant::now();
-        self.report = StepReport::default();
+        self.report = JoinReport::default();
         let mut traci_time = Duration::ZERO;
         self.queue_controls();
         let mut ran = 0;
@@ -1068,130 +998,6 @@ impl ListedCollisions {
             }
         }
         listed
-    }
-}
-
-/// Registers a vehicle that entered the network and queues its controller (see the
-/// module docs on platoons).
-fn on_departure(
-    fleet: &mut Fleet,
-    controls: &mut Vec<Control>,
-    planned_sizes: &HashMap<u32, u8>,
-    cfg: &WorldConfig,
-    id: &str,
-    step: u64,
-) {
-    let is_hdv = id
-        .strip_prefix(HDV_FLOW_ID)
-        .is_some_and(|rest| rest.starts_with('.'));
-    let kind = if is_hdv {
-        VehicleKind::Hdv
-    } else {
-        VehicleKind::Cav
-    };
-    let length = match kind {
-        VehicleKind::Hdv => cfg.hdv_length,
-        VehicleKind::Cav => cfg.cav_length,
-    };
-    let slot = fleet.insert(id, kind, length, step);
-    if kind == VehicleKind::Hdv {
-        return;
-    }
-    controls.push(Control::NoLaneChanges(slot));
-    match PlatoonSlot::from_vehicle_id(id) {
-        Some(ps) => {
-            let existing = fleet
-                .platoon_by_origin(ps.platoon)
-                .filter(|&p| fleet.platoon(p).is_some_and(|p| p.still_departing > 0));
-            match existing {
-                Some(p) => {
-                    fleet.append(p, slot, controls);
-                    fleet.member_departed(p);
-                }
-                None => {
-                    let size = planned_sizes.get(&ps.platoon).copied().unwrap_or(1);
-                    let rest = size.saturating_sub(ps.position).saturating_sub(1);
-                    fleet.new_platoon(slot, Some(ps.platoon), rest, controls);
-                }
-            }
-        }
-        None => {
-            controls.push(Control::DrivingMinGap(slot));
-            controls.push(Control::Cruise(slot));
-        }
-    }
-}
-
-fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig, control: Control) {
-    let id = |slot: Slot| {
-        fleet
-            .vehicle(slot)
-            .filter(|v| v.alive)
-            .map(|v| v.id.as_str())
-    };
-    match control {
-        Control::Leader(s) => {
-            if let Some(v) = id(s) {
-                for setting in [
-                    CcSetting::AutoFeed(None),
-                    CcSetting::FixedAcceleration(None),
-                    CcSetting::DesiredSpeed(cfg.platoon_speed),
-                    CcSetting::Controller(ActiveController::Acc),
-                ] {
-                    setting.queue(batch, v);
-                }
-            }
-        }
-        Control::Member {
-            vehicle,
-            leader,
-            front,
-        } => {
-            if let (Some(v), Some(l), Some(f)) = (id(vehicle), id(leader), id(front)) {
-                for setting in [
-                    CcSetting::FixedAcceleration(None),
-                    CcSetting::AutoFeed(Some((l, f))),
-                    CcSetting::CaccSpacing(cfg.cacc_spacing),
-                    CcSetting::DesiredSpeed(cfg.member_desired_speed),
-                    CcSetting::Controller(ActiveController::Cacc),
-                ] {
-                    setting.queue(batch, v);
-                }
-            }
-        }
-        Control::Cruise(s) => {
-            if let Some(v) = id(s) {
-                for setting in [
-                    CcSetting::FixedAcceleration(None),
-                    CcSetting::DesiredSpeed(cfg.mixed_cav_speed),
-                    CcSetting::Controller(ActiveController::Acc),
-                ] {
-                    setting.queue(batch, v);
-                }
-            }
-        }
-        Control::FixedAcceleration(s, a) => {
-            if let Some(v) = id(s) {
-                CcSetting::FixedAcceleration(Some(a)).queue(batch, v);
-            }
-        }
-        Control::NoLaneChanges(s) => {
-            if let Some(v) = id(s) {
-                batch.set_lane_change_mode(v, 0);
-            }
-        }
-        Control::DrivingMinGap(s) => {
-            if let Some(v) = id(s) {
-                batch.set_min_gap(v, cfg.cav_min_gap);
-            }
-        }
-        Control::ChangeToPlatoonLane(s) => {
-            if let Some(v) = id(s) {
-                // u8 -> i8: lane indices are tiny; an absurd index simply fails in SUMO.
-                let lane = i8::try_from(cfg.road.platoon_lane).unwrap_or(i8::MAX);
-                batch.change_lane(v, lane, cfg.lane_change_duration);
-            }
-        }
     }
 }
 

@@ -1,0 +1,83 @@
+//! How the world runs its vehicles.
+
+use controller::longitudinal::LongitudinalParams;
+use controller::RoadConfig;
+
+use super::SelectionRules;
+use crate::scenario::ScenarioConfig;
+
+/// How the world runs its vehicles. [`WorldConfig::from_scenario`] gives the docs/MDP.md values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldConfig {
+    /// Lanes, limits and the communication radius.
+    pub road: RoadConfig,
+    /// Joiner/target selection.
+    pub selection: SelectionRules,
+    /// ACC desired speed of platoon leaders, m/s (120 km/h).
+    pub platoon_speed: f64,
+    /// CC desired speed of platoon members, m/s (above the platoon speed so CACC can close
+    /// gaps; the leader still sets the pace).
+    pub member_desired_speed: f64,
+    /// ACC desired speed of mixed-lane CAVs, m/s (100 km/h).
+    pub mixed_cav_speed: f64,
+    /// CACC spacing (bumper to bumper), m.
+    pub cacc_spacing: f64,
+    /// Length of a CAV, m.
+    pub cav_length: f32,
+    /// Length of an HDV, m.
+    pub hdv_length: f32,
+    /// `minGap` of a CAV while driving, m (docs/MDP.md: 0); mixed-lane CAVs are inserted with a
+    /// larger one (see the scenario's insertion gap) and set to this at departure.
+    pub cav_min_gap: f64,
+    /// Top speed of a CAV (its vType `maxSpeed`), m/s: with the lane's limit, the joiner's
+    /// speed limiter keeps it under this.
+    pub cav_max_speed: f32,
+    /// Engine lag and vType limits of a CAV (the joiner's speed limiter plans through
+    /// them; see `controller::longitudinal`).
+    pub cav_longitudinal: LongitudinalParams,
+    /// How long SUMO keeps trying a commanded lane change, s.
+    pub lane_change_duration: f64,
+    /// Radius of the joiner's context subscription, m: the vehicles the world sees
+    /// during a join (more than R, so the target stays in view).
+    pub context_range: f64,
+    /// Most simulation steps [`World::advance`](super::World::advance) runs in one round trip (1: always single
+    /// steps). See the module docs on coarse steps.
+    pub max_coarse_steps: u32,
+}
+
+impl WorldConfig {
+    /// The docs/MDP.md values for a scenario.
+    pub fn from_scenario(s: &ScenarioConfig) -> WorldConfig {
+        let road = s.road_config(RoadConfig::DEFAULT.comm_radius);
+        WorldConfig {
+            road,
+            selection: SelectionRules {
+                mixed_lane: road.mixed_lane,
+                platoon_lane: road.platoon_lane,
+                window_behind: 150.0,
+                window_ahead: 5.0,
+                max_platoon_size: usize::from(s.platoons.max_size),
+                min_cruise_steps: (5.0 / s.step_length_s).round() as u64,
+                release_cooldown_steps: (10.0 / s.step_length_s).round() as u64,
+            },
+            platoon_speed: s.platoon_lane_speed_mps,
+            member_desired_speed: s.platoon_lane_speed_mps + 20.0 / 3.6,
+            mixed_cav_speed: s.mixed_lane_speed_mps,
+            cacc_spacing: s.platoons.spacing_m,
+            cav_length: s.cav.length_m as f32,
+            hdv_length: s.hdv.length_m as f32,
+            cav_min_gap: s.cav.min_gap_m,
+            cav_max_speed: s.cav.max_speed_mps as f32,
+            cav_longitudinal: LongitudinalParams {
+                engine_tau: s.cav.engine_tau_s as f32,
+                step: s.step_length_s as f32,
+                max_accel: s.cav.accel_mps2 as f32,
+                max_decel: s.cav.decel_mps2 as f32,
+                ..LongitudinalParams::DEFAULT
+            },
+            lane_change_duration: 0.5,
+            context_range: 300.0,
+            max_coarse_steps: 5,
+        }
+    }
+}
