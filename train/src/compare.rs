@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 use sim_bridge::scenario::LoadPair;
 
 use crate::figure;
-use crate::report::{percent_with_interval, wilson, write_atomic, OutcomeCounts, ReportError};
+use crate::output::OutputDir;
+use crate::report::{percent_with_interval, wilson, OutcomeCounts, ReportError};
 
 /// What is read from one evaluation's `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -257,32 +258,35 @@ pub fn write_comparison(
     dir: &Path,
     evaluations: &[Evaluation],
 ) -> Result<ComparisonOutputs, ReportError> {
-    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
-        path: dir.to_path_buf(),
-        source,
-    })?;
-    let markdown = dir.join("compare.md");
-    write_atomic(&markdown, compare_markdown(evaluations).as_bytes())?;
-    let json = dir.join("compare.json");
-    let mut bytes = serde_json::to_vec_pretty(evaluations)?;
-    bytes.push(b'\n');
-    write_atomic(&json, &bytes)?;
-    let svg_path = dir.join("compare.svg");
+    let out = OutputDir::prepare(dir)?;
+    let markdown = compare_markdown(evaluations);
+    let mut json = serde_json::to_vec_pretty(evaluations)?;
+    json.push(b'\n');
+    let outputs = ComparisonOutputs {
+        markdown: out.file("compare.md"),
+        json: out.file("compare.json"),
+        svg: out.file("compare.svg"),
+        png: out.file("compare.png"),
+    };
     let svg = compare_svg(
         evaluations,
         "join success per load pair, Wilson 95 % intervals",
     )
     .map_err(|message| ReportError::Plot {
-        path: svg_path.clone(),
+        path: outputs.svg.clone(),
         message,
     })?;
-    let png = figure::write_svg_and_png(&svg_path, &svg)?;
-    Ok(ComparisonOutputs {
-        markdown,
-        json,
-        svg: svg_path,
-        png,
-    })
+    let png = figure::svg_to_png(&svg).map_err(|message| ReportError::Plot {
+        path: outputs.png.clone(),
+        message,
+    })?;
+    out.write_set(&[
+        ("compare.md", markdown.as_bytes()),
+        ("compare.json", &json),
+        ("compare.svg", svg.as_bytes()),
+        ("compare.png", &png),
+    ])?;
+    Ok(outputs)
 }
 
 #[cfg(test)]
