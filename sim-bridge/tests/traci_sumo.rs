@@ -503,19 +503,22 @@ fn commands_before_a_multi_step_take_effect() {
 
 const KILLED_CLIENT_CHILD: &str = "SIM_BRIDGE_KILLED_CLIENT_CHILD";
 
-/// Child half of the `sumo_dies_with_a_killed_client_*` tests (does nothing in a normal
-/// test run). It starts SUMO from a short-lived thread, as the episode prefetch does,
+/// Child half of the `sumo_dies_with_a_killed_client_*` tests, run only by them (ignored
+/// otherwise). It starts SUMO from a short-lived thread, as the episode prefetch does,
 /// prints SUMO's pid and SIGKILLs its own process, so no destructor runs: once the client
-/// is connected (`connected`), or while SUMO is still loading (`starting`).
+/// is connected (`connected`), or while SUMO is still loading (`starting`). SUMO's log
+/// goes into the scenario folder, which the parent keeps until it has seen SUMO die.
 #[test]
+#[ignore = "the child half of sumo_dies_with_a_killed_client_*"]
 fn killed_client_child() {
-    let Some(mode) = std::env::var_os(KILLED_CLIENT_CHILD) else {
-        return;
-    };
+    let mode = std::env::var_os(KILLED_CLIENT_CHILD).expect("run by its parent test");
     // The process dies without destructors: the parent removes the scenario directory.
     let (pid, dir) = if mode == "connected" {
         let w = world(2000.0, "");
-        let client = std::thread::scope(|s| s.spawn(|| spawn(&w)).join().unwrap());
+        let mut config = config(&w);
+        config.log_file = Some(w.dir.path().join("sumo.log"));
+        let client =
+            std::thread::scope(|s| s.spawn(|| Client::spawn(&config).unwrap()).join().unwrap());
         let pid = client.sumo_pid().unwrap();
         std::mem::forget(client);
         (pid, w.dir.keep())
@@ -532,6 +535,7 @@ fn killed_client_child() {
         let w = world(2000.0, &vehicles);
         let mut config = config(&w);
         config.connect_timeout = std::time::Duration::from_secs(60);
+        config.log_file = Some(w.dir.path().join("sumo.log"));
         std::thread::spawn(move || {
             let _ = Client::spawn(&config);
         });
@@ -573,14 +577,18 @@ fn wait_for_child_named(name: &str) -> u32 {
 /// Kills a client child in `mode` and checks that its SUMO stops running.
 fn sumo_dies_with_a_killed_client(mode: &str) {
     let output = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "killed_client_child", "--nocapture"])
+        .args(["--exact", "killed_client_child", "--nocapture", "--ignored"])
         .env(KILLED_CLIENT_CHILD, mode)
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
-    if let Some(dir) = stdout.lines().find_map(|l| l.strip_prefix("dir ")) {
-        let _ = std::fs::remove_dir_all(dir.trim());
-    }
+    // SUMO's input files stay until it has been seen to die, so it cannot stop on its own
+    // for want of a file (routes are read while it runs).
+    let dir = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("dir "))
+        .map(|d| std::path::PathBuf::from(d.trim()));
+    let _cleanup = RemoveOnDrop(dir.clone());
     assert!(
         !output.status.success(),
         "the child was not killed: {stdout}"
@@ -620,6 +628,25 @@ fn sumo_dies_with_a_killed_client(mode: &str) {
             let _ = rustix::process::kill_process(leaked, rustix::process::Signal::KILL);
         }
         panic!("SUMO {pid} outlived its killed client ({mode})");
+    }
+    // Killed, not failed: SUMO wrote no error into its log.
+    let log = dir
+        .map(|d| std::fs::read_to_string(d.join("sumo.log")).unwrap_or_default())
+        .unwrap_or_default();
+    assert!(
+        !log.contains("Error"),
+        "SUMO stopped with an error ({mode}):\n{log}"
+    );
+}
+
+/// Removes a folder when dropped (also when the test fails).
+struct RemoveOnDrop(Option<std::path::PathBuf>);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        if let Some(dir) = &self.0 {
+            let _ = std::fs::remove_dir_all(dir);
+        }
     }
 }
 
