@@ -2,7 +2,8 @@
 //! the world uses take effect, joins start with a target in the selection window (docs/MDP.md section 2).
 
 use sim_bridge::scenario::{CollisionAction, LoadPair, Scenario, ScenarioConfig};
-use sim_bridge::traci::ids::simulation;
+use sim_bridge::traci::ids::{cmd, simulation};
+use sim_bridge::traci::Arg;
 use sim_bridge::traci::Value;
 use sim_bridge::world::{World, WorldConfig};
 use std::sync::{Mutex, MutexGuard};
@@ -363,6 +364,51 @@ fn other_collisions_match_the_per_step_lists() {
     assert!(listed > 0, "no collisions to compare");
     assert_eq!(reported, listed);
     assert_eq!(w.other_collisions(), listed);
+}
+
+/// In coarse windows (several steps per round trip) the collision list covers the last
+/// step only; the world's count must still be every collision, SUMO's own running total.
+#[test]
+fn coarse_windows_count_every_collision() {
+    let _g = one_sumo();
+    let mut cfg = ScenarioConfig {
+        load: LoadPair::new(2000, 2000),
+        seed: 3,
+        ..ScenarioConfig::default()
+    };
+    cfg.cav.insertion_gap_m = 0.0;
+    let mut w = world_of(cfg, |wc| wc.max_coarse_steps = 5);
+    let mut listed = 0;
+    let mut round_trips = 0;
+    let mut steps = 0;
+    while steps < 3000 {
+        steps += w.advance(3000 - steps).unwrap().steps;
+        round_trips += 1;
+        listed += w
+            .client()
+            .step_results()
+            .simulation()
+            .and_then(|s| s.get(simulation::COLLISIONS))
+            .and_then(Value::as_collisions)
+            .map_or(0, |c| c.len() as u64);
+    }
+    assert!(round_trips < 1000, "the windows were not coarse: {round_trips}");
+    let total: u64 = w
+        .client()
+        .get(
+            cmd::GET_SIM_VARIABLE,
+            simulation::PARAMETER,
+            "",
+            Some(Arg::String(simulation::COLLISION_COUNT_KEY)),
+        )
+        .unwrap()
+        .as_str()
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    assert!(total > listed, "every collision fell on a window's last step: {total}");
+    assert_eq!(w.other_collisions(), total);
 }
 
 /// Runs the world until a joiner is chosen (at most 60 s).
