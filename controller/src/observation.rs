@@ -208,6 +208,26 @@ pub fn observe(
 mod tests {
     use super::*;
 
+    /// Each error says what is wrong, and with which vehicle.
+    #[test]
+    fn errors_say_what_is_wrong() {
+        use core::fmt::Write as _;
+        let text = |e: ObservationError| {
+            let mut out = heapless::String::<128>::new();
+            write!(out, "{e}").unwrap();
+            out
+        };
+        assert_eq!(
+            text(ObservationError::NonFinite(None)),
+            "joiner state is not finite"
+        );
+        assert_eq!(
+            text(ObservationError::NonFinite(Some(Role::FollowerPlatoon))),
+            "state of vehicle `fp` is not finite"
+        );
+        assert!(text(ObservationError::InvalidRoad).contains("speed limits and radius"));
+    }
+
     #[test]
     fn features_are_in_vector_order_with_distinct_names() {
         for (i, feature) in Feature::ALL.iter().enumerate() {

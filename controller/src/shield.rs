@@ -730,6 +730,124 @@ mod tests {
         out
     }
 
+    /// `predict` by hand: constant acceleration over the horizon, a vehicle that would
+    /// reverse stops instead, everyone else at its own acceleration.
+    #[test]
+    fn prediction_by_hand() {
+        let mut ego = VehicleState::car(1000.0, 20.0, 0);
+        ego.acceleration = 1.0; // ignored: the joiner gets the candidate's acceleration
+        let mut p = Perception::alone(ego);
+        let mut pm = VehicleState::car(1030.0, 0.5, 0);
+        pm.acceleration = -4.0; // stops after 0.125 s, 0.5² / 8 = 0.03125 m on
+        p.predecessor_mixed = Some(pm);
+        let mut fm = VehicleState::car(980.0, 24.0, 0);
+        fm.acceleration = 3.0;
+        p.follower_mixed = Some(fm);
+        let q = predict(&p, -2.0, 0.5);
+        // Ego: 20 -> 19 m/s, (20 + 19) / 2 * 0.5 = 9.75 m.
+        assert_eq!(q.ego.speed, 19.0);
+        assert_eq!(q.ego.position, 1009.75);
+        assert_eq!(q.ego.acceleration, -2.0);
+        let pm = q.predecessor_mixed.unwrap();
+        assert_eq!((pm.speed, pm.position - 1030.0), (0.0, 0.03125));
+        // fm: 24 -> 25.5 m/s, (24 + 25.5) / 2 * 0.5 = 12.375 m.
+        let fm = q.follower_mixed.unwrap();
+        assert_eq!((fm.speed, fm.position), (25.5, 992.375));
+        assert!(q.target.is_none());
+    }
+
+    /// The substitute is the admissible lane-keeping action closest to the requested
+    /// acceleration, judged one look-ahead ahead, which is the shield's decision interval.
+    #[test]
+    fn the_substitute_is_the_closest_admissible_action_one_interval_ahead() {
+        // pm 0.9 m ahead, 1 m/s slower: TTC 0.9 s now, every action is refused.
+        let mut p = Perception::alone(VehicleState::car(1000.0, 20.0, 0));
+        p.predecessor_mixed = Some(VehicleState::car(1004.9, 19.0, 0));
+        let s = shield(ShieldMode::Substitute, RuleSet::Ttc);
+        assert_eq!(s.decision_interval_s(), 0.5);
+        // 0.5 s on: +2, +1 and 0 still close in under 1 s; -1 leaves 0.525 m at 0.5 m/s
+        // (1.05 s); -2 stops closing. Closest to +2 that passes: -1.
+        match s.filter(&p, Action::Accelerate2) {
+            ShieldOutcome::Substituted(applied, verdict) => {
+                assert_eq!(applied, Action::Brake1);
+                assert_eq!(verdict.rule, Rule::KeepLaneTtc);
+            }
+            other => panic!("expected a substitute, got {other:?}"),
+        }
+        // Looking 0.2 s ahead instead, -1 leaves 0.72 m at 0.8 m/s (0.9 s) and only -2
+        // passes (0.74 m at 0.6 m/s): the look-ahead is the one given to the shield.
+        let short = Shield::new(s.config, 0.2);
+        assert_eq!(short.decision_interval_s(), 0.2);
+        assert!(matches!(
+            short.filter(&p, Action::Accelerate2),
+            ShieldOutcome::Substituted(Action::Brake2, _)
+        ));
+    }
+
+    /// The RSS rule set keeps lanes by RSS alone: a TTC under 1 s does not matter when the
+    /// RSS distance is met.
+    #[test]
+    fn rss_alone_ignores_the_ttc_keep_lane_rule() {
+        let mut p = Perception::alone(VehicleState::car(1000.0, 10.0, 0));
+        // pm 0.9 m ahead, 1 m/s slower: TTC 0.9 s.
+        p.predecessor_mixed = Some(VehicleState::car(1004.9, 9.0, 0));
+        let lenient = RssParams {
+            response_time: 0.0,
+            max_accel: 0.0,
+            min_brake: 20.0,
+            max_brake: 4.0,
+        };
+        assert_eq!(rss_safe_distance(10.0, 9.0, &lenient), 0.0);
+        let config = |rules| ShieldConfig {
+            mode: ShieldMode::Veto,
+            rules,
+            rss: lenient,
+            ..ShieldConfig::DEFAULT
+        };
+        let rss = Shield::new(config(RuleSet::Rss), 0.5);
+        assert_eq!(rss.check(&p, Action::Hold), Ok(()));
+        let both = Shield::new(config(RuleSet::Both), 0.5);
+        assert_eq!(
+            both.check(&p, Action::Hold).unwrap_err().rule,
+            Rule::KeepLaneTtc
+        );
+    }
+
+    /// RSS judges the rear car's braking: the required distance is the one of whichever of
+    /// the two is behind.
+    #[test]
+    fn rss_takes_the_rear_car_as_the_one_that_must_brake() {
+        let s = shield(ShieldMode::Veto, RuleSet::Rss);
+        let ego = VehicleState::car(1000.0, 20.0, 0);
+        let ahead = VehicleState::car(1050.0, 30.0, 0);
+        let behind = VehicleState::car(950.0, 30.0, 0);
+        let v = s.rss_verdict(Rule::KeepLaneRss, Role::PredecessorMixed, &ego, &ahead);
+        assert_eq!(
+            v.required,
+            rss_safe_distance(20.0, 30.0, &RssParams::DEFAULT)
+        );
+        let v = s.rss_verdict(Rule::KeepLaneRss, Role::FollowerMixed, &ego, &behind);
+        assert_eq!(
+            v.required,
+            rss_safe_distance(30.0, 20.0, &RssParams::DEFAULT)
+        );
+        assert!(v.required > 0.0 && v.measured == 46.0);
+    }
+
+    #[test]
+    fn an_invalid_input_verdict_names_the_vehicle() {
+        let v = Verdict {
+            rule: Rule::InvalidInput,
+            vehicle: Some(Role::Target),
+            measured: f32::NAN,
+            required: 0.0,
+        };
+        let t = text(&v);
+        assert!(t.contains("not finite") && t.contains("target"), "{t}");
+        let joiner = Verdict { vehicle: None, ..v };
+        assert!(text(&joiner).contains("state of joiner is not finite"));
+    }
+
     #[test]
     fn lane_change_into_a_safe_gap_is_allowed() {
         let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));

@@ -392,7 +392,10 @@ fn coarse_windows_count_every_collision() {
             .and_then(Value::as_collisions)
             .map_or(0, |c| c.len() as u64);
     }
-    assert!(round_trips < 1000, "the windows were not coarse: {round_trips}");
+    assert!(
+        round_trips < 1000,
+        "the windows were not coarse: {round_trips}"
+    );
     let total: u64 = w
         .client()
         .get(
@@ -407,7 +410,10 @@ fn coarse_windows_count_every_collision() {
         .trim()
         .parse()
         .unwrap();
-    assert!(total > listed, "every collision fell on a window's last step: {total}");
+    assert!(
+        total > listed,
+        "every collision fell on a window's last step: {total}"
+    );
     assert_eq!(w.other_collisions(), total);
 }
 
