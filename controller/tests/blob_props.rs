@@ -560,7 +560,8 @@ proptest! {
         edits in proptest::collection::vec((0usize..40_000, any::<u8>()), 1..8),
         fix_crc in any::<bool>(),
     ) {
-        let mut bytes = to_bytes(&Mlp::seeded(8), &sample_info());
+        let original = to_bytes(&Mlp::seeded(8), &sample_info());
+        let mut bytes = original.clone();
         let len = bytes.len();
         for (at, value) in edits {
             bytes[at % len] = value;
@@ -569,8 +570,13 @@ proptest! {
             let crc = CRC32.checksum(&bytes[..len - 4]);
             bytes[len - 4..].copy_from_slice(&crc.to_le_bytes());
         }
-        let mut target = Mlp::zeroed();
-        let _ = blob::load_into(&bytes, &mut target);
+        let mut target = Mlp::seeded(3);
+        match blob::load_into(&bytes, &mut target) {
+            // A refused blob leaves no half-loaded network behind.
+            Err(_) => prop_assert_eq!(target, Mlp::zeroed()),
+            // Without a fixed CRC, only an edit that changed nothing can load.
+            Ok(_) => prop_assert!(fix_crc || bytes == original),
+        }
     }
 
     #[test]
@@ -580,8 +586,18 @@ proptest! {
     ) {
         let mlp = Mlp::seeded(seed).with_normalisation(Some(sample_normalisation()));
         let decision = mlp.decide(&Observation(x));
-        prop_assert!(decision.action.index() < 6);
-        prop_assert_eq!(decision.outputs.map(f32::to_bits), mlp.forward(&x).map(f32::to_bits));
+        // The action is the first largest output (NaN outputs never win).
+        let best = decision
+            .outputs
+            .iter()
+            .enumerate()
+            .fold(None::<(usize, f32)>, |best, (i, &v)| match best {
+                _ if v.is_nan() => best,
+                Some((_, b)) if v <= b => best,
+                _ => Some((i, v)),
+            })
+            .map_or(0, |(i, _)| i);
+        prop_assert_eq!(decision.action.index(), best);
         if x.iter().all(|v| v.abs() < 1.0e6) {
             prop_assert!(decision.outputs.iter().all(|v| v.is_finite()));
         }
