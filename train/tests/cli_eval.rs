@@ -315,6 +315,18 @@ fn a_bad_output_folder_is_refused_before_anything_runs() {
         "{stderr}"
     );
     assert!(!stderr.contains("load pair done"), "{stderr}");
+    // A runtime failure under --json ends with the JSON error line, exit status 1.
+    let (code, stdout, _) = run_failing(&[
+        "eval", "--policy", "scripted", "--loads", "500,500", "--events", "5", "--out", &out,
+        "--json",
+    ]);
+    assert_eq!(code, 1);
+    let line: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let error = line["error"].as_str().unwrap();
+    assert!(
+        error.contains("a-file") && error.contains("not a folder"),
+        "{error}"
+    );
 }
 
 /// SIGINT stops an evaluation cleanly: the load pairs finished before it are in the
