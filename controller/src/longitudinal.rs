@@ -283,6 +283,20 @@ mod tests {
         let front = car(1011.0, 31.0, 0.2);
         let leader = car(1040.0, 32.0, 0.4);
         close(cacc(&ego, &front, &leader, &P), 0.88);
+        // ξ = 2, c1 = 0.4, ωn = 0.5: root √3; α3 = -(4 - 0.4 (2 + √3)) 0.5 = -1.2535898,
+        // α4 = -0.4 (2 + √3) 0.5 = -0.7464102, α5 = -0.25 (the root term matters here).
+        let q = LongitudinalParams {
+            cacc_xi: 2.0,
+            cacc_c1: 0.4,
+            cacc_omega_n: 0.5,
+            ..P
+        };
+        let g = cacc_gains(&q);
+        for (x, y) in g.iter().zip([0.6, 0.4, -1.253_589_8, -0.746_410_2, -0.25]) {
+            close(*x, y);
+        }
+        // 0.6*0.2 + 0.4*0.4 + 1.2535898 + 0.7464102*2 + 0.25*2 = 3.5264102
+        close(cacc(&ego, &front, &leader, &q), 3.526_410_2);
     }
 
     #[test]
