@@ -62,7 +62,17 @@ fn forward_matches_python_reference() {
     .unwrap();
     let normalised = plain.clone().with_normalisation(Some(norm));
 
-    assert_eq!(fx.cases.len(), 20);
+    assert_eq!(fx.cases.len(), 32);
+    // Every action is the clear winner of some case, so a forward pass that favoured one
+    // output could not pass.
+    for action in 0..6 {
+        assert!(
+            fx.cases
+                .iter()
+                .any(|c| c.action == action && c.margin > 1e-3),
+            "no case for action {action}"
+        );
+    }
     for (i, case) in fx.cases.iter().enumerate() {
         let input: [f32; OBSERVATION_LEN] = case.input.clone().try_into().unwrap();
         let mlp = if case.normalised { &normalised } else { &plain };
