@@ -1,6 +1,6 @@
-//! The rule-based baseline policy: the paper's rule-based comparison point and the
-//! sanity check of the simulated world (issue 3, section 6). It sees only the 15-value
-//! observation, like the learned policies.
+//! The rule-based baseline policy: the comparison point for the learned policies and the
+//! sanity check of the simulated world. It sees only the 15-value observation
+//! (docs/MDP.md section 3), like the learned policies.
 //!
 //! Idea: the joiner must end up directly behind the target (the platoon's tail), ideally
 //! 10..20 m behind its front (the reward's sweet spot for `r_u`), and ahead of `lf`.
@@ -212,6 +212,159 @@ mod tests {
     use super::*;
     use crate::observation::observe;
     use crate::perception::{Perception, RoadConfig, VehicleState};
+
+    /// An observation with every role missing (lane limits, R), the joiner at 25 m/s on
+    /// the mixed lane, then `set` applied.
+    fn obs(set: &[(Feature, f32)]) -> Observation {
+        let mut o = [0.0; crate::OBSERVATION_LEN];
+        for f in Feature::ALL {
+            o[f.index()] = match f {
+                Feature::SpeedEgo => 25.0,
+                Feature::SpeedPm | Feature::SpeedFm => 27.78,
+                Feature::LaneEgo => 0.0,
+                Feature::LanePlatoon => 1.0,
+                Feature::SpeedPp | Feature::SpeedFp | Feature::SpeedTarget | Feature::SpeedLf => {
+                    33.33
+                }
+                _ => 200.0,
+            };
+        }
+        for &(f, v) in set {
+            o[f.index()] = v;
+        }
+        Observation(o)
+    }
+
+    fn wanted(params: BaselineParams, set: &[(Feature, f32)]) -> f32 {
+        Baseline::new(params).wanted_acceleration(&obs(set))
+    }
+
+    /// The speed law by hand: v_des = v_target + clamp(k (d - d*), ±Δv), reached in T.
+    #[test]
+    fn wanted_acceleration_tracks_the_target_by_hand() {
+        use Feature::*;
+        let d = BaselineParams::DEFAULT;
+        // Nothing to track: hold.
+        assert_eq!(wanted(d, &[]), 0.0);
+        // Target 10 m behind at 30: 0.25 (-10 - 15) = -6.25, clamped to -4: (26 - 25) / 1.
+        assert_eq!(
+            wanted(d, &[(SpeedTarget, 30.0), (DistanceTarget, -10.0)]),
+            1.0
+        );
+        // 19 m ahead: +1 m/s: (31 - 25) / 1 = 6; in 2 s instead: 3.
+        let ahead = [(SpeedTarget, 30.0), (DistanceTarget, 19.0)];
+        assert_eq!(wanted(d, &ahead), 6.0);
+        let slow = BaselineParams {
+            speed_time: 2.0,
+            ..d
+        };
+        assert_eq!(wanted(slow, &ahead), 3.0);
+        // Clamped above too: 0.25 (45 - 15) = 7.5 -> 4: (34 - 25) / 1.
+        assert_eq!(
+            wanted(d, &[(SpeedTarget, 30.0), (DistanceTarget, 45.0)]),
+            9.0
+        );
+    }
+
+    /// A follower on the mixed lane less than 2 s away forbids braking; one further away or
+    /// slower does not.
+    #[test]
+    fn a_close_fast_follower_forbids_braking() {
+        use Feature::*;
+        let d = BaselineParams::DEFAULT;
+        // The target asks for -5 (v_des 20).
+        let brake = [(SpeedTarget, 20.0), (DistanceTarget, 15.0)];
+        assert_eq!(wanted(d, &brake), -5.0);
+        // fm 10 m behind (gap 6 m), 5 m/s faster: 1.2 s.
+        let close = [brake[0], brake[1], (SpeedFm, 30.0), (DistanceFm, 10.0)];
+        assert_eq!(wanted(d, &close), 0.0);
+        // 20 m behind (gap 16 m): 3.2 s, braking allowed.
+        let far = [brake[0], brake[1], (SpeedFm, 30.0), (DistanceFm, 20.0)];
+        assert_eq!(wanted(d, &far), -5.0);
+        // Close but slower: not closing.
+        let slower = [brake[0], brake[1], (SpeedFm, 20.0), (DistanceFm, 10.0)];
+        assert_eq!(wanted(d, &slower), -5.0);
+    }
+
+    /// Behind `pm`: never more than the ACC law allows, and at least -2 m/s² of braking when
+    /// it is less than 2 s away, even where the ACC law would brake less.
+    #[test]
+    fn a_close_slow_predecessor_caps_and_forces_braking() {
+        use Feature::*;
+        let d = BaselineParams::DEFAULT;
+        let acc = |v: f32, v_pm: f32, gap: f32| acc_law(v, v_pm, gap, &d.longitudinal);
+        // At 2 m/s, pm standing 3.9 m ahead (head distance 7.9): 1.95 s; ACC alone -1.4.
+        let slow = [(SpeedEgo, 2.0), (SpeedPm, 0.0), (DistancePm, 7.9)];
+        assert!(acc(2.0, 0.0, 3.9) > -2.0);
+        assert_eq!(wanted(d, &slow), -2.0);
+        // 4.1 m ahead: 2.05 s, only the ACC law (and the nothing-to-track 0).
+        let farther = [(SpeedEgo, 2.0), (SpeedPm, 0.0), (DistancePm, 8.1)];
+        assert_eq!(wanted(d, &farther), acc(2.0, 0.0, 4.1).min(0.0));
+        // The target wants +6, a pm 40 m ahead at equal speed caps it at the ACC law.
+        let capped = [
+            (SpeedTarget, 30.0),
+            (DistanceTarget, 19.0),
+            (SpeedPm, 25.0),
+            (DistancePm, 40.0),
+        ];
+        assert_eq!(wanted(d, &capped), acc(25.0, 25.0, 36.0).min(6.0));
+        assert!(acc(25.0, 25.0, 36.0) < 6.0);
+    }
+
+    /// The lane change needs every condition; each one alone breaks it.
+    #[test]
+    fn each_lane_change_condition_is_needed() {
+        use Feature::*;
+        let b = Baseline::default();
+        // Target 15 m ahead at the joiner's speed; lf's front 31 m behind the joiner's
+        // rear (d_int 46), 1 m/s faster; fp = lf; pp = the target.
+        let good: [(Feature, f32); 8] = [
+            (SpeedEgo, 30.0),
+            (SpeedTarget, 30.0),
+            (DistanceTarget, 15.0),
+            (DistanceInterval, 46.0),
+            (SpeedLf, 31.0),
+            (DistanceFp, 35.0),
+            (SpeedFp, 31.0),
+            (DistancePp, 15.0),
+        ];
+        let with = |changes: &[(Feature, f32)]| {
+            let mut all = good.to_vec();
+            all.extend_from_slice(changes);
+            b.lane_change_is_good(&obs(&all))
+        };
+        assert!(with(&[]));
+        assert!(!with(&[(LaneEgo, 1.0)]), "already on the platoon lane");
+        assert!(!with(&[(DistanceTarget, 200.0)]), "target unknown");
+        assert!(
+            with(&[(DistanceTarget, 11.0), (DistancePp, 11.0)]),
+            "window's lower edge"
+        );
+        assert!(!with(&[(DistanceTarget, 10.9), (DistancePp, 10.9)]));
+        assert!(
+            with(&[(DistanceTarget, 19.0), (DistancePp, 19.0)]),
+            "window's upper edge"
+        );
+        assert!(!with(&[(DistanceTarget, 19.1), (DistancePp, 19.1)]));
+        // Closing on the target: gap 11 m at 3.5 m/s is 3.14 s, at 4 m/s 2.75 s.
+        assert!(with(&[(SpeedTarget, 26.5)]));
+        assert!(!with(&[(SpeedTarget, 26.0)]));
+        // lf: a rear gap under 5 m, or closing under 3 s (31 m at 11 m/s: 2.8 s).
+        assert!(!with(&[(DistanceInterval, 19.9)]), "lf 4.9 m behind");
+        assert!(
+            with(&[(DistanceInterval, 20.1), (SpeedLf, 30.0)]),
+            "lf 5.1 m behind, not closing"
+        );
+        assert!(!with(&[(SpeedLf, 41.0)]));
+        assert!(with(&[(SpeedLf, 40.0)]), "31 m at 10 m/s: 3.1 s");
+        // fp: gap 31 m; under 5 m, or closing under 3 s.
+        assert!(!with(&[(DistanceFp, 8.9)]));
+        assert!(!with(&[(SpeedFp, 41.0)]));
+        assert!(with(&[(DistanceFp, 200.0)]), "no fp");
+        // A platoon-lane vehicle between the joiner and the target.
+        assert!(!with(&[(DistancePp, 14.4)]));
+        assert!(with(&[(DistancePp, 14.6)]));
+    }
 
     fn decide(p: &Perception) -> Decision {
         Baseline::default().decide(&observe(p, &RoadConfig::DEFAULT).unwrap())
