@@ -292,11 +292,11 @@ mod tests {
             ..P
         };
         let g = cacc_gains(&q);
-        for (x, y) in g.iter().zip([0.6, 0.4, -1.253_589_8, -0.746_410_2, -0.25]) {
+        for (x, y) in g.iter().zip([0.6, 0.4, -1.253_59, -0.746_41, -0.25]) {
             close(*x, y);
         }
         // 0.6*0.2 + 0.4*0.4 + 1.2535898 + 0.7464102*2 + 0.25*2 = 3.5264102
-        close(cacc(&ego, &front, &leader, &q), 3.526_410_2);
+        close(cacc(&ego, &front, &leader, &q), 3.526_41);
     }
 
     #[test]
