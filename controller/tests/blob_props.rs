@@ -156,6 +156,10 @@ fn round_trip_restores_network_and_info() {
     assert_eq!(info, sample_info());
     let x = [3.0; OBSERVATION_LEN];
     assert_eq!(loaded.forward(&x), mlp.forward(&x));
+    // The header accounts for every byte: header, payload, CRC.
+    let header = blob::verify(&bytes).unwrap();
+    assert_eq!(header.blob_len(), bytes.len());
+    assert_eq!(header.payload_len, bytes.len() - 12 - 4);
 }
 
 #[test]
