@@ -14,7 +14,7 @@ use controller::policy::Policy;
 use controller::shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
 use controller::{
     Action, Baseline, Controller, ControllerConfig, JoinState, Message, Mlp, Observation,
-    Perception, PlatoonInfo, Reason, SensorRole, VehicleState,
+    Perception, PlatoonInfo, Reason, Role, SensorRole, VehicleState,
 };
 use proptest::prelude::*;
 
@@ -157,8 +157,120 @@ fn run<P: Policy>(controller: &mut Controller<P>, steps: &[Step]) -> Result<(), 
     Ok(())
 }
 
+/// Where a role sits relative to the joiner: ahead (+1) or behind (-1), and its lane.
+fn side_and_lane(role: Role) -> (f32, u8) {
+    match role {
+        Role::PredecessorMixed => (1.0, 0),
+        Role::FollowerMixed => (-1.0, 0),
+        Role::PredecessorPlatoon | Role::TargetLeader => (1.0, 1),
+        Role::FollowerPlatoon | Role::FollowingLeader => (-1.0, 1),
+        // The target may be on either side; its offset carries the sign.
+        Role::Target => (1.0, 1),
+    }
+}
+
+/// A finite, consistent scene: the joiner at 1000 m on the mixed lane, each role present
+/// or not, on its own side and lane, at a bumper gap of 0.5..120 m (the target anywhere
+/// from 120 m behind to 60 m ahead).
+fn finite_scene() -> impl Strategy<Value = Perception> {
+    let role = || prop::option::of((0.5f32..120.0, 10.0f32..40.0, -3.0f32..3.0));
+    (
+        (10.0f32..36.0, -3.0f32..3.0),
+        prop::collection::vec(role(), 7),
+        -120.0f32..60.0,
+    )
+        .prop_map(|((speed, accel), roles, target_offset)| {
+            let mut ego = VehicleState::car(1000.0, speed, 0);
+            ego.acceleration = accel;
+            let mut p = Perception::alone(ego);
+            for (role, v) in Role::ALL.into_iter().zip(roles) {
+                let Some((gap, speed, acceleration)) = v else {
+                    continue;
+                };
+                let (side, lane) = side_and_lane(role);
+                let position = if role == Role::Target {
+                    1000.0 + target_offset
+                } else if side > 0.0 {
+                    1000.0 + 4.0 + gap
+                } else {
+                    1000.0 - 4.0 - gap
+                };
+                let mut state = VehicleState::car(position, speed, lane);
+                state.acceleration = acceleration;
+                p.set(role, Some(state));
+            }
+            p
+        })
+}
+
+/// The scene with `role` moved `by` metres further away from the joiner.
+fn moved_away(p: &Perception, role: Role, by: f32) -> Perception {
+    let mut q = *p;
+    if let Some(mut v) = p.get(role).copied() {
+        let away = if v.position >= p.ego.position {
+            by
+        } else {
+            -by
+        };
+        v.position += away;
+        q.set(role, Some(v));
+    }
+    q
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
+
+    /// On finite scenes the shield's outcomes are what its mode and rules say: off allows
+    /// everything; otherwise an action is allowed exactly when it passes the rules, and a
+    /// substitute comes only in substitute mode, keeps the lane and differs from the
+    /// request.
+    #[test]
+    fn shield_outcomes_follow_mode_and_rules(
+        p in finite_scene(),
+        shield in shield_config(),
+        action in 0usize..6,
+    ) {
+        let action = Action::from_index(action).unwrap();
+        let s = Shield::new(shield, ControllerConfig::DEFAULT.decision_interval_s());
+        let passes = s.check(&p, action).is_ok();
+        match s.filter(&p, action) {
+            ShieldOutcome::Allowed => prop_assert!(shield.mode == ShieldMode::Off || passes),
+            // Substitute mode vetoes too when no lane-keeping action would pass.
+            ShieldOutcome::Vetoed(_) => {
+                prop_assert_ne!(shield.mode, ShieldMode::Off);
+                prop_assert!(!passes);
+            }
+            ShieldOutcome::Substituted(applied, _) => {
+                prop_assert_eq!(shield.mode, ShieldMode::Substitute);
+                prop_assert!(!passes);
+                prop_assert!(applied.keeps_lane());
+                prop_assert_ne!(applied, action);
+            }
+        }
+        if shield.mode != ShieldMode::Off && !passes {
+            prop_assert_ne!(s.filter(&p, action), ShieldOutcome::Allowed);
+        }
+    }
+
+    /// Moving any vehicle further away from the joiner never makes an allowed action
+    /// refused, under every rule set.
+    #[test]
+    fn more_room_never_causes_a_refusal(
+        p in finite_scene(),
+        rules in prop::sample::select(RuleSet::ALL.to_vec()),
+        action in 0usize..6,
+        role in prop::sample::select(Role::ALL.to_vec()),
+        by in 0.1f32..50.0,
+    ) {
+        let action = Action::from_index(action).unwrap();
+        let config = ShieldConfig { rules, mode: ShieldMode::Veto, ..ShieldConfig::DEFAULT };
+        let s = Shield::new(config, ControllerConfig::DEFAULT.decision_interval_s());
+        if s.check(&p, action).is_ok() {
+            let q = moved_away(&p, role, by);
+            prop_assert!(s.check(&q, action).is_ok(), "{:?} moved {} m away: {:?}", role, by, s.check(&q, action));
+        }
+    }
 
     #[test]
     fn controller_with_baseline_never_panics(steps in steps(), shield in shield_config()) {
