@@ -284,6 +284,12 @@ mod tests {
         // Close but slower: not closing.
         let slower = [brake[0], brake[1], (SpeedFm, 20.0), (DistanceFm, 10.0)];
         assert_eq!(wanted(d, &slower), -5.0);
+        // Exactly 2 s (gap 10 m at 5 m/s) is not under 2 s.
+        let exactly = [brake[0], brake[1], (SpeedFm, 30.0), (DistanceFm, 14.0)];
+        assert_eq!(wanted(d, &exactly), -5.0);
+        // Overlapping but at the same speed: not closing either.
+        let level = [brake[0], brake[1], (SpeedFm, 25.0), (DistanceFm, 3.0)];
+        assert_eq!(wanted(d, &level), -5.0);
     }
 
     /// Behind `pm`: never more than the ACC law allows, and at least -2 m/s² of braking when
@@ -300,6 +306,14 @@ mod tests {
         // 4.1 m ahead: 2.05 s, only the ACC law (and the nothing-to-track 0).
         let farther = [(SpeedEgo, 2.0), (SpeedPm, 0.0), (DistancePm, 8.1)];
         assert_eq!(wanted(d, &farther), acc(2.0, 0.0, 4.1).min(0.0));
+        // Exactly 2 s (4 m at 2 m/s) is not under 2 s.
+        let exactly = [(SpeedEgo, 2.0), (SpeedPm, 0.0), (DistancePm, 8.0)];
+        assert_eq!(wanted(d, &exactly), acc(2.0, 0.0, 4.0).min(0.0));
+        assert!(acc(2.0, 0.0, 4.0) > -2.0);
+        // Overlapping at the same speed: not closing, only the ACC law.
+        let level = [(SpeedEgo, 2.0), (SpeedPm, 2.0), (DistancePm, 3.0)];
+        assert_eq!(wanted(d, &level), acc(2.0, 2.0, -1.0).min(0.0));
+        assert!(acc(2.0, 2.0, -1.0) > -2.0);
         // The target wants +6, a pm 40 m ahead at equal speed caps it at the ACC law.
         let capped = [
             (SpeedTarget, 30.0),
@@ -361,9 +375,16 @@ mod tests {
         assert!(!with(&[(DistanceFp, 8.9)]));
         assert!(!with(&[(SpeedFp, 41.0)]));
         assert!(with(&[(DistanceFp, 200.0)]), "no fp");
+        assert!(
+            with(&[(DistanceFp, 30.0), (SpeedFp, 36.0)]),
+            "26 m at 6 m/s: 4.3 s"
+        );
         // A platoon-lane vehicle between the joiner and the target.
         assert!(!with(&[(DistancePp, 14.4)]));
-        assert!(with(&[(DistancePp, 14.6)]));
+        assert!(
+            with(&[(DistancePp, 14.5)]),
+            "within 0.5 m of the target is the target"
+        );
     }
 
     fn decide(p: &Perception) -> Decision {
