@@ -268,6 +268,13 @@ mod tests {
         close(acc_law(30.0, 30.0, 100.0, &P), 5.3 / 1.5);
         close(acc(&ego, Some(&fast), 25.0, &P), -1.5);
         close(acc(&ego, None, 25.0, &P), -1.5);
+        // At exactly the radar range the front car still counts: the ACC law brakes.
+        let edge = car(1254.0, 10.0, 0.0); // gap 250
+        close(
+            acc(&ego, Some(&edge), 33.0, &P),
+            acc_law(30.0, 10.0, 250.0, &P),
+        );
+        assert!(acc_law(30.0, 10.0, 250.0, &P) < 1.5);
     }
 
     #[test]
@@ -305,6 +312,9 @@ mod tests {
         close(engine_lag(0.0, 3.0, &P), 0.5);
         close(engine_lag(-3.0, -30.0, &P), -4.0);
         close(engine_lag(2.4, 3.0, &P), 2.5);
+        // Inside the limits: 5/6 of the current plus 1/6 of the command.
+        close(engine_lag(1.2, 0.0, &P), 1.0);
+        close(engine_lag(-1.2, 1.2, &P), -0.8);
     }
 
     /// SUMO's engine: the command clamped to the vType limits, then the lag; speed >= 0.
@@ -363,6 +373,10 @@ mod tests {
             speed_limited_command(27.0, 1.0, 2.0, 27.78, f32::NAN, &P),
             2.0,
         );
+        // So do an infinite and a zero one (v 27.5, a 0.2 -> s 27.6; 0.18 / 0.1 = 1.8).
+        for bad in [f32::INFINITY, 0.0, -1.0] {
+            close(speed_limited_command(27.5, 0.2, 2.0, 27.78, bad, &P), 1.8);
+        }
     }
 
     #[test]
