@@ -145,6 +145,9 @@ fn writer_matches_the_documented_layout_byte_for_byte() {
         ),
     );
     assert_eq!(to_bytes(&mlp, &info), by_hand);
+    // The `Vec` writer (feature `alloc`, on for the tests through `std`) writes the same.
+    #[cfg(feature = "alloc")]
+    assert_eq!(blob::to_vec(&mlp, &info).unwrap(), by_hand);
 }
 
 #[test]
