@@ -245,3 +245,89 @@ impl Default for InputLimits {
         Self::DEFAULT
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::fmt::Write as _;
+
+    fn text(e: MessageError) -> heapless::String<64> {
+        let mut out = heapless::String::new();
+        write!(out, "{e}").unwrap();
+        out
+    }
+
+    #[test]
+    fn errors_name_the_field_and_the_problem() {
+        let cases = [
+            (
+                MessageError::NonFinite(Field::Position),
+                "position is not finite",
+            ),
+            (
+                MessageError::NonFinite(Field::Acceleration),
+                "acceleration is not finite",
+            ),
+            (
+                MessageError::OutOfRange(Field::Speed),
+                "speed is out of range",
+            ),
+            (
+                MessageError::OutOfRange(Field::Length),
+                "length is out of range",
+            ),
+            (
+                MessageError::OutOfRange(Field::Lane),
+                "lane is out of range",
+            ),
+            (
+                MessageError::InvalidPlatoonInfo,
+                "platoon index/size inconsistent",
+            ),
+            (MessageError::Outdated, "older than the data held"),
+            (MessageError::V2vTableFull, "V2V table full"),
+            (MessageError::JoinInProgress, "a join is already under way"),
+            (MessageError::FromTheFuture, "timestamp ahead of the clock"),
+        ];
+        for (error, expected) in cases {
+            assert_eq!(text(error), expected);
+        }
+    }
+
+    /// Each limit at its edge passes and just past it fails, naming the field.
+    #[test]
+    fn plausibility_limits_at_their_edges() {
+        let limits = InputLimits::DEFAULT;
+        let ok = VehicleState::car(100.0, 20.0, 1);
+        assert_eq!(limits.check(&ok), Ok(()));
+        let with = |edit: fn(&mut VehicleState)| {
+            let mut v = ok;
+            edit(&mut v);
+            limits.check(&v)
+        };
+        let out = |field| Err(MessageError::OutOfRange(field));
+        assert_eq!(with(|v| v.speed = 0.0), Ok(()));
+        assert_eq!(with(|v| v.speed = 70.0), Ok(()));
+        assert_eq!(with(|v| v.speed = 70.1), out(Field::Speed));
+        assert_eq!(with(|v| v.speed = -0.1), out(Field::Speed));
+        assert_eq!(with(|v| v.acceleration = 15.0), Ok(()));
+        assert_eq!(with(|v| v.acceleration = -15.0), Ok(()));
+        assert_eq!(with(|v| v.acceleration = 15.1), out(Field::Acceleration));
+        assert_eq!(with(|v| v.acceleration = -20.0), out(Field::Acceleration));
+        assert_eq!(with(|v| v.length = 30.0), Ok(()));
+        assert_eq!(with(|v| v.length = 30.1), out(Field::Length));
+        assert_eq!(with(|v| v.length = 0.0), out(Field::Length));
+        assert_eq!(with(|v| v.length = -1.0), out(Field::Length));
+        assert_eq!(with(|v| v.lane = 2), out(Field::Lane));
+        assert_eq!(
+            with(|v| v.position = f32::NAN),
+            Err(MessageError::NonFinite(Field::Position))
+        );
+        // A limit that is NaN accepts nothing.
+        let broken = InputLimits {
+            max_abs_acceleration: f32::NAN,
+            ..limits
+        };
+        assert_eq!(broken.check(&ok), out(Field::Acceleration));
+    }
+}

@@ -374,9 +374,23 @@ mod tests {
 
     #[test]
     fn constants_match_the_architecture() {
+        assert_eq!(LAYER_COUNT, 5);
         assert_eq!(MULTIPLY_ADDS, 8864);
         assert_eq!(PARAMETER_COUNT, 9062);
         assert_eq!(MLP_BYTES, PARAMETER_COUNT * 4 + 4 + 2 * 15 * 4);
+    }
+
+    /// xorshift64* from state 1 against the sequence computed from Vigna's definition in
+    /// Python (states 0x2000001, 0x4004000802801, ...; top 23 bits of the product).
+    #[test]
+    fn xorshift_matches_the_reference_sequence() {
+        let mut r = XorShift(1);
+        let unit = |bits: u32| (bits as f32 + 0.5) / 8_388_608.0 * 2.0 - 1.0;
+        assert_eq!(r.next_symmetric_unit(), unit(2_355_815));
+        assert_eq!(r.0, 0x200_0001);
+        assert_eq!(r.next_symmetric_unit(), unit(5_629_907));
+        assert_eq!(r.0, 0x4_0040_0080_2801);
+        assert_eq!(r.next_symmetric_unit(), unit(6_088_838));
     }
 
     #[test]
