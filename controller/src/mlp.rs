@@ -380,6 +380,21 @@ mod tests {
         assert_eq!(MLP_BYTES, PARAMETER_COUNT * 4 + 4 + 2 * 15 * 4);
     }
 
+    #[test]
+    fn a_bad_normalisation_names_its_feature() {
+        use core::fmt::Write as _;
+        let mut std = [1.0; OBSERVATION_LEN];
+        std[4] = 0.0;
+        let err = Normalisation::new([0.0; OBSERVATION_LEN], std).unwrap_err();
+        assert_eq!(err, NormalisationError { feature: 4 });
+        let mut text = heapless::String::<96>::new();
+        write!(text, "{err}").unwrap();
+        assert_eq!(
+            text,
+            "normalisation of feature 4 needs a finite mean and a finite std > 0"
+        );
+    }
+
     /// xorshift64* from state 1 against the sequence computed from Vigna's definition in
     /// Python (states 0x2000001, 0x4004000802801, ...; top 23 bits of the product).
     #[test]
