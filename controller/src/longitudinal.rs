@@ -387,5 +387,13 @@ mod tests {
         close(limit_jerk(1.0, 1.1, &p), 1.1);
         close(limit_jerk(0.0, 2.0, &P), 2.0);
         close(limit_command(0.0, -9.0, &P), -4.0);
+        // A zero jerk limit holds the acceleration; a negative one is no limit.
+        let held = LongitudinalParams { max_jerk: 0.0, ..P };
+        close(limit_jerk(1.0, 2.0, &held), 1.0);
+        let none = LongitudinalParams {
+            max_jerk: -1.0,
+            ..P
+        };
+        close(limit_jerk(1.0, 2.0, &none), 2.0);
     }
 }

@@ -380,6 +380,49 @@ mod tests {
         assert_eq!(MLP_BYTES, PARAMETER_COUNT * 4 + 4 + 2 * 15 * 4);
     }
 
+    /// Seeded networks: weights and biases from separate streams, within PyTorch's
+    /// default init bound 1/sqrt(fan_in) and spread over it.
+    #[test]
+    fn seeded_networks_follow_the_init_bound() {
+        let m = Mlp::seeded(7);
+        for (layer, &fan_in) in LAYER_SIZES.iter().take(LAYER_COUNT).enumerate() {
+            let bound = 1.0 / libm::sqrtf(fan_in as f32);
+            let outputs = LAYER_SIZES[layer + 1];
+            let mut largest = 0.0_f32;
+            for row in 0..outputs {
+                for col in 0..fan_in {
+                    let w = m.weight(layer, row, col).unwrap();
+                    assert!(w.abs() < bound, "layer {layer}: {w} outside {bound}");
+                    largest = largest.max(w.abs());
+                }
+            }
+            assert!(
+                largest > 0.9 * bound,
+                "layer {layer}: spread only to {largest}"
+            );
+        }
+        // The bias stream is not the weight stream.
+        assert_ne!(m.bias(0, 0), m.weight(0, 0, 0));
+        assert_ne!(Mlp::seeded(7), Mlp::seeded(8));
+    }
+
+    /// The normalisation is what was set, and it changes the forward pass.
+    #[test]
+    fn normalisation_is_kept_and_used() {
+        let norm = Normalisation::new([1.0; OBSERVATION_LEN], [2.0; OBSERVATION_LEN]).unwrap();
+        let plain = Mlp::seeded(3);
+        let mut m = plain.clone();
+        assert!(m.normalisation().is_none());
+        m.set_normalisation(Some(norm));
+        assert_eq!(m.normalisation(), Some(&norm));
+        let x = [5.0; OBSERVATION_LEN];
+        // (5 - 1) / 2 = 2 everywhere: the same as the plain network on 2s.
+        assert_eq!(m.forward(&x), plain.forward(&[2.0; OBSERVATION_LEN]));
+        assert_ne!(m.forward(&x), plain.forward(&x));
+        m.set_normalisation(None);
+        assert_eq!(m.forward(&x), plain.forward(&x));
+    }
+
     #[test]
     fn a_bad_normalisation_names_its_feature() {
         use core::fmt::Write as _;

@@ -502,3 +502,41 @@ fn v2v_table_is_bounded_and_outdated_messages_are_ignored() {
         Err(MessageError::InvalidPlatoonInfo)
     );
 }
+
+/// A message stamped the same as the data held replaces it (only older ones are
+/// refused).
+#[test]
+fn a_message_as_new_as_the_held_one_replaces_it() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    let ego = |speed| Message::EgoState {
+        time_ms: 100,
+        state: VehicleState::car(1000.0, speed, 0),
+    };
+    assert_eq!(c.receive(ego(20.0)), Ok(()));
+    assert_eq!(c.receive(ego(30.0)), Ok(()));
+    let sensor = Message::Sensor {
+        time_ms: 100,
+        role: SensorRole::PredecessorMixed,
+        state: None,
+    };
+    assert_eq!(c.receive(sensor), Ok(()));
+    assert_eq!(c.receive(sensor), Ok(()));
+    assert_eq!(
+        c.receive(Message::EgoState {
+            time_ms: 99,
+            state: VehicleState::car(1000.0, 30.0, 0),
+        }),
+        Err(MessageError::Outdated)
+    );
+}
+
+#[test]
+fn the_decision_interval_is_the_ticks_between_decisions() {
+    assert_eq!(ControllerConfig::DEFAULT.decision_interval_s(), 0.5);
+    let fast = ControllerConfig {
+        tick_ms: 50,
+        decision_every: 4,
+        ..ControllerConfig::DEFAULT
+    };
+    assert_eq!(fast.decision_interval_s(), 0.2);
+}
