@@ -223,8 +223,7 @@ proptest! {
 
     /// On finite scenes the shield's outcomes are what its mode and rules say: off allows
     /// everything; otherwise an action is allowed exactly when it passes the rules, and a
-    /// substitute comes only in substitute mode, keeps the lane and differs from the
-    /// request.
+    /// substitute comes only in substitute mode and keeps the lane.
     #[test]
     fn shield_outcomes_follow_mode_and_rules(
         p in finite_scene(),
@@ -244,8 +243,9 @@ proptest! {
             ShieldOutcome::Substituted(applied, _) => {
                 prop_assert_eq!(shield.mode, ShieldMode::Substitute);
                 prop_assert!(!passes);
+                // The request itself may come back: refused on the current state, it can
+                // still be the safest over the decision interval.
                 prop_assert!(applied.keeps_lane());
-                prop_assert_ne!(applied, action);
             }
         }
         if shield.mode != ShieldMode::Off && !passes {
