@@ -540,3 +540,98 @@ fn the_decision_interval_is_the_ticks_between_decisions() {
     };
     assert_eq!(fast.decision_interval_s(), 0.2);
 }
+
+/// A policy that holds and keeps the last observation it was shown.
+#[derive(Debug, Default)]
+struct Watching(core::cell::Cell<Option<Observation>>);
+
+impl Policy for Watching {
+    fn decide(&self, observation: &Observation) -> Decision {
+        self.0.set(Some(*observation));
+        Decision {
+            action: Action::Hold,
+            outputs: [0.0; 6],
+        }
+    }
+}
+
+/// `lf` is the nearest platoon leader behind the target on the platoon lane: not a
+/// leader farther back, not one ahead of the target, not one on the mixed lane, not a
+/// member, and not the target platoon's own leader.
+#[test]
+fn the_following_leader_is_the_nearest_platoon_leader_behind_the_target() {
+    let info = |platoon_id, index, size| PlatoonInfo {
+        platoon_id,
+        index,
+        size,
+    };
+    let lf_seen = |extra: &[(u32, VehicleState, PlatoonInfo)]| {
+        let mut c = Controller::new(ControllerConfig::DEFAULT, Watching::default());
+        let scene = Scene::new();
+        scene.feed(&mut c, 0);
+        for &(vehicle_id, state, platoon) in extra {
+            c.receive(Message::V2v {
+                time_ms: 0,
+                vehicle_id,
+                state,
+                platoon,
+            })
+            .unwrap();
+        }
+        request_join(&mut c, 0);
+        c.tick(0);
+        let o = c.policy().0.get().expect("a decision");
+        (
+            o.get(crate::Feature::SpeedLf),
+            o.get(crate::Feature::DistanceInterval),
+        )
+    };
+    // The scene's own lf: id 20 at 960 m, 30 m/s; d_int from the target's rear (1011) to
+    // lf's front: 51 m.
+    assert_eq!(lf_seen(&[]), (30.0, 51.0));
+    let decoys = [
+        // Farther back.
+        (30, VehicleState::car(900.0, 25.0, 1), info(9, 0, 2)),
+        // Ahead of the target.
+        (31, VehicleState::car(1100.0, 26.0, 1), info(10, 0, 2)),
+        // On the mixed lane, just behind the target.
+        (32, VehicleState::car(1005.0, 27.0, 0), info(11, 0, 2)),
+        // A member, not a leader, just behind the target.
+        (33, VehicleState::car(1000.0, 28.0, 1), info(12, 1, 2)),
+        // Level with the target: not behind it.
+        (35, VehicleState::car(1015.0, 24.0, 1), info(14, 0, 2)),
+    ];
+    assert_eq!(lf_seen(&decoys), (30.0, 51.0));
+    // A leader nearer behind the target than id 20 is the new lf.
+    let nearer = [(34, VehicleState::car(990.0, 29.0, 1), info(13, 0, 2))];
+    assert_eq!(lf_seen(&nearer), (29.0, 21.0));
+}
+
+/// The jerk limit works per tick: with 50 ms ticks a 4 m/s³ limit allows 0.2 m/s² of
+/// change per tick, not the 0.4 of the default 100 ms.
+#[test]
+fn the_jerk_limit_uses_the_tick_period() {
+    let mut config = ControllerConfig {
+        tick_ms: 50,
+        ..ControllerConfig::DEFAULT
+    };
+    config.longitudinal.max_jerk = 4.0;
+    let mut c = Controller::new(config, Baseline::default());
+    // Alone at 20 m/s on the mixed lane: CC wants +1.5 towards 27.8 m/s.
+    c.receive(Message::EgoState {
+        time_ms: 0,
+        state: VehicleState::car(1000.0, 20.0, 0),
+    })
+    .unwrap();
+    for role in SensorRole::ALL {
+        c.receive(Message::Sensor {
+            time_ms: 0,
+            role,
+            state: None,
+        })
+        .unwrap();
+    }
+    let command = c.tick(0);
+    assert_eq!(command.reason, Reason::Cruise);
+    close(command.acceleration, 0.2);
+}
