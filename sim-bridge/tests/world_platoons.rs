@@ -335,31 +335,39 @@ fn a_collision_inside_a_coarse_window_is_reported() {
     assert_eq!(outcomes, [Some((true, false)), Some((true, false))]);
 }
 
-/// Collisions away from the joiner are counted from SUMO's running count, so coarse
-/// windows miss none: single-stepped, the per-step collision lists give the same number.
-#[test]
-fn other_collisions_match_the_per_step_lists() {
-    let _g = one_sumo();
-    // Mixed-lane CAVs inserted without the insertion gap (the old scenario) rear-end
-    // slower vehicles now and then: collisions to count.
+/// A world at (2000, 2000) whose mixed-lane CAVs are inserted without the insertion gap
+/// (the old scenario), so they rear-end slower vehicles now and then: collisions to count.
+fn colliding_world(max_coarse_steps: u32) -> World {
     let mut cfg = ScenarioConfig {
         load: LoadPair::new(2000, 2000),
         seed: 3,
         ..ScenarioConfig::default()
     };
     cfg.cav.insertion_gap_m = 0.0;
-    let mut w = world_of(cfg, |wc| wc.max_coarse_steps = 1);
+    world_of(cfg, |wc| wc.max_coarse_steps = max_coarse_steps)
+}
+
+/// The length of SUMO's collision list of the last round trip (its last step only).
+fn last_round_trips_collisions(w: &mut World) -> u64 {
+    w.client()
+        .step_results()
+        .simulation()
+        .and_then(|s| s.get(simulation::COLLISIONS))
+        .and_then(Value::as_collisions)
+        .map_or(0, |c| c.len() as u64)
+}
+
+/// Collisions away from the joiner are counted from SUMO's running count, so coarse
+/// windows miss none: single-stepped, the per-step collision lists give the same number.
+#[test]
+fn other_collisions_match_the_per_step_lists() {
+    let _g = one_sumo();
+    let mut w = colliding_world(1);
     let mut listed = 0;
     let mut reported = 0;
     for _ in 0..3000 {
         reported += u64::from(w.step().unwrap().other_collisions);
-        listed += w
-            .client()
-            .step_results()
-            .simulation()
-            .and_then(|s| s.get(simulation::COLLISIONS))
-            .and_then(Value::as_collisions)
-            .map_or(0, |c| c.len() as u64);
+        listed += last_round_trips_collisions(&mut w);
     }
     assert!(listed > 0, "no collisions to compare");
     assert_eq!(reported, listed);
@@ -371,26 +379,14 @@ fn other_collisions_match_the_per_step_lists() {
 #[test]
 fn coarse_windows_count_every_collision() {
     let _g = one_sumo();
-    let mut cfg = ScenarioConfig {
-        load: LoadPair::new(2000, 2000),
-        seed: 3,
-        ..ScenarioConfig::default()
-    };
-    cfg.cav.insertion_gap_m = 0.0;
-    let mut w = world_of(cfg, |wc| wc.max_coarse_steps = 5);
+    let mut w = colliding_world(5);
     let mut listed = 0;
     let mut round_trips = 0;
     let mut steps = 0;
     while steps < 3000 {
         steps += w.advance(3000 - steps).unwrap().steps;
         round_trips += 1;
-        listed += w
-            .client()
-            .step_results()
-            .simulation()
-            .and_then(|s| s.get(simulation::COLLISIONS))
-            .and_then(Value::as_collisions)
-            .map_or(0, |c| c.len() as u64);
+        listed += last_round_trips_collisions(&mut w);
     }
     assert!(
         round_trips < 1000,

@@ -225,8 +225,6 @@ pub struct World {
     scratch_platoons: Vec<PlatoonId>,
     /// Ids that departed in the last round trip.
     scratch_ids: Vec<String>,
-    /// Ids that arrived (or were removed) in the last round trip.
-    scratch_arrived: Vec<String>,
     scratch_polled: Vec<(usize, Slot, u8)>,
     scratch_joiner_id: String,
     other_collisions_total: u64,
@@ -279,7 +277,6 @@ impl World {
             scratch_candidates: Vec::new(),
             scratch_platoons: Vec::new(),
             scratch_ids: Vec::new(),
-            scratch_arrived: Vec::new(),
             scratch_polled: Vec::new(),
             scratch_joiner_id: String::new(),
             other_collisions_total: 0,
@@ -508,9 +505,6 @@ impl World {
         }
         let simulation = replies.step().simulation();
         let ids = |var| simulation.and_then(|s| s.string_list(var)).unwrap_or(&[]);
-        self.scratch_arrived.clear();
-        self.scratch_arrived
-            .extend(ids(sim::ARRIVED_IDS).iter().cloned());
         self.scratch_ids.clear();
         self.scratch_ids
             .extend(ids(sim::DEPARTED_IDS).iter().cloned());
@@ -534,7 +528,14 @@ impl World {
         self.report.joiner_collided |= listed.joiner;
         // Arrivals (collision removals included) first: a slot may be reused by a departure.
         let joiner = self.join.map(|j| j.joiner);
-        self.account_arrivals(coarse);
+        account_arrivals(
+            &mut self.fleet,
+            &mut self.controls,
+            &mut self.report,
+            self.join,
+            ids(sim::ARRIVED_IDS),
+            coarse,
+        );
         let joiner_collisions = u64::from(self.report.joiner_collided && !joiner_collided_before);
         self.account_other_collisions(collisions_total, listed.others, joiner_collisions);
 
@@ -568,32 +569,6 @@ impl World {
         self.timing.steps += u64::from(steps);
         self.timing.step_round_trips += 1;
         Ok(traci_time)
-    }
-
-    /// Takes the vehicles of `scratch_arrived` out of the fleet and notes what their going
-    /// means for the join.
-    fn account_arrivals(&mut self, coarse: bool) {
-        let (joiner, target) = match self.join {
-            Some(j) => (Some(j.joiner), Some(j.target)),
-            None => (None, None),
-        };
-        for id in &self.scratch_arrived {
-            let Some(slot) = self.fleet.remove(id, &mut self.controls) else {
-                continue;
-            };
-            if Some(slot) == joiner && !self.report.joiner_collided {
-                // In a coarse window the joiner could not reach the exit: its removal was
-                // a collision on an earlier step of the window.
-                if coarse {
-                    self.report.joiner_collided = true;
-                } else {
-                    self.report.joiner_left = true;
-                }
-            }
-            if Some(slot) == target {
-                self.report.target_lost = true;
-            }
-        }
     }
 
     /// Counts the collisions of others in this round trip: from SUMO's running count when
@@ -977,6 +952,40 @@ impl World {
 }
 
 use Landing::BehindTarget;
+
+/// Takes the vehicles that `arrived` (collision removals included) out of the fleet and
+/// notes what their going means for `join`. A free function so the ids can be read
+/// straight from the reply while the fleet changes.
+fn account_arrivals(
+    fleet: &mut Fleet,
+    controls: &mut Vec<Control>,
+    report: &mut JoinReport,
+    join: Option<Join>,
+    arrived: &[String],
+    coarse: bool,
+) {
+    let (joiner, target) = match join {
+        Some(j) => (Some(j.joiner), Some(j.target)),
+        None => (None, None),
+    };
+    for id in arrived {
+        let Some(slot) = fleet.remove(id, controls) else {
+            continue;
+        };
+        if Some(slot) == joiner && !report.joiner_collided {
+            // In a coarse window the joiner could not reach the exit: its removal was a
+            // collision on an earlier step of the window.
+            if coarse {
+                report.joiner_collided = true;
+            } else {
+                report.joiner_left = true;
+            }
+        }
+        if Some(slot) == target {
+            report.target_lost = true;
+        }
+    }
+}
 
 /// The collision list of a step, split by whether the joiner is in it.
 #[derive(Debug, Default, Clone, Copy)]
