@@ -212,7 +212,8 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = TtcThresholds::DEFAULT.keep_lane, value_parser = parse_seconds, value_name = "S")]
     pub ttc_keep_lane: f32,
     /// Environments in parallel per load pair (independent, one SUMO each); they share
-    /// the events, environment i running seed + i.
+    /// the events; environment i takes the i-th environment seed of its load pair, so
+    /// `--envs 1` runs the first environment of any larger K.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), default_value_t = 1, value_name = "K")]
     pub envs: u16,
     /// Output folder: created and checked before anything runs; the result files are

@@ -19,6 +19,7 @@ use train::env::{
 };
 use train::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
+use train::seed::{derive, Stream};
 
 use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind};
 
@@ -150,11 +151,6 @@ impl Agent for Recorder {
             });
         }
     }
-}
-
-/// Seed of the `index`-th load pair or environment, spread so neighbours differ widely.
-fn derive_seed(seed: u64, index: u64) -> u64 {
-    seed ^ index.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15)
 }
 
 /// What a `model:` policy's blob says about itself.
@@ -346,7 +342,7 @@ pub fn eval(
     let mut last_saved = None;
     for (index, &load) in loads.iter().enumerate() {
         bar.set_message(load.to_string());
-        let seed = derive_seed(args.seed, index as u64);
+        let seed = derive(args.seed, Stream::LoadPair, index as u64);
         let config = EnvConfig {
             seed,
             loads: load,
@@ -357,8 +353,8 @@ pub fn eval(
             max_coarse_steps: args.coarse_steps,
             ..EnvConfig::default()
         };
-        // Environment i runs seed + i with its own policy seeded alike: with one environment
-        // the run is exactly the sequential one.
+        // Environment i and its policy take the i-th seeds of their streams: a run with one
+        // environment is the first environment of a run with more.
         let jobs = EnvJob::split(&config, usize::from(args.envs), Budget::Events(args.events));
         let runs = run_parallel_until(
             jobs,
@@ -366,7 +362,7 @@ pub fn eval(
                 policy: JoinerPolicy::for_eval(
                     &args.policy,
                     model.as_ref(),
-                    seed.wrapping_add(i as u64),
+                    derive(seed, Stream::Policy, i as u64),
                 ),
                 load,
                 records: Vec::new(),
@@ -724,11 +720,5 @@ mod tests {
             check_bookkeeping(load, &records, &counts),
             Err(RunError::Bookkeeping { .. })
         ));
-    }
-
-    #[test]
-    fn seeds_differ_per_index() {
-        assert_ne!(derive_seed(1, 0), derive_seed(1, 1));
-        assert_ne!(derive_seed(1, 0), derive_seed(2, 0));
     }
 }

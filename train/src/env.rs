@@ -40,9 +40,9 @@
 //! - When SUMO dies or TraCI fails inside a step, the running event ends as
 //!   [`Outcome::Fault`] and the step is truncated; [`Env::reset`] starts a new SUMO. A
 //!   failure outside any event is counted in [`EventCounts::sumo_failures`].
-//! - Seeds: episode `e` of an env with seed `s` uses SUMO seed and scenario seed
-//!   `mix(s, e)` and a joiner RNG seeded with `mix(s, e) + 1`, so the same seed and the
-//!   same actions give the same trajectory.
+//! - Seeds: episode `e` of an env with seed `s` uses the scenario and SUMO seed
+//!   `derive(s, Episode, e)` and the world's selection seed `derive(s, Selection, e)`
+//!   ([`crate::seed`]), so the same seed and the same actions give the same trajectory.
 //! - CPU pinning ([`EnvConfig::pin_cpu`], off by default): the stepping thread and each
 //!   episode's SUMO are pinned to one CPU, so their strict turn-taking stays on one core
 //!   (a prefetching SUMO is pinned only when its episode begins).

@@ -14,3 +14,4 @@ pub mod output;
 pub mod progress;
 pub mod report;
 pub mod reward;
+pub mod seed;

@@ -8,7 +8,7 @@
 //! snapshot. Each environment's run is deterministic (its seed, its agent), whatever the
 //! thread timing; only the order in which `on_step` is called across threads varies.
 //!
-//! Choices: environment `i` of [`EnvJob::split`] gets seed `config.seed + i` (as in
+//! Choices: environment `i` of [`EnvJob::split`] gets the seed of environment `i` (as in
 //! [`super::VecEnv`]); when one environment fails, the others stop at their next step and
 //! the error of the lowest-numbered failed environment is returned.
 
@@ -16,6 +16,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use controller::{Action, Observation};
+
+use crate::seed::{derive, Stream};
 
 use super::{Env, EnvConfig, EnvError, EventCounts, Step, Timing};
 
@@ -67,7 +69,8 @@ pub struct EnvJob {
 }
 
 impl EnvJob {
-    /// `k` jobs sharing `total`: job `i` runs `config` with seed `config.seed + i`.
+    /// `k` jobs sharing `total`: job `i` runs `config` with the seed of environment `i`
+    /// ([`Stream::Environment`]).
     pub fn split(config: &EnvConfig, k: usize, total: Budget) -> Vec<EnvJob> {
         total
             .split(k)
@@ -75,7 +78,7 @@ impl EnvJob {
             .enumerate()
             .map(|(i, budget)| EnvJob {
                 config: EnvConfig {
-                    seed: config.seed.wrapping_add(i as u64),
+                    seed: derive(config.seed, Stream::Environment, i as u64),
                     ..config.clone()
                 },
                 budget,
@@ -230,7 +233,10 @@ mod tests {
         );
         assert_eq!(
             jobs.iter().map(|j| j.config.seed).collect::<Vec<_>>(),
-            vec![7, 8]
+            vec![
+                derive(7, Stream::Environment, 0),
+                derive(7, Stream::Environment, 1)
+            ]
         );
         assert_eq!(
             jobs.iter().map(|j| j.budget).collect::<Vec<_>>(),

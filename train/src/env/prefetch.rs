@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use sim_bridge::world::{World, WorldConfig, WorldError};
 
+use crate::seed::{derive, Stream};
+
 use super::{affinity, EnvConfig};
 
 /// An episode being prepared on another thread.
@@ -67,7 +69,7 @@ pub(super) fn prepare_world(
     loads: LoadPair,
     cancel: &AtomicBool,
 ) -> Result<World, WorldError> {
-    let seed = mix(cfg.seed, episode);
+    let seed = derive(cfg.seed, Stream::Episode, episode);
     let scenario_cfg = ScenarioConfig {
         load: loads,
         seed,
@@ -81,18 +83,11 @@ pub(super) fn prepare_world(
         world_cfg.max_coarse_steps = n;
     }
     let scenario = Scenario::generate(&scenario_cfg)?;
-    let mut world = World::start(scenario, world_cfg, seed.wrapping_add(1))?;
+    let mut world = World::start(
+        scenario,
+        world_cfg,
+        derive(cfg.seed, Stream::Selection, episode),
+    )?;
     world.run_steps_while(cfg.warmup_steps, || !cancel.load(Ordering::Relaxed))?;
     Ok(world)
-}
-
-/// SplitMix64 of the seed and episode: well-spread, reproducible per-episode seeds.
-/// Kept below 2^31 because SUMO reads `--seed` as an int.
-pub(super) fn mix(seed: u64, episode: u64) -> u64 {
-    let mut z = seed
-        .wrapping_add(episode.wrapping_mul(0x9E37_79B9_7F4A_7C15))
-        .wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    (z ^ (z >> 31)) & 0x7FFF_FFFF
 }

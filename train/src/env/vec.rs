@@ -12,6 +12,8 @@ use std::thread::JoinHandle;
 
 use controller::{Action, Observation};
 
+use crate::seed::{derive, Stream};
+
 use super::{Env, EnvConfig, EnvError, EventCounts, LoadSchedule, Step, Timing};
 
 /// One environment's step result inside a [`VecEnv`].
@@ -71,7 +73,8 @@ fn serve(mut env: Env, commands: Receiver<Command>, answers: Sender<Answer>) {
 }
 
 impl VecEnv {
-    /// `k` environments; environment `i` gets seed `cfg.seed + i`.
+    /// `k` environments; environment `i` gets the seed of environment `i`
+    /// ([`Stream::Environment`]), as in [`EnvJob::split`](super::EnvJob::split).
     pub fn new(cfg: EnvConfig, k: usize) -> Result<VecEnv, EnvError> {
         Self::with_schedules(cfg, k, |_| None)
     }
@@ -85,7 +88,7 @@ impl VecEnv {
         let mut workers = Vec::with_capacity(k);
         for i in 0..k {
             let mut env_cfg = cfg.clone();
-            env_cfg.seed = cfg.seed.wrapping_add(i as u64);
+            env_cfg.seed = derive(cfg.seed, Stream::Environment, i as u64);
             let mut env = Env::new(env_cfg)?;
             if let Some(s) = schedule(i) {
                 env.set_load_schedule(s);

@@ -34,6 +34,7 @@ use super::config::{Algo, LearnConfig};
 use crate::env::{EnvConfig, EnvError, EventCounts, Outcome, VecEnv, VecStep};
 use crate::report::{self, ReportError};
 use crate::reward::{JerkSource, RewardConfig};
+use crate::seed::{derive, Stream};
 
 /// Several environments stepped together (the [`VecEnv`] in training, a toy in tests).
 pub trait Environments {
@@ -151,7 +152,7 @@ pub fn training_envs(
         let progress = Arc::clone(&progress);
         let grid = grid.clone();
         let curriculum = curriculum.clone();
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (0xC0FF_EE00 + i as u64));
+        let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, Stream::Curriculum, i as u64));
         Some(Box::new(move |_episode: u64| {
             if let Some(load) = fixed {
                 return load;
@@ -626,7 +627,7 @@ pub fn evaluate_policy(
     let mut records = Vec::new();
     let mut health = Vec::new();
     for (index, &load) in loads.iter().enumerate() {
-        let mut env = env_config(cfg, seed.wrapping_add(1000 * index as u64));
+        let mut env = env_config(cfg, derive(seed, Stream::LoadPair, index as u64));
         env.loads = load;
         env.controller.shield.mode = ShieldMode::Off;
         let jobs = EnvJob::split(&env, cfg.envs, Budget::Events(events));

@@ -20,6 +20,7 @@ use super::run::{
     self, Environments, Interval, LearnError, LearnerStats, MetricsRow, RngState, RunDir, Tracker,
 };
 use crate::report;
+use crate::seed::{derive, Stream};
 
 /// The learner of a run.
 pub enum Learner {
@@ -153,7 +154,7 @@ pub fn train(
         .map_or(0, |r| r + 1);
     let progress = Arc::new(AtomicU64::new(0));
     // A resumed run must not replay its first episodes: new seeds per resume.
-    let env_seed = cfg.seed.wrapping_add(resumes.wrapping_mul(0x9E37_79B9));
+    let env_seed = derive(cfg.seed, Stream::Resume, resumes);
     let mut envs = run::training_envs(cfg, env_seed, Arc::clone(&progress))?;
     train_with(
         algo,
@@ -180,7 +181,7 @@ pub fn train_with(
     report::write_atomic(&run_dir.dir.join("config.toml"), cfg.to_toml().as_bytes())?;
     let mut learner = Learner::new(algo, cfg);
     let mut tracker = Tracker::new(envs.len());
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5EED_0F1E);
+    let mut rng = ChaCha8Rng::seed_from_u64(derive(cfg.seed, Stream::Learner, 0));
     let mut best_score: Option<f64> = None;
     let mut resumes = 0;
     let mut rows: Vec<MetricsRow> = Vec::new();
