@@ -61,9 +61,13 @@ fn clean(dir: &Path) {
     }
 }
 
-/// True while process `pid` exists; true as well where that cannot be told (no `/proc`).
+/// True while process `pid` exists (signal 0 reaches it or is refused for permission).
 fn alive(pid: u32) -> bool {
-    !Path::new("/proc/self").exists() || Path::new("/proc").join(pid.to_string()).exists()
+    use rustix::process::{test_kill_process, Pid};
+    let Some(pid) = i32::try_from(pid).ok().and_then(Pid::from_raw) else {
+        return false;
+    };
+    test_kill_process(pid) != Err(rustix::io::Errno::SRCH)
 }
 
 #[cfg(test)]
@@ -74,12 +78,21 @@ mod tests {
     fn only_dead_processes_leftovers_go() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path();
-        // Linux pids stay below 2^22: this one cannot be running.
-        let dead = u32::MAX - 1;
+        // A child that has exited and been reaped: its pid is free (reuse within the test
+        // would need the whole pid space to wrap).
+        let dead = {
+            let mut child = std::process::Command::new("true").spawn().unwrap();
+            let pid = child.id();
+            child.wait().unwrap();
+            pid
+        };
         let me = std::process::id();
+        let parent = std::os::unix::process::parent_id();
         for name in [
             format!("platoon-scenario-{dead}-abc"),
             format!("platoon-scenario-{me}-abc"),
+            format!("platoon-scenario-{parent}-abc"),
+            format!("platoon-scenario-{}-abc", u32::MAX - 1),
             "platoon-scenario-old".to_string(),
         ] {
             std::fs::create_dir(p.join(&name)).unwrap();
@@ -93,13 +106,13 @@ mod tests {
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
         left.sort();
-        assert_eq!(
-            left,
-            [
-                format!("platoon-scenario-{me}-abc"),
-                "platoon-scenario-old".to_string(),
-                "sumo-notapid.log".to_string()
-            ]
-        );
+        let mut kept = vec![
+            format!("platoon-scenario-{me}-abc"),
+            format!("platoon-scenario-{parent}-abc"),
+            "platoon-scenario-old".to_string(),
+            "sumo-notapid.log".to_string(),
+        ];
+        kept.sort();
+        assert_eq!(left, kept);
     }
 }

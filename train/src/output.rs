@@ -178,9 +178,13 @@ fn sync_dir(dir: &Path) -> Result<(), ReportError> {
         .map_err(io_error(dir))
 }
 
-/// True while a process with this id exists.
+/// True while process `pid` exists (signal 0 reaches it or is refused for permission).
 fn process_alive(pid: u32) -> bool {
-    Path::new("/proc").join(pid.to_string()).exists() || !Path::new("/proc/self").exists()
+    use rustix::process::{test_kill_process, Pid};
+    let Some(pid) = i32::try_from(pid).ok().and_then(Pid::from_raw) else {
+        return false;
+    };
+    test_kill_process(pid) != Err(rustix::io::Errno::SRCH)
 }
 
 #[cfg(test)]
