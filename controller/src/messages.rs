@@ -43,7 +43,8 @@ impl SensorRole {
         }
     }
 
-    pub(crate) const fn slot(self) -> usize {
+    /// Its index in the controller's sensor table.
+    pub(crate) const fn index(self) -> usize {
         self as usize
     }
 }

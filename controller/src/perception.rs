@@ -181,15 +181,15 @@ impl Perception {
 
     /// The vehicle in `role`, if known.
     pub fn get(&self, role: Role) -> Option<&VehicleState> {
-        self.slot(role).as_ref()
+        self.field(role).as_ref()
     }
 
     /// Sets (or clears, with `None`) the vehicle in `role`.
     pub fn set(&mut self, role: Role, vehicle: Option<VehicleState>) {
-        *self.slot_mut(role) = vehicle;
+        *self.field_mut(role) = vehicle;
     }
 
-    fn slot(&self, role: Role) -> &Option<VehicleState> {
+    fn field(&self, role: Role) -> &Option<VehicleState> {
         match role {
             Role::PredecessorMixed => &self.predecessor_mixed,
             Role::FollowerMixed => &self.follower_mixed,
@@ -201,7 +201,7 @@ impl Perception {
         }
     }
 
-    fn slot_mut(&mut self, role: Role) -> &mut Option<VehicleState> {
+    fn field_mut(&mut self, role: Role) -> &mut Option<VehicleState> {
         match role {
             Role::PredecessorMixed => &mut self.predecessor_mixed,
             Role::FollowerMixed => &mut self.follower_mixed,

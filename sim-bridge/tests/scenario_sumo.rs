@@ -4,7 +4,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use sim_bridge::scenario::{
-    LoadPair, PlatoonSlot, Scenario, ScenarioConfig, EDGE_ID, HDV_TYPE, MIXED_CAV_TYPE,
+    LoadPair, PlatoonMemberId, Scenario, ScenarioConfig, EDGE_ID, HDV_TYPE, MIXED_CAV_TYPE,
     PLATOON_CAV_TYPE,
 };
 use sim_bridge::sumo;
@@ -95,7 +95,7 @@ fn check_load(load: LoadPair) {
         .filter(|p| p.depart_s <= END_S - 10.0)
         .flat_map(|p| {
             (0..p.size).map(move |position| {
-                PlatoonSlot {
+                PlatoonMemberId {
                     platoon: p.index,
                     position,
                 }
@@ -114,7 +114,7 @@ fn check_load(load: LoadPair) {
             .unwrap_or_else(|| panic!("{id} never departed"));
         assert_eq!(trip["departLane"], format!("{EDGE_ID}_1"), "{id}");
         assert_eq!(trip["vType"], PLATOON_CAV_TYPE);
-        let slot = PlatoonSlot::from_vehicle_id(id).unwrap();
+        let slot = PlatoonMemberId::from_vehicle_id(id).unwrap();
         let expected_pos = 31.0 - 9.0 * f64::from(slot.position);
         assert!(
             (number(trip, "departPos") - expected_pos).abs() < 0.01,
@@ -131,7 +131,7 @@ fn check_load(load: LoadPair) {
         .tripinfos
         .iter()
         .filter(|t| t["departLane"] == format!("{EDGE_ID}_1"))
-        .all(|t| PlatoonSlot::from_vehicle_id(&t["id"]).is_some()));
+        .all(|t| PlatoonMemberId::from_vehicle_id(&t["id"]).is_some()));
     // The platoon lane really carries about its load: planned vehicles per hour.
     let planned_rate = planned.len() as f64 / ((END_S - 10.0) / 3600.0);
     let platoon_load = f64::from(load.platoon_veh_per_h);

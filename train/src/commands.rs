@@ -413,8 +413,8 @@ fn check_bookkeeping(
 ) -> Result<(), RunError> {
     let mut ours = [0u64; 6];
     for record in records {
-        let slot = OutcomeKind::ALL.iter().position(|&k| k == record.outcome);
-        if let Some(count) = slot.and_then(|i| ours.get_mut(i)) {
+        let index = OutcomeKind::ALL.iter().position(|&k| k == record.outcome);
+        if let Some(count) = index.and_then(|i| ours.get_mut(i)) {
             *count += 1;
         }
     }

@@ -302,7 +302,7 @@ impl OutcomeCounts {
     }
 
     fn add(&mut self, kind: OutcomeKind) {
-        let slot = match kind {
+        let count = match kind {
             OutcomeKind::Success => &mut self.success,
             OutcomeKind::Failure => &mut self.failure,
             OutcomeKind::Collision => &mut self.collision,
@@ -310,7 +310,7 @@ impl OutcomeCounts {
             OutcomeKind::Fault => &mut self.fault,
             OutcomeKind::Interrupted => &mut self.interrupted,
         };
-        *slot += 1;
+        *count += 1;
     }
 
     /// Events that ended in an outcome (all but the interrupted ones).

@@ -172,7 +172,7 @@ impl<P: Policy> Controller<P> {
                 if let Some(s) = &state {
                     self.config.limits.check(s)?;
                 }
-                match self.sensors.get_mut(role.slot()) {
+                match self.sensors.get_mut(role.index()) {
                     Some(slot) => store_latest(slot, time_ms, state),
                     None => Ok(()),
                 }
@@ -551,7 +551,7 @@ impl<P: Policy> Controller<P> {
     }
 
     fn sensor_at(&self, now: Millis, role: SensorRole) -> Freshness<Stamped<Option<VehicleState>>> {
-        match self.sensors.get(role.slot()).copied().flatten() {
+        match self.sensors.get(role.index()).copied().flatten() {
             Some(s)
                 if now.saturating_sub(s.time_ms) <= Millis::from(self.config.sensor_timeout_ms) =>
             {

@@ -28,22 +28,22 @@ pub const PLATOON_ID_PREFIX: &str = "platoon";
 
 /// Position of a platoon-lane vehicle in its initial platoon, parsed from its id.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct PlatoonSlot {
+pub struct PlatoonMemberId {
     /// The platoon `k`.
     pub platoon: u32,
     /// Position `i`, 0 = leader.
     pub position: u8,
 }
 
-impl PlatoonSlot {
+impl PlatoonMemberId {
     /// Parses `platoon<k>.<i>`; `None` for any other id.
-    pub fn from_vehicle_id(id: &str) -> Option<PlatoonSlot> {
+    pub fn from_vehicle_id(id: &str) -> Option<PlatoonMemberId> {
         let (platoon, position) = id.strip_prefix(PLATOON_ID_PREFIX)?.split_once('.')?;
         let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
         if !digits(platoon) || !digits(position) {
             return None;
         }
-        Some(PlatoonSlot {
+        Some(PlatoonMemberId {
             platoon: platoon.parse().ok()?,
             position: position.parse().ok()?,
         })

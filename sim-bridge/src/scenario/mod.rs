@@ -24,7 +24,7 @@
 //!   [`PlatoonInsertion::spacing_m`] apart, at the platoon-lane speed (`departSpeed
 //!   "desired"`, which is exactly the lane limit for speed factor 1; SUMO's CC model
 //!   accepts this close insertion, checked). Vehicle ids are `platoon<k>.<i>`, `i = 0` the
-//!   leader; [`PlatoonSlot::from_vehicle_id`] parses them.
+//!   leader; [`PlatoonMemberId::from_vehicle_id`] parses them.
 //! - What the world must do with them: when `platoon<k>.*` depart, make `.0` the leader
 //!   (ACC at the platoon-lane speed) and every `.i` a CACC member behind `.i-1` (auto-feed
 //!   `ccaf = "1:platoon<k>.0:platoon<k>.<i-1>"`, spacing 5 m), and forbid autonomous lane

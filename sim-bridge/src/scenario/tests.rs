@@ -189,13 +189,13 @@ fn load_pairs_parse_and_print() {
 }
 
 #[test]
-fn platoon_slots_round_trip_and_reject_other_ids() {
-    let slot = PlatoonSlot {
+fn platoon_member_ids_round_trip_and_reject_other_ids() {
+    let slot = PlatoonMemberId {
         platoon: 12,
         position: 3,
     };
     assert_eq!(slot.vehicle_id(), "platoon12.3");
-    assert_eq!(PlatoonSlot::from_vehicle_id("platoon12.3"), Some(slot));
+    assert_eq!(PlatoonMemberId::from_vehicle_id("platoon12.3"), Some(slot));
     for other in [
         "cav.3",
         "hdv.0",
@@ -207,7 +207,7 @@ fn platoon_slots_round_trip_and_reject_other_ids() {
         "platoon1.999",
         "platoon+1.2",
     ] {
-        assert_eq!(PlatoonSlot::from_vehicle_id(other), None, "{other}");
+        assert_eq!(PlatoonMemberId::from_vehicle_id(other), None, "{other}");
     }
 }
 

@@ -120,7 +120,7 @@ pub(super) fn platoon_routes_xml(config: &ScenarioConfig, platoons: &[PlannedPla
     let mut xml = String::from("<routes>\n");
     for platoon in platoons {
         for position in 0..platoon.size {
-            let slot = PlatoonSlot {
+            let slot = PlatoonMemberId {
                 platoon: platoon.index,
                 position,
             };

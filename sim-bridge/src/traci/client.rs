@@ -9,7 +9,7 @@ use super::batch::{Arg, Batch};
 use super::error::{DecodeError, Error, Problem, Result};
 use super::ids::{cmd, simulation, vehicle, API_VERSION};
 use super::process::{SumoConfig, SumoProcess};
-use super::reply::{Answer, Replies, StepResults, VarValues};
+use super::reply::{Answer, Replies, SubscriptionResults, VarValues};
 use super::value::{Collision, Value};
 
 /// Largest reply accepted (a guard against a corrupt length, not a real limit: a step
@@ -140,7 +140,7 @@ impl Client {
     }
 
     /// One simulation step with nothing else; returns the subscription results.
-    pub fn step(&mut self) -> Result<&StepResults> {
+    pub fn step(&mut self) -> Result<&SubscriptionResults> {
         let batch = std::mem::take(&mut self.step_batch);
         let result = self.round_trip(&batch);
         self.step_batch = batch;
@@ -150,7 +150,7 @@ impl Client {
     }
 
     /// The subscription results of the last step sent (by [`Client::step`] or a batch).
-    pub fn step_results(&self) -> &StepResults {
+    pub fn step_results(&self) -> &SubscriptionResults {
         self.replies.step()
     }
 

@@ -6,7 +6,7 @@
 //! - [`Value`]: typed values, plus the variables SUMO writes in a layout of their own
 //!   (vehicle neighbours 0xbf, simulation collisions 0x23);
 //! - [`Batch`]: commands queued into one message; [`Replies`]: their answers decoded in
-//!   order, with the subscription results of the step ([`StepResults`]);
+//!   order, with the subscription results of the step ([`SubscriptionResults`]);
 //! - [`Client`]: the socket (TCP_NODELAY, buffered reads, reused buffers) and, when it
 //!   started SUMO itself ([`Client::spawn`] with a [`SumoConfig`]), the child process,
 //!   killed and reaped on drop.
@@ -43,7 +43,9 @@ pub use client::Client;
 pub use codec::Reader;
 pub use error::{CommandFailed, DecodeError, Error, FailureKind, Problem, Result};
 pub use process::SumoConfig;
-pub use reply::{Answer, ContextResults, Replies, StepResults, SubscriptionResponse, VarValues};
+pub use reply::{
+    Answer, ContextResults, Replies, SubscriptionResponse, SubscriptionResults, VarValues,
+};
 pub use value::{Collision, Value};
 
 #[cfg(test)]

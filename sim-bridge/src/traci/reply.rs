@@ -125,14 +125,14 @@ pub struct SubscriptionResponse {
 
 /// The subscription results delivered with the last simulation step.
 #[derive(Debug, Clone, Default)]
-pub struct StepResults {
+pub struct SubscriptionResults {
     // Entries beyond `len` are kept for reuse: their strings and vectors keep their
     // capacity, so steady-state stepping with numeric variables allocates nothing.
     responses: Vec<SubscriptionResponse>,
     len: usize,
 }
 
-impl StepResults {
+impl SubscriptionResults {
     /// All subscription responses of the step.
     pub fn responses(&self) -> &[SubscriptionResponse] {
         self.responses.get(..self.len).unwrap_or(&[])
@@ -144,7 +144,7 @@ impl StepResults {
     }
 
     /// The values of one vehicle's variable subscription (a linear search; iterate
-    /// [`StepResults::vehicles`] to visit all).
+    /// [`SubscriptionResults::vehicles`] to visit all).
     pub fn vehicle(&self, id: &str) -> Option<&VarValues> {
         self.vehicles()
             .find(|(v, _)| *v == id)
@@ -203,7 +203,7 @@ impl StepResults {
 #[derive(Debug, Clone, Default)]
 pub struct Replies {
     answers: Vec<Answer>,
-    step: StepResults,
+    step: SubscriptionResults,
 }
 
 impl Replies {
@@ -248,7 +248,7 @@ impl Replies {
     }
 
     /// Subscription results of the step in this batch (empty without a step).
-    pub fn step(&self) -> &StepResults {
+    pub fn step(&self) -> &SubscriptionResults {
         &self.step
     }
 
@@ -283,7 +283,7 @@ fn decode_answer(
     r: &mut Reader<'_>,
     batch: &Batch,
     expect: Expect,
-    step: &mut StepResults,
+    step: &mut SubscriptionResults,
 ) -> Result<Answer, DecodeError> {
     let command = match expect {
         Expect::Status { command } | Expect::Subscribe { command } => command,

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 
 use super::cc::{ActiveController, CcSetting};
 use super::{Control, Fleet, Slot, VehicleKind, WorldConfig};
-use crate::scenario::{PlatoonSlot, HDV_FLOW_ID};
+use crate::scenario::{PlatoonMemberId, HDV_FLOW_ID};
 use crate::traci::Batch;
 
 /// Registers a vehicle that entered the network and queues its controller (see the
@@ -36,7 +36,7 @@ pub(super) fn on_departure(
         return;
     }
     controls.push(Control::NoLaneChanges(slot));
-    match PlatoonSlot::from_vehicle_id(id) {
+    match PlatoonMemberId::from_vehicle_id(id) {
         Some(ps) => {
             let existing = fleet
                 .platoon_by_origin(ps.platoon)
