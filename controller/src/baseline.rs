@@ -83,7 +83,7 @@ impl Default for BaselineParams {
 /// The rule-based policy (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Baseline {
-    /// Its settings.
+    /// Thresholds and gains of the rule-based joiner.
     pub params: BaselineParams,
 }
 

@@ -67,14 +67,14 @@ pub enum Message {
     EgoState {
         /// When it was measured.
         time_ms: Millis,
-        /// The state.
+        /// Position, speed, acceleration and lane from the vehicle's own sensors.
         state: VehicleState,
     },
     /// What a sensor sees in one role; `None` = it sees nothing there (a fresh "empty").
     Sensor {
         /// When it was measured.
         time_ms: Millis,
-        /// The role.
+        /// Which neighbour the object is (sensor fusion assigned it).
         role: SensorRole,
         /// The vehicle in that role, if any.
         state: Option<VehicleState>,

@@ -62,7 +62,7 @@ pub enum FindError {
     BadOverride {
         /// The variable (`SUMO_BINARY` or `NETCONVERT_BINARY`).
         var: &'static str,
-        /// Its value.
+        /// The path it names, which is not a runnable file.
         path: PathBuf,
     },
     /// Neither the override, the project venv nor `PATH` has the tool.

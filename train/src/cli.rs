@@ -59,7 +59,7 @@ pub struct CompareArgs {
 /// `train learn` arguments.
 #[derive(Debug, Args)]
 pub struct LearnArgs {
-    /// The learner.
+    /// The learner: DQN, Double DQN or PPO.
     #[arg(long, value_name = "dqn|ddqn|ppo")]
     pub algo: train::learn::Algo,
     /// The run's configuration (TOML; every key optional, defaults from the paper).
@@ -82,7 +82,7 @@ pub struct LearnArgs {
 /// `train bench-learn` arguments.
 #[derive(Debug, Args)]
 pub struct BenchLearnArgs {
-    /// The learner.
+    /// The learner: DQN, Double DQN or PPO.
     #[arg(long, value_name = "dqn|ddqn|ppo")]
     pub algo: train::learn::Algo,
     /// Decision steps to time (after DQN's replay warm-up, updates run every step).

@@ -41,7 +41,7 @@ pub enum RunError {
     /// A model blob could not be used.
     #[error("model {path:?}: {message}")]
     Model {
-        /// The blob.
+        /// The blob's file.
         path: std::path::PathBuf,
         /// What is wrong.
         message: String,
@@ -160,7 +160,7 @@ pub struct ModelSummary {
     pub path: std::path::PathBuf,
     /// dqn, ddqn or ppo-actor.
     pub kind: &'static str,
-    /// Its name.
+    /// The name stored in the blob.
     pub name: String,
     /// Decision steps it was trained for.
     pub decision_steps: u64,
@@ -227,7 +227,7 @@ impl ShieldSettings {
 pub struct EvalReport {
     /// "eval".
     pub command: &'static str,
-    /// The policy.
+    /// The policy evaluated.
     pub policy: EvalPolicy,
     /// The model's name and training metadata, for `model:` policies.
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -201,7 +201,7 @@ impl Env {
         self.schedule = Some(schedule);
     }
 
-    /// The configuration.
+    /// The configuration it was built with.
     pub fn config(&self) -> &EnvConfig {
         &self.cfg
     }

@@ -26,7 +26,7 @@ pub enum LoadsError {
     /// The road cannot carry the pair (the scenario's own check, with its limit).
     #[error("load pair {load}: {reason}")]
     OverCapacity {
-        /// The pair.
+        /// The pair refused.
         load: LoadPair,
         /// What the scenario says, naming the limit.
         reason: String,

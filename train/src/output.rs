@@ -58,7 +58,7 @@ impl OutputDir {
         Ok(out)
     }
 
-    /// The folder.
+    /// The output folder the set goes to.
     pub fn path(&self) -> &Path {
         &self.dir
     }

@@ -488,15 +488,15 @@ pub enum ReportError {
     Io {
         /// The file or folder.
         path: PathBuf,
-        /// The cause.
+        /// What the operating system reported.
         source: std::io::Error,
     },
     /// CSV encoding failed.
     #[error("cannot encode CSV for {path:?}: {source}")]
     Csv {
-        /// The file.
+        /// The CSV file being written.
         path: PathBuf,
-        /// The cause.
+        /// What the CSV writer reported.
         source: csv::Error,
     },
     /// JSON encoding failed.
@@ -505,7 +505,7 @@ pub enum ReportError {
     /// An input file is not what it should be.
     #[error("cannot read {path:?}: {message}")]
     Unreadable {
-        /// The file.
+        /// The file read.
         path: PathBuf,
         /// What is wrong with it.
         message: String,
@@ -513,7 +513,7 @@ pub enum ReportError {
     /// Drawing the plot failed.
     #[error("cannot draw {path:?}: {message}")]
     Plot {
-        /// The file.
+        /// The figure being drawn.
         path: PathBuf,
         /// What the plotting library said.
         message: String,

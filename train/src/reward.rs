@@ -99,7 +99,7 @@ pub const DELAY_REWARD: f32 = -1.0;
 pub enum RewardCase {
     /// The join succeeded; states right after the lane change.
     Success {
-        /// The joiner.
+        /// The joiner's state.
         joiner: VehicleState,
         /// The target (the joiner's new leader).
         target: VehicleState,
@@ -112,7 +112,7 @@ pub enum RewardCase {
     Collision,
     /// The joiner kept its lane; states at the end of the step.
     KeepLane {
-        /// The joiner.
+        /// The joiner's state.
         joiner: VehicleState,
         /// Its predecessor on the mixed lane, if any.
         predecessor_mixed: Option<VehicleState>,

@@ -10,7 +10,7 @@ use crate::shield::ShieldConfig;
 pub struct ControllerConfig {
     /// Lanes, limits and R.
     pub road: RoadConfig,
-    /// The shield.
+    /// Safety shield: mode, rule set and thresholds.
     pub shield: ShieldConfig,
     /// CC/ACC/CACC gains, engine and jerk limits.
     pub longitudinal: LongitudinalParams,

@@ -128,12 +128,12 @@ impl<P: Policy> Controller<P> {
         self.state
     }
 
-    /// The configuration.
+    /// The configuration it was built with (fixed for its life).
     pub fn config(&self) -> &ControllerConfig {
         &self.config
     }
 
-    /// The policy.
+    /// The policy that picks the action at each decision.
     pub fn policy(&self) -> &P {
         &self.policy
     }

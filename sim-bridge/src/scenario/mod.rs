@@ -102,7 +102,7 @@ pub enum ScenarioError {
     Io {
         /// The file or directory.
         path: PathBuf,
-        /// The cause.
+        /// What the operating system reported.
         source: std::io::Error,
     },
     /// netconvert could not be run or failed.
@@ -122,7 +122,7 @@ pub struct ScenarioFiles {
     pub dir: PathBuf,
     /// The SUMO configuration to pass as `-c`.
     pub sumocfg: PathBuf,
-    /// The network.
+    /// The generated `.net.xml` road network the sumocfg names.
     pub net: PathBuf,
     /// The platoons on the platoon lane, in departure order.
     pub platoons: Vec<PlannedPlatoon>,

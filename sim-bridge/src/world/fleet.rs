@@ -62,7 +62,7 @@ pub struct Vehicle {
 /// A platoon on the platoon lane: members front to back, `members[0]` is the leader.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Platoon {
-    /// Its id.
+    /// Unique over the world's life.
     pub id: PlatoonId,
     /// Members, leader first, tail last; never empty while the platoon exists.
     pub members: Vec<Slot>,
@@ -75,7 +75,7 @@ pub struct Platoon {
 }
 
 impl Platoon {
-    /// The leader.
+    /// The first member (on cruise control); `None` once the last member left.
     pub fn leader(&self) -> Option<Slot> {
         self.members.first().copied()
     }
@@ -93,7 +93,7 @@ pub enum Control {
     Leader(Slot),
     /// Platoon member: CACC behind `front`, fed by `leader` and `front`.
     Member {
-        /// The member.
+        /// The member's slot.
         vehicle: Slot,
         /// Its platoon leader.
         leader: Slot,

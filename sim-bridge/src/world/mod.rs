@@ -129,7 +129,7 @@ impl WorldError {
 /// What the current join is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Join {
-    /// The joiner.
+    /// The CAV making the attempt.
     pub joiner: Slot,
     /// The target platoon.
     pub platoon: PlatoonId,
@@ -302,7 +302,7 @@ impl World {
         Ok(world)
     }
 
-    /// The configuration.
+    /// The configuration it runs with (fixed at start).
     pub fn config(&self) -> &WorldConfig {
         &self.cfg
     }

@@ -84,7 +84,7 @@ pub struct LearnConfig {
     pub reward_scale: f32,
     /// libtorch intra-op threads (1: the SUMO processes keep the other cores).
     pub torch_threads: usize,
-    /// The environment.
+    /// The environment the learner trains on.
     pub env: EnvSettings,
     /// Load pairs per episode.
     pub curriculum: Curriculum,
@@ -396,15 +396,15 @@ pub enum ConfigError {
     /// The file could not be read.
     #[error("cannot read {path}: {source}")]
     Read {
-        /// The file.
+        /// The configuration file.
         path: String,
-        /// The cause.
+        /// What the operating system reported.
         source: std::io::Error,
     },
     /// Not valid TOML, an unknown key or a value of the wrong type (the message names it).
     #[error("{path}: {message}")]
     Parse {
-        /// The file.
+        /// The configuration file.
         path: String,
         /// What the TOML parser said.
         message: String,
@@ -412,7 +412,7 @@ pub enum ConfigError {
     /// A value is out of range.
     #[error("config key {key}: {message}")]
     Invalid {
-        /// The key.
+        /// The key, as written in the file (`ppo.clip`).
         key: &'static str,
         /// What is wrong.
         message: String,

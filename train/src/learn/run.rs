@@ -77,7 +77,7 @@ pub enum LearnError {
     /// A file of the run folder could not be read or written.
     #[error("{path}: {message}")]
     Io {
-        /// The file.
+        /// The file in the run folder.
         path: PathBuf,
         /// What went wrong.
         message: String,
@@ -368,7 +368,7 @@ pub struct Interval {
 /// The run folder.
 #[derive(Debug, Clone)]
 pub struct RunDir {
-    /// Its path.
+    /// The run folder.
     pub dir: PathBuf,
 }
 

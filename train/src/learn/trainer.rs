@@ -99,7 +99,7 @@ impl Learner {
 /// What a checkpoint's `state.json` holds besides the tensors.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RunState {
-    /// The algorithm.
+    /// The algorithm that wrote the checkpoint (a resume must use the same).
     pub algo: Algo,
     /// The curves' running statistics.
     pub tracker: Tracker,
@@ -116,7 +116,7 @@ pub struct RunState {
 pub struct LearnSummary {
     /// "learn".
     pub command: &'static str,
-    /// The algorithm.
+    /// The algorithm trained.
     pub algo: Algo,
     /// Decision steps trained.
     pub decision_steps: u64,
