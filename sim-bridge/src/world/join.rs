@@ -1,0 +1,337 @@
+//! The join: choosing a joiner and its target, driving the joiner, judging its landing,
+//! and handing it to its platoon (or back to cruising) at the end.
+
+use std::time::Instant;
+
+use controller::longitudinal::speed_limited_command;
+use controller::Perception;
+
+use super::cc::CcSetting;
+use super::controls::queue_control;
+use super::fleet::{Control, PlatoonId, Slot, VehicleKind};
+use super::select::{available, choose_join, nearest_on_lane, perceive};
+use super::stepping::update_states;
+use super::{World, WorldError, CONTEXT_VARS, DEFAULT_SPEED_MODE};
+use crate::traci::ids::{cmd, vehicle as var};
+use crate::traci::Answer;
+/// What the current join is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Join {
+    /// The CAV making the attempt.
+    pub joiner: Slot,
+    /// The target platoon.
+    pub platoon: PlatoonId,
+    /// The target: the platoon's tail when the join started.
+    pub target: Slot,
+}
+
+/// Where the joiner ended up after its lane change.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Landing {
+    /// Right behind the target: head distance joiner to target, m.
+    BehindTarget(f32),
+    /// Ahead of the target.
+    AheadOfTarget,
+    /// Behind some other vehicle.
+    BehindOther,
+}
+
+/// How a join ends, as far as the world's vehicles are concerned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JoinEnd {
+    /// The joiner becomes the target platoon's tail (CACC behind the old tail).
+    Joined,
+    /// The joiner goes back to cruising: ACC on the mixed lane, or, when it is on the
+    /// platoon lane, a one-vehicle platoon (a platoon it cut into is split behind it).
+    Released,
+}
+
+/// What the simulation steps of one [`World::advance`] brought that concerns the join,
+/// and the collisions of others.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct JoinReport {
+    /// The joiner was in a collision this step (it is gone).
+    pub joiner_collided: bool,
+    /// The joiner left the network without a collision.
+    pub joiner_left: bool,
+    /// The target left the network or was removed after a collision.
+    pub target_lost: bool,
+    /// The joiner is on the platoon lane (its lane change is done).
+    pub joiner_on_platoon_lane: bool,
+    /// Collisions this step that did not involve the joiner.
+    pub other_collisions: u32,
+}
+
+impl JoinReport {
+    /// True when the step(s) brought something about the current join.
+    pub fn concerns_join(&self) -> bool {
+        self.joiner_collided || self.joiner_left || self.target_lost || self.joiner_on_platoon_lane
+    }
+}
+
+impl World {
+    /// The joiner's speed limit on `lane`: the lane's limit, at most its top speed, m/s.
+    pub(super) fn joiner_speed_limit(&self, lane: u8) -> f32 {
+        let road = &self.cfg.road;
+        let lane_limit = if lane == road.platoon_lane {
+            road.platoon_speed_limit
+        } else {
+            road.mixed_speed_limit
+        };
+        lane_limit.min(self.cfg.cav_max_speed)
+    }
+
+    /// The joiner's speed limiter, before each round trip of `steps` steps: the ordered
+    /// acceleration, capped so the speed stays under the limit through the engine lag
+    /// (`controller::longitudinal::speed_limited_command`), sent when it changed. SUMO's
+    /// own speed checks are off for the joiner (speed mode 0), and without this a held
+    /// +2 m/s² took it to 39 m/s on the 27.8 m/s lane.
+    pub(super) fn queue_joiner_command(&mut self, steps: u32) {
+        let (Some(join), Some(order)) = (self.join, self.joiner_order) else {
+            return;
+        };
+        let Some(state) = self.fleet.state(join.joiner).copied() else {
+            return;
+        };
+        let horizon = steps as f32 * self.cfg.cav_longitudinal.step;
+        let command = speed_limited_command(
+            state.speed,
+            state.acceleration,
+            order,
+            self.joiner_speed_limit(state.lane),
+            horizon,
+            &self.cfg.cav_longitudinal,
+        );
+        if self.joiner_sent != Some(command) {
+            self.joiner_sent = Some(command);
+            queue_control(
+                &mut self.batch,
+                &self.fleet,
+                &self.cfg,
+                Control::FixedAcceleration(join.joiner, command),
+            );
+        }
+    }
+
+    /// Picks a joiner and a target platoon (docs/MDP.md section 2) and takes control of the
+    /// joiner; `None` when there is no candidate or a join is already under way.
+    ///
+    /// Costs one or two round trips without a simulation step: the positions of the
+    /// mixed-lane CAVs and of the available platoons' tails, then (when a joiner is chosen)
+    /// the context subscription around the joiner, whose first answer is the perception.
+    pub fn start_join(&mut self) -> Result<Option<Join>, WorldError> {
+        if self.join.is_some() {
+            return Ok(None);
+        }
+        self.poll_selection()?;
+        let Some((joiner, platoon, target)) = choose_join(
+            &self.fleet,
+            &self.cfg.selection,
+            &mut self.rng,
+            &mut self.scratch_candidates,
+            &mut self.scratch_platoons,
+        ) else {
+            return Ok(None);
+        };
+        self.fleet.set_busy(platoon, true);
+        let join = Join {
+            joiner,
+            platoon,
+            target,
+        };
+        self.join = Some(join);
+        let Some(id) = self.fleet.vehicle(joiner).map(|v| v.id.clone()) else {
+            return Ok(None);
+        };
+        // Queued controls (e.g. of this step's departures) go along.
+        self.queue_controls();
+        self.batch.set_speed_mode(&id, 0);
+        // ACC off: hold the speed until the first action (the limiter takes it from here).
+        CcSetting::FixedAcceleration(Some(0.0)).queue(&mut self.batch, &id);
+        self.joiner_order = Some(0.0);
+        self.joiner_sent = Some(0.0);
+        self.batch.subscribe_context(
+            cmd::SUBSCRIBE_VEHICLE_CONTEXT,
+            &id,
+            cmd::GET_VEHICLE_VARIABLE,
+            self.cfg.context_range,
+            &CONTEXT_VARS,
+        );
+        let started = Instant::now();
+        let replies = self.client.execute(&self.batch);
+        self.timing.traci += started.elapsed();
+        let replies = replies?;
+        self.batch.clear();
+        let stamp = self.time_steps;
+        for answer in replies.answers() {
+            if let Answer::Subscribed(resp) = answer {
+                if let Some(ctx) = &resp.context {
+                    update_states(
+                        &mut self.fleet,
+                        ctx.objects.iter().map(|(id, v)| (id.as_str(), v)),
+                        stamp,
+                    );
+                }
+            }
+        }
+        self.fleet.set_snapshot(stamp);
+        Ok(Some(join))
+    }
+
+    /// Reads the positions selection needs (one round trip, no step): every CAV outside
+    /// platoons (on the mixed lane by construction: CAVs change lanes only as joiners) and
+    /// the tail of every available platoon (on the platoon lane).
+    fn poll_selection(&mut self) -> Result<(), WorldError> {
+        let rules = self.cfg.selection;
+        self.scratch_polled.clear();
+        // Commands already queued (e.g. releasing the last joiner) travel along.
+        self.queue_controls();
+        for (slot, v) in self.fleet.alive() {
+            if v.kind == VehicleKind::Cav && v.platoon.is_none() {
+                let answer = self.batch.get_vehicle(var::LANE_POSITION, &v.id);
+                self.scratch_polled.push((answer, slot, rules.mixed_lane));
+            }
+        }
+        for p in self.fleet.platoons() {
+            if !available(p, &rules) {
+                continue;
+            }
+            if let Some(v) = p.tail().and_then(|t| self.fleet.vehicle(t)) {
+                let answer = self.batch.get_vehicle(var::LANE_POSITION, &v.id);
+                if let Some(t) = p.tail() {
+                    self.scratch_polled.push((answer, t, rules.platoon_lane));
+                }
+            }
+        }
+        let stamp = self.time_steps;
+        if !self.batch.is_empty() {
+            let started = Instant::now();
+            let replies = self.client.execute(&self.batch);
+            self.timing.traci += started.elapsed();
+            let replies = replies?;
+            for &(answer, slot, lane) in &self.scratch_polled {
+                let Some(Answer::Value(value)) = replies.get(answer) else {
+                    continue;
+                };
+                if let (Some(x), Some(v)) = (value.as_f64(), self.fleet.vehicle_mut(slot)) {
+                    v.state.position = x as f32;
+                    v.state.lane = lane;
+                    v.stamp = Some(stamp);
+                }
+            }
+        }
+        self.batch.clear();
+        self.fleet.set_snapshot(stamp);
+        Ok(())
+    }
+
+    /// The joiner's perception (for `controller::observe`).
+    pub fn perception(&self) -> Option<Perception> {
+        let j = self.join?;
+        perceive(
+            &self.fleet,
+            &self.cfg.selection,
+            j.joiner,
+            j.platoon,
+            j.target,
+        )
+    }
+
+    /// Imposes an acceleration on the joiner for the coming steps (actions 1-5), through
+    /// the speed limiter: the joiner stays at or below the lower of its lane's limit and
+    /// its top speed (SUMO's checks are off for it), the way a vehicle's speed limiter
+    /// would hold it.
+    pub fn accelerate_joiner(&mut self, acceleration: f32) {
+        if self.join.is_some() {
+            self.joiner_order = Some(acceleration);
+        }
+    }
+
+    /// Sends the joiner to the platoon lane now, keeping its speed (action 0).
+    pub fn change_lane_joiner(&mut self) {
+        if let Some(j) = self.join {
+            self.joiner_order = Some(0.0);
+            self.controls.push(Control::ChangeToPlatoonLane(j.joiner));
+            self.lane_change_pending = true;
+        }
+    }
+
+    /// Where the joiner is after its lane change, judged by its leader on the platoon lane.
+    pub fn landing(&self) -> Option<Landing> {
+        let j = self.join?;
+        let ego = self.fleet.state(j.joiner)?;
+        let target = self.fleet.state(j.target);
+        let leader = nearest_on_lane(
+            &self.fleet,
+            self.cfg.road.platoon_lane,
+            ego.position,
+            true,
+            &[j.joiner],
+        );
+        Some(match (leader, target) {
+            (Some((slot, t)), _) if slot == j.target => {
+                Landing::BehindTarget(t.position - ego.position)
+            }
+            (_, Some(t)) if ego.position > t.position => Landing::AheadOfTarget,
+            _ => Landing::BehindOther,
+        })
+    }
+
+    /// Ends the join: the joiner joins the target platoon or is released (see [`JoinEnd`]);
+    /// a joiner that is gone (collision, left the network) is simply forgotten.
+    pub fn finish_join(&mut self, end: JoinEnd) {
+        let Some(j) = self.join.take() else {
+            return;
+        };
+        self.lane_change_pending = false;
+        self.joiner_order = None;
+        self.joiner_sent = None;
+        self.fleet.set_busy(j.platoon, false);
+        let Some(state) = self.fleet.state(j.joiner).copied() else {
+            return;
+        };
+        if let Some(v) = self.fleet.vehicle(j.joiner) {
+            self.batch.set_speed_mode(&v.id, DEFAULT_SPEED_MODE);
+            self.batch.subscribe_context(
+                cmd::SUBSCRIBE_VEHICLE_CONTEXT,
+                &v.id,
+                cmd::GET_VEHICLE_VARIABLE,
+                self.cfg.context_range,
+                &[],
+            );
+        }
+        let on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
+        match end {
+            JoinEnd::Joined if self.fleet.platoon(j.platoon).is_some() => {
+                self.fleet.append(j.platoon, j.joiner, &mut self.controls);
+            }
+            _ if on_platoon_lane => {
+                // Split a platoon the joiner cut into, so nobody is fed "through" it.
+                let lane = self.cfg.road.platoon_lane;
+                let ahead = nearest_on_lane(&self.fleet, lane, state.position, true, &[j.joiner]);
+                let behind = nearest_on_lane(&self.fleet, lane, state.position, false, &[j.joiner]);
+                if let (Some((a, _)), Some((b, _))) = (ahead, behind) {
+                    let pa = self.fleet.vehicle(a).and_then(|v| v.platoon);
+                    let pb = self.fleet.vehicle(b).and_then(|v| v.platoon);
+                    if let (Some(pa), true) = (pa, pa == pb) {
+                        let at = self
+                            .fleet
+                            .platoon(pa)
+                            .and_then(|p| p.members.iter().position(|&m| m == b));
+                        if let Some(at) = at {
+                            self.fleet.split(pa, at, &mut self.controls);
+                        }
+                    }
+                }
+                self.fleet
+                    .new_platoon(j.joiner, None, 0, &mut self.controls);
+            }
+            _ => {
+                if let Some(v) = self.fleet.vehicle_mut(j.joiner) {
+                    v.released_at = Some(self.time_steps);
+                }
+                self.controls.push(Control::Cruise(j.joiner));
+            }
+        }
+    }
+}
