@@ -1,6 +1,6 @@
 //! Every seed a run uses, derived from the one seed the user gives.
 //!
-//! Contract: [`derive`] is the only way a seed is made from another. The same user seed
+//! Contract: [`derive()`] is the only way a seed is made from another. The same user seed
 //! gives the same seeds on every machine and in every version that keeps this function;
 //! seeds of different [`Stream`]s or indices are independent for all practical purposes
 //! (two SplitMix64 finalisations: nearby inputs give unrelated outputs), so environment

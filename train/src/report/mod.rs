@@ -1,0 +1,169 @@
+//! Evaluation statistics and the files `train eval` writes.
+//!
+//! [`summarize`] turns one [`EventRecord`] per finished join attempt into a
+//! [`LoadSummary`] per load pair (pure, no I/O). [`write_eval_outputs`] writes them into an
+//! output folder: `summary.csv`, `summary.md` (a markdown table), `summary.json`,
+//! `events.csv` (one row per event) and `rates.svg` (stacked outcome rates per load pair).
+//! Every file is written atomically: into a temporary file in the same folder, then renamed,
+//! so a reader never sees half a file and an interrupted run leaves the old one intact.
+//!
+//! Choices: rates are shares of the finished events of a load pair, simulator faults
+//! included (docs/MDP.md section 5: counted, never dropped), so the five rates of a row add up
+//! to one. Events cut off because an episode or the run ended are counted and shown, but
+//! they are an artefact of the episode length, not an outcome of the policy, so they are
+//! kept out of the rates. Standard deviations are sample deviations (n - 1) and absent
+//! below two values.
+//! Join distances are over successes only: no other outcome has one.
+//!
+//! Next to the joiner's outcomes every output shows whether the world behaved
+//! ([`WorldHealth`]): collisions among the other vehicles, commands SUMO refused, error
+//! lines in SUMO's log, and how far the joiner's speed ever went above its limit; and the
+//! failures broken down by [`FailureReason`](crate::env::FailureReason). A policy's numbers mean something only when
+//! the first three are 0.
+
+mod render;
+mod summary;
+#[cfg(test)]
+mod tests;
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::output::OutputDir;
+
+pub use render::{
+    card_table, events_csv, percent_with_interval, rates_svg, summary_csv, summary_markdown,
+};
+pub use summary::{
+    summarize, wilson, EventRecord, FailureCounts, LoadSummary, OutcomeCounts, OutcomeKind, Stats,
+    WorldHealth,
+};
+
+/// Writing the outputs failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A file or folder could not be written.
+    #[error("cannot write {path:?}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What the operating system reported.
+        source: std::io::Error,
+    },
+    /// CSV encoding failed.
+    #[error("cannot encode CSV for {path:?}: {source}")]
+    Csv {
+        /// The CSV file being written.
+        path: PathBuf,
+        /// What the CSV writer reported.
+        source: csv::Error,
+    },
+    /// JSON encoding failed.
+    #[error("cannot encode JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// An input file is not what it should be.
+    #[error("cannot read {path:?}: {message}")]
+    Unreadable {
+        /// The file read.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// Drawing the plot failed.
+    #[error("cannot draw {path:?}: {message}")]
+    Plot {
+        /// The figure being drawn.
+        path: PathBuf,
+        /// What the plotting library said.
+        message: String,
+    },
+}
+
+/// Writes `contents` to `path` atomically (temporary file in the same folder, then rename).
+pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
+    let io = |source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(parent) if !parent.as_os_str().is_empty() => parent,
+        _ => Path::new("."),
+    };
+    // A temporary file is private (0600) by default; what we write is meant to be read,
+    // so it gets the mode of any new file: 0666 less the user's umask.
+    let mut builder = tempfile::Builder::new();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let mut file = builder.tempfile_in(dir).map_err(io)?;
+    file.write_all(contents).map_err(io)?;
+    file.as_file().sync_all().map_err(io)?;
+    file.persist(path).map_err(|err| io(err.error))?;
+    Ok(())
+}
+
+/// Paths of the files [`write_eval_outputs`] wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalOutputs {
+    /// The output folder.
+    pub dir: PathBuf,
+    /// `summary.csv`.
+    pub summary_csv: PathBuf,
+    /// `summary.md`.
+    pub summary_markdown: PathBuf,
+    /// `summary.json`.
+    pub summary_json: PathBuf,
+    /// `events.csv`.
+    pub events_csv: PathBuf,
+    /// `rates.svg`.
+    pub plot: PathBuf,
+    /// `rates.png`, the same figure rasterised.
+    pub plot_png: PathBuf,
+}
+
+/// Writes all evaluation outputs into `out` as one set (see [`OutputDir::write_set`]).
+/// `summary_json` is the whole report as the caller wants it serialized (run settings plus
+/// the summaries).
+pub fn write_eval_outputs(
+    out: &OutputDir,
+    records: &[EventRecord],
+    summaries: &[LoadSummary],
+    summary_json: &impl Serialize,
+    plot_title: &str,
+) -> Result<EvalOutputs, ReportError> {
+    let outputs = EvalOutputs {
+        dir: out.path().to_path_buf(),
+        summary_csv: out.file("summary.csv"),
+        summary_markdown: out.file("summary.md"),
+        summary_json: out.file("summary.json"),
+        events_csv: out.file("events.csv"),
+        plot: out.file("rates.svg"),
+        plot_png: out.file("rates.png"),
+    };
+    let csv = summary_csv(summaries)?;
+    let markdown = summary_markdown(summaries);
+    let mut json = serde_json::to_vec_pretty(summary_json)?;
+    json.push(b'\n');
+    let events = events_csv(records)?;
+    let svg = rates_svg(summaries, plot_title).map_err(|message| ReportError::Plot {
+        path: outputs.plot.clone(),
+        message,
+    })?;
+    let png = crate::figure::svg_to_png(&svg).map_err(|message| ReportError::Plot {
+        path: outputs.plot_png.clone(),
+        message,
+    })?;
+    out.write_set(&[
+        ("summary.csv", csv.as_bytes()),
+        ("summary.md", markdown.as_bytes()),
+        ("summary.json", &json),
+        ("events.csv", events.as_bytes()),
+        ("rates.svg", svg.as_bytes()),
+        ("rates.png", &png),
+    ])?;
+    Ok(outputs)
+}

@@ -1,0 +1,317 @@
+//! The summaries as text and pictures: CSV rows, the markdown table, the model card's
+//! table, and the stacked-rate figure.
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::summary::{wilson, EventRecord, LoadSummary, OutcomeCounts, OutcomeKind, Stats};
+use super::ReportError;
+use crate::env::FailureReason;
+
+/// One flat CSV row of a [`LoadSummary`].
+#[derive(Debug, Serialize)]
+struct SummaryRow {
+    load_mixed_veh_per_h: u32,
+    load_platoon_veh_per_h: u32,
+    /// Finished events (the denominator of the rates).
+    events: u64,
+    success: u64,
+    failure: u64,
+    collision: u64,
+    abandoned: u64,
+    fault: u64,
+    interrupted: u64,
+    success_rate: Option<f64>,
+    failure_rate: Option<f64>,
+    collision_rate: Option<f64>,
+    abandonment_rate: Option<f64>,
+    fault_rate: Option<f64>,
+    decision_steps_mean: Option<f64>,
+    decision_steps_std: Option<f64>,
+    join_distance_mean_m: Option<f64>,
+    join_distance_std_m: Option<f64>,
+    failure_behind_other: u64,
+    failure_ahead_of_target: u64,
+    failure_joiner_left: u64,
+    failure_target_lost: u64,
+    failure_timeout: u64,
+    other_collisions: u64,
+    refused_commands: u64,
+    sumo_error_lines: u64,
+    joiner_overspeed_max_mps: f64,
+    /// `rule to vehicle: count; ...`.
+    veto_reasons: String,
+}
+
+impl From<&LoadSummary> for SummaryRow {
+    fn from(s: &LoadSummary) -> Self {
+        SummaryRow {
+            load_mixed_veh_per_h: s.load.mixed_veh_per_h,
+            load_platoon_veh_per_h: s.load.platoon_veh_per_h,
+            events: s.counts.finished(),
+            success: s.counts.success,
+            failure: s.counts.failure,
+            collision: s.counts.collision,
+            abandoned: s.counts.abandoned,
+            fault: s.counts.fault,
+            interrupted: s.counts.interrupted,
+            success_rate: s.rate(OutcomeKind::Success),
+            failure_rate: s.rate(OutcomeKind::Failure),
+            collision_rate: s.rate(OutcomeKind::Collision),
+            abandonment_rate: s.rate(OutcomeKind::Abandoned),
+            fault_rate: s.rate(OutcomeKind::Fault),
+            decision_steps_mean: s.decision_steps.mean,
+            decision_steps_std: s.decision_steps.std,
+            join_distance_mean_m: s.join_distance_m.mean,
+            join_distance_std_m: s.join_distance_m.std,
+            failure_behind_other: s.failure_reasons.behind_other,
+            failure_ahead_of_target: s.failure_reasons.ahead_of_target,
+            failure_joiner_left: s.failure_reasons.joiner_left,
+            failure_target_lost: s.failure_reasons.target_lost,
+            failure_timeout: s.failure_reasons.timeout,
+            other_collisions: s.world.other_collisions,
+            refused_commands: s.world.refused_commands,
+            sumo_error_lines: s.world.sumo_error_lines,
+            joiner_overspeed_max_mps: s.world.joiner_overspeed_max_mps,
+            veto_reasons: describe_vetoes(&s.veto_reasons, "; "),
+        }
+    }
+}
+
+/// One flat CSV row of an [`EventRecord`].
+#[derive(Debug, Serialize)]
+struct EventRow {
+    load_mixed_veh_per_h: u32,
+    load_platoon_veh_per_h: u32,
+    outcome: &'static str,
+    decision_steps: u32,
+    join_distance_m: Option<f64>,
+    failure_reason: Option<&'static str>,
+    veto: Option<String>,
+}
+
+/// The summary CSV.
+pub fn summary_csv(summaries: &[LoadSummary]) -> Result<String, ReportError> {
+    to_csv(
+        summaries.iter().map(SummaryRow::from),
+        Path::new("summary.csv"),
+    )
+}
+
+/// The per-event CSV.
+pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
+    to_csv(
+        records.iter().map(|r| EventRow {
+            load_mixed_veh_per_h: r.load.mixed_veh_per_h,
+            load_platoon_veh_per_h: r.load.platoon_veh_per_h,
+            outcome: r.outcome.name(),
+            decision_steps: r.decision_steps,
+            join_distance_m: r.join_distance_m,
+            failure_reason: r.failure_reason.map(FailureReason::name),
+            veto: r.veto.clone(),
+        }),
+        Path::new("events.csv"),
+    )
+}
+
+fn to_csv<T: Serialize>(rows: impl Iterator<Item = T>, name: &Path) -> Result<String, ReportError> {
+    let csv_error = |source| ReportError::Csv {
+        path: name.to_path_buf(),
+        source,
+    };
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    for row in rows {
+        writer.serialize(row).map_err(csv_error)?;
+    }
+    let bytes = writer
+        .into_inner()
+        .map_err(|err| csv_error(err.into_error().into()))?;
+    Ok(String::from_utf8_lossy(&bytes).into_owned())
+}
+
+/// `rule to vehicle N` joined by `separator`, most frequent first; `-` for none.
+fn describe_vetoes(vetoes: &std::collections::BTreeMap<String, u64>, separator: &str) -> String {
+    if vetoes.is_empty() {
+        return "-".into();
+    }
+    let mut by_count: Vec<(&String, &u64)> = vetoes.iter().collect();
+    by_count.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+    by_count
+        .iter()
+        .map(|(reason, n)| format!("{reason} {n}"))
+        .collect::<Vec<_>>()
+        .join(separator)
+}
+
+fn percent(rate: Option<f64>) -> String {
+    rate.map_or_else(|| "-".to_string(), |r| format!("{:.1} %", 100.0 * r))
+}
+
+fn mean_std(stats: &Stats, decimals: usize) -> String {
+    match (stats.mean, stats.std) {
+        (Some(mean), Some(std)) => format!("{mean:.decimals$} ± {std:.decimals$}"),
+        (Some(mean), None) => format!("{mean:.decimals$}"),
+        _ => "-".to_string(),
+    }
+}
+
+/// The markdown table: one row per load pair, the joiner's outcomes, then the failure
+/// reasons and the world's health (other collisions, refused commands, SUMO error lines,
+/// the joiner's worst overspeed).
+pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
+    let mut table = String::from(
+        "| load (mixed, platoon) veh/h | events | success | failure | collision | abandoned | fault | decision steps / event | join distance (m) | interrupted | failure reasons | veto reasons | other collisions | refused cmds | SUMO errors | max overspeed (m/s) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|---:|---:|\n",
+    );
+    for s in summaries {
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} |\n",
+            s.load,
+            s.counts.finished(),
+            percent(s.rate(OutcomeKind::Success)),
+            percent(s.rate(OutcomeKind::Failure)),
+            percent(s.rate(OutcomeKind::Collision)),
+            percent(s.rate(OutcomeKind::Abandoned)),
+            percent(s.rate(OutcomeKind::Fault)),
+            mean_std(&s.decision_steps, 1),
+            mean_std(&s.join_distance_m, 2),
+            s.counts.interrupted,
+            s.failure_reasons.describe(),
+            describe_vetoes(&s.veto_reasons, ", "),
+            s.world.other_collisions,
+            s.world.refused_commands,
+            s.world.sumo_error_lines,
+            s.world.joiner_overspeed_max_mps,
+        ));
+    }
+    table
+}
+
+/// `k` of `n` as a percentage with its Wilson 95 % interval, `-` without trials.
+pub fn percent_with_interval(k: u64, n: u64) -> String {
+    match wilson(k, n, 1.96) {
+        Some((lo, hi)) => format!(
+            "{:.1} % [{:.1}, {:.1}]",
+            100.0 * k as f64 / n as f64,
+            100.0 * lo,
+            100.0 * hi
+        ),
+        None => "-".into(),
+    }
+}
+
+/// The evaluation table of a model card: per load pair the rates with their Wilson 95 %
+/// intervals, then all pairs together.
+pub fn card_table(summaries: &[LoadSummary]) -> String {
+    let mut table = String::from(
+        "| load (mixed, platoon) veh/h | events | success [95 % CI] | failure | collision [95 % CI] | abandoned | other collisions |\n\
+         |---|---:|---:|---:|---:|---:|---:|\n",
+    );
+    let mut total = OutcomeCounts::default();
+    let mut others = 0;
+    for s in summaries {
+        let n = s.counts.finished();
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} |\n",
+            s.load,
+            n,
+            percent_with_interval(s.counts.success, n),
+            percent(s.rate(OutcomeKind::Failure)),
+            percent_with_interval(s.counts.collision, n),
+            percent(s.rate(OutcomeKind::Abandoned)),
+            s.world.other_collisions,
+        ));
+        total.success += s.counts.success;
+        total.failure += s.counts.failure;
+        total.collision += s.counts.collision;
+        total.abandoned += s.counts.abandoned;
+        total.fault += s.counts.fault;
+        total.interrupted += s.counts.interrupted;
+        others += s.world.other_collisions;
+    }
+    let n = total.finished();
+    table.push_str(&format!(
+        "| all | {} | {} | {} | {} | {} | {} |\n",
+        n,
+        percent_with_interval(total.success, n),
+        percent(total.rate(OutcomeKind::Failure)),
+        percent_with_interval(total.collision, n),
+        percent(total.rate(OutcomeKind::Abandoned)),
+        others,
+    ));
+    table
+}
+
+/// Draws the outcome rates per load pair as stacked bars into an SVG document.
+pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, String> {
+    use plotters::prelude::*;
+
+    const COLOURS: [RGBColor; 5] = [
+        RGBColor(46, 139, 87),
+        RGBColor(230, 159, 0),
+        RGBColor(213, 44, 44),
+        RGBColor(120, 120, 200),
+        RGBColor(90, 90, 90),
+    ];
+    let mut svg = String::new();
+    {
+        const LEGEND_WIDTH: u32 = 110;
+        let width = 160 + 70 * u32::try_from(summaries.len()).unwrap_or(u32::MAX).min(40);
+        let width = width.max(480) + LEGEND_WIDTH;
+        let root = SVGBackend::with_string(&mut svg, (width, 420)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        // The legend gets its own column so it never hides a bar.
+        let (plot_area, legend_area) = root.split_horizontally(width - LEGEND_WIDTH);
+        let bars = summaries.len().max(1);
+        let mut chart = ChartBuilder::on(&plot_area)
+            .caption(title, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(60)
+            .y_label_area_size(50)
+            .build_cartesian_2d(-0.5f64..bars as f64 - 0.5, 0f64..1f64)
+            .map_err(|e| e.to_string())?;
+        let labels: Vec<String> = summaries.iter().map(|s| s.load.to_string()).collect();
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(bars)
+            .x_label_formatter(&|x| crate::figure::category_label(&labels, *x))
+            .y_desc("share of events")
+            .x_desc("load (mixed, platoon) veh/h")
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (kind, colour) in OutcomeKind::FINISHED.iter().zip(COLOURS) {
+            // Empty segments are left out: a zero-height rectangle is invalid SVG.
+            let rectangles = summaries.iter().enumerate().filter_map(|(i, s)| {
+                let share = s.rate(*kind).unwrap_or(0.0);
+                if share <= 0.0 {
+                    return None;
+                }
+                let below: f64 = OutcomeKind::FINISHED
+                    .iter()
+                    .take_while(|k| *k != kind)
+                    .map(|&k| s.rate(k).unwrap_or(0.0))
+                    .sum();
+                let x = i as f64;
+                Some(Rectangle::new(
+                    [(x - 0.35, below), (x + 0.35, below + share)],
+                    colour.filled(),
+                ))
+            });
+            chart.draw_series(rectangles).map_err(|e| e.to_string())?;
+        }
+        // Topmost stack segment first, as the bars read from top to bottom.
+        for (row, (kind, colour)) in OutcomeKind::FINISHED.iter().zip(COLOURS).rev().enumerate() {
+            crate::figure::legend_entry(
+                &legend_area,
+                row,
+                crate::figure::LegendMark::Box,
+                colour,
+                kind.name(),
+            )?;
+        }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(svg)
+}

@@ -1,0 +1,390 @@
+//! Statistics: one [`EventRecord`] per finished join attempt, summed into one
+//! [`LoadSummary`] per load pair (pure, no I/O), with Wilson intervals for the rates.
+
+use serde::Serialize;
+use sim_bridge::scenario::LoadPair;
+
+use crate::env::{EventCounts, FailureReason, Outcome};
+
+/// How one join attempt ended, as the report counts it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutcomeKind {
+    /// Joined behind the target.
+    Success,
+    /// Ended in the wrong place, lost its target or ran out of decision steps.
+    Failure,
+    /// The joiner collided.
+    Collision,
+    /// The shield vetoed the attempt (veto mode only).
+    Abandoned,
+    /// SUMO or TraCI failed during the event.
+    Fault,
+    /// Still running when the episode or the run ended.
+    Interrupted,
+}
+
+impl OutcomeKind {
+    /// All kinds, in report column order.
+    pub const ALL: [OutcomeKind; 6] = [
+        OutcomeKind::Success,
+        OutcomeKind::Failure,
+        OutcomeKind::Collision,
+        OutcomeKind::Abandoned,
+        OutcomeKind::Fault,
+        OutcomeKind::Interrupted,
+    ];
+
+    /// The kinds that are outcomes of a finished event (rates are shares of these).
+    pub const FINISHED: [OutcomeKind; 5] = [
+        OutcomeKind::Success,
+        OutcomeKind::Failure,
+        OutcomeKind::Collision,
+        OutcomeKind::Abandoned,
+        OutcomeKind::Fault,
+    ];
+
+    /// Lower-case name used in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            OutcomeKind::Success => "success",
+            OutcomeKind::Failure => "failure",
+            OutcomeKind::Collision => "collision",
+            OutcomeKind::Abandoned => "abandoned",
+            OutcomeKind::Fault => "fault",
+            OutcomeKind::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// One finished join attempt.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EventRecord {
+    /// Load pair it ran under.
+    pub load: LoadPair,
+    /// How it ended.
+    pub outcome: OutcomeKind,
+    /// Decision steps it took.
+    pub decision_steps: u32,
+    /// Head distance joiner to target right after the lane change (successes only), m.
+    pub join_distance_m: Option<f64>,
+    /// Why it failed (failures only).
+    pub failure_reason: Option<FailureReason>,
+    /// The shield rule and vehicle that vetoed it (abandonments only), e.g.
+    /// `lane-change gap to pp`.
+    pub veto: Option<String>,
+}
+
+impl EventRecord {
+    /// The record of an event that ended with `outcome` after `decision_steps`.
+    pub fn of(load: LoadPair, outcome: &Outcome, decision_steps: u32) -> EventRecord {
+        let (kind, join_distance_m, failure_reason) = match *outcome {
+            Outcome::Success { join_distance } => {
+                (OutcomeKind::Success, Some(f64::from(join_distance)), None)
+            }
+            Outcome::Failure(reason) => (OutcomeKind::Failure, None, Some(reason)),
+            Outcome::Collision => (OutcomeKind::Collision, None, None),
+            Outcome::Abandoned => (OutcomeKind::Abandoned, None, None),
+            Outcome::Fault => (OutcomeKind::Fault, None, None),
+        };
+        EventRecord {
+            load,
+            outcome: kind,
+            decision_steps,
+            join_distance_m,
+            failure_reason,
+            veto: None,
+        }
+    }
+
+    /// The record of a step that ended an event, with the shield's verdict of a veto.
+    pub fn of_step(load: LoadPair, step: &crate::env::Step) -> Option<EventRecord> {
+        let outcome = step.outcome.as_ref()?;
+        let mut record = EventRecord::of(load, outcome, step.info.event_decision_step);
+        if *outcome == Outcome::Abandoned {
+            record.veto = step.info.shield_verdict.map(|v| {
+                let who = v.vehicle.map_or("joiner", controller::Role::short_name);
+                format!("{} to {who}", v.rule.name())
+            });
+        }
+        Some(record)
+    }
+}
+
+/// Whether the simulated world behaved during the events of a load pair (from the
+/// environments' counters).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct WorldHealth {
+    /// Collisions between vehicles other than the joiner.
+    pub other_collisions: u64,
+    /// Commands SUMO refused in its answers.
+    pub refused_commands: u64,
+    /// Error lines in SUMO's logs.
+    pub sumo_error_lines: u64,
+    /// The most the joiner's speed was seen above its limit (lane limit, at most its top
+    /// speed), m/s; 0 when never above.
+    pub joiner_overspeed_max_mps: f64,
+}
+
+impl WorldHealth {
+    /// Adds another load pair's figures (counts add up, the overspeed is the larger).
+    pub fn add(&mut self, other: &WorldHealth) {
+        self.other_collisions += other.other_collisions;
+        self.refused_commands += other.refused_commands;
+        self.sumo_error_lines += other.sumo_error_lines;
+        self.joiner_overspeed_max_mps = self
+            .joiner_overspeed_max_mps
+            .max(other.joiner_overspeed_max_mps);
+    }
+
+    /// The health figures of an environment's counters.
+    pub fn of(counts: &EventCounts) -> WorldHealth {
+        WorldHealth {
+            other_collisions: counts.other_collisions,
+            refused_commands: counts.refused_commands,
+            sumo_error_lines: counts.sumo_error_lines,
+            joiner_overspeed_max_mps: f64::from(counts.joiner_overspeed_max_mps.max(0.0)),
+        }
+    }
+}
+
+/// Failures of one load pair by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct FailureCounts {
+    /// On the platoon lane behind a vehicle other than the target.
+    pub behind_other: u64,
+    /// On the platoon lane ahead of the target.
+    pub ahead_of_target: u64,
+    /// The joiner left the road before joining.
+    pub joiner_left: u64,
+    /// The target left the road (or was removed after a collision of others).
+    pub target_lost: u64,
+    /// No join within the decision limit.
+    pub timeout: u64,
+}
+
+impl FailureCounts {
+    fn add(&mut self, reason: FailureReason) {
+        let count = match reason {
+            FailureReason::BehindOtherVehicle => &mut self.behind_other,
+            FailureReason::AheadOfTarget => &mut self.ahead_of_target,
+            FailureReason::JoinerLeft => &mut self.joiner_left,
+            FailureReason::TargetLost => &mut self.target_lost,
+            FailureReason::Timeout => &mut self.timeout,
+        };
+        *count += 1;
+    }
+
+    /// The count of one reason.
+    pub fn get(&self, reason: FailureReason) -> u64 {
+        match reason {
+            FailureReason::BehindOtherVehicle => self.behind_other,
+            FailureReason::AheadOfTarget => self.ahead_of_target,
+            FailureReason::JoinerLeft => self.joiner_left,
+            FailureReason::TargetLost => self.target_lost,
+            FailureReason::Timeout => self.timeout,
+        }
+    }
+
+    /// `reason count, ...` for the non-zero reasons, `-` when there are none.
+    pub(super) fn describe(&self) -> String {
+        let parts: Vec<String> = FailureReason::ALL
+            .iter()
+            .filter(|&&r| self.get(r) > 0)
+            .map(|&r| format!("{} {}", r.name(), self.get(r)))
+            .collect();
+        if parts.is_empty() {
+            "-".to_string()
+        } else {
+            parts.join(", ")
+        }
+    }
+}
+
+/// Count, mean and sample standard deviation of a list of values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stats {
+    /// Number of values.
+    pub count: usize,
+    /// Mean; `None` without values.
+    pub mean: Option<f64>,
+    /// Sample standard deviation (n - 1); `None` below two values.
+    pub std: Option<f64>,
+}
+
+impl Stats {
+    /// Statistics of `values`.
+    pub fn of(values: &[f64]) -> Stats {
+        let count = values.len();
+        if count == 0 {
+            return Stats {
+                count,
+                mean: None,
+                std: None,
+            };
+        }
+        let n = count as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let std = (count >= 2).then(|| {
+            let squares: f64 = values.iter().map(|v| (v - mean).powi(2)).sum();
+            (squares / (n - 1.0)).sqrt()
+        });
+        Stats {
+            count,
+            mean: Some(mean),
+            std,
+        }
+    }
+}
+
+/// Outcome counts of one load pair.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct OutcomeCounts {
+    /// Successes.
+    pub success: u64,
+    /// Failures.
+    pub failure: u64,
+    /// Collisions of the joiner.
+    pub collision: u64,
+    /// Abandoned attempts.
+    pub abandoned: u64,
+    /// Simulator faults.
+    pub fault: u64,
+    /// Cut off at the end.
+    pub interrupted: u64,
+}
+
+impl OutcomeCounts {
+    /// The count of one kind.
+    pub fn get(&self, kind: OutcomeKind) -> u64 {
+        match kind {
+            OutcomeKind::Success => self.success,
+            OutcomeKind::Failure => self.failure,
+            OutcomeKind::Collision => self.collision,
+            OutcomeKind::Abandoned => self.abandoned,
+            OutcomeKind::Fault => self.fault,
+            OutcomeKind::Interrupted => self.interrupted,
+        }
+    }
+
+    /// Adds `other`'s counts to these.
+    pub fn add_counts(&mut self, other: &OutcomeCounts) {
+        self.success += other.success;
+        self.failure += other.failure;
+        self.collision += other.collision;
+        self.abandoned += other.abandoned;
+        self.fault += other.fault;
+        self.interrupted += other.interrupted;
+    }
+
+    fn add(&mut self, kind: OutcomeKind) {
+        let count = match kind {
+            OutcomeKind::Success => &mut self.success,
+            OutcomeKind::Failure => &mut self.failure,
+            OutcomeKind::Collision => &mut self.collision,
+            OutcomeKind::Abandoned => &mut self.abandoned,
+            OutcomeKind::Fault => &mut self.fault,
+            OutcomeKind::Interrupted => &mut self.interrupted,
+        };
+        *count += 1;
+    }
+
+    /// Events that ended in an outcome (all but the interrupted ones).
+    pub fn finished(&self) -> u64 {
+        OutcomeKind::FINISHED
+            .iter()
+            .map(|&kind| self.get(kind))
+            .sum()
+    }
+
+    /// Share of `kind` among the finished events; `None` without any, and for
+    /// [`OutcomeKind::Interrupted`].
+    pub fn rate(&self, kind: OutcomeKind) -> Option<f64> {
+        let finished = self.finished();
+        (finished > 0 && kind != OutcomeKind::Interrupted)
+            .then(|| self.get(kind) as f64 / finished as f64)
+    }
+}
+
+/// The evaluation result of one load pair.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LoadSummary {
+    /// The load pair.
+    pub load: LoadPair,
+    /// Events per outcome.
+    pub counts: OutcomeCounts,
+    /// Decision steps per finished event, all outcomes.
+    pub decision_steps: Stats,
+    /// Join distance over successes, m.
+    pub join_distance_m: Stats,
+    /// Failures by reason.
+    pub failure_reasons: FailureCounts,
+    /// Abandonments by the shield rule and vehicle that vetoed them.
+    pub veto_reasons: std::collections::BTreeMap<String, u64>,
+    /// How the world behaved (filled in by the caller from the environments' counters;
+    /// [`summarize`] sees only the events).
+    pub world: WorldHealth,
+}
+
+impl LoadSummary {
+    /// Share of `kind` among this load pair's events.
+    pub fn rate(&self, kind: OutcomeKind) -> Option<f64> {
+        self.counts.rate(kind)
+    }
+}
+
+/// Groups `records` by load pair (rows sorted by load pair) and computes the statistics.
+pub fn summarize(records: &[EventRecord]) -> Vec<LoadSummary> {
+    let mut loads: Vec<LoadPair> = records.iter().map(|r| r.load).collect();
+    loads.sort();
+    loads.dedup();
+    loads
+        .into_iter()
+        .map(|load| {
+            let mut counts = OutcomeCounts::default();
+            let mut steps = Vec::new();
+            let mut distances = Vec::new();
+            let mut failure_reasons = FailureCounts::default();
+            let mut veto_reasons = std::collections::BTreeMap::new();
+            for record in records.iter().filter(|r| r.load == load) {
+                counts.add(record.outcome);
+                if let Some(v) = &record.veto {
+                    *veto_reasons.entry(v.clone()).or_insert(0) += 1;
+                }
+                if let Some(reason) = record.failure_reason {
+                    failure_reasons.add(reason);
+                }
+                if record.outcome != OutcomeKind::Interrupted {
+                    steps.push(f64::from(record.decision_steps));
+                }
+                if record.outcome == OutcomeKind::Success {
+                    distances.extend(record.join_distance_m);
+                }
+            }
+            LoadSummary {
+                load,
+                counts,
+                decision_steps: Stats::of(&steps),
+                join_distance_m: Stats::of(&distances),
+                failure_reasons,
+                veto_reasons,
+                world: WorldHealth::default(),
+            }
+        })
+        .collect()
+}
+
+/// The Wilson score interval (95 % for `z` = 1.96) of `k` successes in `n` trials;
+/// `None` without trials.
+pub fn wilson(k: u64, n: u64, z: f64) -> Option<(f64, f64)> {
+    if n == 0 {
+        return None;
+    }
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let z2 = z * z;
+    let denominator = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / denominator;
+    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denominator;
+    Some(((centre - half).max(0.0), (centre + half).min(1.0)))
+}

@@ -1,0 +1,253 @@
+use super::render::*;
+use super::summary::*;
+use super::*;
+use crate::env::FailureReason;
+use sim_bridge::scenario::LoadPair;
+
+fn record(
+    load: (u32, u32),
+    outcome: OutcomeKind,
+    steps: u32,
+    distance: Option<f64>,
+) -> EventRecord {
+    EventRecord {
+        load: LoadPair::new(load.0, load.1),
+        outcome,
+        decision_steps: steps,
+        join_distance_m: distance,
+        failure_reason: (outcome == OutcomeKind::Failure).then_some(FailureReason::Timeout),
+        veto: (outcome == OutcomeKind::Abandoned).then(|| "keep-lane TTC to pm".to_string()),
+    }
+}
+
+fn sample() -> Vec<EventRecord> {
+    vec![
+        record((1000, 500), OutcomeKind::Success, 10, Some(12.0)),
+        record((500, 2000), OutcomeKind::Success, 4, Some(10.0)),
+        record((500, 2000), OutcomeKind::Success, 6, Some(14.0)),
+        record((500, 2000), OutcomeKind::Failure, 60, None),
+        record((500, 2000), OutcomeKind::Collision, 2, None),
+        record((500, 2000), OutcomeKind::Interrupted, 30, None),
+    ]
+}
+
+#[test]
+fn veto_reasons_are_counted_most_frequent_first() {
+    let mut records = sample();
+    for reason in [
+        "lane-change gap to pp",
+        "lane-change TTC to fp",
+        "lane-change gap to pp",
+    ] {
+        records.push(EventRecord {
+            veto: Some(reason.to_string()),
+            ..record((500, 2000), OutcomeKind::Abandoned, 1, None)
+        });
+    }
+    let summaries = summarize(&records);
+    assert_eq!(
+        summaries[0].veto_reasons.get("lane-change gap to pp"),
+        Some(&2)
+    );
+    let table = summary_markdown(&summaries);
+    assert!(
+        table.contains("| lane-change gap to pp 2, lane-change TTC to fp 1 |"),
+        "{table}"
+    );
+}
+
+#[test]
+fn failure_reasons_and_world_health_are_in_every_output() {
+    let mut records = sample();
+    records.push(EventRecord {
+        failure_reason: Some(FailureReason::BehindOtherVehicle),
+        ..record((500, 2000), OutcomeKind::Failure, 3, None)
+    });
+    let mut summaries = summarize(&records);
+    assert_eq!(summaries[0].failure_reasons.timeout, 1);
+    assert_eq!(summaries[0].failure_reasons.behind_other, 1);
+    assert_eq!(summaries[1].failure_reasons, FailureCounts::default());
+    summaries[0].world = WorldHealth {
+        other_collisions: 3,
+        refused_commands: 4,
+        sumo_error_lines: 5,
+        joiner_overspeed_max_mps: 0.25,
+    };
+    let table = summary_markdown(&summaries);
+    let row = table.lines().nth(2).unwrap();
+    assert!(
+        row.ends_with("| behind-other 1, timeout 1 | - | 3 | 4 | 5 | 0.250 |"),
+        "{row}"
+    );
+    assert!(table
+        .lines()
+        .nth(3)
+        .unwrap()
+        .ends_with("| - | - | 0 | 0 | 0 | 0.000 |"));
+    let csv = summary_csv(&summaries).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.ends_with(
+        "failure_behind_other,failure_ahead_of_target,failure_joiner_left,failure_target_lost,\
+         failure_timeout,other_collisions,refused_commands,sumo_error_lines,joiner_overspeed_max_mps,\
+         veto_reasons"
+    ), "{header}");
+    assert!(csv
+        .lines()
+        .nth(1)
+        .unwrap()
+        .ends_with(",1,0,0,0,1,3,4,5,0.25,-"));
+    let events = events_csv(&records).unwrap();
+    assert!(events
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",failure_reason,veto"));
+    assert_eq!(
+        events.lines().last(),
+        Some("500,2000,failure,3,,behind-other,")
+    );
+}
+
+#[test]
+fn wilson_interval_by_hand() {
+    // 98 of 100: centre (0.98 + 1.9208 / 100) / 1.038416 = 0.962241, half-width
+    // 1.96 sqrt(0.000196 + 0.00009604) / 1.038416 = 0.032256.
+    let (lo, hi) = wilson(98, 100, 1.96).unwrap();
+    assert!(
+        (lo - 0.929985).abs() < 1e-5 && (hi - 0.994497).abs() < 1e-5,
+        "{lo} {hi}"
+    );
+    // 0 of 50: [0, z^2 / (n + z^2)] = [0, 0.071348].
+    let (lo, hi) = wilson(0, 50, 1.96).unwrap();
+    assert_eq!(lo, 0.0);
+    assert!((hi - 3.8416 / 53.8416).abs() < 1e-9);
+    assert_eq!(wilson(0, 0, 1.96), None);
+    let table = card_table(&summarize(&sample()));
+    assert!(table.contains("| (500, 2000) | 4 | 50.0 % ["), "{table}");
+    assert!(
+        table
+            .lines()
+            .last()
+            .unwrap()
+            .starts_with("| all | 5 | 60.0 % ["),
+        "{table}"
+    );
+}
+
+#[test]
+fn stats_are_mean_and_sample_std() {
+    let s = Stats::of(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]);
+    assert_eq!(s.count, 8);
+    assert_eq!(s.mean, Some(5.0));
+    // Sum of squares 32, over n - 1 = 7.
+    assert!((s.std.unwrap() - (32.0f64 / 7.0).sqrt()).abs() < 1e-12);
+    assert_eq!(Stats::of(&[3.0]).std, None);
+    assert_eq!(Stats::of(&[3.0]).mean, Some(3.0));
+    assert_eq!(Stats::of(&[]).mean, None);
+}
+
+#[test]
+fn summaries_group_by_load_and_rates_add_up() {
+    let summaries = summarize(&sample());
+    assert_eq!(summaries.len(), 2);
+    // Sorted by load pair: (500, 2000) before (1000, 500).
+    let heavy = &summaries[0];
+    assert_eq!(heavy.load, LoadPair::new(500, 2000));
+    assert_eq!(heavy.counts.finished(), 4);
+    assert_eq!(heavy.counts.interrupted, 1);
+    assert_eq!(heavy.rate(OutcomeKind::Interrupted), None);
+    assert_eq!(heavy.rate(OutcomeKind::Success), Some(0.5));
+    assert_eq!(heavy.rate(OutcomeKind::Failure), Some(0.25));
+    assert_eq!(heavy.rate(OutcomeKind::Collision), Some(0.25));
+    assert_eq!(heavy.rate(OutcomeKind::Abandoned), Some(0.0));
+    let total: f64 = OutcomeKind::FINISHED
+        .iter()
+        .map(|&k| heavy.rate(k).unwrap())
+        .sum();
+    assert!((total - 1.0).abs() < 1e-12);
+    // Steps over the finished events: (4 + 6 + 60 + 2) / 4 = 18.
+    assert_eq!(heavy.decision_steps.mean, Some(18.0));
+    // Distances over successes only: 10 and 14 -> mean 12, std sqrt(8).
+    assert_eq!(heavy.join_distance_m.count, 2);
+    assert_eq!(heavy.join_distance_m.mean, Some(12.0));
+    assert!((heavy.join_distance_m.std.unwrap() - 8f64.sqrt()).abs() < 1e-12);
+    let light = &summaries[1];
+    assert_eq!(light.counts.success, 1);
+    assert_eq!(light.join_distance_m.std, None);
+}
+
+#[test]
+fn no_events_give_no_rates() {
+    assert!(summarize(&[]).is_empty());
+    assert_eq!(OutcomeCounts::default().rate(OutcomeKind::Success), None);
+}
+
+#[test]
+fn csv_has_one_row_per_load_and_empty_missing_values() {
+    let csv = summary_csv(&summarize(&sample())).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 3);
+    assert!(lines[0].starts_with("load_mixed_veh_per_h,load_platoon_veh_per_h,events,success,"));
+    assert!(lines[1].starts_with("500,2000,4,2,1,1,0,0,1,0.5,0.25,0.25,0.0,0.0,18.0,"));
+    // One success: join distance mean 12, no std.
+    assert!(lines[2].contains(",12.0,,0,"), "{}", lines[2]);
+    let events = events_csv(&sample()).unwrap();
+    assert_eq!(events.lines().nth(4), Some("500,2000,failure,60,,timeout,"));
+}
+
+#[test]
+fn markdown_table_shows_percentages_and_mean_std() {
+    let table = summary_markdown(&summarize(&sample()));
+    let rows: Vec<&str> = table.lines().collect();
+    assert_eq!(rows.len(), 4);
+    assert_eq!(
+        rows[2],
+        "| (500, 2000) | 4 | 50.0 % | 25.0 % | 25.0 % | 0.0 % | 0.0 % | 18.0 ± 28.0 | 12.00 ± 2.83 | 1 | timeout 1 | - | 0 | 0 | 0 | 0.000 |"
+    );
+}
+
+#[test]
+fn outputs_are_written_atomically_and_replace_old_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let records = sample();
+    let summaries = summarize(&records);
+    let out = OutputDir::prepare(&out).unwrap();
+    let outputs = write_eval_outputs(&out, &records, &summaries, &summaries, "test").unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&outputs.summary_json).unwrap()).unwrap();
+    assert_eq!(json[0]["counts"]["success"], 2);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        let mode = std::fs::metadata(&outputs.summary_json)
+            .unwrap()
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o044, 0o044, "readable by others: {mode:o}");
+    }
+    let svg = std::fs::read_to_string(&outputs.plot).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("(500, 2000)") && svg.contains("collision"));
+    // Second write replaces, and no temporary files are left behind.
+    write_eval_outputs(&out, &records[..1], &summarize(&records[..1]), &(), "test").unwrap();
+    assert_eq!(
+        std::fs::read_to_string(&outputs.summary_json).unwrap(),
+        "null\n"
+    );
+    let mut names: Vec<String> = std::fs::read_dir(out.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "events.csv",
+            "rates.png",
+            "rates.svg",
+            "summary.csv",
+            "summary.json",
+            "summary.md"
+        ]
+    );
+}
