@@ -6,6 +6,7 @@ use std::sync::Mutex;
 use controller::{Action, Observation};
 use sim_bridge::scenario::LoadPair;
 use train::env::{run_parallel, Agent, Budget, Env, EnvConfig, EnvJob, Step};
+use train::seed::{derive, Stream};
 
 static SUMO: Mutex<()> = Mutex::new(());
 
@@ -79,8 +80,10 @@ fn parallel_envs_match_lone_envs_and_prefetch_changes_nothing() {
     assert_eq!(runs[1].counts.decision_steps, 35);
     assert_eq!(runs[0].counts.episodes, 2);
     assert!(runs[0].timing.background > std::time::Duration::ZERO);
-    assert_eq!(runs[0].agent.seen, lone(cfg(20, false), 36));
-    assert_eq!(runs[1].agent.seen, lone(cfg(21, true), 35));
+    // Environment i runs the i-th environment seed of the set's seed.
+    let env_seed = |i| derive(20, Stream::Environment, i);
+    assert_eq!(runs[0].agent.seen, lone(cfg(env_seed(0), false), 36));
+    assert_eq!(runs[1].agent.seen, lone(cfg(env_seed(1), true), 35));
     assert_ne!(runs[0].agent.seen[..35], runs[1].agent.seen[..]);
 }
 

@@ -205,3 +205,94 @@ impl Command {
         }
     }
 }
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use super::*;
+    use crate::shield::Rule;
+
+    #[test]
+    fn state_names_are_the_variant_names() {
+        let states = [
+            JoinState::Cruising,
+            JoinState::Joining,
+            JoinState::ChangingLane,
+            JoinState::GapClosing,
+            JoinState::Platooning,
+            JoinState::Abandoned,
+        ];
+        for s in states {
+            assert_eq!(s.name(), format!("{s:?}"));
+        }
+    }
+
+    #[test]
+    fn faults_and_reasons_read_as_sentences() {
+        let verdict = Verdict {
+            rule: Rule::LaneChangeTtc,
+            vehicle: Some(Role::FollowerPlatoon),
+            measured: 1.5,
+            required: 2.0,
+        };
+        let cases: [(Reason, &str); 8] = [
+            (
+                Reason::Fallback(Fault::EgoStale),
+                "fallback to ACC: ego state stale",
+            ),
+            (
+                Reason::Fallback(Fault::SensorStale(Role::PredecessorMixed)),
+                "fallback to ACC: sensor data for `pm` stale",
+            ),
+            (
+                Reason::Fallback(Fault::V2vStale(Role::Target)),
+                "fallback to ACC: V2V data for `target` stale",
+            ),
+            (
+                Reason::Fallback(Fault::Rejected(MessageError::Outdated)),
+                "fallback to ACC: message rejected: ",
+            ),
+            (
+                Reason::Fallback(Fault::PolicyOutput),
+                "fallback to ACC: policy output is not finite",
+            ),
+            (
+                Reason::Substituted {
+                    requested: Action::Accelerate2,
+                    applied: Action::Hold,
+                    verdict,
+                },
+                "policy chose Accelerate2, shield refused (",
+            ),
+            (
+                Reason::Substituted {
+                    requested: Action::Hold,
+                    applied: Action::Hold,
+                    verdict,
+                },
+                "policy chose Hold, shield refused it on the current state (",
+            ),
+            (
+                Reason::Abandoned(AbandonCause::PersistentFault(Fault::EgoStale)),
+                "abandoned: persistent fault (ego state stale)",
+            ),
+        ];
+        for (reason, start) in cases {
+            let text = reason.to_string();
+            assert!(
+                text.starts_with(start),
+                "{text:?} should start with {start:?}"
+            );
+        }
+        let kept = Reason::Substituted {
+            requested: Action::Hold,
+            applied: Action::Hold,
+            verdict,
+        }
+        .to_string();
+        assert!(
+            kept.ends_with("kept it as the safest over the decision interval"),
+            "{kept}"
+        );
+        assert!(!kept.contains("applied"), "{kept}");
+    }
+}

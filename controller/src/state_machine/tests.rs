@@ -635,3 +635,281 @@ fn the_jerk_limit_uses_the_tick_period() {
     assert_eq!(command.reason, Reason::Cruise);
     close(command.acceleration, 0.2);
 }
+
+/// The defaults with the jerk limit off, so a command is the law's acceleration itself.
+fn without_jerk_limit() -> ControllerConfig {
+    let mut config = ControllerConfig::DEFAULT;
+    config.longitudinal.max_jerk = f32::INFINITY;
+    config
+}
+
+#[test]
+fn a_stale_predecessor_is_dead_reckoned_and_only_ever_brakes() {
+    let config = without_jerk_limit();
+    let params = config.longitudinal;
+    let mut c = Controller::new(config, Baseline::default());
+    let ego = VehicleState::car(1000.0, 25.0, 0);
+    let front = VehicleState::car(1030.0, 20.0, 0);
+    c.receive(Message::Sensor {
+        time_ms: 0,
+        role: SensorRole::PredecessorMixed,
+        state: Some(front),
+    })
+    .unwrap();
+    // Only the ego state keeps coming: the predecessor is 500 ms old at t = 500.
+    c.receive(Message::EgoState {
+        time_ms: 500,
+        state: ego,
+    })
+    .unwrap();
+    let cmd = c.tick(500);
+    assert_eq!(
+        cmd.reason,
+        Reason::Fallback(Fault::SensorStale(Role::PredecessorMixed))
+    );
+    // Where it would be now at its last speed: 1030 + 20 m/s x 0.5 s.
+    let mut reckoned = front;
+    reckoned.position = 1040.0;
+    let expected = acc(&ego, Some(&reckoned), config.cruise_speed, &params).min(0.0);
+    let unreckoned = acc(&ego, Some(&front), config.cruise_speed, &params).min(0.0);
+    assert!(
+        expected < -1.0 && expected > -params.max_decel,
+        "{expected}"
+    );
+    assert!(
+        (expected - unreckoned).abs() > 0.3,
+        "{expected} vs {unreckoned}"
+    );
+    close(cmd.acceleration, expected);
+}
+
+#[test]
+fn without_a_predecessor_the_fallback_is_cc_towards_the_lanes_speed_braking_only() {
+    let config = without_jerk_limit();
+    let params = config.longitudinal;
+    let cases = [
+        // (lane, speed): the mixed lane cruises at 27.8 m/s, the platoon lane at 33.3.
+        (0, 28.5, cc(28.5, config.cruise_speed, &params)),
+        (1, 34.0, cc(34.0, config.road.platoon_speed_limit, &params)),
+        (1, 30.0, 0.0),
+    ];
+    for (lane, speed, expected) in cases {
+        let mut c = Controller::new(config, Baseline::default());
+        c.receive(Message::EgoState {
+            time_ms: 0,
+            state: VehicleState::car(1000.0, speed, lane),
+        })
+        .unwrap();
+        let cmd = c.tick(0);
+        assert!(matches!(
+            cmd.reason,
+            Reason::Fallback(Fault::SensorStale(_))
+        ));
+        close(cmd.acceleration, expected);
+    }
+    // The two lanes' targets differ, so the lane decides.
+    assert!((cc(34.0, config.cruise_speed, &params) - cases[1].2).abs() > 0.3);
+    assert!(cases[0].2 < -0.5);
+}
+
+/// Drives the well-placed scene of [`well_placed_target_goes_all_the_way_to_platooning`]
+/// onto the platoon lane; returns the controller in GapClosing at t = 200.
+fn gap_closing() -> (Controller<Baseline>, Scene) {
+    let mut c = Controller::new(without_jerk_limit(), Baseline::default());
+    let mut scene = Scene::new();
+    scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
+    assert_eq!(c.tick(0).state, JoinState::ChangingLane);
+    scene.ego.lane = 1;
+    scene.feed(&mut c, 100);
+    assert_eq!(c.tick(100).state, JoinState::GapClosing);
+    (c, scene)
+}
+
+/// Feeds ego and sensors only (no beacons).
+fn feed_own_sensors<P: Policy>(c: &mut Controller<P>, scene: &Scene, t: Millis) {
+    c.receive(Message::EgoState {
+        time_ms: t,
+        state: scene.ego,
+    })
+    .unwrap();
+    for (role, state) in SensorRole::ALL.into_iter().zip(scene.sensors) {
+        c.receive(Message::Sensor {
+            time_ms: t,
+            role,
+            state,
+        })
+        .unwrap();
+    }
+}
+
+#[test]
+fn a_stale_front_beacon_falls_back_and_keeps_the_platoon_state() {
+    let (mut c, scene) = gap_closing();
+    // The beacons last came at t = 100; at 700 they are 600 ms old (> 500 ms, < 2 s).
+    for t in [200, 300, 400, 500, 600] {
+        feed_own_sensors(&mut c, &scene, t);
+        let cmd = c.tick(t);
+        assert_eq!(
+            (cmd.state, cmd.reason),
+            (JoinState::GapClosing, Reason::GapClosing)
+        );
+    }
+    feed_own_sensors(&mut c, &scene, 700);
+    let cmd = c.tick(700);
+    assert_eq!(
+        (cmd.state, cmd.reason),
+        (
+            JoinState::GapClosing,
+            Reason::Fallback(Fault::V2vStale(Role::Target))
+        )
+    );
+    // Settled in the platoon, a stale front keeps it Platooning.
+    let (mut c, mut scene) = gap_closing();
+    scene.ego.position = 1006.0; // gap 5 m behind the 4 m tail
+    scene.feed(&mut c, 200);
+    let cmd = c.tick(200);
+    assert_eq!(cmd.state, JoinState::Platooning, "{cmd:?}");
+    for t in [300, 400, 500, 600, 700] {
+        feed_own_sensors(&mut c, &scene, t);
+        assert_eq!(c.tick(t).reason, Reason::Platooning);
+    }
+    feed_own_sensors(&mut c, &scene, 800);
+    let cmd = c.tick(800);
+    assert_eq!(
+        (cmd.state, cmd.reason),
+        (
+            JoinState::Platooning,
+            Reason::Fallback(Fault::V2vStale(Role::Target))
+        )
+    );
+}
+
+#[test]
+fn cacc_follows_the_platoon_leader_as_well_as_the_front() {
+    let (mut c, mut scene) = gap_closing();
+    // The leader (id 10) brakes while the tail in front does not yet.
+    scene.beacons[0].1.acceleration = -3.0;
+    scene.beacons[0].1.speed = 28.0;
+    scene.feed(&mut c, 200);
+    let cmd = c.tick(200);
+    let params = c.config().longitudinal;
+    let (ego, front, leader) = (scene.ego, scene.beacons[2].1, scene.beacons[0].1);
+    let expected = cacc(&ego, &front, &leader, &params);
+    assert!((expected - cacc(&ego, &front, &front, &params)).abs() > 0.1);
+    close(cmd.acceleration, expected);
+}
+
+#[test]
+fn a_cancel_after_the_lane_change_no_longer_applies() {
+    let (mut c, scene) = gap_closing();
+    c.receive(Message::CancelJoin { time_ms: 150 }).unwrap();
+    scene.feed(&mut c, 200);
+    let cmd = c.tick(200);
+    assert_eq!(
+        (cmd.state, cmd.reason),
+        (JoinState::GapClosing, Reason::GapClosing)
+    );
+}
+
+#[test]
+fn a_beacon_past_the_forget_horizon_is_gone_not_stale() {
+    // Beacons at t = 0, nothing from them since; the first tick is at 2100.
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    let scene = Scene::new();
+    scene.feed(&mut c, 0);
+    feed_own_sensors(&mut c, &scene, 2100);
+    request_join(&mut c, 2100);
+    assert_eq!(
+        c.tick(2100).reason,
+        Reason::Abandoned(AbandonCause::TargetLost)
+    );
+    // At 1900 they are stale but still known: a fallback, not a lost target.
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    scene.feed(&mut c, 0);
+    feed_own_sensors(&mut c, &scene, 1900);
+    request_join(&mut c, 1900);
+    assert_eq!(
+        c.tick(1900).reason,
+        Reason::Fallback(Fault::V2vStale(Role::Target))
+    );
+}
+
+#[test]
+fn data_up_to_the_clock_skew_ahead_is_kept_and_beyond_it_dropped() {
+    // Before any tick everything is stored; the first tick at 0 accepts up to 0 + 100 ms.
+    for (stamp, kept) in [(100, true), (101, false)] {
+        let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+        let mut scene = Scene::new();
+        scene.sensors[0] = Some(VehicleState::car(1044.0, 30.0, 0));
+        scene.feed(&mut c, stamp);
+        let reason = c.tick(0).reason;
+        if kept {
+            assert_eq!(reason, Reason::Cruise, "stamp {stamp}");
+        } else {
+            assert_eq!(reason, Reason::Fallback(Fault::EgoStale), "stamp {stamp}");
+        }
+    }
+    // Only the sensors ahead of time: the ego is fine, the predecessor is dropped.
+    for (stamp, kept) in [(100, true), (101, false)] {
+        let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+        let scene = Scene::new();
+        c.receive(Message::EgoState {
+            time_ms: 0,
+            state: scene.ego,
+        })
+        .unwrap();
+        c.receive(Message::Sensor {
+            time_ms: stamp,
+            role: SensorRole::PredecessorMixed,
+            state: None,
+        })
+        .unwrap();
+        let reason = c.tick(0).reason;
+        if kept {
+            assert_eq!(reason, Reason::Cruise, "stamp {stamp}");
+        } else {
+            assert_eq!(
+                reason,
+                Reason::Fallback(Fault::SensorStale(Role::PredecessorMixed)),
+                "stamp {stamp}"
+            );
+        }
+    }
+    // After a tick at 0, a message may be up to tick period + skew ahead: 200 ms.
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    let ego = |time_ms| Message::EgoState {
+        time_ms,
+        state: VehicleState::car(1000.0, 25.0, 0),
+    };
+    c.tick(0);
+    assert_eq!(c.receive(ego(200)), Ok(()));
+    assert_eq!(c.receive(ego(201)), Err(MessageError::FromTheFuture));
+}
+
+#[test]
+fn beacons_replace_equal_or_older_stamps_and_the_full_table_frees_only_forgotten_ones() {
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    let info = PlatoonInfo {
+        platoon_id: 1,
+        index: 0,
+        size: 1,
+    };
+    let beacon = |time_ms, vehicle_id| Message::V2v {
+        time_ms,
+        vehicle_id,
+        state: VehicleState::car(0.0, 1.0, 1),
+        platoon: info,
+    };
+    for id in 0..V2V_CAPACITY as u32 {
+        c.receive(beacon(0, id)).unwrap();
+    }
+    // The same stamp again is accepted (a repeat), an older one is not.
+    assert_eq!(c.receive(beacon(0, 0)), Ok(()));
+    // Exactly at the 2 s forget horizon the oldest still counts; 1 ms later it goes.
+    assert_eq!(
+        c.receive(beacon(2000, 999)),
+        Err(MessageError::V2vTableFull)
+    );
+    assert_eq!(c.receive(beacon(2001, 999)), Ok(()));
+}
