@@ -5,6 +5,10 @@
 //! Lanes are ignored: for a lane change the joiner is projected onto the target lane.
 //! Non-finite input gives 0 s, the most conservative answer, so a shield that compares
 //! against a threshold refuses rather than allows.
+//!
+//! `sim-bridge/tests/traci_vs_sumo_outputs.rs` holds this against the TTC that SUMO's own
+//! SSM device writes for a closing pair, to 1e-3 s (vehicles with `minGap` 0, like the
+//! project's CAVs; whether SSM subtracts a follower's `minGap` is not checked).
 
 use crate::perception::VehicleState;
 

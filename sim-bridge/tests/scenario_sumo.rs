@@ -1,5 +1,7 @@
 //! The generated scenario against the real netconvert and sumo (run as child processes).
 
+mod traci_common;
+
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -8,28 +10,9 @@ use sim_bridge::scenario::{
     PLATOON_CAV_TYPE,
 };
 use sim_bridge::sumo;
+use traci_common::elements;
 
 const END_S: f64 = 300.0;
-
-/// The attributes of every `<tag .../>` element (SUMO writes one element per line).
-fn elements(xml: &str, tag: &str) -> Vec<HashMap<String, String>> {
-    let open = format!("<{tag} ");
-    xml.lines()
-        .filter_map(|line| line.trim_start().strip_prefix(open.as_str()))
-        .map(|rest| {
-            let mut attributes = HashMap::new();
-            let mut rest = rest;
-            while let Some((name, after)) = rest.split_once("=\"") {
-                let Some((value, tail)) = after.split_once('"') else {
-                    break;
-                };
-                attributes.insert(name.trim().to_string(), value.to_string());
-                rest = tail;
-            }
-            attributes
-        })
-        .collect()
-}
 
 fn number(element: &HashMap<String, String>, name: &str) -> f64 {
     element[name].parse().unwrap()

@@ -6,6 +6,7 @@ use std::sync::Mutex;
 use controller::{Action, Observation};
 use sim_bridge::scenario::LoadPair;
 use train::env::{Env, EnvConfig, Outcome, VecEnv};
+use train::seed::{derive, Stream};
 
 static SUMO: Mutex<()> = Mutex::new(());
 
@@ -41,7 +42,7 @@ fn single(seed: u64, steps: usize) -> Vec<Observation> {
 }
 
 /// Two environments in parallel, with an auto-reset after 30 steps, match two separate
-/// environments with seeds 10 and 11 observation for observation.
+/// environments with the set's environment seeds 0 and 1 observation for observation.
 #[test]
 fn vec_env_matches_separate_envs() {
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
@@ -69,8 +70,8 @@ fn vec_env_matches_separate_envs() {
         })
     ));
     drop(v);
-    assert_eq!(got[0], single(10, steps));
-    assert_eq!(got[1], single(11, steps));
+    assert_eq!(got[0], single(derive(10, Stream::Environment, 0), steps));
+    assert_eq!(got[1], single(derive(10, Stream::Environment, 1), steps));
     assert_ne!(got[0], got[1]);
 }
 

@@ -3,6 +3,7 @@
 
 #![allow(dead_code)]
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -18,12 +19,20 @@ pub struct World {
 /// `v0` (HDV, lane 0, 100 m, 20 m/s), `v1` (HDV, lane 0, 50 m, 20 m/s) and
 /// `c0` (CC CAV, lane 1, 60 m, 20 m/s).
 pub fn world(length_m: f64, extra_vehicles: &str) -> World {
+    world_on((0.0, 0.0), (length_m, 0.0), extra_vehicles)
+}
+
+/// [`world`] on a straight edge `e` from `from` to `to` (x, y in m).
+pub fn world_on(from: (f64, f64), to: (f64, f64), extra_vehicles: &str) -> World {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path();
+    let ((ax, ay), (bx, by)) = (from, to);
     write(
         p,
         "n.nod.xml",
-        &format!(r#"<nodes><node id="a" x="0" y="0"/><node id="b" x="{length_m}" y="0"/></nodes>"#),
+        &format!(
+            r#"<nodes><node id="a" x="{ax}" y="{ay}"/><node id="b" x="{bx}" y="{by}"/></nodes>"#
+        ),
     );
     write(
         p,
@@ -95,4 +104,86 @@ pub fn spawn(world: &World) -> Client {
 /// True while a process with this id exists (zombies included).
 pub fn process_exists(pid: u32) -> bool {
     Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// The attributes of one `<tag a="x" .../>` line, after the tag name.
+fn attributes(mut rest: &str) -> HashMap<String, String> {
+    let mut attributes = HashMap::new();
+    while let Some((name, after)) = rest.split_once("=\"") {
+        let Some((value, tail)) = after.split_once('"') else {
+            break;
+        };
+        attributes.insert(name.trim().to_string(), value.to_string());
+        rest = tail;
+    }
+    attributes
+}
+
+/// The attributes of every `<tag .../>` element of a SUMO output (one element per line).
+pub fn elements(xml: &str, tag: &str) -> Vec<HashMap<String, String>> {
+    let open = format!("<{tag} ");
+    xml.lines()
+        .filter_map(|line| line.trim_start().strip_prefix(open.as_str()))
+        .map(attributes)
+        .collect()
+}
+
+/// The `<vehicle>` records of an FCD output, each with the time of its `<timestep>`.
+pub fn fcd_records(xml: &str) -> Vec<(f64, HashMap<String, String>)> {
+    let mut time = f64::NAN;
+    let mut records = Vec::new();
+    for line in xml.lines().map(str::trim_start) {
+        if let Some(rest) = line.strip_prefix("<timestep ") {
+            time = attributes(rest)["time"].parse().unwrap();
+        } else if let Some(rest) = line.strip_prefix("<vehicle ") {
+            records.push((time, attributes(rest)));
+        }
+    }
+    records
+}
+
+/// One conflict of an SSM output with trajectories: its ego and foe and, per time step,
+/// the time and the TTC (`None` where SSM writes `NA`).
+pub struct SsmConflict {
+    pub ego: String,
+    pub foe: String,
+    pub ttc: Vec<(f64, Option<f64>)>,
+}
+
+/// The conflicts of an SSM device output written with `--device.ssm.trajectories`.
+pub fn ssm_conflicts(xml: &str) -> Vec<SsmConflict> {
+    let values = |rest: &str| -> Vec<String> {
+        attributes(rest)["values"]
+            .split_whitespace()
+            .map(str::to_string)
+            .collect()
+    };
+    let mut conflicts = Vec::new();
+    let mut times: Vec<f64> = Vec::new();
+    for line in xml.lines().map(str::trim_start) {
+        if let Some(rest) = line.strip_prefix("<conflict ") {
+            let a = attributes(rest);
+            conflicts.push(SsmConflict {
+                ego: a["ego"].clone(),
+                foe: a["foe"].clone(),
+                ttc: Vec::new(),
+            });
+        } else if let Some(rest) = line.strip_prefix("<timeSpan ") {
+            times = values(rest).iter().map(|v| v.parse().unwrap()).collect();
+        } else if let Some(rest) = line.strip_prefix("<TTCSpan ") {
+            let ttc = values(rest)
+                .iter()
+                .map(|v| v.parse().ok())
+                .collect::<Vec<_>>();
+            assert_eq!(
+                ttc.len(),
+                times.len(),
+                "TTCSpan and timeSpan differ in length"
+            );
+            if let Some(c) = conflicts.last_mut() {
+                c.ttc = times.iter().copied().zip(ttc).collect();
+            }
+        }
+    }
+    conflicts
 }
