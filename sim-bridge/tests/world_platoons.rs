@@ -1,7 +1,7 @@
 //! The platoon world on the real SUMO: platoons form and hold their CACC gaps, the CC keys
 //! the world uses take effect, joins start with a target in the selection window (docs/MDP.md section 2).
 
-use sim_bridge::scenario::{CollisionAction, LoadPair, Scenario, ScenarioConfig};
+use sim_bridge::scenario::{CollisionAction, LoadPair, Scenario, ScenarioConfig, EDGE_ID};
 use sim_bridge::traci::ids::{cmd, simulation};
 use sim_bridge::traci::Arg;
 use sim_bridge::traci::Value;
@@ -422,6 +422,32 @@ fn start_a_join(w: &mut World) -> sim_bridge::world::Join {
         w.step().unwrap();
     }
     panic!("no joiner within 60 s");
+}
+
+/// A target that leaves the road (moved to its end here) is reported lost within a step
+/// or two, and the joiner is not blamed for it.
+#[test]
+fn a_target_that_leaves_the_road_is_reported_lost() {
+    let _g = one_sumo();
+    let mut w = world(1500, 1500, 11);
+    w.run_steps(WARMUP).unwrap();
+    let join = start_a_join(&mut w);
+    let id = w.fleet().vehicle(join.target).unwrap().id.clone();
+    let end = w.scenario().config().road_length_m;
+    w.client()
+        .move_to(&id, &format!("{EDGE_ID}_1"), end - 1.0)
+        .unwrap();
+    let mut lost_after = None;
+    for step in 1..=5 {
+        let r = w.step().unwrap();
+        assert!(!r.joiner_left, "step {step}: {r:?}");
+        if r.target_lost {
+            lost_after = Some(step);
+            break;
+        }
+    }
+    assert!(lost_after.is_some(), "the target left and nobody noticed");
+    assert!(w.fleet().slot(&id).is_none(), "{id} is still in the fleet");
 }
 
 const MIXED_LIMIT: f32 = 100.0 / 3.6;

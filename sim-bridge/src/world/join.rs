@@ -8,7 +8,7 @@ use controller::Perception;
 
 use super::cc::CcSetting;
 use super::controls::queue_control;
-use super::fleet::{Control, PlatoonId, Slot, VehicleKind};
+use super::fleet::{Control, Fleet, PlatoonId, Slot, VehicleKind};
 use super::select::{available, choose_join, nearest_on_lane, perceive};
 use super::stepping::update_states;
 use super::{World, WorldError, CONTEXT_VARS, DEFAULT_SPEED_MODE};
@@ -258,23 +258,7 @@ impl World {
 
     /// Where the joiner is after its lane change, judged by its leader on the platoon lane.
     pub fn landing(&self) -> Option<Landing> {
-        let j = self.join?;
-        let ego = self.fleet.state(j.joiner)?;
-        let target = self.fleet.state(j.target);
-        let leader = nearest_on_lane(
-            &self.fleet,
-            self.cfg.road.platoon_lane,
-            ego.position,
-            true,
-            &[j.joiner],
-        );
-        Some(match (leader, target) {
-            (Some((slot, t)), _) if slot == j.target => {
-                Landing::BehindTarget(t.position - ego.position)
-            }
-            (_, Some(t)) if ego.position > t.position => Landing::AheadOfTarget,
-            _ => Landing::BehindOther,
-        })
+        judge_landing(&self.fleet, &self.join?, self.cfg.road.platoon_lane)
     }
 
     /// Ends the join: the joiner joins the target platoon or is released (see [`JoinEnd`]);
@@ -306,25 +290,8 @@ impl World {
                 self.fleet.append(j.platoon, j.joiner, &mut self.controls);
             }
             _ if on_platoon_lane => {
-                // Split a platoon the joiner cut into, so nobody is fed "through" it.
                 let lane = self.cfg.road.platoon_lane;
-                let ahead = nearest_on_lane(&self.fleet, lane, state.position, true, &[j.joiner]);
-                let behind = nearest_on_lane(&self.fleet, lane, state.position, false, &[j.joiner]);
-                if let (Some((a, _)), Some((b, _))) = (ahead, behind) {
-                    let pa = self.fleet.vehicle(a).and_then(|v| v.platoon);
-                    let pb = self.fleet.vehicle(b).and_then(|v| v.platoon);
-                    if let (Some(pa), true) = (pa, pa == pb) {
-                        let at = self
-                            .fleet
-                            .platoon(pa)
-                            .and_then(|p| p.members.iter().position(|&m| m == b));
-                        if let Some(at) = at {
-                            self.fleet.split(pa, at, &mut self.controls);
-                        }
-                    }
-                }
-                self.fleet
-                    .new_platoon(j.joiner, None, 0, &mut self.controls);
+                release_on_platoon_lane(&mut self.fleet, j.joiner, lane, &mut self.controls);
             }
             _ => {
                 if let Some(v) = self.fleet.vehicle_mut(j.joiner) {
@@ -333,5 +300,142 @@ impl World {
                 self.controls.push(Control::Cruise(j.joiner));
             }
         }
+    }
+}
+
+/// Where the joiner of `join` is on `platoon_lane`: right behind its target (with the head
+/// distance), ahead of it, or behind some other vehicle.
+fn judge_landing(fleet: &Fleet, join: &Join, platoon_lane: u8) -> Option<Landing> {
+    let ego = fleet.state(join.joiner)?;
+    let target = fleet.state(join.target);
+    let leader = nearest_on_lane(fleet, platoon_lane, ego.position, true, &[join.joiner]);
+    Some(match (leader, target) {
+        (Some((slot, t)), _) if slot == join.target => {
+            Landing::BehindTarget(t.position - ego.position)
+        }
+        (_, Some(t)) if ego.position > t.position => Landing::AheadOfTarget,
+        _ => Landing::BehindOther,
+    })
+}
+
+/// A released joiner on the platoon lane leads a platoon of its own; a platoon it cut
+/// into is split behind it, so nobody is fed "through" it.
+fn release_on_platoon_lane(
+    fleet: &mut Fleet,
+    joiner: Slot,
+    platoon_lane: u8,
+    controls: &mut Vec<Control>,
+) {
+    if let Some(position) = fleet.state(joiner).map(|s| s.position) {
+        let ahead = nearest_on_lane(fleet, platoon_lane, position, true, &[joiner]);
+        let behind = nearest_on_lane(fleet, platoon_lane, position, false, &[joiner]);
+        if let (Some((a, _)), Some((b, _))) = (ahead, behind) {
+            let pa = fleet.vehicle(a).and_then(|v| v.platoon);
+            let pb = fleet.vehicle(b).and_then(|v| v.platoon);
+            if let (Some(pa), true) = (pa, pa == pb) {
+                let at = fleet
+                    .platoon(pa)
+                    .and_then(|p| p.members.iter().position(|&m| m == b));
+                if let Some(at) = at {
+                    fleet.split(pa, at, controls);
+                }
+            }
+        }
+    }
+    fleet.new_platoon(joiner, None, 0, controls);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn put(fleet: &mut Fleet, id: &str, lane: u8, x: f32) -> Slot {
+        let s = fleet.insert(id, VehicleKind::Cav, 4.0, 0);
+        let v = fleet.vehicle_mut(s).unwrap();
+        v.stamp = Some(0);
+        v.state.lane = lane;
+        v.state.position = x;
+        v.state.speed = 30.0;
+        s
+    }
+
+    /// A platoon at 1018, 1009, 1000 on lane 1 (target: its tail at 1000), another at
+    /// 960, 951; the joiner on lane 0.
+    fn scene() -> (Fleet, Join, [Slot; 5]) {
+        let mut f = Fleet::new();
+        let mut c = Vec::new();
+        let a = [1018.0, 1009.0, 1000.0].map(|x| put(&mut f, &format!("a{x}"), 1, x));
+        let pa = f.new_platoon(a[0], None, 0, &mut c);
+        f.append(pa, a[1], &mut c);
+        f.append(pa, a[2], &mut c);
+        let b = [960.0, 951.0].map(|x| put(&mut f, &format!("b{x}"), 1, x));
+        let pb = f.new_platoon(b[0], None, 0, &mut c);
+        f.append(pb, b[1], &mut c);
+        let joiner = put(&mut f, "cav.0", 0, 985.0);
+        let join = Join {
+            joiner,
+            platoon: pa,
+            target: a[2],
+        };
+        (f, join, [a[0], a[1], a[2], b[0], b[1]])
+    }
+
+    fn land_at(f: &mut Fleet, join: &Join, x: f32) {
+        let s = &mut f.vehicle_mut(join.joiner).unwrap().state;
+        s.lane = 1;
+        s.position = x;
+    }
+
+    #[test]
+    fn a_landing_is_behind_the_target_ahead_of_it_or_behind_another_vehicle() {
+        let (mut f, join, _) = scene();
+        land_at(&mut f, &join, 985.0);
+        assert_eq!(
+            judge_landing(&f, &join, 1),
+            Some(Landing::BehindTarget(15.0))
+        );
+        // Between two members of the target platoon: ahead of the target.
+        land_at(&mut f, &join, 1004.0);
+        assert_eq!(judge_landing(&f, &join, 1), Some(Landing::AheadOfTarget));
+        // Behind the next platoon's leader: behind another vehicle.
+        land_at(&mut f, &join, 955.0);
+        assert_eq!(judge_landing(&f, &join, 1), Some(Landing::BehindOther));
+        // A target that is gone: whatever is ahead is another vehicle.
+        let target_id = f.vehicle(join.target).unwrap().id.clone();
+        land_at(&mut f, &join, 985.0);
+        f.remove(&target_id, &mut Vec::new());
+        assert_eq!(judge_landing(&f, &join, 1), Some(Landing::BehindOther));
+    }
+
+    #[test]
+    fn a_released_joiner_that_cut_into_a_platoon_splits_it_and_leads_its_own() {
+        let (mut f, join, [a0, a1, a2, _, _]) = scene();
+        land_at(&mut f, &join, 1004.0); // between a1 (1009) and a2 (1000)
+        let mut controls = Vec::new();
+        release_on_platoon_lane(&mut f, join.joiner, 1, &mut controls);
+        let of = |s: Slot| f.vehicle(s).unwrap().platoon.unwrap();
+        assert_eq!(f.platoon(of(a0)).unwrap().members, vec![a0, a1]);
+        assert_eq!(f.platoon(of(a2)).unwrap().members, vec![a2]);
+        assert_eq!(
+            f.platoon(of(join.joiner)).unwrap().members,
+            vec![join.joiner]
+        );
+        assert_ne!(of(a2), of(a0));
+        assert!(controls.contains(&Control::Leader(a2)));
+        assert!(controls.contains(&Control::Leader(join.joiner)));
+    }
+
+    #[test]
+    fn a_released_joiner_between_platoons_splits_nothing() {
+        let (mut f, join, [a0, a1, a2, b0, b1]) = scene();
+        land_at(&mut f, &join, 985.0); // behind the target platoon, ahead of the next
+        release_on_platoon_lane(&mut f, join.joiner, 1, &mut Vec::new());
+        let of = |s: Slot| f.vehicle(s).unwrap().platoon.unwrap();
+        assert_eq!(f.platoon(of(a0)).unwrap().members, vec![a0, a1, a2]);
+        assert_eq!(f.platoon(of(b0)).unwrap().members, vec![b0, b1]);
+        assert_eq!(
+            f.platoon(of(join.joiner)).unwrap().members,
+            vec![join.joiner]
+        );
     }
 }
