@@ -460,3 +460,48 @@ fn an_invalid_scenario_is_not_retried() {
     assert!(text.contains("after 1 attempts"), "{text}");
     assert!(text.contains("invalid scenario config"), "{text}");
 }
+
+/// Under the substitute shield a refused lane change is replaced by a lane-keeping action
+/// and that is what happens: no step whose lane change was refused ends in a landing.
+#[test]
+fn a_substituted_lane_change_is_not_carried_out() {
+    use train::env::FailureReason;
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cfg = EnvConfig {
+        loads: LoadPair::new(1500, 1500),
+        seed: 3,
+        episode_decision_steps: None,
+        ..EnvConfig::default()
+    };
+    cfg.controller.shield.mode = controller::shield::ShieldMode::Substitute;
+    let mut e = Env::new(cfg).unwrap();
+    e.reset().unwrap();
+    let (mut substituted, mut landings) = (0, 0);
+    for _ in 0..150 {
+        let s = e.step(Action::ChangeLane).unwrap();
+        let landed = matches!(
+            s.outcome,
+            Some(Outcome::Success { .. })
+                | Some(Outcome::Failure(
+                    FailureReason::AheadOfTarget | FailureReason::BehindOtherVehicle
+                ))
+        );
+        if s.info.shield_refused && s.info.applied.is_some() {
+            substituted += 1;
+            assert_ne!(s.info.applied, Some(Action::ChangeLane), "{:?}", s.info);
+            assert!(s.info.shield_verdict.is_some());
+            assert!(!landed, "a refused lane change landed: {:?}", s.info);
+        }
+        if landed {
+            landings += 1;
+            assert_eq!(s.info.applied, Some(Action::ChangeLane));
+        }
+        if s.truncated {
+            e.reset().unwrap();
+        }
+    }
+    let c = *e.counters();
+    assert!(substituted >= 5, "{substituted} substitutions: {c:?}");
+    assert!(landings >= 3, "{landings} landings: {c:?}");
+    assert_eq!(c.collision, 0, "{c:?}");
+}
