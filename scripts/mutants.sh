@@ -3,12 +3,14 @@
 #
 #   bash scripts/mutants.sh controller           # every mutant of the controller crate
 #   bash scripts/mutants.sh files FILE...        # the mutants of these files (their crate's tests)
-#   bash scripts/mutants.sh diff [BASE]          # mutants in the lines changed since BASE
-#                                                # (default: the previous commit)
+#   bash scripts/mutants.sh diff [BASE]          # controller mutants in the lines changed
+#                                                # since BASE (default: .ci/mutants-base,
+#                                                # the revision the last landed work ended
+#                                                # at; the test script runs this)
 #
 # Equivalent mutants (that no test can catch because they change nothing) are listed with
 # their reasons in .cargo/mutants.toml. Results land in out/mutants/ (missed.txt,
-# caught.txt, ...). sim-bridge and train mutants run SUMO tests: scripts/setup-sumo.sh
+# caught.txt, ...; out/mutants-diff/ for `diff`). sim-bridge and train mutants run SUMO tests: scripts/setup-sumo.sh
 # first. Installs cargo-mutants if missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -33,14 +35,14 @@ case "$mode" in
     cargo mutants -j "$jobs" --output out/mutants "${args[@]}"
     ;;
   diff)
-    base=${1:-HEAD~1}
+    base=${1:-$(cat .ci/mutants-base 2>/dev/null || echo HEAD~1)}
     mkdir -p out
     git diff "$base" -- controller > out/mutants.diff
     if [ ! -s out/mutants.diff ]; then
       echo "no controller change since $base: no mutants to test"
       exit 0
     fi
-    cargo mutants -p controller -j "$jobs" --output out/mutants --in-diff out/mutants.diff
+    cargo mutants -p controller -j "$jobs" --output out/mutants-diff --in-diff out/mutants.diff
     ;;
   *)
     echo "usage: $0 controller | files FILE... | diff [BASE]" >&2

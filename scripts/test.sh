@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The project's test command (README quick start, and what CI runs): installs what the
 # tests need (firmware target, SUMO and PyTorch in the venv), then lints, builds the
-# firmware and runs every test, the learners' with libtorch.
+# firmware and runs every test, the learners' with libtorch, then mutation-tests the
+# controller lines changed since .ci/mutants-base (scripts/mutants.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -35,3 +36,6 @@ cargo test --workspace --locked
 echo "==> learners (tch on the venv's libtorch): lints, unit tests, toy and SUMO runs"
 bash scripts/cargo-training.sh clippy -p train --features training --all-targets --locked -- -D warnings
 bash scripts/cargo-training.sh test -p train --features training --locked --lib --test learners --test learn_sumo
+
+echo "==> mutation testing: controller mutants in the lines changed since .ci/mutants-base"
+MUTANTS_JOBS=${MUTANTS_JOBS:-2} bash scripts/mutants.sh diff
