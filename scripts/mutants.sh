@@ -10,8 +10,8 @@
 #
 # Equivalent mutants (that no test can catch because they change nothing) are listed with
 # their reasons in .cargo/mutants.toml. Results land in out/mutants/ (missed.txt,
-# caught.txt, ...; out/mutants-diff/ for `diff`). sim-bridge and train mutants run SUMO tests: scripts/setup-sumo.sh
-# first. Installs cargo-mutants if missing.
+# caught.txt, ...; out/mutants-diff/ for `diff`). sim-bridge and train mutants run SUMO
+# tests: scripts/setup-sumo.sh first. Installs cargo-mutants if missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
