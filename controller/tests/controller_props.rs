@@ -9,7 +9,7 @@
     clippy::panic
 )]
 
-use controller::longitudinal::{acc, cacc, engine_lag, limit_command, LongitudinalParams};
+use controller::longitudinal::{acc, cacc, cc, engine_lag, limit_command, LongitudinalParams};
 use controller::policy::Policy;
 use controller::shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
 use controller::{
@@ -17,6 +17,7 @@ use controller::{
     Perception, PlatoonInfo, Reason, Role, SensorRole, VehicleState,
 };
 use proptest::prelude::*;
+use proptest::strategy::ValueTree;
 
 /// Any f32, NaN and infinities included, with plausible values over-represented.
 fn any_f32() -> impl Strategy<Value = f32> {
@@ -378,62 +379,167 @@ fn scene() -> impl Strategy<Value = Scene> {
         )
 }
 
+/// The states a run went through, one bit per [`JoinState`].
+fn state_bit(state: JoinState) -> u8 {
+    1 << match state {
+        JoinState::Cruising => 0,
+        JoinState::Joining => 1,
+        JoinState::ChangingLane => 2,
+        JoinState::GapClosing => 3,
+        JoinState::Platooning => 4,
+        JoinState::Abandoned => 5,
+    }
+}
+
+/// The jerk limit of the driven scenes, m/s³ (the default has none).
+const SCENE_JERK: f32 = 4.0;
+
+/// Feeds `s` every 100 ms for `drops.len()` ticks and checks every command: finite,
+/// within the acceleration limits and the jerk limit, a lane change only in ChangingLane,
+/// and while cruising never above what cruise control alone asks (once the jerk limit
+/// lets it get there). Returns the states visited.
+fn drive_scene(s: &Scene, drops: &[u8], shield: ShieldConfig) -> Result<u8, TestCaseError> {
+    let mut config = ControllerConfig {
+        shield,
+        ..ControllerConfig::DEFAULT
+    };
+    config.longitudinal.max_jerk = SCENE_JERK;
+    let limits = config.longitudinal;
+    let max_change = SCENE_JERK * config.tick_ms as f32 / 1000.0;
+    let mut c = Controller::new(config, Baseline::default());
+    let (mut ego_x, mut ego_v, mut ego_lane) = (1000.0f32, s.ego_speed, 0u8);
+    let mut tail_x = 1000.0 + s.target_offset;
+    let mut lf_x = tail_x - 4.0 - s.lf_gap;
+    let mut previous = 0.0f32;
+    let mut visited = 0u8;
+    // The ego state the controller last accepted (the one its laws use).
+    let (mut seen_v, mut seen_lane) = (ego_v, ego_lane);
+    for (tick, drop) in drops.iter().enumerate() {
+        let now = tick as u64 * 100;
+        if tick == 1 {
+            let _ = c.receive(Message::JoinRequest {
+                time_ms: now,
+                platoon_id: 1,
+            });
+        }
+        let mut ego = VehicleState::car(ego_x, ego_v, ego_lane);
+        if *drop == 0 {
+            ego.speed = f32::NAN;
+        }
+        let accepted = *drop != 1
+            && c.receive(Message::EgoState {
+                time_ms: now,
+                state: ego,
+            })
+            .is_ok();
+        if accepted {
+            (seen_v, seen_lane) = (ego.speed, ego.lane);
+        }
+        let pm = (ego_lane == 0).then(|| VehicleState::car(ego_x + 60.0, 27.0, 0));
+        let (pp, fp) = if tail_x > ego_x {
+            (
+                Some(VehicleState::car(tail_x, s.platoon_speed, 1)),
+                Some(VehicleState::car(lf_x, s.lf_speed, 1)),
+            )
+        } else {
+            (None, Some(VehicleState::car(tail_x, s.platoon_speed, 1)))
+        };
+        for (role, state) in SensorRole::ALL.into_iter().zip([pm, None, pp, fp]) {
+            if *drop != 2 {
+                let _ = c.receive(Message::Sensor {
+                    time_ms: now,
+                    role,
+                    state,
+                });
+            }
+        }
+        if *drop != 3 {
+            for (id, x, speed, platoon_id, index, size) in [
+                (10, tail_x + 20.0, s.platoon_speed, 1, 0, 3),
+                (11, tail_x + 10.0, s.platoon_speed, 1, 1, 3),
+                (12, tail_x, s.platoon_speed, 1, 2, 3),
+                (20, lf_x, s.lf_speed, 2, 0, 1),
+            ] {
+                let platoon = PlatoonInfo {
+                    platoon_id,
+                    index,
+                    size,
+                };
+                let state = VehicleState::car(x, speed, 1);
+                let _ = c.receive(Message::V2v {
+                    time_ms: now,
+                    vehicle_id: id,
+                    state,
+                    platoon,
+                });
+            }
+        }
+        let command = c.tick(now);
+        visited |= state_bit(command.state);
+        let a = command.acceleration;
+        prop_assert!(a.is_finite());
+        prop_assert!(a >= -limits.max_decel && a <= limits.max_accel);
+        prop_assert!(
+            (a - previous).abs() <= max_change + 1e-5,
+            "{previous} -> {a}"
+        );
+        if command.reason == Reason::Cruise {
+            let desired = if seen_lane == config.road.platoon_lane {
+                config.road.platoon_speed_limit
+            } else {
+                config.cruise_speed
+            };
+            // ACC never asks for more than CC; the jerk limit may still be on its way down.
+            let cc_alone = cc(seen_v, desired, &limits);
+            prop_assert!(
+                a <= cc_alone.max(previous - max_change) + 1e-5,
+                "ACC above CC: {a}"
+            );
+        }
+        if command.lane_change.is_some() {
+            prop_assert_eq!(command.state, JoinState::ChangingLane);
+            ego_lane = 1; // the lane change completes at once, as in SUMO
+        }
+        previous = a;
+        ego_v = (ego_v + a * 0.1).max(0.0);
+        ego_x += ego_v * 0.1;
+        tail_x += s.platoon_speed * 0.1;
+        lf_x += s.lf_speed * 0.1;
+    }
+    Ok(visited)
+}
+
+fn drops() -> impl Strategy<Value = Vec<u8>> {
+    prop::collection::vec(0u8..20, 120)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
     #[test]
     fn moving_scene_with_drops_and_corruption(
         s in scene(),
-        drops in prop::collection::vec(0u8..20, 120),
+        drops in drops(),
         shield in shield_config(),
     ) {
-        let config = ControllerConfig { shield, ..ControllerConfig::DEFAULT };
-        let limits = config.longitudinal;
-        let mut c = Controller::new(config, Baseline::default());
-        let (mut ego_x, mut ego_v, mut ego_lane) = (1000.0f32, s.ego_speed, 0u8);
-        let mut tail_x = 1000.0 + s.target_offset;
-        let mut lf_x = tail_x - 4.0 - s.lf_gap;
-        for (tick, drop) in drops.iter().enumerate() {
-            let now = tick as u64 * 100;
-            if tick == 1 {
-                let _ = c.receive(Message::JoinRequest { time_ms: now, platoon_id: 1 });
-            }
-            let mut ego = VehicleState::car(ego_x, ego_v, ego_lane);
-            if *drop == 0 {
-                ego.speed = f32::NAN;
-            }
-            if *drop != 1 {
-                let _ = c.receive(Message::EgoState { time_ms: now, state: ego });
-            }
-            let pm = (ego_lane == 0).then(|| VehicleState::car(ego_x + 60.0, 27.0, 0));
-            let (pp, fp) = if tail_x > ego_x { (Some(VehicleState::car(tail_x, s.platoon_speed, 1)), Some(VehicleState::car(lf_x, s.lf_speed, 1))) } else { (None, Some(VehicleState::car(tail_x, s.platoon_speed, 1))) };
-            for (role, state) in SensorRole::ALL.into_iter().zip([pm, None, pp, fp]) {
-                if *drop != 2 {
-                    let _ = c.receive(Message::Sensor { time_ms: now, role, state });
-                }
-            }
-            if *drop != 3 {
-                for (id, x, speed, platoon_id, index, size) in [
-                    (10, tail_x + 20.0, s.platoon_speed, 1, 0, 3),
-                    (11, tail_x + 10.0, s.platoon_speed, 1, 1, 3),
-                    (12, tail_x, s.platoon_speed, 1, 2, 3),
-                    (20, lf_x, s.lf_speed, 2, 0, 1),
-                ] {
-                    let platoon = PlatoonInfo { platoon_id, index, size };
-                    let _ = c.receive(Message::V2v { time_ms: now, vehicle_id: id, state: VehicleState::car(x, speed, 1), platoon });
-                }
-            }
-            let command = c.tick(now);
-            prop_assert!(command.acceleration.is_finite());
-            prop_assert!(command.acceleration >= -limits.max_decel && command.acceleration <= limits.max_accel);
-            if command.lane_change.is_some() {
-                prop_assert_eq!(command.state, JoinState::ChangingLane);
-                ego_lane = 1; // the lane change completes at once, as in SUMO
-            }
-            ego_v = (ego_v + command.acceleration * 0.1).max(0.0);
-            ego_x += ego_v * 0.1;
-            tail_x += s.platoon_speed * 0.1;
-            lf_x += s.lf_speed * 0.1;
-        }
+        drive_scene(&s, &drops, shield)?;
     }
+}
+
+/// Over 256 driven scenes the controller goes through every one of its states, so the
+/// assertions of [`drive_scene`] hold in each (a generator that stopped short of, say,
+/// Platooning would fail here).
+#[test]
+fn driven_scenes_reach_every_state() {
+    use proptest::test_runner::{Config, TestRunner};
+    let mut runner = TestRunner::new(Config::with_cases(256));
+    let mut visited = 0u8;
+    for _ in 0..256 {
+        let case = (scene(), drops(), shield_config())
+            .new_tree(&mut runner)
+            .unwrap()
+            .current();
+        visited |= drive_scene(&case.0, &case.1, case.2).unwrap();
+    }
+    assert_eq!(visited, 0b11_1111, "states visited: {visited:06b}");
 }
