@@ -49,6 +49,7 @@ pub mod mlp;
 pub mod observation;
 pub mod perception;
 pub mod policy;
+pub mod roles;
 pub mod shield;
 pub mod state_machine;
 pub mod ttc;

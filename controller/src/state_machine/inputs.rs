@@ -3,6 +3,7 @@
 
 use crate::messages::{MessageError, Millis, PlatoonInfo};
 use crate::perception::VehicleState;
+use crate::roles::Beacon;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Stamped<T> {
@@ -16,6 +17,17 @@ pub(super) struct V2vEntry {
     pub(super) time_ms: Millis,
     pub(super) state: VehicleState,
     pub(super) platoon: PlatoonInfo,
+}
+
+impl V2vEntry {
+    /// What the beacon said, without when.
+    pub(super) const fn beacon(&self) -> Beacon {
+        Beacon {
+            id: self.vehicle_id,
+            state: self.state,
+            platoon: self.platoon,
+        }
+    }
 }
 
 /// Freshness of one piece of data at a tick.

@@ -68,6 +68,7 @@ use crate::messages::{Message, MessageError, Millis, SensorRole};
 use crate::observation::observe;
 use crate::perception::{Perception, Role, VehicleState};
 use crate::policy::Policy;
+use crate::roles::platoon_roles;
 use crate::shield::{Shield, ShieldMode, ShieldOutcome};
 use crate::ttc::gap;
 
@@ -589,49 +590,36 @@ impl<P: Policy> Controller<P> {
                 _ => return Err(Some(Fault::SensorStale(role.role()))),
             }
         }
-        let in_platoon = |e: &&V2vEntry| e.platoon.platoon_id == platoon_id;
-        let target = self
-            .v2v
-            .iter()
-            .filter(in_platoon)
-            .find(|e| e.platoon.index.saturating_add(1) == e.platoon.size)
-            .ok_or(None)?;
-        let leader = self
-            .v2v
-            .iter()
-            .filter(in_platoon)
-            .find(|e| e.platoon.index == 0);
-        let platoon_lane = self.config.road.platoon_lane;
-        let following_leader = self
-            .v2v
-            .iter()
-            .filter(|e| {
-                e.platoon.platoon_id != platoon_id
-                    && e.platoon.index == 0
-                    && e.state.lane == platoon_lane
-                    && e.state.position < target.state.position
-            })
-            .max_by(|a, b| a.state.position.total_cmp(&b.state.position));
-        for (role, entry) in [
+        let roles = platoon_roles(
+            platoon_id,
+            self.v2v.iter().map(V2vEntry::beacon),
+            self.config.road.platoon_lane,
+        );
+        let target = roles.target.ok_or(None)?;
+        for (role, beacon) in [
             (Role::Target, Some(target)),
-            (Role::TargetLeader, leader),
-            (Role::FollowingLeader, following_leader),
+            (Role::TargetLeader, roles.target_leader),
+            (Role::FollowingLeader, roles.following_leader),
         ] {
-            if let Some(e) = entry {
-                if !self.v2v_fresh(now, e) {
+            if let Some(b) = beacon {
+                let fresh = self
+                    .v2v
+                    .iter()
+                    .find(|e| e.vehicle_id == b.id)
+                    .is_some_and(|e| self.v2v_fresh(now, e));
+                if !fresh {
                     return Err(Some(Fault::V2vStale(role)));
                 }
-                perception.set(role, Some(e.state));
+                perception.set(role, Some(b.state));
             }
         }
         Ok(DecisionInput {
             perception,
-            target_id: target.vehicle_id,
-            leader_id: leader.map_or(target.vehicle_id, |l| l.vehicle_id),
+            target_id: target.id,
+            leader_id: roles.target_leader.map_or(target.id, |l| l.id),
         })
     }
 }
-
 struct DecisionInput {
     perception: Perception,
     target_id: u32,

@@ -228,13 +228,7 @@ impl World {
     /// The joiner's perception (for `controller::observe`).
     pub fn perception(&self) -> Option<Perception> {
         let j = self.join?;
-        perceive(
-            &self.fleet,
-            &self.cfg.selection,
-            j.joiner,
-            j.platoon,
-            j.target,
-        )
+        perceive(&self.fleet, &self.cfg.selection, j.joiner, j.platoon)
     }
 
     /// Imposes an acceleration on the joiner for the coming steps (actions 1-5), through

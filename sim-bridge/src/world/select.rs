@@ -4,7 +4,8 @@
 //! Everything here is a linear scan over the live vehicles (a few hundred at most), which is
 //! cheaper than keeping sorted lane lists up to date every simulation step.
 
-use controller::{Perception, VehicleState};
+use controller::roles::{neighbours, platoon_roles, Beacon};
+use controller::{Perception, PlatoonInfo, RoadConfig, VehicleState};
 use rand::Rng;
 
 use super::fleet::{Fleet, Platoon, PlatoonId, Slot, VehicleKind};
@@ -136,53 +137,69 @@ pub(crate) fn nearest_on_lane(
     best
 }
 
-/// The joiner's perception: pm/fm on the mixed lane and pp/fp on the platoon lane around
-/// its position, the target, the target platoon's leader (`lt`) and the leader of the
-/// platoon behind the target (`lf`: the platoon of the first platoon-lane vehicle behind
-/// the target). Range limits are applied later by `controller::observe`.
+/// The joiner's perception, by `controller::roles` (the car's own role assignment) over
+/// every vehicle of the current snapshot: the lane neighbours, and the platoon roles from
+/// the fleet's platoons as their members' beacons would state them. No range here:
+/// `controller::observe` applies the communication radius.
 pub(crate) fn perceive(
     fleet: &Fleet,
     rules: &SelectionRules,
     joiner: Slot,
     target_platoon: PlatoonId,
-    target: Slot,
 ) -> Option<Perception> {
     let ego = *fleet.state(joiner)?;
-    let x = ego.position;
-    let near = |lane, ahead| nearest_on_lane(fleet, lane, x, ahead, &[joiner]).map(|(_, s)| s);
-    let target_state = fleet.state(target).copied();
-    let target_leader = fleet
-        .platoon(target_platoon)
-        .and_then(Platoon::leader)
-        .and_then(|l| fleet.state(l))
-        .copied();
-    let following_leader = target_state.and_then(|t| {
-        let (behind, state) = nearest_on_lane(
-            fleet,
-            rules.platoon_lane,
-            t.position,
-            false,
-            &[target, joiner],
-        )?;
-        let leader = fleet
-            .vehicle(behind)
-            .and_then(|v| v.platoon)
-            .and_then(|p| fleet.platoon(p))
-            .and_then(Platoon::leader)
-            .and_then(|l| fleet.state(l))
-            .copied();
-        Some(leader.unwrap_or(state))
-    });
+    let road = RoadConfig {
+        mixed_lane: rules.mixed_lane,
+        platoon_lane: rules.platoon_lane,
+        ..RoadConfig::DEFAULT
+    };
+    let others = fleet
+        .in_snapshot()
+        .filter(|&(slot, _)| slot != joiner)
+        .map(|(_, v)| v.state);
+    let n = neighbours(&ego, others, &road, f32::INFINITY);
+    let beacons = beacons(fleet, joiner);
+    let roles = platoon_roles(
+        target_platoon.0,
+        beacons.iter().copied(),
+        rules.platoon_lane,
+    );
     Some(Perception {
         ego,
-        predecessor_mixed: near(rules.mixed_lane, true),
-        follower_mixed: near(rules.mixed_lane, false),
-        predecessor_platoon: near(rules.platoon_lane, true),
-        follower_platoon: near(rules.platoon_lane, false),
-        target: target_state,
-        target_leader,
-        following_leader,
+        predecessor_mixed: n.predecessor_mixed,
+        follower_mixed: n.follower_mixed,
+        predecessor_platoon: n.predecessor_platoon,
+        follower_platoon: n.follower_platoon,
+        target: roles.target.map(|b| b.state),
+        target_leader: roles.target_leader.map(|b| b.state),
+        following_leader: roles.following_leader.map(|b| b.state),
     })
+}
+
+/// The beacon every platoon member of the current snapshot (but `except`) would send: its
+/// slot as id, its state, its platoon and place.
+fn beacons(fleet: &Fleet, except: Slot) -> Vec<Beacon> {
+    let mut out = Vec::new();
+    for p in fleet.platoons() {
+        let size = u8::try_from(p.members.len()).unwrap_or(u8::MAX);
+        for (index, &member) in p.members.iter().enumerate() {
+            if member == except {
+                continue;
+            }
+            if let Some(&state) = fleet.state(member) {
+                out.push(Beacon {
+                    id: member,
+                    state,
+                    platoon: PlatoonInfo {
+                        platoon_id: p.id.0,
+                        index: u8::try_from(index).unwrap_or(u8::MAX),
+                        size,
+                    },
+                });
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -356,7 +373,7 @@ mod tests {
         let pm = put(&mut f, "hdv.1", VehicleKind::Hdv, 0, 1040.0, 26.0);
         let fm = put(&mut f, "cav.2", VehicleKind::Cav, 0, 980.0, 27.5);
         put(&mut f, "hdv.2", VehicleKind::Hdv, 0, 900.0, 26.0); // farther behind: not fm
-        let p = perceive(&f, &RULES, j, pa, s[2]).unwrap();
+        let p = perceive(&f, &RULES, j, pa).unwrap();
         let at = |slot| *f.state(slot).unwrap();
         assert_eq!(p.ego, at(j));
         assert_eq!(p.predecessor_mixed, Some(at(pm)));
@@ -381,7 +398,7 @@ mod tests {
         let (mut f, pa, _, s) = scene();
         // Just landed 12 m behind A's tail (1000), ahead of B's leader (960).
         let j = put(&mut f, "cav.1", VehicleKind::Cav, 1, 988.0, 30.0);
-        let p = perceive(&f, &RULES, j, pa, s[2]).unwrap();
+        let p = perceive(&f, &RULES, j, pa).unwrap();
         assert_eq!(p.following_leader, Some(*f.state(s[3]).unwrap()));
         assert_eq!(p.predecessor_platoon, Some(*f.state(s[2]).unwrap()));
         assert_eq!(p.follower_platoon, Some(*f.state(s[3]).unwrap()));
@@ -394,7 +411,7 @@ mod tests {
         let t = put(&mut f, "t", VehicleKind::Cav, 1, 500.0, 33.0);
         let pt = f.new_platoon(t, None, 0, &mut c);
         let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 520.0, 27.0);
-        let p = perceive(&f, &RULES, j, pt, t).unwrap();
+        let p = perceive(&f, &RULES, j, pt).unwrap();
         assert_eq!(p.predecessor_mixed, None);
         assert_eq!(p.follower_mixed, None);
         assert_eq!(p.predecessor_platoon, None);
