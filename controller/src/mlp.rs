@@ -400,6 +400,10 @@ mod tests {
                 largest > 0.9 * bound,
                 "layer {layer}: spread only to {largest}"
             );
+            for row in 0..outputs {
+                let b = m.bias(layer, row).unwrap();
+                assert!(b.abs() < bound, "layer {layer}: bias {b} outside {bound}");
+            }
         }
         // The bias stream is not the weight stream.
         assert_ne!(m.bias(0, 0), m.weight(0, 0, 0));

@@ -247,8 +247,8 @@ mod tests {
     fn joiner_alone_gets_limits_and_radius() {
         let p = Perception::alone(VehicleState::car(1000.0, 25.0, 0));
         let o = observe(&p, &RoadConfig::DEFAULT).unwrap();
-        let lm = 100.0 / 3.6;
-        let lp = 120.0 / 3.6;
+        let lm = (100.0f64 / 3.6) as f32;
+        let lp = (120.0f64 / 3.6) as f32;
         assert_eq!(
             o.0,
             [25.0, lm, lm, lp, lp, lp, lp, 200.0, 200.0, 200.0, 200.0, 200.0, 200.0, 0.0, 1.0]
@@ -282,10 +282,10 @@ mod tests {
         p.target = Some(VehicleState::car(1150.0, 31.0, 1));
         p.following_leader = Some(VehicleState::car(790.0, 30.0, 1)); // 210 m behind: missing
         let o = observe(&p, &RoadConfig::DEFAULT).unwrap();
-        assert_eq!(o.0[1], 100.0 / 3.6);
+        assert_eq!(o.0[1], (100.0f64 / 3.6) as f32);
         assert_eq!(o.0[7], 200.0);
         assert_eq!(o.0[11], 150.0);
-        assert_eq!(o.0[6], 120.0 / 3.6);
+        assert_eq!(o.0[6], (120.0f64 / 3.6) as f32);
         assert_eq!(
             o.0[12], 200.0,
             "d_int falls back to R when lf is out of range"

@@ -121,8 +121,10 @@ impl RoadConfig {
     pub const DEFAULT: RoadConfig = RoadConfig {
         mixed_lane: 0,
         platoon_lane: 1,
-        mixed_speed_limit: 100.0 / 3.6,
-        platoon_speed_limit: 120.0 / 3.6,
+        // In f64 and then rounded once, as the scenario's (f64) speeds reach the world: a
+        // division in f32 would give 33.333336 for the platoon lane, not 33.333332.
+        mixed_speed_limit: (100.0f64 / 3.6) as f32,
+        platoon_speed_limit: (120.0f64 / 3.6) as f32,
         comm_radius: 200.0,
     };
 

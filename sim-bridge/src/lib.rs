@@ -12,6 +12,7 @@
 pub mod bare;
 mod leftovers;
 pub mod scenario;
+pub mod sil;
 pub mod sumo;
 pub mod traci;
 pub mod world;

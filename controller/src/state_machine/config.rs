@@ -55,7 +55,7 @@ impl ControllerConfig {
         shield: ShieldConfig::DEFAULT,
         longitudinal: LongitudinalParams::DEFAULT,
         limits: InputLimits::DEFAULT,
-        cruise_speed: 100.0 / 3.6,
+        cruise_speed: RoadConfig::DEFAULT.mixed_speed_limit,
         tick_ms: 100,
         decision_every: 5,
         sensor_timeout_ms: 300,

@@ -65,7 +65,7 @@ use heapless::Vec;
 use crate::action::Action;
 use crate::longitudinal::{acc, cacc, cc, limit_command, LongitudinalParams};
 use crate::messages::{Message, MessageError, Millis, SensorRole};
-use crate::observation::observe;
+use crate::observation::{observe, Observation};
 use crate::perception::{Perception, Role, VehicleState};
 use crate::policy::Policy;
 use crate::roles::platoon_roles;
@@ -103,6 +103,7 @@ pub struct Controller<P: Policy> {
     fallback_ticks: u8,
     last_acceleration: f32,
     last_tick_ms: Option<Millis>,
+    last_observation: Option<Stamped<Observation>>,
 }
 
 impl<P: Policy> Controller<P> {
@@ -121,7 +122,16 @@ impl<P: Policy> Controller<P> {
             fallback_ticks: 0,
             last_acceleration: 0.0,
             last_tick_ms: None,
+            last_observation: None,
         }
+    }
+
+    /// The observation of the last policy decision, with the tick it was made at (for
+    /// traces and for checking the car against the simulator's environment).
+    pub fn last_observation(&self) -> Option<(Millis, &Observation)> {
+        self.last_observation
+            .as_ref()
+            .map(|o| (o.time_ms, &o.value))
     }
 
     /// The current state.
@@ -367,6 +377,10 @@ impl<P: Policy> Controller<P> {
         if join.decisions >= self.config.max_decisions {
             return self.abandon(now, Some(ego), AbandonCause::DecisionLimit);
         }
+        self.last_observation = Some(Stamped {
+            time_ms: now,
+            value: observation,
+        });
         let decision = self.policy.decide(&observation);
         if !decision.outputs.iter().all(|v| v.is_finite()) {
             return self.join_fallback(now, Some(ego), Fault::PolicyOutput);

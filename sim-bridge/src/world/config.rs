@@ -81,3 +81,21 @@ impl WorldConfig {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The default road the controller assumes is the road the default scenario builds,
+    /// to the last bit: the car and the simulator share one set of limits.
+    #[test]
+    fn the_default_scenarios_road_is_the_controllers_default_road() {
+        let world = WorldConfig::from_scenario(&ScenarioConfig::default());
+        assert_eq!(world.road, controller::RoadConfig::DEFAULT);
+        assert_eq!(world.road, controller::ControllerConfig::DEFAULT.road);
+        assert_eq!(
+            controller::ControllerConfig::DEFAULT.cruise_speed,
+            world.road.mixed_speed_limit
+        );
+    }
+}

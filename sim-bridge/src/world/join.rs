@@ -4,12 +4,13 @@
 use std::time::Instant;
 
 use controller::longitudinal::speed_limited_command;
+use controller::roles::Beacon;
 use controller::Perception;
 
 use super::cc::CcSetting;
 use super::controls::queue_control;
 use super::fleet::{Control, Fleet, PlatoonId, Slot, VehicleKind};
-use super::select::{available, choose_join, nearest_on_lane, perceive};
+use super::select::{available, beacons, choose_join, nearest_on_lane, perceive};
 use super::stepping::update_states;
 use super::{World, WorldError, CONTEXT_VARS, DEFAULT_SPEED_MODE};
 use crate::traci::ids::{cmd, vehicle as var};
@@ -229,6 +230,18 @@ impl World {
     pub fn perception(&self) -> Option<Perception> {
         let j = self.join?;
         perceive(&self.fleet, &self.cfg.selection, j.joiner, j.platoon)
+    }
+
+    /// The V2V beacons the joiner receives now: one from every platoon member of the
+    /// current snapshot within `radius` m (head distance) of it, its fleet slot as id.
+    /// Empty without a join.
+    pub fn beacons_for_joiner(&self, radius: f32) -> Vec<Beacon> {
+        let Some(ego) = self.join.and_then(|j| self.fleet.state(j.joiner).copied()) else {
+            return Vec::new();
+        };
+        let mut beacons = beacons(&self.fleet, self.join.map_or(Slot::MAX, |j| j.joiner));
+        beacons.retain(|b| (b.state.position - ego.position).abs() <= radius);
+        beacons
     }
 
     /// Imposes an acceleration on the joiner for the coming steps (actions 1-5), through

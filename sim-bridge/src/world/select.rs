@@ -178,7 +178,7 @@ pub(crate) fn perceive(
 
 /// The beacon every platoon member of the current snapshot (but `except`) would send: its
 /// slot as id, its state, its platoon and place.
-fn beacons(fleet: &Fleet, except: Slot) -> Vec<Beacon> {
+pub(crate) fn beacons(fleet: &Fleet, except: Slot) -> Vec<Beacon> {
     let mut out = Vec::new();
     for p in fleet.platoons() {
         let size = u8::try_from(p.members.len()).unwrap_or(u8::MAX);
