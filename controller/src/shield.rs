@@ -774,6 +774,12 @@ mod tests {
             }
             other => panic!("expected a substitute, got {other:?}"),
         }
+        // Asked for -2, the closest is -2 itself (refused now, safe by the interval's end),
+        // though -1 passes too: the order is by closeness, whatever the index order.
+        assert!(matches!(
+            s.filter(&p, Action::Brake2),
+            ShieldOutcome::Substituted(Action::Brake2, _)
+        ));
         // Looking 0.2 s ahead instead, -1 leaves 0.72 m at 0.8 m/s (0.9 s) and only -2
         // passes (0.74 m at 0.6 m/s): the look-ahead is the one given to the shield.
         let short = Shield::new(s.config, 0.2);

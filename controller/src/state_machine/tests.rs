@@ -644,6 +644,16 @@ fn without_jerk_limit() -> ControllerConfig {
 }
 
 #[test]
+fn the_controller_keeps_the_configuration_it_was_given() {
+    let mut config = without_jerk_limit();
+    config.max_decisions = 7;
+    config.cruise_speed = 20.0;
+    let c = Controller::new(config, Baseline::default());
+    assert_eq!(c.config(), &config);
+    assert_ne!(c.config(), &ControllerConfig::DEFAULT);
+}
+
+#[test]
 fn a_stale_predecessor_is_dead_reckoned_and_only_ever_brakes() {
     let config = without_jerk_limit();
     let params = config.longitudinal;
