@@ -64,7 +64,8 @@ fn the_car_sees_what_the_environment_sees() {
         states.push(command.state);
         if let Reason::Decision(_) = command.reason {
             decisions += 1;
-            let (at, seen) = c.last_observation().unwrap();
+            let last = c.last_decision().unwrap();
+            let (at, seen) = (last.time_ms, &last.observation);
             assert_eq!(at, now);
             let world_view = observe(&w.perception().unwrap(), &w.config().road).unwrap();
 

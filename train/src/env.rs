@@ -77,7 +77,8 @@ pub use outcome::{EventCounts, FailureReason, Outcome};
 pub use step::{Step, StepInfo, Timing};
 
 pub use pool::{run_parallel, run_parallel_until, Agent, Budget, EnvJob, EnvRun};
-use prefetch::{prepare_world, Prefetch, Prepared};
+pub(crate) use prefetch::prepare_world;
+use prefetch::{Prefetch, Prepared};
 pub use vec::{VecEnv, VecStep};
 
 /// The environment cannot go on.

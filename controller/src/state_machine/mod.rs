@@ -56,7 +56,7 @@ mod status;
 mod tests;
 
 pub use config::ControllerConfig;
-pub use status::{AbandonCause, Command, Fault, JoinState, Reason};
+pub use status::{AbandonCause, Command, Fault, JoinState, LastDecision, Reason};
 
 use inputs::{store_latest, Freshness, Stamped, V2vEntry};
 
@@ -65,7 +65,7 @@ use heapless::Vec;
 use crate::action::Action;
 use crate::longitudinal::{acc, cacc, cc, limit_command, LongitudinalParams};
 use crate::messages::{Message, MessageError, Millis, SensorRole};
-use crate::observation::{observe, Observation};
+use crate::observation::observe;
 use crate::perception::{Perception, Role, VehicleState};
 use crate::policy::Policy;
 use crate::roles::platoon_roles;
@@ -103,7 +103,7 @@ pub struct Controller<P: Policy> {
     fallback_ticks: u8,
     last_acceleration: f32,
     last_tick_ms: Option<Millis>,
-    last_observation: Option<Stamped<Observation>>,
+    last_decision: Option<LastDecision>,
 }
 
 impl<P: Policy> Controller<P> {
@@ -122,16 +122,15 @@ impl<P: Policy> Controller<P> {
             fallback_ticks: 0,
             last_acceleration: 0.0,
             last_tick_ms: None,
-            last_observation: None,
+            last_decision: None,
         }
     }
 
-    /// The observation of the last policy decision, with the tick it was made at (for
-    /// traces and for checking the car against the simulator's environment).
-    pub fn last_observation(&self) -> Option<(Millis, &Observation)> {
-        self.last_observation
-            .as_ref()
-            .map(|o| (o.time_ms, &o.value))
+    /// The last policy decision: when, on what observation, and what the policy asked
+    /// for (before the shield). For traces, and for checking the car against the
+    /// simulator's environment.
+    pub fn last_decision(&self) -> Option<&LastDecision> {
+        self.last_decision.as_ref()
     }
 
     /// The current state.
@@ -377,11 +376,12 @@ impl<P: Policy> Controller<P> {
         if join.decisions >= self.config.max_decisions {
             return self.abandon(now, Some(ego), AbandonCause::DecisionLimit);
         }
-        self.last_observation = Some(Stamped {
-            time_ms: now,
-            value: observation,
-        });
         let decision = self.policy.decide(&observation);
+        self.last_decision = Some(LastDecision {
+            time_ms: now,
+            observation,
+            requested: decision.action,
+        });
         if !decision.outputs.iter().all(|v| v.is_finite()) {
             return self.join_fallback(now, Some(ego), Fault::PolicyOutput);
         }

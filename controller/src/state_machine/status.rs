@@ -2,8 +2,8 @@
 //! command.
 
 use crate::action::Action;
-use crate::messages::MessageError;
-use crate::observation::ObservationError;
+use crate::messages::{MessageError, Millis};
+use crate::observation::{Observation, ObservationError};
 use crate::perception::Role;
 use crate::shield::Verdict;
 
@@ -179,6 +179,17 @@ impl core::fmt::Display for Reason {
             Reason::Fallback(fault) => write!(f, "fallback to ACC: {fault}"),
         }
     }
+}
+
+/// A policy decision as the controller made it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LastDecision {
+    /// The tick it was made at.
+    pub time_ms: Millis,
+    /// What the policy saw.
+    pub observation: Observation,
+    /// What it asked for (the shield may have refused it: see the tick's [`Reason`]).
+    pub requested: Action,
 }
 
 /// What the controller asks of the vehicle for the next 100 ms.

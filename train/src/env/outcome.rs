@@ -141,7 +141,7 @@ impl EventCounts {
         self.join_distance_sum += o.join_distance_sum;
     }
 
-    pub(super) fn record(&mut self, outcome: &Outcome) {
+    pub(crate) fn record(&mut self, outcome: &Outcome) {
         match *outcome {
             Outcome::Success { join_distance } => {
                 self.success += 1;

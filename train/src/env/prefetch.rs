@@ -63,7 +63,7 @@ impl Prefetch {
 
 /// The scenario of episode `episode`, its SUMO, and the warm-up; `cancel` stops the
 /// warm-up early (the world is then dropped by the caller).
-pub(super) fn prepare_world(
+pub(crate) fn prepare_world(
     cfg: &EnvConfig,
     episode: u64,
     loads: LoadPair,

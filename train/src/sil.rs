@@ -1,0 +1,329 @@
+//! Evaluation with the car's controller in the loop: `controller::Controller` drives every
+//! join through `sim_bridge::sil` (the car's messages in, its commands out, one tick per
+//! 100 ms simulation step), and [`CarRun`] judges how each event ended by the rules of the
+//! RL environment (docs/MDP.md section 5).
+//!
+//! What comes from where:
+//! - the scenario, its seeds and the episodes are the environment's ([`EnvConfig`]): the
+//!   same seed gives the same SUMO runs and the same joiner choices as [`crate::env::Env`];
+//! - the join lifecycle is the controller's alone: its decisions every
+//!   `decision_every` ticks, the shield, the decision limit, holding, fallbacks, the lane
+//!   change and, after a landing behind the target, gap closing with its CACC until it
+//!   reports Platooning (at most [`CarRun::GAP_CLOSING_LIMIT_TICKS`]), when SUMO's CACC
+//!   takes the new member over;
+//! - the outcome is the world's: a collision, the joiner or target leaving, and the
+//!   landing (behind the target: success; ahead of it or behind another vehicle: failure),
+//!   judged on the step the joiner reaches the platoon lane, as the environment does. An
+//!   abandonment by the controller is a shield veto (abandoned), its decision limit or a
+//!   lane change that never completed (timeout), a lost target (target-lost), or a
+//!   persistent data fault (fault).
+//! - Episodes end after `episode_decision_steps` decisions, as the environment's; an event
+//!   running then is interrupted.
+//!
+//! Choice: the world steps one simulation step per round trip here (no coarse windows),
+//! because the car ticks every step.
+
+use controller::policy::Policy;
+use controller::state_machine::AbandonCause;
+use controller::{Action, Controller, ControllerConfig, JoinState, Observation, Reason};
+use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
+use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
+use std::sync::atomic::AtomicBool;
+
+use crate::env::{prepare_world, EnvConfig, EnvError, EventCounts, FailureReason, Outcome};
+
+/// One decision of the car's controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CarDecision {
+    /// When, ms of simulation time.
+    pub time_ms: u64,
+    /// What the controller observed.
+    pub observation: Observation,
+    /// What the policy asked for.
+    pub requested: Action,
+    /// What the shield let through (`None`: vetoed).
+    pub applied: Option<Action>,
+}
+
+/// How one event went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CarEvent {
+    /// Its outcome; `None` when the episode ended first (interrupted).
+    pub outcome: Option<Outcome>,
+    /// The controller's decisions, in order.
+    pub decisions: Vec<CarDecision>,
+    /// The shield's verdict when it refused the action that ended or changed the event.
+    pub veto: Option<controller::shield::Verdict>,
+    /// Ticks from the landing behind the target to Platooning (`None`: not reached).
+    pub gap_closing_ticks: Option<u32>,
+}
+
+/// Events of one environment's worth of scenarios, driven by the car's controller.
+pub struct CarRun<P: Policy + Clone> {
+    cfg: EnvConfig,
+    sil: SilConfig,
+    policy: P,
+    episode: u64,
+    world: Option<World>,
+    episode_decisions: u64,
+    /// Search the next joiner right away (false after an abandonment without simulated
+    /// time, as the environment does).
+    look_now: bool,
+    counts: EventCounts,
+}
+
+impl<P: Policy + Clone> CarRun<P> {
+    /// The longest gap closing the run waits for before SUMO's CACC takes over: 30 s.
+    pub const GAP_CLOSING_LIMIT_TICKS: u32 = 300;
+
+    /// A run of `cfg`'s scenarios (its seed, loads and episodes) with the controller of
+    /// `cfg.controller` running `policy`.
+    pub fn new(cfg: EnvConfig, sil: SilConfig, policy: P) -> Self {
+        CarRun {
+            cfg,
+            sil,
+            policy,
+            episode: 0,
+            world: None,
+            episode_decisions: 0,
+            look_now: true,
+            counts: EventCounts::default(),
+        }
+    }
+
+    /// The counts so far, as the environment keeps them.
+    pub fn counters(&self) -> &EventCounts {
+        &self.counts
+    }
+
+    /// The world of the current episode, if one runs.
+    pub fn world(&self) -> Option<&World> {
+        self.world.as_ref()
+    }
+
+    fn start_episode(&mut self) -> Result<(), EnvError> {
+        let episode = self.episode;
+        self.episode += 1;
+        let mut cfg = self.cfg.clone();
+        cfg.max_coarse_steps = Some(1);
+        let world =
+            prepare_world(&cfg, episode, cfg.loads, &AtomicBool::new(false)).map_err(|source| {
+                EnvError::Start {
+                    attempts: 1,
+                    source,
+                }
+            })?;
+        self.world = Some(world);
+        self.episode_decisions = 0;
+        self.look_now = true;
+        self.counts.episodes += 1;
+        Ok(())
+    }
+
+    /// Runs the simulation until the next event ends and returns it; starts episodes as
+    /// needed. A SUMO that fails between events is counted (`sumo_failures`) and replaced
+    /// by the next episode's.
+    pub fn next_event(&mut self) -> Result<CarEvent, EnvError> {
+        loop {
+            if self.world.is_none() {
+                self.start_episode()?;
+            }
+            match self.find_joiner() {
+                Ok(()) => break,
+                Err(FindError::NoJoiner(n)) => return Err(EnvError::NoJoiner(n)),
+                Err(FindError::World(e)) => {
+                    tracing::warn!(error = %e, "simulation failed between events");
+                    self.counts.sumo_failures += 1;
+                    self.close_world();
+                }
+            }
+        }
+        self.counts.started += 1;
+        let event = self.drive_join()?;
+        match event.outcome {
+            Some(o) => {
+                self.counts.record(&o);
+                self.look_now = o != Outcome::Abandoned;
+            }
+            None => self.counts.interrupted += 1,
+        }
+        if let Some(w) = &self.world {
+            self.counts.other_collisions = w.other_collisions();
+        }
+        let episode_over = self
+            .cfg
+            .episode_decision_steps
+            .is_some_and(|b| self.episode_decisions >= u64::from(b));
+        if episode_over || event.outcome == Some(Outcome::Fault) {
+            self.close_world();
+        }
+        Ok(event)
+    }
+
+    /// Steps the world until it has a joiner, looking at the decision rate.
+    fn find_joiner(&mut self) -> Result<(), FindError> {
+        let interval = self.cfg.decision_interval.max(1);
+        let max_idle = self.cfg.max_idle_steps;
+        let look_now = std::mem::replace(&mut self.look_now, true);
+        let Some(world) = self.world.as_mut() else {
+            return Err(FindError::NoJoiner(0));
+        };
+        let mut idle = 0u32;
+        loop {
+            let look = idle % interval == 0 && (look_now || idle > 0);
+            if look && world.start_join()?.is_some() {
+                return Ok(());
+            }
+            if idle >= max_idle {
+                return Err(FindError::NoJoiner(max_idle));
+            }
+            world.step()?;
+            idle += 1;
+        }
+    }
+
+    fn close_world(&mut self) {
+        if let Some(w) = self.world.take() {
+            let _ = w.close();
+        }
+    }
+
+    /// The controller drives the world's current join until it ends.
+    fn drive_join(&mut self) -> Result<CarEvent, EnvError> {
+        let budget = self.cfg.episode_decision_steps.map(u64::from);
+        let world = self.world.as_mut().ok_or(EnvError::NeedsReset)?;
+        let config = ControllerConfig {
+            road: world.config().road,
+            ..self.cfg.controller
+        };
+        let mut car = Controller::new(config, self.policy.clone());
+        let mut messages = Vec::new();
+        let mut event = CarEvent {
+            outcome: None,
+            decisions: Vec::new(),
+            veto: None,
+            gap_closing_ticks: None,
+        };
+        let mut landed_at: Option<u32> = None;
+        let mut tick = 0u32;
+        let mut requested = false;
+        loop {
+            messages.clear();
+            car_inputs(world, &self.sil, &mut messages);
+            if !requested {
+                messages.extend(join_request(world));
+                requested = true;
+            }
+            for m in &messages {
+                // Rejected messages make the next tick a fallback: the controller's business.
+                let _ = car.receive(*m);
+            }
+            let now = now_ms(world);
+            let command = car.tick(now);
+            // A decision made this tick: the policy's request and what the shield let through.
+            let applied = match command.reason {
+                Reason::Decision(a) => Some(Some(a)),
+                Reason::Substituted { applied, .. } => Some(Some(applied)),
+                Reason::Abandoned(AbandonCause::ShieldVeto(v)) => {
+                    event.veto = Some(v);
+                    Some(None)
+                }
+                _ => None,
+            };
+            if let (Some(applied), Some(last)) = (applied, car.last_decision()) {
+                if last.time_ms == now {
+                    event.decisions.push(CarDecision {
+                        time_ms: now,
+                        observation: last.observation,
+                        requested: last.requested,
+                        applied,
+                    });
+                    self.counts.decision_steps += 1;
+                    self.episode_decisions += 1;
+                }
+            }
+            if let Some(landed) = landed_at {
+                let closed = command.state == JoinState::Platooning;
+                if closed || tick - landed >= Self::GAP_CLOSING_LIMIT_TICKS {
+                    event.gap_closing_ticks = closed.then_some(tick - landed);
+                    world.finish_join(JoinEnd::Joined);
+                    return Ok(event);
+                }
+            }
+            if let Reason::Abandoned(cause) = command.reason {
+                world.finish_join(JoinEnd::Released);
+                event.outcome = Some(match cause {
+                    AbandonCause::ShieldVeto(_) => Outcome::Abandoned,
+                    AbandonCause::DecisionLimit | AbandonCause::LaneChangeTimeout => {
+                        Outcome::Failure(FailureReason::Timeout)
+                    }
+                    AbandonCause::TargetLost | AbandonCause::Cancelled => {
+                        Outcome::Failure(FailureReason::TargetLost)
+                    }
+                    AbandonCause::PersistentFault(_) => Outcome::Fault,
+                });
+                return Ok(event);
+            }
+            if landed_at.is_none() && budget.is_some_and(|b| self.episode_decisions >= b) {
+                // The episode is over with the event still running: interrupted.
+                world.finish_join(JoinEnd::Released);
+                return Ok(event);
+            }
+            apply(world, &command);
+            let report = match world.step() {
+                Ok(r) => r,
+                Err(e) => {
+                    tracing::warn!(error = %e, "simulation failed during an event");
+                    event.outcome = Some(Outcome::Fault);
+                    return Ok(event);
+                }
+            };
+            tick += 1;
+            if landed_at.is_some() {
+                if report.joiner_collided || report.joiner_left {
+                    // The joined car is gone before the gap closed: the event stays a success.
+                    world.finish_join(JoinEnd::Released);
+                    return Ok(event);
+                }
+                continue;
+            }
+            let ended = if report.joiner_collided {
+                Some(Outcome::Collision)
+            } else if report.joiner_left {
+                Some(Outcome::Failure(FailureReason::JoinerLeft))
+            } else if report.joiner_on_platoon_lane {
+                match world.landing() {
+                    Some(Landing::BehindTarget(d)) => {
+                        event.outcome = Some(Outcome::Success { join_distance: d });
+                        landed_at = Some(tick);
+                        None
+                    }
+                    Some(Landing::AheadOfTarget) => {
+                        Some(Outcome::Failure(FailureReason::AheadOfTarget))
+                    }
+                    _ => Some(Outcome::Failure(FailureReason::BehindOtherVehicle)),
+                }
+            } else if report.target_lost {
+                Some(Outcome::Failure(FailureReason::TargetLost))
+            } else {
+                None
+            };
+            if let Some(o) = ended {
+                world.finish_join(JoinEnd::Released);
+                event.outcome = Some(o);
+                return Ok(event);
+            }
+        }
+    }
+}
+
+enum FindError {
+    NoJoiner(u32),
+    World(WorldError),
+}
+
+impl From<WorldError> for FindError {
+    fn from(e: WorldError) -> Self {
+        FindError::World(e)
+    }
+}
