@@ -170,7 +170,7 @@ impl<P: Policy + Clone> CarRun<P> {
         };
         let mut idle = 0u32;
         loop {
-            let look = idle % interval == 0 && (look_now || idle > 0);
+            let look = idle.is_multiple_of(interval) && (look_now || idle > 0);
             if look && world.start_join()?.is_some() {
                 return Ok(());
             }
