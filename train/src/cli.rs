@@ -180,6 +180,17 @@ pub enum PolicyKind {
     Random,
 }
 
+/// What runs the joins of an evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Runtime {
+    /// The RL environment (`train::env`), as in training.
+    Env,
+    /// The car's controller (`controller::Controller`) fed with the car's messages
+    /// (`train::sil`): the join lifecycle is the firmware's.
+    Controller,
+}
+
 /// `train eval` arguments.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -192,6 +203,10 @@ pub struct EvalArgs {
     /// Join events to finish per load pair.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
     pub events: u64,
+    /// What runs the joins: env (the RL environment) or controller (the car's controller
+    /// in the loop, one simulation step per tick; `--coarse-steps` does not apply).
+    #[arg(long, value_enum, default_value_t = Runtime::Env)]
+    pub runtime: Runtime,
     /// Safety shield mode: off, veto (a refused action abandons the attempt, the paper)
     /// or substitute (the safest admissible action replaces it).
     #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]

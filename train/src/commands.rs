@@ -12,16 +12,18 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
+use sim_bridge::sil::SilConfig;
 use train::bench::{self, Breakdown, Comparison};
 use train::env::{
     run_parallel, run_parallel_until, Agent, Budget, EnvConfig, EnvError, EnvJob, EnvRun,
-    EventCounts, Step,
+    EventCounts, Outcome, Step,
 };
 use train::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
 use train::seed::{derive, Stream};
+use train::sil::CarRun;
 
-use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind};
+use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind, Runtime};
 
 /// A command failed.
 #[derive(Debug, thiserror::Error)]
@@ -229,6 +231,8 @@ pub struct EvalReport {
     pub command: &'static str,
     /// The policy evaluated.
     pub policy: EvalPolicy,
+    /// What ran the joins.
+    pub runtime: Runtime,
     /// The model's name and training metadata, for `model:` policies.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model: Option<ModelSummary>,
@@ -314,6 +318,7 @@ pub fn eval(
         let mut eval_report = EvalReport {
             command: "eval",
             policy: args.policy.clone(),
+            runtime: args.runtime,
             model: model_summary.clone(),
             shield: ShieldSettings::of(&shield),
             seed: args.seed,
@@ -356,25 +361,40 @@ pub fn eval(
         // Environment i and its policy take the i-th seeds of their streams: a run with one
         // environment is the first environment of a run with more.
         let jobs = EnvJob::split(&config, usize::from(args.envs), Budget::Events(args.events));
-        let runs = run_parallel_until(
-            jobs,
-            |i| Recorder {
-                policy: JoinerPolicy::for_eval(
-                    &args.policy,
-                    model.as_ref(),
-                    derive(seed, Stream::Policy, i as u64),
-                ),
-                load,
-                records: Vec::new(),
-            },
-            |_, step| {
-                if step.outcome.is_some() {
-                    bar.inc(1);
+        let (pair_records, counts) = match args.runtime {
+            Runtime::Env => {
+                let runs = run_parallel_until(
+                    jobs,
+                    |i| Recorder {
+                        policy: JoinerPolicy::for_eval(
+                            &args.policy,
+                            model.as_ref(),
+                            derive(seed, Stream::Policy, i as u64),
+                        ),
+                        load,
+                        records: Vec::new(),
+                    },
+                    |_, step| {
+                        if step.outcome.is_some() {
+                            bar.inc(1);
+                        }
+                    },
+                    cancel,
+                )
+                .map_err(|e| unfinished(e.into(), index))?;
+                let mut counts = EventCounts::default();
+                let mut pair_records = Vec::new();
+                for run in runs {
+                    counts.add(&run.counts);
+                    pair_records.extend(run.agent.records);
                 }
-            },
-            cancel,
-        )
-        .map_err(|e| unfinished(e.into(), index))?;
+                (pair_records, counts)
+            }
+            Runtime::Controller => {
+                run_car_pair(jobs, &args.policy, model.as_ref(), seed, load, &bar, cancel)
+                    .map_err(|e| unfinished(e, index))?
+            }
+        };
         if cancel.load(Ordering::Relaxed) {
             // This pair was cut short: only the finished ones count.
             bar.finish_and_clear();
@@ -385,11 +405,7 @@ pub fn eval(
             });
         }
         let first = records.len();
-        let mut counts = EventCounts::default();
-        for run in runs {
-            counts.add(&run.counts);
-            records.extend(run.agent.records);
-        }
+        records.extend(pair_records);
         check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)
             .map_err(|e| unfinished(e, index))?;
         decision_steps += counts.decision_steps;
@@ -402,6 +418,108 @@ pub fn eval(
         Some(report) => Ok(report),
         None => save(&records, &health, decision_steps),
     }
+}
+
+/// A joiner policy as the car's controller runs it (`controller::Policy`, decided on
+/// `&self`): the random one keeps its generator behind a `RefCell`.
+enum CarPolicy {
+    Scripted(controller::baseline::Baseline),
+    Random(Box<std::cell::RefCell<ChaCha8Rng>>),
+    Model(Box<controller::Mlp>),
+}
+
+impl CarPolicy {
+    fn for_eval(policy: &EvalPolicy, model: Option<&controller::Mlp>, seed: u64) -> Self {
+        match (policy, model) {
+            (EvalPolicy::Model(_), Some(mlp)) => CarPolicy::Model(Box::new(mlp.clone())),
+            (EvalPolicy::Random, _) => CarPolicy::Random(Box::new(std::cell::RefCell::new(
+                ChaCha8Rng::seed_from_u64(seed),
+            ))),
+            _ => CarPolicy::Scripted(controller::baseline::Baseline::default()),
+        }
+    }
+}
+
+impl Policy for CarPolicy {
+    fn decide(&self, observation: &Observation) -> controller::Decision {
+        match self {
+            CarPolicy::Scripted(b) => b.decide(observation),
+            CarPolicy::Model(m) => m.decide(observation),
+            CarPolicy::Random(rng) => {
+                let index = rng
+                    .borrow_mut()
+                    .gen_range(0..controller::action::ACTION_COUNT);
+                controller::Decision {
+                    action: Action::from_index(index).unwrap_or(Action::Hold),
+                    outputs: [0.0; controller::action::ACTION_COUNT],
+                }
+            }
+        }
+    }
+}
+
+/// One load pair through the car's controller: environment `i` of `jobs` runs its
+/// scenarios (its seed) in its own thread until its budget of finished events.
+fn run_car_pair(
+    jobs: Vec<EnvJob>,
+    policy: &EvalPolicy,
+    model: Option<&controller::Mlp>,
+    seed: u64,
+    load: LoadPair,
+    bar: &ProgressBar,
+    cancel: &AtomicBool,
+) -> Result<(Vec<EventRecord>, EventCounts), RunError> {
+    let results = std::thread::scope(|scope| {
+        let handles: Vec<_> = jobs
+            .into_iter()
+            .enumerate()
+            .map(|(i, job)| {
+                scope.spawn(
+                    move || -> Result<(Vec<EventRecord>, EventCounts), RunError> {
+                        let policy = CarPolicy::for_eval(
+                            policy,
+                            model,
+                            derive(seed, Stream::Policy, i as u64),
+                        );
+                        let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
+                        let wanted = match job.budget {
+                            Budget::Events(n) => n,
+                            Budget::DecisionSteps(_) => u64::MAX,
+                        };
+                        let mut records = Vec::new();
+                        while (records.len() as u64) < wanted && !cancel.load(Ordering::Relaxed) {
+                            let event = run.next_event()?;
+                            if let Some(outcome) = event.outcome {
+                                let steps =
+                                    u32::try_from(event.decisions.len()).unwrap_or(u32::MAX);
+                                let mut record = EventRecord::of(load, &outcome, steps);
+                                if outcome == Outcome::Abandoned {
+                                    record.veto = event.veto.as_ref().map(report::veto_text);
+                                }
+                                records.push(record);
+                                bar.inc(1);
+                            }
+                        }
+                        run.close();
+                        Ok((records, *run.counters()))
+                    },
+                )
+            })
+            .collect();
+        handles
+            .into_iter()
+            .enumerate()
+            .map(|(i, h)| h.join().unwrap_or(Err(RunError::Env(EnvError::Worker(i)))))
+            .collect::<Vec<_>>()
+    });
+    let mut records = Vec::new();
+    let mut counts = EventCounts::default();
+    for result in results {
+        let (r, c) = result?;
+        records.extend(r);
+        counts.add(&c);
+    }
+    Ok((records, counts))
 }
 
 /// Our event records of one load pair must agree with the environment's own counters:

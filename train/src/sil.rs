@@ -59,7 +59,7 @@ pub struct CarEvent {
 }
 
 /// Events of one environment's worth of scenarios, driven by the car's controller.
-pub struct CarRun<P: Policy + Clone> {
+pub struct CarRun<P: Policy> {
     cfg: EnvConfig,
     sil: SilConfig,
     policy: P,
@@ -70,9 +70,17 @@ pub struct CarRun<P: Policy + Clone> {
     /// time, as the environment does).
     look_now: bool,
     counts: EventCounts,
+    /// Counters of the worlds already closed.
+    closed: ClosedWorlds,
 }
 
-impl<P: Policy + Clone> CarRun<P> {
+#[derive(Debug, Default)]
+struct ClosedWorlds {
+    other_collisions: u64,
+    refused_commands: u64,
+}
+
+impl<P: Policy> CarRun<P> {
     /// The longest gap closing the run waits for before SUMO's CACC takes over: 30 s.
     pub const GAP_CLOSING_LIMIT_TICKS: u32 = 300;
 
@@ -88,6 +96,7 @@ impl<P: Policy + Clone> CarRun<P> {
             episode_decisions: 0,
             look_now: true,
             counts: EventCounts::default(),
+            closed: ClosedWorlds::default(),
         }
     }
 
@@ -147,9 +156,7 @@ impl<P: Policy + Clone> CarRun<P> {
             }
             None => self.counts.interrupted += 1,
         }
-        if let Some(w) = &self.world {
-            self.counts.other_collisions = w.other_collisions();
-        }
+        self.sync_world_counts();
         let episode_over = self
             .cfg
             .episode_decision_steps
@@ -182,10 +189,35 @@ impl<P: Policy + Clone> CarRun<P> {
         }
     }
 
-    fn close_world(&mut self) {
-        if let Some(w) = self.world.take() {
-            let _ = w.close();
+    /// Brings the live world's counters into [`CarRun::counters`].
+    fn sync_world_counts(&mut self) {
+        let world = self.world.as_ref();
+        self.counts.other_collisions =
+            self.closed.other_collisions + world.map_or(0, World::other_collisions);
+        self.counts.refused_commands =
+            self.closed.refused_commands + world.map_or(0, World::refused_commands);
+        if let Some(w) = world {
+            self.counts.joiner_overspeed_max_mps = self
+                .counts
+                .joiner_overspeed_max_mps
+                .max(w.joiner_overspeed_max());
         }
+    }
+
+    /// Ends the episode's SUMO; its counters stay in [`CarRun::counters`].
+    fn close_world(&mut self) {
+        self.sync_world_counts();
+        if let Some(world) = self.world.take() {
+            self.closed.other_collisions += world.other_collisions();
+            self.closed.refused_commands += world.refused_commands();
+            self.counts.sumo_error_lines += world.sumo_error_lines().unwrap_or(0);
+            drop(world);
+        }
+    }
+
+    /// Ends the run: the last SUMO is closed and its counters kept.
+    pub fn close(&mut self) {
+        self.close_world();
     }
 
     /// The controller drives the world's current join until it ends.
@@ -196,7 +228,7 @@ impl<P: Policy + Clone> CarRun<P> {
             road: world.config().road,
             ..self.cfg.controller
         };
-        let mut car = Controller::new(config, self.policy.clone());
+        let mut car = Controller::new(config, &self.policy);
         let mut messages = Vec::new();
         let mut event = CarEvent {
             outcome: None,
@@ -251,6 +283,9 @@ impl<P: Policy + Clone> CarRun<P> {
                 }
             }
             if let Reason::Abandoned(cause) = command.reason {
+                if let AbandonCause::PersistentFault(fault) = cause {
+                    tracing::warn!(%fault, time_ms = now, "the car gave the join up on bad data");
+                }
                 world.finish_join(JoinEnd::Released);
                 event.outcome = Some(match cause {
                     AbandonCause::ShieldVeto(_) => Outcome::Abandoned,

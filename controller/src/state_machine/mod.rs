@@ -610,21 +610,31 @@ impl<P: Policy> Controller<P> {
             self.config.road.platoon_lane,
         );
         let target = roles.target.ok_or(None)?;
+        let radius = self.config.road.comm_radius;
         for (role, beacon) in [
             (Role::Target, Some(target)),
             (Role::TargetLeader, roles.target_leader),
             (Role::FollowingLeader, roles.following_leader),
         ] {
-            if let Some(b) = beacon {
-                let fresh = self
-                    .v2v
-                    .iter()
-                    .find(|e| e.vehicle_id == b.id)
-                    .is_some_and(|e| self.v2v_fresh(now, e));
-                if !fresh {
-                    return Err(Some(Fault::V2vStale(role)));
+            let Some(b) = beacon else {
+                continue;
+            };
+            let entry = self.v2v.iter().find(|e| e.vehicle_id == b.id);
+            match entry {
+                Some(e) if self.v2v_fresh(now, e) => perception.set(role, Some(b.state)),
+                // `lt` is not observed (CACC needs it only after the join).
+                _ if role == Role::TargetLeader => {}
+                Some(e) => {
+                    // A silent sender that would by now be out of radio range is out of
+                    // the observation's range too: missing, as in training. Within
+                    // range, its silence is a fault.
+                    let age = now.saturating_sub(e.time_ms) as f32 / 1000.0;
+                    let reckoned = e.state.position + e.state.speed * age;
+                    if libm::fabsf(reckoned - ego.position) <= radius {
+                        return Err(Some(Fault::V2vStale(role)));
+                    }
                 }
-                perception.set(role, Some(b.state));
+                None => {}
             }
         }
         Ok(DecisionInput {

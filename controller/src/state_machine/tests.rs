@@ -5,7 +5,7 @@ use crate::baseline::Baseline;
 use crate::messages::PlatoonInfo;
 use crate::policy::Decision;
 use crate::shield::{Rule, ShieldMode};
-use crate::Observation;
+use crate::{Feature, Observation};
 
 /// A policy that always asks for the same action.
 #[derive(Debug, Clone, Copy)]
@@ -922,4 +922,76 @@ fn beacons_replace_equal_or_older_stamps_and_the_full_table_frees_only_forgotten
         Err(MessageError::V2vTableFull)
     );
     assert_eq!(c.receive(beacon(2001, 999)), Ok(()));
+}
+
+/// Feeds ego, sensors and the beacons of the listed vehicle ids only.
+fn feed_beacons<P: Policy>(c: &mut Controller<P>, scene: &Scene, t: Millis, ids: &[u32]) {
+    feed_own_sensors(c, scene, t);
+    for (vehicle_id, state, platoon) in scene.beacons {
+        if ids.contains(&vehicle_id) {
+            c.receive(Message::V2v {
+                time_ms: t,
+                vehicle_id,
+                state,
+                platoon,
+            })
+            .unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_silent_target_leader_does_not_hold_up_a_decision() {
+    // lt (id 10) last heard at t = 0, stale at 600 ms; it is not part of the observation.
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    let scene = Scene::new();
+    scene.feed(&mut c, 0);
+    feed_beacons(&mut c, &scene, 600, &[11, 12, 20]);
+    request_join(&mut c, 600);
+    let cmd = c.tick(600);
+    assert!(
+        matches!(cmd.reason, Reason::Decision(_)),
+        "{:?}",
+        cmd.reason
+    );
+}
+
+#[test]
+fn a_silent_following_leader_is_missing_once_it_would_be_out_of_radio_range() {
+    // lf (id 20, 960 m, 30 m/s) last heard at t = 0; at 600 ms it would be at 978 m.
+    let mut scene = Scene::new();
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    scene.feed(&mut c, 0);
+    feed_beacons(&mut c, &scene, 600, &[10, 11, 12]);
+    request_join(&mut c, 600);
+    assert_eq!(
+        c.tick(600).reason,
+        Reason::Fallback(Fault::V2vStale(Role::FollowingLeader)),
+        "within 200 m of the joiner its silence is a fault"
+    );
+    // The same silence with the joiner and the target platoon 250 m farther on: lf would
+    // be 272 m behind the joiner, beyond the 200 m radius, so it counts as missing.
+    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    scene.feed(&mut c, 0);
+    scene.ego.position += 250.0;
+    for s in scene.sensors.iter_mut().flatten() {
+        s.position += 250.0;
+    }
+    for b in scene.beacons.iter_mut().take(3) {
+        b.1.position += 250.0;
+    }
+    feed_beacons(&mut c, &scene, 600, &[10, 11, 12]);
+    request_join(&mut c, 600);
+    let cmd = c.tick(600);
+    assert!(
+        matches!(cmd.reason, Reason::Decision(_)),
+        "{:?}",
+        cmd.reason
+    );
+    let observed = c.last_decision().unwrap().observation;
+    assert_eq!(observed.0[Feature::DistanceInterval.index()], 200.0);
+    assert_eq!(
+        observed.0[Feature::SpeedLf.index()],
+        c.config().road.platoon_speed_limit
+    );
 }

@@ -102,13 +102,16 @@ impl EventRecord {
         let outcome = step.outcome.as_ref()?;
         let mut record = EventRecord::of(load, outcome, step.info.event_decision_step);
         if *outcome == Outcome::Abandoned {
-            record.veto = step.info.shield_verdict.map(|v| {
-                let who = v.vehicle.map_or("joiner", controller::Role::short_name);
-                format!("{} to {who}", v.rule.name())
-            });
+            record.veto = step.info.shield_verdict.as_ref().map(veto_text);
         }
         Some(record)
     }
+}
+
+/// A veto as the tables name it: the rule and the vehicle it failed against.
+pub fn veto_text(v: &controller::shield::Verdict) -> String {
+    let who = v.vehicle.map_or("joiner", controller::Role::short_name);
+    format!("{} to {who}", v.rule.name())
 }
 
 /// Whether the simulated world behaved during the events of a load pair (from the
