@@ -474,36 +474,17 @@ fn run_car_pair(
             .into_iter()
             .enumerate()
             .map(|(i, job)| {
-                scope.spawn(
-                    move || -> Result<(Vec<EventRecord>, EventCounts), RunError> {
-                        let policy = CarPolicy::for_eval(
-                            policy,
-                            model,
-                            derive(seed, Stream::Policy, i as u64),
-                        );
-                        let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
-                        let wanted = match job.budget {
-                            Budget::Events(n) => n,
-                            Budget::DecisionSteps(_) => u64::MAX,
-                        };
-                        let mut records = Vec::new();
-                        while (records.len() as u64) < wanted && !cancel.load(Ordering::Relaxed) {
-                            let event = run.next_event()?;
-                            if let Some(outcome) = event.outcome {
-                                let steps =
-                                    u32::try_from(event.decisions.len()).unwrap_or(u32::MAX);
-                                let mut record = EventRecord::of(load, &outcome, steps);
-                                if outcome == Outcome::Abandoned {
-                                    record.veto = event.veto.as_ref().map(report::veto_text);
-                                }
-                                records.push(record);
-                                bar.inc(1);
-                            }
-                        }
-                        run.close();
-                        Ok((records, *run.counters()))
-                    },
-                )
+                scope.spawn(move || {
+                    run_car_env(
+                        job,
+                        policy,
+                        model,
+                        derive(seed, Stream::Policy, i as u64),
+                        load,
+                        bar,
+                        cancel,
+                    )
+                })
             })
             .collect();
         handles
@@ -520,6 +501,53 @@ fn run_car_pair(
         counts.add(&c);
     }
     Ok((records, counts))
+}
+
+/// One environment of [`run_car_pair`]: events until its budget of finished ones, each
+/// recorded (an interrupted one too, as the environment's runs record it).
+fn run_car_env(
+    job: EnvJob,
+    policy: &EvalPolicy,
+    model: Option<&controller::Mlp>,
+    policy_seed: u64,
+    load: LoadPair,
+    bar: &ProgressBar,
+    cancel: &AtomicBool,
+) -> Result<(Vec<EventRecord>, EventCounts), RunError> {
+    let policy = CarPolicy::for_eval(policy, model, policy_seed);
+    let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
+    let wanted = match job.budget {
+        Budget::Events(n) => n,
+        Budget::DecisionSteps(_) => u64::MAX,
+    };
+    let mut records = Vec::new();
+    let mut finished = 0u64;
+    while finished < wanted && !cancel.load(Ordering::Relaxed) {
+        let event = run.next_event()?;
+        let steps = u32::try_from(event.decisions.len()).unwrap_or(u32::MAX);
+        match event.outcome {
+            Some(outcome) => {
+                let mut record = EventRecord::of(load, &outcome, steps);
+                if outcome == Outcome::Abandoned {
+                    record.veto = event.veto.as_ref().map(report::veto_text);
+                }
+                records.push(record);
+                finished += 1;
+                bar.inc(1);
+            }
+            // Cut off by the episode's end: counted, never an outcome.
+            None => records.push(EventRecord {
+                load,
+                outcome: OutcomeKind::Interrupted,
+                decision_steps: steps,
+                join_distance_m: None,
+                failure_reason: None,
+                veto: None,
+            }),
+        }
+    }
+    run.close();
+    Ok((records, *run.counters()))
 }
 
 /// Our event records of one load pair must agree with the environment's own counters:
