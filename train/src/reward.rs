@@ -250,6 +250,30 @@ mod tests {
     };
 
     #[test]
+    fn jerk_sources_are_named_as_on_the_command_line() {
+        let names: Vec<_> = JerkSource::ALL.iter().map(|s| s.name()).collect();
+        assert_eq!(names, ["commanded", "realised"]);
+    }
+
+    #[test]
+    fn a_success_at_exactly_the_ttc_threshold_is_not_risky() {
+        // Target 8 m ahead (gap 4 m) at 28 m/s, joiner 30 m/s: TTC exactly 2 s, no lf.
+        let kind = RewardCase::Success {
+            joiner: VehicleState::car(1000.0, 30.0, 1),
+            target: VehicleState::car(1008.0, 28.0, 1),
+            following_leader: None,
+        };
+        assert_eq!(reward(&kind, &ALL_ON).risk, 0.0);
+        // A hair closer, it is.
+        let closer = RewardCase::Success {
+            joiner: VehicleState::car(1000.0, 30.0, 1),
+            target: VehicleState::car(1007.99, 28.0, 1),
+            following_leader: None,
+        };
+        assert_eq!(reward(&closer, &ALL_ON).risk, -100.0);
+    }
+
+    #[test]
     fn join_distance_term_by_hand() {
         assert_eq!(join_distance_term(6.0), -8.0); // -2 (10 - 6)
         assert_eq!(join_distance_term(10.0), 0.0);

@@ -159,3 +159,81 @@ impl EventCounts {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_failure_reason_is_counted_in_its_own_place() {
+        let mut c = EventCounts::default();
+        for (i, reason) in FailureReason::ALL.into_iter().enumerate() {
+            for _ in 0..=i {
+                c.record(&Outcome::Failure(reason));
+            }
+        }
+        assert_eq!(c.failure_by_reason, [1, 2, 3, 4, 5]);
+        assert_eq!(c.failure, 15);
+        c.record(&Outcome::Success {
+            join_distance: 12.5,
+        });
+        c.record(&Outcome::Collision);
+        c.record(&Outcome::Abandoned);
+        c.record(&Outcome::Abandoned);
+        c.record(&Outcome::Fault);
+        assert_eq!((c.success, c.collision, c.abandoned, c.fault), (1, 1, 2, 1));
+        assert_eq!(c.join_distance_sum, 12.5);
+        assert_eq!(c.finished(), 20);
+    }
+
+    #[test]
+    fn counts_add_field_by_field_and_the_overspeed_is_the_larger() {
+        let a = EventCounts {
+            started: 1,
+            success: 2,
+            failure: 3,
+            failure_by_reason: [1, 0, 2, 0, 0],
+            collision: 4,
+            abandoned: 5,
+            fault: 6,
+            interrupted: 7,
+            other_collisions: 8,
+            sumo_failures: 9,
+            decision_steps: 10,
+            shield_refusals: 11,
+            refused_commands: 12,
+            sumo_error_lines: 13,
+            joiner_overspeed_max_mps: 0.5,
+            episodes: 14,
+            join_distance_sum: 15.0,
+        };
+        let mut sum = a;
+        sum.add(&a);
+        let doubled = EventCounts {
+            failure_by_reason: [2, 0, 4, 0, 0],
+            joiner_overspeed_max_mps: 0.5,
+            join_distance_sum: 30.0,
+            ..EventCounts {
+                started: 2,
+                success: 4,
+                failure: 6,
+                collision: 8,
+                abandoned: 10,
+                fault: 12,
+                interrupted: 14,
+                other_collisions: 16,
+                sumo_failures: 18,
+                decision_steps: 20,
+                shield_refusals: 22,
+                refused_commands: 24,
+                sumo_error_lines: 26,
+                episodes: 28,
+                ..EventCounts::default()
+            }
+        };
+        assert_eq!(sum, doubled);
+        let mut faster = EventCounts::default();
+        faster.add(&a);
+        assert_eq!(faster, a, "adding to zero gives the other");
+    }
+}
