@@ -30,6 +30,9 @@ pub struct Evaluation {
 #[derive(Deserialize)]
 struct SummaryFile {
     policy: String,
+    /// Absent in summaries written before the runtime could be chosen (the environment).
+    #[serde(default)]
+    runtime: Option<String>,
     #[serde(default)]
     model: Option<ModelName>,
     shield: ShieldName,
@@ -65,8 +68,12 @@ impl Evaluation {
                 path: path.clone(),
                 message: format!("not a `train eval` summary: {e}"),
             })?;
+        let name = file.model.map_or(file.policy, |m| m.name);
         Ok(Evaluation {
-            label: file.model.map_or(file.policy, |m| m.name),
+            label: match file.runtime.as_deref() {
+                Some("controller") => format!("{name} via controller"),
+                _ => name,
+            },
             shield: file.shield.mode,
             loads: file.loads.into_iter().map(|l| (l.load, l.counts)).collect(),
         })
@@ -358,6 +365,15 @@ mod tests {
         let e = Evaluation::read(dir.path()).unwrap();
         assert_eq!(e.label, "ppo-ttc");
         assert_eq!(e.shield, "veto");
+        // The same run through the car's controller says so in its label.
+        let mut through_car = summary.clone();
+        through_car["runtime"] = "controller".into();
+        std::fs::write(dir.path().join("summary.json"), through_car.to_string()).unwrap();
+        assert_eq!(
+            Evaluation::read(dir.path()).unwrap().label,
+            "ppo-ttc via controller"
+        );
+        std::fs::write(dir.path().join("summary.json"), summary.to_string()).unwrap();
         assert_eq!(
             e.loads,
             vec![(
