@@ -156,7 +156,10 @@ fn subscriptions_deliver_what_polling_gives() {
     b.subscribe(
         cmd::SUBSCRIBE_VEHICLE_VARIABLE,
         "v1",
-        &[(vehicle::LEADER, Some(Arg::Double(150.0)))],
+        &[
+            (vehicle::LEADER, Some(Arg::Double(150.0))),
+            (vehicle::LANE_ID, None),
+        ],
     );
     b.subscribe_simulation(&[
         simulation::TIME,
@@ -184,6 +187,9 @@ fn subscriptions_deliver_what_polling_gives() {
             .and_then(Value::as_leader)
             .map(|(id, gap)| (id.to_string(), gap));
         assert_eq!(leader, c.vehicle_leader("v1", 150.0).unwrap());
+        // A string variable comes back as the lane SUMO names (v1 drives on lane 0).
+        assert_eq!(v1.str(vehicle::LANE_ID), Some("e_0"));
+        assert_eq!(v1.str(vehicle::LEADER), None, "a leader is no string");
         let sim = step.simulation().unwrap();
         assert_eq!(
             sim.f64(simulation::TIME),
