@@ -159,6 +159,7 @@ fn subscriptions_deliver_what_polling_gives() {
         &[
             (vehicle::LEADER, Some(Arg::Double(150.0))),
             (vehicle::LANE_ID, None),
+            (vehicle::POSITION, None),
         ],
     );
     b.subscribe_simulation(&[
@@ -190,6 +191,11 @@ fn subscriptions_deliver_what_polling_gives() {
         // A string variable comes back as the lane SUMO names (v1 drives on lane 0).
         assert_eq!(v1.str(vehicle::LANE_ID), Some("e_0"));
         assert_eq!(v1.str(vehicle::LEADER), None, "a leader is no string");
+        assert_eq!(
+            v1.position(vehicle::POSITION),
+            Some(c.vehicle_position("v1").unwrap())
+        );
+        assert_eq!(v1.position(vehicle::LANE_ID), None);
         let sim = step.simulation().unwrap();
         assert_eq!(
             sim.f64(simulation::TIME),
