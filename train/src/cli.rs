@@ -207,6 +207,11 @@ pub struct EvalArgs {
     /// in the loop, one simulation step per tick; `--coarse-steps` does not apply).
     #[arg(long, value_enum, default_value_t = Runtime::Env)]
     pub runtime: Runtime,
+    /// With `--runtime controller`: how long after a landing behind the target the car's
+    /// own CACC closes the gap before SUMO's takes over (sooner once the controller
+    /// reports Platooning); 0 hands over at the landing, as the environment does, s.
+    #[arg(long, default_value_t = 30.0, value_parser = parse_seconds, value_name = "S")]
+    pub gap_closing_s: f32,
     /// Safety shield mode: off, veto (a refused action abandons the attempt, the paper)
     /// or substitute (the safest admissible action replaces it).
     #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]

@@ -233,6 +233,9 @@ pub struct EvalReport {
     pub policy: EvalPolicy,
     /// What ran the joins.
     pub runtime: Runtime,
+    /// With the controller runtime: the longest gap closing by the car's CACC, s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gap_closing_s: Option<f32>,
     /// The model's name and training metadata, for `model:` policies.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model: Option<ModelSummary>,
@@ -319,6 +322,7 @@ pub fn eval(
             command: "eval",
             policy: args.policy.clone(),
             runtime: args.runtime,
+            gap_closing_s: (args.runtime == Runtime::Controller).then_some(args.gap_closing_s),
             model: model_summary.clone(),
             shield: ShieldSettings::of(&shield),
             seed: args.seed,
@@ -391,7 +395,14 @@ pub fn eval(
                 (pair_records, counts)
             }
             Runtime::Controller => {
-                run_car_pair(jobs, &args.policy, model.as_ref(), seed, load, &bar, cancel)
+                let tick_s = ControllerConfig::DEFAULT.tick_ms as f32 / 1000.0;
+                let gap_closing_ticks = (args.gap_closing_s / tick_s).round() as u32;
+                let car = CarSettings {
+                    policy: &args.policy,
+                    model: model.as_ref(),
+                    gap_closing_ticks,
+                };
+                run_car_pair(jobs, &car, seed, load, &bar, cancel)
                     .map_err(|e| unfinished(e, index))?
             }
         };
@@ -458,12 +469,18 @@ impl Policy for CarPolicy {
     }
 }
 
+/// What every environment of a run through the car's controller shares.
+struct CarSettings<'a> {
+    policy: &'a EvalPolicy,
+    model: Option<&'a controller::Mlp>,
+    gap_closing_ticks: u32,
+}
+
 /// One load pair through the car's controller: environment `i` of `jobs` runs its
 /// scenarios (its seed) in its own thread until its budget of finished events.
 fn run_car_pair(
     jobs: Vec<EnvJob>,
-    policy: &EvalPolicy,
-    model: Option<&controller::Mlp>,
+    car: &CarSettings<'_>,
     seed: u64,
     load: LoadPair,
     bar: &ProgressBar,
@@ -477,8 +494,7 @@ fn run_car_pair(
                 scope.spawn(move || {
                     run_car_env(
                         job,
-                        policy,
-                        model,
+                        car,
                         derive(seed, Stream::Policy, i as u64),
                         load,
                         bar,
@@ -507,15 +523,15 @@ fn run_car_pair(
 /// recorded (an interrupted one too, as the environment's runs record it).
 fn run_car_env(
     job: EnvJob,
-    policy: &EvalPolicy,
-    model: Option<&controller::Mlp>,
+    car: &CarSettings<'_>,
     policy_seed: u64,
     load: LoadPair,
     bar: &ProgressBar,
     cancel: &AtomicBool,
 ) -> Result<(Vec<EventRecord>, EventCounts), RunError> {
-    let policy = CarPolicy::for_eval(policy, model, policy_seed);
+    let policy = CarPolicy::for_eval(car.policy, car.model, policy_seed);
     let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
+    run.set_gap_closing_limit(car.gap_closing_ticks);
     let wanted = match job.budget {
         Budget::Events(n) => n,
         Budget::DecisionSteps(_) => u64::MAX,

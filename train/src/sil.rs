@@ -9,8 +9,9 @@
 //! - the join lifecycle is the controller's alone: its decisions every
 //!   `decision_every` ticks, the shield, the decision limit, holding, fallbacks, the lane
 //!   change and, after a landing behind the target, gap closing with its CACC until it
-//!   reports Platooning (at most [`CarRun::GAP_CLOSING_LIMIT_TICKS`]), when SUMO's CACC
-//!   takes the new member over;
+//!   reports Platooning (at most [`CarRun::set_gap_closing_limit`], 30 s by default),
+//!   when SUMO's CACC takes the new member over (a limit of 0 hands it over at the
+//!   landing, as the environment does);
 //! - the outcome is the world's: a collision, the joiner or target leaving, and the
 //!   landing (behind the target: success; ahead of it or behind another vehicle: failure),
 //!   judged on the step the joiner reaches the platoon lane, as the environment does. An
@@ -72,6 +73,7 @@ pub struct CarRun<P: Policy> {
     counts: EventCounts,
     /// Counters of the worlds already closed.
     closed: ClosedWorlds,
+    gap_closing_limit_ticks: u32,
 }
 
 #[derive(Debug, Default)]
@@ -81,7 +83,7 @@ struct ClosedWorlds {
 }
 
 impl<P: Policy> CarRun<P> {
-    /// The longest gap closing the run waits for before SUMO's CACC takes over: 30 s.
+    /// The default of [`CarRun::set_gap_closing_limit`]: 30 s of 100 ms ticks.
     pub const GAP_CLOSING_LIMIT_TICKS: u32 = 300;
 
     /// A run of `cfg`'s scenarios (its seed, loads and episodes) with the controller of
@@ -97,7 +99,15 @@ impl<P: Policy> CarRun<P> {
             look_now: true,
             counts: EventCounts::default(),
             closed: ClosedWorlds::default(),
+            gap_closing_limit_ticks: Self::GAP_CLOSING_LIMIT_TICKS,
         }
+    }
+
+    /// How many ticks after a landing behind the target the car's CACC closes the gap
+    /// before SUMO's takes the new member over (sooner when the controller reports
+    /// Platooning); 0 hands it over at the landing.
+    pub fn set_gap_closing_limit(&mut self, ticks: u32) {
+        self.gap_closing_limit_ticks = ticks;
     }
 
     /// The counts so far, as the environment keeps them.
@@ -276,7 +286,7 @@ impl<P: Policy> CarRun<P> {
             }
             if let Some(landed) = landed_at {
                 let closed = command.state == JoinState::Platooning;
-                if closed || tick - landed >= Self::GAP_CLOSING_LIMIT_TICKS {
+                if closed || tick - landed >= self.gap_closing_limit_ticks {
                     event.gap_closing_ticks = closed.then_some(tick - landed);
                     world.finish_join(JoinEnd::Joined);
                     return Ok(event);

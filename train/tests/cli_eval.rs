@@ -104,6 +104,42 @@ fn scripted_eval_writes_consistent_outputs() {
         .starts_with(b"\x89PNG"));
 }
 
+/// The same command through the car's controller: the events asked for, each judged once,
+/// and the report says which runtime ran them.
+#[test]
+fn an_eval_through_the_cars_controller_reports_its_runtime() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("car");
+    let (json, _) = run(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "1500,1500",
+        "--events",
+        "3",
+        "--runtime",
+        "controller",
+        "--gap-closing-s",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(json["runtime"], "controller");
+    assert_eq!(json["gap_closing_s"], 5.0);
+    let counts = &json["loads"][0]["counts"];
+    let finished: u64 = ["success", "failure", "collision", "abandoned", "fault"]
+        .iter()
+        .map(|k| counts[*k].as_u64().unwrap())
+        .sum();
+    assert_eq!(finished, 3, "{counts}");
+    assert!(json["decision_steps"].as_u64().unwrap() >= 3);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["runtime"], "controller");
+}
+
 #[test]
 fn bench_env_reports_rates_and_bare_sumo() {
     let (json, stdout) = run(&[
