@@ -135,8 +135,7 @@ fn an_eval_through_the_cars_controller_reports_its_runtime() {
     assert_eq!(finished, 3, "{counts}");
     assert!(json["decision_steps"].as_u64().unwrap() >= 3);
     let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["runtime"], "controller");
 }
 

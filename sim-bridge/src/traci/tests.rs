@@ -269,6 +269,8 @@ fn decodes_step_subscription_results() {
     let v0 = r.step().vehicle("v0").unwrap();
     assert_eq!(v0.f64(ids::vehicle::SPEED), Some(12.5));
     assert_eq!(v0.i32(ids::vehicle::LANE_INDEX), Some(1));
+    assert_eq!((v0.len(), v0.is_empty()), (2, false));
+    assert!(VarValues::default().is_empty());
     let sim = r.step().simulation().unwrap();
     assert_eq!(
         sim.string_list(ids::simulation::DEPARTED_IDS),
@@ -344,4 +346,47 @@ fn refused_subscription_skips_the_partial_response_sumo_appends() {
         other => panic!("{other:?}"),
     }
     assert_eq!(r.get(1), Some(&Answer::Done));
+}
+
+/// A response's length must cover at least its length byte and id, and no more than
+/// the bytes there are: anything else is a bad length at the response, not a misread
+/// later on.
+#[test]
+fn a_response_length_outside_its_bounds_is_a_bad_length() {
+    let mut b = Batch::new();
+    b.get_vehicle_leader("c0", 100.0);
+    let reply = |len: u8| {
+        let mut v = hex("07 a4 00 00 00 00 00 1e b4 68 00 00 00 02 63 30 0f 00 00 00 02 0c 00 00 00 02 76 31 0b 40 49 c0 d5 98 ce 38 00");
+        v[7] = len;
+        v
+    };
+    for len in [1, 31] {
+        let err = Replies::new().decode(&b, &reply(len)).unwrap_err();
+        assert_eq!(
+            (err.what, err.problem, err.offset),
+            ("response length", Problem::BadLength(i64::from(len)), 7),
+            "length {len}"
+        );
+    }
+    // Two bytes (length and id) pass the bound; what follows cannot fit in them.
+    let err = Replies::new().decode(&b, &reply(2)).unwrap_err();
+    assert_ne!(err.what, "response length", "{err:?}");
+    assert!(Replies::new().decode(&b, &reply(30)).is_ok());
+}
+
+/// A step reply announcing more subscription responses than its bytes can hold (each
+/// takes at least 7) is refused at the count, before anything is read or allocated.
+#[test]
+fn a_step_reply_with_too_many_responses_is_refused_at_the_count() {
+    let mut b = Batch::new();
+    b.simulation_step(0.0);
+    let mut v = step_reply();
+    let after_count = v.len() - 11;
+    // More than fit at 7 bytes each, few enough to fit at 5 or 4.
+    let n = after_count / 7 + 1;
+    assert!(n * 5 <= after_count);
+    v[7..11].copy_from_slice(&(n as i32).to_be_bytes());
+    let err = Replies::new().decode(&b, &v).unwrap_err();
+    assert_eq!(err.what, "number of subscription responses", "{err:?}");
+    assert_eq!(err.offset, 7);
 }
