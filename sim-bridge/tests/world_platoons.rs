@@ -450,6 +450,51 @@ fn a_target_that_leaves_the_road_is_reported_lost() {
     assert!(w.fleet().slot(&id).is_none(), "{id} is still in the fleet");
 }
 
+/// Several steps go in one round trip only when nothing the join depends on can happen
+/// in between: with no join, or a joiner that cannot reach the end of the road within
+/// the window (its speed plus 15 m/s, plus 20 m); then single steps, and single steps
+/// while a lane change is pending.
+#[test]
+fn coarse_windows_only_where_they_lose_nothing() {
+    let _g = one_sumo();
+    let mut w = world(500, 500, 3);
+    w.run_steps(WARMUP).unwrap();
+    assert_eq!(w.advance(5).unwrap().steps, 5, "no join: one round trip");
+    start_a_join(&mut w);
+    let end = w.scenario().config().road_length_m;
+    let (mut coarse, mut single) = (0, 0);
+    // Holding its speed, the joiner drives on to the end of the road.
+    for _ in 0..2000 {
+        let ego = w.perception().unwrap().ego;
+        let reach = f64::from(ego.position) + (f64::from(ego.speed) + 15.0) * 0.5 + 20.0;
+        let advance = w.advance(5).unwrap();
+        let r = advance.report;
+        if r.joiner_collided || r.joiner_left {
+            break;
+        }
+        if r.target_lost {
+            // The faster platoon lane took the target to the end first; the joiner goes on.
+            continue;
+        }
+        if reach < end {
+            assert_eq!(advance.steps, 5, "at {} m, reach {reach}", ego.position);
+            coarse += 1;
+        } else {
+            assert_eq!(advance.steps, 1, "at {} m, reach {reach}", ego.position);
+            single += 1;
+        }
+    }
+    assert!(
+        coarse > 10 && single > 5,
+        "{coarse} coarse, {single} single"
+    );
+    // A new joiner, a lane change ordered: single steps until a step reports the lane.
+    w.finish_join(sim_bridge::world::JoinEnd::Released);
+    start_a_join(&mut w);
+    w.change_lane_joiner();
+    assert_eq!(w.advance(5).unwrap().steps, 1, "lane change pending");
+}
+
 const MIXED_LIMIT: f32 = 100.0 / 3.6;
 const PLATOON_LIMIT: f32 = 120.0 / 3.6;
 

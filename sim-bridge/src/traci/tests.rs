@@ -390,3 +390,42 @@ fn a_step_reply_with_too_many_responses_is_refused_at_the_count() {
     assert_eq!(err.what, "number of subscription responses", "{err:?}");
     assert_eq!(err.offset, 7);
 }
+
+/// A response's announced length must be its content's: a byte to spare inside it, or a
+/// length too short for what it holds, is an error at the response's end.
+#[test]
+fn a_response_must_end_where_its_length_says() {
+    let mut b = Batch::new();
+    b.get_vehicle_leader("c0", 100.0);
+    let leader = hex("07 a4 00 00 00 00 00 1e b4 68 00 00 00 02 63 30 0f 00 00 00 02 0c 00 00 00 02 76 31 0b 40 49 c0 d5 98 ce 38 00");
+    let mut roomy = leader.clone();
+    roomy[7] = 31;
+    roomy.push(0x99);
+    let err = Replies::new().decode(&b, &roomy).unwrap_err();
+    assert_eq!(
+        (err.what, err.problem, err.offset),
+        ("end of response", Problem::TrailingBytes(1), 37)
+    );
+    let mut short = leader;
+    short[7] = 29;
+    let err = Replies::new().decode(&b, &short).unwrap_err();
+    assert_eq!(
+        (err.what, err.problem, err.offset),
+        ("end of response", Problem::BadLength(36), 37)
+    );
+}
+
+/// Without the partial response SUMO sometimes appends, a refused subscription is
+/// followed directly by the next answer, which is not skipped.
+#[test]
+fn a_refused_subscription_without_a_partial_response_skips_nothing() {
+    let mut b = Batch::new();
+    b.subscribe_vehicle("ghost", &[ids::vehicle::SPEED]);
+    b.close();
+    let mut reply = hex("40 d4 ff 00 00 00 39 43 6f 75 6c 64 20 6e 6f 74 20 61 64 64 20 73 75 62 73 63 72 69 70 74 69 6f 6e 2e 20 56 65 68 69 63 6c 65 20 27 67 68 6f 73 74 27 20 69 73 20 6e 6f 74 20 6b 6e 6f 77 6e 2e");
+    reply.extend(hex("07 7f 00 00 00 00 00"));
+    let mut r = Replies::new();
+    r.decode(&b, &reply).unwrap();
+    assert!(matches!(r.get(0), Some(Answer::Failed(_))));
+    assert_eq!(r.get(1), Some(&Answer::Done));
+}
