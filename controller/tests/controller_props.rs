@@ -526,15 +526,16 @@ proptest! {
     }
 }
 
-/// Over 256 driven scenes the controller goes through every one of its states, so the
+/// Over 512 driven scenes the controller goes through every one of its states, so the
 /// assertions of [`drive_scene`] hold in each (a generator that stopped short of, say,
-/// Platooning would fail here).
+/// Platooning would fail here). The sample is fixed (a deterministic runner): about 1.4 %
+/// of scenes reach Platooning, so a random sample of this size would miss it now and then.
 #[test]
 fn driven_scenes_reach_every_state() {
-    use proptest::test_runner::{Config, TestRunner};
-    let mut runner = TestRunner::new(Config::with_cases(256));
+    use proptest::test_runner::TestRunner;
+    let mut runner = TestRunner::deterministic();
     let mut visited = 0u8;
-    for _ in 0..256 {
+    for _ in 0..512 {
         let case = (scene(), drops(), shield_config())
             .new_tree(&mut runner)
             .unwrap()
