@@ -495,6 +495,46 @@ fn coarse_windows_only_where_they_lose_nothing() {
     assert_eq!(w.advance(5).unwrap().steps, 1, "lane change pending");
 }
 
+/// The report says the joiner is on the platoon lane exactly from the step its lane
+/// change is done; `run_steps_while` returns the steps it ran.
+#[test]
+fn the_lane_flag_follows_the_joiner_and_run_steps_counts() {
+    let _g = one_sumo();
+    let mut w = world(1500, 1500, 11);
+    assert_eq!(w.run_steps_while(100, || false).unwrap(), 0);
+    assert_eq!(
+        w.run_steps(WARMUP).map(|()| w.steps()).unwrap(),
+        u64::from(WARMUP)
+    );
+    let mut calls = 0;
+    let ran = w
+        .run_steps_while(50, || {
+            calls += 1;
+            calls <= 2
+        })
+        .unwrap();
+    assert!((2..=10).contains(&ran), "two round trips ran {ran} steps");
+    assert_eq!(w.run_steps_while(12, || true).unwrap(), 12);
+    start_a_join(&mut w);
+    assert!(!w.step().unwrap().joiner_on_platoon_lane);
+    w.change_lane_joiner();
+    let mut on_lane_at = None;
+    for k in 1..=10 {
+        let r = w.step().unwrap();
+        assert!(
+            !r.joiner_collided,
+            "this scene's lane change is a clean one"
+        );
+        let ego = w.perception().unwrap().ego;
+        assert_eq!(r.joiner_on_platoon_lane, ego.lane == 1, "step {k}");
+        if r.joiner_on_platoon_lane {
+            on_lane_at = Some(k);
+            break;
+        }
+    }
+    assert!(on_lane_at.is_some(), "the lane change never completed");
+}
+
 const MIXED_LIMIT: f32 = 100.0 / 3.6;
 const PLATOON_LIMIT: f32 = 120.0 / 3.6;
 

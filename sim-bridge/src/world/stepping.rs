@@ -355,3 +355,39 @@ pub(super) fn update_states<'a>(
         v.stamp = Some(stamp);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn collision(collider: &str, victim: &str) -> traci::Collision {
+        traci::Collision {
+            collider: collider.into(),
+            victim: victim.into(),
+            collider_type: "t".into(),
+            victim_type: "t".into(),
+            collider_speed: 1.0,
+            victim_speed: 0.0,
+            kind: "collision".into(),
+            lane: "e_0".into(),
+            pos: 10.0,
+        }
+    }
+
+    #[test]
+    fn the_joiner_in_a_collision_either_way_round_is_the_joiners() {
+        let list = [
+            collision("a", "b"),
+            collision("c", "d"),
+            collision("e", "f"),
+        ];
+        let none = ListedCollisions::of(&list, Some("x"));
+        assert_eq!((none.joiner, none.others), (false, 3));
+        for (i, j) in ["a", "b", "d"].into_iter().enumerate() {
+            let l = ListedCollisions::of(&list, Some(j));
+            assert_eq!((l.joiner, l.others), (true, 2), "case {i}: {j}");
+        }
+        let no_join = ListedCollisions::of(&list, None);
+        assert_eq!((no_join.joiner, no_join.others), (false, 3));
+    }
+}
