@@ -995,3 +995,70 @@ fn a_silent_following_leader_is_missing_once_it_would_be_out_of_radio_range() {
         c.config().road.platoon_speed_limit
     );
 }
+
+/// The silence test dead-reckons the sender at its last speed: `lf` last heard at 960 m
+/// doing 30 m/s is where the joiner's radio range ends up deciding.
+#[test]
+fn a_silent_senders_position_is_dead_reckoned_at_its_last_speed() {
+    let case = |ego_at: f32, t: Millis| {
+        let mut scene = Scene::new();
+        let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+        scene.feed(&mut c, 0);
+        let shift = ego_at - scene.ego.position;
+        scene.ego.position = ego_at;
+        for s in scene.sensors.iter_mut().flatten() {
+            s.position += shift;
+        }
+        // Feed every 100 ms so nothing but lf goes quiet.
+        let mut now = 100;
+        while now <= t {
+            feed_beacons(&mut c, &scene, now, &[10, 11, 12]);
+            c.tick(now);
+            now += 100;
+        }
+        request_join(&mut c, t);
+        c.tick(t).reason
+    };
+    let stale = Reason::Fallback(Fault::V2vStale(Role::FollowingLeader));
+    // After 1 s it would be at 990: 195 m behind a joiner at 1185 (a fault), where 960
+    // (not reckoned) or 930 (reckoned backwards) would be beyond 200 m.
+    assert_eq!(case(1185.0, 1000), stale);
+    // After 0.6 s at 978: 198 m ahead of a joiner at 780 (a fault), where 990.6 (speed
+    // plus age) or 1010 (speed over age) would be beyond 200 m.
+    assert_eq!(case(780.0, 600), stale);
+    // And past the range it is missing: the decision goes ahead.
+    assert!(matches!(case(1195.0, 1000), Reason::Decision(_)));
+}
+
+#[test]
+fn ties_go_to_the_vehicle_met_first() {
+    use crate::roles::{neighbours, platoon_roles, Beacon};
+    let ego = VehicleState::car(1000.0, 30.0, 0);
+    let first = VehicleState::car(1020.0, 25.0, 0);
+    let second = VehicleState::car(1020.0, 26.0, 0);
+    let n = neighbours(
+        &ego,
+        [first, second],
+        &crate::RoadConfig::DEFAULT,
+        f32::INFINITY,
+    );
+    assert_eq!(n.predecessor_mixed, Some(first));
+    let info = |platoon_id, index| PlatoonInfo {
+        platoon_id,
+        index,
+        size: 2,
+    };
+    let beacon = |id, x, platoon_id, index| Beacon {
+        id,
+        state: VehicleState::car(x, 30.0, 1),
+        platoon: info(platoon_id, index),
+    };
+    let beacons = [
+        beacon(1, 1010.0, 7, 0),
+        beacon(2, 1000.0, 7, 1),
+        beacon(3, 960.0, 8, 0),
+        beacon(4, 960.0, 9, 0),
+    ];
+    let r = platoon_roles(7, beacons, 1);
+    assert_eq!(r.following_leader.map(|b| b.id), Some(3));
+}
