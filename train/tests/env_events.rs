@@ -23,6 +23,18 @@ fn env(mixed: u32, platoon: u32, seed: u64) -> Env {
     .unwrap()
 }
 
+/// An environment at (1500, 1500), seed 3, no episode limit, with the shield in `mode`.
+fn shielded(mode: controller::shield::ShieldMode) -> Env {
+    let mut cfg = EnvConfig {
+        loads: LoadPair::new(1500, 1500),
+        seed: 3,
+        episode_decision_steps: None,
+        ..EnvConfig::default()
+    };
+    cfg.controller.shield.mode = mode;
+    Env::new(cfg).unwrap()
+}
+
 fn consistent(c: &EventCounts, running: bool) {
     assert_eq!(
         c.started,
@@ -308,14 +320,7 @@ fn truncation_hands_back_the_state_after_the_action() {
 #[test]
 fn simulated_time_moves_on_after_a_veto() {
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
-    let mut cfg = EnvConfig {
-        loads: LoadPair::new(1500, 1500),
-        seed: 3,
-        episode_decision_steps: None,
-        ..EnvConfig::default()
-    };
-    cfg.controller.shield.mode = controller::shield::ShieldMode::Veto;
-    let mut e = Env::new(cfg).unwrap();
+    let mut e = shielded(controller::shield::ShieldMode::Veto);
     e.reset().unwrap();
     let mut last_time = None::<f64>;
     for _ in 0..60 {
@@ -381,14 +386,7 @@ fn the_jerk_term_uses_the_chosen_acceleration() {
 #[test]
 fn a_released_joiner_waits_out_the_cool_down() {
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
-    let mut cfg = EnvConfig {
-        loads: LoadPair::new(1500, 1500),
-        seed: 3,
-        episode_decision_steps: None,
-        ..EnvConfig::default()
-    };
-    cfg.controller.shield.mode = controller::shield::ShieldMode::Veto;
-    let mut e = Env::new(cfg).unwrap();
+    let mut e = shielded(controller::shield::ShieldMode::Veto);
     e.reset().unwrap();
     let joiner = |e: &Env| {
         let w = e.world().unwrap();
@@ -467,14 +465,7 @@ fn an_invalid_scenario_is_not_retried() {
 fn a_substituted_lane_change_is_not_carried_out() {
     use train::env::FailureReason;
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
-    let mut cfg = EnvConfig {
-        loads: LoadPair::new(1500, 1500),
-        seed: 3,
-        episode_decision_steps: None,
-        ..EnvConfig::default()
-    };
-    cfg.controller.shield.mode = controller::shield::ShieldMode::Substitute;
-    let mut e = Env::new(cfg).unwrap();
+    let mut e = shielded(controller::shield::ShieldMode::Substitute);
     e.reset().unwrap();
     let (mut substituted, mut landings) = (0, 0);
     for _ in 0..150 {

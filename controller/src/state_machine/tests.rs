@@ -61,29 +61,9 @@ impl Scene {
         self.sensors[3] = Some(state);
     }
 
+    /// Feeds everything: ego, sensors and every beacon.
     fn feed<P: Policy>(&self, c: &mut Controller<P>, t: Millis) {
-        c.receive(Message::EgoState {
-            time_ms: t,
-            state: self.ego,
-        })
-        .unwrap();
-        for (role, state) in SensorRole::ALL.into_iter().zip(self.sensors) {
-            c.receive(Message::Sensor {
-                time_ms: t,
-                role,
-                state,
-            })
-            .unwrap();
-        }
-        for (vehicle_id, state, platoon) in self.beacons {
-            c.receive(Message::V2v {
-                time_ms: t,
-                vehicle_id,
-                state,
-                platoon,
-            })
-            .unwrap();
-        }
+        feed_beacons(c, self, t, &self.beacons.map(|(id, _, _)| id));
     }
 }
 
