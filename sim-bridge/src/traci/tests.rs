@@ -399,12 +399,12 @@ fn a_response_must_end_where_its_length_says() {
     b.get_vehicle_leader("c0", 100.0);
     let leader = hex("07 a4 00 00 00 00 00 1e b4 68 00 00 00 02 63 30 0f 00 00 00 02 0c 00 00 00 02 76 31 0b 40 49 c0 d5 98 ce 38 00");
     let mut roomy = leader.clone();
-    roomy[7] = 31;
-    roomy.push(0x99);
+    roomy[7] = 32;
+    roomy.extend([0x99, 0x99]);
     let err = Replies::new().decode(&b, &roomy).unwrap_err();
     assert_eq!(
         (err.what, err.problem, err.offset),
-        ("end of response", Problem::TrailingBytes(1), 37)
+        ("end of response", Problem::TrailingBytes(2), 37)
     );
     let mut short = leader;
     short[7] = 29;
