@@ -488,8 +488,14 @@ fn coarse_windows_only_where_they_lose_nothing() {
         coarse > 10 && single > 5,
         "{coarse} coarse, {single} single"
     );
-    // A new joiner, a lane change ordered: single steps until a step reports the lane.
+    // Releasing the joiner queues a command that answers with a value (its context
+    // unsubscription), so the next window starts with a single step and runs the other
+    // four in a second round trip: five in all.
     w.finish_join(sim_bridge::world::JoinEnd::Released);
+    let before = w.steps();
+    assert_eq!(w.advance(5).unwrap().steps, 5);
+    assert_eq!(w.steps() - before, 5);
+    // A new joiner, a lane change ordered: single steps until a step reports the lane.
     start_a_join(&mut w);
     w.change_lane_joiner();
     assert_eq!(w.advance(5).unwrap().steps, 1, "lane change pending");
