@@ -488,9 +488,7 @@ fn coarse_windows_only_where_they_lose_nothing() {
         coarse > 10 && single > 5,
         "{coarse} coarse, {single} single"
     );
-    // Releasing the joiner queues a command that answers with a value (its context
-    // unsubscription), so the next window starts with a single step and runs the other
-    // four in a second round trip: five in all.
+    // After the release a window runs exactly its five steps.
     w.finish_join(sim_bridge::world::JoinEnd::Released);
     let before = w.steps();
     assert_eq!(w.advance(5).unwrap().steps, 5);
