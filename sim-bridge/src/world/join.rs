@@ -236,12 +236,15 @@ impl World {
     /// current snapshot within `radius` m (head distance) of it, its fleet slot as id.
     /// Empty without a join.
     pub fn beacons_for_joiner(&self, radius: f32) -> Vec<Beacon> {
-        let Some(ego) = self.join.and_then(|j| self.fleet.state(j.joiner).copied()) else {
+        let Some((joiner, ego)) = self
+            .join
+            .and_then(|j| Some((j.joiner, *self.fleet.state(j.joiner)?)))
+        else {
             return Vec::new();
         };
-        let mut beacons = beacons(&self.fleet, self.join.map_or(Slot::MAX, |j| j.joiner));
-        beacons.retain(|b| (b.state.position - ego.position).abs() <= radius);
-        beacons
+        beacons(&self.fleet, joiner)
+            .filter(|b| (b.state.position - ego.position).abs() <= radius)
+            .collect()
     }
 
     /// Imposes an acceleration on the joiner for the coming steps (actions 1-5), through

@@ -158,12 +158,7 @@ pub(crate) fn perceive(
         .filter(|&(slot, _)| slot != joiner)
         .map(|(_, v)| v.state);
     let n = neighbours(&ego, others, &road, f32::INFINITY);
-    let beacons = beacons(fleet, joiner);
-    let roles = platoon_roles(
-        target_platoon.0,
-        beacons.iter().copied(),
-        rules.platoon_lane,
-    );
+    let roles = platoon_roles(target_platoon.0, beacons(fleet, joiner), rules.platoon_lane);
     Some(Perception {
         ego,
         predecessor_mixed: n.predecessor_mixed,
@@ -178,16 +173,15 @@ pub(crate) fn perceive(
 
 /// The beacon every platoon member of the current snapshot (but `except`) would send: its
 /// slot as id, its state, its platoon and place.
-pub(crate) fn beacons(fleet: &Fleet, except: Slot) -> Vec<Beacon> {
-    let mut out = Vec::new();
-    for p in fleet.platoons() {
+pub(crate) fn beacons(fleet: &Fleet, except: Slot) -> impl Iterator<Item = Beacon> + Clone + '_ {
+    fleet.platoons().iter().flat_map(move |p| {
         let size = u8::try_from(p.members.len()).unwrap_or(u8::MAX);
-        for (index, &member) in p.members.iter().enumerate() {
-            if member == except {
-                continue;
-            }
-            if let Some(&state) = fleet.state(member) {
-                out.push(Beacon {
+        p.members
+            .iter()
+            .enumerate()
+            .filter(move |&(_, &member)| member != except)
+            .filter_map(move |(index, &member)| {
+                fleet.state(member).map(|&state| Beacon {
                     id: member,
                     state,
                     platoon: PlatoonInfo {
@@ -195,11 +189,9 @@ pub(crate) fn beacons(fleet: &Fleet, except: Slot) -> Vec<Beacon> {
                         index: u8::try_from(index).unwrap_or(u8::MAX),
                         size,
                     },
-                });
-            }
-        }
-    }
-    out
+                })
+            })
+    })
 }
 
 #[cfg(test)]
