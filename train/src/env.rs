@@ -55,7 +55,7 @@
 //!   alone, or when there are fewer free cores than environments.
 
 use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use controller::shield::{Shield, ShieldOutcome, Verdict};
 use controller::{observe, Action, Observation, Perception};
@@ -66,6 +66,7 @@ use crate::reward::{reward, JerkSource, RewardCase};
 
 mod affinity;
 mod config;
+mod ledger;
 mod outcome;
 mod pool;
 mod prefetch;
@@ -76,6 +77,8 @@ pub use config::{EnvConfig, LoadSchedule};
 pub use outcome::{EventCounts, FailureReason, Outcome};
 pub use step::{Step, StepInfo, Timing};
 
+use ledger::WorldCost;
+pub(crate) use ledger::{WorldCounts, WorldLedger};
 pub use pool::{run_parallel, run_parallel_until, Agent, Budget, EnvJob, EnvRun};
 pub(crate) use prefetch::prepare_world;
 use prefetch::{Prefetch, Prepared};
@@ -143,14 +146,8 @@ pub struct Env {
     last_observation: Observation,
     counts: EventCounts,
     timing: Timing,
-    /// Timing of worlds already closed.
-    closed_worlds: sim_bridge::world::WorldTiming,
-    /// SUMO CPU time of worlds already closed.
-    closed_sumo_cpu: Duration,
-    /// Collisions of others in worlds already closed.
-    closed_other_collisions: u64,
-    /// Refused commands in worlds already closed.
-    closed_refused_commands: u64,
+    /// The counters and cost of the worlds already closed.
+    ledger: WorldLedger,
     /// The shield's verdict of the step being taken (None when it allowed the action).
     step_verdict: Option<Verdict>,
     /// The next episode, being prepared.
@@ -187,10 +184,7 @@ impl Env {
             last_observation: Observation::default(),
             counts: EventCounts::default(),
             timing: Timing::default(),
-            closed_worlds: Default::default(),
-            closed_sumo_cpu: Duration::ZERO,
-            closed_other_collisions: 0,
-            closed_refused_commands: 0,
+            ledger: WorldLedger::default(),
             step_verdict: None,
             prefetch: None,
             background_worlds: Default::default(),
@@ -235,48 +229,17 @@ impl Env {
 
     /// Where the time went so far.
     pub fn timing(&mut self) -> Timing {
-        let mut t = self.timing;
-        let mut w = self.closed_worlds;
-        t.sumo_cpu = self.closed_sumo_cpu;
-        if let Some(world) = &mut self.world {
-            t.sumo_cpu += world.sumo_cpu_time().unwrap_or_default();
-            let live = world.timing();
-            w.traci += live.traci;
-            w.world += live.world;
-            w.steps += live.steps;
-            w.step_round_trips += live.step_round_trips;
-        }
-        t.traci = w.traci.saturating_sub(self.background_worlds.traci);
-        t.world = w.world.saturating_sub(self.background_worlds.world);
-        t.sim_steps = w.steps;
-        t.step_round_trips = w.step_round_trips;
-        t.env = t.env.saturating_sub(t.traci + t.world);
-        t
+        let live = self.world.as_mut().map(WorldCost::of);
+        self.timing
+            .with_worlds(self.ledger.cost(live), self.background_worlds)
     }
 
+    /// Ends the running world's SUMO; its counters stay in [`Env::counters`].
     fn close_world(&mut self) {
-        if let Some(mut world) = self.world.take() {
-            self.closed_sumo_cpu += world.sumo_cpu_time().unwrap_or_default();
-            let t = world.timing();
-            self.closed_worlds.traci += t.traci;
-            self.closed_worlds.world += t.world;
-            self.closed_worlds.steps += t.steps;
-            self.closed_worlds.step_round_trips += t.step_round_trips;
-            self.closed_other_collisions += world.other_collisions();
-            self.counts.other_collisions = self.closed_other_collisions;
-            self.closed_refused_commands += world.refused_commands();
-            self.counts.refused_commands = self.closed_refused_commands;
-            self.counts.joiner_overspeed_max_mps = self
-                .counts
-                .joiner_overspeed_max_mps
-                .max(world.joiner_overspeed_max());
-            match world.sumo_error_lines() {
-                Some(n) => self.counts.sumo_error_lines += n,
-                None => tracing::debug!("SUMO's log could not be read"),
-            }
-            // Dropping the world kills and reaps SUMO; a polite close is not worth the wait.
-            drop(world);
+        if let Some(world) = self.world.take() {
+            self.ledger.close(world);
         }
+        self.sync_world_counts();
     }
 
     /// Starts a new episode: a new SUMO with the episode's loads and seed, the warm-up, and
@@ -291,17 +254,8 @@ impl Env {
 
     /// Brings the counters the live world keeps into [`Env::counters`].
     fn sync_world_counts(&mut self) {
-        let world = self.world.as_ref();
-        self.counts.other_collisions =
-            self.closed_other_collisions + world.map_or(0, World::other_collisions);
-        self.counts.refused_commands =
-            self.closed_refused_commands + world.map_or(0, World::refused_commands);
-        if let Some(w) = world {
-            self.counts.joiner_overspeed_max_mps = self
-                .counts
-                .joiner_overspeed_max_mps
-                .max(w.joiner_overspeed_max());
-        }
+        let live = self.world.as_ref().map(WorldCounts::of);
+        self.ledger.sync(live, &mut self.counts);
     }
 
     /// Ends the running episode's SUMO (its log's error lines go into the counters); a

@@ -31,7 +31,10 @@ use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
 use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
 use std::sync::atomic::AtomicBool;
 
-use crate::env::{prepare_world, EnvConfig, EnvError, EventCounts, FailureReason, Outcome};
+use crate::env::{
+    prepare_world, EnvConfig, EnvError, EventCounts, FailureReason, Outcome, WorldCounts,
+    WorldLedger,
+};
 
 /// One decision of the car's controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,15 +74,9 @@ pub struct CarRun<P: Policy> {
     /// time, as the environment does).
     look_now: bool,
     counts: EventCounts,
-    /// Counters of the worlds already closed.
-    closed: ClosedWorlds,
+    /// The counters of the worlds already closed.
+    ledger: WorldLedger,
     gap_closing_limit_ticks: u32,
-}
-
-#[derive(Debug, Default)]
-struct ClosedWorlds {
-    other_collisions: u64,
-    refused_commands: u64,
 }
 
 impl<P: Policy> CarRun<P> {
@@ -98,7 +95,7 @@ impl<P: Policy> CarRun<P> {
             episode_decisions: 0,
             look_now: true,
             counts: EventCounts::default(),
-            closed: ClosedWorlds::default(),
+            ledger: WorldLedger::default(),
             gap_closing_limit_ticks: Self::GAP_CLOSING_LIMIT_TICKS,
         }
     }
@@ -201,28 +198,16 @@ impl<P: Policy> CarRun<P> {
 
     /// Brings the live world's counters into [`CarRun::counters`].
     fn sync_world_counts(&mut self) {
-        let world = self.world.as_ref();
-        self.counts.other_collisions =
-            self.closed.other_collisions + world.map_or(0, World::other_collisions);
-        self.counts.refused_commands =
-            self.closed.refused_commands + world.map_or(0, World::refused_commands);
-        if let Some(w) = world {
-            self.counts.joiner_overspeed_max_mps = self
-                .counts
-                .joiner_overspeed_max_mps
-                .max(w.joiner_overspeed_max());
-        }
+        let live = self.world.as_ref().map(WorldCounts::of);
+        self.ledger.sync(live, &mut self.counts);
     }
 
     /// Ends the episode's SUMO; its counters stay in [`CarRun::counters`].
     fn close_world(&mut self) {
-        self.sync_world_counts();
         if let Some(world) = self.world.take() {
-            self.closed.other_collisions += world.other_collisions();
-            self.closed.refused_commands += world.refused_commands();
-            self.counts.sumo_error_lines += world.sumo_error_lines().unwrap_or(0);
-            drop(world);
+            self.ledger.close(world);
         }
+        self.sync_world_counts();
     }
 
     /// Ends the run: the last SUMO is closed and its counters kept.

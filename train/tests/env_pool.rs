@@ -101,3 +101,41 @@ fn an_event_budget_stops_after_that_many_outcomes() {
     assert_eq!(c.started, 4);
     assert!(c.decision_steps >= 3);
 }
+
+/// The SUMO processes this test process started that are still there.
+fn sumo_children() -> Vec<i32> {
+    let me = std::process::id() as i32;
+    procfs::process::all_processes()
+        .unwrap()
+        .flatten()
+        .filter_map(|p| p.stat().ok())
+        .filter(|s| s.ppid == me && s.comm.starts_with("sumo"))
+        .map(|s| s.pid)
+        .collect()
+}
+
+/// Dropping an environment stops the episode it was preparing in the background: when
+/// the drop returns, no SUMO of it is left (the prefetching one included).
+#[test]
+fn dropping_an_environment_ends_the_prefetching_sumo() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    // A long warm-up: the next episode is still warming up when the first has its joiner.
+    let config = EnvConfig {
+        warmup_steps: 8_000,
+        ..cfg(8, true)
+    };
+    let mut e = Env::new(config).unwrap();
+    e.reset().unwrap();
+    // The prefetching SUMO starts after its scenario files are written.
+    let started = std::time::Instant::now();
+    while sumo_children().len() < 2 {
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(30),
+            "no prefetching SUMO beside the episode's: {:?}",
+            sumo_children()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    drop(e);
+    assert_eq!(sumo_children(), Vec::<i32>::new());
+}

@@ -136,6 +136,16 @@ pub struct WorldTiming {
     pub step_round_trips: u64,
 }
 
+/// The timing of several worlds together (an environment's closed and live ones).
+impl std::ops::AddAssign for WorldTiming {
+    fn add_assign(&mut self, other: WorldTiming) {
+        self.traci += other.traci;
+        self.world += other.world;
+        self.steps += other.steps;
+        self.step_round_trips += other.step_round_trips;
+    }
+}
+
 /// The running world: one SUMO, its vehicles and platoons, and at most one join.
 pub struct World {
     client: Client,
@@ -371,5 +381,37 @@ impl World {
     /// Closes SUMO (it is also killed when the world is dropped).
     pub fn close(self) -> Result<(), WorldError> {
         Ok(self.client.close()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::WorldTiming;
+    use std::time::Duration;
+
+    /// Adding timings adds every field, each to its own.
+    #[test]
+    fn timings_add_field_by_field() {
+        let mut sum = WorldTiming {
+            traci: Duration::from_millis(1),
+            world: Duration::from_millis(20),
+            steps: 300,
+            step_round_trips: 4_000,
+        };
+        sum += WorldTiming {
+            traci: Duration::from_millis(5),
+            world: Duration::from_millis(60),
+            steps: 700,
+            step_round_trips: 9_000,
+        };
+        assert_eq!(
+            sum,
+            WorldTiming {
+                traci: Duration::from_millis(6),
+                world: Duration::from_millis(80),
+                steps: 1_000,
+                step_round_trips: 13_000,
+            }
+        );
     }
 }

@@ -374,6 +374,30 @@ mod tests {
         }
     }
 
+    /// A command SUMO refuses is counted, once per refusal (real SUMO; the world sends
+    /// nothing it refuses, so the commands are slipped in). Inside a coarse window SUMO
+    /// does not answer the commands, so a refusal there goes uncounted.
+    #[test]
+    fn refused_commands_are_counted() {
+        use crate::scenario::{LoadPair, Scenario, ScenarioConfig};
+        use crate::world::WorldConfig;
+        let cfg = ScenarioConfig {
+            load: LoadPair::new(500, 500),
+            seed: 3,
+            ..ScenarioConfig::default()
+        };
+        let scenario = Scenario::generate(&cfg).expect("scenario");
+        let mut w = World::start(scenario, WorldConfig::from_scenario(&cfg), 3).expect("SUMO");
+        w.step().unwrap();
+        assert_eq!(w.refused_commands(), 0);
+        w.batch.set_vehicle_speed("no-such-vehicle", 1.0);
+        w.batch.set_vehicle_speed("nor-this-one", 1.0);
+        w.step().unwrap();
+        assert_eq!(w.refused_commands(), 2);
+        w.step().unwrap();
+        assert_eq!(w.refused_commands(), 2, "counted once");
+    }
+
     #[test]
     fn the_joiner_in_a_collision_either_way_round_is_the_joiners() {
         let list = [

@@ -5,6 +5,9 @@ use std::time::Duration;
 use controller::shield::Verdict;
 use controller::{Action, Observation};
 
+use sim_bridge::world::WorldTiming;
+
+use super::ledger::WorldCost;
 use super::Outcome;
 use crate::reward::RewardTerms;
 
@@ -21,9 +24,10 @@ pub struct Timing {
     /// In the environment (shield, observation, reward, events) and SUMO start-up
     /// (scenario generation, process start) outside round trips.
     pub env: Duration,
-    /// Preparing episodes in the background (scenario, SUMO start, warm-up), wall time;
-    /// its round trips and steps are in `traci` and `sim_steps` only when done in the
-    /// foreground (without prefetch).
+    /// Preparing episodes in the background (scenario, SUMO start, warm-up), wall time.
+    /// Its round trips ran beside the environment, so their time is in `traci` and
+    /// `world` only when done in the foreground (without prefetch); its steps and round
+    /// trips are always in `sim_steps` and `step_round_trips`.
     pub background: Duration,
     /// Simulation steps run (warm-up and idle steps included).
     pub sim_steps: u64,
@@ -32,6 +36,27 @@ pub struct Timing {
     pub step_round_trips: u64,
     /// Decision steps taken.
     pub decision_steps: u64,
+}
+
+impl Timing {
+    /// The environment's own clock (`self`: `env` is the wall time of its calls,
+    /// round trips included) together with its worlds' `cost`: the round trips and the
+    /// world's bookkeeping are taken out of `env`, and those of worlds prepared in the
+    /// `background` (which ran beside the environment, not inside its calls) out of
+    /// `traci` and `world`.
+    pub(crate) fn with_worlds(self, cost: WorldCost, background: WorldTiming) -> Timing {
+        let traci = cost.timing.traci.saturating_sub(background.traci);
+        let world = cost.timing.world.saturating_sub(background.world);
+        Timing {
+            traci,
+            world,
+            sumo_cpu: cost.sumo_cpu,
+            sim_steps: cost.timing.steps,
+            step_round_trips: cost.timing.step_round_trips,
+            env: self.env.saturating_sub(traci + world),
+            ..self
+        }
+    }
 }
 
 /// Extra facts about a step.
@@ -74,4 +99,59 @@ pub struct Step {
     pub fault: bool,
     /// Details.
     pub info: StepInfo,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: Duration = Duration::from_millis(1);
+
+    /// The worlds' round trips come out of the environment's wall time, background ones
+    /// out of the round trips; steps and the environment's own counters are kept.
+    #[test]
+    fn worlds_time_is_taken_out_of_the_environments() {
+        let own = Timing {
+            env: 1_000 * MS,
+            background: 70 * MS,
+            decision_steps: 9,
+            ..Timing::default()
+        };
+        let cost = WorldCost {
+            timing: WorldTiming {
+                traci: 300 * MS,
+                world: 50 * MS,
+                steps: 4_000,
+                step_round_trips: 600,
+            },
+            sumo_cpu: 200 * MS,
+        };
+        let background = WorldTiming {
+            traci: 100 * MS,
+            world: 10 * MS,
+            steps: 1_200,
+            step_round_trips: 1,
+        };
+        let t = own.with_worlds(cost, background);
+        assert_eq!(
+            t,
+            Timing {
+                traci: 200 * MS,
+                world: 40 * MS,
+                sumo_cpu: 200 * MS,
+                env: 760 * MS,
+                background: 70 * MS,
+                sim_steps: 4_000,
+                step_round_trips: 600,
+                decision_steps: 9,
+            }
+        );
+        // More world time than wall time (clocks read at different points) is zero, not
+        // an underflow.
+        let short = Timing {
+            env: 100 * MS,
+            ..Timing::default()
+        };
+        assert_eq!(short.with_worlds(cost, background).env, Duration::ZERO);
+    }
 }

@@ -1,0 +1,185 @@
+//! The counters and costs a run keeps across its worlds. Each episode has its own SUMO,
+//! closed when the episode ends; what that world counted (other vehicles' collisions,
+//! refused commands, the joiner's overspeed, SUMO's error lines) and what it cost (round
+//! trips, steps, SUMO's CPU time) must outlive it. The environment and the car-in-the-loop
+//! run keep them through one [`WorldLedger`].
+//!
+//! Invariant: after [`WorldLedger::sync`], the world counters of the [`EventCounts`] are
+//! the sums (the maximum, for the overspeed) over every closed world and the live one;
+//! the event counters are not touched.
+
+use std::time::Duration;
+
+use sim_bridge::world::{World, WorldTiming};
+
+use super::EventCounts;
+
+/// A world's own running counters; cheap to read (they are read after every step).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct WorldCounts {
+    /// Collisions between vehicles other than the joiner.
+    pub(crate) other_collisions: u64,
+    /// Commands SUMO refused.
+    pub(crate) refused_commands: u64,
+    /// The joiner's largest speed above its lane's limit, m/s.
+    pub(crate) joiner_overspeed_max_mps: f32,
+}
+
+impl WorldCounts {
+    /// The counters of `world` so far.
+    pub(crate) fn of(world: &World) -> WorldCounts {
+        WorldCounts {
+            other_collisions: world.other_collisions(),
+            refused_commands: world.refused_commands(),
+            joiner_overspeed_max_mps: world.joiner_overspeed_max(),
+        }
+    }
+}
+
+/// What worlds cost: their round trips and steps, and SUMO's CPU time (a `/proc` read,
+/// so taken only when asked for).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct WorldCost {
+    /// Round trips, world bookkeeping, steps.
+    pub(crate) timing: WorldTiming,
+    /// CPU time of the SUMO processes (zero where `/proc` cannot tell).
+    pub(crate) sumo_cpu: Duration,
+}
+
+impl WorldCost {
+    /// The cost of `world` so far.
+    pub(crate) fn of(world: &mut World) -> WorldCost {
+        WorldCost {
+            timing: world.timing(),
+            sumo_cpu: world.sumo_cpu_time().unwrap_or_default(),
+        }
+    }
+
+    fn add(&mut self, other: WorldCost) {
+        self.timing += other.timing;
+        self.sumo_cpu += other.sumo_cpu;
+    }
+}
+
+/// The totals of the worlds already closed.
+#[derive(Debug, Default)]
+pub(crate) struct WorldLedger {
+    closed: WorldCounts,
+    closed_cost: WorldCost,
+    sumo_error_lines: u64,
+}
+
+impl WorldLedger {
+    /// Takes `world`'s counters, cost and log's error lines, then drops it (which kills
+    /// and reaps SUMO; a polite close is not worth the wait).
+    pub(crate) fn close(&mut self, mut world: World) {
+        let counts = WorldCounts::of(&world);
+        let cost = WorldCost::of(&mut world);
+        let error_lines = world.sumo_error_lines();
+        if error_lines.is_none() {
+            tracing::debug!("SUMO's log could not be read");
+        }
+        drop(world);
+        self.add_closed(counts, cost, error_lines.unwrap_or(0));
+    }
+
+    fn add_closed(&mut self, counts: WorldCounts, cost: WorldCost, error_lines: u64) {
+        self.closed.other_collisions += counts.other_collisions;
+        self.closed.refused_commands += counts.refused_commands;
+        self.closed.joiner_overspeed_max_mps = self
+            .closed
+            .joiner_overspeed_max_mps
+            .max(counts.joiner_overspeed_max_mps);
+        self.closed_cost.add(cost);
+        self.sumo_error_lines += error_lines;
+    }
+
+    /// Writes the world counters of `counts`: the closed worlds' and the `live` one's.
+    pub(crate) fn sync(&self, live: Option<WorldCounts>, counts: &mut EventCounts) {
+        let live = live.unwrap_or_default();
+        counts.other_collisions = self.closed.other_collisions + live.other_collisions;
+        counts.refused_commands = self.closed.refused_commands + live.refused_commands;
+        counts.joiner_overspeed_max_mps = self
+            .closed
+            .joiner_overspeed_max_mps
+            .max(live.joiner_overspeed_max_mps);
+        counts.sumo_error_lines = self.sumo_error_lines;
+    }
+
+    /// The cost of the closed worlds and the `live` one.
+    pub(crate) fn cost(&self, live: Option<WorldCost>) -> WorldCost {
+        let mut total = self.closed_cost;
+        if let Some(live) = live {
+            total.add(live);
+        }
+        total
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn counts(other: u64, refused: u64, overspeed: f32) -> WorldCounts {
+        WorldCounts {
+            other_collisions: other,
+            refused_commands: refused,
+            joiner_overspeed_max_mps: overspeed,
+        }
+    }
+
+    fn cost(traci_ms: u64, world_ms: u64, steps: u64, trips: u64, cpu_ms: u64) -> WorldCost {
+        WorldCost {
+            timing: WorldTiming {
+                traci: Duration::from_millis(traci_ms),
+                world: Duration::from_millis(world_ms),
+                steps,
+                step_round_trips: trips,
+            },
+            sumo_cpu: Duration::from_millis(cpu_ms),
+        }
+    }
+
+    /// Closed worlds add up, the live one is added on top without being kept, and the
+    /// overspeed is the largest of any world, not a sum.
+    #[test]
+    fn counters_are_the_closed_worlds_and_the_live_one() {
+        let mut ledger = WorldLedger::default();
+        ledger.add_closed(counts(2, 3, 0.25), cost(0, 0, 0, 0, 0), 5);
+        ledger.add_closed(counts(7, 11, 0.125), cost(0, 0, 0, 0, 0), 13);
+        let mut c = EventCounts {
+            started: 17,
+            other_collisions: 1_000,
+            ..EventCounts::default()
+        };
+        ledger.sync(Some(counts(19, 23, 0.5)), &mut c);
+        assert_eq!(c.other_collisions, 2 + 7 + 19);
+        assert_eq!(c.refused_commands, 3 + 11 + 23);
+        assert_eq!(c.joiner_overspeed_max_mps, 0.5);
+        assert_eq!(c.sumo_error_lines, 5 + 13);
+        assert_eq!(c.started, 17, "event counters are not the ledger's");
+
+        // The live world closed in the meantime: the same totals without a live one.
+        ledger.add_closed(counts(19, 23, 0.5), cost(0, 0, 0, 0, 0), 0);
+        let mut again = c;
+        ledger.sync(None, &mut again);
+        assert_eq!(again, c);
+
+        // A smaller overspeed later does not lower the maximum.
+        ledger.sync(Some(counts(0, 0, 0.0625)), &mut again);
+        assert_eq!(again.joiner_overspeed_max_mps, 0.5);
+    }
+
+    /// The cost sums every field of every world; asking with a live world does not add
+    /// it to the closed ones.
+    #[test]
+    fn cost_sums_the_closed_worlds_and_the_live_one() {
+        let mut ledger = WorldLedger::default();
+        assert_eq!(ledger.cost(None), WorldCost::default());
+        ledger.add_closed(counts(0, 0, 0.0), cost(1, 2, 3, 4, 5), 0);
+        ledger.add_closed(counts(0, 0, 0.0), cost(10, 20, 30, 40, 50), 0);
+        let live = cost(100, 200, 300, 400, 500);
+        assert_eq!(ledger.cost(Some(live)), cost(111, 222, 333, 444, 555));
+        assert_eq!(ledger.cost(None), cost(11, 22, 33, 44, 55));
+    }
+}
