@@ -207,6 +207,24 @@ pub fn speed_limited_command(
         .min(params.max_accel)
 }
 
+/// The command as SUMO's CC model carries it out, before the engine lag: the next speed
+/// `v + u dt` stays at or above 0, at or below `v + accel dt` (the model's maximum next
+/// speed) and at or below `speed_cap` (the CC desired speed, which SUMO makes the
+/// vehicle's speed limit through its speed factor, or the vType's maximum speed if lower).
+/// Braking has no limit here: the engine lag's deceleration limit is the only one, as in
+/// SUMO (a command of -6 m/s² brakes harder through the lag than one of -4).
+pub fn actuator_command(
+    speed: f32,
+    requested: f32,
+    speed_cap: f32,
+    params: &LongitudinalParams,
+) -> f32 {
+    requested
+        .min(params.max_accel)
+        .min((speed_cap - speed) / params.step)
+        .max(-speed / params.step)
+}
+
 /// Limits the change from `previous` to `requested` to `max_jerk * step`.
 pub fn limit_jerk(previous: f32, requested: f32, params: &LongitudinalParams) -> f32 {
     let max_change = params.max_jerk * params.step;
