@@ -33,8 +33,14 @@
 //! the limit keeps `v` there too (while `a >= 0`, `v <= s`; while `a < 0` the speed
 //! falls), so the limiter caps the command at `(v_max - s) / horizon`.
 //!
-//! The controller acceleration itself is not clamped before the lag (SUMO's `uMin`/`uMax`
-//! are unbounded by default); the limits apply in [`engine_lag`] and [`limit_command`].
+//! Limits, as SUMO applies them (checked on SUMO 1.28, `sim-bridge/tests/cacc_vs_sumo.rs`):
+//! before the engine lag the next speed `v + u dt` is held in `[0, v + accel dt]` and, for
+//! SUMO's own CC laws, under the CC desired speed ([`actuator_command`]; SUMO's
+//! `uMin`/`uMax` are unbounded by default, so nothing limits braking there); after it the
+//! acceleration is held in `[-decel, accel]` ([`engine_lag`]). Under a fixed acceleration
+//! (`ccfa`, how the world applies this controller's commands) SUMO does not apply the CC
+//! desired speed, only the lane's limit times the vehicle's speed factor, so the
+//! controller applies its own ([`limit_command`]).
 //! Nothing here panics: limits are applied with `max`/`min`, never `f32::clamp` (which
 //! panics on a bad range), so a misconfigured limit gives a wrong number, not a crash.
 
@@ -151,15 +157,18 @@ pub fn cacc_gains(params: &LongitudinalParams) -> [f32; 5] {
 }
 
 /// CACC behind `front` in a platoon led by `leader` (both with speed and acceleration,
-/// from V2V), m/s².
+/// from V2V), `gap` (bumper to bumper) behind the front vehicle, m/s². SUMO measures the
+/// gap with the radar (the vehicle actually ahead on the lane) and takes only speeds and
+/// accelerations from V2V.
 pub fn cacc(
     ego: &VehicleState,
+    gap: f32,
     front: &VehicleState,
     leader: &VehicleState,
     params: &LongitudinalParams,
 ) -> f32 {
     let [a1, a2, a3, a4, a5] = cacc_gains(params);
-    let spacing_error = -gap(ego, front) + params.cacc_spacing;
+    let spacing_error = -gap + params.cacc_spacing;
     a1 * front.acceleration
         + a2 * leader.acceleration
         + a3 * (ego.speed - front.speed)
@@ -236,11 +245,21 @@ pub fn limit_jerk(previous: f32, requested: f32, params: &LongitudinalParams) ->
         .min(previous + max_change)
 }
 
-/// A commanded acceleration after the jerk limit and the vType limits.
-pub fn limit_command(previous: f32, requested: f32, params: &LongitudinalParams) -> f32 {
-    limit_jerk(previous, requested, params)
-        .max(-params.max_decel)
-        .min(params.max_accel)
+/// A commanded acceleration after the jerk limit and SUMO's limits before the engine lag
+/// ([`actuator_command`] at the vehicle's `speed` and `speed_cap`); with the speed unknown,
+/// only the acceleration limit.
+pub fn limit_command(
+    previous: f32,
+    requested: f32,
+    speed: Option<f32>,
+    speed_cap: f32,
+    params: &LongitudinalParams,
+) -> f32 {
+    let smooth = limit_jerk(previous, requested, params);
+    match speed {
+        Some(speed) => actuator_command(speed, smooth, speed_cap, params),
+        None => smooth.min(params.max_accel),
+    }
 }
 
 #[cfg(test)]
@@ -307,7 +326,10 @@ mod tests {
         let ego = car(1000.0, 30.0, 0.0);
         let front = car(1011.0, 31.0, 0.2);
         let leader = car(1040.0, 32.0, 0.4);
-        close(cacc(&ego, &front, &leader, &P), 0.88);
+        close(cacc(&ego, gap(&ego, &front), &front, &leader, &P), 0.88);
+        // The gap is the one given (the radar's), not the V2V front's position: 2 m more
+        // is 0.04 * 2 more.
+        close(cacc(&ego, 9.0, &front, &leader, &P), 0.96);
         // ξ = 2, c1 = 0.4, ωn = 0.5: root √3; α3 = -(4 - 0.4 (2 + √3)) 0.5 = -1.2535898,
         // α4 = -0.4 (2 + √3) 0.5 = -0.7464102, α5 = -0.25 (the root term matters here).
         let q = LongitudinalParams {
@@ -321,7 +343,7 @@ mod tests {
             close(*x, y);
         }
         // 0.6*0.2 + 0.4*0.4 + 1.2535898 + 0.7464102*2 + 0.25*2 = 3.5264102
-        close(cacc(&ego, &front, &leader, &q), 3.526_41);
+        close(cacc(&ego, 7.0, &front, &leader, &q), 3.526_41);
     }
 
     #[test]
@@ -404,7 +426,17 @@ mod tests {
         close(limit_jerk(1.0, -2.0, &p), 0.6);
         close(limit_jerk(1.0, 1.1, &p), 1.1);
         close(limit_jerk(0.0, 2.0, &P), 2.0);
-        close(limit_command(0.0, -9.0, &P), -4.0);
+        // No braking limit before the lag; the acceleration limit, the speed cap and a
+        // speed of at least 0 apply (SUMO's).
+        close(limit_command(0.0, -9.0, Some(20.0), 30.0, &P), -9.0);
+        close(limit_command(0.0, 3.0, Some(20.0), 30.0, &P), 2.5);
+        close(limit_command(0.0, 3.0, None, 30.0, &P), 2.5);
+        close(limit_command(0.0, -9.0, None, 30.0, &P), -9.0);
+        close(limit_command(0.0, 2.0, Some(29.9), 30.0, &P), 1.0);
+        close(limit_command(0.0, -9.0, Some(0.5), 30.0, &P), -5.0);
+        close(limit_command(0.0, 1.0, Some(31.0), 30.0, &P), -10.0);
+        // The jerk limit comes first: 4 m/s³ over 0.1 s from 0 is 0.4, under every cap.
+        close(limit_command(0.0, 3.0, Some(20.0), 30.0, &p), 0.4);
         // A zero jerk limit holds the acceleration; a negative one is no limit.
         let held = LongitudinalParams { max_jerk: 0.0, ..P };
         close(limit_jerk(1.0, 2.0, &held), 1.0);

@@ -141,7 +141,10 @@ fn run<P: Policy>(controller: &mut Controller<P>, steps: &[Step]) -> Result<(), 
                 now += dt;
                 let command = controller.tick(now);
                 prop_assert!(command.acceleration.is_finite());
-                prop_assert!(command.acceleration >= -limits.max_decel);
+                // No braking limit before the engine lag (SUMO's), but the next speed of
+                // any plausible ego stays at or above 0.
+                let tick_s = config.tick_ms as f32 / 1000.0;
+                prop_assert!(command.acceleration >= -config.limits.max_speed / tick_s - 1e-3);
                 prop_assert!(command.acceleration <= limits.max_accel);
                 prop_assert_eq!(command.state, controller.state());
                 if let Some(lane) = command.lane_change {
@@ -338,10 +341,11 @@ proptest! {
     ) {
         let p = LongitudinalParams { max_jerk: 4.0, ..LongitudinalParams::DEFAULT };
         let _ = acc(&ego, Some(&front), a, &p);
-        let _ = cacc(&ego, &front, &leader, &p);
+        let _ = cacc(&ego, a, &front, &leader, &p);
         let lagged = engine_lag(a, b, &p);
         prop_assert!(lagged.is_nan() || (lagged >= -p.max_decel && lagged <= p.max_accel));
-        let _ = limit_command(a, b, &p);
+        let _ = limit_command(a, b, Some(ego.speed), front.speed, &p);
+        let _ = limit_command(a, b, None, front.speed, &p);
         let mut o = [0.0f32; 15];
         o.copy_from_slice(&obs);
         let _ = Baseline::default().decide(&Observation(o));
@@ -395,7 +399,9 @@ fn state_bit(state: JoinState) -> u8 {
 const SCENE_JERK: f32 = 4.0;
 
 /// Feeds `s` every 100 ms for `drops.len()` ticks and checks every command: finite,
-/// within the acceleration limits and the jerk limit, a lane change only in ChangingLane,
+/// within SUMO's limits (at most the acceleration limit, the next speed between 0 and the
+/// state's speed cap), within the jerk limit unless a speed limit cut it, a lane change
+/// only in ChangingLane,
 /// and while cruising never above what cruise control alone asks (once the jerk limit
 /// lets it get there). Returns the states visited.
 fn drive_scene(s: &Scene, drops: &[u8], shield: ShieldConfig) -> Result<u8, TestCaseError> {
@@ -412,8 +418,8 @@ fn drive_scene(s: &Scene, drops: &[u8], shield: ShieldConfig) -> Result<u8, Test
     let mut lf_x = tail_x - 4.0 - s.lf_gap;
     let mut previous = 0.0f32;
     let mut visited = 0u8;
-    // The ego state the controller last accepted (the one its laws use).
-    let (mut seen_v, mut seen_lane) = (ego_v, ego_lane);
+    // The ego state the controller last accepted (the one its laws use), if any.
+    let (mut seen_v, mut seen_lane, mut seen_at) = (ego_v, ego_lane, None);
     for (tick, drop) in drops.iter().enumerate() {
         let now = tick as u64 * 100;
         if tick == 1 {
@@ -433,7 +439,7 @@ fn drive_scene(s: &Scene, drops: &[u8], shield: ShieldConfig) -> Result<u8, Test
             })
             .is_ok();
         if accepted {
-            (seen_v, seen_lane) = (ego.speed, ego.lane);
+            (seen_v, seen_lane, seen_at) = (ego.speed, ego.lane, Some(now));
         }
         let pm = (ego_lane == 0).then(|| VehicleState::car(ego_x + 60.0, 27.0, 0));
         let (pp, fp) = if tail_x > ego_x {
@@ -478,9 +484,27 @@ fn drive_scene(s: &Scene, drops: &[u8], shield: ShieldConfig) -> Result<u8, Test
         visited |= state_bit(command.state);
         let a = command.acceleration;
         prop_assert!(a.is_finite());
-        prop_assert!(a >= -limits.max_decel && a <= limits.max_accel);
+        prop_assert!(a <= limits.max_accel);
+        // The speed caps (SUMO's CC desired speed): a platoon member's after the lane
+        // change, the lane's before.
+        let cap = match command.state {
+            JoinState::GapClosing | JoinState::Platooning => config.member_desired_speed(),
+            _ if seen_lane == config.road.platoon_lane => config.road.platoon_speed_limit,
+            _ => config.cruise_speed,
+        };
+        let upper = limits.max_accel.min((cap - seen_v) / 0.1);
+        let lower = -seen_v / 0.1;
+        // The controller applies the speed limits with a fresh ego state only.
+        let seen = seen_at.is_some_and(|t| now - t <= u64::from(config.sensor_timeout_ms));
+        if seen {
+            prop_assert!(a >= -seen_v / 0.1 - 1e-3, "{a} stops below 0 m/s");
+            prop_assert!(a <= upper + 1e-3, "{a} over the cap {cap} at {seen_v}");
+        }
+        let cut = seen
+            && ((a < previous - max_change && (a - upper).abs() < 1e-3)
+                || (a > previous + max_change && (a - lower).abs() < 1e-3));
         prop_assert!(
-            (a - previous).abs() <= max_change + 1e-5,
+            (a - previous).abs() <= max_change + 1e-5 || cut,
             "{previous} -> {a}"
         );
         if command.reason == Reason::Cruise {

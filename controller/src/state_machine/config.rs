@@ -18,6 +18,10 @@ pub struct ControllerConfig {
     pub limits: InputLimits,
     /// ACC desired speed on the mixed lane, m/s (docs/MDP.md: 100 km/h).
     pub cruise_speed: f32,
+    /// How much faster than the platoon lane's limit a platoon member's CC may drive,
+    /// m/s (20 km/h): CACC behind a platoon at the limit could never close a gap
+    /// otherwise. The world gives SUMO's platoon members the same desired speed.
+    pub member_speed_margin: f32,
     /// Tick period, ms (also the jerk limit's step).
     pub tick_ms: u32,
     /// A decision every this many ticks (docs/MDP.md: 5 x 100 ms = 0.5 s).
@@ -56,6 +60,8 @@ impl ControllerConfig {
         longitudinal: LongitudinalParams::DEFAULT,
         limits: InputLimits::DEFAULT,
         cruise_speed: RoadConfig::DEFAULT.mixed_speed_limit,
+        // In f64 and rounded once, as the world's (f64) member speed.
+        member_speed_margin: (20.0f64 / 3.6) as f32,
         tick_ms: 100,
         decision_every: 5,
         sensor_timeout_ms: 300,
@@ -68,6 +74,12 @@ impl ControllerConfig {
         gap_tolerance: 0.5,
         speed_tolerance: 0.5,
     };
+
+    /// The CC desired speed of a platoon member (the speed cap of CACC), m/s: the platoon
+    /// lane's limit plus [`Self::member_speed_margin`].
+    pub fn member_desired_speed(&self) -> f32 {
+        self.road.platoon_speed_limit + self.member_speed_margin
+    }
 
     /// Time between two policy decisions, s: `decision_every` ticks of `tick_ms`. The
     /// shield predicts this far ahead.

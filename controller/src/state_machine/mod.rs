@@ -42,9 +42,12 @@
 //! timestamp beyond the clock (last tick + one period + `max_clock_skew_ms`) is rejected,
 //! and held data stamped in the future is dropped at the tick, so a bogus clock cannot
 //! keep data "fresh".
-//! Every commanded acceleration passes the jerk limit and the vType limits
-//! ([`crate::longitudinal::limit_command`]); the default jerk limit is off, so that the
-//! actions mean what they meant in training.
+//! Every commanded acceleration passes the jerk limit and SUMO's limits before the engine
+//! lag ([`crate::longitudinal::limit_command`]: at most the vType's acceleration, the next
+//! speed in `[0, cap]`, the cap being the CC desired speed: a platoon member's after the
+//! lane change, the lane's before); the default jerk limit is off, so that the actions
+//! mean what they meant in training. The CACC gap is the radar's when it sees the vehicle
+//! ahead on the lane, as in SUMO, else the target beacon's.
 //!
 //! Files: `status` (what a tick reports: state, reason, command), `config` (the
 //! settings), `inputs` (held data and its freshness), this file (the state machine).
@@ -278,7 +281,16 @@ impl<P: Policy> Controller<P> {
             lane_change,
             reason,
         } = self.step(now_ms);
-        let acceleration = limit_command(self.last_acceleration, wanted, &self.tick_params());
+        // The speed limits need the speed now: with a stale ego state, none but the
+        // acceleration limit (the fallback holds 0 then).
+        let ego = self.ego_at(now_ms);
+        let acceleration = limit_command(
+            self.last_acceleration,
+            wanted,
+            ego.map(|e| e.speed),
+            self.speed_cap(state, ego.as_ref()),
+            &self.tick_params(),
+        );
         // A NaN command (impossible with valid data, but never sent) becomes 0.
         let acceleration = if acceleration.is_finite() {
             acceleration
@@ -297,6 +309,18 @@ impl<P: Policy> Controller<P> {
             lane_change,
             state,
             reason,
+        }
+    }
+
+    /// The speed the command may not take the vehicle past (SUMO's CC desired speed): a
+    /// platoon member's after the lane change, the lane's desired speed before.
+    fn speed_cap(&self, state: JoinState, ego: Option<&VehicleState>) -> f32 {
+        match (state, ego) {
+            (JoinState::GapClosing | JoinState::Platooning, _) => {
+                self.config.member_desired_speed()
+            }
+            (_, Some(ego)) => self.desired_speed(ego),
+            (_, None) => self.config.cruise_speed,
         }
     }
 
@@ -466,8 +490,14 @@ impl<P: Policy> Controller<P> {
             _ => front,
         };
         let params = &self.config.longitudinal;
-        let accel = cacc(ego, &front, &leader, params);
-        let gap_error = gap(ego, &front) - params.cacc_spacing;
+        // The gap from the radar when it sees the vehicle ahead on the lane (as SUMO's
+        // CACC), from the target's beacon otherwise.
+        let gap_to_front = match self.front_on_lane(now, ego) {
+            Freshness::Fresh((_, Some(ahead))) => gap(ego, &ahead),
+            _ => gap(ego, &front),
+        };
+        let accel = cacc(ego, gap_to_front, &front, &leader, params);
+        let gap_error = gap_to_front - params.cacc_spacing;
         let settled = libm::fabsf(gap_error) <= self.config.gap_tolerance
             && libm::fabsf(ego.speed - front.speed) <= self.config.speed_tolerance;
         if self.state == JoinState::Platooning || settled {

@@ -97,7 +97,13 @@ fn cruising_is_acc_behind_the_mixed_lane_predecessor() {
 
 #[test]
 fn well_placed_target_goes_all_the_way_to_platooning() {
-    let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
+    // Everybody drives 30 m/s: the mixed lane's desired speed too, so that the lane
+    // change at constant speed is not capped by it.
+    let config = ControllerConfig {
+        cruise_speed: 30.0,
+        ..ControllerConfig::DEFAULT
+    };
+    let mut c = Controller::new(config, Baseline::default());
     let mut scene = Scene::new();
     scene.feed(&mut c, 0);
     request_join(&mut c, 0);
@@ -135,7 +141,9 @@ fn well_placed_target_goes_all_the_way_to_platooning() {
 #[test]
 fn decisions_come_every_fifth_tick_and_actions_are_held() {
     let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::Brake1));
-    let scene = Scene::new();
+    let mut scene = Scene::new();
+    // Under the mixed lane's speed, so that only the action sets the command.
+    scene.ego.speed = 27.0;
     request_join(&mut c, 0);
     let mut reasons = [Reason::Cruise; 11];
     for (i, reason) in reasons.iter_mut().enumerate() {
@@ -302,7 +310,8 @@ fn stale_ego_holds_zero_acceleration_through_the_jerk_limit() {
     let mut config = ControllerConfig::DEFAULT;
     config.longitudinal.max_jerk = 10.0; // 1 m/s² per 100 ms tick
     let mut c = Controller::new(config, Always(Action::Accelerate2));
-    let scene = Scene::new();
+    let mut scene = Scene::new();
+    scene.ego.speed = 20.0; // far under the lane's speed: no speed cap
     scene.feed(&mut c, 0);
     request_join(&mut c, 0);
     close(c.tick(0).acceleration, 1.0);
@@ -678,10 +687,14 @@ fn without_a_predecessor_the_fallback_is_cc_towards_the_lanes_speed_braking_only
     let config = without_jerk_limit();
     let params = config.longitudinal;
     let cases = [
-        // (lane, speed): the mixed lane cruises at 27.8 m/s, the platoon lane at 33.3.
-        (0, 28.5, cc(28.5, config.cruise_speed, &params)),
-        (1, 34.0, cc(34.0, config.road.platoon_speed_limit, &params)),
+        // (lane, speed): the mixed lane cruises at 27.8 m/s, the platoon lane at 33.3;
+        // above them, SUMO's speed cap brings the next speed back to the lane's:
+        // (27.78 - 28.5) / 0.1 and (33.33 - 34) / 0.1.
+        (0, 28.5, -7.222_221),
+        (1, 34.0, -6.666_668),
         (1, 30.0, 0.0),
+        // Under them, CC alone (braking only: 0), and with the speed cap out of reach.
+        (0, 27.7, cc(27.7, config.cruise_speed, &params).min(0.0)),
     ];
     for (lane, speed, expected) in cases {
         let mut c = Controller::new(config, Baseline::default());
@@ -700,6 +713,8 @@ fn without_a_predecessor_the_fallback_is_cc_towards_the_lanes_speed_braking_only
     // The two lanes' targets differ, so the lane decides.
     assert!((cc(34.0, config.cruise_speed, &params) - cases[1].2).abs() > 0.3);
     assert!(cases[0].2 < -0.5);
+    // The limits come after the law: at 28.5 m/s CC alone asks for -0.72.
+    assert!(cc(28.5, config.cruise_speed, &params) > -1.0);
 }
 
 /// Drives the well-placed scene of [`well_placed_target_goes_all_the_way_to_platooning`]
@@ -785,8 +800,9 @@ fn cacc_follows_the_platoon_leader_as_well_as_the_front() {
     let cmd = c.tick(200);
     let params = c.config().longitudinal;
     let (ego, front, leader) = (scene.ego, scene.beacons[2].1, scene.beacons[0].1);
-    let expected = cacc(&ego, &front, &leader, &params);
-    assert!((expected - cacc(&ego, &front, &front, &params)).abs() > 0.1);
+    let g = gap(&ego, &front);
+    let expected = cacc(&ego, g, &front, &leader, &params);
+    assert!((expected - cacc(&ego, g, &front, &front, &params)).abs() > 0.1);
     close(cmd.acceleration, expected);
 }
 
@@ -1041,4 +1057,59 @@ fn ties_go_to_the_vehicle_met_first() {
     ];
     let r = platoon_roles(7, beacons, 1);
     assert_eq!(r.following_leader.map(|b| b.id), Some(3));
+}
+
+#[test]
+fn cacc_measures_the_gap_with_the_radar_when_it_sees_the_vehicle_ahead() {
+    let (mut c, mut scene) = gap_closing();
+    let params = c.config().longitudinal;
+    // The radar sees the tail 2 m farther ahead than its beacon says.
+    scene.sensors[2] = Some(VehicleState::car(1017.0, 30.0, 1));
+    scene.feed(&mut c, 200);
+    let cmd = c.tick(200);
+    let (ego, tail, leader) = (scene.ego, scene.beacons[2].1, scene.beacons[0].1);
+    let radar = gap(&ego, &scene.sensors[2].unwrap());
+    assert!((radar - gap(&ego, &tail) - 2.0).abs() < 1e-4);
+    close(cmd.acceleration, cacc(&ego, radar, &tail, &leader, &params));
+    // All speeds equal: a5 (5 - 13) = 0.32 (the beacon's 11 m would give 0.24).
+    close(cmd.acceleration, 0.32);
+    // Nothing ahead on the radar: the beacon's gap.
+    scene.sensors[2] = None;
+    scene.feed(&mut c, 300);
+    close(c.tick(300).acceleration, 0.24);
+}
+
+#[test]
+fn after_the_lane_change_the_speed_cap_is_a_platoon_members() {
+    let (mut c, mut scene) = gap_closing();
+    let config = *c.config();
+    let member = config.member_desired_speed();
+    assert!((member - (config.road.platoon_speed_limit + 20.0 / 3.6)).abs() < 1e-4);
+    // 111 m behind the tail, 0.05 m/s under the member's speed: CACC asks for more
+    // than the 0.5 m/s² that keeps the next speed at the cap.
+    scene.ego.speed = member - 0.05;
+    scene.ego.position = 900.0;
+    scene.feed(&mut c, 200);
+    let cmd = c.tick(200);
+    assert_eq!(cmd.state, JoinState::GapClosing);
+    let (ego, tail, leader) = (scene.ego, scene.beacons[2].1, scene.beacons[0].1);
+    assert!(cacc(&ego, gap(&ego, &tail), &tail, &leader, &config.longitudinal) > 0.6);
+    close(cmd.acceleration, 0.5);
+}
+
+#[test]
+fn the_speed_cap_needs_a_fresh_ego_state() {
+    let config = without_jerk_limit();
+    let mut c = Controller::new(config, Always(Action::Hold));
+    // 30 m/s on the mixed lane, 2.2 m/s over its desired speed: the cap brings the next
+    // speed back to it (CC alone would ask for -1.5).
+    let scene = Scene::new();
+    scene.feed(&mut c, 0);
+    let fresh = c.tick(0);
+    assert_eq!(fresh.state, JoinState::Cruising);
+    close(fresh.acceleration, (config.cruise_speed - 30.0) / 0.1);
+    // The ego state goes stale: the fallback holds 0, no cap from the last speed seen.
+    let stale = c.tick(400);
+    assert_eq!(stale.reason, Reason::Fallback(Fault::EgoStale));
+    close(stale.acceleration, 0.0);
 }

@@ -15,8 +15,10 @@ pub struct WorldConfig {
     pub selection: SelectionRules,
     /// ACC desired speed of platoon leaders, m/s (120 km/h).
     pub platoon_speed: f64,
-    /// CC desired speed of platoon members, m/s (above the platoon speed so CACC can close
-    /// gaps; the leader still sets the pace).
+    /// CC desired speed of platoon members, m/s: the car's
+    /// (`ControllerConfig::member_desired_speed`), above the platoon speed so that CACC
+    /// can close gaps (SUMO caps a CC vehicle's next speed at it); the leader still sets
+    /// the pace.
     pub member_desired_speed: f64,
     /// ACC desired speed of mixed-lane CAVs, m/s (100 km/h).
     pub mixed_cav_speed: f64,
@@ -97,5 +99,9 @@ mod tests {
             controller::ControllerConfig::DEFAULT.cruise_speed,
             world.road.mixed_speed_limit
         );
+        // SUMO's platoon members may drive as fast as the car's CACC lets it (f64 here,
+        // f32 there).
+        let member = controller::ControllerConfig::DEFAULT.member_desired_speed();
+        assert!((world.member_desired_speed as f32 - member).abs() < 1e-5);
     }
 }

@@ -45,8 +45,10 @@
 //!   `ccsp` 5 m) fed automatically by SUMO (`ccaf = "1:<leader>:<front>"`), so no V2V data
 //!   passes through TraCI.
 //! - Members get a CC desired speed above the platoon speed
-//!   ([`WorldConfig::member_desired_speed`]), otherwise CACC (which takes the smaller of
-//!   its CC and CACC accelerations while the gap is over 20 m) could never close a gap.
+//!   ([`WorldConfig::member_desired_speed`]): SUMO 1.28 runs the pure CACC law but caps a
+//!   CC vehicle's next speed at its desired speed (through its speed factor), so at the
+//!   platoon speed CACC could never close a gap. Under a fixed acceleration (the joiner)
+//!   that cap does not apply, only the lane's limit times the speed factor (1 for CAVs).
 //! - A member that leaves (arrival at the end, removal after a collision) is taken out and
 //!   its platoon repaired: the next member leads, or the one behind it is fed by its new
 //!   front. A platoon is available to a joiner only once all its members departed.
