@@ -107,7 +107,7 @@ fn controller_commands(c: &mut Client) -> [f64; 3] {
                 let (vl, ul) = v2v(c, leader_id);
                 let front = state(gap + 4.0, vf, uf);
                 let leader = state(gap + 100.0, vl, ul);
-                cacc(&ego, &front, &leader, &P)
+                cacc(&ego, gap as f32, &front, &leader, &P)
             }
             None => {
                 let front = state(gap + 4.0, c.vehicle_speed(front_id).unwrap(), 0.0);

@@ -196,11 +196,6 @@ impl Env {
         self.schedule = Some(schedule);
     }
 
-    /// The configuration it was built with.
-    pub fn config(&self) -> &EnvConfig {
-        &self.cfg
-    }
-
     /// Load pair of the running (or last) episode.
     pub fn loads(&self) -> LoadPair {
         self.loads

@@ -139,3 +139,29 @@ fn dropping_an_environment_ends_the_prefetching_sumo() {
     drop(e);
     assert_eq!(sumo_children(), Vec::<i32>::new());
 }
+
+/// A load schedule picks each episode's loads (the prefetched episodes' too), the
+/// environment says which it runs, and a truncated episode's SUMO is closed at once.
+#[test]
+fn a_load_schedule_sets_each_episodes_loads() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let pairs = [
+        LoadPair::new(500, 2000),
+        LoadPair::new(2000, 500),
+        LoadPair::new(1000, 1000),
+    ];
+    let mut e = Env::new(EnvConfig {
+        episode_decision_steps: Some(3),
+        ..cfg(9, true)
+    })
+    .unwrap();
+    e.set_load_schedule(Box::new(move |episode: u64| pairs[episode as usize % 3]));
+    for pair in pairs {
+        e.reset().unwrap();
+        assert_eq!(e.loads(), pair);
+        assert_eq!(e.world().unwrap().scenario().config().load, pair);
+        while !e.step(Action::Hold).unwrap().truncated {}
+        assert!(e.world().is_none(), "SUMO still open after the episode");
+    }
+    assert_eq!(e.counters().episodes, 3);
+}
