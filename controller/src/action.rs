@@ -1,7 +1,7 @@
 //! The six discrete actions of the policy (docs/MDP.md section 4).
 
 /// One decision, taken every decision interval (0.5 s by default).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[repr(u8)]
 pub enum Action {
     /// Change to the platoon lane, keeping the current speed.

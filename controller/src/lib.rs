@@ -21,6 +21,8 @@
 //! - [`messages`] and [`state_machine`]: the timestamped inputs and the run-time
 //!   [`Controller`] state machine (Cruising, Joining, ChangingLane, GapClosing,
 //!   Platooning, Abandoned) with its safe fallback.
+//! - [`trace`]: the versioned record of a controller's messages and commands, and its
+//!   replay.
 //!
 //! Units are SI throughout (m, m/s, m/s², s), in `f32` because the target
 //! (Cortex-M4F) has a single-precision FPU.
@@ -52,6 +54,7 @@ pub mod policy;
 pub mod roles;
 pub mod shield;
 pub mod state_machine;
+pub mod trace;
 pub mod ttc;
 
 pub use action::Action;

@@ -48,7 +48,7 @@ use crate::perception::VehicleState;
 use crate::ttc::gap;
 
 /// Gains and limits of the longitudinal controllers (SUMO's CC-model defaults).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LongitudinalParams {
     /// CC proportional gain `kp`, 1/s.
     pub cc_kp: f32,

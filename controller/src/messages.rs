@@ -12,7 +12,7 @@ use crate::perception::{Role, VehicleState};
 pub type Millis = u64;
 
 /// The four roles the vehicle's own sensors report (the platoon roles come from V2V).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum SensorRole {
     /// `pm`: the predecessor on the mixed lane.
     PredecessorMixed,
@@ -50,7 +50,7 @@ impl SensorRole {
 }
 
 /// A platoon member's place, as its V2V beacon announces it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub struct PlatoonInfo {
     /// The platoon's id.
     pub platoon_id: u32,
@@ -61,7 +61,7 @@ pub struct PlatoonInfo {
 }
 
 /// One input message.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Message {
     /// The vehicle's own state.
     EgoState {
@@ -105,7 +105,7 @@ pub enum Message {
 }
 
 /// The field of a vehicle state that failed validation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Field {
     /// Position.
     Position,
@@ -133,7 +133,7 @@ impl Field {
 }
 
 /// Why a message was not taken.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum MessageError {
     /// A field is NaN or infinite.
     NonFinite(Field),
@@ -189,7 +189,7 @@ impl core::fmt::Display for MessageError {
 impl std::error::Error for MessageError {}
 
 /// Plausibility limits for every received vehicle state.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InputLimits {
     /// Largest plausible speed, m/s (speeds must be in `0..=max_speed`).
     pub max_speed: f32,

@@ -21,7 +21,7 @@ use crate::perception::{Perception, RoadConfig, Role, VehicleState};
 pub const OBSERVATION_LEN: usize = 15;
 
 /// One value of the observation; its discriminant is its index in the vector.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[repr(u8)]
 pub enum Feature {
     /// `v_e`: the joiner's speed, m/s.
@@ -121,7 +121,7 @@ impl Observation {
 }
 
 /// Why no observation could be built.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum ObservationError {
     /// A field of the joiner (`None`) or of the vehicle in a role is NaN or infinite.
     NonFinite(Option<Role>),

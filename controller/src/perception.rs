@@ -5,7 +5,7 @@
 //! difference of their positions whatever lane each is on.
 
 /// One vehicle's kinematic state as the controller sees it.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct VehicleState {
     /// Front-bumper position along the road, m.
     pub position: f32,
@@ -51,7 +51,7 @@ impl VehicleState {
 
 /// The roles of the surrounding vehicles (docs/MDP.md section 3; `TargetLeader` is the paper's
 /// `V_lt`, used by CACC after the join).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Role {
     /// `pm`: the joiner's predecessor on the mixed lane.
     PredecessorMixed,
@@ -101,7 +101,7 @@ impl Role {
 }
 
 /// Road facts the observation needs (docs/MDP.md section 1 defaults).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RoadConfig {
     /// Index of the mixed lane (HDVs and CAVs).
     pub mixed_lane: u8,

@@ -55,7 +55,7 @@ use crate::perception::{Perception, Role, VehicleState};
 use crate::ttc::{gap_between, ttc_between};
 
 /// What the shield does with a refused action (docs/MDP.md section 7).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum ShieldMode {
     /// No checks: every action is allowed.
     Off,
@@ -99,7 +99,7 @@ impl core::str::FromStr for ShieldMode {
 }
 
 /// Which rules the shield applies (see the module docs for each set).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum RuleSet {
     /// The paper's TTC rules: a lane change is checked against `target` and `lf`, lane
     /// keeping against `pm` and `fm`. Kept to reproduce the paper.
@@ -253,7 +253,7 @@ impl core::fmt::Display for ParseNameError {
 impl std::error::Error for ParseNameError {}
 
 /// TTC thresholds, s.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TtcThresholds {
     /// Minimum TTC to the lane-change rule's vehicles before a lane change (`pp` and
     /// `fp`; `target` and `lf` with [`RuleSet::PaperTtc`]) (docs/MDP.md: 2 s).
@@ -271,7 +271,7 @@ impl TtcThresholds {
 }
 
 /// RSS longitudinal parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RssParams {
     /// Response time ρ of the rear car, s.
     pub response_time: f32,
@@ -295,7 +295,7 @@ impl RssParams {
 }
 
 /// Everything the shield needs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ShieldConfig {
     /// What happens to a refused action.
     pub mode: ShieldMode,
@@ -333,7 +333,7 @@ impl Default for ShieldConfig {
 }
 
 /// The rule that refused an action.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Rule {
     /// Lane change: the bumper-to-bumper gap to the vehicle is not positive (m).
     LaneChangeGap,
@@ -365,7 +365,7 @@ impl Rule {
 
 /// Why an action was refused: the rule, the vehicle, what was measured and what was
 /// required (s for TTC rules, m for gap and RSS rules; NaN for invalid input).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Verdict {
     /// The rule that failed.
     pub rule: Rule,

@@ -31,6 +31,9 @@ pub enum Command {
     /// Puts `train eval` results side by side: success and collision rates per load pair
     /// with Wilson 95 % intervals (markdown) and a success-rate figure (SVG and PNG).
     Compare(CompareArgs),
+    /// Replays a trace of `train eval --runtime controller --trace` through fresh
+    /// controllers and checks that every tick commands what the trace holds, bit for bit.
+    Replay(ReplayArgs),
     /// Measures environment decision steps per second against bare SUMO.
     BenchEnv(BenchArgs),
     /// Trains DQN, Double DQN or PPO on the environment (needs the `training` feature).
@@ -43,6 +46,18 @@ pub enum Command {
     /// Writes a run's policy as the controller's flash blob plus a `.safetensors` copy
     /// (needs `training`).
     Export(ExportArgs),
+}
+
+/// `train replay` arguments.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The trace file (`controller::trace` format).
+    #[arg(value_name = "TRACE")]
+    pub trace: PathBuf,
+    /// The policy to replay with: scripted or model:PATH (default: the one the trace
+    /// names; a random policy's draws are not in the trace, so it cannot be replayed).
+    #[arg(long, value_parser = parse_policy, value_name = "scripted|model:PATH")]
+    pub policy: Option<EvalPolicy>,
 }
 
 /// `train compare` arguments.
@@ -212,6 +227,12 @@ pub struct EvalArgs {
     /// reports Platooning); 0 hands over at the landing, as the environment does, s.
     #[arg(long, default_value_t = 30.0, value_parser = parse_seconds, value_name = "S")]
     pub gap_closing_s: f32,
+    /// With `--runtime controller`: also record every message the car's controllers
+    /// received and every command they returned, with timestamps, into DIR: one file per
+    /// load pair and environment, `trace-M-P-envI.pjt` (format: `controller::trace`,
+    /// version 1), each written when its pair finishes; `train replay` checks one.
+    #[arg(long, value_name = "DIR")]
+    pub trace: Option<PathBuf>,
     /// Safety shield mode: off, veto (a refused action abandons the attempt, the paper)
     /// or substitute (the safest admissible action replaces it).
     #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]

@@ -23,7 +23,7 @@ use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, Wo
 use train::seed::{derive, Stream};
 use train::sil::CarRun;
 
-use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind, Runtime};
+use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind, ReplayArgs, Runtime};
 
 /// A command failed.
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +69,17 @@ pub enum RunError {
         total: usize,
         /// Where they are.
         dir: std::path::PathBuf,
+    },
+    /// The arguments do not go together.
+    #[error("{0}")]
+    Arguments(String),
+    /// A trace file could not be written.
+    #[error("trace {path:?}: {source}")]
+    Trace {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why.
+        source: std::io::Error,
     },
     /// The event records and the environment's own counters disagree.
     #[error("event bookkeeping mismatch at load {load}: the run recorded {ours:?}, the environment counted {env:?}")]
@@ -277,7 +288,18 @@ pub fn eval(
     cancel: &AtomicBool,
 ) -> Result<EvalReport, RunError> {
     let started = Instant::now();
+    if args.trace.is_some() && args.runtime != Runtime::Controller {
+        return Err(RunError::Arguments(
+            "--trace records the car's controller: it needs --runtime controller".into(),
+        ));
+    }
     let out = OutputDir::prepare(&args.out)?;
+    if let Some(dir) = &args.trace {
+        std::fs::create_dir_all(dir).map_err(|source| RunError::Trace {
+            path: dir.clone(),
+            source,
+        })?;
+    }
     let (model, model_summary) = match &args.policy {
         EvalPolicy::Model(path) => {
             let (mlp, summary) = load_model(path)?;
@@ -401,6 +423,7 @@ pub fn eval(
                     policy: &args.policy,
                     model: model.as_ref(),
                     gap_closing_ticks,
+                    trace: args.trace.as_deref(),
                 };
                 run_car_pair(jobs, &car, seed, load, &bar, cancel)
                     .map_err(|e| unfinished(e, index))?
@@ -474,6 +497,8 @@ struct CarSettings<'a> {
     policy: &'a EvalPolicy,
     model: Option<&'a controller::Mlp>,
     gap_closing_ticks: u32,
+    /// Where the traces go, if recorded.
+    trace: Option<&'a std::path::Path>,
 }
 
 /// One load pair through the car's controller: environment `i` of `jobs` runs its
@@ -495,7 +520,7 @@ fn run_car_pair(
                     run_car_env(
                         job,
                         car,
-                        derive(seed, Stream::Policy, i as u64),
+                        (i, derive(seed, Stream::Policy, i as u64)),
                         load,
                         bar,
                         cancel,
@@ -524,7 +549,7 @@ fn run_car_pair(
 fn run_car_env(
     job: EnvJob,
     car: &CarSettings<'_>,
-    policy_seed: u64,
+    (env_index, policy_seed): (usize, u64),
     load: LoadPair,
     bar: &ProgressBar,
     cancel: &AtomicBool,
@@ -532,6 +557,9 @@ fn run_car_env(
     let policy = CarPolicy::for_eval(car.policy, car.model, policy_seed);
     let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
     run.set_gap_closing_limit(car.gap_closing_ticks);
+    if car.trace.is_some() {
+        run.record_trace(&car.policy.name());
+    }
     let wanted = match job.budget {
         Budget::Events(n) => n,
         Budget::DecisionSteps(_) => u64::MAX,
@@ -563,7 +591,82 @@ fn run_car_env(
         }
     }
     run.close();
+    if let (Some(dir), Some(bytes)) = (car.trace, run.take_trace()) {
+        let path = dir.join(format!(
+            "trace-{}-{}-env{env_index}.pjt",
+            load.mixed_veh_per_h, load.platoon_veh_per_h
+        ));
+        train::trace_file::write_atomically(&path, &bytes)
+            .map_err(|source| RunError::Trace { path, source })?;
+    }
     Ok((records, *run.counters()))
+}
+
+/// What `train replay` found: the trace replayed to the same commands.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReplayReport {
+    /// The policy replayed with.
+    pub policy: String,
+    /// Controllers (join attempts) in the trace.
+    pub controllers: u32,
+    /// Ticks replayed.
+    pub ticks: u64,
+    /// Messages fed.
+    pub messages: u64,
+}
+
+/// Runs `train replay`: every controller of the trace again, each command compared bit
+/// for bit; a difference is an error naming the tick and both commands.
+pub fn replay(args: &ReplayArgs) -> Result<ReplayReport, RunError> {
+    use controller::trace::{Record, TraceReader};
+    let bytes = std::fs::read(&args.trace).map_err(|source| RunError::Trace {
+        path: args.trace.clone(),
+        source,
+    })?;
+    let bad = |e: controller::trace::TraceError| RunError::Trace {
+        path: args.trace.clone(),
+        source: std::io::Error::new(std::io::ErrorKind::InvalidData, e.to_string()),
+    };
+    let named = match TraceReader::new(&bytes).map_err(bad)?.next() {
+        Some(Ok(Record::Policy(name))) => Some(name.to_string()),
+        _ => None,
+    };
+    let policy = match (&args.policy, &named) {
+        (Some(p), _) => p.clone(),
+        (None, Some(name)) => crate::cli::parse_policy(name).map_err(|e| {
+            RunError::Arguments(format!(
+                "the trace names the policy {name:?}: {e}; give --policy"
+            ))
+        })?,
+        (None, None) => {
+            return Err(RunError::Arguments(
+                "the trace names no policy: give --policy".into(),
+            ))
+        }
+    };
+    let model = match &policy {
+        EvalPolicy::Random => {
+            return Err(RunError::Arguments(
+                "a random policy's draws are not in the trace: it cannot be replayed".into(),
+            ))
+        }
+        EvalPolicy::Model(path) => Some(load_model(path)?.0),
+        EvalPolicy::Scripted => None,
+    };
+    let car = CarPolicy::for_eval(&policy, model.as_ref(), 0);
+    let replayed = controller::trace::replay(&bytes, &car).map_err(bad)?;
+    if let Some(d) = replayed.first_difference {
+        return Err(RunError::Arguments(format!(
+            "tick {} (t = {} ms) commands {:?}; the trace holds {:?}",
+            d.tick, d.now_ms, d.replayed, d.recorded
+        )));
+    }
+    Ok(ReplayReport {
+        policy: policy.name(),
+        controllers: replayed.controllers,
+        ticks: replayed.ticks,
+        messages: replayed.messages,
+    })
 }
 
 /// Our event records of one load pair must agree with the environment's own counters:

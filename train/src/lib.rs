@@ -16,3 +16,4 @@ pub mod report;
 pub mod reward;
 pub mod seed;
 pub mod sil;
+pub mod trace_file;

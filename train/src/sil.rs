@@ -26,6 +26,7 @@
 
 use controller::policy::Policy;
 use controller::state_machine::AbandonCause;
+use controller::trace::Record;
 use controller::{Action, Controller, ControllerConfig, JoinState, Observation, Reason};
 use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
 use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
@@ -35,6 +36,7 @@ use crate::env::{
     prepare_world, EnvConfig, EnvError, EventCounts, FailureReason, Outcome, WorldCounts,
     WorldLedger,
 };
+use crate::trace_file::TraceBuffer;
 
 /// One decision of the car's controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -77,6 +79,8 @@ pub struct CarRun<P: Policy> {
     /// The counters of the worlds already closed.
     ledger: WorldLedger,
     gap_closing_limit_ticks: u32,
+    /// Every message in and command out, when recording.
+    trace: Option<TraceBuffer>,
 }
 
 impl<P: Policy> CarRun<P> {
@@ -97,7 +101,21 @@ impl<P: Policy> CarRun<P> {
             counts: EventCounts::default(),
             ledger: WorldLedger::default(),
             gap_closing_limit_ticks: Self::GAP_CLOSING_LIMIT_TICKS,
+            trace: None,
         }
+    }
+
+    /// Records a trace from now on (`controller::trace`'s format; `policy` names the
+    /// policy in it): each event's controller configuration, every message it received
+    /// and every command it returned.
+    pub fn record_trace(&mut self, policy: &str) {
+        self.trace = Some(TraceBuffer::new(policy));
+    }
+
+    /// The trace recorded since the last call (or since recording began), as a file's
+    /// bytes; `None` when not recording.
+    pub fn take_trace(&mut self) -> Option<Vec<u8>> {
+        self.trace.as_mut().map(TraceBuffer::take)
     }
 
     /// How many ticks after a landing behind the target the car's CACC closes the gap
@@ -224,6 +242,9 @@ impl<P: Policy> CarRun<P> {
             ..self.cfg.controller
         };
         let mut car = Controller::new(config, &self.policy);
+        if let Some(t) = &mut self.trace {
+            t.push(&Record::Start(config));
+        }
         let mut messages = Vec::new();
         let mut event = CarEvent {
             outcome: None,
@@ -247,6 +268,15 @@ impl<P: Policy> CarRun<P> {
             }
             let now = now_ms(world);
             let command = car.tick(now);
+            if let Some(t) = &mut self.trace {
+                for m in &messages {
+                    t.push(&Record::Message(*m));
+                }
+                t.push(&Record::Tick {
+                    now_ms: now,
+                    command,
+                });
+            }
             // A decision made this tick: the policy's request and what the shield let through.
             let applied = match command.reason {
                 Reason::Decision(a) => Some(Some(a)),

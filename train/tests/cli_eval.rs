@@ -110,6 +110,7 @@ fn scripted_eval_writes_consistent_outputs() {
 fn an_eval_through_the_cars_controller_reports_its_runtime() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("car");
+    let traces = dir.path().join("traces");
     let (json, _) = run(&[
         "eval",
         "--policy",
@@ -124,6 +125,8 @@ fn an_eval_through_the_cars_controller_reports_its_runtime() {
         "5",
         "--out",
         out.to_str().unwrap(),
+        "--trace",
+        traces.to_str().unwrap(),
     ]);
     assert_eq!(json["runtime"], "controller");
     assert_eq!(json["gap_closing_s"], 5.0);
@@ -137,6 +140,41 @@ fn an_eval_through_the_cars_controller_reports_its_runtime() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["runtime"], "controller");
+
+    // The trace replays to the same commands, with the policy it names...
+    let trace = traces.join("trace-1500-1500-env0.pjt");
+    let (replayed, _) = run(&["replay", trace.to_str().unwrap()]);
+    assert_eq!(replayed["policy"], "scripted");
+    assert!(replayed["controllers"].as_u64().unwrap() >= 3, "{replayed}");
+    assert!(replayed["ticks"].as_u64().unwrap() > 50, "{replayed}");
+    // ...not with another one, and a cut trace is named as such.
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/ppo-ttc-veto.blob");
+    let other = format!("model:{model}");
+    let (code, _, stderr) = run_failing(&["replay", trace.to_str().unwrap(), "--policy", &other]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("the trace holds"), "{stderr}");
+    let bytes = std::fs::read(&trace).unwrap();
+    let cut = dir.path().join("cut.pjt");
+    std::fs::write(&cut, &bytes[..bytes.len() - 1]).unwrap();
+    let (code, _, stderr) = run_failing(&["replay", cut.to_str().unwrap()]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("ends inside the frame"), "{stderr}");
+    // A trace records the car's controller only.
+    let (code, _, stderr) = run_failing(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "1500,1500",
+        "--events",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+        "--trace",
+        traces.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("needs --runtime controller"), "{stderr}");
 }
 
 #[test]

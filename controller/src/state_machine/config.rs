@@ -6,7 +6,7 @@ use crate::perception::RoadConfig;
 use crate::shield::ShieldConfig;
 
 /// Settings of the controller.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ControllerConfig {
     /// Lanes, limits and R.
     pub road: RoadConfig,

@@ -8,7 +8,7 @@ use crate::perception::Role;
 use crate::shield::Verdict;
 
 /// The controller's states.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum JoinState {
     /// ACC on the current lane, no join requested.
     Cruising,
@@ -39,7 +39,7 @@ impl JoinState {
 }
 
 /// Data problems that force the safe fallback.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Fault {
     /// No ego state yet, or it is older than the sensor timeout.
     EgoStale,
@@ -70,7 +70,7 @@ impl core::fmt::Display for Fault {
 }
 
 /// Why a join was given up.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum AbandonCause {
     /// The shield (veto mode) refused the policy's action.
     ShieldVeto(Verdict),
@@ -87,7 +87,7 @@ pub enum AbandonCause {
 }
 
 /// Why this tick's command is what it is.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Reason {
     /// Cruising with ACC.
     Cruise,
@@ -193,7 +193,7 @@ pub struct LastDecision {
 }
 
 /// What the controller asks of the vehicle for the next 100 ms.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Command {
     /// Commanded longitudinal acceleration, m/s² (after jerk and vType limits).
     pub acceleration: f32,
