@@ -85,7 +85,7 @@ fn main() -> ExitCode {
             println!("outputs in {}", args.out.display());
             serde_json::to_value(&outputs)
         }),
-        Command::Replay(args) => commands::replay(args).and_then(|report| {
+        Command::Replay(args) => commands::replay(args).map(|report| {
             println!(
                 "{}: {} controllers, {} ticks, {} messages: every command the same",
                 args.trace.display(),
@@ -93,7 +93,7 @@ fn main() -> ExitCode {
                 report.ticks,
                 report.messages
             );
-            Ok(serde_json::to_value(&report))
+            serde_json::to_value(&report)
         }),
         Command::BenchEnv(args) => commands::bench_env(args, show_progress).map(|report| {
             print_bench(&report);
