@@ -295,6 +295,10 @@ pub struct BenchArgs {
     /// With several environments, skip the run of one environment alone (the scaling).
     #[arg(long)]
     pub no_baseline: bool,
+    /// Do not also time the car's controller driving the same scenarios (one
+    /// environment, one simulation step per tick) after the environment run.
+    #[arg(long)]
+    pub no_controller_loop: bool,
     /// Pin environment i and its SUMO to CPU i (modulo the CPU count).
     #[arg(long)]
     pub pin: bool,

@@ -782,6 +782,53 @@ pub struct BenchReport {
     pub comparison: Option<Comparison>,
     /// Events finished during the run, all environments.
     pub events: u64,
+    /// The car's controller on environment 0's scenarios, alone (absent with
+    /// `--no-controller-loop`).
+    pub controller_loop: Option<ControllerLoopBench>,
+}
+
+/// The car's controller in the loop, timed on the environment's scenarios.
+#[derive(Debug, Serialize)]
+pub struct ControllerLoopBench {
+    /// Policy decisions the controller took.
+    pub decision_steps: u64,
+    /// Join attempts.
+    pub events: u64,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Decisions per second.
+    pub decision_steps_per_s: f64,
+    /// The RL environment's decision steps per second, one environment alone on the same
+    /// seed (environment 0 of the run, or the single-environment baseline).
+    pub env_decision_steps_per_s: f64,
+    /// `decision_steps_per_s` over `env_decision_steps_per_s`.
+    pub ratio: f64,
+}
+
+/// Times the car's controller driving `config`'s scenarios for `decision_steps`
+/// decisions (one environment; it steps SUMO once per tick).
+fn bench_controller_loop(
+    config: &EnvConfig,
+    policy: PolicyKind,
+    decision_steps: u64,
+    bar: &ProgressBar,
+) -> Result<(u64, u64, Duration), RunError> {
+    let eval_policy = match policy {
+        PolicyKind::Scripted => EvalPolicy::Scripted,
+        PolicyKind::Random => EvalPolicy::Random,
+    };
+    let car = CarPolicy::for_eval(&eval_policy, None, derive(config.seed, Stream::Policy, 0));
+    let mut run = CarRun::new(config.clone(), SilConfig::DEFAULT, car);
+    let started = Instant::now();
+    let mut events = 0;
+    while run.counters().decision_steps < decision_steps {
+        let before = run.counters().decision_steps;
+        run.next_event()?;
+        events += 1;
+        bar.inc(run.counters().decision_steps - before);
+    }
+    run.close();
+    Ok((run.counters().decision_steps, events, started.elapsed()))
 }
 
 /// Runs `train bench-env`.
@@ -821,6 +868,7 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
     };
 
     let bar = train::progress::bar(args.decision_steps, "decision steps", show_progress);
+    let jobs_first = jobs.first().cloned();
     let started = Instant::now();
     let runs = run_bench(jobs, args.policy, &bar)?;
     let wall = started.elapsed();
@@ -853,6 +901,31 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
             ),
         })
         .collect();
+    // The environment alone, one SUMO: the single baseline, or environment 0 itself.
+    let env_alone = single_env
+        .as_ref()
+        .map(|s| s.decision_steps_per_s)
+        .or_else(|| (envs == 1).then(|| per_env.first().map_or(0.0, |e| e.decision_steps_per_s)));
+    let controller_loop = match (args.no_controller_loop, env_alone, jobs_first) {
+        (false, Some(env_rate), Some(job)) => {
+            tracing::info!("the car's controller on the same scenarios");
+            let steps = job_steps(&job);
+            let bar = train::progress::bar(steps, "decisions (controller)", show_progress);
+            let (decisions, events, wall) =
+                bench_controller_loop(&job.config, args.policy, steps, &bar)?;
+            bar.finish_and_clear();
+            let rate = bench::rate(decisions as f64, wall.as_secs_f64());
+            Some(ControllerLoopBench {
+                decision_steps: decisions,
+                events,
+                wall_s: wall.as_secs_f64(),
+                decision_steps_per_s: rate,
+                env_decision_steps_per_s: env_rate,
+                ratio: bench::rate(rate, env_rate),
+            })
+        }
+        _ => None,
+    };
     let comparison = match (&bare, runs.first()) {
         (Some(b), Some(r)) => Some(Comparison::new(
             r.counts.decision_steps,
@@ -884,6 +957,7 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
         bare_sumo: bare,
         comparison,
         events: runs.iter().map(|r| r.counts.finished()).sum(),
+        controller_loop,
     })
 }
 

@@ -188,6 +188,12 @@ fn print_bench(report: &commands::BenchReport) {
         report.wall_s,
         report.decision_steps_per_s
     );
+    if let Some(car) = &report.controller_loop {
+        println!(
+            "the car's controller on env 0's scenarios: {} decisions in {:.2} s = {:.0} decisions/s, {:.2}x the environment alone ({:.0})",
+            car.decision_steps, car.wall_s, car.decision_steps_per_s, car.ratio, car.env_decision_steps_per_s
+        );
+    }
     if let (Some(single), Some(scaling)) = (&report.single_env, report.scaling) {
         println!(
             "one env alone on env 0's work: {:.0} decision steps/s; {} envs: {:.2}x",

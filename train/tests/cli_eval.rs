@@ -200,6 +200,17 @@ fn bench_env_reports_rates_and_bare_sumo() {
     assert!(json["decision_steps_per_s"].as_f64().unwrap() > 0.0);
     assert!(json["comparison"]["env_over_bare_time"].as_f64().unwrap() > 0.0);
     assert!(stdout.contains("decision steps/s"));
+    // The car's controller on the same scenarios, next to the environment alone.
+    let car = &json["controller_loop"];
+    assert!(car["decision_steps"].as_u64().unwrap() >= 50, "{car}");
+    assert!(car["events"].as_u64().unwrap() >= 1, "{car}");
+    let (rate, env) = (
+        car["decision_steps_per_s"].as_f64().unwrap(),
+        car["env_decision_steps_per_s"].as_f64().unwrap(),
+    );
+    assert_eq!(env, json["per_env"][0]["decision_steps_per_s"].as_f64().unwrap());
+    assert!((car["ratio"].as_f64().unwrap() - rate / env).abs() < 1e-9);
+    assert!(stdout.contains("the car's controller on env 0's scenarios"));
 }
 
 #[test]
