@@ -172,6 +172,11 @@ impl serde::Serialize for EvalPolicy {
 }
 
 /// Parses `scripted`, `random` or `model:PATH`.
+fn parse_faults(text: &str) -> Result<sim_bridge::sil::faults::FaultSpec, String> {
+    text.parse()
+        .map_err(|e: sim_bridge::sil::faults::FaultSpecError| e.to_string())
+}
+
 pub fn parse_policy(text: &str) -> Result<EvalPolicy, String> {
     match text {
         "scripted" => Ok(EvalPolicy::Scripted),
@@ -233,6 +238,11 @@ pub struct EvalArgs {
     /// version 1), each written when its pair finishes; `train replay` checks one.
     #[arg(long, value_name = "DIR")]
     pub trace: Option<PathBuf>,
+    /// With `--runtime controller`: message faults between the world and the car, e.g.
+    /// `drop=0.1` or `delay=200` (keys: drop, drop.ego, drop.sensor, drop.v2v, delay,
+    /// dup, reorder, freeze, freeze-ms, corrupt, clock-back; see `sim_bridge::sil::faults`).
+    #[arg(long, value_parser = parse_faults, value_name = "SPEC")]
+    pub faults: Option<sim_bridge::sil::faults::FaultSpec>,
     /// Safety shield mode: off, veto (a refused action abandons the attempt, the paper)
     /// or substitute (the safest admissible action replaces it).
     #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]

@@ -12,7 +12,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
+use sim_bridge::sil::faults::{FaultCounts, FaultSpec};
 use sim_bridge::sil::SilConfig;
+use std::collections::BTreeMap;
 use train::bench::{self, Breakdown, Comparison};
 use train::env::{
     run_parallel, run_parallel_until, Agent, Budget, EnvConfig, EnvError, EnvJob, EnvRun,
@@ -273,9 +275,33 @@ pub struct EvalReport {
     pub world: WorldHealth,
     /// Wall time, s.
     pub wall_s: f64,
+    /// With the controller runtime: the message faults asked for, what they did and the
+    /// controller's fallbacks, all load pairs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub car: Option<CarReport>,
     /// Files written (absent in `summary.json` itself, which is written before).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub outputs: Option<EvalOutputs>,
+}
+
+/// What the car-in-the-loop runs add to an evaluation's report.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct CarReport {
+    /// The message faults (`none`: no fault).
+    pub faults: String,
+    /// What the faults did.
+    pub injected: FaultCounts,
+    /// Ticks on which the controller fell back, by the fault it named.
+    pub fallback_ticks: BTreeMap<String, u64>,
+}
+
+impl CarReport {
+    fn add(&mut self, other: &CarReport) {
+        self.injected.add(&other.injected);
+        for (reason, n) in &other.fallback_ticks {
+            *self.fallback_ticks.entry(reason.clone()).or_default() += n;
+        }
+    }
 }
 
 /// Runs `train eval`. The output folder is checked before anything runs, and the outputs
@@ -288,10 +314,20 @@ pub fn eval(
     cancel: &AtomicBool,
 ) -> Result<EvalReport, RunError> {
     let started = Instant::now();
-    if args.trace.is_some() && args.runtime != Runtime::Controller {
-        return Err(RunError::Arguments(
-            "--trace records the car's controller: it needs --runtime controller".into(),
-        ));
+    if args.runtime != Runtime::Controller {
+        for (given, what) in [
+            (args.trace.is_some(), "--trace records the car's controller"),
+            (
+                args.faults.is_some(),
+                "--faults sit between the world and the car's controller",
+            ),
+        ] {
+            if given {
+                return Err(RunError::Arguments(format!(
+                    "{what}: it needs --runtime controller"
+                )));
+            }
+        }
     }
     let out = OutputDir::prepare(&args.out)?;
     if let Some(dir) = &args.trace {
@@ -330,7 +366,8 @@ pub fn eval(
     );
     let save = |records: &[EventRecord],
                 health: &[(LoadPair, WorldHealth)],
-                decision_steps: u64|
+                decision_steps: u64,
+                car: &CarReport|
      -> Result<EvalReport, RunError> {
         let mut summaries = report::summarize(records);
         let mut world = WorldHealth::default();
@@ -357,6 +394,7 @@ pub fn eval(
             other_collisions: world.other_collisions,
             world,
             wall_s: started.elapsed().as_secs_f64(),
+            car: (args.runtime == Runtime::Controller).then(|| car.clone()),
             outputs: None,
         };
         let outputs =
@@ -371,6 +409,10 @@ pub fn eval(
         source: Box::new(source),
     };
     let mut last_saved = None;
+    let mut car_report = CarReport {
+        faults: args.faults.unwrap_or(FaultSpec::NONE).to_string(),
+        ..CarReport::default()
+    };
     for (index, &load) in loads.iter().enumerate() {
         bar.set_message(load.to_string());
         let seed = derive(args.seed, Stream::LoadPair, index as u64);
@@ -387,7 +429,7 @@ pub fn eval(
         // Environment i and its policy take the i-th seeds of their streams: a run with one
         // environment is the first environment of a run with more.
         let jobs = EnvJob::split(&config, usize::from(args.envs), Budget::Events(args.events));
-        let (pair_records, counts) = match args.runtime {
+        let (pair_records, counts, pair_car) = match args.runtime {
             Runtime::Env => {
                 let runs = run_parallel_until(
                     jobs,
@@ -414,7 +456,7 @@ pub fn eval(
                     counts.add(&run.counts);
                     pair_records.extend(run.agent.records);
                 }
-                (pair_records, counts)
+                (pair_records, counts, CarReport::default())
             }
             Runtime::Controller => {
                 let tick_s = ControllerConfig::DEFAULT.tick_ms as f32 / 1000.0;
@@ -424,6 +466,7 @@ pub fn eval(
                     model: model.as_ref(),
                     gap_closing_ticks,
                     trace: args.trace.as_deref(),
+                    faults: args.faults.unwrap_or(FaultSpec::NONE),
                 };
                 run_car_pair(jobs, &car, seed, load, &bar, cancel)
                     .map_err(|e| unfinished(e, index))?
@@ -438,19 +481,20 @@ pub fn eval(
                 dir: out.path().to_path_buf(),
             });
         }
+        car_report.add(&pair_car);
         let first = records.len();
         records.extend(pair_records);
         check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)
             .map_err(|e| unfinished(e, index))?;
         decision_steps += counts.decision_steps;
         health.push((load, WorldHealth::of(&counts)));
-        last_saved = Some(save(&records, &health, decision_steps)?);
+        last_saved = Some(save(&records, &health, decision_steps, &car_report)?);
         tracing::info!(%load, decision_steps = counts.decision_steps, episodes = counts.episodes, "load pair done");
     }
     bar.finish_and_clear();
     match last_saved {
         Some(report) => Ok(report),
-        None => save(&records, &health, decision_steps),
+        None => save(&records, &health, decision_steps, &car_report),
     }
 }
 
@@ -499,6 +543,8 @@ struct CarSettings<'a> {
     gap_closing_ticks: u32,
     /// Where the traces go, if recorded.
     trace: Option<&'a std::path::Path>,
+    /// The message faults.
+    faults: FaultSpec,
 }
 
 /// One load pair through the car's controller: environment `i` of `jobs` runs its
@@ -510,7 +556,7 @@ fn run_car_pair(
     load: LoadPair,
     bar: &ProgressBar,
     cancel: &AtomicBool,
-) -> Result<(Vec<EventRecord>, EventCounts), RunError> {
+) -> Result<(Vec<EventRecord>, EventCounts, CarReport), RunError> {
     let results = std::thread::scope(|scope| {
         let handles: Vec<_> = jobs
             .into_iter()
@@ -536,12 +582,14 @@ fn run_car_pair(
     });
     let mut records = Vec::new();
     let mut counts = EventCounts::default();
+    let mut car_report = CarReport::default();
     for result in results {
-        let (r, c) = result?;
+        let (r, c, car) = result?;
         records.extend(r);
         counts.add(&c);
+        car_report.add(&car);
     }
-    Ok((records, counts))
+    Ok((records, counts, car_report))
 }
 
 /// One environment of [`run_car_pair`]: events until its budget of finished ones, each
@@ -553,10 +601,11 @@ fn run_car_env(
     load: LoadPair,
     bar: &ProgressBar,
     cancel: &AtomicBool,
-) -> Result<(Vec<EventRecord>, EventCounts), RunError> {
+) -> Result<(Vec<EventRecord>, EventCounts, CarReport), RunError> {
     let policy = CarPolicy::for_eval(car.policy, car.model, policy_seed);
     let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
     run.set_gap_closing_limit(car.gap_closing_ticks);
+    run.set_faults(car.faults);
     if car.trace.is_some() {
         run.record_trace(&car.policy.name());
     }
@@ -599,7 +648,12 @@ fn run_car_env(
         train::trace_file::write_atomically(&path, &bytes)
             .map_err(|source| RunError::Trace { path, source })?;
     }
-    Ok((records, *run.counters()))
+    let car_report = CarReport {
+        faults: car.faults.to_string(),
+        injected: run.fault_counts(),
+        fallback_ticks: run.fallback_ticks().clone(),
+    };
+    Ok((records, *run.counters(), car_report))
 }
 
 /// What `train replay` found: the trace replayed to the same commands.

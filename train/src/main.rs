@@ -74,6 +74,25 @@ fn main() -> ExitCode {
             }
             result.map(|report| {
                 print!("{}", report::summary_markdown(&report.loads));
+                if let Some(car) = &report.car {
+                    let fallbacks: Vec<String> = car
+                        .fallback_ticks
+                        .iter()
+                        .map(|(reason, n)| format!("{reason}: {n}"))
+                        .collect();
+                    println!(
+                        "faults {}: {} of {} messages dropped, {} frozen, {} corrupted, {} set back, {} duplicated, {} reordered; fallback ticks: {}",
+                        car.faults,
+                        car.injected.dropped,
+                        car.injected.messages,
+                        car.injected.frozen,
+                        car.injected.corrupted,
+                        car.injected.clock_back,
+                        car.injected.duplicated,
+                        car.injected.reordered,
+                        if fallbacks.is_empty() { "none".to_string() } else { fallbacks.join(", ") }
+                    );
+                }
                 if let Some(outputs) = &report.outputs {
                     println!("outputs in {}", outputs.dir.display());
                 }

@@ -36,6 +36,8 @@ pub enum Stream {
     Learner,
     /// The environments of the `index`-th start of a training run (0: the first).
     Resume,
+    /// The message faults of join attempt `index` of one car-in-the-loop run.
+    Faults,
 }
 
 impl Stream {
@@ -50,6 +52,7 @@ impl Stream {
             Stream::Curriculum => 0x4355_5252_4943_554C,
             Stream::Learner => 0x4C45_4152_4E45_5200,
             Stream::Resume => 0x5245_5355_4D45_0000,
+            Stream::Faults => 0x4641_554C_5453_0000,
         }
     }
 }
@@ -73,7 +76,7 @@ mod tests {
     use super::*;
     use std::collections::HashSet;
 
-    const STREAMS: [Stream; 8] = [
+    const STREAMS: [Stream; 9] = [
         Stream::LoadPair,
         Stream::Environment,
         Stream::Policy,
@@ -82,6 +85,7 @@ mod tests {
         Stream::Curriculum,
         Stream::Learner,
         Stream::Resume,
+        Stream::Faults,
     ];
 
     #[test]

@@ -26,8 +26,11 @@
 
 use controller::policy::Policy;
 use controller::state_machine::AbandonCause;
+use std::collections::BTreeMap;
+
 use controller::trace::Record;
 use controller::{Action, Controller, ControllerConfig, JoinState, Observation, Reason};
+use sim_bridge::sil::faults::{FaultCounts, FaultInjector, FaultSpec};
 use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
 use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
 use std::sync::atomic::AtomicBool;
@@ -36,6 +39,7 @@ use crate::env::{
     prepare_world, EnvConfig, EnvError, EventCounts, FailureReason, Outcome, WorldCounts,
     WorldLedger,
 };
+use crate::seed::{derive, Stream};
 use crate::trace_file::TraceBuffer;
 
 /// One decision of the car's controller.
@@ -81,6 +85,14 @@ pub struct CarRun<P: Policy> {
     gap_closing_limit_ticks: u32,
     /// Every message in and command out, when recording.
     trace: Option<TraceBuffer>,
+    /// The message faults between the world and the controller.
+    faults: FaultSpec,
+    /// What the faults did in the events before the current one.
+    fault_counts: FaultCounts,
+    /// The current event's faults.
+    injector: Option<FaultInjector>,
+    /// Ticks with a fallback, by its reason (the controller's text for it).
+    fallback_ticks: BTreeMap<String, u64>,
 }
 
 impl<P: Policy> CarRun<P> {
@@ -102,7 +114,31 @@ impl<P: Policy> CarRun<P> {
             ledger: WorldLedger::default(),
             gap_closing_limit_ticks: Self::GAP_CLOSING_LIMIT_TICKS,
             trace: None,
+            faults: FaultSpec::NONE,
+            fault_counts: FaultCounts::default(),
+            injector: None,
+            fallback_ticks: BTreeMap::new(),
         }
+    }
+
+    /// Puts message faults between the world and the controller from the next event on
+    /// (each event's faults come from the run's seed and the event's number).
+    pub fn set_faults(&mut self, faults: FaultSpec) {
+        self.faults = faults;
+    }
+
+    /// What the message faults did so far.
+    pub fn fault_counts(&self) -> FaultCounts {
+        let mut counts = self.fault_counts;
+        if let Some(current) = &self.injector {
+            counts.add(&current.counts());
+        }
+        counts
+    }
+
+    /// Ticks on which the controller fell back, by the fault it named.
+    pub fn fallback_ticks(&self) -> &BTreeMap<String, u64> {
+        &self.fallback_ticks
     }
 
     /// Records a trace from now on (`controller::trace`'s format; `policy` names the
@@ -242,6 +278,14 @@ impl<P: Policy> CarRun<P> {
             ..self.cfg.controller
         };
         let mut car = Controller::new(config, &self.policy);
+        if let Some(done) = self.injector.take() {
+            self.fault_counts.add(&done.counts());
+        }
+        let faults = self.injector.insert(FaultInjector::new(
+            self.faults,
+            derive(self.cfg.seed, Stream::Faults, self.counts.started),
+        ));
+        let mut delivered = Vec::new();
         if let Some(t) = &mut self.trace {
             t.push(&Record::Start(config));
         }
@@ -262,14 +306,19 @@ impl<P: Policy> CarRun<P> {
                 messages.extend(join_request(world));
                 requested = true;
             }
-            for m in &messages {
+            let now = now_ms(world);
+            delivered.clear();
+            faults.pass(now, &messages, &mut delivered);
+            for m in &delivered {
                 // Rejected messages make the next tick a fallback: the controller's business.
                 let _ = car.receive(*m);
             }
-            let now = now_ms(world);
             let command = car.tick(now);
+            if let Reason::Fallback(fault) = command.reason {
+                *self.fallback_ticks.entry(fault.to_string()).or_default() += 1;
+            }
             if let Some(t) = &mut self.trace {
-                for m in &messages {
+                for m in &delivered {
                     t.push(&Record::Message(*m));
                 }
                 t.push(&Record::Tick {

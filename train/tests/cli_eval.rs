@@ -178,6 +178,76 @@ fn an_eval_through_the_cars_controller_reports_its_runtime() {
 }
 
 #[test]
+fn message_faults_are_injected_and_the_fallbacks_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("faults");
+    let (json, stdout) = run(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "1500,1500",
+        "--events",
+        "2",
+        "--runtime",
+        "controller",
+        "--gap-closing-s",
+        "0",
+        "--faults",
+        "drop.ego=0.5,corrupt=0.05",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let car = &json["car"];
+    assert_eq!(car["faults"], "drop.ego=0.5,corrupt=0.05");
+    let injected = &car["injected"];
+    let messages = injected["messages"].as_u64().unwrap();
+    assert!(injected["dropped"].as_u64().unwrap() > 0, "{car}");
+    assert!(injected["corrupted"].as_u64().unwrap() > 0, "{car}");
+    assert!(injected["dropped"].as_u64().unwrap() < messages);
+    let fallbacks = car["fallback_ticks"].as_object().unwrap();
+    assert!(
+        fallbacks.keys().any(|k| k.starts_with("message rejected")),
+        "{fallbacks:?}"
+    );
+    assert!(stdout.contains("fallback ticks:"), "{stdout}");
+    // A spec that does not parse is a usage error naming it; faults need the car.
+    let (code, _, stderr) = run_failing(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "1500,1500",
+        "--events",
+        "1",
+        "--runtime",
+        "controller",
+        "--faults",
+        "lose=0.1",
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("lose=0.1") && stderr.contains("unknown fault"),
+        "{stderr}"
+    );
+    let (code, _, stderr) = run_failing(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "1500,1500",
+        "--events",
+        "1",
+        "--faults",
+        "drop=0.1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("needs --runtime controller"), "{stderr}");
+}
+
+#[test]
 fn bench_env_reports_rates_and_bare_sumo() {
     let (json, stdout) = run(&[
         "bench-env",
@@ -208,7 +278,10 @@ fn bench_env_reports_rates_and_bare_sumo() {
         car["decision_steps_per_s"].as_f64().unwrap(),
         car["env_decision_steps_per_s"].as_f64().unwrap(),
     );
-    assert_eq!(env, json["per_env"][0]["decision_steps_per_s"].as_f64().unwrap());
+    assert_eq!(
+        env,
+        json["per_env"][0]["decision_steps_per_s"].as_f64().unwrap()
+    );
     assert!((car["ratio"].as_f64().unwrap() - rate / env).abs() < 1e-9);
     assert!(stdout.contains("the car's controller on env 0's scenarios"));
 }

@@ -14,9 +14,14 @@
 //! model's fixed acceleration (through the world's speed limiter), a lane change through
 //! TraCI. The controller learns nothing else about the simulation.
 //!
+//! [`faults`] sits between the two when asked: messages dropped, delayed, duplicated,
+//! reordered, frozen, corrupted or stamped in the past.
+//!
 //! Invariant: with both ranges at least the communication radius of the observation
 //! (`RoadConfig::comm_radius`), the controller builds from these messages the same
 //! perception the world hands the RL environment (`sim-bridge/tests/sil_sumo.rs`).
+
+pub mod faults;
 
 use controller::messages::Millis;
 use controller::roles::neighbours;
