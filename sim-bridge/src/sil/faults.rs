@@ -548,7 +548,8 @@ mod tests {
             == controller::Reason::Abandoned(controller::state_machine::AbandonCause::TargetLost)));
         assert!(silent.iter().all(|c| c.lane_change.is_none()));
 
-        let cases: [(&str, fn(&Fault) -> bool); 6] = [
+        type Named = fn(&Fault) -> bool;
+        let cases: [(&str, Named); 6] = [
             ("drop.ego=1", |f| *f == Fault::EgoStale),
             ("drop.sensor=1", |f| matches!(f, Fault::SensorStale(_))),
             ("delay=400", |f| *f == Fault::EgoStale),
