@@ -457,6 +457,44 @@ fn an_invalid_scenario_is_not_retried() {
     let text = err.to_string();
     assert!(text.contains("after 1 attempts"), "{text}");
     assert!(text.contains("invalid scenario config"), "{text}");
+    assert_eq!(e.counters().sumo_failures, 1);
+    assert!(e.world().is_none());
+}
+
+/// A reset in the middle of an event counts it as interrupted; `close` ends SUMO and the
+/// next step needs a reset; the world's own counters (here other vehicles' collisions,
+/// provoked by inserting CAVs without a gap) reach the environment's while it runs and
+/// stay there after it closed.
+#[test]
+fn resets_closes_and_the_worlds_counters() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cfg = EnvConfig {
+        loads: LoadPair::new(2000, 2000),
+        seed: 3,
+        episode_decision_steps: None,
+        ..EnvConfig::default()
+    };
+    cfg.scenario.cav.insertion_gap_m = 0.0;
+    let mut e = Env::new(cfg).unwrap();
+    e.reset().unwrap();
+    let mut live = 0;
+    for _ in 0..40 {
+        let s = e.step(Action::Hold).unwrap();
+        assert!(!s.truncated);
+        live = e.world().unwrap().other_collisions();
+        assert_eq!(e.counters().other_collisions, live);
+    }
+    assert!(live > 0, "no collision among the other vehicles to count");
+    e.reset().unwrap();
+    let c = *e.counters();
+    assert_eq!(c.interrupted, 1, "{c:?}");
+    assert!(c.other_collisions >= live, "the closed world's collisions are kept");
+    e.close();
+    assert!(e.world().is_none());
+    assert_eq!(e.counters().interrupted, 1);
+    assert!(matches!(e.step(Action::Hold), Err(train::env::EnvError::NeedsReset)));
+    // The event the second reset began stays counted as running (close keeps it).
+    consistent(e.counters(), true);
 }
 
 /// Under the substitute shield a refused lane change is replaced by a lane-keeping action
