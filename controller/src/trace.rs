@@ -491,4 +491,60 @@ mod tests {
             Err(TraceError::BufferTooSmall)
         );
     }
+
+    /// After an error the reader stops.
+    #[test]
+    fn a_reader_stops_at_its_first_error() {
+        let (bytes, n) = recorded();
+        let mut long = bytes;
+        long[FILE_HEADER_LEN..FILE_HEADER_LEN + 2].copy_from_slice(&600u16.to_le_bytes());
+        let mut reader = TraceReader::new(&long[..n]).unwrap();
+        assert!(matches!(reader.next(), Some(Err(_))));
+        assert_eq!(reader.next(), None);
+    }
+
+    /// The largest record (a configuration) fits a frame buffer, which is a record and
+    /// its 2-byte length.
+    #[test]
+    fn frames_hold_the_largest_record() {
+        assert_eq!(MAX_FRAME_LEN, MAX_RECORD_LEN + 2);
+        assert_eq!(FILE_HEADER_LEN, 10);
+        let mut frame = [0u8; MAX_FRAME_LEN];
+        let n = encode_record(&Record::Start(ControllerConfig::DEFAULT), &mut frame).unwrap();
+        assert!(n > 100 && n < MAX_FRAME_LEN, "{n}");
+        assert_eq!(usize::from(u16::from_le_bytes([frame[0], frame[1]])), n - 2);
+    }
+
+    #[test]
+    fn errors_say_what_is_wrong() {
+        use core::fmt::Write as _;
+        let texts = [
+            (TraceError::NotATrace, "not a trace (no PJTRACE magic)"),
+            (
+                TraceError::Version(3),
+                "trace format version 3; this build reads version 1",
+            ),
+            (
+                TraceError::Truncated { at: 12 },
+                "the trace ends inside the frame at byte 12",
+            ),
+            (
+                TraceError::BadRecord { at: 12 },
+                "the record at byte 12 does not decode",
+            ),
+            (
+                TraceError::NoController { at: 12 },
+                "the record at byte 12 comes before any controller start",
+            ),
+            (
+                TraceError::BufferTooSmall,
+                "the buffer is too small for the record",
+            ),
+        ];
+        for (e, text) in texts {
+            let mut shown = heapless::String::<96>::new();
+            write!(shown, "{e}").unwrap();
+            assert_eq!(shown, text);
+        }
+    }
 }

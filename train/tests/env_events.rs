@@ -488,11 +488,17 @@ fn resets_closes_and_the_worlds_counters() {
     e.reset().unwrap();
     let c = *e.counters();
     assert_eq!(c.interrupted, 1, "{c:?}");
-    assert!(c.other_collisions >= live, "the closed world's collisions are kept");
+    assert!(
+        c.other_collisions >= live,
+        "the closed world's collisions are kept"
+    );
     e.close();
     assert!(e.world().is_none());
     assert_eq!(e.counters().interrupted, 1);
-    assert!(matches!(e.step(Action::Hold), Err(train::env::EnvError::NeedsReset)));
+    assert!(matches!(
+        e.step(Action::Hold),
+        Err(train::env::EnvError::NeedsReset)
+    ));
     // The event the second reset began stays counted as running (close keeps it).
     consistent(e.counters(), true);
 }
