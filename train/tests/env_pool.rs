@@ -165,3 +165,33 @@ fn a_load_schedule_sets_each_episodes_loads() {
     }
     assert_eq!(e.counters().episodes, 3);
 }
+
+/// With `pin_cpu`, the environment's thread and its episode's SUMO run on that CPU only.
+#[cfg(target_os = "linux")]
+#[test]
+fn pinning_puts_the_thread_and_its_sumo_on_one_cpu() {
+    use rustix::process::Pid;
+    use rustix::thread::sched_getaffinity;
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let cpu = if sched_getaffinity(None).unwrap().count() > 1 {
+        1
+    } else {
+        0
+    };
+    std::thread::spawn(move || {
+        let mut e = Env::new(EnvConfig {
+            pin_cpu: Some(cpu),
+            ..cfg(11, false)
+        })
+        .unwrap();
+        e.reset().unwrap();
+        let mine = sched_getaffinity(None).unwrap();
+        assert!(mine.count() == 1 && mine.is_set(cpu));
+        let sumo = e.world().unwrap().sumo_pid().unwrap();
+        let pid = Pid::from_raw(sumo as i32).unwrap();
+        let theirs = sched_getaffinity(Some(pid)).unwrap();
+        assert!(theirs.count() == 1 && theirs.is_set(cpu), "SUMO not pinned");
+    })
+    .join()
+    .unwrap();
+}
