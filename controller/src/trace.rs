@@ -31,7 +31,8 @@ pub const MAGIC: [u8; 8] = *b"PJTRACE\0";
 pub const VERSION: u16 = 1;
 /// Bytes before the first frame: the magic and the version.
 pub const FILE_HEADER_LEN: usize = MAGIC.len() + 2;
-/// The longest record, in bytes, that a frame may hold; [`MAX_FRAME_LEN`] with its length.
+/// The longest record [`encode_record`] writes, bytes (far more than the largest record
+/// needs; a reader takes any frame length).
 pub const MAX_RECORD_LEN: usize = 512;
 /// The longest frame: a record and its 2-byte length.
 pub const MAX_FRAME_LEN: usize = MAX_RECORD_LEN + 2;
@@ -69,8 +70,7 @@ pub enum TraceError {
         /// Where the frame starts.
         at: usize,
     },
-    /// The record of the frame at byte `at` does not decode (or is longer than
-    /// [`MAX_RECORD_LEN`]).
+    /// The record of the frame at byte `at` does not decode, or does not fill its frame.
     BadRecord {
         /// Where the frame starts.
         at: usize,
@@ -180,9 +180,6 @@ impl<'a> TraceReader<'a> {
             .map(u16::from_le_bytes)
             .ok_or(TraceError::Truncated { at })?;
         let length = usize::from(length);
-        if length > MAX_RECORD_LEN {
-            return Err(TraceError::BadRecord { at });
-        }
         let body = self
             .bytes
             .get(at + 2..at + 2 + length)
