@@ -375,10 +375,11 @@ mod tests {
     }
 
     /// A command SUMO refuses is counted, once per refusal (real SUMO; the world sends
-    /// nothing it refuses, so the commands are slipped in). Inside a coarse window SUMO
+    /// nothing it refuses, and queues no value-answering command before a window, so the
+    /// commands are slipped in). Inside a coarse window SUMO
     /// does not answer the commands, so a refusal there goes uncounted.
     #[test]
-    fn refused_commands_are_counted() {
+    fn refused_commands_are_counted_and_a_window_can_start_single() {
         use crate::scenario::{LoadPair, Scenario, ScenarioConfig};
         use crate::world::WorldConfig;
         let cfg = ScenarioConfig {
@@ -396,6 +397,15 @@ mod tests {
         assert_eq!(w.refused_commands(), 2);
         w.step().unwrap();
         assert_eq!(w.refused_commands(), 2, "counted once");
+
+        // A command that answers with a value goes with a single first step; the rest of
+        // the window follows in one more round trip: five steps in all, not more.
+        w.run_steps(1200).unwrap();
+        w.batch.get_simulation(sim::TIME);
+        assert!(!w.batch.only_status_commands());
+        let before = w.steps();
+        assert_eq!(w.advance(5).unwrap().steps, 5);
+        assert_eq!(w.steps() - before, 5);
     }
 
     #[test]
