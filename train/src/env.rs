@@ -384,7 +384,7 @@ impl Env {
                 return Err(EpisodeStart::NoJoiner(max_idle));
             }
             // Up to the next look, in one round trip when the world can.
-            idle += world.advance(interval - idle % interval)?.steps;
+            idle += world.advance(steps_to_next_look(idle, interval))?.steps;
         }
     }
 
@@ -681,6 +681,12 @@ impl Env {
     }
 }
 
+/// Simulation steps from `idle` steps without a joiner to the next look for one, which
+/// comes every `interval` steps (a window cut short leaves the rest for the next).
+fn steps_to_next_look(idle: u32, interval: u32) -> u32 {
+    interval - idle % interval
+}
+
 /// What one decision step came to.
 struct Decided {
     /// How the event ended, if it did.
@@ -707,6 +713,15 @@ impl From<WorldError> for EpisodeStart {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn looks_come_every_interval_whatever_the_windows() {
+        assert_eq!(steps_to_next_look(0, 5), 5);
+        assert_eq!(steps_to_next_look(3, 5), 2);
+        assert_eq!(steps_to_next_look(5, 5), 5);
+        assert_eq!(steps_to_next_look(9, 5), 1);
+        assert_eq!(steps_to_next_look(7, 1), 1);
+    }
 
     /// The decision interval in seconds is derived from the steps per decision and the
     /// scenario's step length, and the shield predicts exactly that far (it is not a

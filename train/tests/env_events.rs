@@ -198,10 +198,18 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
     e.reset().unwrap();
     let mut outcomes = 0;
     let mut truncations = 0;
+    let mut refused = 0;
+    let mut event = 0;
     for _ in 0..250 {
         let s = e
             .step(Action::from_index(rng.gen_range(0..6)).unwrap())
             .unwrap();
+        // Events are numbered in the order they start, over the environment's life.
+        assert_eq!(s.info.event, event);
+        if s.outcome.is_some() || s.truncated {
+            event += 1;
+        }
+        refused += u64::from(s.info.shield_refused);
         if s.outcome.is_some() {
             outcomes += 1;
         }
@@ -218,6 +226,9 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
     assert_eq!(truncations, 2);
     assert_eq!(c.episodes, 3);
     assert_eq!(c.decision_steps, 250);
+    assert_eq!(e.timing().decision_steps, 250);
+    assert_eq!(c.shield_refusals, refused);
+    assert!(refused > 0);
     assert_eq!(
         c.success + c.failure + c.collision + c.abandoned + c.fault,
         outcomes
