@@ -200,10 +200,30 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
     let mut truncations = 0;
     let mut refused = 0;
     let mut event = 0;
+    let mut full_intervals = 0;
+    let mut previous: Option<train::env::Step> = None;
     for _ in 0..250 {
         let s = e
             .step(Action::from_index(rng.gen_range(0..6)).unwrap())
             .unwrap();
+        // A decision lasts one interval (0.5 s), a landing's too; only a veto (no time),
+        // a collision, a departure or a lost target end it sooner.
+        if let Some(p) = previous.filter(|p| p.info.event == s.info.event) {
+            use train::env::FailureReason as F;
+            let full = match s.outcome {
+                None | Some(Outcome::Success { .. }) => !s.truncated || s.fault,
+                Some(Outcome::Failure(F::AheadOfTarget | F::BehindOtherVehicle | F::Timeout)) => {
+                    true
+                }
+                _ => false,
+            };
+            if full && !s.fault {
+                let dt = s.info.sim_time - p.info.sim_time;
+                assert!((dt - 0.5).abs() < 1e-6, "{dt} s: {s:?}");
+                full_intervals += 1;
+            }
+        }
+        previous = Some(s);
         // Events are numbered in the order they start, over the environment's life.
         assert_eq!(s.info.event, event);
         if s.outcome.is_some() || s.truncated {
@@ -229,6 +249,7 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
     assert_eq!(e.timing().decision_steps, 250);
     assert_eq!(c.shield_refusals, refused);
     assert!(refused > 0);
+    assert!(full_intervals > 100, "{full_intervals}");
     assert_eq!(
         c.success + c.failure + c.collision + c.abandoned + c.fault,
         outcomes
