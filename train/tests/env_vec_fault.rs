@@ -112,3 +112,43 @@ fn sumo_death_is_a_fault_and_the_run_goes_on() {
     assert_eq!(e.counters().episodes, 2);
     assert_eq!(e.counters().started, 2);
 }
+
+/// A SUMO that dies between events (here right before a vetoed lane change, which ends
+/// its event without simulated time, so the next look for a joiner is the first to touch
+/// SUMO) is a SUMO failure outside any event: counted, the episode truncated.
+#[test]
+fn sumo_death_between_events_is_counted() {
+    use controller::shield::{Shield, ShieldMode};
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut config = EnvConfig {
+        episode_decision_steps: None,
+        ..cfg(6)
+    };
+    config.controller.shield.mode = ShieldMode::Veto;
+    let shield = Shield::new(config.controller.shield, config.decision_interval_s());
+    let mut e = Env::new(config).unwrap();
+    e.reset().unwrap();
+    // Hold until a lane change would be vetoed.
+    let mut vetoed = false;
+    for _ in 0..400 {
+        let p = e.perception().unwrap();
+        if shield.check(&p, Action::ChangeLane).is_err() {
+            vetoed = true;
+            break;
+        }
+        let s = e.step(Action::Hold).unwrap();
+        assert!(!s.truncated);
+    }
+    assert!(vetoed, "no state where a lane change is refused");
+    let pid = e.world().unwrap().sumo_pid().unwrap();
+    let killed = std::process::Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let s = e.step(Action::ChangeLane).unwrap();
+    assert_eq!(s.outcome, Some(Outcome::Abandoned));
+    assert!(s.truncated && !s.fault);
+    let c = *e.counters();
+    assert_eq!((c.sumo_failures, c.abandoned, c.fault), (1, 1, 0), "{c:?}");
+}
