@@ -651,7 +651,7 @@ fn run_car_env(
     let car_report = CarReport {
         faults: car.faults.to_string(),
         injected: run.fault_counts(),
-        fallback_ticks: run.fallback_ticks().clone(),
+        fallback_ticks: run.fallback_ticks(),
     };
     Ok((records, *run.counters(), car_report))
 }

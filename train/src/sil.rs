@@ -25,7 +25,7 @@
 //! because the car ticks every step.
 
 use controller::policy::Policy;
-use controller::state_machine::AbandonCause;
+use controller::state_machine::{AbandonCause, Fault};
 use std::collections::BTreeMap;
 
 use controller::trace::Record;
@@ -91,8 +91,9 @@ pub struct CarRun<P: Policy> {
     fault_counts: FaultCounts,
     /// The current event's faults.
     injector: Option<FaultInjector>,
-    /// Ticks with a fallback, by its reason (the controller's text for it).
-    fallback_ticks: BTreeMap<String, u64>,
+    /// Ticks with a fallback, by the fault it named (a handful of distinct faults: a
+    /// list, and no text made on the tick).
+    fallback_ticks: Vec<(Fault, u64)>,
 }
 
 impl<P: Policy> CarRun<P> {
@@ -117,7 +118,7 @@ impl<P: Policy> CarRun<P> {
             faults: FaultSpec::NONE,
             fault_counts: FaultCounts::default(),
             injector: None,
-            fallback_ticks: BTreeMap::new(),
+            fallback_ticks: Vec::new(),
         }
     }
 
@@ -137,8 +138,12 @@ impl<P: Policy> CarRun<P> {
     }
 
     /// Ticks on which the controller fell back, by the fault it named.
-    pub fn fallback_ticks(&self) -> &BTreeMap<String, u64> {
-        &self.fallback_ticks
+    pub fn fallback_ticks(&self) -> BTreeMap<String, u64> {
+        let mut by_text = BTreeMap::new();
+        for (fault, n) in &self.fallback_ticks {
+            *by_text.entry(fault.to_string()).or_default() += n;
+        }
+        by_text
     }
 
     /// Records a trace from now on (`controller::trace`'s format; `policy` names the
@@ -315,7 +320,10 @@ impl<P: Policy> CarRun<P> {
             }
             let command = car.tick(now);
             if let Reason::Fallback(fault) = command.reason {
-                *self.fallback_ticks.entry(fault.to_string()).or_default() += 1;
+                match self.fallback_ticks.iter_mut().find(|(f, _)| *f == fault) {
+                    Some((_, n)) => *n += 1,
+                    None => self.fallback_ticks.push((fault, 1)),
+                }
             }
             if let Some(t) = &mut self.trace {
                 for m in &delivered {

@@ -274,6 +274,13 @@ impl FaultInjector {
     /// Passes the messages sent at `now_ms` through the faults and appends to `out` what
     /// the car receives at `now_ms` (delayed messages of earlier ticks included).
     pub fn pass(&mut self, now_ms: Millis, sent: &[Message], out: &mut Vec<Message>) {
+        if self.spec.is_none() {
+            // Nothing to do but count: no queue, no draws, on every tick of every run.
+            let counted = sent.iter().filter(|m| sender(m).is_some()).count();
+            self.counts.messages += counted as u64;
+            out.extend_from_slice(sent);
+            return;
+        }
         self.frozen.retain(|&(_, _, until)| until > now_ms);
         let due = now_ms.saturating_add(Millis::from(self.spec.delay_ms));
         for &message in sent {
