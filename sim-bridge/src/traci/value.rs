@@ -296,3 +296,124 @@ fn decode_collisions(r: &mut Reader<'_>) -> Result<Value, DecodeError> {
     }
     Ok(Value::Collisions(items))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn decode(bytes: &[u8]) -> Result<Value, DecodeError> {
+        Value::decode(&mut Reader::new(bytes))
+    }
+
+    fn polygon(size: &[u8], points: &[(f64, f64)]) -> Vec<u8> {
+        let mut bytes = vec![ty::POLYGON];
+        bytes.extend_from_slice(size);
+        for (x, y) in points {
+            bytes.extend_from_slice(&x.to_be_bytes());
+            bytes.extend_from_slice(&y.to_be_bytes());
+        }
+        bytes
+    }
+
+    /// A collisions value as SUMO writes it: compound tag, a compound count, a typed count
+    /// and, per collision, 6 typed strings and 3 typed doubles (here: empty strings, so each
+    /// collision is exactly the smallest one possible).
+    fn collisions(count: i32, present: usize) -> Vec<u8> {
+        let mut bytes = vec![ty::COMPOUND];
+        bytes.extend_from_slice(&5_i32.to_be_bytes());
+        bytes.push(ty::INTEGER);
+        bytes.extend_from_slice(&count.to_be_bytes());
+        let string = |b: &mut Vec<u8>| {
+            b.push(ty::STRING);
+            b.extend_from_slice(&0_i32.to_be_bytes());
+        };
+        let double = |b: &mut Vec<u8>, v: f64| {
+            b.push(ty::DOUBLE);
+            b.extend_from_slice(&v.to_be_bytes());
+        };
+        for i in 0..present {
+            (0..4).for_each(|_| string(&mut bytes));
+            double(&mut bytes, 20.0);
+            double(&mut bytes, 10.0);
+            (0..2).for_each(|_| string(&mut bytes));
+            double(&mut bytes, i as f64);
+        }
+        bytes
+    }
+
+    #[test]
+    fn numbers_widen_from_every_integer_kind() {
+        assert_eq!(Value::Int(-3).as_f64(), Some(-3.0));
+        assert_eq!(Value::Double(2.5).as_f64(), Some(2.5));
+        assert_eq!(Value::UByte(200).as_i32(), Some(200));
+        assert_eq!(Value::Byte(-7).as_i32(), Some(-7));
+        assert_eq!(Value::Int(-70_000).as_i32(), Some(-70_000));
+        assert_eq!(Value::Double(1.0).as_i32(), None);
+        assert_eq!(Value::String("1".into()).as_f64(), None);
+    }
+
+    #[test]
+    fn an_empty_leader_id_is_no_leader() {
+        let leader =
+            |id: &str| Value::Compound(vec![Value::String(id.into()), Value::Double(12.5)]);
+        assert_eq!(leader("car.3").as_leader(), Some(("car.3", 12.5)));
+        assert_eq!(leader("").as_leader(), None);
+    }
+
+    #[test]
+    fn polygon_sizes_come_as_a_byte_or_as_zero_then_an_int() {
+        let points = [(1.0, 2.0), (3.0, -4.0)];
+        let short = decode(&polygon(&[2], &points)).unwrap();
+        assert_eq!(short, Value::Polygon(points.to_vec()));
+
+        let mut long_size = vec![0];
+        long_size.extend_from_slice(&2_i32.to_be_bytes());
+        let long = decode(&polygon(&long_size, &points)).unwrap();
+        assert_eq!(long, Value::Polygon(points.to_vec()));
+    }
+
+    #[test]
+    fn a_polygon_larger_than_its_bytes_is_a_bad_length_before_any_point_is_read() {
+        let points = [(1.0, 2.0), (3.0, 4.0)];
+        // Three points announced, two present: refused at the size, not at a missing point.
+        let err = decode(&polygon(&[3], &points)).unwrap_err();
+        assert_eq!(err.what, "polygon points");
+        assert_eq!(err.problem, Problem::BadLength(3));
+        // Exactly as many bytes as the points need is enough.
+        assert_eq!(
+            decode(&polygon(&[2], &points)).unwrap(),
+            Value::Polygon(points.to_vec())
+        );
+    }
+
+    #[test]
+    fn the_smallest_possible_collision_decodes() {
+        let bytes = collisions(1, 1);
+        let value = Value::decode_variable(
+            cmd::GET_SIM_VARIABLE,
+            simulation::COLLISIONS,
+            &mut Reader::new(&bytes),
+        )
+        .unwrap();
+        let list = value.as_collisions().unwrap();
+        assert_eq!(list.len(), 1);
+        assert_eq!((list[0].collider_speed, list[0].victim_speed), (20.0, 10.0));
+        assert_eq!(list[0].collider, "");
+    }
+
+    #[test]
+    fn a_collision_count_beyond_the_smallest_collisions_left_is_a_bad_length() {
+        // Two collisions announced, one present plus 56 bytes: one byte short of the
+        // smallest second collision, so refused at the count.
+        let mut bytes = collisions(2, 1);
+        bytes.extend_from_slice(&[0; 56]);
+        let err = Value::decode_variable(
+            cmd::GET_SIM_VARIABLE,
+            simulation::COLLISIONS,
+            &mut Reader::new(&bytes),
+        )
+        .unwrap_err();
+        assert_eq!(err.what, "collisions number");
+        assert_eq!(err.problem, Problem::BadLength(2));
+    }
+}
