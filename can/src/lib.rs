@@ -1,0 +1,41 @@
+//! The vehicle bus of the platoon-joining controller: one DBC (`dbc/platoon.dbc`) for every
+//! frame, the `no_std` codec generated from it at build time by `dbc-codegen`
+//! ([`frames`]), end-to-end protection ([`e2e`]), table-driven receive checks ([`rx`]),
+//! the controller's messages as frames ([`signals`]) and the controller as a bus node
+//! ([`ecu`]).
+//!
+//! The same crate is linked by the simulation bridge (`sim-bridge`) and by the ECU side
+//! (`hil`), so no frame layout is written twice. docs/CAN.md describes the frames, their
+//! resolution and the checks.
+//!
+//! No allocation and no panics: every received byte sequence is either a frame and an
+//! input or a counted drop (fuzzed in `tests/fuzz.rs`).
+#![no_std]
+#![warn(missing_docs)]
+
+#[cfg(feature = "std")]
+extern crate std;
+
+pub mod e2e;
+pub mod ecu;
+pub mod frame;
+pub mod rx;
+pub mod signals;
+
+/// The codec generated from `dbc/platoon.dbc` (one struct per message, value tables as
+/// enums).
+#[allow(missing_docs, clippy::all, clippy::pedantic)]
+pub mod frames {
+    include!(concat!(env!("OUT_DIR"), "/frames.rs"));
+}
+
+pub use e2e::Counter;
+pub use ecu::{Ecu, TickOutput};
+pub use frame::{Frame, FrameError};
+pub use rx::{DropReason, RxCheck, RxChecks, BRIDGE_RX, ECU_RX};
+pub use signals::{
+    CarCommand, DecodeError, EncodeError, Input, JoinAssignment, JoinRequest, Status,
+};
+
+/// The DBC file's text, for tools that read it at run time (the candump log checks).
+pub const DBC: &str = include_str!("../dbc/platoon.dbc");
