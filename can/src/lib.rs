@@ -1,7 +1,7 @@
 //! The vehicle bus of the platoon-joining controller: one DBC (`dbc/platoon.dbc`) for every
 //! frame, the `no_std` codec generated from it at build time by `dbc-codegen`
 //! ([`frames`]), end-to-end protection ([`e2e`]), table-driven receive checks ([`rx`]),
-//! the controller's messages as frames ([`signals`]) and the controller as a bus node
+//! the controller's messages as frames ([`signals`]), the sending side ([`tx`]) and the controller as a bus node
 //! ([`ecu`]).
 //!
 //! The same crate is linked by the simulation bridge (`sim-bridge`) and by the ECU side
@@ -21,6 +21,7 @@ pub mod ecu;
 pub mod frame;
 pub mod rx;
 pub mod signals;
+pub mod tx;
 
 /// The codec generated from `dbc/platoon.dbc` (one struct per message, value tables as
 /// enums).
@@ -36,6 +37,7 @@ pub use rx::{DropReason, RxCheck, RxChecks, BRIDGE_RX, ECU_RX};
 pub use signals::{
     CarCommand, DecodeError, EncodeError, Input, JoinAssignment, JoinRequest, Status,
 };
+pub use tx::{StepError, Transmitter};
 
 /// The DBC file's text, for tools that read it at run time (the candump log checks).
 pub const DBC: &str = include_str!("../dbc/platoon.dbc");
