@@ -263,7 +263,7 @@ fn duplicated_and_reordered_frames_are_dropped_by_their_counters() {
             old = frames
                 .iter()
                 .copied()
-                .find(|f| is_id::<frames::EgoState>(f));
+                .find(is_id::<frames::EgoState>);
         }
         if step == 12 {
             frames.insert(0, old.unwrap());
