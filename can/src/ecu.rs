@@ -102,8 +102,10 @@ impl<P: Policy> Ecu<P> {
     fn tick(&mut self, time_ms: u64) -> TickOutput {
         self.last_clock_ms = time_ms;
         let pending = core::mem::take(&mut self.pending);
-        for input in pending {
-            let message = match input {
+        // By reference: heapless's owning iterator keeps a bounds check (a panic path)
+        // in its drop.
+        for input in &pending {
+            let message = match *input {
                 Input::Join(assignment) => {
                     if self.assignment == Some(assignment.number) {
                         continue;

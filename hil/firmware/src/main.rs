@@ -6,6 +6,11 @@
 //! anywhere in the controller breaks this build. With `--features deny-panic`, the panic
 //! handler calls a symbol that does not exist, so any panic path left after
 //! optimisation becomes a link error.
+//!
+//! The controller also runs as a bus node (`can::Ecu`): each loop the frames of a step
+//! (encoded by `can::Transmitter`, one bit flipped in one frame chosen by the loop
+//! count) go through the receive checks and the generated decoder, and a tick's command
+//! and status frames come out, so the DBC codec is in the no-panic check too.
 
 #![no_std]
 #![no_main]
@@ -17,6 +22,7 @@ use controller::{
     observe, Action, Baseline, Controller, ControllerConfig, Message, Mlp, Perception, PlatoonInfo,
     RoadConfig, SensorRole, Shield, ShieldConfig, VehicleState,
 };
+use can::{Ecu, Frame, JoinAssignment, JoinRequest, Transmitter, ECU_RX};
 use cortex_m_rt::entry;
 
 /// The policy network lives in flash-backed static memory, not on the stack.
@@ -72,8 +78,28 @@ fn main() -> ! {
         time_ms: 0,
         platoon_id: 1,
     });
+    let mut node = Ecu::new(Controller::new(config, model));
+    let mut bus = Transmitter::new(&ECU_RX);
+    let assignment = JoinAssignment {
+        request: JoinRequest::Join(1),
+        number: 1,
+    };
     let mut t = 0u64;
     loop {
+        let messages = [Message::EgoState {
+            time_ms: t,
+            state: black_box(ego),
+        }];
+        if let Ok(frames) = bus.step(&messages, &assignment, t as u32) {
+            for (i, frame) in frames.iter().enumerate() {
+                let frame = if i == (t / 100) as usize % 8 {
+                    flip_a_bit(frame, t)
+                } else {
+                    *frame
+                };
+                black_box(node.receive(black_box(&frame)));
+            }
+        }
         let ego = black_box(ego);
         feed(&mut with_mlp, t, ego);
         feed(&mut with_baseline, t, ego);
@@ -81,6 +107,19 @@ fn main() -> ! {
         black_box(with_baseline.tick(t));
         t = black_box(t.wrapping_add(100));
     }
+}
+
+/// The frame with one payload bit flipped (a corrupted frame on the bus).
+fn flip_a_bit(frame: &Frame, t: u64) -> Frame {
+    let mut data = [0u8; can::frame::MAX_LEN];
+    let n = frame.data().len();
+    if let (Some(dst), Some(byte)) = (data.get_mut(..n), (t as usize).checked_rem(n.max(1))) {
+        dst.copy_from_slice(frame.data());
+        if let Some(b) = dst.get_mut(byte) {
+            *b ^= 1 << (t % 8);
+        }
+    }
+    Frame::new(u32::from(frame.raw_id()), data.get(..n).unwrap_or(&[])).unwrap_or(*frame)
 }
 
 #[cfg(not(feature = "deny-panic"))]
