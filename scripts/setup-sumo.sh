@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Installs SUMO for this project into a project-local, git-ignored venv (<repo>/.venv):
 # PyPI eclipse-sumo (the sumo/netconvert binaries) and traci (the reference client), both
-# pinned. Idempotent: when the pinned versions are already there it only checks them.
+# pinned, and cantools (pinned), the independent DBC reader the CAN log tests compare with. Idempotent: when the pinned versions are already there it only checks them.
 # The Rust code (sim-bridge::sumo) finds the binaries in this venv on its own.
 set -euo pipefail
 
 SUMO_VERSION="1.28.0"
+CANTOOLS_VERSION="45.1.0"
 REPO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$REPO_ROOT/.venv"
 PY="$VENV/bin/python3"
@@ -35,6 +36,12 @@ if [ "$(installed_versions || true)" != "$SUMO_VERSION $SUMO_VERSION" ]; then
         || fail "pip install of eclipse-sumo==$SUMO_VERSION traci==$SUMO_VERSION failed (network? see the pip output above)"
 fi
 
+if [ "$("$PY" -c 'import importlib.metadata as m; print(m.version("cantools"))' 2>/dev/null || true)" != "$CANTOOLS_VERSION" ]; then
+    echo "setup-sumo: installing cantools==$CANTOOLS_VERSION into $VENV"
+    "$PY" -m pip install --disable-pip-version-check --quiet "cantools==$CANTOOLS_VERSION" \
+        || fail "pip install of cantools==$CANTOOLS_VERSION failed (network? see the pip output above)"
+fi
+
 SUMO="$VENV/bin/sumo"
 [ -x "$SUMO" ] || fail "$SUMO missing after install; remove $VENV and run this script again"
 # Whole output first: piping into `head -n 1` can kill sumo with SIGPIPE, which pipefail
@@ -50,3 +57,4 @@ esac
 echo "setup-sumo: ok: $VERSION_LINE"
 echo "setup-sumo: sumo       $SUMO"
 echo "setup-sumo: netconvert $VENV/bin/netconvert"
+echo "setup-sumo: cantools   $CANTOOLS_VERSION"

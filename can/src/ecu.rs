@@ -15,7 +15,7 @@ use heapless::Vec;
 use crate::e2e::Counter;
 use crate::frame::Frame;
 use crate::rx::{DropReason, RxChecks, ECU_RX};
-use crate::signals::{decode_input, encode_command, Input, JoinRequest};
+use crate::signals::{decode_input, encode_command, saturated_acceleration, Input, JoinRequest};
 
 /// Inputs held per step: ego, four objects, the planner's frame and the beacons of two
 /// full platoons with room to spare.
@@ -29,8 +29,8 @@ pub struct TickOutput {
     /// The controller's command.
     pub command: Command,
     /// The `ControlCommand` frame, then the `ControllerStatus` frame; `None` when the
-    /// command could not be encoded (a non-finite or out-of-range acceleration: then
-    /// nothing is sent and the bridge's deadline passes, its documented fallback).
+    /// command could not be encoded (a NaN acceleration: then nothing is sent and the
+    /// bridge's deadline passes, its documented fallback).
     pub frames: Option<(Frame, Frame)>,
 }
 
@@ -45,6 +45,9 @@ pub struct EcuCounts {
     pub rejected: u32,
     /// Ticks whose command could not be encoded.
     pub unencodable: u32,
+    /// Ticks whose acceleration was beyond the `ControlCommand` range and went out
+    /// saturated.
+    pub saturated: u32,
 }
 
 /// The controller behind its receive checks.
@@ -130,6 +133,11 @@ impl<P: Policy> Ecu<P> {
             }
         }
         let command = self.controller.tick(time_ms);
+        if saturated_acceleration(command.acceleration) != command.acceleration
+            && !command.acceleration.is_nan()
+        {
+            self.counts.saturated = self.counts.saturated.saturating_add(1);
+        }
         let frames = encode_command(
             &command,
             self.rx.dropped().total(),

@@ -84,7 +84,13 @@ impl Frame {
 }
 
 impl core::fmt::Debug for Frame {
-    /// candump's notation: `123#0011AABB`, `123##0…` for CAN FD.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        core::fmt::Display::fmt(self, f)
+    }
+}
+
+impl core::fmt::Display for Frame {
+    /// candump's notation: `123#0011AABB`, `123##0…` for CAN FD (flags 0).
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         write!(f, "{:03X}#", self.id.as_raw())?;
         if self.is_fd() {
@@ -94,5 +100,23 @@ impl core::fmt::Debug for Frame {
             write!(f, "{b:02X}")?;
         }
         Ok(())
+    }
+}
+
+/// One line of a candump log (`candump -l` format): `(seconds) interface frame`, e.g.
+/// `(12.300000) vcan0 100#0011AABB`. Read by can-utils' tools and by `cantools`.
+#[derive(Debug, Clone, Copy)]
+pub struct CandumpLine<'a> {
+    /// Timestamp, s.
+    pub time_s: f64,
+    /// Interface name.
+    pub interface: &'a str,
+    /// The frame.
+    pub frame: &'a Frame,
+}
+
+impl core::fmt::Display for CandumpLine<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "({:.6}) {} {}", self.time_s, self.interface, self.frame)
     }
 }

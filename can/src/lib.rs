@@ -32,7 +32,7 @@ pub mod frames {
 
 pub use e2e::Counter;
 pub use ecu::{Ecu, TickOutput};
-pub use frame::{Frame, FrameError};
+pub use frame::{CandumpLine, Frame, FrameError};
 pub use rx::{DropReason, RxCheck, RxChecks, BRIDGE_RX, ECU_RX};
 pub use signals::{
     CarCommand, DecodeError, EncodeError, Input, JoinAssignment, JoinRequest, Status,

@@ -391,7 +391,18 @@ pub const fn state_code(state: JoinState) -> u8 {
     }
 }
 
-/// The command and status frames of one tick.
+/// The acceleration request as the `ControlCommand` frame can carry it: clamped to the
+/// signal's range (±20 m/s², beyond any car's actuators: a request past it asks for the
+/// most there is). NaN stays NaN (and is refused).
+pub fn saturated_acceleration(acceleration: f32) -> f32 {
+    acceleration.clamp(
+        frames::ControlCommand::ACCELERATION_REQUEST_MIN,
+        frames::ControlCommand::ACCELERATION_REQUEST_MAX,
+    )
+}
+
+/// The command and status frames of one tick (the acceleration saturated, see
+/// [`saturated_acceleration`]).
 pub fn encode_command(
     command: &Command,
     dropped_frames: u32,
@@ -402,7 +413,7 @@ pub fn encode_command(
         return Err(EncodeError::NotFinite("acceleration request"));
     }
     let mut c = blank::<frames::ControlCommand>()?;
-    c.set_acceleration_request(command.acceleration)
+    c.set_acceleration_request(saturated_acceleration(command.acceleration))
         .map_err(|_| EncodeError::OutOfRange("acceleration request"))?;
     let lane = match command.lane_change {
         None => ControlCommandLaneChange::Keep,

@@ -260,10 +260,7 @@ fn duplicated_and_reordered_frames_are_dropped_by_their_counters() {
     let mut old = None;
     let (_, ecu) = run_on_bus(30, |step, frames| {
         if step == 2 {
-            old = frames
-                .iter()
-                .copied()
-                .find(is_id::<frames::EgoState>);
+            old = frames.iter().copied().find(is_id::<frames::EgoState>);
         }
         if step == 12 {
             frames.insert(0, old.unwrap());
