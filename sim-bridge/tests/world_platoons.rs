@@ -5,7 +5,7 @@ use sim_bridge::scenario::{CollisionAction, LoadPair, Scenario, ScenarioConfig, 
 use sim_bridge::traci::ids::{cmd, simulation};
 use sim_bridge::traci::Arg;
 use sim_bridge::traci::Value;
-use sim_bridge::world::{World, WorldConfig};
+use sim_bridge::world::{JoinEnd, World, WorldConfig};
 use std::sync::{Mutex, MutexGuard};
 
 /// One SUMO at a time (the machine has two cores shared by everyone).
@@ -675,4 +675,95 @@ fn a_long_coarse_run_is_clean() {
     assert_eq!(w.other_collisions(), 0);
     assert_eq!(w.refused_commands(), 0);
     assert_eq!(w.sumo_error_lines(), Some(0));
+}
+
+/// Steps until the joiner is on the platoon lane after `change_lane_joiner` (at most 2 s).
+fn change_lane(w: &mut World) {
+    w.change_lane_joiner();
+    for _ in 0..20 {
+        if w.step().unwrap().joiner_on_platoon_lane {
+            return;
+        }
+    }
+    panic!("the lane change never completed");
+}
+
+/// Selection reads the positions it needs without a step: the round trip is timed, and
+/// platoon members keep the platoon lane (only free mixed-lane CAVs and the available
+/// platoons' tails are polled, each with its own lane).
+#[test]
+fn selection_polls_with_their_lanes_and_is_timed() {
+    let _g = one_sumo();
+    let mut w = world(1500, 1500, 11);
+    w.run_steps(WARMUP).unwrap();
+    let before = w.timing().traci;
+    let join = start_a_join(&mut w);
+    assert!(
+        w.timing().traci > before,
+        "the selection's round trips are timed"
+    );
+    let before = w.timing().traci;
+    w.finish_join(JoinEnd::Released);
+    // Another selection, without a step in between: one polling round trip.
+    let _ = w.start_join().unwrap();
+    assert!(w.timing().traci > before);
+    let mut seen = 0;
+    for p in w.fleet().platoons() {
+        for s in p.members.iter().filter_map(|&m| w.fleet().state(m)) {
+            assert_eq!(s.lane, 1, "platoon member on lane 1");
+            seen += 1;
+        }
+    }
+    assert!(seen > 0, "no platoon member in the snapshot");
+    let _ = join;
+}
+
+/// How a join ends decides what the joiner becomes: released on the mixed lane it cruises
+/// in no platoon (cooling down); joined behind its target it is the platoon's new tail;
+/// released on the platoon lane it leads a platoon of its own.
+#[test]
+fn how_a_join_ends_decides_what_the_joiner_becomes() {
+    let _g = one_sumo();
+    let mut w = world(1500, 1500, 11);
+    w.run_steps(WARMUP).unwrap();
+    assert_eq!(w.landing(), None, "no join, no landing");
+
+    let join = start_a_join(&mut w);
+    assert!(
+        w.landing().is_some(),
+        "a join under way has a landing, whatever it is"
+    );
+    w.finish_join(JoinEnd::Released);
+    let v = w.fleet().vehicle(join.joiner).unwrap();
+    assert_eq!(v.platoon, None);
+    assert!(
+        v.released_at.is_some(),
+        "released on the mixed lane: cooling down"
+    );
+    assert_eq!(w.landing(), None);
+
+    let join = start_a_join(&mut w);
+    let members = w.fleet().platoon(join.platoon).unwrap().members.len();
+    change_lane(&mut w);
+    w.finish_join(JoinEnd::Joined);
+    w.step().unwrap();
+    let p = w.fleet().platoon(join.platoon).unwrap();
+    assert_eq!(p.members.len(), members + 1);
+    assert_eq!(p.tail(), Some(join.joiner));
+    assert_eq!(
+        w.fleet().vehicle(join.joiner).unwrap().platoon,
+        Some(join.platoon)
+    );
+
+    let join = start_a_join(&mut w);
+    change_lane(&mut w);
+    w.finish_join(JoinEnd::Released);
+    w.step().unwrap();
+    let v = w.fleet().vehicle(join.joiner).unwrap();
+    let own = v
+        .platoon
+        .expect("released on the platoon lane: a platoon of its own");
+    assert_ne!(own, join.platoon);
+    assert_eq!(w.fleet().platoon(own).unwrap().leader(), Some(join.joiner));
+    assert_eq!(v.released_at, None, "not a mixed-lane release");
 }

@@ -448,4 +448,35 @@ mod tests {
             vec![join.joiner]
         );
     }
+
+    #[test]
+    fn level_with_the_target_is_not_ahead_of_it() {
+        let (mut f, join, _) = scene();
+        land_at(&mut f, &join, 1000.0);
+        assert_eq!(judge_landing(&f, &join, 1), Some(Landing::BehindOther));
+    }
+
+    #[test]
+    fn a_report_concerns_the_join_when_any_of_its_flags_is_set() {
+        assert!(!JoinReport::default().concerns_join());
+        let flags: [fn(&mut JoinReport); 4] = [
+            |r| r.joiner_collided = true,
+            |r| r.joiner_left = true,
+            |r| r.target_lost = true,
+            |r| r.joiner_on_platoon_lane = true,
+        ];
+        for set in flags {
+            let mut r = JoinReport::default();
+            set(&mut r);
+            assert!(r.concerns_join(), "{r:?}");
+        }
+        let others = JoinReport {
+            other_collisions: 3,
+            ..JoinReport::default()
+        };
+        assert!(
+            !others.concerns_join(),
+            "others' collisions are not the join's"
+        );
+    }
 }

@@ -415,4 +415,87 @@ mod tests {
         );
         assert_eq!(p.following_leader, None);
     }
+
+    #[test]
+    fn a_platoon_with_the_largest_size_is_full() {
+        let (f, pa, _, _) = scene();
+        let p = f.platoon(pa).unwrap();
+        assert_eq!(p.members.len(), 3);
+        let rules = |max_platoon_size| SelectionRules {
+            max_platoon_size,
+            ..RULES
+        };
+        assert!(available(p, &rules(4)));
+        assert!(!available(p, &rules(3)), "3 members of at most 3: full");
+    }
+
+    #[test]
+    fn a_free_cav_on_the_platoon_lane_is_no_candidate() {
+        let (mut f, _, _, _) = scene();
+        // In the window of both platoons, but on the platoon lane.
+        put(&mut f, "cav.1", VehicleKind::Cav, 1, 1100.0, 27.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut cand, mut plat) = (Vec::new(), Vec::new());
+        assert!(choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).is_none());
+    }
+
+    #[test]
+    fn the_nearest_on_a_lane_ahead_is_strictly_ahead_and_behind_includes_level() {
+        let (f, _, _, s) = scene();
+        // Lane 1: 1018, 1009, 1000, 960, 951.
+        let near = |x, ahead| nearest_on_lane(&f, 1, x, ahead, &[]).map(|n| n.0);
+        assert_eq!(near(1000.0, true), Some(s[1]), "1000 itself is not ahead");
+        assert_eq!(near(1000.0, false), Some(s[2]), "1000 itself is at/behind");
+        assert_eq!(
+            near(1005.0, false),
+            Some(s[2]),
+            "the nearest behind, not the first"
+        );
+        assert_eq!(near(970.0, false), Some(s[3]));
+        assert_eq!(
+            near(955.0, true),
+            Some(s[3]),
+            "the nearest ahead, not the first"
+        );
+        assert_eq!(near(1020.0, true), None);
+        assert_eq!(
+            nearest_on_lane(&f, 1, 1005.0, false, &[s[2]]).map(|n| n.0),
+            Some(s[3])
+        );
+    }
+
+    #[test]
+    fn of_two_level_vehicles_the_first_in_the_fleet_is_the_nearest() {
+        let mut f = Fleet::new();
+        let first = put(&mut f, "x", VehicleKind::Cav, 1, 500.0, 30.0);
+        put(&mut f, "y", VehicleKind::Cav, 1, 500.0, 30.0);
+        assert_eq!(
+            nearest_on_lane(&f, 1, 490.0, true, &[]).map(|n| n.0),
+            Some(first)
+        );
+        assert_eq!(
+            nearest_on_lane(&f, 1, 510.0, false, &[]).map(|n| n.0),
+            Some(first)
+        );
+    }
+
+    #[test]
+    fn perception_follows_the_rules_lane_numbers() {
+        // Lanes swapped: the platoon lane is 0, the mixed lane 1.
+        let rules = SelectionRules {
+            mixed_lane: 1,
+            platoon_lane: 0,
+            ..RULES
+        };
+        let mut f = Fleet::new();
+        let mut c = Vec::new();
+        let t = put(&mut f, "t", VehicleKind::Cav, 0, 500.0, 33.0);
+        let pt = f.new_platoon(t, None, 0, &mut c);
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 1, 490.0, 27.0);
+        let pm = put(&mut f, "h", VehicleKind::Hdv, 1, 530.0, 27.0);
+        let p = perceive(&f, &rules, j, pt).unwrap();
+        assert_eq!(p.predecessor_mixed, f.state(pm).copied());
+        assert_eq!(p.predecessor_platoon, f.state(t).copied());
+        assert_eq!(p.target, f.state(t).copied());
+    }
 }
