@@ -359,13 +359,23 @@ pub fn decode_input(frame: &Frame) -> Result<Input, DecodeError> {
     })
 }
 
-/// What the bridge carries out: the `ControlCommand` frame's content.
+/// What the car's actuators carry out: the `ControlCommand` frame's content.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CarCommand {
     /// Acceleration request, m/s².
     pub acceleration: f32,
     /// Change to this lane, if any.
     pub lane_change: Option<u8>,
+}
+
+impl From<&Command> for CarCommand {
+    /// The actuator part of a controller's command, as it is before any bus.
+    fn from(command: &Command) -> Self {
+        CarCommand {
+            acceleration: command.acceleration,
+            lane_change: command.lane_change,
+        }
+    }
 }
 
 /// The controller's state and reason, as the `ControllerStatus` frame carries them.

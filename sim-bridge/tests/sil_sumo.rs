@@ -79,7 +79,7 @@ fn the_car_sees_what_the_environment_sees() {
             "fresh messages every tick, yet {:?}",
             command.reason
         );
-        apply(&mut w, &command);
+        apply(&mut w, &(&command).into());
         let report = w.step().unwrap();
         assert!(!report.joiner_collided && !report.joiner_left, "{report:?}");
     }

@@ -209,6 +209,17 @@ pub enum Runtime {
     /// The car's controller (`controller::Controller`) fed with the car's messages
     /// (`train::sil`): the join lifecycle is the firmware's.
     Controller,
+    /// The car's controller behind the CAN bus, in process: the messages as frames of
+    /// `can/dbc/platoon.dbc`, through the ECU node's receive checks and decoder
+    /// (`can::Ecu`), and its command decoded from its own frames (docs/CAN.md).
+    Can,
+}
+
+impl Runtime {
+    /// True for the runtimes with the car's controller in the loop.
+    pub fn is_car(self) -> bool {
+        matches!(self, Runtime::Controller | Runtime::Can)
+    }
 }
 
 /// `train eval` arguments.
@@ -223,11 +234,12 @@ pub struct EvalArgs {
     /// Join events to finish per load pair.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
     pub events: u64,
-    /// What runs the joins: env (the RL environment) or controller (the car's controller
-    /// in the loop, one simulation step per tick; `--coarse-steps` does not apply).
+    /// What runs the joins: env (the RL environment), controller (the car's controller
+    /// in the loop, one simulation step per tick; `--coarse-steps` does not apply) or can
+    /// (the same behind the CAN codec: frames in process).
     #[arg(long, value_enum, default_value_t = Runtime::Env)]
     pub runtime: Runtime,
-    /// With `--runtime controller`: how long after a landing behind the target the car's
+    /// With `--runtime controller` or `can`: how long after a landing behind the target the car's
     /// own CACC closes the gap before SUMO's takes over (sooner once the controller
     /// reports Platooning); 0 hands over at the landing, as the environment does, s.
     #[arg(long, default_value_t = 30.0, value_parser = parse_seconds, value_name = "S")]

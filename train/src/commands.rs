@@ -23,7 +23,7 @@ use train::env::{
 use train::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
 use train::seed::{derive, Stream};
-use train::sil::CarRun;
+use train::sil::{BusCounts, CarRun};
 
 use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind, ReplayArgs, Runtime};
 
@@ -293,11 +293,17 @@ pub struct CarReport {
     pub injected: FaultCounts,
     /// Ticks on which the controller fell back, by the fault it named.
     pub fallback_ticks: BTreeMap<String, u64>,
+    /// With the controller behind the CAN bus: what the bus carried.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bus: Option<BusCounts>,
 }
 
 impl CarReport {
     fn add(&mut self, other: &CarReport) {
         self.injected.add(&other.injected);
+        if let Some(b) = &other.bus {
+            self.bus.get_or_insert_with(BusCounts::default).add(b);
+        }
         for (reason, n) in &other.fallback_ticks {
             *self.fallback_ticks.entry(reason.clone()).or_default() += n;
         }
@@ -315,6 +321,8 @@ pub fn eval(
 ) -> Result<EvalReport, RunError> {
     let started = Instant::now();
     if args.runtime != Runtime::Controller {
+        // The bus stamps every input with the step's clock: message timestamps, and with
+        // them message-level faults and traces, do not cross it.
         for (given, what) in [
             (args.trace.is_some(), "--trace records the car's controller"),
             (
@@ -381,7 +389,7 @@ pub fn eval(
             command: "eval",
             policy: args.policy.clone(),
             runtime: args.runtime,
-            gap_closing_s: (args.runtime == Runtime::Controller).then_some(args.gap_closing_s),
+            gap_closing_s: args.runtime.is_car().then_some(args.gap_closing_s),
             model: model_summary.clone(),
             shield: ShieldSettings::of(&shield),
             seed: args.seed,
@@ -394,7 +402,7 @@ pub fn eval(
             other_collisions: world.other_collisions,
             world,
             wall_s: started.elapsed().as_secs_f64(),
-            car: (args.runtime == Runtime::Controller).then(|| car.clone()),
+            car: args.runtime.is_car().then(|| car.clone()),
             outputs: None,
         };
         let outputs =
@@ -458,7 +466,7 @@ pub fn eval(
                 }
                 (pair_records, counts, CarReport::default())
             }
-            Runtime::Controller => {
+            Runtime::Controller | Runtime::Can => {
                 let tick_s = ControllerConfig::DEFAULT.tick_ms as f32 / 1000.0;
                 let gap_closing_ticks = (args.gap_closing_s / tick_s).round() as u32;
                 let car = CarSettings {
@@ -467,6 +475,7 @@ pub fn eval(
                     gap_closing_ticks,
                     trace: args.trace.as_deref(),
                     faults: args.faults.unwrap_or(FaultSpec::NONE),
+                    bus: args.runtime == Runtime::Can,
                 };
                 run_car_pair(jobs, &car, seed, load, &bar, cancel)
                     .map_err(|e| unfinished(e, index))?
@@ -545,6 +554,8 @@ struct CarSettings<'a> {
     trace: Option<&'a std::path::Path>,
     /// The message faults.
     faults: FaultSpec,
+    /// The controller behind the CAN bus (`Runtime::Can`).
+    bus: bool,
 }
 
 /// One load pair through the car's controller: environment `i` of `jobs` runs its
@@ -606,6 +617,7 @@ fn run_car_env(
     let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
     run.set_gap_closing_limit(car.gap_closing_ticks);
     run.set_faults(car.faults);
+    run.set_bus(car.bus);
     if car.trace.is_some() {
         run.record_trace(&car.policy.name());
     }
@@ -652,6 +664,7 @@ fn run_car_env(
         faults: car.faults.to_string(),
         injected: run.fault_counts(),
         fallback_ticks: run.fallback_ticks(),
+        bus: car.bus.then(|| run.bus_counts()),
     };
     Ok((records, *run.counters(), car_report))
 }

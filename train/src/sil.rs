@@ -28,8 +28,13 @@ use controller::policy::Policy;
 use controller::state_machine::{AbandonCause, Fault};
 use std::collections::BTreeMap;
 
+use can::{CarCommand, Ecu, StepError};
+use controller::state_machine::LastDecision;
 use controller::trace::Record;
-use controller::{Action, Controller, ControllerConfig, JoinState, Observation, Reason};
+use controller::{
+    Action, Command, Controller, ControllerConfig, JoinState, Message, Observation, Reason,
+};
+use sim_bridge::sil::bus::BusLink;
 use sim_bridge::sil::faults::{FaultCounts, FaultInjector, FaultSpec};
 use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
 use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
@@ -94,6 +99,127 @@ pub struct CarRun<P: Policy> {
     /// Ticks with a fallback, by the fault it named (a handful of distinct faults: a
     /// list, and no text made on the tick).
     fallback_ticks: Vec<(Fault, u64)>,
+    /// The controller behind the CAN bus (in process) instead of fed directly.
+    bus: bool,
+    /// Frames the bus carried, both ways, and ticks whose command frame did not arrive.
+    bus_counts: BusCounts,
+}
+
+/// What the CAN bus carried in a run behind it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct BusCounts {
+    /// Frames to the ECU.
+    pub frames_to_ecu: u64,
+    /// Frames from the ECU.
+    pub frames_from_ecu: u64,
+    /// Frames the ECU's receive checks dropped.
+    pub dropped_by_ecu: u64,
+    /// Ticks without a command frame (the last command was held).
+    pub missing_commands: u64,
+    /// Ticks whose acceleration request went out saturated at the signal's range.
+    pub saturated_commands: u64,
+}
+
+impl BusCounts {
+    /// Adds another run's counts.
+    pub fn add(&mut self, other: &BusCounts) {
+        self.frames_to_ecu += other.frames_to_ecu;
+        self.frames_from_ecu += other.frames_from_ecu;
+        self.dropped_by_ecu += other.dropped_by_ecu;
+        self.missing_commands += other.missing_commands;
+        self.saturated_commands += other.saturated_commands;
+    }
+}
+
+/// The car in the loop: its controller fed the messages directly, or the controller as a
+/// CAN node (`can::Ecu`) fed the frames the bridge makes of them (`sim_bridge::sil::bus`).
+enum Car<'p, P: Policy> {
+    Direct(Box<Controller<&'p P>>),
+    Bus {
+        ecu: Box<Ecu<&'p P>>,
+        link: BusLink,
+        pending: Vec<Message>,
+        held: CarCommand,
+    },
+}
+
+impl<'p, P: Policy> Car<'p, P> {
+    fn new(config: ControllerConfig, policy: &'p P, bus: bool) -> Self {
+        let controller = Controller::new(config, policy);
+        if bus {
+            Car::Bus {
+                ecu: Box::new(Ecu::new(controller)),
+                link: BusLink::new(),
+                pending: Vec::new(),
+                held: CarCommand {
+                    acceleration: 0.0,
+                    lane_change: None,
+                },
+            }
+        } else {
+            Car::Direct(Box::new(controller))
+        }
+    }
+
+    fn receive(&mut self, message: Message) {
+        match self {
+            // Rejected messages make the next tick a fallback: the controller's business.
+            Car::Direct(c) => {
+                let _ = c.receive(message);
+            }
+            Car::Bus { pending, .. } => pending.push(message),
+        }
+    }
+
+    /// One tick at `now`: the controller's command, and what reaches the actuators.
+    fn tick(
+        &mut self,
+        now: u64,
+        counts: &mut BusCounts,
+    ) -> Result<(Command, CarCommand), StepError> {
+        match self {
+            Car::Direct(c) => {
+                let command = c.tick(now);
+                Ok((command, CarCommand::from(&command)))
+            }
+            Car::Bus {
+                ecu,
+                link,
+                pending,
+                held,
+            } => {
+                let frames = link.step_frames(pending, now)?;
+                pending.clear();
+                counts.frames_to_ecu += frames.len() as u64;
+                let dropped_before = ecu.rx().dropped().total();
+                let saturated_before = ecu.counts().saturated;
+                let mut tick = None;
+                for f in &frames {
+                    if let Some(out) = ecu.receive(f) {
+                        tick = Some(out);
+                    }
+                }
+                counts.dropped_by_ecu += u64::from(ecu.rx().dropped().total() - dropped_before);
+                counts.saturated_commands += u64::from(ecu.counts().saturated - saturated_before);
+                // Without faults on the bus the clock frame always passes: a tick.
+                let tick = tick.ok_or(StepError::TooManyFrames)?;
+                let from_ecu: Vec<_> = tick.frames.iter().flat_map(|&(c, s)| [c, s]).collect();
+                counts.frames_from_ecu += from_ecu.len() as u64;
+                match link.receive(&from_ecu, now).0 {
+                    Some(c) => *held = c,
+                    None => counts.missing_commands += 1,
+                }
+                Ok((tick.command, *held))
+            }
+        }
+    }
+
+    fn last_decision(&self) -> Option<&LastDecision> {
+        match self {
+            Car::Direct(c) => c.last_decision(),
+            Car::Bus { ecu, .. } => ecu.controller().last_decision(),
+        }
+    }
 }
 
 impl<P: Policy> CarRun<P> {
@@ -119,7 +245,22 @@ impl<P: Policy> CarRun<P> {
             fault_counts: FaultCounts::default(),
             injector: None,
             fallback_ticks: Vec::new(),
+            bus: false,
+            bus_counts: BusCounts::default(),
         }
+    }
+
+    /// Puts the controller behind the CAN bus (in process) from the next event on: the
+    /// messages go as frames to the controller's CAN node, its command comes back as
+    /// frames. Message timestamps do not cross the bus (the ECU stamps inputs with the
+    /// step's clock), so message faults and traces are for the direct controller.
+    pub fn set_bus(&mut self, bus: bool) {
+        self.bus = bus;
+    }
+
+    /// What the bus carried so far (zero without it).
+    pub fn bus_counts(&self) -> BusCounts {
+        self.bus_counts
     }
 
     /// Puts message faults between the world and the controller from the next event on
@@ -282,7 +423,7 @@ impl<P: Policy> CarRun<P> {
             road: world.config().road,
             ..self.cfg.controller
         };
-        let mut car = Controller::new(config, &self.policy);
+        let mut car = Car::new(config, &self.policy, self.bus);
         if let Some(done) = self.injector.take() {
             self.fault_counts.add(&done.counts());
         }
@@ -315,10 +456,17 @@ impl<P: Policy> CarRun<P> {
             delivered.clear();
             faults.pass(now, &messages, &mut delivered);
             for m in &delivered {
-                // Rejected messages make the next tick a fallback: the controller's business.
-                let _ = car.receive(*m);
+                car.receive(*m);
             }
-            let command = car.tick(now);
+            let (command, actuated) = match car.tick(now, &mut self.bus_counts) {
+                Ok(c) => c,
+                Err(e) => {
+                    tracing::warn!(error = %e, "the car's messages do not fit the bus");
+                    world.finish_join(JoinEnd::Released);
+                    event.outcome = Some(Outcome::Fault);
+                    return Ok(event);
+                }
+            };
             if let Reason::Fallback(fault) = command.reason {
                 match self.fallback_ticks.iter_mut().find(|(f, _)| *f == fault) {
                     Some((_, n)) => *n += 1,
@@ -386,7 +534,7 @@ impl<P: Policy> CarRun<P> {
                 world.finish_join(JoinEnd::Released);
                 return Ok(event);
             }
-            apply(world, &command);
+            apply(world, &actuated);
             let report = match world.step() {
                 Ok(r) => r,
                 Err(e) => {

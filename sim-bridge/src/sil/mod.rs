@@ -14,6 +14,9 @@
 //! model's fixed acceleration (through the world's speed limiter), a lane change through
 //! TraCI. The controller learns nothing else about the simulation.
 //!
+//! [`bus`] puts the CAN bus between the two when asked: the messages as the frames of
+//! the project's DBC (`can`), the commands decoded from the ECU's frames.
+//!
 //! [`faults`] sits between the two when asked: messages dropped, delayed, duplicated,
 //! reordered, frozen, corrupted or stamped in the past.
 //!
@@ -21,11 +24,13 @@
 //! (`RoadConfig::comm_radius`), the controller builds from these messages the same
 //! perception the world hands the RL environment (`sim-bridge/tests/sil_sumo.rs`).
 
+pub mod bus;
 pub mod faults;
 
+use can::CarCommand;
 use controller::messages::Millis;
 use controller::roles::neighbours;
-use controller::{Command, Message, SensorRole};
+use controller::{Message, SensorRole};
 
 use crate::world::World;
 
@@ -110,7 +115,7 @@ pub fn join_request(world: &World) -> Option<Message> {
 }
 
 /// Carries out `command` on the joiner: a lane change, or else its acceleration.
-pub fn apply(world: &mut World, command: &Command) {
+pub fn apply(world: &mut World, command: &CarCommand) {
     if command.lane_change.is_some() {
         world.change_lane_joiner();
     } else {

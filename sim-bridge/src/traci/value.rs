@@ -353,6 +353,23 @@ mod tests {
     }
 
     #[test]
+    fn texts_and_positions_come_only_from_their_kinds() {
+        assert_eq!(Value::String("veh.1".into()).as_str(), Some("veh.1"));
+        assert_eq!(Value::Int(1).as_str(), None);
+        assert_eq!(
+            Value::Position2D { x: 1.5, y: -2.0 }.as_position(),
+            Some((1.5, -2.0))
+        );
+        let p3 = Value::Position3D {
+            x: 3.0,
+            y: 4.0,
+            z: 5.0,
+        };
+        assert_eq!(p3.as_position(), Some((3.0, 4.0)));
+        assert_eq!(Value::Double(1.0).as_position(), None);
+    }
+
+    #[test]
     fn an_empty_leader_id_is_no_leader() {
         let leader =
             |id: &str| Value::Compound(vec![Value::String(id.into()), Value::Double(12.5)]);
