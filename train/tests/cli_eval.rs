@@ -401,6 +401,70 @@ fn a_model_blob_is_evaluated_and_a_bad_one_named() {
     );
 }
 
+/// Behind the CAN bus (in process): the same events as the controller fed directly (the
+/// bus's resolution changes no decision here), every tick's frames carried both ways and
+/// none dropped; message faults and traces are for the direct controller only.
+#[test]
+fn an_eval_behind_the_can_bus_decides_as_the_direct_controller() {
+    let dir = tempfile::tempdir().unwrap();
+    let eval = |runtime: &str| {
+        let out = dir.path().join(runtime);
+        let (json, _) = run(&[
+            "eval",
+            "--policy",
+            "scripted",
+            "--loads",
+            "1500,1500",
+            "--events",
+            "3",
+            "--runtime",
+            runtime,
+            "--gap-closing-s",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
+        (json, events)
+    };
+    let (direct, direct_events) = eval("controller");
+    let (bus, bus_events) = eval("can");
+    assert_eq!(bus["runtime"], "can");
+    assert_eq!(bus["decision_steps"], direct["decision_steps"]);
+    let outcomes = |csv: &str| -> Vec<String> {
+        csv.lines()
+            .map(|l| l.split(',').take(4).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert_eq!(outcomes(&bus_events), outcomes(&direct_events));
+    let counts = &bus["car"]["bus"];
+    let to_ecu = counts["frames_to_ecu"].as_u64().unwrap();
+    let from_ecu = counts["frames_from_ecu"].as_u64().unwrap();
+    // At least ego, four objects, the assignment and the clock each tick; two back.
+    assert!(to_ecu >= 7 * from_ecu / 2 && from_ecu > 100, "{counts}");
+    assert_eq!(counts["dropped_by_ecu"], 0, "{counts}");
+    assert_eq!(counts["missing_commands"], 0, "{counts}");
+    assert!(direct["car"].get("bus").is_none(), "no bus, no bus counts");
+
+    let (code, _, stderr) = run_failing(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "1500,1500",
+        "--events",
+        "1",
+        "--runtime",
+        "can",
+        "--faults",
+        "drop=0.1",
+        "--out",
+        dir.path().join("x").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("needs --runtime controller"), "{stderr}");
+}
+
 fn run_failing(args: &[&str]) -> (i32, String, String) {
     let output = Command::new(env!("CARGO_BIN_EXE_train"))
         .args(args)
