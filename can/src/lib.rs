@@ -16,11 +16,15 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+#[cfg(feature = "std")]
+pub mod demo;
 pub mod e2e;
 pub mod ecu;
 pub mod frame;
 pub mod rx;
 pub mod signals;
+#[cfg(feature = "socket")]
+pub mod socket;
 pub mod tx;
 
 /// The codec generated from `dbc/platoon.dbc` (one struct per message, value tables as

@@ -1,101 +1,14 @@
 //! The controller behind the bus: the same decisions as the controller fed directly, and
 //! the receive checks' drops and fallbacks.
 
+use can::demo::{Scene, PLATOON, STEP_MS};
 use can::e2e::Protected;
 use can::frames;
 use can::rx::{DropReason, ECU_RX, MAX_ERRORS};
 use can::signals::decode_input;
 use can::{Ecu, Frame, JoinAssignment, JoinRequest, Transmitter};
-use controller::roles::neighbours;
 use controller::state_machine::{Fault, JoinState, Reason};
-use controller::{
-    Baseline, Command, Controller, ControllerConfig, Message, PlatoonInfo, RoadConfig, SensorRole,
-    VehicleState,
-};
-
-const PLATOON: u32 = 7;
-const STEP_MS: u64 = 100;
-
-/// A small kinematic scene: the joiner on the mixed lane among three mixed-lane cars, a
-/// 4-car platoon on the platoon lane; the joiner follows its commands, everyone else
-/// holds their speed.
-struct Scene {
-    ego: VehicleState,
-    mixed: Vec<VehicleState>,
-    platoon: Vec<(u32, VehicleState)>,
-}
-
-impl Scene {
-    fn new() -> Self {
-        Scene {
-            ego: VehicleState::car(1000.0, 27.0, 0),
-            mixed: vec![
-                VehicleState::car(1150.0, 27.0, 0),
-                VehicleState::car(950.0, 26.0, 0),
-                VehicleState::car(1200.0, 27.5, 0),
-            ],
-            platoon: (0..4)
-                .map(|i| (10 + i, VehicleState::car(1080.0 - 9.0 * i as f32, 25.0, 1)))
-                .collect(),
-        }
-    }
-
-    fn messages(&self, time_ms: u64) -> Vec<Message> {
-        let mut out = vec![Message::EgoState {
-            time_ms,
-            state: self.ego,
-        }];
-        let others = self
-            .mixed
-            .iter()
-            .copied()
-            .chain(self.platoon.iter().map(|p| p.1));
-        let seen = neighbours(&self.ego, others, &RoadConfig::DEFAULT, 200.0);
-        for (role, state) in [
-            (SensorRole::PredecessorMixed, seen.predecessor_mixed),
-            (SensorRole::FollowerMixed, seen.follower_mixed),
-            (SensorRole::PredecessorPlatoon, seen.predecessor_platoon),
-            (SensorRole::FollowerPlatoon, seen.follower_platoon),
-        ] {
-            out.push(Message::Sensor {
-                time_ms,
-                role,
-                state,
-            });
-        }
-        let size = self.platoon.len() as u8;
-        for (index, (id, state)) in self.platoon.iter().enumerate() {
-            out.push(Message::V2v {
-                time_ms,
-                vehicle_id: *id,
-                state: *state,
-                platoon: PlatoonInfo {
-                    platoon_id: PLATOON,
-                    index: index as u8,
-                    size,
-                },
-            });
-        }
-        out
-    }
-
-    fn advance(&mut self, command: &Command) {
-        let dt = STEP_MS as f32 / 1000.0;
-        if let Some(lane) = command.lane_change {
-            self.ego.lane = lane;
-        }
-        self.ego.acceleration = command.acceleration;
-        self.ego.speed = (self.ego.speed + command.acceleration * dt).max(0.0);
-        self.ego.position += self.ego.speed * dt;
-        for v in self
-            .mixed
-            .iter_mut()
-            .chain(self.platoon.iter_mut().map(|p| &mut p.1))
-        {
-            v.position += v.speed * dt;
-        }
-    }
-}
+use controller::{Baseline, Command, Controller, ControllerConfig, Message};
 
 fn join() -> JoinAssignment {
     JoinAssignment {
@@ -136,7 +49,7 @@ fn run_on_bus(
         let out = ticked.expect("the clock frame ticks the controller");
         assert_eq!(out.time_ms, time_ms);
         assert!(out.frames.is_some());
-        scene.advance(&out.command);
+        scene.advance(&(&out.command).into());
         commands.push(out.command);
     }
     (commands, ecu)
@@ -170,7 +83,7 @@ fn the_bus_gives_the_decisions_of_the_controller_fed_the_decoded_values() {
         }
         let command = car.tick(time_ms);
         assert_eq!(&command, bus_command, "step {step}");
-        scene.advance(&command);
+        scene.advance(&(&command).into());
     }
     assert_eq!(ecu.rx().dropped().total(), 0);
     assert_eq!(ecu.counts(), Default::default());

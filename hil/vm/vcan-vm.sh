@@ -118,7 +118,7 @@ OUT="$(cd "$OUT" && pwd)"
 rm -f "$OUT/exit-code"
 {
     echo "#!/bin/bash"
-    echo "export HOME=/tmp PATH=$(printf %q "$PATH")"
+    echo "export HOME=/tmp PJ_IN_VM=1 PATH=$(printf %q "$PATH")"
     echo "ip link add dev vcan0 type vcan && ip link set vcan0 mtu 72 && ip link set up vcan0 || { echo 'vcan-vm: vcan0 did not come up'; echo 97 > $(printf %q "$OUT/exit-code"); exit; }"
     echo "cd $(printf %q "$PWD")"
     printf '%q ' "$@"
