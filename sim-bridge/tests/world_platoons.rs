@@ -695,6 +695,12 @@ fn change_lane(w: &mut World) {
 fn selection_polls_with_their_lanes_and_is_timed() {
     let _g = one_sumo();
     let mut w = world(1500, 1500, 11);
+    // Early on, before any platoon is complete: a poll finds no candidate, and its round
+    // trip alone is timed.
+    w.run_steps(50).unwrap();
+    let before = w.timing().traci;
+    assert!(w.start_join().unwrap().is_none(), "no complete platoon after 5 s");
+    assert!(w.timing().traci > before, "the polling round trip is timed");
     w.run_steps(WARMUP).unwrap();
     let before = w.timing().traci;
     let join = start_a_join(&mut w);
