@@ -93,7 +93,8 @@ impl E2eStatus {
 }
 
 /// Checks a frame's CRC and its counter against the last accepted one (`None` before the
-/// first frame on the id).
+/// first frame on the id). Returns the status and the frame's counter (`None` when the CRC
+/// or the counter value is bad).
 pub fn check(
     id: StandardId,
     payload: &[u8],

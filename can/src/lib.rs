@@ -35,6 +35,7 @@ pub mod frames {
 }
 
 pub use e2e::Counter;
+pub use embedded_can::StandardId;
 pub use ecu::{Ecu, TickOutput};
 pub use frame::{CandumpLine, Frame, FrameError};
 pub use rx::{DropReason, RxCheck, RxChecks, BRIDGE_RX, ECU_RX};

@@ -6,6 +6,9 @@
 //!
 //! - an unknown id, a wrong length, a wrong CRC, counter 15, a repeated counter or a
 //!   counter out of sequence: the frame is **dropped** and counted by [`DropReason`];
+//! - after a counter more than 2 but at most [`RESYNC_MAX_DELTA`] ahead (frames lost) the
+//!   next frame is checked against it, so the sequence is taken up again; a counter
+//!   further off (behind) leaves the sequence as it was;
 //! - each CRC or counter error raises the message's error count by one (up to
 //!   [`MAX_ERRORS`]), each good frame lowers it by one; when it reaches [`MAX_ERRORS`] the
 //!   message is **invalid**, and its good frames are dropped too
@@ -26,6 +29,10 @@ use crate::frames;
 
 /// Errors (CRC or counter) in a row, net of good frames, that make a message invalid.
 pub const MAX_ERRORS: u8 = 5;
+
+/// Largest counter jump taken as lost frames (the receiver then follows the new
+/// sequence); a larger step is a frame from behind (stale or reordered).
+pub const RESYNC_MAX_DELTA: u8 = 7;
 
 /// Periods a periodic message may be missing before it has timed out.
 pub const TIMEOUT_PERIODS: u32 = 3;
@@ -212,6 +219,17 @@ impl<const N: usize> RxChecks<N> {
         if !status.is_ok() {
             state.errors = state.errors.saturating_add(1).min(MAX_ERRORS);
             state.invalid |= state.errors >= MAX_ERRORS;
+            // A jump ahead means frames were lost: take up the sender's sequence again
+            // (E2E profile 1's resynchronisation), or two losses in a row would refuse
+            // every frame until the counter came round. A counter behind is a stale or
+            // reordered frame and moves nothing.
+            if let (E2eStatus::WrongSequence, Some(last), Some(c)) =
+                (status, state.last_counter, counter)
+            {
+                if last.delta_to(c) <= RESYNC_MAX_DELTA {
+                    state.last_counter = Some(c);
+                }
+            }
             return Err(match status {
                 E2eStatus::WrongCrc => DropReason::WrongCrc,
                 E2eStatus::InvalidCounter => DropReason::InvalidCounter,

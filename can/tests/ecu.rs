@@ -169,10 +169,11 @@ fn duplicated_and_reordered_frames_are_dropped_by_their_counters() {
     assert_eq!(ecu.dropped(DropReason::Repeated), 1 + 4 + 1 + 1);
     assert_eq!(ecu.dropped(DropReason::WrongSequence), 3);
 
-    // A frame replayed from an older step: out of sequence.
+    // A frame replayed from 300 ms earlier: behind the sequence, dropped, and the
+    // sequence stays.
     let mut old = None;
     let (_, ecu) = run_on_bus(30, |step, frames| {
-        if step == 2 {
+        if step == 9 {
             old = frames.iter().copied().find(is_id::<frames::EgoState>);
         }
         if step == 12 {
@@ -181,6 +182,25 @@ fn duplicated_and_reordered_frames_are_dropped_by_their_counters() {
     });
     assert_eq!(ecu.dropped(DropReason::WrongSequence), 1);
     assert_eq!(ecu.rx().dropped().total(), 1);
+}
+
+#[test]
+fn after_two_lost_frames_in_a_row_the_sequence_is_taken_up_again() {
+    // Steps 10 and 11 lose their ego frame: step 12's is 3 ahead, dropped; step 13's
+    // follows it and is taken.
+    let (commands, ecu) = run_on_bus(30, |step, frames| {
+        if step == 10 || step == 11 {
+            frames.retain(|f| !is_id::<frames::EgoState>(f));
+        }
+    });
+    assert_eq!(ecu.dropped(DropReason::WrongSequence), 1);
+    assert_eq!(ecu.rx().dropped().total(), 1);
+    let ego = <frames::EgoState as Protected>::ID;
+    assert!(!ecu.rx().is_invalid(ego));
+    assert!(
+        commands[14..].iter().all(|c| c.reason != Reason::Fallback(Fault::EgoStale)),
+        "fresh ego data again from step 13"
+    );
 }
 
 #[test]

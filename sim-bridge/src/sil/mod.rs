@@ -26,6 +26,7 @@
 
 pub mod bus;
 pub mod faults;
+pub mod frame_faults;
 
 use can::CarCommand;
 use controller::messages::Millis;
