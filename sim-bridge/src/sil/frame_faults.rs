@@ -114,7 +114,7 @@ impl FromStr for FrameFaultSpec {
                     let ms: u32 = value
                         .parse()
                         .map_err(|_| error("not a whole number of milliseconds"))?;
-                    if ms % STEP_MS != 0 {
+                    if !ms.is_multiple_of(STEP_MS) {
                         return Err(error("a delay must be a multiple of the 100 ms step"));
                     }
                     spec.delay_ms = ms;
