@@ -35,8 +35,8 @@ pub mod frames {
 }
 
 pub use e2e::Counter;
-pub use embedded_can::StandardId;
 pub use ecu::{Ecu, TickOutput};
+pub use embedded_can::StandardId;
 pub use frame::{CandumpLine, Frame, FrameError};
 pub use rx::{DropReason, RxCheck, RxChecks, BRIDGE_RX, ECU_RX};
 pub use signals::{

@@ -481,3 +481,74 @@ fn frames_refuse_extended_ids_and_long_payloads() {
     let names: Vec<_> = ids().iter().map(|r| r.0).collect();
     assert_eq!(names.len(), 10);
 }
+
+#[test]
+fn error_and_log_texts_name_the_problem() {
+    use can::rx::DropReason;
+    use can::signals::DecodeError;
+    use can::{CandumpLine, FrameError, StepError};
+    assert_eq!(
+        FrameError::ExtendedId(0x800).to_string(),
+        "id 0x800 is not a standard 11-bit id"
+    );
+    assert_eq!(
+        FrameError::TooLong(17).to_string(),
+        "17 bytes, more than the 16 of any frame"
+    );
+    assert_eq!(
+        DecodeError::NotAnInput(0x300).to_string(),
+        "frame 0x300 is not received here"
+    );
+    assert_eq!(
+        DecodeError::WrongLength(0x100).to_string(),
+        "frame 0x100 has the wrong length"
+    );
+    assert_eq!(
+        DecodeError::Undefined("request").to_string(),
+        "request holds a value the DBC does not define"
+    );
+    assert_eq!(
+        StepError::TooManyFrames.to_string(),
+        "more than 40 frames in a step"
+    );
+    assert_eq!(
+        StepError::NotSent(0x300).to_string(),
+        "id 0x300 is not sent by this node"
+    );
+    let names: Vec<String> = DropReason::ALL.iter().map(|r| r.to_string()).collect();
+    assert_eq!(
+        names,
+        [
+            "unknown_id",
+            "wrong_length",
+            "wrong_crc",
+            "invalid_counter",
+            "repeated",
+            "wrong_sequence",
+            "message_invalid"
+        ]
+    );
+    let frame = Frame::new(0x100, &[0xab, 0x01]).unwrap();
+    let line = CandumpLine {
+        time_s: 1.5,
+        interface: "vcan0",
+        frame: &frame,
+    };
+    assert_eq!(line.to_string(), "(1.500000) vcan0 100#AB01");
+    assert!(
+        !Frame::new(0x100, &[0; 8]).unwrap().is_fd(),
+        "8 bytes is classic CAN"
+    );
+    assert!(Frame::new(0x120, &[0; 9]).unwrap().is_fd());
+}
+
+#[test]
+fn a_frame_of_an_id_outside_the_dbc_is_not_an_input() {
+    let f = Frame::new(0x555, &[0; 8]).unwrap();
+    assert_eq!(decode_input(&f), Err(can::DecodeError::NotAnInput(0x555)));
+    let short = Frame::new(0x100, &[0; 7]).unwrap();
+    assert_eq!(
+        decode_input(&short),
+        Err(can::DecodeError::WrongLength(0x100))
+    );
+}

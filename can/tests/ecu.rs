@@ -198,7 +198,9 @@ fn after_two_lost_frames_in_a_row_the_sequence_is_taken_up_again() {
     let ego = <frames::EgoState as Protected>::ID;
     assert!(!ecu.rx().is_invalid(ego));
     assert!(
-        commands[14..].iter().all(|c| c.reason != Reason::Fallback(Fault::EgoStale)),
+        commands[14..]
+            .iter()
+            .all(|c| c.reason != Reason::Fallback(Fault::EgoStale)),
         "fresh ego data again from step 13"
     );
 }
@@ -231,4 +233,77 @@ fn a_silent_periodic_message_times_out_after_three_periods() {
         !ecu.rx().timed_out(pm, 600),
         "300 ms after the last one is not yet a timeout"
     );
+}
+
+#[test]
+fn counter_15_a_lost_frame_and_invalid_messages_are_told_apart() {
+    use can::e2e;
+    let ego = <frames::EgoState as Protected>::ID;
+    let mut rx = can::RxChecks::new(&ECU_RX);
+    let mut tx = Transmitter::new(&ECU_RX);
+    let frame = |tx: &mut Transmitter<8>| {
+        let m = Message::EgoState {
+            time_ms: 0,
+            state: controller::VehicleState::car(100.0, 20.0, 0),
+        };
+        can::signals::encode_message(&m, tx.counter(ego).unwrap())
+            .unwrap()
+            .unwrap()
+    };
+    assert_eq!(rx.check(0, &frame(&mut tx)), Ok(()));
+    // One frame lost: taken, and counted as lost.
+    let _lost = frame(&mut tx);
+    assert_eq!(rx.check(100, &frame(&mut tx)), Ok(()));
+    assert_eq!(rx.lost(ego), 1);
+    // Counter 15 with a right CRC.
+    let good = frame(&mut tx);
+    let mut data = good.data().to_vec();
+    data[1] |= 0x0f;
+    data[0] = e2e::crc(ego, &data);
+    let fifteen = Frame::new(0x100, &data).unwrap();
+    assert_eq!(rx.check(200, &fifteen), Err(DropReason::InvalidCounter));
+    // Five errors make the message invalid.
+    for _ in 0..4 {
+        assert_eq!(rx.check(200, &fifteen), Err(DropReason::InvalidCounter));
+    }
+    assert!(rx.is_invalid(ego));
+    assert!(!rx.is_invalid(<frames::ObjectPm as Protected>::ID));
+    assert_eq!(rx.check(300, &good), Err(DropReason::MessageInvalid));
+}
+
+#[test]
+fn a_command_beyond_the_signal_range_goes_out_saturated_and_is_counted() {
+    // 30 m/s with a standing car 3 m ahead: the ACC law brakes far harder than -20 m/s².
+    let mut ecu = ecu();
+    let mut tx = Transmitter::new(&ECU_RX);
+    let ego = controller::VehicleState::car(1000.0, 30.0, 0);
+    let ahead = controller::VehicleState::car(1007.0, 0.0, 0);
+    let mut messages = vec![Message::EgoState {
+        time_ms: 0,
+        state: ego,
+    }];
+    for role in controller::SensorRole::ALL {
+        let state = (role == controller::SensorRole::PredecessorMixed).then_some(ahead);
+        messages.push(Message::Sensor {
+            time_ms: 0,
+            role,
+            state,
+        });
+    }
+    let none = JoinAssignment {
+        request: JoinRequest::None,
+        number: 0,
+    };
+    let mut out = None;
+    for f in tx.step(&messages, &none, 0).unwrap() {
+        out = ecu.receive(&f).or(out);
+    }
+    let out = out.unwrap();
+    assert!(out.command.acceleration < -20.48, "{:?}", out.command);
+    let (command, _) = out.frames.unwrap();
+    assert_eq!(
+        can::signals::decode_command(&command).unwrap().acceleration,
+        -20.48
+    );
+    assert_eq!(ecu.counts().saturated, 1);
 }

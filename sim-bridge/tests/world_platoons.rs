@@ -699,7 +699,10 @@ fn selection_polls_with_their_lanes_and_is_timed() {
     // trip alone is timed.
     w.run_steps(50).unwrap();
     let before = w.timing().traci;
-    assert!(w.start_join().unwrap().is_none(), "no complete platoon after 5 s");
+    assert!(
+        w.start_join().unwrap().is_none(),
+        "no complete platoon after 5 s"
+    );
     assert!(w.timing().traci > before, "the polling round trip is timed");
     w.run_steps(WARMUP).unwrap();
     let before = w.timing().traci;

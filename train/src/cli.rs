@@ -171,12 +171,17 @@ impl serde::Serialize for EvalPolicy {
     }
 }
 
-/// Parses `scripted`, `random` or `model:PATH`.
+fn parse_frame_faults(text: &str) -> Result<sim_bridge::sil::frame_faults::FrameFaultSpec, String> {
+    text.parse()
+        .map_err(|e: sim_bridge::sil::frame_faults::FrameFaultSpecError| e.to_string())
+}
+
 fn parse_faults(text: &str) -> Result<sim_bridge::sil::faults::FaultSpec, String> {
     text.parse()
         .map_err(|e: sim_bridge::sil::faults::FaultSpecError| e.to_string())
 }
 
+/// Parses `scripted`, `random` or `model:PATH`.
 pub fn parse_policy(text: &str) -> Result<EvalPolicy, String> {
     match text {
         "scripted" => Ok(EvalPolicy::Scripted),
@@ -255,6 +260,11 @@ pub struct EvalArgs {
     /// dup, reorder, freeze, freeze-ms, corrupt, clock-back; see `sim_bridge::sil::faults`).
     #[arg(long, value_parser = parse_faults, value_name = "SPEC")]
     pub faults: Option<sim_bridge::sil::faults::FaultSpec>,
+    /// With `--runtime can`: frame faults on the bus between the world and the ECU, e.g.
+    /// `drop=0.1`, `delay=200` or `crc=0.01` (keys: drop, delay, dup, reorder, crc,
+    /// repeat, skip, flip, stop=MESSAGE@MS; see `sim_bridge::sil::frame_faults`).
+    #[arg(long, value_parser = parse_frame_faults, value_name = "SPEC")]
+    pub frame_faults: Option<sim_bridge::sil::frame_faults::FrameFaultSpec>,
     /// Safety shield mode: off, veto (a refused action abandons the attempt, the paper)
     /// or substitute (the safest admissible action replaces it).
     #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]

@@ -13,6 +13,7 @@ use serde::Serialize;
 use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use sim_bridge::sil::faults::{FaultCounts, FaultSpec};
+use sim_bridge::sil::frame_faults::FrameFaultSpec;
 use sim_bridge::sil::SilConfig;
 use std::collections::BTreeMap;
 use train::bench::{self, Breakdown, Comparison};
@@ -293,9 +294,13 @@ pub struct CarReport {
     pub injected: FaultCounts,
     /// Ticks on which the controller fell back, by the fault it named.
     pub fallback_ticks: BTreeMap<String, u64>,
-    /// With the controller behind the CAN bus: what the bus carried.
+    /// With the controller behind the CAN bus: what the bus carried, the frame faults
+    /// injected and the frames the ECU dropped by reason.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bus: Option<BusCounts>,
+    /// With the controller behind the CAN bus: the frame faults (`none`: no fault).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame_faults: Option<String>,
 }
 
 impl CarReport {
@@ -303,6 +308,9 @@ impl CarReport {
         self.injected.add(&other.injected);
         if let Some(b) = &other.bus {
             self.bus.get_or_insert_with(BusCounts::default).add(b);
+        }
+        if self.frame_faults.is_none() {
+            self.frame_faults.clone_from(&other.frame_faults);
         }
         for (reason, n) in &other.fallback_ticks {
             *self.fallback_ticks.entry(reason.clone()).or_default() += n;
@@ -336,6 +344,11 @@ pub fn eval(
                 )));
             }
         }
+    }
+    if args.frame_faults.is_some() && args.runtime != Runtime::Can {
+        return Err(RunError::Arguments(
+            "--frame-faults sit on the CAN bus: it needs --runtime can".to_owned(),
+        ));
     }
     let out = OutputDir::prepare(&args.out)?;
     if let Some(dir) = &args.trace {
@@ -476,6 +489,7 @@ pub fn eval(
                     trace: args.trace.as_deref(),
                     faults: args.faults.unwrap_or(FaultSpec::NONE),
                     bus: args.runtime == Runtime::Can,
+                    frame_faults: args.frame_faults.unwrap_or(FrameFaultSpec::NONE),
                 };
                 run_car_pair(jobs, &car, seed, load, &bar, cancel)
                     .map_err(|e| unfinished(e, index))?
@@ -556,6 +570,8 @@ struct CarSettings<'a> {
     faults: FaultSpec,
     /// The controller behind the CAN bus (`Runtime::Can`).
     bus: bool,
+    /// The frame faults on that bus.
+    frame_faults: FrameFaultSpec,
 }
 
 /// One load pair through the car's controller: environment `i` of `jobs` runs its
@@ -618,6 +634,7 @@ fn run_car_env(
     run.set_gap_closing_limit(car.gap_closing_ticks);
     run.set_faults(car.faults);
     run.set_bus(car.bus);
+    run.set_frame_faults(car.frame_faults);
     if car.trace.is_some() {
         run.record_trace(&car.policy.name());
     }
@@ -665,6 +682,7 @@ fn run_car_env(
         injected: run.fault_counts(),
         fallback_ticks: run.fallback_ticks(),
         bus: car.bus.then(|| run.bus_counts()),
+        frame_faults: car.bus.then(|| car.frame_faults.to_string()),
     };
     Ok((records, *run.counters(), car_report))
 }

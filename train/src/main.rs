@@ -92,6 +92,30 @@ fn main() -> ExitCode {
                         car.injected.reordered,
                         if fallbacks.is_empty() { "none".to_string() } else { fallbacks.join(", ") }
                     );
+                    if let (Some(bus), Some(spec)) = (&car.bus, &car.frame_faults) {
+                        let i = &bus.injected;
+                        let dropped: Vec<String> = bus
+                            .dropped_by_reason
+                            .iter()
+                            .map(|(reason, n)| format!("{reason} {n}"))
+                            .collect();
+                        println!(
+                            "bus, frame faults {spec}: {} frames to the ECU, {} back; injected: {} dropped, {} stopped, {} CRC, {} counter repeated, {} skipped, {} bit flips, {} duplicated, {} reordered; the ECU dropped {} ({}); {} ticks without a command",
+                            bus.frames_to_ecu,
+                            bus.frames_from_ecu,
+                            i.dropped,
+                            i.stopped,
+                            i.crc,
+                            i.repeated,
+                            i.skipped,
+                            i.flipped,
+                            i.duplicated,
+                            i.reordered,
+                            bus.dropped_by_ecu,
+                            if dropped.is_empty() { "none".to_string() } else { dropped.join(", ") },
+                            bus.missing_commands,
+                        );
+                    }
                 }
                 if let Some(outputs) = &report.outputs {
                     println!("outputs in {}", outputs.dir.display());

@@ -28,6 +28,7 @@ use controller::policy::Policy;
 use controller::state_machine::{AbandonCause, Fault};
 use std::collections::BTreeMap;
 
+use can::rx::DropReason;
 use can::{CarCommand, Ecu, StepError};
 use controller::state_machine::LastDecision;
 use controller::trace::Record;
@@ -36,6 +37,7 @@ use controller::{
 };
 use sim_bridge::sil::bus::BusLink;
 use sim_bridge::sil::faults::{FaultCounts, FaultInjector, FaultSpec};
+use sim_bridge::sil::frame_faults::{FrameFaultCounts, FrameFaultInjector, FrameFaultSpec};
 use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
 use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
 use std::sync::atomic::AtomicBool;
@@ -103,10 +105,12 @@ pub struct CarRun<P: Policy> {
     bus: bool,
     /// Frames the bus carried, both ways, and ticks whose command frame did not arrive.
     bus_counts: BusCounts,
+    /// The frame faults on the bus.
+    frame_faults: FrameFaultSpec,
 }
 
 /// What the CAN bus carried in a run behind it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize)]
 pub struct BusCounts {
     /// Frames to the ECU.
     pub frames_to_ecu: u64,
@@ -118,6 +122,10 @@ pub struct BusCounts {
     pub missing_commands: u64,
     /// Ticks whose acceleration request went out saturated at the signal's range.
     pub saturated_commands: u64,
+    /// What the frame faults did.
+    pub injected: FrameFaultCounts,
+    /// Frames the ECU's receive checks dropped, by reason.
+    pub dropped_by_reason: BTreeMap<String, u64>,
 }
 
 impl BusCounts {
@@ -128,6 +136,10 @@ impl BusCounts {
         self.dropped_by_ecu += other.dropped_by_ecu;
         self.missing_commands += other.missing_commands;
         self.saturated_commands += other.saturated_commands;
+        self.injected.add(&other.injected);
+        for (reason, n) in &other.dropped_by_reason {
+            *self.dropped_by_reason.entry(reason.clone()).or_default() += n;
+        }
     }
 }
 
@@ -140,13 +152,18 @@ enum Car<'p, P: Policy> {
         link: BusLink,
         pending: Vec<Message>,
         held: CarCommand,
+        faults: FrameFaultInjector,
+        step: u64,
+        start_ms: Option<u64>,
+        /// The node's drops by reason as last reported.
+        dropped: [u32; DropReason::ALL.len()],
     },
 }
 
 impl<'p, P: Policy> Car<'p, P> {
-    fn new(config: ControllerConfig, policy: &'p P, bus: bool) -> Self {
+    fn new(config: ControllerConfig, policy: &'p P, bus: Option<FrameFaultInjector>) -> Self {
         let controller = Controller::new(config, policy);
-        if bus {
+        if let Some(faults) = bus {
             Car::Bus {
                 ecu: Box::new(Ecu::new(controller)),
                 link: BusLink::new(),
@@ -155,6 +172,10 @@ impl<'p, P: Policy> Car<'p, P> {
                     acceleration: 0.0,
                     lane_change: None,
                 },
+                faults,
+                step: 0,
+                start_ms: None,
+                dropped: [0; DropReason::ALL.len()],
             }
         } else {
             Car::Direct(Box::new(controller))
@@ -187,9 +208,16 @@ impl<'p, P: Policy> Car<'p, P> {
                 link,
                 pending,
                 held,
+                faults,
+                step,
+                start_ms,
+                dropped,
             } => {
-                let frames = link.step_frames(pending, now)?;
+                let made = link.step_frames(pending, now)?;
                 pending.clear();
+                let event_ms = now - *start_ms.get_or_insert(now);
+                let frames = faults.pass(*step, event_ms, &made);
+                *step += 1;
                 counts.frames_to_ecu += frames.len() as u64;
                 let dropped_before = ecu.rx().dropped().total();
                 let saturated_before = ecu.counts().saturated;
@@ -200,8 +228,21 @@ impl<'p, P: Policy> Car<'p, P> {
                     }
                 }
                 counts.dropped_by_ecu += u64::from(ecu.rx().dropped().total() - dropped_before);
+                if ecu.rx().dropped().total() != dropped_before {
+                    for (reason, seen) in DropReason::ALL.iter().zip(dropped.iter_mut()) {
+                        let now_dropped = ecu.dropped(*reason);
+                        if now_dropped > *seen {
+                            *counts
+                                .dropped_by_reason
+                                .entry(reason.name().to_owned())
+                                .or_default() += u64::from(now_dropped - *seen);
+                            *seen = now_dropped;
+                        }
+                    }
+                }
+                counts.injected.add(&faults.take_counts());
                 counts.saturated_commands += u64::from(ecu.counts().saturated - saturated_before);
-                // Without faults on the bus the clock frame always passes: a tick.
+                // The clock frame passes every fault: a tick.
                 let tick = tick.ok_or(StepError::TooManyFrames)?;
                 let from_ecu: Vec<_> = tick.frames.iter().flat_map(|&(c, s)| [c, s]).collect();
                 counts.frames_from_ecu += from_ecu.len() as u64;
@@ -247,7 +288,14 @@ impl<P: Policy> CarRun<P> {
             fallback_ticks: Vec::new(),
             bus: false,
             bus_counts: BusCounts::default(),
+            frame_faults: FrameFaultSpec::NONE,
         }
+    }
+
+    /// Puts frame faults on the bus from the next event on (with [`CarRun::set_bus`];
+    /// each event's faults come from the run's seed and the event's number).
+    pub fn set_frame_faults(&mut self, faults: FrameFaultSpec) {
+        self.frame_faults = faults;
     }
 
     /// Puts the controller behind the CAN bus (in process) from the next event on: the
@@ -260,7 +308,7 @@ impl<P: Policy> CarRun<P> {
 
     /// What the bus carried so far (zero without it).
     pub fn bus_counts(&self) -> BusCounts {
-        self.bus_counts
+        self.bus_counts.clone()
     }
 
     /// Puts message faults between the world and the controller from the next event on
@@ -423,7 +471,13 @@ impl<P: Policy> CarRun<P> {
             road: world.config().road,
             ..self.cfg.controller
         };
-        let mut car = Car::new(config, &self.policy, self.bus);
+        let bus = self.bus.then(|| {
+            FrameFaultInjector::new(
+                self.frame_faults,
+                derive(self.cfg.seed, Stream::Faults, self.counts.started),
+            )
+        });
+        let mut car = Car::new(config, &self.policy, bus);
         if let Some(done) = self.injector.take() {
             self.fault_counts.add(&done.counts());
         }

@@ -463,6 +463,48 @@ fn an_eval_behind_the_can_bus_decides_as_the_direct_controller() {
     ]);
     assert_eq!(code, 1, "{stderr}");
     assert!(stderr.contains("needs --runtime controller"), "{stderr}");
+
+    // Frame faults on the bus: injected, dropped by the ECU's checks, reported by reason.
+    let out = dir.path().join("crc");
+    let (json, _) = run(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "1500,1500",
+        "--events",
+        "2",
+        "--runtime",
+        "can",
+        "--frame-faults",
+        "crc=0.05",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(json["car"]["frame_faults"], "crc=0.05");
+    let bus = &json["car"]["bus"];
+    let injected = bus["injected"]["crc"].as_u64().unwrap();
+    assert!(injected > 10, "{bus}");
+    assert_eq!(
+        bus["dropped_by_reason"]["wrong_crc"].as_u64(),
+        Some(injected),
+        "{bus}"
+    );
+    let (code, _, stderr) = run_failing(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "1500,1500",
+        "--events",
+        "1",
+        "--frame-faults",
+        "crc=0.05",
+        "--out",
+        dir.path().join("y").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("needs --runtime can"), "{stderr}");
 }
 
 fn run_failing(args: &[&str]) -> (i32, String, String) {

@@ -129,10 +129,9 @@ impl FromStr for FrameFaultSpec {
                     let (name, at) = value
                         .split_once('@')
                         .ok_or(error("stop=MESSAGE@MS, e.g. stop=EgoState@5000"))?;
-                    let row = ECU_RX
-                        .iter()
-                        .find(|r| r.name == name)
-                        .ok_or(error("not a message the ECU receives (see can/dbc/platoon.dbc)"))?;
+                    let row = ECU_RX.iter().find(|r| r.name == name).ok_or(error(
+                        "not a message the ECU receives (see can/dbc/platoon.dbc)",
+                    ))?;
                     let at: u32 = at
                         .parse()
                         .map_err(|_| error("not a whole number of milliseconds"))?;
@@ -270,6 +269,11 @@ impl FrameFaultInjector {
         self.counts
     }
 
+    /// What it did since the last call (or since it was made).
+    pub fn take_counts(&mut self) -> FrameFaultCounts {
+        std::mem::take(&mut self.counts)
+    }
+
     /// The frames to send for one step: `frames` (the bridge's, in order, the clock last)
     /// after the faults; `event_ms` is the time since the event began.
     pub fn pass(&mut self, step: u64, event_ms: u64, frames: &[Frame]) -> Vec<Frame> {
@@ -312,7 +316,9 @@ impl FrameFaultInjector {
     /// One frame's faults: what goes out for it (none, one or two frames).
     fn one(&mut self, frame: &Frame, event_ms: u64) -> Vec<Frame> {
         let s = self.spec;
-        if s.stop.is_some_and(|(id, at)| id == frame.id() && event_ms >= u64::from(at)) {
+        if s.stop
+            .is_some_and(|(id, at)| id == frame.id() && event_ms >= u64::from(at))
+        {
             self.counts.stopped += 1;
             return Vec::new();
         }

@@ -12,7 +12,10 @@ use controller::{Baseline, Command, Controller, ControllerConfig};
 fn run(spec: &str, steps: u64) -> (Vec<Command>, Ecu<Baseline>, FrameFaultCounts) {
     let spec: FrameFaultSpec = spec.parse().unwrap();
     let mut injector = FrameFaultInjector::new(spec, 7);
-    let mut ecu = Ecu::new(Controller::new(ControllerConfig::DEFAULT, Baseline::default()));
+    let mut ecu = Ecu::new(Controller::new(
+        ControllerConfig::DEFAULT,
+        Baseline::default(),
+    ));
     let mut tx = Transmitter::new(&ECU_RX);
     let mut scene = Scene::new();
     let assignment = JoinAssignment {
@@ -48,17 +51,30 @@ fn specs_parse_print_and_name_their_errors() {
     let spec: FrameFaultSpec = "drop=0.1,delay=200,crc=0.01,stop=EgoState@5000"
         .parse()
         .unwrap();
-    assert_eq!(spec.to_string(), "drop=0.1,crc=0.01,delay=200,stop=EgoState@5000");
+    assert_eq!(
+        spec.to_string(),
+        "drop=0.1,crc=0.01,delay=200,stop=EgoState@5000"
+    );
     assert_eq!(spec.to_string().parse::<FrameFaultSpec>().unwrap(), spec);
     assert!("none".parse::<FrameFaultSpec>().unwrap().is_none());
     for (bad, problem) in [
         ("drop=2", "a share must be in [0, 1]"),
         ("delay=150", "a delay must be a multiple of the 100 ms step"),
-        ("stop=Radar@10", "not a message the ECU receives (see can/dbc/platoon.dbc)"),
-        ("jam=1", "unknown fault (drop, delay, dup, reorder, crc, repeat, skip, flip, stop)"),
+        (
+            "stop=Radar@10",
+            "not a message the ECU receives (see can/dbc/platoon.dbc)",
+        ),
+        (
+            "jam=1",
+            "unknown fault (drop, delay, dup, reorder, crc, repeat, skip, flip, stop)",
+        ),
         ("drop", "not key=value"),
     ] {
-        assert_eq!(bad.parse::<FrameFaultSpec>().unwrap_err().problem, problem, "{bad}");
+        assert_eq!(
+            bad.parse::<FrameFaultSpec>().unwrap_err().problem,
+            problem,
+            "{bad}"
+        );
     }
 }
 
@@ -66,17 +82,30 @@ fn specs_parse_print_and_name_their_errors() {
 fn without_faults_nothing_is_dropped_or_falls_back() {
     let (commands, ecu, counts) = run("none", 100);
     assert_eq!(ecu.rx().dropped().total(), 0);
-    assert_eq!(counts.frames, 100 * 9, "ego, four objects, four beacons a step");
-    assert!(commands.iter().all(|c| !matches!(c.reason, Reason::Fallback(_))));
+    assert_eq!(
+        counts.frames,
+        100 * 9,
+        "ego, four objects, four beacons a step"
+    );
+    assert!(commands
+        .iter()
+        .all(|c| !matches!(c.reason, Reason::Fallback(_))));
 }
 
 #[test]
 fn corrupted_crcs_and_flipped_bits_are_dropped_as_wrong_crcs() {
     for spec in ["crc=1", "flip=1"] {
         let (commands, ecu, counts) = run(spec, 20);
-        assert_eq!(u64::from(ecu.dropped(DropReason::WrongCrc)), 20 * 9, "{spec}");
+        assert_eq!(
+            u64::from(ecu.dropped(DropReason::WrongCrc)),
+            20 * 9,
+            "{spec}"
+        );
         assert_eq!(counts.crc + counts.flipped, 20 * 9, "{spec}");
-        assert!(fallbacks(&commands, Fault::EgoStale) > 0, "{spec}: no ego data at all");
+        assert!(
+            fallbacks(&commands, Fault::EgoStale) > 0,
+            "{spec}: no ego data at all"
+        );
         assert!(commands.iter().all(|c| c.lane_change.is_none()), "{spec}");
     }
 }
@@ -86,18 +115,28 @@ fn repeated_and_skipped_counters_are_dropped_by_reason() {
     let (_, ecu, counts) = run("repeat=1", 20);
     assert!(counts.repeated > 0);
     // Every frame but each id's first repeats its predecessor's counter.
-    assert_eq!(u64::from(ecu.dropped(DropReason::Repeated)), counts.repeated);
+    assert_eq!(
+        u64::from(ecu.dropped(DropReason::Repeated)),
+        counts.repeated
+    );
     let (_, ecu, counts) = run("skip=1", 20);
     // Every frame but each id's first jumps 3 ahead of the one sent before it.
     assert_eq!(counts.skipped, 20 * 9 - 6);
-    assert_eq!(u64::from(ecu.dropped(DropReason::WrongSequence)), counts.skipped);
+    assert_eq!(
+        u64::from(ecu.dropped(DropReason::WrongSequence)),
+        counts.skipped
+    );
 }
 
 #[test]
 fn a_stopped_sender_goes_stale_and_the_rest_flows() {
     let (commands, ecu, counts) = run("stop=EgoState@2000", 60);
     assert_eq!(counts.stopped, 40);
-    assert_eq!(ecu.rx().dropped().total(), 0, "missing frames are not bad frames");
+    assert_eq!(
+        ecu.rx().dropped().total(),
+        0,
+        "missing frames are not bad frames"
+    );
     let ego = <frames::EgoState as Protected>::ID;
     assert!(ecu.rx().timed_out(ego, 5900));
     assert_eq!(fallbacks(&commands[..20], Fault::EgoStale), 0);
@@ -139,6 +178,9 @@ fn losses_and_reordering_are_survived() {
     let (commands, ecu, counts) = run("drop=0.1,reorder=0.05", 300);
     assert!(counts.dropped > 100 && counts.reordered > 10, "{counts:?}");
     assert!(ecu.rx().dropped().total() > 0);
-    let fallback = commands.iter().filter(|c| matches!(c.reason, Reason::Fallback(_))).count();
+    let fallback = commands
+        .iter()
+        .filter(|c| matches!(c.reason, Reason::Fallback(_)))
+        .count();
     assert!(fallback < 150, "{fallback} of 300 ticks fell back");
 }
