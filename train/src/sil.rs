@@ -147,25 +147,28 @@ impl BusCounts {
 /// CAN node (`can::Ecu`) fed the frames the bridge makes of them (`sim_bridge::sil::bus`).
 enum Car<'p, P: Policy> {
     Direct(Box<Controller<&'p P>>),
-    Bus {
-        ecu: Box<Ecu<&'p P>>,
-        link: BusLink,
-        pending: Vec<Message>,
-        held: CarCommand,
-        faults: FrameFaultInjector,
-        step: u64,
-        start_ms: Option<u64>,
-        /// The node's drops by reason as last reported.
-        dropped: [u32; DropReason::ALL.len()],
-    },
+    Bus(Box<BusCar<'p, P>>),
+}
+
+/// The controller as a CAN node and the bridge's end of the bus.
+struct BusCar<'p, P: Policy> {
+    ecu: Ecu<&'p P>,
+    link: BusLink,
+    pending: Vec<Message>,
+    held: CarCommand,
+    faults: FrameFaultInjector,
+    step: u64,
+    start_ms: Option<u64>,
+    /// The node's drops by reason as last reported.
+    dropped: [u32; DropReason::ALL.len()],
 }
 
 impl<'p, P: Policy> Car<'p, P> {
     fn new(config: ControllerConfig, policy: &'p P, bus: Option<FrameFaultInjector>) -> Self {
         let controller = Controller::new(config, policy);
         if let Some(faults) = bus {
-            Car::Bus {
-                ecu: Box::new(Ecu::new(controller)),
+            Car::Bus(Box::new(BusCar {
+                ecu: Ecu::new(controller),
                 link: BusLink::new(),
                 pending: Vec::new(),
                 held: CarCommand {
@@ -176,7 +179,7 @@ impl<'p, P: Policy> Car<'p, P> {
                 step: 0,
                 start_ms: None,
                 dropped: [0; DropReason::ALL.len()],
-            }
+            }))
         } else {
             Car::Direct(Box::new(controller))
         }
@@ -188,7 +191,7 @@ impl<'p, P: Policy> Car<'p, P> {
             Car::Direct(c) => {
                 let _ = c.receive(message);
             }
-            Car::Bus { pending, .. } => pending.push(message),
+            Car::Bus(b) => b.pending.push(message),
         }
     }
 
@@ -203,16 +206,17 @@ impl<'p, P: Policy> Car<'p, P> {
                 let command = c.tick(now);
                 Ok((command, CarCommand::from(&command)))
             }
-            Car::Bus {
-                ecu,
-                link,
-                pending,
-                held,
-                faults,
-                step,
-                start_ms,
-                dropped,
-            } => {
+            Car::Bus(b) => {
+                let BusCar {
+                    ecu,
+                    link,
+                    pending,
+                    held,
+                    faults,
+                    step,
+                    start_ms,
+                    dropped,
+                } = &mut **b;
                 let made = link.step_frames(pending, now)?;
                 pending.clear();
                 let event_ms = now - *start_ms.get_or_insert(now);
@@ -258,7 +262,7 @@ impl<'p, P: Policy> Car<'p, P> {
     fn last_decision(&self) -> Option<&LastDecision> {
         match self {
             Car::Direct(c) => c.last_decision(),
-            Car::Bus { ecu, .. } => ecu.controller().last_decision(),
+            Car::Bus(b) => b.ecu.controller().last_decision(),
         }
     }
 }
