@@ -21,6 +21,8 @@ pub mod demo;
 pub mod e2e;
 pub mod ecu;
 pub mod frame;
+#[cfg(feature = "std")]
+pub mod measure;
 pub mod rx;
 pub mod signals;
 #[cfg(feature = "socket")]

@@ -3,12 +3,12 @@
 # for hosts whose kernel has none. The VM sees the host's root file system read-only
 # through 9p (so the host's builds, the venv's SUMO and every tool run inside it as they
 # are) and one writable folder, OUT, where results come back. It has no network
-# interface at all. Usage:
+# interface but loopback (SUMO's TraCI inside the VM). Usage:
 #
 #   bash hil/vm/vcan-vm.sh [--out DIR] [--memory MB] -- COMMAND [ARG...]
 #
 # COMMAND runs as root in the host's root (chroot), in the current directory, with
-# /tmp a fresh tmpfs; its output appears on this terminal and its exit code is this
+# TMPDIR and HOME a fresh tmpfs (/mnt; the rest of the host is read-only); its output appears on this terminal and its exit code is this
 # script's. OUT defaults to target/vm/out. Needs root (apt-get, and 9p's passthrough
 # security model writes files as the guest's root). On a fresh Debian machine it installs
 # qemu-system-x86, busybox-static and cpio, and downloads (does not install) the Debian
@@ -72,22 +72,12 @@ MODULES=(
     net/can/can net/can/can-raw drivers/net/can/dev/can-dev drivers/net/can/vcan
 )
 INITRD="$CACHE/initrd.gz"
-if [ ! -f "$INITRD" ] || [ "${BASH_SOURCE[0]}" -nt "$INITRD" ]; then
-    ROOT="$CACHE/initramfs"
-    rm -rf "$ROOT"
-    mkdir -p "$ROOT"/{bin,dev,proc,sys,host,lib/modules}
-    cp /bin/busybox "$ROOT/bin/busybox"
-    order=""
-    for m in "${MODULES[@]}"; do
-        src="$KDIR/lib/modules/$KERNEL_VERSION/kernel/$m.ko"
-        name="$(basename "$m")"
-        # Some of these may be built in elsewhere; only the ones the package has load.
-        if [ -f "$src" ]; then
-            cp "$src" "$ROOT/lib/modules/$name.ko"
-            order="$order $name"
-        fi
-    done
-    cat > "$ROOT/init" <<INIT
+order=""
+for m in "${MODULES[@]}"; do
+    # Some of these may be built in elsewhere; only the ones the package has load.
+    [ -f "$KDIR/lib/modules/$KERNEL_VERSION/kernel/$m.ko" ] && order="$order $(basename "$m")"
+done
+INIT_TEXT="$(cat <<INIT
 #!/bin/busybox sh
 /bin/busybox --install -s /bin
 mount -t proc proc /proc
@@ -100,13 +90,27 @@ mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144 out "/host\$out" || ec
 mount -t proc proc /host/proc
 mount -t sysfs sys /host/sys
 mount -o bind /dev /host/dev
-mount -t tmpfs tmp /host/tmp
+# Scratch space for the guest (TMPDIR). Not over /tmp: the host's /tmp may hold the very
+# checkout the command runs from.
+mount -t tmpfs scratch /host/mnt
 mount -t tmpfs shm /host/dev/shm 2>/dev/null
 chroot /host /bin/bash "\$out/job.sh"
 echo "vcan-vm: job ended"
 sync
 poweroff -f
 INIT
+)"
+# Rebuilt whenever its init differs from the cached one's.
+if [ ! -f "$INITRD" ] || [ "$(cat "$CACHE/initramfs/init" 2>/dev/null)" != "$INIT_TEXT" ]; then
+    ROOT="$CACHE/initramfs"
+    rm -rf "$ROOT" "$INITRD"
+    mkdir -p "$ROOT"/{bin,dev,proc,sys,host,lib/modules}
+    cp /bin/busybox "$ROOT/bin/busybox"
+    for name in $order; do
+        src="$(find "$KDIR/lib/modules/$KERNEL_VERSION/kernel" -name "$name.ko" | head -n 1)"
+        cp "$src" "$ROOT/lib/modules/$name.ko"
+    done
+    printf '%s\n' "$INIT_TEXT" > "$ROOT/init"
     chmod +x "$ROOT/init"
     (cd "$ROOT" && find . | cpio -o -H newc --quiet | gzip -1) > "$INITRD.part"
     mv "$INITRD.part" "$INITRD"
@@ -118,7 +122,9 @@ OUT="$(cd "$OUT" && pwd)"
 rm -f "$OUT/exit-code"
 {
     echo "#!/bin/bash"
-    echo "export HOME=/tmp PJ_IN_VM=1 PATH=$(printf %q "$PATH")"
+    echo "export HOME=/mnt TMPDIR=/mnt PJ_IN_VM=1 PATH=$(printf %q "$PATH")"
+    # Loopback only (TraCI inside the VM): no interface reaches outside.
+    echo "ip link set lo up"
     echo "ip link add dev vcan0 type vcan && ip link set vcan0 mtu 72 && ip link set up vcan0 || { echo 'vcan-vm: vcan0 did not come up'; echo 97 > $(printf %q "$OUT/exit-code"); exit; }"
     echo "cd $(printf %q "$PWD")"
     printf '%q ' "$@"

@@ -27,7 +27,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Runs a fixed policy for N join events per load pair and reports the outcome rates.
-    Eval(EvalArgs),
+    Eval(Box<EvalArgs>),
     /// Puts `train eval` results side by side: success and collision rates per load pair
     /// with Wilson 95 % intervals (markdown) and a success-rate figure (SVG and PNG).
     Compare(CompareArgs),
@@ -218,12 +218,16 @@ pub enum Runtime {
     /// `can/dbc/platoon.dbc`, through the ECU node's receive checks and decoder
     /// (`can::Ecu`), and its command decoded from its own frames (docs/CAN.md).
     Can,
+    /// The car's controller as an ECU program (`pj-ecu`, one per event) on a SocketCAN
+    /// interface (`--can-interface`): the frames cross a real bus. Where the kernel has
+    /// no SocketCAN, run it inside `hil/vm/vcan-vm.sh` (docs/CAN.md).
+    Vcan,
 }
 
 impl Runtime {
     /// True for the runtimes with the car's controller in the loop.
     pub fn is_car(self) -> bool {
-        matches!(self, Runtime::Controller | Runtime::Can)
+        matches!(self, Runtime::Controller | Runtime::Can | Runtime::Vcan)
     }
 }
 
@@ -241,7 +245,8 @@ pub struct EvalArgs {
     pub events: u64,
     /// What runs the joins: env (the RL environment), controller (the car's controller
     /// in the loop, one simulation step per tick; `--coarse-steps` does not apply) or can
-    /// (the same behind the CAN codec: frames in process).
+    /// (the same behind the CAN codec: frames in process) or vcan (an ECU program on a
+    /// SocketCAN bus).
     #[arg(long, value_enum, default_value_t = Runtime::Env)]
     pub runtime: Runtime,
     /// With `--runtime controller` or `can`: how long after a landing behind the target the car's
@@ -265,6 +270,17 @@ pub struct EvalArgs {
     /// repeat, skip, flip, stop=MESSAGE@MS; see `sim_bridge::sil::frame_faults`).
     #[arg(long, value_parser = parse_frame_faults, value_name = "SPEC")]
     pub frame_faults: Option<sim_bridge::sil::frame_faults::FrameFaultSpec>,
+    /// With `--runtime vcan`: the SocketCAN interface.
+    #[arg(long, default_value = "vcan0", value_name = "IFACE")]
+    pub can_interface: String,
+    /// With `--runtime vcan`: the ECU program (default: `pj-ecu` next to this program;
+    /// build it with `cargo build --release -p hil-ecu`).
+    #[arg(long, value_name = "PATH")]
+    pub ecu: Option<PathBuf>,
+    /// With `--runtime vcan`: write a candump log of every frame into DIR, one file per
+    /// load pair and environment (`can-M-P-envI.log`).
+    #[arg(long, value_name = "DIR")]
+    pub can_log: Option<PathBuf>,
     /// Safety shield mode: off, veto (a refused action abandons the attempt, the paper)
     /// or substitute (the safest admissible action replaces it).
     #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]

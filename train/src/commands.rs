@@ -24,6 +24,7 @@ use train::env::{
 use train::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
 use train::seed::{derive, Stream};
+use train::sil::socket::{SocketCounts, SocketSettings};
 use train::sil::{BusCounts, CarRun};
 
 use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind, ReplayArgs, Runtime};
@@ -301,6 +302,9 @@ pub struct CarReport {
     /// With the controller behind the CAN bus: the frame faults (`none`: no fault).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub frame_faults: Option<String>,
+    /// With the ECU program on a SocketCAN bus: deadline misses and latency.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub socket: Option<SocketCounts>,
 }
 
 impl CarReport {
@@ -312,10 +316,59 @@ impl CarReport {
         if self.frame_faults.is_none() {
             self.frame_faults.clone_from(&other.frame_faults);
         }
+        if let Some(s) = &other.socket {
+            self.socket.get_or_insert_with(SocketCounts::default).add(s);
+        }
         for (reason, n) in &other.fallback_ticks {
             *self.fallback_ticks.entry(reason.clone()).or_default() += n;
         }
     }
+}
+
+/// The ECU program's settings for `--runtime vcan`, checked before anything runs.
+fn socket_settings(args: &EvalArgs) -> Result<SocketSettings, RunError> {
+    let policy = match &args.policy {
+        EvalPolicy::Scripted => "scripted".to_owned(),
+        EvalPolicy::Model(path) => format!("model:{}", path.display()),
+        EvalPolicy::Random => {
+            return Err(RunError::Arguments(
+                "--runtime vcan runs scripted or model:PATH policies (the ECU's random draws are not the run's)".to_owned(),
+            ))
+        }
+    };
+    let ecu = match &args.ecu {
+        Some(path) => path.clone(),
+        None => std::env::current_exe()
+            .map_err(|e| RunError::Arguments(format!("finding pj-ecu next to this program: {e}")))?
+            .with_file_name("pj-ecu"),
+    };
+    if !ecu.is_file() {
+        return Err(RunError::Arguments(format!(
+            "the ECU program {} is missing: build it with `cargo build --release -p hil-ecu` or give --ecu",
+            ecu.display()
+        )));
+    }
+    let interface = &args.can_interface;
+    if !std::path::Path::new("/sys/class/net")
+        .join(interface)
+        .exists()
+    {
+        return Err(RunError::Arguments(format!(
+            "no CAN interface {interface}: this kernel may have no SocketCAN; run inside `bash hil/vm/vcan-vm.sh -- ...`"
+        )));
+    }
+    if let Some(dir) = &args.can_log {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| RunError::Arguments(format!("--can-log {}: {e}", dir.display())))?;
+    }
+    Ok(SocketSettings {
+        interface: interface.clone(),
+        ecu,
+        policy,
+        log: None,
+        // Generous: in the VM the CPU is emulated.
+        deadline: std::time::Duration::from_secs(2),
+    })
 }
 
 /// Runs `train eval`. The output folder is checked before anything runs, and the outputs
@@ -345,6 +398,11 @@ pub fn eval(
             }
         }
     }
+    let socket = if args.runtime == Runtime::Vcan {
+        Some(socket_settings(args)?)
+    } else {
+        None
+    };
     if args.frame_faults.is_some() && args.runtime != Runtime::Can {
         return Err(RunError::Arguments(
             "--frame-faults sit on the CAN bus: it needs --runtime can".to_owned(),
@@ -479,7 +537,7 @@ pub fn eval(
                 }
                 (pair_records, counts, CarReport::default())
             }
-            Runtime::Controller | Runtime::Can => {
+            Runtime::Controller | Runtime::Can | Runtime::Vcan => {
                 let tick_s = ControllerConfig::DEFAULT.tick_ms as f32 / 1000.0;
                 let gap_closing_ticks = (args.gap_closing_s / tick_s).round() as u32;
                 let car = CarSettings {
@@ -490,6 +548,8 @@ pub fn eval(
                     faults: args.faults.unwrap_or(FaultSpec::NONE),
                     bus: args.runtime == Runtime::Can,
                     frame_faults: args.frame_faults.unwrap_or(FrameFaultSpec::NONE),
+                    socket: socket.clone(),
+                    can_log: args.can_log.as_deref(),
                 };
                 run_car_pair(jobs, &car, seed, load, &bar, cancel)
                     .map_err(|e| unfinished(e, index))?
@@ -572,6 +632,10 @@ struct CarSettings<'a> {
     bus: bool,
     /// The frame faults on that bus.
     frame_faults: FrameFaultSpec,
+    /// The ECU program on a SocketCAN bus (`Runtime::Vcan`).
+    socket: Option<SocketSettings>,
+    /// Where the candump logs of that bus go.
+    can_log: Option<&'a std::path::Path>,
 }
 
 /// One load pair through the car's controller: environment `i` of `jobs` runs its
@@ -635,6 +699,15 @@ fn run_car_env(
     run.set_faults(car.faults);
     run.set_bus(car.bus);
     run.set_frame_faults(car.frame_faults);
+    run.set_socket(car.socket.clone().map(|mut s| {
+        s.log = car.can_log.map(|dir| {
+            dir.join(format!(
+                "can-{}-{}-env{env_index}.log",
+                load.mixed_veh_per_h, load.platoon_veh_per_h
+            ))
+        });
+        s
+    }));
     if car.trace.is_some() {
         run.record_trace(&car.policy.name());
     }
@@ -683,6 +756,7 @@ fn run_car_env(
         fallback_ticks: run.fallback_ticks(),
         bus: car.bus.then(|| run.bus_counts()),
         frame_faults: car.bus.then(|| car.frame_faults.to_string()),
+        socket: car.socket.is_some().then(|| run.socket_counts()),
     };
     Ok((records, *run.counters(), car_report))
 }

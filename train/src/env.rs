@@ -87,6 +87,9 @@ pub use vec::{VecEnv, VecStep};
 /// The environment cannot go on.
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
+    /// The car's ECU program could not be started (a car-in-the-loop run on a bus).
+    #[error("the car's ECU: {0}")]
+    Car(String),
     /// `step` after truncation (or before the first reset) without `reset`.
     #[error("the episode is over: call reset() first")]
     NeedsReset,

@@ -116,6 +116,12 @@ fn main() -> ExitCode {
                             bus.missing_commands,
                         );
                     }
+                    if let Some(s) = &car.socket {
+                        println!(
+                            "SocketCAN: {} ECUs started, {} steps, {} deadline misses; step to status frame {:.2} ms mean, {:.2} ms max",
+                            s.ecus_started, s.steps, s.deadline_misses, s.latency_ms_mean, s.latency_ms_max
+                        );
+                    }
                 }
                 if let Some(outputs) = &report.outputs {
                     println!("outputs in {}", outputs.dir.display());

@@ -4,9 +4,10 @@
 //! node (`can::Ecu`, docs/CAN.md): every received frame goes through the receive checks;
 //! each good `SimClock` frame ticks the controller, and the `ControlCommand` and
 //! `ControllerStatus` frames go out. It stops when its standard input closes (the
-//! bridge that started it is done) or after `--ticks` ticks, and then prints one JSON
-//! line: ticks run, frames received, dropped by reason, and what the node did not pass
-//! on. Exit codes: 0 done, 1 a bad argument or policy file, 2 the interface failed.
+//! bridge that started it is done) or after `--ticks` ticks, and then prints `report `
+//! and one JSON line: ticks run, frames received, dropped by reason, and what the node did not pass
+//! on. With `--measure` each tick also prints `tick ` and its full command and decision
+//! as JSON (`can::measure`). Exit codes: 0 done, 1 a bad argument or policy file, 2 the interface failed.
 
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
@@ -14,11 +15,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
+use can::measure::{MeasuredTick, TICK_PREFIX};
 use can::rx::DropReason;
 use can::socket::Bus;
 use can::Ecu;
 use clap::Parser;
+use controller::trace::{Record, TraceReader};
 use controller::{Baseline, Controller, ControllerConfig, Decision, Mlp, Observation, Policy};
+
+/// The prefix of the final report line.
+const REPORT_PREFIX: &str = "report ";
 
 /// The controller as an ECU on a SocketCAN interface.
 #[derive(Debug, Parser)]
@@ -30,13 +36,18 @@ struct Args {
     /// The policy: scripted (the rule-based baseline) or model:PATH (a flash blob).
     #[arg(long, default_value = "scripted", value_name = "scripted|model:PATH")]
     policy: String,
-    /// The controller's configuration as JSON (`controller::ControllerConfig`); the
-    /// default configuration without it.
+    /// The controller's configuration: a trace file (`controller::trace`; its first start
+    /// record's configuration, as `train eval --runtime vcan` writes it) or JSON
+    /// (`controller::ControllerConfig`, finite values only); the default without it.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Stop after this many ticks (default: when standard input closes).
     #[arg(long, value_name = "N")]
     ticks: Option<u64>,
+    /// Also write each tick's full command and decision to stdout, one `tick {json}` line
+    /// after the tick's frames (`can::measure`: the bench's measurement channel).
+    #[arg(long)]
+    measure: bool,
 }
 
 /// The policies an ECU can run.
@@ -71,9 +82,18 @@ fn config(path: Option<&PathBuf>) -> Result<ControllerConfig, String> {
     let Some(path) = path else {
         return Ok(ControllerConfig::DEFAULT);
     };
-    let text =
-        std::fs::read_to_string(path).map_err(|e| format!("--config {}: {e}", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("--config {}: {e}", path.display()))
+    let what = |e: &dyn std::fmt::Display| format!("--config {}: {e}", path.display());
+    let bytes = std::fs::read(path).map_err(|e| what(&e))?;
+    // A trace (`controller::trace`): the configuration of its first start record.
+    if let Ok(reader) = TraceReader::new(&bytes) {
+        for record in reader {
+            if let Record::Start(config) = record.map_err(|e| what(&e))? {
+                return Ok(config);
+            }
+        }
+        return Err(what(&"the trace has no controller start record"));
+    }
+    serde_json::from_slice(&bytes).map_err(|e| what(&e))
 }
 
 fn main() {
@@ -117,6 +137,14 @@ fn run(args: &Args, controller: Controller<EcuPolicy>) -> std::io::Result<()> {
                 bus.send(&command)?;
                 bus.send(&status)?;
             }
+            if args.measure {
+                let tick =
+                    MeasuredTick::new(out.time_ms, out.command, node.controller().last_decision());
+                let json = serde_json::to_string(&tick).map_err(std::io::Error::other)?;
+                let mut stdout = std::io::stdout().lock();
+                writeln!(stdout, "{TICK_PREFIX}{json}")?;
+                stdout.flush()?;
+            }
         }
     }
     let dropped: serde_json::Map<String, serde_json::Value> = DropReason::ALL
@@ -135,6 +163,6 @@ fn run(args: &Args, controller: Controller<EcuPolicy>) -> std::io::Result<()> {
         "unencodable": counts.unencodable,
         "saturated": counts.saturated,
     });
-    println!("{report}");
+    println!("{REPORT_PREFIX}{report}");
     Ok(())
 }

@@ -115,7 +115,8 @@ fn the_ecu_on_vcan_answers_as_the_node_in_process() {
     let mut report = String::new();
     ecu_out.read_line(&mut report).unwrap();
     assert!(ecu.wait().unwrap().success());
-    let report: serde_json::Value = serde_json::from_str(&report).unwrap();
+    let report = report.strip_prefix("report ").expect("the report line");
+    let report: serde_json::Value = serde_json::from_str(report).unwrap();
     assert_eq!(report["ticks"], STEPS, "{report}");
     assert!(
         report["dropped"]

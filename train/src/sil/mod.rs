@@ -36,10 +36,13 @@ use controller::{
     Action, Command, Controller, ControllerConfig, JoinState, Message, Observation, Reason,
 };
 use sim_bridge::sil::bus::BusLink;
+
+pub mod socket;
 use sim_bridge::sil::faults::{FaultCounts, FaultInjector, FaultSpec};
 use sim_bridge::sil::frame_faults::{FrameFaultCounts, FrameFaultInjector, FrameFaultSpec};
 use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
 use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
+use socket::{SocketCar, SocketCounts, SocketSettings};
 use std::sync::atomic::AtomicBool;
 
 use crate::env::{
@@ -107,6 +110,10 @@ pub struct CarRun<P: Policy> {
     bus_counts: BusCounts,
     /// The frame faults on the bus.
     frame_faults: FrameFaultSpec,
+    /// The controller as an ECU program on a SocketCAN bus, when set.
+    socket: Option<SocketSettings>,
+    /// What that bus did.
+    socket_counts: SocketCounts,
 }
 
 /// What the CAN bus carried in a run behind it.
@@ -148,6 +155,7 @@ impl BusCounts {
 enum Car<'p, P: Policy> {
     Direct(Box<Controller<&'p P>>),
     Bus(Box<BusCar<'p, P>>),
+    Socket(Box<SocketCar>),
 }
 
 /// The controller as a CAN node and the bridge's end of the bus.
@@ -192,6 +200,7 @@ impl<'p, P: Policy> Car<'p, P> {
                 let _ = c.receive(message);
             }
             Car::Bus(b) => b.pending.push(message),
+            Car::Socket(s) => s.receive(message),
         }
     }
 
@@ -200,8 +209,10 @@ impl<'p, P: Policy> Car<'p, P> {
         &mut self,
         now: u64,
         counts: &mut BusCounts,
-    ) -> Result<(Command, CarCommand), StepError> {
+        socket_counts: &mut SocketCounts,
+    ) -> Result<(Command, CarCommand), String> {
         match self {
+            Car::Socket(s) => s.tick(now, socket_counts).map_err(|e| e.to_string()),
             Car::Direct(c) => {
                 let command = c.tick(now);
                 Ok((command, CarCommand::from(&command)))
@@ -217,7 +228,7 @@ impl<'p, P: Policy> Car<'p, P> {
                     start_ms,
                     dropped,
                 } = &mut **b;
-                let made = link.step_frames(pending, now)?;
+                let made = link.step_frames(pending, now).map_err(|e| e.to_string())?;
                 pending.clear();
                 let event_ms = now - *start_ms.get_or_insert(now);
                 let frames = faults.pass(*step, event_ms, &made);
@@ -247,7 +258,7 @@ impl<'p, P: Policy> Car<'p, P> {
                 counts.injected.add(&faults.take_counts());
                 counts.saturated_commands += u64::from(ecu.counts().saturated - saturated_before);
                 // The clock frame passes every fault: a tick.
-                let tick = tick.ok_or(StepError::TooManyFrames)?;
+                let tick = tick.ok_or_else(|| StepError::TooManyFrames.to_string())?;
                 let from_ecu: Vec<_> = tick.frames.iter().flat_map(|&(c, s)| [c, s]).collect();
                 counts.frames_from_ecu += from_ecu.len() as u64;
                 match link.receive(&from_ecu, now).0 {
@@ -263,6 +274,7 @@ impl<'p, P: Policy> Car<'p, P> {
         match self {
             Car::Direct(c) => c.last_decision(),
             Car::Bus(b) => b.ecu.controller().last_decision(),
+            Car::Socket(s) => s.last_decision(),
         }
     }
 }
@@ -293,7 +305,20 @@ impl<P: Policy> CarRun<P> {
             bus: false,
             bus_counts: BusCounts::default(),
             frame_faults: FrameFaultSpec::NONE,
+            socket: None,
+            socket_counts: SocketCounts::default(),
         }
+    }
+
+    /// Runs the car's controller as an ECU program on a SocketCAN bus from the next event
+    /// on (one `pj-ecu` per event; see [`socket`]).
+    pub fn set_socket(&mut self, settings: Option<SocketSettings>) {
+        self.socket = settings;
+    }
+
+    /// What the SocketCAN bus did so far.
+    pub fn socket_counts(&self) -> SocketCounts {
+        self.socket_counts
     }
 
     /// Puts frame faults on the bus from the next event on (with [`CarRun::set_bus`];
@@ -481,7 +506,13 @@ impl<P: Policy> CarRun<P> {
                 derive(self.cfg.seed, Stream::Faults, self.counts.started),
             )
         });
-        let mut car = Car::new(config, &self.policy, bus);
+        let mut car = match &self.socket {
+            Some(settings) => match SocketCar::start(settings, &config, &mut self.socket_counts) {
+                Ok(s) => Car::Socket(Box::new(s)),
+                Err(e) => return Err(EnvError::Car(e.to_string())),
+            },
+            None => Car::new(config, &self.policy, bus),
+        };
         if let Some(done) = self.injector.take() {
             self.fault_counts.add(&done.counts());
         }
@@ -516,15 +547,16 @@ impl<P: Policy> CarRun<P> {
             for m in &delivered {
                 car.receive(*m);
             }
-            let (command, actuated) = match car.tick(now, &mut self.bus_counts) {
-                Ok(c) => c,
-                Err(e) => {
-                    tracing::warn!(error = %e, "the car's messages do not fit the bus");
-                    world.finish_join(JoinEnd::Released);
-                    event.outcome = Some(Outcome::Fault);
-                    return Ok(event);
-                }
-            };
+            let (command, actuated) =
+                match car.tick(now, &mut self.bus_counts, &mut self.socket_counts) {
+                    Ok(c) => c,
+                    Err(e) => {
+                        tracing::warn!(error = %e, "the bus failed the car");
+                        world.finish_join(JoinEnd::Released);
+                        event.outcome = Some(Outcome::Fault);
+                        return Ok(event);
+                    }
+                };
             if let Reason::Fallback(fault) = command.reason {
                 match self.fallback_ticks.iter_mut().find(|(f, _)| *f == fault) {
                     Some((_, n)) => *n += 1,
