@@ -360,7 +360,7 @@ pub fn decode_input(frame: &Frame) -> Result<Input, DecodeError> {
 }
 
 /// What the car's actuators carry out: the `ControlCommand` frame's content.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CarCommand {
     /// Acceleration request, m/s².
     pub acceleration: f32,

@@ -265,7 +265,8 @@ pub struct EvalArgs {
     /// dup, reorder, freeze, freeze-ms, corrupt, clock-back; see `sim_bridge::sil::faults`).
     #[arg(long, value_parser = parse_faults, value_name = "SPEC")]
     pub faults: Option<sim_bridge::sil::faults::FaultSpec>,
-    /// With `--runtime can`: frame faults on the bus between the world and the ECU, e.g.
+    /// With `--runtime can` or `vcan`: frame faults on the bus between the world and the
+    /// ECU, e.g.
     /// `drop=0.1`, `delay=200` or `crc=0.01` (keys: drop, delay, dup, reorder, crc,
     /// repeat, skip, flip, stop=MESSAGE@MS; see `sim_bridge::sil::frame_faults`).
     #[arg(long, value_parser = parse_frame_faults, value_name = "SPEC")]

@@ -14,6 +14,7 @@ use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{LoadPair, Scenario, ScenarioConfig};
 use sim_bridge::sil::faults::{FaultCounts, FaultSpec};
 use sim_bridge::sil::frame_faults::FrameFaultSpec;
+use sim_bridge::sil::socket::{SocketCounts, SocketSettings};
 use sim_bridge::sil::SilConfig;
 use std::collections::BTreeMap;
 use train::bench::{self, Breakdown, Comparison};
@@ -24,7 +25,6 @@ use train::env::{
 use train::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
 use train::seed::{derive, Stream};
-use train::sil::socket::{SocketCounts, SocketSettings};
 use train::sil::{BusCounts, CarRun};
 
 use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind, ReplayArgs, Runtime};
@@ -403,9 +403,9 @@ pub fn eval(
     } else {
         None
     };
-    if args.frame_faults.is_some() && args.runtime != Runtime::Can {
+    if args.frame_faults.is_some() && !matches!(args.runtime, Runtime::Can | Runtime::Vcan) {
         return Err(RunError::Arguments(
-            "--frame-faults sit on the CAN bus: it needs --runtime can".to_owned(),
+            "--frame-faults sit on the CAN bus: it needs --runtime can or vcan".to_owned(),
         ));
     }
     let out = OutputDir::prepare(&args.out)?;
@@ -754,8 +754,8 @@ fn run_car_env(
         faults: car.faults.to_string(),
         injected: run.fault_counts(),
         fallback_ticks: run.fallback_ticks(),
-        bus: car.bus.then(|| run.bus_counts()),
-        frame_faults: car.bus.then(|| car.frame_faults.to_string()),
+        bus: (car.bus || car.socket.is_some()).then(|| run.bus_counts()),
+        frame_faults: (car.bus || car.socket.is_some()).then(|| car.frame_faults.to_string()),
         socket: car.socket.is_some().then(|| run.socket_counts()),
     };
     Ok((records, *run.counters(), car_report))

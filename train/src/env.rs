@@ -132,7 +132,7 @@ struct LandingSnapshot {
 }
 
 /// How many times [`Env::reset`] tries to start SUMO.
-const START_ATTEMPTS: u32 = 3;
+pub(crate) const START_ATTEMPTS: u32 = 3;
 
 /// One environment, one SUMO.
 pub struct Env {

@@ -10,9 +10,10 @@ use std::time::Duration;
 
 use controller::Baseline;
 use sim_bridge::scenario::LoadPair;
+use sim_bridge::sil::frame_faults::FrameFaultSpec;
+use sim_bridge::sil::socket::SocketSettings;
 use sim_bridge::sil::SilConfig;
 use train::env::EnvConfig;
-use train::sil::socket::SocketSettings;
 use train::sil::{CarEvent, CarRun};
 
 const INTERFACE: &str = "vcan0";
@@ -86,4 +87,34 @@ fn sumo_over_vcan_decides_as_the_bus_in_process() {
         socket.steps
     );
     println!("sumo over vcan: {socket:?}");
+
+    // Frame faults on the way to the ECU: the same injected faults (same seeds), the same
+    // drops, the same events, over the real bus and in process.
+    let faults: FrameFaultSpec = "drop=0.05,crc=0.02".parse().unwrap();
+    let mut over_vcan = CarRun::new(config(), SilConfig::DEFAULT, Baseline::default());
+    over_vcan.set_socket(Some(SocketSettings {
+        interface: INTERFACE.to_owned(),
+        ecu: PathBuf::from(env!("CARGO_BIN_EXE_pj-ecu")),
+        policy: "scripted".to_owned(),
+        log: None,
+        deadline: Duration::from_secs(2),
+    }));
+    over_vcan.set_frame_faults(faults);
+    let on_bus = events(&mut over_vcan);
+    let mut in_process = CarRun::new(config(), SilConfig::DEFAULT, Baseline::default());
+    in_process.set_bus(true);
+    in_process.set_frame_faults(faults);
+    let reference = events(&mut in_process);
+    assert_eq!(on_bus, reference, "with frame faults");
+    let (vcan_bus, process_bus) = (over_vcan.bus_counts(), in_process.bus_counts());
+    assert_eq!(vcan_bus.injected, process_bus.injected);
+    assert!(
+        vcan_bus.injected.crc > 0 && vcan_bus.injected.dropped > 0,
+        "{vcan_bus:?}"
+    );
+    assert_eq!(
+        vcan_bus.dropped_by_ecu, process_bus.dropped_by_ecu,
+        "the ECU's own count"
+    );
+    assert_eq!(over_vcan.socket_counts().deadline_misses, 0);
 }

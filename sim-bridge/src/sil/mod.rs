@@ -17,6 +17,8 @@
 //! [`bus`] puts the CAN bus between the two when asked: the messages as the frames of
 //! the project's DBC (`can`), the commands decoded from the ECU's frames.
 //!
+//! [`socket`] puts the car's controller on a real SocketCAN bus, as an ECU program.
+//!
 //! [`faults`] sits between the two when asked: messages dropped, delayed, duplicated,
 //! reordered, frozen, corrupted or stamped in the past.
 //!
@@ -27,6 +29,8 @@
 pub mod bus;
 pub mod faults;
 pub mod frame_faults;
+#[cfg(target_os = "linux")]
+pub mod socket;
 
 use can::CarCommand;
 use controller::messages::Millis;

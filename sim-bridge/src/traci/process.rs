@@ -46,8 +46,8 @@ pub struct SumoConfig {
 }
 
 impl SumoConfig {
-    /// `config_file` as it is: the file's seed, warnings on, 10 s to connect, 60 s per
-    /// reply.
+    /// `config_file` as it is: the file's seed, warnings on, 30 s to connect (SUMO on an
+    /// emulated CPU, as in the vcan VM, can take over 10 s to listen), 60 s per reply.
     pub fn new(config_file: impl Into<PathBuf>) -> Self {
         SumoConfig {
             binary: None,
@@ -56,7 +56,7 @@ impl SumoConfig {
             no_warnings: false,
             extra_args: Vec::new(),
             log_file: None,
-            connect_timeout: Duration::from_secs(10),
+            connect_timeout: Duration::from_secs(30),
             reply_timeout: Duration::from_secs(60),
         }
     }

@@ -37,17 +37,16 @@ use controller::{
 };
 use sim_bridge::sil::bus::BusLink;
 
-pub mod socket;
 use sim_bridge::sil::faults::{FaultCounts, FaultInjector, FaultSpec};
 use sim_bridge::sil::frame_faults::{FrameFaultCounts, FrameFaultInjector, FrameFaultSpec};
+use sim_bridge::sil::socket::{SocketBridge, SocketCounts, SocketSettings};
 use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
 use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
-use socket::{SocketCar, SocketCounts, SocketSettings};
 use std::sync::atomic::AtomicBool;
 
 use crate::env::{
     prepare_world, EnvConfig, EnvError, EventCounts, FailureReason, Outcome, WorldCounts,
-    WorldLedger,
+    WorldLedger, START_ATTEMPTS,
 };
 use crate::seed::{derive, Stream};
 use crate::trace_file::TraceBuffer;
@@ -155,7 +154,10 @@ impl BusCounts {
 enum Car<'p, P: Policy> {
     Direct(Box<Controller<&'p P>>),
     Bus(Box<BusCar<'p, P>>),
-    Socket(Box<SocketCar>),
+    Socket {
+        bridge: Box<SocketBridge>,
+        last_decision: Option<LastDecision>,
+    },
 }
 
 /// The controller as a CAN node and the bridge's end of the bus.
@@ -200,7 +202,7 @@ impl<'p, P: Policy> Car<'p, P> {
                 let _ = c.receive(message);
             }
             Car::Bus(b) => b.pending.push(message),
-            Car::Socket(s) => s.receive(message),
+            Car::Socket { bridge, .. } => bridge.receive(message),
         }
     }
 
@@ -212,7 +214,22 @@ impl<'p, P: Policy> Car<'p, P> {
         socket_counts: &mut SocketCounts,
     ) -> Result<(Command, CarCommand), String> {
         match self {
-            Car::Socket(s) => s.tick(now, socket_counts).map_err(|e| e.to_string()),
+            Car::Socket {
+                bridge,
+                last_decision,
+            } => {
+                let step = bridge.tick(now, socket_counts).map_err(|e| e.to_string())?;
+                counts.frames_to_ecu += step.frames_sent;
+                counts.frames_from_ecu += step.frames_received;
+                counts.dropped_by_ecu += step.ecu_dropped;
+                counts.missing_commands += u64::from(step.missed);
+                counts.injected.add(&step.injected);
+                *last_decision = step.decision;
+                let command = step
+                    .command
+                    .ok_or_else(|| "the ECU measured no command".to_owned())?;
+                Ok((command, step.actuated))
+            }
             Car::Direct(c) => {
                 let command = c.tick(now);
                 Ok((command, CarCommand::from(&command)))
@@ -274,7 +291,7 @@ impl<'p, P: Policy> Car<'p, P> {
         match self {
             Car::Direct(c) => c.last_decision(),
             Car::Bus(b) => b.ecu.controller().last_decision(),
-            Car::Socket(s) => s.last_decision(),
+            Car::Socket { last_decision, .. } => last_decision.as_ref(),
         }
     }
 }
@@ -311,7 +328,7 @@ impl<P: Policy> CarRun<P> {
     }
 
     /// Runs the car's controller as an ECU program on a SocketCAN bus from the next event
-    /// on (one `pj-ecu` per event; see [`socket`]).
+    /// on (one `pj-ecu` per event; see `sim_bridge::sil::socket`).
     pub fn set_socket(&mut self, settings: Option<SocketSettings>) {
         self.socket = settings;
     }
@@ -399,13 +416,25 @@ impl<P: Policy> CarRun<P> {
         self.episode += 1;
         let mut cfg = self.cfg.clone();
         cfg.max_coarse_steps = Some(1);
-        let world =
-            prepare_world(&cfg, episode, cfg.loads, &AtomicBool::new(false)).map_err(|source| {
-                EnvError::Start {
-                    attempts: 1,
-                    source,
+        // As the environment does: a SUMO that fails to start (a slow start on a loaded or
+        // emulated machine) is counted and tried again, a permanent error is not.
+        let mut attempt = 0;
+        let world = loop {
+            attempt += 1;
+            match prepare_world(&cfg, episode, cfg.loads, &AtomicBool::new(false)) {
+                Ok(world) => break world,
+                Err(e) => {
+                    self.counts.sumo_failures += 1;
+                    tracing::warn!(attempt, error = %e, "starting the simulation failed");
+                    if e.is_permanent() || attempt >= START_ATTEMPTS {
+                        return Err(EnvError::Start {
+                            attempts: attempt,
+                            source: e,
+                        });
+                    }
                 }
-            })?;
+            }
+        };
         self.world = Some(world);
         self.episode_decisions = 0;
         self.look_now = true;
@@ -500,18 +529,23 @@ impl<P: Policy> CarRun<P> {
             road: world.config().road,
             ..self.cfg.controller
         };
-        let bus = self.bus.then(|| {
+        let bus = (self.bus || self.socket.is_some()).then(|| {
             FrameFaultInjector::new(
                 self.frame_faults,
                 derive(self.cfg.seed, Stream::Faults, self.counts.started),
             )
         });
-        let mut car = match &self.socket {
-            Some(settings) => match SocketCar::start(settings, &config, &mut self.socket_counts) {
-                Ok(s) => Car::Socket(Box::new(s)),
-                Err(e) => return Err(EnvError::Car(e.to_string())),
-            },
-            None => Car::new(config, &self.policy, bus),
+        let mut car = match (&self.socket, bus) {
+            (Some(settings), Some(faults)) => {
+                match SocketBridge::start(settings, &config, faults, &mut self.socket_counts) {
+                    Ok(s) => Car::Socket {
+                        bridge: Box::new(s),
+                        last_decision: None,
+                    },
+                    Err(e) => return Err(EnvError::Car(e.to_string())),
+                }
+            }
+            (_, bus) => Car::new(config, &self.policy, bus),
         };
         if let Some(done) = self.injector.take() {
             self.fault_counts.add(&done.counts());

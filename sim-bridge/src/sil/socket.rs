@@ -1,10 +1,12 @@
-//! The car's controller as a separate ECU program on a SocketCAN bus (Linux; `vcan0` in
-//! the VM of `hil/vm/vcan-vm.sh` where the kernel has none): one `pj-ecu` process per
-//! event (one car), the step's frames sent on the interface, its command and status
-//! frames awaited up to a deadline and the command carried out. The evaluation's
-//! bookkeeping (the full command and decision of each tick) comes from the ECU's
-//! measurement channel (`can::measure`), never from the bus; what drives the car is only
-//! what crossed the bus.
+//! The bridge to a car's controller running as a separate ECU program on a SocketCAN bus
+//! (Linux; `vcan0` in the VM of `hil/vm/vcan-vm.sh` where the kernel has none): it starts
+//! one `pj-ecu` process per car, sends each step's frames on the interface
+//! ([`super::bus::BusLink`]), waits for the command and status frames up to a deadline,
+//! logs every frame in candump's format and times the loop. Frame faults
+//! ([`super::frame_faults`]) sit between the bridge and the bus when asked. The full
+//! command and decision of each tick come from the ECU's measurement channel
+//! (`can::measure`), never from the bus: what drives the car is only what crossed it.
+//! `train eval --runtime vcan` runs it with SUMO and judges the events.
 
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, BufWriter, Write};
@@ -12,6 +14,8 @@ use std::path::PathBuf;
 use std::process::{Child, ChildStdout, Command as Process, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use super::bus::BusLink;
+use super::frame_faults::{FrameFaultCounts, FrameFaultInjector};
 use can::measure::{MeasuredTick, TICK_PREFIX};
 use can::signals::{decode_command, decode_status};
 use can::socket::Bus;
@@ -19,7 +23,28 @@ use can::{CandumpLine, CarCommand, Frame};
 use controller::state_machine::LastDecision;
 use controller::trace::{self, Record};
 use controller::{Command, ControllerConfig, Message};
-use sim_bridge::sil::bus::BusLink;
+
+/// What one step over the bus gave.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BridgeTick {
+    /// The controller's full command, from the measurement channel.
+    pub command: Option<Command>,
+    /// The decision it made on this tick, if any.
+    pub decision: Option<LastDecision>,
+    /// What the car carries out: the command frame's content (the last one held when it
+    /// missed the deadline).
+    pub actuated: CarCommand,
+    /// Frames sent to the ECU.
+    pub frames_sent: u64,
+    /// Frames received from it.
+    pub frames_received: u64,
+    /// Frames the ECU dropped since the step before (its status frame says).
+    pub ecu_dropped: u64,
+    /// The command frame missed the deadline.
+    pub missed: bool,
+    /// What the frame faults did.
+    pub injected: FrameFaultCounts,
+}
 
 /// How the ECU runs.
 #[derive(Debug, Clone)]
@@ -76,29 +101,34 @@ impl SocketCounts {
 }
 
 /// One car: its ECU process and the bridge's end of the bus.
-pub(super) struct SocketCar {
+pub struct SocketBridge {
     bus: Bus,
     link: BusLink,
     ecu: Child,
     ecu_out: BufReader<ChildStdout>,
     pending: Vec<Message>,
     held: CarCommand,
-    last_decision: Option<LastDecision>,
     log: Option<(BufWriter<File>, String)>,
     deadline: Duration,
+    faults: FrameFaultInjector,
+    step: u64,
+    start_ms: Option<u64>,
+    /// The ECU's dropped-frame count as its last status said.
+    ecu_dropped: u64,
 }
 
 fn other(what: String) -> io::Error {
     io::Error::other(what)
 }
 
-impl SocketCar {
-    /// Starts the event's ECU with `config` and waits until it listens.
-    pub(super) fn start(
+impl SocketBridge {
+    /// Starts the car's ECU with `config` and waits until it listens.
+    pub fn start(
         settings: &SocketSettings,
         config: &ControllerConfig,
+        faults: FrameFaultInjector,
         counts: &mut SocketCounts,
-    ) -> io::Result<SocketCar> {
+    ) -> io::Result<SocketBridge> {
         // The configuration as a trace's start record (`controller::trace`): f32 limits
         // such as infinities survive it, which JSON cannot hold.
         let mut bytes = trace::file_header().to_vec();
@@ -144,7 +174,7 @@ impl SocketCar {
             )),
             None => None,
         };
-        Ok(SocketCar {
+        Ok(SocketBridge {
             bus: Bus::open(&settings.interface)?,
             link: BusLink::new(),
             ecu,
@@ -154,13 +184,17 @@ impl SocketCar {
                 acceleration: 0.0,
                 lane_change: None,
             },
-            last_decision: None,
             log,
             deadline: settings.deadline,
+            faults,
+            step: 0,
+            start_ms: None,
+            ecu_dropped: 0,
         })
     }
 
-    pub(super) fn receive(&mut self, message: Message) {
+    /// Queues a message of the car's for the next step.
+    pub fn receive(&mut self, message: Message) {
         self.pending.push(message);
     }
 
@@ -185,16 +219,17 @@ impl SocketCar {
 
     /// One step at `now`: the frames out, the ECU's answer in (or the deadline), and its
     /// measurement.
-    pub(super) fn tick(
-        &mut self,
-        now: u64,
-        counts: &mut SocketCounts,
-    ) -> io::Result<(Command, CarCommand)> {
-        let frames = self
+    pub fn tick(&mut self, now: u64, counts: &mut SocketCounts) -> io::Result<BridgeTick> {
+        let mut step = BridgeTick::default();
+        let made = self
             .link
             .step_frames(&self.pending, now)
             .map_err(|e| other(e.to_string()))?;
         self.pending.clear();
+        let event_ms = now - *self.start_ms.get_or_insert(now);
+        let frames = self.faults.pass(self.step, event_ms, &made);
+        self.step += 1;
+        step.frames_sent = frames.len() as u64;
         let sent = Instant::now();
         for f in &frames {
             self.bus.send(f)?;
@@ -215,17 +250,31 @@ impl SocketCar {
                 status = Some(f);
             }
         }
-        match self.link.receive(&answers, now).0 {
+        step.frames_received = answers.len() as u64;
+        let (received, reported) = self.link.receive(&answers, now);
+        match received {
             Some(c) if status.is_some() => {
                 counts.record(sent.elapsed());
                 self.held = c;
             }
             Some(c) => self.held = c,
-            None => counts.deadline_misses += 1,
+            None => {
+                counts.deadline_misses += 1;
+                step.missed = true;
+            }
+        }
+        // The ECU's status carries its count of dropped frames.
+        if let Some(s) = reported {
+            let total = u64::from(s.dropped_frames);
+            step.ecu_dropped = total.saturating_sub(self.ecu_dropped);
+            self.ecu_dropped = total;
         }
         let tick = self.measured(now)?;
-        self.last_decision = tick.decision.map(|d| d.to_last_decision());
-        Ok((tick.command, self.held))
+        step.command = Some(tick.command);
+        step.decision = tick.decision.map(|d| d.to_last_decision());
+        step.actuated = self.held;
+        step.injected = self.faults.take_counts();
+        Ok(step)
     }
 
     /// The ECU's measurement of the tick at `now` (a late one's lines are skipped).
@@ -246,13 +295,9 @@ impl SocketCar {
             }
         }
     }
-
-    pub(super) fn last_decision(&self) -> Option<&LastDecision> {
-        self.last_decision.as_ref()
-    }
 }
 
-impl Drop for SocketCar {
+impl Drop for SocketBridge {
     fn drop(&mut self) {
         if let Some((w, _)) = &mut self.log {
             let _ = w.flush();
