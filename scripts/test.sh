@@ -26,6 +26,8 @@ cargo build -p controller -p models --release --locked --target thumbv7em-none-e
 # with deny-panic it links only if no panic path is reachable.
 (cd hil/firmware && cargo build --release --locked --target thumbv7em-none-eabihf \
   && cargo build --release --locked --target thumbv7em-none-eabihf --features deny-panic)
+# The image on an emulated Cortex-M4F: the recorded trace replayed bit for bit.
+bash hil/firmware/run-qemu.sh
 
 echo "==> docs (broken intra-doc links fail)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked -q

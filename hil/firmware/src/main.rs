@@ -1,6 +1,8 @@
-//! no_std link check of the `controller` crate on a Cortex-M4F (thumbv7em-none-eabihf).
+//! The controller on a Cortex-M4F (thumbv7em-none-eabihf), run by QEMU's mps2-an386
+//! (`run-qemu.sh`): it replays a recorded trace with the shipped model and exits, through
+//! semihosting, with 0 when every command is the host's bit for bit (hil/README.md).
 //!
-//! It builds the observation, runs the shield and ticks a `Controller` driven by the
+//! Then, as a link check, it builds the observation, runs the shield and ticks a `Controller` driven by the
 //! MLP (a zeroed network in a `static`, as a firmware would hold a model loaded from a
 //! flash blob) and by the rule-based baseline. Any use of `std` or of an allocator
 //! anywhere in the controller breaks this build. With `--features deny-panic`, the panic
@@ -18,12 +20,14 @@
 use core::hint::black_box;
 use core::panic::PanicInfo;
 
+use can::{Ecu, Frame, JoinAssignment, JoinRequest, Transmitter, ECU_RX};
+use controller::{blob, trace};
 use controller::{
     observe, Action, Baseline, Controller, ControllerConfig, Message, Mlp, Perception, PlatoonInfo,
     RoadConfig, SensorRole, Shield, ShieldConfig, VehicleState,
 };
-use can::{Ecu, Frame, JoinAssignment, JoinRequest, Transmitter, ECU_RX};
 use cortex_m_rt::entry;
+use cortex_m_semihosting::{debug, hprintln};
 
 /// The policy network lives in flash-backed static memory, not on the stack.
 static MODEL: Mlp = Mlp::zeroed();
@@ -55,14 +59,80 @@ fn feed<P: controller::policy::Policy>(c: &mut Controller<P>, t: u64, ego: Vehic
     });
 }
 
+/// A trace of the software-in-the-loop run (`train eval --runtime controller --trace`):
+/// the shipped PPO model through one join at (2000, 2000), every message the controller
+/// received and every command it returned on the host (hil/README.md).
+static TRACE: &[u8] = include_bytes!("../traces/ppo-ttc-veto-2000-2000.pjt");
+
+/// Replays [`TRACE`] through fresh controllers running the shipped model, loaded from its
+/// flash blob; every command must equal the host's, bit for bit. Prints what it found and
+/// returns the exit code.
+fn replay_the_trace() -> u32 {
+    let Ok((mlp, info)) = blob::load(models::PPO_TTC_VETO.blob) else {
+        hprintln!("firmware: the shipped blob does not load");
+        return 2;
+    };
+    hprintln!("firmware: model {}", info.name);
+    match trace::replay(black_box(TRACE), &mlp) {
+        Err(e) => {
+            hprintln!("firmware: the trace does not read: {}", e);
+            2
+        }
+        Ok(r) => match r.first_difference {
+            None => {
+                hprintln!(
+                    "firmware: {} controllers, {} ticks, {} messages: every command bit for bit the host's",
+                    r.controllers, r.ticks, r.messages
+                );
+                0
+            }
+            Some(d) => {
+                // Integers only: core's float formatting has panic paths of its own.
+                hprintln!(
+                    "firmware: tick {} at {} ms differs: host state {} reason {} lane {:?} acceleration bits {:#010x}, here state {} reason {} lane {:?} acceleration bits {:#010x}",
+                    d.tick,
+                    d.now_ms,
+                    d.recorded.state.name(),
+                    d.recorded.reason.code(),
+                    d.recorded.lane_change,
+                    d.recorded.acceleration.to_bits(),
+                    d.replayed.state.name(),
+                    d.replayed.reason.code(),
+                    d.replayed.lane_change,
+                    d.replayed.acceleration.to_bits()
+                );
+                1
+            }
+        },
+    }
+}
+
 #[entry]
 fn main() -> ! {
+    let code = replay_the_trace();
+    link_check_workload();
+    debug::exit(if code == 0 {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    loop {
+        core::hint::spin_loop();
+    }
+}
+
+/// The link check's workload: observation, shield, controllers with the zeroed MLP and the
+/// baseline, and the CAN node, for a few hundred ticks.
+fn link_check_workload() {
     let ego = VehicleState::car(black_box(1000.0), black_box(30.0), 0);
     let mut perception = Perception::alone(ego);
     perception.target = Some(VehicleState::car(1015.0, 30.0, 1));
     let observation = observe(&perception, &RoadConfig::DEFAULT);
-    let outcome = Shield::new(ShieldConfig::DEFAULT, ControllerConfig::DEFAULT.decision_interval_s())
-        .filter(&perception, Action::ChangeLane);
+    let outcome = Shield::new(
+        ShieldConfig::DEFAULT,
+        ControllerConfig::DEFAULT.decision_interval_s(),
+    )
+    .filter(&perception, Action::ChangeLane);
     let _ = black_box((observation, outcome));
 
     // black_box: the optimiser must not see the (zero) weights and fold the network away.
@@ -85,7 +155,7 @@ fn main() -> ! {
         number: 1,
     };
     let mut t = 0u64;
-    loop {
+    for _ in 0..black_box(300u32) {
         let messages = [Message::EgoState {
             time_ms: t,
             state: black_box(ego),
