@@ -8,7 +8,7 @@ use std::vec;
 use std::vec::Vec;
 
 use controller::roles::neighbours;
-use controller::{Message, PlatoonInfo, RoadConfig, SensorRole, VehicleState};
+use controller::{Message, PlatoonInfo, RoadConfig, VehicleState};
 
 use crate::signals::CarCommand;
 
@@ -64,18 +64,7 @@ impl Scene {
             .copied()
             .chain(self.platoon.iter().map(|p| p.1));
         let seen = neighbours(&self.ego, others, &RoadConfig::DEFAULT, 200.0);
-        for (role, state) in [
-            (SensorRole::PredecessorMixed, seen.predecessor_mixed),
-            (SensorRole::FollowerMixed, seen.follower_mixed),
-            (SensorRole::PredecessorPlatoon, seen.predecessor_platoon),
-            (SensorRole::FollowerPlatoon, seen.follower_platoon),
-        ] {
-            out.push(Message::Sensor {
-                time_ms,
-                role,
-                state,
-            });
-        }
+        out.extend(seen.sensor_messages(time_ms));
         let size = self.platoon.len() as u8;
         for (index, (id, state)) in self.platoon.iter().enumerate() {
             out.push(Message::V2v {

@@ -68,6 +68,27 @@ impl Counter {
     }
 }
 
+/// Where the counter sits: the low nibble of byte 1, the same in every frame of the DBC
+/// (`frames` tests it).
+const COUNTER_MASK: u8 = 0x0f;
+
+/// A payload's alive counter; `None` for 15 or a payload of less than 2 bytes.
+pub fn counter_of(payload: &[u8]) -> Option<Counter> {
+    payload.get(1).and_then(|b| Counter::new(b & COUNTER_MASK))
+}
+
+/// Gives a payload sent on `id` the alive counter `counter` and then the CRC that goes
+/// with it (for raw payloads; messages of the codec use [`Protected::protect`]).
+pub fn reprotect(id: StandardId, payload: &mut [u8], counter: Counter) {
+    if let Some(b) = payload.get_mut(1) {
+        *b = (*b & !COUNTER_MASK) | counter.get();
+    }
+    let crc = crc(id, payload);
+    if let Some(b) = payload.first_mut() {
+        *b = crc;
+    }
+}
+
 /// What profile 1's check says about a received frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum E2eStatus {
@@ -106,8 +127,7 @@ pub fn check(
     if sent_crc != crc(id, payload) {
         return (E2eStatus::WrongCrc, None);
     }
-    // The counter's place is the same in every frame of the DBC (`frames` tests it).
-    let Some(counter) = Counter::new(counter_byte & 0x0f) else {
+    let Some(counter) = Counter::new(counter_byte & COUNTER_MASK) else {
         return (E2eStatus::InvalidCounter, None);
     };
     let status = match last.map(|l| l.delta_to(counter)) {

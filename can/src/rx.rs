@@ -257,21 +257,18 @@ impl<const N: usize> RxChecks<N> {
 
     /// Frames known lost (counter gaps of one) on the message `id`.
     pub fn lost(&self, id: StandardId) -> u32 {
-        self.row_state(id).map_or(0, |s| s.lost)
+        self.row(id).map_or(0, |(_, s)| s.lost)
     }
 
     /// True when message `id` is invalid after repeated errors.
     pub fn is_invalid(&self, id: StandardId) -> bool {
-        self.row_state(id).is_some_and(|s| s.invalid)
+        self.row(id).is_some_and(|(_, s)| s.invalid)
     }
 
     /// True when periodic message `id` has not been taken for its timeout at `now_ms`
     /// (or never, once the timeout has passed since time 0).
     pub fn timed_out(&self, id: StandardId, now_ms: u64) -> bool {
-        let Some(i) = self.table.iter().position(|r| r.id == id) else {
-            return false;
-        };
-        let (Some(row), Some(state)) = (self.table.get(i), self.state.get(i)) else {
+        let Some((row, state)) = self.row(id) else {
             return false;
         };
         match row.timeout_ms() {
@@ -285,8 +282,8 @@ impl<const N: usize> RxChecks<N> {
         self.table
     }
 
-    fn row_state(&self, id: StandardId) -> Option<&RxState> {
+    fn row(&self, id: StandardId) -> Option<(&RxCheck, &RxState)> {
         let i = self.table.iter().position(|r| r.id == id)?;
-        self.state.get(i)
+        Some((self.table.get(i)?, self.state.get(i)?))
     }
 }

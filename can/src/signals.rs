@@ -12,7 +12,7 @@
 //! infinite ones, are refused with [`EncodeError`] before anything is sent.
 
 use controller::messages::Millis;
-use controller::{Command, JoinState, Message, PlatoonInfo, SensorRole, VehicleState};
+use controller::{Command, Message, PlatoonInfo, SensorRole, VehicleState};
 
 use crate::e2e::{Counter, Protected};
 use crate::frame::{Frame, MAX_LEN};
@@ -389,18 +389,6 @@ pub struct Status {
     pub dropped_frames: u16,
 }
 
-/// The code of a state on the bus (the DBC's value table of `State`).
-pub const fn state_code(state: JoinState) -> u8 {
-    match state {
-        JoinState::Cruising => 0,
-        JoinState::Joining => 1,
-        JoinState::ChangingLane => 2,
-        JoinState::GapClosing => 3,
-        JoinState::Platooning => 4,
-        JoinState::Abandoned => 5,
-    }
-}
-
 /// The acceleration request as the `ControlCommand` frame can carry it: clamped to the
 /// signal's range (±20 m/s², beyond any car's actuators: a request past it asks for the
 /// most there is). NaN stays NaN (and is refused).
@@ -434,7 +422,7 @@ pub fn encode_command(
     c.set_lane_change(lane)
         .map_err(|_| EncodeError::OutOfRange("lane change"))?;
     let mut s = blank::<frames::ControllerStatus>()?;
-    s.set_state_raw_val(state_code(command.state));
+    s.set_state_raw_val(command.state.code());
     s.set_reason_raw_val(command.reason.code());
     s.set_dropped_frames(u16::try_from(dropped_frames).unwrap_or(u16::MAX))
         .map_err(|_| EncodeError::OutOfRange("dropped frames"))?;

@@ -4,7 +4,7 @@ use can::e2e::{self, Counter, E2eStatus, Protected};
 use can::frames::{self, ControllerStatusReason, ControllerStatusState};
 use can::signals::{
     decode_command, decode_input, decode_status, encode_clock, encode_command, encode_join,
-    encode_message, state_code,
+    encode_message,
 };
 use can::{EncodeError, Frame, Input, JoinAssignment, JoinRequest};
 use controller::shield::{Rule, Verdict};
@@ -370,16 +370,9 @@ fn commands_round_trip_and_status_codes_are_the_dbc_value_tables() {
     );
 
     // The DBC's value table names every state as the controller does.
-    for state in [
-        JoinState::Cruising,
-        JoinState::Joining,
-        JoinState::ChangingLane,
-        JoinState::GapClosing,
-        JoinState::Platooning,
-        JoinState::Abandoned,
-    ] {
+    for state in JoinState::ALL {
         let mut m = frames::ControllerStatus::try_from(&[0u8; 8][..]).unwrap();
-        m.set_state_raw_val(state_code(state));
+        m.set_state_raw_val(state.code());
         assert_eq!(format!("{:?}", m.state()), state.name());
     }
     // And every reason code is defined in the DBC, under the reason's name.

@@ -60,10 +60,10 @@ fn random_frame(
             let mut data = vec![0u8; size_of(id)];
             rng.fill(&mut data[..]);
             let sid = embedded_can::StandardId::new(id).unwrap();
-            if let Some(c) = tx.0.counter(sid).or_else(|| tx.1.counter(sid)) {
-                data[1] = (data[1] & 0xf0) | c.get();
+            match tx.0.counter(sid).or_else(|| tx.1.counter(sid)) {
+                Some(c) => e2e::reprotect(sid, &mut data, c),
+                None => data[0] = e2e::crc(sid, &data),
             }
-            data[0] = e2e::crc(sid, &data);
             Frame::new(u32::from(id), &data).unwrap()
         }
         // Anything: any id, any length up to 16.

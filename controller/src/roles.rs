@@ -17,7 +17,7 @@
 //!
 //! Pure, allocation-free and panic-free: it runs in the car.
 
-use crate::messages::PlatoonInfo;
+use crate::messages::{Message, Millis, PlatoonInfo, SensorRole};
 use crate::perception::{RoadConfig, VehicleState};
 
 /// The joiner's four lane neighbours.
@@ -31,6 +31,23 @@ pub struct Neighbours {
     pub predecessor_platoon: Option<VehicleState>,
     /// `fp`: at or behind on the platoon lane.
     pub follower_platoon: Option<VehicleState>,
+}
+
+impl Neighbours {
+    /// What the car's sensors report of them at `time_ms`: one `Sensor` message per role,
+    /// in [`SensorRole::ALL`] order (`None` where a sensor sees nothing).
+    pub fn sensor_messages(&self, time_ms: Millis) -> [Message; 4] {
+        SensorRole::ALL.map(|role| Message::Sensor {
+            time_ms,
+            role,
+            state: match role {
+                SensorRole::PredecessorMixed => self.predecessor_mixed,
+                SensorRole::FollowerMixed => self.follower_mixed,
+                SensorRole::PredecessorPlatoon => self.predecessor_platoon,
+                SensorRole::FollowerPlatoon => self.follower_platoon,
+            },
+        })
+    }
 }
 
 /// The nearest vehicles around `ego` on both lanes among `others` (which must not hold
@@ -128,6 +145,34 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_sensor_message_carries_its_roles_neighbour() {
+        let at = |x| Some(VehicleState::car(x, 20.0, 0));
+        let n = Neighbours {
+            predecessor_mixed: at(1.0),
+            follower_mixed: at(2.0),
+            predecessor_platoon: at(3.0),
+            follower_platoon: None,
+        };
+        let got = n.sensor_messages(700);
+        let want = [
+            (SensorRole::PredecessorMixed, at(1.0)),
+            (SensorRole::FollowerMixed, at(2.0)),
+            (SensorRole::PredecessorPlatoon, at(3.0)),
+            (SensorRole::FollowerPlatoon, None),
+        ];
+        for (m, (role, state)) in got.iter().zip(want) {
+            assert_eq!(
+                *m,
+                Message::Sensor {
+                    time_ms: 700,
+                    role,
+                    state
+                }
+            );
+        }
+    }
 
     const ROAD: RoadConfig = RoadConfig::DEFAULT;
 

@@ -385,14 +385,7 @@ fn scene() -> impl Strategy<Value = Scene> {
 
 /// The states a run went through, one bit per [`JoinState`].
 fn state_bit(state: JoinState) -> u8 {
-    1 << match state {
-        JoinState::Cruising => 0,
-        JoinState::Joining => 1,
-        JoinState::ChangingLane => 2,
-        JoinState::GapClosing => 3,
-        JoinState::Platooning => 4,
-        JoinState::Abandoned => 5,
-    }
+    1 << state.code()
 }
 
 /// The jerk limit of the driven scenes, m/s³ (the default has none).

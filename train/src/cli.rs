@@ -173,12 +173,12 @@ impl serde::Serialize for EvalPolicy {
 
 fn parse_frame_faults(text: &str) -> Result<sim_bridge::sil::frame_faults::FrameFaultSpec, String> {
     text.parse()
-        .map_err(|e: sim_bridge::sil::frame_faults::FrameFaultSpecError| e.to_string())
+        .map_err(|e: sim_bridge::sil::spec::SpecError| e.to_string())
 }
 
 fn parse_faults(text: &str) -> Result<sim_bridge::sil::faults::FaultSpec, String> {
     text.parse()
-        .map_err(|e: sim_bridge::sil::faults::FaultSpecError| e.to_string())
+        .map_err(|e: sim_bridge::sil::spec::SpecError| e.to_string())
 }
 
 /// Parses `scripted`, `random` or `model:PATH`.

@@ -131,8 +131,24 @@ struct LandingSnapshot {
     perception: Perception,
 }
 
-/// How many times [`Env::reset`] tries to start SUMO.
-pub(crate) const START_ATTEMPTS: u32 = 3;
+/// How many times [`Env::reset`] (and a car-in-the-loop run) tries to start SUMO.
+const START_ATTEMPTS: u32 = 3;
+
+/// Books a failed start of SUMO (attempt `attempt`, 1 first): counted and logged; the
+/// error to give up with when it is permanent or the attempts are used up, `None` to try
+/// again.
+pub(crate) fn start_failed(
+    counts: &mut EventCounts,
+    attempt: u32,
+    error: WorldError,
+) -> Option<EnvError> {
+    counts.sumo_failures += 1;
+    tracing::warn!(attempt, %error, "starting the simulation failed");
+    (error.is_permanent() || attempt >= START_ATTEMPTS).then_some(EnvError::Start {
+        attempts: attempt,
+        source: error,
+    })
+}
 
 /// One environment, one SUMO.
 pub struct Env {
@@ -276,13 +292,8 @@ impl Env {
                 Err(EpisodeStart::NoJoiner(n)) => return Err(EnvError::NoJoiner(n)),
                 Err(EpisodeStart::World(e)) => {
                     self.close_world();
-                    self.counts.sumo_failures += 1;
-                    tracing::warn!(attempt, error = %e, "starting the simulation failed");
-                    if e.is_permanent() || attempt >= START_ATTEMPTS {
-                        return Err(EnvError::Start {
-                            attempts: attempt,
-                            source: e,
-                        });
+                    if let Some(failed) = start_failed(&mut self.counts, attempt, e) {
+                        return Err(failed);
                     }
                 }
             }

@@ -80,18 +80,24 @@ fn main() -> ExitCode {
                         .iter()
                         .map(|(reason, n)| format!("{reason}: {n}"))
                         .collect();
-                    println!(
-                        "faults {}: {} of {} messages dropped, {} frozen, {} corrupted, {} set back, {} duplicated, {} reordered; fallback ticks: {}",
-                        car.faults,
-                        car.injected.dropped,
-                        car.injected.messages,
-                        car.injected.frozen,
-                        car.injected.corrupted,
-                        car.injected.clock_back,
-                        car.injected.duplicated,
-                        car.injected.reordered,
-                        if fallbacks.is_empty() { "none".to_string() } else { fallbacks.join(", ") }
-                    );
+                    let fallbacks =
+                        if fallbacks.is_empty() { "none".to_string() } else { fallbacks.join(", ") };
+                    if car.bus.is_none() {
+                        println!(
+                            "faults {}: {} of {} messages dropped, {} frozen, {} corrupted, {} set back, {} duplicated, {} reordered; fallback ticks: {fallbacks}",
+                            car.faults,
+                            car.injected.dropped,
+                            car.injected.messages,
+                            car.injected.frozen,
+                            car.injected.corrupted,
+                            car.injected.clock_back,
+                            car.injected.duplicated,
+                            car.injected.reordered,
+                        );
+                    } else {
+                        // Message faults cannot be set behind the bus; its own line follows.
+                        println!("fallback ticks: {fallbacks}");
+                    }
                     if let (Some(bus), Some(spec)) = (&car.bus, &car.frame_faults) {
                         let i = &bus.injected;
                         let dropped: Vec<String> = bus

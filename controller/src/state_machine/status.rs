@@ -25,6 +25,21 @@ pub enum JoinState {
 }
 
 impl JoinState {
+    /// Every state, in [`JoinState::code`] order.
+    pub const ALL: [JoinState; 6] = [
+        JoinState::Cruising,
+        JoinState::Joining,
+        JoinState::ChangingLane,
+        JoinState::GapClosing,
+        JoinState::Platooning,
+        JoinState::Abandoned,
+    ];
+
+    /// A stable numeric code for logs and CAN frames (the DBC's `State` value table).
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
     /// Name for logs.
     pub const fn name(self) -> &'static str {
         match self {
@@ -224,16 +239,15 @@ mod tests {
 
     #[test]
     fn state_names_are_the_variant_names() {
-        let states = [
-            JoinState::Cruising,
-            JoinState::Joining,
-            JoinState::ChangingLane,
-            JoinState::GapClosing,
-            JoinState::Platooning,
-            JoinState::Abandoned,
-        ];
-        for s in states {
+        for s in JoinState::ALL {
             assert_eq!(s.name(), format!("{s:?}"));
+        }
+    }
+
+    #[test]
+    fn state_codes_count_up_in_the_order_of_all() {
+        for (i, s) in JoinState::ALL.iter().enumerate() {
+            assert_eq!(usize::from(s.code()), i, "{s:?}");
         }
     }
 

@@ -22,6 +22,8 @@ use std::str::FromStr;
 
 use controller::messages::Millis;
 use controller::{Message, SensorRole, VehicleState};
+
+use super::spec::{self, SpecError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -77,61 +79,29 @@ impl FaultSpec {
     }
 }
 
-/// A spec text that does not parse.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("fault spec {text:?}: {problem}")]
-pub struct FaultSpecError {
-    /// The part that is wrong.
-    pub text: String,
-    /// What is wrong with it.
-    pub problem: &'static str,
-}
-
 impl FromStr for FaultSpec {
-    type Err = FaultSpecError;
+    type Err = SpecError;
 
-    fn from_str(text: &str) -> Result<FaultSpec, FaultSpecError> {
+    fn from_str(text: &str) -> Result<FaultSpec, SpecError> {
         let mut spec = FaultSpec::NONE;
-        let text = text.trim();
-        if text.is_empty() || text == "none" {
-            return Ok(spec);
-        }
-        for part in text.split(',') {
-            let error = |problem| FaultSpecError {
-                text: part.to_string(),
-                problem,
-            };
-            let (key, value) = part.split_once('=').ok_or(error("not key=value"))?;
-            let (key, value) = (key.trim(), value.trim());
-            let share = || -> Result<f64, FaultSpecError> {
-                let p: f64 = value.parse().map_err(|_| error("not a number"))?;
-                if (0.0..=1.0).contains(&p) {
-                    Ok(p)
-                } else {
-                    Err(error("a share must be in [0, 1]"))
-                }
-            };
-            let millis = || -> Result<u32, FaultSpecError> {
-                value
-                    .parse()
-                    .map_err(|_| error("not a whole number of milliseconds"))
-            };
-            match key {
+        for part in spec::parts("fault spec", text) {
+            let part = part?;
+            match part.key {
                 "drop" => {
-                    let p = share()?;
+                    let p = part.share()?;
                     (spec.drop_ego, spec.drop_sensor, spec.drop_v2v) = (p, p, p);
                 }
-                "drop.ego" => spec.drop_ego = share()?,
-                "drop.sensor" => spec.drop_sensor = share()?,
-                "drop.v2v" => spec.drop_v2v = share()?,
-                "delay" => spec.delay_ms = millis()?,
-                "dup" => spec.duplicate = share()?,
-                "reorder" => spec.reorder = share()?,
-                "freeze" => spec.freeze = share()?,
-                "freeze-ms" => spec.freeze_ms = millis()?,
-                "corrupt" => spec.corrupt = share()?,
-                "clock-back" => spec.clock_back = share()?,
-                _ => return Err(error("unknown fault (drop, drop.ego, drop.sensor, drop.v2v, delay, dup, reorder, freeze, freeze-ms, corrupt, clock-back)")),
+                "drop.ego" => spec.drop_ego = part.share()?,
+                "drop.sensor" => spec.drop_sensor = part.share()?,
+                "drop.v2v" => spec.drop_v2v = part.share()?,
+                "delay" => spec.delay_ms = part.millis()?,
+                "dup" => spec.duplicate = part.share()?,
+                "reorder" => spec.reorder = part.share()?,
+                "freeze" => spec.freeze = part.share()?,
+                "freeze-ms" => spec.freeze_ms = part.millis()?,
+                "corrupt" => spec.corrupt = part.share()?,
+                "clock-back" => spec.clock_back = part.share()?,
+                _ => return Err(part.error("unknown fault (drop, drop.ego, drop.sensor, drop.v2v, delay, dup, reorder, freeze, freeze-ms, corrupt, clock-back)")),
             }
         }
         Ok(spec)

@@ -24,6 +24,8 @@ use std::str::FromStr;
 use can::e2e::{self, Counter, Protected};
 use can::rx::ECU_RX;
 use can::{frames, Frame, StandardId};
+
+use super::spec::{self, SpecError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -74,71 +76,43 @@ impl FrameFaultSpec {
     }
 }
 
-/// A spec text that does not parse.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("frame fault spec {text:?}: {problem}")]
-pub struct FrameFaultSpecError {
-    /// The part that is wrong.
-    pub text: String,
-    /// What is wrong with it.
-    pub problem: &'static str,
-}
-
 impl FromStr for FrameFaultSpec {
-    type Err = FrameFaultSpecError;
+    type Err = SpecError;
 
-    fn from_str(text: &str) -> Result<FrameFaultSpec, FrameFaultSpecError> {
+    fn from_str(text: &str) -> Result<FrameFaultSpec, SpecError> {
         let mut spec = FrameFaultSpec::NONE;
-        let text = text.trim();
-        if text.is_empty() || text == "none" {
-            return Ok(spec);
-        }
-        for part in text.split(',') {
-            let error = |problem| FrameFaultSpecError {
-                text: part.to_string(),
-                problem,
-            };
-            let (key, value) = part.split_once('=').ok_or(error("not key=value"))?;
-            let (key, value) = (key.trim(), value.trim());
-            let share = || -> Result<f64, FrameFaultSpecError> {
-                let p: f64 = value.parse().map_err(|_| error("not a number"))?;
-                if (0.0..=1.0).contains(&p) {
-                    Ok(p)
-                } else {
-                    Err(error("a share must be in [0, 1]"))
-                }
-            };
-            match key {
-                "drop" => spec.drop = share()?,
+        for part in spec::parts("frame fault spec", text) {
+            let part = part?;
+            match part.key {
+                "drop" => spec.drop = part.share()?,
                 "delay" => {
-                    let ms: u32 = value
-                        .parse()
-                        .map_err(|_| error("not a whole number of milliseconds"))?;
+                    let ms = part.millis()?;
                     if !ms.is_multiple_of(STEP_MS) {
-                        return Err(error("a delay must be a multiple of the 100 ms step"));
+                        return Err(part.error("a delay must be a multiple of the 100 ms step"));
                     }
                     spec.delay_ms = ms;
                 }
-                "dup" => spec.duplicate = share()?,
-                "reorder" => spec.reorder = share()?,
-                "crc" => spec.crc = share()?,
-                "repeat" => spec.repeat = share()?,
-                "skip" => spec.skip = share()?,
-                "flip" => spec.flip = share()?,
+                "dup" => spec.duplicate = part.share()?,
+                "reorder" => spec.reorder = part.share()?,
+                "crc" => spec.crc = part.share()?,
+                "repeat" => spec.repeat = part.share()?,
+                "skip" => spec.skip = part.share()?,
+                "flip" => spec.flip = part.share()?,
                 "stop" => {
-                    let (name, at) = value
+                    let (name, at) = part
+                        .value
                         .split_once('@')
-                        .ok_or(error("stop=MESSAGE@MS, e.g. stop=EgoState@5000"))?;
-                    let row = ECU_RX.iter().find(|r| r.name == name).ok_or(error(
-                        "not a message the ECU receives (see can/dbc/platoon.dbc)",
-                    ))?;
+                        .ok_or(part.error("stop=MESSAGE@MS, e.g. stop=EgoState@5000"))?;
+                    let row = ECU_RX.iter().find(|r| r.name == name).ok_or(
+                        part.error("not a message the ECU receives (see can/dbc/platoon.dbc)"),
+                    )?;
                     let at: u32 = at
                         .parse()
-                        .map_err(|_| error("not a whole number of milliseconds"))?;
+                        .map_err(|_| part.error("not a whole number of milliseconds"))?;
                     spec.stop = Some((row.id, at));
                 }
                 _ => {
-                    return Err(error(
+                    return Err(part.error(
                         "unknown fault (drop, delay, dup, reorder, crc, repeat, skip, flip, stop)",
                     ))
                 }
@@ -238,18 +212,8 @@ fn passes_untouched(frame: &Frame) -> bool {
 /// The frame with its counter set to `counter` and its CRC made right for it.
 fn with_counter(frame: &Frame, counter: Counter) -> Frame {
     let mut data = frame.data().to_vec();
-    if let Some(b) = data.get_mut(1) {
-        *b = (*b & 0xf0) | counter.get();
-    }
-    let crc = e2e::crc(frame.id(), &data);
-    if let Some(b) = data.first_mut() {
-        *b = crc;
-    }
+    e2e::reprotect(frame.id(), &mut data, counter);
     Frame::new(u32::from(frame.raw_id()), &data).unwrap_or(*frame)
-}
-
-fn counter_of(frame: &Frame) -> Option<Counter> {
-    frame.data().get(1).and_then(|b| Counter::new(b & 0x0f))
 }
 
 impl FrameFaultInjector {
@@ -365,7 +329,7 @@ impl FrameFaultInjector {
             }
         }
         // The counter as sent: a stuck counter repeats what went out last.
-        if let Some(c) = counter_of(&out) {
+        if let Some(c) = e2e::counter_of(out.data()) {
             match self.last_counter.iter_mut().find(|(i, _)| *i == id) {
                 Some(slot) => slot.1 = c,
                 None => self.last_counter.push((id, c)),

@@ -31,11 +31,12 @@ pub mod faults;
 pub mod frame_faults;
 #[cfg(target_os = "linux")]
 pub mod socket;
+pub mod spec;
 
 use can::CarCommand;
 use controller::messages::Millis;
 use controller::roles::neighbours;
-use controller::{Message, SensorRole};
+use controller::Message;
 
 use crate::world::World;
 
@@ -88,18 +89,7 @@ pub fn car_inputs(world: &World, cfg: &SilConfig, out: &mut Vec<Message>) {
         .filter(|&(slot, _)| slot != join.joiner)
         .map(|(_, v)| v.state);
     let seen = neighbours(&ego, others, &world.config().road, cfg.sensor_range_m);
-    for (role, state) in [
-        (SensorRole::PredecessorMixed, seen.predecessor_mixed),
-        (SensorRole::FollowerMixed, seen.follower_mixed),
-        (SensorRole::PredecessorPlatoon, seen.predecessor_platoon),
-        (SensorRole::FollowerPlatoon, seen.follower_platoon),
-    ] {
-        out.push(Message::Sensor {
-            time_ms,
-            role,
-            state,
-        });
-    }
+    out.extend(seen.sensor_messages(time_ms));
     for b in world.beacons_for_joiner(cfg.comm_radius_m) {
         out.push(Message::V2v {
             time_ms,

@@ -45,8 +45,8 @@ use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
 use std::sync::atomic::AtomicBool;
 
 use crate::env::{
-    prepare_world, EnvConfig, EnvError, EventCounts, FailureReason, Outcome, WorldCounts,
-    WorldLedger, START_ATTEMPTS,
+    prepare_world, start_failed, EnvConfig, EnvError, EventCounts, FailureReason, Outcome,
+    WorldCounts, WorldLedger,
 };
 use crate::seed::{derive, Stream};
 use crate::trace_file::TraceBuffer;
@@ -424,13 +424,8 @@ impl<P: Policy> CarRun<P> {
             match prepare_world(&cfg, episode, cfg.loads, &AtomicBool::new(false)) {
                 Ok(world) => break world,
                 Err(e) => {
-                    self.counts.sumo_failures += 1;
-                    tracing::warn!(attempt, error = %e, "starting the simulation failed");
-                    if e.is_permanent() || attempt >= START_ATTEMPTS {
-                        return Err(EnvError::Start {
-                            attempts: attempt,
-                            source: e,
-                        });
+                    if let Some(failed) = start_failed(&mut self.counts, attempt, e) {
+                        return Err(failed);
                     }
                 }
             }
