@@ -22,12 +22,14 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 
 echo "==> controller for the ECU target (no_std)"
 cargo build -p controller -p models --release --locked --target thumbv7em-none-eabihf
+# Lints for the target too: the Cortex-M FPU kernel (controller/src/mlp/arm.rs) exists only there.
+cargo clippy -p controller --release --locked --target thumbv7em-none-eabihf -- -D warnings
 # The firmware image links the controller with its own panic handler (std leaks break it);
 # with deny-panic it links only if no panic path is reachable.
 (cd hil/firmware && cargo build --release --locked --target thumbv7em-none-eabihf \
   && cargo build --release --locked --target thumbv7em-none-eabihf --features deny-panic)
-# The image on an emulated Cortex-M4F: the recorded trace replayed bit for bit.
-bash hil/firmware/run-qemu.sh
+# The image runs on an emulated Cortex-M4F in the tests (tests/tests/firmware_qemu.rs:
+# the recorded trace bit for bit the host's, its size, stack and instruction budgets).
 
 echo "==> docs (broken intra-doc links fail)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked -q

@@ -36,7 +36,9 @@
         clippy::panic
     )
 )]
-#![forbid(unsafe_code)]
+// Denied, not forbidden: the Cortex-M FPU kernel (`mlp::arm`, inline assembly) is the one
+// exception, allowed on that module alone.
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 #[cfg(feature = "alloc")]

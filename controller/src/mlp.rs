@@ -13,6 +13,10 @@
 //!   register-resident blocks of 32 outputs. The compiler vectorises those without
 //!   reordering any sum: each output is accumulated in the order
 //!   `bias + w[0]x[0] + w[1]x[1] + ...` (no FMA contraction), the same on every target.
+//! - On a Cortex-M with an FPU (`target_arch = "arm"`, `target_os = "none"`, hard-float
+//!   ABI) the layers of a multiple of 16 outputs run an assembly kernel (`mlp/arm.rs`:
+//!   multi-register loads and the non-fused `vmla`, about 1.4 instructions per
+//!   multiply-add instead of 4) that computes exactly those sums, bit for bit.
 //! - Hidden layers use LeakyReLU with slope [`LEAKY_RELU_SLOPE`] (PyTorch's default);
 //!   the output layer is linear (Q-values or logits).
 //! - Optional input [`Normalisation`] (`x' = (x - mean) / std` per feature) belongs to the
@@ -29,6 +33,10 @@
 //! pass itself needs under 1 KiB of stack for its activations. [`Mlp::from_fn`] and
 //! [`Mlp::seeded`] return the network by value, a 35.5 KiB stack temporary: meant for
 //! hosts, tests and benchmarks.
+
+#[cfg(all(target_arch = "arm", target_os = "none", target_abi = "eabihf"))]
+#[allow(unsafe_code)]
+mod arm;
 
 use crate::action::{Action, ACTION_COUNT};
 use crate::observation::{Observation, OBSERVATION_LEN};
@@ -61,10 +69,21 @@ impl<const IN: usize, const OUT: usize> Dense<IN, OUT> {
         bias: [0.0; OUT],
     };
 
-    /// `out = W x + b`. Accumulating per input over contiguous outputs lets the compiler
-    /// use SIMD without changing the summation order.
+    /// `out = W x + b`: the FPU kernel on a Cortex-M ([`arm`]), else the portable loop;
+    /// the same numbers either way.
     #[inline(always)]
     fn forward(&self, x: &[f32; IN], out: &mut [f32; OUT]) {
+        #[cfg(all(target_arch = "arm", target_os = "none", target_abi = "eabihf"))]
+        if arm::dense(&self.columns, &self.bias, x, out) {
+            return;
+        }
+        self.forward_portable(x, out);
+    }
+
+    /// `out = W x + b`, portable. Accumulating per input over contiguous outputs lets the
+    /// compiler use SIMD without changing the summation order.
+    #[inline(always)]
+    fn forward_portable(&self, x: &[f32; IN], out: &mut [f32; OUT]) {
         // A block of 32 outputs (eight SSE registers) stays in registers while all inputs
         // stream past: the only memory traffic is the weights, and eight independent
         // add chains hide the FP-add latency. 16 was measurably slower, 64 spills.

@@ -21,9 +21,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::action::Action;
 use crate::messages::Message;
 use crate::policy::Policy;
-use crate::state_machine::{Command, Controller, ControllerConfig};
+use crate::state_machine::{Command, Controller, ControllerConfig, LastDecision};
 
 /// The first 8 bytes of a trace.
 pub const MAGIC: [u8; 8] = *b"PJTRACE\0";
@@ -212,7 +213,7 @@ impl Iterator for TraceReader<'_> {
 pub struct Replayed {
     /// Controllers started.
     pub controllers: u32,
-    /// Ticks replayed.
+    /// Ticks run (a differing one included).
     pub ticks: u64,
     /// Messages fed.
     pub messages: u64,
@@ -241,51 +242,144 @@ pub fn same_command(a: &Command, b: &Command) -> bool {
         && a.reason == b.reason
 }
 
+/// One replayed tick: what the trace holds and what the controller commanded now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplayedTick {
+    /// Which tick, counted over the whole trace from 0.
+    pub index: u64,
+    /// Its time, ms.
+    pub now_ms: u64,
+    /// What the trace holds.
+    pub recorded: Command,
+    /// What the controller commanded now.
+    pub replayed: Command,
+    /// The action the policy asked for, when this tick ran it (one tick in five with the
+    /// default 0.5 s decision interval).
+    pub decided: Option<Action>,
+}
+
+impl ReplayedTick {
+    /// The replayed command is the recorded one, bit for bit.
+    pub fn matches(&self) -> bool {
+        same_command(&self.recorded, &self.replayed)
+    }
+}
+
+/// A replay driven one tick at a time, so that a caller can watch (print, time) each
+/// tick: [`Replayer::next_tick`] feeds the records up to the next [`Record::Tick`], and
+/// [`Replayer::tick`] runs that tick. [`replay`] is this loop, stopping at the first
+/// difference.
+#[derive(Debug)]
+pub struct Replayer<'t, 'p, P: Policy> {
+    reader: TraceReader<'t>,
+    policy: &'p P,
+    controller: Option<Controller<&'p P>>,
+    due: Option<(u64, Command)>,
+    replayed: Replayed,
+}
+
+impl<'t, 'p, P: Policy> Replayer<'t, 'p, P> {
+    /// A replay of `trace` with `policy` (checks the trace's header).
+    pub fn new(trace: &'t [u8], policy: &'p P) -> Result<Self, TraceError> {
+        Ok(Replayer {
+            reader: TraceReader::new(trace)?,
+            policy,
+            controller: None,
+            due: None,
+            replayed: Replayed {
+                controllers: 0,
+                ticks: 0,
+                messages: 0,
+                first_difference: None,
+            },
+        })
+    }
+
+    /// Starts controllers and feeds messages up to the next tick record; `Ok(false)` at
+    /// the end of the trace. A tick already due is left due.
+    pub fn next_tick(&mut self) -> Result<bool, TraceError> {
+        while self.due.is_none() {
+            let at = self.reader.position();
+            let Some(record) = self.reader.next() else {
+                return Ok(false);
+            };
+            match record? {
+                Record::Policy(_) => {}
+                Record::Start(config) => {
+                    self.controller = Some(Controller::new(config, self.policy));
+                    self.replayed.controllers += 1;
+                }
+                Record::Message(message) => {
+                    let c = self
+                        .controller
+                        .as_mut()
+                        .ok_or(TraceError::NoController { at })?;
+                    // A rejected message was rejected when recorded too; the tick shows it.
+                    let _ = c.receive(message);
+                    self.replayed.messages += 1;
+                }
+                Record::Tick { now_ms, command } => {
+                    if self.controller.is_none() {
+                        return Err(TraceError::NoController { at });
+                    }
+                    self.due = Some((now_ms, command));
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    /// Runs the tick [`Replayer::next_tick`] found (`None` when none is due) and records
+    /// the first difference.
+    pub fn tick(&mut self) -> Option<ReplayedTick> {
+        let (now_ms, recorded) = self.due.take()?;
+        let c = self.controller.as_mut()?;
+        let replayed = c.tick(now_ms);
+        let decided = c
+            .last_decision()
+            .filter(|d| d.time_ms == now_ms)
+            .map(|d| d.requested);
+        let tick = ReplayedTick {
+            index: self.replayed.ticks,
+            now_ms,
+            recorded,
+            replayed,
+            decided,
+        };
+        self.replayed.ticks += 1;
+        if !tick.matches() && self.replayed.first_difference.is_none() {
+            self.replayed.first_difference = Some(Difference {
+                tick: tick.index,
+                now_ms,
+                recorded,
+                replayed,
+            });
+        }
+        Some(tick)
+    }
+
+    /// The running controller's last policy decision ([`Controller::last_decision`]).
+    pub fn last_decision(&self) -> Option<&LastDecision> {
+        self.controller.as_ref()?.last_decision()
+    }
+
+    /// What the replay found so far.
+    pub fn replayed(&self) -> Replayed {
+        self.replayed
+    }
+}
+
 /// Feeds every message of `trace` to fresh controllers running `policy` (one per
 /// [`Record::Start`]), ticks them when the trace did and compares each command with the
 /// recorded one; stops at the first difference.
 pub fn replay<P: Policy>(trace: &[u8], policy: &P) -> Result<Replayed, TraceError> {
-    let mut reader = TraceReader::new(trace)?;
-    let mut replayed = Replayed {
-        controllers: 0,
-        ticks: 0,
-        messages: 0,
-        first_difference: None,
-    };
-    let mut controller: Option<Controller<&P>> = None;
-    loop {
-        let at = reader.position();
-        let Some(record) = reader.next() else {
-            return Ok(replayed);
-        };
-        match record? {
-            Record::Policy(_) => {}
-            Record::Start(config) => {
-                controller = Some(Controller::new(config, policy));
-                replayed.controllers += 1;
-            }
-            Record::Message(message) => {
-                let c = controller.as_mut().ok_or(TraceError::NoController { at })?;
-                // A rejected message was rejected when recorded too; the tick shows it.
-                let _ = c.receive(message);
-                replayed.messages += 1;
-            }
-            Record::Tick { now_ms, command } => {
-                let c = controller.as_mut().ok_or(TraceError::NoController { at })?;
-                let now = c.tick(now_ms);
-                if !same_command(&now, &command) {
-                    replayed.first_difference = Some(Difference {
-                        tick: replayed.ticks,
-                        now_ms,
-                        recorded: command,
-                        replayed: now,
-                    });
-                    return Ok(replayed);
-                }
-                replayed.ticks += 1;
-            }
+    let mut replayer = Replayer::new(trace, policy)?;
+    while replayer.next_tick()? {
+        if replayer.tick().is_some_and(|t| !t.matches()) {
+            break;
         }
     }
+    Ok(replayer.replayed())
 }
 
 #[cfg(test)]
@@ -381,6 +475,34 @@ mod tests {
         assert_eq!(records.len(), 1 + 1 + 73 + 12);
     }
 
+    /// Stepping tick by tick: every tick comes out once, in order, and the policy's
+    /// decisions show on the ticks that ran it (at the request, then every 0.5 s).
+    #[test]
+    fn the_replayer_shows_each_tick_and_its_decision() {
+        let (bytes, n) = recorded();
+        let policy = Baseline::default();
+        let mut replayer = Replayer::new(&bytes[..n], &policy).unwrap();
+        let mut ticks = heapless::Vec::<ReplayedTick, 16>::new();
+        while replayer.next_tick().unwrap() {
+            // Asking again before the tick runs finds the same tick still due.
+            assert!(replayer.next_tick().unwrap());
+            ticks.push(replayer.tick().unwrap()).unwrap();
+            assert!(replayer.tick().is_none(), "one tick per record");
+        }
+        assert_eq!(ticks.len(), 12);
+        for (i, t) in ticks.iter().enumerate() {
+            assert_eq!((t.index, t.now_ms), (i as u64, i as u64 * 100));
+            assert!(t.matches());
+        }
+        let decided: heapless::Vec<u64, 16> = ticks
+            .iter()
+            .filter(|t| t.decided.is_some())
+            .map(|t| t.index)
+            .collect();
+        assert_eq!(decided, [2, 7]);
+        assert_eq!(replayer.replayed(), replay(&bytes[..n], &policy).unwrap());
+    }
+
     #[test]
     fn another_policy_differs_and_the_first_difference_is_reported() {
         let (bytes, n) = recorded();
@@ -389,7 +511,7 @@ mod tests {
         let r = replay(&bytes[..n], &Always(crate::Action::Brake2)).unwrap();
         let d = r.first_difference.expect("a difference");
         assert_eq!((d.tick, d.now_ms), (2, 200));
-        assert_eq!(r.ticks, 2);
+        assert_eq!(r.ticks, 3, "the differing tick counts as run");
         assert!(!same_command(&d.recorded, &d.replayed));
         // Bit for bit: -0.0 == 0.0 as numbers, not as commands.
         let zero = d.recorded;

@@ -1,116 +1,84 @@
 //! The controller on a Cortex-M4F (thumbv7em-none-eabihf), run by QEMU's mps2-an386
-//! (`run-qemu.sh`): it replays a recorded trace with the shipped model and exits, through
-//! semihosting, with 0 when every command is the host's bit for bit (hil/README.md).
+//! (`run-qemu.sh`, with `-icount shift=0`): it loads the shipped model from its flash
+//! blob, replays a recorded trace tick by tick, prints every tick's decision and command
+//! with the instructions it took, its stack high-water mark, and exits through
+//! semihosting with 0 when every command is the host's bit for bit (hil/README.md).
 //!
-//! Then, as a link check, it builds the observation, runs the shield and ticks a `Controller` driven by the
-//! MLP (a zeroed network in a `static`, as a firmware would hold a model loaded from a
-//! flash blob) and by the rule-based baseline. Any use of `std` or of an allocator
-//! anywhere in the controller breaks this build. With `--features deny-panic`, the panic
-//! handler calls a symbol that does not exist, so any panic path left after
-//! optimisation becomes a link error.
+//! # Output
 //!
-//! The controller also runs as a bus node (`can::Ecu`): each loop the frames of a step
-//! (encoded by `can::Transmitter`, one bit flipped in one frame chosen by the loop
-//! count) go through the receive checks and the generated decoder, and a tick's command
-//! and status frames come out, so the DBC codec is in the no-panic check too.
+//! One `key=value` line per fact, so a test reads it (`tests/tests/firmware_qemu.rs`):
+//!
+//! - `calibration instructions=200000 counts=N`: SysTick counts over a known loop.
+//! - `model name=...`
+//! - `tick index=I now_ms=T decided=A state=S reason=R lane=L acceleration=0xBITS
+//!   counts=C match=M`: one per tick; `decided` is the action index the policy asked for
+//!   or `-` on a tick without a decision, `lane` the lane change or `-`, `counts` the
+//!   SysTick counts of the `tick()` call.
+//! - `decision index=I observation=H,... outputs=H,...`: after each tick that ran the
+//!   policy, its 15 inputs and the network's 6 outputs as f32 bit patterns in hex.
+//! - `policy forward_counts=F decide_counts=D`: one forward pass and one decision alone.
+//! - `replay controllers=C ticks=T messages=M first_difference=I|-`
+//! - `stack replay_bytes=B workload_bytes=W`: high-water marks of the replay and of the
+//!   link check's workload.
+//!
+//! Integers only: core's float formatting has panic paths of its own, and the deny-panic
+//! link check (`workload`) refuses them.
 
 #![no_std]
 #![no_main]
 
+mod measure;
+mod workload;
+
 use core::hint::black_box;
 use core::panic::PanicInfo;
 
-use can::{Ecu, Frame, JoinAssignment, JoinRequest, Transmitter, ECU_RX};
-use controller::{blob, trace};
-use controller::{
-    observe, Action, Baseline, Controller, ControllerConfig, Message, Mlp, Perception, PlatoonInfo,
-    RoadConfig, SensorRole, Shield, ShieldConfig, VehicleState,
-};
+use controller::trace::{ReplayedTick, Replayer};
+use controller::{blob, Mlp, Policy};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 
-/// The policy network lives in flash-backed static memory, not on the stack.
-static MODEL: Mlp = Mlp::zeroed();
-
-/// One tick's worth of input: own state, four sensor roles, the target platoon's tail.
-fn feed<P: controller::policy::Policy>(c: &mut Controller<P>, t: u64, ego: VehicleState) {
-    let _ = c.receive(Message::EgoState {
-        time_ms: t,
-        state: ego,
-    });
-    for role in SensorRole::ALL {
-        let _ = c.receive(Message::Sensor {
-            time_ms: t,
-            role,
-            state: None,
-        });
-    }
-    let platoon = PlatoonInfo {
-        platoon_id: 1,
-        index: 0,
-        size: 1,
-    };
-    let tail = VehicleState::car(ego.position + 15.0, ego.speed, 1);
-    let _ = c.receive(Message::V2v {
-        time_ms: t,
-        vehicle_id: 2,
-        state: tail,
-        platoon,
-    });
-}
+/// The model in RAM, filled from the flash blob in place (no 35 KiB stack temporary).
+static mut MODEL: Mlp = Mlp::zeroed();
 
 /// A trace of the software-in-the-loop run (`train eval --runtime controller --trace`):
 /// the shipped PPO model through one join at (2000, 2000), every message the controller
 /// received and every command it returned on the host (hil/README.md).
 static TRACE: &[u8] = include_bytes!("../traces/ppo-ttc-veto-2000-2000.pjt");
 
-/// Replays [`TRACE`] through fresh controllers running the shipped model, loaded from its
-/// flash blob; every command must equal the host's, bit for bit. Prints what it found and
-/// returns the exit code.
-fn replay_the_trace() -> u32 {
-    let Ok((mlp, info)) = blob::load(models::PPO_TTC_VETO.blob) else {
-        hprintln!("firmware: the shipped blob does not load");
-        return 2;
-    };
-    hprintln!("firmware: model {}", info.name);
-    match trace::replay(black_box(TRACE), &mlp) {
-        Err(e) => {
-            hprintln!("firmware: the trace does not read: {}", e);
-            2
-        }
-        Ok(r) => match r.first_difference {
-            None => {
-                hprintln!(
-                    "firmware: {} controllers, {} ticks, {} messages: every command bit for bit the host's",
-                    r.controllers, r.ticks, r.messages
-                );
-                0
-            }
-            Some(d) => {
-                // Integers only: core's float formatting has panic paths of its own.
-                hprintln!(
-                    "firmware: tick {} at {} ms differs: host state {} reason {} lane {:?} acceleration bits {:#010x}, here state {} reason {} lane {:?} acceleration bits {:#010x}",
-                    d.tick,
-                    d.now_ms,
-                    d.recorded.state.name(),
-                    d.recorded.reason.code(),
-                    d.recorded.lane_change,
-                    d.recorded.acceleration.to_bits(),
-                    d.replayed.state.name(),
-                    d.replayed.reason.code(),
-                    d.replayed.lane_change,
-                    d.replayed.acceleration.to_bits()
-                );
-                1
-            }
-        },
-    }
-}
-
 #[entry]
 fn main() -> ! {
-    let code = replay_the_trace();
-    link_check_workload();
+    // SAFETY: the only use of the core peripherals; nothing else touches SysTick.
+    let mut core = unsafe { cortex_m::Peripherals::steal() };
+    measure::start(&mut core.SYST);
+    hprintln!(
+        "calibration instructions={} counts={}",
+        measure::CALIBRATION_INSTRUCTIONS,
+        measure::calibrate()
+    );
+    // SAFETY: `main` runs once and is the only code that names MODEL; this is the one
+    // reference to it for the rest of the program.
+    let model: &mut Mlp = unsafe { &mut *core::ptr::addr_of_mut!(MODEL) };
+    let code = match blob::load_into(models::PPO_TTC_VETO.blob, model) {
+        Err(e) => {
+            hprintln!("error the shipped blob does not load: {}", e);
+            2
+        }
+        Ok(info) => {
+            hprintln!("model name={}", info.name);
+            measure::paint_stack();
+            let code = replay_the_trace(model);
+            let replay_bytes = measure::stack_high_water();
+            measure::paint_stack();
+            workload::run(model);
+            hprintln!(
+                "stack replay_bytes={} workload_bytes={}",
+                replay_bytes,
+                measure::stack_high_water()
+            );
+            code
+        }
+    };
     debug::exit(if code == 0 {
         debug::EXIT_SUCCESS
     } else {
@@ -121,75 +89,119 @@ fn main() -> ! {
     }
 }
 
-/// The link check's workload: observation, shield, controllers with the zeroed MLP and the
-/// baseline, and the CAN node, for a few hundred ticks.
-fn link_check_workload() {
-    let ego = VehicleState::car(black_box(1000.0), black_box(30.0), 0);
-    let mut perception = Perception::alone(ego);
-    perception.target = Some(VehicleState::car(1015.0, 30.0, 1));
-    let observation = observe(&perception, &RoadConfig::DEFAULT);
-    let outcome = Shield::new(
-        ShieldConfig::DEFAULT,
-        ControllerConfig::DEFAULT.decision_interval_s(),
-    )
-    .filter(&perception, Action::ChangeLane);
-    let _ = black_box((observation, outcome));
-
-    // black_box: the optimiser must not see the (zero) weights and fold the network away.
-    let model: &Mlp = black_box(&MODEL);
-    let config: ControllerConfig = black_box(ControllerConfig::DEFAULT);
-    let mut with_mlp = Controller::new(config, model);
-    let mut with_baseline = Controller::new(config, black_box(Baseline::default()));
-    let _ = with_mlp.receive(Message::JoinRequest {
-        time_ms: 0,
-        platoon_id: 1,
-    });
-    let _ = with_baseline.receive(Message::JoinRequest {
-        time_ms: 0,
-        platoon_id: 1,
-    });
-    let mut node = Ecu::new(Controller::new(config, model));
-    let mut bus = Transmitter::new(&ECU_RX);
-    let assignment = JoinAssignment {
-        request: JoinRequest::Join(1),
-        number: 1,
+/// Replays [`TRACE`] with `model`, timing and printing each tick; the exit code.
+fn replay_the_trace(model: &Mlp) -> u32 {
+    let mut replayer = match Replayer::new(black_box(TRACE), model) {
+        Ok(r) => r,
+        Err(e) => {
+            hprintln!("error the trace does not read: {}", e);
+            return 2;
+        }
     };
-    let mut t = 0u64;
-    for _ in 0..black_box(300u32) {
-        let messages = [Message::EgoState {
-            time_ms: t,
-            state: black_box(ego),
-        }];
-        if let Ok(frames) = bus.step(&messages, &assignment, t as u32) {
-            for (i, frame) in frames.iter().enumerate() {
-                let frame = if i == (t / 100) as usize % 8 {
-                    flip_a_bit(frame, t)
-                } else {
-                    *frame
-                };
-                black_box(node.receive(black_box(&frame)));
+    let mut last_observation = None;
+    loop {
+        match replayer.next_tick() {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => {
+                hprintln!("error the trace does not read: {}", e);
+                return 2;
             }
         }
-        let ego = black_box(ego);
-        feed(&mut with_mlp, t, ego);
-        feed(&mut with_baseline, t, ego);
-        black_box(with_mlp.tick(t));
-        black_box(with_baseline.tick(t));
-        t = black_box(t.wrapping_add(100));
+        let start = measure::now();
+        let tick = replayer.tick();
+        let counts = measure::counts_between(start, measure::now());
+        if let Some(tick) = tick {
+            print_tick(&tick, counts);
+            if let (Some(_), Some(d)) = (tick.decided, replayer.last_decision()) {
+                print_decision(tick.index, model, &d.observation);
+                last_observation = Some(d.observation);
+            }
+        }
+    }
+    if let Some(observation) = last_observation {
+        let start = measure::now();
+        black_box(black_box(model).forward(black_box(observation.as_array())));
+        let forward = measure::counts_between(start, measure::now());
+        let start = measure::now();
+        black_box(black_box(model).decide(black_box(&observation)));
+        let decide = measure::counts_between(start, measure::now());
+        hprintln!("policy forward_counts={} decide_counts={}", forward, decide);
+    }
+    let r = replayer.replayed();
+    match r.first_difference {
+        None => {
+            hprintln!(
+                "replay controllers={} ticks={} messages={} first_difference=-",
+                r.controllers,
+                r.ticks,
+                r.messages
+            );
+            0
+        }
+        Some(d) => {
+            hprintln!(
+                "replay controllers={} ticks={} messages={} first_difference={}",
+                r.controllers,
+                r.ticks,
+                r.messages,
+                d.tick
+            );
+            1
+        }
     }
 }
 
-/// The frame with one payload bit flipped (a corrupted frame on the bus).
-fn flip_a_bit(frame: &Frame, t: u64) -> Frame {
-    let mut data = [0u8; can::frame::MAX_LEN];
-    let n = frame.data().len();
-    if let (Some(dst), Some(byte)) = (data.get_mut(..n), (t as usize).checked_rem(n.max(1))) {
-        dst.copy_from_slice(frame.data());
-        if let Some(b) = dst.get_mut(byte) {
-            *b ^= 1 << (t % 8);
-        }
+/// One `tick` line (module docs).
+fn print_tick(tick: &ReplayedTick, counts: u32) {
+    let c = &tick.replayed;
+    let mut decided = [b'-'; 1];
+    if let Some(a) = tick.decided {
+        decided = [b'0' + a.index() as u8];
     }
-    Frame::new(u32::from(frame.raw_id()), data.get(..n).unwrap_or(&[])).unwrap_or(*frame)
+    let mut lane = [b'-'; 1];
+    if let Some(l) = c.lane_change {
+        lane = [b'0'.saturating_add(l)];
+    }
+    hprintln!(
+        "tick index={} now_ms={} decided={} state={} reason={} lane={} acceleration={:#010x} counts={} match={}",
+        tick.index,
+        tick.now_ms,
+        core::str::from_utf8(&decided).unwrap_or("?"),
+        c.state.name(),
+        c.reason.code(),
+        core::str::from_utf8(&lane).unwrap_or("?"),
+        c.acceleration.to_bits(),
+        counts,
+        u8::from(tick.matches())
+    );
+}
+
+/// One `decision` line: the observation the policy saw and the network's six outputs,
+/// as f32 bit patterns (module docs).
+fn print_decision(index: u64, model: &Mlp, observation: &controller::Observation) {
+    let outputs = model.forward(observation.as_array());
+    hprintln!(
+        "decision index={} observation={} outputs={}",
+        index,
+        Bits(observation.as_array()),
+        Bits(&outputs)
+    );
+}
+
+/// f32s printed as comma-separated hexadecimal bit patterns.
+struct Bits<'a>(&'a [f32]);
+
+impl core::fmt::Display for Bits<'_> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        for (i, v) in self.0.iter().enumerate() {
+            if i > 0 {
+                f.write_str(",")?;
+            }
+            write!(f, "{:08x}", v.to_bits())?;
+        }
+        Ok(())
+    }
 }
 
 #[cfg(not(feature = "deny-panic"))]

@@ -1,0 +1,234 @@
+//! The firmware on an emulated Cortex-M4F (`hil/firmware/run-qemu.sh`: QEMU's
+//! mps2-an386, `-icount shift=0`, semihosting) against the host, and its budgets.
+//!
+//! - Every tick the image prints (decision, state, reason, lane change, acceleration
+//!   bits) is the host's tick for tick, from the same trace through the same controller
+//!   and model, and every decision's 15 inputs and 6 network outputs are the host's bit
+//!   for bit.
+//! - The image's text, data and bss (GNU `size`) are the ones in
+//!   `hil/firmware/budget.json`: a change of image size is made on purpose, by running
+//!   this test with `BLESS_FIRMWARE=1`, which writes the measured sizes there.
+//! - The stack high-water mark (stack painting) and the instructions per tick with and
+//!   without a policy decision stay within the budgets of that file.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use controller::blob;
+use controller::trace::Replayer;
+use serde_json::Value;
+
+const TRACE: &[u8] = include_bytes!("../../hil/firmware/traces/ppo-ttc-veto-2000-2000.pjt");
+
+fn firmware_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../hil/firmware")
+}
+
+/// One output line: its first word and its `key=value` pairs.
+struct Line {
+    kind: String,
+    fields: HashMap<String, String>,
+}
+
+impl Line {
+    fn parse(text: &str) -> Option<Line> {
+        let mut words = text.split_whitespace();
+        let kind = words.next()?.to_string();
+        let fields = words
+            .filter_map(|w| w.split_once('='))
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        Some(Line { kind, fields })
+    }
+
+    fn get(&self, key: &str) -> &str {
+        self.fields
+            .get(key)
+            .unwrap_or_else(|| panic!("`{}` line without `{key}`", self.kind))
+    }
+
+    fn number(&self, key: &str) -> u64 {
+        let v = self.get(key);
+        v.parse()
+            .unwrap_or_else(|_| panic!("`{}` line: {key}={v} is not a number", self.kind))
+    }
+}
+
+fn bits(list: &str) -> Vec<u32> {
+    list.split(',')
+        .map(|h| u32::from_str_radix(h, 16).unwrap_or_else(|_| panic!("not hex: {h}")))
+        .collect()
+}
+
+fn bits_of(values: &[f32]) -> Vec<u32> {
+    values.iter().map(|v| v.to_bits()).collect()
+}
+
+/// Runs the image; its lines, after checking that it exited with success.
+fn run_firmware() -> Vec<Line> {
+    let out = Command::new("bash")
+        .arg(firmware_dir().join("run-qemu.sh"))
+        .output()
+        .expect("bash runs hil/firmware/run-qemu.sh");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "the firmware failed ({}):\n{stdout}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout.lines().filter_map(Line::parse).collect()
+}
+
+/// text, data and bss of the image, from GNU `size` (Berkeley format).
+fn image_size() -> [u64; 3] {
+    let elf = firmware_dir().join("target/thumbv7em-none-eabihf/release/hil-firmware");
+    let out = Command::new("size")
+        .arg(&elf)
+        .output()
+        .expect("`size` runs (Debian package binutils)");
+    assert!(out.status.success(), "size {}: {:?}", elf.display(), out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let numbers: Vec<u64> = text
+        .lines()
+        .nth(1)
+        .unwrap_or_default()
+        .split_whitespace()
+        .take(3)
+        .map(|n| n.parse().expect("size prints numbers"))
+        .collect();
+    numbers.try_into().expect("text, data and bss")
+}
+
+#[test]
+fn the_firmware_decides_like_the_host_within_its_budgets() {
+    let lines = run_firmware();
+    let of = |kind: &'static str| lines.iter().filter(move |l| l.kind == kind);
+    let one = |kind: &'static str| {
+        of(kind)
+            .next()
+            .unwrap_or_else(|| panic!("no `{kind}` line"))
+    };
+
+    // Instructions per SysTick count: 40 at mps2-an386's 25 MHz under -icount shift=0.
+    let calibration = one("calibration");
+    let per_count = calibration.number("instructions") / calibration.number("counts");
+    assert_eq!(per_count, 40, "QEMU's SysTick is no longer 25 MHz of 1 GHz");
+
+    // The host, tick for tick.
+    let (mlp, _) = blob::load(models::PPO_TTC_VETO.blob).unwrap();
+    let mut host = Replayer::new(TRACE, &mlp).unwrap();
+    let mut firmware_ticks = of("tick");
+    let mut firmware_decisions = of("decision");
+    let (mut ticks, mut decisions) = (0, 0);
+    let (mut tick_max, mut decision_tick_max) = (0, 0);
+    while host.next_tick().unwrap() {
+        let t = host.tick().unwrap();
+        let f = firmware_ticks
+            .next()
+            .unwrap_or_else(|| panic!("the firmware stopped before tick {}", t.index));
+        let c = &t.replayed;
+        let expected = [
+            ("index", t.index.to_string()),
+            ("now_ms", t.now_ms.to_string()),
+            (
+                "decided",
+                t.decided.map_or("-".to_string(), |a| a.index().to_string()),
+            ),
+            ("state", c.state.name().to_string()),
+            ("reason", c.reason.code().to_string()),
+            (
+                "lane",
+                c.lane_change.map_or("-".to_string(), |l| l.to_string()),
+            ),
+            (
+                "acceleration",
+                format!("{:#010x}", c.acceleration.to_bits()),
+            ),
+            ("match", "1".to_string()),
+        ];
+        for (key, value) in expected {
+            assert_eq!(f.get(key), value, "tick {}: {key}", t.index);
+        }
+        let instructions = f.number("counts") * per_count;
+        if t.decided.is_some() {
+            decision_tick_max = decision_tick_max.max(instructions);
+            let d = firmware_decisions
+                .next()
+                .unwrap_or_else(|| panic!("no decision line for tick {}", t.index));
+            assert_eq!(d.number("index"), t.index);
+            let seen = host.last_decision().unwrap().observation;
+            let observation = bits(d.get("observation"));
+            assert_eq!(observation, bits_of(seen.as_array()), "tick {}", t.index);
+            let outputs = bits_of(&mlp.forward(seen.as_array()));
+            assert_eq!(bits(d.get("outputs")), outputs, "tick {}: outputs", t.index);
+            decisions += 1;
+        } else {
+            tick_max = tick_max.max(instructions);
+        }
+        ticks += 1;
+    }
+    assert!(firmware_ticks.next().is_none(), "the firmware ticked more");
+    assert!(firmware_decisions.next().is_none(), "more decision lines");
+    let replay = one("replay");
+    assert_eq!(replay.number("ticks"), ticks);
+    assert_eq!(replay.get("first_difference"), "-");
+    assert!(
+        ticks > 50 && decisions > 10,
+        "{ticks} ticks, {decisions} decisions"
+    );
+
+    // Budgets.
+    let budget_path = firmware_dir().join("budget.json");
+    let mut budget: Value =
+        serde_json::from_str(&std::fs::read_to_string(&budget_path).unwrap()).unwrap();
+    let limit = |key: &str| {
+        budget[key]
+            .as_u64()
+            .unwrap_or_else(|| panic!("budget.json: no {key}"))
+    };
+    let stack = one("stack");
+    let stack_bytes = stack
+        .number("replay_bytes")
+        .max(stack.number("workload_bytes"));
+    let forward = one("policy").number("forward_counts") * per_count;
+    eprintln!(
+        "firmware: {ticks} ticks, {decisions} decisions; instructions: decision tick max \
+         {decision_tick_max}, other ticks max {tick_max}, forward pass {forward}; stack \
+         {stack_bytes} bytes"
+    );
+    assert!(
+        stack_bytes <= limit("stack_bytes_max"),
+        "stack {stack_bytes} B"
+    );
+    assert!(
+        tick_max <= limit("tick_instructions_max"),
+        "tick {tick_max}"
+    );
+    assert!(
+        decision_tick_max <= limit("decision_tick_instructions_max"),
+        "decision tick {decision_tick_max}"
+    );
+    assert!(
+        forward <= limit("forward_instructions_max"),
+        "forward {forward}"
+    );
+
+    let [text, data, bss] = image_size();
+    eprintln!("firmware image: text {text}, data {data}, bss {bss} bytes");
+    let measured = serde_json::json!({ "text": text, "data": data, "bss": bss });
+    if std::env::var_os("BLESS_FIRMWARE").is_some() {
+        budget["image"] = measured;
+        let tmp = budget_path.with_extension("json.tmp");
+        let body = serde_json::to_string_pretty(&budget).unwrap() + "\n";
+        std::fs::write(&tmp, body).unwrap();
+        std::fs::rename(&tmp, &budget_path).unwrap();
+    } else {
+        assert_eq!(
+            budget["image"], measured,
+            "the firmware image changed size: if on purpose, run this test with \
+             BLESS_FIRMWARE=1 to write the new sizes into hil/firmware/budget.json"
+        );
+    }
+}
