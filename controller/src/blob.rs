@@ -201,6 +201,13 @@ pub enum BlobError {
         /// `out * in + row` for `bias[row]`.
         index: usize,
     },
+    /// A scale of an int8 network ([`crate::quant`]) is not finite and positive.
+    BadScale {
+        /// Layer, 0..5 from the input.
+        layer: usize,
+        /// `input` for an input's scale, `IN + row` for a row's weight scale.
+        index: usize,
+    },
     /// The payload has bytes left over after the last layer.
     TrailingPayload {
         /// Number of unused bytes.
@@ -247,6 +254,10 @@ impl core::fmt::Display for BlobError {
             BlobError::NonFiniteWeight { layer, index } => {
                 write!(f, "blob weight {index} of layer {layer} is NaN or infinite")
             }
+            BlobError::BadScale { layer, index } => write!(
+                f,
+                "blob scale {index} of layer {layer} is not a finite positive number"
+            ),
             BlobError::TrailingPayload { unused } => {
                 write!(f, "blob payload has {unused} unused bytes at its end")
             }
@@ -281,6 +292,16 @@ fn read_u32(bytes: &[u8], at: usize) -> Option<u32> {
 /// Checks the envelope (magic, version, length, CRC, model kind) without decoding the
 /// payload, as a bootloader would. Trailing bytes after the CRC are allowed.
 pub fn verify(bytes: &[u8]) -> Result<Header, BlobError> {
+    verify_envelope(bytes, MAGIC, FORMAT_VERSION)
+}
+
+/// The envelope check of every blob format (this one and [`crate::quant`]'s): `magic`,
+/// a version in `1..=supported`, the length, the CRC, then the model kind.
+pub(crate) fn verify_envelope(
+    bytes: &[u8],
+    expected_magic: [u8; 4],
+    supported: u16,
+) -> Result<Header, BlobError> {
     let truncated = |needed| BlobError::Truncated {
         needed,
         available: bytes.len(),
@@ -289,14 +310,14 @@ pub fn verify(bytes: &[u8]) -> Result<Header, BlobError> {
         .get(0..4)
         .and_then(|m| m.try_into().ok())
         .ok_or(truncated(HEADER_LEN))?;
-    if magic != MAGIC {
+    if magic != expected_magic {
         return Err(BlobError::BadMagic(magic));
     }
     let version = read_u16(bytes, 4).ok_or(truncated(HEADER_LEN))?;
-    if version == 0 || version > FORMAT_VERSION {
+    if version == 0 || version > supported {
         return Err(BlobError::UnsupportedVersion {
             found: version,
-            supported: FORMAT_VERSION,
+            supported,
         });
     }
     let kind_code = read_u16(bytes, 6).ok_or(truncated(HEADER_LEN))?;
@@ -320,6 +341,44 @@ pub fn verify(bytes: &[u8]) -> Result<Header, BlobError> {
     })
 }
 
+/// The payload of a blob whose envelope [`verify_envelope`] accepted.
+pub(crate) fn payload_of<'b>(bytes: &'b [u8], header: &Header) -> Result<&'b [u8], BlobError> {
+    bytes
+        .get(HEADER_LEN..HEADER_LEN + header.payload_len)
+        .ok_or(BlobError::Truncated {
+            needed: header.blob_len(),
+            available: bytes.len(),
+        })
+}
+
+/// The name, training metadata and layer sizes every payload starts with; the rest.
+pub(crate) fn read_preamble(
+    payload: &[u8],
+) -> Result<(ModelName, TrainingMetadata, &[u8]), BlobError> {
+    let (name, rest): (ModelName, _) = postcard::take_from_bytes(payload)?;
+    let (training, rest): (TrainingMetadata, _) = postcard::take_from_bytes(rest)?;
+    let (sizes, rest): (LayerSizes, _) = postcard::take_from_bytes(rest)?;
+    let expected = LAYER_SIZES.iter().map(|&s| s as u16);
+    if sizes.len() != LAYER_SIZES.len() || !sizes.iter().copied().eq(expected) {
+        return Err(BlobError::WrongLayerSizes(sizes));
+    }
+    Ok((name, training, rest))
+}
+
+/// The input normalisation as a payload holds it (absent, or means and stds); the rest.
+pub(crate) fn read_normalisation(rest: &[u8]) -> Result<(Option<Normalisation>, &[u8]), BlobError> {
+    type RawNormalisation = Option<([f32; OBSERVATION_LEN], [f32; OBSERVATION_LEN])>;
+    let (raw_norm, rest): (RawNormalisation, _) = postcard::take_from_bytes(rest)?;
+    let normalisation = match raw_norm {
+        Some((mean, std)) => Some(
+            Normalisation::new(mean, std)
+                .map_err(|e| BlobError::BadNormalisation { feature: e.feature })?,
+        ),
+        None => None,
+    };
+    Ok((normalisation, rest))
+}
+
 /// Loads a blob into `target` in place (weights decoded straight from `bytes`, no copy)
 /// and returns its name, kind and metadata. On error `target` is reset to
 /// [`Mlp::zeroed`] so that no half-loaded network is left behind; do not use it then.
@@ -341,28 +400,9 @@ pub fn load(bytes: &[u8]) -> Result<(Mlp, ModelInfo), BlobError> {
 
 fn decode_into(bytes: &[u8], target: &mut Mlp) -> Result<ModelInfo, BlobError> {
     let header = verify(bytes)?;
-    let payload = bytes
-        .get(HEADER_LEN..HEADER_LEN + header.payload_len)
-        .ok_or(BlobError::Truncated {
-            needed: header.blob_len(),
-            available: bytes.len(),
-        })?;
-    let (name, rest): (ModelName, _) = postcard::take_from_bytes(payload)?;
-    let (training, rest): (TrainingMetadata, _) = postcard::take_from_bytes(rest)?;
-    let (sizes, rest): (LayerSizes, _) = postcard::take_from_bytes(rest)?;
-    let expected = LAYER_SIZES.iter().map(|&s| s as u16);
-    if sizes.len() != LAYER_SIZES.len() || !sizes.iter().copied().eq(expected) {
-        return Err(BlobError::WrongLayerSizes(sizes));
-    }
-    type RawNormalisation = Option<([f32; OBSERVATION_LEN], [f32; OBSERVATION_LEN])>;
-    let (raw_norm, rest): (RawNormalisation, _) = postcard::take_from_bytes(rest)?;
-    target.normalisation = match raw_norm {
-        Some((mean, std)) => Some(
-            Normalisation::new(mean, std)
-                .map_err(|e| BlobError::BadNormalisation { feature: e.feature })?,
-        ),
-        None => None,
-    };
+    let (name, training, rest) = read_preamble(payload_of(bytes, &header)?)?;
+    let (normalisation, rest) = read_normalisation(rest)?;
+    target.normalisation = normalisation;
 
     let mut de = postcard::Deserializer::from_bytes(rest);
     LayerSeed(&mut target.l0).deserialize(&mut de)?;
@@ -426,50 +466,63 @@ impl Serialize for Payload<'_> {
 
 /// Bytes [`write()`] needs for this model.
 pub fn encoded_len(mlp: &Mlp, info: &ModelInfo) -> Result<usize, BlobError> {
-    let payload = postcard::serialize_with_flavor(
-        &Payload { mlp, info },
-        postcard::ser_flavors::Size::default(),
-    )?;
-    Ok(HEADER_LEN + payload + CRC_LEN)
+    sealed_len(&Payload { mlp, info })
 }
 
 /// Writes the blob into `out` and returns its length; the rest of `out` is untouched.
 /// Refuses a network with a NaN or infinite parameter, which [`load_into`] would reject.
 pub fn write(mlp: &Mlp, info: &ModelInfo, out: &mut [u8]) -> Result<usize, BlobError> {
     check_finite(mlp)?;
-    let payload = Payload { mlp, info };
-    let total = encoded_len(mlp, info)?;
+    seal(
+        MAGIC,
+        FORMAT_VERSION,
+        info.kind,
+        &Payload { mlp, info },
+        out,
+    )
+}
+
+/// Bytes [`seal`] writes for this payload.
+pub(crate) fn sealed_len<T: Serialize>(payload: &T) -> Result<usize, BlobError> {
+    let n = postcard::serialize_with_flavor(payload, postcard::ser_flavors::Size::default())?;
+    Ok(HEADER_LEN + n + CRC_LEN)
+}
+
+/// Writes an envelope (`magic`, `version`, `kind`, length, CRC) around `payload` into
+/// `out`; its length.
+pub(crate) fn seal<T: Serialize>(
+    magic: [u8; 4],
+    version: u16,
+    kind: ModelKind,
+    payload: &T,
+    out: &mut [u8],
+) -> Result<usize, BlobError> {
+    let total = sealed_len(payload)?;
     let available = out.len();
-    let blob = out.get_mut(..total).ok_or(BlobError::BufferTooSmall {
-        needed: total,
-        available,
-    })?;
-    let payload_len = total - HEADER_LEN - CRC_LEN;
-    // The payload is bounded by MAX_BLOB_LEN, far below u32::MAX.
-    let payload_len_u32 = u32::try_from(payload_len).map_err(|_| BlobError::BufferTooSmall {
-        needed: total,
-        available,
-    })?;
-    let mut header = [0u8; HEADER_LEN];
-    let (version, kind, len) = (
-        FORMAT_VERSION.to_le_bytes(),
-        info.kind.code().to_le_bytes(),
-        payload_len_u32.to_le_bytes(),
-    );
-    let fields = MAGIC.iter().chain(&version).chain(&kind).chain(&len);
-    for (dst, src) in header.iter_mut().zip(fields) {
-        *dst = *src;
-    }
     let too_small = BlobError::BufferTooSmall {
         needed: total,
         available,
     };
+    let blob = out.get_mut(..total).ok_or(too_small.clone())?;
+    let payload_len = total - HEADER_LEN - CRC_LEN;
+    // Payloads are bounded by a few tens of KB, far below u32::MAX.
+    let payload_len_u32 = u32::try_from(payload_len).map_err(|_| too_small.clone())?;
+    let mut header = [0u8; HEADER_LEN];
+    let (version, kind, len) = (
+        version.to_le_bytes(),
+        kind.code().to_le_bytes(),
+        payload_len_u32.to_le_bytes(),
+    );
+    let fields = magic.iter().chain(&version).chain(&kind).chain(&len);
+    for (dst, src) in header.iter_mut().zip(fields) {
+        *dst = *src;
+    }
     let (header_bytes, body) = blob
         .split_first_chunk_mut::<HEADER_LEN>()
         .ok_or(too_small.clone())?;
     *header_bytes = header;
     let (payload_bytes, crc_bytes) = body.split_last_chunk_mut::<CRC_LEN>().ok_or(too_small)?;
-    postcard::to_slice(&payload, payload_bytes)?;
+    postcard::to_slice(payload, payload_bytes)?;
     let mut digest = CRC32.digest();
     digest.update(&header);
     digest.update(payload_bytes);

@@ -13,6 +13,8 @@
 //! - [`policy`]: the [`Policy`] trait that the MLP and the rule-based baseline implement.
 //! - [`mlp`]: the 15-32-64-64-32-6 policy network [`Mlp`] in static arrays.
 //! - [`blob`]: the versioned, CRC-checked flash blob that carries a trained [`Mlp`].
+//! - [`quant`]: the int8 variant of the network ([`quant::QuantMlp`], quantised after
+//!   training) and its own blob.
 //! - [`shield`]: the safety [`Shield`] (TTC rules on the lane change's landing
 //!   neighbours by default, the paper's TTC rules, RSS safe distance; off, veto or
 //!   substitute).
@@ -53,6 +55,7 @@ pub mod mlp;
 pub mod observation;
 pub mod perception;
 pub mod policy;
+pub mod quant;
 pub mod roles;
 pub mod shield;
 pub mod state_machine;

@@ -177,7 +177,7 @@ impl XorShift {
 const BLOCK: usize = 32;
 
 #[inline(always)]
-fn leaky_relu<const N: usize>(values: &mut [f32; N]) {
+pub(crate) fn leaky_relu<const N: usize>(values: &mut [f32; N]) {
     for v in values.iter_mut() {
         // NaN stays NaN (the comparison is false), as in PyTorch.
         *v = if *v < 0.0 { *v * LEAKY_RELU_SLOPE } else { *v };
@@ -357,6 +357,18 @@ impl Mlp {
     /// The six raw outputs (Q-values or logits) for one observation vector, after the
     /// model's normalisation.
     pub fn forward(&self, input: &[f32; OBSERVATION_LEN]) -> [f32; ACTION_COUNT] {
+        self.forward_tapped(input, |_, _| {})
+    }
+
+    /// [`Mlp::forward`], showing `tap` each layer's input (`layer` 0..5, after the
+    /// normalisation or the previous layer's LeakyReLU): what post-training
+    /// quantisation ([`crate::quant`]) calibrates on.
+    #[inline(always)]
+    pub(crate) fn forward_tapped(
+        &self,
+        input: &[f32; OBSERVATION_LEN],
+        mut tap: impl FnMut(usize, &[f32]),
+    ) -> [f32; ACTION_COUNT] {
         let x = match &self.normalisation {
             Some(n) => n.apply(input),
             None => *input,
@@ -365,14 +377,19 @@ impl Mlp {
         let mut h64 = [0.0f32; 64];
         let mut h64b = [0.0f32; 64];
         let mut out = [0.0f32; ACTION_COUNT];
+        tap(0, &x);
         self.l0.forward(&x, &mut h32);
         leaky_relu(&mut h32);
+        tap(1, &h32);
         self.l1.forward(&h32, &mut h64);
         leaky_relu(&mut h64);
+        tap(2, &h64);
         self.l2.forward(&h64, &mut h64b);
         leaky_relu(&mut h64b);
+        tap(3, &h64b);
         self.l3.forward(&h64b, &mut h32);
         leaky_relu(&mut h32);
+        tap(4, &h32);
         self.l4.forward(&h32, &mut out);
         out
     }

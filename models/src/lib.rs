@@ -16,7 +16,7 @@
 //! decides exactly so.
 #![no_std]
 
-use controller::{Observation, OBSERVATION_LEN};
+use controller::{Observation, Policy, OBSERVATION_LEN};
 
 /// One shipped model.
 #[derive(Debug, Clone, Copy)]
@@ -67,6 +67,18 @@ pub const DQN_TTC: ShippedModel = ShippedModel {
 /// Every shipped model.
 pub const ALL: &[ShippedModel] = &[PPO_TTC_VETO, PPO_TTC, DDQN_TTC, DQN_TTC];
 
+/// `ppo-ttc-veto` quantised to the int8 policy (`controller::quant`; see its card,
+/// `ppo-ttc-veto-int8.md`). Its blob loads with `controller::quant::load`.
+pub const PPO_TTC_VETO_INT8: ShippedModel = ShippedModel {
+    name: "ppo-ttc-veto-int8",
+    blob: include_bytes!("../ppo-ttc-veto-int8.blob"),
+    card: include_str!("../ppo-ttc-veto-int8.md"),
+    decisions: include_str!("../ppo-ttc-veto-int8.decisions"),
+};
+
+/// Every shipped int8 model.
+pub const INT8: &[ShippedModel] = &[PPO_TTC_VETO_INT8];
+
 /// How many probe observations there are.
 pub const PROBES: usize = 64;
 
@@ -95,6 +107,18 @@ pub fn probe_observations() -> [Observation; PROBES] {
         }
     }
     out
+}
+
+/// Writes `policy`'s greedy action on each of [`probe_observations`], one index per
+/// line: the `<name>.decisions` file of a shipped model.
+pub fn write_probe_decisions<P: Policy>(
+    policy: &P,
+    out: &mut impl core::fmt::Write,
+) -> core::fmt::Result {
+    for obs in probe_observations() {
+        writeln!(out, "{}", policy.decide(&obs).action.index())?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

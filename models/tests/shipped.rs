@@ -28,3 +28,19 @@ fn every_shipped_model_loads_and_decides_as_recorded() {
         }
     }
 }
+
+#[test]
+fn every_shipped_int8_model_loads_and_decides_as_recorded() {
+    for model in models::INT8 {
+        let (q, info) =
+            controller::quant::load(model.blob).unwrap_or_else(|e| panic!("{}: {e}", model.name));
+        assert_eq!(info.name.as_str(), model.name);
+        assert!(info.training.decision_steps > 0, "{}", model.name);
+        assert!(model.card.contains(model.name), "{}: card", model.name);
+        let mut decided = String::new();
+        models::write_probe_decisions(&q, &mut decided).unwrap();
+        assert_eq!(decided, model.decisions, "{}", model.name);
+        // An int8 blob is not an f32 one.
+        assert!(controller::blob::load(model.blob).is_err());
+    }
+}

@@ -15,8 +15,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use controller::blob;
 use controller::trace::Replayer;
+use controller::{blob, quant, Policy};
 use serde_json::Value;
 
 const TRACE: &[u8] = include_bytes!("../../hil/firmware/traces/ppo-ttc-veto-2000-2000.pjt");
@@ -101,33 +101,50 @@ fn image_size() -> [u64; 3] {
     numbers.try_into().expect("text, data and bss")
 }
 
-#[test]
-fn the_firmware_decides_like_the_host_within_its_budgets() {
-    let lines = run_firmware();
-    let of = |kind: &'static str| lines.iter().filter(move |l| l.kind == kind);
-    let one = |kind: &'static str| {
-        of(kind)
-            .next()
-            .unwrap_or_else(|| panic!("no `{kind}` line"))
+/// What one replay of the image measured.
+struct Replay {
+    ticks: u64,
+    decisions: u64,
+    /// Instructions of the costliest tick with a decision, and without one.
+    decision_tick_max: u64,
+    tick_max: u64,
+    /// Instructions of one forward pass.
+    forward: u64,
+}
+
+/// Checks the image's replay with lines of kind `{prefix}tick` and `{prefix}decision`
+/// against the host's replay with `policy`, tick for tick and bit for bit; `outputs` is
+/// the policy's raw outputs.
+fn check_replay<P: Policy>(
+    lines: &[Line],
+    prefix: &str,
+    policy: &P,
+    outputs: impl Fn(&[f32; 15]) -> [f32; 6],
+    per_count: u64,
+) -> Replay {
+    let kind = |k: &str| format!("{prefix}{k}");
+    let (tick_kind, decision_kind) = (kind("tick"), kind("decision"));
+    let mut firmware_ticks = lines.iter().filter(|l| l.kind == tick_kind);
+    let mut firmware_decisions = lines.iter().filter(|l| l.kind == decision_kind);
+    let one = |k: String| {
+        lines
+            .iter()
+            .find(|l| l.kind == k)
+            .unwrap_or_else(|| panic!("no `{k}` line"))
     };
-
-    // Instructions per SysTick count: 40 at mps2-an386's 25 MHz under -icount shift=0.
-    let calibration = one("calibration");
-    let per_count = calibration.number("instructions") / calibration.number("counts");
-    assert_eq!(per_count, 40, "QEMU's SysTick is no longer 25 MHz of 1 GHz");
-
-    // The host, tick for tick.
-    let (mlp, _) = blob::load(models::PPO_TTC_VETO.blob).unwrap();
-    let mut host = Replayer::new(TRACE, &mlp).unwrap();
-    let mut firmware_ticks = of("tick");
-    let mut firmware_decisions = of("decision");
-    let (mut ticks, mut decisions) = (0, 0);
-    let (mut tick_max, mut decision_tick_max) = (0, 0);
+    let mut host = Replayer::new(TRACE, policy).unwrap();
+    let mut r = Replay {
+        ticks: 0,
+        decisions: 0,
+        decision_tick_max: 0,
+        tick_max: 0,
+        forward: one(kind("policy")).number("forward_counts") * per_count,
+    };
     while host.next_tick().unwrap() {
         let t = host.tick().unwrap();
         let f = firmware_ticks
             .next()
-            .unwrap_or_else(|| panic!("the firmware stopped before tick {}", t.index));
+            .unwrap_or_else(|| panic!("{prefix}: the firmware stopped before tick {}", t.index));
         let c = &t.replayed;
         let expected = [
             ("index", t.index.to_string()),
@@ -146,38 +163,73 @@ fn the_firmware_decides_like_the_host_within_its_budgets() {
                 "acceleration",
                 format!("{:#010x}", c.acceleration.to_bits()),
             ),
-            ("match", "1".to_string()),
+            ("match", u8::from(t.matches()).to_string()),
         ];
         for (key, value) in expected {
-            assert_eq!(f.get(key), value, "tick {}: {key}", t.index);
+            assert_eq!(f.get(key), value, "{prefix}tick {}: {key}", t.index);
         }
         let instructions = f.number("counts") * per_count;
         if t.decided.is_some() {
-            decision_tick_max = decision_tick_max.max(instructions);
+            r.decision_tick_max = r.decision_tick_max.max(instructions);
             let d = firmware_decisions
                 .next()
-                .unwrap_or_else(|| panic!("no decision line for tick {}", t.index));
+                .unwrap_or_else(|| panic!("{prefix}: no decision line for tick {}", t.index));
             assert_eq!(d.number("index"), t.index);
             let seen = host.last_decision().unwrap().observation;
             let observation = bits(d.get("observation"));
             assert_eq!(observation, bits_of(seen.as_array()), "tick {}", t.index);
-            let outputs = bits_of(&mlp.forward(seen.as_array()));
-            assert_eq!(bits(d.get("outputs")), outputs, "tick {}: outputs", t.index);
-            decisions += 1;
+            let expected = bits_of(&outputs(seen.as_array()));
+            assert_eq!(bits(d.get("outputs")), expected, "{prefix}tick {}", t.index);
+            r.decisions += 1;
         } else {
-            tick_max = tick_max.max(instructions);
+            r.tick_max = r.tick_max.max(instructions);
         }
-        ticks += 1;
+        r.ticks += 1;
     }
-    assert!(firmware_ticks.next().is_none(), "the firmware ticked more");
-    assert!(firmware_decisions.next().is_none(), "more decision lines");
-    let replay = one("replay");
-    assert_eq!(replay.number("ticks"), ticks);
-    assert_eq!(replay.get("first_difference"), "-");
+    assert!(firmware_ticks.next().is_none(), "{prefix}: more ticks");
     assert!(
-        ticks > 50 && decisions > 10,
-        "{ticks} ticks, {decisions} decisions"
+        firmware_decisions.next().is_none(),
+        "{prefix}: more decisions"
     );
+    assert_eq!(one(kind("replay")).number("ticks"), r.ticks);
+    assert!(
+        r.ticks > 50 && r.decisions > 10,
+        "{prefix}: {} ticks, {} decisions",
+        r.ticks,
+        r.decisions
+    );
+    r
+}
+
+#[test]
+fn the_firmware_decides_like_the_host_within_its_budgets() {
+    let lines = run_firmware();
+    let one = |kind: &'static str| {
+        lines
+            .iter()
+            .find(|l| l.kind == kind)
+            .unwrap_or_else(|| panic!("no `{kind}` line"))
+    };
+
+    // Instructions per SysTick count: 40 at mps2-an386's 25 MHz under -icount shift=0.
+    let calibration = one("calibration");
+    let per_count = calibration.number("instructions") / calibration.number("counts");
+    assert_eq!(per_count, 40, "QEMU's SysTick is no longer 25 MHz of 1 GHz");
+
+    // The host, tick for tick: the f32 model (which recorded the trace, so every
+    // command is the recorded one) and its int8 variant.
+    let (mlp, _) = blob::load(models::PPO_TTC_VETO.blob).unwrap();
+    let f32_replay = check_replay(&lines, "", &mlp, |x| mlp.forward(x), per_count);
+    assert_eq!(one("replay").get("first_difference"), "-");
+    let (int8, _) = quant::load(models::PPO_TTC_VETO_INT8.blob).unwrap();
+    let int8_replay = check_replay(&lines, "int8-", &int8, |x| int8.forward(x), per_count);
+    let Replay {
+        ticks,
+        decisions,
+        decision_tick_max,
+        tick_max,
+        forward,
+    } = f32_replay;
 
     // Budgets.
     let budget_path = firmware_dir().join("budget.json");
@@ -192,11 +244,19 @@ fn the_firmware_decides_like_the_host_within_its_budgets() {
     let stack_bytes = stack
         .number("replay_bytes")
         .max(stack.number("workload_bytes"));
-    let forward = one("policy").number("forward_counts") * per_count;
     eprintln!(
         "firmware: {ticks} ticks, {decisions} decisions; instructions: decision tick max \
          {decision_tick_max}, other ticks max {tick_max}, forward pass {forward}; stack \
          {stack_bytes} bytes"
+    );
+    eprintln!(
+        "firmware, int8: decision tick max {}, other ticks max {}, forward pass {}",
+        int8_replay.decision_tick_max, int8_replay.tick_max, int8_replay.forward
+    );
+    assert!(
+        int8_replay.forward <= limit("int8_forward_instructions_max"),
+        "int8 forward {}",
+        int8_replay.forward
     );
     assert!(
         stack_bytes <= limit("stack_bytes_max"),

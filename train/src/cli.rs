@@ -46,6 +46,31 @@ pub enum Command {
     /// Writes a run's policy as the controller's flash blob plus a `.safetensors` copy
     /// (needs `training`).
     Export(ExportArgs),
+    /// Quantises a model to the int8 policy (int8 weights, per-output-channel scales):
+    /// calibrates on the decisions of recorded traces, writes its blob and measures how
+    /// often it decides like the f32 model on other traces.
+    Quantise(QuantiseArgs),
+}
+
+/// `train quantise` arguments.
+#[derive(Debug, Args)]
+pub struct QuantiseArgs {
+    /// The f32 model blob.
+    #[arg(long, value_name = "FILE.blob")]
+    pub model: PathBuf,
+    /// Traces to calibrate on (`train eval --runtime controller --trace` files or their
+    /// folder), recorded with this model; repeatable.
+    #[arg(long, required = true, value_name = "TRACE|DIR")]
+    pub calibration: Vec<PathBuf>,
+    /// Other traces to measure on; repeatable.
+    #[arg(long, required = true, value_name = "TRACE|DIR")]
+    pub measure: Vec<PathBuf>,
+    /// Where the int8 blob goes (its report goes next to it, with `.json` added).
+    #[arg(long, value_name = "FILE.blob")]
+    pub out: PathBuf,
+    /// The int8 blob's name (default: the model's with `-int8`).
+    #[arg(long)]
+    pub name: Option<String>,
 }
 
 /// `train replay` arguments.

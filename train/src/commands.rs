@@ -97,59 +97,89 @@ pub enum RunError {
     },
 }
 
-/// The policy driving the joiner.
-enum JoinerPolicy {
-    Scripted(controller::baseline::Baseline),
-    Random(Box<ChaCha8Rng>),
-    Model(Box<controller::Mlp>),
+/// A `model:` policy's network, as its blob holds it: `f32` (`controller::blob`) or the
+/// int8 variant (`controller::quant`).
+#[derive(Debug, Clone)]
+pub enum Model {
+    /// The trained network.
+    F32(Box<controller::Mlp>),
+    /// The quantised one.
+    Int8(Box<controller::quant::QuantMlp>),
 }
 
-impl JoinerPolicy {
-    fn for_eval(policy: &EvalPolicy, model: Option<&controller::Mlp>, seed: u64) -> Self {
+impl Policy for Model {
+    fn decide(&self, observation: &Observation) -> controller::Decision {
+        match self {
+            Model::F32(m) => m.decide(observation),
+            Model::Int8(q) => q.decide(observation),
+        }
+    }
+}
+
+/// A fixed policy (`train eval`, the benches): for the environment an [`Agent`], for the
+/// car's controller a `controller::Policy` (decided on `&self`: the random one keeps its
+/// generator behind a `RefCell`). Both draw the same random actions from the same seed.
+enum FixedPolicy {
+    Scripted(controller::baseline::Baseline),
+    Random(Box<std::cell::RefCell<ChaCha8Rng>>),
+    Model(Model),
+}
+
+impl FixedPolicy {
+    fn for_eval(policy: &EvalPolicy, model: Option<&Model>, seed: u64) -> Self {
         match (policy, model) {
-            (EvalPolicy::Model(_), Some(mlp)) => JoinerPolicy::Model(Box::new(mlp.clone())),
-            (EvalPolicy::Random, _) => JoinerPolicy::new(PolicyKind::Random, seed),
-            _ => JoinerPolicy::new(PolicyKind::Scripted, seed),
+            (EvalPolicy::Model(_), Some(m)) => FixedPolicy::Model(m.clone()),
+            (EvalPolicy::Random, _) => FixedPolicy::new(PolicyKind::Random, seed),
+            _ => FixedPolicy::new(PolicyKind::Scripted, seed),
         }
     }
 
     fn new(kind: PolicyKind, seed: u64) -> Self {
         match kind {
             PolicyKind::Scripted => {
-                JoinerPolicy::Scripted(controller::baseline::Baseline::default())
+                FixedPolicy::Scripted(controller::baseline::Baseline::default())
             }
-            PolicyKind::Random => JoinerPolicy::Random(Box::new(ChaCha8Rng::seed_from_u64(seed))),
+            PolicyKind::Random => FixedPolicy::Random(Box::new(std::cell::RefCell::new(
+                ChaCha8Rng::seed_from_u64(seed),
+            ))),
         }
     }
+}
 
-    fn choose(&mut self, observation: &Observation) -> Action {
+impl Policy for FixedPolicy {
+    fn decide(&self, observation: &Observation) -> controller::Decision {
         match self {
-            JoinerPolicy::Scripted(baseline) => baseline.decide(observation).action,
-            JoinerPolicy::Model(mlp) => mlp.decide(observation).action,
-            JoinerPolicy::Random(rng) => {
-                let index = rng.gen_range(0..Action::ALL.len());
-                Action::ALL.get(index).copied().unwrap_or(Action::Hold)
+            FixedPolicy::Scripted(b) => b.decide(observation),
+            FixedPolicy::Model(m) => m.decide(observation),
+            FixedPolicy::Random(rng) => {
+                let index = rng
+                    .borrow_mut()
+                    .gen_range(0..controller::action::ACTION_COUNT);
+                controller::Decision {
+                    action: Action::from_index(index).unwrap_or(Action::Hold),
+                    outputs: [0.0; controller::action::ACTION_COUNT],
+                }
             }
         }
     }
 }
 
-impl Agent for JoinerPolicy {
+impl Agent for FixedPolicy {
     fn act(&mut self, observation: &Observation) -> Action {
-        self.choose(observation)
+        self.decide(observation).action
     }
 }
 
 /// A joiner policy that also writes down every event of its environment (for `train eval`).
 struct Recorder {
-    policy: JoinerPolicy,
+    policy: FixedPolicy,
     load: LoadPair,
     records: Vec<EventRecord>,
 }
 
 impl Agent for Recorder {
     fn act(&mut self, observation: &Observation) -> Action {
-        self.policy.choose(observation)
+        self.policy.decide(observation).action
     }
 
     fn observe(&mut self, step: &Step) {
@@ -177,6 +207,8 @@ pub struct ModelSummary {
     pub path: std::path::PathBuf,
     /// dqn, ddqn or ppo-actor.
     pub kind: &'static str,
+    /// f32 (`controller::blob`) or int8 (`controller::quant`).
+    pub format: &'static str,
     /// The name stored in the blob.
     pub name: String,
     /// Decision steps it was trained for.
@@ -185,26 +217,34 @@ pub struct ModelSummary {
     pub source_revision: String,
 }
 
-/// Reads and checks a flash blob.
-fn load_model(path: &std::path::Path) -> Result<(controller::Mlp, ModelSummary), RunError> {
+/// Reads and checks a flash blob, `f32` or int8 (told apart by the magic).
+fn load_model(path: &std::path::Path) -> Result<(Model, ModelSummary), RunError> {
     let bytes = std::fs::read(path).map_err(|e| RunError::Model {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    let (mlp, info) = controller::blob::load(&bytes).map_err(|e| RunError::Model {
+    let invalid = |e: controller::blob::BlobError| RunError::Model {
         path: path.to_path_buf(),
         message: format!("not a valid model blob: {e}"),
-    })?;
+    };
+    let (model, info, format) = if bytes.starts_with(&controller::quant::MAGIC) {
+        let (q, info) = controller::quant::load(&bytes).map_err(invalid)?;
+        (Model::Int8(Box::new(q)), info, "int8")
+    } else {
+        let (mlp, info) = controller::blob::load(&bytes).map_err(invalid)?;
+        (Model::F32(Box::new(mlp)), info, "f32")
+    };
     let kind = match info.kind {
         controller::blob::ModelKind::Dqn => "dqn",
         controller::blob::ModelKind::Ddqn => "ddqn",
         controller::blob::ModelKind::PpoActor => "ppo-actor",
     };
     Ok((
-        mlp,
+        model,
         ModelSummary {
             path: path.to_path_buf(),
             kind,
+            format,
             name: info.name.to_string(),
             decision_steps: info.training.decision_steps,
             source_revision: info.training.source_revision.to_string(),
@@ -417,8 +457,8 @@ pub fn eval(
     }
     let (model, model_summary) = match &args.policy {
         EvalPolicy::Model(path) => {
-            let (mlp, summary) = load_model(path)?;
-            (Some(mlp), Some(summary))
+            let (model, summary) = load_model(path)?;
+            (Some(model), Some(summary))
         }
         _ => (None, None),
     };
@@ -513,7 +553,7 @@ pub fn eval(
                 let runs = run_parallel_until(
                     jobs,
                     |i| Recorder {
-                        policy: JoinerPolicy::for_eval(
+                        policy: FixedPolicy::for_eval(
                             &args.policy,
                             model.as_ref(),
                             derive(seed, Stream::Policy, i as u64),
@@ -581,48 +621,10 @@ pub fn eval(
     }
 }
 
-/// A joiner policy as the car's controller runs it (`controller::Policy`, decided on
-/// `&self`): the random one keeps its generator behind a `RefCell`.
-enum CarPolicy {
-    Scripted(controller::baseline::Baseline),
-    Random(Box<std::cell::RefCell<ChaCha8Rng>>),
-    Model(Box<controller::Mlp>),
-}
-
-impl CarPolicy {
-    fn for_eval(policy: &EvalPolicy, model: Option<&controller::Mlp>, seed: u64) -> Self {
-        match (policy, model) {
-            (EvalPolicy::Model(_), Some(mlp)) => CarPolicy::Model(Box::new(mlp.clone())),
-            (EvalPolicy::Random, _) => CarPolicy::Random(Box::new(std::cell::RefCell::new(
-                ChaCha8Rng::seed_from_u64(seed),
-            ))),
-            _ => CarPolicy::Scripted(controller::baseline::Baseline::default()),
-        }
-    }
-}
-
-impl Policy for CarPolicy {
-    fn decide(&self, observation: &Observation) -> controller::Decision {
-        match self {
-            CarPolicy::Scripted(b) => b.decide(observation),
-            CarPolicy::Model(m) => m.decide(observation),
-            CarPolicy::Random(rng) => {
-                let index = rng
-                    .borrow_mut()
-                    .gen_range(0..controller::action::ACTION_COUNT);
-                controller::Decision {
-                    action: Action::from_index(index).unwrap_or(Action::Hold),
-                    outputs: [0.0; controller::action::ACTION_COUNT],
-                }
-            }
-        }
-    }
-}
-
 /// What every environment of a run through the car's controller shares.
 struct CarSettings<'a> {
     policy: &'a EvalPolicy,
-    model: Option<&'a controller::Mlp>,
+    model: Option<&'a Model>,
     gap_closing_ticks: u32,
     /// Where the traces go, if recorded.
     trace: Option<&'a std::path::Path>,
@@ -693,7 +695,7 @@ fn run_car_env(
     bar: &ProgressBar,
     cancel: &AtomicBool,
 ) -> Result<(Vec<EventRecord>, EventCounts, CarReport), RunError> {
-    let policy = CarPolicy::for_eval(car.policy, car.model, policy_seed);
+    let policy = FixedPolicy::for_eval(car.policy, car.model, policy_seed);
     let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
     run.set_gap_closing_limit(car.gap_closing_ticks);
     run.set_faults(car.faults);
@@ -812,7 +814,7 @@ pub fn replay(args: &ReplayArgs) -> Result<ReplayReport, RunError> {
         EvalPolicy::Model(path) => Some(load_model(path)?.0),
         EvalPolicy::Scripted => None,
     };
-    let car = CarPolicy::for_eval(&policy, model.as_ref(), 0);
+    let car = FixedPolicy::for_eval(&policy, model.as_ref(), 0);
     let replayed = controller::trace::replay(&bytes, &car).map_err(bad)?;
     if let Some(d) = replayed.first_difference {
         return Err(RunError::Arguments(format!(
@@ -976,7 +978,7 @@ fn bench_controller_loop(
         PolicyKind::Scripted => EvalPolicy::Scripted,
         PolicyKind::Random => EvalPolicy::Random,
     };
-    let car = CarPolicy::for_eval(&eval_policy, None, derive(config.seed, Stream::Policy, 0));
+    let car = FixedPolicy::for_eval(&eval_policy, None, derive(config.seed, Stream::Policy, 0));
     let mut run = CarRun::new(config.clone(), SilConfig::DEFAULT, car);
     let started = Instant::now();
     let mut events = 0;
@@ -1130,11 +1132,11 @@ fn run_bench(
     jobs: Vec<EnvJob>,
     policy: PolicyKind,
     bar: &ProgressBar,
-) -> Result<Vec<EnvRun<JoinerPolicy>>, RunError> {
+) -> Result<Vec<EnvRun<FixedPolicy>>, RunError> {
     let seeds: Vec<u64> = jobs.iter().map(|j| j.config.seed).collect();
     let runs = run_parallel(
         jobs,
-        |i| JoinerPolicy::new(policy, seeds.get(i).copied().unwrap_or_default()),
+        |i| FixedPolicy::new(policy, seeds.get(i).copied().unwrap_or_default()),
         |_, _| bar.inc(1),
     )?;
     Ok(runs)
@@ -1182,7 +1184,7 @@ mod tests {
     fn random_policy_is_seeded_and_covers_all_actions() {
         let observation = Observation::default();
         let run = |seed| {
-            let mut policy = JoinerPolicy::new(PolicyKind::Random, seed);
+            let mut policy = FixedPolicy::new(PolicyKind::Random, seed);
             (0..600)
                 .map(|_| policy.act(&observation))
                 .collect::<Vec<_>>()

@@ -240,10 +240,7 @@ pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
         .and_then(|b| train::report::write_atomic(&tensors_out, &b).map_err(|e| e.to_string()))?;
     // The greedy decisions on the probe observations, which the models crate's tests check.
     let mut decisions = String::new();
-    for obs in models::probe_observations() {
-        use controller::Policy as _;
-        decisions.push_str(&format!("{}\n", mlp.decide(&obs).action.index()));
-    }
+    models::write_probe_decisions(&mlp, &mut decisions).map_err(|e| e.to_string())?;
     let decisions_out = args.out.with_extension("decisions");
     train::report::write_atomic(&decisions_out, decisions.as_bytes()).map_err(|e| e.to_string())?;
     if args.card {

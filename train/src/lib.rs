@@ -12,6 +12,7 @@ pub mod learn;
 pub mod loads;
 pub mod output;
 pub mod progress;
+pub mod quantise;
 pub mod report;
 pub mod reward;
 pub mod seed;

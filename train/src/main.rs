@@ -158,6 +158,34 @@ fn main() -> ExitCode {
         Command::Plot(args) => return finish(cli.json, learning::plot(args)),
         Command::BenchLearn(args) => return finish(cli.json, learning::bench_learn(args)),
         Command::Export(args) => return finish(cli.json, learning::export(args)),
+        Command::Quantise(args) => {
+            let request = train::quantise::QuantiseRequest {
+                model: args.model.clone(),
+                calibration: args.calibration.clone(),
+                measure: args.measure.clone(),
+                out: args.out.clone(),
+                name: args.name.clone(),
+            };
+            train::quantise::quantise(&request)
+                .map_err(|e| commands::RunError::Arguments(e.to_string()))
+                .map(|r| {
+                    println!(
+                        "{}: {} bytes (f32: {}); calibrated on {} observations of {} traces; \
+                         {} of {} decisions equal ({:.2} %) on {} other traces, outputs within {:.4}",
+                        r.out.display(),
+                        r.int8_blob_bytes,
+                        r.f32_blob_bytes,
+                        r.calibration_observations,
+                        r.calibration_traces,
+                        r.equal_decisions,
+                        r.measured_observations,
+                        100.0 * r.share_equal,
+                        r.measured_traces,
+                        r.max_output_difference
+                    );
+                    serde_json::to_value(&r)
+                })
+        }
     };
     match result {
         Ok(Ok(json)) => {

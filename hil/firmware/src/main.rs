@@ -20,6 +20,8 @@
 //! - `replay controllers=C ticks=T messages=M first_difference=I|-`
 //! - `stack replay_bytes=B workload_bytes=W`: high-water marks of the replay and of the
 //!   link check's workload.
+//! - The same `tick`, `decision`, `policy` and `replay` lines prefixed `int8-` for a
+//!   second replay with the int8 variant of the model (`models::PPO_TTC_VETO_INT8`).
 //!
 //! Integers only: core's float formatting has panic paths of its own, and the deny-panic
 //! link check (`workload`) refuses them.
@@ -33,13 +35,17 @@ mod workload;
 use core::hint::black_box;
 use core::panic::PanicInfo;
 
+use controller::action::ACTION_COUNT;
+use controller::quant::{self, QuantMlp};
 use controller::trace::{ReplayedTick, Replayer};
-use controller::{blob, Mlp, Policy};
+use controller::{blob, Mlp, Observation, Policy};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 
 /// The model in RAM, filled from the flash blob in place (no 35 KiB stack temporary).
 static mut MODEL: Mlp = Mlp::zeroed();
+/// Its int8 variant, likewise.
+static mut INT8_MODEL: QuantMlp = QuantMlp::zeroed();
 
 /// A trace of the software-in-the-loop run (`train eval --runtime controller --trace`):
 /// the shipped PPO model through one join at (2000, 2000), every message the controller
@@ -59,18 +65,25 @@ fn main() -> ! {
     // SAFETY: `main` runs once and is the only code that names MODEL; this is the one
     // reference to it for the rest of the program.
     let model: &mut Mlp = unsafe { &mut *core::ptr::addr_of_mut!(MODEL) };
-    let code = match blob::load_into(models::PPO_TTC_VETO.blob, model) {
+    // SAFETY: as for MODEL.
+    let int8: &mut QuantMlp = unsafe { &mut *core::ptr::addr_of_mut!(INT8_MODEL) };
+    let loaded = blob::load_into(models::PPO_TTC_VETO.blob, model)
+        .and_then(|f| quant::load_into(models::PPO_TTC_VETO_INT8.blob, int8).map(|q| (f, q)));
+    let code = match loaded {
         Err(e) => {
-            hprintln!("error the shipped blob does not load: {}", e);
+            hprintln!("error a shipped blob does not load: {}", e);
             2
         }
-        Ok(info) => {
-            hprintln!("model name={}", info.name);
+        Ok((info, int8_info)) => {
+            hprintln!("model name={} int8={}", info.name, int8_info.name);
             measure::paint_stack();
-            let code = replay_the_trace(model);
+            let code = replay_the_trace(&*model, "");
             let replay_bytes = measure::stack_high_water();
+            // The int8 policy through the same trace: its commands may differ where it
+            // decides otherwise (the host's int8 replay is the reference then).
+            let _ = replay_the_trace(&*int8, "int8-");
             measure::paint_stack();
-            workload::run(model);
+            workload::run(model, int8);
             hprintln!(
                 "stack replay_bytes={} workload_bytes={}",
                 replay_bytes,
@@ -89,9 +102,11 @@ fn main() -> ! {
     }
 }
 
-/// Replays [`TRACE`] with `model`, timing and printing each tick; the exit code.
-fn replay_the_trace(model: &Mlp) -> u32 {
-    let mut replayer = match Replayer::new(black_box(TRACE), model) {
+/// Replays [`TRACE`] with `model`, timing and printing each tick (lines of kind
+/// `{prefix}tick` and `{prefix}decision`); the exit code.
+/// Through a trait object, so that both models share one copy of the controller's code.
+fn replay_the_trace(model: &dyn Network, prefix: &str) -> u32 {
+    let mut replayer = match Replayer::new(black_box(TRACE), &model) {
         Ok(r) => r,
         Err(e) => {
             hprintln!("error the trace does not read: {}", e);
@@ -112,27 +127,33 @@ fn replay_the_trace(model: &Mlp) -> u32 {
         let tick = replayer.tick();
         let counts = measure::counts_between(start, measure::now());
         if let Some(tick) = tick {
-            print_tick(&tick, counts);
+            print_tick(prefix, &tick, counts);
             if let (Some(_), Some(d)) = (tick.decided, replayer.last_decision()) {
-                print_decision(tick.index, model, &d.observation);
+                print_decision(prefix, tick.index, model, &d.observation);
                 last_observation = Some(d.observation);
             }
         }
     }
     if let Some(observation) = last_observation {
         let start = measure::now();
-        black_box(black_box(model).forward(black_box(observation.as_array())));
+        black_box(black_box(model).outputs(black_box(&observation)));
         let forward = measure::counts_between(start, measure::now());
         let start = measure::now();
         black_box(black_box(model).decide(black_box(&observation)));
         let decide = measure::counts_between(start, measure::now());
-        hprintln!("policy forward_counts={} decide_counts={}", forward, decide);
+        hprintln!(
+            "{}policy forward_counts={} decide_counts={}",
+            prefix,
+            forward,
+            decide
+        );
     }
     let r = replayer.replayed();
     match r.first_difference {
         None => {
             hprintln!(
-                "replay controllers={} ticks={} messages={} first_difference=-",
+                "{}replay controllers={} ticks={} messages={} first_difference=-",
+                prefix,
                 r.controllers,
                 r.ticks,
                 r.messages
@@ -141,7 +162,8 @@ fn replay_the_trace(model: &Mlp) -> u32 {
         }
         Some(d) => {
             hprintln!(
-                "replay controllers={} ticks={} messages={} first_difference={}",
+                "{}replay controllers={} ticks={} messages={} first_difference={}",
+                prefix,
                 r.controllers,
                 r.ticks,
                 r.messages,
@@ -152,8 +174,25 @@ fn replay_the_trace(model: &Mlp) -> u32 {
     }
 }
 
+/// A policy network whose raw outputs the image prints.
+trait Network: Policy {
+    fn outputs(&self, observation: &Observation) -> [f32; ACTION_COUNT];
+}
+
+impl Network for Mlp {
+    fn outputs(&self, observation: &Observation) -> [f32; ACTION_COUNT] {
+        self.forward(observation.as_array())
+    }
+}
+
+impl Network for QuantMlp {
+    fn outputs(&self, observation: &Observation) -> [f32; ACTION_COUNT] {
+        self.forward(observation.as_array())
+    }
+}
+
 /// One `tick` line (module docs).
-fn print_tick(tick: &ReplayedTick, counts: u32) {
+fn print_tick(prefix: &str, tick: &ReplayedTick, counts: u32) {
     let c = &tick.replayed;
     let mut decided = [b'-'; 1];
     if let Some(a) = tick.decided {
@@ -164,7 +203,8 @@ fn print_tick(tick: &ReplayedTick, counts: u32) {
         lane = [b'0'.saturating_add(l)];
     }
     hprintln!(
-        "tick index={} now_ms={} decided={} state={} reason={} lane={} acceleration={:#010x} counts={} match={}",
+        "{}tick index={} now_ms={} decided={} state={} reason={} lane={} acceleration={:#010x} counts={} match={}",
+        prefix,
         tick.index,
         tick.now_ms,
         core::str::from_utf8(&decided).unwrap_or("?"),
@@ -179,10 +219,11 @@ fn print_tick(tick: &ReplayedTick, counts: u32) {
 
 /// One `decision` line: the observation the policy saw and the network's six outputs,
 /// as f32 bit patterns (module docs).
-fn print_decision(index: u64, model: &Mlp, observation: &controller::Observation) {
-    let outputs = model.forward(observation.as_array());
+fn print_decision(prefix: &str, index: u64, model: &dyn Network, observation: &Observation) {
+    let outputs = model.outputs(observation);
     hprintln!(
-        "decision index={} observation={} outputs={}",
+        "{}decision index={} observation={} outputs={}",
+        prefix,
         index,
         Bits(observation.as_array()),
         Bits(&outputs)

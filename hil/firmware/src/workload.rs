@@ -1,5 +1,5 @@
-//! The link check's workload: observation, shield, controllers with the MLP and the
-//! baseline, and the controller as a CAN node (`can::Ecu`), for a few hundred ticks.
+//! The link check's workload: observation, shield, controllers with the MLP, its int8
+//! variant and the baseline, and the controller as a CAN node (`can::Ecu`), for a few hundred ticks.
 //! Any use of `std` or of an allocator anywhere in the controller breaks this build;
 //! with `--features deny-panic` any panic path left after optimisation does not link.
 //!
@@ -11,6 +11,7 @@
 use core::hint::black_box;
 
 use can::{Ecu, Frame, JoinAssignment, JoinRequest, Transmitter, ECU_RX};
+use controller::quant::QuantMlp;
 use controller::{
     observe, Action, Baseline, Controller, ControllerConfig, Message, Mlp, Perception, PlatoonInfo,
     RoadConfig, SensorRole, Shield, ShieldConfig, VehicleState,
@@ -43,8 +44,9 @@ fn feed<P: controller::policy::Policy>(c: &mut Controller<P>, t: u64, ego: Vehic
     });
 }
 
-/// Runs the workload with `model` (black-boxed: the optimiser must not fold it away).
-pub fn run(model: &Mlp) {
+/// Runs the workload with `model` and its int8 variant (black-boxed: the optimiser must
+/// not fold them away).
+pub fn run(model: &Mlp, int8: &QuantMlp) {
     let ego = VehicleState::car(black_box(1000.0), black_box(30.0), 0);
     let mut perception = Perception::alone(ego);
     perception.target = Some(VehicleState::car(1015.0, 30.0, 1));
@@ -60,11 +62,16 @@ pub fn run(model: &Mlp) {
     let config: ControllerConfig = black_box(ControllerConfig::DEFAULT);
     let mut with_mlp = Controller::new(config, model);
     let mut with_baseline = Controller::new(config, black_box(Baseline::default()));
+    let mut with_int8 = Controller::new(config, black_box(int8));
     let _ = with_mlp.receive(Message::JoinRequest {
         time_ms: 0,
         platoon_id: 1,
     });
     let _ = with_baseline.receive(Message::JoinRequest {
+        time_ms: 0,
+        platoon_id: 1,
+    });
+    let _ = with_int8.receive(Message::JoinRequest {
         time_ms: 0,
         platoon_id: 1,
     });
@@ -93,8 +100,10 @@ pub fn run(model: &Mlp) {
         let ego = black_box(ego);
         feed(&mut with_mlp, t, ego);
         feed(&mut with_baseline, t, ego);
+        feed(&mut with_int8, t, ego);
         black_box(with_mlp.tick(t));
         black_box(with_baseline.tick(t));
+        black_box(with_int8.tick(t));
         t = black_box(t.wrapping_add(100));
     }
 }
