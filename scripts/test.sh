@@ -19,6 +19,8 @@ bash scripts/setup-torch.sh
 echo "==> format and lints"
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
+# The nalgebra comparison (controller::mlp::nalgebra and its bench) is behind a feature.
+cargo clippy -p controller --features nalgebra --all-targets --locked -- -D warnings
 
 echo "==> controller for the ECU target (no_std)"
 cargo build -p controller -p models --release --locked --target thumbv7em-none-eabihf

@@ -38,6 +38,9 @@
 #[allow(unsafe_code)]
 mod arm;
 
+#[cfg(feature = "nalgebra")]
+pub mod nalgebra;
+
 use crate::action::{Action, ACTION_COUNT};
 use crate::observation::{Observation, OBSERVATION_LEN};
 use crate::policy::{argmax, Decision, Policy};

@@ -19,7 +19,8 @@ if ! command -v qemu-system-arm >/dev/null; then
     (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq qemu-system-arm) >/dev/null \
         || fail "apt-get install qemu-system-arm failed"
 fi
-cargo build --release --locked --target thumbv7em-none-eabihf
+# Arguments go to cargo build (e.g. --features nalgebra).
+cargo build --release --locked --target thumbv7em-none-eabihf "$@"
 # A hung image must not hang CI: the replay takes a few seconds.
 timeout 300 qemu-system-arm -machine mps2-an386 -nographic \
     -icount shift=0 -semihosting-config enable=on,target=native \

@@ -147,6 +147,10 @@ fn replay_the_trace(model: &dyn Network, prefix: &str) -> u32 {
             forward,
             decide
         );
+        #[cfg(feature = "nalgebra")]
+        if let Some(mlp) = model.as_mlp() {
+            compare_nalgebra(mlp, &observation);
+        }
     }
     let r = replayer.replayed();
     match r.first_difference {
@@ -177,12 +181,39 @@ fn replay_the_trace(model: &dyn Network, prefix: &str) -> u32 {
 /// A policy network whose raw outputs the image prints.
 trait Network: Policy {
     fn outputs(&self, observation: &Observation) -> [f32; ACTION_COUNT];
+
+    #[cfg(feature = "nalgebra")]
+    fn as_mlp(&self) -> Option<&Mlp> {
+        None
+    }
 }
 
 impl Network for Mlp {
     fn outputs(&self, observation: &Observation) -> [f32; ACTION_COUNT] {
         self.forward(observation.as_array())
     }
+
+    #[cfg(feature = "nalgebra")]
+    fn as_mlp(&self) -> Option<&Mlp> {
+        Some(self)
+    }
+}
+
+/// The README's comparison: the same forward pass in nalgebra's static matrices, its
+/// instructions and its outputs (`nalgebra observation=... outputs=... counts=C`).
+#[cfg(feature = "nalgebra")]
+fn compare_nalgebra(mlp: &Mlp, observation: &Observation) {
+    let other = controller::mlp::nalgebra::NalgebraMlp::of(mlp);
+    let start = measure::now();
+    let outputs = black_box(&other).forward(black_box(observation.as_array()));
+    let counts = measure::counts_between(start, measure::now());
+    hprintln!(
+        "nalgebra observation={} outputs={} ours={} counts={}",
+        Bits(observation.as_array()),
+        Bits(&outputs),
+        Bits(&mlp.forward(observation.as_array())),
+        counts
+    );
 }
 
 impl Network for QuantMlp {
