@@ -41,7 +41,7 @@ fn compare(c: &mut Criterion) {
         "nalgebra vs ours: outputs differ in some bit on {differing} of {} inputs",
         xs.len()
     );
-    let x = xs[0];
+    let x = xs.first().copied().unwrap_or_default();
     let mut group = c.benchmark_group("forward");
     group.throughput(Throughput::Elements(MULTIPLY_ADDS as u64));
     group.bench_function("ours", |b| b.iter(|| mlp.forward(black_box(&x))));
