@@ -6,9 +6,9 @@
 //! Per layer, with `s_x` the layer's input scale and `s_w[j]` output `j`'s weight scale
 //! (one per output channel):
 //!
-//! - each input is quantised symmetrically to 16 bits: `q_i = round(x_i / s_x)` as
-//!   `i16` (Rust's saturating cast: beyond the range it clips, and NaN gives 0),
-//!   rounding half away from zero (`libm::roundf`, the same on every target);
+//! - each input is quantised symmetrically to 16 bits: `q_i = round(x_i / s_x)`,
+//!   clamped to -32767..=32767 (NaN gives 0), rounded to the nearest integer with ties
+//!   to even (the FPU's own rounding of `t + 1.5 * 2^23`, the same on every target);
 //! - `acc_j = sum_i w_q[j][i] * q_i` in `i32` (at most 64 * 128 * 32768 = 2^28, no
 //!   overflow);
 //! - `y_j = acc_j * (s_w[j] * s_x) + b_j` in `f32` (the bias stays `f32`), then the
@@ -50,6 +50,10 @@
 //! A [`QuantMlp`] is [`QUANT_MLP_BYTES`] (about 10.5 KiB); like the `f32` network keep it
 //! in a `static` made with [`QuantMlp::zeroed`] and fill it with [`load_into`].
 
+#[cfg(all(target_arch = "arm", target_os = "none", target_abi = "eabihf"))]
+#[allow(unsafe_code)]
+mod arm;
+
 use serde::de::{self, DeserializeSeed, SeqAccess, Visitor};
 use serde::ser::SerializeTuple;
 use serde::{Deserializer, Serialize, Serializer};
@@ -85,8 +89,10 @@ const X_MAX: f32 = 32767.0;
 /// How far beyond the calibrated range an activation is still resolved.
 const HEADROOM: f32 = 4.0;
 
-/// One int8 layer with `IN` inputs and `OUT` outputs (module docs).
+/// One int8 layer with `IN` inputs and `OUT` outputs (module docs). `repr(C)`: every
+/// weight row starts on a multiple of `IN` bytes past a 4-byte aligned offset.
 #[derive(Debug, Clone, PartialEq)]
+#[repr(C)]
 pub(crate) struct QDense<const IN: usize, const OUT: usize> {
     input_scale: f32,
     weight_scale: [f32; OUT],
@@ -104,11 +110,51 @@ impl<const IN: usize, const OUT: usize> QDense<IN, OUT> {
         bias: [0.0; OUT],
     };
 
+    /// The input quantised (module docs).
+    #[inline(always)]
+    fn quantise_input(&self, v: f32) -> i16 {
+        // Clamped first (NaN stays NaN and becomes 0 at the cast), then rounded to the
+        // nearest integer, ties to even, by adding and taking away 1.5 * 2^23: in that
+        // range an f32's last bit is worth 1, so the sum is rounded by the FPU itself.
+        // Two adds instead of a software `roundf`; exact, and the same on every target.
+        const ROUND: f32 = 12_582_912.0;
+        let t = (v / self.input_scale).clamp(-X_MAX, X_MAX);
+        ((t + ROUND) - ROUND) as i16
+    }
+
     #[inline(always)]
     fn forward(&self, x: &[f32; IN], out: &mut [f32; OUT]) {
+        #[cfg(all(target_arch = "arm", target_os = "none", target_abi = "eabihf"))]
+        {
+            // The DSP kernel where the layer suits it (`quant/arm.rs`); the same sums.
+            let mut q = arm::Permuted([0i16; IN]);
+            for (i, &v) in x.iter().enumerate() {
+                if let Some(slot) = q.0.get_mut(arm::permute(i)) {
+                    *slot = self.quantise_input(v);
+                }
+            }
+            let mut done = true;
+            for (((o, row), &s_w), &b) in out
+                .iter_mut()
+                .zip(self.weights.iter())
+                .zip(self.weight_scale.iter())
+                .zip(self.bias.iter())
+            {
+                match arm::dot(row, &q) {
+                    Some(acc) => *o = acc as f32 * (s_w * self.input_scale) + b,
+                    None => {
+                        done = false;
+                        break;
+                    }
+                }
+            }
+            if done {
+                return;
+            }
+        }
         let mut q = [0i16; IN];
         for (q, &v) in q.iter_mut().zip(x.iter()) {
-            *q = libm::roundf(v / self.input_scale) as i16;
+            *q = self.quantise_input(v);
         }
         for (((o, row), &s_w), &b) in out
             .iter_mut()
