@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The project's test command (README quick start, and what CI runs): installs what the
 # tests need (firmware target, SUMO and PyTorch in the venv), then lints, builds the
-# firmware and runs every test, the learners' with libtorch, then mutation-tests the
+# firmware and runs every test, the Python package's, the learners' with libtorch, then mutation-tests the
 # controller lines changed since .ci/mutants-base (scripts/mutants.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -38,6 +38,10 @@ RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked -q
 
 echo "==> tests"
 cargo test --workspace --locked
+
+echo "==> the Python package (platoon_join, built into the venv) and its tests on SUMO"
+bash scripts/setup-python.sh
+.venv/bin/python -m pytest -q python/tests
 
 echo "==> learners (tch on the venv's libtorch): lints, unit tests, toy and SUMO runs"
 bash scripts/cargo-training.sh clippy -p train --features training --all-targets --locked -- -D warnings

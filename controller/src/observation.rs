@@ -101,6 +101,36 @@ impl Feature {
             Feature::LanePlatoon => "l_p",
         }
     }
+
+    /// The least and the greatest value this feature takes on `road` ([`observe`]'s
+    /// rules; the bounds of a Gymnasium `Box`): speeds from 0 with no upper bound
+    /// (drivers keep their own desired speeds, above a lane's limit too); head distances
+    /// 0 to R (R for a missing vehicle); `d_target` -R to R; `d_int` from 0, unbounded
+    /// above (two vehicles up to R on either side of the joiner, plus a length); lanes
+    /// between the road's two lane indices.
+    pub fn range(self, road: &RoadConfig) -> (f32, f32) {
+        let r = road.comm_radius;
+        let lanes = (
+            f32::from(road.mixed_lane.min(road.platoon_lane)),
+            f32::from(road.mixed_lane.max(road.platoon_lane)),
+        );
+        match self {
+            Feature::SpeedEgo
+            | Feature::SpeedPm
+            | Feature::SpeedFm
+            | Feature::SpeedPp
+            | Feature::SpeedFp
+            | Feature::SpeedTarget
+            | Feature::SpeedLf
+            | Feature::DistanceInterval => (0.0, f32::INFINITY),
+            Feature::DistancePm
+            | Feature::DistanceFm
+            | Feature::DistancePp
+            | Feature::DistanceFp => (0.0, r),
+            Feature::DistanceTarget => (-r, r),
+            Feature::LaneEgo | Feature::LanePlatoon => lanes,
+        }
+    }
 }
 
 /// The observation vector.

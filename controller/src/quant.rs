@@ -691,6 +691,36 @@ mod tests {
         assert_eq!(target, QuantMlp::zeroed());
     }
 
+    /// The longest name and revision, the most steps and a normalisation make a blob of
+    /// exactly MAX_BLOB_LEN bytes.
+    #[test]
+    fn the_longest_blob_is_max_blob_len() {
+        let norm = Normalisation::new([1.0; OBSERVATION_LEN], [2.0; OBSERVATION_LEN]).unwrap();
+        let mlp = Mlp::seeded(6).with_normalisation(Some(norm));
+        let q = QuantMlp::quantise(&mlp, observations(16, 4).iter()).unwrap();
+        let longest = ModelInfo {
+            kind: ModelKind::PpoActor,
+            name: ModelName::try_from("n".repeat(blob::NAME_CAPACITY).as_str()).unwrap(),
+            training: TrainingMetadata {
+                decision_steps: u64::MAX,
+                source_revision: blob::SourceRevision::try_from(
+                    "r".repeat(blob::REVISION_CAPACITY).as_str(),
+                )
+                .unwrap(),
+            },
+        };
+        assert_eq!(encoded_len(&q, &longest), Ok(MAX_BLOB_LEN));
+        let mut buf = [0u8; MAX_BLOB_LEN];
+        assert_eq!(write(&q, &longest, &mut buf), Ok(MAX_BLOB_LEN));
+        assert_eq!(
+            write(&q, &longest, &mut buf[..MAX_BLOB_LEN - 1]),
+            Err(BlobError::BufferTooSmall {
+                needed: MAX_BLOB_LEN,
+                available: MAX_BLOB_LEN - 1
+            })
+        );
+    }
+
     #[test]
     fn bad_scales_and_biases_are_refused() {
         let mut q = QuantMlp::quantise(&Mlp::seeded(2), observations(8, 9).iter()).unwrap();

@@ -257,6 +257,34 @@ proptest! {
         }
     }
 
+    /// Every observation of a finite scene lies in the features' documented ranges (the
+    /// bounds a Gymnasium `Box` is built from), wherever the vehicles are.
+    #[test]
+    fn observations_stay_in_their_ranges(
+        p in finite_scene(),
+        far in prop::collection::vec(-5000.0f32..5000.0, 7),
+        platoon_lane in any::<bool>(),
+    ) {
+        let road = controller::RoadConfig::DEFAULT;
+        let mut p = p;
+        p.ego.lane = if platoon_lane { road.platoon_lane } else { road.mixed_lane };
+        // Some vehicles moved anywhere along the road, far beyond R too.
+        for (role, shift) in Role::ALL.into_iter().zip(far) {
+            if let Some(mut v) = p.get(role).copied() {
+                if shift.abs() > 2500.0 {
+                    v.position = p.ego.position + shift / 10.0;
+                    p.set(role, Some(v));
+                }
+            }
+        }
+        let o = controller::observe(&p, &road).unwrap();
+        for feature in controller::Feature::ALL {
+            let (low, high) = feature.range(&road);
+            let v = o.get(feature);
+            prop_assert!(low <= v && v <= high, "{}: {} not in [{}, {}]", feature.name(), v, low, high);
+        }
+    }
+
     /// Moving any vehicle further away from the joiner never makes an allowed action
     /// refused, under every rule set.
     #[test]

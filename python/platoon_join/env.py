@@ -1,0 +1,104 @@
+"""``PlatoonJoinEnv``: one SUMO, one joiner at a time, as a ``gymnasium.Env``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from . import _native
+
+
+def observation_space() -> gym.spaces.Box:
+    """The 15 observation values with their documented bounds (``controller::Feature``)."""
+    low, high = _native.observation_bounds()
+    return gym.spaces.Box(
+        low=np.array(low, dtype=np.float32),
+        high=np.array(high, dtype=np.float32),
+        dtype=np.float32,
+    )
+
+
+def observation_names() -> list[str]:
+    """``v_e, v_pm, ..., l_p``: the names of the observation values, in order."""
+    return list(_native.observation_names())
+
+
+class PlatoonJoinEnv(gym.Env):
+    """The platoon-joining environment on the real SUMO.
+
+    A Gymnasium episode is one join event: ``terminated`` when it ends (success, failure,
+    collision or abandonment; ``info["outcome"]`` says which). SUMO runs on between
+    events, so ``reset()`` after a terminated event returns the next joiner's first
+    observation without restarting it. ``truncated`` is the Rust environment's: its
+    episode (1000 decision steps by default, then a new SUMO episode) or a simulator fault
+    ended; the next ``reset()`` starts a new SUMO episode. ``reset(seed=s)`` rebuilds the
+    environment with master seed ``s``: the same seed and actions give the same
+    trajectory.
+
+    Constructor arguments are the Rust environment's, with its defaults: ``loads``
+    (mixed, platoon) in vehicles per hour, ``shield`` (off, veto, substitute),
+    ``shield_rules`` (ttc, paper-ttc, rss, both), the reward variant (``ttc_penalty``,
+    ``delay_penalty``), ``coarse_steps`` (None: the world's; 1: exact single stepping)
+    and ``episode_decision_steps`` (None: never truncate).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        loads: tuple[int, int] = (2000, 2000),
+        shield: str = "off",
+        shield_rules: str = "ttc",
+        ttc_penalty: bool = True,
+        delay_penalty: bool = True,
+        coarse_steps: int | None = None,
+        episode_decision_steps: int | None = 1000,
+        seed: int = 0,
+    ) -> None:
+        super().__init__()
+        self._native = _native.Env(
+            loads=tuple(loads),
+            seed=seed,
+            shield=shield,
+            shield_rules=shield_rules,
+            ttc_penalty=ttc_penalty,
+            delay_penalty=delay_penalty,
+            coarse_steps=coarse_steps,
+            episode_decision_steps=episode_decision_steps,
+        )
+        self.observation_space = observation_space()
+        self.action_space = gym.spaces.Discrete(_native.ACTION_COUNT)
+        # The observation the next reset() returns: the next joiner's, after an event
+        # ended; None when a new SUMO episode must start.
+        self._next: np.ndarray | None = None
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None or self._next is None:
+            observation = np.asarray(self._native.reset(seed), dtype=np.float32)
+        else:
+            observation = self._next
+        self._next = None
+        return observation, {}
+
+    def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self._native.step(int(action))
+        observation = np.asarray(observation, dtype=np.float32)
+        # After an event ends (and the SUMO episode goes on), the observation is already
+        # the next joiner's: the next reset() hands it over.
+        self._next = observation if terminated and not truncated else None
+        return observation, float(reward), bool(terminated), bool(truncated), info
+
+    def counts(self) -> dict[str, int]:
+        """Events so far over the environment's life, by outcome."""
+        keys = ("started", "success", "failure", "collision", "abandoned", "fault", "interrupted")
+        return dict(zip(keys, self._native.counts()))
+
+    def close(self) -> None:
+        """Ends SUMO."""
+        self._native.close()
+        self._next = None

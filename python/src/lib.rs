@@ -1,0 +1,408 @@
+//! `platoon_join._native`: the platoon-joining environment of the `train` crate for
+//! Python. The Gymnasium classes of the `platoon_join` package (python/README.md) wrap it;
+//! this module only converts: configuration in, observations, rewards, flags and the step's
+//! facts out, Rust errors as `platoon_join.PlatoonJoinError` with the Rust message.
+//!
+//! Every call that runs SUMO releases the GIL (`Python::detach`), so Python threads, and
+//! the K environments of a [`VecEnv`], run while SUMO steps.
+
+use std::str::FromStr;
+use std::sync::Mutex;
+
+use controller::shield::{RuleSet, ShieldMode};
+use controller::{Action, Feature, Observation, RoadConfig, OBSERVATION_LEN};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use sim_bridge::scenario::LoadPair;
+use train::env::{EnvConfig, EnvError, Outcome, Step};
+
+create_exception!(
+    _native,
+    PlatoonJoinError,
+    PyRuntimeError,
+    "The environment cannot go on (SUMO failed, died or refused); the message is the Rust error's."
+);
+
+fn env_error(e: EnvError) -> PyErr {
+    PlatoonJoinError::new_err(e.to_string())
+}
+
+/// The environment's configuration from the constructor's arguments (defaults: the Rust
+/// ones, `EnvConfig::default()`).
+#[allow(clippy::too_many_arguments)]
+fn config(
+    loads: (u32, u32),
+    seed: u64,
+    shield: &str,
+    shield_rules: &str,
+    ttc_penalty: bool,
+    delay_penalty: bool,
+    coarse_steps: Option<u32>,
+    episode_decision_steps: Option<u32>,
+) -> PyResult<EnvConfig> {
+    let mut cfg = EnvConfig::default();
+    if loads.0 == 0 || loads.1 == 0 {
+        return Err(PyValueError::new_err(format!(
+            "loads must be positive vehicles per hour, got {loads:?}"
+        )));
+    }
+    cfg.loads = LoadPair::new(loads.0, loads.1);
+    cfg.seed = seed;
+    cfg.controller.shield.mode =
+        ShieldMode::from_str(shield).map_err(|e| PyValueError::new_err(format!("shield: {e}")))?;
+    cfg.controller.shield.rules = RuleSet::from_str(shield_rules)
+        .map_err(|e| PyValueError::new_err(format!("shield_rules: {e}")))?;
+    cfg.reward.ttc_penalty = ttc_penalty;
+    cfg.reward.delay_penalty = delay_penalty;
+    if coarse_steps == Some(0) {
+        return Err(PyValueError::new_err("coarse_steps must be at least 1"));
+    }
+    cfg.max_coarse_steps = coarse_steps;
+    if episode_decision_steps == Some(0) {
+        return Err(PyValueError::new_err(
+            "episode_decision_steps must be at least 1 (or None: never truncate)",
+        ));
+    }
+    cfg.episode_decision_steps = episode_decision_steps;
+    Ok(cfg)
+}
+
+fn action(index: i64) -> PyResult<Action> {
+    usize::try_from(index)
+        .ok()
+        .and_then(Action::from_index)
+        .ok_or_else(|| PyValueError::new_err(format!("action {index} is not one of 0..6")))
+}
+
+fn observation(o: &Observation) -> Vec<f32> {
+    o.as_array().to_vec()
+}
+
+/// The outcome's name: success, failure, collision, abandoned or fault.
+fn outcome_name(o: &Outcome) -> &'static str {
+    match o {
+        Outcome::Success { .. } => "success",
+        Outcome::Failure(_) => "failure",
+        Outcome::Collision => "collision",
+        Outcome::Abandoned => "abandoned",
+        Outcome::Fault => "fault",
+    }
+}
+
+/// The step's facts as Gymnasium's `info` (python/README.md lists the keys).
+fn info<'py>(py: Python<'py>, step: &Step) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let i = &step.info;
+    d.set_item("event", i.event)?;
+    d.set_item("event_decision_step", i.event_decision_step)?;
+    d.set_item("requested", i.requested.index())?;
+    d.set_item("applied", i.applied.map(Action::index))?;
+    d.set_item("shield_refused", i.shield_refused)?;
+    d.set_item("shield_verdict", i.shield_verdict.map(|v| v.to_string()))?;
+    d.set_item("outcome", step.outcome.as_ref().map(outcome_name))?;
+    let (join_distance, failure_reason) = match step.outcome {
+        Some(Outcome::Success { join_distance }) => (Some(join_distance), None),
+        Some(Outcome::Failure(reason)) => (None, Some(reason.name())),
+        _ => (None, None),
+    };
+    d.set_item("join_distance", join_distance)?;
+    d.set_item("failure_reason", failure_reason)?;
+    d.set_item("fault", step.fault)?;
+    d.set_item("sim_time", i.sim_time)?;
+    let terms = PyDict::new(py);
+    let t = &i.terms;
+    for (name, value) in [
+        ("success", t.success),
+        ("risk", t.risk),
+        ("join_distance", t.join_distance),
+        ("failure", t.failure),
+        ("collision", t.collision),
+        ("jerk", t.jerk),
+        ("delay", t.delay),
+        ("abandonment", t.abandonment),
+    ] {
+        terms.set_item(name, value)?;
+    }
+    d.set_item("reward_terms", terms)?;
+    Ok(d)
+}
+
+/// The observation's documented bounds on the default road (`controller::Feature::range`).
+#[pyfunction]
+fn observation_bounds() -> (Vec<f32>, Vec<f32>) {
+    let road = RoadConfig::DEFAULT;
+    Feature::ALL
+        .iter()
+        .map(|f| f.range(&road))
+        .unzip::<f32, f32, Vec<f32>, Vec<f32>>()
+}
+
+/// The names of the 15 observation values, in order.
+#[pyfunction]
+fn observation_names() -> Vec<&'static str> {
+    Feature::ALL.iter().map(|f| f.name()).collect()
+}
+
+/// Python may share an object between threads: the environment sits behind a mutex
+/// (methods take `&mut self`, so they reach it without locking).
+type Slot<T> = Mutex<Option<T>>;
+
+fn slot<T>(m: &mut Slot<T>) -> &mut Option<T> {
+    // A panic while holding it cannot happen without `&mut self`; a poisoned slot is
+    // still the value it was.
+    match m.get_mut() {
+        Ok(v) => v,
+        Err(poisoned) => poisoned.into_inner(),
+    }
+}
+
+/// One environment, one SUMO (`train::Env`).
+#[pyclass(module = "platoon_join._native")]
+struct Env {
+    config: EnvConfig,
+    env: Slot<train::env::Env>,
+}
+
+#[pymethods]
+impl Env {
+    #[new]
+    #[pyo3(signature = (
+        loads = (2000, 2000), seed = 0, shield = "off", shield_rules = "ttc",
+        ttc_penalty = true, delay_penalty = true, coarse_steps = None,
+        episode_decision_steps = Some(1000)
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        loads: (u32, u32),
+        seed: u64,
+        shield: &str,
+        shield_rules: &str,
+        ttc_penalty: bool,
+        delay_penalty: bool,
+        coarse_steps: Option<u32>,
+        episode_decision_steps: Option<u32>,
+    ) -> PyResult<Self> {
+        let config = config(
+            loads,
+            seed,
+            shield,
+            shield_rules,
+            ttc_penalty,
+            delay_penalty,
+            coarse_steps,
+            episode_decision_steps,
+        )?;
+        Ok(Env {
+            config,
+            env: Mutex::new(None),
+        })
+    }
+
+    /// Starts a new SUMO episode (with a new master seed if given: the environment is
+    /// built again) and returns the first observation.
+    #[pyo3(signature = (seed = None))]
+    fn reset(&mut self, py: Python<'_>, seed: Option<u64>) -> PyResult<Vec<f32>> {
+        let current = slot(&mut self.env);
+        if let Some(seed) = seed {
+            if let Some(mut old) = current.take() {
+                old.close();
+            }
+            self.config.seed = seed;
+        }
+        let config = self.config.clone();
+        let result = py.detach(|| {
+            if current.is_none() {
+                *current = Some(train::env::Env::new(config)?);
+            }
+            match current.as_mut() {
+                Some(env) => env.reset(),
+                None => Err(EnvError::NeedsReset),
+            }
+        });
+        result.map(|o| observation(&o)).map_err(env_error)
+    }
+
+    /// One decision step: (observation, reward, terminated, truncated, info).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action_index: i64,
+    ) -> PyResult<(Vec<f32>, f32, bool, bool, Bound<'py, PyDict>)> {
+        let a = action(action_index)?;
+        let env = slot(&mut self.env)
+            .as_mut()
+            .ok_or_else(|| PlatoonJoinError::new_err("step before reset"))?;
+        let step = py.detach(|| env.step(a)).map_err(env_error)?;
+        Ok((
+            observation(&step.observation),
+            step.reward,
+            step.terminated,
+            step.truncated,
+            info(py, &step)?,
+        ))
+    }
+
+    /// Ends SUMO; a later reset starts a new one.
+    fn close(&mut self) {
+        if let Some(mut env) = slot(&mut self.env).take() {
+            env.close();
+        }
+    }
+
+    /// Events so far: (started, success, failure, collision, abandoned, fault,
+    /// interrupted).
+    fn counts(&mut self) -> (u64, u64, u64, u64, u64, u64, u64) {
+        let c = slot(&mut self.env)
+            .as_ref()
+            .map(|e| *e.counters())
+            .unwrap_or_default();
+        (
+            c.started,
+            c.success,
+            c.failure,
+            c.collision,
+            c.abandoned,
+            c.fault,
+            c.interrupted,
+        )
+    }
+}
+
+/// K environments stepped together, one SUMO and one thread each (`train::VecEnv`); a
+/// truncated environment resets itself.
+#[pyclass(module = "platoon_join._native")]
+struct VecEnv {
+    config: EnvConfig,
+    k: usize,
+    env: Slot<train::env::VecEnv>,
+}
+
+#[pymethods]
+impl VecEnv {
+    #[new]
+    #[pyo3(signature = (
+        num_envs, loads = (2000, 2000), seed = 0, shield = "off", shield_rules = "ttc",
+        ttc_penalty = true, delay_penalty = true, coarse_steps = None,
+        episode_decision_steps = Some(1000)
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        num_envs: usize,
+        loads: (u32, u32),
+        seed: u64,
+        shield: &str,
+        shield_rules: &str,
+        ttc_penalty: bool,
+        delay_penalty: bool,
+        coarse_steps: Option<u32>,
+        episode_decision_steps: Option<u32>,
+    ) -> PyResult<Self> {
+        if num_envs == 0 {
+            return Err(PyValueError::new_err("num_envs must be at least 1"));
+        }
+        let config = config(
+            loads,
+            seed,
+            shield,
+            shield_rules,
+            ttc_penalty,
+            delay_penalty,
+            coarse_steps,
+            episode_decision_steps,
+        )?;
+        Ok(VecEnv {
+            config,
+            k: num_envs,
+            env: Mutex::new(None),
+        })
+    }
+
+    /// Starts every environment (a new set of SUMOs if `seed` is given); the first
+    /// observations.
+    #[pyo3(signature = (seed = None))]
+    fn reset(&mut self, py: Python<'_>, seed: Option<u64>) -> PyResult<Vec<Vec<f32>>> {
+        let current = slot(&mut self.env);
+        if let Some(seed) = seed {
+            // Dropping a VecEnv ends its SUMOs and threads.
+            *current = None;
+            self.config.seed = seed;
+        }
+        let (config, k) = (self.config.clone(), self.k);
+        let result = py.detach(|| {
+            if current.is_none() {
+                *current = Some(train::env::VecEnv::new(config, k)?);
+            }
+            match current.as_mut() {
+                Some(env) => env.reset(),
+                None => Err(EnvError::NeedsReset),
+            }
+        });
+        result
+            .map(|all| all.iter().map(observation).collect())
+            .map_err(env_error)
+    }
+
+    /// One decision step of every environment: per environment (observation, reward,
+    /// terminated, truncated, info, the first observation of the new episode after an
+    /// auto-reset or None).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: Vec<i64>,
+    ) -> PyResult<
+        Vec<(
+            Vec<f32>,
+            f32,
+            bool,
+            bool,
+            Bound<'py, PyDict>,
+            Option<Vec<f32>>,
+        )>,
+    > {
+        let actions = actions
+            .into_iter()
+            .map(action)
+            .collect::<PyResult<Vec<_>>>()?;
+        let env = slot(&mut self.env)
+            .as_mut()
+            .ok_or_else(|| PlatoonJoinError::new_err("step before reset"))?;
+        let steps = py.detach(|| env.step(&actions)).map_err(env_error)?;
+        steps
+            .iter()
+            .map(|s| {
+                Ok((
+                    observation(&s.step.observation),
+                    s.step.reward,
+                    s.step.terminated,
+                    s.step.truncated,
+                    info(py, &s.step)?,
+                    s.reset_observation.as_ref().map(observation),
+                ))
+            })
+            .collect()
+    }
+
+    /// Ends every SUMO.
+    fn close(&mut self) {
+        *slot(&mut self.env) = None;
+    }
+}
+
+/// Length of the observation vector.
+const OBSERVATIONS: usize = OBSERVATION_LEN;
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Env>()?;
+    m.add_class::<VecEnv>()?;
+    m.add_function(wrap_pyfunction!(observation_bounds, m)?)?;
+    m.add_function(wrap_pyfunction!(observation_names, m)?)?;
+    m.add("PlatoonJoinError", m.py().get_type::<PlatoonJoinError>())?;
+    m.add("OBSERVATION_LEN", OBSERVATIONS)?;
+    m.add("ACTION_COUNT", controller::action::ACTION_COUNT)?;
+    Ok(())
+}

@@ -1,0 +1,199 @@
+"""The platoon_join package against the real SUMO (the venv's, scripts/setup-sumo.sh)."""
+
+import os
+import signal
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import platoon_join
+from platoon_join import PlatoonJoinEnv, PlatoonJoinError, PlatoonJoinVectorEnv
+
+
+def test_check_env_passes():
+    env = PlatoonJoinEnv(loads=(2000, 2000), episode_decision_steps=200)
+    try:
+        check_env(env, skip_render_check=True)
+    finally:
+        env.close()
+
+
+def test_spaces_are_the_documented_ones():
+    env = PlatoonJoinEnv()
+    assert env.action_space == gym.spaces.Discrete(6)
+    space = env.observation_space
+    assert space.shape == (15,) and space.dtype == np.float32
+    names = platoon_join.env.observation_names()
+    assert names[0] == "v_e" and names[11] == "d_target" and names[14] == "l_p"
+    bounds = dict(zip(names, zip(space.low, space.high)))
+    assert bounds["d_pm"] == (0.0, 200.0)
+    assert bounds["d_target"] == (-200.0, 200.0)
+    assert bounds["v_e"] == (0.0, np.inf)
+    assert bounds["l_e"] == (0.0, 1.0)
+    env.close()
+
+
+def run_event(env, actions):
+    """Steps until the event ends; the steps' (observation, reward, info)."""
+    steps = []
+    for a in actions:
+        obs, reward, terminated, truncated, info = env.step(a)
+        assert env.observation_space.contains(obs)
+        steps.append((obs, reward, info))
+        if terminated or truncated:
+            return steps, terminated, truncated
+    raise AssertionError("the event did not end")
+
+
+def test_an_event_is_an_episode_and_sumo_runs_on():
+    env = PlatoonJoinEnv(loads=(2000, 2000))
+    try:
+        obs, info = env.reset(seed=3)
+        assert env.observation_space.contains(obs) and info == {}
+        # Change lane at once: the event ends at the first step.
+        steps, terminated, truncated = run_event(env, [0] * 100)
+        assert terminated and not truncated
+        obs_end, reward, info = steps[-1]
+        assert info["outcome"] in {"success", "failure", "collision"}
+        assert info["requested"] == 0 and info["applied"] == 0
+        assert reward == pytest.approx(sum(info["reward_terms"].values()), abs=1e-3)
+        if info["outcome"] == "success":
+            assert info["join_distance"] > 0
+        first_event = info["event"]
+        sim_time = info["sim_time"]
+        # reset() after the event: the next joiner, without a new SUMO.
+        started = time.monotonic()
+        obs_next, _ = env.reset()
+        assert time.monotonic() - started < 0.05
+        np.testing.assert_array_equal(obs_next, obs_end)
+        _, _, _, _, info = env.step(3)
+        assert info["event"] == first_event + 1 and info["sim_time"] > sim_time
+        counts = env.counts()
+        assert counts["started"] == first_event + 2
+        assert counts["success"] + counts["failure"] + counts["collision"] == first_event + 1
+    finally:
+        env.close()
+
+
+def test_the_same_seed_gives_the_same_trajectory():
+    def trajectory(seed):
+        env = PlatoonJoinEnv(loads=(1000, 1500))
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for a in [3, 1, 5, 3, 2, 4, 3, 3]:
+            obs, reward, terminated, truncated, _ = env.step(a)
+            out.append(np.append(obs, reward))
+            if terminated or truncated:
+                env.reset()
+        env.close()
+        return np.concatenate(out)
+
+    a = trajectory(11)
+    np.testing.assert_array_equal(a, trajectory(11))
+    assert not np.array_equal(a, trajectory(12))
+
+
+def test_the_shield_shows_in_info():
+    env = PlatoonJoinEnv(loads=(2000, 2000), shield="veto")
+    try:
+        env.reset(seed=5)
+        seen = []
+        for _ in range(300):
+            _, _, terminated, truncated, info = env.step(0)
+            seen.append(info)
+            if info["shield_refused"]:
+                break
+            if terminated or truncated:
+                env.reset()
+        refused = [i for i in seen if i["shield_refused"]]
+        assert refused, "the veto shield never refused an immediate lane change"
+        assert refused[-1]["outcome"] == "abandoned" and refused[-1]["applied"] is None
+        assert "TTC" in refused[-1]["shield_verdict"] or "gap" in refused[-1]["shield_verdict"]
+    finally:
+        env.close()
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="shield"):
+        PlatoonJoinEnv(shield="on")
+    with pytest.raises(ValueError, match="loads"):
+        PlatoonJoinEnv(loads=(0, 2000))
+    with pytest.raises(ValueError, match="episode_decision_steps"):
+        PlatoonJoinEnv(episode_decision_steps=0)
+    env = PlatoonJoinEnv()
+    with pytest.raises(PlatoonJoinError, match="before reset"):
+        env.step(1)
+    env.reset(seed=1)
+    with pytest.raises(ValueError, match="action 6"):
+        env.step(6)
+    env.close()
+
+
+def sumo_children():
+    """Pids of the SUMO processes this process started."""
+    me = str(os.getpid())
+    pids = []
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{pid}/comm") as f:
+                name = f.read().strip()
+        except OSError:
+            continue
+        if fields[1] == me and name.startswith("sumo"):
+            pids.append(int(pid))
+    return pids
+
+
+def test_a_dead_sumo_is_a_truncation_or_an_error_never_a_hang():
+    env = PlatoonJoinEnv(loads=(2000, 2000))
+    try:
+        env.reset(seed=2)
+        children = sumo_children()
+        assert children, "no SUMO child found"
+        for pid in children:
+            os.kill(pid, signal.SIGKILL)
+        started = time.monotonic()
+        try:
+            _, _, _, truncated, info = env.step(3)
+            assert truncated and info["fault"]
+        except PlatoonJoinError as e:
+            assert str(e)
+        assert time.monotonic() - started < 30
+        # A new SUMO on the next reset.
+        obs, _ = env.reset()
+        assert env.observation_space.contains(obs)
+        env.step(3)
+    finally:
+        env.close()
+
+
+def test_make_and_the_vector_env():
+    env = gym.make("PlatoonJoin-v0", loads=(1500, 1500))
+    obs, _ = env.reset(seed=4)
+    assert obs.shape == (15,)
+    env.close()
+
+    venv = PlatoonJoinVectorEnv(num_envs=2, loads=(1500, 1500), episode_decision_steps=6)
+    try:
+        obs, _ = venv.reset(seed=7)
+        assert obs.shape == (2, 15) and obs.dtype == np.float32
+        truncations = 0
+        for t in range(14):
+            obs, rewards, terminated, truncated, infos = venv.step(np.array([3, 0]))
+            assert obs.shape == (2, 15) and rewards.shape == (2,)
+            assert venv.single_observation_space.contains(obs[0])
+            if truncated.any():
+                truncations += int(truncated.sum())
+                i = int(np.flatnonzero(truncated)[0])
+                assert infos["_final_obs"][i]
+                assert infos["final_obs"][i].shape == (15,)
+        assert truncations >= 2, "6-step episodes over 14 steps truncate every env"
+    finally:
+        venv.close()

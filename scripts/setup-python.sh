@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Installs the Python package `platoon_join` (python/: the Rust environment as a Gymnasium
+# environment, built with maturin) into the project venv, with its pinned dependencies
+# (gymnasium, numpy, pytest, maturin). Sets up SUMO in the venv first when missing.
+# Rebuilds the extension module every time (cargo makes that cheap when nothing changed).
+set -euo pipefail
+
+REPO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="$REPO_ROOT/.venv"
+PY="$VENV/bin/python3"
+MATURIN_VERSION="1.16.0"
+GYMNASIUM_VERSION="1.4.0"
+
+fail() {
+    echo "setup-python: error: $*" >&2
+    exit 1
+}
+
+[ -x "$PY" ] || bash "$REPO_ROOT/scripts/setup-sumo.sh"
+
+version() {
+    "$PY" -c "import importlib.metadata as m; print(m.version('$1'))" 2>/dev/null || true
+}
+
+if [ "$(version maturin)" != "$MATURIN_VERSION" ] || [ "$(version gymnasium)" != "$GYMNASIUM_VERSION" ] \
+    || [ -z "$(version pytest)" ] || [ -z "$(version numpy)" ]; then
+    echo "setup-python: installing maturin==$MATURIN_VERSION gymnasium==$GYMNASIUM_VERSION numpy pytest into $VENV"
+    "$PY" -m pip install --disable-pip-version-check --quiet \
+        "maturin==$MATURIN_VERSION" "gymnasium==$GYMNASIUM_VERSION" "numpy>=1.24,<3" "pytest>=8,<10" \
+        || fail "pip install failed (network? see the pip output above)"
+fi
+
+echo "setup-python: building and installing platoon_join (maturin develop --release)"
+# maturin develop installs into the virtualenv named by VIRTUAL_ENV.
+(cd "$REPO_ROOT/python" && VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" \
+    "$VENV/bin/maturin" develop --release --quiet) \
+    || fail "maturin develop failed (see the cargo output above)"
+"$PY" -c "import platoon_join; print('setup-python: ok: platoon_join', platoon_join.PlatoonJoinEnv.__name__)" \
+    || fail "platoon_join does not import after the install"
