@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the Python package `platoon_join` (python/: the Rust environment as a Gymnasium
 # environment, built with maturin) into the project venv, with its pinned dependencies
-# (gymnasium, numpy, pytest, maturin). Sets up SUMO in the venv first when missing.
+# (gymnasium, numpy, pytest, maturin; Stable-Baselines3 where PyTorch is). Sets up SUMO in
+# the venv first when missing.
 # Rebuilds the extension module every time (cargo makes that cheap when nothing changed).
 set -euo pipefail
 
@@ -28,6 +29,16 @@ if [ "$(version maturin)" != "$MATURIN_VERSION" ] || [ "$(version gymnasium)" !=
     "$PY" -m pip install --disable-pip-version-check --quiet \
         "maturin==$MATURIN_VERSION" "gymnasium==$GYMNASIUM_VERSION" "numpy>=1.24,<3" "pytest>=8,<10" \
         || fail "pip install failed (network? see the pip output above)"
+fi
+
+# Stable-Baselines3 for the SB3 example and its test, when the venv has PyTorch
+# (scripts/setup-torch.sh): pinned, and held to the torch that is there.
+SB3_VERSION="2.9.2"
+torch_version="$(version torch)"
+if [ -n "$torch_version" ] && [ "$(version stable_baselines3)" != "$SB3_VERSION" ]; then
+    echo "setup-python: installing stable-baselines3==$SB3_VERSION (keeping torch $torch_version)"
+    "$PY" -m pip install --disable-pip-version-check --quiet "stable-baselines3==$SB3_VERSION" "torch==$torch_version" \
+        || fail "pip install stable-baselines3==$SB3_VERSION failed (network? see the pip output above)"
 fi
 
 echo "setup-python: building and installing platoon_join (maturin develop --release)"

@@ -124,33 +124,10 @@ impl<const IN: usize, const OUT: usize> QDense<IN, OUT> {
 
     #[inline(always)]
     fn forward(&self, x: &[f32; IN], out: &mut [f32; OUT]) {
+        // The DSP kernel where the layer suits it (`quant/arm.rs`); the same sums.
         #[cfg(all(target_arch = "arm", target_os = "none", target_abi = "eabihf"))]
-        {
-            // The DSP kernel where the layer suits it (`quant/arm.rs`); the same sums.
-            let mut q = arm::Permuted([0i16; IN]);
-            for (i, &v) in x.iter().enumerate() {
-                if let Some(slot) = q.0.get_mut(arm::permute(i)) {
-                    *slot = self.quantise_input(v);
-                }
-            }
-            let mut done = true;
-            for (((o, row), &s_w), &b) in out
-                .iter_mut()
-                .zip(self.weights.iter())
-                .zip(self.weight_scale.iter())
-                .zip(self.bias.iter())
-            {
-                match arm::dot(row, &q) {
-                    Some(acc) => *o = acc as f32 * (s_w * self.input_scale) + b,
-                    None => {
-                        done = false;
-                        break;
-                    }
-                }
-            }
-            if done {
-                return;
-            }
+        if arm::forward(self, x, out) {
+            return;
         }
         let mut q = [0i16; IN];
         for (q, &v) in q.iter_mut().zip(x.iter()) {
@@ -718,6 +695,69 @@ mod tests {
                 needed: MAX_BLOB_LEN,
                 available: MAX_BLOB_LEN - 1
             })
+        );
+    }
+
+    /// Nothing to resolve (an input that never moved, a row of zero weights): scales of
+    /// 1 / 32767 and 1 / 127, never 0, and the layer outputs its bias.
+    #[test]
+    fn zero_peaks_give_unit_scales() {
+        let dense = Dense::<2, 2> {
+            columns: [[0.0, 1.0], [0.0, -2.0]],
+            bias: [0.25, 0.5],
+        };
+        let q = QDense::quantise(&dense, 0.0);
+        assert_eq!(q.input_scale, 1.0 / 32767.0);
+        assert_eq!(q.weight_scale, [1.0 / 127.0, 2.0 / 127.0]);
+        assert_eq!(q.weights, [[0, 0], [64, -127]]);
+        let mut out = [0.0; 2];
+        q.forward(&[0.0, 0.0], &mut out);
+        assert_eq!(out, [0.25, 0.5]);
+        // A peak that is not finite is treated like none.
+        assert_eq!(QDense::quantise(&dense, f32::INFINITY).input_scale, 1.0 / 32767.0);
+        assert_eq!(QDense::quantise(&dense, f32::NAN).input_scale, 1.0 / 32767.0);
+    }
+
+    /// The accessors show what quantising made: the normalisation kept, one input scale
+    /// per layer (four times its calibrated peak over 32767).
+    #[test]
+    fn the_accessors_show_the_quantised_network() {
+        let norm = Normalisation::new([0.5; OBSERVATION_LEN], [2.0; OBSERVATION_LEN]).unwrap();
+        let mlp = Mlp::seeded(8).with_normalisation(Some(norm));
+        let calibration = observations(32, 6);
+        let q = QuantMlp::quantise(&mlp, calibration.iter()).unwrap();
+        assert_eq!(q.normalisation(), Some(&norm));
+        let mut peaks = [0.0f32; LAYER_COUNT];
+        for o in calibration.iter() {
+            mlp.forward_tapped(o.as_array(), |layer, x| {
+                for v in x {
+                    peaks[layer] = peaks[layer].max(v.abs());
+                }
+            });
+        }
+        for (layer, peak) in peaks.iter().enumerate() {
+            assert_eq!(q.input_scale(layer), Some(4.0 * peak / 32767.0), "layer {layer}");
+        }
+        let (w, s) = q.weight(2, 10, 20).unwrap();
+        let f = mlp.weight(2, 10, 20).unwrap();
+        assert!((f32::from(w) * s - f).abs() <= s / 2.0 + 1e-7, "{w} * {s} vs {f}");
+    }
+
+    #[test]
+    fn calibration_errors_say_what_is_wrong() {
+        use core::fmt::Write as _;
+        let text = |e: QuantiseError| {
+            let mut out = heapless::String::<128>::new();
+            write!(out, "{e}").unwrap();
+            out
+        };
+        assert_eq!(
+            text(QuantiseError::NoCalibration),
+            "quantisation needs at least one calibration observation"
+        );
+        assert_eq!(
+            text(QuantiseError::NonFiniteCalibration { index: 7 }),
+            "calibration observation 7 is (or leads to) a NaN or infinite value"
         );
     }
 

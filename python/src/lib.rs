@@ -392,6 +392,151 @@ impl VecEnv {
     }
 }
 
+/// The action of decision step `i` in the binding benchmark: the same in Rust and in
+/// Python (`platoon_join.bench`), mostly lane keeping with a lane change now and then.
+const BENCH_ACTIONS: [usize; 7] = [3, 3, 1, 3, 5, 3, 0];
+
+/// The actions of the binding benchmark, in order (Python steps the same sequence).
+#[pyfunction]
+fn bench_actions() -> Vec<usize> {
+    BENCH_ACTIONS.to_vec()
+}
+
+/// The Rust environment alone: `decision_steps` steps of the benchmark's actions after a
+/// reset (resetting again on truncation), no Python in between; the seconds the steps
+/// took (resets included, as in the Python loop).
+#[pyfunction]
+#[pyo3(signature = (decision_steps, loads = (2000, 2000), seed = 0))]
+fn bench_rust_env(
+    py: Python<'_>,
+    decision_steps: u64,
+    loads: (u32, u32),
+    seed: u64,
+) -> PyResult<f64> {
+    let cfg = config(loads, seed, "off", "ttc", true, true, None, Some(1000))?;
+    py.detach(|| {
+        let mut env = train::env::Env::new(cfg)?;
+        env.reset()?;
+        let started = std::time::Instant::now();
+        for i in 0..decision_steps {
+            let index = BENCH_ACTIONS
+                .get((i % BENCH_ACTIONS.len() as u64) as usize)
+                .copied()
+                .unwrap_or(3);
+            let step = env.step(Action::from_index(index).unwrap_or(Action::Hold))?;
+            if step.truncated {
+                env.reset()?;
+            }
+        }
+        Ok(started.elapsed().as_secs_f64())
+    })
+    .map_err(env_error)
+}
+
+/// One layer as Python hands it over: `weight[out][in]` (PyTorch's `nn.Linear.weight`)
+/// and `bias[out]`.
+type PyLayer = (Vec<Vec<f32>>, Vec<f32>);
+
+/// Writes a 15-32-64-64-32-6 network (for example a Stable-Baselines3 actor) as the
+/// controller's flash blob at `path` (atomically), so the Rust side (`train eval
+/// --policy model:PATH`, the car's controller, the firmware) runs it; the blob's length.
+/// `kind` is dqn, ddqn or ppo (an actor's logits); `mean`/`std` an input normalisation.
+#[pyfunction]
+#[pyo3(signature = (path, layers, name, kind = "ppo", decision_steps = 0, mean = None, std = None))]
+#[allow(clippy::too_many_arguments)]
+fn write_blob(
+    path: std::path::PathBuf,
+    layers: Vec<PyLayer>,
+    name: &str,
+    kind: &str,
+    decision_steps: u64,
+    mean: Option<Vec<f32>>,
+    std: Option<Vec<f32>>,
+) -> PyResult<usize> {
+    use controller::blob::{self, ModelInfo, ModelKind, ModelName, TrainingMetadata};
+    use controller::mlp::{Mlp, Normalisation, LAYER_COUNT, LAYER_SIZES};
+    if layers.len() != LAYER_COUNT {
+        return Err(PyValueError::new_err(format!(
+            "{} layers given, the network has {LAYER_COUNT} ({LAYER_SIZES:?})",
+            layers.len()
+        )));
+    }
+    for (i, (w, b)) in layers.iter().enumerate() {
+        let (inputs, outputs) = (LAYER_SIZES[i], LAYER_SIZES[i + 1]);
+        if w.len() != outputs || w.iter().any(|row| row.len() != inputs) || b.len() != outputs {
+            return Err(PyValueError::new_err(format!(
+                "layer {i} must be weight[{outputs}][{inputs}] and bias[{outputs}]"
+            )));
+        }
+    }
+    let kind = match kind {
+        "dqn" => ModelKind::Dqn,
+        "ddqn" => ModelKind::Ddqn,
+        "ppo" => ModelKind::PpoActor,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "kind {other:?} is not dqn, ddqn or ppo"
+            )))
+        }
+    };
+    let normalisation = match (mean, std) {
+        (None, None) => None,
+        (Some(m), Some(s)) => {
+            let (m, s): ([f32; OBSERVATION_LEN], [f32; OBSERVATION_LEN]) =
+                match (m.try_into(), s.try_into()) {
+                    (Ok(m), Ok(s)) => (m, s),
+                    _ => {
+                        return Err(PyValueError::new_err(format!(
+                            "mean and std need {OBSERVATION_LEN} values each"
+                        )))
+                    }
+                };
+            Some(Normalisation::new(m, s).map_err(|e| PyValueError::new_err(e.to_string()))?)
+        }
+        _ => return Err(PyValueError::new_err("give both mean and std, or neither")),
+    };
+    let mlp = Mlp::from_fn(
+        |l, row, col| layers[l].0[row][col],
+        |l, row| layers[l].1[row],
+    )
+    .with_normalisation(normalisation);
+    let info = ModelInfo {
+        kind,
+        name: ModelName::try_from(name).map_err(|_| {
+            PyValueError::new_err(format!(
+                "name {name:?} is longer than {} bytes",
+                blob::NAME_CAPACITY
+            ))
+        })?,
+        training: TrainingMetadata {
+            decision_steps,
+            source_revision: Default::default(),
+        },
+    };
+    let bytes = blob::to_vec(&mlp, &info).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    train::report::write_atomic(&path, &bytes)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(bytes.len())
+}
+
+/// The six outputs of the blob at `path` (f32 or int8) for each observation, computed by
+/// the controller's own network.
+#[pyfunction]
+fn blob_outputs(path: std::path::PathBuf, observations: Vec<[f32; OBSERVATION_LEN]>) -> PyResult<Vec<Vec<f32>>> {
+    let bytes = std::fs::read(&path)
+        .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))?;
+    let bad = |e: controller::blob::BlobError| {
+        PyValueError::new_err(format!("{}: not a valid model blob: {e}", path.display()))
+    };
+    if bytes.starts_with(&controller::quant::MAGIC) {
+        let (q, _) = controller::quant::load(&bytes).map_err(bad)?;
+        Ok(observations.iter().map(|o| q.forward(o).to_vec()).collect())
+    } else {
+        let (mlp, _) = controller::blob::load(&bytes).map_err(bad)?;
+        Ok(observations.iter().map(|o| mlp.forward(o).to_vec()).collect())
+    }
+}
+
 /// Length of the observation vector.
 const OBSERVATIONS: usize = OBSERVATION_LEN;
 
@@ -401,6 +546,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecEnv>()?;
     m.add_function(wrap_pyfunction!(observation_bounds, m)?)?;
     m.add_function(wrap_pyfunction!(observation_names, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_actions, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_rust_env, m)?)?;
+    m.add_function(wrap_pyfunction!(write_blob, m)?)?;
+    m.add_function(wrap_pyfunction!(blob_outputs, m)?)?;
     m.add("PlatoonJoinError", m.py().get_type::<PlatoonJoinError>())?;
     m.add("OBSERVATION_LEN", OBSERVATIONS)?;
     m.add("ACTION_COUNT", controller::action::ACTION_COUNT)?;

@@ -132,23 +132,14 @@ def test_bad_arguments_are_named():
     env.close()
 
 
-def sumo_children():
-    """Pids of the SUMO processes this process started."""
-    me = str(os.getpid())
-    pids = []
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
-        try:
-            with open(f"/proc/{pid}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-            with open(f"/proc/{pid}/comm") as f:
-                name = f.read().strip()
-        except OSError:
-            continue
-        if fields[1] == me and name.startswith("sumo"):
-            pids.append(int(pid))
-    return pids
+def sumo_children(parent=None):
+    """Pids of the SUMO processes `parent` (default: this process) started."""
+    parent = os.getpid() if parent is None else parent
+    return [
+        int(p)
+        for p in os.listdir("/proc")
+        if p.isdigit() and _parent(p) == parent and _name(p).startswith("sumo")
+    ]
 
 
 def test_a_dead_sumo_is_a_truncation_or_an_error_never_a_hang():
@@ -197,3 +188,52 @@ def test_make_and_the_vector_env():
         assert truncations >= 2, "6-step episodes over 14 steps truncate every env"
     finally:
         venv.close()
+
+
+def test_ctrl_c_stops_python_and_its_sumo(tmp_path):
+    import subprocess
+    import sys
+
+    script = tmp_path / "loop.py"
+    script.write_text(
+        "import platoon_join, sys\n"
+        "env = platoon_join.PlatoonJoinEnv()\n"
+        "env.reset(seed=1)\n"
+        "print('stepping', flush=True)\n"
+        "while True:\n"
+        "    _, _, term, trunc, _ = env.step(3)\n"
+        "    if term or trunc:\n"
+        "        env.reset()\n"
+    )
+    child = subprocess.Popen(
+        [sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert child.stdout.readline().strip() == "stepping"
+        sumo = sumo_children(child.pid)
+        assert sumo, "the child runs no SUMO"
+        child.send_signal(signal.SIGINT)
+        _, err = child.communicate(timeout=30)
+        assert child.returncode != 0 and "KeyboardInterrupt" in err
+        deadline = time.monotonic() + 10
+        while any(os.path.exists(f"/proc/{p}") and _name(str(p)) for p in sumo):
+            assert time.monotonic() < deadline, "SUMO outlived the Python process"
+            time.sleep(0.1)
+    finally:
+        child.kill()
+
+
+def _parent(pid: str) -> int:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return int(f.read().rsplit(")", 1)[1].split()[1])
+    except (OSError, ValueError, IndexError):
+        return -1
+
+
+def _name(pid: str) -> str:
+    try:
+        with open(f"/proc/{pid}/comm") as f:
+            return f.read().strip()
+    except OSError:
+        return ""

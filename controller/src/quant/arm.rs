@@ -13,6 +13,8 @@
 
 use core::arch::asm;
 
+use super::QDense;
+
 /// Inputs per kernel step.
 pub(super) const GROUP: usize = 4;
 
@@ -74,4 +76,32 @@ pub(super) fn dot<const IN: usize>(row: &[i8; IN], x: &Permuted<IN>) -> Option<i
         );
     }
     Some(acc)
+}
+
+/// The layer's forward pass with [`dot`] (module docs): `true` when done, `false` (and
+/// `out` unspecified) when the layer's width does not suit the kernel.
+#[inline(always)]
+pub(super) fn forward<const IN: usize, const OUT: usize>(
+    layer: &QDense<IN, OUT>,
+    x: &[f32; IN],
+    out: &mut [f32; OUT],
+) -> bool {
+    let mut q = Permuted([0i16; IN]);
+    for (i, &v) in x.iter().enumerate() {
+        if let Some(slot) = q.0.get_mut(permute(i)) {
+            *slot = layer.quantise_input(v);
+        }
+    }
+    for (((o, row), &s_w), &b) in out
+        .iter_mut()
+        .zip(layer.weights.iter())
+        .zip(layer.weight_scale.iter())
+        .zip(layer.bias.iter())
+    {
+        match dot(row, &q) {
+            Some(acc) => *o = acc as f32 * (s_w * layer.input_scale) + b,
+            None => return false,
+        }
+    }
+    true
 }
