@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Python package `platoon_join` (python/: the Rust environment as a Gymnasium
 # environment, built with maturin) into the project venv, with its pinned dependencies
-# (gymnasium, numpy, pytest, maturin; Stable-Baselines3 where PyTorch is). Sets up SUMO in
+# (gymnasium, numpy, pytest, maturin; Stable-Baselines3 and Ray RLlib where PyTorch is). Sets up SUMO in
 # the venv first when missing.
 # Rebuilds the extension module every time (cargo makes that cheap when nothing changed).
 set -euo pipefail
@@ -10,7 +10,8 @@ REPO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$REPO_ROOT/.venv"
 PY="$VENV/bin/python3"
 MATURIN_VERSION="1.16.0"
-GYMNASIUM_VERSION="1.4.0"
+# 1.2.2: the version Ray RLlib 2.61 pins, so both live in one venv.
+GYMNASIUM_VERSION="1.2.2"
 
 fail() {
     echo "setup-python: error: $*" >&2
@@ -31,14 +32,16 @@ if [ "$(version maturin)" != "$MATURIN_VERSION" ] || [ "$(version gymnasium)" !=
         || fail "pip install failed (network? see the pip output above)"
 fi
 
-# Stable-Baselines3 for the SB3 example and its test, when the venv has PyTorch
-# (scripts/setup-torch.sh): pinned, and held to the torch that is there.
+# Stable-Baselines3 and Ray RLlib for the examples and their tests, when the venv has
+# PyTorch (scripts/setup-torch.sh): pinned, and held to the torch and gymnasium there.
 SB3_VERSION="2.9.2"
+RAY_VERSION="2.61.0"
 torch_version="$(version torch)"
-if [ -n "$torch_version" ] && [ "$(version stable_baselines3)" != "$SB3_VERSION" ]; then
-    echo "setup-python: installing stable-baselines3==$SB3_VERSION (keeping torch $torch_version)"
-    "$PY" -m pip install --disable-pip-version-check --quiet "stable-baselines3==$SB3_VERSION" "torch==$torch_version" \
-        || fail "pip install stable-baselines3==$SB3_VERSION failed (network? see the pip output above)"
+if [ -n "$torch_version" ] && { [ "$(version stable_baselines3)" != "$SB3_VERSION" ] || [ "$(version ray)" != "$RAY_VERSION" ]; }; then
+    echo "setup-python: installing stable-baselines3==$SB3_VERSION ray[rllib]==$RAY_VERSION (keeping torch $torch_version)"
+    "$PY" -m pip install --disable-pip-version-check --quiet "stable-baselines3==$SB3_VERSION" \
+        "ray[rllib]==$RAY_VERSION" "torch==$torch_version" "gymnasium==$GYMNASIUM_VERSION" \
+        || fail "pip install of stable-baselines3 and ray[rllib] failed (network? see the pip output above)"
 fi
 
 echo "setup-python: building and installing platoon_join (maturin develop --release)"

@@ -714,8 +714,14 @@ mod tests {
         q.forward(&[0.0, 0.0], &mut out);
         assert_eq!(out, [0.25, 0.5]);
         // A peak that is not finite is treated like none.
-        assert_eq!(QDense::quantise(&dense, f32::INFINITY).input_scale, 1.0 / 32767.0);
-        assert_eq!(QDense::quantise(&dense, f32::NAN).input_scale, 1.0 / 32767.0);
+        assert_eq!(
+            QDense::quantise(&dense, f32::INFINITY).input_scale,
+            1.0 / 32767.0
+        );
+        assert_eq!(
+            QDense::quantise(&dense, f32::NAN).input_scale,
+            1.0 / 32767.0
+        );
     }
 
     /// The accessors show what quantising made: the normalisation kept, one input scale
@@ -736,11 +742,39 @@ mod tests {
             });
         }
         for (layer, peak) in peaks.iter().enumerate() {
-            assert_eq!(q.input_scale(layer), Some(4.0 * peak / 32767.0), "layer {layer}");
+            assert_eq!(
+                q.input_scale(layer),
+                Some(4.0 * peak / 32767.0),
+                "layer {layer}"
+            );
         }
-        let (w, s) = q.weight(2, 10, 20).unwrap();
-        let f = mlp.weight(2, 10, 20).unwrap();
-        assert!((f32::from(w) * s - f).abs() <= s / 2.0 + 1e-7, "{w} * {s} vs {f}");
+        // Every layer's weights are the f32 ones to half a step of their row's scale.
+        for layer in 0..LAYER_COUNT {
+            for (row, col) in [
+                (0, 0),
+                (5, 3),
+                (LAYER_SIZES[layer + 1] - 1, LAYER_SIZES[layer] - 1),
+            ] {
+                let (w, s) = q.weight(layer, row, col).unwrap();
+                let f = mlp.weight(layer, row, col).unwrap();
+                assert!(
+                    (f32::from(w) * s - f).abs() <= s / 2.0 + 1e-7,
+                    "layer {layer} [{row}][{col}]: {w} * {s} vs {f}"
+                );
+            }
+            assert_eq!(q.weight(layer, LAYER_SIZES[layer + 1], 0), None);
+        }
+    }
+
+    #[cfg(feature = "alloc")]
+    #[test]
+    fn to_vec_is_what_write_writes() {
+        let q = QuantMlp::quantise(&Mlp::seeded(12), observations(8, 2).iter()).unwrap();
+        let v = to_vec(&q, &info()).unwrap();
+        let mut buf = [0u8; MAX_BLOB_LEN];
+        let n = write(&q, &info(), &mut buf).unwrap();
+        assert_eq!(v.as_slice(), &buf[..n]);
+        assert_eq!(load(&v).unwrap().0, q);
     }
 
     #[test]

@@ -486,7 +486,15 @@ mod tests {
         while replayer.next_tick().unwrap() {
             // Asking again before the tick runs finds the same tick still due.
             assert!(replayer.next_tick().unwrap());
-            ticks.push(replayer.tick().unwrap()).unwrap();
+            let tick = replayer.tick().unwrap();
+            // The last decision is this tick's exactly when it decided.
+            let last = replayer.last_decision().map(|d| (d.time_ms, d.requested));
+            if let Some(action) = tick.decided {
+                assert_eq!(last, Some((tick.now_ms, action)));
+            } else {
+                assert_ne!(last.map(|(t, _)| t), Some(tick.now_ms));
+            }
+            ticks.push(tick).unwrap();
             assert!(replayer.tick().is_none(), "one tick per record");
         }
         assert_eq!(ticks.len(), 12);

@@ -514,15 +514,17 @@ fn write_blob(
         },
     };
     let bytes = blob::to_vec(&mlp, &info).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    train::report::write_atomic(&path, &bytes)
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    train::report::write_atomic(&path, &bytes).map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok(bytes.len())
 }
 
 /// The six outputs of the blob at `path` (f32 or int8) for each observation, computed by
 /// the controller's own network.
 #[pyfunction]
-fn blob_outputs(path: std::path::PathBuf, observations: Vec<[f32; OBSERVATION_LEN]>) -> PyResult<Vec<Vec<f32>>> {
+fn blob_outputs(
+    path: std::path::PathBuf,
+    observations: Vec<[f32; OBSERVATION_LEN]>,
+) -> PyResult<Vec<Vec<f32>>> {
     let bytes = std::fs::read(&path)
         .map_err(|e| PyValueError::new_err(format!("{}: {e}", path.display())))?;
     let bad = |e: controller::blob::BlobError| {
@@ -533,7 +535,10 @@ fn blob_outputs(path: std::path::PathBuf, observations: Vec<[f32; OBSERVATION_LE
         Ok(observations.iter().map(|o| q.forward(o).to_vec()).collect())
     } else {
         let (mlp, _) = controller::blob::load(&bytes).map_err(bad)?;
-        Ok(observations.iter().map(|o| mlp.forward(o).to_vec()).collect())
+        Ok(observations
+            .iter()
+            .map(|o| mlp.forward(o).to_vec())
+            .collect())
     }
 }
 
