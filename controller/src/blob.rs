@@ -47,7 +47,7 @@
 //! returns a new `Mlp` by value, which needs that much stack as well: fine on a host,
 //! avoid it on a microcontroller.
 
-use crate::mlp::{Dense, Mlp, Normalisation, LAYER_COUNT, LAYER_SIZES};
+use crate::mlp::{Dense, Mlp, Normalisation, LAYER_SIZES};
 use crate::observation::OBSERVATION_LEN;
 use crc::{Crc, CRC_32_ISO_HDLC};
 use serde::de::{self, DeserializeSeed, SeqAccess, Visitor};
@@ -440,46 +440,54 @@ fn check_finite(mlp: &Mlp) -> Result<(), BlobError> {
     }
 }
 
-/// The payload of a blob, for serialization (see the module docs for the field order).
-struct Payload<'a> {
-    mlp: &'a Mlp,
-    info: &'a ModelInfo,
+/// The payload of a blob, for serialization (see the module docs for the field order):
+/// the preamble every format shares, then the format's five layers (`layers`, a tuple:
+/// postcard writes a tuple's elements back to back, as if each were a field here).
+pub(crate) struct Payload<'a, L: Serialize> {
+    pub(crate) info: &'a ModelInfo,
+    pub(crate) normalisation: Option<&'a Normalisation>,
+    pub(crate) layers: L,
 }
 
-impl Serialize for Payload<'_> {
+impl<L: Serialize> Serialize for Payload<'_, L> {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         let sizes: [u16; LAYER_SIZES.len()] = LAYER_SIZES.map(|s| s as u16);
-        let norm = self.mlp.normalisation.map(|n| (*n.mean(), *n.std()));
-        let mut t = serializer.serialize_tuple(4 + LAYER_COUNT)?;
+        let norm = self.normalisation.map(|n| (*n.mean(), *n.std()));
+        let mut t = serializer.serialize_tuple(5)?;
         t.serialize_element(self.info.name.as_str())?;
         t.serialize_element(&self.info.training)?;
         t.serialize_element(sizes.as_slice())?;
         t.serialize_element(&norm)?;
-        t.serialize_element(&LayerRef(&self.mlp.l0))?;
-        t.serialize_element(&LayerRef(&self.mlp.l1))?;
-        t.serialize_element(&LayerRef(&self.mlp.l2))?;
-        t.serialize_element(&LayerRef(&self.mlp.l3))?;
-        t.serialize_element(&LayerRef(&self.mlp.l4))?;
+        t.serialize_element(&self.layers)?;
         t.end()
+    }
+}
+
+/// The payload of `mlp`'s blob.
+fn payload<'a>(mlp: &'a Mlp, info: &'a ModelInfo) -> Payload<'a, impl Serialize + 'a> {
+    Payload {
+        info,
+        normalisation: mlp.normalisation.as_ref(),
+        layers: (
+            LayerRef(&mlp.l0),
+            LayerRef(&mlp.l1),
+            LayerRef(&mlp.l2),
+            LayerRef(&mlp.l3),
+            LayerRef(&mlp.l4),
+        ),
     }
 }
 
 /// Bytes [`write()`] needs for this model.
 pub fn encoded_len(mlp: &Mlp, info: &ModelInfo) -> Result<usize, BlobError> {
-    sealed_len(&Payload { mlp, info })
+    sealed_len(&payload(mlp, info))
 }
 
 /// Writes the blob into `out` and returns its length; the rest of `out` is untouched.
 /// Refuses a network with a NaN or infinite parameter, which [`load_into`] would reject.
 pub fn write(mlp: &Mlp, info: &ModelInfo, out: &mut [u8]) -> Result<usize, BlobError> {
     check_finite(mlp)?;
-    seal(
-        MAGIC,
-        FORMAT_VERSION,
-        info.kind,
-        &Payload { mlp, info },
-        out,
-    )
+    seal(MAGIC, FORMAT_VERSION, info.kind, &payload(mlp, info), out)
 }
 
 /// Bytes [`seal`] writes for this payload.

@@ -426,39 +426,30 @@ fn decode_into(bytes: &[u8], target: &mut QuantMlp) -> Result<ModelInfo, BlobErr
     })
 }
 
-/// The payload of an int8 blob, for serialization (module docs for the order).
-struct Payload<'a> {
-    q: &'a QuantMlp,
-    info: &'a ModelInfo,
-}
-
-impl Serialize for Payload<'_> {
-    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let sizes: [u16; LAYER_SIZES.len()] = LAYER_SIZES.map(|s| s as u16);
-        let norm = self.q.normalisation.map(|n| (*n.mean(), *n.std()));
-        let mut t = serializer.serialize_tuple(4 + LAYER_COUNT)?;
-        t.serialize_element(self.info.name.as_str())?;
-        t.serialize_element(&self.info.training)?;
-        t.serialize_element(sizes.as_slice())?;
-        t.serialize_element(&norm)?;
-        t.serialize_element(&QLayerRef(&self.q.q0))?;
-        t.serialize_element(&QLayerRef(&self.q.q1))?;
-        t.serialize_element(&QLayerRef(&self.q.q2))?;
-        t.serialize_element(&QLayerRef(&self.q.q3))?;
-        t.serialize_element(&QLayerRef(&self.q.q4))?;
-        t.end()
+/// The payload of `q`'s blob (module docs for the order).
+fn payload<'a>(q: &'a QuantMlp, info: &'a ModelInfo) -> blob::Payload<'a, impl Serialize + 'a> {
+    blob::Payload {
+        info,
+        normalisation: q.normalisation.as_ref(),
+        layers: (
+            QLayerRef(&q.q0),
+            QLayerRef(&q.q1),
+            QLayerRef(&q.q2),
+            QLayerRef(&q.q3),
+            QLayerRef(&q.q4),
+        ),
     }
 }
 
 /// Bytes [`write`] needs for this network.
 pub fn encoded_len(q: &QuantMlp, info: &ModelInfo) -> Result<usize, BlobError> {
-    blob::sealed_len(&Payload { q, info })
+    blob::sealed_len(&payload(q, info))
 }
 
 /// Writes the int8 blob into `out`; its length. Refuses what [`load_into`] would refuse.
 pub fn write(q: &QuantMlp, info: &ModelInfo, out: &mut [u8]) -> Result<usize, BlobError> {
     q.check()?;
-    blob::seal(MAGIC, FORMAT_VERSION, info.kind, &Payload { q, info }, out)
+    blob::seal(MAGIC, FORMAT_VERSION, info.kind, &payload(q, info), out)
 }
 
 /// Writes the int8 blob into a new `Vec`.
