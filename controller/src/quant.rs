@@ -441,7 +441,7 @@ fn payload<'a>(q: &'a QuantMlp, info: &'a ModelInfo) -> blob::Payload<'a, impl S
     }
 }
 
-/// Bytes [`write`] needs for this network.
+/// Bytes [`write()`] needs for this network.
 pub fn encoded_len(q: &QuantMlp, info: &ModelInfo) -> Result<usize, BlobError> {
     blob::sealed_len(&payload(q, info))
 }

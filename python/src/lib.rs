@@ -4,7 +4,7 @@
 //! facts out, Rust errors as `platoon_join.PlatoonJoinError` with the Rust message.
 //!
 //! Every call that runs SUMO releases the GIL (`Python::detach`), so Python threads, and
-//! the K environments of a [`VecEnv`], run while SUMO steps.
+//! the K environments of a `VecEnv`, run while SUMO steps.
 
 use std::str::FromStr;
 use std::sync::Mutex;

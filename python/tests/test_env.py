@@ -171,6 +171,10 @@ def test_make_and_the_vector_env():
     assert obs.shape == (15,)
     env.close()
 
+    made = gym.make_vec("PlatoonJoin-v0", num_envs=2, loads=(1500, 1500))
+    assert isinstance(made, PlatoonJoinVectorEnv) and made.num_envs == 2
+    made.close()
+
     venv = PlatoonJoinVectorEnv(num_envs=2, loads=(1500, 1500), episode_decision_steps=6)
     try:
         obs, _ = venv.reset(seed=7)
