@@ -749,8 +749,7 @@ fn run_car_env(
             "trace-{}-{}-env{env_index}.pjt",
             load.mixed_veh_per_h, load.platoon_veh_per_h
         ));
-        train::trace_file::write_atomically(&path, &bytes)
-            .map_err(|source| RunError::Trace { path, source })?;
+        train::report::write_atomic(&path, &bytes)?;
     }
     let car_report = CarReport {
         faults: car.faults.to_string(),

@@ -1,7 +1,6 @@
 //! Trace files of the car's controller (the format is `controller::trace`'s): a growing
-//! buffer that a [`crate::sil::CarRun`] fills, and writing it out whole.
-
-use std::path::Path;
+//! buffer that a [`crate::sil::CarRun`] fills; it is written out whole with
+//! [`crate::report::write_atomic`].
 
 use controller::trace::{encode_record, file_header, Record, MAX_FRAME_LEN, POLICY_NAME_LEN};
 
@@ -61,22 +60,6 @@ impl TraceBuffer {
     }
 }
 
-/// Writes `bytes` to `path` in one change (a temporary file next to it, then renamed).
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write as _;
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let mut file = tempfile::Builder::new()
-        .prefix(".trace-")
-        .tempfile_in(dir)?;
-    file.write_all(bytes)?;
-    file.as_file().sync_all()?;
-    file.persist(path).map_err(|e| e.error)?;
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -103,7 +86,7 @@ mod tests {
 
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.pjt");
-        write_atomically(&path, &bytes).unwrap();
+        crate::report::write_atomic(&path, &bytes).unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), bytes);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
