@@ -10,7 +10,16 @@
 //!     bumper-to-bumper gaps to its landing neighbours `pp` and `fp` must be at least
 //!     [`ShieldConfig::lane_change_min_gap`] (the 5 m CACC spacing), and
 //!     `min(TTC(e, pp), TTC(e, fp)) >= 2 s`;
-//!   - keep lane (actions 1..5): `min(TTC(e, fm), TTC(e, pm)) >= 1 s`.
+//!   - keep lane (actions 1..5): `min(TTC(e, fm), TTC(e, pm)) >= 1 s`;
+//!   - and, beyond the paper, the vehicle behind the joiner must be able to stay behind
+//!     it: its deceleration rate to avoid a crash ([`crate::ttc::drac_after`], SUMO's SSM
+//!     DRAC with the follower's engine lag as response time) at most
+//!     [`DracParams::max_decel`] (3 m/s², SSM's threshold). Before a lane change that is
+//!     `fp` behind the landing, against the slower of the joiner and `pp` (CACC takes the
+//!     joiner to the speed of the vehicle it lands behind); before lane keeping it is `fm`
+//!     against the joiner's speed at the end of the action. Ending events at the landing
+//!     hid what the TTC rule lets through: a joiner that slipped in at 9 m/s in front of
+//!     a platoon leader at 22 m/s, 2 s of TTC away, was rear-ended after its "success".
 //! - **[`RuleSet::PaperTtc`]** (the paper's rules, kept to reproduce it): the same
 //!   keep-lane rule, but the lane change is checked against `target` and `lf`, with
 //!   positive gaps. Those are
@@ -52,7 +61,7 @@
 
 use crate::action::Action;
 use crate::perception::{Perception, Role, VehicleState};
-use crate::ttc::{gap_between, ttc_between};
+use crate::ttc::{drac_after, gap_between, ttc_between};
 
 /// What the shield does with a refused action (docs/MDP.md section 7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -141,6 +150,12 @@ impl RuleSet {
     /// Whether the TTC keep-lane rule applies (the same in every set with TTC rules).
     const fn uses_ttc(self) -> bool {
         matches!(self, RuleSet::PaperTtc | RuleSet::Ttc | RuleSet::Both)
+    }
+
+    /// Whether the DRAC rules protect the vehicle behind the joiner (the sets beyond the
+    /// paper's).
+    const fn uses_drac(self) -> bool {
+        matches!(self, RuleSet::Ttc | RuleSet::Both)
     }
 
     const fn uses_rss(self) -> bool {
@@ -294,6 +309,24 @@ impl RssParams {
     };
 }
 
+/// The DRAC rules' settings: how hard the vehicle behind the joiner may have to brake.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DracParams {
+    /// Most deceleration the vehicle behind may need, m/s² (SUMO's SSM device flags a
+    /// DRAC above 3 m/s² as a conflict).
+    pub max_decel: f32,
+    /// Time before the vehicle behind brakes at all, s: the CC model's engine lag.
+    pub response_time: f32,
+}
+
+impl DracParams {
+    /// SUMO's SSM threshold, 3 m/s², and the 0.5 s engine lag of docs/MDP.md section 10.
+    pub const DEFAULT: DracParams = DracParams {
+        max_decel: 3.0,
+        response_time: 0.5,
+    };
+}
+
 /// Everything the shield needs.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ShieldConfig {
@@ -312,6 +345,8 @@ pub struct ShieldConfig {
     /// soft CACC gains could not open the gap in time. [`RuleSet::PaperTtc`] keeps the
     /// paper's "positive".
     pub lane_change_min_gap: f32,
+    /// The DRAC rules of [`RuleSet::Ttc`] and [`RuleSet::Both`].
+    pub drac: DracParams,
 }
 
 impl ShieldConfig {
@@ -323,6 +358,7 @@ impl ShieldConfig {
         ttc: TtcThresholds::DEFAULT,
         rss: RssParams::DEFAULT,
         lane_change_min_gap: 5.0,
+        drac: DracParams::DEFAULT,
     };
 }
 
@@ -345,6 +381,12 @@ pub enum Rule {
     LaneChangeRss,
     /// Keep lane: gap below the RSS safe distance (m).
     KeepLaneRss,
+    /// Lane change: the vehicle that would follow the joiner on the platoon lane would
+    /// need to brake harder than allowed (m/s²).
+    LaneChangeDrac,
+    /// Keep lane: the vehicle behind on the mixed lane would need to brake harder than
+    /// allowed (m/s²).
+    KeepLaneDrac,
     /// The joiner's (`vehicle == None`) or a vehicle's state is not finite.
     InvalidInput,
 }
@@ -358,6 +400,8 @@ impl Rule {
             Rule::KeepLaneTtc => "keep-lane TTC",
             Rule::LaneChangeRss => "lane-change RSS distance",
             Rule::KeepLaneRss => "keep-lane RSS distance",
+            Rule::LaneChangeDrac => "lane-change DRAC",
+            Rule::KeepLaneDrac => "keep-lane DRAC",
             Rule::InvalidInput => "invalid input",
         }
     }
@@ -396,6 +440,14 @@ impl core::fmt::Display for Verdict {
                 self.rule.name(),
                 who,
                 self.measured
+            ),
+            Rule::LaneChangeDrac | Rule::KeepLaneDrac => write!(
+                f,
+                "{} of {}: {:.2} m/s² > {:.2} m/s²",
+                self.rule.name(),
+                who,
+                self.measured,
+                self.required
             ),
             Rule::LaneChangeTtc | Rule::KeepLaneTtc => write!(
                 f,
@@ -548,6 +600,21 @@ impl Shield {
                     record(v, passed);
                 }
             }
+            if rules.uses_drac() {
+                if let Some(behind) = perception.follower_mixed {
+                    // The joiner's speed at the end of the action.
+                    let accel = action.acceleration().unwrap_or(0.0);
+                    let speed = ego.speed + accel * self.look_ahead_s;
+                    let v = self.drac_verdict(
+                        Rule::KeepLaneDrac,
+                        Role::FollowerMixed,
+                        &behind,
+                        ego,
+                        speed.max(0.0),
+                    );
+                    record(v, v.measured <= v.required);
+                }
+            }
         } else {
             // Project the joiner onto the platoon lane: TTC and gaps use positions only.
             let ttc_roles = rules.lane_change_ttc_roles();
@@ -586,6 +653,24 @@ impl Shield {
                 });
                 record(v, passed);
             }
+            if rules.uses_drac() {
+                if let Some(behind) = perception.follower_platoon {
+                    // Behind the landing, CACC takes the joiner towards the speed of the
+                    // vehicle it lands behind: the slower of the two is what the follower
+                    // must get down to.
+                    let speed = perception
+                        .predecessor_platoon
+                        .map_or(ego.speed, |ahead| ego.speed.min(ahead.speed));
+                    let v = self.drac_verdict(
+                        Rule::LaneChangeDrac,
+                        Role::FollowerPlatoon,
+                        &behind,
+                        ego,
+                        speed,
+                    );
+                    record(v, v.measured <= v.required);
+                }
+            }
             if rules.uses_rss() {
                 for role in [
                     Role::FollowingLeader,
@@ -605,6 +690,29 @@ impl Shield {
         match first_failure {
             Some(verdict) => Err(verdict),
             None => Ok(()),
+        }
+    }
+
+    /// The DRAC of `behind` following the joiner `ego` that drives at `speed`, after the
+    /// follower's response time ([`crate::ttc::drac_after`]).
+    fn drac_verdict(
+        &self,
+        rule: Rule,
+        role: Role,
+        behind: &VehicleState,
+        ego: &VehicleState,
+        speed: f32,
+    ) -> Verdict {
+        Verdict {
+            rule,
+            vehicle: Some(role),
+            measured: drac_after(
+                behind,
+                speed,
+                gap_between(ego, behind),
+                self.config.drac.response_time,
+            ),
+            required: self.config.drac.max_decel,
         }
     }
 
@@ -1027,9 +1135,11 @@ mod tests {
         let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
         // fm: gap 1000 - 4 - 990 = 6 m, closing 5 m/s: 1.2 s.
         p.follower_mixed = Some(VehicleState::car(990.0, 35.0, 0));
-        // The keep-lane rule is the same in both TTC sets.
+        // The keep-lane TTC rule is the same in both TTC sets; the default's DRAC rule
+        // (off here) is tested on its own.
         for rules in [RuleSet::PaperTtc, RuleSet::Ttc] {
             let mut s = shield(ShieldMode::Veto, rules);
+            s.config.drac.max_decel = f32::INFINITY;
             assert_eq!(s.check(&p, Action::Hold), Ok(()));
             s.config.ttc.keep_lane = 1.5;
             let v = s.check(&p, Action::Hold).unwrap_err();
@@ -1041,6 +1151,70 @@ mod tests {
             // The lane-keeping rule ignores platoon-lane vehicles and vice versa.
             assert_eq!(s.check(&p, Action::ChangeLane), Ok(()));
         }
+    }
+
+    /// The vehicle behind the joiner must not need more than the DRAC threshold: on the
+    /// mixed lane against the joiner's speed at the end of its action, on the platoon lane
+    /// against the slower of the joiner and the vehicle it lands behind; the paper's set
+    /// has no such rule.
+    #[test]
+    fn drac_rules_protect_the_vehicle_behind() {
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        // fm 20 m behind (gap 16 m) at 34 m/s. Hold: Δv 4, 16 - 2 = 14 m: 16 / 28.
+        p.follower_mixed = Some(VehicleState::car(980.0, 34.0, 0));
+        let s = shield(ShieldMode::Veto, RuleSet::Ttc);
+        assert_eq!(s.check(&p, Action::Hold), Ok(()));
+        // Brake2: 29 m/s after 0.5 s, Δv 5: 25 / (2 (16 - 2.5)) = 0.926.
+        assert_eq!(s.check(&p, Action::Brake2), Ok(()));
+        let mut strict = s;
+        strict.config.drac.max_decel = 0.9;
+        let v = strict.check(&p, Action::Brake2).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle),
+            (Rule::KeepLaneDrac, Some(Role::FollowerMixed))
+        );
+        assert!((v.measured - 25.0 / 27.0).abs() < 1e-5, "{}", v.measured);
+        assert_eq!(v.required, 0.9);
+        assert!(text(&v).contains("keep-lane DRAC of fm"), "{}", text(&v));
+        assert_eq!(strict.check(&p, Action::Hold), Ok(()), "16/28 = 0.571");
+
+        // Lane change: fp 45 m behind at 33 m/s, pp 30 m ahead at 25 m/s, TTC to fp
+        // 41 / 3 = 13.7 s passes; the joiner goes to 25 m/s behind pp: Δv 8,
+        // 64 / (2 (41 - 4)) = 0.865.
+        let mut q = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        q.follower_platoon = Some(VehicleState::car(955.0, 33.0, 1));
+        q.predecessor_platoon = Some(VehicleState::car(1030.0, 25.0, 1));
+        assert_eq!(s.check(&q, Action::ChangeLane), Ok(()));
+        let mut strict = s;
+        strict.config.drac.max_decel = 0.8;
+        let v = strict.check(&q, Action::ChangeLane).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle),
+            (Rule::LaneChangeDrac, Some(Role::FollowerPlatoon))
+        );
+        assert!((v.measured - 64.0 / 74.0).abs() < 1e-5, "{}", v.measured);
+        // Without pp the joiner keeps its own 30 m/s: Δv 3, 9 / (2 (41 - 1.5)) = 0.114.
+        q.predecessor_platoon = None;
+        assert_eq!(strict.check(&q, Action::ChangeLane), Ok(()));
+        // A slow joiner in front of a fast follower with 2 s of TTC: the TTC rule passes,
+        // the DRAC rule does not (22 m/s behind 9 m/s, gap 26 m: 169 / (2 (26 - 6.5))).
+        let mut slow = Perception::alone(VehicleState::car(1000.0, 9.0, 0));
+        slow.follower_platoon = Some(VehicleState::car(970.0, 22.0, 1));
+        let v = s.check(&slow, Action::ChangeLane).unwrap_err();
+        assert_eq!(v.rule, Rule::LaneChangeDrac);
+        assert!((v.measured - 169.0 / 39.0).abs() < 1e-4, "{}", v.measured);
+        for rules in [RuleSet::PaperTtc, RuleSet::Rss] {
+            let s = shield(ShieldMode::Veto, rules);
+            assert!(
+                s.check(&slow, Action::ChangeLane).map_err(|v| v.rule) != Err(Rule::LaneChangeDrac)
+            );
+        }
+        assert_eq!(
+            shield(ShieldMode::Veto, RuleSet::Both)
+                .check(&slow, Action::ChangeLane)
+                .map_err(|v| v.rule),
+            Err(Rule::LaneChangeDrac)
+        );
     }
 
     #[test]

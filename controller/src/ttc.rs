@@ -34,6 +34,34 @@ pub fn ttc(follower: &VehicleState, leader: &VehicleState) -> f32 {
     }
 }
 
+/// Deceleration rate to avoid a crash of `follower` behind `leader`, m/s², SUMO's SSM
+/// definition: `DRAC = (v_F - v_L)² / (2 gap)` when `v_F > v_L` (0 otherwise), the gap
+/// bumper to bumper; a gap <= 0 while closing, or non-finite input, gives infinity.
+pub fn drac(follower: &VehicleState, leader: &VehicleState) -> f32 {
+    drac_after(follower, leader.speed, gap(follower, leader), 0.0)
+}
+
+/// The DRAC of a follower that starts braking only after `response_s` (its engine lag):
+/// the follower at `follower.speed` closes on a leader holding `leader_speed` across `gap`
+/// m, and first covers `response_s` of the closing at full speed difference, so
+/// `DRAC = Δv² / (2 (gap - Δv response_s))`; infinity when that leaves no gap, 0 when it
+/// does not close. With `response_s` 0 this is [`drac`].
+pub fn drac_after(follower: &VehicleState, leader_speed: f32, gap: f32, response_s: f32) -> f32 {
+    let closing = follower.speed - leader_speed;
+    if !(closing.is_finite() && gap.is_finite() && response_s.is_finite()) {
+        return f32::INFINITY;
+    }
+    if closing <= 0.0 {
+        return 0.0;
+    }
+    let room = gap - closing * response_s;
+    if room <= 0.0 {
+        f32::INFINITY
+    } else {
+        closing * closing / (2.0 * room)
+    }
+}
+
 /// TTC between two vehicles whose order is not known: the one farther ahead (by front
 /// position; `a` on a tie) is the leader.
 pub fn ttc_between(a: &VehicleState, b: &VehicleState) -> f32 {
@@ -65,6 +93,23 @@ mod tests {
             length: 4.0,
             lane: 0,
         }
+    }
+
+    /// SSM's DRAC: (Δv)² / (2 gap) while closing; the response time eats gap first.
+    #[test]
+    fn drac_by_hand() {
+        // gap 46 m, closing at 2 m/s: 4 / 92.
+        assert_eq!(drac(&car(50.0, 30.0), &car(100.0, 28.0)), 4.0 / 92.0);
+        assert_eq!(drac(&car(50.0, 28.0), &car(100.0, 30.0)), 0.0);
+        assert_eq!(drac(&car(50.0, 28.0), &car(100.0, 28.0)), 0.0);
+        assert_eq!(drac(&car(97.0, 30.0), &car(100.0, 28.0)), f32::INFINITY);
+        // 20 m/s faster, 40 m gap: 400 / 80 = 5; after 0.5 s of response 400 / 60.
+        let f = car(0.0, 30.0);
+        assert_eq!(drac_after(&f, 10.0, 40.0, 0.0), 5.0);
+        assert_eq!(drac_after(&f, 10.0, 40.0, 0.5), 400.0 / 60.0);
+        assert_eq!(drac_after(&f, 10.0, 10.0, 0.5), f32::INFINITY);
+        assert_eq!(drac_after(&f, f32::NAN, 40.0, 0.5), f32::INFINITY);
+        assert_eq!(drac_after(&f, 31.0, 40.0, 0.5), 0.0);
     }
 
     #[test]

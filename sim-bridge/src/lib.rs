@@ -10,6 +10,7 @@
 //! - [`bare`]: bare SUMO on a scenario, timed (the floor for benchmarks).
 #![warn(missing_docs)]
 pub mod bare;
+pub mod collision_log;
 mod leftovers;
 pub mod scenario;
 pub mod sil;

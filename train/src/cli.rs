@@ -274,10 +274,9 @@ pub struct EvalArgs {
     /// SocketCAN bus).
     #[arg(long, value_enum, default_value_t = Runtime::Env)]
     pub runtime: Runtime,
-    /// With `--runtime controller` or `can`: how long after a landing behind the target the car's
-    /// own CACC closes the gap before SUMO's takes over (sooner once the controller
-    /// reports Platooning); 0 hands over at the landing, as the environment does, s.
-    #[arg(long, default_value_t = 30.0, value_parser = parse_seconds, value_name = "S")]
+    /// How long after the landing behind the target the gap may take to close before
+    /// the event fails as gap-not-closed, s (every runtime; docs/MDP.md section 5).
+    #[arg(long, default_value_t = train::env::ManeuverSettings::DEFAULT.gap_closing_limit_s, value_parser = parse_positive_seconds, value_name = "S")]
     pub gap_closing_s: f32,
     /// With `--runtime controller`: also record every message the car's controllers
     /// received and every command they returned, with timestamps, into DIR: one file per
@@ -397,6 +396,14 @@ pub fn parse_seconds(text: &str) -> Result<f32, String> {
         Err(format!(
             "{text:?}: a threshold must be finite and not negative"
         ))
+    }
+}
+
+/// Parses a duration in seconds that must be positive.
+pub fn parse_positive_seconds(text: &str) -> Result<f32, String> {
+    match parse_seconds(text)? {
+        v if v > 0.0 => Ok(v),
+        _ => Err(format!("{text:?}: must be more than 0 s")),
     }
 }
 

@@ -20,7 +20,7 @@ use std::collections::BTreeMap;
 use train::bench::{self, Breakdown, Comparison};
 use train::env::{
     run_parallel, run_parallel_until, Agent, Budget, EnvConfig, EnvError, EnvJob, EnvRun,
-    EventCounts, Outcome, Step,
+    EventCounts, ManeuverSettings, Outcome, Step,
 };
 use train::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
@@ -195,6 +195,7 @@ impl Agent for Recorder {
                 join_distance_m: None,
                 failure_reason: None,
                 veto: None,
+                maneuver: step.info.maneuver,
             });
         }
     }
@@ -288,9 +289,11 @@ pub struct EvalReport {
     pub policy: EvalPolicy,
     /// What ran the joins.
     pub runtime: Runtime,
-    /// With the controller runtime: the longest gap closing by the car's CACC, s.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub gap_closing_s: Option<f32>,
+    /// The gap-closing limit: an event whose gap did not close this long after the
+    /// landing failed, s.
+    pub gap_closing_s: f32,
+    /// The platoon band must hold this long for a completed join, s.
+    pub settle_s: f32,
     /// The model's name and training metadata, for `model:` policies.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model: Option<ModelSummary>,
@@ -500,7 +503,8 @@ pub fn eval(
             command: "eval",
             policy: args.policy.clone(),
             runtime: args.runtime,
-            gap_closing_s: args.runtime.is_car().then_some(args.gap_closing_s),
+            gap_closing_s: args.gap_closing_s,
+            settle_s: ManeuverSettings::DEFAULT.settle_s,
             model: model_summary.clone(),
             shield: ShieldSettings::of(&shield),
             seed: args.seed,
@@ -543,6 +547,10 @@ pub fn eval(
                 ..ControllerConfig::DEFAULT
             },
             max_coarse_steps: args.coarse_steps,
+            maneuver: ManeuverSettings {
+                gap_closing_limit_s: args.gap_closing_s,
+                ..ManeuverSettings::DEFAULT
+            },
             ..EnvConfig::default()
         };
         // Environment i and its policy take the i-th seeds of their streams: a run with one
@@ -578,12 +586,9 @@ pub fn eval(
                 (pair_records, counts, CarReport::default())
             }
             Runtime::Controller | Runtime::Can | Runtime::Vcan => {
-                let tick_s = ControllerConfig::DEFAULT.tick_ms as f32 / 1000.0;
-                let gap_closing_ticks = (args.gap_closing_s / tick_s).round() as u32;
                 let car = CarSettings {
                     policy: &args.policy,
                     model: model.as_ref(),
-                    gap_closing_ticks,
                     trace: args.trace.as_deref(),
                     faults: args.faults.unwrap_or(FaultSpec::NONE),
                     bus: args.runtime == Runtime::Can,
@@ -625,7 +630,6 @@ pub fn eval(
 struct CarSettings<'a> {
     policy: &'a EvalPolicy,
     model: Option<&'a Model>,
-    gap_closing_ticks: u32,
     /// Where the traces go, if recorded.
     trace: Option<&'a std::path::Path>,
     /// The message faults.
@@ -697,7 +701,6 @@ fn run_car_env(
 ) -> Result<(Vec<EventRecord>, EventCounts, CarReport), RunError> {
     let policy = FixedPolicy::for_eval(car.policy, car.model, policy_seed);
     let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
-    run.set_gap_closing_limit(car.gap_closing_ticks);
     run.set_faults(car.faults);
     run.set_bus(car.bus);
     run.set_frame_faults(car.frame_faults);
@@ -728,6 +731,7 @@ fn run_car_env(
                 if outcome == Outcome::Abandoned {
                     record.veto = event.veto.as_ref().map(report::veto_text);
                 }
+                record.maneuver = Some(event.maneuver);
                 records.push(record);
                 finished += 1;
                 bar.inc(1);
@@ -740,6 +744,7 @@ fn run_car_env(
                 join_distance_m: None,
                 failure_reason: None,
                 veto: None,
+                maneuver: Some(event.maneuver),
             }),
         }
     }
@@ -1208,6 +1213,7 @@ mod tests {
             join_distance_m: Some(11.0),
             failure_reason: None,
             veto: None,
+            maneuver: None,
         }];
         let mut counts = EventCounts {
             success: 1,

@@ -66,6 +66,7 @@ use crate::reward::{reward, JerkSource, RewardCase};
 
 mod affinity;
 mod config;
+mod judge;
 mod ledger;
 mod outcome;
 mod pool;
@@ -74,6 +75,10 @@ mod step;
 mod vec;
 
 pub use config::{EnvConfig, LoadSchedule};
+pub use judge::{
+    attribute, EventTrack, Judge, Judgement, LandingFacts, LoggedCounts, ManeuverFacts,
+    ManeuverSettings,
+};
 pub use outcome::{EventCounts, FailureReason, Outcome};
 pub use step::{Step, StepInfo, Timing};
 
@@ -117,17 +122,18 @@ pub enum EnvError {
     },
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Event {
     id: u64,
     decision_steps: u32,
     previous_acceleration: f32,
+    /// The one judge of how it ends.
+    judge: Judge,
 }
 
-/// What a lane change looked like right after it happened.
+/// What a lane change behind the target looked like right after it happened.
 #[derive(Debug, Clone, Copy)]
 struct LandingSnapshot {
-    landing: Landing,
     perception: Perception,
 }
 
@@ -280,8 +286,9 @@ impl Env {
     }
 
     fn reset_inner(&mut self) -> Result<Observation, EnvError> {
-        if self.event.take().is_some() {
+        if let Some(event) = self.event.take() {
             self.counts.interrupted += 1;
+            self.ledger.track(event.judge.finish(self.world.as_ref()).1);
         }
         self.close_world();
         let mut attempt = 0;
@@ -385,6 +392,7 @@ impl Env {
                         id: self.next_event_id,
                         decision_steps: 0,
                         previous_acceleration,
+                        judge: Judge::new(self.cfg.maneuver, &self.cfg.controller, world),
                     });
                     self.next_event_id += 1;
                     self.counts.started += 1;
@@ -416,7 +424,10 @@ impl Env {
     }
 
     fn step_inner(&mut self, requested: Action) -> Result<Step, EnvError> {
-        let (Some(mut event), false) = (self.event, self.needs_reset) else {
+        if self.needs_reset {
+            return Err(EnvError::NeedsReset);
+        }
+        let Some(mut event) = self.event.take() else {
             return Err(EnvError::NeedsReset);
         };
         event.decision_steps += 1;
@@ -447,9 +458,12 @@ impl Env {
         }
         let terms = reward(&kind, &self.cfg.reward);
         let mut truncated = outcome == Some(Outcome::Fault);
+        let event_id = event.id;
+        let event_decision_step = event.decision_steps;
+        let mut maneuver = None;
         if let Some(o) = &outcome {
             self.counts.record(o);
-            self.event = None;
+            maneuver = Some(self.finish_event(event.judge));
         } else {
             self.event = Some(event);
         }
@@ -476,10 +490,11 @@ impl Env {
                     if let Some(EpisodeStart::World(e)) = &cause {
                         tracing::warn!(error = %e, "simulation failed between events");
                     }
-                    if self.event.take().is_some() {
+                    if let Some(lost) = self.event.take() {
                         // The running event lost its observation: a fault of the simulator.
                         self.counts.record(&Outcome::Fault);
                         outcome = Some(Outcome::Fault);
+                        maneuver = Some(self.finish_event(lost.judge));
                     } else {
                         self.counts.sumo_failures += 1;
                     }
@@ -494,8 +509,9 @@ impl Env {
             }
         }
         if truncated {
-            if self.event.take().is_some() {
+            if let Some(event) = self.event.take() {
                 self.counts.interrupted += 1;
+                self.ledger.track(event.judge.finish(self.world.as_ref()).1);
             }
             self.needs_reset = true;
             self.close_world();
@@ -509,8 +525,9 @@ impl Env {
             truncated,
             fault: outcome == Some(Outcome::Fault),
             info: StepInfo {
-                event: event.id,
-                event_decision_step: event.decision_steps,
+                event: event_id,
+                event_decision_step,
+                maneuver,
                 requested,
                 applied,
                 shield_refused: refused,
@@ -519,6 +536,18 @@ impl Env {
                 sim_time,
             },
         })
+    }
+
+    /// Books the end of an event: its facts, and its track for reading SUMO's collision
+    /// output when the world closes.
+    fn finish_event(&mut self, judge: Judge) -> ManeuverFacts {
+        let (facts, track) = judge.finish(self.world.as_ref());
+        if facts.landing.is_some() {
+            self.counts.landed += 1;
+        }
+        self.counts.near_collisions += u64::from(facts.near_collisions);
+        self.ledger.track(track);
+        facts
     }
 
     fn current_observation(&self) -> Option<Observation> {
@@ -575,84 +604,57 @@ impl Env {
 
         let mut landing: Option<LandingSnapshot> = None;
         let mut ran = 0;
-        while ran < interval {
-            let advance = world.advance(interval - ran)?;
+        // The decision interval, and after a landing the gap closing (no decisions) until
+        // the judge ends the event.
+        while ran < interval || event.judge.after_lane_change() {
+            let window = if ran < interval {
+                interval - ran
+            } else {
+                interval
+            };
+            let step_s = world.scenario().config().step_length_s;
+            let window = event.judge.window(world.time(), step_s, window);
+            let advance = world.advance(window)?;
             ran += advance.steps;
-            let report = advance.report;
-            if report.joiner_collided {
-                world.finish_join(JoinEnd::Released);
-                return Ok(Decided {
-                    outcome: Some(Outcome::Collision),
-                    kind: RewardCase::Collision,
-                    applied: Some(applied),
-                    refused,
-                });
-            }
-            if report.joiner_left {
-                world.finish_join(JoinEnd::Released);
-                let o = Outcome::Failure(FailureReason::JoinerLeft);
-                return Ok(Decided {
-                    outcome: Some(o),
-                    kind: RewardCase::Failure,
-                    applied: Some(applied),
-                    refused,
-                });
-            }
-            if landing.is_none() && report.joiner_on_platoon_lane {
-                if let (Some(l), Some(p)) = (world.landing(), world.perception()) {
-                    landing = Some(LandingSnapshot {
-                        landing: l,
-                        perception: p,
-                    });
+            match event.judge.after(world, &advance.report) {
+                Judgement::Running => {}
+                Judgement::Landed => {
+                    if let (Some(Landing::BehindTarget(_)), Some(p)) =
+                        (world.landing(), world.perception())
+                    {
+                        landing = Some(LandingSnapshot { perception: p });
+                    }
+                    // SUMO's CACC closes the gap from here.
+                    world.join_platoon();
                 }
-            }
-            if report.target_lost && landing.is_none() {
-                world.finish_join(JoinEnd::Released);
-                let o = Outcome::Failure(FailureReason::TargetLost);
-                return Ok(Decided {
-                    outcome: Some(o),
-                    kind: RewardCase::Failure,
-                    applied: Some(applied),
-                    refused,
-                });
-            }
-        }
-
-        if let Some(snap) = landing {
-            return Ok(match snap.landing {
-                Landing::BehindTarget(d) => {
-                    world.finish_join(JoinEnd::Joined);
-                    let p = snap.perception;
-                    let kind = match p.target {
-                        Some(target) => RewardCase::Success {
-                            joiner: p.ego,
-                            target,
-                            following_leader: p.following_leader,
+                Judgement::Ended(outcome) => {
+                    let success = matches!(outcome, Outcome::Success { .. });
+                    world.finish_join(if success {
+                        JoinEnd::Joined
+                    } else {
+                        JoinEnd::Released
+                    });
+                    let kind = match (outcome, landing) {
+                        (Outcome::Collision, _) => RewardCase::Collision,
+                        (Outcome::Success { .. }, Some(snap)) => match snap.perception.target {
+                            Some(target) => RewardCase::Success {
+                                joiner: snap.perception.ego,
+                                target,
+                                following_leader: snap.perception.following_leader,
+                            },
+                            None => RewardCase::Neutral,
                         },
-                        None => RewardCase::Neutral,
+                        (Outcome::Success { .. }, None) => RewardCase::Neutral,
+                        _ => RewardCase::Failure,
                     };
-                    Decided {
-                        outcome: Some(Outcome::Success { join_distance: d }),
+                    return Ok(Decided {
+                        outcome: Some(outcome),
                         kind,
                         applied: Some(applied),
                         refused,
-                    }
+                    });
                 }
-                other => {
-                    world.finish_join(JoinEnd::Released);
-                    let reason = if other == Landing::AheadOfTarget {
-                        FailureReason::AheadOfTarget
-                    } else {
-                        FailureReason::BehindOtherVehicle
-                    };
-                    Decided {
-                        outcome: Some(Outcome::Failure(reason)),
-                        kind: RewardCase::Failure,
-                        applied: Some(applied),
-                        refused,
-                    }
-                }
-            });
+            }
         }
 
         if event.decision_steps >= max_steps {

@@ -75,8 +75,9 @@ fn lane_change_into_the_target_is_a_collision() {
     consistent(e.counters(), true);
 }
 
-/// The rule-based baseline joins without crashing; the first joined vehicle's gap to its
-/// front is 5 m +- 0.5 m 45 s later (CACC with auto-feed closing the gap).
+/// The rule-based baseline joins without crashing; a success is a joiner in its platoon:
+/// the first joined vehicle's gap to its front, read from SUMO, is 5 m +- 0.5 m when the
+/// event ends and still 10 s later (CACC with auto-feed holding it).
 #[test]
 fn baseline_joins_and_cacc_closes_the_gap() {
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
@@ -110,7 +111,7 @@ fn baseline_joins_and_cacc_closes_the_gap() {
         }
         if let Some(id) = &joined {
             after_join += 1;
-            if after_join == 90 {
+            if after_join == 1 || after_join == 20 {
                 let w = e.world_mut().unwrap();
                 w.refresh_all().unwrap();
                 let fleet = w.fleet();
@@ -123,8 +124,11 @@ fn baseline_joins_and_cacc_closes_the_gap() {
                 let front = fleet.state(p.members[i - 1]).unwrap();
                 let me = fleet.state(slot).unwrap();
                 let gap = front.position - front.length - me.position;
-                assert!((gap - 5.0).abs() <= 0.5, "gap {gap} m 45 s after the join");
-                gap_checked = true;
+                assert!(
+                    (gap - 5.0).abs() <= 0.5,
+                    "gap {gap} m, {after_join} decision steps after the join"
+                );
+                gap_checked = after_join == 20;
             }
         }
         if gap_checked && events >= 8 {
@@ -206,19 +210,28 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
         let s = e
             .step(Action::from_index(rng.gen_range(0..6)).unwrap())
             .unwrap();
-        // A decision lasts one interval (0.5 s), a landing's too; only a veto (no time),
-        // a collision, a departure or a lost target end it sooner.
+        // A decision lasts one interval (0.5 s), a wrong landing's too (its aftermath); a
+        // landing behind the target runs on through the gap closing; only a veto (no
+        // time), a collision, a departure or a lost target end a decision sooner.
         if let Some(p) = previous.filter(|p| p.info.event == s.info.event) {
             use train::env::FailureReason as F;
+            let dt = s.info.sim_time - p.info.sim_time;
             let full = match s.outcome {
-                None | Some(Outcome::Success { .. }) => !s.truncated || s.fault,
-                Some(Outcome::Failure(F::AheadOfTarget | F::BehindOtherVehicle | F::Timeout)) => {
-                    true
+                None => !s.truncated || s.fault,
+                Some(Outcome::Failure(F::Timeout)) => true,
+                // Watched for 0.5 s from the landing, which takes a step or more.
+                Some(Outcome::Failure(F::AheadOfTarget | F::BehindOtherVehicle)) => {
+                    assert!((0.6 - 1e-6..=1.0 + 1e-6).contains(&dt), "{dt} s: {s:?}");
+                    false
+                }
+                Some(Outcome::Success { .. } | Outcome::Failure(F::GapNotClosed)) => {
+                    let m = s.info.maneuver.expect("an ended event has its facts");
+                    assert!(m.landing.is_some() && dt >= 2.0, "{dt} s: {s:?}");
+                    false
                 }
                 _ => false,
             };
             if full && !s.fault {
-                let dt = s.info.sim_time - p.info.sim_time;
                 assert!((dt - 0.5).abs() < 1e-6, "{dt} s: {s:?}");
                 full_intervals += 1;
             }

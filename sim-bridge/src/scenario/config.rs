@@ -226,7 +226,9 @@ pub struct ScenarioConfig {
     pub cav: CavParams,
     /// Platoon-lane insertion.
     pub platoons: PlatoonInsertion,
-    /// Demand is generated for `[0, demand_duration_s)`, s.
+    /// Demand is generated for `[0, demand_duration_s)`, s. Two hours by default: one
+    /// join at a time, each the whole maneuver (about a minute with its gap closing), and
+    /// an episode of 1,000 decisions can take well over an hour of simulated time.
     pub demand_duration_s: f64,
     /// Simulation step, s.
     pub step_length_s: f64,
@@ -247,7 +249,7 @@ impl Default for ScenarioConfig {
             hdv: HdvParams::default(),
             cav: CavParams::default(),
             platoons: PlatoonInsertion::default(),
-            demand_duration_s: 3600.0,
+            demand_duration_s: 7200.0,
             step_length_s: 0.1,
             collision_action: CollisionAction::Remove,
             seed: 42,

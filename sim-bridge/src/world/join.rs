@@ -37,6 +37,20 @@ pub enum Landing {
     BehindOther,
 }
 
+/// The joiner behind its front vehicle on the platoon lane, during gap closing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GapReading {
+    /// Bumper-to-bumper gap to the vehicle directly ahead on the platoon lane, m (what
+    /// SUMO's CACC takes from its radar).
+    pub gap_m: f32,
+    /// The joiner's speed, m/s.
+    pub speed: f32,
+    /// The speed of the vehicle ahead, m/s.
+    pub front_speed: f32,
+    /// The vehicle ahead is the target.
+    pub front_is_target: bool,
+}
+
 /// How a join ends, as far as the world's vehicles are concerned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JoinEnd {
@@ -61,6 +75,11 @@ pub struct JoinReport {
     pub joiner_on_platoon_lane: bool,
     /// Collisions this step that did not involve the joiner.
     pub other_collisions: u32,
+    /// Of those, the ones within the communication radius of the joiner ("near the
+    /// maneuver"). In a single step the collision list gives their positions; in a
+    /// coarse window, where the list covers only the last step, the vehicles removed
+    /// near the joiner tell (two to a collision).
+    pub near_collisions: u32,
 }
 
 impl JoinReport {
@@ -271,8 +290,50 @@ impl World {
         judge_landing(&self.fleet, &self.join?, self.cfg.road.platoon_lane)
     }
 
+    /// The joiner's gap to the vehicle ahead of it on the platoon lane now; `None` without
+    /// a join, off the platoon lane or with nobody ahead.
+    pub fn gap_reading(&self) -> Option<GapReading> {
+        let j = self.join?;
+        let ego = self.fleet.state(j.joiner)?;
+        let lane = self.cfg.road.platoon_lane;
+        if ego.lane != lane {
+            return None;
+        }
+        let (slot, front) = nearest_on_lane(&self.fleet, lane, ego.position, true, &[j.joiner])?;
+        Some(GapReading {
+            gap_m: front.position - front.length - ego.position,
+            speed: ego.speed,
+            front_speed: front.speed,
+            front_is_target: slot == j.target,
+        })
+    }
+
+    /// Hands the joiner, landed behind its target, to the platoon now: it becomes the
+    /// target platoon's tail and SUMO's CACC closes the gap, while the join stays open
+    /// (its surroundings still watched, the platoon still busy) until
+    /// [`World::finish_join`]. Does nothing without a join or a platoon.
+    pub fn join_platoon(&mut self) {
+        let Some(j) = self.join else {
+            return;
+        };
+        if self.fleet.vehicle(j.joiner).and_then(|v| v.platoon) == Some(j.platoon) {
+            return;
+        }
+        self.joiner_order = None;
+        self.joiner_sent = None;
+        self.lane_change_pending = false;
+        if let Some(v) = self.fleet.vehicle(j.joiner) {
+            self.batch.set_speed_mode(&v.id, DEFAULT_SPEED_MODE);
+        }
+        if self.fleet.platoon(j.platoon).is_some() {
+            self.fleet.append(j.platoon, j.joiner, &mut self.controls);
+        }
+    }
+
     /// Ends the join: the joiner joins the target platoon or is released (see [`JoinEnd`]);
-    /// a joiner that is gone (collision, left the network) is simply forgotten.
+    /// a joiner that is gone (collision, left the network) is simply forgotten. A joiner
+    /// already handed to the platoon ([`World::join_platoon`]) stays in it when joined, and
+    /// leaves it when released.
     pub fn finish_join(&mut self, end: JoinEnd) {
         let Some(j) = self.join.take() else {
             return;
@@ -295,7 +356,12 @@ impl World {
             );
         }
         let on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
+        let member = self.fleet.vehicle(j.joiner).and_then(|v| v.platoon) == Some(j.platoon);
+        if member && end == JoinEnd::Released {
+            self.fleet.leave_platoon(j.joiner, &mut self.controls);
+        }
         match end {
+            JoinEnd::Joined if member => {}
             JoinEnd::Joined if self.fleet.platoon(j.platoon).is_some() => {
                 self.fleet.append(j.platoon, j.joiner, &mut self.controls);
             }

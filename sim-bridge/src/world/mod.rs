@@ -76,6 +76,7 @@ mod select;
 mod stepping;
 
 use std::collections::HashMap;
+use std::path::PathBuf;
 use std::time::Duration;
 
 use rand::SeedableRng;
@@ -83,10 +84,11 @@ use rand_chacha::ChaCha8Rng;
 
 pub use config::WorldConfig;
 pub use fleet::{Control, Fleet, Platoon, PlatoonId, Slot, Vehicle, VehicleKind};
-pub use join::{Join, JoinEnd, JoinReport, Landing};
+pub use join::{GapReading, Join, JoinEnd, JoinReport, Landing};
 pub use select::SelectionRules;
 pub use stepping::Advance;
 
+use crate::collision_log::{self, CollisionLogError, LoggedCollision, COLLISION_OUTPUT_FILE};
 use crate::scenario::Scenario;
 use crate::traci::ids::{cmd, simulation as sim, vehicle as var};
 use crate::traci::{self, Answer, Batch, Client};
@@ -110,6 +112,9 @@ pub enum WorldError {
     /// Talking to SUMO failed (it died, timed out or sent garbage).
     #[error(transparent)]
     Traci(#[from] traci::Error),
+    /// SUMO's collision output could not be read.
+    #[error(transparent)]
+    CollisionLog(#[from] CollisionLogError),
 }
 
 impl WorldError {
@@ -183,6 +188,8 @@ pub struct World {
     refused_commands: u64,
     /// The most the joiner's speed was seen above its limit, m/s.
     joiner_overspeed_max: f32,
+    /// SUMO's `--collision-output` file.
+    collision_log: PathBuf,
 }
 
 impl World {
@@ -198,6 +205,10 @@ impl World {
         // The warnings (collisions, emergency braking) cost time to write; the world
         // counts collisions from SUMO's own statistics.
         sumo.no_warnings = true;
+        // SUMO's own record of every collision, the check on the world's counts.
+        let collision_log = scenario.files().dir.join(COLLISION_OUTPUT_FILE);
+        sumo.extra_args.push("--collision-output".into());
+        sumo.extra_args.push(collision_log.clone().into());
         let client = Client::spawn(&sumo)?;
         let planned_sizes = scenario
             .files()
@@ -230,6 +241,7 @@ impl World {
             joiner_sent: None,
             refused_commands: 0,
             joiner_overspeed_max: 0.0,
+            collision_log,
         };
         world.batch.subscribe(
             cmd::SUBSCRIBE_SIM_VARIABLE,
@@ -383,6 +395,18 @@ impl World {
     /// Closes SUMO (it is also killed when the world is dropped).
     pub fn close(self) -> Result<(), WorldError> {
         Ok(self.client.close()?)
+    }
+
+    /// Closes SUMO politely, so that it completes its output files, and reads the
+    /// collisions SUMO itself recorded (`--collision-output`, see [`crate::collision_log`]).
+    pub fn close_reading_collisions(self) -> Result<Vec<LoggedCollision>, WorldError> {
+        let path = self.collision_log.clone();
+        let scenario = self.scenario;
+        self.client.close()?;
+        let list = collision_log::read(&path)?;
+        // The scenario folder (and the file) go only now.
+        drop(scenario);
+        Ok(list)
     }
 }
 

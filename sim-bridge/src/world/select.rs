@@ -32,6 +32,19 @@ pub struct SelectionRules {
     /// candidate again only this many simulation steps later (100 = 10 s), so one vehicle
     /// cannot make a string of attempts, e.g. of vetoed ones, in a row.
     pub release_cooldown_steps: u64,
+    /// A CAV is a candidate only while its front is at most this far from the road's
+    /// start, m: a join is the whole maneuver, gap closing included, and one started
+    /// near the end of the road would be cut short by it (the target leaving, at
+    /// 30 m/s, within a minute). [`SelectionRules::ROAD_AHEAD_M`] before the end.
+    pub last_start_m: f32,
+}
+
+impl SelectionRules {
+    /// Road a joiner needs ahead of it when its attempt begins, m: 100 decisions (50 s)
+    /// and the gap closing took up to about 70 s at 25-33 m/s when the events were made
+    /// whole, most of them under 60 s in all; 2,000 m leave the first 3 km of the
+    /// 5 km road to start from.
+    pub const ROAD_AHEAD_M: f32 = 2000.0;
 }
 
 /// A platoon is available when it is complete (all members departed), no join or split is
@@ -76,6 +89,9 @@ pub(crate) fn choose_join(
             continue;
         }
         let x = v.state.position;
+        if x > rules.last_start_m {
+            continue;
+        }
         if fleet
             .platoons()
             .iter()
@@ -208,6 +224,7 @@ mod tests {
         max_platoon_size: 8,
         min_cruise_steps: 0,
         release_cooldown_steps: 0,
+        last_start_m: f32::INFINITY,
     };
 
     fn put(fleet: &mut Fleet, id: &str, kind: VehicleKind, lane: u8, x: f32, v: f32) -> Slot {
@@ -262,6 +279,25 @@ mod tests {
         at(&mut f, 60);
         assert_eq!(
             choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).map(|x| x.0),
+            Some(j)
+        );
+    }
+
+    /// Beyond the last start position nobody is a candidate: the maneuver needs road.
+    #[test]
+    fn a_cav_near_the_end_of_the_road_is_no_candidate() {
+        let (f, _, _, _) = scene();
+        let mut f = f;
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 1100.0, 27.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut cand, mut plat) = (Vec::new(), Vec::new());
+        let rules = |last_start_m| SelectionRules {
+            last_start_m,
+            ..RULES
+        };
+        assert!(choose_join(&f, &rules(1099.0), &mut rng, &mut cand, &mut plat).is_none());
+        assert_eq!(
+            choose_join(&f, &rules(1100.0), &mut rng, &mut cand, &mut plat).map(|x| x.0),
             Some(j)
         );
     }

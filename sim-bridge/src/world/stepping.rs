@@ -132,11 +132,18 @@ impl World {
             .join
             .and_then(|j| self.fleet.vehicle(j.joiner))
             .map(|v| v.id.as_str());
+        // Where the joiner was before this round trip: "near the maneuver" is within the
+        // communication radius of it.
+        let joiner_before = self
+            .join
+            .and_then(|j| self.fleet.state(j.joiner))
+            .map(|s| s.position);
+        let near = joiner_before.map(|x| (x, self.cfg.road.comm_radius));
         let listed = simulation
             .and_then(|s| s.get(sim::COLLISIONS))
             .and_then(Value::as_collisions)
             .map_or(ListedCollisions::default(), |list| {
-                ListedCollisions::of(list, joiner_id)
+                ListedCollisions::of(list, joiner_id, near)
             });
         // SUMO's running count covers every step of a window; the list only its last.
         let collisions_total = simulation
@@ -148,16 +155,24 @@ impl World {
         self.report.joiner_collided |= listed.joiner;
         // Arrivals (collision removals included) first: a slot may be reused by a departure.
         let joiner = self.join.map(|j| j.joiner);
-        account_arrivals(
+        let removed_near = account_arrivals(
             &mut self.fleet,
             &mut self.controls,
             &mut self.report,
             self.join,
             ids(sim::ARRIVED_IDS),
             coarse,
+            near.map(|(x, r)| (x, r, self.scenario.config().road_length_m as f32)),
         );
         let joiner_collisions = u64::from(self.report.joiner_collided && !joiner_collided_before);
-        self.account_other_collisions(collisions_total, listed.others, joiner_collisions);
+        let others =
+            self.account_other_collisions(collisions_total, listed.others, joiner_collisions);
+        self.report.near_collisions = self.report.near_collisions.saturating_add(near_collisions(
+            others,
+            &listed,
+            removed_near,
+            coarse,
+        ));
 
         // Departures before the snapshot, so a vehicle that entered the joiner's
         // surroundings in this step is part of it. The joiner's id is taken first: a
@@ -193,7 +208,8 @@ impl World {
 
     /// Counts the collisions of others in this round trip: from SUMO's running count when
     /// it came (it covers every step of a coarse window), else from the last step's list.
-    fn account_other_collisions(&mut self, total: Option<u64>, listed: u64, joiner: u64) {
+    /// Returns how many there were.
+    fn account_other_collisions(&mut self, total: Option<u64>, listed: u64, joiner: u64) -> u64 {
         let others = match total {
             Some(total) => {
                 let new = total.saturating_sub(self.collisions_counted);
@@ -207,6 +223,7 @@ impl World {
             .other_collisions
             .saturating_add(u32::try_from(others).unwrap_or(u32::MAX));
         self.other_collisions_total += others;
+        others
     }
 
     /// Registers the vehicles of `scratch_ids` that entered the road and queues their
@@ -236,8 +253,13 @@ impl World {
         if self.report.joiner_on_platoon_lane {
             self.lane_change_pending = false;
         }
-        let over = state.speed - self.joiner_speed_limit(state.lane);
-        self.joiner_overspeed_max = self.joiner_overspeed_max.max(over);
+        // Only until the landing, while the agent's actions drive the joiner: after it the
+        // joiner closes the gap as a platoon member, whose CACC may run above the lane's
+        // limit (up to the member desired speed) to do so.
+        if !self.report.joiner_on_platoon_lane {
+            let over = state.speed - self.joiner_speed_limit(state.lane);
+            self.joiner_overspeed_max = self.joiner_overspeed_max.max(over);
+        }
     }
 
     /// Runs `n` simulation steps, coarse where possible, ignoring what they report (a
@@ -272,6 +294,10 @@ impl World {
 /// Takes the vehicles that `arrived` (collision removals included) out of the fleet and
 /// notes what their going means for `join`. A free function so the ids can be read
 /// straight from the reply while the fleet changes.
+///
+/// `near`: the joiner's position, the radius and the road's length; returns how many of
+/// the other vehicles that left were last seen within the radius of the joiner and away
+/// from the road's end (so removed after a collision, not arrived).
 fn account_arrivals(
     fleet: &mut Fleet,
     controls: &mut Vec<Control>,
@@ -279,12 +305,24 @@ fn account_arrivals(
     join: Option<Join>,
     arrived: &[String],
     coarse: bool,
-) {
+    near: Option<(f32, f32, f32)>,
+) -> u32 {
     let (joiner, target) = match join {
         Some(j) => (Some(j.joiner), Some(j.target)),
         None => (None, None),
     };
+    let snapshot = fleet.snapshot();
+    let mut removed_near = 0;
     for id in arrived {
+        if let (Some((x, radius, road_end)), Some(slot)) = (near, fleet.slot(id)) {
+            let seen = fleet
+                .vehicle(slot)
+                .filter(|v| Some(slot) != joiner && v.stamp == Some(snapshot))
+                .map(|v| v.state.position);
+            if seen.is_some_and(|p| (p - x).abs() <= radius && p < road_end - EXIT_ZONE_M) {
+                removed_near += 1;
+            }
+        }
         let Some(slot) = fleet.remove(id, controls) else {
             continue;
         };
@@ -301,6 +339,25 @@ fn account_arrivals(
             report.target_lost = true;
         }
     }
+    removed_near
+}
+
+/// A vehicle last seen this close to the road's end may simply have arrived, m (a window
+/// covers at most a second at under 40 m/s).
+const EXIT_ZONE_M: f32 = 40.0;
+
+/// Collisions of others near the joiner in one round trip: the listed ones (the last step
+/// of the window, with their positions), and, in a coarse window, for the `others` the list
+/// does not cover, the vehicles removed near the joiner, two to a collision.
+fn near_collisions(others: u64, listed: &ListedCollisions, removed_near: u32, coarse: bool) -> u32 {
+    let unlisted = others.saturating_sub(listed.others);
+    let unlisted_near = if coarse && unlisted > 0 {
+        let removed_unlisted = u64::from(removed_near).saturating_sub(2 * listed.near);
+        removed_unlisted.div_ceil(2).min(unlisted)
+    } else {
+        0
+    };
+    u32::try_from(listed.near + unlisted_near).unwrap_or(u32::MAX)
 }
 
 /// The collision list of a step, split by whether the joiner is in it.
@@ -310,16 +367,22 @@ struct ListedCollisions {
     joiner: bool,
     /// Collisions without the joiner.
     others: u64,
+    /// Of those, the ones within the radius of the joiner (`near`: its position and the
+    /// radius; the road is one edge, so lane positions compare).
+    near: u64,
 }
 
 impl ListedCollisions {
-    fn of(list: &[traci::Collision], joiner_id: Option<&str>) -> Self {
+    fn of(list: &[traci::Collision], joiner_id: Option<&str>, near: Option<(f32, f32)>) -> Self {
         let mut listed = ListedCollisions::default();
         for c in list {
             if joiner_id.is_some_and(|j| c.collider == j || c.victim == j) {
                 listed.joiner = true;
             } else {
                 listed.others += 1;
+                if near.is_some_and(|(x, r)| (c.pos as f32 - x).abs() <= r) {
+                    listed.near += 1;
+                }
             }
         }
         listed
@@ -408,6 +471,31 @@ mod tests {
         assert_eq!(w.steps() - before, 5);
     }
 
+    /// Collisions of others within the radius of the joiner are near; the list's positions
+    /// decide for the last step, removed vehicles (two to a collision) for the rest of a
+    /// coarse window, never more than the window's collisions.
+    #[test]
+    fn near_collisions_come_from_positions_and_removals() {
+        let mut far = collision("a", "b");
+        far.pos = 1500.0;
+        let mut close = collision("c", "d");
+        close.pos = 1150.0;
+        let list = [far, close];
+        let l = ListedCollisions::of(&list, Some("x"), Some((1000.0, 200.0)));
+        assert_eq!((l.others, l.near), (2, 1));
+        let at_edge = ListedCollisions::of(&list, Some("x"), Some((1350.0, 150.0)));
+        assert_eq!(at_edge.near, 2);
+        // A single step: the list is all there is.
+        assert_eq!(near_collisions(2, &l, 6, false), 1);
+        // A coarse window with 2 more collisions than listed: 2 removed near beyond the
+        // listed pair are one more collision near the joiner.
+        assert_eq!(near_collisions(4, &l, 4, true), 2);
+        assert_eq!(near_collisions(4, &l, 5, true), 3);
+        // Never more than the unlisted collisions.
+        assert_eq!(near_collisions(3, &l, 9, true), 2);
+        assert_eq!(near_collisions(2, &l, 9, true), 1);
+    }
+
     #[test]
     fn the_joiner_in_a_collision_either_way_round_is_the_joiners() {
         let list = [
@@ -415,13 +503,13 @@ mod tests {
             collision("c", "d"),
             collision("e", "f"),
         ];
-        let none = ListedCollisions::of(&list, Some("x"));
+        let none = ListedCollisions::of(&list, Some("x"), None);
         assert_eq!((none.joiner, none.others), (false, 3));
         for (i, j) in ["a", "b", "d"].into_iter().enumerate() {
-            let l = ListedCollisions::of(&list, Some(j));
+            let l = ListedCollisions::of(&list, Some(j), None);
             assert_eq!((l.joiner, l.others), (true, 2), "case {i}: {j}");
         }
-        let no_join = ListedCollisions::of(&list, None);
+        let no_join = ListedCollisions::of(&list, None, None);
         assert_eq!((no_join.joiner, no_join.others), (false, 3));
     }
 }

@@ -5,6 +5,7 @@ use controller::ControllerConfig;
 use sim_bridge::scenario::{LoadPair, ScenarioConfig};
 use sim_bridge::world::WorldConfig;
 
+use super::ManeuverSettings;
 use crate::reward::RewardConfig;
 
 /// Chooses the load pair of each episode (the curriculum hook).
@@ -53,6 +54,9 @@ pub struct EnvConfig {
     /// Overrides the world's [`WorldConfig::max_coarse_steps`] (1: exact single
     /// stepping); `None` keeps the world's.
     pub max_coarse_steps: Option<u32>,
+    /// When an event is a completed join, and how long gap closing may take
+    /// (docs/MDP.md section 5).
+    pub maneuver: ManeuverSettings,
 }
 
 impl EnvConfig {
@@ -85,6 +89,7 @@ impl Default for EnvConfig {
             prefetch_episode: true,
             pin_cpu: None,
             max_coarse_steps: None,
+            maneuver: ManeuverSettings::DEFAULT,
         }
     }
 }

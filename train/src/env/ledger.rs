@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use sim_bridge::world::{World, WorldTiming};
 
-use super::EventCounts;
+use super::{attribute, EventCounts, EventTrack, LoggedCounts};
 
 /// A world's own running counters; cheap to read (they are read after every step).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -67,20 +67,48 @@ pub(crate) struct WorldLedger {
     closed: WorldCounts,
     closed_cost: WorldCost,
     sumo_error_lines: u64,
+    /// Where the live world's events' joiners were, to read SUMO's collision output
+    /// against when it closes.
+    tracks: Vec<EventTrack>,
+    /// What SUMO's collision outputs of the closed worlds said.
+    logged: LoggedCounts,
 }
 
 impl WorldLedger {
-    /// Takes `world`'s counters, cost and log's error lines, then drops it (which kills
-    /// and reaps SUMO; a polite close is not worth the wait).
+    /// Keeps where an event of the live world had its joiner.
+    pub(crate) fn track(&mut self, track: EventTrack) {
+        if !track.samples.is_empty() {
+            self.tracks.push(track);
+        }
+    }
+
+    /// Takes `world`'s counters, cost and log's error lines, then closes it politely (SUMO
+    /// completes its collision output) and reads SUMO's collisions against the world's
+    /// events. A SUMO that cannot close or a collision output that cannot be read is
+    /// logged and counted as an error line.
     pub(crate) fn close(&mut self, mut world: World) {
         let counts = WorldCounts::of(&world);
         let cost = WorldCost::of(&mut world);
-        let error_lines = world.sumo_error_lines();
-        if error_lines.is_none() {
+        let mut error_lines = world.sumo_error_lines().unwrap_or_else(|| {
             tracing::debug!("SUMO's log could not be read");
+            0
+        });
+        let radius = world.config().road.comm_radius;
+        let step_s = world.scenario().config().step_length_s;
+        let tracks = std::mem::take(&mut self.tracks);
+        match world.close_reading_collisions() {
+            Ok(list) => {
+                let logged = attribute(&list, &tracks, radius, step_s);
+                self.logged.joiner += logged.joiner;
+                self.logged.near += logged.near;
+                self.logged.total += logged.total;
+            }
+            Err(error) => {
+                tracing::warn!(%error, "SUMO's collision output could not be read");
+                error_lines += 1;
+            }
         }
-        drop(world);
-        self.add_closed(counts, cost, error_lines.unwrap_or(0));
+        self.add_closed(counts, cost, error_lines);
     }
 
     fn add_closed(&mut self, counts: WorldCounts, cost: WorldCost, error_lines: u64) {
@@ -104,6 +132,9 @@ impl WorldLedger {
             .joiner_overspeed_max_mps
             .max(live.joiner_overspeed_max_mps);
         counts.sumo_error_lines = self.sumo_error_lines;
+        counts.sumo_joiner_collisions = self.logged.joiner;
+        counts.sumo_near_collisions = self.logged.near;
+        counts.sumo_collisions = self.logged.total;
     }
 
     /// The cost of the closed worlds and the `live` one.

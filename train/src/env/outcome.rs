@@ -11,8 +11,10 @@ pub enum FailureReason {
     JoinerLeft,
     /// The target left the network (or was removed after a collision of others).
     TargetLost,
-    /// No join within the maximum number of decision steps.
+    /// No lane change within the maximum number of decision steps.
     Timeout,
+    /// Landed behind the target, but the gap did not close within the gap-closing limit.
+    GapNotClosed,
 }
 
 impl serde::Serialize for FailureReason {
@@ -23,12 +25,13 @@ impl serde::Serialize for FailureReason {
 
 impl FailureReason {
     /// All reasons, in the order of [`EventCounts::failure_by_reason`].
-    pub const ALL: [FailureReason; 5] = [
+    pub const ALL: [FailureReason; 6] = [
         FailureReason::BehindOtherVehicle,
         FailureReason::AheadOfTarget,
         FailureReason::JoinerLeft,
         FailureReason::TargetLost,
         FailureReason::Timeout,
+        FailureReason::GapNotClosed,
     ];
 
     fn index(self) -> usize {
@@ -43,6 +46,7 @@ impl FailureReason {
             FailureReason::JoinerLeft => "joiner-left",
             FailureReason::TargetLost => "target-lost",
             FailureReason::Timeout => "timeout",
+            FailureReason::GapNotClosed => "gap-not-closed",
         }
     }
 }
@@ -50,7 +54,8 @@ impl FailureReason {
 /// How an event ended: exactly one per event.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
-    /// Joined behind the target; head distance joiner to target right after the change, m.
+    /// The joiner drives in the platoon behind the target (docs/MDP.md section 5); head
+    /// distance joiner to target right after the lane change, m.
     Success {
         /// `d` of the reward's `r_u(d)`.
         join_distance: f32,
@@ -75,7 +80,7 @@ pub struct EventCounts {
     /// Failures, all reasons.
     pub failure: u64,
     /// Failures by [`FailureReason::ALL`] order.
-    pub failure_by_reason: [u64; 5],
+    pub failure_by_reason: [u64; 6],
     /// Collisions of the joiner.
     pub collision: u64,
     /// Abandonments (shield veto).
@@ -103,6 +108,20 @@ pub struct EventCounts {
     pub episodes: u64,
     /// Sum of the join distances of the successes, m.
     pub join_distance_sum: f64,
+    /// Events whose joiner landed behind the target (the paper's success, whatever came
+    /// after).
+    pub landed: u64,
+    /// Collisions of other vehicles within the communication radius of the joiner during
+    /// an event ("near the maneuver"), by the world's count.
+    pub near_collisions: u64,
+    /// SUMO's own record (`--collision-output`) of the closed worlds: collisions the
+    /// joiner of an event was in during it.
+    pub sumo_joiner_collisions: u64,
+    /// SUMO's record: other collisions within the communication radius of an event's
+    /// joiner during the event.
+    pub sumo_near_collisions: u64,
+    /// SUMO's record: every collision.
+    pub sumo_collisions: u64,
 }
 
 impl EventCounts {
@@ -139,6 +158,11 @@ impl EventCounts {
             .max(o.joiner_overspeed_max_mps);
         self.episodes += o.episodes;
         self.join_distance_sum += o.join_distance_sum;
+        self.landed += o.landed;
+        self.near_collisions += o.near_collisions;
+        self.sumo_joiner_collisions += o.sumo_joiner_collisions;
+        self.sumo_near_collisions += o.sumo_near_collisions;
+        self.sumo_collisions += o.sumo_collisions;
     }
 
     pub(crate) fn record(&mut self, outcome: &Outcome) {
@@ -172,8 +196,8 @@ mod tests {
                 c.record(&Outcome::Failure(reason));
             }
         }
-        assert_eq!(c.failure_by_reason, [1, 2, 3, 4, 5]);
-        assert_eq!(c.failure, 15);
+        assert_eq!(c.failure_by_reason, [1, 2, 3, 4, 5, 6]);
+        assert_eq!(c.failure, 21);
         c.record(&Outcome::Success {
             join_distance: 12.5,
         });
@@ -183,7 +207,7 @@ mod tests {
         c.record(&Outcome::Fault);
         assert_eq!((c.success, c.collision, c.abandoned, c.fault), (1, 1, 2, 1));
         assert_eq!(c.join_distance_sum, 12.5);
-        assert_eq!(c.finished(), 20);
+        assert_eq!(c.finished(), 26);
     }
 
     #[test]
@@ -192,7 +216,7 @@ mod tests {
             started: 1,
             success: 2,
             failure: 3,
-            failure_by_reason: [1, 0, 2, 0, 0],
+            failure_by_reason: [1, 0, 2, 0, 0, 3],
             collision: 4,
             abandoned: 5,
             fault: 6,
@@ -206,11 +230,16 @@ mod tests {
             joiner_overspeed_max_mps: 0.5,
             episodes: 14,
             join_distance_sum: 15.0,
+            landed: 16,
+            near_collisions: 17,
+            sumo_joiner_collisions: 18,
+            sumo_near_collisions: 19,
+            sumo_collisions: 20,
         };
         let mut sum = a;
         sum.add(&a);
         let doubled = EventCounts {
-            failure_by_reason: [2, 0, 4, 0, 0],
+            failure_by_reason: [2, 0, 4, 0, 0, 6],
             joiner_overspeed_max_mps: 0.5,
             join_distance_sum: 30.0,
             ..EventCounts {
@@ -228,6 +257,11 @@ mod tests {
                 refused_commands: 24,
                 sumo_error_lines: 26,
                 episodes: 28,
+                landed: 32,
+                near_collisions: 34,
+                sumo_joiner_collisions: 36,
+                sumo_near_collisions: 38,
+                sumo_collisions: 40,
                 ..EventCounts::default()
             }
         };

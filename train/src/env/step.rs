@@ -66,6 +66,8 @@ pub struct StepInfo {
     pub event: u64,
     /// Decision step of the event (1 = its first).
     pub event_decision_step: u32,
+    /// What the whole maneuver looked like, when the event ended at this step.
+    pub maneuver: Option<super::ManeuverFacts>,
     /// The action the agent asked for.
     pub requested: Action,
     /// The action applied (`None` after a veto).

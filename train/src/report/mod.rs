@@ -37,8 +37,8 @@ pub use render::{
     card_table, events_csv, percent_with_interval, rates_svg, summary_csv, summary_markdown,
 };
 pub use summary::{
-    summarize, veto_text, wilson, EventRecord, FailureCounts, LoadSummary, OutcomeCounts,
-    OutcomeKind, Stats, WorldHealth,
+    summarize, veto_text, wilson, EventRecord, FailureCounts, LoadSummary, ManeuverSummary,
+    OutcomeCounts, OutcomeKind, Spread, Stats, WorldHealth,
 };
 
 /// Writing the outputs failed.

@@ -36,12 +36,26 @@ struct SummaryRow {
     failure_joiner_left: u64,
     failure_target_lost: u64,
     failure_timeout: u64,
+    failure_gap_not_closed: u64,
     other_collisions: u64,
     refused_commands: u64,
     sumo_error_lines: u64,
     joiner_overspeed_max_mps: f64,
     /// `rule to vehicle: count; ...`.
     veto_reasons: String,
+    /// Landings behind the target (the paper's success), of the finished events.
+    lane_change_success: u64,
+    lane_change_success_rate: Option<f64>,
+    near_collisions: u64,
+    sumo_joiner_collisions: u64,
+    sumo_near_collisions: u64,
+    sumo_collisions: u64,
+    landing_speed_median_mps: Option<f64>,
+    landing_speed_p5_mps: Option<f64>,
+    landing_speed_deficit_median_mps: Option<f64>,
+    follower_drac_max_mps2: Option<f64>,
+    follower_drac_p95_mps2: Option<f64>,
+    time_to_platoon_median_s: Option<f64>,
 }
 
 impl From<&LoadSummary> for SummaryRow {
@@ -70,11 +84,24 @@ impl From<&LoadSummary> for SummaryRow {
             failure_joiner_left: s.failure_reasons.joiner_left,
             failure_target_lost: s.failure_reasons.target_lost,
             failure_timeout: s.failure_reasons.timeout,
+            failure_gap_not_closed: s.failure_reasons.gap_not_closed,
             other_collisions: s.world.other_collisions,
             refused_commands: s.world.refused_commands,
             sumo_error_lines: s.world.sumo_error_lines,
             joiner_overspeed_max_mps: s.world.joiner_overspeed_max_mps,
             veto_reasons: describe_vetoes(&s.veto_reasons, "; "),
+            lane_change_success: s.maneuver.landed,
+            lane_change_success_rate: s.lane_change_rate(),
+            near_collisions: s.maneuver.near_collisions,
+            sumo_joiner_collisions: s.world.sumo_joiner_collisions,
+            sumo_near_collisions: s.world.sumo_near_collisions,
+            sumo_collisions: s.world.sumo_collisions,
+            landing_speed_median_mps: s.maneuver.landing_speed_mps.median,
+            landing_speed_p5_mps: s.maneuver.landing_speed_mps.p5,
+            landing_speed_deficit_median_mps: s.maneuver.landing_speed_deficit_mps.median,
+            follower_drac_max_mps2: s.maneuver.follower_drac_max.max,
+            follower_drac_p95_mps2: s.maneuver.follower_drac_max.p95,
+            time_to_platoon_median_s: s.maneuver.time_to_platoon_s.median,
         }
     }
 }
@@ -89,6 +116,14 @@ struct EventRow {
     join_distance_m: Option<f64>,
     failure_reason: Option<&'static str>,
     veto: Option<String>,
+    /// Landed behind the target (the paper's success).
+    landed: bool,
+    landing_speed_mps: Option<f32>,
+    platoon_lane_speed_mps: Option<f32>,
+    follower_drac_max_mps2: Option<f32>,
+    near_collisions: Option<u32>,
+    /// From selection to the end of the event, s.
+    duration_s: Option<f64>,
 }
 
 /// The summary CSV.
@@ -110,6 +145,18 @@ pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
             join_distance_m: r.join_distance_m,
             failure_reason: r.failure_reason.map(FailureReason::name),
             veto: r.veto.clone(),
+            landed: r.maneuver.is_some_and(|m| m.landing.is_some()),
+            landing_speed_mps: r.maneuver.and_then(|m| m.landing).map(|l| l.speed_mps),
+            platoon_lane_speed_mps: r
+                .maneuver
+                .and_then(|m| m.landing)
+                .and_then(|l| l.platoon_lane_speed_mps),
+            follower_drac_max_mps2: r
+                .maneuver
+                .filter(|m| m.landing.is_some())
+                .map(|m| m.follower_drac_max),
+            near_collisions: r.maneuver.map(|m| m.near_collisions),
+            duration_s: r.maneuver.map(|m| m.duration_s()),
         }),
         Path::new("events.csv"),
     )
@@ -185,6 +232,42 @@ pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
             s.world.joiner_overspeed_max_mps,
         ));
     }
+    table.push_str(&maneuver_markdown(summaries));
+    table
+}
+
+fn number(value: Option<f64>, decimals: usize) -> String {
+    value.map_or_else(|| "-".to_string(), |v| format!("{v:.decimals$}"))
+}
+
+/// The whole maneuvers, one row per load pair: completed joins next to the paper's
+/// lane-change successes, collisions near the maneuver by our count and by SUMO's
+/// collision output, landing speeds, the follower's DRAC, time to platooning.
+fn maneuver_markdown(summaries: &[LoadSummary]) -> String {
+    let mut table = String::from(
+        "\n| load (mixed, platoon) veh/h | completed joins | lane change (paper) | joiner collisions (ours / SUMO) | near the maneuver (ours / SUMO) | all SUMO collisions | landing speed median (p5), m/s | below the platoon lane's speed, median m/s | follower DRAC max (p95), m/s² | selection to platooning, median s |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for s in summaries {
+        let m = &s.maneuver;
+        table.push_str(&format!(
+            "| {} | {} | {} | {} / {} | {} / {} | {} | {} ({}) | {} | {} ({}) | {} |\n",
+            s.load,
+            percent(s.rate(OutcomeKind::Success)),
+            percent(s.lane_change_rate()),
+            s.counts.collision,
+            s.world.sumo_joiner_collisions,
+            m.near_collisions,
+            s.world.sumo_near_collisions,
+            s.world.sumo_collisions,
+            number(m.landing_speed_mps.median, 1),
+            number(m.landing_speed_mps.p5, 1),
+            number(m.landing_speed_deficit_mps.median, 1),
+            number(m.follower_drac_max.max, 2),
+            number(m.follower_drac_max.p95, 2),
+            number(m.time_to_platoon_s.median, 1),
+        ));
+    }
     table
 }
 
@@ -205,39 +288,53 @@ pub fn percent_with_interval(k: u64, n: u64) -> String {
 /// intervals, then all pairs together.
 pub fn card_table(summaries: &[LoadSummary]) -> String {
     let mut table = String::from(
-        "| load (mixed, platoon) veh/h | events | success [95 % CI] | failure | collision [95 % CI] | abandoned | other collisions |\n\
-         |---|---:|---:|---:|---:|---:|---:|\n",
+        "| load (mixed, platoon) veh/h | events | completed joins [95 % CI] | lane change (paper) | failure | collision [95 % CI] | abandoned | near the maneuver (ours / SUMO) | landing speed median (p5), m/s | follower DRAC max, m/s² | other collisions |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     let mut total = OutcomeCounts::default();
-    let mut others = 0;
+    let (mut others, mut landed, mut near, mut sumo_near) = (0, 0, 0, 0);
+    let mut drac_max: Option<f64> = None;
     for s in summaries {
         let n = s.counts.finished();
+        let m = &s.maneuver;
         table.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} / {} | {} ({}) | {} | {} |\n",
             s.load,
             n,
             percent_with_interval(s.counts.success, n),
+            percent(s.lane_change_rate()),
             percent(s.rate(OutcomeKind::Failure)),
             percent_with_interval(s.counts.collision, n),
             percent(s.rate(OutcomeKind::Abandoned)),
+            m.near_collisions,
+            s.world.sumo_near_collisions,
+            number(m.landing_speed_mps.median, 1),
+            number(m.landing_speed_mps.p5, 1),
+            number(m.follower_drac_max.max, 2),
             s.world.other_collisions,
         ));
-        total.success += s.counts.success;
-        total.failure += s.counts.failure;
-        total.collision += s.counts.collision;
-        total.abandoned += s.counts.abandoned;
-        total.fault += s.counts.fault;
-        total.interrupted += s.counts.interrupted;
+        total.add_counts(&s.counts);
         others += s.world.other_collisions;
+        landed += m.landed;
+        near += m.near_collisions;
+        sumo_near += s.world.sumo_near_collisions;
+        drac_max = match (drac_max, m.follower_drac_max.max) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            (a, b) => a.or(b),
+        };
     }
     let n = total.finished();
     table.push_str(&format!(
-        "| all | {} | {} | {} | {} | {} | {} |\n",
+        "| all | {} | {} | {} | {} | {} | {} | {} / {} | | {} | {} |\n",
         n,
         percent_with_interval(total.success, n),
+        percent((n > 0).then(|| landed as f64 / n as f64)),
         percent(total.rate(OutcomeKind::Failure)),
         percent_with_interval(total.collision, n),
         percent(total.rate(OutcomeKind::Abandoned)),
+        near,
+        sumo_near,
+        number(drac_max, 2),
         others,
     ));
     table

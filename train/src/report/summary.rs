@@ -4,7 +4,7 @@
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 
-use crate::env::{EventCounts, FailureReason, Outcome};
+use crate::env::{EventCounts, FailureReason, ManeuverFacts, Outcome};
 
 /// How one join attempt ended, as the report counts it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -73,6 +73,8 @@ pub struct EventRecord {
     /// The shield rule and vehicle that vetoed it (abandonments only), e.g.
     /// `lane-change gap to pp`.
     pub veto: Option<String>,
+    /// What the whole maneuver looked like (`None`: not recorded).
+    pub maneuver: Option<ManeuverFacts>,
 }
 
 impl EventRecord {
@@ -94,6 +96,7 @@ impl EventRecord {
             join_distance_m,
             failure_reason,
             veto: None,
+            maneuver: None,
         }
     }
 
@@ -104,6 +107,7 @@ impl EventRecord {
         if *outcome == Outcome::Abandoned {
             record.veto = step.info.shield_verdict.as_ref().map(veto_text);
         }
+        record.maneuver = step.info.maneuver;
         Some(record)
     }
 }
@@ -127,6 +131,12 @@ pub struct WorldHealth {
     /// The most the joiner's speed was seen above its limit (lane limit, at most its top
     /// speed), m/s; 0 when never above.
     pub joiner_overspeed_max_mps: f64,
+    /// SUMO's own collision output: collisions the event's joiner was in.
+    pub sumo_joiner_collisions: u64,
+    /// SUMO's own collision output: other collisions near an event's joiner.
+    pub sumo_near_collisions: u64,
+    /// SUMO's own collision output: every collision.
+    pub sumo_collisions: u64,
 }
 
 impl WorldHealth {
@@ -138,6 +148,9 @@ impl WorldHealth {
         self.joiner_overspeed_max_mps = self
             .joiner_overspeed_max_mps
             .max(other.joiner_overspeed_max_mps);
+        self.sumo_joiner_collisions += other.sumo_joiner_collisions;
+        self.sumo_near_collisions += other.sumo_near_collisions;
+        self.sumo_collisions += other.sumo_collisions;
     }
 
     /// The health figures of an environment's counters.
@@ -147,6 +160,9 @@ impl WorldHealth {
             refused_commands: counts.refused_commands,
             sumo_error_lines: counts.sumo_error_lines,
             joiner_overspeed_max_mps: f64::from(counts.joiner_overspeed_max_mps.max(0.0)),
+            sumo_joiner_collisions: counts.sumo_joiner_collisions,
+            sumo_near_collisions: counts.sumo_near_collisions,
+            sumo_collisions: counts.sumo_collisions,
         }
     }
 }
@@ -162,8 +178,10 @@ pub struct FailureCounts {
     pub joiner_left: u64,
     /// The target left the road (or was removed after a collision of others).
     pub target_lost: u64,
-    /// No join within the decision limit.
+    /// No lane change within the decision limit.
     pub timeout: u64,
+    /// Landed behind the target, but the gap did not close in time.
+    pub gap_not_closed: u64,
 }
 
 impl FailureCounts {
@@ -174,6 +192,7 @@ impl FailureCounts {
             FailureReason::JoinerLeft => &mut self.joiner_left,
             FailureReason::TargetLost => &mut self.target_lost,
             FailureReason::Timeout => &mut self.timeout,
+            FailureReason::GapNotClosed => &mut self.gap_not_closed,
         };
         *count += 1;
     }
@@ -186,6 +205,7 @@ impl FailureCounts {
             FailureReason::JoinerLeft => self.joiner_left,
             FailureReason::TargetLost => self.target_lost,
             FailureReason::Timeout => self.timeout,
+            FailureReason::GapNotClosed => self.gap_not_closed,
         }
     }
 
@@ -237,6 +257,96 @@ impl Stats {
             mean: Some(mean),
             std,
         }
+    }
+}
+
+/// The median and the 5th percentile of a list of values (nearest rank).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Spread {
+    /// Number of values.
+    pub count: usize,
+    /// The median; `None` without values.
+    pub median: Option<f64>,
+    /// The 5th percentile; `None` without values.
+    pub p5: Option<f64>,
+    /// The 95th percentile; `None` without values.
+    pub p95: Option<f64>,
+    /// The largest; `None` without values.
+    pub max: Option<f64>,
+}
+
+impl Spread {
+    /// The spread of `values` (NaNs left out).
+    pub fn of(values: &[f64]) -> Spread {
+        let mut sorted: Vec<f64> = values.iter().copied().filter(|v| !v.is_nan()).collect();
+        sorted.sort_by(f64::total_cmp);
+        let rank = |q: f64| -> Option<f64> {
+            let n = sorted.len();
+            if n == 0 {
+                return None;
+            }
+            // Nearest rank: the smallest value with at least q of the values at or below.
+            let k = ((q * n as f64).ceil() as usize).clamp(1, n);
+            sorted.get(k - 1).copied()
+        };
+        Spread {
+            count: sorted.len(),
+            median: rank(0.5),
+            p5: rank(0.05),
+            p95: rank(0.95),
+            max: sorted.last().copied(),
+        }
+    }
+}
+
+/// What the maneuvers of one load pair looked like beyond their outcomes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct ManeuverSummary {
+    /// Events whose joiner landed behind the target (the paper's success), of the
+    /// finished ones.
+    pub landed: u64,
+    /// Collisions of others within the communication radius of the joiner during the
+    /// events.
+    pub near_collisions: u64,
+    /// The joiner's speed at the landing, m/s.
+    pub landing_speed_mps: Spread,
+    /// How much slower than the platoon lane's traffic around it the joiner landed, m/s
+    /// (that traffic's mean speed minus the joiner's).
+    pub landing_speed_deficit_mps: Spread,
+    /// The largest DRAC of the vehicle behind the joiner on the platoon lane after the
+    /// landing, per landed event, m/s².
+    pub follower_drac_max: Spread,
+    /// Time from selection to platooning of the completed joins, s.
+    pub time_to_platoon_s: Spread,
+}
+
+impl ManeuverSummary {
+    fn of<'a>(records: impl Iterator<Item = &'a EventRecord>) -> ManeuverSummary {
+        let mut summary = ManeuverSummary::default();
+        let (mut speeds, mut deficits, mut dracs, mut times) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for r in records.filter(|r| r.outcome != OutcomeKind::Interrupted) {
+            let Some(m) = r.maneuver else {
+                continue;
+            };
+            summary.near_collisions += u64::from(m.near_collisions);
+            if let Some(l) = m.landing {
+                summary.landed += 1;
+                speeds.push(f64::from(l.speed_mps));
+                if let Some(lane) = l.platoon_lane_speed_mps {
+                    deficits.push(f64::from(lane - l.speed_mps));
+                }
+                dracs.push(f64::from(m.follower_drac_max));
+            }
+            if r.outcome == OutcomeKind::Success {
+                times.push(m.duration_s());
+            }
+        }
+        summary.landing_speed_mps = Spread::of(&speeds);
+        summary.landing_speed_deficit_mps = Spread::of(&deficits);
+        summary.follower_drac_max = Spread::of(&dracs);
+        summary.time_to_platoon_s = Spread::of(&times);
+        summary
     }
 }
 
@@ -324,6 +434,9 @@ pub struct LoadSummary {
     pub failure_reasons: FailureCounts,
     /// Abandonments by the shield rule and vehicle that vetoed them.
     pub veto_reasons: std::collections::BTreeMap<String, u64>,
+    /// The whole maneuvers: landings, collisions near them, landing speeds, the
+    /// follower's DRAC, time to platooning.
+    pub maneuver: ManeuverSummary,
     /// How the world behaved (filled in by the caller from the environments' counters;
     /// [`summarize`] sees only the events).
     pub world: WorldHealth,
@@ -333,6 +446,13 @@ impl LoadSummary {
     /// Share of `kind` among this load pair's events.
     pub fn rate(&self, kind: OutcomeKind) -> Option<f64> {
         self.counts.rate(kind)
+    }
+
+    /// Share of the finished events whose joiner landed behind the target (the paper's
+    /// success).
+    pub fn lane_change_rate(&self) -> Option<f64> {
+        let n = self.counts.finished();
+        (n > 0).then(|| self.maneuver.landed as f64 / n as f64)
     }
 }
 
@@ -371,6 +491,7 @@ pub fn summarize(records: &[EventRecord]) -> Vec<LoadSummary> {
                 join_distance_m: Stats::of(&distances),
                 failure_reasons,
                 veto_reasons,
+                maneuver: ManeuverSummary::of(records.iter().filter(|r| r.load == load)),
                 world: WorldHealth::default(),
             }
         })

@@ -17,6 +17,7 @@ fn record(
         join_distance_m: distance,
         failure_reason: (outcome == OutcomeKind::Failure).then_some(FailureReason::Timeout),
         veto: (outcome == OutcomeKind::Abandoned).then(|| "keep-lane TTC to pm".to_string()),
+        maneuver: None,
     }
 }
 
@@ -72,6 +73,7 @@ fn failure_reasons_and_world_health_are_in_every_output() {
         refused_commands: 4,
         sumo_error_lines: 5,
         joiner_overspeed_max_mps: 0.25,
+        ..WorldHealth::default()
     };
     let table = summary_markdown(&summaries);
     let row = table.lines().nth(2).unwrap();
@@ -86,25 +88,28 @@ fn failure_reasons_and_world_health_are_in_every_output() {
         .ends_with("| - | - | 0 | 0 | 0 | 0.000 |"));
     let csv = summary_csv(&summaries).unwrap();
     let header = csv.lines().next().unwrap();
-    assert!(header.ends_with(
-        "failure_behind_other,failure_ahead_of_target,failure_joiner_left,failure_target_lost,\
-         failure_timeout,other_collisions,refused_commands,sumo_error_lines,joiner_overspeed_max_mps,\
-         veto_reasons"
-    ), "{header}");
+    assert!(
+        header.contains(
+            "failure_behind_other,failure_ahead_of_target,failure_joiner_left,failure_target_lost,\
+         failure_timeout,failure_gap_not_closed,other_collisions,refused_commands,sumo_error_lines,\
+         joiner_overspeed_max_mps,veto_reasons,"
+        ),
+        "{header}"
+    );
     assert!(csv
         .lines()
         .nth(1)
         .unwrap()
-        .ends_with(",1,0,0,0,1,3,4,5,0.25,-"));
+        .contains(",1,0,0,0,1,0,3,4,5,0.25,-,"));
     let events = events_csv(&records).unwrap();
     assert!(events
         .lines()
         .next()
         .unwrap()
-        .ends_with(",failure_reason,veto"));
+        .contains(",failure_reason,veto,landed,"));
     assert_eq!(
         events.lines().last(),
-        Some("500,2000,failure,3,,behind-other,")
+        Some("500,2000,failure,3,,behind-other,,false,,,,,")
     );
 }
 
@@ -192,14 +197,18 @@ fn csv_has_one_row_per_load_and_empty_missing_values() {
     // One success: join distance mean 12, no std.
     assert!(lines[2].contains(",12.0,,0,"), "{}", lines[2]);
     let events = events_csv(&sample()).unwrap();
-    assert_eq!(events.lines().nth(4), Some("500,2000,failure,60,,timeout,"));
+    assert_eq!(
+        events.lines().nth(4),
+        Some("500,2000,failure,60,,timeout,,false,,,,,")
+    );
 }
 
 #[test]
 fn markdown_table_shows_percentages_and_mean_std() {
     let table = summary_markdown(&summarize(&sample()));
     let rows: Vec<&str> = table.lines().collect();
-    assert_eq!(rows.len(), 4);
+    // The outcome table, a blank line, the maneuver table.
+    assert_eq!(rows.len(), 9);
     assert_eq!(
         rows[2],
         "| (500, 2000) | 4 | 50.0 % | 25.0 % | 25.0 % | 0.0 % | 0.0 % | 18.0 ± 28.0 | 12.00 ± 2.83 | 1 | timeout 1 | - | 0 | 0 | 0 | 0.000 |"
@@ -249,5 +258,99 @@ fn outputs_are_written_atomically_and_replace_old_files() {
             "summary.json",
             "summary.md"
         ]
+    );
+}
+
+/// The nearest-rank spread by hand: median, 5th and 95th percentiles, maximum.
+#[test]
+fn spreads_by_nearest_rank() {
+    let values: Vec<f64> = (1..=20).map(f64::from).collect();
+    let s = Spread::of(&values);
+    assert_eq!(
+        (s.count, s.median, s.p5, s.p95, s.max),
+        (20, Some(10.0), Some(1.0), Some(19.0), Some(20.0))
+    );
+    let one = Spread::of(&[3.5, f64::NAN]);
+    assert_eq!(
+        (one.count, one.median, one.p5, one.max),
+        (1, Some(3.5), Some(3.5), Some(3.5))
+    );
+    assert_eq!(Spread::of(&[]), Spread::default());
+}
+
+/// Landings count as the paper's successes whatever came after; landing speeds, their
+/// deficit, the follower's DRAC and the time to platooning come from the landed and the
+/// completed events; collisions near the maneuver add up; all of it in the tables.
+#[test]
+fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
+    use crate::env::{LandingFacts, ManeuverFacts};
+    let landed = |speed: f32, drac: f32, near: u32, ended: f64| ManeuverFacts {
+        started_s: 100.0,
+        ended_s: ended,
+        landing: Some(LandingFacts {
+            join_distance_m: 12.0,
+            speed_mps: speed,
+            platoon_lane_speed_mps: Some(30.0),
+            time_s: 110.0,
+        }),
+        follower_drac_max: drac,
+        near_collisions: near,
+    };
+    let mut records = vec![
+        record((500, 2000), OutcomeKind::Success, 4, Some(12.0)),
+        record((500, 2000), OutcomeKind::Success, 5, Some(12.0)),
+        record((500, 2000), OutcomeKind::Collision, 5, None),
+        record((500, 2000), OutcomeKind::Failure, 9, None),
+    ];
+    records[0].maneuver = Some(landed(28.0, 0.5, 0, 130.0));
+    records[1].maneuver = Some(landed(24.0, 1.5, 1, 140.0));
+    // Rear-ended after the landing: a lane-change success, a collision of the maneuver.
+    records[2].maneuver = Some(landed(10.0, 6.0, 0, 115.0));
+    records[3].maneuver = Some(ManeuverFacts {
+        started_s: 0.0,
+        ended_s: 50.0,
+        near_collisions: 2,
+        ..ManeuverFacts::default()
+    });
+    let summaries = summarize(&records);
+    let m = summaries[0].maneuver;
+    assert_eq!((m.landed, m.near_collisions), (3, 3));
+    assert_eq!(summaries[0].lane_change_rate(), Some(0.75));
+    assert_eq!(m.landing_speed_mps.median, Some(24.0));
+    assert_eq!(m.landing_speed_mps.p5, Some(10.0));
+    assert_eq!(m.landing_speed_deficit_mps.median, Some(6.0));
+    assert_eq!(m.follower_drac_max.max, Some(6.0));
+    assert_eq!(m.time_to_platoon_s.median, Some(30.0));
+    assert_eq!(m.time_to_platoon_s.count, 2, "completed joins only");
+
+    let table = summary_markdown(&summaries);
+    assert!(
+        table.contains("| completed joins | lane change (paper) |"),
+        "{table}"
+    );
+    let row = table.lines().last().unwrap();
+    assert!(
+        row.starts_with("| (500, 2000) | 50.0 % | 75.0 % | 1 / 0 | 3 / 0 | 0 | 24.0 (10.0) | 6.0 | 6.00 (6.00) | 30.0 |"),
+        "{row}"
+    );
+    let card = card_table(&summaries);
+    assert!(card.contains("| 75.0 % |"), "{card}");
+    let events = events_csv(&records).unwrap();
+    let header = events.lines().next().unwrap();
+    assert!(header.ends_with("landed,landing_speed_mps,platoon_lane_speed_mps,follower_drac_max_mps2,near_collisions,duration_s"), "{header}");
+    assert!(
+        events
+            .lines()
+            .nth(3)
+            .unwrap()
+            .contains(",true,10.0,30.0,6.0,0,15.0"),
+        "{events}"
+    );
+    let csv = summary_csv(&summaries).unwrap();
+    assert!(
+        csv.lines().next().unwrap().contains(
+            "lane_change_success,lane_change_success_rate,near_collisions,sumo_joiner_collisions"
+        ),
+        "{csv}"
     );
 }

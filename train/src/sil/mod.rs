@@ -8,16 +8,15 @@
 //!   same seed gives the same SUMO runs and the same joiner choices as [`crate::env::Env`];
 //! - the join lifecycle is the controller's alone: its decisions every
 //!   `decision_every` ticks, the shield, the decision limit, holding, fallbacks, the lane
-//!   change and, after a landing behind the target, gap closing with its CACC until it
-//!   reports Platooning (at most [`CarRun::set_gap_closing_limit`], 30 s by default),
-//!   when SUMO's CACC takes the new member over (a limit of 0 hands it over at the
-//!   landing, as the environment does);
-//! - the outcome is the world's: a collision, the joiner or target leaving, and the
-//!   landing (behind the target: success; ahead of it or behind another vehicle: failure),
-//!   judged on the step the joiner reaches the platoon lane, as the environment does. An
-//!   abandonment by the controller is a shield veto (abandoned), its decision limit or a
-//!   lane change that never completed (timeout), a lost target (target-lost), or a
-//!   persistent data fault (fault).
+//!   change and, after a landing behind the target, gap closing with its own CACC; SUMO's
+//!   CACC takes the new member over only when the event has ended in a completed join;
+//! - the outcome is the environment's [`Judge`], fed the world's report after every step
+//!   exactly as the environment feeds it: a collision, the joiner or target leaving, the
+//!   landing (behind the target, or a failure), and then the gap closing until the joiner
+//!   drives in the platoon (a success) or the gap-closing limit passes. An abandonment by
+//!   the controller is a shield veto (abandoned), its decision limit or a lane change
+//!   that never completed (timeout), a lost target (target-lost), or a persistent data
+//!   fault (fault).
 //! - Episodes end after `episode_decision_steps` decisions, as the environment's; an event
 //!   running then is interrupted.
 //!
@@ -32,21 +31,19 @@ use can::rx::DropReason;
 use can::{CarCommand, Ecu, StepError};
 use controller::state_machine::LastDecision;
 use controller::trace::Record;
-use controller::{
-    Action, Command, Controller, ControllerConfig, JoinState, Message, Observation, Reason,
-};
+use controller::{Action, Command, Controller, ControllerConfig, Message, Observation, Reason};
 use sim_bridge::sil::bus::BusLink;
 
 use sim_bridge::sil::faults::{FaultCounts, FaultInjector, FaultSpec};
 use sim_bridge::sil::frame_faults::{FrameFaultCounts, FrameFaultInjector, FrameFaultSpec};
 use sim_bridge::sil::socket::{SocketBridge, SocketCounts, SocketSettings};
 use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
-use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
+use sim_bridge::world::{JoinEnd, World, WorldError};
 use std::sync::atomic::AtomicBool;
 
 use crate::env::{
-    prepare_world, start_failed, EnvConfig, EnvError, EventCounts, FailureReason, Outcome,
-    WorldCounts, WorldLedger,
+    prepare_world, start_failed, EnvConfig, EnvError, EventCounts, FailureReason, Judge, Judgement,
+    ManeuverFacts, Outcome, WorldCounts, WorldLedger,
 };
 use crate::seed::{derive, Stream};
 use crate::trace_file::TraceBuffer;
@@ -73,8 +70,8 @@ pub struct CarEvent {
     pub decisions: Vec<CarDecision>,
     /// The shield's verdict when it refused the action that ended or changed the event.
     pub veto: Option<controller::shield::Verdict>,
-    /// Ticks from the landing behind the target to Platooning (`None`: not reached).
-    pub gap_closing_ticks: Option<u32>,
+    /// What the whole maneuver looked like (the judge's facts).
+    pub maneuver: ManeuverFacts,
 }
 
 /// Events of one environment's worth of scenarios, driven by the car's controller.
@@ -91,7 +88,6 @@ pub struct CarRun<P: Policy> {
     counts: EventCounts,
     /// The counters of the worlds already closed.
     ledger: WorldLedger,
-    gap_closing_limit_ticks: u32,
     /// Every message in and command out, when recording.
     trace: Option<TraceBuffer>,
     /// The message faults between the world and the controller.
@@ -297,9 +293,6 @@ impl<'p, P: Policy> Car<'p, P> {
 }
 
 impl<P: Policy> CarRun<P> {
-    /// The default of [`CarRun::set_gap_closing_limit`]: 30 s of 100 ms ticks.
-    pub const GAP_CLOSING_LIMIT_TICKS: u32 = 300;
-
     /// A run of `cfg`'s scenarios (its seed, loads and episodes) with the controller of
     /// `cfg.controller` running `policy`.
     pub fn new(cfg: EnvConfig, sil: SilConfig, policy: P) -> Self {
@@ -313,7 +306,6 @@ impl<P: Policy> CarRun<P> {
             look_now: true,
             counts: EventCounts::default(),
             ledger: WorldLedger::default(),
-            gap_closing_limit_ticks: Self::GAP_CLOSING_LIMIT_TICKS,
             trace: None,
             faults: FaultSpec::NONE,
             fault_counts: FaultCounts::default(),
@@ -392,13 +384,6 @@ impl<P: Policy> CarRun<P> {
     /// bytes; `None` when not recording.
     pub fn take_trace(&mut self) -> Option<Vec<u8>> {
         self.trace.as_mut().map(TraceBuffer::take)
-    }
-
-    /// How many ticks after a landing behind the target the car's CACC closes the gap
-    /// before SUMO's takes the new member over (sooner when the controller reports
-    /// Platooning); 0 hands it over at the landing.
-    pub fn set_gap_closing_limit(&mut self, ticks: u32) {
-        self.gap_closing_limit_ticks = ticks;
     }
 
     /// The counts so far, as the environment keeps them.
@@ -558,10 +543,9 @@ impl<P: Policy> CarRun<P> {
             outcome: None,
             decisions: Vec::new(),
             veto: None,
-            gap_closing_ticks: None,
+            maneuver: ManeuverFacts::default(),
         };
-        let mut landed_at: Option<u32> = None;
-        let mut tick = 0u32;
+        let mut judge = Judge::new(self.cfg.maneuver, &config, world);
         let mut requested = false;
         loop {
             messages.clear();
@@ -583,7 +567,7 @@ impl<P: Policy> CarRun<P> {
                         tracing::warn!(error = %e, "the bus failed the car");
                         world.finish_join(JoinEnd::Released);
                         event.outcome = Some(Outcome::Fault);
-                        return Ok(event);
+                        return Ok(self.finish(event, judge));
                     }
                 };
             if let Reason::Fallback(fault) = command.reason {
@@ -623,14 +607,6 @@ impl<P: Policy> CarRun<P> {
                     self.episode_decisions += 1;
                 }
             }
-            if let Some(landed) = landed_at {
-                let closed = command.state == JoinState::Platooning;
-                if closed || tick - landed >= self.gap_closing_limit_ticks {
-                    event.gap_closing_ticks = closed.then_some(tick - landed);
-                    world.finish_join(JoinEnd::Joined);
-                    return Ok(event);
-                }
-            }
             if let Reason::Abandoned(cause) = command.reason {
                 if let AbandonCause::PersistentFault(fault) = cause {
                     tracing::warn!(%fault, time_ms = now, "the car gave the join up on bad data");
@@ -646,12 +622,12 @@ impl<P: Policy> CarRun<P> {
                     }
                     AbandonCause::PersistentFault(_) => Outcome::Fault,
                 });
-                return Ok(event);
+                return Ok(self.finish(event, judge));
             }
-            if landed_at.is_none() && budget.is_some_and(|b| self.episode_decisions >= b) {
+            if !judge.landed() && budget.is_some_and(|b| self.episode_decisions >= b) {
                 // The episode is over with the event still running: interrupted.
                 world.finish_join(JoinEnd::Released);
-                return Ok(event);
+                return Ok(self.finish(event, judge));
             }
             apply(world, &actuated);
             let report = match world.step() {
@@ -659,45 +635,31 @@ impl<P: Policy> CarRun<P> {
                 Err(e) => {
                     tracing::warn!(error = %e, "simulation failed during an event");
                     event.outcome = Some(Outcome::Fault);
-                    return Ok(event);
+                    return Ok(self.finish(event, judge));
                 }
             };
-            tick += 1;
-            if landed_at.is_some() {
-                if report.joiner_collided || report.joiner_left {
-                    // The joined car is gone before the gap closed: the event stays a success.
-                    world.finish_join(JoinEnd::Released);
-                    return Ok(event);
-                }
-                continue;
-            }
-            let ended = if report.joiner_collided {
-                Some(Outcome::Collision)
-            } else if report.joiner_left {
-                Some(Outcome::Failure(FailureReason::JoinerLeft))
-            } else if report.joiner_on_platoon_lane {
-                match world.landing() {
-                    Some(Landing::BehindTarget(d)) => {
-                        event.outcome = Some(Outcome::Success { join_distance: d });
-                        landed_at = Some(tick);
-                        None
-                    }
-                    Some(Landing::AheadOfTarget) => {
-                        Some(Outcome::Failure(FailureReason::AheadOfTarget))
-                    }
-                    _ => Some(Outcome::Failure(FailureReason::BehindOtherVehicle)),
-                }
-            } else if report.target_lost {
-                Some(Outcome::Failure(FailureReason::TargetLost))
-            } else {
-                None
-            };
-            if let Some(o) = ended {
-                world.finish_join(JoinEnd::Released);
-                event.outcome = Some(o);
-                return Ok(event);
+            if let Judgement::Ended(outcome) = judge.after(world, &report) {
+                world.finish_join(match outcome {
+                    Outcome::Success { .. } => JoinEnd::Joined,
+                    _ => JoinEnd::Released,
+                });
+                event.outcome = Some(outcome);
+                return Ok(self.finish(event, judge));
             }
         }
+    }
+
+    /// Books the end of `event`: the judge's facts, and the joiner's track for reading
+    /// SUMO's collision output.
+    fn finish(&mut self, mut event: CarEvent, judge: Judge) -> CarEvent {
+        let (facts, track) = judge.finish(self.world.as_ref());
+        if facts.landing.is_some() {
+            self.counts.landed += 1;
+        }
+        self.counts.near_collisions += u64::from(facts.near_collisions);
+        self.ledger.track(track);
+        event.maneuver = facts;
+        event
     }
 }
 

@@ -1,0 +1,496 @@
+//! The one judge of how an event ends (docs/MDP.md section 5), for the RL environment and
+//! the car's runtime alike: both feed it what the world reported after each round trip
+//! and act on its [`Judgement`].
+//!
+//! An event is the whole maneuver. It ends:
+//! - in a **collision** when the joiner is in one, at any time, on either lane;
+//! - in a **failure** when the joiner leaves the road, when it reaches the platoon lane
+//!   anywhere but right behind the target (ahead of it, or behind another vehicle), when
+//!   the target leaves before the join is complete, or when the gap is not closed within
+//!   [`ManeuverSettings::gap_closing_limit_s`] of the landing;
+//! - in a **success** only when the joiner drives in the platoon: after landing behind
+//!   the target, its bumper-to-bumper gap to the target is within the controller's
+//!   `gap_tolerance` of the CACC spacing and its speed within `speed_tolerance` of the
+//!   target's (the `Controller`'s own test for Platooning), held for
+//!   [`ManeuverSettings::settle_s`].
+//!
+//! The landing itself (the paper's success: "a lane change completed before the gap
+//! closing") is reported as [`Judgement::Landed`] and kept in [`ManeuverFacts`], so
+//! tables can show it next to the completed joins.
+//!
+//! Along the way the judge keeps what a traffic engineer asks of a maneuver: collisions of
+//! others near it (within the communication radius of the joiner), the largest DRAC of
+//! the vehicle behind the joiner on the platoon lane after the landing, the landing speed
+//! against the platoon lane's traffic, and the time from selection to platooning.
+
+use controller::ttc::drac;
+use controller::ControllerConfig;
+use sim_bridge::collision_log::LoggedCollision;
+use sim_bridge::world::{JoinReport, Landing, World};
+
+use super::{FailureReason, Outcome};
+
+/// How long gap closing may take and how long "in the platoon" must hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ManeuverSettings {
+    /// The gap and speed must stay within the controller's tolerances this long, s.
+    pub settle_s: f32,
+    /// The gap must be closed this long after the landing at the latest, s.
+    pub gap_closing_limit_s: f32,
+    /// A landing in the wrong place (ahead of the target, behind another vehicle) is
+    /// watched this long before it is a failure: a collision of the joiner in it (cut in
+    /// too close, rear-ended) makes the event a collision, s.
+    pub aftermath_s: f32,
+}
+
+impl ManeuverSettings {
+    /// 2 s settled (four decision intervals: not a passing moment), 60 s to close: SUMO's
+    /// CACC (critically damped, wn 0.2 rad/s) closes a 15 m gap error to 0.5 m in about
+    /// 27 s, a 50 m one in about 33 s; the rule-based policy's joins took 35-60 s from
+    /// selection to platooning in all. A wrong landing is watched for one decision
+    /// interval (0.5 s), as long as the rest of the lane-change decision used to run.
+    pub const DEFAULT: ManeuverSettings = ManeuverSettings {
+        settle_s: 2.0,
+        gap_closing_limit_s: 60.0,
+        aftermath_s: 0.5,
+    };
+
+    /// Errors name the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.settle_s.is_finite() && self.settle_s >= 0.0) {
+            return Err(format!("settle_s must be >= 0 s, got {}", self.settle_s));
+        }
+        if !(self.aftermath_s.is_finite() && self.aftermath_s >= 0.0) {
+            return Err(format!(
+                "aftermath_s must be >= 0 s, got {}",
+                self.aftermath_s
+            ));
+        }
+        if !(self.gap_closing_limit_s.is_finite() && self.gap_closing_limit_s > 0.0) {
+            return Err(format!(
+                "gap_closing_limit_s must be > 0 s, got {}",
+                self.gap_closing_limit_s
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Default for ManeuverSettings {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// What the judge says after a round trip.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Judgement {
+    /// The event goes on.
+    Running,
+    /// The joiner has just landed behind the target (the paper's success); gap closing
+    /// begins and the event goes on.
+    Landed,
+    /// The event ended.
+    Ended(Outcome),
+}
+
+/// The landing, as it was.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LandingFacts {
+    /// Head distance from the joiner to the target right after the lane change, m (the
+    /// reward's `d`).
+    pub join_distance_m: f32,
+    /// The joiner's speed then, m/s.
+    pub speed_mps: f32,
+    /// The mean speed of the other platoon-lane vehicles within the communication radius
+    /// then, m/s (`None`: nobody there).
+    pub platoon_lane_speed_mps: Option<f32>,
+    /// Simulation time of the landing, s.
+    pub time_s: f64,
+}
+
+/// What one event looked like, for the tables and the event CSV.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct ManeuverFacts {
+    /// Simulation time the joiner was chosen, s.
+    pub started_s: f64,
+    /// Simulation time the event ended, s.
+    pub ended_s: f64,
+    /// The landing behind the target, when there was one.
+    pub landing: Option<LandingFacts>,
+    /// The largest DRAC of the vehicle behind the joiner on the platoon lane from the
+    /// landing on, m/s² (SUMO's SSM definition; 0 when it never had to brake).
+    pub follower_drac_max: f32,
+    /// Collisions of other vehicles within the communication radius of the joiner during
+    /// the event.
+    pub near_collisions: u32,
+}
+
+impl ManeuverFacts {
+    /// Time from selection to the end of the event, s (to platooning, for a success).
+    pub fn duration_s(&self) -> f64 {
+        self.ended_s - self.started_s
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// Before the lane change is complete.
+    Approach,
+    /// Landed in the wrong place at `since`: a failure for `reason`, unless the joiner
+    /// collides within [`ManeuverSettings::aftermath_s`] (then a collision).
+    Misplaced { reason: FailureReason, since: f64 },
+    /// Landed behind the target; `in_band_since` is when gap and speed last entered the
+    /// tolerances.
+    Closing { in_band_since: Option<f64> },
+}
+
+/// Where an event's joiner was, for reading SUMO's collision output against the event.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EventTrack {
+    /// The joiner's SUMO id.
+    pub joiner_id: String,
+    /// `(simulation time s, lane position m)` after every round trip of the event, in
+    /// time order, the first when it began.
+    pub samples: Vec<(f64, f32)>,
+}
+
+impl EventTrack {
+    /// When the event began and ended, s.
+    pub fn span(&self) -> Option<(f64, f64)> {
+        Some((self.samples.first()?.0, self.samples.last()?.0))
+    }
+
+    /// The joiner's position at `time_s`: the last sample at or before it (the first
+    /// before the first).
+    pub fn position_at(&self, time_s: f64) -> Option<f32> {
+        let after = self.samples.partition_point(|&(t, _)| t <= time_s);
+        self.samples.get(after.saturating_sub(1)).map(|&(_, x)| x)
+    }
+}
+
+/// Judges one event from the round trips of the world.
+#[derive(Debug, Clone)]
+pub struct Judge {
+    settings: ManeuverSettings,
+    spacing_m: f32,
+    gap_tolerance_m: f32,
+    speed_tolerance_mps: f32,
+    radius_m: f32,
+    phase: Phase,
+    facts: ManeuverFacts,
+    track: EventTrack,
+}
+
+impl Judge {
+    /// A judge for an event starting now in `world`, with the controller's spacing and
+    /// tolerances.
+    pub fn new(settings: ManeuverSettings, controller: &ControllerConfig, world: &World) -> Judge {
+        let mut track = EventTrack::default();
+        if let Some((id, x)) = world.join().and_then(|j| {
+            let v = world.fleet().vehicle(j.joiner)?;
+            Some((v.id.clone(), v.state.position))
+        }) {
+            track.joiner_id = id;
+            track.samples.push((world.time(), x));
+        }
+        Judge {
+            track,
+            settings,
+            spacing_m: controller.longitudinal.cacc_spacing,
+            gap_tolerance_m: controller.gap_tolerance,
+            speed_tolerance_mps: controller.speed_tolerance,
+            radius_m: world.config().road.comm_radius,
+            phase: Phase::Approach,
+            facts: ManeuverFacts {
+                started_s: world.time(),
+                ended_s: world.time(),
+                ..ManeuverFacts::default()
+            },
+        }
+    }
+
+    /// What the event looked like so far (the end time is the last round trip's).
+    pub fn facts(&self) -> ManeuverFacts {
+        self.facts
+    }
+
+    /// Whether the joiner has landed behind the target.
+    pub fn landed(&self) -> bool {
+        matches!(self.phase, Phase::Closing { .. })
+    }
+
+    /// How many simulation steps of `step_s` the next round trip may run at most after
+    /// the decision interval, `steps` the caller's own window: the aftermath of a wrong
+    /// landing ends on its step.
+    pub fn window(&self, now: f64, step_s: f64, steps: u32) -> u32 {
+        match self.phase {
+            Phase::Misplaced { since, .. } => {
+                let left = since + f64::from(self.settings.aftermath_s) - now;
+                ((left / step_s - 1e-6).ceil().max(1.0) as u32).min(steps)
+            }
+            _ => steps,
+        }
+    }
+
+    /// Whether the lane change is done and the event runs on without decisions (gap
+    /// closing, or the aftermath of a wrong landing) until the judge ends it.
+    pub fn after_lane_change(&self) -> bool {
+        !matches!(self.phase, Phase::Approach)
+    }
+
+    /// Ends the event (after the judge's own verdict, or from outside: a veto, the
+    /// decision limit, a fault): its facts, with the end time, and where its joiner was.
+    pub fn finish(mut self, world: Option<&World>) -> (ManeuverFacts, EventTrack) {
+        if let Some(w) = world {
+            self.facts.ended_s = w.time();
+        }
+        (self.facts, self.track)
+    }
+
+    /// Judges the round trip that brought `report`, with the world as it is after it.
+    pub fn after(&mut self, world: &World, report: &JoinReport) -> Judgement {
+        let now = world.time();
+        self.facts.ended_s = now;
+        if let Some(x) = world
+            .join()
+            .and_then(|j| world.fleet().state(j.joiner))
+            .map(|s| s.position)
+        {
+            self.track.samples.push((now, x));
+        }
+        self.facts.near_collisions = self
+            .facts
+            .near_collisions
+            .saturating_add(report.near_collisions);
+        if report.joiner_collided {
+            return Judgement::Ended(Outcome::Collision);
+        }
+        if report.joiner_left {
+            return Judgement::Ended(Outcome::Failure(FailureReason::JoinerLeft));
+        }
+        match self.phase {
+            Phase::Approach => {
+                if report.joiner_on_platoon_lane {
+                    return match world.landing() {
+                        Some(Landing::BehindTarget(d)) => {
+                            self.facts.landing = Some(self.landing_facts(world, d, now));
+                            self.phase = Phase::Closing {
+                                in_band_since: None,
+                            };
+                            self.watch_follower(world);
+                            Judgement::Landed
+                        }
+                        other => {
+                            let reason = if other == Some(Landing::AheadOfTarget) {
+                                FailureReason::AheadOfTarget
+                            } else {
+                                FailureReason::BehindOtherVehicle
+                            };
+                            self.phase = Phase::Misplaced { reason, since: now };
+                            self.misplaced(reason, now, now)
+                        }
+                    };
+                }
+                if report.target_lost {
+                    return Judgement::Ended(Outcome::Failure(FailureReason::TargetLost));
+                }
+                Judgement::Running
+            }
+            Phase::Misplaced { reason, since } => self.misplaced(reason, since, now),
+            Phase::Closing { in_band_since } => {
+                self.watch_follower(world);
+                if report.target_lost {
+                    tracing::debug!(track = ?self.track.samples.first(), now, "the target left during gap closing");
+                    return Judgement::Ended(Outcome::Failure(FailureReason::TargetLost));
+                }
+                let Some(reading) = world.gap_reading().filter(|r| r.front_is_target) else {
+                    // Nobody ahead, or someone else: the target is not the joiner's front.
+                    tracing::debug!(reading = ?world.gap_reading(), time = now, "the target is not ahead of the joiner");
+                    return Judgement::Ended(Outcome::Failure(FailureReason::TargetLost));
+                };
+                let in_band = (reading.gap_m - self.spacing_m).abs() <= self.gap_tolerance_m
+                    && (reading.speed - reading.front_speed).abs() <= self.speed_tolerance_mps;
+                let since = if in_band {
+                    Some(in_band_since.unwrap_or(now))
+                } else {
+                    None
+                };
+                self.phase = Phase::Closing {
+                    in_band_since: since,
+                };
+                if since.is_some_and(|t| now - t >= f64::from(self.settings.settle_s) - 1e-9) {
+                    let join_distance = self.facts.landing.map_or(0.0, |l| l.join_distance_m);
+                    return Judgement::Ended(Outcome::Success { join_distance });
+                }
+                let landed_at = self.facts.landing.map_or(now, |l| l.time_s);
+                if now - landed_at >= f64::from(self.settings.gap_closing_limit_s) {
+                    return Judgement::Ended(Outcome::Failure(FailureReason::GapNotClosed));
+                }
+                Judgement::Running
+            }
+        }
+    }
+
+    /// The aftermath of a wrong landing at `since` (the joiner's collision is judged
+    /// before this).
+    fn misplaced(&self, reason: FailureReason, since: f64, now: f64) -> Judgement {
+        if now - since >= f64::from(self.settings.aftermath_s) - 1e-9 {
+            Judgement::Ended(Outcome::Failure(reason))
+        } else {
+            Judgement::Running
+        }
+    }
+
+    fn landing_facts(&self, world: &World, join_distance_m: f32, now: f64) -> LandingFacts {
+        let (speed, position, joiner) = world
+            .join()
+            .and_then(|j| {
+                world
+                    .fleet()
+                    .state(j.joiner)
+                    .map(|s| (s.speed, s.position, j.joiner))
+            })
+            .map_or((0.0, 0.0, None), |(v, x, j)| (v, x, Some(j)));
+        let lane = world.config().road.platoon_lane;
+        let (sum, n) = world
+            .fleet()
+            .in_snapshot()
+            .filter(|(slot, v)| {
+                Some(*slot) != joiner
+                    && v.state.lane == lane
+                    && (v.state.position - position).abs() <= self.radius_m
+            })
+            .fold((0.0f32, 0u32), |(s, n), (_, v)| (s + v.state.speed, n + 1));
+        LandingFacts {
+            join_distance_m,
+            speed_mps: speed,
+            platoon_lane_speed_mps: (n > 0).then(|| sum / n as f32),
+            time_s: now,
+        }
+    }
+
+    /// The DRAC of the vehicle right behind the joiner on the platoon lane, now.
+    fn watch_follower(&mut self, world: &World) {
+        let Some(p) = world.perception() else {
+            return;
+        };
+        if let Some(behind) = p.follower_platoon {
+            let d = drac(&behind, &p.ego);
+            if d.is_finite() && d > self.facts.follower_drac_max {
+                self.facts.follower_drac_max = d;
+            }
+        }
+    }
+}
+
+/// What SUMO's own collision output says about a world's events.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LoggedCounts {
+    /// Collisions the joiner of an event was in during it.
+    pub joiner: u64,
+    /// Other collisions within `radius_m` of an event's joiner during the event.
+    pub near: u64,
+    /// Every collision of the world.
+    pub total: u64,
+}
+
+/// Reads SUMO's collision output against the events of its world: a collision belongs to
+/// an event when it happened during it (to within `step_s`, SUMO's time stamp being the
+/// step's) and involved its joiner; it is near the event when it happened during it
+/// within `radius_m` of where the joiner was.
+pub fn attribute(
+    collisions: &[LoggedCollision],
+    tracks: &[EventTrack],
+    radius_m: f32,
+    step_s: f64,
+) -> LoggedCounts {
+    let mut counts = LoggedCounts {
+        total: collisions.len() as u64,
+        ..LoggedCounts::default()
+    };
+    for c in collisions {
+        let during = |t: &&EventTrack| {
+            t.span()
+                .is_some_and(|(a, b)| c.time_s >= a - step_s && c.time_s <= b + step_s)
+        };
+        if tracks
+            .iter()
+            .filter(during)
+            .any(|t| c.involves(&t.joiner_id))
+        {
+            counts.joiner += 1;
+        } else if tracks.iter().filter(during).any(|t| {
+            t.position_at(c.time_s)
+                .is_some_and(|x| (c.pos as f32 - x).abs() <= radius_m)
+        }) {
+            counts.near += 1;
+        }
+    }
+    counts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn logged(time_s: f64, collider: &str, victim: &str, pos: f64) -> LoggedCollision {
+        LoggedCollision {
+            time_s,
+            collider: collider.into(),
+            victim: victim.into(),
+            collider_speed: 20.0,
+            victim_speed: 5.0,
+            lane: "e_1".into(),
+            pos,
+        }
+    }
+
+    fn track(id: &str, samples: &[(f64, f32)]) -> EventTrack {
+        EventTrack {
+            joiner_id: id.into(),
+            samples: samples.to_vec(),
+        }
+    }
+
+    #[test]
+    fn a_track_knows_its_span_and_where_the_joiner_was() {
+        let t = track("cav.3", &[(100.0, 500.0), (100.5, 512.0), (101.0, 524.0)]);
+        assert_eq!(t.span(), Some((100.0, 101.0)));
+        assert_eq!(t.position_at(99.0), Some(500.0));
+        assert_eq!(t.position_at(100.7), Some(512.0));
+        assert_eq!(t.position_at(101.0), Some(524.0));
+        assert_eq!(t.position_at(200.0), Some(524.0));
+        assert_eq!(EventTrack::default().span(), None);
+    }
+
+    /// The joiner's collisions during its event are its own, either way round; others
+    /// during an event within the radius are near it; the rest only count in the total.
+    #[test]
+    fn sumo_collisions_are_read_against_the_events() {
+        let tracks = [
+            track("cav.3", &[(100.0, 500.0), (130.0, 1100.0)]),
+            track("cav.9", &[(200.0, 800.0), (205.0, 900.0), (210.0, 1000.0)]),
+        ];
+        let list = [
+            logged(120.0, "platoon4.0", "cav.3", 1000.0), // the joiner, as victim
+            logged(205.1, "cav.9", "hdv.2", 900.0),       // the joiner, as collider
+            logged(209.0, "cav.20", "hdv.5", 1050.0),     // near cav.9 (at 900 m then)
+            logged(110.0, "hdv.1", "hdv.0", 600.0),       // near cav.3 (at 500 m then)
+            logged(209.5, "cav.21", "hdv.6", 1300.0),     // 400 m away: not near
+            logged(150.0, "cav.3", "hdv.7", 1200.0),      // cav.3, after its event
+            logged(300.0, "cav.9", "hdv.8", 1200.0),      // cav.9, after its event
+        ];
+        let counts = attribute(&list, &tracks, 200.0, 0.1);
+        assert_eq!(
+            counts,
+            LoggedCounts {
+                joiner: 2,
+                near: 2,
+                total: 7
+            }
+        );
+        assert_eq!(attribute(&list, &[], 200.0, 0.1).total, 7);
+        assert_eq!(attribute(&list, &[], 200.0, 0.1).near, 0);
+    }
+}
