@@ -1,4 +1,4 @@
-//! The platoon-joining environment on the real SUMO (issue 3 section 5, docs/MDP.md sections 4-7).
+//! The platoon-joining environment on the real SUMO (docs/MDP.md sections 4-7).
 //!
 //! One [`Env`] drives one SUMO through a [`sim_bridge::world::World`]. A decision step
 //! applies one action (after the safety shield) for the decision interval (5 simulation
@@ -11,13 +11,14 @@
 //! one SUMO and one [`Agent`] each; the way to go for per-environment policies), and
 //! [`VecEnv`] steps K in lockstep for batched acting.
 //!
-//! Choices where the paper is silent:
-//! - The lane change is judged right after SUMO carries it out (the step the joiner is on
-//!   the platoon lane): behind the target is a success (join distance measured then), else
-//!   a failure. The rest of the decision interval still runs with the joiner holding its
-//!   speed, and a collision of the joiner in it makes the event a collision. Then the
-//!   joiner becomes the target's follower (CACC) or, after a failure, a one-vehicle
-//!   platoon; after an abandonment, timeout or lost target it cruises again.
+//! How an event ends is the [`Judge`]'s (docs/MDP.md section 5), the same one the car's
+//! runtime uses. Choices where the paper is silent:
+//! - An event is the whole maneuver. A landing behind the target hands the joiner to its
+//!   platoon at once (SUMO's CACC closes the gap) and the decision that changed lanes
+//!   lasts until the judge ends the event: completed join, collision, lost target, or a
+//!   gap not closed in time. Its reward is that outcome's, with the landing's `r_r` and
+//!   `r_u` on a success. A wrong landing is watched for the judge's aftermath (0.5 s),
+//!   then the joiner becomes a one-vehicle platoon.
 //! - A lane change that SUMO did not carry out within the interval counts as a lane-keeping
 //!   step at 0 m/s².
 //! - A timeout ends the event after the vehicle controller's own limit,

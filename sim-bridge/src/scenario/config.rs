@@ -110,6 +110,12 @@ impl Default for HdvParams {
     }
 }
 
+/// The time headway of the stand-in type mixed-lane CAVs are inserted with, s: the CC
+/// model's ACC headway (`controller::LongitudinalParams::acc_headway`).
+pub const INSERTION_HEADWAY_S: f64 = 1.5;
+/// The standstill gap of that stand-in type, m: the 2 m of the CC model's ACC law.
+pub const INSERTION_STANDSTILL_M: f64 = 2.0;
+
 /// Connected automated vehicle type (SUMO's CC model, i.e. Plexe).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -124,9 +130,14 @@ pub struct CavParams {
     pub decel_mps2: f64,
     /// Top speed, m/s; above the platoon-lane limit so a member can close a gap.
     pub max_speed_mps: f64,
-    /// `minGap` of the mixed-lane CAV type, m: the least bumper-to-bumper gap SUMO
-    /// inserts such a CAV at. The world sets it back to `min_gap_m` at departure (see the
-    /// module docs on insertion).
+    /// Insert mixed-lane CAVs as a stand-in type SUMO can check (Krauss at the ACC's
+    /// 1.5 s time headway and 2 m standstill gap), switched to the CC type at departure
+    /// (see the module docs on insertion). `false` inserts them as the CC type with
+    /// `minGap` [`CavParams::insertion_gap_m`], for tests that need collisions.
+    pub safe_insertion: bool,
+    /// With `safe_insertion` off: `minGap` of the mixed-lane CAV type, m, the least
+    /// bumper-to-bumper gap SUMO inserts such a CAV at; the world sets it back to
+    /// `min_gap_m` at departure.
     pub insertion_gap_m: f64,
     /// Engine lag time constant `tauEngine` of the CC model, s.
     pub engine_tau_s: f64,
@@ -140,6 +151,7 @@ impl Default for CavParams {
             accel_mps2: 2.5,
             decel_mps2: 4.0,
             max_speed_mps: 40.0,
+            safe_insertion: true,
             insertion_gap_m: 15.0,
             engine_tau_s: 0.5,
         }
@@ -444,14 +456,20 @@ impl ScenarioConfig {
     }
 
     /// The largest mixed-lane load (veh/h): every vehicle at the lane's speed limit,
-    /// following at the gap it is inserted with. A CAV keeps `cav.insertion_gap_m`; an HDV
+    /// following at the gap it is inserted with. A CAV keeps its insertion gap (the
+    /// stand-in type's standstill gap and time headway, or `cav.insertion_gap_m`); an HDV
     /// SUMO's IDM defaults, which its vType leaves alone (minGap 2.5 m plus 1 s of time
     /// headway).
     pub fn mixed_lane_capacity_veh_per_h(&self) -> f64 {
         const HDV_IDM_MIN_GAP_M: f64 = 2.5;
         const HDV_IDM_TAU_S: f64 = 1.0;
         let v = self.mixed_lane_speed_mps;
-        let cav_spacing = self.cav.length_m + self.cav.insertion_gap_m;
+        let cav_gap = if self.cav.safe_insertion {
+            INSERTION_STANDSTILL_M + INSERTION_HEADWAY_S * v
+        } else {
+            self.cav.insertion_gap_m
+        };
+        let cav_spacing = self.cav.length_m + cav_gap;
         let hdv_spacing = self.hdv.length_m + HDV_IDM_MIN_GAP_M + v * HDV_IDM_TAU_S;
         let spacing =
             self.mixed_cav_share * cav_spacing + (1.0 - self.mixed_cav_share) * hdv_spacing;

@@ -13,6 +13,10 @@ pub const PLATOON_LANE: u8 = 1;
 pub const HDV_TYPE: &str = "hdv";
 /// vType id of CAVs inserted on the mixed lane (CC model).
 pub const MIXED_CAV_TYPE: &str = "cav";
+/// vType id mixed-lane CAVs are inserted with (SUMO's Krauss model at the ACC's time
+/// headway and standstill gap, so SUMO's insertion check is a real one); the world gives
+/// them [`MIXED_CAV_TYPE`] at departure.
+pub const MIXED_CAV_INSERTION_TYPE: &str = "cav_insert";
 /// vType id of CAVs inserted in platoons on the platoon lane (CC model, no keep-right).
 pub const PLATOON_CAV_TYPE: &str = "cav_platoon";
 /// SUMO vehicle class of HDVs.

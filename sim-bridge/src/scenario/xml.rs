@@ -45,13 +45,29 @@ pub(super) fn vtypes_xml(config: &ScenarioConfig) -> String {
          tauEngine=\"{}\" omegaN=\"0.2\" xi=\"1\" c1=\"0.5\" ccAccel=\"1.5\" ccDecel=\"1.5\"",
         cav.length_m, cav.accel_mps2, cav.decel_mps2, cav.max_speed_mps, cav.engine_tau_s
     );
+    // Safe insertion: the CC type drives with its own minGap from the start, and the
+    // stand-in type SUMO inserts with checks the gap for real (Krauss, never imperfect).
+    let (mixed_gap, insertion) = if cav.safe_insertion {
+        (
+            cav.min_gap_m,
+            format!(
+                "<vType id=\"{MIXED_CAV_INSERTION_TYPE}\" vClass=\"{CAV_CLASS}\" carFollowModel=\"Krauss\" \
+                 tau=\"{INSERTION_HEADWAY_S}\" sigma=\"0\" minGap=\"{INSERTION_STANDSTILL_M}\" length=\"{}\" \
+                 accel=\"{}\" decel=\"{}\" emergencyDecel=\"{}\" maxSpeed=\"{}\" speedFactor=\"1\" \
+                 speedDev=\"0\" color=\"0,0.6,1\"/>\n    ",
+                cav.length_m, cav.accel_mps2, cav.decel_mps2, cav.decel_mps2, cav.max_speed_mps
+            ),
+        )
+    } else {
+        (cav.insertion_gap_m, String::new())
+    };
     format!(
         "<additional>\n    <vType id=\"{HDV_TYPE}\" vClass=\"{HDV_CLASS}\" carFollowModel=\"IDM\" \
          sigma=\"{}\" length=\"{}\" accel=\"{}\" decel=\"{}\" color=\"0.6,0.6,0.6\"/>\n    \
          <vType id=\"{MIXED_CAV_TYPE}\" {cc} minGap=\"{}\" color=\"0,0.6,1\"/>\n    \
-         <vType id=\"{PLATOON_CAV_TYPE}\" {cc} minGap=\"{}\" lcKeepRight=\"0\" lcSpeedGain=\"0\" color=\"0,0.8,0\"/>\n    \
+         {insertion}<vType id=\"{PLATOON_CAV_TYPE}\" {cc} minGap=\"{}\" lcKeepRight=\"0\" lcSpeedGain=\"0\" color=\"0,0.8,0\"/>\n    \
          <route id=\"{ROUTE_ID}\" edges=\"{EDGE_ID}\"/>\n</additional>\n",
-        hdv.sigma, hdv.length_m, hdv.accel_mps2, hdv.decel_mps2, cav.insertion_gap_m, cav.min_gap_m
+        hdv.sigma, hdv.length_m, hdv.accel_mps2, hdv.decel_mps2, mixed_gap, cav.min_gap_m
     )
 }
 
@@ -65,7 +81,11 @@ pub(super) fn mixed_routes_xml(config: &ScenarioConfig) -> String {
         ),
         (
             MIXED_CAV_FLOW_ID,
-            MIXED_CAV_TYPE,
+            if config.cav.safe_insertion {
+                MIXED_CAV_INSERTION_TYPE
+            } else {
+                MIXED_CAV_TYPE
+            },
             total * config.mixed_cav_share,
         ),
     ];

@@ -387,6 +387,17 @@ impl Batch {
         )
     }
 
+    /// Queues setType: the vehicle takes the vType `type_id` (its car-following model
+    /// and parameters with it).
+    pub fn set_type(&mut self, vehicle_id: &str, type_id: &str) -> usize {
+        self.set(
+            cmd::SET_VEHICLE_VARIABLE,
+            vehicle::TYPE,
+            vehicle_id,
+            Arg::String(type_id),
+        )
+    }
+
     /// Queues setMinGap (m): the vehicle's own minimum gap to its leader.
     pub fn set_min_gap(&mut self, vehicle_id: &str, min_gap: f64) -> usize {
         self.set(

@@ -45,6 +45,9 @@ pub struct WorldConfig {
     /// Most simulation steps [`World::advance`](super::World::advance) runs in one round trip (1: always single
     /// steps). See the module docs on coarse steps.
     pub max_coarse_steps: u32,
+    /// Mixed-lane CAVs depart as the insertion stand-in type and get the CC type at
+    /// departure (the scenario's `cav.safe_insertion`).
+    pub mixed_cav_stand_in: bool,
 }
 
 impl WorldConfig {
@@ -81,6 +84,7 @@ impl WorldConfig {
             lane_change_duration: 0.5,
             context_range: 300.0,
             max_coarse_steps: 5,
+            mixed_cav_stand_in: s.cav.safe_insertion,
         }
     }
 }

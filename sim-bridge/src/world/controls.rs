@@ -6,7 +6,7 @@ use std::collections::HashMap;
 
 use super::cc::{ActiveController, CcSetting};
 use super::{Control, Fleet, Slot, VehicleKind, WorldConfig};
-use crate::scenario::{PlatoonMemberId, HDV_FLOW_ID};
+use crate::scenario::{PlatoonMemberId, HDV_FLOW_ID, MIXED_CAV_TYPE};
 use crate::traci::Batch;
 
 /// Registers a vehicle that entered the network and queues its controller (see the
@@ -54,7 +54,11 @@ pub(super) fn on_departure(
             }
         }
         None => {
-            controls.push(Control::DrivingMinGap(slot));
+            controls.push(if cfg.mixed_cav_stand_in {
+                Control::CcType(slot)
+            } else {
+                Control::DrivingMinGap(slot)
+            });
             controls.push(Control::Cruise(slot));
         }
     }
@@ -121,6 +125,11 @@ pub(super) fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig,
         Control::DrivingMinGap(s) => {
             if let Some(v) = id(s) {
                 batch.set_min_gap(v, cfg.cav_min_gap);
+            }
+        }
+        Control::CcType(s) => {
+            if let Some(v) = id(s) {
+                batch.set_type(v, MIXED_CAV_TYPE);
             }
         }
         Control::ChangeToPlatoonLane(s) => {

@@ -111,6 +111,10 @@ pub enum Control {
     /// A mixed-lane CAV that just departed: its `minGap` back to the driving value (it
     /// was inserted with the larger insertion gap, see `scenario`).
     DrivingMinGap(Slot),
+    /// A mixed-lane CAV that just departed as the insertion stand-in type: the CC type
+    /// it drives as (see `scenario` on insertion). Sent before its CC settings, which
+    /// SUMO ignores on another model.
+    CcType(Slot),
 }
 
 /// Vehicles and platoons.

@@ -90,11 +90,15 @@ impl JoinReport {
 }
 
 impl World {
-    /// The joiner's speed limit on `lane`: the lane's limit, at most its top speed, m/s.
+    /// The joiner's speed limit on `lane`, m/s, at most its top speed: the mixed lane's
+    /// limit there; on the platoon lane, where it closes the gap as a platoon member, a
+    /// member's CC desired speed ([`crate::world::WorldConfig::member_desired_speed`]), the cap SUMO's
+    /// CACC and the car's controller both apply (at the lane's limit it could never catch
+    /// up with a platoon driving at it).
     pub(super) fn joiner_speed_limit(&self, lane: u8) -> f32 {
         let road = &self.cfg.road;
         let lane_limit = if lane == road.platoon_lane {
-            road.platoon_speed_limit
+            self.cfg.member_desired_speed as f32
         } else {
             road.mixed_speed_limit
         };
