@@ -335,14 +335,16 @@ fn a_collision_inside_a_coarse_window_is_reported() {
     assert_eq!(outcomes, [Some((true, false)), Some((true, false))]);
 }
 
-/// A world at (2000, 2000) whose mixed-lane CAVs are inserted without the insertion gap
-/// (the old scenario), so they rear-end slower vehicles now and then: collisions to count.
+/// A world at (2000, 2000) whose mixed-lane CAVs are inserted as the CC type without any
+/// insertion gap (the first scenario), so they rear-end slower vehicles now and then:
+/// collisions to count.
 fn colliding_world(max_coarse_steps: u32) -> World {
     let mut cfg = ScenarioConfig {
         load: LoadPair::new(2000, 2000),
         seed: 3,
         ..ScenarioConfig::default()
     };
+    cfg.cav.safe_insertion = false;
     cfg.cav.insertion_gap_m = 0.0;
     world_of(cfg, |wc| wc.max_coarse_steps = max_coarse_steps)
 }
@@ -618,10 +620,12 @@ fn refused_commands_and_sumo_errors_are_counted() {
     assert_eq!(w.sumo_error_lines(), Some(1));
 }
 
-/// Mixed-lane CAVs are inserted with the insertion gap as their minGap and driven with
-/// the minGap 0 of docs/MDP.md once the world has taken them over.
+/// Mixed-lane CAVs are inserted as the Krauss stand-in type (SUMO's insertion check is a
+/// real one) and driven as the CC type with the minGap 0 of docs/MDP.md once the world has
+/// taken them over: SUMO reports the CC type, minGap 0 and a CC parameter set.
 #[test]
 fn mixed_lane_cavs_enter_with_a_safe_gap_and_drive_with_min_gap_zero() {
+    use sim_bridge::traci::ids::{cmd, vehicle};
     let _g = one_sumo();
     let mut w = world(2000, 1000, 8);
     w.run_steps(600).unwrap();
@@ -634,21 +638,53 @@ fn mixed_lane_cavs_enter_with_a_safe_gap_and_drive_with_min_gap_zero() {
     assert!(cavs.len() >= 5, "{} mixed-lane CAVs", cavs.len());
     let mut batch = sim_bridge::traci::Batch::new();
     for id in &cavs {
-        batch.get_vehicle(sim_bridge::traci::ids::vehicle::MIN_GAP, id);
+        batch.get_vehicle(vehicle::MIN_GAP, id);
+        batch.get_vehicle(vehicle::TYPE, id);
+        batch.get(
+            cmd::GET_VEHICLE_VARIABLE,
+            vehicle::PARAMETER,
+            id,
+            Some(sim_bridge::traci::Arg::String("carFollowModel.ccac")),
+        );
     }
     let replies = w.client().execute(&batch).unwrap();
     for (i, id) in cavs.iter().enumerate() {
-        let Some(sim_bridge::traci::Answer::Value(v)) = replies.get(i) else {
-            panic!("no minGap for {id}");
+        let value = |k: usize| match replies.get(3 * i + k) {
+            Some(sim_bridge::traci::Answer::Value(v)) => v.clone(),
+            other => panic!("{id}: answer {k}: {other:?}"),
         };
-        assert_eq!(v.as_f64(), Some(0.0), "{id}");
+        assert_eq!(value(0).as_f64(), Some(0.0), "{id}");
+        assert_eq!(
+            value(1).as_str(),
+            Some(sim_bridge::scenario::MIXED_CAV_TYPE),
+            "{id}"
+        );
+        // ACC (1), or FAKED_CACC/CACC for a joiner of the moment: a CC setting took.
+        let ccac = value(2).as_str().map(str::to_owned).unwrap_or_default();
+        assert!(["1", "2"].contains(&ccac.trim()), "{id}: ccac {ccac:?}");
     }
     let vtypes = std::fs::read_to_string(w.scenario().files().dir.join("vtypes.add.xml")).unwrap();
-    let mixed = vtypes
-        .lines()
-        .find(|l| l.contains(&format!("id=\"{}\"", sim_bridge::scenario::MIXED_CAV_TYPE)))
-        .unwrap();
-    assert!(mixed.contains("minGap=\"15\""), "{mixed}");
+    let line = |id: &str| {
+        vtypes
+            .lines()
+            .find(|l| l.contains(&format!("id=\"{id}\"")))
+            .unwrap_or_else(|| panic!("no vType {id}"))
+            .to_owned()
+    };
+    let stand_in = line(sim_bridge::scenario::MIXED_CAV_INSERTION_TYPE);
+    assert!(
+        stand_in.contains("carFollowModel=\"Krauss\"") && stand_in.contains("tau=\"1.5\""),
+        "{stand_in}"
+    );
+    assert!(line(sim_bridge::scenario::MIXED_CAV_TYPE).contains("minGap=\"0\""));
+    let routes = std::fs::read_to_string(w.scenario().files().dir.join("mixed.rou.xml")).unwrap();
+    assert!(
+        routes.contains(&format!(
+            "type=\"{}\"",
+            sim_bridge::scenario::MIXED_CAV_INSERTION_TYPE
+        )),
+        "{routes}"
+    );
 }
 
 /// Over a long run in coarse windows at the highest load, with joins starting and ending

@@ -519,6 +519,7 @@ fn resets_closes_and_the_worlds_counters() {
         episode_decision_steps: None,
         ..EnvConfig::default()
     };
+    cfg.scenario.cav.safe_insertion = false;
     cfg.scenario.cav.insertion_gap_m = 0.0;
     let mut e = Env::new(cfg).unwrap();
     e.reset().unwrap();
@@ -584,4 +585,46 @@ fn a_substituted_lane_change_is_not_carried_out() {
     assert!(substituted >= 5, "{substituted} substitutions: {c:?}");
     assert!(landings >= 3, "{landings} landings: {c:?}");
     assert_eq!(c.collision, 0, "{c:?}");
+}
+
+/// An event is the whole maneuver: with a gap-closing limit too short for any CACC, the
+/// rule-based policy's landings behind the target (the paper's successes, counted as
+/// `landed`) all end as gap-not-closed that long after the landing, with their landing
+/// facts; none is a success.
+#[test]
+fn a_landing_is_not_a_join_until_the_gap_is_closed() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut e = Env::new(EnvConfig {
+        loads: LoadPair::new(1000, 1000),
+        seed: 2,
+        episode_decision_steps: None,
+        maneuver: train::env::ManeuverSettings {
+            gap_closing_limit_s: 1.0,
+            ..train::env::ManeuverSettings::DEFAULT
+        },
+        ..EnvConfig::default()
+    })
+    .unwrap();
+    let policy = Baseline::default();
+    let mut obs = e.reset().unwrap();
+    let mut not_closed = 0;
+    for _ in 0..2000 {
+        let s = e.step(policy.choose(&obs)).unwrap();
+        obs = s.observation;
+        let Some(o) = s.outcome else { continue };
+        assert!(!matches!(o, Outcome::Success { .. }), "{s:?}");
+        let m = s.info.maneuver.expect("an ended event has its facts");
+        if o == Outcome::Failure(train::env::FailureReason::GapNotClosed) {
+            let l = m.landing.expect("it landed");
+            assert!((m.ended_s - l.time_s - 1.0).abs() < 0.5 + 1e-6, "{m:?}");
+            assert!(l.speed_mps > 0.0 && l.join_distance_m > 4.0, "{l:?}");
+            not_closed += 1;
+            if not_closed == 3 {
+                break;
+            }
+        }
+    }
+    assert_eq!(not_closed, 3);
+    let c = e.counters();
+    assert!(c.landed >= 3 && c.success == 0, "{c:?}");
 }

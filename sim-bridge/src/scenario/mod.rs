@@ -43,16 +43,22 @@
 //!   mixed-lane CAV cutting into the platoon lane (3 collisions in 300 s at (2000, 2000),
 //!   seen as SUMO warnings). The world switches every CAV to ACC/CACC at departure and
 //!   decides which mixed-lane CAVs may change lanes.
-//! - Mixed-lane CAVs are inserted with a safe gap: SUMO's CC model declares every insertion
-//!   speed safe (`MSCFModel_CC::insertionFollowSpeed` returns the speed itself), so with
-//!   `minGap` 0 SUMO put a CAV at the desired speed centimetres behind a slower vehicle,
-//!   and the engine lag made the rear-end collision certain (all background collisions
-//!   seen were such, within the first 50 m). The mixed-lane CAV type therefore has
-//!   `minGap` = [`CavParams::insertion_gap_m`] (15 m: a 8 m/s closing speed, a 20 m/s
-//!   HDV ahead of a 27.8 m/s CAV, costs 11 m under full braking through the 0.5 s lag),
-//!   which SUMO's insertion check does respect; the world sets each one back to the
-//!   `minGap` 0 of docs/MDP.md when it takes the vehicle over at departure. Platoons are inserted
-//!   at their spacing with `minGap` 0.
+//! - Mixed-lane CAVs are inserted safely: SUMO's CC model declares every insertion speed
+//!   safe (`MSCFModel_CC::insertionFollowSpeed` returns the speed plus one), so SUMO
+//!   put a CAV at its desired speed right behind a slower vehicle. With `minGap` 0 the
+//!   collisions came within the first 50 m; with a 15 m insertion `minGap` they came
+//!   10-13 s later, 190-250 m in, whenever the lane queued near its entrance: a CAV
+//!   inserted 15-18 m behind a leader is 25-28 m short of its ACC's equilibrium gap
+//!   (1.5 s x v + 2 m), the ACC's spacing gain (lambda / h = 0.067 s^-2) opens it only
+//!   slowly, and when the leader brakes at 4 m/s^2 into the queue the lagged 4 m/s^2 of
+//!   the CAV is not enough (7 such collisions in 10 SUMO runs at (2000, 500) without any
+//!   join). So the CAV flow departs as [`MIXED_CAV_INSERTION_TYPE`], SUMO's Krauss model
+//!   at the ACC's time headway (1.5 s) and standstill gap (2 m), whose insertion check
+//!   SUMO does carry out, and the world gives each one the CC type [`MIXED_CAV_TYPE`]
+//!   (with the `minGap` 0 of docs/MDP.md) when it takes it over at departure
+//!   ([`CavParams::safe_insertion`]; off, the CC type is inserted with `minGap`
+//!   [`CavParams::insertion_gap_m`], which tests use to provoke collisions). Platoons are
+//!   inserted at their spacing with `minGap` 0.
 //! - HDVs keep SUMO's default speed distribution for passenger cars (speed factor deviation
 //!   0.1 around the lane limit); CAVs have no deviation (their desired speed is set by CC).
 //! - HDV `sigma` (docs/MDP.md: IDM with imperfection 0.5) is written into the vType, but SUMO

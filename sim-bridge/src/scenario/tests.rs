@@ -134,11 +134,18 @@ fn platoon_lane_capacity_is_enforced() {
     // = 2.16 s per platoon, so 3600 * 3 / 2.16 = 5000 veh/h.
     let config = ScenarioConfig::default();
     assert!((config.platoon_lane_capacity_veh_per_h() - 5000.0).abs() < 1e-6);
-    // Mixed lane by hand: half CAVs at 4 + 15 m, half HDVs at length + 2.5 m + 1 s x v.
+    // Mixed lane by hand: half CAVs at 4 + 2 m + 1.5 s x v (the insertion stand-in's
+    // gap), half HDVs at length + 2.5 m + 1 s x v.
     let v = config.mixed_lane_speed_mps;
-    let spacing = 0.5 * (config.cav.length_m + config.cav.insertion_gap_m)
-        + 0.5 * (config.hdv.length_m + 2.5 + v);
+    let spacing =
+        0.5 * (config.cav.length_m + 2.0 + 1.5 * v) + 0.5 * (config.hdv.length_m + 2.5 + v);
     assert!((config.mixed_lane_capacity_veh_per_h() - 3600.0 * v / spacing).abs() < 1e-6);
+    // Inserted as the CC type: the insertion gap instead.
+    let mut cc = config.clone();
+    cc.cav.safe_insertion = false;
+    let spacing =
+        0.5 * (cc.cav.length_m + cc.cav.insertion_gap_m) + 0.5 * (cc.hdv.length_m + 2.5 + v);
+    assert!((cc.mixed_lane_capacity_veh_per_h() - 3600.0 * v / spacing).abs() < 1e-6);
     assert!(
         config.mixed_lane_capacity_veh_per_h() > 2000.0,
         "the grid's top load fits"

@@ -483,8 +483,9 @@ mod tests {
         let list = [far, close];
         let l = ListedCollisions::of(&list, Some("x"), Some((1000.0, 200.0)));
         assert_eq!((l.others, l.near), (2, 1));
+        // Exactly at the radius is near (1500 from 1350), beyond it is not (1150).
         let at_edge = ListedCollisions::of(&list, Some("x"), Some((1350.0, 150.0)));
-        assert_eq!(at_edge.near, 2);
+        assert_eq!(at_edge.near, 1);
         // A single step: the list is all there is.
         assert_eq!(near_collisions(2, &l, 6, false), 1);
         // A coarse window with 2 more collisions than listed: 2 removed near beyond the

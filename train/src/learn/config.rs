@@ -139,6 +139,10 @@ pub struct EnvSettings {
     pub shield_rules: String,
     /// Most simulation steps per TraCI round trip.
     pub coarse_steps: u32,
+    /// How long the gap may take to close after the landing, s (docs/MDP.md section 5).
+    pub gap_closing_limit_s: f32,
+    /// How long the joiner must hold the platoon's gap and speed for a completed join, s.
+    pub settle_s: f32,
 }
 
 impl Default for EnvSettings {
@@ -152,6 +156,8 @@ impl Default for EnvSettings {
             shield: "off".into(),
             shield_rules: "ttc".into(),
             coarse_steps: 5,
+            gap_closing_limit_s: crate::env::ManeuverSettings::DEFAULT.gap_closing_limit_s,
+            settle_s: crate::env::ManeuverSettings::DEFAULT.settle_s,
         }
     }
 }
@@ -489,6 +495,12 @@ impl LearnConfig {
         }
         if self.env.coarse_steps == 0 || self.env.coarse_steps > 50 {
             return invalid("env.coarse_steps", "must be in 1..=50");
+        }
+        if !(self.env.gap_closing_limit_s.is_finite() && self.env.gap_closing_limit_s > 0.0) {
+            return invalid("env.gap_closing_limit_s", "must be more than 0 s");
+        }
+        if !(self.env.settle_s.is_finite() && self.env.settle_s >= 0.0) {
+            return invalid("env.settle_s", "must be at least 0 s");
         }
         self.curriculum.fixed()?;
         for (key, w) in [

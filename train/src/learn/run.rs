@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 use sim_bridge::scenario::LoadPair;
 
 use super::config::{Algo, LearnConfig};
-use crate::env::{EnvConfig, EnvError, EventCounts, Outcome, VecEnv, VecStep};
+use crate::env::{EnvConfig, EnvError, EventCounts, ManeuverSettings, Outcome, VecEnv, VecStep};
 use crate::report::{self, ReportError};
 use crate::reward::{JerkSource, RewardConfig};
 use crate::seed::{derive, Stream};
@@ -126,6 +126,11 @@ pub fn env_config(cfg: &LearnConfig, seed: u64) -> EnvConfig {
                 JerkSource::Commanded
             },
             abandonment: cfg.env.abandonment_reward,
+        },
+        maneuver: ManeuverSettings {
+            gap_closing_limit_s: cfg.env.gap_closing_limit_s,
+            settle_s: cfg.env.settle_s,
+            ..ManeuverSettings::DEFAULT
         },
         ..EnvConfig::default()
     };
