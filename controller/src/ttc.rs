@@ -1,4 +1,5 @@
-//! Time-to-collision, SUMO's SSM definition (docs/MDP.md section 6): the one TTC of the project.
+//! Time-to-collision and the deceleration rate to avoid a crash, SUMO's SSM definitions
+//! (docs/MDP.md sections 6 and 7): the one TTC and the one DRAC of the project.
 //!
 //! For a follower F and a leader L: `gap = x_L - x_F - length_L` (bumper to bumper);
 //! `TTC = gap / (v_F - v_L)` when `v_F > v_L`, otherwise infinite; `gap <= 0` gives 0.
@@ -6,9 +7,12 @@
 //! Non-finite input gives 0 s, the most conservative answer, so a shield that compares
 //! against a threshold refuses rather than allows.
 //!
-//! `sim-bridge/tests/traci_vs_sumo_outputs.rs` holds this against the TTC that SUMO's own
-//! SSM device writes for a closing pair, to 1e-3 s (vehicles with `minGap` 0, like the
-//! project's CAVs; whether SSM subtracts a follower's `minGap` is not checked).
+//! The deceleration rate to avoid a crash ([`drac`]) is SSM's too, and [`drac_after`]
+//! the same for a follower that brakes only after a response time (the shield's).
+//!
+//! `sim-bridge/tests/traci_vs_sumo_outputs.rs` holds the TTC and the DRAC against what
+//! SUMO's own SSM device writes for a closing pair, to 1e-3 (vehicles with `minGap` 0,
+//! like the project's CAVs; whether SSM subtracts a follower's `minGap` is not checked).
 
 use crate::perception::VehicleState;
 

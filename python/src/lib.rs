@@ -111,6 +111,17 @@ fn info<'py>(py: Python<'py>, step: &Step) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("failure_reason", failure_reason)?;
     d.set_item("fault", step.fault)?;
     d.set_item("sim_time", i.sim_time)?;
+    // The whole maneuver, when the event ended (docs/MDP.md section 5).
+    let m = i.maneuver;
+    let landing = m.and_then(|m| m.landing);
+    d.set_item("landed", m.map(|m| m.landing.is_some()))?;
+    d.set_item("landing_speed", landing.map(|l| l.speed_mps))?;
+    d.set_item(
+        "follower_drac_max",
+        landing.and(m.map(|m| m.follower_drac_max)),
+    )?;
+    d.set_item("near_collisions", m.map(|m| m.near_collisions))?;
+    d.set_item("maneuver_s", m.map(|m| m.duration_s()))?;
     let terms = PyDict::new(py);
     let t = &i.terms;
     for (name, value) in [

@@ -62,6 +62,8 @@ def test_an_event_is_an_episode_and_sumo_runs_on():
         assert reward == pytest.approx(sum(info["reward_terms"].values()), abs=1e-3)
         if info["outcome"] == "success":
             assert info["join_distance"] > 0
+            assert info["landed"] and info["landing_speed"] > 0 and info["maneuver_s"] > 2
+        assert info["near_collisions"] is not None and info["near_collisions"] >= 0
         first_event = info["event"]
         sim_time = info["sim_time"]
         # reset() after the event: the next joiner, without a new SUMO.

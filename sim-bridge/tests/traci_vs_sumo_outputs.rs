@@ -7,7 +7,7 @@ mod traci_common;
 
 use std::collections::HashMap;
 
-use controller::ttc::ttc;
+use controller::ttc::{drac, ttc};
 use controller::VehicleState;
 use sim_bridge::traci::Client;
 use traci_common::{config, fcd_records, ssm_conflicts, world};
@@ -93,6 +93,8 @@ fn decoded_vehicle_states_match_sumos_fcd_output() {
     assert!(ours.iter().all(|(_, _, v)| (v["x"] - v["y"]).abs() > 1.0));
 }
 
+/// TTC and DRAC (`controller::ttc`, the shield's and the judge's) from the decoded
+/// states against SUMO's SSM device on the same closing pair, step by step.
 #[test]
 fn ttc_from_decoded_states_matches_sumos_ssm_device() {
     // `chase` closes on `lead` at 6 m/s from a 40 m gap, both held at constant speed
@@ -111,7 +113,7 @@ fn ttc_from_decoded_states_matches_sumos_ssm_device() {
             "--device.ssm.probability",
             "1",
             "--device.ssm.measures",
-            "TTC",
+            "TTC DRAC",
             "--device.ssm.trajectories",
             "true",
             "--device.ssm.range",
@@ -138,12 +140,14 @@ fn ttc_from_decoded_states_matches_sumos_ssm_device() {
         length: client.vehicle_length(id).unwrap() as f32,
     };
     let mut ours: HashMap<String, f32> = HashMap::new();
+    let mut ours_drac: HashMap<String, f32> = HashMap::new();
     // 6 s: the gap shrinks from 40 m to 4 m, the TTC from 6.6 s to 0.7 s.
     for _ in 0..60 {
         client.step().unwrap();
         let time = client.simulation_time().unwrap();
         let (chase, lead) = (state(&mut client, "chase"), state(&mut client, "lead"));
         ours.insert(format!("{time:.2}"), ttc(&chase, &lead));
+        ours_drac.insert(format!("{time:.2}"), drac(&chase, &lead));
     }
     client.set_vehicle_speed("chase", 20.0).unwrap();
     for _ in 0..20 {
@@ -172,4 +176,18 @@ fn ttc_from_decoded_states_matches_sumos_ssm_device() {
         compared += 1;
     }
     assert!(compared >= 40, "only {compared} TTC values compared");
+    // DRAC: 36 / (2 gap), from 0.45 m/s² at 40 m to 4.5 m/s² at 4 m.
+    let mut compared = 0;
+    for (time, sumo) in &conflict.drac {
+        let (Some(sumo), Some(&ours)) = (sumo, ours_drac.get(&format!("{:.2}", time + STEP_S)))
+        else {
+            continue;
+        };
+        assert!(
+            (f64::from(ours) - sumo).abs() <= 1e-3 * sumo.max(1.0),
+            "DRAC at {time}: ours {ours}, SUMO {sumo}"
+        );
+        compared += 1;
+    }
+    assert!(compared >= 40, "only {compared} DRAC values compared");
 }

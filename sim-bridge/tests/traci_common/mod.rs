@@ -143,11 +143,13 @@ pub fn fcd_records(xml: &str) -> Vec<(f64, HashMap<String, String>)> {
 }
 
 /// One conflict of an SSM output with trajectories: its ego and foe and, per time step,
-/// the time and the TTC (`None` where SSM writes `NA`).
+/// the time and the TTC and the DRAC (`None` where SSM writes `NA`, empty where the
+/// measure was not asked for).
 pub struct SsmConflict {
     pub ego: String,
     pub foe: String,
     pub ttc: Vec<(f64, Option<f64>)>,
+    pub drac: Vec<(f64, Option<f64>)>,
 }
 
 /// The conflicts of an SSM device output written with `--device.ssm.trajectories`.
@@ -167,21 +169,32 @@ pub fn ssm_conflicts(xml: &str) -> Vec<SsmConflict> {
                 ego: a["ego"].clone(),
                 foe: a["foe"].clone(),
                 ttc: Vec::new(),
+                drac: Vec::new(),
             });
         } else if let Some(rest) = line.strip_prefix("<timeSpan ") {
             times = values(rest).iter().map(|v| v.parse().unwrap()).collect();
-        } else if let Some(rest) = line.strip_prefix("<TTCSpan ") {
-            let ttc = values(rest)
-                .iter()
-                .map(|v| v.parse().ok())
-                .collect::<Vec<_>>();
-            assert_eq!(
-                ttc.len(),
-                times.len(),
-                "TTCSpan and timeSpan differ in length"
-            );
-            if let Some(c) = conflicts.last_mut() {
-                c.ttc = times.iter().copied().zip(ttc).collect();
+        } else {
+            for (tag, is_ttc) in [("<TTCSpan ", true), ("<DRACSpan ", false)] {
+                let Some(rest) = line.strip_prefix(tag) else {
+                    continue;
+                };
+                let span = values(rest)
+                    .iter()
+                    .map(|v| v.parse().ok())
+                    .collect::<Vec<_>>();
+                assert_eq!(
+                    span.len(),
+                    times.len(),
+                    "{tag} and timeSpan differ in length"
+                );
+                if let Some(c) = conflicts.last_mut() {
+                    let series = times.iter().copied().zip(span).collect();
+                    if is_ttc {
+                        c.ttc = series;
+                    } else {
+                        c.drac = series;
+                    }
+                }
             }
         }
     }
