@@ -348,17 +348,21 @@ proptest! {
             p.set(role, v);
         }
         let action = Action::from_index(action).unwrap();
-        let passes = |rules| {
-            let config = ShieldConfig { rules, ..ShieldConfig::DEFAULT };
+        let passes_with = |rules, drac_max: f32| {
+            let mut config = ShieldConfig { rules, ..ShieldConfig::DEFAULT };
+            config.drac.max_decel = drac_max;
             Shield::new(config, ControllerConfig::DEFAULT.decision_interval_s()).check(&p, action).is_ok()
         };
+        let passes = |rules| passes_with(rules, ShieldConfig::DEFAULT.drac.max_decel);
         prop_assert_eq!(
             passes(RuleSet::Both),
             passes(RuleSet::Ttc) && passes(RuleSet::Rss)
         );
-        // Lane keeping: both TTC sets apply the same rule.
+        // Lane keeping: both TTC sets apply the same TTC rule; the default adds the DRAC
+        // rule, so it passes only what the paper's passes, and exactly that without it.
         if action.keeps_lane() {
-            prop_assert_eq!(passes(RuleSet::Ttc), passes(RuleSet::PaperTtc));
+            prop_assert!(!passes(RuleSet::Ttc) || passes(RuleSet::PaperTtc));
+            prop_assert_eq!(passes_with(RuleSet::Ttc, f32::INFINITY), passes(RuleSet::PaperTtc));
         }
     }
 
