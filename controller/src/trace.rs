@@ -2,7 +2,7 @@
 //! their timestamps, so that a run can be replayed elsewhere (a firmware image, a later
 //! build) and checked command for command.
 //!
-//! # Format, version 1
+//! # Format, version 2
 //!
 //! - The file starts with [`MAGIC`] (8 bytes) and [`VERSION`] (`u16`, little endian).
 //! - Then frames: a `u16` little-endian length and that many bytes of one [`Record`] in
@@ -12,7 +12,8 @@
 //!   is built from it), followed by the [`Record::Message`]s it received and one
 //!   [`Record::Tick`] per tick with the command that tick returned.
 //! - A change of layout (a field, a record kind, the framing) is a new version; readers
-//!   refuse versions they do not know.
+//!   refuse versions they do not know. Version 2: the controller configuration's shield
+//!   has the DRAC settings.
 //!
 //! Reading needs neither `std` nor an allocator ([`TraceReader`] iterates over a byte
 //! slice); writing a record takes a caller's buffer ([`encode_record`]). [`replay`] runs
@@ -29,7 +30,7 @@ use crate::state_machine::{Command, Controller, ControllerConfig, LastDecision};
 /// The first 8 bytes of a trace.
 pub const MAGIC: [u8; 8] = *b"PJTRACE\0";
 /// The format version this code reads and writes.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 /// Bytes before the first frame: the magic and the version.
 pub const FILE_HEADER_LEN: usize = MAGIC.len() + 2;
 /// The longest record [`encode_record`] writes, bytes (far more than the largest record
@@ -560,12 +561,15 @@ mod tests {
             TraceReader::new(b"NOTATRACE!").unwrap_err(),
             TraceError::NotATrace
         );
-        let mut v2 = bytes;
-        v2[8] = 2;
-        assert_eq!(
-            TraceReader::new(&v2[..n]).unwrap_err(),
-            TraceError::Version(2)
-        );
+        // A version 1 trace (before the shield's DRAC settings) and a future one.
+        for version in [1, 3] {
+            let mut other = bytes;
+            other[8] = version;
+            assert_eq!(
+                TraceReader::new(&other[..n]).unwrap_err(),
+                TraceError::Version(u16::from(version))
+            );
+        }
         assert_eq!(
             TraceReader::new(&bytes[..9]).unwrap_err(),
             TraceError::Truncated { at: 8 }
@@ -649,7 +653,7 @@ mod tests {
             (TraceError::NotATrace, "not a trace (no PJTRACE magic)"),
             (
                 TraceError::Version(3),
-                "trace format version 3; this build reads version 1",
+                "trace format version 3; this build reads version 2",
             ),
             (
                 TraceError::Truncated { at: 12 },

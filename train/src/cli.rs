@@ -34,6 +34,9 @@ pub enum Command {
     /// Replays a trace of `train eval --runtime controller --trace` through fresh
     /// controllers and checks that every tick commands what the trace holds, bit for bit.
     Replay(ReplayArgs),
+    /// Draws one event of a trace of `train eval --runtime controller --trace` as a
+    /// time-space diagram with speeds and the joiner's acceleration (SVG, PNG, CSV).
+    Show(ShowArgs),
     /// Measures environment decision steps per second against bare SUMO.
     BenchEnv(BenchArgs),
     /// Trains DQN, Double DQN or PPO on the environment (needs the `training` feature).
@@ -83,6 +86,20 @@ pub struct ReplayArgs {
     /// names; a random policy's draws are not in the trace, so it cannot be replayed).
     #[arg(long, value_parser = parse_policy, value_name = "scripted|model:PATH")]
     pub policy: Option<EvalPolicy>,
+}
+
+/// `train show` arguments.
+#[derive(Debug, Args)]
+pub struct ShowArgs {
+    /// The trace file (`controller::trace` format).
+    #[arg(value_name = "TRACE")]
+    pub trace: PathBuf,
+    /// Which event of the trace, 0 the first.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub event: usize,
+    /// Where `event-N.svg`, `event-N.png` and `event-N.csv` go.
+    #[arg(long, default_value = "out/show", value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 /// `train compare` arguments.
@@ -281,7 +298,7 @@ pub struct EvalArgs {
     /// With `--runtime controller`: also record every message the car's controllers
     /// received and every command they returned, with timestamps, into DIR: one file per
     /// load pair and environment, `trace-M-P-envI.pjt` (format: `controller::trace`,
-    /// version 1), each written when its pair finishes; `train replay` checks one.
+    /// version 2), each written when its pair finishes; `train replay` checks one.
     #[arg(long, value_name = "DIR")]
     pub trace: Option<PathBuf>,
     /// With `--runtime controller`: message faults between the world and the car, e.g.

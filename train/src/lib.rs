@@ -16,5 +16,6 @@ pub mod quantise;
 pub mod report;
 pub mod reward;
 pub mod seed;
+pub mod show;
 pub mod sil;
 pub mod trace_file;

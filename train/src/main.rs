@@ -150,6 +150,19 @@ fn main() -> ExitCode {
             );
             serde_json::to_value(&report)
         }),
+        Command::Show(args) => commands::show(args).map(|report| {
+            println!(
+                "{}: event {}, {} ticks, landing {}; figure {}",
+                args.trace.display(),
+                args.event,
+                report.ticks,
+                report
+                    .landing_s
+                    .map_or_else(|| "none".to_string(), |t| format!("at {t:.1} s")),
+                report.png.display()
+            );
+            serde_json::to_value(&report)
+        }),
         Command::BenchEnv(args) => commands::bench_env(args, show_progress).map(|report| {
             print_bench(&report);
             serde_json::to_value(&report)

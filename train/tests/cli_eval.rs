@@ -159,6 +159,32 @@ fn an_eval_through_the_cars_controller_reports_its_runtime() {
     let (code, _, stderr) = run_failing(&["replay", cut.to_str().unwrap()]);
     assert_eq!(code, 1, "{stderr}");
     assert!(stderr.contains("ends inside the frame"), "{stderr}");
+    // One of its events drawn: the figure, its PNG and the series, one CSV row a tick;
+    // an event the trace does not hold is named.
+    let shown = dir.path().join("show");
+    let (show, _) = run(&[
+        "show",
+        trace.to_str().unwrap(),
+        "--event",
+        "1",
+        "--out",
+        shown.to_str().unwrap(),
+    ]);
+    let ticks = show["ticks"].as_u64().unwrap();
+    assert!(ticks > 20, "{show}");
+    assert!(
+        show["landing_s"].as_f64().is_some_and(|t| t > 0.0),
+        "{show}"
+    );
+    let csv = std::fs::read_to_string(shown.join("event-1.csv")).unwrap();
+    assert_eq!(csv.lines().count() as u64, ticks + 1);
+    assert!(std::fs::read_to_string(shown.join("event-1.svg"))
+        .unwrap()
+        .contains("event 1"));
+    assert!(std::fs::metadata(shown.join("event-1.png")).unwrap().len() > 1000);
+    let (code, _, stderr) = run_failing(&["show", trace.to_str().unwrap(), "--event", "99"]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("event 99 is not among them"), "{stderr}");
     // A trace records the car's controller only.
     let (code, _, stderr) = run_failing(&[
         "eval",
