@@ -6,8 +6,8 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use sim_bridge::scenario::{
-    LoadPair, PlatoonMemberId, Scenario, ScenarioConfig, EDGE_ID, HDV_TYPE, MIXED_CAV_TYPE,
-    PLATOON_CAV_TYPE,
+    LoadPair, PlatoonMemberId, Scenario, ScenarioConfig, EDGE_ID, HDV_TYPE,
+    MIXED_CAV_INSERTION_TYPE, MIXED_CAV_TYPE, PLATOON_CAV_TYPE,
 };
 use sim_bridge::sumo;
 use traci_common::elements;
@@ -132,7 +132,9 @@ fn check_load(load: LoadPair) {
             .inspect(|t| assert_eq!(t["departLane"], format!("{EDGE_ID}_0")))
             .count() as f64
     };
-    let (hdvs, cavs) = (count(HDV_TYPE), count(MIXED_CAV_TYPE));
+    // Bare SUMO: no world gives the CAVs their CC type, they drive as the stand-in.
+    assert_eq!(count(MIXED_CAV_TYPE), 0.0);
+    let (hdvs, cavs) = (count(HDV_TYPE), count(MIXED_CAV_INSERTION_TYPE));
     let expected = f64::from(load.mixed_veh_per_h) * END_S / 3600.0;
     let mixed = hdvs + cavs;
     assert!(

@@ -13,7 +13,7 @@ use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::frame_faults::FrameFaultSpec;
 use sim_bridge::sil::socket::SocketSettings;
 use sim_bridge::sil::SilConfig;
-use train::env::EnvConfig;
+use train::env::{EnvConfig, ManeuverSettings};
 use train::sil::{CarEvent, CarRun};
 
 const INTERFACE: &str = "vcan0";
@@ -30,6 +30,12 @@ fn config() -> EnvConfig {
         loads: LoadPair::new(2000, 2000),
         seed: 20_261_215,
         prefetch_episode: false,
+        // The bus is what is compared, not the gap closing: events end 5 s after the
+        // landing at the latest, which keeps the emulated run short.
+        maneuver: ManeuverSettings {
+            gap_closing_limit_s: 5.0,
+            ..ManeuverSettings::DEFAULT
+        },
         ..EnvConfig::default()
     }
 }

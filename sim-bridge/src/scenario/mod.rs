@@ -38,11 +38,10 @@
 //!   or events could not be accounted for. The sumocfg is the one owner of these:
 //!   [`Scenario::sumo_config`] starts SUMO on it without repeating any of them on the
 //!   command line (where they would win).
-//! - Bare SUMO (no world attached) is only a load test: CC's default mode drives through
-//!   the engine lag with `minGap` 0, so its CAVs now and then rear-end a braking HDV or a
-//!   mixed-lane CAV cutting into the platoon lane (3 collisions in 300 s at (2000, 2000),
-//!   seen as SUMO warnings). The world switches every CAV to ACC/CACC at departure and
-//!   decides which mixed-lane CAVs may change lanes.
+//! - Bare SUMO (no world attached) is only a load test: its mixed-lane CAVs keep the
+//!   insertion stand-in type (below), and its platoon CAVs drive CC's default mode through
+//!   the engine lag with `minGap` 0. The world switches every CAV to ACC/CACC at departure
+//!   and decides which mixed-lane CAVs may change lanes.
 //! - Mixed-lane CAVs are inserted safely: SUMO's CC model declares every insertion speed
 //!   safe (`MSCFModel_CC::insertionFollowSpeed` returns the speed plus one), so SUMO
 //!   put a CAV at its desired speed right behind a slower vehicle. With `minGap` 0 the
