@@ -542,12 +542,14 @@ fn the_lane_flag_follows_the_joiner_and_run_steps_counts() {
 }
 
 const MIXED_LIMIT: f32 = 100.0 / 3.6;
-const PLATOON_LIMIT: f32 = 120.0 / 3.6;
+/// A platoon member's CC desired speed: the platoon lane's 120 km/h plus 20 km/h.
+const MEMBER_CAP: f32 = 140.0 / 3.6;
 
 /// A joiner holding +2 m/s² (SUMO's own speed checks off) stays at or under the mixed
-/// lane's 27.78 m/s, in single steps and in coarse windows, and after a lane change under
-/// the platoon lane's 33.33 m/s; it gets within 0.2 m/s of each limit, so the limiter
-/// does not simply hold it back. (Before the limiter: 39 m/s and 51 m/s.)
+/// lane's 27.78 m/s, in single steps and in coarse windows, and after a lane change, where
+/// it closes its gap as a platoon member would, under a member's 38.89 m/s; it gets within
+/// 0.2 m/s of each limit, so the limiter does not simply hold it back. (Before the
+/// limiter: 39 m/s and 51 m/s.) Its overspeed is watched on the mixed lane only.
 #[test]
 fn the_joiners_speed_stays_under_its_lanes_limit() {
     let _g = one_sumo();
@@ -589,7 +591,7 @@ fn the_joiners_speed_stays_under_its_lanes_limit() {
             }
         }
         assert!(
-            top <= PLATOON_LIMIT + 1e-3,
+            top <= MEMBER_CAP + 1e-3 && top > MEMBER_CAP - 0.2,
             "coarse {coarse}: platoon lane top speed {top}"
         );
         assert!(
@@ -713,11 +715,23 @@ fn a_long_coarse_run_is_clean() {
     assert_eq!(w.sumo_error_lines(), Some(0));
 }
 
-/// Steps until the joiner is on the platoon lane after `change_lane_joiner` (at most 2 s).
+/// Waits (up to 60 s) until the default shield lets the joiner change lanes, then steps
+/// until it is on the platoon lane (at most 2 s): a blind lane change can be rear-ended.
 fn change_lane(w: &mut World) {
+    let shield = controller::shield::Shield::default();
+    for _ in 0..600 {
+        let p = w.perception().expect("a join with a perception");
+        if shield.check(&p, controller::Action::ChangeLane).is_ok() {
+            break;
+        }
+        let r = w.step().unwrap();
+        assert!(!r.joiner_collided && !r.joiner_left, "{r:?}");
+    }
     w.change_lane_joiner();
     for _ in 0..20 {
-        if w.step().unwrap().joiner_on_platoon_lane {
+        let report = w.step().unwrap();
+        assert!(!report.joiner_collided && !report.joiner_left, "{report:?}");
+        if report.joiner_on_platoon_lane {
             return;
         }
     }

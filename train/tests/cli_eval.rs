@@ -218,7 +218,7 @@ fn message_faults_are_injected_and_the_fallbacks_counted() {
         "--runtime",
         "controller",
         "--gap-closing-s",
-        "0",
+        "5",
         "--faults",
         "drop.ego=0.5,corrupt=0.05",
         "--out",
