@@ -122,6 +122,7 @@ fn info<'py>(py: Python<'py>, step: &Step) -> PyResult<Bound<'py, PyDict>> {
     )?;
     d.set_item("near_collisions", m.map(|m| m.near_collisions))?;
     d.set_item("maneuver_s", m.map(|m| m.duration_s()))?;
+    d.set_item("traffic_time_loss", m.map(|m| m.traffic_time_loss_s))?;
     let terms = PyDict::new(py);
     let t = &i.terms;
     for (name, value) in [

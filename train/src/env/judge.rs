@@ -124,6 +124,13 @@ pub struct ManeuverFacts {
     /// Collisions of other vehicles within the communication radius of the joiner during
     /// the event.
     pub near_collisions: u32,
+    /// What the maneuver cost the traffic around it: the time the other vehicles within
+    /// the communication radius of the joiner lost against their lane's speed limit
+    /// during the event, summed over them, vehicle-seconds (SUMO's `timeLoss` measure,
+    /// `dt (1 - v / v_limit)`, taken at every round trip for the window before it).
+    /// Traffic is slow for other reasons too: it means something next to another policy's
+    /// on the same seeds.
+    pub traffic_time_loss_s: f64,
 }
 
 impl ManeuverFacts {
@@ -252,12 +259,16 @@ impl Judge {
     pub fn after(&mut self, world: &World, report: &JoinReport) -> Judgement {
         let now = world.time();
         self.facts.ended_s = now;
-        if let Some(x) = world
-            .join()
-            .and_then(|j| world.fleet().state(j.joiner))
-            .map(|s| s.position)
-        {
+        let window_s = self.track.samples.last().map_or(0.0, |&(t, _)| now - t);
+        if let Some((x, joiner)) = world.join().and_then(|j| {
+            world
+                .fleet()
+                .state(j.joiner)
+                .map(|s| (s.position, j.joiner))
+        }) {
             self.track.samples.push((now, x));
+            self.facts.traffic_time_loss_s +=
+                window_s * time_loss_rate(world, joiner, x, self.radius_m);
         }
         self.facts.near_collisions = self
             .facts
@@ -382,6 +393,25 @@ impl Judge {
             }
         }
     }
+}
+
+/// The other vehicles' time loss per second around `x` now: the sum over the vehicles
+/// within `radius` of `1 - v / v_limit`, each against its lane's limit (never negative).
+fn time_loss_rate(world: &World, joiner: sim_bridge::world::Slot, x: f32, radius: f32) -> f64 {
+    let road = world.config().road;
+    world
+        .fleet()
+        .in_snapshot()
+        .filter(|&(slot, v)| slot != joiner && (v.state.position - x).abs() <= radius)
+        .map(|(_, v)| {
+            let limit = if v.state.lane == road.platoon_lane {
+                road.platoon_speed_limit
+            } else {
+                road.mixed_speed_limit
+            };
+            f64::from((1.0 - v.state.speed / limit).max(0.0))
+        })
+        .sum()
 }
 
 /// What SUMO's own collision output says about a world's events.

@@ -56,6 +56,7 @@ struct SummaryRow {
     follower_drac_max_mps2: Option<f64>,
     follower_drac_p95_mps2: Option<f64>,
     time_to_platoon_median_s: Option<f64>,
+    traffic_time_loss_median_s: Option<f64>,
 }
 
 impl From<&LoadSummary> for SummaryRow {
@@ -102,6 +103,7 @@ impl From<&LoadSummary> for SummaryRow {
             follower_drac_max_mps2: s.maneuver.follower_drac_max.max,
             follower_drac_p95_mps2: s.maneuver.follower_drac_max.p95,
             time_to_platoon_median_s: s.maneuver.time_to_platoon_s.median,
+            traffic_time_loss_median_s: s.maneuver.traffic_time_loss_s.median,
         }
     }
 }
@@ -124,6 +126,8 @@ struct EventRow {
     near_collisions: Option<u32>,
     /// From selection to the end of the event, s.
     duration_s: Option<f64>,
+    /// The other vehicles' time loss within R during the event, vehicle-seconds.
+    traffic_time_loss_s: Option<f64>,
 }
 
 /// The summary CSV.
@@ -157,6 +161,7 @@ pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
                 .map(|m| m.follower_drac_max),
             near_collisions: r.maneuver.map(|m| m.near_collisions),
             duration_s: r.maneuver.map(|m| m.duration_s()),
+            traffic_time_loss_s: r.maneuver.map(|m| m.traffic_time_loss_s),
         }),
         Path::new("events.csv"),
     )
@@ -245,13 +250,13 @@ fn number(value: Option<f64>, decimals: usize) -> String {
 /// collision output, landing speeds, the follower's DRAC, time to platooning.
 fn maneuver_markdown(summaries: &[LoadSummary]) -> String {
     let mut table = String::from(
-        "\n| load (mixed, platoon) veh/h | completed joins | lane change (paper) | joiner collisions (ours / SUMO) | near the maneuver (ours / SUMO) | all SUMO collisions | landing speed median (p5), m/s | below the platoon lane's speed, median m/s | follower DRAC max (p95), m/s² | selection to platooning, median s |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "\n| load (mixed, platoon) veh/h | completed joins | lane change (paper) | joiner collisions (ours / SUMO) | near the maneuver (ours / SUMO) | all SUMO collisions | landing speed median (p5), m/s | below the platoon lane's speed, median m/s | follower DRAC max (p95), m/s² | selection to platooning, median s | traffic time loss within R, median veh·s |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in summaries {
         let m = &s.maneuver;
         table.push_str(&format!(
-            "| {} | {} | {} | {} / {} | {} / {} | {} | {} ({}) | {} | {} ({}) | {} |\n",
+            "| {} | {} | {} | {} / {} | {} / {} | {} | {} ({}) | {} | {} ({}) | {} | {} |\n",
             s.load,
             percent(s.rate(OutcomeKind::Success)),
             percent(s.lane_change_rate()),
@@ -266,6 +271,7 @@ fn maneuver_markdown(summaries: &[LoadSummary]) -> String {
             number(m.follower_drac_max.max, 2),
             number(m.follower_drac_max.p95, 2),
             number(m.time_to_platoon_s.median, 1),
+            number(m.traffic_time_loss_s.median, 0),
         ));
     }
     table

@@ -318,18 +318,21 @@ pub struct ManeuverSummary {
     pub follower_drac_max: Spread,
     /// Time from selection to platooning of the completed joins, s.
     pub time_to_platoon_s: Spread,
+    /// The time the other vehicles within R lost during each event, vehicle-seconds.
+    pub traffic_time_loss_s: Spread,
 }
 
 impl ManeuverSummary {
     fn of<'a>(records: impl Iterator<Item = &'a EventRecord>) -> ManeuverSummary {
         let mut summary = ManeuverSummary::default();
-        let (mut speeds, mut deficits, mut dracs, mut times) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut speeds, mut deficits, mut dracs, mut times, mut losses) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for r in records.filter(|r| r.outcome != OutcomeKind::Interrupted) {
             let Some(m) = r.maneuver else {
                 continue;
             };
             summary.near_collisions += u64::from(m.near_collisions);
+            losses.push(m.traffic_time_loss_s);
             if let Some(l) = m.landing {
                 summary.landed += 1;
                 speeds.push(f64::from(l.speed_mps));
@@ -346,6 +349,7 @@ impl ManeuverSummary {
         summary.landing_speed_deficit_mps = Spread::of(&deficits);
         summary.follower_drac_max = Spread::of(&dracs);
         summary.time_to_platoon_s = Spread::of(&times);
+        summary.traffic_time_loss_s = Spread::of(&losses);
         summary
     }
 }

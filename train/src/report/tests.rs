@@ -109,7 +109,7 @@ fn failure_reasons_and_world_health_are_in_every_output() {
         .contains(",failure_reason,veto,landed,"));
     assert_eq!(
         events.lines().last(),
-        Some("500,2000,failure,3,,behind-other,,false,,,,,")
+        Some("500,2000,failure,3,,behind-other,,false,,,,,,")
     );
 }
 
@@ -199,7 +199,7 @@ fn csv_has_one_row_per_load_and_empty_missing_values() {
     let events = events_csv(&sample()).unwrap();
     assert_eq!(
         events.lines().nth(4),
-        Some("500,2000,failure,60,,timeout,,false,,,,,")
+        Some("500,2000,failure,60,,timeout,,false,,,,,,")
     );
 }
 
@@ -295,6 +295,7 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
         }),
         follower_drac_max: drac,
         near_collisions: near,
+        traffic_time_loss_s: f64::from(near) * 10.0,
     };
     let mut records = vec![
         record((500, 2000), OutcomeKind::Success, 4, Some(12.0)),
@@ -330,22 +331,24 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
     );
     let row = table.lines().last().unwrap();
     assert!(
-        row.starts_with("| (500, 2000) | 50.0 % | 75.0 % | 1 / 0 | 3 / 0 | 0 | 24.0 (10.0) | 6.0 | 6.00 (6.00) | 30.0 |"),
+        row.starts_with("| (500, 2000) | 50.0 % | 75.0 % | 1 / 0 | 3 / 0 | 0 | 24.0 (10.0) | 6.0 | 6.00 (6.00) | 30.0 | 0 |"),
         "{row}"
     );
     let card = card_table(&summaries);
     assert!(card.contains("| 75.0 % |"), "{card}");
     let events = events_csv(&records).unwrap();
     let header = events.lines().next().unwrap();
-    assert!(header.ends_with("landed,landing_speed_mps,platoon_lane_speed_mps,follower_drac_max_mps2,near_collisions,duration_s"), "{header}");
+    assert!(header.ends_with("landed,landing_speed_mps,platoon_lane_speed_mps,follower_drac_max_mps2,near_collisions,duration_s,traffic_time_loss_s"), "{header}");
     assert!(
         events
             .lines()
             .nth(3)
             .unwrap()
-            .contains(",true,10.0,30.0,6.0,0,15.0"),
+            .contains(",true,10.0,30.0,6.0,0,15.0,0.0"),
         "{events}"
     );
+    assert_eq!(m.traffic_time_loss_s.max, Some(10.0));
+    assert_eq!(m.traffic_time_loss_s.count, 4, "every finished event");
     let csv = summary_csv(&summaries).unwrap();
     assert!(
         csv.lines().next().unwrap().contains(
