@@ -94,6 +94,11 @@ pub enum ShowError {
     Empty(usize),
 }
 
+/// Where a sensor role is kept: its place in [`SensorRole::ALL`].
+fn slot_of(role: SensorRole) -> Option<usize> {
+    SensorRole::ALL.iter().position(|r| *r == role)
+}
+
 /// What the car held at a tick.
 #[derive(Default)]
 struct Held {
@@ -109,11 +114,7 @@ impl Held {
         match *m {
             Message::EgoState { state, .. } => self.ego = Some(state),
             Message::Sensor { role, state, .. } => {
-                if let Some(slot) = SensorRole::ALL
-                    .iter()
-                    .position(|r| *r == role)
-                    .and_then(|i| self.sensors.get_mut(i))
-                {
+                if let Some(slot) = slot_of(role).and_then(|i| self.sensors.get_mut(i)) {
                     *slot = state;
                 }
             }
@@ -131,8 +132,7 @@ impl Held {
     }
 
     fn sensor(&self, role: SensorRole) -> Option<VehicleState> {
-        let i = SensorRole::ALL.iter().position(|r| *r == role)?;
-        self.sensors.get(i).copied().flatten()
+        self.sensors.get(slot_of(role)?).copied().flatten()
     }
 
     /// The target and `lf` at `now_ms`.
