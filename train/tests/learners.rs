@@ -100,6 +100,7 @@ impl Environments for Chain {
                     info: StepInfo {
                         event: 0,
                         event_decision_step,
+                        maneuver: None,
                         requested: action,
                         applied: Some(action),
                         shield_refused: false,
