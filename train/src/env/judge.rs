@@ -168,6 +168,16 @@ impl EventTrack {
         Some((self.samples.first()?.0, self.samples.last()?.0))
     }
 
+    /// Makes the track last until `time_s` (where the joiner was last seen), when it
+    /// ends earlier.
+    pub fn extend_to(&mut self, time_s: f64) {
+        if let Some(&(t, x)) = self.samples.last() {
+            if time_s > t {
+                self.samples.push((time_s, x));
+            }
+        }
+    }
+
     /// The joiner's position at `time_s`: the last sample at or before it (the first
     /// before the first).
     pub fn position_at(&self, time_s: f64) -> Option<f32> {
@@ -252,6 +262,7 @@ impl Judge {
         if let Some(w) = world {
             self.facts.ended_s = w.time();
         }
+        self.track.extend_to(self.facts.ended_s);
         (self.facts, self.track)
     }
 
@@ -260,15 +271,20 @@ impl Judge {
         let now = world.time();
         self.facts.ended_s = now;
         let window_s = self.track.samples.last().map_or(0.0, |&(t, _)| now - t);
-        if let Some((x, joiner)) = world.join().and_then(|j| {
+        match world.join().and_then(|j| {
             world
                 .fleet()
                 .state(j.joiner)
                 .map(|s| (s.position, j.joiner))
         }) {
-            self.track.samples.push((now, x));
-            self.facts.traffic_time_loss_s +=
-                window_s * time_loss_rate(world, joiner, x, self.radius_m);
+            Some((x, joiner)) => {
+                self.track.samples.push((now, x));
+                self.facts.traffic_time_loss_s +=
+                    window_s * time_loss_rate(world, joiner, x, self.radius_m);
+            }
+            // Gone (a collision removed it): the event still lasted until now, where it
+            // was last seen.
+            None => self.track.extend_to(now),
         }
         self.facts.near_collisions = self
             .facts
@@ -492,6 +508,15 @@ mod tests {
         assert_eq!(t.position_at(101.0), Some(524.0));
         assert_eq!(t.position_at(200.0), Some(524.0));
         assert_eq!(EventTrack::default().span(), None);
+        // A joiner removed by a collision is last seen where it was: the event lasts on.
+        let mut gone = t.clone();
+        gone.extend_to(101.5);
+        gone.extend_to(100.2);
+        assert_eq!(gone.span(), Some((100.0, 101.5)));
+        assert_eq!(gone.position_at(101.4), Some(524.0));
+        let mut empty = EventTrack::default();
+        empty.extend_to(5.0);
+        assert_eq!(empty.span(), None);
     }
 
     /// The joiner's collisions during its event are its own, either way round; others

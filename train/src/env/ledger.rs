@@ -99,6 +99,15 @@ impl WorldLedger {
         match world.close_reading_collisions() {
             Ok(list) => {
                 let logged = attribute(&list, &tracks, radius, step_s);
+                for c in &list {
+                    tracing::debug!(?c, tracks = tracks.len(), "SUMO's collision");
+                }
+                for t in tracks
+                    .iter()
+                    .filter(|t| list.iter().any(|c| c.involves(&t.joiner_id)))
+                {
+                    tracing::debug!(joiner = %t.joiner_id, span = ?t.span(), "an event of a joiner in SUMO's collisions");
+                }
                 self.logged.joiner += logged.joiner;
                 self.logged.near += logged.near;
                 self.logged.total += logged.total;
