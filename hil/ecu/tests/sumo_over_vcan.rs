@@ -26,7 +26,7 @@ fn events(run: &mut CarRun<Baseline>) -> Vec<CarEvent> {
 }
 
 fn config() -> EnvConfig {
-    EnvConfig {
+    let mut config = EnvConfig {
         loads: LoadPair::new(2000, 2000),
         seed: 20_261_215,
         prefetch_episode: false,
@@ -37,7 +37,10 @@ fn config() -> EnvConfig {
             ..ManeuverSettings::DEFAULT
         },
         ..EnvConfig::default()
-    }
+    };
+    // Two events need minutes of traffic, not hours: less for the emulated SUMO to read.
+    config.scenario.demand_duration_s = 900.0;
+    config
 }
 
 #[test]
