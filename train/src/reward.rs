@@ -97,7 +97,8 @@ pub const DELAY_REWARD: f32 = -1.0;
 /// need.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RewardCase {
-    /// The join succeeded; states right after the lane change.
+    /// The join was completed (the joiner drives in the platoon); the states right after
+    /// its lane change, which the paper's terms judge.
     Success {
         /// The joiner's state.
         joiner: VehicleState,
