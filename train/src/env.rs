@@ -539,16 +539,10 @@ impl Env {
         })
     }
 
-    /// Books the end of an event: its facts, and its track for reading SUMO's collision
-    /// output when the world closes.
+    /// Books the end of an event (see [`WorldLedger::end_event`]).
     fn finish_event(&mut self, judge: Judge) -> ManeuverFacts {
-        let (facts, track) = judge.finish(self.world.as_ref());
-        if facts.landing.is_some() {
-            self.counts.landed += 1;
-        }
-        self.counts.near_collisions += u64::from(facts.near_collisions);
-        self.ledger.track(track);
-        facts
+        self.ledger
+            .end_event(judge, self.world.as_ref(), &mut self.counts)
     }
 
     fn current_observation(&self) -> Option<Observation> {

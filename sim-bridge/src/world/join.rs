@@ -305,7 +305,7 @@ impl World {
         }
         let (slot, front) = nearest_on_lane(&self.fleet, lane, ego.position, true, &[j.joiner])?;
         Some(GapReading {
-            gap_m: front.position - front.length - ego.position,
+            gap_m: controller::ttc::gap(ego, &front),
             speed: ego.speed,
             front_speed: front.speed,
             front_is_target: slot == j.target,
@@ -323,14 +323,23 @@ impl World {
         if self.fleet.vehicle(j.joiner).and_then(|v| v.platoon) == Some(j.platoon) {
             return;
         }
+        self.end_outside_control(j.joiner);
+        if self.fleet.platoon(j.platoon).is_some() {
+            self.fleet.append(j.platoon, j.joiner, &mut self.controls);
+        }
+    }
+
+    /// The agent no longer drives `joiner`: no fixed acceleration from the limiter, no
+    /// lane change pending, SUMO's speed checks back on (when it is still on the road).
+    fn end_outside_control(&mut self, joiner: Slot) {
         self.joiner_order = None;
         self.joiner_sent = None;
         self.lane_change_pending = false;
-        if let Some(v) = self.fleet.vehicle(j.joiner) {
-            self.batch.set_speed_mode(&v.id, DEFAULT_SPEED_MODE);
+        if self.fleet.state(joiner).is_none() {
+            return;
         }
-        if self.fleet.platoon(j.platoon).is_some() {
-            self.fleet.append(j.platoon, j.joiner, &mut self.controls);
+        if let Some(v) = self.fleet.vehicle(joiner) {
+            self.batch.set_speed_mode(&v.id, DEFAULT_SPEED_MODE);
         }
     }
 
@@ -342,15 +351,12 @@ impl World {
         let Some(j) = self.join.take() else {
             return;
         };
-        self.lane_change_pending = false;
-        self.joiner_order = None;
-        self.joiner_sent = None;
+        self.end_outside_control(j.joiner);
         self.fleet.set_busy(j.platoon, false);
         let Some(state) = self.fleet.state(j.joiner).copied() else {
             return;
         };
         if let Some(v) = self.fleet.vehicle(j.joiner) {
-            self.batch.set_speed_mode(&v.id, DEFAULT_SPEED_MODE);
             self.batch.subscribe_context(
                 cmd::SUBSCRIBE_VEHICLE_CONTEXT,
                 &v.id,

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use sim_bridge::world::{World, WorldTiming};
 
-use super::{attribute, EventCounts, EventTrack, LoggedCounts};
+use super::{attribute, EventCounts, EventTrack, Judge, LoggedCounts, ManeuverFacts};
 
 /// A world's own running counters; cheap to read (they are read after every step).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -75,6 +75,24 @@ pub(crate) struct WorldLedger {
 }
 
 impl WorldLedger {
+    /// Books the end of a finished event of the live world: its landing and the
+    /// collisions near it into `counts`, its track for SUMO's collision output; returns
+    /// its facts.
+    pub(crate) fn end_event(
+        &mut self,
+        judge: Judge,
+        world: Option<&World>,
+        counts: &mut EventCounts,
+    ) -> ManeuverFacts {
+        let (facts, track) = judge.finish(world);
+        if facts.landing.is_some() {
+            counts.landed += 1;
+        }
+        counts.near_collisions += u64::from(facts.near_collisions);
+        self.track(track);
+        facts
+    }
+
     /// Keeps where an event of the live world had its joiner.
     pub(crate) fn track(&mut self, track: EventTrack) {
         if !track.samples.is_empty() {

@@ -652,13 +652,9 @@ impl<P: Policy> CarRun<P> {
     /// Books the end of `event`: the judge's facts, and the joiner's track for reading
     /// SUMO's collision output.
     fn finish(&mut self, mut event: CarEvent, judge: Judge) -> CarEvent {
-        let (facts, track) = judge.finish(self.world.as_ref());
-        if facts.landing.is_some() {
-            self.counts.landed += 1;
-        }
-        self.counts.near_collisions += u64::from(facts.near_collisions);
-        self.ledger.track(track);
-        event.maneuver = facts;
+        event.maneuver = self
+            .ledger
+            .end_event(judge, self.world.as_ref(), &mut self.counts);
         event
     }
 }
