@@ -80,3 +80,20 @@ fn the_car_decides_as_the_environment_until_the_first_landing() {
     let compared: usize = [20_261_215, 7, 99, 4242].into_iter().map(compare).sum();
     assert!(compared >= 40, "only {compared} decisions compared");
 }
+
+/// As the environment's episodes do, the car's episode ends when its traffic's demand is
+/// over and the candidates ran out: the run goes on in the next episode.
+#[test]
+fn the_car_goes_on_in_a_new_episode_when_the_demand_is_over() {
+    let mut cfg = config(5);
+    cfg.scenario.demand_duration_s =
+        f64::from(cfg.warmup_steps) * cfg.scenario.step_length_s + 120.0;
+    cfg.max_idle_steps = 3_000;
+    let mut car = CarRun::new(cfg, SilConfig::DEFAULT, Baseline::default());
+    while car.counters().episodes < 2 {
+        let event = car.next_event().unwrap();
+        assert!(event.outcome.is_some(), "every event ends");
+        assert!(car.counters().started < 200, "the episode never ended");
+    }
+    assert!(car.counters().started >= 2, "{:?}", car.counters());
+}

@@ -486,7 +486,13 @@ impl Env {
             };
             match next {
                 Ok(obs) => observation = obs,
-                Err(Some(EpisodeStart::NoJoiner(n))) => return Err(EnvError::NoJoiner(n)),
+                Err(Some(EpisodeStart::NoJoiner(n))) => {
+                    // The traffic ran out of candidates after this episode's events (its
+                    // demand is over): the episode ends here. A fresh episode without any
+                    // candidate is still an error (`reset`).
+                    tracing::info!(idle_steps = n, "no further joiner: the episode ends early");
+                    truncated = true;
+                }
                 Err(cause) => {
                     if let Some(EpisodeStart::World(e)) = &cause {
                         tracing::warn!(error = %e, "simulation failed between events");

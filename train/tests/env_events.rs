@@ -628,3 +628,42 @@ fn a_landing_is_not_a_join_until_the_gap_is_closed() {
     let c = e.counters();
     assert!(c.landed >= 3 && c.success == 0, "{c:?}");
 }
+
+/// When the traffic's demand is over, the candidates run out: the episode ends
+/// (truncated) instead of failing the run, and every started event has its end.
+#[test]
+fn an_episode_ends_when_its_demand_is_over() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cfg = EnvConfig {
+        loads: LoadPair::new(2000, 2000),
+        seed: 5,
+        episode_decision_steps: None,
+        ..EnvConfig::default()
+    };
+    // Traffic for the warm-up and a few minutes after it, no more.
+    cfg.scenario.demand_duration_s =
+        f64::from(cfg.warmup_steps) * cfg.scenario.step_length_s + 240.0;
+    cfg.max_idle_steps = 3_000;
+    let mut e = Env::new(cfg).unwrap();
+    e.reset().unwrap();
+    let mut last = None;
+    for _ in 0..20_000 {
+        let s = e.step(Action::Hold).unwrap();
+        if s.truncated {
+            last = Some(s);
+            break;
+        }
+    }
+    let last = last.expect("the episode ended");
+    assert!(
+        !last.fault,
+        "a demand that ran out is not a simulator fault"
+    );
+    let c = e.counters().clone();
+    assert!(c.started >= 2, "events before the demand ended: {c:?}");
+    consistent(&c, false);
+    assert!(matches!(
+        e.step(Action::Hold),
+        Err(train::env::EnvError::NeedsReset)
+    ));
+}

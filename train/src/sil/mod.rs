@@ -82,6 +82,8 @@ pub struct CarRun<P: Policy> {
     episode: u64,
     world: Option<World>,
     episode_decisions: u64,
+    /// Events started in the running episode.
+    episode_events: u64,
     /// Search the next joiner right away (false after an abandonment without simulated
     /// time, as the environment does).
     look_now: bool,
@@ -303,6 +305,7 @@ impl<P: Policy> CarRun<P> {
             episode: 0,
             world: None,
             episode_decisions: 0,
+            episode_events: 0,
             look_now: true,
             counts: EventCounts::default(),
             ledger: WorldLedger::default(),
@@ -417,6 +420,7 @@ impl<P: Policy> CarRun<P> {
         };
         self.world = Some(world);
         self.episode_decisions = 0;
+        self.episode_events = 0;
         self.look_now = true;
         self.counts.episodes += 1;
         Ok(())
@@ -432,6 +436,9 @@ impl<P: Policy> CarRun<P> {
             }
             match self.find_joiner() {
                 Ok(()) => break,
+                // As the environment does: an episode whose traffic ran out of candidates
+                // after its events ends; a fresh one without any is an error.
+                Err(FindError::NoJoiner(_)) if self.episode_events > 0 => self.close_world(),
                 Err(FindError::NoJoiner(n)) => return Err(EnvError::NoJoiner(n)),
                 Err(FindError::World(e)) => {
                     tracing::warn!(error = %e, "simulation failed between events");
@@ -441,6 +448,7 @@ impl<P: Policy> CarRun<P> {
             }
         }
         self.counts.started += 1;
+        self.episode_events += 1;
         let event = self.drive_join()?;
         match event.outcome {
             Some(o) => {
