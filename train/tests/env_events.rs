@@ -659,7 +659,7 @@ fn an_episode_ends_when_its_demand_is_over() {
         !last.fault,
         "a demand that ran out is not a simulator fault"
     );
-    let c = e.counters().clone();
+    let c = *e.counters();
     assert!(c.started >= 2, "events before the demand ended: {c:?}");
     consistent(&c, false);
     assert!(matches!(
