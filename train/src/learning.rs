@@ -9,7 +9,11 @@ const NO_TRAINING: &str = "this train binary was built without the `training` fe
 
 /// Runs `train learn`.
 #[cfg(not(feature = "training"))]
-pub fn learn(_: &LearnArgs, _: bool) -> Result<serde_json::Value, String> {
+pub fn learn(
+    _: &LearnArgs,
+    _: bool,
+    _: &std::sync::atomic::AtomicBool,
+) -> Result<serde_json::Value, String> {
     Err(NO_TRAINING.into())
 }
 
@@ -34,7 +38,12 @@ pub fn export(_: &ExportArgs) -> Result<serde_json::Value, String> {
 /// Runs `train learn`: the configuration (the run's own `config.toml` on `--resume`
 /// unless `--config` is given), the command line's overrides, then the run.
 #[cfg(feature = "training")]
-pub fn learn(args: &LearnArgs, show_progress: bool) -> Result<serde_json::Value, String> {
+pub fn learn(
+    args: &LearnArgs,
+    show_progress: bool,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<serde_json::Value, String> {
+    use train::learn::trainer::Steering;
     use train::learn::LearnConfig;
     let saved = args.out.join("config.toml");
     let mut cfg = match (&args.config, args.resume && saved.exists()) {
@@ -49,9 +58,12 @@ pub fn learn(args: &LearnArgs, show_progress: bool) -> Result<serde_json::Value,
         cfg.decision_steps = n;
     }
     cfg.validate().map_err(|e| e.to_string())?;
-    let summary =
-        train::learn::trainer::train(args.algo, &cfg, &args.out, args.resume, show_progress)
-            .map_err(|e| e.to_string())?;
+    let steering = Steering {
+        stop,
+        show_progress,
+    };
+    let summary = train::learn::trainer::train(args.algo, &cfg, &args.out, args.resume, steering)
+        .map_err(|e| e.to_string())?;
     println!(
         "{} trained for {} decision steps ({} events) in {:.0} s; run folder {}",
         summary.algo,
@@ -83,7 +95,11 @@ pub fn bench_learn(args: &BenchLearnArgs) -> Result<serde_json::Value, String> {
     }
     cfg.validate().map_err(|e| e.to_string())?;
     let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
-    let summary = train::learn::trainer::train(args.algo, &cfg, dir.path(), false, false)
+    let steering = train::learn::trainer::Steering {
+        stop: &std::sync::atomic::AtomicBool::new(false),
+        show_progress: false,
+    };
+    let summary = train::learn::trainer::train(args.algo, &cfg, dir.path(), false, steering)
         .map_err(|e| e.to_string())?;
     let row = summary.last.ok_or("the run wrote no metrics row")?;
     let per_1e5 = summary.wall_s / summary.decision_steps as f64 * 1e5;

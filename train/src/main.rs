@@ -167,7 +167,19 @@ fn main() -> ExitCode {
             print_bench(&report);
             serde_json::to_value(&report)
         }),
-        Command::Learn(args) => return finish(cli.json, learning::learn(args, show_progress)),
+        Command::Learn(args) => {
+            let stop = match stop_flag_on_signals() {
+                Ok(flag) => flag,
+                Err(err) => return fail(cli.json, &format!("cannot handle signals: {err}")),
+            };
+            let result = learning::learn(args, show_progress, &stop);
+            if let (Err(message), true) = (&result, stop.load(std::sync::atomic::Ordering::Relaxed))
+            {
+                fail(cli.json, message);
+                return ExitCode::from(130);
+            }
+            return finish(cli.json, result);
+        }
         Command::Plot(args) => return finish(cli.json, learning::plot(args)),
         Command::BenchLearn(args) => return finish(cli.json, learning::bench_learn(args)),
         Command::Export(args) => return finish(cli.json, learning::export(args)),

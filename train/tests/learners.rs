@@ -6,15 +6,24 @@
 //! pass (`controller::Mlp`).
 #![cfg(feature = "training")]
 
-use std::sync::atomic::AtomicU64;
+use std::sync::atomic::{AtomicBool, AtomicU64};
 
 use controller::{Action, Observation, Policy as _, OBSERVATION_LEN};
 use train::env::{EnvError, Outcome, Step, StepInfo, VecStep};
-use train::learn::run::{Environments, RunDir};
+use train::learn::run::{Environments, LearnError, RunDir};
+use train::learn::trainer::Steering;
 use train::learn::{trainer, Algo, LearnConfig};
 use train::reward::RewardTerms;
 
 const LAST: usize = 3;
+
+static NEVER: AtomicBool = AtomicBool::new(false);
+
+/// No stop request, no progress bar.
+const QUIET: Steering<'static> = Steering {
+    stop: &NEVER,
+    show_progress: false,
+};
 const EPISODE: u32 = 20;
 
 /// The chain's observation: the state one-hot in the first four values.
@@ -168,7 +177,7 @@ fn learns_the_chain(algo: Algo) {
     let cfg = config(algo);
     let mut envs = Chain::new(cfg.envs);
     let summary =
-        trainer::train_with(algo, &cfg, &run, None, &mut envs, &AtomicU64::new(0), false).unwrap();
+        trainer::train_with(algo, &cfg, &run, None, &mut envs, &AtomicU64::new(0), QUIET).unwrap();
     assert_eq!(summary.decision_steps, cfg.decision_steps);
     let blob = std::fs::read(dir.path().join("policy-last.blob")).unwrap();
     let (policy, info) = controller::blob::load(&blob).unwrap();
@@ -226,7 +235,7 @@ fn a_resumed_run_continues_its_curves() {
         None,
         &mut envs,
         &AtomicU64::new(0),
-        false,
+        QUIET,
     )
     .unwrap();
     // Pretend the run died after the checkpoint at 2,000 with rows up to 3,000 written.
@@ -243,7 +252,7 @@ fn a_resumed_run_continues_its_curves() {
         Some(resumed),
         &mut envs,
         &AtomicU64::new(0),
-        false,
+        QUIET,
     )
     .unwrap();
     assert_eq!(summary.decision_steps, 4_000);
@@ -264,9 +273,57 @@ fn a_resumed_run_continues_its_curves() {
         Some(resumed),
         &mut envs,
         &AtomicU64::new(0),
-        false,
+        QUIET,
     )
     .err()
     .unwrap();
     assert!(err.to_string().contains("dqn"), "{err}");
+}
+
+/// A stop request (a signal) ends the run after the current iteration with a checkpoint
+/// of that moment, and a resume goes on from there to the budget.
+#[test]
+fn a_stopped_run_keeps_its_checkpoint_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = RunDir::create(dir.path()).unwrap();
+    let mut cfg = config(Algo::Dqn);
+    cfg.decision_steps = 3_000;
+    cfg.checkpoint_every = 100_000;
+    let stop = AtomicBool::new(true);
+    let steering = Steering {
+        stop: &stop,
+        show_progress: false,
+    };
+    let mut envs = Chain::new(cfg.envs);
+    let progress = AtomicU64::new(0);
+    let err = trainer::train_with(Algo::Dqn, &cfg, &run, None, &mut envs, &progress, steering)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("--resume"), "{err}");
+    let LearnError::Stopped { decision_steps, .. } = err else {
+        panic!("not a stop: {err}");
+    };
+    assert_eq!(decision_steps, cfg.log_every, "one iteration ran");
+    let latest = std::fs::read_to_string(dir.path().join("checkpoints/latest")).unwrap();
+    assert_eq!(latest.trim(), format!("step-{decision_steps}"));
+    let resumed = run.load_checkpoint().unwrap();
+    let mut envs = Chain::new(cfg.envs);
+    let summary = trainer::train_with(
+        Algo::Dqn,
+        &cfg,
+        &run,
+        Some(resumed),
+        &mut envs,
+        &progress,
+        QUIET,
+    )
+    .unwrap();
+    assert_eq!(summary.decision_steps, cfg.decision_steps);
+    let steps: Vec<u64> = run
+        .read_metrics()
+        .unwrap()
+        .iter()
+        .map(|r| r.decision_steps)
+        .collect();
+    assert_eq!(steps, (1..=6).map(|i| i * 500).collect::<Vec<_>>());
 }

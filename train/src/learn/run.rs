@@ -85,6 +85,15 @@ pub enum LearnError {
     /// libtorch failed.
     #[error("libtorch: {0}")]
     Torch(String),
+    /// The run was asked to stop ([`super::trainer::Steering::stop`]); its checkpoint holds
+    /// the moment it stopped.
+    #[error("stopped at decision step {decision_steps}; `train learn --resume --out {}` continues it", path.display())]
+    Stopped {
+        /// The run folder.
+        path: PathBuf,
+        /// Decision steps trained.
+        decision_steps: u64,
+    },
     /// `--resume` without a checkpoint, or a checkpoint that does not fit.
     #[error("cannot resume from {path}: {message}")]
     Resume {

@@ -3,7 +3,7 @@
 //! folder). The environments are the real SUMO ones unless a caller hands in others.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -134,13 +134,24 @@ pub struct LearnSummary {
     pub evaluation: Vec<report::LoadSummary>,
 }
 
+/// How a caller steers a run from outside.
+#[derive(Debug, Clone, Copy)]
+pub struct Steering<'a> {
+    /// Set (by SIGINT or SIGTERM, say) to stop the run after the current iteration (a PPO
+    /// rollout and its update, or a DQN log interval) with a checkpoint of that moment:
+    /// the run ends with [`LearnError::Stopped`] and `--resume` continues it.
+    pub stop: &'a AtomicBool,
+    /// Draw a progress bar on stderr.
+    pub show_progress: bool,
+}
+
 /// Runs (or resumes) a learning run into `out` on the real SUMO environments.
 pub fn train(
     algo: Algo,
     cfg: &LearnConfig,
     out: &Path,
     resume: bool,
-    show_progress: bool,
+    steering: Steering<'_>,
 ) -> Result<LearnSummary, LearnError> {
     let run_dir = RunDir::create(out)?;
     let resumed = if resume {
@@ -156,15 +167,7 @@ pub fn train(
     // A resumed run must not replay its first episodes: new seeds per resume.
     let env_seed = derive(cfg.seed, Stream::Resume, resumes);
     let mut envs = run::training_envs(cfg, env_seed, Arc::clone(&progress))?;
-    train_with(
-        algo,
-        cfg,
-        &run_dir,
-        resumed,
-        &mut envs,
-        &progress,
-        show_progress,
-    )
+    train_with(algo, cfg, &run_dir, resumed, &mut envs, &progress, steering)
 }
 
 /// [`train`] on given environments (tests use small ones).
@@ -175,7 +178,7 @@ pub fn train_with(
     resumed: Option<(Vec<(String, Tensor)>, serde_json::Value)>,
     envs: &mut dyn Environments,
     progress: &AtomicU64,
-    show_progress: bool,
+    steering: Steering<'_>,
 ) -> Result<LearnSummary, LearnError> {
     configure_threads(cfg.torch_threads);
     report::write_atomic(&run_dir.dir.join("config.toml"), cfg.to_toml().as_bytes())?;
@@ -218,7 +221,7 @@ pub fn train_with(
         );
     }
     progress.store(tracker.decision_steps, Ordering::Relaxed);
-    let bar = crate::progress::bar(cfg.decision_steps, "decision steps", show_progress);
+    let bar = crate::progress::bar(cfg.decision_steps, "decision steps", steering.show_progress);
     bar.set_position(tracker.decision_steps);
 
     let started = Instant::now();
@@ -291,8 +294,17 @@ pub fn train_with(
             tracing::info!(steps = now, score, "evaluation");
             last_eval = Some(summaries);
         }
-        if crossed(cfg.checkpoint_every) {
+        let stopping = steering.stop.load(Ordering::Relaxed) && now < cfg.decision_steps;
+        if crossed(cfg.checkpoint_every) || stopping {
             save(&learner, &tracker, &rng, best_score)?;
+        }
+        if stopping {
+            bar.abandon();
+            tracing::warn!(steps = now, "stopped; the checkpoint keeps the run");
+            return Err(LearnError::Stopped {
+                path: run_dir.dir.clone(),
+                decision_steps: now,
+            });
         }
     }
     bar.finish_and_clear();
