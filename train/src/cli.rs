@@ -41,6 +41,9 @@ pub enum Command {
     BenchEnv(BenchArgs),
     /// Trains DQN, Double DQN or PPO on the environment (needs the `training` feature).
     Learn(LearnArgs),
+    /// Runs a study file: every variant x training seed trained, its policy evaluated;
+    /// skips what is done, resumes what was cut off (needs `training`).
+    Study(StudyArgs),
     /// Draws a run's training curves (SVG) into its folder (needs `training`).
     Plot(PlotArgs),
     /// Times a short learning run: wall time per 1e5 decision steps and the shares of the
@@ -134,6 +137,20 @@ pub struct LearnArgs {
     /// Continue the run in `--out` from its last checkpoint.
     #[arg(long)]
     pub resume: bool,
+}
+
+/// `train study` arguments.
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    /// The study file (TOML; `studies/paper.toml` is the paper's).
+    #[arg(value_name = "FILE.toml")]
+    pub file: PathBuf,
+    /// The study folder (trials, their runs and evaluations).
+    #[arg(long, default_value = "runs/study", value_name = "DIR")]
+    pub out: PathBuf,
+    /// Print the plan and every trial's state; run nothing.
+    #[arg(long)]
+    pub plan: bool,
 }
 
 /// `train bench-learn` arguments.

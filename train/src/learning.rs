@@ -2,9 +2,9 @@
 //! needs the `training` feature (libtorch). Without it they fail with a message that says
 //! how to build them.
 
-use crate::cli::{BenchLearnArgs, ExportArgs, LearnArgs, PlotArgs};
+use crate::cli::{BenchLearnArgs, ExportArgs, LearnArgs, PlotArgs, StudyArgs};
 
-#[cfg(not(feature = "training"))]
+#[cfg_attr(feature = "training", allow(dead_code))]
 const NO_TRAINING: &str = "this train binary was built without the `training` feature (libtorch); build it with `bash scripts/cargo-training.sh build --release -p train --features training` and run target/training/release/train";
 
 /// Runs `train learn`.
@@ -276,4 +276,37 @@ pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
         "bytes": out_bytes.len(),
         "decision_steps": info.training.decision_steps,
     }))
+}
+
+/// Runs `train study`: the plan and the trials' states with `--plan`, else what is
+/// missing of the study, trial by trial, as child processes of this binary.
+pub fn study(
+    args: &StudyArgs,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<serde_json::Value, String> {
+    let study = train::study::Study::load(&args.file).map_err(|e| e.to_string())?;
+    let progress = if args.plan {
+        train::study::progress(&study, &args.out)
+    } else {
+        if !cfg!(feature = "training") {
+            return Err(NO_TRAINING.into());
+        }
+        let exe = std::env::current_exe().map_err(|e| format!("this binary's path: {e}"))?;
+        let opts = train::study::RunOptions {
+            out: args.out.clone(),
+            exe,
+        };
+        train::study::run(&study, &opts, stop).map_err(|e| e.to_string())?
+    };
+    for (trial, state) in &progress.trials {
+        println!("{trial:<28} {state:?}");
+    }
+    if progress.stopped {
+        return Err(format!(
+            "stopped; `train study {} --out {}` continues it",
+            args.file.display(),
+            args.out.display()
+        ));
+    }
+    serde_json::to_value(&progress).map_err(|e| e.to_string())
 }

@@ -18,4 +18,5 @@ pub mod reward;
 pub mod seed;
 pub mod show;
 pub mod sil;
+pub mod study;
 pub mod trace_file;

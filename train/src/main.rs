@@ -180,6 +180,19 @@ fn main() -> ExitCode {
             }
             return finish(cli.json, result);
         }
+        Command::Study(args) => {
+            let stop = match stop_flag_on_signals() {
+                Ok(flag) => flag,
+                Err(err) => return fail(cli.json, &format!("cannot handle signals: {err}")),
+            };
+            let result = learning::study(args, &stop);
+            if let (Err(message), true) = (&result, stop.load(std::sync::atomic::Ordering::Relaxed))
+            {
+                fail(cli.json, message);
+                return ExitCode::from(130);
+            }
+            return finish(cli.json, result);
+        }
         Command::Plot(args) => return finish(cli.json, learning::plot(args)),
         Command::BenchLearn(args) => return finish(cli.json, learning::bench_learn(args)),
         Command::Export(args) => return finish(cli.json, learning::export(args)),

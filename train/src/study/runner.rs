@@ -1,0 +1,310 @@
+//! Running a study: each trial is a `train learn` process and then one `train eval`
+//! process per shield mode, all of the same `train` binary (built with the `training`
+//! feature), so a trial runs the same way here and on a cluster.
+//!
+//! The study folder:
+//! - `trials/VARIANT/seed-S/learn.toml`: the trial's learn configuration (written once;
+//!   a study file that changes it later is refused for that trial, so one folder never
+//!   mixes two configurations);
+//! - `trials/VARIANT/seed-S/run/`: the learn run folder (checkpoints, curves, policies);
+//!   `learn.log` its log, `trained.json` its summary, written when the run finished;
+//! - `trials/VARIANT/seed-S/eval/CONDITION/`: `train eval` of the chosen policy under
+//!   each evaluation condition that applies to the variant.
+//!
+//! What is finished is skipped, a run with a checkpoint is resumed, an evaluation cut
+//! short runs again. A stop request ends the running child with SIGTERM (the learner then
+//! checkpoints, an evaluation keeps its finished load pairs) and returns.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use serde::Serialize;
+
+use super::{Selection, Study, StudyError, Trial};
+
+/// Where and with what a study runs.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The study folder.
+    pub out: PathBuf,
+    /// The `train` binary with the learners.
+    pub exe: PathBuf,
+}
+
+/// How far a trial is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrialState {
+    /// Nothing ran.
+    New,
+    /// Its learning run has a checkpoint at this many decision steps.
+    Learning(u64),
+    /// Trained; some evaluations are missing.
+    Trained,
+    /// Trained and evaluated under every condition.
+    Done,
+}
+
+/// Every trial's state.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyProgress {
+    /// `(trial folder, state)`, in plan order.
+    pub trials: Vec<(String, TrialState)>,
+    /// The run stopped on a request before the plan's end.
+    pub stopped: bool,
+}
+
+/// The folder of `trial` in the study folder `out`.
+pub fn trial_dir(out: &Path, trial: &Trial) -> PathBuf {
+    out.join("trials").join(trial.folder())
+}
+
+/// The evaluation folder of `trial` under the condition named `condition`.
+pub fn eval_dir(out: &Path, trial: &Trial, condition: &str) -> PathBuf {
+    trial_dir(out, trial).join("eval").join(condition)
+}
+
+/// The state of `trial` as its folder shows it.
+pub fn state(study: &Study, out: &Path, trial: &Trial) -> TrialState {
+    let dir = trial_dir(out, trial);
+    if !dir.join("trained.json").exists() {
+        let latest = std::fs::read_to_string(dir.join("run/checkpoints/latest")).ok();
+        return match latest.and_then(|l| l.trim().strip_prefix("step-")?.parse().ok()) {
+            Some(steps) => TrialState::Learning(steps),
+            None => TrialState::New,
+        };
+    }
+    let evaluated = study
+        .file
+        .evaluation
+        .conditions
+        .iter()
+        .filter(|c| c.applies_to(&trial.variant))
+        .all(|c| evaluation_finished(&eval_dir(out, trial, &c.name)));
+    if evaluated {
+        TrialState::Done
+    } else {
+        TrialState::Trained
+    }
+}
+
+/// An evaluation folder whose `summary.json` has every load pair.
+fn evaluation_finished(dir: &Path) -> bool {
+    let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else {
+        return false;
+    };
+    let Ok(json) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return false;
+    };
+    json.get("unfinished_loads")
+        .and_then(serde_json::Value::as_array)
+        .is_none_or(Vec::is_empty)
+}
+
+/// Every trial's state, nothing run.
+pub fn progress(study: &Study, out: &Path) -> StudyProgress {
+    StudyProgress {
+        trials: study
+            .trials
+            .iter()
+            .map(|t| (t.folder().display().to_string(), state(study, out, t)))
+            .collect(),
+        stopped: false,
+    }
+}
+
+/// Runs what is missing of `study`, in plan order, until done or `stop` is set.
+pub fn run(
+    study: &Study,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+) -> Result<StudyProgress, StudyError> {
+    let io = |path: &Path, e: std::io::Error| StudyError::Read {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    std::fs::create_dir_all(&opts.out).map_err(|e| io(&opts.out, e))?;
+    crate::report::write_atomic(
+        &opts.out.join("study.toml"),
+        toml::to_string_pretty(&study.file)
+            .map_err(|e| StudyError::Run(e.to_string()))?
+            .as_bytes(),
+    )
+    .map_err(|e| StudyError::Run(e.to_string()))?;
+    for trial in &study.trials {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        let dir = trial_dir(&opts.out, trial);
+        std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+        pin_config(&dir, trial)?;
+        if !dir.join("trained.json").exists() {
+            let resume = dir.join("run/checkpoints/latest").exists();
+            tracing::info!(trial = %trial.folder().display(), resume, "learning");
+            let mut cmd = Command::new(&opts.exe);
+            cmd.arg("learn")
+                .arg("--algo")
+                .arg(trial.algo.name())
+                .arg("--config")
+                .arg(dir.join("learn.toml"))
+                .arg("--out")
+                .arg(dir.join("run"))
+                .arg("--json");
+            if resume {
+                cmd.arg("--resume");
+            }
+            let Some(stdout) = run_child(cmd, &dir.join("learn.log"), stop)? else {
+                break;
+            };
+            let summary = last_json_line(&stdout).ok_or_else(|| {
+                StudyError::Run(format!(
+                    "{}: `train learn` printed no summary (see learn.log)",
+                    dir.display()
+                ))
+            })?;
+            crate::report::write_atomic(&dir.join("trained.json"), summary.as_bytes())
+                .map_err(|e| StudyError::Run(e.to_string()))?;
+        }
+        let policy = match study.file.selection {
+            Selection::Last => dir.join("run/policy-last.blob"),
+        };
+        let p = &study.file.evaluation;
+        for c in p.conditions.iter().filter(|c| c.applies_to(&trial.variant)) {
+            let out = eval_dir(&opts.out, trial, &c.name);
+            if evaluation_finished(&out) || stop.load(Ordering::Relaxed) {
+                continue;
+            }
+            tracing::info!(trial = %trial.folder().display(), condition = %c.name, "evaluating");
+            let mut cmd = Command::new(&opts.exe);
+            cmd.arg("eval")
+                .arg("--policy")
+                .arg(format!("model:{}", policy.display()))
+                .arg("--loads")
+                .arg(c.loads.as_deref().unwrap_or(&p.loads))
+                .arg("--events")
+                .arg(p.events_per_load.to_string())
+                .arg("--seed")
+                .arg(p.seed.to_string())
+                .arg("--envs")
+                .arg(p.envs.to_string())
+                .arg("--shield")
+                .arg(&c.shield)
+                .arg("--out")
+                .arg(&out);
+            if let Some(rules) = &c.rules {
+                cmd.arg("--shield-rules").arg(rules);
+            }
+            let parent = out.parent().unwrap_or(&dir).to_path_buf();
+            std::fs::create_dir_all(&parent).map_err(|e| io(&parent, e))?;
+            if run_child(cmd, &out.with_extension("log"), stop)?.is_none() {
+                break;
+            }
+        }
+    }
+    let mut progress = progress(study, &opts.out);
+    progress.stopped = stop.load(Ordering::Relaxed);
+    Ok(progress)
+}
+
+/// Writes the trial's `learn.toml`, or checks that the one there is the same.
+fn pin_config(dir: &Path, trial: &Trial) -> Result<(), StudyError> {
+    let path = dir.join("learn.toml");
+    let text = trial.config.to_toml();
+    match std::fs::read_to_string(&path) {
+        Ok(existing) if existing == text => Ok(()),
+        Ok(_) => Err(StudyError::Run(format!(
+            "{}: the study file now gives this trial another learn configuration than the \
+             one it ran with; restore the study file or remove the trial's folder",
+            path.display()
+        ))),
+        Err(_) => crate::report::write_atomic(&path, text.as_bytes())
+            .map_err(|e| StudyError::Run(e.to_string())),
+    }
+}
+
+/// Runs `cmd` with stderr appended to `log` and stdout into `log` with `.out`; returns its
+/// stdout when it succeeded. A stop request sends the child SIGTERM and waits for it
+/// (`None` unless it finished anyway); a child that fails otherwise is an error naming
+/// the log.
+fn run_child(
+    mut cmd: Command,
+    log: &Path,
+    stop: &AtomicBool,
+) -> Result<Option<String>, StudyError> {
+    let err_file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .map_err(|source| StudyError::Read {
+            path: log.to_path_buf(),
+            source,
+        })?;
+    let out_path = log.with_extension("out");
+    let out_file = std::fs::File::create(&out_path).map_err(|source| StudyError::Read {
+        path: out_path.clone(),
+        source,
+    })?;
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(out_file)
+        .stderr(err_file)
+        .spawn()
+        .map_err(|e| StudyError::Run(format!("cannot start {:?}: {e}", cmd.get_program())))?;
+    let status = wait(&mut child, stop)?;
+    if status.success() {
+        return Ok(Some(std::fs::read_to_string(&out_path).unwrap_or_default()));
+    }
+    if stop.load(Ordering::Relaxed) {
+        return Ok(None);
+    }
+    Err(StudyError::Run(format!(
+        "{:?} {} failed ({status}); see {}",
+        cmd.get_program(),
+        cmd.get_args()
+            .next()
+            .map(|a| a.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        log.display()
+    )))
+}
+
+fn wait(child: &mut Child, stop: &AtomicBool) -> Result<std::process::ExitStatus, StudyError> {
+    let mut signalled = false;
+    loop {
+        if let Some(status) = child
+            .try_wait()
+            .map_err(|e| StudyError::Run(format!("waiting for a trial: {e}")))?
+        {
+            return Ok(status);
+        }
+        if stop.load(Ordering::Relaxed) && !signalled {
+            terminate(child);
+            signalled = true;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[cfg(target_os = "linux")]
+fn terminate(child: &mut Child) {
+    use rustix::process::{kill_process, Pid, Signal};
+    let pid = i32::try_from(child.id()).ok().and_then(Pid::from_raw);
+    if let Some(pid) = pid {
+        let _ = kill_process(pid, Signal::TERM);
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn terminate(child: &mut Child) {
+    let _ = child.kill();
+}
+
+/// The last line of `text` that is a JSON object.
+fn last_json_line(text: &str) -> Option<String> {
+    text.lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('{'))
+        .map(|l| l.trim().to_string())
+}

@@ -1,0 +1,167 @@
+//! A small study on the real SUMO through the `train` binary: two variants, one seed,
+//! stopped by SIGTERM during its first run, resumed, finished with every evaluation, then
+//! skipped when run again; a study file that changes a trial's configuration is refused.
+#![cfg(feature = "training")]
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const STUDY: &str = r#"
+seeds = [1]
+decision_steps = 6144
+set.envs = 1
+set.checkpoint_every = 1024
+set.log_every = 1024
+set.ppo.rollout = 1024
+set.evaluation.every = 0
+
+[evaluation]
+loads = "2000,2000"
+events_per_load = 2
+seed = 11
+envs = 1
+
+[[evaluation.condition]]
+name = "unshielded"
+shield = "off"
+
+[[evaluation.condition]]
+name = "paper-shield"
+shield = "veto"
+rules = "paper-ttc"
+variants = ["ppo-no-ttc"]
+
+[[variant]]
+name = "ppo"
+algo = "ppo"
+
+[[variant]]
+name = "ppo-no-ttc"
+algo = "ppo"
+set.env.ttc_penalty = false
+"#;
+
+fn study(file: &Path, out: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_train"));
+    c.arg("study")
+        .arg(file)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    c
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn a_study_stops_resumes_finishes_and_skips_what_is_done() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("study.toml");
+    std::fs::write(&file, STUDY).unwrap();
+    let out = dir.path().join("study");
+    let first = out.join("trials/ppo/seed-1");
+
+    // Stopped once the first run has its first checkpoint.
+    let mut child = study(&file, &out, &[]).spawn().unwrap();
+    let started = Instant::now();
+    while !first.join("run/checkpoints/latest").exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(600),
+            "no checkpoint"
+        );
+        assert!(child.try_wait().unwrap().is_none(), "the study ended early");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let pid = rustix::process::Pid::from_raw(child.id() as i32).unwrap();
+    rustix::process::kill_process(pid, rustix::process::Signal::TERM).unwrap();
+    let stopped = child.wait_with_output().unwrap();
+    assert_eq!(stopped.status.code(), Some(130), "{}", text(&stopped));
+    assert!(!first.join("trained.json").exists());
+    let plan = study(&file, &out, &["--plan"]).output().unwrap();
+    assert!(plan.status.success(), "{}", text(&plan));
+    assert!(
+        String::from_utf8_lossy(&plan.stdout).contains("Learning("),
+        "{}",
+        text(&plan)
+    );
+
+    // Resumed and finished.
+    let done = study(&file, &out, &["--json"]).output().unwrap();
+    assert!(done.status.success(), "{}", text(&done));
+    let log = std::fs::read_to_string(first.join("learn.log")).unwrap();
+    assert!(log.contains("resumed from the checkpoint"), "{log}");
+    for (variant, conditions) in [
+        ("ppo", &["unshielded"][..]),
+        ("ppo-no-ttc", &["unshielded", "paper-shield"][..]),
+    ] {
+        let trial = out.join("trials").join(variant).join("seed-1");
+        let trained: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(trial.join("trained.json")).unwrap()).unwrap();
+        assert_eq!(trained["decision_steps"], 6144, "{variant}: {trained}");
+        for c in conditions {
+            let summary: serde_json::Value = serde_json::from_slice(
+                &std::fs::read(trial.join("eval").join(c).join("summary.json")).unwrap(),
+            )
+            .unwrap();
+            let counts = summary["loads"][0]["counts"].as_object().unwrap();
+            let events: u64 = counts.values().filter_map(serde_json::Value::as_u64).sum();
+            assert_eq!(events, 2, "{variant}/{c}: {summary}");
+            assert_eq!(
+                summary["model"]["decision_steps"], 6144,
+                "the trial's last policy"
+            );
+            let (mode, rules) = match *c {
+                "paper-shield" => ("veto", "paper-ttc"),
+                _ => ("off", "ttc"),
+            };
+            assert_eq!(summary["shield"]["mode"], mode, "{variant}/{c}");
+            assert_eq!(summary["shield"]["rules"], rules, "{variant}/{c}");
+        }
+        let not_applied = trial.join("eval/paper-shield");
+        assert_eq!(not_applied.exists(), variant == "ppo-no-ttc");
+    }
+    let learn = std::fs::read_to_string(out.join("trials/ppo-no-ttc/seed-1/learn.toml")).unwrap();
+    assert!(learn.contains("ttc_penalty = false"), "{learn}");
+
+    // Nothing left to do: nothing runs.
+    let before = std::fs::metadata(first.join("learn.log")).unwrap().len();
+    let again = study(&file, &out, &["--json"]).output().unwrap();
+    assert!(again.status.success(), "{}", text(&again));
+    assert_eq!(
+        std::fs::metadata(first.join("learn.log")).unwrap().len(),
+        before
+    );
+    let progress: serde_json::Value = serde_json::from_str(
+        String::from_utf8_lossy(&again.stdout)
+            .lines()
+            .last()
+            .unwrap(),
+    )
+    .unwrap();
+    let states: Vec<&str> = progress["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t[1].as_str().unwrap())
+        .collect();
+    assert_eq!(states, ["done", "done"], "{progress}");
+
+    // A study file that now gives a trial another configuration is refused.
+    std::fs::write(
+        &file,
+        STUDY.replace("set.log_every = 1024", "set.log_every = 512"),
+    )
+    .unwrap();
+    let changed = study(&file, &out, &[]).output().unwrap();
+    assert!(!changed.status.success());
+    assert!(text(&changed).contains("learn.toml"), "{}", text(&changed));
+}
