@@ -45,7 +45,7 @@ bash scripts/setup-python.sh
 
 echo "==> learners (tch on the venv's libtorch): lints, unit tests, toy and SUMO runs"
 bash scripts/cargo-training.sh clippy -p train --features training --all-targets --locked -- -D warnings
-bash scripts/cargo-training.sh test -p train --features training --locked --lib --test learners --test learn_sumo
+bash scripts/cargo-training.sh test -p train --features training --locked --lib --test learners --test learn_sumo --test study_sumo
 
 echo "==> mutation testing: controller mutants in the lines changed since .ci/mutants-base"
 MUTANTS_JOBS=${MUTANTS_JOBS:-2} bash scripts/mutants.sh diff
