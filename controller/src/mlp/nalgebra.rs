@@ -1,6 +1,6 @@
 //! The same forward pass written with `nalgebra`'s static matrices, kept only to compare
-//! against ours (feature `nalgebra`; the figures and the choice are in the README, "The
-//! controller on a Cortex-M4F"). Not used by the controller.
+//! against ours (feature `nalgebra`; the figures and the choice are in hil/README.md and
+//! docs/PERFORMANCE.md). Not used by the controller.
 //!
 //! `nalgebra` forms `W x` column by column (`y = x_0 W[:,0]`, then `y += x_i W[:,i]`)
 //! and the bias is added last, so each output is summed

@@ -199,7 +199,7 @@ impl Network for Mlp {
     }
 }
 
-/// The README's comparison: the same forward pass in nalgebra's static matrices, its
+/// The comparison of hil/README.md: the same forward pass in nalgebra's static matrices, its
 /// instructions and its outputs (`nalgebra observation=... outputs=... counts=C`).
 #[cfg(feature = "nalgebra")]
 fn compare_nalgebra(mlp: &Mlp, observation: &Observation) {

@@ -39,7 +39,7 @@ impl LoadPair {
 }
 
 impl Default for LoadPair {
-    /// (2000, 2000), the heaviest pair, the one the README performance figures use.
+    /// (2000, 2000), the heaviest pair, the one docs/PERFORMANCE.md's figures use.
     fn default() -> Self {
         LoadPair::new(2000, 2000)
     }

@@ -7,7 +7,7 @@
 //! list (a simulation subscription) and, during a join, the joiner's surroundings.
 //!
 //! Coarse steps ([`World::advance`]): a TraCI round trip can cost as much as SUMO
-//! computing a step (README, Performance), so when nothing in between needs us the world
+//! computing a step (docs/PERFORMANCE.md), so when nothing in between needs us the world
 //! asks SUMO for up
 //! to [`WorldConfig::max_coarse_steps`] steps in one `simulationStep(target time)`
 //! command. SUMO accumulates the departed and arrived ids over those steps (checked on

@@ -1,8 +1,8 @@
 //! CPU pinning of an environment and its SUMO (Linux `sched_setaffinity`).
 //!
 //! An environment and its SUMO take turns (one waits while the other computes), so on
-//! one core they hand over without waking a second, idle one (measured in the README,
-//! Performance). Pinning is a request: when
+//! one core they hand over without waking a second, idle one (measured in
+//! docs/PERFORMANCE.md). Pinning is a request: when
 //! it fails (another OS, a CPU not allowed in this cgroup) the run goes on unpinned.
 
 /// Pins process or thread `pid` (0: the calling thread) to `cpu`, or unpins it (every CPU)
