@@ -43,6 +43,7 @@
 //! study cut short has comparable runs of every variant.
 
 mod runner;
+pub mod stats;
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
