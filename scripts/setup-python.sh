@@ -32,6 +32,17 @@ if [ "$(version maturin)" != "$MATURIN_VERSION" ] || [ "$(version gymnasium)" !=
         || fail "pip install failed (network? see the pip output above)"
 fi
 
+# rliable, the reference the study's aggregates (interquartile mean, stratified bootstrap,
+# probability of improvement) are tested against; pandas < 3 and arch 7.2, with which its
+# bootstrap imports.
+RLIABLE_VERSION="1.2.0"
+if [ "$(version rliable)" != "$RLIABLE_VERSION" ] || [ "$(version arch)" != "7.2.0" ]; then
+    echo "setup-python: installing rliable==$RLIABLE_VERSION arch==7.2.0 pandas<3 into $VENV"
+    "$PY" -m pip install --disable-pip-version-check --quiet "rliable==$RLIABLE_VERSION" \
+        "arch==7.2.0" "pandas>=2,<3" \
+        || fail "pip install of rliable failed (network? see the pip output above)"
+fi
+
 # Stable-Baselines3 and Ray RLlib for the examples and their tests, when the venv has
 # PyTorch (scripts/setup-torch.sh): pinned, and held to the torch and gymnasium there.
 SB3_VERSION="2.9.2"

@@ -36,11 +36,14 @@ cargo clippy -p controller --release --locked --target thumbv7em-none-eabihf -- 
 echo "==> docs (broken intra-doc links fail)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked -q
 
+echo "==> the Python package (platoon_join, built into the venv) and the reference tools"
+# First: the workspace tests compare with rliable from the venv.
+bash scripts/setup-python.sh
+
 echo "==> tests"
 cargo test --workspace --locked
 
-echo "==> the Python package (platoon_join, built into the venv) and its tests on SUMO"
-bash scripts/setup-python.sh
+echo "==> the Python package's tests on SUMO"
 .venv/bin/python -m pytest -q python/tests
 
 echo "==> learners (tch on the venv's libtorch): lints, unit tests, toy and SUMO runs"
