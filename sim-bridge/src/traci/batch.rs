@@ -1,8 +1,10 @@
 //! Building requests: a [`Batch`] queues commands into one TraCI message.
 
+use std::path::Path;
+
 use super::codec::put;
 use super::error::Error;
-use super::ids::{cmd, vehicle, INVALID_DOUBLE};
+use super::ids::{cmd, gui, vehicle, INVALID_DOUBLE};
 
 /// A typed argument of a get, set or subscription (the "typed value" of the protocol).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,6 +23,8 @@ pub enum Arg<'a> {
     StringList(&'a [&'a str]),
     /// compound (0x0f) of typed values.
     Compound(&'a [Arg<'a>]),
+    /// colour (0x11): red, green, blue, alpha.
+    Color([u8; 4]),
 }
 
 impl Arg<'_> {
@@ -45,6 +49,10 @@ impl Arg<'_> {
                     item.encode(buf)?;
                 }
             }
+            Arg::Color(rgba) => {
+                put::u8(buf, ty::COLOR);
+                buf.extend_from_slice(&rgba);
+            }
         }
         Ok(())
     }
@@ -64,6 +72,26 @@ pub enum ContextFilter<'a> {
     Upstream(f64),
     /// Only the leaders and followers on the lanes kept.
     LeadFollow,
+}
+
+/// A colouring scheme that sumo-gui ships with (the names are SUMO's own).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewSchema {
+    /// `"standard"`: white ground, vehicles as triangles.
+    Standard,
+    /// `"real world"`: green ground, vehicles drawn as cars; both draw a vehicle's own
+    /// colour (checked on sumo-gui 1.28).
+    RealWorld,
+}
+
+impl ViewSchema {
+    /// The scheme's name in sumo-gui.
+    pub fn name(self) -> &'static str {
+        match self {
+            ViewSchema::Standard => "standard",
+            ViewSchema::RealWorld => "real world",
+        }
+    }
 }
 
 /// What the decoder expects as the answer to one queued command.
@@ -460,6 +488,17 @@ impl Batch {
         )
     }
 
+    /// Queues setColor: sumo-gui draws the vehicle in `rgba` from now on (plain sumo
+    /// accepts it too and draws nothing).
+    pub fn set_vehicle_color(&mut self, vehicle_id: &str, rgba: [u8; 4]) -> usize {
+        self.set(
+            cmd::SET_VEHICLE_VARIABLE,
+            vehicle::COLOR,
+            vehicle_id,
+            Arg::Color(rgba),
+        )
+    }
+
     /// Queues a subscription to plain vehicle variables (no parameters) of one vehicle.
     pub fn subscribe_vehicle(&mut self, vehicle_id: &str, vars: &[u8]) -> usize {
         self.subscribe_plain(cmd::SUBSCRIBE_VEHICLE_VARIABLE, vehicle_id, vars)
@@ -480,6 +519,67 @@ impl Batch {
     /// Queues a subscription to simulation variables (departed, arrived, collisions, ...).
     pub fn subscribe_simulation(&mut self, vars: &[u8]) -> usize {
         self.subscribe_plain(cmd::SUBSCRIBE_SIM_VARIABLE, "", vars)
+    }
+
+    // ---- GUI (sumo-gui only: plain sumo refuses these) --------------------------------
+
+    /// Queues trackVehicle: `view` (e.g. [`gui::DEFAULT_VIEW`]) follows `vehicle_id`
+    /// until it leaves the network; an empty id stops following.
+    pub fn gui_track_vehicle(&mut self, view: &str, vehicle_id: &str) -> usize {
+        self.set(
+            cmd::SET_GUI_VARIABLE,
+            gui::TRACK_VEHICLE,
+            view,
+            Arg::String(vehicle_id),
+        )
+    }
+
+    /// Queues setZoom: `zoom` percent, 100 fitting the whole network into `view`.
+    pub fn gui_set_zoom(&mut self, view: &str, zoom: f64) -> usize {
+        self.set(
+            cmd::SET_GUI_VARIABLE,
+            gui::VIEW_ZOOM,
+            view,
+            Arg::Double(zoom),
+        )
+    }
+
+    /// Queues setSchema: `view` is drawn with the colouring scheme `schema`.
+    pub fn gui_set_schema(&mut self, view: &str, schema: ViewSchema) -> usize {
+        self.set(
+            cmd::SET_GUI_VARIABLE,
+            gui::VIEW_SCHEMA,
+            view,
+            Arg::String(schema.name()),
+        )
+    }
+
+    /// Queues screenshot: sumo-gui saves `view` into `file` after the next simulation
+    /// step, `size` (width, height) pixels or, with `None`, the view's own size; the
+    /// format follows the extension (`.png`). A file name that is not UTF-8 or a size past
+    /// `i32` fails the batch when it is sent.
+    pub fn gui_screenshot(&mut self, view: &str, file: &Path, size: Option<(u32, u32)>) -> usize {
+        let name = file.to_str();
+        let (width, height) = match size {
+            Some((w, h)) => (i32::try_from(w).ok(), i32::try_from(h).ok()),
+            None => (Some(-1), Some(-1)),
+        };
+        if name.is_none() {
+            self.note(Err(Error::Encode("screenshot file name is not UTF-8")));
+        }
+        if width.is_none() || height.is_none() {
+            self.note(Err(Error::Encode("screenshot size past i32")));
+        }
+        self.set(
+            cmd::SET_GUI_VARIABLE,
+            gui::SCREENSHOT,
+            view,
+            Arg::Compound(&[
+                Arg::String(name.unwrap_or_default()),
+                Arg::Int(width.unwrap_or(-1)),
+                Arg::Int(height.unwrap_or(-1)),
+            ]),
+        )
     }
 
     // ---- encoding -------------------------------------------------------------------

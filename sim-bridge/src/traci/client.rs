@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use super::batch::{Arg, Batch};
 use super::error::{DecodeError, Error, Problem, Result};
-use super::ids::{cmd, simulation, vehicle, API_VERSION};
+use super::ids::{cmd, gui, simulation, vehicle, API_VERSION};
 use super::process::{SumoConfig, SumoProcess};
 use super::reply::{Answer, Replies, SubscriptionResults, VarValues};
 use super::value::{Collision, Value};
@@ -281,6 +281,30 @@ impl Client {
             Value::String(s) => Ok(s),
             other => Err(type_error("vehicle parameter", &other)),
         }
+    }
+
+    /// The colour sumo-gui draws the vehicle in (RGBA).
+    pub fn vehicle_color(&mut self, vehicle_id: &str) -> Result<[u8; 4]> {
+        match self.get(cmd::GET_VEHICLE_VARIABLE, vehicle::COLOR, vehicle_id, None)? {
+            Value::Color(rgba) => Ok(rgba),
+            other => Err(type_error("vehicle colour", &other)),
+        }
+    }
+
+    /// The vehicle sumo-gui's `view` follows (empty when none; sumo-gui only).
+    pub fn gui_tracked_vehicle(&mut self, view: &str) -> Result<String> {
+        match self.get(cmd::GET_GUI_VARIABLE, gui::TRACK_VEHICLE, view, None)? {
+            Value::String(id) => Ok(id),
+            other => Err(type_error("tracked vehicle", &other)),
+        }
+    }
+
+    /// The zoom of sumo-gui's `view`, percent (sumo-gui only).
+    pub fn gui_zoom(&mut self, view: &str) -> Result<f64> {
+        let value = self.get(cmd::GET_GUI_VARIABLE, gui::VIEW_ZOOM, view, None)?;
+        value
+            .as_f64()
+            .ok_or_else(|| type_error("view zoom", &value))
     }
 
     /// Ids of all vehicles in the network.

@@ -34,6 +34,10 @@ pub mod cmd {
     pub const SET_SIM_VARIABLE: u8 = 0xcb;
     /// Simulation domain: variable subscription.
     pub const SUBSCRIBE_SIM_VARIABLE: u8 = 0xdb;
+    /// GUI domain: get a variable of a view (sumo-gui only).
+    pub const GET_GUI_VARIABLE: u8 = 0xac;
+    /// GUI domain: set a variable of a view (sumo-gui only; plain sumo refuses it).
+    pub const SET_GUI_VARIABLE: u8 = 0xcc;
 
     /// The response to a get command carries `get id + 0x10`.
     pub const GET_RESPONSE_OFFSET: u8 = 0x10;
@@ -59,6 +63,9 @@ pub mod vehicle {
     pub const ANGLE: u8 = 0x43;
     /// Vehicle length in m (double).
     pub const LENGTH: u8 = 0x44;
+    /// Colour sumo-gui draws the vehicle in (RGBA colour); set once, it replaces the
+    /// vType's colour for good (TraCI cannot unset it).
+    pub const COLOR: u8 = 0x45;
     /// Maximum acceleration of the vType in m/s^2 (double).
     pub const ACCEL: u8 = 0x46;
     /// Minimum gap to the leader in m (double; setting it gives the vehicle its own
@@ -119,6 +126,22 @@ pub mod simulation {
     /// Key of [`PARAMETER`]: collisions since the start of the run (a decimal string;
     /// checked on SUMO 1.28.0).
     pub const COLLISION_COUNT_KEY: &str = "stats.safety.collisions";
+}
+
+/// GUI variables of a view (`traci/_gui.py` of the reference client).
+pub mod gui {
+    /// The view sumo-gui opens at start-up (the reference client's `DEFAULT_VIEW`).
+    pub const DEFAULT_VIEW: &str = "View #0";
+    /// Zoom in percent (double): 100 fits the whole network into the view.
+    pub const VIEW_ZOOM: u8 = 0xa0;
+    /// The colouring scheme by name (string), e.g. `"real world"`.
+    pub const VIEW_SCHEMA: u8 = 0xa2;
+    /// A screenshot after the next simulation step (set: compound of the file name string
+    /// and the width and height ints, -1 for the view's own size; the format follows the
+    /// file's extension).
+    pub const SCREENSHOT: u8 = 0xa5;
+    /// The vehicle the view follows (string; an empty id stops following).
+    pub const TRACK_VEHICLE: u8 = 0xa6;
 }
 
 /// Type tags that precede typed values.

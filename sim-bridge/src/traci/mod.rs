@@ -38,7 +38,7 @@ mod process;
 mod reply;
 mod value;
 
-pub use batch::{Arg, Batch, ContextFilter};
+pub use batch::{Arg, Batch, ContextFilter, ViewSchema};
 pub use client::Client;
 pub use codec::Reader;
 pub use error::{CommandFailed, DecodeError, Error, FailureKind, Problem, Result};

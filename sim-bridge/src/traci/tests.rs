@@ -79,6 +79,93 @@ fn subscriptions_match_reference_client() {
     );
 }
 
+/// setColor and the GUI commands, each byte counted by hand (message length, command
+/// length, command id, variable, object id, typed value) and the same as the reference
+/// client's `_sendCmd` gives.
+#[test]
+fn color_and_gui_commands_match_reference_client() {
+    let mut b = Batch::new();
+    b.set_vehicle_color("v0", [255, 0, 0, 255]);
+    // 18 bytes; command of 14: c4 45, "v0", colour 11 r g b a.
+    assert_eq!(
+        message(&b),
+        hex("00 00 00 12 0e c4 45 00 00 00 02 76 30 11 ff 00 00 ff")
+    );
+    let view = "56 69 65 77 20 23 30"; // "View #0"
+    b.clear();
+    b.gui_track_vehicle(ids::gui::DEFAULT_VIEW, "v0");
+    assert_eq!(
+        message(&b),
+        hex(&format!(
+            "00 00 00 19 15 cc a6 00 00 00 07 {view} 0c 00 00 00 02 76 30"
+        ))
+    );
+    b.clear();
+    b.gui_set_zoom(ids::gui::DEFAULT_VIEW, 2000.0);
+    // 2000.0 = 0x409f400000000000.
+    assert_eq!(
+        message(&b),
+        hex(&format!(
+            "00 00 00 1b 17 cc a0 00 00 00 07 {view} 0b 40 9f 40 00 00 00 00 00"
+        ))
+    );
+    b.clear();
+    b.gui_set_schema(ids::gui::DEFAULT_VIEW, ViewSchema::RealWorld);
+    assert_eq!(
+        message(&b),
+        hex(&format!(
+            "00 00 00 21 1d cc a2 00 00 00 07 {view} 0c 00 00 00 0a 72 65 61 6c 20 77 6f 72 6c 64"
+        ))
+    );
+    b.clear();
+    b.gui_screenshot(
+        ids::gui::DEFAULT_VIEW,
+        std::path::Path::new("/tmp/a.png"),
+        Some((1200, 500)),
+    );
+    // Compound of 3: the file name, width 1200 = 0x4b0, height 500 = 0x1f4.
+    assert_eq!(
+        message(&b),
+        hex(&format!(
+            "00 00 00 30 2c cc a5 00 00 00 07 {view} 0f 00 00 00 03 \
+             0c 00 00 00 0a 2f 74 6d 70 2f 61 2e 70 6e 67 09 00 00 04 b0 09 00 00 01 f4"
+        ))
+    );
+    b.clear();
+    b.gui_screenshot(ids::gui::DEFAULT_VIEW, std::path::Path::new("a.png"), None);
+    // The view's own size: -1 and -1.
+    assert_eq!(
+        message(&b),
+        hex(&format!(
+            "00 00 00 2b 27 cc a5 00 00 00 07 {view} 0f 00 00 00 03 \
+             0c 00 00 00 05 61 2e 70 6e 67 09 ff ff ff ff 09 ff ff ff ff"
+        ))
+    );
+}
+
+/// A screenshot file name SUMO could not be given (not UTF-8) or a size past its ints
+/// fails the batch when it is sent, naming the problem.
+#[test]
+fn unsendable_screenshots_fail_the_batch() {
+    use std::os::unix::ffi::OsStrExt as _;
+    let mut b = Batch::new();
+    b.gui_screenshot(
+        ids::gui::DEFAULT_VIEW,
+        std::path::Path::new(std::ffi::OsStr::from_bytes(b"\xff.png")),
+        None,
+    );
+    let err = b.encode_message(&mut Vec::new()).unwrap_err();
+    assert!(err.to_string().contains("not UTF-8"), "{err}");
+    b.clear();
+    b.gui_screenshot(
+        ids::gui::DEFAULT_VIEW,
+        std::path::Path::new("a.png"),
+        Some((1 << 31, 500)),
+    );
+    let err = b.encode_message(&mut Vec::new()).unwrap_err();
+    assert!(err.to_string().contains("past i32"), "{err}");
+}
+
 #[test]
 fn simulation_step_matches_reference_client() {
     let mut b = Batch::new();
