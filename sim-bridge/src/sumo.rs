@@ -1,7 +1,8 @@
-//! Locating the SUMO binaries (`sumo`, `netconvert`) and preparing their environment.
+//! Locating the SUMO binaries (`sumo`, `sumo-gui`, `netconvert`) and preparing their
+//! environment.
 //!
 //! Lookup order for each tool, first hit wins:
-//! 1. the environment variable (`SUMO_BINARY`, resp. `NETCONVERT_BINARY`); when it is set
+//! 1. the environment variable (`SUMO_BINARY`, `SUMO_GUI_BINARY`, `NETCONVERT_BINARY`); when it is set
 //!    but does not name an executable file that is an error, never a silent fallback;
 //! 2. the project venv made by `bash scripts/setup-sumo.sh`, `<repo>/.venv`, where the repo
 //!    root is searched from this crate's source location (fixed at compile time), the
@@ -32,6 +33,8 @@ pub const SUMO_VERSION: &str = "1.28.0";
 pub enum Tool {
     /// The simulator, `sumo`.
     Sumo,
+    /// The simulator with its window, `sumo-gui` (the same wheel ships it).
+    SumoGui,
     /// The network generator, `netconvert`.
     Netconvert,
 }
@@ -41,6 +44,7 @@ impl Tool {
     pub fn binary_name(self) -> &'static str {
         match self {
             Tool::Sumo => "sumo",
+            Tool::SumoGui => "sumo-gui",
             Tool::Netconvert => "netconvert",
         }
     }
@@ -49,6 +53,7 @@ impl Tool {
     pub fn env_var(self) -> &'static str {
         match self {
             Tool::Sumo => "SUMO_BINARY",
+            Tool::SumoGui => "SUMO_GUI_BINARY",
             Tool::Netconvert => "NETCONVERT_BINARY",
         }
     }
@@ -60,7 +65,7 @@ pub enum FindError {
     /// The override variable is set but does not name an executable file.
     #[error("{var} is set to {path:?}, which is not an executable file; fix or unset {var}, or run `{SETUP_COMMAND}` in the repository root and unset it")]
     BadOverride {
-        /// The variable (`SUMO_BINARY` or `NETCONVERT_BINARY`).
+        /// The variable (`SUMO_BINARY`, `SUMO_GUI_BINARY` or `NETCONVERT_BINARY`).
         var: &'static str,
         /// The path it names, which is not a runnable file.
         path: PathBuf,
@@ -80,6 +85,11 @@ pub enum FindError {
 /// Finds the `sumo` binary (see the module docs for the order).
 pub fn find_sumo() -> Result<PathBuf, FindError> {
     find(Tool::Sumo)
+}
+
+/// Finds the `sumo-gui` binary (see the module docs for the order).
+pub fn find_sumo_gui() -> Result<PathBuf, FindError> {
+    find(Tool::SumoGui)
 }
 
 /// Finds the `netconvert` binary (see the module docs for the order).
@@ -341,5 +351,12 @@ mod tests {
         assert!(text.contains(SUMO_VERSION), "{sumo:?} --version: {text}");
         assert!(sumo_home_for(&sumo).is_some() || std::env::var_os("SUMO_BINARY").is_some());
         find_netconvert().unwrap();
+        // sumo-gui from the same package, next to sumo (unless overridden).
+        let gui = find_sumo_gui().unwrap();
+        if std::env::var_os("SUMO_BINARY").is_none()
+            && std::env::var_os("SUMO_GUI_BINARY").is_none()
+        {
+            assert_eq!(gui.parent(), sumo.parent());
+        }
     }
 }
