@@ -1,5 +1,5 @@
-//! The names SUMO sees: the edge, lanes, vehicle types and classes, flows, and the
-//! platoon vehicles' `platoon<k>.<i>` id scheme.
+//! The names SUMO sees: the edge, lanes, vehicle types (and their colours) and classes,
+//! flows, and the platoon vehicles' `platoon<k>.<i>` id scheme.
 
 /// The one edge of the network.
 pub const EDGE_ID: &str = "road";
@@ -19,6 +19,13 @@ pub const MIXED_CAV_TYPE: &str = "cav";
 pub const MIXED_CAV_INSERTION_TYPE: &str = "cav_insert";
 /// vType id of CAVs inserted in platoons on the platoon lane (CC model, no keep-right).
 pub const PLATOON_CAV_TYPE: &str = "cav_platoon";
+/// Colour of [`HDV_TYPE`] (RGBA), grey: sumo-gui draws a vehicle in its type's colour
+/// unless told otherwise.
+pub const HDV_COLOR: [u8; 4] = [153, 153, 153, 255];
+/// Colour of [`MIXED_CAV_TYPE`] and [`MIXED_CAV_INSERTION_TYPE`], light blue.
+pub const MIXED_CAV_COLOR: [u8; 4] = [0, 153, 255, 255];
+/// Colour of [`PLATOON_CAV_TYPE`], green.
+pub const PLATOON_CAV_COLOR: [u8; 4] = [0, 204, 0, 255];
 /// SUMO vehicle class of HDVs.
 pub const HDV_CLASS: &str = "passenger";
 /// SUMO vehicle class of CAVs; the platoon lane allows only this class.

@@ -265,3 +265,26 @@ fn config_round_trips_through_json_and_fills_defaults() {
     assert_eq!(partial, config);
     assert!(serde_json::from_str::<ScenarioConfig>(r#"{"road_lenght_m":1}"#).is_err());
 }
+
+/// The type colours written into the files are the colour constants (which the world
+/// gives a vehicle back in sumo-gui): 153/255 is 0.6, 204/255 is 0.8.
+#[test]
+fn type_colours_in_the_files_are_the_colour_constants() {
+    for safe_insertion in [false, true] {
+        let mut config = ScenarioConfig::default();
+        config.cav.safe_insertion = safe_insertion;
+        let xml = xml::vtypes_xml(&config);
+        let colour_of = |type_id: &str| {
+            let start = xml.find(&format!("<vType id=\"{type_id}\"")).unwrap();
+            let tag = &xml[start..start + xml[start..].find("/>").unwrap()];
+            let at = tag.find("color=\"").unwrap() + 7;
+            tag[at..at + tag[at..].find('"').unwrap()].to_owned()
+        };
+        assert_eq!(colour_of(HDV_TYPE), "0.6,0.6,0.6");
+        assert_eq!(colour_of(MIXED_CAV_TYPE), "0,0.6,1");
+        assert_eq!(colour_of(PLATOON_CAV_TYPE), "0,0.8,0");
+        if safe_insertion {
+            assert_eq!(colour_of(MIXED_CAV_INSERTION_TYPE), "0,0.6,1");
+        }
+    }
+}

@@ -54,8 +54,13 @@ pub(super) fn vtypes_xml(config: &ScenarioConfig) -> String {
                 "<vType id=\"{MIXED_CAV_INSERTION_TYPE}\" vClass=\"{CAV_CLASS}\" carFollowModel=\"Krauss\" \
                  tau=\"{INSERTION_HEADWAY_S}\" sigma=\"0\" minGap=\"{INSERTION_STANDSTILL_M}\" length=\"{}\" \
                  accel=\"{}\" decel=\"{}\" emergencyDecel=\"{}\" maxSpeed=\"{}\" speedFactor=\"1\" \
-                 speedDev=\"0\" color=\"0,0.6,1\"/>\n    ",
-                cav.length_m, cav.accel_mps2, cav.decel_mps2, cav.decel_mps2, cav.max_speed_mps
+                 speedDev=\"0\" color=\"{}\"/>\n    ",
+                cav.length_m,
+                cav.accel_mps2,
+                cav.decel_mps2,
+                cav.decel_mps2,
+                cav.max_speed_mps,
+                xml_color(MIXED_CAV_COLOR)
             ),
         )
     } else {
@@ -63,12 +68,27 @@ pub(super) fn vtypes_xml(config: &ScenarioConfig) -> String {
     };
     format!(
         "<additional>\n    <vType id=\"{HDV_TYPE}\" vClass=\"{HDV_CLASS}\" carFollowModel=\"IDM\" \
-         sigma=\"{}\" length=\"{}\" accel=\"{}\" decel=\"{}\" color=\"0.6,0.6,0.6\"/>\n    \
-         <vType id=\"{MIXED_CAV_TYPE}\" {cc} minGap=\"{}\" color=\"0,0.6,1\"/>\n    \
-         {insertion}<vType id=\"{PLATOON_CAV_TYPE}\" {cc} minGap=\"{}\" lcKeepRight=\"0\" lcSpeedGain=\"0\" color=\"0,0.8,0\"/>\n    \
+         sigma=\"{}\" length=\"{}\" accel=\"{}\" decel=\"{}\" color=\"{}\"/>\n    \
+         <vType id=\"{MIXED_CAV_TYPE}\" {cc} minGap=\"{}\" color=\"{}\"/>\n    \
+         {insertion}<vType id=\"{PLATOON_CAV_TYPE}\" {cc} minGap=\"{}\" lcKeepRight=\"0\" lcSpeedGain=\"0\" color=\"{}\"/>\n    \
          <route id=\"{ROUTE_ID}\" edges=\"{EDGE_ID}\"/>\n</additional>\n",
-        hdv.sigma, hdv.length_m, hdv.accel_mps2, hdv.decel_mps2, mixed_gap, cav.min_gap_m
+        hdv.sigma,
+        hdv.length_m,
+        hdv.accel_mps2,
+        hdv.decel_mps2,
+        xml_color(HDV_COLOR),
+        mixed_gap,
+        xml_color(MIXED_CAV_COLOR),
+        cav.min_gap_m,
+        xml_color(PLATOON_CAV_COLOR)
     )
+}
+
+/// A type colour as SUMO reads it: red, green and blue as fractions of 255 (0.6 for 153),
+/// opaque.
+fn xml_color([r, g, b, _]: [u8; 4]) -> String {
+    let part = |c: u8| f64::from(c) / 255.0;
+    format!("{},{},{}", part(r), part(g), part(b))
 }
 
 pub(super) fn mixed_routes_xml(config: &ScenarioConfig) -> String {
