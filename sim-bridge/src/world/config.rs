@@ -3,7 +3,7 @@
 use controller::longitudinal::LongitudinalParams;
 use controller::RoadConfig;
 
-use super::SelectionRules;
+use super::{GuiConfig, SelectionRules};
 use crate::scenario::ScenarioConfig;
 
 /// How the world runs its vehicles. [`WorldConfig::from_scenario`] gives the docs/MDP.md values.
@@ -48,6 +48,8 @@ pub struct WorldConfig {
     /// Mixed-lane CAVs depart as the insertion stand-in type and get the CC type at
     /// departure (the scenario's `cav.safe_insertion`).
     pub mixed_cav_stand_in: bool,
+    /// Run in sumo-gui, the join's roles in colour (see `world::gui`); `None`: headless.
+    pub gui: Option<GuiConfig>,
 }
 
 impl WorldConfig {
@@ -85,6 +87,7 @@ impl WorldConfig {
             context_range: 300.0,
             max_coarse_steps: 5,
             mixed_cav_stand_in: s.cav.safe_insertion,
+            gui: None,
         }
     }
 }

@@ -199,6 +199,9 @@ impl World {
             }
         }
         self.fleet.set_snapshot(stamp);
+        if let Some(gui) = self.gui.as_mut() {
+            gui.join_started(&mut self.batch, &id, stamp);
+        }
         Ok(Some(join))
     }
 

@@ -66,11 +66,16 @@
 //! `changeLane` with lane-change mode 0, which SUMO carries out in one step without looking
 //! at the platoon lane, so a bad decision can really collide. What happens after the change
 //! is decided by the caller through [`World::finish_join`].
+//!
+//! Watching it: with [`WorldConfig::gui`] the world runs in sumo-gui at a pace a person
+//! can follow, the view on the joiner and the join's roles in colour ([`Highlight`]); the
+//! simulation is the one without the window.
 
 mod cc;
 mod config;
 mod controls;
 mod fleet;
+mod gui;
 mod join;
 mod select;
 mod stepping;
@@ -84,12 +89,14 @@ use rand_chacha::ChaCha8Rng;
 
 pub use config::WorldConfig;
 pub use fleet::{Control, Fleet, Platoon, PlatoonId, Slot, Vehicle, VehicleKind};
+pub use gui::{GuiConfig, Highlight, Screenshot};
 pub use join::{GapReading, Join, JoinEnd, JoinReport, Landing};
 pub use select::SelectionRules;
 pub use stepping::Advance;
 
 use crate::collision_log::{self, CollisionLogError, LoggedCollision, COLLISION_OUTPUT_FILE};
 use crate::scenario::Scenario;
+use crate::sumo::FindError;
 use crate::traci::ids::{cmd, simulation as sim, vehicle as var};
 use crate::traci::{self, Answer, Batch, Client};
 
@@ -115,6 +122,9 @@ pub enum WorldError {
     /// SUMO's collision output could not be read.
     #[error(transparent)]
     CollisionLog(#[from] CollisionLogError),
+    /// sumo-gui, asked for by [`WorldConfig::gui`], is not installed.
+    #[error("the world's window: {0}")]
+    Gui(FindError),
 }
 
 impl WorldError {
@@ -125,7 +135,7 @@ impl WorldError {
             self,
             WorldError::Scenario(
                 crate::scenario::ScenarioError::Config(_) | crate::scenario::ScenarioError::Find(_)
-            )
+            ) | WorldError::Gui(_)
         )
     }
 }
@@ -190,12 +200,14 @@ pub struct World {
     joiner_overspeed_max: f32,
     /// SUMO's `--collision-output` file.
     collision_log: PathBuf,
+    /// What sumo-gui shows, when the world runs in it ([`WorldConfig::gui`]).
+    gui: Option<gui::GuiView>,
 }
 
 impl World {
     /// Starts SUMO on `scenario` as the scenario configures it (its sumocfg: seed, step
-    /// length, collision handling); joiner selection draws from an RNG seeded with
-    /// `selection_seed`.
+    /// length, collision handling), in sumo-gui with [`WorldConfig::gui`]; joiner selection
+    /// draws from an RNG seeded with `selection_seed`.
     pub fn start(
         scenario: Scenario,
         cfg: WorldConfig,
@@ -209,6 +221,11 @@ impl World {
         let collision_log = scenario.files().dir.join(COLLISION_OUTPUT_FILE);
         sumo.extra_args.push("--collision-output".into());
         sumo.extra_args.push(collision_log.clone().into());
+        let step_length_s = scenario.config().step_length_s;
+        if let Some(gui) = &cfg.gui {
+            sumo.binary = Some(crate::sumo::find_sumo_gui().map_err(WorldError::Gui)?);
+            sumo.extra_args.extend(gui.args(step_length_s));
+        }
         let client = Client::spawn(&sumo)?;
         let planned_sizes = scenario
             .files()
@@ -242,7 +259,13 @@ impl World {
             refused_commands: 0,
             joiner_overspeed_max: 0.0,
             collision_log,
+            gui: None,
         };
+        if let Some(gui) = world.cfg.gui.clone() {
+            let view = gui::GuiView::new(gui);
+            view.queue_setup(&mut world.batch, world.scenario.config().road_length_m);
+            world.gui = Some(view);
+        }
         world.batch.subscribe(
             cmd::SUBSCRIBE_SIM_VARIABLE,
             "",

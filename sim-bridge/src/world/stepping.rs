@@ -100,6 +100,7 @@ impl World {
         // cannot reach the exit, so its removal means a collision.
         let coarse = steps > 1;
         self.queue_joiner_command(steps);
+        self.queue_gui();
         if coarse {
             // SUMO rounds the target to whole milliseconds.
             let target_time =
@@ -280,6 +281,19 @@ impl World {
             left = left.saturating_sub(self.advance(left)?.steps);
         }
         Ok(n - left)
+    }
+
+    /// What sumo-gui shows changed since the last round trip (nothing without a window).
+    fn queue_gui(&mut self) {
+        if let Some(gui) = self.gui.as_mut() {
+            gui.queue_update(
+                &mut self.batch,
+                &self.fleet,
+                self.join.as_ref(),
+                self.cfg.selection.platoon_lane,
+                (self.time_steps, self.scenario.config().step_length_s),
+            );
+        }
     }
 
     pub(super) fn queue_controls(&mut self) {
