@@ -359,6 +359,23 @@ pub struct EvalArgs {
     /// Master seed (SUMO seeds, joiner choice, random policy).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Watch the joins: the first environment of each load pair runs in sumo-gui (the
+    /// others stay headless), the view following the joiner (red), its target yellow, the
+    /// next platoon's leader purple, the landing neighbours white. Needs an X display
+    /// (DISPLAY); the results are those of the same run without it.
+    #[arg(long)]
+    pub gui: bool,
+    /// With --gui: least wall time per simulation step, ms (default: the step length,
+    /// real time; 0: as fast as sumo-gui draws). The warm-up goes at this pace too.
+    #[arg(long, requires = "gui", value_name = "MS")]
+    pub gui_delay_ms: Option<u64>,
+    /// With --gui: save a 1200x300 screenshot of the first join into FILE (its extension
+    /// picks the format: .png), --gui-screenshot-after s after its joiner was chosen.
+    #[arg(long, requires = "gui", value_name = "FILE.png")]
+    pub gui_screenshot: Option<PathBuf>,
+    /// With --gui-screenshot: when it is taken, s into the first join.
+    #[arg(long, requires = "gui_screenshot", default_value_t = 5.0, value_parser = parse_seconds, value_name = "S")]
+    pub gui_screenshot_after: f32,
 }
 
 /// `train bench-env` arguments.
@@ -507,6 +524,44 @@ mod tests {
         );
         let err = parse(&["--ttc-keep-lane=-1"]).unwrap_err().to_string();
         assert!(err.contains("not negative"), "{err}");
+    }
+
+    #[test]
+    fn gui_options_need_gui() {
+        let parse = |extra: &[&str]| {
+            let mut argv = vec![
+                "train",
+                "eval",
+                "--policy",
+                "scripted",
+                "--loads",
+                "1000,1000",
+            ];
+            argv.extend_from_slice(&["--events", "1"]);
+            argv.extend_from_slice(extra);
+            Cli::try_parse_from(argv)
+        };
+        let cli = parse(&["--gui", "--gui-delay-ms", "0", "--gui-screenshot", "a.png"]).unwrap();
+        let Command::Eval(args) = cli.command else {
+            panic!("not eval")
+        };
+        assert!(args.gui);
+        assert_eq!(args.gui_delay_ms, Some(0));
+        assert_eq!(args.gui_screenshot, Some(PathBuf::from("a.png")));
+        assert_eq!(args.gui_screenshot_after, 5.0);
+        let Command::Eval(plain) = parse(&[]).unwrap().command else {
+            panic!("not eval")
+        };
+        assert!(!plain.gui && plain.gui_delay_ms.is_none() && plain.gui_screenshot.is_none());
+        for extra in [
+            &["--gui-delay-ms", "50"][..],
+            &["--gui-screenshot", "a.png"],
+            &["--gui", "--gui-screenshot-after", "3"],
+        ] {
+            let err = parse(extra).unwrap_err();
+            assert_eq!(err.kind(), ErrorKind::MissingRequiredArgument, "{extra:?}");
+            assert!(err.to_string().contains("--gui"), "{err}");
+        }
     }
 
     #[test]

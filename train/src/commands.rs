@@ -16,6 +16,7 @@ use sim_bridge::sil::faults::{FaultCounts, FaultSpec};
 use sim_bridge::sil::frame_faults::FrameFaultSpec;
 use sim_bridge::sil::socket::{SocketCounts, SocketSettings};
 use sim_bridge::sil::SilConfig;
+use sim_bridge::world::{GuiConfig, Screenshot};
 use std::collections::BTreeMap;
 use train::bench::{self, Breakdown, Comparison};
 use train::env::{
@@ -414,6 +415,43 @@ fn socket_settings(args: &EvalArgs) -> Result<SocketSettings, RunError> {
     })
 }
 
+/// The window of `--gui`, checked before anything runs: a display, sumo-gui, the
+/// screenshot's file name and folder.
+fn gui_settings(args: &EvalArgs) -> Result<Option<GuiConfig>, RunError> {
+    if !args.gui {
+        return Ok(None);
+    }
+    if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) {
+        return Err(RunError::Arguments(
+            "--gui opens a sumo-gui window, and DISPLAY is not set: run it in a desktop session, or on a virtual display with `xvfb-run -a train eval ...` (as scripts/gui-screenshot.sh does)".to_owned(),
+        ));
+    }
+    sim_bridge::sumo::find_sumo_gui().map_err(|e| RunError::Arguments(format!("--gui: {e}")))?;
+    // The scenario every environment of `train eval` runs (the default step length).
+    let mut gui = GuiConfig::real_time(EnvConfig::default().scenario.step_length_s);
+    if let Some(ms) = args.gui_delay_ms {
+        gui.step_delay = Duration::from_millis(ms);
+    }
+    if let Some(file) = &args.gui_screenshot {
+        let bad = |what: String| {
+            RunError::Arguments(format!("--gui-screenshot {}: {what}", file.display()))
+        };
+        if file.to_str().is_none() {
+            return Err(bad("sumo-gui takes UTF-8 file names only".to_owned()));
+        }
+        let file = std::path::absolute(file).map_err(|e| bad(e.to_string()))?;
+        if let Some(dir) = file.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| bad(format!("its folder: {e}")))?;
+        }
+        gui.screenshot = Some(Screenshot {
+            file,
+            after_join_s: f64::from(args.gui_screenshot_after),
+            size: Screenshot::FIGURE_SIZE,
+        });
+    }
+    Ok(Some(gui))
+}
+
 /// Runs `train eval`. The output folder is checked before anything runs, and the outputs
 /// are written again after every finished load pair, so a failure or an interruption
 /// (`cancel` set, e.g. by SIGINT) later keeps every pair already done; the report's
@@ -451,6 +489,7 @@ pub fn eval(
             "--frame-faults sit on the CAN bus: it needs --runtime can or vcan".to_owned(),
         ));
     }
+    let gui = gui_settings(args)?;
     let out = OutputDir::prepare(&args.out)?;
     if let Some(dir) = &args.trace {
         std::fs::create_dir_all(dir).map_err(|source| RunError::Trace {
@@ -555,7 +594,15 @@ pub fn eval(
         };
         // Environment i and its policy take the i-th seeds of their streams: a run with one
         // environment is the first environment of a run with more.
-        let jobs = EnvJob::split(&config, usize::from(args.envs), Budget::Events(args.events));
+        let mut jobs = EnvJob::split(&config, usize::from(args.envs), Budget::Events(args.events));
+        if let (Some(gui), Some(first)) = (&gui, jobs.first_mut()) {
+            let mut gui = gui.clone();
+            // One picture: of the first load pair's first join.
+            if index > 0 {
+                gui.screenshot = None;
+            }
+            first.config.gui = Some(gui);
+        }
         let (pair_records, counts, pair_car) = match args.runtime {
             Runtime::Env => {
                 let runs = run_parallel_until(

@@ -53,7 +53,9 @@
 //!   waits for what is not done yet. The load schedule is therefore asked for episode
 //!   `e + 1` when episode `e` starts. The trajectory is the same with or without it; a
 //!   second SUMO runs during the prefetch, so turn it off to measure one SUMO strictly
-//!   alone, or when there are fewer free cores than environments.
+//!   alone, or when there are fewer free cores than environments. An environment in
+//!   sumo-gui ([`EnvConfig::gui`]) never prefetches: the next episode's window would open
+//!   beside the one being watched.
 
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
@@ -354,7 +356,8 @@ impl Env {
                 tracing::debug!(cpu, "pinning to the CPU failed; running unpinned");
             }
         }
-        if self.cfg.prefetch_episode {
+        // With a window, the next episode's would open beside this one.
+        if self.cfg.prefetch_episode && self.cfg.gui.is_none() {
             let loads = self.loads_for(episode + 1);
             self.prefetch = Prefetch::start(&self.cfg, episode + 1, loads);
         }

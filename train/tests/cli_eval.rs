@@ -710,3 +710,90 @@ fn children_of(parent: u32) -> Vec<u32> {
         })
         .collect()
 }
+
+/// `--gui` without a display is refused before anything runs, naming DISPLAY; on a
+/// virtual display (xvfb-run, where installed) the first of two environments runs in
+/// sumo-gui, takes its screenshot, and the events are those of the same run headless.
+#[test]
+fn an_eval_with_gui_is_the_headless_eval_and_needs_a_display() {
+    let dir = tempfile::tempdir().unwrap();
+    let eval = |name: &str| dir.path().join(name).to_str().unwrap().to_owned();
+    let args = |out: &str| -> Vec<String> {
+        [
+            "eval",
+            "--policy",
+            "scripted",
+            "--loads",
+            "1000,1000",
+            "--events",
+            "3",
+            "--envs",
+            "2",
+            "--out",
+            out,
+        ]
+        .map(str::to_owned)
+        .to_vec()
+    };
+    let gui_args = |out: &str, shot: &str| -> Vec<String> {
+        let mut a = args(out);
+        a.extend(
+            [
+                "--gui",
+                "--gui-delay-ms",
+                "0",
+                "--gui-screenshot",
+                shot,
+                "--gui-screenshot-after",
+                "3",
+            ]
+            .map(str::to_owned),
+        );
+        a
+    };
+    let shot = eval("join.png");
+    let output = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(gui_args(&eval("no-display"), &shot))
+        .env_remove("DISPLAY")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(stderr.contains("DISPLAY is not set"), "{stderr}");
+    assert!(
+        !dir.path().join("no-display").exists(),
+        "refused before anything ran"
+    );
+
+    let windowed = Command::new("xvfb-run")
+        .args([
+            "-a",
+            "-s",
+            "-screen 0 1280x1024x24",
+            env!("CARGO_BIN_EXE_train"),
+        ])
+        .args(gui_args(&eval("gui"), &shot))
+        .output();
+    let Ok(windowed) = windowed else {
+        eprintln!("skipping the sumo-gui run: xvfb-run is not installed (Debian packages xvfb, xauth, libgl1-mesa-dri)");
+        return;
+    };
+    assert!(
+        windowed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&windowed.stderr)
+    );
+    let png = std::fs::read(&shot).expect("the screenshot");
+    assert!(
+        png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 1000,
+        "{} bytes",
+        png.len()
+    );
+    run(&args(&eval("headless"))
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>());
+    let events =
+        |name: &str| std::fs::read_to_string(dir.path().join(name).join("events.csv")).unwrap();
+    assert_eq!(events("gui"), events("headless"));
+}

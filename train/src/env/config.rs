@@ -3,7 +3,7 @@
 use controller::shield::{ShieldConfig, ShieldMode};
 use controller::ControllerConfig;
 use sim_bridge::scenario::{LoadPair, ScenarioConfig};
-use sim_bridge::world::WorldConfig;
+use sim_bridge::world::{GuiConfig, WorldConfig};
 
 use super::ManeuverSettings;
 use crate::reward::RewardConfig;
@@ -46,7 +46,8 @@ pub struct EnvConfig {
     /// Reward switches.
     pub reward: RewardConfig,
     /// Prepare the next episode (scenario, SUMO start, warm-up) in the background while
-    /// this one runs (see the module docs).
+    /// this one runs (see the module docs); never with [`EnvConfig::gui`], where it would
+    /// open a second window.
     pub prefetch_episode: bool,
     /// Pin the thread that steps the environment, and its SUMO, to this CPU (Linux; see
     /// the module docs). `None` (default) leaves scheduling to the OS.
@@ -57,6 +58,9 @@ pub struct EnvConfig {
     /// When an event is a completed join, and how long gap closing may take
     /// (docs/MDP.md section 5).
     pub maneuver: ManeuverSettings,
+    /// Run every episode in sumo-gui, one after the other (`sim_bridge::world` shows the
+    /// join's roles in colour); `None` (default): headless.
+    pub gui: Option<GuiConfig>,
 }
 
 impl EnvConfig {
@@ -90,6 +94,7 @@ impl Default for EnvConfig {
             pin_cpu: None,
             max_coarse_steps: None,
             maneuver: ManeuverSettings::DEFAULT,
+            gui: None,
         }
     }
 }

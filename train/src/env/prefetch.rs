@@ -82,6 +82,9 @@ pub(crate) fn prepare_world(
     if let Some(n) = cfg.max_coarse_steps {
         world_cfg.max_coarse_steps = n;
     }
+    if let Some(gui) = &cfg.gui {
+        world_cfg.gui = Some(gui.clone());
+    }
     let scenario = Scenario::generate(&scenario_cfg)?;
     let mut world = World::start(
         scenario,
