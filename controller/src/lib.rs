@@ -38,8 +38,8 @@
         clippy::panic
     )
 )]
-// Denied, not forbidden: the Cortex-M FPU kernel (`mlp::arm`, inline assembly) is the one
-// exception, allowed on that module alone.
+// Denied, not forbidden: the two Cortex-M assembly kernels are the exceptions, each allowed
+// on its module alone: the FPU dense layer (`mlp::arm`) and the int8 DSP sums (`quant::arm`).
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 

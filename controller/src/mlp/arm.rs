@@ -1,5 +1,6 @@
 //! The dense layer on a Cortex-M FPU (FPv4-SP and later: Cortex-M4F, M7, M33), in
-//! inline assembly: the one `unsafe` code in this crate.
+//! inline assembly: one of the crate's two `unsafe` blocks (the other is the int8 kernel,
+//! `quant/arm.rs`).
 //!
 //! # Why assembly
 //!

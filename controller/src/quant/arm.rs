@@ -1,5 +1,6 @@
 //! The int8 layer's sums on a Cortex-M with the DSP extension (Cortex-M4, M7, M33), in
-//! inline assembly (like `mlp/arm.rs`, allowed on this module alone).
+//! inline assembly: the crate's other `unsafe` block besides `mlp/arm.rs`, allowed on this
+//! module alone.
 //!
 //! Per four inputs: one `ldr` for four weights, one `ldrd` for four 16-bit activations,
 //! two `sxtb16` to widen the weights into 16-bit pairs, two `smlad` (two
