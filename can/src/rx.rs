@@ -1,8 +1,10 @@
 //! Receive checks, a table per message in the style of opendbc's safety layer.
 //!
-//! Each [`RxCheck`] row names a message the node receives with its length, its expected
-//! period and timeout (both from the DBC's `GenMsgCycleTime`), and whether it is E2E
-//! protected. [`RxChecks::check`] runs every received frame through its row:
+//! Each [`RxCheck`] row names a message the node receives with its length and its expected
+//! period and timeout (both from the DBC's `GenMsgCycleTime`). Every row is E2E protected:
+//! [`RxCheck::of`] takes only a [`Protected`] message (one with the `Crc` and `Counter`
+//! signals), so a row has no flag for it. [`RxChecks::check`] runs every received frame
+//! through its row:
 //!
 //! - an unknown id, a wrong length, a wrong CRC, counter 15, a repeated counter or a
 //!   counter out of sequence: the frame is **dropped** and counted by [`DropReason`];
