@@ -1,4 +1,4 @@
-//! The six discrete actions of the policy (docs/MDP.md section 4).
+//! The six discrete actions of the policy (docs/MDP.md, Actions).
 
 /// One decision, taken every decision interval (0.5 s by default).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]

@@ -1,6 +1,6 @@
 //! The rule-based baseline policy: the comparison point for the learned policies and the
 //! sanity check of the simulated world. It sees only the 15-value observation
-//! (docs/MDP.md section 3), like the learned policies.
+//! (docs/MDP.md, Roles and the observation), like the learned policies.
 //!
 //! Idea: the joiner must end up directly behind the target (the platoon's tail), ideally
 //! 10..20 m behind its front (the reward's sweet spot for `r_u`), and ahead of `lf`.
@@ -19,8 +19,8 @@
 //!   (`pp`) sits between the joiner and the target.
 //!
 //! From the observation alone, `lf`'s gap to the joiner's rear is `d_int - d_target`
-//! (both lengths are 4 m, docs/MDP.md section 1), and a role at distance `>= R` is missing (that is
-//! how [`crate::observe`] encodes it).
+//! (both lengths are 4 m, docs/MDP.md, Road and traffic), and a role at distance `>= R` is
+//! missing (that is how [`crate::observe`] encodes it).
 
 use crate::action::{Action, ACTION_COUNT};
 use crate::longitudinal::{acc_law, LongitudinalParams};

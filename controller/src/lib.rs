@@ -7,9 +7,10 @@
 //! typed error or a safe fallback that names its reason.
 //!
 //! - [`perception`]: what the vehicle knows about itself and the seven surrounding roles.
-//! - [`observation`]: the 15-value observation vector of the policy (docs/MDP.md section 3).
-//! - [`ttc`]: time-to-collision with SUMO's SSM definition (docs/MDP.md section 6).
-//! - [`action`]: the six discrete actions (docs/MDP.md section 4).
+//! - [`observation`]: the 15-value observation vector of the policy (docs/MDP.md, Roles and
+//!   the observation).
+//! - [`ttc`]: time-to-collision with SUMO's SSM definition (docs/MDP.md, Reward).
+//! - [`action`]: the six discrete actions (docs/MDP.md, Actions).
 //! - [`policy`]: the [`Policy`] trait that the MLP and the rule-based baseline implement.
 //! - [`mlp`]: the 15-32-64-64-32-6 policy network [`Mlp`] in static arrays.
 //! - [`blob`]: the versioned, CRC-checked flash blob that carries a trained [`Mlp`].

@@ -1,6 +1,6 @@
 //! Longitudinal control: CC, ACC and CACC with the equations and defaults of SUMO's
-//! `MSCFModel_CC` (the Plexe model; docs/MDP.md section 10), the first-order engine lag, and a
-//! jerk limit.
+//! `MSCFModel_CC` (the Plexe model; docs/MDP.md, SUMO's CC model as used), the first-order
+//! engine lag, and a jerk limit.
 //!
 //! The equations are SUMO's, term for term, so a later comparison against SUMO's own
 //! CACC can expect the same numbers:
@@ -83,7 +83,8 @@ pub struct LongitudinalParams {
 }
 
 impl LongitudinalParams {
-    /// SUMO's CC-model defaults and the CAV vType of docs/MDP.md section 1; no jerk limit.
+    /// SUMO's CC-model defaults and the CAV vType (docs/MDP.md, Road and traffic); no jerk
+    /// limit.
     pub const DEFAULT: LongitudinalParams = LongitudinalParams {
         cc_kp: 1.0,
         cc_accel: 1.5,

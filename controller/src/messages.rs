@@ -1,6 +1,7 @@
 //! The inputs of the [`crate::state_machine::Controller`]: timestamped messages from the
 //! vehicle's own odometry, its perception sensors and V2V, plus the join commands of the
-//! (external) planner that picks the target platoon (docs/MDP.md section 2).
+//! (external) planner that picks the target platoon (docs/MDP.md, Joiner and target
+//! selection).
 //!
 //! Timestamps are milliseconds on the controller's clock (`u64`, so they never wrap).
 //! Every vehicle state is validated on arrival ([`InputLimits`]); a bad one is rejected

@@ -1,5 +1,5 @@
 //! The 15-value observation of the policy: the one definition that training, simulation
-//! and firmware all use (docs/MDP.md section 3).
+//! and firmware all use (docs/MDP.md, Roles and the observation).
 //!
 //! Order: `v_e, v_pm, v_fm, v_pp, v_fp, v_target, v_lf, d_pm, d_fm, d_pp, d_fp, d_target,
 //! d_int, l_e, l_p`, written once, as [`Feature::ALL`]: every index and name of a feature

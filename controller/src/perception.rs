@@ -20,7 +20,7 @@ pub struct VehicleState {
 }
 
 impl VehicleState {
-    /// Length of the vehicles of docs/MDP.md section 1 (HDVs and CAVs), m.
+    /// Length of the vehicles, HDVs and CAVs (docs/MDP.md, Road and traffic), m.
     pub const CAR_LENGTH: f32 = 4.0;
 
     /// A 4 m car ([`Self::CAR_LENGTH`]) at `position` with `speed` on `lane`, not
@@ -49,8 +49,8 @@ impl VehicleState {
     }
 }
 
-/// The roles of the surrounding vehicles (docs/MDP.md section 3; `TargetLeader` is the paper's
-/// `V_lt`, used by CACC after the join).
+/// The roles of the surrounding vehicles (docs/MDP.md, Roles and the observation;
+/// `TargetLeader` is the paper's `V_lt`, used by CACC after the join).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Role {
     /// `pm`: the joiner's predecessor on the mixed lane.
@@ -100,7 +100,7 @@ impl Role {
     }
 }
 
-/// Road facts the observation needs (docs/MDP.md section 1 defaults).
+/// Road facts the observation needs (defaults: docs/MDP.md, Road and traffic).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RoadConfig {
     /// Index of the mixed lane (HDVs and CAVs).
@@ -117,7 +117,8 @@ pub struct RoadConfig {
 }
 
 impl RoadConfig {
-    /// docs/MDP.md section 1: lane 0 mixed at 100 km/h, lane 1 platoon at 120 km/h, R = 200 m.
+    /// docs/MDP.md, Road and traffic: lane 0 mixed at 100 km/h, lane 1 platoon at 120 km/h,
+    /// R = 200 m.
     pub const DEFAULT: RoadConfig = RoadConfig {
         mixed_lane: 0,
         platoon_lane: 1,

@@ -1,5 +1,5 @@
-//! Role assignment (docs/MDP.md section 3): which of the vehicles a joiner knows is its
-//! `pm`, `fm`, `pp`, `fp`, `target`, `lt` and `lf`. The one definition: the controller
+//! Role assignment (docs/MDP.md, Roles and the observation): which of the vehicles a joiner
+//! knows is its `pm`, `fm`, `pp`, `fp`, `target`, `lt` and `lf`. The one definition: the controller
 //! assigns the platoon roles from its V2V table with it, the simulator's world its whole
 //! perception, and the software-in-the-loop driver decides with it which objects the
 //! car's sensors report.

@@ -1,5 +1,6 @@
 //! The safety shield: checks an action against the current perception before it is
-//! applied (docs/MDP.md section 7), and in substitute mode picks a safer action instead.
+//! applied (docs/MDP.md, Safety shield), and in substitute mode picks a safer action
+//! instead.
 //!
 //! Four rule sets ([`RuleSet`]), TTC with [`crate::ttc`]'s SUMO definition (the one TTC
 //! of the project) and RSS:
@@ -63,7 +64,7 @@ use crate::action::Action;
 use crate::perception::{Perception, Role, VehicleState};
 use crate::ttc::{drac_after, gap_between, ttc_between};
 
-/// What the shield does with a refused action (docs/MDP.md section 7).
+/// What the shield does with a refused action (docs/MDP.md, Safety shield).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum ShieldMode {
     /// No checks: every action is allowed.
@@ -278,7 +279,7 @@ pub struct TtcThresholds {
 }
 
 impl TtcThresholds {
-    /// docs/MDP.md section 7: 2 s and 1 s.
+    /// docs/MDP.md, Safety shield: 2 s and 1 s.
     pub const DEFAULT: TtcThresholds = TtcThresholds {
         lane_change: 2.0,
         keep_lane: 1.0,
@@ -300,7 +301,8 @@ pub struct RssParams {
 
 impl RssParams {
     /// ρ = 0.5 s, a_max = 2.5 m/s² (the CAV's accel), b_min = b_max = 4 m/s² (the decel
-    /// of both vTypes in docs/MDP.md section 1: nobody brakes harder than their vType allows).
+    /// of both vTypes, docs/MDP.md, Road and traffic: nobody brakes harder than their vType
+    /// allows).
     pub const DEFAULT: RssParams = RssParams {
         response_time: 0.5,
         max_accel: 2.5,
@@ -320,7 +322,8 @@ pub struct DracParams {
 }
 
 impl DracParams {
-    /// SUMO's SSM threshold, 3 m/s², and the 0.5 s engine lag of docs/MDP.md section 10.
+    /// SUMO's SSM threshold, 3 m/s², and the 0.5 s engine lag (docs/MDP.md, SUMO's CC model as
+    /// used).
     pub const DEFAULT: DracParams = DracParams {
         max_decel: 3.0,
         response_time: 0.5,

@@ -1,5 +1,5 @@
 //! Time-to-collision and the deceleration rate to avoid a crash, SUMO's SSM definitions
-//! (docs/MDP.md sections 6 and 7): the one TTC and the one DRAC of the project.
+//! (docs/MDP.md, Reward; Safety shield): the one TTC and the one DRAC of the project.
 //!
 //! For a follower F and a leader L: `gap = x_L - x_F - length_L` (bumper to bumper);
 //! `TTC = gap / (v_F - v_L)` when `v_F > v_L`, otherwise infinite; `gap <= 0` gives 0.

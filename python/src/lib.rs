@@ -111,7 +111,7 @@ fn info<'py>(py: Python<'py>, step: &Step) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("failure_reason", failure_reason)?;
     d.set_item("fault", step.fault)?;
     d.set_item("sim_time", i.sim_time)?;
-    // The whole maneuver, when the event ended (docs/MDP.md section 5).
+    // The whole maneuver, when the event ended (docs/MDP.md, Events).
     let m = i.maneuver;
     let landing = m.and_then(|m| m.landing);
     d.set_item("landed", m.map(|m| m.landing.is_some()))?;

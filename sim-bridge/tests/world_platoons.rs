@@ -1,5 +1,6 @@
 //! The platoon world on the real SUMO: platoons form and hold their CACC gaps, the CC keys
-//! the world uses take effect, joins start with a target in the selection window (docs/MDP.md section 2).
+//! the world uses take effect, joins start with a target in the selection window
+//! (docs/MDP.md, Joiner and target selection).
 
 use sim_bridge::scenario::{CollisionAction, LoadPair, Scenario, ScenarioConfig, EDGE_ID};
 use sim_bridge::traci::ids::{cmd, simulation};

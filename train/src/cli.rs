@@ -296,7 +296,7 @@ pub struct EvalArgs {
     /// Policy to evaluate: scripted, random, or model:PATH (a trained flash blob).
     #[arg(long, value_parser = parse_policy, value_name = "scripted|random|model:PATH")]
     pub policy: EvalPolicy,
-    /// Load pairs: `all` (the 16 of docs/MDP.md section 1), `M,P`, or several `M,P;M,P`.
+    /// Load pairs: `all` (the 16 of docs/MDP.md, Road and traffic), `M,P`, or several `M,P;M,P`.
     #[arg(long, value_parser = parse_loads, value_name = "all|M,P[;M,P...]")]
     pub loads: LoadSelection,
     /// Join events to finish per load pair.
@@ -309,7 +309,7 @@ pub struct EvalArgs {
     #[arg(long, value_enum, default_value_t = Runtime::Env)]
     pub runtime: Runtime,
     /// How long after the landing behind the target the gap may take to close before
-    /// the event fails as gap-not-closed, s (every runtime; docs/MDP.md section 5).
+    /// the event fails as gap-not-closed, s (every runtime; docs/MDP.md, Events).
     #[arg(long, default_value_t = train::env::ManeuverSettings::DEFAULT.gap_closing_limit_s, value_parser = parse_positive_seconds, value_name = "S")]
     pub gap_closing_s: f32,
     /// With `--runtime controller`: also record every message the car's controllers

@@ -1,9 +1,10 @@
-//! The platoon-joining environment on the real SUMO (docs/MDP.md sections 4-7).
+//! The platoon-joining environment on the real SUMO (docs/MDP.md, Actions; Events; Reward;
+//! Safety shield).
 //!
 //! One [`Env`] drives one SUMO through a [`sim_bridge::world::World`]. A decision step
 //! applies one action (after the safety shield) for the decision interval (5 simulation
-//! steps) and returns the next observation, the docs/MDP.md section 6 reward and, when the join
-//! attempt (the *event*) ended, its [`Outcome`]. Simulation steps without a candidate
+//! steps) and returns the next observation, the reward (docs/MDP.md, Reward) and, when the
+//! join attempt (the *event*) ended, its [`Outcome`]. Simulation steps without a candidate
 //! joiner are not decision steps: the environment runs the simulation on until the next
 //! event starts, so [`Step::observation`] is always one the agent can act on.
 //!
@@ -11,7 +12,7 @@
 //! one SUMO and one [`Agent`] each; the way to go for per-environment policies), and
 //! [`VecEnv`] steps K in lockstep for batched acting.
 //!
-//! How an event ends is the [`Judge`]'s (docs/MDP.md section 5), the same one the car's
+//! How an event ends is the [`Judge`]'s (docs/MDP.md, Events), the same one the car's
 //! runtime uses. Choices where the paper is silent:
 //! - An event is the whole maneuver. A landing behind the target hands the joiner to its
 //!   platoon at once (SUMO's CACC closes the gap) and the decision that changed lanes
@@ -510,7 +511,8 @@ impl Env {
             }
         } else if outcome.is_none() {
             // Cut off by the episode budget mid-event: the learner bootstraps from the
-            // state the action led to (docs/MDP.md section 9), read before SUMO is closed.
+            // state the action led to (docs/MDP.md, Pitfalls of the paper's own implementation,
+            // avoided), read before SUMO is closed.
             if let Some(obs) = self.current_observation() {
                 observation = obs;
             }

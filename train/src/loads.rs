@@ -1,6 +1,6 @@
 //! Load pairs as people write them: `M,P` (mixed-lane and platoon-lane veh/h), several as
-//! `M,P;M,P`, or `all` for the 16 pairs of the evaluation grid (docs/MDP.md section 1). One parser for the command line
-//! and the learning configuration.
+//! `M,P;M,P`, or `all` for the 16 pairs of the evaluation grid (docs/MDP.md, Road and
+//! traffic). One parser for the command line and the learning configuration.
 
 use sim_bridge::scenario::{LoadPair, LoadParseError};
 

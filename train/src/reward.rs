@@ -1,4 +1,4 @@
-//! The reward of docs/MDP.md section 6 as a pure function of what happened in one decision step.
+//! The reward (docs/MDP.md, Reward) as a pure function of what happened in one decision step.
 //!
 //! `r = a_s (r_s + r_r + r_u) + a_f r_f + a_c r_c + a_k (r_r + r_j + r_d)`
 //!
@@ -50,7 +50,7 @@ impl JerkSource {
     }
 }
 
-/// Reward switches and constants (docs/MDP.md section 6 defaults).
+/// Reward switches and constants (defaults: docs/MDP.md, Reward).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RewardConfig {
     /// Apply the risk term `r_r` (the "with TTC penalty" variants).
@@ -107,7 +107,7 @@ pub enum RewardCase {
         /// The leader of the platoon behind the target platoon, if any.
         following_leader: Option<VehicleState>,
     },
-    /// The join failed (docs/MDP.md section 5).
+    /// The join failed (docs/MDP.md, Events).
     Failure,
     /// The joiner collided.
     Collision,
@@ -134,7 +134,7 @@ pub enum RewardCase {
     Neutral,
 }
 
-/// The reward split into its terms (docs/MDP.md section 6) (0 where a term does not apply).
+/// The reward split into its terms (docs/MDP.md, Reward) (0 where a term does not apply).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RewardTerms {
     /// `r_s`.

@@ -319,9 +319,10 @@ fn platoon_lane_is_consistent(e: &mut Env) {
     }
 }
 
-/// docs/MDP.md section 9: truncation is not termination, so the learner bootstraps from the
-/// observation the step hands back; on a truncated step in the middle of an event that
-/// must be the state the action led to, not the one it was taken in.
+/// Truncation is not termination (docs/MDP.md, Pitfalls of the paper's own implementation,
+/// avoided), so the learner bootstraps from the observation the step hands back; on a
+/// truncated step in the middle of an event that must be the state the action led to, not
+/// the one it was taken in.
 #[test]
 fn truncation_hands_back_the_state_after_the_action() {
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());

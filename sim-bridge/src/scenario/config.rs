@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::ids::{MIXED_LANE, PLATOON_LANE};
 
-/// Per-lane loads of docs/MDP.md section 1, veh/h.
+/// Per-lane loads, veh/h (docs/MDP.md, Road and traffic).
 pub const GRID_LANE_LOADS: [u32; 4] = [500, 1000, 1500, 2000];
 
 /// Traffic load of the two lanes, vehicles per hour. Written `(mixed, platoon)`.
@@ -29,7 +29,8 @@ impl LoadPair {
         }
     }
 
-    /// The 16 pairs of docs/MDP.md section 1, mixed load major: (500, 500), (500, 1000), ...
+    /// The 16 pairs (docs/MDP.md, Road and traffic), mixed load major: (500, 500), (500, 1000),
+    /// ...
     pub fn grid() -> Vec<LoadPair> {
         GRID_LANE_LOADS
             .iter()
@@ -218,7 +219,8 @@ pub fn sumo_seed(seed: u64) -> i32 {
     i32::try_from(seed % i32::MAX as u64).unwrap_or(0)
 }
 
-/// Everything that defines a scenario. `Default` is docs/MDP.md section 1 at load (2000, 2000).
+/// Everything that defines a scenario. `Default` is the scenario of docs/MDP.md, Road and
+/// traffic, at load (2000, 2000).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScenarioConfig {

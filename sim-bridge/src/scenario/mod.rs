@@ -1,5 +1,5 @@
-//! The highway scenario of docs/MDP.md section 1, generated from a [`ScenarioConfig`] into SUMO
-//! input files.
+//! The highway scenario (docs/MDP.md, Road and traffic), generated from a [`ScenarioConfig`]
+//! into SUMO input files.
 //!
 //! Files written into one directory (names are fixed, see [`ScenarioFiles`]):
 //! `road.nod.xml` + `road.edg.xml` (converted by the venv's `netconvert` into
@@ -32,7 +32,7 @@
 //!   only lets gaps grow, never shrink. The platoon-lane type [`PLATOON_CAV_TYPE`] already
 //!   has SUMO's keep-right and speed-gain lane changes off, so bare SUMO (no world) also
 //!   keeps the platoons on lane 1.
-//! - The sumocfg holds the step length, the collision options of docs/MDP.md section 1
+//! - The sumocfg holds the step length, the collision options (docs/MDP.md, Road and traffic)
 //!   (`collision.mingap-factor 0`, action [`ScenarioConfig::collision_action`]), the seed
 //!   and `time-to-teleport -1`: a jammed vehicle must not silently jump ahead or vanish,
 //!   or events could not be accounted for. The sumocfg is the one owner of these:

@@ -37,8 +37,8 @@ pub(super) fn edges_xml(config: &ScenarioConfig) -> String {
 pub(super) fn vtypes_xml(config: &ScenarioConfig) -> String {
     let hdv = &config.hdv;
     let cav = &config.cav;
-    // CC attributes: engine lag and the CACC gains of docs/MDP.md section 10 (SUMO's defaults,
-    // written out so the files say what runs); lanesCount is mandatory for CC.
+    // CC attributes: engine lag and the CACC gains (docs/MDP.md, SUMO's CC model as used; SUMO's
+    // defaults, written out so the files say what runs); lanesCount is mandatory for CC.
     let cc = format!(
         "vClass=\"{CAV_CLASS}\" carFollowModel=\"CC\" length=\"{}\" accel=\"{}\" \
          decel=\"{}\" maxSpeed=\"{}\" speedFactor=\"1\" speedDev=\"0\" lanesCount=\"2\" \

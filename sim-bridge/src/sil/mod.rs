@@ -50,7 +50,7 @@ pub struct SilConfig {
 }
 
 impl SilConfig {
-    /// Both ranges at the observation's communication radius (docs/MDP.md section 1,
+    /// Both ranges at the observation's communication radius (docs/MDP.md, Road and traffic,
     /// 200 m), so the car perceives what the RL environment does.
     pub const DEFAULT: SilConfig = SilConfig {
         sensor_range_m: 200.0,

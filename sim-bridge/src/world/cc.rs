@@ -1,5 +1,6 @@
 //! The settings of Plexe's CC car-following model that the world uses, as SUMO takes them:
-//! vehicle parameters `carFollowModel.<key>` with string values (docs/MDP.md section 10).
+//! vehicle parameters `carFollowModel.<key>` with string values (docs/MDP.md, SUMO's CC model
+//! as used).
 //! This file is the only place that spells a key or formats a value; the world queues
 //! [`CcSetting`]s.
 //!

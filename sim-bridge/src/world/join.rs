@@ -137,8 +137,9 @@ impl World {
         }
     }
 
-    /// Picks a joiner and a target platoon (docs/MDP.md section 2) and takes control of the
-    /// joiner; `None` when there is no candidate or a join is already under way.
+    /// Picks a joiner and a target platoon (docs/MDP.md, Joiner and target selection) and
+    /// takes control of the joiner; `None` when there is no candidate or a join is already
+    /// under way.
     ///
     /// Costs one or two round trips without a simulation step: the positions of the
     /// mixed-lane CAVs and of the available platoons' tails, then (when a joiner is chosen)

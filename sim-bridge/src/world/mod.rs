@@ -39,7 +39,7 @@
 //! The fleet keeps the last state of every vehicle with the step it was read; selection
 //! and perception only use the current snapshot, so nothing stale leaks in.
 //!
-//! Platoons (docs/MDP.md sections 1 and 2):
+//! Platoons (docs/MDP.md, Road and traffic; Joiner and target selection):
 //! - The scenario inserts whole platoons as `platoon<k>.<i>`; at departure `.0` leads (ACC,
 //!   `ccac` 1, `ccds` the platoon-lane speed) and every later member runs CACC (`ccac` 2,
 //!   `ccsp` 5 m) fed automatically by SUMO (`ccaf = "1:<leader>:<front>"`), so no V2V data

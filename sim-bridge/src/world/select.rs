@@ -1,5 +1,5 @@
-//! Joiner and target selection (docs/MDP.md section 2) and the joiner's perception (docs/MDP.md
-//! section 3), computed from the [`Fleet`] alone.
+//! Joiner and target selection (docs/MDP.md, Joiner and target selection) and the joiner's
+//! perception (docs/MDP.md, Roles and the observation), computed from the [`Fleet`] alone.
 //!
 //! Everything here is a linear scan over the live vehicles (a few hundred at most), which is
 //! cheaper than keeping sorted lane lists up to date every simulation step.

@@ -55,7 +55,7 @@ pub struct EnvConfig {
     /// stepping); `None` keeps the world's.
     pub max_coarse_steps: Option<u32>,
     /// When an event is a completed join, and how long gap closing may take
-    /// (docs/MDP.md section 5).
+    /// (docs/MDP.md, Events).
     pub maneuver: ManeuverSettings,
 }
 

@@ -1,4 +1,4 @@
-//! The one judge of how an event ends (docs/MDP.md section 5), for the RL environment and
+//! The one judge of how an event ends (docs/MDP.md, Events), for the RL environment and
 //! the car's runtime alike: both feed it what the world reported after each round trip
 //! and act on its [`Judgement`].
 //!

@@ -1,6 +1,6 @@
 //! How events end, and the counts of them.
 
-/// Why a join failed (docs/MDP.md section 5).
+/// Why a join failed (docs/MDP.md, Events).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FailureReason {
     /// On the platoon lane behind a vehicle other than the target.
@@ -54,7 +54,7 @@ impl FailureReason {
 /// How an event ended: exactly one per event.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Outcome {
-    /// The joiner drives in the platoon behind the target (docs/MDP.md section 5); head
+    /// The joiner drives in the platoon behind the target (docs/MDP.md, Events); head
     /// distance joiner to target right after the lane change, m.
     Success {
         /// `d` of the reward's `r_u(d)`.

@@ -87,7 +87,7 @@ pub struct StepInfo {
 pub struct Step {
     /// The observation to act on next (see [`Env::step`](super::Env::step)).
     pub observation: Observation,
-    /// The reward of this step (docs/MDP.md, reward).
+    /// The reward of this step (docs/MDP.md, Reward).
     pub reward: f32,
     /// Set exactly when the event ended at this step.
     pub outcome: Option<Outcome>,

@@ -14,8 +14,8 @@
 //!   lane indices around 0.5) stored with the exported blob, so the car normalises the
 //!   same way.
 //! - The load curriculum (`curriculum`): each episode's load pair is drawn from the 16 of
-//!   docs/MDP.md section 1, with weights that move linearly from `start_weights` to `end_weights`
-//!   (over the 4x4 grid, mixed-lane load major) as training progresses; `fixed_load`
+//!   docs/MDP.md, Road and traffic, with weights that move linearly from `start_weights` to
+//!   `end_weights` (over the 4x4 grid, mixed-lane load major) as training progresses; `fixed_load`
 //!   pins one pair instead.
 
 use std::path::Path;
@@ -139,7 +139,7 @@ pub struct EnvSettings {
     pub shield_rules: String,
     /// Most simulation steps per TraCI round trip.
     pub coarse_steps: u32,
-    /// How long the gap may take to close after the landing, s (docs/MDP.md section 5).
+    /// How long the gap may take to close after the landing, s (docs/MDP.md, Events).
     pub gap_closing_limit_s: f32,
     /// How long the joiner must hold the platoon's gap and speed for a completed join, s.
     pub settle_s: f32,

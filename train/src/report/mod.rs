@@ -8,7 +8,7 @@
 //! so a reader never sees half a file and an interrupted run leaves the old one intact.
 //!
 //! Choices: rates are shares of the finished events of a load pair, simulator faults
-//! included (docs/MDP.md section 5: counted, never dropped), so the five rates of a row add up
+//! included (docs/MDP.md, Events: counted, never dropped), so the five rates of a row add up
 //! to one. Events cut off because an episode or the run ended are counted and shown, but
 //! they are an artefact of the episode length, not an outcome of the policy, so they are
 //! kept out of the rates. Standard deviations are sample deviations (n - 1) and absent

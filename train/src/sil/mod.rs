@@ -1,7 +1,7 @@
 //! Evaluation with the car's controller in the loop: `controller::Controller` drives every
 //! join through `sim_bridge::sil` (the car's messages in, its commands out, one tick per
 //! 100 ms simulation step), and [`CarRun`] judges how each event ended by the rules of the
-//! RL environment (docs/MDP.md section 5).
+//! RL environment (docs/MDP.md, Events).
 //!
 //! What comes from where:
 //! - the scenario, its seeds and the episodes are the environment's ([`EnvConfig`]): the
