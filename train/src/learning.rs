@@ -191,8 +191,12 @@ fn write_card(
         info.training.decision_steps
     ));
     card.push_str(&format!(
-        "| training wall time | {wall:.0} s ({:.2} h), 2-core VM |\n",
+        "| training wall time | {wall:.0} s ({:.2} h) |\n",
         wall / 3600.0
+    ));
+    card.push_str(&format!(
+        "| training machine | {} |\n",
+        training_machine(&args.run)?
     ));
     card.push_str(&format!(
         "| source revision | {} |\n",
@@ -223,6 +227,21 @@ fn write_card(
     train::report::write_atomic(&card_out, card.as_bytes()).map_err(|e| e.to_string())?;
     println!("{}", card_out.display());
     Ok(())
+}
+
+/// The machines the run trained on, as it recorded them; a run from before that record
+/// is named by the machine that exports it, and the card says so.
+#[cfg(feature = "training")]
+fn training_machine(run: &std::path::Path) -> Result<String, String> {
+    let machines = train::machine::recorded(run).map_err(|e| e.to_string())?;
+    Ok(if machines.is_empty() {
+        format!(
+            "{} (the exporting machine: the run recorded none)",
+            train::machine::Machine::this()
+        )
+    } else {
+        machines.join("; then ")
+    })
 }
 
 /// Runs `train export`: the run's best (or last) policy blob, renamed, to `--out`, with the

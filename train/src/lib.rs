@@ -10,6 +10,7 @@ pub mod env;
 pub mod figure;
 pub mod learn;
 pub mod loads;
+pub mod machine;
 pub mod output;
 pub mod progress;
 pub mod quantise;

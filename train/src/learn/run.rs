@@ -3,6 +3,7 @@
 //!
 //! The run folder (`--out`):
 //! - `config.toml`: the resolved configuration (the command line's overrides included);
+//! - `machine.txt`: the machines the run trained on ([`crate::machine`]);
 //! - `metrics.csv` and `metrics.jsonl`: one row per log interval (see [`MetricsRow`]);
 //! - `checkpoints/step-<n>/` (`tensors.ot` with networks, optimiser moments and the replay
 //!   buffer; `state.json` with counters, RNG positions and the curves' windows) and

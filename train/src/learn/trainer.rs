@@ -182,6 +182,7 @@ pub fn train_with(
 ) -> Result<LearnSummary, LearnError> {
     configure_threads(cfg.torch_threads);
     report::write_atomic(&run_dir.dir.join("config.toml"), cfg.to_toml().as_bytes())?;
+    crate::machine::record(&run_dir.dir)?;
     let mut learner = Learner::new(algo, cfg);
     let mut tracker = Tracker::new(envs.len());
     let mut rng = ChaCha8Rng::seed_from_u64(derive(cfg.seed, Stream::Learner, 0));
