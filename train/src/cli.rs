@@ -1,11 +1,13 @@
-//! Command line of the `train` binary (clap derive) and the parsing of its values.
+//! Command line of the `train` binary (clap derive) and the parsing of its values. It lives
+//! in the library so that tests can read the commands and flags the binary accepts
+//! (`Cli::command()`, clap's `CommandFactory`).
 
 use std::path::PathBuf;
 
+use crate::loads::{parse_load, parse_loads, LoadSelection};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use controller::shield::{RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
 use sim_bridge::scenario::LoadPair;
-use train::loads::{parse_load, parse_loads, LoadSelection};
 
 /// Platoon joining on real SUMO: evaluation, environment benchmarks and (with the
 /// `training` feature) learning.
@@ -121,7 +123,7 @@ pub struct CompareArgs {
 pub struct LearnArgs {
     /// The learner: DQN, Double DQN or PPO.
     #[arg(long, value_name = "dqn|ddqn|ppo")]
-    pub algo: train::learn::Algo,
+    pub algo: crate::learn::Algo,
     /// The run's configuration (TOML; every key optional, defaults from the paper).
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
@@ -158,7 +160,7 @@ pub struct StudyArgs {
 pub struct BenchLearnArgs {
     /// The learner: DQN, Double DQN or PPO.
     #[arg(long, value_name = "dqn|ddqn|ppo")]
-    pub algo: train::learn::Algo,
+    pub algo: crate::learn::Algo,
     /// Decision steps to time (after DQN's replay warm-up, updates run every step).
     #[arg(long, default_value_t = 20_480, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
     pub decision_steps: u64,
@@ -310,7 +312,7 @@ pub struct EvalArgs {
     pub runtime: Runtime,
     /// How long after the landing behind the target the gap may take to close before
     /// the event fails as gap-not-closed, s (every runtime; docs/MDP.md, Events).
-    #[arg(long, default_value_t = train::env::ManeuverSettings::DEFAULT.gap_closing_limit_s, value_parser = parse_positive_seconds, value_name = "S")]
+    #[arg(long, default_value_t = crate::env::ManeuverSettings::DEFAULT.gap_closing_limit_s, value_parser = parse_positive_seconds, value_name = "S")]
     pub gap_closing_s: f32,
     /// With `--runtime controller`: also record every message the car's controllers
     /// received and every command they returned, with timestamps, into DIR: one file per

@@ -27,7 +27,7 @@ use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, Wo
 use train::seed::{derive, Stream};
 use train::sil::{BusCounts, CarRun};
 
-use crate::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind, ReplayArgs, Runtime, ShowArgs};
+use train::cli::{BenchArgs, EvalArgs, EvalPolicy, PolicyKind, ReplayArgs, Runtime, ShowArgs};
 
 /// A command failed.
 #[derive(Debug, thiserror::Error)]
@@ -845,7 +845,7 @@ pub fn replay(args: &ReplayArgs) -> Result<ReplayReport, RunError> {
     };
     let policy = match (&args.policy, &named) {
         (Some(p), _) => p.clone(),
-        (None, Some(name)) => crate::cli::parse_policy(name).map_err(|e| {
+        (None, Some(name)) => train::cli::parse_policy(name).map_err(|e| {
             RunError::Arguments(format!(
                 "the trace names the policy {name:?}: {e}; give --policy"
             ))

@@ -2,7 +2,7 @@
 //! needs the `training` feature (libtorch). Without it they fail with a message that says
 //! how to build them.
 
-use crate::cli::{BenchLearnArgs, ExportArgs, LearnArgs, PlotArgs, StudyArgs};
+use train::cli::{BenchLearnArgs, ExportArgs, LearnArgs, PlotArgs, StudyArgs};
 
 #[cfg_attr(feature = "training", allow(dead_code))]
 const NO_TRAINING: &str = "this train binary was built without the `training` feature (libtorch); build it with `bash scripts/cargo-training.sh build --release -p train --features training` and run target/training/release/train";

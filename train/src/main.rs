@@ -6,7 +6,6 @@
 //! results, or `{"error": ...}` on failure, bad arguments included. Exit status: 0 done, 1
 //! failed, 2 usage error (arguments, log filter).
 
-mod cli;
 mod commands;
 mod learning;
 
@@ -18,7 +17,7 @@ use std::sync::Arc;
 use clap::Parser as _;
 use tracing_subscriber::EnvFilter;
 
-use cli::{Cli, Command};
+use train::cli::{self, Cli, Command};
 use train::report;
 
 fn main() -> ExitCode {
