@@ -17,12 +17,25 @@ pub struct Cli {
     /// End with one line of JSON on stdout holding the results (or the error).
     #[arg(long, global = true)]
     pub json: bool,
-    /// Log filter in tracing's env-filter syntax (RUST_LOG wins when set).
-    #[arg(long, global = true, default_value = "info", value_name = "FILTER")]
-    pub log: String,
+    /// Log filter in tracing's env-filter syntax (RUST_LOG wins when set). Default: `info`
+    /// for `learn`, `bench-learn` and `study` (their log is the run's progress record),
+    /// `warn` for the others (their progress is a bar on a terminal, their results go to
+    /// stdout).
+    #[arg(long, global = true, value_name = "FILTER")]
+    pub log: Option<String>,
     /// What to run.
     #[command(subcommand)]
     pub command: Command,
+}
+
+impl Cli {
+    /// The log filter to use unless RUST_LOG is set: `--log`, else the subcommand's
+    /// [`Command::default_log_filter`].
+    pub fn log_filter(&self) -> &str {
+        self.log
+            .as_deref()
+            .unwrap_or_else(|| self.command.default_log_filter())
+    }
 }
 
 /// Subcommands.
@@ -58,6 +71,25 @@ pub enum Command {
     /// calibrates on the decisions of recorded traces, writes its blob and measures how
     /// often it decides like the f32 model on other traces.
     Quantise(QuantiseArgs),
+}
+
+impl Command {
+    /// The log filter without `--log`: `info` where the log is the progress record (a
+    /// learning run or a study, also without a terminal), `warn` where a progress bar and
+    /// the printed results say what happens, so no log line falls between the tables.
+    pub fn default_log_filter(&self) -> &'static str {
+        match self {
+            Command::Learn(_) | Command::BenchLearn(_) | Command::Study(_) => "info",
+            Command::Eval(_)
+            | Command::Compare(_)
+            | Command::Replay(_)
+            | Command::Show(_)
+            | Command::BenchEnv(_)
+            | Command::Plot(_)
+            | Command::Export(_)
+            | Command::Quantise(_) => "warn",
+        }
+    }
 }
 
 /// `train quantise` arguments.
@@ -487,6 +519,24 @@ mod tests {
         assert_eq!(args.events, 20);
         assert_eq!(args.loads.0.len(), 16);
         assert_eq!(args.out, PathBuf::from("out/eval"));
+    }
+
+    #[test]
+    fn the_log_filter_is_warn_for_results_and_info_for_learning_unless_given() {
+        let filter = |argv: &[&str]| Cli::try_parse_from(argv).unwrap().log_filter().to_string();
+        let eval = [
+            "train", "eval", "--policy", "scripted", "--loads", "all", "--events", "2",
+        ];
+        assert_eq!(filter(&eval), "warn");
+        assert_eq!(filter(&["train", "compare", "a", "b"]), "warn");
+        assert_eq!(filter(&["train", "learn", "--algo", "ppo"]), "info");
+        let mut given = eval.to_vec();
+        given.extend(["--log", "train=debug"]);
+        assert_eq!(filter(&given), "train=debug");
+        assert_eq!(
+            filter(&["train", "--log", "error", "learn", "--algo", "dqn"]),
+            "error"
+        );
     }
 
     #[test]

@@ -1,10 +1,11 @@
 //! The `train` binary: `train eval`, `train compare`, `train bench-env`, and with the `training` feature
 //! `train learn`, `train plot` and `train export` (see `train --help`).
 //!
-//! Logs go to stderr (tracing), progress bars to stderr when it is a terminal, the human
-//! summary to stdout; with `--json` the last stdout line is one JSON object with the
-//! results, or `{"error": ...}` on failure, bad arguments included. Exit status: 0 done, 1
-//! failed, 2 usage error (arguments, log filter).
+//! Logs go to stderr (tracing; by default warnings only, and the progress record too for
+//! `learn`, `bench-learn` and `study`: `Cli::log_filter`), progress bars to stderr when it
+//! is a terminal, the human summary to stdout; with `--json` the last stdout line is one
+//! JSON object with the results, or `{"error": ...}` on failure, bad arguments included.
+//! Exit status: 0 done, 1 failed, 2 usage error (arguments, log filter).
 
 mod commands;
 mod learning;
@@ -43,7 +44,7 @@ fn main() -> ExitCode {
             err.exit();
         }
     };
-    let filter = match log_filter(&cli.log) {
+    let filter = match log_filter(cli.log_filter()) {
         Ok(filter) => filter,
         Err(message) => {
             eprintln!("error: {message}");

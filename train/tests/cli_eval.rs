@@ -588,6 +588,43 @@ fn a_log_filter_that_does_not_parse_is_named_not_replaced() {
     );
 }
 
+/// `train eval` logs only warnings by default, so its table is not broken up by log lines
+/// (scripts/run.sh prints two of them); RUST_LOG still brings the progress lines back.
+#[test]
+fn eval_logs_warnings_only_unless_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let eval = |out: &str, rust_log: Option<&str>| {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_train"));
+        command.args([
+            "eval",
+            "--policy",
+            "scripted",
+            "--loads",
+            "1500,1500",
+            "--events",
+            "1",
+            "--out",
+        ]);
+        command.arg(dir.path().join(out));
+        match rust_log {
+            Some(filter) => command.env("RUST_LOG", filter),
+            None => command.env_remove("RUST_LOG"),
+        };
+        let output = command.output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+        assert!(output.status.success(), "{stderr}");
+        (String::from_utf8_lossy(&output.stdout).into_owned(), stderr)
+    };
+    let (stdout, stderr) = eval("quiet", None);
+    assert!(stdout.contains("| (1500, 1500) | 1 |"), "{stdout}");
+    assert!(!stderr.contains("INFO"), "{stderr}");
+    let (_, stderr) = eval("loud", Some("info"));
+    assert!(
+        stderr.contains("INFO") && stderr.contains("load pair done"),
+        "{stderr}"
+    );
+}
+
 /// A bad `--out` is refused before any simulation runs, naming the path.
 #[test]
 fn a_bad_output_folder_is_refused_before_anything_runs() {
@@ -595,8 +632,10 @@ fn a_bad_output_folder_is_refused_before_anything_runs() {
     let file = dir.path().join("a-file");
     std::fs::write(&file, "x").unwrap();
     let out = file.to_string_lossy().into_owned();
+    // `--log info`: a load pair that ran would log "load pair done".
     let (code, _, stderr) = run_failing(&[
-        "eval", "--policy", "scripted", "--loads", "500,500", "--events", "5", "--out", &out,
+        "--log", "info", "eval", "--policy", "scripted", "--loads", "500,500", "--events", "5",
+        "--out", &out,
     ]);
     assert_eq!(code, 1, "{stderr}");
     assert!(
