@@ -217,8 +217,8 @@ pub struct ExportArgs {
     #[arg(long, value_name = "FILE.blob")]
     pub out: PathBuf,
     /// Which policy: the best by evaluation, or the last.
-    #[arg(long, default_value = "best", value_name = "best|last")]
-    pub which: String,
+    #[arg(long, value_enum, default_value_t = RunPolicy::Best, value_name = "best|last")]
+    pub which: RunPolicy,
     /// The model's name in the blob (at most 32 bytes; default: the file stem).
     #[arg(long)]
     pub name: Option<String>,
@@ -285,6 +285,25 @@ pub fn parse_policy(text: &str) -> Result<EvalPolicy, String> {
                 "unknown policy {other:?}: use scripted, random or model:PATH (a flash blob)"
             )),
         },
+    }
+}
+
+/// Which of a run's policies `train export` takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RunPolicy {
+    /// The best by the run's evaluations (`policy-best.blob`).
+    Best,
+    /// The last one written (`policy-last.blob`).
+    Last,
+}
+
+impl RunPolicy {
+    /// The run folder's file stem of this policy: `policy-best` or `policy-last`.
+    pub fn file_stem(self) -> &'static str {
+        match self {
+            RunPolicy::Best => "policy-best",
+            RunPolicy::Last => "policy-last",
+        }
     }
 }
 
@@ -537,6 +556,23 @@ mod tests {
             filter(&["train", "--log", "error", "learn", "--algo", "dqn"]),
             "error"
         );
+    }
+
+    #[test]
+    fn export_takes_the_best_or_the_last_policy_only() {
+        let export = |which: &[&str]| {
+            let mut argv = vec!["train", "export", "runs/a", "--out", "models/a.blob"];
+            argv.extend_from_slice(which);
+            Cli::try_parse_from(argv).map(|cli| match cli.command {
+                Command::Export(args) => args.which.file_stem(),
+                other => panic!("not export: {other:?}"),
+            })
+        };
+        assert_eq!(export(&[]).unwrap(), "policy-best");
+        assert_eq!(export(&["--which", "last"]).unwrap(), "policy-last");
+        let err = export(&["--which", "latest"]).unwrap_err();
+        assert_eq!(err.kind(), ErrorKind::InvalidValue);
+        assert!(err.to_string().contains("latest"), "{err}");
     }
 
     #[test]

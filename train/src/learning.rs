@@ -249,10 +249,7 @@ fn training_machine(run: &std::path::Path) -> Result<String, String> {
 #[cfg(feature = "training")]
 pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
     use controller::blob;
-    if !["best", "last"].contains(&args.which.as_str()) {
-        return Err(format!("--which {:?}: use best or last", args.which));
-    }
-    let source = args.run.join(format!("policy-{}.blob", args.which));
+    let source = args.run.join(format!("{}.blob", args.which.file_stem()));
     let bytes = std::fs::read(&source).map_err(|e| format!("{}: {e}", source.display()))?;
     let (mlp, mut info) = blob::load(&bytes).map_err(|e| format!("{}: {e}", source.display()))?;
     let name = args.name.clone().unwrap_or_else(|| {
@@ -268,7 +265,9 @@ pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
     train::report::write_atomic(&args.out, &out_bytes).map_err(|e| e.to_string())?;
-    let tensors = args.run.join(format!("policy-{}.safetensors", args.which));
+    let tensors = args
+        .run
+        .join(format!("{}.safetensors", args.which.file_stem()));
     let tensors_out = args.out.with_extension("safetensors");
     std::fs::read(&tensors)
         .map_err(|e| format!("{}: {e}", tensors.display()))
