@@ -2,6 +2,7 @@
 //! - every relative link in README.md, docs/*.md and the crates' README.md files resolves:
 //!   the file exists, and an anchor (`path#anchor`, `#anchor`) names a heading of the target
 //!   by GitHub's slug;
+//! - code cites docs/MDP.md's sections by their names;
 //! - every `train` command the same files quote (in `sh` code blocks, and the usage lines of
 //!   code blocks without a language) names a real subcommand and
 //!   only flags that subcommand takes, with each required flag present and each value that
@@ -535,6 +536,134 @@ fn the_docs_train_commands_exist_with_their_flags() {
     );
 }
 
+/// The names of a markdown text's headings without their numbers (`## 5. Events` is
+/// `Events`).
+fn section_names(markdown: &str) -> Vec<String> {
+    let mut names = Vec::new();
+    let mut heading: Option<String> = None;
+    for event in Parser::new(markdown) {
+        match event {
+            Event::Start(Tag::Heading { .. }) => heading = Some(String::new()),
+            Event::Text(t) | Event::Code(t) => {
+                if let Some(h) = heading.as_mut() {
+                    h.push_str(&t);
+                }
+            }
+            Event::End(TagEnd::Heading(_)) => {
+                if let Some(h) = heading.take() {
+                    let unnumbered = h
+                        .trim()
+                        .trim_start_matches(|c: char| c.is_ascii_digit())
+                        .trim_start_matches(". ");
+                    names.push(unnumbered.to_string());
+                }
+            }
+            _ => {}
+        }
+    }
+    names
+}
+
+/// Source files that may cite docs/MDP.md: code, scripts, configurations and the model
+/// cards.
+fn citing_files(root: &Path, dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Ok(kind) = entry.file_type() else {
+            continue;
+        };
+        if kind.is_dir() {
+            let skipped = name.starts_with('.')
+                || ["target", "node_modules"].contains(&name.as_str())
+                || (dir == root && ["docs", "out", "runs"].contains(&name.as_str()));
+            if !skipped {
+                citing_files(root, &path, out);
+            }
+        } else if kind.is_file() {
+            let ext = path
+                .extension()
+                .and_then(|x| x.to_str())
+                .unwrap_or_default();
+            let card = ext == "md" && dir == root.join("models");
+            if card || ["rs", "py", "sh", "toml"].contains(&ext) {
+                out.push(path);
+            }
+        }
+    }
+}
+
+/// Where `text` cites `docs/MDP.md, NAME` with a NAME that is none of `sections`, as
+/// (line, what follows the comma). Comment markers are dropped and lines joined first, so
+/// a citation may wrap.
+fn unknown_sections(text: &str, sections: &[String]) -> Vec<(usize, String)> {
+    const CITE: &str = "docs/MDP.md, ";
+    let mut joined = String::new();
+    let mut line_starts = Vec::new();
+    for line in text.lines() {
+        line_starts.push(joined.len());
+        let line = line.trim_start();
+        let line = ["//!", "///", "//", "#"]
+            .iter()
+            .find_map(|m| line.strip_prefix(m))
+            .unwrap_or(line);
+        joined.push_str(line.trim());
+        joined.push(' ');
+    }
+    let mut unknown = Vec::new();
+    for (at, _) in joined.match_indices(CITE) {
+        let rest = joined.get(at + CITE.len()..).unwrap_or_default();
+        let named = sections.iter().any(|name| {
+            rest.strip_prefix(name.as_str())
+                .is_some_and(|after| !after.starts_with(|c: char| c.is_alphanumeric()))
+        });
+        if !named {
+            let line = line_starts.partition_point(|&start| start <= at);
+            unknown.push((line, rest.chars().take(40).collect()));
+        }
+    }
+    unknown
+}
+
+/// Code cites docs/MDP.md by section name ("docs/MDP.md, Events"); each name is one of
+/// its headings, so a renamed section shows every citation to update.
+#[test]
+fn code_cites_sections_of_mdp_that_exist() {
+    let root = root();
+    let sections = section_names(&read(&root.join("docs/MDP.md")));
+    assert!(
+        sections.iter().any(|s| s == "Events"),
+        "docs/MDP.md headings: {sections:?}"
+    );
+    let mut files = Vec::new();
+    citing_files(&root, &root, &mut files);
+    files.sort();
+    // This file quotes the form to test it.
+    let this_file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/docs.rs");
+    let mut citations = 0;
+    let mut problems = Vec::new();
+    for file in files.iter().filter(|f| **f != this_file) {
+        let Ok(text) = std::fs::read_to_string(file) else {
+            continue;
+        };
+        citations += text.matches("docs/MDP.md, ").count();
+        for (line, rest) in unknown_sections(&text, &sections) {
+            let shown = file.strip_prefix(&root).unwrap_or(file).display();
+            problems.push(format!("{shown}:{line}: docs/MDP.md, {rest}..."));
+        }
+    }
+    assert!(citations > 10, "only {citations} citations found");
+    assert!(
+        problems.is_empty(),
+        "citations of no heading of docs/MDP.md (its headings: {}):\n{}",
+        sections.join(", "),
+        problems.join("\n")
+    );
+}
+
 /// The checks themselves, on docs made to be wrong.
 mod the_checks {
     use super::*;
@@ -650,6 +779,20 @@ mod the_checks {
         )
         .unwrap()
         .is_empty());
+    }
+
+    #[test]
+    fn a_citation_of_a_section_that_is_not_there_is_found() {
+        let sections = section_names("# The task\n\n## 5. Events\n\n## 7. Safety shield\n");
+        assert_eq!(sections, ["The task", "Events", "Safety shield"]);
+        let code = "/// The judge (docs/MDP.md, Events), the shield (docs/MDP.md, Safety\n\
+                    /// shield) and the\n    // reward (docs/MDP.md, Reward).\n\
+                    let x = 1; // docs/MDP.md, Eventsful\n";
+        let unknown = unknown_sections(code, &sections);
+        assert_eq!(unknown.len(), 2, "{unknown:?}");
+        assert_eq!(unknown[0].0, 3);
+        assert!(unknown[0].1.starts_with("Reward)."), "{unknown:?}");
+        assert_eq!(unknown[1].0, 4);
     }
 
     #[test]
