@@ -2,7 +2,8 @@
 //! - every relative link in README.md, docs/*.md and the crates' README.md files resolves:
 //!   the file exists, and an anchor (`path#anchor`, `#anchor`) names a heading of the target
 //!   by GitHub's slug;
-//! - code cites docs/MDP.md's sections by their names;
+//! - code cites docs/MDP.md's sections by their names, and docs/MDP.md states the
+//!   scenario's platoon sizes as the code draws them;
 //! - every `train` command the same files quote (in `sh` code blocks, and the usage lines of
 //!   code blocks without a language) names a real subcommand and
 //!   only flags that subcommand takes, with each required flag present and each value that
@@ -661,6 +662,20 @@ fn code_cites_sections_of_mdp_that_exist() {
         "citations of no heading of docs/MDP.md (its headings: {}):\n{}",
         sections.join(", "),
         problems.join("\n")
+    );
+}
+
+/// docs/MDP.md states the platoon sizes the scenario draws by default, in the code's
+/// notation `MIN..=MAX` (today "2..=4").
+#[test]
+fn mdp_states_the_platoon_sizes_the_scenario_draws() {
+    let (min, max) = sim_bridge::scenario::PlatoonInsertion::DEFAULT_SIZE_RANGE;
+    let range = format!("{min}..={max}");
+    let mdp = read(&root().join("docs/MDP.md"));
+    assert!(
+        mdp.contains(&range),
+        "docs/MDP.md does not give the scenario's initial platoon sizes, {range} \
+         (sim_bridge::scenario::PlatoonInsertion::DEFAULT_SIZE_RANGE)"
     );
 }
 

@@ -173,11 +173,20 @@ pub struct PlatoonInsertion {
     pub min_headway_s: f64,
 }
 
+impl PlatoonInsertion {
+    /// The initial platoon sizes by default: 2 to 4 members, drawn uniformly (docs/MDP.md,
+    /// Road and traffic).
+    pub const DEFAULT_SIZE_RANGE: (u8, u8) = (2, 4);
+    /// The largest platoon by default, 8 members: a full one takes no joiner (docs/MDP.md,
+    /// Joiner and target selection).
+    pub const DEFAULT_MAX_SIZE: u8 = 8;
+}
+
 impl Default for PlatoonInsertion {
     fn default() -> Self {
         Self {
-            size_range: (2, 4),
-            max_size: 8,
+            size_range: Self::DEFAULT_SIZE_RANGE,
+            max_size: Self::DEFAULT_MAX_SIZE,
             spacing_m: 5.0,
             min_headway_s: 1.5,
         }
