@@ -263,6 +263,11 @@ fn a_resumed_run_continues_its_curves() {
         .map(|r| r.decision_steps)
         .collect();
     assert_eq!(steps, (1..=8).map(|i| i * 500).collect::<Vec<_>>());
+    // The run names the machine it trained on, once though it ran on it twice.
+    assert_eq!(
+        train::machine::recorded(dir.path()).unwrap(),
+        vec![train::machine::Machine::this().to_string()]
+    );
     // A checkpoint of another algorithm is refused with a reason.
     let resumed = run.load_checkpoint().unwrap();
     let mut envs = Chain::new(cfg.envs);
