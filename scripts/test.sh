@@ -41,6 +41,7 @@ echo "==> the Python package (platoon_join, built into the venv) and the referen
 bash scripts/setup-python.sh
 
 echo "==> tests"
+# Among them the docs check (tests/tests/docs.rs): links, MDP.md citations, README commands.
 cargo test --workspace --locked
 
 echo "==> the Python package's tests on SUMO"
