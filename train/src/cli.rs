@@ -1,11 +1,13 @@
-//! Command line of the `train` binary (clap derive) and the parsing of its values.
+//! Command line of the `train` binary (clap derive) and the parsing of its values. It lives
+//! in the library so that tests can read the commands and flags the binary accepts
+//! (`Cli::command()`, clap's `CommandFactory`).
 
 use std::path::PathBuf;
 
+use crate::loads::{parse_load, parse_loads, LoadSelection};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use controller::shield::{RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
 use sim_bridge::scenario::LoadPair;
-use train::loads::{parse_load, parse_loads, LoadSelection};
 
 /// Platoon joining on real SUMO: evaluation, environment benchmarks and (with the
 /// `training` feature) learning.
@@ -15,12 +17,25 @@ pub struct Cli {
     /// End with one line of JSON on stdout holding the results (or the error).
     #[arg(long, global = true)]
     pub json: bool,
-    /// Log filter in tracing's env-filter syntax (RUST_LOG wins when set).
-    #[arg(long, global = true, default_value = "info", value_name = "FILTER")]
-    pub log: String,
+    /// Log filter in tracing's env-filter syntax (RUST_LOG wins when set). Default: `info`
+    /// for `learn`, `bench-learn` and `study` (their log is the run's progress record),
+    /// `warn` for the others (their progress is a bar on a terminal, their results go to
+    /// stdout).
+    #[arg(long, global = true, value_name = "FILTER")]
+    pub log: Option<String>,
     /// What to run.
     #[command(subcommand)]
     pub command: Command,
+}
+
+impl Cli {
+    /// The log filter to use unless RUST_LOG is set: `--log`, else the subcommand's
+    /// [`Command::default_log_filter`].
+    pub fn log_filter(&self) -> &str {
+        self.log
+            .as_deref()
+            .unwrap_or_else(|| self.command.default_log_filter())
+    }
 }
 
 /// Subcommands.
@@ -56,6 +71,25 @@ pub enum Command {
     /// calibrates on the decisions of recorded traces, writes its blob and measures how
     /// often it decides like the f32 model on other traces.
     Quantise(QuantiseArgs),
+}
+
+impl Command {
+    /// The log filter without `--log`: `info` where the log is the progress record (a
+    /// learning run or a study, also without a terminal), `warn` where a progress bar and
+    /// the printed results say what happens, so no log line falls between the tables.
+    pub fn default_log_filter(&self) -> &'static str {
+        match self {
+            Command::Learn(_) | Command::BenchLearn(_) | Command::Study(_) => "info",
+            Command::Eval(_)
+            | Command::Compare(_)
+            | Command::Replay(_)
+            | Command::Show(_)
+            | Command::BenchEnv(_)
+            | Command::Plot(_)
+            | Command::Export(_)
+            | Command::Quantise(_) => "warn",
+        }
+    }
 }
 
 /// `train quantise` arguments.
@@ -121,7 +155,7 @@ pub struct CompareArgs {
 pub struct LearnArgs {
     /// The learner: DQN, Double DQN or PPO.
     #[arg(long, value_name = "dqn|ddqn|ppo")]
-    pub algo: train::learn::Algo,
+    pub algo: crate::learn::Algo,
     /// The run's configuration (TOML; every key optional, defaults from the paper).
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
@@ -158,7 +192,7 @@ pub struct StudyArgs {
 pub struct BenchLearnArgs {
     /// The learner: DQN, Double DQN or PPO.
     #[arg(long, value_name = "dqn|ddqn|ppo")]
-    pub algo: train::learn::Algo,
+    pub algo: crate::learn::Algo,
     /// Decision steps to time (after DQN's replay warm-up, updates run every step).
     #[arg(long, default_value_t = 20_480, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
     pub decision_steps: u64,
@@ -183,8 +217,8 @@ pub struct ExportArgs {
     #[arg(long, value_name = "FILE.blob")]
     pub out: PathBuf,
     /// Which policy: the best by evaluation, or the last.
-    #[arg(long, default_value = "best", value_name = "best|last")]
-    pub which: String,
+    #[arg(long, value_enum, default_value_t = RunPolicy::Best, value_name = "best|last")]
+    pub which: RunPolicy,
     /// The model's name in the blob (at most 32 bytes; default: the file stem).
     #[arg(long)]
     pub name: Option<String>,
@@ -254,6 +288,25 @@ pub fn parse_policy(text: &str) -> Result<EvalPolicy, String> {
     }
 }
 
+/// Which of a run's policies `train export` takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RunPolicy {
+    /// The best by the run's evaluations (`policy-best.blob`).
+    Best,
+    /// The last one written (`policy-last.blob`).
+    Last,
+}
+
+impl RunPolicy {
+    /// The run folder's file stem of this policy: `policy-best` or `policy-last`.
+    pub fn file_stem(self) -> &'static str {
+        match self {
+            RunPolicy::Best => "policy-best",
+            RunPolicy::Last => "policy-last",
+        }
+    }
+}
+
 /// Which policy drives the joiner.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -296,7 +349,7 @@ pub struct EvalArgs {
     /// Policy to evaluate: scripted, random, or model:PATH (a trained flash blob).
     #[arg(long, value_parser = parse_policy, value_name = "scripted|random|model:PATH")]
     pub policy: EvalPolicy,
-    /// Load pairs: `all` (the 16 of docs/MDP.md section 1), `M,P`, or several `M,P;M,P`.
+    /// Load pairs: `all` (the 16 of docs/MDP.md, Road and traffic), `M,P`, or several `M,P;M,P`.
     #[arg(long, value_parser = parse_loads, value_name = "all|M,P[;M,P...]")]
     pub loads: LoadSelection,
     /// Join events to finish per load pair.
@@ -309,8 +362,8 @@ pub struct EvalArgs {
     #[arg(long, value_enum, default_value_t = Runtime::Env)]
     pub runtime: Runtime,
     /// How long after the landing behind the target the gap may take to close before
-    /// the event fails as gap-not-closed, s (every runtime; docs/MDP.md section 5).
-    #[arg(long, default_value_t = train::env::ManeuverSettings::DEFAULT.gap_closing_limit_s, value_parser = parse_positive_seconds, value_name = "S")]
+    /// the event fails as gap-not-closed, s (every runtime; docs/MDP.md, Events).
+    #[arg(long, default_value_t = crate::env::ManeuverSettings::DEFAULT.gap_closing_limit_s, value_parser = parse_positive_seconds, value_name = "S")]
     pub gap_closing_s: f32,
     /// With `--runtime controller`: also record every message the car's controllers
     /// received and every command they returned, with timestamps, into DIR: one file per
@@ -502,6 +555,41 @@ mod tests {
         assert_eq!(args.events, 20);
         assert_eq!(args.loads.0.len(), 16);
         assert_eq!(args.out, PathBuf::from("out/eval"));
+    }
+
+    #[test]
+    fn the_log_filter_is_warn_for_results_and_info_for_learning_unless_given() {
+        let filter = |argv: &[&str]| Cli::try_parse_from(argv).unwrap().log_filter().to_string();
+        let eval = [
+            "train", "eval", "--policy", "scripted", "--loads", "all", "--events", "2",
+        ];
+        assert_eq!(filter(&eval), "warn");
+        assert_eq!(filter(&["train", "compare", "a", "b"]), "warn");
+        assert_eq!(filter(&["train", "learn", "--algo", "ppo"]), "info");
+        let mut given = eval.to_vec();
+        given.extend(["--log", "train=debug"]);
+        assert_eq!(filter(&given), "train=debug");
+        assert_eq!(
+            filter(&["train", "--log", "error", "learn", "--algo", "dqn"]),
+            "error"
+        );
+    }
+
+    #[test]
+    fn export_takes_the_best_or_the_last_policy_only() {
+        let export = |which: &[&str]| {
+            let mut argv = vec!["train", "export", "runs/a", "--out", "models/a.blob"];
+            argv.extend_from_slice(which);
+            Cli::try_parse_from(argv).map(|cli| match cli.command {
+                Command::Export(args) => args.which.file_stem(),
+                other => panic!("not export: {other:?}"),
+            })
+        };
+        assert_eq!(export(&[]).unwrap(), "policy-best");
+        assert_eq!(export(&["--which", "last"]).unwrap(), "policy-last");
+        let err = export(&["--which", "latest"]).unwrap_err();
+        assert_eq!(err.kind(), ErrorKind::InvalidValue);
+        assert!(err.to_string().contains("latest"), "{err}");
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! needs the `training` feature (libtorch). Without it they fail with a message that says
 //! how to build them.
 
-use crate::cli::{BenchLearnArgs, ExportArgs, LearnArgs, PlotArgs, StudyArgs};
+use train::cli::{BenchLearnArgs, ExportArgs, LearnArgs, PlotArgs, StudyArgs};
 
 #[cfg_attr(feature = "training", allow(dead_code))]
 const NO_TRAINING: &str = "this train binary was built without the `training` feature (libtorch); build it with `bash scripts/cargo-training.sh build --release -p train --features training` and run target/training/release/train";
@@ -191,8 +191,12 @@ fn write_card(
         info.training.decision_steps
     ));
     card.push_str(&format!(
-        "| training wall time | {wall:.0} s ({:.2} h), 2-core VM |\n",
+        "| training wall time | {wall:.0} s ({:.2} h) |\n",
         wall / 3600.0
+    ));
+    card.push_str(&format!(
+        "| training machine | {} |\n",
+        training_machine(&args.run)?
     ));
     card.push_str(&format!(
         "| source revision | {} |\n",
@@ -225,15 +229,27 @@ fn write_card(
     Ok(())
 }
 
+/// The machines the run trained on, as it recorded them; a run from before that record
+/// is named by the machine that exports it, and the card says so.
+#[cfg(feature = "training")]
+fn training_machine(run: &std::path::Path) -> Result<String, String> {
+    let machines = train::machine::recorded(run).map_err(|e| e.to_string())?;
+    Ok(if machines.is_empty() {
+        format!(
+            "{} (the exporting machine: the run recorded none)",
+            train::machine::Machine::this()
+        )
+    } else {
+        machines.join("; then ")
+    })
+}
+
 /// Runs `train export`: the run's best (or last) policy blob, renamed, to `--out`, with the
 /// `.safetensors` copy next to it.
 #[cfg(feature = "training")]
 pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
     use controller::blob;
-    if !["best", "last"].contains(&args.which.as_str()) {
-        return Err(format!("--which {:?}: use best or last", args.which));
-    }
-    let source = args.run.join(format!("policy-{}.blob", args.which));
+    let source = args.run.join(format!("{}.blob", args.which.file_stem()));
     let bytes = std::fs::read(&source).map_err(|e| format!("{}: {e}", source.display()))?;
     let (mlp, mut info) = blob::load(&bytes).map_err(|e| format!("{}: {e}", source.display()))?;
     let name = args.name.clone().unwrap_or_else(|| {
@@ -249,7 +265,9 @@ pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
     train::report::write_atomic(&args.out, &out_bytes).map_err(|e| e.to_string())?;
-    let tensors = args.run.join(format!("policy-{}.safetensors", args.which));
+    let tensors = args
+        .run
+        .join(format!("{}.safetensors", args.which.file_stem()));
     let tensors_out = args.out.with_extension("safetensors");
     std::fs::read(&tensors)
         .map_err(|e| format!("{}: {e}", tensors.display()))

@@ -5,11 +5,13 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod cli;
 pub mod compare;
 pub mod env;
 pub mod figure;
 pub mod learn;
 pub mod loads;
+pub mod machine;
 pub mod output;
 pub mod progress;
 pub mod quantise;

@@ -56,7 +56,7 @@ pub struct EnvConfig {
     /// stepping); `None` keeps the world's.
     pub max_coarse_steps: Option<u32>,
     /// When an event is a completed join, and how long gap closing may take
-    /// (docs/MDP.md section 5).
+    /// (docs/MDP.md, Events).
     pub maneuver: ManeuverSettings,
     /// Run every episode in sumo-gui, one after the other (`sim_bridge::world` shows the
     /// join's roles in colour); `None` (default): headless.
