@@ -1,3 +1,6 @@
+// A build script fails loudly: a missing DBC or OUT_DIR ends the build with its message.
+#![allow(clippy::expect_used)]
+
 //! Generates the frame codec from `dbc/platoon.dbc`, the one definition of every frame.
 
 use std::path::PathBuf;

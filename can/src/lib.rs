@@ -31,7 +31,9 @@ pub mod tx;
 
 /// The codec generated from `dbc/platoon.dbc` (one struct per message, value tables as
 /// enums).
-#[allow(missing_docs, clippy::all, clippy::pedantic)]
+// Its accessors slice each message's fixed-size byte array by ranges the DBC fixed at
+// build time, so they cannot go out of bounds; the crate's own code has no such slicing.
+#[allow(missing_docs, clippy::all, clippy::pedantic, clippy::indexing_slicing)]
 pub mod frames {
     include!(concat!(env!("OUT_DIR"), "/frames.rs"));
 }
@@ -44,7 +46,7 @@ pub use rx::{DropReason, RxCheck, RxChecks, BRIDGE_RX, ECU_RX};
 pub use signals::{
     CarCommand, DecodeError, EncodeError, Input, JoinAssignment, JoinRequest, Status,
 };
-pub use tx::{StepError, Transmitter};
+pub use tx::{CycleError, Transmitter};
 
 /// The DBC file's text, for tools that read it at run time (the candump log checks).
 pub const DBC: &str = include_str!("../dbc/platoon.dbc");

@@ -1,6 +1,6 @@
-//! The sending side: an alive counter per message, and one simulation step's frames in the
-//! order the ECU expects them (docs/CAN.md): the inputs, the planner's assignment, and
-//! the clock last.
+//! The sending side: an alive counter per message, and one transmit cycle's frames (what
+//! the car's sensors and V2V put on the bus per simulation step) in the order the ECU
+//! expects them (docs/CAN.md): the inputs, the planner's assignment, and the clock last.
 
 use controller::Message;
 use embedded_can::StandardId;
@@ -14,34 +14,36 @@ use crate::signals::{
     encode_clock, encode_join, encode_message, message_id, EncodeError, JoinAssignment,
 };
 
-/// Frames one step may bring: ego, four objects, the assignment, the clock and the
+/// Frames one transmit cycle may bring: ego, four objects, the assignment, the clock and the
 /// beacons, as many as the ECU holds ([`crate::ecu::PENDING_CAPACITY`]) and a few more
 /// (so that overflowing it can be tested).
-pub const STEP_CAPACITY: usize = 40;
+pub const CYCLE_CAPACITY: usize = 40;
 
-/// Why a step's frames could not be made.
+/// Why a cycle's frames could not be made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum StepError {
+pub enum CycleError {
     /// A message could not be encoded.
     Encode(EncodeError),
-    /// More than [`STEP_CAPACITY`] frames.
+    /// More than [`CYCLE_CAPACITY`] frames.
     TooManyFrames,
     /// A message on an id this transmitter does not send.
     NotSent(u16),
 }
 
-impl core::fmt::Display for StepError {
+impl core::fmt::Display for CycleError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            StepError::Encode(e) => write!(f, "{e}"),
-            StepError::TooManyFrames => write!(f, "more than {STEP_CAPACITY} frames in a step"),
-            StepError::NotSent(id) => write!(f, "id {id:#05x} is not sent by this node"),
+            CycleError::Encode(e) => write!(f, "{e}"),
+            CycleError::TooManyFrames => {
+                write!(f, "more than {CYCLE_CAPACITY} frames in one transmit cycle")
+            }
+            CycleError::NotSent(id) => write!(f, "id {id:#05x} is not sent by this node"),
         }
     }
 }
 
 #[cfg(feature = "std")]
-impl std::error::Error for StepError {}
+impl std::error::Error for CycleError {}
 
 /// The alive counters of the messages a node sends (the rows of the receiver's table).
 #[derive(Debug, Clone)]
@@ -68,35 +70,35 @@ impl<const N: usize> Transmitter<N> {
         Some(c)
     }
 
-    /// One step's frames: `messages` in order, the planner's `assignment`, then the clock
-    /// at `time_ms`.
-    pub fn step(
+    /// One transmit cycle's frames: `messages` in order, the planner's `assignment`, then
+    /// the clock at `time_ms`.
+    pub fn cycle(
         &mut self,
         messages: &[Message],
         assignment: &JoinAssignment,
         time_ms: u32,
-    ) -> Result<Vec<Frame, STEP_CAPACITY>, StepError> {
+    ) -> Result<Vec<Frame, CYCLE_CAPACITY>, CycleError> {
         let mut out = Vec::new();
         for m in messages {
             let id = message_id(m);
-            let counter = self.counter(id).ok_or(StepError::NotSent(id.as_raw()))?;
+            let counter = self.counter(id).ok_or(CycleError::NotSent(id.as_raw()))?;
             if let Some(frame) = encode_message(m, counter) {
-                let frame = frame.map_err(StepError::Encode)?;
-                out.push(frame).map_err(|_| StepError::TooManyFrames)?;
+                let frame = frame.map_err(CycleError::Encode)?;
+                out.push(frame).map_err(|_| CycleError::TooManyFrames)?;
             }
         }
         let join_id = <frames::JoinCommand as Protected>::ID;
         let counter = self
             .counter(join_id)
-            .ok_or(StepError::NotSent(join_id.as_raw()))?;
-        let join = encode_join(assignment, counter).map_err(StepError::Encode)?;
-        out.push(join).map_err(|_| StepError::TooManyFrames)?;
+            .ok_or(CycleError::NotSent(join_id.as_raw()))?;
+        let join = encode_join(assignment, counter).map_err(CycleError::Encode)?;
+        out.push(join).map_err(|_| CycleError::TooManyFrames)?;
         let clock_id = <frames::SimClock as Protected>::ID;
         let counter = self
             .counter(clock_id)
-            .ok_or(StepError::NotSent(clock_id.as_raw()))?;
-        let clock = encode_clock(time_ms, counter).map_err(StepError::Encode)?;
-        out.push(clock).map_err(|_| StepError::TooManyFrames)?;
+            .ok_or(CycleError::NotSent(clock_id.as_raw()))?;
+        let clock = encode_clock(time_ms, counter).map_err(CycleError::Encode)?;
+        out.push(clock).map_err(|_| CycleError::TooManyFrames)?;
         Ok(out)
     }
 }

@@ -1,5 +1,12 @@
 //! The generated codec, E2E protection and the controller's messages as frames.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+
 use can::e2e::{self, Counter, E2eStatus, Protected};
 use can::frames::{self, ControllerStatusReason, ControllerStatusState};
 use can::signals::{
@@ -479,7 +486,7 @@ fn frames_refuse_extended_ids_and_long_payloads() {
 fn error_and_log_texts_name_the_problem() {
     use can::rx::DropReason;
     use can::signals::DecodeError;
-    use can::{CandumpLine, FrameError, StepError};
+    use can::{CandumpLine, CycleError, FrameError};
     assert_eq!(
         FrameError::ExtendedId(0x800).to_string(),
         "id 0x800 is not a standard 11-bit id"
@@ -501,11 +508,11 @@ fn error_and_log_texts_name_the_problem() {
         "request holds a value the DBC does not define"
     );
     assert_eq!(
-        StepError::TooManyFrames.to_string(),
-        "more than 40 frames in a step"
+        CycleError::TooManyFrames.to_string(),
+        "more than 40 frames in one transmit cycle"
     );
     assert_eq!(
-        StepError::NotSent(0x300).to_string(),
+        CycleError::NotSent(0x300).to_string(),
         "id 0x300 is not sent by this node"
     );
     let names: Vec<String> = DropReason::ALL.iter().map(|r| r.to_string()).collect();

@@ -1,6 +1,13 @@
 //! The controller behind the bus: the same decisions as the controller fed directly, and
 //! the receive checks' drops and fallbacks.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+
 use can::demo::{Scene, PLATOON, STEP_MS};
 use can::e2e::Protected;
 use can::frames;
@@ -36,7 +43,7 @@ fn run_on_bus(
     for step in 0..steps {
         let time_ms = step as u64 * STEP_MS;
         let frames = tx
-            .step(&scene.messages(time_ms), &join(), time_ms as u32)
+            .cycle(&scene.messages(time_ms), &join(), time_ms as u32)
             .unwrap();
         let mut frames = frames.to_vec();
         tamper(step, &mut frames);
@@ -67,7 +74,7 @@ fn the_bus_gives_the_decisions_of_the_controller_fed_the_decoded_values() {
     for (step, bus_command) in on_bus.iter().enumerate() {
         let time_ms = step as u64 * STEP_MS;
         let frames = tx
-            .step(&scene.messages(time_ms), &join(), time_ms as u32)
+            .cycle(&scene.messages(time_ms), &join(), time_ms as u32)
             .unwrap();
         for f in &frames {
             if let Some(m) = decode_input(f).unwrap().into_message(time_ms) {
@@ -295,7 +302,7 @@ fn a_command_beyond_the_signal_range_goes_out_saturated_and_is_counted() {
         number: 0,
     };
     let mut out = None;
-    for f in tx.step(&messages, &none, 0).unwrap() {
+    for f in tx.cycle(&messages, &none, 0).unwrap() {
         out = ecu.receive(&f).or(out);
     }
     let out = out.unwrap();

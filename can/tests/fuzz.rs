@@ -1,6 +1,13 @@
 //! A million random and mangled frames through the decoder, the receive checks and the
 //! ECU node: nothing panics, and every frame is either taken or dropped with a count.
 
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+
 use can::e2e::{self, Protected};
 use can::frames;
 use can::rx::{RxChecks, BRIDGE_RX, ECU_RX};
@@ -103,7 +110,7 @@ fn a_million_random_frames_never_panic_and_are_all_accounted_for() {
                 time_ms: 0,
                 state: VehicleState::car(1000.0, 25.0, 0),
             };
-            valid = tx.step(&[ego], &assignment, t).unwrap().to_vec();
+            valid = tx.cycle(&[ego], &assignment, t).unwrap().to_vec();
         }
         let frame = random_frame(&mut rng, &valid, &mut fuzz_tx);
         let before = ecu.rx().dropped().total();

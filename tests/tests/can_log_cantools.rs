@@ -75,7 +75,7 @@ fn frames() -> Vec<Frame> {
             request,
             number: (step / 3) as u8,
         };
-        for frame in tx.step(&messages, &assignment, time_ms as u32).unwrap() {
+        for frame in tx.cycle(&messages, &assignment, time_ms as u32).unwrap() {
             out.push(frame);
             if let Some(tick) = ecu.receive(&frame) {
                 let (command, status) = tick.frames.unwrap_or_else(|| panic!("{:?}", tick.command));

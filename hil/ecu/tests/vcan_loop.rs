@@ -81,7 +81,7 @@ fn the_ecu_on_vcan_answers_as_the_node_in_process() {
     for step in 0..STEPS {
         let time_ms = step * STEP_MS;
         let frames = tx
-            .step(&scene.messages(time_ms), &assignment, time_ms as u32)
+            .cycle(&scene.messages(time_ms), &assignment, time_ms as u32)
             .unwrap();
         let sent = Instant::now();
         let mut expected = None;

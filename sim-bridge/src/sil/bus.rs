@@ -13,7 +13,7 @@
 
 use can::rx::{RxChecks, BRIDGE_RX, ECU_RX};
 use can::signals::{decode_command, decode_status};
-use can::{CarCommand, Frame, JoinAssignment, JoinRequest, Status, StepError, Transmitter};
+use can::{CarCommand, CycleError, Frame, JoinAssignment, JoinRequest, Status, Transmitter};
 use controller::Message;
 
 /// The bridge's end of the bus.
@@ -52,7 +52,7 @@ impl BusLink {
         &mut self,
         messages: &[Message],
         time_ms: u64,
-    ) -> Result<Vec<Frame>, StepError> {
+    ) -> Result<Vec<Frame>, CycleError> {
         let mut inputs = Vec::with_capacity(messages.len());
         for m in messages {
             let request = match *m {
@@ -70,7 +70,7 @@ impl BusLink {
         }
         // The clock's signal is 32 bits of ms: 49 days of simulation.
         let clock = u32::try_from(time_ms).unwrap_or(u32::MAX);
-        let frames = self.tx.step(&inputs, &self.assignment, clock)?;
+        let frames = self.tx.cycle(&inputs, &self.assignment, clock)?;
         self.frames_sent += frames.len() as u64;
         Ok(frames.to_vec())
     }

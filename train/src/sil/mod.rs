@@ -28,7 +28,7 @@ use controller::state_machine::{AbandonCause, Fault};
 use std::collections::BTreeMap;
 
 use can::rx::DropReason;
-use can::{CarCommand, Ecu, StepError};
+use can::{CarCommand, CycleError, Ecu};
 use controller::state_machine::LastDecision;
 use controller::trace::Record;
 use controller::{Action, Command, Controller, ControllerConfig, Message, Observation, Reason};
@@ -273,7 +273,7 @@ impl<'p, P: Policy> Car<'p, P> {
                 counts.injected.add(&faults.take_counts());
                 counts.saturated_commands += u64::from(ecu.counts().saturated - saturated_before);
                 // The clock frame passes every fault: a tick.
-                let tick = tick.ok_or_else(|| StepError::TooManyFrames.to_string())?;
+                let tick = tick.ok_or_else(|| CycleError::TooManyFrames.to_string())?;
                 let from_ecu: Vec<_> = tick.frames.iter().flat_map(|&(c, s)| [c, s]).collect();
                 counts.frames_from_ecu += from_ecu.len() as u64;
                 match link.receive(&from_ecu, now).0 {

@@ -25,7 +25,7 @@ fn run(spec: &str, steps: u64) -> (Vec<Command>, Ecu<Baseline>, FrameFaultCounts
     let mut commands = Vec::new();
     for step in 0..steps {
         let t = step * STEP_MS;
-        let frames = tx.step(&scene.messages(t), &assignment, t as u32).unwrap();
+        let frames = tx.cycle(&scene.messages(t), &assignment, t as u32).unwrap();
         let mut tick = None;
         for f in injector.pass(step, t, &frames) {
             if let Some(out) = ecu.receive(&f) {
