@@ -87,7 +87,7 @@ pub fn run(model: &Mlp, int8: &QuantMlp) {
             time_ms: t,
             state: black_box(ego),
         }];
-        if let Ok(frames) = bus.step(&messages, &assignment, t as u32) {
+        if let Ok(frames) = bus.cycle(&messages, &assignment, t as u32) {
             for (i, frame) in frames.iter().enumerate() {
                 let frame = if i == (t / 100) as usize % 8 {
                     flip_a_bit(frame, t)
