@@ -353,17 +353,26 @@ pub struct CarReport {
 
 impl CarReport {
     fn add(&mut self, other: &CarReport) {
-        self.injected.add(&other.injected);
-        if let Some(b) = &other.bus {
+        // Destructured without `..`: a new field does not compile until it is added here.
+        let CarReport {
+            faults: _, // the same settings for every load pair
+            injected,
+            fallback_ticks,
+            bus,
+            frame_faults,
+            socket,
+        } = other;
+        self.injected.add(injected);
+        if let Some(b) = bus {
             self.bus.get_or_insert_with(BusCounts::default).add(b);
         }
         if self.frame_faults.is_none() {
-            self.frame_faults.clone_from(&other.frame_faults);
+            self.frame_faults.clone_from(frame_faults);
         }
-        if let Some(s) = &other.socket {
+        if let Some(s) = socket {
             self.socket.get_or_insert_with(SocketCounts::default).add(s);
         }
-        for (reason, n) in &other.fallback_ticks {
+        for (reason, n) in fallback_ticks {
             *self.fallback_ticks.entry(reason.clone()).or_default() += n;
         }
     }

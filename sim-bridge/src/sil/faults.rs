@@ -163,13 +163,23 @@ pub struct FaultCounts {
 impl FaultCounts {
     /// Adds `other`'s counts.
     pub fn add(&mut self, other: &FaultCounts) {
-        self.messages += other.messages;
-        self.dropped += other.dropped;
-        self.frozen += other.frozen;
-        self.corrupted += other.corrupted;
-        self.clock_back += other.clock_back;
-        self.duplicated += other.duplicated;
-        self.reordered += other.reordered;
+        // Destructured without `..`: a new field does not compile until it is added here.
+        let FaultCounts {
+            messages,
+            dropped,
+            frozen,
+            corrupted,
+            clock_back,
+            duplicated,
+            reordered,
+        } = *other;
+        self.messages += messages;
+        self.dropped += dropped;
+        self.frozen += frozen;
+        self.corrupted += corrupted;
+        self.clock_back += clock_back;
+        self.duplicated += duplicated;
+        self.reordered += reordered;
     }
 }
 

@@ -180,15 +180,27 @@ pub struct FrameFaultCounts {
 impl FrameFaultCounts {
     /// Adds another injector's counts.
     pub fn add(&mut self, o: &FrameFaultCounts) {
-        self.frames += o.frames;
-        self.dropped += o.dropped;
-        self.stopped += o.stopped;
-        self.crc += o.crc;
-        self.repeated += o.repeated;
-        self.skipped += o.skipped;
-        self.flipped += o.flipped;
-        self.duplicated += o.duplicated;
-        self.reordered += o.reordered;
+        // Destructured without `..`: a new field does not compile until it is added here.
+        let FrameFaultCounts {
+            frames,
+            dropped,
+            stopped,
+            crc,
+            repeated,
+            skipped,
+            flipped,
+            duplicated,
+            reordered,
+        } = *o;
+        self.frames += frames;
+        self.dropped += dropped;
+        self.stopped += stopped;
+        self.crc += crc;
+        self.repeated += repeated;
+        self.skipped += skipped;
+        self.flipped += flipped;
+        self.duplicated += duplicated;
+        self.reordered += reordered;
     }
 }
 

@@ -79,16 +79,24 @@ pub struct SocketCounts {
 impl SocketCounts {
     /// Adds another run's counts.
     pub fn add(&mut self, o: &SocketCounts) {
-        let steps = self.steps + o.steps;
-        if steps > 0 {
+        // Destructured without `..`: a new field does not compile until it is added here.
+        let SocketCounts {
+            steps,
+            deadline_misses,
+            latency_ms_mean,
+            latency_ms_max,
+            ecus_started,
+        } = *o;
+        let total = self.steps + steps;
+        if total > 0 {
             self.latency_ms_mean = (self.latency_ms_mean * self.steps as f64
-                + o.latency_ms_mean * o.steps as f64)
-                / steps as f64;
+                + latency_ms_mean * steps as f64)
+                / total as f64;
         }
-        self.steps = steps;
-        self.deadline_misses += o.deadline_misses;
-        self.latency_ms_max = self.latency_ms_max.max(o.latency_ms_max);
-        self.ecus_started += o.ecus_started;
+        self.steps = total;
+        self.deadline_misses += deadline_misses;
+        self.latency_ms_max = self.latency_ms_max.max(latency_ms_max);
+        self.ecus_started += ecus_started;
     }
 
     fn record(&mut self, latency: Duration) {

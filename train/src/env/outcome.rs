@@ -135,34 +135,58 @@ impl EventCounts {
             + self.interrupted
     }
 
-    /// Adds another set of counts (for [`VecEnv`](super::VecEnv)).
+    /// Adds another set of counts (for [`VecEnv`](super::VecEnv)): counts and sums add
+    /// up, the overspeed is the larger.
     pub fn add(&mut self, o: &EventCounts) {
-        self.started += o.started;
-        self.success += o.success;
-        self.failure += o.failure;
-        for (a, b) in self.failure_by_reason.iter_mut().zip(o.failure_by_reason) {
+        // Destructured without `..`: a new field does not compile until it is added here.
+        let EventCounts {
+            started,
+            success,
+            failure,
+            failure_by_reason,
+            collision,
+            abandoned,
+            fault,
+            interrupted,
+            other_collisions,
+            sumo_failures,
+            decision_steps,
+            shield_refusals,
+            refused_commands,
+            sumo_error_lines,
+            joiner_overspeed_max_mps,
+            episodes,
+            join_distance_sum,
+            landed,
+            near_collisions,
+            sumo_joiner_collisions,
+            sumo_near_collisions,
+            sumo_collisions,
+        } = *o;
+        for (a, b) in self.failure_by_reason.iter_mut().zip(failure_by_reason) {
             *a += b;
         }
-        self.collision += o.collision;
-        self.abandoned += o.abandoned;
-        self.fault += o.fault;
-        self.interrupted += o.interrupted;
-        self.other_collisions += o.other_collisions;
-        self.sumo_failures += o.sumo_failures;
-        self.decision_steps += o.decision_steps;
-        self.shield_refusals += o.shield_refusals;
-        self.refused_commands += o.refused_commands;
-        self.sumo_error_lines += o.sumo_error_lines;
-        self.joiner_overspeed_max_mps = self
-            .joiner_overspeed_max_mps
-            .max(o.joiner_overspeed_max_mps);
-        self.episodes += o.episodes;
-        self.join_distance_sum += o.join_distance_sum;
-        self.landed += o.landed;
-        self.near_collisions += o.near_collisions;
-        self.sumo_joiner_collisions += o.sumo_joiner_collisions;
-        self.sumo_near_collisions += o.sumo_near_collisions;
-        self.sumo_collisions += o.sumo_collisions;
+        self.joiner_overspeed_max_mps = self.joiner_overspeed_max_mps.max(joiner_overspeed_max_mps);
+        self.join_distance_sum += join_distance_sum;
+        self.started += started;
+        self.success += success;
+        self.failure += failure;
+        self.collision += collision;
+        self.abandoned += abandoned;
+        self.fault += fault;
+        self.interrupted += interrupted;
+        self.other_collisions += other_collisions;
+        self.sumo_failures += sumo_failures;
+        self.decision_steps += decision_steps;
+        self.shield_refusals += shield_refusals;
+        self.refused_commands += refused_commands;
+        self.sumo_error_lines += sumo_error_lines;
+        self.episodes += episodes;
+        self.landed += landed;
+        self.near_collisions += near_collisions;
+        self.sumo_joiner_collisions += sumo_joiner_collisions;
+        self.sumo_near_collisions += sumo_near_collisions;
+        self.sumo_collisions += sumo_collisions;
     }
 
     pub(crate) fn record(&mut self, outcome: &Outcome) {

@@ -142,15 +142,23 @@ pub struct WorldHealth {
 impl WorldHealth {
     /// Adds another load pair's figures (counts add up, the overspeed is the larger).
     pub fn add(&mut self, other: &WorldHealth) {
-        self.other_collisions += other.other_collisions;
-        self.refused_commands += other.refused_commands;
-        self.sumo_error_lines += other.sumo_error_lines;
-        self.joiner_overspeed_max_mps = self
-            .joiner_overspeed_max_mps
-            .max(other.joiner_overspeed_max_mps);
-        self.sumo_joiner_collisions += other.sumo_joiner_collisions;
-        self.sumo_near_collisions += other.sumo_near_collisions;
-        self.sumo_collisions += other.sumo_collisions;
+        // Destructured without `..`: a new field does not compile until it is added here.
+        let WorldHealth {
+            other_collisions,
+            refused_commands,
+            sumo_error_lines,
+            joiner_overspeed_max_mps,
+            sumo_joiner_collisions,
+            sumo_near_collisions,
+            sumo_collisions,
+        } = *other;
+        self.other_collisions += other_collisions;
+        self.refused_commands += refused_commands;
+        self.sumo_error_lines += sumo_error_lines;
+        self.joiner_overspeed_max_mps = self.joiner_overspeed_max_mps.max(joiner_overspeed_max_mps);
+        self.sumo_joiner_collisions += sumo_joiner_collisions;
+        self.sumo_near_collisions += sumo_near_collisions;
+        self.sumo_collisions += sumo_collisions;
     }
 
     /// The health figures of an environment's counters.
@@ -386,24 +394,25 @@ impl OutcomeCounts {
 
     /// Adds `other`'s counts to these.
     pub fn add_counts(&mut self, other: &OutcomeCounts) {
-        self.success += other.success;
-        self.failure += other.failure;
-        self.collision += other.collision;
-        self.abandoned += other.abandoned;
-        self.fault += other.fault;
-        self.interrupted += other.interrupted;
+        for kind in OutcomeKind::ALL {
+            *self.slot(kind) += other.get(kind);
+        }
     }
 
     fn add(&mut self, kind: OutcomeKind) {
-        let count = match kind {
+        *self.slot(kind) += 1;
+    }
+
+    /// The count of `kind`, to change; every field is one kind's.
+    fn slot(&mut self, kind: OutcomeKind) -> &mut u64 {
+        match kind {
             OutcomeKind::Success => &mut self.success,
             OutcomeKind::Failure => &mut self.failure,
             OutcomeKind::Collision => &mut self.collision,
             OutcomeKind::Abandoned => &mut self.abandoned,
             OutcomeKind::Fault => &mut self.fault,
             OutcomeKind::Interrupted => &mut self.interrupted,
-        };
-        *count += 1;
+        }
     }
 
     /// Events that ended in an outcome (all but the interrupted ones).

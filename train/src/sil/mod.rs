@@ -135,13 +135,23 @@ pub struct BusCounts {
 impl BusCounts {
     /// Adds another run's counts.
     pub fn add(&mut self, other: &BusCounts) {
-        self.frames_to_ecu += other.frames_to_ecu;
-        self.frames_from_ecu += other.frames_from_ecu;
-        self.dropped_by_ecu += other.dropped_by_ecu;
-        self.missing_commands += other.missing_commands;
-        self.saturated_commands += other.saturated_commands;
-        self.injected.add(&other.injected);
-        for (reason, n) in &other.dropped_by_reason {
+        // Destructured without `..`: a new field does not compile until it is added here.
+        let BusCounts {
+            frames_to_ecu,
+            frames_from_ecu,
+            dropped_by_ecu,
+            missing_commands,
+            saturated_commands,
+            injected,
+            dropped_by_reason,
+        } = other;
+        self.frames_to_ecu += frames_to_ecu;
+        self.frames_from_ecu += frames_from_ecu;
+        self.dropped_by_ecu += dropped_by_ecu;
+        self.missing_commands += missing_commands;
+        self.saturated_commands += saturated_commands;
+        self.injected.add(injected);
+        for (reason, n) in dropped_by_reason {
             *self.dropped_by_reason.entry(reason.clone()).or_default() += n;
         }
     }
