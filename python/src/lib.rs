@@ -56,16 +56,16 @@ fn config(
         .map_err(|e| PyValueError::new_err(format!("shield_rules: {e}")))?;
     cfg.reward.ttc_penalty = ttc_penalty;
     cfg.reward.delay_penalty = delay_penalty;
-    if coarse_steps == Some(0) {
-        return Err(PyValueError::new_err("coarse_steps must be at least 1"));
-    }
     cfg.max_coarse_steps = coarse_steps;
-    if episode_decision_steps == Some(0) {
-        return Err(PyValueError::new_err(
-            "episode_decision_steps must be at least 1 (or None: never truncate)",
-        ));
-    }
     cfg.episode_decision_steps = episode_decision_steps;
+    // The environment's own check, the one the CLI and the learn config meet too.
+    cfg.validate().map_err(|e| {
+        let name = match e.field {
+            "max_coarse_steps" => "coarse_steps",
+            other => other,
+        };
+        PyValueError::new_err(format!("{name}: {}", e.message))
+    })?;
     Ok(cfg)
 }
 

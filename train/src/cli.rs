@@ -8,6 +8,7 @@ use crate::loads::{parse_load, parse_loads, LoadSelection};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use controller::shield::{RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
 use sim_bridge::scenario::LoadPair;
+use sim_bridge::world::WorldConfig;
 
 /// Platoon joining on real SUMO: evaluation, environment benchmarks and (with the
 /// `training` feature) learning.
@@ -424,7 +425,7 @@ pub struct EvalArgs {
     pub out: PathBuf,
     /// Most simulation steps per TraCI round trip (1: exact single stepping; default: the
     /// world's, 5).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=50), value_name = "N")]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(WorldConfig::MAX_COARSE_STEPS_LIMIT)), value_name = "N")]
     pub coarse_steps: Option<u32>,
     /// Master seed (SUMO seeds, joiner choice, random policy).
     #[arg(long, default_value_t = 1)]
@@ -484,7 +485,7 @@ pub struct BenchArgs {
     pub no_prefetch: bool,
     /// Most simulation steps per TraCI round trip (1: exact single stepping; default: the
     /// world's, 5).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=50), value_name = "N")]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=i64::from(WorldConfig::MAX_COARSE_STEPS_LIMIT)), value_name = "N")]
     pub coarse_steps: Option<u32>,
 }
 

@@ -1200,7 +1200,7 @@ pub fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, R
             sim_steps,
             r.wall,
             &b.traci,
-            config.decision_interval,
+            config.decision_interval(),
         )),
         _ => None,
     };

@@ -78,7 +78,7 @@ mod prefetch;
 mod step;
 mod vec;
 
-pub use config::{EnvConfig, LoadSchedule};
+pub use config::{EnvConfig, EnvConfigError, LoadSchedule};
 pub use judge::{
     attribute, EventTrack, Judge, Judgement, LandingFacts, LoggedCounts, ManeuverFacts,
     ManeuverSettings,
@@ -96,6 +96,9 @@ pub use vec::{VecEnv, VecStep};
 /// The environment cannot go on.
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
+    /// A setting is out of its range.
+    #[error(transparent)]
+    Config(#[from] EnvConfigError),
     /// The car's ECU program could not be started (a car-in-the-loop run on a bus).
     #[error("the car's ECU: {0}")]
     Car(String),
@@ -198,6 +201,7 @@ impl Env {
     /// The decision interval in seconds (from the steps and the step length) is written
     /// into the reward's and the shield's settings, so the three cannot disagree.
     pub fn new(cfg: EnvConfig) -> Result<Env, EnvError> {
+        cfg.validate()?;
         let decision_interval_s = cfg.decision_interval_s();
         Ok(Env {
             shield: Shield::new(cfg.controller.shield, decision_interval_s),
@@ -377,7 +381,7 @@ impl Env {
     fn advance_to_event(&mut self, look_now: bool) -> Result<Observation, EpisodeStart> {
         let max_idle = self.cfg.max_idle_steps;
         let world = self.world.as_mut().ok_or(EpisodeStart::NoJoiner(0))?;
-        let interval = self.cfg.decision_interval.max(1);
+        let interval = self.cfg.decision_interval().max(1);
         let mut idle = 0;
         loop {
             // Candidates are looked for at the decision rate (each check is a round trip).
@@ -567,7 +571,7 @@ impl Env {
         requested: Action,
         event: &mut Event,
     ) -> Result<Decided, WorldError> {
-        let interval = self.cfg.decision_interval;
+        let interval = self.cfg.decision_interval();
         let max_steps = u32::from(self.cfg.controller.max_decisions);
         let Some(world) = self.world.as_mut() else {
             return Ok(Decided {
@@ -750,10 +754,9 @@ mod tests {
     /// setting of its own that could disagree).
     #[test]
     fn the_shield_looks_ahead_one_decision_interval() {
-        let mut cfg = EnvConfig {
-            decision_interval: 4,
-            ..EnvConfig::default()
-        };
+        let mut cfg = EnvConfig::default();
+        cfg.controller.decision_every = 4;
+        cfg.controller.tick_ms = 50;
         cfg.scenario.step_length_s = 0.05;
         assert!((cfg.decision_interval_s() - 0.2).abs() < 1e-6);
         let env = Env::new(cfg).unwrap();

@@ -53,6 +53,10 @@ pub struct WorldConfig {
 }
 
 impl WorldConfig {
+    /// The most [`WorldConfig::max_coarse_steps`] may be set to (the CLI, the learn config
+    /// and the environment check against it): 5 s of simulated time per round trip.
+    pub const MAX_COARSE_STEPS_LIMIT: u32 = 50;
+
     /// The docs/MDP.md values for a scenario.
     pub fn from_scenario(s: &ScenarioConfig) -> WorldConfig {
         let road = s.road_config(RoadConfig::DEFAULT.comm_radius);

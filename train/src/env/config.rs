@@ -33,14 +33,13 @@ pub struct EnvConfig {
     pub loads: LoadPair,
     /// Simulation steps before the first decision (docs/MDP.md: 1200).
     pub warmup_steps: u32,
-    /// Simulation steps per decision step (docs/MDP.md: 5).
-    pub decision_interval: u32,
     /// Decision steps per episode (docs/MDP.md: 1000); `None` never truncates.
     pub episode_decision_steps: Option<u32>,
     /// Simulation steps without any candidate joiner before giving up with an error.
     pub max_idle_steps: u32,
     /// The vehicle controller's configuration; the environment takes from it what the car
-    /// and the simulated join must share: the safety shield (`shield`; mode off by
+    /// and the simulated join must share: the decision period (`decision_every` ticks of
+    /// `tick_ms`, one simulation step per tick), the safety shield (`shield`; mode off by
     /// default here) and the event's decision limit (`max_decisions`, a timeout after it).
     pub controller: ControllerConfig,
     /// Reward switches.
@@ -64,11 +63,71 @@ pub struct EnvConfig {
 }
 
 impl EnvConfig {
+    /// Simulation steps per decision step: the controller's `decision_every` ticks, one
+    /// simulation step each (docs/MDP.md: 5). The controller's configuration owns the
+    /// decision period; [`EnvConfig::validate`] holds the scenario's step length to its tick.
+    pub fn decision_interval(&self) -> u32 {
+        u32::from(self.controller.decision_every)
+    }
+
     /// Time one decision step lasts, s: [`EnvConfig::decision_interval`] simulation steps of
     /// the scenario's step length. Derived, never stored, so nothing can disagree with it.
     pub fn decision_interval_s(&self) -> f32 {
-        (f64::from(self.decision_interval) * self.scenario.step_length_s) as f32
+        (f64::from(self.decision_interval()) * self.scenario.step_length_s) as f32
     }
+
+    /// Checks every setting; the error names the field.
+    pub fn validate(&self) -> Result<(), EnvConfigError> {
+        let invalid = |field: &'static str, message: String| Err(EnvConfigError { field, message });
+        self.scenario
+            .validate()
+            .or_else(|e| invalid("scenario", e.to_string()))?;
+        let tick_s = f64::from(self.controller.tick_ms) / 1000.0;
+        if (tick_s - self.scenario.step_length_s).abs() > 1e-9 {
+            return invalid(
+                "controller.tick_ms",
+                format!(
+                    "{} ms, but the scenario steps {} s: the car ticks once per simulation step",
+                    self.controller.tick_ms, self.scenario.step_length_s
+                ),
+            );
+        }
+        if self.controller.decision_every == 0 {
+            return invalid(
+                "controller.decision_every",
+                "must be at least 1 tick".into(),
+            );
+        }
+        if self.episode_decision_steps == Some(0) {
+            return invalid(
+                "episode_decision_steps",
+                "must be at least 1 (or none: never truncate)".into(),
+            );
+        }
+        if self.max_idle_steps == 0 {
+            return invalid("max_idle_steps", "must be at least 1".into());
+        }
+        let limit = WorldConfig::MAX_COARSE_STEPS_LIMIT;
+        if let Some(n) = self.max_coarse_steps {
+            if !(1..=limit).contains(&n) {
+                return invalid("max_coarse_steps", format!("{n} is not in 1..={limit}"));
+            }
+        }
+        self.maneuver
+            .validate()
+            .or_else(|e| invalid("maneuver", e))?;
+        Ok(())
+    }
+}
+
+/// A setting of an [`EnvConfig`] out of its range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("environment setting `{field}`: {message}")]
+pub struct EnvConfigError {
+    /// The field, as in [`EnvConfig`] (dotted for nested settings).
+    pub field: &'static str,
+    /// What is wrong with its value.
+    pub message: String,
 }
 
 impl Default for EnvConfig {
@@ -79,7 +138,6 @@ impl Default for EnvConfig {
             seed: 0,
             loads: LoadPair::new(2000, 2000),
             warmup_steps: 1200,
-            decision_interval: 5,
             episode_decision_steps: Some(1000),
             max_idle_steps: 36_000,
             controller: ControllerConfig {
@@ -96,5 +154,54 @@ impl Default for EnvConfig {
             maneuver: ManeuverSettings::DEFAULT,
             gui: None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_is_valid_and_decides_every_half_second() {
+        let cfg = EnvConfig::default();
+        assert_eq!(cfg.validate(), Ok(()));
+        assert_eq!(cfg.decision_interval(), 5);
+        assert!((cfg.decision_interval_s() - 0.5).abs() < 1e-6);
+    }
+
+    /// Every setting out of range is refused with its field named.
+    #[test]
+    fn bad_settings_name_their_field() {
+        let cases: [(&str, fn(&mut EnvConfig)); 7] = [
+            ("controller.tick_ms", |c| c.controller.tick_ms = 50),
+            ("controller.decision_every", |c| {
+                c.controller.decision_every = 0
+            }),
+            ("episode_decision_steps", |c| {
+                c.episode_decision_steps = Some(0)
+            }),
+            ("max_idle_steps", |c| c.max_idle_steps = 0),
+            ("max_coarse_steps", |c| c.max_coarse_steps = Some(0)),
+            ("max_coarse_steps", |c| {
+                c.max_coarse_steps = Some(WorldConfig::MAX_COARSE_STEPS_LIMIT + 1)
+            }),
+            ("maneuver", |c| c.maneuver.gap_closing_limit_s = 0.0),
+        ];
+        for (field, break_it) in cases {
+            let mut cfg = EnvConfig::default();
+            break_it(&mut cfg);
+            let err = cfg.validate().unwrap_err();
+            assert_eq!(err.field, field, "{err}");
+            assert!(err.to_string().contains(field), "{err}");
+        }
+        let mut cfg = EnvConfig::default();
+        cfg.scenario.demand_duration_s = 0.0;
+        assert_eq!(cfg.validate().unwrap_err().field, "scenario");
+        // The scenario's step and the controller's tick move together.
+        let mut cfg = EnvConfig::default();
+        cfg.controller.tick_ms = 50;
+        cfg.scenario.step_length_s = 0.05;
+        assert_eq!(cfg.validate(), Ok(()));
+        assert!((cfg.decision_interval_s() - 0.25).abs() < 1e-6);
     }
 }

@@ -493,8 +493,9 @@ impl LearnConfig {
         {
             return invalid("env.shield_rules", "must be ttc, paper-ttc, rss or both");
         }
-        if self.env.coarse_steps == 0 || self.env.coarse_steps > 50 {
-            return invalid("env.coarse_steps", "must be in 1..=50");
+        let limit = sim_bridge::world::WorldConfig::MAX_COARSE_STEPS_LIMIT;
+        if !(1..=limit).contains(&self.env.coarse_steps) {
+            return invalid("env.coarse_steps", &format!("must be in 1..={limit}"));
         }
         if !(self.env.gap_closing_limit_s.is_finite() && self.env.gap_closing_limit_s > 0.0) {
             return invalid("env.gap_closing_limit_s", "must be more than 0 s");

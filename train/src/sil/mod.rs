@@ -480,7 +480,7 @@ impl<P: Policy> CarRun<P> {
 
     /// Steps the world until it has a joiner, looking at the decision rate.
     fn find_joiner(&mut self) -> Result<(), FindError> {
-        let interval = self.cfg.decision_interval.max(1);
+        let interval = self.cfg.decision_interval().max(1);
         let max_idle = self.cfg.max_idle_steps;
         let look_now = std::mem::replace(&mut self.look_now, true);
         let Some(world) = self.world.as_mut() else {
