@@ -169,10 +169,13 @@ mod tests {
         assert!((cfg.decision_interval_s() - 0.5).abs() < 1e-6);
     }
 
+    /// A change that makes a configuration invalid.
+    type Breakage = fn(&mut EnvConfig);
+
     /// Every setting out of range is refused with its field named.
     #[test]
     fn bad_settings_name_their_field() {
-        let cases: [(&str, fn(&mut EnvConfig)); 7] = [
+        let cases: [(&str, Breakage); 7] = [
             ("controller.tick_ms", |c| c.controller.tick_ms = 50),
             ("controller.decision_every", |c| {
                 c.controller.decision_every = 0
