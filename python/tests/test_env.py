@@ -125,6 +125,9 @@ def test_bad_arguments_are_named():
         PlatoonJoinEnv(loads=(0, 2000))
     with pytest.raises(ValueError, match="episode_decision_steps"):
         PlatoonJoinEnv(episode_decision_steps=0)
+    for coarse in (0, 51):
+        with pytest.raises(ValueError, match=r"coarse_steps: .* is not in 1..=50"):
+            PlatoonJoinEnv(coarse_steps=coarse)
     env = PlatoonJoinEnv()
     with pytest.raises(PlatoonJoinError, match="before reset"):
         env.step(1)
