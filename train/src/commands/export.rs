@@ -1,141 +1,22 @@
-//! `train learn`, `train plot` and `train export`: thin wrappers over `train::learn`, which
-//! needs the `training` feature (libtorch). Without it they fail with a message that says
-//! how to build them.
+//! `train export`: a learning run's policy as a flash blob, its `.safetensors` and its
+//! probe decisions, and with `--card` its model card (the `training` feature; without it
+//! the command fails with [`super::NO_TRAINING`]). This module owns the export, the card and
+//! their summary lines.
 
-use train::cli::{BenchLearnArgs, ExportArgs, LearnArgs, PlotArgs, StudyArgs};
+use train::cli::ExportArgs;
 
-#[cfg_attr(feature = "training", allow(dead_code))]
-const NO_TRAINING: &str = "this train binary was built without the `training` feature (libtorch); build it with `bash scripts/cargo-training.sh build --release -p train --features training` and run target/training/release/train";
-
-/// Runs `train learn`.
 #[cfg(not(feature = "training"))]
-pub fn learn(
-    _: &LearnArgs,
-    _: bool,
-    _: &std::sync::atomic::AtomicBool,
-) -> Result<serde_json::Value, String> {
-    Err(NO_TRAINING.into())
-}
-
-/// Runs `train plot`.
-#[cfg(not(feature = "training"))]
-pub fn plot(_: &PlotArgs) -> Result<serde_json::Value, String> {
-    Err(NO_TRAINING.into())
-}
-
-/// Runs `train bench-learn`.
-#[cfg(not(feature = "training"))]
-pub fn bench_learn(_: &BenchLearnArgs) -> Result<serde_json::Value, String> {
-    Err(NO_TRAINING.into())
-}
+use super::NO_TRAINING;
+use super::{CommandResult, Context, Failure};
 
 /// Runs `train export`.
+pub fn run(args: &ExportArgs, _: &Context) -> CommandResult {
+    export(args).map_err(Failure::Failed)
+}
+
 #[cfg(not(feature = "training"))]
-pub fn export(_: &ExportArgs) -> Result<serde_json::Value, String> {
+fn export(_: &ExportArgs) -> Result<serde_json::Value, String> {
     Err(NO_TRAINING.into())
-}
-
-/// Runs `train learn`: the configuration (the run's own `config.toml` on `--resume`
-/// unless `--config` is given), the command line's overrides, then the run.
-#[cfg(feature = "training")]
-pub fn learn(
-    args: &LearnArgs,
-    show_progress: bool,
-    stop: &std::sync::atomic::AtomicBool,
-) -> Result<serde_json::Value, String> {
-    use train::learn::trainer::Steering;
-    use train::learn::LearnConfig;
-    let saved = args.out.join("config.toml");
-    let mut cfg = match (&args.config, args.resume && saved.exists()) {
-        (Some(path), _) => LearnConfig::load(path).map_err(|e| e.to_string())?,
-        (None, true) => LearnConfig::load(&saved).map_err(|e| e.to_string())?,
-        (None, false) => LearnConfig::default(),
-    };
-    if let Some(k) = args.envs {
-        cfg.envs = usize::from(k);
-    }
-    if let Some(n) = args.decision_steps {
-        cfg.decision_steps = n;
-    }
-    cfg.validate().map_err(|e| e.to_string())?;
-    let steering = Steering {
-        stop,
-        show_progress,
-    };
-    let summary = train::learn::trainer::train(args.algo, &cfg, &args.out, args.resume, steering)
-        .map_err(|e| e.to_string())?;
-    println!(
-        "{} trained for {} decision steps ({} events) in {:.0} s; run folder {}",
-        summary.algo,
-        summary.decision_steps,
-        summary.events,
-        summary.wall_s,
-        summary.out.display()
-    );
-    if !summary.evaluation.is_empty() {
-        print!("{}", train::report::summary_markdown(&summary.evaluation));
-    }
-    serde_json::to_value(&summary).map_err(|e| e.to_string())
-}
-
-/// Runs `train bench-learn`: a learning run of the paper's configuration in a temporary
-/// folder (no evaluation, one checkpoint at the end), timed.
-#[cfg(feature = "training")]
-pub fn bench_learn(args: &BenchLearnArgs) -> Result<serde_json::Value, String> {
-    let mut cfg = train::learn::LearnConfig {
-        decision_steps: args.decision_steps,
-        envs: usize::from(args.envs),
-        log_every: args.decision_steps,
-        checkpoint_every: args.decision_steps,
-        ..Default::default()
-    };
-    cfg.evaluation.every = 0;
-    if !cfg.ppo.rollout.is_multiple_of(cfg.envs) {
-        cfg.ppo.rollout -= cfg.ppo.rollout % cfg.envs;
-    }
-    cfg.validate().map_err(|e| e.to_string())?;
-    let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
-    let steering = train::learn::trainer::Steering {
-        stop: &std::sync::atomic::AtomicBool::new(false),
-        show_progress: false,
-    };
-    let summary = train::learn::trainer::train(args.algo, &cfg, dir.path(), false, steering)
-        .map_err(|e| e.to_string())?;
-    let row = summary.last.ok_or("the run wrote no metrics row")?;
-    let per_1e5 = summary.wall_s / summary.decision_steps as f64 * 1e5;
-    println!(
-        "{}: {} decision steps in {:.1} s = {:.0} steps/s, {:.0} s per 1e5 steps; environments {:.1} %, updates {:.1} % (weight copies {:.2} %)",
-        args.algo,
-        summary.decision_steps,
-        summary.wall_s,
-        row.steps_per_s,
-        per_1e5,
-        100.0 * row.env_share,
-        100.0 * row.learn_share,
-        100.0 * row.copy_share,
-    );
-    Ok(serde_json::json!({
-        "command": "bench-learn",
-        "algo": args.algo,
-        "envs": args.envs,
-        "decision_steps": summary.decision_steps,
-        "wall_s": summary.wall_s,
-        "wall_per_1e5_steps_s": per_1e5,
-        "steps_per_s": row.steps_per_s,
-        "env_share": row.env_share,
-        "learn_share": row.learn_share,
-        "copy_share": row.copy_share,
-    }))
-}
-
-/// Runs `train plot`.
-#[cfg(feature = "training")]
-pub fn plot(args: &PlotArgs) -> Result<serde_json::Value, String> {
-    let files = train::learn::plot::plot_run(&args.run).map_err(|e| e.to_string())?;
-    for f in &files {
-        println!("{}", f.display());
-    }
-    Ok(serde_json::json!({ "command": "plot", "files": files }))
 }
 
 /// Evaluates the exported policy over the 16 load pairs and writes `NAME.md` next to the
@@ -247,7 +128,7 @@ fn training_machine(run: &std::path::Path) -> Result<String, String> {
 /// Runs `train export`: the run's best (or last) policy blob, renamed, to `--out`, with the
 /// `.safetensors` copy next to it.
 #[cfg(feature = "training")]
-pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
+fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
     use controller::blob;
     let source = args.run.join(format!("{}.blob", args.which.file_stem()));
     let bytes = std::fs::read(&source).map_err(|e| format!("{}: {e}", source.display()))?;
@@ -294,37 +175,4 @@ pub fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
         "bytes": out_bytes.len(),
         "decision_steps": info.training.decision_steps,
     }))
-}
-
-/// Runs `train study`: the plan and the trials' states with `--plan`, else what is
-/// missing of the study, trial by trial, as child processes of this binary.
-pub fn study(
-    args: &StudyArgs,
-    stop: &std::sync::atomic::AtomicBool,
-) -> Result<serde_json::Value, String> {
-    let study = train::study::Study::load(&args.file).map_err(|e| e.to_string())?;
-    let progress = if args.plan {
-        train::study::progress(&study, &args.out)
-    } else {
-        if !cfg!(feature = "training") {
-            return Err(NO_TRAINING.into());
-        }
-        let exe = std::env::current_exe().map_err(|e| format!("this binary's path: {e}"))?;
-        let opts = train::study::RunOptions {
-            out: args.out.clone(),
-            exe,
-        };
-        train::study::run(&study, &opts, stop).map_err(|e| e.to_string())?
-    };
-    for (trial, state) in &progress.trials {
-        println!("{trial:<28} {state:?}");
-    }
-    if progress.stopped {
-        return Err(format!(
-            "stopped; `train study {} --out {}` continues it",
-            args.file.display(),
-            args.out.display()
-        ));
-    }
-    serde_json::to_value(&progress).map_err(|e| e.to_string())
 }

@@ -1,0 +1,345 @@
+//! `train eval`: a fixed policy (scripted, random or a `model:` blob) over load pairs,
+//! finished events counted per outcome. This module owns the run over the load pairs
+//! (through the RL environment here, through the car's controller in [`super::eval_car`]),
+//! the event bookkeeping check, [`EvalReport`] and the human summary.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use controller::shield::{ShieldConfig, TtcThresholds};
+use controller::ControllerConfig;
+use serde::Serialize;
+use sim_bridge::scenario::LoadPair;
+use sim_bridge::sil::faults::FaultSpec;
+use sim_bridge::sil::frame_faults::FrameFaultSpec;
+use train::cli::{EvalArgs, EvalPolicy, Runtime};
+use train::env::{run_parallel_until, Budget, EnvConfig, EnvJob, EventCounts, ManeuverSettings};
+use train::output::OutputDir;
+use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
+use train::seed::{derive, Stream};
+
+use super::eval_car::{
+    gui_settings, print_car_report, run_car_pair, socket_settings, CarReport, CarSettings,
+};
+use super::policies::{load_model, FixedPolicy, ModelSummary, Recorder, ShieldSettings};
+use super::{stop_flag_on_signals, to_json, CommandResult, Context, Failure, RunError};
+
+/// Runs `train eval` and prints its summary; a signal stops it with the finished load
+/// pairs saved.
+pub fn run(args: &EvalArgs, ctx: &Context) -> CommandResult {
+    let interrupted = stop_flag_on_signals()?;
+    let report = eval(args, ctx.show_progress, &interrupted).map_err(|err| match err {
+        RunError::Interrupted { .. } => Failure::Stopped(err.to_string()),
+        err => Failure::from(err),
+    })?;
+    print!("{}", report::summary_markdown(&report.loads));
+    if let Some(car) = &report.car {
+        print_car_report(car);
+    }
+    if let Some(outputs) = &report.outputs {
+        println!("outputs in {}", outputs.dir.display());
+    }
+    to_json(&report)
+}
+
+/// What `train eval --json` prints and `summary.json` holds.
+#[derive(Debug, Serialize)]
+pub struct EvalReport {
+    /// "eval".
+    pub command: &'static str,
+    /// The policy evaluated.
+    pub policy: EvalPolicy,
+    /// What ran the joins.
+    pub runtime: Runtime,
+    /// The gap-closing limit: an event whose gap did not close this long after the
+    /// landing failed, s.
+    pub gap_closing_s: f32,
+    /// The platoon band must hold this long for a completed join, s.
+    pub settle_s: f32,
+    /// The model's name and training metadata, for `model:` policies.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model: Option<ModelSummary>,
+    /// The shield: mode, rules, thresholds.
+    pub shield: ShieldSettings,
+    /// Master seed.
+    pub seed: u64,
+    /// Finished events asked for per load pair.
+    pub events_per_load: u64,
+    /// Environments run in parallel per load pair (they share the events).
+    pub envs: u16,
+    /// Most simulation steps per TraCI round trip (`null`: the world's default, 5).
+    pub coarse_steps: Option<u32>,
+    /// Results per load pair.
+    pub loads: Vec<LoadSummary>,
+    /// Load pairs asked for but not (yet) run: empty once the evaluation is complete.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub unfinished_loads: Vec<LoadPair>,
+    /// Decision steps run, all load pairs.
+    pub decision_steps: u64,
+    /// Collisions between vehicles other than the joiner, all load pairs.
+    pub other_collisions: u64,
+    /// The world's health over all load pairs (per pair in `loads`).
+    pub world: WorldHealth,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// With the controller runtime: the message faults asked for, what they did and the
+    /// controller's fallbacks, all load pairs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub car: Option<CarReport>,
+    /// Files written (absent in `summary.json` itself, which is written before).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outputs: Option<EvalOutputs>,
+}
+
+/// Runs `train eval`. The output folder is checked before anything runs, and the outputs
+/// are written again after every finished load pair, so a failure or an interruption
+/// (`cancel` set, e.g. by SIGINT) later keeps every pair already done; the report's
+/// `unfinished_loads` lists the rest.
+fn eval(args: &EvalArgs, show_progress: bool, cancel: &AtomicBool) -> Result<EvalReport, RunError> {
+    let started = Instant::now();
+    if args.runtime != Runtime::Controller {
+        // The bus stamps every input with the step's clock: message timestamps, and with
+        // them message-level faults and traces, do not cross it.
+        for (given, what) in [
+            (args.trace.is_some(), "--trace records the car's controller"),
+            (
+                args.faults.is_some(),
+                "--faults sit between the world and the car's controller",
+            ),
+        ] {
+            if given {
+                return Err(RunError::Arguments(format!(
+                    "{what}: it needs --runtime controller"
+                )));
+            }
+        }
+    }
+    let socket = if args.runtime == Runtime::Vcan {
+        Some(socket_settings(args)?)
+    } else {
+        None
+    };
+    if args.frame_faults.is_some() && !matches!(args.runtime, Runtime::Can | Runtime::Vcan) {
+        return Err(RunError::Arguments(
+            "--frame-faults sit on the CAN bus: it needs --runtime can or vcan".to_owned(),
+        ));
+    }
+    let gui = gui_settings(args)?;
+    let out = OutputDir::prepare(&args.out)?;
+    if let Some(dir) = &args.trace {
+        std::fs::create_dir_all(dir).map_err(|source| RunError::Trace {
+            path: dir.clone(),
+            source,
+        })?;
+    }
+    let (model, model_summary) = match &args.policy {
+        EvalPolicy::Model(path) => {
+            let (model, summary) = load_model(path)?;
+            (Some(model), Some(summary))
+        }
+        _ => (None, None),
+    };
+    let loads = &args.loads.0;
+    let bar = train::progress::bar(args.events * loads.len() as u64, "events", show_progress);
+    let mut records = Vec::new();
+    let mut decision_steps = 0;
+    let mut health = Vec::new();
+    let shield = ShieldConfig {
+        mode: args.shield,
+        rules: args.shield_rules,
+        ttc: TtcThresholds {
+            lane_change: args.ttc_lane_change,
+            keep_lane: args.ttc_keep_lane,
+        },
+        lane_change_min_gap: args.lane_change_min_gap,
+        ..ShieldConfig::DEFAULT
+    };
+    let title = format!(
+        "{} policy, shield {} ({}): outcome rates",
+        args.policy.name(),
+        args.shield.name(),
+        args.shield_rules.name()
+    );
+    let save = |records: &[EventRecord],
+                health: &[(LoadPair, WorldHealth)],
+                decision_steps: u64,
+                car: &CarReport|
+     -> Result<EvalReport, RunError> {
+        let mut summaries = report::summarize(records);
+        let mut world = WorldHealth::default();
+        for (load, h) in health {
+            if let Some(s) = summaries.iter_mut().find(|s| s.load == *load) {
+                s.world = *h;
+            }
+            world.add(h);
+        }
+        let mut eval_report = EvalReport {
+            command: "eval",
+            policy: args.policy.clone(),
+            runtime: args.runtime,
+            gap_closing_s: args.gap_closing_s,
+            settle_s: ManeuverSettings::DEFAULT.settle_s,
+            model: model_summary.clone(),
+            shield: ShieldSettings::of(&shield),
+            seed: args.seed,
+            events_per_load: args.events,
+            envs: args.envs,
+            coarse_steps: args.coarse_steps,
+            loads: summaries,
+            unfinished_loads: loads.get(health.len()..).unwrap_or_default().to_vec(),
+            decision_steps,
+            other_collisions: world.other_collisions,
+            world,
+            wall_s: started.elapsed().as_secs_f64(),
+            car: args.runtime.is_car().then(|| car.clone()),
+            outputs: None,
+        };
+        let outputs =
+            report::write_eval_outputs(&out, records, &eval_report.loads, &eval_report, &title)?;
+        eval_report.outputs = Some(outputs);
+        Ok(eval_report)
+    };
+    let unfinished = |source: RunError, saved: usize| RunError::Unfinished {
+        saved,
+        total: loads.len(),
+        dir: out.path().to_path_buf(),
+        source: Box::new(source),
+    };
+    let mut last_saved = None;
+    let mut car_report = CarReport {
+        faults: args.faults.unwrap_or(FaultSpec::NONE).to_string(),
+        ..CarReport::default()
+    };
+    for (index, &load) in loads.iter().enumerate() {
+        bar.set_message(load.to_string());
+        let seed = derive(args.seed, Stream::LoadPair, index as u64);
+        let config = EnvConfig {
+            seed,
+            loads: load,
+            controller: ControllerConfig {
+                shield,
+                ..ControllerConfig::DEFAULT
+            },
+            max_coarse_steps: args.coarse_steps,
+            maneuver: ManeuverSettings {
+                gap_closing_limit_s: args.gap_closing_s,
+                ..ManeuverSettings::DEFAULT
+            },
+            ..EnvConfig::default()
+        };
+        // Environment i and its policy take the i-th seeds of their streams: a run with one
+        // environment is the first environment of a run with more.
+        let mut jobs = EnvJob::split(&config, usize::from(args.envs), Budget::Events(args.events));
+        if let (Some(gui), Some(first)) = (&gui, jobs.first_mut()) {
+            let mut gui = gui.clone();
+            // One picture: of the first load pair's first join.
+            if index > 0 {
+                gui.screenshot = None;
+            }
+            first.config.gui = Some(gui);
+        }
+        let (pair_records, counts, pair_car) = match args.runtime {
+            Runtime::Env => {
+                let runs = run_parallel_until(
+                    jobs,
+                    |i| Recorder {
+                        policy: FixedPolicy::for_eval(
+                            &args.policy,
+                            model.as_ref(),
+                            derive(seed, Stream::Policy, i as u64),
+                        ),
+                        load,
+                        records: Vec::new(),
+                    },
+                    |_, step| {
+                        if step.outcome.is_some() {
+                            bar.inc(1);
+                        }
+                    },
+                    cancel,
+                )
+                .map_err(|e| unfinished(e.into(), index))?;
+                let mut counts = EventCounts::default();
+                let mut pair_records = Vec::new();
+                for run in runs {
+                    counts.add(&run.counts);
+                    pair_records.extend(run.agent.records);
+                }
+                (pair_records, counts, CarReport::default())
+            }
+            Runtime::Controller | Runtime::Can | Runtime::Vcan => {
+                let car = CarSettings {
+                    policy: &args.policy,
+                    model: model.as_ref(),
+                    trace: args.trace.as_deref(),
+                    faults: args.faults.unwrap_or(FaultSpec::NONE),
+                    bus: args.runtime == Runtime::Can,
+                    frame_faults: args.frame_faults.unwrap_or(FrameFaultSpec::NONE),
+                    socket: socket.clone(),
+                    can_log: args.can_log.as_deref(),
+                };
+                run_car_pair(jobs, &car, seed, load, &bar, cancel)
+                    .map_err(|e| unfinished(e, index))?
+            }
+        };
+        if cancel.load(Ordering::Relaxed) {
+            // This pair was cut short: only the finished ones count.
+            bar.finish_and_clear();
+            return Err(RunError::Interrupted {
+                saved: index,
+                total: loads.len(),
+                dir: out.path().to_path_buf(),
+            });
+        }
+        car_report.add(&pair_car);
+        let first = records.len();
+        records.extend(pair_records);
+        check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)
+            .map_err(|e| unfinished(e, index))?;
+        decision_steps += counts.decision_steps;
+        health.push((load, WorldHealth::of(&counts)));
+        last_saved = Some(save(&records, &health, decision_steps, &car_report)?);
+        tracing::info!(%load, decision_steps = counts.decision_steps, episodes = counts.episodes, "load pair done");
+    }
+    bar.finish_and_clear();
+    match last_saved {
+        Some(report) => Ok(report),
+        None => save(&records, &health, decision_steps, &car_report),
+    }
+}
+
+/// Our event records of one load pair must agree with the environment's own counters:
+/// every event ended in exactly one outcome and none went missing.
+fn check_bookkeeping(
+    load: LoadPair,
+    records: &[EventRecord],
+    env: &EventCounts,
+) -> Result<(), RunError> {
+    let mut ours = [0u64; 6];
+    for record in records {
+        let index = OutcomeKind::ALL.iter().position(|&k| k == record.outcome);
+        if let Some(count) = index.and_then(|i| ours.get_mut(i)) {
+            *count += 1;
+        }
+    }
+    let env_counts = [
+        env.success,
+        env.failure,
+        env.collision,
+        env.abandoned,
+        env.fault,
+        env.interrupted,
+    ];
+    if ours == env_counts {
+        Ok(())
+    } else {
+        Err(RunError::Bookkeeping {
+            load,
+            ours,
+            env: env_counts,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests;

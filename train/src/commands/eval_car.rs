@@ -1,0 +1,363 @@
+//! The car-in-the-loop runs of `train eval` (`--runtime controller`, `can`, `vcan`): the
+//! car's controller drives each environment's scenarios, with message faults, the CAN bus
+//! and its frame faults, or the ECU program on a SocketCAN bus. This module owns those
+//! runs ([`run_car_pair`]), what they add to the report ([`CarReport`]) and its lines of
+//! the human summary ([`print_car_report`]), and the settings checked before anything runs
+//! ([`socket_settings`], [`gui_settings`]).
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use indicatif::ProgressBar;
+use serde::Serialize;
+use sim_bridge::scenario::LoadPair;
+use sim_bridge::sil::faults::{FaultCounts, FaultSpec};
+use sim_bridge::sil::frame_faults::FrameFaultSpec;
+use sim_bridge::sil::socket::{SocketCounts, SocketSettings};
+use sim_bridge::sil::SilConfig;
+use sim_bridge::world::{GuiConfig, Screenshot};
+use train::cli::{EvalArgs, EvalPolicy};
+use train::env::{Budget, EnvConfig, EnvError, EnvJob, EventCounts, Outcome};
+use train::report::{self, EventRecord, OutcomeKind};
+use train::seed::{derive, Stream};
+use train::sil::{BusCounts, CarRun};
+
+use super::policies::{FixedPolicy, Model};
+use super::RunError;
+
+/// What the car-in-the-loop runs add to an evaluation's report.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct CarReport {
+    /// The message faults (`none`: no fault).
+    pub faults: String,
+    /// What the faults did.
+    pub injected: FaultCounts,
+    /// Ticks on which the controller fell back, by the fault it named.
+    pub fallback_ticks: BTreeMap<String, u64>,
+    /// With the controller behind the CAN bus: what the bus carried, the frame faults
+    /// injected and the frames the ECU dropped by reason.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bus: Option<BusCounts>,
+    /// With the controller behind the CAN bus: the frame faults (`none`: no fault).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame_faults: Option<String>,
+    /// With the ECU program on a SocketCAN bus: deadline misses and latency.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub socket: Option<SocketCounts>,
+}
+
+impl CarReport {
+    /// Adds `other` (a load pair, or an environment of one) to these totals.
+    pub fn add(&mut self, other: &CarReport) {
+        // Destructured without `..`: a new field does not compile until it is added here.
+        let CarReport {
+            faults: _, // the same settings for every load pair
+            injected,
+            fallback_ticks,
+            bus,
+            frame_faults,
+            socket,
+        } = other;
+        self.injected.add(injected);
+        if let Some(b) = bus {
+            self.bus.get_or_insert_with(BusCounts::default).add(b);
+        }
+        if self.frame_faults.is_none() {
+            self.frame_faults.clone_from(frame_faults);
+        }
+        if let Some(s) = socket {
+            self.socket.get_or_insert_with(SocketCounts::default).add(s);
+        }
+        for (reason, n) in fallback_ticks {
+            *self.fallback_ticks.entry(reason.clone()).or_default() += n;
+        }
+    }
+}
+
+/// The ECU program's settings for `--runtime vcan`, checked before anything runs.
+pub fn socket_settings(args: &EvalArgs) -> Result<SocketSettings, RunError> {
+    let policy = match &args.policy {
+        EvalPolicy::Scripted => "scripted".to_owned(),
+        EvalPolicy::Model(path) => format!("model:{}", path.display()),
+        EvalPolicy::Random => {
+            return Err(RunError::Arguments(
+                "--runtime vcan runs scripted or model:PATH policies (the ECU's random draws are not the run's)".to_owned(),
+            ))
+        }
+    };
+    let ecu = match &args.ecu {
+        Some(path) => path.clone(),
+        None => std::env::current_exe()
+            .map_err(|e| RunError::Arguments(format!("finding pj-ecu next to this program: {e}")))?
+            .with_file_name("pj-ecu"),
+    };
+    if !ecu.is_file() {
+        return Err(RunError::Arguments(format!(
+            "the ECU program {} is missing: build it with `cargo build --release -p hil-ecu` or give --ecu",
+            ecu.display()
+        )));
+    }
+    let interface = &args.can_interface;
+    if !std::path::Path::new("/sys/class/net")
+        .join(interface)
+        .exists()
+    {
+        return Err(RunError::Arguments(format!(
+            "no CAN interface {interface}: this kernel may have no SocketCAN; run inside `bash hil/vm/vcan-vm.sh -- ...`"
+        )));
+    }
+    if let Some(dir) = &args.can_log {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| RunError::Arguments(format!("--can-log {}: {e}", dir.display())))?;
+    }
+    Ok(SocketSettings {
+        interface: interface.clone(),
+        ecu,
+        policy,
+        log: None,
+        // Generous: in the VM the CPU is emulated.
+        deadline: std::time::Duration::from_secs(2),
+    })
+}
+
+/// The window of `--gui`, checked before anything runs: a display, sumo-gui, the
+/// screenshot's file name and folder.
+pub fn gui_settings(args: &EvalArgs) -> Result<Option<GuiConfig>, RunError> {
+    if !args.gui {
+        return Ok(None);
+    }
+    if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) {
+        return Err(RunError::Arguments(
+            "--gui opens a sumo-gui window, and DISPLAY is not set: run it in a desktop session, or on a virtual display with `xvfb-run -a train eval ...` (as scripts/gui-screenshot.sh does)".to_owned(),
+        ));
+    }
+    sim_bridge::sumo::find_sumo_gui().map_err(|e| RunError::Arguments(format!("--gui: {e}")))?;
+    // The scenario every environment of `train eval` runs (the default step length).
+    let mut gui = GuiConfig::real_time(EnvConfig::default().scenario.step_length_s);
+    if let Some(ms) = args.gui_delay_ms {
+        gui.step_delay = Duration::from_millis(ms);
+    }
+    if let Some(file) = &args.gui_screenshot {
+        let bad = |what: String| {
+            RunError::Arguments(format!("--gui-screenshot {}: {what}", file.display()))
+        };
+        if file.to_str().is_none() {
+            return Err(bad("sumo-gui takes UTF-8 file names only".to_owned()));
+        }
+        let file = std::path::absolute(file).map_err(|e| bad(e.to_string()))?;
+        if let Some(dir) = file.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| bad(format!("its folder: {e}")))?;
+        }
+        gui.screenshot = Some(Screenshot {
+            file,
+            after_join_s: f64::from(args.gui_screenshot_after),
+            size: Screenshot::FIGURE_SIZE,
+        });
+    }
+    Ok(Some(gui))
+}
+
+/// What every environment of a run through the car's controller shares.
+pub struct CarSettings<'a> {
+    /// The policy evaluated.
+    pub policy: &'a EvalPolicy,
+    /// Its network, for a `model:` policy.
+    pub model: Option<&'a Model>,
+    /// Where the traces go, if recorded.
+    pub trace: Option<&'a std::path::Path>,
+    /// The message faults.
+    pub faults: FaultSpec,
+    /// The controller behind the CAN bus (`Runtime::Can`).
+    pub bus: bool,
+    /// The frame faults on that bus.
+    pub frame_faults: FrameFaultSpec,
+    /// The ECU program on a SocketCAN bus (`Runtime::Vcan`).
+    pub socket: Option<SocketSettings>,
+    /// Where the candump logs of that bus go.
+    pub can_log: Option<&'a std::path::Path>,
+}
+
+/// One load pair through the car's controller: environment `i` of `jobs` runs its
+/// scenarios (its seed) in its own thread until its budget of finished events.
+pub fn run_car_pair(
+    jobs: Vec<EnvJob>,
+    car: &CarSettings<'_>,
+    seed: u64,
+    load: LoadPair,
+    bar: &ProgressBar,
+    cancel: &AtomicBool,
+) -> Result<(Vec<EventRecord>, EventCounts, CarReport), RunError> {
+    let results = std::thread::scope(|scope| {
+        let handles: Vec<_> = jobs
+            .into_iter()
+            .enumerate()
+            .map(|(i, job)| {
+                scope.spawn(move || {
+                    run_car_env(
+                        job,
+                        car,
+                        (i, derive(seed, Stream::Policy, i as u64)),
+                        load,
+                        bar,
+                        cancel,
+                    )
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .enumerate()
+            .map(|(i, h)| h.join().unwrap_or(Err(RunError::Env(EnvError::Worker(i)))))
+            .collect::<Vec<_>>()
+    });
+    let mut records = Vec::new();
+    let mut counts = EventCounts::default();
+    let mut car_report = CarReport::default();
+    for result in results {
+        let (r, c, car) = result?;
+        records.extend(r);
+        counts.add(&c);
+        car_report.add(&car);
+    }
+    Ok((records, counts, car_report))
+}
+
+/// One environment of [`run_car_pair`]: events until its budget of finished ones, each
+/// recorded (an interrupted one too, as the environment's runs record it).
+fn run_car_env(
+    job: EnvJob,
+    car: &CarSettings<'_>,
+    (env_index, policy_seed): (usize, u64),
+    load: LoadPair,
+    bar: &ProgressBar,
+    cancel: &AtomicBool,
+) -> Result<(Vec<EventRecord>, EventCounts, CarReport), RunError> {
+    let policy = FixedPolicy::for_eval(car.policy, car.model, policy_seed);
+    let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
+    run.set_faults(car.faults);
+    run.set_bus(car.bus);
+    run.set_frame_faults(car.frame_faults);
+    run.set_socket(car.socket.clone().map(|mut s| {
+        s.log = car.can_log.map(|dir| {
+            dir.join(format!(
+                "can-{}-{}-env{env_index}.log",
+                load.mixed_veh_per_h, load.platoon_veh_per_h
+            ))
+        });
+        s
+    }));
+    if car.trace.is_some() {
+        run.record_trace(&car.policy.name());
+    }
+    let wanted = match job.budget {
+        Budget::Events(n) => n,
+        Budget::DecisionSteps(_) => u64::MAX,
+    };
+    let mut records = Vec::new();
+    let mut finished = 0u64;
+    while finished < wanted && !cancel.load(Ordering::Relaxed) {
+        let event = run.next_event()?;
+        let steps = u32::try_from(event.decisions.len()).unwrap_or(u32::MAX);
+        match event.outcome {
+            Some(outcome) => {
+                let mut record = EventRecord::of(load, &outcome, steps);
+                if outcome == Outcome::Abandoned {
+                    record.veto = event.veto.as_ref().map(report::veto_text);
+                }
+                record.maneuver = Some(event.maneuver);
+                records.push(record);
+                finished += 1;
+                bar.inc(1);
+            }
+            // Cut off by the episode's end: counted, never an outcome.
+            None => records.push(EventRecord {
+                load,
+                outcome: OutcomeKind::Interrupted,
+                decision_steps: steps,
+                join_distance_m: None,
+                failure_reason: None,
+                veto: None,
+                maneuver: Some(event.maneuver),
+            }),
+        }
+    }
+    run.close();
+    if let (Some(dir), Some(bytes)) = (car.trace, run.take_trace()) {
+        let path = dir.join(format!(
+            "trace-{}-{}-env{env_index}.pjt",
+            load.mixed_veh_per_h, load.platoon_veh_per_h
+        ));
+        train::report::write_atomic(&path, &bytes)?;
+    }
+    let car_report = CarReport {
+        faults: car.faults.to_string(),
+        injected: run.fault_counts(),
+        fallback_ticks: run.fallback_ticks(),
+        bus: (car.bus || car.socket.is_some()).then(|| run.bus_counts()),
+        frame_faults: (car.bus || car.socket.is_some()).then(|| car.frame_faults.to_string()),
+        socket: car.socket.is_some().then(|| run.socket_counts()),
+    };
+    Ok((records, *run.counters(), car_report))
+}
+
+/// The car runs' lines of `train eval`'s human summary: the message faults or the bus, the
+/// fallbacks, and the SocketCAN timing.
+pub fn print_car_report(car: &CarReport) {
+    let fallbacks: Vec<String> = car
+        .fallback_ticks
+        .iter()
+        .map(|(reason, n)| format!("{reason}: {n}"))
+        .collect();
+    let fallbacks = if fallbacks.is_empty() {
+        "none".to_string()
+    } else {
+        fallbacks.join(", ")
+    };
+    if car.bus.is_none() {
+        println!(
+            "faults {}: {} of {} messages dropped, {} frozen, {} corrupted, {} set back, {} duplicated, {} reordered; fallback ticks: {fallbacks}",
+            car.faults,
+            car.injected.dropped,
+            car.injected.messages,
+            car.injected.frozen,
+            car.injected.corrupted,
+            car.injected.clock_back,
+            car.injected.duplicated,
+            car.injected.reordered,
+        );
+    } else {
+        // Message faults cannot be set behind the bus; its own line follows.
+        println!("fallback ticks: {fallbacks}");
+    }
+    if let (Some(bus), Some(spec)) = (&car.bus, &car.frame_faults) {
+        let i = &bus.injected;
+        let dropped: Vec<String> = bus
+            .dropped_by_reason
+            .iter()
+            .map(|(reason, n)| format!("{reason} {n}"))
+            .collect();
+        println!(
+            "bus, frame faults {spec}: {} frames to the ECU, {} back; injected: {} dropped, {} stopped, {} CRC, {} counter repeated, {} skipped, {} bit flips, {} duplicated, {} reordered; the ECU dropped {} ({}); {} ticks without a command",
+            bus.frames_to_ecu,
+            bus.frames_from_ecu,
+            i.dropped,
+            i.stopped,
+            i.crc,
+            i.repeated,
+            i.skipped,
+            i.flipped,
+            i.duplicated,
+            i.reordered,
+            bus.dropped_by_ecu,
+            if dropped.is_empty() { "none".to_string() } else { dropped.join(", ") },
+            bus.missing_commands,
+        );
+    }
+    if let Some(s) = &car.socket {
+        println!(
+            "SocketCAN: {} ECUs started, {} steps, {} deadline misses; step to status frame {:.2} ms mean, {:.2} ms max",
+            s.ecus_started, s.steps, s.deadline_misses, s.latency_ms_mean, s.latency_ms_max
+        );
+    }
+}

@@ -1,0 +1,56 @@
+//! `train study`: a study's trials, each a learning run of this binary as a child process.
+//! `--plan` (the plan and the trials' states) works in every build; running trials needs
+//! the `training` feature and fails with [`super::NO_TRAINING`] without it. This module owns the
+//! command and its lines, one trial each; a signal stops it (exit status 130) between
+//! trials' checkpoints.
+
+use std::sync::atomic::Ordering;
+
+use train::cli::StudyArgs;
+
+use super::{stop_flag_on_signals, CommandResult, Context, Failure, NO_TRAINING};
+
+/// Runs `train study`; stopped by a signal, its failure is [`Failure::Stopped`].
+pub fn run(args: &StudyArgs, _: &Context) -> CommandResult {
+    let stop = stop_flag_on_signals()?;
+    study(args, &stop).map_err(|message| {
+        if stop.load(Ordering::Relaxed) {
+            Failure::Stopped(message)
+        } else {
+            Failure::Failed(message)
+        }
+    })
+}
+
+/// Runs `train study`: the plan and the trials' states with `--plan`, else what is
+/// missing of the study, trial by trial, as child processes of this binary.
+fn study(
+    args: &StudyArgs,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<serde_json::Value, String> {
+    let study = train::study::Study::load(&args.file).map_err(|e| e.to_string())?;
+    let progress = if args.plan {
+        train::study::progress(&study, &args.out)
+    } else {
+        if !cfg!(feature = "training") {
+            return Err(NO_TRAINING.into());
+        }
+        let exe = std::env::current_exe().map_err(|e| format!("this binary's path: {e}"))?;
+        let opts = train::study::RunOptions {
+            out: args.out.clone(),
+            exe,
+        };
+        train::study::run(&study, &opts, stop).map_err(|e| e.to_string())?
+    };
+    for (trial, state) in &progress.trials {
+        println!("{trial:<28} {state:?}");
+    }
+    if progress.stopped {
+        return Err(format!(
+            "stopped; `train study {} --out {}` continues it",
+            args.file.display(),
+            args.out.display()
+        ));
+    }
+    serde_json::to_value(&progress).map_err(|e| e.to_string())
+}
