@@ -304,7 +304,10 @@ fn a_stopped_run_keeps_its_checkpoint_and_resumes() {
     let err = trainer::train_with(Algo::Dqn, &cfg, &run, None, &mut envs, &progress, steering)
         .err()
         .unwrap();
-    assert!(err.to_string().contains("--resume"), "{err}");
+    assert!(
+        err.to_string().contains("--algo dqn") && err.to_string().contains("--resume"),
+        "{err}"
+    );
     let LearnError::Stopped { decision_steps, .. } = err else {
         panic!("not a stop: {err}");
     };

@@ -88,8 +88,10 @@ pub enum LearnError {
     Torch(String),
     /// The run was asked to stop ([`super::trainer::Steering::stop`]); its checkpoint holds
     /// the moment it stopped.
-    #[error("stopped at decision step {decision_steps}; `train learn --resume --out {}` continues it", path.display())]
+    #[error("stopped at decision step {decision_steps}; `train learn --algo {algo} --out {} --resume` continues it", path.display())]
     Stopped {
+        /// The learner.
+        algo: super::Algo,
         /// The run folder.
         path: PathBuf,
         /// Decision steps trained.

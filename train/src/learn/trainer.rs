@@ -303,6 +303,7 @@ pub fn train_with(
             bar.abandon();
             tracing::warn!(steps = now, "stopped; the checkpoint keeps the run");
             return Err(LearnError::Stopped {
+                algo,
                 path: run_dir.dir.clone(),
                 decision_steps: now,
             });
