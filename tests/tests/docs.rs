@@ -95,6 +95,22 @@ fn slug(heading: &str) -> String {
 fn anchors(markdown: &str) -> BTreeSet<String> {
     let mut seen: HashMap<String, usize> = HashMap::new();
     let mut anchors = BTreeSet::new();
+    for h in headings(markdown) {
+        let base = slug(&h);
+        let n = seen.entry(base.clone()).or_insert(0);
+        anchors.insert(if *n == 0 {
+            base.clone()
+        } else {
+            format!("{base}-{n}")
+        });
+        *n += 1;
+    }
+    anchors
+}
+
+/// The text of every heading of a markdown text, in order (code spans included).
+fn headings(markdown: &str) -> Vec<String> {
+    let mut out = Vec::new();
     let mut heading: Option<String> = None;
     for event in Parser::new(markdown) {
         match event {
@@ -104,22 +120,11 @@ fn anchors(markdown: &str) -> BTreeSet<String> {
                     h.push_str(&t);
                 }
             }
-            Event::End(TagEnd::Heading(_)) => {
-                if let Some(h) = heading.take() {
-                    let base = slug(&h);
-                    let n = seen.entry(base.clone()).or_insert(0);
-                    anchors.insert(if *n == 0 {
-                        base.clone()
-                    } else {
-                        format!("{base}-{n}")
-                    });
-                    *n += 1;
-                }
-            }
+            Event::End(TagEnd::Heading(_)) => out.extend(heading.take()),
             _ => {}
         }
     }
-    anchors
+    out
 }
 
 /// Link and image targets of a markdown text, with the line each starts on.
@@ -540,29 +545,15 @@ fn the_docs_train_commands_exist_with_their_flags() {
 /// The names of a markdown text's headings without their numbers (`## 5. Events` is
 /// `Events`).
 fn section_names(markdown: &str) -> Vec<String> {
-    let mut names = Vec::new();
-    let mut heading: Option<String> = None;
-    for event in Parser::new(markdown) {
-        match event {
-            Event::Start(Tag::Heading { .. }) => heading = Some(String::new()),
-            Event::Text(t) | Event::Code(t) => {
-                if let Some(h) = heading.as_mut() {
-                    h.push_str(&t);
-                }
-            }
-            Event::End(TagEnd::Heading(_)) => {
-                if let Some(h) = heading.take() {
-                    let unnumbered = h
-                        .trim()
-                        .trim_start_matches(|c: char| c.is_ascii_digit())
-                        .trim_start_matches(". ");
-                    names.push(unnumbered.to_string());
-                }
-            }
-            _ => {}
-        }
-    }
-    names
+    headings(markdown)
+        .iter()
+        .map(|h| {
+            h.trim()
+                .trim_start_matches(|c: char| c.is_ascii_digit())
+                .trim_start_matches(". ")
+                .to_string()
+        })
+        .collect()
 }
 
 /// Source files that may cite docs/MDP.md: code, scripts, configurations and the model
