@@ -140,8 +140,9 @@ pub fn run(
         let dir = trial_dir(&opts.out, trial);
         std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
         pin_config(&dir, trial)?;
-        if !dir.join("trained.json").exists() {
-            let resume = dir.join("run/checkpoints/latest").exists();
+        let learned = state(study, &opts.out, trial);
+        if let TrialState::New | TrialState::Learning(_) = learned {
+            let resume = matches!(learned, TrialState::Learning(_));
             tracing::info!(trial = %trial.folder().display(), resume, "learning");
             let mut cmd = Command::new(&opts.exe);
             cmd.arg("learn")
