@@ -1,6 +1,7 @@
 //! A small study on the real SUMO through the `train` binary: two variants, one seed,
 //! stopped by SIGTERM during its first run, resumed, finished with every evaluation, then
-//! skipped when run again; a study file that changes a trial's configuration is refused.
+//! skipped when run again, also from its results folder alone; a study file that changes
+//! a trial's configuration is refused.
 #![cfg(feature = "training")]
 
 use std::path::Path;
@@ -10,6 +11,7 @@ use std::time::{Duration, Instant};
 const STUDY: &str = r#"
 seeds = [1]
 decision_steps = 6144
+results = "kept"
 set.envs = 1
 set.checkpoint_every = 1024
 set.log_every = 1024
@@ -154,6 +156,37 @@ fn a_study_stops_resumes_finishes_and_skips_what_is_done() {
         .map(|t| t[1].as_str().unwrap())
         .collect();
     assert_eq!(states, ["done", "done"], "{progress}");
+
+    // The results keep what the report needs. With the study folder gone nothing learns
+    // again, and a kept evaluation that was removed runs again on the kept policy.
+    let kept = dir.path().join("kept/trials/ppo-no-ttc/seed-1");
+    for f in [
+        "trained.json",
+        "learn.toml",
+        "metrics.csv",
+        "policy-last.blob",
+        "machine.txt",
+        "eval/unshielded/summary.json",
+        "eval/unshielded/events.csv",
+        "eval/paper-shield/events.csv",
+    ] {
+        assert!(kept.join(f).exists(), "{f} was not kept");
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+    std::fs::remove_dir_all(kept.join("eval/paper-shield")).unwrap();
+    let from_kept = study(&file, &out, &["--json"]).output().unwrap();
+    assert!(from_kept.status.success(), "{}", text(&from_kept));
+    for variant in ["ppo", "ppo-no-ttc"] {
+        let trial = out.join("trials").join(variant).join("seed-1");
+        assert!(!trial.join("learn.log").exists(), "{variant} learned again");
+    }
+    let rerun: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(kept.join("eval/paper-shield/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(rerun["model"]["decision_steps"], 6144, "the kept policy");
+    assert_eq!(rerun["shield"]["rules"], "paper-ttc");
+    assert!(!out.join("trials/ppo/seed-1/eval/unshielded").exists());
 
     // A study file that now gives a trial another configuration is refused.
     std::fs::write(

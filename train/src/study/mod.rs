@@ -177,6 +177,11 @@ pub struct StudyFile {
     /// Learn-config keys every variant sets (before its own `set`).
     #[serde(default)]
     pub set: toml::Table,
+    /// The results folder, relative to the study file: what the report needs of every
+    /// finished trial, copied there as it finishes, to be kept (committed) when the study
+    /// folder is not. A trial found there is not run again.
+    #[serde(default)]
+    pub results: Option<PathBuf>,
     /// How every chosen policy is evaluated.
     pub evaluation: EvaluationProtocol,
     /// The rows.
@@ -217,6 +222,8 @@ pub struct Study {
     pub file: StudyFile,
     /// Its trials, seed-major.
     pub trials: Vec<Trial>,
+    /// The file's `results` folder, resolved against the file's folder.
+    pub results: Option<PathBuf>,
 }
 
 impl Study {
@@ -285,10 +292,19 @@ impl Study {
                 });
             }
         }
+        let results = file.results.as_ref().map(|rel| {
+            if rel.as_os_str().is_empty() {
+                Err(invalid("results", "is empty".into()))
+            } else {
+                Ok(path.parent().unwrap_or(Path::new(".")).join(rel))
+            }
+        });
+        let results = results.transpose()?;
         Ok(Study {
             path: path.to_path_buf(),
             file,
             trials,
+            results,
         })
     }
 }

@@ -11,6 +11,13 @@
 //! - `trials/VARIANT/seed-S/eval/CONDITION/`: `train eval` of the chosen policy under
 //!   each evaluation condition that applies to the variant.
 //!
+//! With the study file's `results` folder, what the report needs of a trial is copied
+//! there as each part finishes: `learn.toml`, `trained.json`, the curves
+//! (`metrics.csv`), the chosen policy and `machine.txt` when the run is trained, and
+//! `eval/CONDITION/{summary.json,events.csv}` when an evaluation is. A trial part found
+//! there counts as finished even when the study folder is gone, and its kept policy is
+//! the one evaluated.
+//!
 //! What is finished is skipped, a run with a checkpoint is resumed, an evaluation cut
 //! short runs again. A stop request ends the running child with SIGTERM (the learner then
 //! checkpoints, an evaluation keeps its finished load pairs) and returns.
@@ -66,10 +73,113 @@ pub fn eval_dir(out: &Path, trial: &Trial, condition: &str) -> PathBuf {
     trial_dir(out, trial).join("eval").join(condition)
 }
 
-/// The state of `trial` as its folder shows it.
+/// The folder in the study's `results` that keeps `trial`, when the study has one.
+pub fn results_dir(study: &Study, trial: &Trial) -> Option<PathBuf> {
+    study
+        .results
+        .as_ref()
+        .map(|r| r.join("trials").join(trial.folder()))
+}
+
+/// The files of a trained trial that its results keep: the trial folder's `trained.json`
+/// and `learn.toml`, the run folder's curves and chosen policy (and its `machine.txt`,
+/// not required).
+const KEPT_TRAINED: [&str; 4] = [
+    "trained.json",
+    "metrics.csv",
+    "policy-last.blob",
+    "learn.toml",
+];
+/// The files of a finished evaluation that its results keep.
+const KEPT_EVAL: [&str; 2] = ["summary.json", "events.csv"];
+
+/// Whether `trial` is trained, in its folder or in the results.
+fn trained(study: &Study, out: &Path, trial: &Trial) -> bool {
+    trial_dir(out, trial).join("trained.json").exists()
+        || results_dir(study, trial)
+            .is_some_and(|r| KEPT_TRAINED.iter().all(|f| r.join(f).exists()))
+}
+
+/// Whether `trial`'s evaluation under `condition` is finished, in its folder or in the
+/// results.
+fn evaluated(study: &Study, out: &Path, trial: &Trial, condition: &str) -> bool {
+    evaluation_finished(&eval_dir(out, trial, condition))
+        || results_dir(study, trial).is_some_and(|r| {
+            let kept = r.join("eval").join(condition);
+            evaluation_finished(&kept) && kept.join("events.csv").exists()
+        })
+}
+
+/// The policy `trial` contributes under the study's selection rule: its run's, or the
+/// one its results keep when the run folder is gone.
+fn chosen_policy(study: &Study, out: &Path, trial: &Trial) -> PathBuf {
+    let name = match study.file.selection {
+        Selection::Last => "policy-last.blob",
+    };
+    let in_run = trial_dir(out, trial).join("run").join(name);
+    match results_dir(study, trial) {
+        Some(r) if !in_run.exists() && r.join(name).exists() => r.join(name),
+        _ => in_run,
+    }
+}
+
+/// Copies what the results keep of `trial` and is finished but not kept yet.
+fn keep_results(study: &Study, out: &Path, trial: &Trial) -> Result<(), StudyError> {
+    let Some(kept) = results_dir(study, trial) else {
+        return Ok(());
+    };
+    let dir = trial_dir(out, trial);
+    if dir.join("trained.json").exists() {
+        for name in KEPT_TRAINED.iter().chain(&["machine.txt"]) {
+            let from = match *name {
+                "trained.json" | "learn.toml" => dir.join(name),
+                _ => dir.join("run").join(name),
+            };
+            copy_missing(&from, &kept.join(name))?;
+        }
+    }
+    for c in study
+        .file
+        .evaluation
+        .conditions
+        .iter()
+        .filter(|c| c.applies_to(&trial.variant))
+    {
+        let from = eval_dir(out, trial, &c.name);
+        if evaluation_finished(&from) {
+            for name in KEPT_EVAL {
+                copy_missing(
+                    &from.join(name),
+                    &kept.join("eval").join(&c.name).join(name),
+                )?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Copies `from` to `to` (atomically) when `from` exists and `to` does not.
+fn copy_missing(from: &Path, to: &Path) -> Result<(), StudyError> {
+    if to.exists() || !from.exists() {
+        return Ok(());
+    }
+    let bytes = std::fs::read(from).map_err(|source| StudyError::Read {
+        path: from.to_path_buf(),
+        source,
+    })?;
+    if let Some(parent) = to.parent() {
+        std::fs::create_dir_all(parent).map_err(|source| StudyError::Read {
+            path: parent.to_path_buf(),
+            source,
+        })?;
+    }
+    crate::report::write_atomic(to, &bytes).map_err(|e| StudyError::Run(e.to_string()))
+}
+
+/// The state of `trial` as its folder (and the study's results) show it.
 pub fn state(study: &Study, out: &Path, trial: &Trial) -> TrialState {
     let dir = trial_dir(out, trial);
-    if !dir.join("trained.json").exists() {
+    if !trained(study, out, trial) {
         let latest = std::fs::read_to_string(dir.join("run/checkpoints/latest")).ok();
         return match latest.and_then(|l| l.trim().strip_prefix("step-")?.parse().ok()) {
             Some(steps) => TrialState::Learning(steps),
@@ -82,7 +192,7 @@ pub fn state(study: &Study, out: &Path, trial: &Trial) -> TrialState {
         .conditions
         .iter()
         .filter(|c| c.applies_to(&trial.variant))
-        .all(|c| evaluation_finished(&eval_dir(out, trial, &c.name)));
+        .all(|c| evaluated(study, out, trial, &c.name));
     if evaluated {
         TrialState::Done
     } else {
@@ -140,6 +250,10 @@ pub fn run(
         let dir = trial_dir(&opts.out, trial);
         std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
         pin_config(&dir, trial)?;
+        if let Some(kept) = results_dir(study, trial) {
+            check_pinned(&kept.join("learn.toml"), trial)?;
+        }
+        keep_results(study, &opts.out, trial)?;
         let learned = state(study, &opts.out, trial);
         if let TrialState::New | TrialState::Learning(_) = learned {
             let resume = matches!(learned, TrialState::Learning(_));
@@ -167,14 +281,13 @@ pub fn run(
             })?;
             crate::report::write_atomic(&dir.join("trained.json"), summary.as_bytes())
                 .map_err(|e| StudyError::Run(e.to_string()))?;
+            keep_results(study, &opts.out, trial)?;
         }
-        let policy = match study.file.selection {
-            Selection::Last => dir.join("run/policy-last.blob"),
-        };
+        let policy = chosen_policy(study, &opts.out, trial);
         let p = &study.file.evaluation;
         for c in p.conditions.iter().filter(|c| c.applies_to(&trial.variant)) {
             let out = eval_dir(&opts.out, trial, &c.name);
-            if evaluation_finished(&out) || stop.load(Ordering::Relaxed) {
+            if evaluated(study, &opts.out, trial, &c.name) || stop.load(Ordering::Relaxed) {
                 continue;
             }
             tracing::info!(trial = %trial.folder().display(), condition = %c.name, "evaluating");
@@ -202,6 +315,7 @@ pub fn run(
             if run_child(cmd, &out.with_extension("log"), stop)?.is_none() {
                 break;
             }
+            keep_results(study, &opts.out, trial)?;
         }
     }
     let mut progress = progress(study, &opts.out);
@@ -212,16 +326,22 @@ pub fn run(
 /// Writes the trial's `learn.toml`, or checks that the one there is the same.
 fn pin_config(dir: &Path, trial: &Trial) -> Result<(), StudyError> {
     let path = dir.join("learn.toml");
-    let text = trial.config.to_toml();
-    match std::fs::read_to_string(&path) {
-        Ok(existing) if existing == text => Ok(()),
-        Ok(_) => Err(StudyError::Run(format!(
+    if path.exists() {
+        return check_pinned(&path, trial);
+    }
+    crate::report::write_atomic(&path, trial.config.to_toml().as_bytes())
+        .map_err(|e| StudyError::Run(e.to_string()))
+}
+
+/// Checks that the learn configuration pinned at `path`, if any, is the trial's.
+fn check_pinned(path: &Path, trial: &Trial) -> Result<(), StudyError> {
+    match std::fs::read_to_string(path) {
+        Ok(existing) if existing != trial.config.to_toml() => Err(StudyError::Run(format!(
             "{}: the study file now gives this trial another learn configuration than the \
              one it ran with; restore the study file or remove the trial's folder",
             path.display()
         ))),
-        Err(_) => crate::report::write_atomic(&path, text.as_bytes())
-            .map_err(|e| StudyError::Run(e.to_string())),
+        _ => Ok(()),
     }
 }
 

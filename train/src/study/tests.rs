@@ -169,3 +169,21 @@ fn a_trials_state_follows_its_folder() {
     std::fs::write(eval.join("summary.json"), r#"{"unfinished_loads": []}"#).unwrap();
     assert_eq!(state(&s, dir.path(), t), TrialState::Done);
 }
+
+#[test]
+fn the_results_folder_is_relative_to_the_study_file() {
+    let s = study(&MINIMAL.replace(
+        "decision_steps = 1000",
+        "decision_steps = 1000\nresults = \"kept\"",
+    ))
+    .unwrap();
+    let expected = Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies/kept");
+    assert_eq!(s.results.as_deref(), Some(expected.as_path()));
+    assert!(study(MINIMAL).unwrap().results.is_none());
+    let empty = MINIMAL.replace(
+        "decision_steps = 1000",
+        "decision_steps = 1000\nresults = \"\"",
+    );
+    let e = study(&empty).unwrap_err().to_string();
+    assert!(e.contains("`results`"), "{e}");
+}
