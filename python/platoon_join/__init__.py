@@ -1,6 +1,6 @@
 """The SUMO platoon-joining environment of platoon-join as a Gymnasium environment.
 
-The environment itself is Rust (`train::Env`, on the real SUMO); this package gives it
+The environment itself is Rust (`join_env::Env`, on the real SUMO); this package gives it
 Gymnasium's interface. See python/README.md for the episode semantics and the keys of
 ``info``.
 

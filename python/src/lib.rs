@@ -11,12 +11,12 @@ use std::sync::Mutex;
 
 use controller::shield::{RuleSet, ShieldMode};
 use controller::{Action, Feature, Observation, RoadConfig, OBSERVATION_LEN};
+use join_env::{EnvConfig, EnvError, Outcome, Step};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use sim_bridge::scenario::LoadPair;
-use train::env::{EnvConfig, EnvError, Outcome, Step};
 
 create_exception!(
     _native,
@@ -170,11 +170,11 @@ fn slot<T>(m: &mut Slot<T>) -> &mut Option<T> {
     }
 }
 
-/// One environment, one SUMO (`train::Env`).
+/// One environment, one SUMO (`join_env::Env`).
 #[pyclass(module = "platoon_join._native")]
 struct Env {
     config: EnvConfig,
-    env: Slot<train::env::Env>,
+    env: Slot<join_env::Env>,
 }
 
 #[pymethods]
@@ -226,7 +226,7 @@ impl Env {
         let config = self.config.clone();
         let result = py.detach(|| {
             if current.is_none() {
-                *current = Some(train::env::Env::new(config)?);
+                *current = Some(join_env::Env::new(config)?);
             }
             match current.as_mut() {
                 Some(env) => env.reset(),
@@ -283,13 +283,13 @@ impl Env {
     }
 }
 
-/// K environments stepped together, one SUMO and one thread each (`train::VecEnv`); a
+/// K environments stepped together, one SUMO and one thread each (`join_env::VecEnv`); a
 /// truncated environment resets itself.
 #[pyclass(module = "platoon_join._native")]
 struct VecEnv {
     config: EnvConfig,
     k: usize,
-    env: Slot<train::env::VecEnv>,
+    env: Slot<join_env::VecEnv>,
 }
 
 #[pymethods]
@@ -345,7 +345,7 @@ impl VecEnv {
         let (config, k) = (self.config.clone(), self.k);
         let result = py.detach(|| {
             if current.is_none() {
-                *current = Some(train::env::VecEnv::new(config, k)?);
+                *current = Some(join_env::VecEnv::new(config, k)?);
             }
             match current.as_mut() {
                 Some(env) => env.reset(),
@@ -427,7 +427,7 @@ fn bench_rust_env(
 ) -> PyResult<f64> {
     let cfg = config(loads, seed, "off", "ttc", true, true, None, Some(1000))?;
     py.detach(|| {
-        let mut env = train::env::Env::new(cfg)?;
+        let mut env = join_env::Env::new(cfg)?;
         env.reset()?;
         let started = std::time::Instant::now();
         for i in 0..decision_steps {
@@ -526,7 +526,7 @@ fn write_blob(
         },
     };
     let bytes = blob::to_vec(&mlp, &info).map_err(|e| PyValueError::new_err(e.to_string()))?;
-    train::report::write_atomic(&path, &bytes).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    join_env::write_atomic(&path, &bytes).map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok(bytes.len())
 }
 

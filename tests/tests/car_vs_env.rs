@@ -1,14 +1,14 @@
-//! The car's controller on SUMO (`train::sil`) against the RL environment (`train::env`):
+//! The car's controller on SUMO (`join_env::car`) against the RL environment (`join_env`):
 //! on the same seed and scenario, the rule-based policy makes the same decisions on the
 //! same observations, decision by decision, until the first landing behind a target
 //! (after it the car closes the gap with its own CACC, the environment hands the joiner to
 //! SUMO at once, and the two worlds part).
 
 use controller::{Action, Baseline, Observation, Policy};
+use join_env::car::CarRun;
+use join_env::{Env, EnvConfig, Outcome};
 use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::SilConfig;
-use train::env::{Env, EnvConfig, Outcome};
-use train::sil::CarRun;
 
 fn config(seed: u64) -> EnvConfig {
     EnvConfig {

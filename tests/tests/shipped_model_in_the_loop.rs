@@ -3,10 +3,10 @@
 //! messages, it lands behind its targets and joins platoons without a collision.
 
 use controller::blob;
+use join_env::car::CarRun;
+use join_env::{EnvConfig, Outcome};
 use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::SilConfig;
-use train::env::{EnvConfig, Outcome};
-use train::sil::CarRun;
 
 #[test]
 fn the_shipped_policy_joins_through_the_cars_controller() {

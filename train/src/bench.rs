@@ -58,11 +58,7 @@ pub struct Breakdown {
 impl Breakdown {
     /// Splits `wall` given the environment's timing and, if timed, bare SUMO's time for the
     /// same number of steps.
-    pub fn new(
-        wall: Duration,
-        timing: &crate::env::Timing,
-        bare_stepping: Option<Duration>,
-    ) -> Self {
+    pub fn new(wall: Duration, timing: &join_env::Timing, bare_stepping: Option<Duration>) -> Self {
         let traci = timing.traci;
         let sumo = bare_stepping.map(|bare| bare.min(traci));
         Breakdown {
@@ -136,7 +132,7 @@ mod tests {
     #[test]
     fn breakdown_splits_wall_time() {
         let ms = Duration::from_millis;
-        let timing = |traci, world, env| crate::env::Timing {
+        let timing = |traci, world, env| join_env::Timing {
             traci: ms(traci),
             sumo_cpu: ms(400),
             background: Duration::ZERO,

@@ -4,9 +4,9 @@
 
 use std::path::PathBuf;
 
-use crate::loads::{parse_load, parse_loads, LoadSelection};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use controller::shield::{RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
+use join_env::loads::{parse_load, parse_loads, LoadSelection};
 use sim_bridge::scenario::LoadPair;
 use sim_bridge::world::WorldConfig;
 
@@ -322,10 +322,10 @@ pub enum PolicyKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Runtime {
-    /// The RL environment (`train::env`), as in training.
+    /// The RL environment (`join_env`), as in training.
     Env,
     /// The car's controller (`controller::Controller`) fed with the car's messages
-    /// (`train::sil`): the join lifecycle is the firmware's.
+    /// (`join_env::car`): the join lifecycle is the firmware's.
     Controller,
     /// The car's controller behind the CAN bus, in process: the messages as frames of
     /// `can/dbc/platoon.dbc`, through the ECU node's receive checks and decoder
@@ -364,7 +364,7 @@ pub struct EvalArgs {
     pub runtime: Runtime,
     /// How long after the landing behind the target the gap may take to close before
     /// the event fails as gap-not-closed, s (every runtime; docs/MDP.md, Events).
-    #[arg(long, default_value_t = crate::env::ManeuverSettings::DEFAULT.gap_closing_limit_s, value_parser = parse_positive_seconds, value_name = "S")]
+    #[arg(long, default_value_t = join_env::ManeuverSettings::DEFAULT.gap_closing_limit_s, value_parser = parse_positive_seconds, value_name = "S")]
     pub gap_closing_s: f32,
     /// With `--runtime controller`: also record every message the car's controllers
     /// received and every command they returned, with timestamps, into DIR: one file per

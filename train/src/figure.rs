@@ -12,7 +12,8 @@ use std::sync::OnceLock;
 
 use resvg::{tiny_skia, usvg};
 
-use crate::report::{write_atomic, ReportError};
+use crate::report::ReportError;
+use join_env::write_atomic;
 
 /// The PNG's pixels per SVG unit.
 const PNG_SCALE: f32 = 2.0;

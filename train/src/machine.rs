@@ -67,10 +67,11 @@ pub fn record(run: &Path) -> Result<(), ReportError> {
         return Ok(());
     }
     machines.push(this);
-    crate::report::write_atomic(
+    join_env::write_atomic(
         &run.join(MACHINE_FILE),
         (machines.join("\n") + "\n").as_bytes(),
-    )
+    )?;
+    Ok(())
 }
 
 /// The machines `run` recorded, in the order it first ran on them (none when the run

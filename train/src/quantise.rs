@@ -14,7 +14,7 @@ use controller::trace::Replayer;
 use controller::{blob, Mlp, Observation, Policy};
 use serde::Serialize;
 
-use crate::report::write_atomic;
+use join_env::write_atomic;
 
 /// What to quantise, from what, and where to.
 #[derive(Debug, Clone)]
@@ -103,6 +103,9 @@ pub enum QuantiseError {
         /// What is wrong.
         message: String,
     },
+    /// An output could not be written (the message names the file).
+    #[error("cannot write {0}")]
+    Write(#[from] std::io::Error),
     /// No trace file was found where one was asked for.
     #[error("no trace files (*.pjt) in {0:?}")]
     NoTraces(Vec<PathBuf>),

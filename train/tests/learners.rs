@@ -9,11 +9,11 @@
 use std::sync::atomic::{AtomicBool, AtomicU64};
 
 use controller::{Action, Observation, Policy as _, OBSERVATION_LEN};
-use train::env::{EnvError, Outcome, Step, StepInfo, VecStep};
+use join_env::reward::RewardTerms;
+use join_env::{EnvError, Outcome, Step, StepInfo, VecStep};
 use train::learn::run::{Environments, LearnError, RunDir};
 use train::learn::trainer::Steering;
 use train::learn::{trainer, Algo, LearnConfig};
-use train::reward::RewardTerms;
 
 const LAST: usize = 3;
 

@@ -9,12 +9,12 @@ use std::process::Command;
 use std::time::Duration;
 
 use controller::Baseline;
+use join_env::car::{CarEvent, CarRun};
+use join_env::{EnvConfig, ManeuverSettings};
 use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::frame_faults::FrameFaultSpec;
 use sim_bridge::sil::socket::SocketSettings;
 use sim_bridge::sil::SilConfig;
-use train::env::{EnvConfig, ManeuverSettings};
-use train::sil::{CarEvent, CarRun};
 
 const INTERFACE: &str = "vcan0";
 const EVENTS: usize = 2;

@@ -5,14 +5,14 @@
 use std::time::{Duration, Instant};
 
 use indicatif::ProgressBar;
+use join_env::car::CarRun;
+use join_env::seed::{derive, Stream};
+use join_env::{run_parallel, Budget, EnvConfig, EnvJob, EnvRun};
 use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{Scenario, ScenarioConfig};
 use sim_bridge::sil::SilConfig;
 use train::bench::{self, Breakdown, Comparison};
 use train::cli::{BenchArgs, EvalPolicy, PolicyKind};
-use train::env::{run_parallel, Budget, EnvConfig, EnvJob, EnvRun};
-use train::seed::{derive, Stream};
-use train::sil::CarRun;
 
 use super::bench_env_report::{
     print_bench, BareReport, BenchReport, ControllerLoopBench, EnvBench, SingleBaseline,

@@ -8,15 +8,15 @@ use std::time::Instant;
 
 use controller::shield::{ShieldConfig, TtcThresholds};
 use controller::ControllerConfig;
+use join_env::seed::{derive, Stream};
+use join_env::{run_parallel_until, Budget, EnvConfig, EnvJob, EventCounts, ManeuverSettings};
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::faults::FaultSpec;
 use sim_bridge::sil::frame_faults::FrameFaultSpec;
 use train::cli::{EvalArgs, EvalPolicy, Runtime};
-use train::env::{run_parallel_until, Budget, EnvConfig, EnvJob, EventCounts, ManeuverSettings};
 use train::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
-use train::seed::{derive, Stream};
 
 use super::eval_car::{
     gui_settings, print_car_report, run_car_pair, socket_settings, CarReport, CarSettings,

@@ -10,6 +10,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use indicatif::ProgressBar;
+use join_env::car::{BusCounts, CarRun};
+use join_env::seed::{derive, Stream};
+use join_env::{Budget, EnvConfig, EnvError, EnvJob, EventCounts, Outcome};
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::faults::{FaultCounts, FaultSpec};
@@ -18,10 +21,7 @@ use sim_bridge::sil::socket::{SocketCounts, SocketSettings};
 use sim_bridge::sil::SilConfig;
 use sim_bridge::world::{GuiConfig, Screenshot};
 use train::cli::{EvalArgs, EvalPolicy};
-use train::env::{Budget, EnvConfig, EnvError, EnvJob, EventCounts, Outcome};
 use train::report::{self, EventRecord, OutcomeKind};
-use train::seed::{derive, Stream};
-use train::sil::{BusCounts, CarRun};
 
 use super::policies::{FixedPolicy, Model};
 use super::RunError;
@@ -288,7 +288,7 @@ fn run_car_env(
             "trace-{}-{}-env{env_index}.pjt",
             load.mixed_veh_per_h, load.platoon_veh_per_h
         ));
-        train::report::write_atomic(&path, &bytes)?;
+        join_env::write_atomic(&path, &bytes).map_err(train::report::ReportError::from)?;
     }
     let car_report = CarReport {
         faults: car.faults.to_string(),

@@ -105,7 +105,7 @@ fn write_card(
          ## Training configuration\n\n```toml\n{config_text}```\n"
     ));
     let card_out = args.out.with_extension("md");
-    train::report::write_atomic(&card_out, card.as_bytes()).map_err(|e| e.to_string())?;
+    join_env::write_atomic(&card_out, card.as_bytes()).map_err(|e| e.to_string())?;
     println!("{}", card_out.display());
     Ok(())
 }
@@ -145,19 +145,19 @@ fn export(args: &ExportArgs) -> Result<serde_json::Value, String> {
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
-    train::report::write_atomic(&args.out, &out_bytes).map_err(|e| e.to_string())?;
+    join_env::write_atomic(&args.out, &out_bytes).map_err(|e| e.to_string())?;
     let tensors = args
         .run
         .join(format!("{}.safetensors", args.which.file_stem()));
     let tensors_out = args.out.with_extension("safetensors");
     std::fs::read(&tensors)
         .map_err(|e| format!("{}: {e}", tensors.display()))
-        .and_then(|b| train::report::write_atomic(&tensors_out, &b).map_err(|e| e.to_string()))?;
+        .and_then(|b| join_env::write_atomic(&tensors_out, &b).map_err(|e| e.to_string()))?;
     // The greedy decisions on the probe observations, which the models crate's tests check.
     let mut decisions = String::new();
     models::write_probe_decisions(&mlp, &mut decisions).map_err(|e| e.to_string())?;
     let decisions_out = args.out.with_extension("decisions");
-    train::report::write_atomic(&decisions_out, decisions.as_bytes()).map_err(|e| e.to_string())?;
+    join_env::write_atomic(&decisions_out, decisions.as_bytes()).map_err(|e| e.to_string())?;
     if args.card {
         write_card(args, &name, &mlp, &info)?;
     }

@@ -25,9 +25,9 @@ pub mod study;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
+use join_env::EnvError;
 use sim_bridge::bare;
 use sim_bridge::scenario::LoadPair;
-use train::env::EnvError;
 use train::report;
 
 /// What every command is run with.

@@ -7,12 +7,12 @@
 use controller::policy::Policy;
 use controller::shield::ShieldConfig;
 use controller::{Action, Observation};
+use join_env::{Agent, Step};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 use train::cli::{EvalPolicy, PolicyKind};
-use train::env::{Agent, Step};
 use train::report::{EventRecord, OutcomeKind};
 
 use super::RunError;

@@ -61,7 +61,8 @@ fn show(args: &ShowArgs) -> Result<ShowReport, RunError> {
     let svg_path = args.out.join(format!("{stem}.svg"));
     let csv_path = args.out.join(format!("{stem}.csv"));
     let png = train::figure::write_svg_and_png(&svg_path, &svg)?;
-    train::report::write_atomic(&csv_path, train::show::series_csv(&series).as_bytes())?;
+    join_env::write_atomic(&csv_path, train::show::series_csv(&series).as_bytes())
+        .map_err(train::report::ReportError::from)?;
     Ok(ShowReport {
         ticks: series.samples.len(),
         landing_s: series.landing_s(platoon_lane),

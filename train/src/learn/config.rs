@@ -152,12 +152,12 @@ impl Default for EnvSettings {
             ttc_penalty: true,
             delay_penalty: true,
             jerk_source: "commanded".into(),
-            abandonment_reward: crate::reward::FAILURE_REWARD,
+            abandonment_reward: join_env::reward::FAILURE_REWARD,
             shield: "off".into(),
             shield_rules: "ttc".into(),
             coarse_steps: 5,
-            gap_closing_limit_s: crate::env::ManeuverSettings::DEFAULT.gap_closing_limit_s,
-            settle_s: crate::env::ManeuverSettings::DEFAULT.settle_s,
+            gap_closing_limit_s: join_env::ManeuverSettings::DEFAULT.gap_closing_limit_s,
+            settle_s: join_env::ManeuverSettings::DEFAULT.settle_s,
         }
     }
 }
@@ -198,7 +198,7 @@ impl Curriculum {
         if self.fixed_load.trim().is_empty() {
             return Ok(None);
         }
-        crate::loads::parse_load(&self.fixed_load)
+        join_env::loads::parse_load(&self.fixed_load)
             .map(Some)
             .map_err(|e| ConfigError::Invalid {
                 key: "curriculum.fixed_load",
@@ -528,7 +528,7 @@ impl LearnConfig {
         if self.evaluation.events_per_load == 0 {
             return invalid("evaluation.events_per_load", "must be positive");
         }
-        crate::loads::parse_loads(&self.evaluation.loads).map_err(|e| ConfigError::Invalid {
+        join_env::loads::parse_loads(&self.evaluation.loads).map_err(|e| ConfigError::Invalid {
             key: "evaluation.loads",
             message: e.to_string(),
         })?;

@@ -150,7 +150,7 @@ impl Dqn {
         envs: &mut dyn Environments,
         observations: &mut [Observation],
         rng: &mut ChaCha8Rng,
-        on_step: &mut dyn FnMut(usize, &crate::env::VecStep),
+        on_step: &mut dyn FnMut(usize, &join_env::VecStep),
         timing: &mut Interval,
         vec_steps: usize,
     ) -> Result<LearnerStats, LearnError> {

@@ -154,7 +154,7 @@ impl Ppo {
         envs: &mut dyn Environments,
         observations: &mut [Observation],
         rng: &mut ChaCha8Rng,
-        on_step: &mut dyn FnMut(usize, &crate::env::VecStep),
+        on_step: &mut dyn FnMut(usize, &join_env::VecStep),
         timing: &mut super::run::Interval,
     ) -> Result<LearnerStats, LearnError> {
         let k = envs.len().max(1);

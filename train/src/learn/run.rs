@@ -32,10 +32,10 @@ use serde::{Deserialize, Serialize};
 use sim_bridge::scenario::LoadPair;
 
 use super::config::{Algo, LearnConfig};
-use crate::env::{EnvConfig, EnvError, EventCounts, ManeuverSettings, Outcome, VecEnv, VecStep};
 use crate::report::{self, ReportError};
-use crate::reward::{JerkSource, RewardConfig};
-use crate::seed::{derive, Stream};
+use join_env::reward::{JerkSource, RewardConfig};
+use join_env::seed::{derive, Stream};
+use join_env::{EnvConfig, EnvError, EventCounts, ManeuverSettings, Outcome, VecEnv, VecStep};
 
 /// Several environments stepped together (the [`VecEnv`] in training, a toy in tests).
 pub trait Environments {
@@ -117,6 +117,13 @@ impl LearnError {
     }
 }
 
+/// A file that could not be written (its path is in the message).
+impl From<std::io::Error> for LearnError {
+    fn from(e: std::io::Error) -> Self {
+        LearnError::Report(ReportError::Write(e))
+    }
+}
+
 impl From<tch::TchError> for LearnError {
     fn from(e: tch::TchError) -> Self {
         LearnError::Torch(e.to_string())
@@ -185,7 +192,7 @@ pub fn training_envs(
                 x -= w;
             }
             grid.last().copied().unwrap_or(LoadPair::new(2000, 2000))
-        }) as Box<dyn crate::env::LoadSchedule>)
+        }) as Box<dyn join_env::LoadSchedule>)
     })?)
 }
 
@@ -429,7 +436,7 @@ impl RunDir {
             );
             jsonl.push('\n');
         }
-        report::write_atomic(&self.metrics_jsonl(), jsonl.as_bytes())?;
+        join_env::write_atomic(&self.metrics_jsonl(), jsonl.as_bytes())?;
         let mut writer = csv::Writer::from_writer(Vec::new());
         for r in rows {
             writer
@@ -439,7 +446,7 @@ impl RunDir {
         let bytes = writer
             .into_inner()
             .map_err(|e| LearnError::io(&self.metrics_csv(), e))?;
-        report::write_atomic(&self.metrics_csv(), &bytes)?;
+        join_env::write_atomic(&self.metrics_csv(), &bytes)?;
         Ok(())
     }
 
@@ -460,12 +467,12 @@ impl RunDir {
             tensors.iter().map(|(n, t)| (n.as_str(), t)).collect();
         tch::Tensor::save_multi(&named, tmp.join("tensors.ot"))?;
         let json = serde_json::to_vec_pretty(state).map_err(|e| LearnError::io(&tmp, e))?;
-        report::write_atomic(&tmp.join("state.json"), &json)?;
+        join_env::write_atomic(&tmp.join("state.json"), &json)?;
         let done = root.join(&name);
         let _ = std::fs::remove_dir_all(&done);
         std::fs::rename(&tmp, &done).map_err(|e| LearnError::io(&done, e))?;
         let previous = std::fs::read_to_string(root.join("latest")).ok();
-        report::write_atomic(&root.join("latest"), name.as_bytes())?;
+        join_env::write_atomic(&root.join("latest"), name.as_bytes())?;
         // Keep the newest two.
         if let Ok(entries) = std::fs::read_dir(&root) {
             for entry in entries.flatten() {
@@ -512,7 +519,7 @@ impl RunDir {
         let path = self.dir.join(format!("policy-{which}.blob"));
         let bytes = policy_blob(mlp, algo, &format!("{}-{which}", algo.name()), steps)
             .map_err(|e| LearnError::io(&path, e))?;
-        report::write_atomic(&path, &bytes)?;
+        join_env::write_atomic(&path, &bytes)?;
         Ok(path)
     }
 }
@@ -596,7 +603,7 @@ pub fn evaluate(
     mlp: &Mlp,
     out: &Path,
 ) -> Result<Vec<report::LoadSummary>, LearnError> {
-    let loads = crate::loads::parse_loads(&cfg.evaluation.loads)
+    let loads = join_env::loads::parse_loads(&cfg.evaluation.loads)
         .map_err(|e| LearnError::io(out, e))?
         .0;
     evaluate_policy(
@@ -640,7 +647,7 @@ pub fn evaluate_policy(
     seed: u64,
     out: &Path,
 ) -> Result<Vec<report::LoadSummary>, LearnError> {
-    use crate::env::{run_parallel, Budget, EnvJob};
+    use join_env::{run_parallel, Budget, EnvJob};
     let mut records = Vec::new();
     let mut health = Vec::new();
     for (index, &load) in loads.iter().enumerate() {
@@ -697,12 +704,12 @@ struct EvalAgent {
     records: Vec<report::EventRecord>,
 }
 
-impl crate::env::Agent for EvalAgent {
+impl join_env::Agent for EvalAgent {
     fn act(&mut self, observation: &Observation) -> Action {
         use controller::Policy as _;
         self.mlp.decide(observation).action
     }
-    fn observe(&mut self, step: &crate::env::Step) {
+    fn observe(&mut self, step: &join_env::Step) {
         self.records
             .extend(report::EventRecord::of_step(self.load, step));
     }

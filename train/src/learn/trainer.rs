@@ -20,7 +20,7 @@ use super::run::{
     self, Environments, Interval, LearnError, LearnerStats, MetricsRow, RngState, RunDir, Tracker,
 };
 use crate::report;
-use crate::seed::{derive, Stream};
+use join_env::seed::{derive, Stream};
 
 /// The learner of a run.
 pub enum Learner {
@@ -58,7 +58,7 @@ impl Learner {
         envs: &mut dyn Environments,
         observations: &mut [controller::Observation],
         rng: &mut ChaCha8Rng,
-        on_step: &mut dyn FnMut(usize, &crate::env::VecStep),
+        on_step: &mut dyn FnMut(usize, &join_env::VecStep),
         timing: &mut Interval,
     ) -> Result<LearnerStats, LearnError> {
         match self {
@@ -181,7 +181,7 @@ pub fn train_with(
     steering: Steering<'_>,
 ) -> Result<LearnSummary, LearnError> {
     configure_threads(cfg.torch_threads);
-    report::write_atomic(&run_dir.dir.join("config.toml"), cfg.to_toml().as_bytes())?;
+    join_env::write_atomic(&run_dir.dir.join("config.toml"), cfg.to_toml().as_bytes())?;
     crate::machine::record(&run_dir.dir)?;
     let mut learner = Learner::new(algo, cfg);
     let mut tracker = Tracker::new(envs.len());
@@ -253,7 +253,7 @@ pub fn train_with(
         let stats = {
             let tracker = &mut tracker;
             let bar = &bar;
-            let mut on_step = |i: usize, s: &crate::env::VecStep| {
+            let mut on_step = |i: usize, s: &join_env::VecStep| {
                 tracker.record(i, s);
                 bar.inc(1);
             };

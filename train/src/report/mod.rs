@@ -18,7 +18,7 @@
 //! Next to the joiner's outcomes every output shows whether the world behaved
 //! ([`WorldHealth`]): collisions among the other vehicles, commands SUMO refused, error
 //! lines in SUMO's log, and how far the joiner's speed ever went above its limit; and the
-//! failures broken down by [`FailureReason`](crate::env::FailureReason). A policy's numbers mean something only when
+//! failures broken down by [`FailureReason`](join_env::FailureReason). A policy's numbers mean something only when
 //! the first three are 0.
 
 mod render;
@@ -26,8 +26,7 @@ mod summary;
 #[cfg(test)]
 mod tests;
 
-use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
@@ -52,6 +51,9 @@ pub enum ReportError {
         /// What the operating system reported.
         source: std::io::Error,
     },
+    /// A file could not be written (the message names it).
+    #[error("cannot write {0}")]
+    Write(#[from] std::io::Error),
     /// CSV encoding failed.
     #[error("cannot encode CSV for {path:?}: {source}")]
     Csv {
@@ -79,31 +81,6 @@ pub enum ReportError {
         /// What the plotting library said.
         message: String,
     },
-}
-
-/// Writes `contents` to `path` atomically (temporary file in the same folder, then rename).
-pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), ReportError> {
-    let io = |source| ReportError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let dir = match path.parent() {
-        Some(parent) if !parent.as_os_str().is_empty() => parent,
-        _ => Path::new("."),
-    };
-    // A temporary file is private (0600) by default; what we write is meant to be read,
-    // so it gets the mode of any new file: 0666 less the user's umask.
-    let mut builder = tempfile::Builder::new();
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt as _;
-        builder.permissions(std::fs::Permissions::from_mode(0o666));
-    }
-    let mut file = builder.tempfile_in(dir).map_err(io)?;
-    file.write_all(contents).map_err(io)?;
-    file.as_file().sync_all().map_err(io)?;
-    file.persist(path).map_err(|err| io(err.error))?;
-    Ok(())
 }
 
 /// Paths of the files [`write_eval_outputs`] wrote.

@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use super::summary::{wilson, EventRecord, LoadSummary, OutcomeCounts, OutcomeKind, Stats};
 use super::ReportError;
-use crate::env::FailureReason;
+use join_env::FailureReason;
 
 /// One flat CSV row of a [`LoadSummary`].
 #[derive(Debug, Serialize)]

@@ -4,7 +4,7 @@
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 
-use crate::env::{EventCounts, FailureReason, ManeuverFacts, Outcome};
+use join_env::{EventCounts, FailureReason, ManeuverFacts, Outcome};
 
 /// How one join attempt ended, as the report counts it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -101,7 +101,7 @@ impl EventRecord {
     }
 
     /// The record of a step that ended an event, with the shield's verdict of a veto.
-    pub fn of_step(load: LoadPair, step: &crate::env::Step) -> Option<EventRecord> {
+    pub fn of_step(load: LoadPair, step: &join_env::Step) -> Option<EventRecord> {
         let outcome = step.outcome.as_ref()?;
         let mut record = EventRecord::of(load, outcome, step.info.event_decision_step);
         if *outcome == Outcome::Abandoned {

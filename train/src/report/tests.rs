@@ -1,7 +1,7 @@
 use super::render::*;
 use super::summary::*;
 use super::*;
-use crate::env::FailureReason;
+use join_env::FailureReason;
 use sim_bridge::scenario::LoadPair;
 
 fn record(
@@ -283,7 +283,7 @@ fn spreads_by_nearest_rank() {
 /// completed events; collisions near the maneuver add up; all of it in the tables.
 #[test]
 fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
-    use crate::env::{LandingFacts, ManeuverFacts};
+    use join_env::{LandingFacts, ManeuverFacts};
     let landed = |speed: f32, drac: f32, near: u32, ended: f64| ManeuverFacts {
         started_s: 100.0,
         ended_s: ended,

@@ -106,7 +106,7 @@ pub struct EvaluationProtocol {
     pub loads: String,
     /// Finished events per load pair.
     pub events_per_load: u32,
-    /// The evaluation seed (never a training seed stream: see `crate::seed`).
+    /// The evaluation seed (never a training seed stream: see `join_env::seed`).
     pub seed: u64,
     /// Environments of each evaluation.
     #[serde(default = "default_envs")]
@@ -311,7 +311,7 @@ impl Study {
 
 fn check_protocol(p: &EvaluationProtocol, variants: &[Variant]) -> Result<(), (String, String)> {
     let key = |k: &str| k.to_string();
-    crate::loads::parse_loads(&p.loads).map_err(|e| (key("evaluation.loads"), e.to_string()))?;
+    join_env::loads::parse_loads(&p.loads).map_err(|e| (key("evaluation.loads"), e.to_string()))?;
     if p.events_per_load == 0 {
         return Err((key("evaluation.events_per_load"), "must be positive".into()));
     }
@@ -342,7 +342,7 @@ fn check_protocol(p: &EvaluationProtocol, variants: &[Variant]) -> Result<(), (S
                 .map_err(|e| (at("rules"), format!("{rules:?}: {e}")))?;
         }
         if let Some(loads) = &c.loads {
-            crate::loads::parse_loads(loads).map_err(|e| (at("loads"), e.to_string()))?;
+            join_env::loads::parse_loads(loads).map_err(|e| (at("loads"), e.to_string()))?;
         }
         if let Some(v) = c
             .variants

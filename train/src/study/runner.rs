@@ -173,7 +173,7 @@ fn copy_missing(from: &Path, to: &Path) -> Result<(), StudyError> {
             source,
         })?;
     }
-    crate::report::write_atomic(to, &bytes).map_err(|e| StudyError::Run(e.to_string()))
+    join_env::write_atomic(to, &bytes).map_err(|e| StudyError::Run(e.to_string()))
 }
 
 /// The state of `trial` as its folder (and the study's results) show it.
@@ -236,7 +236,7 @@ pub fn run(
         source: e,
     };
     std::fs::create_dir_all(&opts.out).map_err(|e| io(&opts.out, e))?;
-    crate::report::write_atomic(
+    join_env::write_atomic(
         &opts.out.join("study.toml"),
         toml::to_string_pretty(&study.file)
             .map_err(|e| StudyError::Run(e.to_string()))?
@@ -279,7 +279,7 @@ pub fn run(
                     dir.display()
                 ))
             })?;
-            crate::report::write_atomic(&dir.join("trained.json"), summary.as_bytes())
+            join_env::write_atomic(&dir.join("trained.json"), summary.as_bytes())
                 .map_err(|e| StudyError::Run(e.to_string()))?;
             keep_results(study, &opts.out, trial)?;
         }
@@ -329,7 +329,7 @@ fn pin_config(dir: &Path, trial: &Trial) -> Result<(), StudyError> {
     if path.exists() {
         return check_pinned(&path, trial);
     }
-    crate::report::write_atomic(&path, trial.config.to_toml().as_bytes())
+    join_env::write_atomic(&path, trial.config.to_toml().as_bytes())
         .map_err(|e| StudyError::Run(e.to_string()))
 }
 

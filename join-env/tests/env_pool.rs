@@ -4,9 +4,9 @@
 use std::sync::Mutex;
 
 use controller::{Action, Observation};
+use join_env::seed::{derive, Stream};
+use join_env::{run_parallel, Agent, Budget, Env, EnvConfig, EnvJob, Step};
 use sim_bridge::scenario::LoadPair;
-use train::env::{run_parallel, Agent, Budget, Env, EnvConfig, EnvJob, Step};
-use train::seed::{derive, Stream};
 
 static SUMO: Mutex<()> = Mutex::new(());
 

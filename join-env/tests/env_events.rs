@@ -6,10 +6,10 @@ use std::sync::Mutex;
 
 use controller::baseline::Baseline;
 use controller::{Action, Feature, Observation};
+use join_env::{Env, EnvConfig, EventCounts, Outcome};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sim_bridge::scenario::LoadPair;
-use train::env::{Env, EnvConfig, EventCounts, Outcome};
 
 static SUMO: Mutex<()> = Mutex::new(());
 
@@ -205,7 +205,7 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
     let mut refused = 0;
     let mut event = 0;
     let mut full_intervals = 0;
-    let mut previous: Option<train::env::Step> = None;
+    let mut previous: Option<join_env::Step> = None;
     for _ in 0..250 {
         let s = e
             .step(Action::from_index(rng.gen_range(0..6)).unwrap())
@@ -214,7 +214,7 @@ fn counts_add_up_with_random_policy_and_veto_shield() {
         // landing behind the target runs on through the gap closing; only a veto (no
         // time), a collision, a departure or a lost target end a decision sooner.
         if let Some(p) = previous.filter(|p| p.info.event == s.info.event) {
-            use train::env::FailureReason as F;
+            use join_env::FailureReason as F;
             let dt = s.info.sim_time - p.info.sim_time;
             let full = match s.outcome {
                 None => !s.truncated || s.fault,
@@ -394,7 +394,7 @@ fn simulated_time_moves_on_after_a_veto() {
 fn the_jerk_term_uses_the_chosen_acceleration() {
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
     let mut jerks = Vec::new();
-    for source in train::reward::JerkSource::ALL {
+    for source in join_env::reward::JerkSource::ALL {
         let mut cfg = EnvConfig {
             loads: LoadPair::new(1500, 1500),
             seed: 4,
@@ -483,7 +483,7 @@ fn the_decision_limit_is_the_controllers() {
     for _ in 0..20 {
         let s = e.step(Action::Hold).unwrap();
         assert!(s.info.event_decision_step <= 3, "{:?}", s.info);
-        if s.outcome == Some(Outcome::Failure(train::env::FailureReason::Timeout)) {
+        if s.outcome == Some(Outcome::Failure(join_env::FailureReason::Timeout)) {
             assert_eq!(s.info.event_decision_step, 3);
             timeouts += 1;
         }
@@ -544,7 +544,7 @@ fn resets_closes_and_the_worlds_counters() {
     assert_eq!(e.counters().interrupted, 1);
     assert!(matches!(
         e.step(Action::Hold),
-        Err(train::env::EnvError::NeedsReset)
+        Err(join_env::EnvError::NeedsReset)
     ));
     // The event the second reset began stays counted as running (close keeps it).
     consistent(e.counters(), true);
@@ -554,7 +554,7 @@ fn resets_closes_and_the_worlds_counters() {
 /// and that is what happens: no step whose lane change was refused ends in a landing.
 #[test]
 fn a_substituted_lane_change_is_not_carried_out() {
-    use train::env::FailureReason;
+    use join_env::FailureReason;
     let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
     let mut e = shielded(controller::shield::ShieldMode::Substitute);
     e.reset().unwrap();
@@ -599,9 +599,9 @@ fn a_landing_is_not_a_join_until_the_gap_is_closed() {
         loads: LoadPair::new(1000, 1000),
         seed: 2,
         episode_decision_steps: None,
-        maneuver: train::env::ManeuverSettings {
+        maneuver: join_env::ManeuverSettings {
             gap_closing_limit_s: 1.0,
-            ..train::env::ManeuverSettings::DEFAULT
+            ..join_env::ManeuverSettings::DEFAULT
         },
         ..EnvConfig::default()
     })
@@ -615,7 +615,7 @@ fn a_landing_is_not_a_join_until_the_gap_is_closed() {
         let Some(o) = s.outcome else { continue };
         assert!(!matches!(o, Outcome::Success { .. }), "{s:?}");
         let m = s.info.maneuver.expect("an ended event has its facts");
-        if o == Outcome::Failure(train::env::FailureReason::GapNotClosed) {
+        if o == Outcome::Failure(join_env::FailureReason::GapNotClosed) {
             let l = m.landing.expect("it landed");
             assert!((m.ended_s - l.time_s - 1.0).abs() < 0.5 + 1e-6, "{m:?}");
             assert!(l.speed_mps > 0.0 && l.join_distance_m > 4.0, "{l:?}");
@@ -665,6 +665,6 @@ fn an_episode_ends_when_its_demand_is_over() {
     consistent(&c, false);
     assert!(matches!(
         e.step(Action::Hold),
-        Err(train::env::EnvError::NeedsReset)
+        Err(join_env::EnvError::NeedsReset)
     ));
 }

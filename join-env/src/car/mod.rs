@@ -1,11 +1,11 @@
-//! Evaluation with the car's controller in the loop: `controller::Controller` drives every
+//! The car's controller in the loop: `controller::Controller` drives every
 //! join through `sim_bridge::sil` (the car's messages in, its commands out, one tick per
 //! 100 ms simulation step), and [`CarRun`] judges how each event ended by the rules of the
 //! RL environment (docs/MDP.md, Events).
 //!
 //! What comes from where:
 //! - the scenario, its seeds and the episodes are the environment's ([`EnvConfig`]): the
-//!   same seed gives the same SUMO runs and the same joiner choices as [`crate::env::Env`];
+//!   same seed gives the same SUMO runs and the same joiner choices as [`crate::Env`];
 //! - the join lifecycle is the controller's alone: its decisions every
 //!   `decision_every` ticks, the shield, the decision limit, holding, fallbacks, the lane
 //!   change and, after a landing behind the target, gap closing with its own CACC; SUMO's
@@ -41,12 +41,14 @@ use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
 use sim_bridge::world::{JoinEnd, World, WorldError};
 use std::sync::atomic::AtomicBool;
 
-use crate::env::{
+use crate::seed::{derive, Stream};
+use crate::{
     prepare_world, start_failed, EnvConfig, EnvError, EventCounts, FailureReason, Judge, Judgement,
     ManeuverFacts, Outcome, WorldCounts, WorldLedger,
 };
-use crate::seed::{derive, Stream};
-use crate::trace_file::TraceBuffer;
+use trace_file::TraceBuffer;
+
+pub mod trace_file;
 
 /// One decision of the car's controller.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,5 +1,11 @@
+//! # join-env
+//!
 //! The platoon-joining environment on the real SUMO (docs/MDP.md, Actions; Events; Reward;
-//! Safety shield).
+//! Safety shield), on top of `sim-bridge`'s world: what the learners in `train`, the
+//! Python package and the cross-crate tests step. It holds the MDP (events and their one
+//! [`Judge`], the [reward](mod@reward), the shield's wiring), episodes, the parallel and vector
+//! environments, [`seed`]s and [`loads`], and the car's controller in the loop
+//! ([`car`]: the same events, judged by the same judge).
 //!
 //! One [`Env`] drives one SUMO through a [`sim_bridge::world::World`]. A decision step
 //! applies one action (after the safety shield) for the decision interval (5 simulation
@@ -57,6 +63,7 @@
 //!   alone, or when there are fewer free cores than environments. An environment in
 //!   sumo-gui ([`EnvConfig::gui`]) never prefetches: the next episode's window would open
 //!   beside the one being watched.
+#![warn(missing_docs)]
 
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
@@ -68,8 +75,14 @@ use sim_bridge::world::{JoinEnd, Landing, World, WorldError};
 
 use crate::reward::{reward, JerkSource, RewardCase};
 
+pub mod car;
+pub mod loads;
+pub mod reward;
+pub mod seed;
+
 mod affinity;
 mod config;
+mod files;
 mod judge;
 mod ledger;
 mod outcome;
@@ -79,6 +92,7 @@ mod step;
 mod vec;
 
 pub use config::{EnvConfig, EnvConfigError, LoadSchedule};
+pub use files::write_atomic;
 pub use judge::{
     attribute, EventTrack, Judge, Judgement, LandingFacts, LoggedCounts, ManeuverFacts,
     ManeuverSettings,

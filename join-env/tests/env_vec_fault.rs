@@ -4,9 +4,9 @@
 use std::sync::Mutex;
 
 use controller::{Action, Observation};
+use join_env::seed::{derive, Stream};
+use join_env::{Env, EnvConfig, Outcome, VecEnv};
 use sim_bridge::scenario::LoadPair;
-use train::env::{Env, EnvConfig, Outcome, VecEnv};
-use train::seed::{derive, Stream};
 
 static SUMO: Mutex<()> = Mutex::new(());
 
@@ -64,7 +64,7 @@ fn vec_env_matches_separate_envs() {
     assert_eq!(c.episodes, 4, "each env auto-reset once");
     assert!(matches!(
         v.step(&[Action::Hold]),
-        Err(train::env::EnvError::ActionCount {
+        Err(join_env::EnvError::ActionCount {
             expected: 2,
             got: 1
         })
@@ -101,7 +101,7 @@ fn sumo_death_is_a_fault_and_the_run_goes_on() {
     assert_eq!(s.reward, 0.0);
     assert!(matches!(
         e.step(Action::Hold),
-        Err(train::env::EnvError::NeedsReset)
+        Err(join_env::EnvError::NeedsReset)
     ));
     let c = *e.counters();
     assert_eq!((c.started, c.fault, c.finished()), (1, 1, 1));

@@ -1,6 +1,6 @@
 //! Trace files of the car's controller (the format is `controller::trace`'s): a growing
-//! buffer that a [`crate::sil::CarRun`] fills; it is written out whole with
-//! [`crate::report::write_atomic`].
+//! buffer that a [`crate::car::CarRun`] fills; it is written out whole with
+//! [`crate::write_atomic`].
 
 use controller::trace::{encode_record, file_header, Record, MAX_FRAME_LEN, POLICY_NAME_LEN};
 
@@ -86,7 +86,7 @@ mod tests {
 
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.pjt");
-        crate::report::write_atomic(&path, &bytes).unwrap();
+        crate::write_atomic(&path, &bytes).unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), bytes);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
