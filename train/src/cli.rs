@@ -265,14 +265,14 @@ impl serde::Serialize for EvalPolicy {
     }
 }
 
-fn parse_frame_faults(text: &str) -> Result<sim_bridge::sil::frame_faults::FrameFaultSpec, String> {
+fn parse_frame_faults(text: &str) -> Result<join_env::car::frame_faults::FrameFaultSpec, String> {
     text.parse()
-        .map_err(|e: sim_bridge::sil::spec::SpecError| e.to_string())
+        .map_err(|e: join_env::car::spec::SpecError| e.to_string())
 }
 
-fn parse_faults(text: &str) -> Result<sim_bridge::sil::faults::FaultSpec, String> {
+fn parse_faults(text: &str) -> Result<join_env::car::faults::FaultSpec, String> {
     text.parse()
-        .map_err(|e: sim_bridge::sil::spec::SpecError| e.to_string())
+        .map_err(|e: join_env::car::spec::SpecError| e.to_string())
 }
 
 /// Parses `scripted`, `random` or `model:PATH`.
@@ -374,15 +374,15 @@ pub struct EvalArgs {
     pub trace: Option<PathBuf>,
     /// With `--runtime controller`: message faults between the world and the car, e.g.
     /// `drop=0.1` or `delay=200` (keys: drop, drop.ego, drop.sensor, drop.v2v, delay,
-    /// dup, reorder, freeze, freeze-ms, corrupt, clock-back; see `sim_bridge::sil::faults`).
+    /// dup, reorder, freeze, freeze-ms, corrupt, clock-back; see `join_env::car::faults`).
     #[arg(long, value_parser = parse_faults, value_name = "SPEC")]
-    pub faults: Option<sim_bridge::sil::faults::FaultSpec>,
+    pub faults: Option<join_env::car::faults::FaultSpec>,
     /// With `--runtime can` or `vcan`: frame faults on the bus between the world and the
     /// ECU, e.g.
     /// `drop=0.1`, `delay=200` or `crc=0.01` (keys: drop, delay, dup, reorder, crc,
-    /// repeat, skip, flip, stop=MESSAGE@MS; see `sim_bridge::sil::frame_faults`).
+    /// repeat, skip, flip, stop=MESSAGE@MS; see `join_env::car::frame_faults`).
     #[arg(long, value_parser = parse_frame_faults, value_name = "SPEC")]
-    pub frame_faults: Option<sim_bridge::sil::frame_faults::FrameFaultSpec>,
+    pub frame_faults: Option<join_env::car::frame_faults::FrameFaultSpec>,
     /// With `--runtime vcan`: the SocketCAN interface.
     #[arg(long, default_value = "vcan0", value_name = "IFACE")]
     pub can_interface: String,

@@ -9,11 +9,11 @@ use std::process::Command;
 use std::time::Duration;
 
 use controller::Baseline;
+use join_env::car::frame_faults::FrameFaultSpec;
+use join_env::car::socket::SocketSettings;
 use join_env::car::{CarEvent, CarRun};
 use join_env::{EnvConfig, ManeuverSettings};
 use sim_bridge::scenario::LoadPair;
-use sim_bridge::sil::frame_faults::FrameFaultSpec;
-use sim_bridge::sil::socket::SocketSettings;
 use sim_bridge::sil::SilConfig;
 
 const INTERFACE: &str = "vcan0";

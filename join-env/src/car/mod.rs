@@ -27,18 +27,18 @@ use controller::policy::Policy;
 use controller::state_machine::{AbandonCause, Fault};
 use std::collections::BTreeMap;
 
+use bus::BusLink;
 use can::rx::DropReason;
 use can::{CarCommand, CycleError, Ecu};
 use controller::state_machine::LastDecision;
 use controller::trace::Record;
 use controller::{Action, Command, Controller, ControllerConfig, Message, Observation, Reason};
-use sim_bridge::sil::bus::BusLink;
-
-use sim_bridge::sil::faults::{FaultCounts, FaultInjector, FaultSpec};
-use sim_bridge::sil::frame_faults::{FrameFaultCounts, FrameFaultInjector, FrameFaultSpec};
-use sim_bridge::sil::socket::{SocketBridge, SocketCounts, SocketSettings};
+use faults::{FaultCounts, FaultInjector, FaultSpec};
+use frame_faults::{FrameFaultCounts, FrameFaultInjector, FrameFaultSpec};
 use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
 use sim_bridge::world::{JoinEnd, World, WorldError};
+#[cfg(target_os = "linux")]
+use socket::{SocketBridge, SocketCounts, SocketSettings};
 use std::sync::atomic::AtomicBool;
 
 use crate::seed::{derive, Stream};
@@ -48,6 +48,12 @@ use crate::{
 };
 use trace_file::TraceBuffer;
 
+pub mod bus;
+pub mod faults;
+pub mod frame_faults;
+#[cfg(target_os = "linux")]
+pub mod socket;
+pub mod spec;
 pub mod trace_file;
 
 /// One decision of the car's controller.
@@ -160,7 +166,7 @@ impl BusCounts {
 }
 
 /// The car in the loop: its controller fed the messages directly, or the controller as a
-/// CAN node (`can::Ecu`) fed the frames the bridge makes of them (`sim_bridge::sil::bus`).
+/// CAN node (`can::Ecu`) fed the frames the bridge makes of them (`bus`).
 enum Car<'p, P: Policy> {
     Direct(Box<Controller<&'p P>>),
     Bus(Box<BusCar<'p, P>>),
@@ -335,7 +341,7 @@ impl<P: Policy> CarRun<P> {
     }
 
     /// Runs the car's controller as an ECU program on a SocketCAN bus from the next event
-    /// on (one `pj-ecu` per event; see `sim_bridge::sil::socket`).
+    /// on (one `pj-ecu` per event; see `socket`).
     pub fn set_socket(&mut self, settings: Option<SocketSettings>) {
         self.socket = settings;
     }

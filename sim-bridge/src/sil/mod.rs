@@ -14,24 +14,13 @@
 //! model's fixed acceleration (through the world's speed limiter), a lane change through
 //! TraCI. The controller learns nothing else about the simulation.
 //!
-//! [`bus`] puts the CAN bus between the two when asked: the messages as the frames of
-//! the project's DBC (`can`), the commands decoded from the ECU's frames.
-//!
-//! [`socket`] puts the car's controller on a real SocketCAN bus, as an ECU program.
-//!
-//! [`faults`] sits between the two when asked: messages dropped, delayed, duplicated,
-//! reordered, frozen, corrupted or stamped in the past.
+//! This is the world's side only. The car's runtime that uses it (`join-env`'s `car`
+//! module) puts the CAN bus, a SocketCAN ECU program and message and frame faults
+//! between the two when asked.
 //!
 //! Invariant: with both ranges at least the communication radius of the observation
 //! (`RoadConfig::comm_radius`), the controller builds from these messages the same
 //! perception the world hands the RL environment (`sim-bridge/tests/sil_sumo.rs`).
-
-pub mod bus;
-pub mod faults;
-pub mod frame_faults;
-#[cfg(target_os = "linux")]
-pub mod socket;
-pub mod spec;
 
 use can::CarCommand;
 use controller::messages::Millis;

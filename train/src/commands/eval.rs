@@ -8,12 +8,12 @@ use std::time::Instant;
 
 use controller::shield::{ShieldConfig, TtcThresholds};
 use controller::ControllerConfig;
+use join_env::car::faults::FaultSpec;
+use join_env::car::frame_faults::FrameFaultSpec;
 use join_env::seed::{derive, Stream};
 use join_env::{run_parallel_until, Budget, EnvConfig, EnvJob, EventCounts, ManeuverSettings};
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
-use sim_bridge::sil::faults::FaultSpec;
-use sim_bridge::sil::frame_faults::FrameFaultSpec;
 use train::cli::{EvalArgs, EvalPolicy, Runtime};
 use train::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};

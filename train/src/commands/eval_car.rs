@@ -10,14 +10,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use indicatif::ProgressBar;
+use join_env::car::faults::{FaultCounts, FaultSpec};
+use join_env::car::frame_faults::FrameFaultSpec;
+use join_env::car::socket::{SocketCounts, SocketSettings};
 use join_env::car::{BusCounts, CarRun};
 use join_env::seed::{derive, Stream};
 use join_env::{Budget, EnvConfig, EnvError, EnvJob, EventCounts, Outcome};
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
-use sim_bridge::sil::faults::{FaultCounts, FaultSpec};
-use sim_bridge::sil::frame_faults::FrameFaultSpec;
-use sim_bridge::sil::socket::{SocketCounts, SocketSettings};
 use sim_bridge::sil::SilConfig;
 use sim_bridge::world::{GuiConfig, Screenshot};
 use train::cli::{EvalArgs, EvalPolicy};

@@ -1,5 +1,5 @@
 //! The simulation's side of the CAN bus: each step, the car's messages
-//! ([`super::car_inputs`], [`super::join_request`]) as the frames of the project's DBC,
+//! ([`sim_bridge::sil::car_inputs`], [`sim_bridge::sil::join_request`]) as the frames of the project's DBC,
 //! in the order the ECU expects them (`can::tx`), and the ECU's command and status frames
 //! back through the bridge's receive checks (`can::BRIDGE_RX`).
 //!
