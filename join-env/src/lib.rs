@@ -88,6 +88,7 @@ mod ledger;
 mod outcome;
 mod pool;
 mod prefetch;
+mod settings;
 mod step;
 mod vec;
 
@@ -98,6 +99,7 @@ pub use judge::{
     ManeuverSettings,
 };
 pub use outcome::{EventCounts, FailureReason, Outcome};
+pub use settings::EnvSettings;
 pub use step::{Step, StepInfo, Timing};
 
 use ledger::WorldCost;

@@ -6,12 +6,10 @@
 //! Every call that runs SUMO releases the GIL (`Python::detach`), so Python threads, and
 //! the K environments of a `VecEnv`, run while SUMO steps.
 
-use std::str::FromStr;
 use std::sync::Mutex;
 
-use controller::shield::{RuleSet, ShieldMode};
 use controller::{Action, Feature, Observation, RoadConfig, OBSERVATION_LEN};
-use join_env::{EnvConfig, EnvError, Outcome, Step};
+use join_env::{EnvConfig, EnvError, EnvSettings, Outcome, Step};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -30,7 +28,8 @@ fn env_error(e: EnvError) -> PyErr {
 }
 
 /// The environment's configuration from the constructor's arguments (defaults: the Rust
-/// ones, `EnvConfig::default()`).
+/// ones, `join_env::EnvSettings::default()`), built and checked the way the CLI and the
+/// learn config build theirs.
 #[allow(clippy::too_many_arguments)]
 fn config(
     loads: (u32, u32),
@@ -42,31 +41,24 @@ fn config(
     coarse_steps: Option<u32>,
     episode_decision_steps: Option<u32>,
 ) -> PyResult<EnvConfig> {
-    let mut cfg = EnvConfig::default();
     if loads.0 == 0 || loads.1 == 0 {
         return Err(PyValueError::new_err(format!(
             "loads must be positive vehicles per hour, got {loads:?}"
         )));
     }
-    cfg.loads = LoadPair::new(loads.0, loads.1);
-    cfg.seed = seed;
-    cfg.controller.shield.mode =
-        ShieldMode::from_str(shield).map_err(|e| PyValueError::new_err(format!("shield: {e}")))?;
-    cfg.controller.shield.rules = RuleSet::from_str(shield_rules)
-        .map_err(|e| PyValueError::new_err(format!("shield_rules: {e}")))?;
-    cfg.reward.ttc_penalty = ttc_penalty;
-    cfg.reward.delay_penalty = delay_penalty;
-    cfg.max_coarse_steps = coarse_steps;
-    cfg.episode_decision_steps = episode_decision_steps;
-    // The environment's own check, the one the CLI and the learn config meet too.
-    cfg.validate().map_err(|e| {
-        let name = match e.field {
-            "max_coarse_steps" => "coarse_steps",
-            other => other,
-        };
-        PyValueError::new_err(format!("{name}: {}", e.message))
-    })?;
-    Ok(cfg)
+    let defaults = EnvSettings::default();
+    let settings = EnvSettings {
+        shield: shield.into(),
+        shield_rules: shield_rules.into(),
+        ttc_penalty,
+        delay_penalty,
+        coarse_steps: coarse_steps.unwrap_or(defaults.coarse_steps),
+        episode_decision_steps,
+        ..defaults
+    };
+    settings
+        .config(seed, LoadPair::new(loads.0, loads.1))
+        .map_err(|e| PyValueError::new_err(format!("{}: {}", e.field, e.message)))
 }
 
 fn action(index: i64) -> PyResult<Action> {

@@ -57,6 +57,10 @@ impl WorldConfig {
     /// and the environment check against it): 5 s of simulated time per round trip.
     pub const MAX_COARSE_STEPS_LIMIT: u32 = 50;
 
+    /// [`WorldConfig::max_coarse_steps`] unless set otherwise: one decision interval
+    /// (docs/PERFORMANCE.md, Coarse windows).
+    pub const DEFAULT_MAX_COARSE_STEPS: u32 = 5;
+
     /// The docs/MDP.md values for a scenario.
     pub fn from_scenario(s: &ScenarioConfig) -> WorldConfig {
         let road = s.road_config(RoadConfig::DEFAULT.comm_radius);
@@ -89,7 +93,7 @@ impl WorldConfig {
             },
             lane_change_duration: 0.5,
             context_range: 300.0,
-            max_coarse_steps: 5,
+            max_coarse_steps: Self::DEFAULT_MAX_COARSE_STEPS,
             mixed_cav_stand_in: s.cav.safe_insertion,
             gui: None,
         }

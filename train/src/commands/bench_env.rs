@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use indicatif::ProgressBar;
 use join_env::car::CarRun;
 use join_env::seed::{derive, Stream};
-use join_env::{run_parallel, Budget, EnvConfig, EnvJob, EnvRun};
+use join_env::{run_parallel, Budget, EnvConfig, EnvJob, EnvRun, EnvSettings};
 use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{Scenario, ScenarioConfig};
 use sim_bridge::sil::SilConfig;
@@ -55,12 +55,17 @@ fn bench_controller_loop(
 
 /// Runs `train bench-env`.
 fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, RunError> {
+    let settings = EnvSettings {
+        coarse_steps: args
+            .coarse_steps
+            .unwrap_or(sim_bridge::world::WorldConfig::DEFAULT_MAX_COARSE_STEPS),
+        ..EnvSettings::default()
+    };
     let config = EnvConfig {
-        seed: args.seed,
-        loads: args.loads,
         prefetch_episode: !args.no_prefetch,
-        max_coarse_steps: args.coarse_steps,
-        ..EnvConfig::default()
+        ..settings
+            .config(args.seed, args.loads)
+            .map_err(|e| RunError::Arguments(e.to_string()))?
     };
     let envs = usize::from(args.envs);
     let mut jobs = EnvJob::split(&config, envs, Budget::DecisionSteps(args.decision_steps));

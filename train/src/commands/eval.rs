@@ -6,12 +6,10 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use controller::shield::{ShieldConfig, TtcThresholds};
-use controller::ControllerConfig;
 use join_env::car::faults::FaultSpec;
 use join_env::car::frame_faults::FrameFaultSpec;
 use join_env::seed::{derive, Stream};
-use join_env::{run_parallel_until, Budget, EnvConfig, EnvJob, EventCounts, ManeuverSettings};
+use join_env::{run_parallel_until, Budget, EnvConfig, EnvJob, EnvSettings, EventCounts};
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 use train::cli::{EvalArgs, EvalPolicy, Runtime};
@@ -144,16 +142,24 @@ fn eval(args: &EvalArgs, show_progress: bool, cancel: &AtomicBool) -> Result<Eva
     let mut records = Vec::new();
     let mut decision_steps = 0;
     let mut health = Vec::new();
-    let shield = ShieldConfig {
-        mode: args.shield,
-        rules: args.shield_rules,
-        ttc: TtcThresholds {
-            lane_change: args.ttc_lane_change,
-            keep_lane: args.ttc_keep_lane,
-        },
-        lane_change_min_gap: args.lane_change_min_gap,
-        ..ShieldConfig::DEFAULT
+    // The environment every load pair runs, built the one way every front end builds it.
+    let settings = EnvSettings {
+        shield: args.shield.name().into(),
+        shield_rules: args.shield_rules.name().into(),
+        ttc_lane_change_s: args.ttc_lane_change,
+        ttc_keep_lane_s: args.ttc_keep_lane,
+        lane_change_min_gap_m: args.lane_change_min_gap,
+        coarse_steps: args
+            .coarse_steps
+            .unwrap_or(sim_bridge::world::WorldConfig::DEFAULT_MAX_COARSE_STEPS),
+        gap_closing_limit_s: args.gap_closing_s,
+        ..EnvSettings::default()
     };
+    // Each load pair sets its own seed and loads below.
+    let base = settings
+        .config(args.seed, EnvConfig::default().loads)
+        .map_err(|e| RunError::Arguments(e.to_string()))?;
+    let shield = base.controller.shield;
     let title = format!(
         "{} policy, shield {} ({}): outcome rates",
         args.policy.name(),
@@ -177,8 +183,8 @@ fn eval(args: &EvalArgs, show_progress: bool, cancel: &AtomicBool) -> Result<Eva
             command: "eval",
             policy: args.policy.clone(),
             runtime: args.runtime,
-            gap_closing_s: args.gap_closing_s,
-            settle_s: ManeuverSettings::DEFAULT.settle_s,
+            gap_closing_s: base.maneuver.gap_closing_limit_s,
+            settle_s: base.maneuver.settle_s,
             model: model_summary.clone(),
             shield: ShieldSettings::of(&shield),
             seed: args.seed,
@@ -216,16 +222,7 @@ fn eval(args: &EvalArgs, show_progress: bool, cancel: &AtomicBool) -> Result<Eva
         let config = EnvConfig {
             seed,
             loads: load,
-            controller: ControllerConfig {
-                shield,
-                ..ControllerConfig::DEFAULT
-            },
-            max_coarse_steps: args.coarse_steps,
-            maneuver: ManeuverSettings {
-                gap_closing_limit_s: args.gap_closing_s,
-                ..ManeuverSettings::DEFAULT
-            },
-            ..EnvConfig::default()
+            ..base.clone()
         };
         // Environment i and its policy take the i-th seeds of their streams: a run with one
         // environment is the first environment of a run with more.

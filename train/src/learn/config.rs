@@ -1,6 +1,7 @@
 //! The learning run's configuration: one TOML file, every hyperparameter in it, defaults
 //! from the paper's appendix (the project's docs restate them), unknown keys an error that
-//! names the key.
+//! names the key. The `[env]` table is the environment's own settings
+//! (`join_env::EnvSettings`), built and checked the way every front end's are.
 //!
 //! Settings the paper leaves open, and what is used (each one a key):
 //! - `reward_scale` (0.01): rewards are multiplied by it before learning. The collision
@@ -20,6 +21,7 @@
 
 use std::path::Path;
 
+use join_env::EnvSettings;
 use serde::{Deserialize, Serialize};
 use sim_bridge::scenario::LoadPair;
 
@@ -85,6 +87,8 @@ pub struct LearnConfig {
     /// libtorch intra-op threads (1: the SUMO processes keep the other cores).
     pub torch_threads: usize,
     /// The environment the learner trains on.
+    /// The environment the learner trains in (`join_env::EnvSettings`: the keys every
+    /// front end shares).
     pub env: EnvSettings,
     /// Load pairs per episode.
     pub curriculum: Curriculum,
@@ -114,50 +118,6 @@ impl Default for LearnConfig {
             evaluation: EvaluationSettings::default(),
             dqn: DqnConfig::default(),
             ppo: PpoConfig::default(),
-        }
-    }
-}
-
-/// The environment the learner trains in.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct EnvSettings {
-    /// Decision steps per episode (docs/MDP.md: 1000).
-    pub episode_decision_steps: u32,
-    /// The risk term `r_r` ("with TTC penalty").
-    pub ttc_penalty: bool,
-    /// The delay term `r_d`.
-    pub delay_penalty: bool,
-    /// `commanded` or `realised`: the acceleration the jerk term uses.
-    pub jerk_source: String,
-    /// Reward of an abandonment (only with a veto shield).
-    pub abandonment_reward: f32,
-    /// Shield mode during training: `off`, `veto` or `substitute`.
-    pub shield: String,
-    /// The shield's rules during training: `ttc`, `paper-ttc`, `rss` or `both` (see
-    /// `controller::shield::RuleSet`).
-    pub shield_rules: String,
-    /// Most simulation steps per TraCI round trip.
-    pub coarse_steps: u32,
-    /// How long the gap may take to close after the landing, s (docs/MDP.md, Events).
-    pub gap_closing_limit_s: f32,
-    /// How long the joiner must hold the platoon's gap and speed for a completed join, s.
-    pub settle_s: f32,
-}
-
-impl Default for EnvSettings {
-    fn default() -> Self {
-        EnvSettings {
-            episode_decision_steps: 1000,
-            ttc_penalty: true,
-            delay_penalty: true,
-            jerk_source: "commanded".into(),
-            abandonment_reward: join_env::reward::FAILURE_REWARD,
-            shield: "off".into(),
-            shield_rules: "ttc".into(),
-            coarse_steps: 5,
-            gap_closing_limit_s: join_env::ManeuverSettings::DEFAULT.gap_closing_limit_s,
-            settle_s: join_env::ManeuverSettings::DEFAULT.settle_s,
         }
     }
 }
@@ -201,7 +161,7 @@ impl Curriculum {
         join_env::loads::parse_load(&self.fixed_load)
             .map(Some)
             .map_err(|e| ConfigError::Invalid {
-                key: "curriculum.fixed_load",
+                key: "curriculum.fixed_load".into(),
                 message: e.to_string(),
             })
     }
@@ -419,7 +379,7 @@ pub enum ConfigError {
     #[error("config key {key}: {message}")]
     Invalid {
         /// The key, as written in the file (`ppo.clip`).
-        key: &'static str,
+        key: String,
         /// What is wrong.
         message: String,
     },
@@ -452,9 +412,9 @@ impl LearnConfig {
 
     /// Checks every value; the first problem is returned.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let invalid = |key: &'static str, message: &str| {
+        let invalid = |key: &str, message: &str| {
             Err(ConfigError::Invalid {
-                key,
+                key: key.to_string(),
                 message: message.to_string(),
             })
         };
@@ -476,33 +436,13 @@ impl LearnConfig {
         if self.torch_threads == 0 {
             return invalid("torch_threads", "must be positive");
         }
-        if self.env.episode_decision_steps == 0 {
-            return invalid("env.episode_decision_steps", "must be positive");
-        }
-        if !["commanded", "realised"].contains(&self.env.jerk_source.as_str()) {
-            return invalid("env.jerk_source", "must be commanded or realised");
-        }
-        if self.env.shield.parse::<controller::ShieldMode>().is_err() {
-            return invalid("env.shield", "must be off, veto or substitute");
-        }
-        if self
-            .env
-            .shield_rules
-            .parse::<controller::RuleSet>()
-            .is_err()
-        {
-            return invalid("env.shield_rules", "must be ttc, paper-ttc, rss or both");
-        }
-        let limit = sim_bridge::world::WorldConfig::MAX_COARSE_STEPS_LIMIT;
-        if !(1..=limit).contains(&self.env.coarse_steps) {
-            return invalid("env.coarse_steps", &format!("must be in 1..={limit}"));
-        }
-        if !(self.env.gap_closing_limit_s.is_finite() && self.env.gap_closing_limit_s > 0.0) {
-            return invalid("env.gap_closing_limit_s", "must be more than 0 s");
-        }
-        if !(self.env.settle_s.is_finite() && self.env.settle_s >= 0.0) {
-            return invalid("env.settle_s", "must be at least 0 s");
-        }
+        // The environment's own check, the one `train eval` and the Python package meet.
+        self.env
+            .config(self.seed, join_env::EnvConfig::default().loads)
+            .map_err(|e| ConfigError::Invalid {
+                key: format!("env.{}", e.field),
+                message: e.message,
+            })?;
         self.curriculum.fixed()?;
         for (key, w) in [
             ("curriculum.start_weights", &self.curriculum.start_weights),
@@ -529,7 +469,7 @@ impl LearnConfig {
             return invalid("evaluation.events_per_load", "must be positive");
         }
         join_env::loads::parse_loads(&self.evaluation.loads).map_err(|e| ConfigError::Invalid {
-            key: "evaluation.loads",
+            key: "evaluation.loads".into(),
             message: e.to_string(),
         })?;
         let d = &self.dqn;

@@ -33,9 +33,8 @@ use sim_bridge::scenario::LoadPair;
 
 use super::config::{Algo, LearnConfig};
 use crate::report::{self, ReportError};
-use join_env::reward::{JerkSource, RewardConfig};
 use join_env::seed::{derive, Stream};
-use join_env::{EnvConfig, EnvError, EventCounts, ManeuverSettings, Outcome, VecEnv, VecStep};
+use join_env::{EnvConfig, EnvError, EventCounts, Outcome, VecEnv, VecStep};
 
 /// Several environments stepped together (the [`VecEnv`] in training, a toy in tests).
 pub trait Environments {
@@ -130,34 +129,18 @@ impl From<tch::TchError> for LearnError {
     }
 }
 
-/// The environment configuration of a run.
-pub fn env_config(cfg: &LearnConfig, seed: u64) -> EnvConfig {
-    let mut env = EnvConfig {
-        seed,
-        episode_decision_steps: Some(cfg.env.episode_decision_steps),
-        max_coarse_steps: Some(cfg.env.coarse_steps),
-        reward: RewardConfig {
-            ttc_penalty: cfg.env.ttc_penalty,
-            delay_penalty: cfg.env.delay_penalty,
-            jerk_source: if cfg.env.jerk_source == "realised" {
-                JerkSource::Realised
-            } else {
-                JerkSource::Commanded
-            },
-            abandonment: cfg.env.abandonment_reward,
-        },
-        maneuver: ManeuverSettings {
-            gap_closing_limit_s: cfg.env.gap_closing_limit_s,
-            settle_s: cfg.env.settle_s,
-            ..ManeuverSettings::DEFAULT
-        },
-        ..EnvConfig::default()
-    };
-    env.controller.shield.mode = cfg.env.shield.parse().unwrap_or(ShieldMode::Off);
-    if let Ok(rules) = cfg.env.shield_rules.parse() {
-        env.controller.shield.rules = rules;
-    }
-    env
+/// The environment configuration of a run (its `[env]` settings, checked when the
+/// configuration was), master seed `seed`; the load pair is the schedule's.
+pub fn env_config(cfg: &LearnConfig, seed: u64) -> Result<EnvConfig, LearnError> {
+    // The load pair is a placeholder: each episode's comes from the schedule.
+    cfg.env
+        .config(seed, EnvConfig::default().loads)
+        .map_err(|e| {
+            LearnError::from(super::ConfigError::Invalid {
+                key: format!("env.{}", e.field),
+                message: e.message,
+            })
+        })
 }
 
 /// The training environments: `cfg.envs` of them, loads from the curriculum at the
@@ -168,7 +151,7 @@ pub fn training_envs(
     progress: Arc<AtomicU64>,
 ) -> Result<VecEnv, LearnError> {
     let fixed = cfg.curriculum.fixed()?;
-    let env_cfg = env_config(cfg, seed);
+    let env_cfg = env_config(cfg, seed)?;
     let grid = LoadPair::grid();
     let budget = cfg.decision_steps.max(1);
     let curriculum = cfg.curriculum.clone();
@@ -651,7 +634,7 @@ pub fn evaluate_policy(
     let mut records = Vec::new();
     let mut health = Vec::new();
     for (index, &load) in loads.iter().enumerate() {
-        let mut env = env_config(cfg, derive(seed, Stream::LoadPair, index as u64));
+        let mut env = env_config(cfg, derive(seed, Stream::LoadPair, index as u64))?;
         env.loads = load;
         env.controller.shield.mode = ShieldMode::Off;
         let jobs = EnvJob::split(&env, cfg.envs, Budget::Events(events));
