@@ -11,7 +11,9 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use controller::{Action, Observation, Policy as _, OBSERVATION_LEN};
 use join_env::reward::RewardTerms;
 use join_env::{EnvError, Outcome, Step, StepInfo, VecStep};
-use train::learn::run::{Environments, LearnError, RunDir};
+use train::learn::envs::Environments;
+use train::learn::error::LearnError;
+use train::learn::run_dir::RunDir;
 use train::learn::trainer::Steering;
 use train::learn::{trainer, Algo, LearnConfig};
 

@@ -35,7 +35,7 @@ fn write_card(
         .map_err(|e| format!("{}: {e}", config_path.display()))?;
     let cfg = LearnConfig::from_toml(&config_text, &config_path.display().to_string())
         .map_err(|e| e.to_string())?;
-    let rows = train::learn::run::RunDir {
+    let rows = train::learn::run_dir::RunDir {
         dir: args.run.clone(),
     }
     .read_metrics()
@@ -49,7 +49,7 @@ fn write_card(
     let eval_dir = args.run.join(format!("card-{name}"));
     let grid = sim_bridge::scenario::LoadPair::grid();
     let started = std::time::Instant::now();
-    let summaries = train::learn::run::evaluate_policy(
+    let summaries = train::learn::evaluation::evaluate_policy(
         &cfg,
         mlp,
         name,

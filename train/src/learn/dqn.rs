@@ -23,9 +23,11 @@ use tch::{Kind, Tensor};
 
 use super::adam::Adam;
 use super::config::LearnConfig;
+use super::envs::Environments;
+use super::error::LearnError;
+use super::metrics::{Interval, LearnerStats};
 use super::net::{observation_batch, restore_store, store_tensors, Net};
 use super::replay::{Replay, Transition};
-use super::run::{Environments, Interval, LearnError, LearnerStats};
 
 /// The online and target networks, the optimiser and the replay buffer.
 pub struct Dqn {

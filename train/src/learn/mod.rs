@@ -15,13 +15,21 @@ pub mod adam;
 #[cfg(feature = "training")]
 pub mod dqn;
 #[cfg(feature = "training")]
+pub mod envs;
+#[cfg(feature = "training")]
+pub mod error;
+#[cfg(feature = "training")]
+pub mod evaluation;
+#[cfg(feature = "training")]
+pub mod metrics;
+#[cfg(feature = "training")]
 pub mod net;
 #[cfg(feature = "training")]
 pub mod plot;
 #[cfg(feature = "training")]
 pub mod ppo;
 #[cfg(feature = "training")]
-pub mod run;
+pub mod run_dir;
 #[cfg(feature = "training")]
 pub mod trainer;
 

@@ -4,7 +4,9 @@
 
 use std::path::Path;
 
-use super::run::{LearnError, MetricsRow, RunDir};
+use super::error::LearnError;
+use super::metrics::MetricsRow;
+use super::run_dir::RunDir;
 use crate::figure;
 
 /// Picks one curve's value out of a metrics row.

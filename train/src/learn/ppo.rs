@@ -25,9 +25,11 @@ use tch::{Kind, Tensor};
 
 use super::adam::Adam;
 use super::config::LearnConfig;
+use super::envs::Environments;
+use super::error::LearnError;
 use super::gae;
+use super::metrics::LearnerStats;
 use super::net::{observation_batch, restore_store, store_tensors, Net};
-use super::run::{Environments, LearnError, LearnerStats};
 
 /// The actor, the critic and their optimisers.
 pub struct Ppo {
@@ -155,7 +157,7 @@ impl Ppo {
         observations: &mut [Observation],
         rng: &mut ChaCha8Rng,
         on_step: &mut dyn FnMut(usize, &join_env::VecStep),
-        timing: &mut super::run::Interval,
+        timing: &mut super::metrics::Interval,
     ) -> Result<LearnerStats, LearnError> {
         let k = envs.len().max(1);
         let per_env = (cfg.ppo.rollout / k).max(1);

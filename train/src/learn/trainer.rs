@@ -1,5 +1,5 @@
 //! `train learn`: one learning run from start (or its last checkpoint) to its budget, with
-//! curves, checkpoints, evaluations, the best and the last policy (see `run` for the run
+//! curves, checkpoints, evaluations, the best and the last policy (see `run_dir` for the run
 //! folder). The environments are the real SUMO ones unless a caller hands in others.
 
 use std::path::{Path, PathBuf};
@@ -15,10 +15,12 @@ use tch::Tensor;
 
 use super::config::{Algo, LearnConfig};
 use super::dqn::Dqn;
+use super::envs::{self, Environments};
+use super::error::LearnError;
+use super::evaluation;
+use super::metrics::{Interval, LearnerStats, MetricsRow, Tracker};
 use super::ppo::Ppo;
-use super::run::{
-    self, Environments, Interval, LearnError, LearnerStats, MetricsRow, RngState, RunDir, Tracker,
-};
+use super::run_dir::{self, RngState, RunDir};
 use crate::report;
 use join_env::seed::{derive, Stream};
 
@@ -166,7 +168,7 @@ pub fn train(
     let progress = Arc::new(AtomicU64::new(0));
     // A resumed run must not replay its first episodes: new seeds per resume.
     let env_seed = derive(cfg.seed, Stream::Resume, resumes);
-    let mut envs = run::training_envs(cfg, env_seed, Arc::clone(&progress))?;
+    let mut envs = envs::training_envs(cfg, env_seed, Arc::clone(&progress))?;
     train_with(algo, cfg, &run_dir, resumed, &mut envs, &progress, steering)
 }
 
@@ -285,8 +287,8 @@ pub fn train_with(
         }
         if crossed(cfg.evaluation.every) {
             let out = run_dir.dir.join("eval").join(format!("step-{now}"));
-            let summaries = run::evaluate(cfg, learner.policy(), &out)?;
-            let score = run::score(&summaries);
+            let summaries = evaluation::evaluate(cfg, learner.policy(), &out)?;
+            let score = evaluation::score(&summaries);
             write_policy(run_dir, "last", &learner, algo, now)?;
             if best_score.is_none_or(|b| score > b) {
                 best_score = Some(score);
@@ -339,7 +341,7 @@ fn write_policy(
     run_dir.write_policy(which, learner.policy(), algo, steps)?;
     let path = run_dir.dir.join(format!("policy-{which}.safetensors"));
     let tmp = run_dir.dir.join(format!(".policy-{which}.safetensors.tmp"));
-    run::write_safetensors(&learner.export_tensors(), &tmp)?;
+    run_dir::write_safetensors(&learner.export_tensors(), &tmp)?;
     std::fs::rename(&tmp, &path).map_err(|e| LearnError::io(&path, e))
 }
 
