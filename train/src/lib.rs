@@ -1,18 +1,15 @@
 //! # train
 //!
-//! The platoon-joining environment on real SUMO, the scripted baseline, evaluation, and
-//! (behind the `training` feature, with libtorch) the learners.
+//! Everything around the environment (`join-env`): evaluation and every report and
+//! figure ([`report`]), studies ([`study`]), quantisation ([`quantise`]), the `train` CLI's
+//! arguments ([`cli`]) and, behind the `training` feature (libtorch), the learners
+//! ([`learn`]).
 #![warn(missing_docs)]
 
-pub mod bench;
 pub mod cli;
-pub mod compare;
-pub mod figure;
 pub mod learn;
 pub mod machine;
-pub mod output;
 pub mod progress;
 pub mod quantise;
 pub mod report;
-pub mod show;
 pub mod study;

@@ -11,8 +11,8 @@ use join_env::{run_parallel, Budget, EnvConfig, EnvJob, EnvRun, EnvSettings};
 use sim_bridge::bare::{self, TraciTiming};
 use sim_bridge::scenario::{Scenario, ScenarioConfig};
 use sim_bridge::sil::SilConfig;
-use train::bench::{self, Breakdown, Comparison};
 use train::cli::{BenchArgs, EvalPolicy, PolicyKind};
+use train::report::bench::{self, Breakdown, Comparison};
 
 use super::bench_env_report::{
     print_bench, BareReport, BenchReport, ControllerLoopBench, EnvBench, SingleBaseline,

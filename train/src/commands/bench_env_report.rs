@@ -5,8 +5,8 @@
 use serde::Serialize;
 use sim_bridge::bare::TraciTiming;
 use sim_bridge::scenario::LoadPair;
-use train::bench::{Breakdown, Comparison};
 use train::cli::PolicyKind;
+use train::report::bench::{Breakdown, Comparison};
 
 /// Bare-SUMO figures of a benchmark.
 #[derive(Debug, Serialize)]
@@ -161,7 +161,7 @@ pub fn print_bench(report: &BenchReport) {
             bare.traci.sim_steps,
             bare.traci_sim_steps_per_s,
             c.bare_decision_steps_per_s,
-            train::bench::rate(bare.traci_sim_steps_per_s, report.per_env.first().map_or(0.0, |e| e.breakdown.sim_steps_per_decision)),
+            train::report::bench::rate(bare.traci_sim_steps_per_s, report.per_env.first().map_or(0.0, |e| e.breakdown.sim_steps_per_decision)),
             report.per_env.first().map_or(0.0, |e| e.breakdown.sim_steps_per_decision),
             bare.traci.startup_s,
             bare.process_wall_s
@@ -172,7 +172,7 @@ pub fn print_bench(report: &BenchReport) {
                 "bare SUMO, {} processes at once: {} steps/s each ({:.2}x one alone in total)",
                 concurrent.len(),
                 rates.join(", "),
-                train::bench::rate(concurrent.iter().sum(), bare.traci_sim_steps_per_s)
+                train::report::bench::rate(concurrent.iter().sum(), bare.traci_sim_steps_per_s)
             );
         }
         println!(

@@ -13,12 +13,17 @@ pub fn run(args: &CompareArgs, _: &Context) -> CommandResult {
     to_json(&outputs)
 }
 
-fn compare(args: &CompareArgs) -> Result<(String, train::compare::ComparisonOutputs), RunError> {
+fn compare(
+    args: &CompareArgs,
+) -> Result<(String, train::report::compare::ComparisonOutputs), RunError> {
     let evaluations = args
         .evals
         .iter()
-        .map(|dir| train::compare::Evaluation::read(dir))
+        .map(|dir| train::report::compare::Evaluation::read(dir))
         .collect::<Result<Vec<_>, _>>()?;
-    let outputs = train::compare::write_comparison(&args.out, &evaluations)?;
-    Ok((train::compare::compare_markdown(&evaluations), outputs))
+    let outputs = train::report::compare::write_comparison(&args.out, &evaluations)?;
+    Ok((
+        train::report::compare::compare_markdown(&evaluations),
+        outputs,
+    ))
 }

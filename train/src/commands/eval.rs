@@ -13,7 +13,7 @@ use join_env::{run_parallel_until, Budget, EnvConfig, EnvJob, EnvSettings, Event
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 use train::cli::{EvalArgs, EvalPolicy, Runtime};
-use train::output::OutputDir;
+use train::report::output::OutputDir;
 use train::report::{self, EvalOutputs, EventRecord, LoadSummary, OutcomeKind, WorldHealth};
 
 use super::eval_car::{

@@ -49,9 +49,10 @@ fn show(args: &ShowArgs) -> Result<ShowReport, RunError> {
         path: args.trace.clone(),
         source: std::io::Error::new(std::io::ErrorKind::InvalidData, message),
     };
-    let series = train::show::read_event(&bytes, args.event).map_err(|e| bad(e.to_string()))?;
+    let series =
+        train::report::show::read_event(&bytes, args.event).map_err(|e| bad(e.to_string()))?;
     let platoon_lane = ControllerConfig::DEFAULT.road.platoon_lane;
-    let svg = train::show::event_svg(&series, platoon_lane)
+    let svg = train::report::show::event_svg(&series, platoon_lane)
         .map_err(|e| RunError::Arguments(format!("drawing the event: {e}")))?;
     std::fs::create_dir_all(&args.out).map_err(|source| RunError::Trace {
         path: args.out.clone(),
@@ -60,9 +61,12 @@ fn show(args: &ShowArgs) -> Result<ShowReport, RunError> {
     let stem = format!("event-{}", args.event);
     let svg_path = args.out.join(format!("{stem}.svg"));
     let csv_path = args.out.join(format!("{stem}.csv"));
-    let png = train::figure::write_svg_and_png(&svg_path, &svg)?;
-    join_env::write_atomic(&csv_path, train::show::series_csv(&series).as_bytes())
-        .map_err(train::report::ReportError::from)?;
+    let png = train::report::figure::write_svg_and_png(&svg_path, &svg)?;
+    join_env::write_atomic(
+        &csv_path,
+        train::report::show::series_csv(&series).as_bytes(),
+    )
+    .map_err(train::report::ReportError::from)?;
     Ok(ShowReport {
         ticks: series.samples.len(),
         landing_s: series.landing_s(platoon_lane),

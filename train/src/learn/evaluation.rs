@@ -109,7 +109,7 @@ pub fn evaluate_policy(
         loads: &summaries,
     };
     report::write_eval_outputs(
-        &crate::output::OutputDir::prepare(out)?,
+        &crate::report::output::OutputDir::prepare(out)?,
         &records,
         &summaries,
         &summary,

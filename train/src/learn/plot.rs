@@ -7,7 +7,7 @@ use std::path::Path;
 use super::error::LearnError;
 use super::metrics::MetricsRow;
 use super::run_dir::RunDir;
-use crate::figure;
+use crate::report::figure;
 
 /// Picks one curve's value out of a metrics row.
 type Pick = fn(&MetricsRow) -> Option<f64>;

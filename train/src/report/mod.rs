@@ -1,4 +1,8 @@
-//! Evaluation statistics and the files `train eval` writes.
+//! Every report the project writes, on top of the atomic writer (`join_env::write_atomic`):
+//! evaluation statistics and the files `train eval` writes (here), result folders that are
+//! swapped in whole ([`output`]), figures as SVG and PNG ([`figure`]), evaluations side by
+//! side ([`compare`]), `train bench-env`'s arithmetic ([`bench`](mod@bench)) and one event drawn from
+//! a trace ([`show`]). The learning curves are drawn by `learn::plot` through [`figure`].
 //!
 //! [`summarize`] turns one [`EventRecord`] per finished join attempt into a
 //! [`LoadSummary`] per load pair (pure, no I/O). [`write_eval_outputs`] writes them into an
@@ -21,7 +25,12 @@
 //! failures broken down by [`FailureReason`](join_env::FailureReason). A policy's numbers mean something only when
 //! the first three are 0.
 
+pub mod bench;
+pub mod compare;
+pub mod figure;
+pub mod output;
 mod render;
+pub mod show;
 mod summary;
 #[cfg(test)]
 mod tests;
@@ -30,7 +39,7 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use crate::output::OutputDir;
+use output::OutputDir;
 
 pub use render::{
     card_table, events_csv, percent_with_interval, rates_svg, summary_csv, summary_markdown,
@@ -130,7 +139,7 @@ pub fn write_eval_outputs(
         path: outputs.plot.clone(),
         message,
     })?;
-    let png = crate::figure::svg_to_png(&svg).map_err(|message| ReportError::Plot {
+    let png = crate::report::figure::svg_to_png(&svg).map_err(|message| ReportError::Plot {
         path: outputs.plot_png.clone(),
         message,
     })?;

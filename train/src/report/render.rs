@@ -379,7 +379,7 @@ pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, Strin
             .configure_mesh()
             .disable_x_mesh()
             .x_labels(bars)
-            .x_label_formatter(&|x| crate::figure::category_label(&labels, *x))
+            .x_label_formatter(&|x| crate::report::figure::category_label(&labels, *x))
             .y_desc("share of events")
             .x_desc("load (mixed, platoon) veh/h")
             .draw()
@@ -406,10 +406,10 @@ pub fn rates_svg(summaries: &[LoadSummary], title: &str) -> Result<String, Strin
         }
         // Topmost stack segment first, as the bars read from top to bottom.
         for (row, (kind, colour)) in OutcomeKind::FINISHED.iter().zip(COLOURS).rev().enumerate() {
-            crate::figure::legend_entry(
+            crate::report::figure::legend_entry(
                 &legend_area,
                 row,
-                crate::figure::LegendMark::Box,
+                crate::report::figure::LegendMark::Box,
                 colour,
                 kind.name(),
             )?;

@@ -12,8 +12,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sim_bridge::scenario::LoadPair;
 
-use crate::figure;
-use crate::output::OutputDir;
+use crate::report::figure;
+use crate::report::output::OutputDir;
 use crate::report::{percent_with_interval, wilson, OutcomeCounts, ReportError};
 
 /// What is read from one evaluation's `summary.json`.

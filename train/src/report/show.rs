@@ -379,10 +379,10 @@ pub fn event_svg(series: &EventSeries, platoon_lane: u8) -> Result<String, Strin
             }
         }
         for (row, (name, colour, _)) in ROLES.iter().enumerate() {
-            crate::figure::legend_entry(
+            crate::report::figure::legend_entry(
                 &legend,
                 row,
-                crate::figure::LegendMark::Line,
+                crate::report::figure::LegendMark::Line,
                 *colour,
                 name,
             )?;
