@@ -590,20 +590,10 @@ impl Env {
         let interval = self.cfg.decision_interval();
         let max_steps = u32::from(self.cfg.controller.max_decisions);
         let Some(world) = self.world.as_mut() else {
-            return Ok(Decided {
-                outcome: Some(Outcome::Fault),
-                kind: RewardCase::Neutral,
-                applied: None,
-                refused: false,
-            });
+            return Ok(Decided::fault(None, false));
         };
         let Some(before) = world.perception() else {
-            return Ok(Decided {
-                outcome: Some(Outcome::Fault),
-                kind: RewardCase::Neutral,
-                applied: None,
-                refused: false,
-            });
+            return Ok(Decided::fault(None, false));
         };
         let outcome = self.shield.filter(&before, requested);
         self.step_verdict = match outcome {
@@ -615,12 +605,12 @@ impl Env {
             ShieldOutcome::Substituted(a, _) => (a, true),
             ShieldOutcome::Vetoed(_) => {
                 world.finish_join(JoinEnd::Released);
-                return Ok(Decided {
-                    outcome: Some(Outcome::Abandoned),
-                    kind: RewardCase::Abandoned,
-                    applied: None,
-                    refused: true,
-                });
+                return Ok(Decided::ended(
+                    Outcome::Abandoned,
+                    RewardCase::Abandoned,
+                    None,
+                    true,
+                ));
             }
         };
         match applied.acceleration() {
@@ -673,33 +663,22 @@ impl Env {
                         (Outcome::Success { .. }, None) => RewardCase::Neutral,
                         _ => RewardCase::Failure,
                     };
-                    return Ok(Decided {
-                        outcome: Some(outcome),
-                        kind,
-                        applied: Some(applied),
-                        refused,
-                    });
+                    return Ok(Decided::ended(outcome, kind, Some(applied), refused));
                 }
             }
         }
 
         if event.decision_steps >= max_steps {
             world.finish_join(JoinEnd::Released);
-            let o = Outcome::Failure(FailureReason::Timeout);
-            return Ok(Decided {
-                outcome: Some(o),
-                kind: RewardCase::Failure,
-                applied: Some(applied),
+            return Ok(Decided::ended(
+                Outcome::Failure(FailureReason::Timeout),
+                RewardCase::Failure,
+                Some(applied),
                 refused,
-            });
+            ));
         }
         let Some(after) = world.perception() else {
-            return Ok(Decided {
-                outcome: Some(Outcome::Fault),
-                kind: RewardCase::Neutral,
-                applied: Some(applied),
-                refused,
-            });
+            return Ok(Decided::fault(Some(applied), refused));
         };
         let acceleration = match self.cfg.reward.jerk_source {
             JerkSource::Commanded => applied.acceleration().unwrap_or(0.0),
@@ -739,6 +718,23 @@ struct Decided {
     applied: Option<Action>,
     /// The shield refused the requested action.
     refused: bool,
+}
+
+impl Decided {
+    /// The step ended the event with `outcome`, rewarded as `kind`.
+    fn ended(outcome: Outcome, kind: RewardCase, applied: Option<Action>, refused: bool) -> Self {
+        Decided {
+            outcome: Some(outcome),
+            kind,
+            applied,
+            refused,
+        }
+    }
+
+    /// The world could not say what happened: the event ends as a fault, no reward.
+    fn fault(applied: Option<Action>, refused: bool) -> Self {
+        Decided::ended(Outcome::Fault, RewardCase::Neutral, applied, refused)
+    }
 }
 
 enum EpisodeStart {

@@ -49,16 +49,14 @@ fn write_card(
     let eval_dir = args.run.join(format!("card-{name}"));
     let grid = sim_bridge::scenario::LoadPair::grid();
     let started = std::time::Instant::now();
-    let summaries = train::learn::evaluation::evaluate_policy(
-        &cfg,
-        mlp,
-        name,
-        &grid,
-        args.card_events,
-        args.card_seed,
-        &eval_dir,
-    )
-    .map_err(|e| e.to_string())?;
+    let protocol = train::learn::evaluation::Protocol {
+        loads: &grid,
+        events: args.card_events,
+        seed: args.card_seed,
+    };
+    let summaries =
+        train::learn::evaluation::evaluate_policy(&cfg, (mlp, name), &protocol, &eval_dir)
+            .map_err(|e| e.to_string())?;
     let (kind, algo) = match info.kind {
         ModelKind::Dqn => ("DQN", "dqn"),
         ModelKind::Ddqn => ("Double DQN", "ddqn"),

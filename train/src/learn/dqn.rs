@@ -23,9 +23,9 @@ use tch::{Kind, Tensor};
 
 use super::adam::Adam;
 use super::config::LearnConfig;
-use super::envs::Environments;
+use super::envs::Rollout;
 use super::error::LearnError;
-use super::metrics::{Interval, LearnerStats};
+use super::metrics::LearnerStats;
 use super::net::{observation_batch, restore_store, store_tensors, Net};
 use super::replay::{Replay, Transition};
 
@@ -145,17 +145,19 @@ impl Dqn {
     }
 
     /// Runs `vec_steps` steps of all environments, learning as it goes.
-    #[allow(clippy::too_many_arguments)]
     pub fn iteration(
         &mut self,
         cfg: &LearnConfig,
-        envs: &mut dyn Environments,
-        observations: &mut [Observation],
+        rollout: &mut Rollout<'_>,
         rng: &mut ChaCha8Rng,
-        on_step: &mut dyn FnMut(usize, &join_env::VecStep),
-        timing: &mut Interval,
         vec_steps: usize,
     ) -> Result<LearnerStats, LearnError> {
+        let Rollout {
+            envs,
+            observations,
+            on_step,
+            timing,
+        } = rollout;
         let d = &cfg.dqn;
         let (mut loss_sum, mut losses) = (0.0, 0u64);
         let mut epsilon = d.epsilon(self.steps);

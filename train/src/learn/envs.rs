@@ -28,6 +28,20 @@ pub trait Environments {
     fn step(&mut self, actions: &[Action]) -> Result<Vec<VecStep>, EnvError>;
 }
 
+/// The environments' side of one learning iteration: what the learner steps, where the
+/// current observations are (it advances them), who sees every step's result, and where
+/// the time goes.
+pub struct Rollout<'a> {
+    /// The environments.
+    pub envs: &'a mut dyn Environments,
+    /// Their current observations, one each.
+    pub observations: &'a mut [Observation],
+    /// Called with every environment's step result.
+    pub on_step: &'a mut dyn FnMut(usize, &VecStep),
+    /// The iteration's time, split into environments, updates and weight copies.
+    pub timing: &'a mut super::metrics::Interval,
+}
+
 impl Environments for VecEnv {
     fn len(&self) -> usize {
         VecEnv::len(self)

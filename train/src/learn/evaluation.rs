@@ -26,15 +26,24 @@ pub fn evaluate(
     let loads = join_env::loads::parse_loads(&cfg.evaluation.loads)
         .map_err(|e| LearnError::io(out, e))?
         .0;
-    evaluate_policy(
-        cfg,
-        mlp,
-        "policy under training",
-        &loads,
-        cfg.evaluation.events_per_load,
-        cfg.evaluation.seed,
-        out,
-    )
+    let protocol = Protocol {
+        loads: &loads,
+        events: cfg.evaluation.events_per_load,
+        seed: cfg.evaluation.seed,
+    };
+    evaluate_policy(cfg, (mlp, "policy under training"), &protocol, out)
+}
+
+/// Which events an evaluation runs: `events` finished ones per load pair, on the seeds of
+/// the master seed `seed`.
+#[derive(Debug, Clone, Copy)]
+pub struct Protocol<'a> {
+    /// The load pairs.
+    pub loads: &'a [LoadPair],
+    /// Finished events per load pair.
+    pub events: u64,
+    /// The master seed.
+    pub seed: u64,
 }
 
 /// What an evaluation's `summary.json` holds: the fields of `train eval`'s that apply
@@ -55,18 +64,19 @@ struct ShieldSummary {
     mode: &'static str,
 }
 
-/// Runs `mlp` greedily, shield off, for `events` finished events per load pair and writes
-/// the reports into `out`; `policy` names it in them.
-#[allow(clippy::too_many_arguments)]
+/// Runs the network of `(mlp, name)` greedily, shield off, in the environments of `cfg`
+/// under `protocol`, and writes the reports into `out`; `name` names the policy in them.
 pub fn evaluate_policy(
     cfg: &LearnConfig,
-    mlp: &Mlp,
-    policy: &str,
-    loads: &[LoadPair],
-    events: u64,
-    seed: u64,
+    (mlp, policy): (&Mlp, &str),
+    protocol: &Protocol<'_>,
     out: &Path,
 ) -> Result<Vec<report::LoadSummary>, LearnError> {
+    let Protocol {
+        loads,
+        events,
+        seed,
+    } = *protocol;
     use join_env::{run_parallel, Budget, EnvJob};
     let mut records = Vec::new();
     let mut health = Vec::new();

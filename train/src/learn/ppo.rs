@@ -25,7 +25,7 @@ use tch::{Kind, Tensor};
 
 use super::adam::Adam;
 use super::config::LearnConfig;
-use super::envs::Environments;
+use super::envs::Rollout;
 use super::error::LearnError;
 use super::gae;
 use super::metrics::LearnerStats;
@@ -145,20 +145,22 @@ impl Ppo {
         self.actor.named_tensors()
     }
 
-    /// Gathers one rollout from `envs` (starting at `observations`, which it advances) and
-    /// learns from it at the learning rates of `progress` (the share of the budget done).
-    /// `on_step` sees every environment's step result.
-    #[allow(clippy::too_many_arguments)]
+    /// Gathers one rollout from the environments (starting at their observations, which it
+    /// advances) and learns from it at the learning rates of `progress` (the share of the
+    /// budget done).
     pub fn iteration(
         &mut self,
         cfg: &LearnConfig,
         progress: f64,
-        envs: &mut dyn Environments,
-        observations: &mut [Observation],
+        rollout: &mut Rollout<'_>,
         rng: &mut ChaCha8Rng,
-        on_step: &mut dyn FnMut(usize, &join_env::VecStep),
-        timing: &mut super::metrics::Interval,
     ) -> Result<LearnerStats, LearnError> {
+        let Rollout {
+            envs,
+            observations,
+            on_step,
+            timing,
+        } = rollout;
         let k = envs.len().max(1);
         let per_env = (cfg.ppo.rollout / k).max(1);
         let mut buffers: Vec<Vec<Transition>> = vec![Vec::with_capacity(per_env); k];

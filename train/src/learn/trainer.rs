@@ -15,7 +15,7 @@ use tch::Tensor;
 
 use super::config::{Algo, LearnConfig};
 use super::dqn::Dqn;
-use super::envs::{self, Environments};
+use super::envs::{self, Environments, Rollout};
 use super::error::LearnError;
 use super::evaluation;
 use super::metrics::{Interval, LearnerStats, MetricsRow, Tracker};
@@ -52,23 +52,19 @@ impl Learner {
 
     /// One iteration: a PPO rollout and its update, or `log_every` decision steps of DQN.
     /// `progress` is the share of the decision-step budget done (learning-rate schedules).
-    #[allow(clippy::too_many_arguments)]
     pub fn iteration(
         &mut self,
         cfg: &LearnConfig,
         progress: f64,
-        envs: &mut dyn Environments,
-        observations: &mut [controller::Observation],
+        rollout: &mut Rollout<'_>,
         rng: &mut ChaCha8Rng,
-        on_step: &mut dyn FnMut(usize, &join_env::VecStep),
-        timing: &mut Interval,
     ) -> Result<LearnerStats, LearnError> {
         match self {
-            Learner::Ppo(p) => p.iteration(cfg, progress, envs, observations, rng, on_step, timing),
+            Learner::Ppo(p) => p.iteration(cfg, progress, rollout, rng),
             Learner::Dqn(d) => {
-                let k = envs.len().max(1) as u64;
+                let k = rollout.envs.len().max(1) as u64;
                 let vec_steps = (cfg.log_every / k).max(1) as usize;
-                d.iteration(cfg, envs, observations, rng, on_step, timing, vec_steps)
+                d.iteration(cfg, rollout, rng, vec_steps)
             }
         }
     }
@@ -259,14 +255,17 @@ pub fn train_with(
                 tracker.record(i, s);
                 bar.inc(1);
             };
+            let mut rollout = Rollout {
+                envs,
+                observations: &mut observations,
+                on_step: &mut on_step,
+                timing: &mut interval,
+            };
             learner.iteration(
                 cfg,
                 before as f64 / cfg.decision_steps.max(1) as f64,
-                envs,
-                &mut observations,
+                &mut rollout,
                 &mut rng,
-                &mut on_step,
-                &mut interval,
             )?
         };
         let now = tracker.decision_steps;
