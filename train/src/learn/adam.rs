@@ -1,15 +1,23 @@
 //! Adam (Kingma and Ba 2015) over a list of libtorch parameters, with its moment estimates
 //! and step count as plain tensors, so a checkpoint can hold the optimiser's whole state
 //! (tch's own optimisers cannot be saved) and a resumed run continues exactly.
+//!
+//! The moments are kept as one flat tensor over all parameters, and a step (with its
+//! gradient clipping) works on the gradients concatenated: the same element-wise
+//! arithmetic as one parameter at a time, in a handful of libtorch calls instead of a
+//! dozen per parameter, which is most of an update's cost for networks this small. A
+//! checkpoint still holds one moment tensor per parameter, in its shape.
 
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 /// Adam with bias correction, PyTorch's defaults for the betas and epsilon.
 #[derive(Debug)]
 pub struct Adam {
     params: Vec<Tensor>,
-    first: Vec<Tensor>,
-    second: Vec<Tensor>,
+    /// Each parameter's element count, in order (the flat tensors' segments).
+    sizes: Vec<i64>,
+    first: Tensor,
+    second: Tensor,
     steps: i64,
     lr: f64,
     beta1: f64,
@@ -20,12 +28,14 @@ pub struct Adam {
 impl Adam {
     /// Adam over `params` (shallow clones of a VarStore's trainable variables).
     pub fn new(params: Vec<Tensor>, lr: f64) -> Adam {
-        let first = params.iter().map(Tensor::zeros_like).collect();
-        let second = params.iter().map(Tensor::zeros_like).collect();
+        let sizes: Vec<i64> = params.iter().map(|p| p.numel() as i64).collect();
+        let total: i64 = sizes.iter().sum();
+        let zeros = || Tensor::zeros([total], (Kind::Float, tch::Device::Cpu));
         Adam {
             params,
-            first,
-            second,
+            sizes,
+            first: zeros(),
+            second: zeros(),
             steps: 0,
             lr,
             beta1: 0.9,
@@ -46,67 +56,71 @@ impl Adam {
         }
     }
 
-    /// Scales the gradients so their global L2 norm is at most `max_norm` (0: no clip);
-    /// returns the norm before clipping.
-    pub fn clip_grad_norm(&mut self, max_norm: f64) -> f64 {
-        let mut total = 0.0;
-        for p in &self.params {
-            let g = p.grad();
-            if g.defined() {
-                total += g
-                    .pow_tensor_scalar(2)
-                    .sum(tch::Kind::Double)
-                    .double_value(&[]);
-            }
-        }
-        let norm = total.sqrt();
-        if max_norm > 0.0 && norm > max_norm {
-            let scale = max_norm / (norm + 1e-6);
-            tch::no_grad(|| {
-                for p in &self.params {
-                    let mut g = p.grad();
-                    if g.defined() {
-                        let _ = g.g_mul_scalar_(scale);
-                    }
+    /// All gradients as one flat tensor; a parameter without one contributes zeros.
+    fn flat_grad(&self) -> Tensor {
+        let grads: Vec<Tensor> = self
+            .params
+            .iter()
+            .map(|p| {
+                let g = p.grad();
+                if g.defined() {
+                    g.flatten(0, -1)
+                } else {
+                    Tensor::zeros([p.numel() as i64], (Kind::Float, tch::Device::Cpu))
                 }
-            });
-        }
-        norm
+            })
+            .collect();
+        Tensor::cat(&grads, 0)
     }
 
-    /// One update from the current gradients.
-    pub fn step(&mut self) {
-        self.steps += 1;
-        let t = self.steps as f64;
-        let correction1 = 1.0 - self.beta1.powf(t);
-        let correction2 = 1.0 - self.beta2.powf(t);
+    /// One update from the current gradients, scaled first so that their global L2 norm
+    /// is at most `max_norm` (0: no clipping); returns the norm before clipping.
+    pub fn step_clipped(&mut self, max_norm: f64) -> f64 {
         tch::no_grad(|| {
-            for ((p, m), v) in self
+            let mut g = self.flat_grad();
+            let norm = g
+                .pow_tensor_scalar(2)
+                .sum(Kind::Double)
+                .double_value(&[])
+                .sqrt();
+            if max_norm > 0.0 && norm > max_norm {
+                let _ = g.g_mul_scalar_(max_norm / (norm + 1e-6));
+            }
+            self.steps += 1;
+            let t = self.steps as f64;
+            let correction1 = 1.0 - self.beta1.powf(t);
+            let correction2 = 1.0 - self.beta2.powf(t);
+            let new_m = &self.first * self.beta1 + &g * (1.0 - self.beta1);
+            let new_v = &self.second * self.beta2 + (&g * &g) * (1.0 - self.beta2);
+            self.first.copy_(&new_m);
+            self.second.copy_(&new_v);
+            let update = (&new_m / correction1) / ((&new_v / correction2).sqrt() + self.eps);
+            let update = update * self.lr;
+            for (p, u) in self
                 .params
                 .iter_mut()
-                .zip(&mut self.first)
-                .zip(&mut self.second)
+                .zip(update.split_with_sizes(&self.sizes, 0))
             {
-                let g = p.grad();
-                if !g.defined() {
-                    continue;
-                }
-                let new_m = &*m * self.beta1 + &g * (1.0 - self.beta1);
-                let new_v = &*v * self.beta2 + (&g * &g) * (1.0 - self.beta2);
-                m.copy_(&new_m);
-                v.copy_(&new_v);
-                let update = (&new_m / correction1) / ((&new_v / correction2).sqrt() + self.eps);
-                let _ = p.g_sub_(&(update * self.lr));
+                let _ = p.g_sub_(&u.view_as(p));
             }
-        });
+            norm
+        })
     }
 
-    /// The state as named tensors under `prefix` (for a checkpoint).
+    /// One update from the current gradients, unclipped.
+    pub fn step(&mut self) {
+        self.step_clipped(0.0);
+    }
+
+    /// The state as named tensors under `prefix` (for a checkpoint): the step count and
+    /// each parameter's moments in its shape (`m<i>`, `v<i>`).
     pub fn state(&self, prefix: &str) -> Vec<(String, Tensor)> {
         let mut out = vec![(format!("{prefix}.steps"), Tensor::from(self.steps))];
-        for (i, (m, v)) in self.first.iter().zip(&self.second).enumerate() {
-            out.push((format!("{prefix}.m{i}"), m.shallow_clone()));
-            out.push((format!("{prefix}.v{i}"), v.shallow_clone()));
+        let firsts = self.first.split_with_sizes(&self.sizes, 0);
+        let seconds = self.second.split_with_sizes(&self.sizes, 0);
+        for (i, ((m, v), p)) in firsts.iter().zip(&seconds).zip(&self.params).enumerate() {
+            out.push((format!("{prefix}.m{i}"), m.view_as(p).copy()));
+            out.push((format!("{prefix}.v{i}"), v.view_as(p).copy()));
         }
         out
     }
@@ -118,23 +132,22 @@ impl Adam {
         let Some(steps) = find(format!("{prefix}.steps")) else {
             return false;
         };
-        let mut pairs = Vec::new();
-        for (i, (m, v)) in self.first.iter().zip(&self.second).enumerate() {
+        let (mut firsts, mut seconds) = (Vec::new(), Vec::new());
+        for (i, p) in self.params.iter().enumerate() {
             match (
                 find(format!("{prefix}.m{i}")),
                 find(format!("{prefix}.v{i}")),
             ) {
-                (Some(a), Some(b)) if a.size() == m.size() && b.size() == v.size() => {
-                    pairs.push((a, b));
+                (Some(a), Some(b)) if a.size() == p.size() && b.size() == p.size() => {
+                    firsts.push(a.flatten(0, -1));
+                    seconds.push(b.flatten(0, -1));
                 }
                 _ => return false,
             }
         }
         tch::no_grad(|| {
-            for ((m, v), (a, b)) in self.first.iter_mut().zip(&mut self.second).zip(pairs) {
-                m.copy_(a);
-                v.copy_(b);
-            }
+            self.first.copy_(&Tensor::cat(&firsts, 0));
+            self.second.copy_(&Tensor::cat(&seconds, 0));
         });
         self.steps = steps.int64_value(&[]);
         true
@@ -157,6 +170,71 @@ mod tests {
         let after = Vec::<f32>::try_from(&x).unwrap();
         for (a, b) in after.iter().zip([0.9_f32, -1.9, 2.9]) {
             assert!((a - b).abs() < 1e-6, "{after:?}");
+        }
+    }
+
+    /// The per-parameter Adam with global-norm clipping, written out one tensor at a time
+    /// (PyTorch's `clip_grad_norm_` then `Adam.step`), against the flat one.
+    #[test]
+    fn the_flat_step_is_the_per_parameter_step() {
+        tch::manual_seed(3);
+        let shapes: [&[i64]; 3] = [&[4, 3], &[4], &[2, 4]];
+        let params: Vec<Tensor> = shapes
+            .iter()
+            .map(|s| Tensor::randn(*s, (Kind::Float, tch::Device::Cpu)).set_requires_grad(true))
+            .collect();
+        let reference: Vec<Tensor> = params.iter().map(|p| p.detach().copy()).collect();
+        let mut ref_m: Vec<Tensor> = reference.iter().map(Tensor::zeros_like).collect();
+        let mut ref_v: Vec<Tensor> = reference.iter().map(Tensor::zeros_like).collect();
+        let mut adam = Adam::new(params.iter().map(Tensor::shallow_clone).collect(), 0.01);
+        let (b1, b2, eps, lr, max_norm) = (0.9, 0.999, 1e-8, 0.01, 0.5);
+        for step in 1..=5 {
+            let grads: Vec<Tensor> = shapes
+                .iter()
+                .map(|s| Tensor::randn(*s, (Kind::Float, tch::Device::Cpu)) * 3.0)
+                .collect();
+            adam.zero_grad();
+            let loss: Tensor = params
+                .iter()
+                .zip(&grads)
+                .map(|(p, g)| (p * g).sum(Kind::Float))
+                .fold(Tensor::from(0.0_f32), |a, b| a + b);
+            loss.backward();
+            let norm = adam.step_clipped(max_norm);
+            let total: f64 = grads
+                .iter()
+                .map(|g| g.pow_tensor_scalar(2).sum(Kind::Double).double_value(&[]))
+                .sum::<f64>()
+                .sqrt();
+            assert!((norm - total).abs() < 1e-9 * total.max(1.0));
+            let scale = if total > max_norm {
+                max_norm / (total + 1e-6)
+            } else {
+                1.0
+            };
+            let t = f64::from(step);
+            for i in 0..shapes.len() {
+                let g = &grads[i] * scale;
+                ref_m[i] = &ref_m[i] * b1 + &g * (1.0 - b1);
+                ref_v[i] = &ref_v[i] * b2 + (&g * &g) * (1.0 - b2);
+                let update = (&ref_m[i] / (1.0 - b1.powf(t)))
+                    / ((&ref_v[i] / (1.0 - b2.powf(t))).sqrt() + eps);
+                let next = &reference[i] - update * lr;
+                reference[i].detach().copy_(&next);
+            }
+            for (p, r) in params.iter().zip(&reference) {
+                let diff = (p - r).abs().max().double_value(&[]);
+                assert!(diff < 1e-6, "step {step}: {diff}");
+            }
+        }
+        let state = adam.state("opt");
+        for (i, s) in shapes.iter().enumerate() {
+            let m = &state
+                .iter()
+                .find(|(n, _)| *n == format!("opt.m{i}"))
+                .unwrap()
+                .1;
+            assert_eq!(m.size(), s.to_vec(), "moments keep the parameter's shape");
         }
     }
 

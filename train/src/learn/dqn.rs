@@ -36,6 +36,9 @@ pub struct Dqn {
     target_vs: nn::VarStore,
     online: Net,
     target: Net,
+    /// (target, online) parameter pairs by name, shallow clones of both stores' tensors
+    /// (the soft update mixes them in place; a restore copies into the same tensors).
+    soft_pairs: Vec<(Tensor, Tensor)>,
     opt: Adam,
     /// The replay buffer.
     pub replay: Replay,
@@ -54,6 +57,12 @@ impl Dqn {
         let online = Net::new(&online_vs.root(), ACTION_COUNT as i64, &cfg.observation);
         let target = Net::new(&target_vs.root(), ACTION_COUNT as i64, &cfg.observation);
         let _ = target_vs.copy(&online_vs);
+        let online_vars = online_vs.variables();
+        let soft_pairs = target_vs
+            .variables()
+            .into_iter()
+            .filter_map(|(name, t)| online_vars.get(&name).map(|o| (t, o.shallow_clone())))
+            .collect();
         let opt = Adam::new(online_vs.trainable_variables(), cfg.dqn.lr);
         let policy = online.to_mlp();
         Dqn {
@@ -62,6 +71,7 @@ impl Dqn {
             target_vs,
             online,
             target,
+            soft_pairs,
             opt,
             replay: Replay::new(cfg.dqn.replay),
             policy,
@@ -116,21 +126,15 @@ impl Dqn {
         let loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, d.huber_beta);
         self.opt.zero_grad();
         loss.backward();
-        self.opt.clip_grad_norm(d.max_grad_norm);
-        self.opt.step();
+        self.opt.step_clipped(d.max_grad_norm);
         loss.double_value(&[])
     }
 
-    /// `target = tau * online + (1 - tau) * target`.
+    /// `target = tau * online + (1 - tau) * target`, one call per tensor (`t + tau (o - t)`).
     pub fn soft_update(&mut self, tau: f64) {
-        let online = self.online_vs.variables();
-        let mut target = self.target_vs.variables();
         tch::no_grad(|| {
-            for (name, t) in target.iter_mut() {
-                if let Some(o) = online.get(name) {
-                    let mixed = o * tau + &*t * (1.0 - tau);
-                    t.copy_(&mixed);
-                }
+            for (t, o) in &mut self.soft_pairs {
+                let _ = t.lerp_(o, tau);
             }
         });
     }
@@ -312,6 +316,35 @@ const _: Kind = Kind::Float;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The soft update moves every target tensor by `tau` towards the online one, also
+    /// after a checkpoint was restored into the stores.
+    #[test]
+    fn the_soft_update_mixes_every_target_tensor() {
+        let cfg = LearnConfig::default();
+        let mut d = Dqn::new(&cfg, 1, false);
+        tch::manual_seed(7);
+        let other = nn::VarStore::new(tch::Device::Cpu);
+        let _ = Net::new(&other.root(), ACTION_COUNT as i64, &cfg.observation);
+        let _ = d.target_vs.copy(&other);
+        let restored = d.tensors();
+        d.restore(&restored).unwrap();
+        let before: Vec<(String, Tensor)> = d
+            .target_vs
+            .variables()
+            .into_iter()
+            .map(|(n, t)| (n, t.copy()))
+            .collect();
+        d.soft_update(0.25);
+        let online = d.online_vs.variables();
+        let after = d.target_vs.variables();
+        assert_eq!(before.len(), 10);
+        for (name, old) in &before {
+            let expected = old * 0.75 + &online[name] * 0.25;
+            let diff = (&after[name] - expected).abs().max().double_value(&[]);
+            assert!(diff < 1e-6, "{name}: {diff}");
+        }
+    }
 
     /// The DDQN target by hand: the online network's argmax, rated by the target network.
     #[test]

@@ -293,15 +293,13 @@ impl Ppo {
                 let actor_loss = &pl - &ent * p.entropy_coef;
                 self.actor_opt.zero_grad();
                 actor_loss.backward();
-                self.actor_opt.clip_grad_norm(p.max_grad_norm);
-                self.actor_opt.step();
+                self.actor_opt.step_clipped(p.max_grad_norm);
 
                 let v = self.critic.forward(&o).squeeze_dim(1);
                 let vl = (&v - &ret_b).pow_tensor_scalar(2).mean(Kind::Float) * p.value_coef;
                 self.critic_opt.zero_grad();
                 vl.backward();
-                self.critic_opt.clip_grad_norm(p.max_grad_norm);
-                self.critic_opt.step();
+                self.critic_opt.step_clipped(p.max_grad_norm);
 
                 policy_loss += pl.double_value(&[]);
                 value_loss += vl.double_value(&[]);
