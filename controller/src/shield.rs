@@ -138,30 +138,6 @@ impl RuleSet {
             RuleSet::Both => "both",
         }
     }
-
-    /// The vehicles of the TTC lane-change rule (none when the set has no TTC rules).
-    const fn lane_change_ttc_roles(self) -> &'static [Role] {
-        match self {
-            RuleSet::PaperTtc => &[Role::FollowingLeader, Role::Target],
-            RuleSet::Ttc | RuleSet::Both => &[Role::FollowerPlatoon, Role::PredecessorPlatoon],
-            RuleSet::Rss => &[],
-        }
-    }
-
-    /// Whether the TTC keep-lane rule applies (the same in every set with TTC rules).
-    const fn uses_ttc(self) -> bool {
-        matches!(self, RuleSet::PaperTtc | RuleSet::Ttc | RuleSet::Both)
-    }
-
-    /// Whether the DRAC rules protect the vehicle behind the joiner (the sets beyond the
-    /// paper's).
-    const fn uses_drac(self) -> bool {
-        matches!(self, RuleSet::Ttc | RuleSet::Both)
-    }
-
-    const fn uses_rss(self) -> bool {
-        matches!(self, RuleSet::Rss | RuleSet::Both)
-    }
 }
 
 impl core::fmt::Display for RuleSet {
@@ -510,6 +486,72 @@ pub fn rss_safe_distance(rear_speed: f32, front_speed: f32, params: &RssParams) 
     }
 }
 
+/// What a row of [`RULES`] measures and how it passes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Check {
+    /// The bumper-to-bumper gap is positive (the paper's lane-change rule).
+    PositiveGap,
+    /// The gap is at least [`ShieldConfig::lane_change_min_gap`].
+    MinGap,
+    /// TTC at least [`TtcThresholds::lane_change`].
+    LaneChangeTtc,
+    /// TTC at least [`TtcThresholds::keep_lane`].
+    KeepLaneTtc,
+    /// The gap at least the RSS safe distance.
+    Rss,
+    /// The vehicle behind brakes at most [`DracParams::max_decel`] to stay behind the
+    /// joiner at its speed at the end of the action.
+    DracKeepLane,
+    /// The vehicle behind the landing brakes at most [`DracParams::max_decel`] to stay
+    /// behind the joiner at the slower of its speed and `pp`'s.
+    DracLanding,
+}
+
+/// One rule of the shield: for which action kind and rule sets it applies, what it checks
+/// and on which vehicles (in this order).
+#[derive(Debug, Clone, Copy)]
+struct RuleRow {
+    rule: Rule,
+    lane_change: bool,
+    check: Check,
+    roles: &'static [Role],
+    sets: &'static [RuleSet],
+}
+
+const TTC_SETS: &[RuleSet] = &[RuleSet::PaperTtc, RuleSet::Ttc, RuleSet::Both];
+const LANDING_SETS: &[RuleSet] = &[RuleSet::Ttc, RuleSet::Both];
+const RSS_SETS: &[RuleSet] = &[RuleSet::Rss, RuleSet::Both];
+const PAPER: &[RuleSet] = &[RuleSet::PaperTtc];
+const PAPER_ROLES: &[Role] = &[Role::FollowingLeader, Role::Target];
+const LANDING_ROLES: &[Role] = &[Role::FollowerPlatoon, Role::PredecessorPlatoon];
+const RSS_LANE_CHANGE_ROLES: &[Role] = &[
+    Role::FollowingLeader,
+    Role::Target,
+    Role::PredecessorPlatoon,
+    Role::FollowerPlatoon,
+];
+
+/// Every rule of every rule set (the module docs say why each is there). An action is
+/// checked against the rows of its kind whose `sets` hold the configured [`RuleSet`], in
+/// this order, vehicle by vehicle; the first failure is the verdict.
+#[rustfmt::skip]
+const RULES: [RuleRow; 11] = [
+    // Keep lane: the mixed-lane neighbours, behind first, TTC then RSS for each.
+    RuleRow { rule: Rule::KeepLaneTtc,    lane_change: false, check: Check::KeepLaneTtc,   roles: &[Role::FollowerMixed],    sets: TTC_SETS },
+    RuleRow { rule: Rule::KeepLaneRss,    lane_change: false, check: Check::Rss,           roles: &[Role::FollowerMixed],    sets: RSS_SETS },
+    RuleRow { rule: Rule::KeepLaneTtc,    lane_change: false, check: Check::KeepLaneTtc,   roles: &[Role::PredecessorMixed], sets: TTC_SETS },
+    RuleRow { rule: Rule::KeepLaneRss,    lane_change: false, check: Check::Rss,           roles: &[Role::PredecessorMixed], sets: RSS_SETS },
+    RuleRow { rule: Rule::KeepLaneDrac,   lane_change: false, check: Check::DracKeepLane,  roles: &[Role::FollowerMixed],    sets: LANDING_SETS },
+    // Lane change: the joiner projected onto the platoon lane; gaps, then TTC, then the
+    // vehicle behind the landing, then RSS.
+    RuleRow { rule: Rule::LaneChangeGap,  lane_change: true,  check: Check::PositiveGap,   roles: PAPER_ROLES,               sets: PAPER },
+    RuleRow { rule: Rule::LaneChangeGap,  lane_change: true,  check: Check::MinGap,        roles: LANDING_ROLES,             sets: LANDING_SETS },
+    RuleRow { rule: Rule::LaneChangeTtc,  lane_change: true,  check: Check::LaneChangeTtc, roles: PAPER_ROLES,               sets: PAPER },
+    RuleRow { rule: Rule::LaneChangeTtc,  lane_change: true,  check: Check::LaneChangeTtc, roles: LANDING_ROLES,             sets: LANDING_SETS },
+    RuleRow { rule: Rule::LaneChangeDrac, lane_change: true,  check: Check::DracLanding,   roles: &[Role::FollowerPlatoon],  sets: LANDING_SETS },
+    RuleRow { rule: Rule::LaneChangeRss,  lane_change: true,  check: Check::Rss,           roles: RSS_LANE_CHANGE_ROLES,     sets: RSS_SETS },
+];
+
 /// The shield: a configuration plus the checks.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Shield {
@@ -562,7 +604,8 @@ impl Shield {
         self.evaluate(perception, action)
     }
 
-    /// Runs every check of `action` and returns the first failure.
+    /// Runs every row of [`RULES`] that applies to `action` under the configured rule set,
+    /// in table order, and returns the first failure.
     fn evaluate(&self, perception: &Perception, action: Action) -> Result<(), Verdict> {
         if let Err(vehicle) = perception.check_finite() {
             return Err(Verdict {
@@ -572,127 +615,86 @@ impl Shield {
                 required: f32::NAN,
             });
         }
-        let ego = &perception.ego;
+        let lane_change = !action.keeps_lane();
         let rules = self.config.rules;
-        let mut first_failure: Option<Verdict> = None;
-        // Records one check: the verdict when it is the first failure.
-        let mut record = |verdict: Verdict, passed: bool| {
-            if !passed && first_failure.is_none() {
-                first_failure = Some(verdict);
-            }
-        };
-        let threshold = |verdict: Verdict| (verdict, verdict.measured >= verdict.required);
-
-        if action.keeps_lane() {
-            for role in [Role::FollowerMixed, Role::PredecessorMixed] {
+        for row in RULES
+            .iter()
+            .filter(|r| r.lane_change == lane_change && r.sets.contains(&rules))
+        {
+            for &role in row.roles {
                 let Some(other) = perception.get(role) else {
                     continue;
                 };
-                if rules.uses_ttc() {
-                    let (v, passed) = threshold(Verdict {
-                        rule: Rule::KeepLaneTtc,
-                        vehicle: Some(role),
-                        measured: ttc_between(ego, other),
-                        required: self.config.ttc.keep_lane,
-                    });
-                    record(v, passed);
-                }
-                if rules.uses_rss() {
-                    let (v, passed) =
-                        threshold(self.rss_verdict(Rule::KeepLaneRss, role, ego, other));
-                    record(v, passed);
-                }
-            }
-            if rules.uses_drac() {
-                if let Some(behind) = perception.follower_mixed {
-                    // The joiner's speed at the end of the action.
-                    let accel = action.acceleration().unwrap_or(0.0);
-                    let speed = ego.speed + accel * self.look_ahead_s;
-                    let v = self.drac_verdict(
-                        Rule::KeepLaneDrac,
-                        Role::FollowerMixed,
-                        &behind,
-                        ego,
-                        speed.max(0.0),
-                    );
-                    record(v, v.measured <= v.required);
-                }
-            }
-        } else {
-            // Project the joiner onto the platoon lane: TTC and gaps use positions only.
-            let ttc_roles = rules.lane_change_ttc_roles();
-            // The paper asks for positive gaps; the landing rule for the CACC spacing.
-            let min_gap = match rules {
-                RuleSet::PaperTtc => 0.0,
-                _ => self.config.lane_change_min_gap,
-            };
-            for &role in ttc_roles {
-                let Some(other) = perception.get(role) else {
-                    continue;
-                };
-                let gap = Verdict {
-                    rule: Rule::LaneChangeGap,
-                    vehicle: Some(role),
-                    measured: gap_between(ego, other),
-                    required: min_gap,
-                };
-                // "Positive" is strict (a zero gap fails); a minimum gap is "at least".
-                let passed = if min_gap > 0.0 {
-                    gap.measured >= min_gap
-                } else {
-                    gap.measured > 0.0
-                };
-                record(gap, passed);
-            }
-            for &role in ttc_roles {
-                let Some(other) = perception.get(role) else {
-                    continue;
-                };
-                let (v, passed) = threshold(Verdict {
-                    rule: Rule::LaneChangeTtc,
-                    vehicle: Some(role),
-                    measured: ttc_between(ego, other),
-                    required: self.config.ttc.lane_change,
-                });
-                record(v, passed);
-            }
-            if rules.uses_drac() {
-                if let Some(behind) = perception.follower_platoon {
-                    // Behind the landing, CACC takes the joiner towards the speed of the
-                    // vehicle it lands behind: the slower of the two is what the follower
-                    // must get down to.
-                    let speed = perception
-                        .predecessor_platoon
-                        .map_or(ego.speed, |ahead| ego.speed.min(ahead.speed));
-                    let v = self.drac_verdict(
-                        Rule::LaneChangeDrac,
-                        Role::FollowerPlatoon,
-                        &behind,
-                        ego,
-                        speed,
-                    );
-                    record(v, v.measured <= v.required);
-                }
-            }
-            if rules.uses_rss() {
-                for role in [
-                    Role::FollowingLeader,
-                    Role::Target,
-                    Role::PredecessorPlatoon,
-                    Role::FollowerPlatoon,
-                ] {
-                    let Some(other) = perception.get(role) else {
-                        continue;
-                    };
-                    let (v, passed) =
-                        threshold(self.rss_verdict(Rule::LaneChangeRss, role, ego, other));
-                    record(v, passed);
+                let (verdict, passed) = self.measure(row, role, other, perception, action);
+                if !passed {
+                    return Err(verdict);
                 }
             }
         }
-        match first_failure {
-            Some(verdict) => Err(verdict),
-            None => Ok(()),
+        Ok(())
+    }
+
+    /// One row's check of the vehicle in `role`: its verdict, and whether it passed.
+    fn measure(
+        &self,
+        row: &RuleRow,
+        role: Role,
+        other: &VehicleState,
+        perception: &Perception,
+        action: Action,
+    ) -> (Verdict, bool) {
+        let ego = &perception.ego;
+        let verdict = |measured: f32, required: f32| Verdict {
+            rule: row.rule,
+            vehicle: Some(role),
+            measured,
+            required,
+        };
+        match row.check {
+            Check::PositiveGap => {
+                let v = verdict(gap_between(ego, other), 0.0);
+                (v, v.measured > 0.0)
+            }
+            Check::MinGap => {
+                let min_gap = self.config.lane_change_min_gap;
+                let v = verdict(gap_between(ego, other), min_gap);
+                // "At least" a minimum gap; with none set, "positive" (a zero gap fails).
+                let passed = if min_gap > 0.0 {
+                    v.measured >= min_gap
+                } else {
+                    v.measured > 0.0
+                };
+                (v, passed)
+            }
+            Check::LaneChangeTtc | Check::KeepLaneTtc => {
+                let required = match row.check {
+                    Check::LaneChangeTtc => self.config.ttc.lane_change,
+                    _ => self.config.ttc.keep_lane,
+                };
+                let v = verdict(ttc_between(ego, other), required);
+                (v, v.measured >= v.required)
+            }
+            Check::Rss => {
+                let v = self.rss_verdict(row.rule, role, ego, other);
+                (v, v.measured >= v.required)
+            }
+            Check::DracKeepLane => {
+                // The joiner's speed at the end of the action.
+                let accel = action.acceleration().unwrap_or(0.0);
+                let speed = (ego.speed + accel * self.look_ahead_s).max(0.0);
+                let v = self.drac_verdict(row.rule, role, other, ego, speed);
+                (v, v.measured <= v.required)
+            }
+            Check::DracLanding => {
+                // Behind the landing, CACC takes the joiner towards the speed of the
+                // vehicle it lands behind: the slower of the two is what the follower
+                // must get down to.
+                let speed = perception
+                    .predecessor_platoon
+                    .map_or(ego.speed, |ahead| ego.speed.min(ahead.speed));
+                let v = self.drac_verdict(row.rule, role, other, ego, speed);
+                (v, v.measured <= v.required)
+            }
         }
     }
 
@@ -781,16 +783,6 @@ impl Shield {
     }
 }
 
-impl Default for Shield {
-    /// The default controller's shield: [`ShieldConfig::DEFAULT`] at its decision rate.
-    fn default() -> Self {
-        Shield::new(
-            ShieldConfig::DEFAULT,
-            crate::ControllerConfig::DEFAULT.decision_interval_s(),
-        )
-    }
-}
-
 /// The perception `horizon` seconds ahead: the joiner at `ego_accel`, everyone else at
 /// their own acceleration, nobody reversing.
 fn predict(perception: &Perception, ego_accel: f32, horizon: f32) -> Perception {
@@ -830,6 +822,14 @@ mod tests {
                 rules,
                 ..ShieldConfig::DEFAULT
             },
+            crate::ControllerConfig::DEFAULT.decision_interval_s(),
+        )
+    }
+
+    /// [`ShieldConfig::DEFAULT`] at the default controller's decision rate.
+    fn default_shield() -> Shield {
+        Shield::new(
+            ShieldConfig::DEFAULT,
             crate::ControllerConfig::DEFAULT.decision_interval_s(),
         )
     }
@@ -1018,7 +1018,7 @@ mod tests {
         assert_eq!(ShieldConfig::DEFAULT.mode, ShieldMode::Veto);
         assert_eq!(ShieldConfig::DEFAULT.rules, RuleSet::Ttc);
         assert_eq!(ShieldConfig::DEFAULT.ttc, TtcThresholds::DEFAULT);
-        assert_eq!(Shield::default().config, ShieldConfig::DEFAULT);
+        assert_eq!(default_shield().config, ShieldConfig::DEFAULT);
     }
 
     #[test]
@@ -1049,7 +1049,7 @@ mod tests {
             ShieldOutcome::Vetoed(expected)
         );
         assert_eq!(
-            Shield::default().check(&p, Action::ChangeLane),
+            default_shield().check(&p, Action::ChangeLane),
             Err(expected)
         );
         assert_eq!(text(&expected), "lane-change TTC to fp: 0.50 s < 2.00 s");
@@ -1072,7 +1072,7 @@ mod tests {
             shield(ShieldMode::Veto, RuleSet::PaperTtc).check(&p, Action::ChangeLane),
             Ok(())
         );
-        let v = Shield::default().check(&p, Action::ChangeLane).unwrap_err();
+        let v = default_shield().check(&p, Action::ChangeLane).unwrap_err();
         assert_eq!(
             (v.rule, v.vehicle, v.measured, v.required),
             (
@@ -1086,7 +1086,7 @@ mod tests {
         // A positive gap under the CACC spacing fails the landing rule, not the paper's:
         // pp rear at 1008.9 - 4, 4.9 m ahead (not closing, TTC infinite).
         p.predecessor_platoon = Some(VehicleState::car(1008.9, 30.0, 1));
-        let v = Shield::default().check(&p, Action::ChangeLane).unwrap_err();
+        let v = default_shield().check(&p, Action::ChangeLane).unwrap_err();
         assert_eq!(
             (v.rule, v.vehicle),
             (Rule::LaneChangeGap, Some(Role::PredecessorPlatoon))
@@ -1096,7 +1096,7 @@ mod tests {
         assert_eq!(paper.check(&p, Action::ChangeLane), Ok(()));
         // Exactly the minimum passes.
         p.predecessor_platoon = Some(VehicleState::car(1009.0, 30.0, 1));
-        assert_eq!(Shield::default().check(&p, Action::ChangeLane), Ok(()));
+        assert_eq!(default_shield().check(&p, Action::ChangeLane), Ok(()));
         // The paper's "positive" is strict: with pp and the target touching, it fails.
         p.predecessor_platoon = Some(VehicleState::car(1004.0, 30.0, 1));
         p.target = p.predecessor_platoon;
@@ -1323,7 +1323,7 @@ mod tests {
     #[test]
     fn non_finite_joiner_is_refused() {
         let p = Perception::alone(VehicleState::car(f32::NAN, 30.0, 0));
-        let v = Shield::default().check(&p, Action::Hold).unwrap_err();
+        let v = default_shield().check(&p, Action::Hold).unwrap_err();
         assert_eq!((v.rule, v.vehicle), (Rule::InvalidInput, None));
     }
 

@@ -719,7 +719,10 @@ fn a_long_coarse_run_is_clean() {
 /// Waits (up to 60 s) until the default shield lets the joiner change lanes, then steps
 /// until it is on the platoon lane (at most 2 s): a blind lane change can be rear-ended.
 fn change_lane(w: &mut World) {
-    let shield = controller::shield::Shield::default();
+    let shield = controller::shield::Shield::new(
+        controller::shield::ShieldConfig::DEFAULT,
+        controller::ControllerConfig::DEFAULT.decision_interval_s(),
+    );
     for _ in 0..600 {
         let p = w.perception().expect("a join with a perception");
         if shield.check(&p, controller::Action::ChangeLane).is_ok() {
