@@ -370,32 +370,71 @@ impl Mlp {
     pub(crate) fn forward_tapped(
         &self,
         input: &[f32; OBSERVATION_LEN],
-        mut tap: impl FnMut(usize, &[f32]),
+        tap: impl FnMut(usize, &[f32]),
     ) -> [f32; ACTION_COUNT] {
-        let x = match &self.normalisation {
-            Some(n) => n.apply(input),
-            None => *input,
-        };
-        let mut h32 = [0.0f32; 32];
-        let mut h64 = [0.0f32; 64];
-        let mut h64b = [0.0f32; 64];
-        let mut out = [0.0f32; ACTION_COUNT];
-        tap(0, &x);
-        self.l0.forward(&x, &mut h32);
-        leaky_relu(&mut h32);
-        tap(1, &h32);
-        self.l1.forward(&h32, &mut h64);
-        leaky_relu(&mut h64);
-        tap(2, &h64);
-        self.l2.forward(&h64, &mut h64b);
-        leaky_relu(&mut h64b);
-        tap(3, &h64b);
-        self.l3.forward(&h64b, &mut h32);
-        leaky_relu(&mut h32);
-        tap(4, &h32);
-        self.l4.forward(&h32, &mut out);
-        out
+        chain(
+            self.normalisation.as_ref(),
+            (&self.l0, &self.l1, &self.l2, &self.l3, &self.l4),
+            input,
+            tap,
+        )
     }
+}
+
+/// A layer of the chain with `IN` inputs and `OUT` outputs: the `f32` [`Dense`] and the
+/// int8 one (`crate::quant`) alike.
+pub(crate) trait Layer<const IN: usize, const OUT: usize> {
+    /// `out = W x + b`.
+    fn apply(&self, x: &[f32; IN], out: &mut [f32; OUT]);
+}
+
+impl<const IN: usize, const OUT: usize> Layer<IN, OUT> for Dense<IN, OUT> {
+    #[inline(always)]
+    fn apply(&self, x: &[f32; IN], out: &mut [f32; OUT]) {
+        self.forward(x, out);
+    }
+}
+
+/// The forward pass, written once for every kind of layer: the normalisation, four
+/// hidden layers with LeakyReLU, a linear output; `tap` sees each layer's input (`layer`
+/// 0..5).
+#[inline(always)]
+pub(crate) fn chain<L0, L1, L2, L3, L4>(
+    normalisation: Option<&Normalisation>,
+    (l0, l1, l2, l3, l4): (&L0, &L1, &L2, &L3, &L4),
+    input: &[f32; OBSERVATION_LEN],
+    mut tap: impl FnMut(usize, &[f32]),
+) -> [f32; ACTION_COUNT]
+where
+    L0: Layer<OBSERVATION_LEN, 32>,
+    L1: Layer<32, 64>,
+    L2: Layer<64, 64>,
+    L3: Layer<64, 32>,
+    L4: Layer<32, ACTION_COUNT>,
+{
+    let x = match normalisation {
+        Some(n) => n.apply(input),
+        None => *input,
+    };
+    let mut h32 = [0.0f32; 32];
+    let mut h64 = [0.0f32; 64];
+    let mut h64b = [0.0f32; 64];
+    let mut out = [0.0f32; ACTION_COUNT];
+    tap(0, &x);
+    l0.apply(&x, &mut h32);
+    leaky_relu(&mut h32);
+    tap(1, &h32);
+    l1.apply(&h32, &mut h64);
+    leaky_relu(&mut h64);
+    tap(2, &h64);
+    l2.apply(&h64, &mut h64b);
+    leaky_relu(&mut h64b);
+    tap(3, &h64b);
+    l3.apply(&h64b, &mut h32);
+    leaky_relu(&mut h32);
+    tap(4, &h32);
+    l4.apply(&h32, &mut out);
+    out
 }
 
 impl Policy for Mlp {

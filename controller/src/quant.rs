@@ -60,7 +60,7 @@ use serde::{Deserializer, Serialize, Serializer};
 
 use crate::action::{Action, ACTION_COUNT};
 use crate::blob::{self, BlobError, ModelInfo, HEADER_LEN};
-use crate::mlp::{leaky_relu, Dense, Mlp, Normalisation, LAYER_COUNT, LAYER_SIZES};
+use crate::mlp::{chain, Dense, Layer, Mlp, Normalisation, LAYER_COUNT, LAYER_SIZES};
 use crate::observation::{Observation, OBSERVATION_LEN};
 use crate::policy::{argmax, Decision, Policy};
 
@@ -99,6 +99,13 @@ pub(crate) struct QDense<const IN: usize, const OUT: usize> {
     /// `weights[row][col]`, PyTorch's order.
     weights: [[i8; IN]; OUT],
     bias: [f32; OUT],
+}
+
+impl<const IN: usize, const OUT: usize> Layer<IN, OUT> for QDense<IN, OUT> {
+    #[inline(always)]
+    fn apply(&self, x: &[f32; IN], out: &mut [f32; OUT]) {
+        self.forward(x, out);
+    }
 }
 
 impl<const IN: usize, const OUT: usize> QDense<IN, OUT> {
@@ -323,24 +330,12 @@ impl QuantMlp {
 
     /// The six raw outputs for one observation vector, after the normalisation.
     pub fn forward(&self, input: &[f32; OBSERVATION_LEN]) -> [f32; ACTION_COUNT] {
-        let x = match &self.normalisation {
-            Some(n) => n.apply(input),
-            None => *input,
-        };
-        let mut h32 = [0.0f32; 32];
-        let mut h64 = [0.0f32; 64];
-        let mut h64b = [0.0f32; 64];
-        let mut out = [0.0f32; ACTION_COUNT];
-        self.q0.forward(&x, &mut h32);
-        leaky_relu(&mut h32);
-        self.q1.forward(&h32, &mut h64);
-        leaky_relu(&mut h64);
-        self.q2.forward(&h64, &mut h64b);
-        leaky_relu(&mut h64b);
-        self.q3.forward(&h64b, &mut h32);
-        leaky_relu(&mut h32);
-        self.q4.forward(&h32, &mut out);
-        out
+        chain(
+            self.normalisation.as_ref(),
+            (&self.q0, &self.q1, &self.q2, &self.q3, &self.q4),
+            input,
+            |_, _| {},
+        )
     }
 
     fn clear(&mut self) {
