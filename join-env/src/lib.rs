@@ -82,6 +82,7 @@ pub mod seed;
 
 mod affinity;
 mod config;
+mod episode;
 mod files;
 mod judge;
 mod ledger;
@@ -102,6 +103,7 @@ pub use outcome::{EventCounts, FailureReason, Outcome};
 pub use settings::EnvSettings;
 pub use step::{Step, StepInfo, Timing};
 
+use episode::{find_joiner, Episodes, NoEvent};
 use ledger::WorldCost;
 pub(crate) use ledger::{WorldCounts, WorldLedger};
 pub use pool::{run_parallel, run_parallel_until, Agent, Budget, EnvJob, EnvRun};
@@ -186,8 +188,7 @@ pub struct Env {
     schedule: Option<Box<dyn LoadSchedule>>,
     world: Option<World>,
     loads: LoadPair,
-    episode: u64,
-    episode_steps: u32,
+    episodes: Episodes,
     event: Option<Event>,
     next_event_id: u64,
     needs_reset: bool,
@@ -225,8 +226,7 @@ impl Env {
             cfg,
             schedule: None,
             world: None,
-            episode: 0,
-            episode_steps: 0,
+            episodes: Episodes::default(),
             event: None,
             next_event_id: 0,
             needs_reset: true,
@@ -320,8 +320,8 @@ impl Env {
             attempt += 1;
             match self.start_episode() {
                 Ok(obs) => return Ok(obs),
-                Err(EpisodeStart::NoJoiner(n)) => return Err(EnvError::NoJoiner(n)),
-                Err(EpisodeStart::World(e)) => {
+                Err(NoEvent::NoJoiner(n)) => return Err(EnvError::NoJoiner(n)),
+                Err(NoEvent::World(e)) => {
                     self.close_world();
                     if let Some(failed) = start_failed(&mut self.counts, attempt, e) {
                         return Err(failed);
@@ -338,9 +338,8 @@ impl Env {
         }
     }
 
-    fn start_episode(&mut self) -> Result<Observation, EpisodeStart> {
-        let episode = self.episode;
-        self.episode += 1;
+    fn start_episode(&mut self) -> Result<Observation, NoEvent> {
+        let episode = self.episodes.begin();
         let world = match self.prefetch.take() {
             Some(p) if p.episode == episode => {
                 self.loads = p.loads;
@@ -384,7 +383,6 @@ impl Env {
         }
         self.world = Some(world);
         self.counts.episodes += 1;
-        self.episode_steps = 0;
         self.needs_reset = false;
         let obs = self.advance_to_event(true)?;
         Ok(obs)
@@ -394,45 +392,35 @@ impl Env {
     /// `look_now`: look for a joiner before the first simulation step; false after an
     /// event that ended without simulated time (a veto), so the next decision comes at
     /// least one decision interval later and not at the same instant with the same joiner.
-    fn advance_to_event(&mut self, look_now: bool) -> Result<Observation, EpisodeStart> {
-        let max_idle = self.cfg.max_idle_steps;
-        let world = self.world.as_mut().ok_or(EpisodeStart::NoJoiner(0))?;
-        let interval = self.cfg.decision_interval().max(1);
-        let mut idle = 0;
-        loop {
-            // Candidates are looked for at the decision rate (each check is a round trip).
-            let look = idle % interval == 0 && (look_now || idle > 0);
-            if look && world.start_join()?.is_some() {
-                if let Some(obs) = world
-                    .perception()
-                    .and_then(|p| observe(&p, &world.config().road).ok())
-                {
-                    let previous_acceleration = match self.cfg.reward.jerk_source {
-                        JerkSource::Commanded => 0.0,
-                        JerkSource::Realised => {
-                            world.perception().map_or(0.0, |p| p.ego.acceleration)
-                        }
-                    };
-                    self.event = Some(Event {
-                        id: self.next_event_id,
-                        decision_steps: 0,
-                        previous_acceleration,
-                        judge: Judge::new(self.cfg.maneuver, &self.cfg.controller, world),
-                    });
-                    self.next_event_id += 1;
-                    self.counts.started += 1;
-                    self.last_observation = obs;
-                    return Ok(obs);
-                }
-                // A joiner without a usable observation is not an event: let it go.
-                world.finish_join(JoinEnd::Released);
-            }
-            if idle >= max_idle {
-                return Err(EpisodeStart::NoJoiner(max_idle));
-            }
-            // Up to the next look, in one round trip when the world can.
-            idle += world.advance(steps_to_next_look(idle, interval))?.steps;
-        }
+    fn advance_to_event(&mut self, look_now: bool) -> Result<Observation, NoEvent> {
+        let world = self.world.as_mut().ok_or(NoEvent::NoJoiner(0))?;
+        let road = world.config().road;
+        let observation = |w: &World| w.perception().and_then(|p| observe(&p, &road).ok());
+        // A joiner without a usable observation is not an event: it is let go.
+        find_joiner(
+            world,
+            self.cfg.decision_interval(),
+            self.cfg.max_idle_steps,
+            look_now,
+            true,
+            |w| observation(w).is_some(),
+        )?;
+        let obs = observation(world).ok_or(NoEvent::NoJoiner(0))?;
+        let previous_acceleration = match self.cfg.reward.jerk_source {
+            JerkSource::Commanded => 0.0,
+            JerkSource::Realised => world.perception().map_or(0.0, |p| p.ego.acceleration),
+        };
+        self.event = Some(Event {
+            id: self.next_event_id,
+            decision_steps: 0,
+            previous_acceleration,
+            judge: Judge::new(self.cfg.maneuver, &self.cfg.controller, world),
+        });
+        self.next_event_id += 1;
+        self.counts.started += 1;
+        self.episodes.event_started();
+        self.last_observation = obs;
+        Ok(obs)
     }
 
     /// Applies `action` (after the shield) for one decision interval.
@@ -458,7 +446,7 @@ impl Env {
         event.decision_steps += 1;
         self.counts.decision_steps += 1;
         self.timing.decision_steps += 1;
-        self.episode_steps += 1;
+        self.episodes.decided();
 
         self.step_verdict = None;
         let Decided {
@@ -470,12 +458,7 @@ impl Env {
             Ok(r) => r,
             Err(e) => {
                 tracing::warn!(error = %e, "simulation failed during an event");
-                Decided {
-                    outcome: Some(Outcome::Fault),
-                    kind: RewardCase::Neutral,
-                    applied: None,
-                    refused: false,
-                }
+                Decided::fault(None, false)
             }
         };
         if refused {
@@ -492,11 +475,7 @@ impl Env {
         } else {
             self.event = Some(event);
         }
-        let episode_over = self
-            .cfg
-            .episode_decision_steps
-            .is_some_and(|n| self.episode_steps >= n);
-        if episode_over {
+        if self.episodes.over(self.cfg.episode_decision_steps) {
             truncated = true;
         }
 
@@ -510,7 +489,7 @@ impl Env {
             };
             match next {
                 Ok(obs) => observation = obs,
-                Err(Some(EpisodeStart::NoJoiner(n))) => {
+                Err(Some(NoEvent::NoJoiner(n))) => {
                     // The traffic ran out of candidates after this episode's events (its
                     // demand is over): the episode ends here. A fresh episode without any
                     // candidate is still an error (`reset`).
@@ -518,7 +497,7 @@ impl Env {
                     truncated = true;
                 }
                 Err(cause) => {
-                    if let Some(EpisodeStart::World(e)) = &cause {
+                    if let Some(NoEvent::World(e)) = &cause {
                         tracing::warn!(error = %e, "simulation failed between events");
                     }
                     if let Some(lost) = self.event.take() {
@@ -702,12 +681,6 @@ impl Env {
     }
 }
 
-/// Simulation steps from `idle` steps without a joiner to the next look for one, which
-/// comes every `interval` steps (a window cut short leaves the rest for the next).
-fn steps_to_next_look(idle: u32, interval: u32) -> u32 {
-    interval - idle % interval
-}
-
 /// What one decision step came to.
 struct Decided {
     /// How the event ended, if it did.
@@ -737,29 +710,9 @@ impl Decided {
     }
 }
 
-enum EpisodeStart {
-    World(WorldError),
-    NoJoiner(u32),
-}
-
-impl From<WorldError> for EpisodeStart {
-    fn from(e: WorldError) -> Self {
-        EpisodeStart::World(e)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn looks_come_every_interval_whatever_the_windows() {
-        assert_eq!(steps_to_next_look(0, 5), 5);
-        assert_eq!(steps_to_next_look(3, 5), 2);
-        assert_eq!(steps_to_next_look(5, 5), 5);
-        assert_eq!(steps_to_next_look(9, 5), 1);
-        assert_eq!(steps_to_next_look(7, 1), 1);
-    }
 
     /// The decision interval in seconds is derived from the steps per decision and the
     /// scenario's step length, and the shield predicts exactly that far (it is not a

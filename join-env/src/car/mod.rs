@@ -36,11 +36,12 @@ use controller::{Action, Command, Controller, ControllerConfig, Message, Observa
 use faults::{FaultCounts, FaultInjector, FaultSpec};
 use frame_faults::{FrameFaultCounts, FrameFaultInjector, FrameFaultSpec};
 use sim_bridge::sil::{apply, car_inputs, join_request, now_ms, SilConfig};
-use sim_bridge::world::{JoinEnd, World, WorldError};
+use sim_bridge::world::{JoinEnd, World};
 #[cfg(target_os = "linux")]
 use socket::{SocketBridge, SocketCounts, SocketSettings};
 use std::sync::atomic::AtomicBool;
 
+use crate::episode::{find_joiner, Episodes, NoEvent};
 use crate::seed::{derive, Stream};
 use crate::{
     prepare_world, start_failed, EnvConfig, EnvError, EventCounts, FailureReason, Judge, Judgement,
@@ -87,11 +88,9 @@ pub struct CarRun<P: Policy> {
     cfg: EnvConfig,
     sil: SilConfig,
     policy: P,
-    episode: u64,
+    /// Where the run is in its episodes (as the environment keeps it).
+    episodes: Episodes,
     world: Option<World>,
-    episode_decisions: u64,
-    /// Events started in the running episode.
-    episode_events: u64,
     /// Search the next joiner right away (false after an abandonment without simulated
     /// time, as the environment does).
     look_now: bool,
@@ -320,10 +319,8 @@ impl<P: Policy> CarRun<P> {
             cfg,
             sil,
             policy,
-            episode: 0,
+            episodes: Episodes::default(),
             world: None,
-            episode_decisions: 0,
-            episode_events: 0,
             look_now: true,
             counts: EventCounts::default(),
             ledger: WorldLedger::default(),
@@ -418,8 +415,7 @@ impl<P: Policy> CarRun<P> {
     }
 
     fn start_episode(&mut self) -> Result<(), EnvError> {
-        let episode = self.episode;
-        self.episode += 1;
+        let episode = self.episodes.begin();
         let mut cfg = self.cfg.clone();
         cfg.max_coarse_steps = Some(1);
         // As the environment does: a SUMO that fails to start (a slow start on a loaded or
@@ -437,8 +433,6 @@ impl<P: Policy> CarRun<P> {
             }
         };
         self.world = Some(world);
-        self.episode_decisions = 0;
-        self.episode_events = 0;
         self.look_now = true;
         self.counts.episodes += 1;
         Ok(())
@@ -452,13 +446,26 @@ impl<P: Policy> CarRun<P> {
             if self.world.is_none() {
                 self.start_episode()?;
             }
-            match self.find_joiner() {
+            let look_now = std::mem::replace(&mut self.look_now, true);
+            let found = match self.world.as_mut() {
+                // The car ticks every simulation step: no coarse windows.
+                Some(world) => find_joiner(
+                    world,
+                    self.cfg.decision_interval(),
+                    self.cfg.max_idle_steps,
+                    look_now,
+                    false,
+                    |_| true,
+                ),
+                None => Err(NoEvent::NoJoiner(0)),
+            };
+            match found {
                 Ok(()) => break,
                 // As the environment does: an episode whose traffic ran out of candidates
                 // after its events ends; a fresh one without any is an error.
-                Err(FindError::NoJoiner(_)) if self.episode_events > 0 => self.close_world(),
-                Err(FindError::NoJoiner(n)) => return Err(EnvError::NoJoiner(n)),
-                Err(FindError::World(e)) => {
+                Err(NoEvent::NoJoiner(_)) if self.episodes.had_events() => self.close_world(),
+                Err(NoEvent::NoJoiner(n)) => return Err(EnvError::NoJoiner(n)),
+                Err(NoEvent::World(e)) => {
                     tracing::warn!(error = %e, "simulation failed between events");
                     self.counts.sumo_failures += 1;
                     self.close_world();
@@ -466,7 +473,7 @@ impl<P: Policy> CarRun<P> {
             }
         }
         self.counts.started += 1;
-        self.episode_events += 1;
+        self.episodes.event_started();
         let event = self.drive_join()?;
         match event.outcome {
             Some(o) => {
@@ -476,36 +483,12 @@ impl<P: Policy> CarRun<P> {
             None => self.counts.interrupted += 1,
         }
         self.sync_world_counts();
-        let episode_over = self
-            .cfg
-            .episode_decision_steps
-            .is_some_and(|b| self.episode_decisions >= u64::from(b));
-        if episode_over || event.outcome == Some(Outcome::Fault) {
+        if self.episodes.over(self.cfg.episode_decision_steps)
+            || event.outcome == Some(Outcome::Fault)
+        {
             self.close_world();
         }
         Ok(event)
-    }
-
-    /// Steps the world until it has a joiner, looking at the decision rate.
-    fn find_joiner(&mut self) -> Result<(), FindError> {
-        let interval = self.cfg.decision_interval().max(1);
-        let max_idle = self.cfg.max_idle_steps;
-        let look_now = std::mem::replace(&mut self.look_now, true);
-        let Some(world) = self.world.as_mut() else {
-            return Err(FindError::NoJoiner(0));
-        };
-        let mut idle = 0u32;
-        loop {
-            let look = idle.is_multiple_of(interval) && (look_now || idle > 0);
-            if look && world.start_join()?.is_some() {
-                return Ok(());
-            }
-            if idle >= max_idle {
-                return Err(FindError::NoJoiner(max_idle));
-            }
-            world.step()?;
-            idle += 1;
-        }
     }
 
     /// Brings the live world's counters into [`CarRun::counters`].
@@ -529,7 +512,6 @@ impl<P: Policy> CarRun<P> {
 
     /// The controller drives the world's current join until it ends.
     fn drive_join(&mut self) -> Result<CarEvent, EnvError> {
-        let budget = self.cfg.episode_decision_steps.map(u64::from);
         let world = self.world.as_mut().ok_or(EnvError::NeedsReset)?;
         let config = ControllerConfig {
             road: world.config().road,
@@ -630,7 +612,7 @@ impl<P: Policy> CarRun<P> {
                         applied,
                     });
                     self.counts.decision_steps += 1;
-                    self.episode_decisions += 1;
+                    self.episodes.decided();
                 }
             }
             if let Reason::Abandoned(cause) = command.reason {
@@ -650,7 +632,7 @@ impl<P: Policy> CarRun<P> {
                 });
                 return Ok(self.finish(event, judge));
             }
-            if !judge.landed() && budget.is_some_and(|b| self.episode_decisions >= b) {
+            if !judge.landed() && self.episodes.over(self.cfg.episode_decision_steps) {
                 // The episode is over with the event still running: interrupted.
                 world.finish_join(JoinEnd::Released);
                 return Ok(self.finish(event, judge));
@@ -682,16 +664,5 @@ impl<P: Policy> CarRun<P> {
             .ledger
             .end_event(judge, self.world.as_ref(), &mut self.counts);
         event
-    }
-}
-
-enum FindError {
-    NoJoiner(u32),
-    World(WorldError),
-}
-
-impl From<WorldError> for FindError {
-    fn from(e: WorldError) -> Self {
-        FindError::World(e)
     }
 }
