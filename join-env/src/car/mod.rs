@@ -510,19 +510,22 @@ impl<P: Policy> CarRun<P> {
         self.close_world();
     }
 
+    /// The seed of the running event's faults, message and frame faults alike: the run's
+    /// seed and the event's number, so an event's faults do not depend on what ran before.
+    fn event_fault_seed(&self) -> u64 {
+        derive(self.cfg.seed, Stream::Faults, self.counts.started)
+    }
+
     /// The controller drives the world's current join until it ends.
     fn drive_join(&mut self) -> Result<CarEvent, EnvError> {
+        let fault_seed = self.event_fault_seed();
         let world = self.world.as_mut().ok_or(EnvError::NeedsReset)?;
         let config = ControllerConfig {
             road: world.config().road,
             ..self.cfg.controller
         };
-        let bus = (self.bus || self.socket.is_some()).then(|| {
-            FrameFaultInjector::new(
-                self.frame_faults,
-                derive(self.cfg.seed, Stream::Faults, self.counts.started),
-            )
-        });
+        let bus = (self.bus || self.socket.is_some())
+            .then(|| FrameFaultInjector::new(self.frame_faults, fault_seed));
         let mut car = match (&self.socket, bus) {
             (Some(settings), Some(faults)) => {
                 match SocketBridge::start(settings, &config, faults, &mut self.socket_counts) {
@@ -538,10 +541,9 @@ impl<P: Policy> CarRun<P> {
         if let Some(done) = self.injector.take() {
             self.fault_counts.add(&done.counts());
         }
-        let faults = self.injector.insert(FaultInjector::new(
-            self.faults,
-            derive(self.cfg.seed, Stream::Faults, self.counts.started),
-        ));
+        let faults = self
+            .injector
+            .insert(FaultInjector::new(self.faults, fault_seed));
         let mut delivered = Vec::new();
         if let Some(t) = &mut self.trace {
             t.push(&Record::Start(config));
