@@ -30,13 +30,12 @@ fn the_shipped_policy_joins_through_the_cars_controller() {
             successes += 1;
         }
     }
-    // Every event lands behind its target here; the whole maneuver completes less often,
-    // since this policy lands slowly and its gap often does not close within the limit
-    // (its card: the completed joins and the lane-change successes; 3 of 6 and 6 of 6
-    // on this seed).
+    // Trained on the whole maneuver, it lands behind its target and completes the join
+    // in 99 % of its card's events with this shield (off); 6 of 6 on this seed. One
+    // failure in six is allowed: a gap that does not close in time is rare, not a defect.
     let landed = car.counters().landed;
     assert!(
-        landed >= 5 && successes >= 2,
+        landed >= 5 && successes >= 5,
         "{successes} of 6 joins, {landed} landings: {:?}",
         car.counters()
     );
