@@ -12,10 +12,11 @@
 //! Acting is greedy on the vehicle's own network (`controller::Mlp`, refreshed from the
 //! online network after every update), random with probability epsilon.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use controller::action::ACTION_COUNT;
 use controller::{Action, Mlp, Observation, Policy as _};
+use join_env::VecStep;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use tch::nn;
@@ -28,6 +29,13 @@ use super::error::LearnError;
 use super::metrics::LearnerStats;
 use super::net::{observation_batch, restore_store, store_tensors, Net};
 use super::replay::{Replay, Transition};
+
+/// What one counted decision step owes the learner.
+#[derive(Debug, Clone, Copy)]
+struct Owed {
+    update: bool,
+    soft_update: bool,
+}
 
 /// The online and target networks, the optimiser and the replay buffer.
 pub struct Dqn {
@@ -149,6 +157,12 @@ impl Dqn {
     }
 
     /// Runs `vec_steps` steps of all environments, learning as it goes.
+    ///
+    /// Actor and learner overlap, as in actor-learner systems: the updates owed for one
+    /// step's transitions run while the environments carry out the next step, whose
+    /// actions were therefore chosen by the acting network from before those updates (one
+    /// step behind). The order of everything (actions, random draws, updates) is fixed,
+    /// so a run is as reproducible as before.
     pub fn iteration(
         &mut self,
         cfg: &LearnConfig,
@@ -165,46 +179,48 @@ impl Dqn {
         let d = &cfg.dqn;
         let (mut loss_sum, mut losses) = (0.0, 0u64);
         let mut epsilon = d.epsilon(self.steps);
-        for _ in 0..vec_steps {
-            epsilon = d.epsilon(self.steps);
-            let actions: Vec<Action> = observations
-                .iter()
-                .map(|o| self.act(o, epsilon, rng))
-                .collect();
-            let started = Instant::now();
-            let results = envs.step(&actions)?;
-            timing.env += started.elapsed();
+        let mut actions = self.act_all(observations, epsilon, rng);
+        let started = Instant::now();
+        let mut results = envs.step(&actions)?;
+        timing.env += started.elapsed();
+        for k in 0..vec_steps {
             timing.steps += results.len() as u64;
-            let learn_started = Instant::now();
-            for (i, result) in results.iter().enumerate() {
-                on_step(i, result);
-                let s = &result.step;
-                let (Some(obs), Some(action)) = (observations.get_mut(i), actions.get(i)) else {
-                    continue;
-                };
-                if !s.fault {
-                    self.replay.push(Transition {
-                        observation: *obs.as_array(),
-                        action: action.index() as u8,
-                        reward: s.reward * cfg.reward_scale,
-                        next_observation: *s.observation.as_array(),
-                        terminal: s.terminated,
-                    });
-                }
-                *obs = result.reset_observation.unwrap_or(s.observation);
-                self.steps += 1;
-                if self.replay.len() >= d.warmup && self.steps.is_multiple_of(d.train_every) {
-                    loss_sum += self.update(cfg, rng);
-                    losses += 1;
-                    let copy_started = Instant::now();
-                    self.policy = self.online.to_mlp();
-                    timing.copy += copy_started.elapsed();
-                }
-                if self.steps.is_multiple_of(d.target_update_every) {
-                    self.soft_update(d.tau);
-                }
+            let record_started = Instant::now();
+            let owed = self.record(cfg, &actions, &results, observations, on_step);
+            timing.learn += record_started.elapsed();
+            let last = k + 1 == vec_steps;
+            if !last {
+                epsilon = d.epsilon(self.steps);
+                actions = self.act_all(observations, epsilon, rng);
             }
-            timing.learn += learn_started.elapsed();
+            // The next step on its own thread while this one's updates run here.
+            let overlap_started = Instant::now();
+            let (next, env_time, learned) = std::thread::scope(|scope| {
+                let stepping = (!last).then(|| {
+                    let (envs, actions) = (&mut **envs, &actions);
+                    scope.spawn(move || {
+                        let started = Instant::now();
+                        let r = envs.step(actions);
+                        (r, started.elapsed())
+                    })
+                });
+                let learned = self.learn_owed(cfg, &owed, rng, &mut timing.copy);
+                match stepping.map(|h| h.join()) {
+                    Some(Ok((r, t))) => (Some(r), t, learned),
+                    // A panic in the environments' step is theirs: it goes on up.
+                    Some(Err(panic)) => std::panic::resume_unwind(panic),
+                    None => (None, Duration::ZERO, learned),
+                }
+            });
+            // What the updates added to the wall time beyond the environments' step.
+            timing.env += env_time;
+            timing.learn += overlap_started.elapsed().saturating_sub(env_time);
+            loss_sum += learned.0;
+            losses += learned.1;
+            match next {
+                Some(r) => results = r?,
+                None => break,
+            }
         }
         Ok(LearnerStats {
             policy_loss: None,
@@ -212,6 +228,81 @@ impl Dqn {
             entropy: None,
             epsilon: Some(epsilon),
         })
+    }
+
+    /// Epsilon-greedy actions for every environment.
+    fn act_all(
+        &self,
+        observations: &[Observation],
+        epsilon: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<Action> {
+        observations
+            .iter()
+            .map(|o| self.act(o, epsilon, rng))
+            .collect()
+    }
+
+    /// Takes one step's results: the transitions into the replay buffer, the next
+    /// observations, the step count; returns, in order, what each counted step owes
+    /// (an update, a soft update of the target network).
+    fn record(
+        &mut self,
+        cfg: &LearnConfig,
+        actions: &[Action],
+        results: &[VecStep],
+        observations: &mut [Observation],
+        on_step: &mut dyn FnMut(usize, &VecStep),
+    ) -> Vec<Owed> {
+        let d = &cfg.dqn;
+        let mut owed = Vec::with_capacity(results.len());
+        for (i, result) in results.iter().enumerate() {
+            on_step(i, result);
+            let s = &result.step;
+            let (Some(obs), Some(action)) = (observations.get_mut(i), actions.get(i)) else {
+                continue;
+            };
+            if !s.fault {
+                self.replay.push(Transition {
+                    observation: *obs.as_array(),
+                    action: action.index() as u8,
+                    reward: s.reward * cfg.reward_scale,
+                    next_observation: *s.observation.as_array(),
+                    terminal: s.terminated,
+                });
+            }
+            *obs = result.reset_observation.unwrap_or(s.observation);
+            self.steps += 1;
+            owed.push(Owed {
+                update: self.replay.len() >= d.warmup && self.steps.is_multiple_of(d.train_every),
+                soft_update: self.steps.is_multiple_of(d.target_update_every),
+            });
+        }
+        owed
+    }
+
+    /// Carries out what the recorded steps owe, in order; the loss sum and the updates.
+    fn learn_owed(
+        &mut self,
+        cfg: &LearnConfig,
+        owed: &[Owed],
+        rng: &mut ChaCha8Rng,
+        copy_time: &mut Duration,
+    ) -> (f64, u64) {
+        let (mut loss_sum, mut losses) = (0.0, 0u64);
+        for o in owed {
+            if o.update {
+                loss_sum += self.update(cfg, rng);
+                losses += 1;
+                let copy_started = Instant::now();
+                self.policy = self.online.to_mlp();
+                *copy_time += copy_started.elapsed();
+            }
+            if o.soft_update {
+                self.soft_update(cfg.dqn.tau);
+            }
+        }
+        (loss_sum, losses)
     }
 
     /// Networks, optimiser moments and the replay buffer as named tensors.

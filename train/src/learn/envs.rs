@@ -14,8 +14,9 @@ use sim_bridge::scenario::LoadPair;
 use super::config::LearnConfig;
 use super::error::LearnError;
 
-/// Several environments stepped together (the [`VecEnv`] in training, a toy in tests).
-pub trait Environments {
+/// Several environments stepped together (the [`VecEnv`] in training, a toy in tests);
+/// `Send`, so a learner can step them on another thread while it updates.
+pub trait Environments: Send {
     /// Number of environments.
     fn len(&self) -> usize;
     /// True without environments.
