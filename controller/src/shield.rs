@@ -1061,6 +1061,34 @@ mod tests {
     }
 
     #[test]
+    fn without_a_minimum_gap_the_landing_rule_asks_for_a_positive_one() {
+        let rules = Shield::new(
+            ShieldConfig {
+                lane_change_min_gap: 0.0,
+                ..ShieldConfig::DEFAULT
+            },
+            crate::ControllerConfig::DEFAULT.decision_interval_s(),
+        );
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        p.follower_platoon = Some(VehicleState::car(900.0, 30.0, 1)); // 96 m, not closing
+                                                                      // pp's rear 0.5 m ahead of the joiner's front, at its speed: positive, passes.
+        p.predecessor_platoon = Some(VehicleState::car(1004.5, 30.0, 1));
+        assert_eq!(rules.check(&p, Action::ChangeLane), Ok(()));
+        // Touching (a zero gap) is not positive.
+        p.predecessor_platoon = Some(VehicleState::car(1004.0, 30.0, 1));
+        let v = rules.check(&p, Action::ChangeLane).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle, v.measured, v.required),
+            (
+                Rule::LaneChangeGap,
+                Some(Role::PredecessorPlatoon),
+                0.0,
+                0.0
+            )
+        );
+    }
+
+    #[test]
     fn overlapping_platoon_predecessor_fails_the_gap_rule() {
         let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
         // A target far ahead (gap 36 m, equal speed): the paper's rule sees no conflict.
