@@ -60,28 +60,29 @@ impl From<WorldError> for NoEvent {
     }
 }
 
-/// Runs `world` until it has chosen a joiner that `usable` accepts (one it refuses is
-/// released and the search goes on). Candidates are looked for every `interval` steps,
+/// Runs `world` until it has chosen a joiner that `usable` accepts, and returns what
+/// `usable` made of it (a joiner it refuses with `None` is released and the search goes
+/// on). Candidates are looked for every `interval` steps,
 /// the first time before any step when `look_now` (false after an event that ended
 /// without simulated time, so the same joiner is not chosen again at the same instant);
 /// each look is a TraCI round trip. `coarse`: the steps up to the next look in one round
 /// trip where the world can, else one step per round trip. After `max_idle` steps
 /// without one, [`NoEvent::NoJoiner`].
-pub(crate) fn find_joiner(
+pub(crate) fn find_joiner<T>(
     world: &mut World,
     interval: u32,
     max_idle: u32,
     look_now: bool,
     coarse: bool,
-    mut usable: impl FnMut(&World) -> bool,
-) -> Result<(), NoEvent> {
+    mut usable: impl FnMut(&World) -> Option<T>,
+) -> Result<T, NoEvent> {
     let interval = interval.max(1);
     let mut idle = 0;
     loop {
         let look = idle % interval == 0 && (look_now || idle > 0);
         if look && world.start_join()?.is_some() {
-            if usable(world) {
-                return Ok(());
+            if let Some(found) = usable(world) {
+                return Ok(found);
             }
             world.finish_join(JoinEnd::Released);
         }

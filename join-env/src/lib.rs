@@ -395,17 +395,15 @@ impl Env {
     fn advance_to_event(&mut self, look_now: bool) -> Result<Observation, NoEvent> {
         let world = self.world.as_mut().ok_or(NoEvent::NoJoiner(0))?;
         let road = world.config().road;
-        let observation = |w: &World| w.perception().and_then(|p| observe(&p, &road).ok());
         // A joiner without a usable observation is not an event: it is let go.
-        find_joiner(
+        let obs = find_joiner(
             world,
             self.cfg.decision_interval(),
             self.cfg.max_idle_steps,
             look_now,
             true,
-            |w| observation(w).is_some(),
+            |w| w.perception().and_then(|p| observe(&p, &road).ok()),
         )?;
-        let obs = observation(world).ok_or(NoEvent::NoJoiner(0))?;
         let previous_acceleration = match self.cfg.reward.jerk_source {
             JerkSource::Commanded => 0.0,
             JerkSource::Realised => world.perception().map_or(0.0, |p| p.ego.acceleration),

@@ -455,7 +455,7 @@ impl<P: Policy> CarRun<P> {
                     self.cfg.max_idle_steps,
                     look_now,
                     false,
-                    |_| true,
+                    |_| Some(()),
                 ),
                 None => Err(NoEvent::NoJoiner(0)),
             };
