@@ -6,8 +6,8 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use sim_bridge::scenario::{
-    CarFollowing, HdvParams, LoadPair, PlatoonMemberId, Scenario, ScenarioConfig, EDGE_ID,
-    HDV_TYPE, MIXED_CAV_INSERTION_TYPE, MIXED_CAV_TYPE, PLATOON_CAV_TYPE,
+    hdv_kind_type, CarFollowing, HdvParams, LoadPair, PlatoonMemberId, Scenario, ScenarioConfig,
+    EDGE_ID, HDV_FLOW_ID, HDV_TYPE, MIXED_CAV_INSERTION_TYPE, MIXED_CAV_TYPE, PLATOON_CAV_TYPE,
 };
 use sim_bridge::sumo;
 use traci_common::elements;
@@ -472,4 +472,52 @@ fn scenario_fields_take_effect_in_sumo() {
     assert!(departs
         .windows(2)
         .all(|w| w[1] - w[0] >= 27.5 / 30.0 + 4.0 - 1e-6));
+}
+
+/// A mix of human drivers: SUMO draws each HDV's kind with its share, each kind drives with
+/// its own parameters (here its speed factor, exact with no deviation), and every kind's
+/// vehicles keep the HDV flow's ids (which is how the world knows them as human-driven).
+#[test]
+fn a_mix_of_drivers_is_drawn_by_sumo() {
+    let text = r#"
+        mixed_cav_share = 0.0
+        [[hdv.mix]]
+        share = 0.7
+        speed_factor_mean = 0.8
+        speed_factor_dev = 0.0
+        [[hdv.mix]]
+        share = 0.3
+        car_following = "krauss"
+        speed_factor_mean = 1.1
+        speed_factor_dev = 0.0
+    "#;
+    let mut config = ScenarioConfig::from_toml(text, "test").unwrap();
+    config.load = LoadPair::new(2000, 500);
+    config.seed = 11;
+    let run = run_sumo(&Scenario::generate(&config).unwrap());
+    let mixed: Vec<_> = run
+        .tripinfos
+        .iter()
+        .filter(|t| t["departLane"] == format!("{EDGE_ID}_0"))
+        .collect();
+    let n = mixed.len() as f64;
+    assert!(n > 50.0, "{n} mixed-lane trips");
+    let prefix = format!("{HDV_FLOW_ID}.");
+    assert!(mixed.iter().all(|t| t["id"].starts_with(&prefix)));
+    for (i, share, factor) in [(0, 0.7, 0.8), (1, 0.3, 1.1)] {
+        let kind: Vec<_> = mixed
+            .iter()
+            .filter(|t| t["vType"] == hdv_kind_type(i))
+            .collect();
+        let drawn = kind.len() as f64 / n;
+        assert!(
+            (drawn - share).abs() <= 4.0 * (share * (1.0 - share) / n).sqrt(),
+            "kind {i}: share {drawn:.3} of {n}"
+        );
+        assert!(
+            kind.iter()
+                .all(|t| (number(t, "speedFactor") - factor).abs() < 1e-9),
+            "kind {i}: speed factors other than {factor}"
+        );
+    }
 }

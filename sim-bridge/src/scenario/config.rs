@@ -153,9 +153,156 @@ pub struct HdvParams {
     /// Standard deviation of the speed factors (a normal distribution cut to
     /// [0.2, 2], SUMO's bounds).
     pub speed_factor_dev: f64,
+    /// Human drivers who differ: kinds of driver, each a share of the human drivers and
+    /// what differs from the fields above (SUMO's `vTypeDistribution`). Empty: every human
+    /// driver is the one type above.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub mix: Vec<HdvDriverType>,
+}
+
+/// One kind of human driver in [`HdvParams::mix`]: its share of the human drivers and the
+/// fields where it differs from the `[hdv]` table (unset: the table's value). The length
+/// is the table's for every kind: the world models every human-driven car at one length.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HdvDriverType {
+    /// Its share of the human drivers, in (0, 1]; the shares of a mix sum to 1.
+    pub share: f64,
+    /// The car-following model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub car_following: Option<CarFollowing>,
+    /// Driver imperfection `sigma`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f64>,
+    /// `tau`, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau_s: Option<f64>,
+    /// Standstill gap, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_gap_m: Option<f64>,
+    /// Maximum acceleration, m/s^2.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accel_mps2: Option<f64>,
+    /// Comfortable deceleration, m/s^2.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decel_mps2: Option<f64>,
+    /// Mean speed factor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_factor_mean: Option<f64>,
+    /// Speed-factor standard deviation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_factor_dev: Option<f64>,
+}
+
+impl HdvDriverType {
+    /// A kind of driver with `share` and nothing different from the `[hdv]` table.
+    pub fn with_share(share: f64) -> Self {
+        Self {
+            share,
+            car_following: None,
+            sigma: None,
+            tau_s: None,
+            min_gap_m: None,
+            accel_mps2: None,
+            decel_mps2: None,
+            speed_factor_mean: None,
+            speed_factor_dev: None,
+        }
+    }
 }
 
 impl HdvParams {
+    /// The kinds of human driver on the road, each with its share: the mix resolved
+    /// against this table (no mix: this table alone, share 1). The kinds have no mix.
+    pub fn driver_types(&self) -> Vec<(f64, HdvParams)> {
+        let base = HdvParams {
+            mix: Vec::new(),
+            ..self.clone()
+        };
+        if self.mix.is_empty() {
+            return vec![(1.0, base)];
+        }
+        self.mix
+            .iter()
+            .map(|kind| {
+                let resolved = HdvParams {
+                    car_following: kind.car_following.unwrap_or(base.car_following),
+                    sigma: kind.sigma.unwrap_or(base.sigma),
+                    tau_s: kind.tau_s.unwrap_or(base.tau_s),
+                    min_gap_m: kind.min_gap_m.unwrap_or(base.min_gap_m),
+                    accel_mps2: kind.accel_mps2.unwrap_or(base.accel_mps2),
+                    decel_mps2: kind.decel_mps2.unwrap_or(base.decel_mps2),
+                    speed_factor_mean: kind.speed_factor_mean.unwrap_or(base.speed_factor_mean),
+                    speed_factor_dev: kind.speed_factor_dev.unwrap_or(base.speed_factor_dev),
+                    ..base.clone()
+                };
+                (kind.share, resolved)
+            })
+            .collect()
+    }
+
+    /// Checks the table's own fields (positive, non-negative, sigma at most 1), naming
+    /// them `hdv.<field>`.
+    fn validate(&self) -> Result<(), ConfigError> {
+        let positive = [
+            ("hdv.length_m", self.length_m),
+            ("hdv.tau_s", self.tau_s),
+            ("hdv.speed_factor_mean", self.speed_factor_mean),
+            ("hdv.accel_mps2", self.accel_mps2),
+            ("hdv.decel_mps2", self.decel_mps2),
+        ];
+        for (field, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ConfigError::NotPositive { field, value });
+            }
+        }
+        let non_negative = [
+            ("hdv.sigma", self.sigma),
+            ("hdv.min_gap_m", self.min_gap_m),
+            ("hdv.speed_factor_dev", self.speed_factor_dev),
+        ];
+        for (field, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ConfigError::Negative { field, value });
+            }
+        }
+        if self.sigma > 1.0 {
+            return Err(ConfigError::AboveOne {
+                field: "hdv.sigma",
+                value: self.sigma,
+            });
+        }
+        Ok(())
+    }
+
+    /// Checks the table and every kind of its mix (shares positive, summing to 1).
+    fn validate_with_mix(&self) -> Result<(), ConfigError> {
+        self.validate()?;
+        if self.mix.is_empty() {
+            return Ok(());
+        }
+        for (index, (share, kind)) in self.driver_types().into_iter().enumerate() {
+            if !(share.is_finite() && share > 0.0) {
+                return Err(ConfigError::DriverType {
+                    index,
+                    source: Box::new(ConfigError::NotPositive {
+                        field: "share",
+                        value: share,
+                    }),
+                });
+            }
+            kind.validate().map_err(|source| ConfigError::DriverType {
+                index,
+                source: Box::new(source),
+            })?;
+        }
+        let sum: f64 = self.mix.iter().map(|kind| kind.share).sum();
+        if (sum - 1.0).abs() > 1e-6 {
+            return Err(ConfigError::DriverShares(sum));
+        }
+        Ok(())
+    }
+
     /// SUMO's own `minGap` of a passenger car, m.
     pub const SUMO_MIN_GAP_M: f64 = 2.5;
     /// SUMO's own `tau`, s.
@@ -176,6 +323,7 @@ impl Default for HdvParams {
             decel_mps2: 4.0,
             speed_factor_mean: 1.0,
             speed_factor_dev: Self::SUMO_SPEED_DEV,
+            mix: Vec::new(),
         }
     }
 }
@@ -387,6 +535,18 @@ pub enum ConfigError {
         /// "mixed" or "platoon".
         lane: &'static str,
     },
+    /// A kind of human driver in `hdv.mix` is out of range (its field named as the `[hdv]`
+    /// table's, `share` for its share).
+    #[error("hdv.mix[{index}]: {source}")]
+    DriverType {
+        /// Its place in the mix, from 0.
+        index: usize,
+        /// What is wrong with it.
+        source: Box<ConfigError>,
+    },
+    /// The shares of `hdv.mix` do not sum to 1.
+    #[error("the shares of hdv.mix must sum to 1, got {0}")]
+    DriverShares(f64),
     /// A share outside [0, 1].
     #[error("mixed_cav_share must be in [0, 1], got {0}")]
     ShareOutOfRange(f64),
@@ -442,11 +602,6 @@ impl ScenarioConfig {
             ("road_length_m", self.road_length_m),
             ("mixed_lane_speed_mps", self.mixed_lane_speed_mps),
             ("platoon_lane_speed_mps", self.platoon_lane_speed_mps),
-            ("hdv.length_m", self.hdv.length_m),
-            ("hdv.tau_s", self.hdv.tau_s),
-            ("hdv.speed_factor_mean", self.hdv.speed_factor_mean),
-            ("hdv.accel_mps2", self.hdv.accel_mps2),
-            ("hdv.decel_mps2", self.hdv.decel_mps2),
             ("cav.length_m", self.cav.length_m),
             ("cav.accel_mps2", self.cav.accel_mps2),
             ("cav.decel_mps2", self.cav.decel_mps2),
@@ -463,9 +618,6 @@ impl ScenarioConfig {
             }
         }
         let non_negative = [
-            ("hdv.sigma", self.hdv.sigma),
-            ("hdv.min_gap_m", self.hdv.min_gap_m),
-            ("hdv.speed_factor_dev", self.hdv.speed_factor_dev),
             ("cav.min_gap_m", self.cav.min_gap_m),
             ("cav.insertion_gap_m", self.cav.insertion_gap_m),
         ];
@@ -474,12 +626,7 @@ impl ScenarioConfig {
                 return Err(ConfigError::Negative { field, value });
             }
         }
-        if self.hdv.sigma > 1.0 {
-            return Err(ConfigError::AboveOne {
-                field: "hdv.sigma",
-                value: self.hdv.sigma,
-            });
-        }
+        self.hdv.validate_with_mix()?;
         if self.load.mixed_veh_per_h == 0 {
             return Err(ConfigError::ZeroLoad { lane: "mixed" });
         }
@@ -561,7 +708,7 @@ impl ScenarioConfig {
     /// The largest mixed-lane load (veh/h): every vehicle at the lane's speed limit,
     /// following at the gap it is inserted with. A CAV keeps its insertion gap (the
     /// stand-in type's standstill gap and time headway, or `cav.insertion_gap_m`); an HDV
-    /// its `minGap` plus `tau` of time headway.
+    /// its `minGap` plus `tau` of time headway (a mix of drivers: the mean over its kinds).
     pub fn mixed_lane_capacity_veh_per_h(&self) -> f64 {
         let v = self.mixed_lane_speed_mps;
         let cav_gap = if self.cav.safe_insertion {
@@ -570,7 +717,12 @@ impl ScenarioConfig {
             self.cav.insertion_gap_m
         };
         let cav_spacing = self.cav.length_m + cav_gap;
-        let hdv_spacing = self.hdv.length_m + self.hdv.min_gap_m + v * self.hdv.tau_s;
+        let hdv_spacing: f64 = self
+            .hdv
+            .driver_types()
+            .iter()
+            .map(|(share, kind)| share * (kind.length_m + kind.min_gap_m + v * kind.tau_s))
+            .sum();
         let spacing =
             self.mixed_cav_share * cav_spacing + (1.0 - self.mixed_cav_share) * hdv_spacing;
         3600.0 * v / spacing

@@ -9,8 +9,14 @@ pub const ROUTE_ID: &str = "through";
 pub const MIXED_LANE: u8 = 0;
 /// Index of the inner, CAV-only platoon lane.
 pub const PLATOON_LANE: u8 = 1;
-/// vType id of human-driven vehicles (IDM).
+/// vType id of human-driven vehicles (IDM by default), or of their `vTypeDistribution`
+/// when the scenario mixes kinds of driver ([`hdv_kind_type`]).
 pub const HDV_TYPE: &str = "hdv";
+
+/// vType id of the `i`-th kind of human driver in a mix (`hdv_0`, `hdv_1`, ...).
+pub fn hdv_kind_type(i: usize) -> String {
+    format!("{HDV_TYPE}_{i}")
+}
 /// vType id of CAVs inserted on the mixed lane (CC model).
 pub const MIXED_CAV_TYPE: &str = "cav";
 /// vType id mixed-lane CAVs are inserted with (SUMO's Krauss model at the ACC's time

@@ -351,6 +351,100 @@ fn a_scenario_file_round_trips_and_its_mistakes_are_named() {
     }
 }
 
+/// A mix of human drivers: each kind is the `[hdv]` table with its own fields, written as
+/// a `vTypeDistribution` named like the single type; its mistakes are named.
+#[test]
+fn a_mix_of_drivers_reads_resolves_and_is_written_as_a_distribution() {
+    let text = r#"
+        [hdv]
+        tau_s = 1.2
+        [[hdv.mix]]
+        share = 0.75
+        [[hdv.mix]]
+        share = 0.25
+        car_following = "krauss"
+        sigma = 0.8
+        tau_s = 0.6
+    "#;
+    let config = ScenarioConfig::from_toml(text, "t").unwrap();
+    let kinds = config.hdv.driver_types();
+    assert_eq!(kinds.len(), 2);
+    assert_eq!(kinds[0].0, 0.75);
+    assert_eq!(kinds[0].1.tau_s, 1.2);
+    assert_eq!(kinds[0].1.car_following, CarFollowing::Idm);
+    assert_eq!(kinds[1].1.car_following, CarFollowing::Krauss);
+    assert_eq!((kinds[1].1.sigma, kinds[1].1.tau_s), (0.8, 0.6));
+    assert_eq!(kinds[1].1.length_m, config.hdv.length_m);
+    assert!(kinds.iter().all(|(_, k)| k.mix.is_empty()));
+    // The file's own text again.
+    let again = ScenarioConfig::from_toml(&config.to_toml().unwrap(), "again").unwrap();
+    assert_eq!(again, config);
+    // Capacity: the kinds' mean spacing.
+    let v = config.mixed_lane_speed_mps;
+    let one = |tau: f64| {
+        ScenarioConfig {
+            hdv: HdvParams {
+                tau_s: tau,
+                ..HdvParams::default()
+            },
+            mixed_cav_share: 0.0,
+            ..ScenarioConfig::default()
+        }
+        .mixed_lane_capacity_veh_per_h()
+    };
+    let mixed = ScenarioConfig {
+        mixed_cav_share: 0.0,
+        ..config.clone()
+    }
+    .mixed_lane_capacity_veh_per_h();
+    let spacing = |capacity: f64| 3600.0 * v / capacity;
+    assert!((spacing(mixed) - (0.75 * spacing(one(1.2)) + 0.25 * spacing(one(0.6)))).abs() < 1e-9);
+
+    let xml = vtypes_xml(&config);
+    assert!(
+        xml.contains(&format!("<vTypeDistribution id=\"{HDV_TYPE}\">")),
+        "{xml}"
+    );
+    assert!(xml.contains(&format!(
+        "<vType id=\"{}\" vClass=\"{HDV_CLASS}\" carFollowModel=\"Krauss\" sigma=\"0.8\" tau=\"0.6\"",
+        hdv_kind_type(1)
+    )), "{xml}");
+    assert!(xml.contains("probability=\"0.25\""), "{xml}");
+    // Without a mix: one vType, no distribution.
+    let plain = vtypes_xml(&ScenarioConfig::default());
+    assert!(plain.contains(&format!("<vType id=\"{HDV_TYPE}\" ")));
+    assert!(!plain.contains("vTypeDistribution"));
+
+    let error = |text: &str| {
+        ScenarioConfig::from_toml(text, "f.toml")
+            .unwrap_err()
+            .to_string()
+    };
+    let cases = [
+        (
+            "[[hdv.mix]]\nshare = 0.5\n[[hdv.mix]]\nshare = 0.4",
+            "the shares of hdv.mix must sum to 1, got 0.9",
+        ),
+        (
+            "[[hdv.mix]]\nshare = 1.0\n[[hdv.mix]]\nshare = 0.0",
+            "hdv.mix[1]: share must be positive",
+        ),
+        (
+            "[[hdv.mix]]\nshare = 1.0\nsigma = 1.5",
+            "hdv.mix[0]: hdv.sigma must be in [0, 1], got 1.5",
+        ),
+        (
+            "[[hdv.mix]]\nshare = 1.0\nlength_m = 12.0",
+            "unknown field `length_m`",
+        ),
+        ("[[hdv.mix]]\nsigma = 0.1", "missing field `share`"),
+    ];
+    for (text, expected) in cases {
+        let message = error(text);
+        assert!(message.contains(expected), "{text:?}: {message}");
+    }
+}
+
 /// The shipped scenario files: each reads and passes its checks at every grid load pair,
 /// and `paper.toml` is the default, spelled out.
 #[test]

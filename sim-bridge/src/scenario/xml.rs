@@ -67,27 +67,54 @@ pub(super) fn vtypes_xml(config: &ScenarioConfig) -> String {
         (cav.insertion_gap_m, String::new())
     };
     format!(
-        "<additional>\n    <vType id=\"{HDV_TYPE}\" vClass=\"{HDV_CLASS}\" carFollowModel=\"{}\" \
-         sigma=\"{}\" tau=\"{}\" length=\"{}\" minGap=\"{}\" accel=\"{}\" decel=\"{}\" \
-         speedFactor=\"{}\" speedDev=\"{}\" color=\"{}\"/>\n    \
+        "<additional>\n    {}\n    \
          <vType id=\"{MIXED_CAV_TYPE}\" {cc} minGap=\"{}\" color=\"{}\"/>\n    \
          {insertion}<vType id=\"{PLATOON_CAV_TYPE}\" {cc} minGap=\"{}\" lcKeepRight=\"0\" lcSpeedGain=\"0\" color=\"{}\"/>\n    \
          <route id=\"{ROUTE_ID}\" edges=\"{EDGE_ID}\"/>\n</additional>\n",
-        hdv.car_following.sumo_name(),
-        hdv.sigma,
-        hdv.tau_s,
-        hdv.length_m,
-        hdv.min_gap_m,
-        hdv.accel_mps2,
-        hdv.decel_mps2,
-        hdv.speed_factor_mean,
-        hdv.speed_factor_dev,
-        xml_color(HDV_COLOR),
+        hdv_types_xml(hdv),
         mixed_gap,
         xml_color(MIXED_CAV_COLOR),
         cav.min_gap_m,
         xml_color(PLATOON_CAV_COLOR)
     )
+}
+
+/// The human drivers' type [`HDV_TYPE`]: one vType, or with a mix a `vTypeDistribution` of
+/// that id whose kinds are `hdv_<i>` with their shares as probabilities (the HDV flow names
+/// the distribution; SUMO draws each vehicle's kind).
+fn hdv_types_xml(hdv: &HdvParams) -> String {
+    let vtype = |id: &str, kind: &HdvParams, probability: String| {
+        format!(
+            "<vType id=\"{id}\" vClass=\"{HDV_CLASS}\" carFollowModel=\"{}\" \
+             sigma=\"{}\" tau=\"{}\" length=\"{}\" minGap=\"{}\" accel=\"{}\" decel=\"{}\" \
+             speedFactor=\"{}\" speedDev=\"{}\"{probability} color=\"{}\"/>",
+            kind.car_following.sumo_name(),
+            kind.sigma,
+            kind.tau_s,
+            kind.length_m,
+            kind.min_gap_m,
+            kind.accel_mps2,
+            kind.decel_mps2,
+            kind.speed_factor_mean,
+            kind.speed_factor_dev,
+            xml_color(HDV_COLOR),
+        )
+    };
+    if hdv.mix.is_empty() {
+        return vtype(HDV_TYPE, hdv, String::new());
+    }
+    let kinds: String = hdv
+        .driver_types()
+        .iter()
+        .enumerate()
+        .map(|(i, (share, kind))| {
+            format!(
+                "\n        {}",
+                vtype(&hdv_kind_type(i), kind, format!(" probability=\"{share}\""))
+            )
+        })
+        .collect();
+    format!("<vTypeDistribution id=\"{HDV_TYPE}\">{kinds}\n    </vTypeDistribution>")
 }
 
 /// A type colour as SUMO reads it: red, green and blue as fractions of 255 (0.6 for 153),
