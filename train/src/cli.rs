@@ -382,7 +382,7 @@ pub struct EvalArgs {
     /// With `--runtime controller`: also record every message the car's controllers
     /// received and every command they returned, with timestamps, into DIR: one file per
     /// load pair and environment, `trace-M-P-envI.pjt` (format: `controller::trace`,
-    /// version 2), each written when its pair finishes; `train replay` checks one.
+    /// version 3), each written when its pair finishes; `train replay` checks one.
     #[arg(long, value_name = "DIR")]
     pub trace: Option<PathBuf>,
     /// With `--runtime controller`: message faults between the world and the car, e.g.

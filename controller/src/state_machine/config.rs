@@ -39,6 +39,10 @@ pub struct ControllerConfig {
     pub max_decisions: u16,
     /// Time allowed for the lane change, ms.
     pub lane_change_timeout_ms: u32,
+    /// How long after its request a join waits for the first beacon of its platoon's tail
+    /// before it is given up as target lost, ms. A planner decides on what it heard, and
+    /// the car may hear it later: beacons are periodic and arrive late or not at all.
+    pub target_grace_ms: u32,
     /// Consecutive fallback ticks tolerated during a join.
     pub max_fallback_ticks: u8,
     /// How far ahead of the controller's clock a timestamp may be, ms: a message stamped
@@ -69,6 +73,7 @@ impl ControllerConfig {
         v2v_forget_ms: 2000,
         max_decisions: 100,
         lane_change_timeout_ms: 3000,
+        target_grace_ms: 1000,
         max_fallback_ticks: 5,
         max_clock_skew_ms: 100,
         gap_tolerance: 0.5,

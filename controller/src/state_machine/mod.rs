@@ -22,6 +22,11 @@
 //!   substitute mode: there is no action to substitute half-way). The target (old tail)
 //!   and its leader are latched by vehicle id here, so later platoon-size updates cannot
 //!   swap them.
+//! - **Target lost**: a join whose platoon's tail is not heard is abandoned, except before
+//!   its first decision: a request may come before the car has heard the platoon the
+//!   planner saw, so for `target_grace_ms` after the request the join waits (a
+//!   [`Fault::V2vStale`] fallback tick for the target, not counted towards
+//!   `max_fallback_ticks`).
 //! - **GapClosing** / **Platooning**: CACC behind the latched target, led by its leader;
 //!   Platooning once the gap is within `gap_tolerance` of the spacing and the speed
 //!   within `speed_tolerance` of the target's.
@@ -82,6 +87,7 @@ pub const V2V_CAPACITY: usize = 24;
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Join {
     platoon_id: u32,
+    requested_ms: Millis,
     decisions: u16,
     ticks_to_decision: u8,
     action: Action,
@@ -104,6 +110,8 @@ pub struct Controller<P: Policy> {
     join: Option<Join>,
     pending_fault: Option<Fault>,
     fallback_ticks: u8,
+    /// This tick waits for the target's first beacon (within the grace period).
+    awaiting_target: bool,
     last_acceleration: f32,
     last_tick_ms: Option<Millis>,
     last_decision: Option<LastDecision>,
@@ -123,6 +131,7 @@ impl<P: Policy> Controller<P> {
             join: None,
             pending_fault: None,
             fallback_ticks: 0,
+            awaiting_target: false,
             last_acceleration: 0.0,
             last_tick_ms: None,
             last_decision: None,
@@ -207,10 +216,14 @@ impl<P: Policy> Controller<P> {
                     platoon,
                 })
             }
-            Message::JoinRequest { platoon_id, .. } => match self.state {
+            Message::JoinRequest {
+                time_ms,
+                platoon_id,
+            } => match self.state {
                 JoinState::Cruising | JoinState::Abandoned => {
                     self.join = Some(Join {
                         platoon_id,
+                        requested_ms: time_ms,
                         decisions: 0,
                         ticks_to_decision: 0,
                         action: Action::Hold,
@@ -275,6 +288,7 @@ impl<P: Policy> Controller<P> {
             }
         }
 
+        self.awaiting_target = false;
         let Command {
             state,
             acceleration: wanted,
@@ -299,7 +313,7 @@ impl<P: Policy> Controller<P> {
         };
         self.last_acceleration = acceleration;
         self.state = state;
-        if matches!(reason, Reason::Fallback(_)) {
+        if matches!(reason, Reason::Fallback(_)) && !self.awaiting_target {
             self.fallback_ticks = self.fallback_ticks.saturating_add(1);
         } else {
             self.fallback_ticks = 0;
@@ -391,6 +405,17 @@ impl<P: Policy> Controller<P> {
         let perception = match self.perception(now, ego, join.platoon_id) {
             Ok(p) => p,
             Err(Some(fault)) => return self.join_fallback(now, Some(ego), fault),
+            // Not heard yet: before the first decision, within the grace period, the join
+            // waits for its platoon's beacons (a fallback tick that does not count
+            // towards giving up).
+            Err(None)
+                if join.decisions == 0
+                    && now.saturating_sub(join.requested_ms)
+                        <= Millis::from(self.config.target_grace_ms) =>
+            {
+                self.awaiting_target = true;
+                return self.fallback(now, Some(*ego), Fault::V2vStale(Role::Target));
+            }
             Err(None) => return self.abandon(now, Some(ego), AbandonCause::TargetLost),
         };
         let observation = match observe(&perception.perception, &self.config.road) {

@@ -305,6 +305,49 @@ fn nan_message_is_rejected_and_the_next_tick_falls_back() {
     assert_eq!(cmd.state, JoinState::ChangingLane);
 }
 
+/// A request made before the car has heard its platoon: the join waits (lane kept, ACC,
+/// not counted as fallback ticks in a row) and decides on the first tick the tail is heard;
+/// once it has decided, a lost tail abandons at once.
+#[test]
+fn a_join_waits_for_its_platoons_first_beacon_within_the_grace_period() {
+    let config = ControllerConfig {
+        decision_every: 1,
+        ..ControllerConfig::DEFAULT
+    };
+    assert!(config.target_grace_ms > 100 * (u32::from(config.max_fallback_ticks) + 1));
+    let mut c = Controller::new(config, Always(Action::Accelerate1));
+    let scene = Scene::new();
+    request_join(&mut c, 0);
+    // Only the ego and its sensors until 800 ms: more ticks than max_fallback_ticks.
+    for t in (0..=800).step_by(100) {
+        feed_own_sensors(&mut c, &scene, t);
+        let cmd = c.tick(t);
+        assert_eq!(cmd.reason, Reason::Fallback(Fault::V2vStale(Role::Target)));
+        assert_eq!((cmd.state, cmd.lane_change), (JoinState::Joining, None));
+    }
+    // A rejected message now is one fallback tick, not the last of too many.
+    scene.feed(&mut c, 900);
+    let mut bad = scene.ego;
+    bad.speed = f32::NAN;
+    let err = c
+        .receive(Message::EgoState {
+            time_ms: 900,
+            state: bad,
+        })
+        .unwrap_err();
+    assert_eq!(c.tick(900).reason, Reason::Fallback(Fault::Rejected(err)));
+    scene.feed(&mut c, 950);
+    assert_eq!(c.tick(950).reason, Reason::Decision(Action::Accelerate1));
+    // Now the tail goes silent for good: decided joins do not wait.
+    let mut late = Scene::new();
+    late.beacons[2].2.platoon_id = 99;
+    late.feed(&mut c, 1000);
+    assert_eq!(
+        c.tick(1000).reason,
+        Reason::Abandoned(AbandonCause::TargetLost)
+    );
+}
+
 #[test]
 fn stale_ego_holds_zero_acceleration_through_the_jerk_limit() {
     let mut config = ControllerConfig::DEFAULT;
@@ -324,14 +367,21 @@ fn stale_ego_holds_zero_acceleration_through_the_jerk_limit() {
 
 #[test]
 fn lost_target_decision_limit_timeout_and_cancel_abandon() {
-    // Target lost: no beacon from the requested platoon's tail.
+    // Target lost: no beacon from the requested platoon's tail, past the grace period.
     let mut c = Controller::new(ControllerConfig::DEFAULT, Always(Action::Hold));
     let mut scene = Scene::new();
     scene.beacons[2].2.platoon_id = 99;
-    scene.feed(&mut c, 0);
     request_join(&mut c, 0);
+    let grace = Millis::from(ControllerConfig::DEFAULT.target_grace_ms);
+    for t in (0..=grace).step_by(100) {
+        scene.feed(&mut c, t);
+        let cmd = c.tick(t);
+        assert_eq!(cmd.reason, Reason::Fallback(Fault::V2vStale(Role::Target)));
+        assert_eq!(cmd.state, JoinState::Joining);
+    }
+    scene.feed(&mut c, grace + 100);
     assert_eq!(
-        c.tick(0).reason,
+        c.tick(grace + 100).reason,
         Reason::Abandoned(AbandonCause::TargetLost)
     );
 
@@ -824,8 +874,8 @@ fn a_beacon_past_the_forget_horizon_is_gone_not_stale() {
     let mut c = Controller::new(ControllerConfig::DEFAULT, Baseline::default());
     let scene = Scene::new();
     scene.feed(&mut c, 0);
+    request_join(&mut c, 0);
     feed_own_sensors(&mut c, &scene, 2100);
-    request_join(&mut c, 2100);
     assert_eq!(
         c.tick(2100).reason,
         Reason::Abandoned(AbandonCause::TargetLost)
