@@ -57,7 +57,7 @@ pub enum Command {
     /// fields and their values) for each policy, then one table and a heat map.
     Generalise(Box<GeneraliseArgs>),
     /// Measures environment decision steps per second against bare SUMO.
-    BenchEnv(BenchArgs),
+    BenchEnv(Box<BenchArgs>),
     /// Trains DQN, Double DQN or PPO on the environment (needs the `training` feature).
     Learn(LearnArgs),
     /// Runs a study file: every variant x training seed trained, its policy evaluated;
@@ -190,6 +190,11 @@ pub struct StudyArgs {
     /// Print the plan and every trial's state; run nothing.
     #[arg(long)]
     pub plan: bool,
+    /// Write the report of what is finished and run nothing (any build): into the study's
+    /// `results` folder's `report/`, or `--out`'s `report/` without one. A study run ends
+    /// with it too.
+    #[arg(long, conflicts_with = "plan")]
+    pub report: bool,
 }
 
 /// `train bench-learn` arguments.

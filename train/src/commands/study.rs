@@ -29,6 +29,25 @@ fn study(
     stop: &std::sync::atomic::AtomicBool,
 ) -> Result<serde_json::Value, String> {
     let study = train::study::Study::load(&args.file).map_err(|e| e.to_string())?;
+    let report_dir = study
+        .results
+        .clone()
+        .unwrap_or_else(|| args.out.clone())
+        .join("report");
+    let write_report = || {
+        let outputs = train::study::report::write(&study, &args.out, &report_dir)
+            .map_err(|e| e.to_string())?;
+        println!(
+            "report of {} trained trials ({} not yet) in {}",
+            outputs.trials,
+            outputs.missing,
+            outputs.dir.display()
+        );
+        Ok::<_, String>(outputs)
+    };
+    if args.report {
+        return serde_json::to_value(write_report()?).map_err(|e| e.to_string());
+    }
     let progress = if args.plan {
         train::study::progress(&study, &args.out)
     } else {
@@ -44,6 +63,9 @@ fn study(
     };
     for (trial, state) in &progress.trials {
         println!("{trial:<28} {state:?}");
+    }
+    if !args.plan && !progress.stopped {
+        write_report()?;
     }
     if progress.stopped {
         return Err(format!(

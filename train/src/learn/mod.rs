@@ -20,7 +20,6 @@ pub mod envs;
 pub mod error;
 #[cfg(feature = "training")]
 pub mod evaluation;
-#[cfg(feature = "training")]
 pub mod metrics;
 #[cfg(feature = "training")]
 pub mod net;

@@ -24,7 +24,7 @@
 //! name = "paper-shield"
 //! shield = "veto"
 //! rules = "paper-ttc"
-//! loads = "500,500;500,2000;2000,500;2000,2000"
+//! loads = "500,2000;1000,2000;1500,2000;2000,2000"
 //! variants = ["ppo-no-ttc"]     # only these variants (none: all)
 //!
 //! [[variant]]
@@ -42,6 +42,9 @@
 //! trials in seed-major order (every variant's first seed before any second seed), so a
 //! study cut short has comparable runs of every variant.
 
+mod claims;
+mod figures;
+pub mod report;
 mod runner;
 pub mod stats;
 
@@ -53,7 +56,8 @@ use serde::{Deserialize, Serialize};
 use crate::learn::{Algo, LearnConfig};
 
 pub use runner::{
-    eval_dir, progress, run, state, trial_dir, RunOptions, StudyProgress, TrialState,
+    eval_dir, evaluation_finished, progress, run, state, trial_dir, trial_files, RunOptions,
+    StudyProgress, TrialFiles, TrialState,
 };
 
 /// Why a study file cannot be used.

@@ -81,6 +81,37 @@ pub fn results_dir(study: &Study, trial: &Trial) -> Option<PathBuf> {
         .map(|r| r.join("trials").join(trial.folder()))
 }
 
+/// Where the report reads a trained trial: its results folder when that keeps it, else
+/// its folder in the study folder `out`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialFiles {
+    /// `trained.json` (what the learning run reported).
+    pub trained: PathBuf,
+    /// The training curves, `metrics.csv`.
+    pub metrics: PathBuf,
+    /// The folder of the evaluations, one subfolder per condition.
+    pub eval: PathBuf,
+}
+
+/// The files of `trial` when it is trained; `None` before.
+pub fn trial_files(study: &Study, out: &Path, trial: &Trial) -> Option<TrialFiles> {
+    if let Some(kept) = results_dir(study, trial) {
+        if KEPT_TRAINED.iter().all(|f| kept.join(f).exists()) {
+            return Some(TrialFiles {
+                trained: kept.join("trained.json"),
+                metrics: kept.join("metrics.csv"),
+                eval: kept.join("eval"),
+            });
+        }
+    }
+    let dir = trial_dir(out, trial);
+    dir.join("trained.json").exists().then(|| TrialFiles {
+        trained: dir.join("trained.json"),
+        metrics: dir.join("run").join("metrics.csv"),
+        eval: dir.join("eval"),
+    })
+}
+
 /// The files of a trained trial that its results keep: the trial folder's `trained.json`
 /// and `learn.toml`, the run folder's curves and chosen policy (and its `machine.txt`,
 /// not required).
@@ -201,7 +232,7 @@ pub fn state(study: &Study, out: &Path, trial: &Trial) -> TrialState {
 }
 
 /// An evaluation folder whose `summary.json` has every load pair.
-fn evaluation_finished(dir: &Path) -> bool {
+pub fn evaluation_finished(dir: &Path) -> bool {
     let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else {
         return false;
     };

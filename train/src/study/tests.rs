@@ -190,3 +190,184 @@ fn the_results_folder_is_relative_to_the_study_file() {
     let e = study(&empty).unwrap_err().to_string();
     assert!(e.contains("`results`"), "{e}");
 }
+
+/// The report on a results folder written by hand: three learners with the penalty, two
+/// seeds, two load pairs, PPO clearly ahead.
+mod report_on_results {
+    use super::*;
+    use crate::learn::metrics::MetricsRow;
+
+    const THREE: &str = r#"
+seeds = [1, 2]
+decision_steps = 1000
+[evaluation]
+loads = "500,500;500,2000"
+events_per_load = 100
+seed = 9
+[[evaluation.condition]]
+name = "unshielded"
+shield = "off"
+[[variant]]
+name = "dqn"
+algo = "dqn"
+[[variant]]
+name = "ddqn"
+algo = "ddqn"
+[[variant]]
+name = "ppo"
+algo = "ppo"
+"#;
+
+    fn row(step: u64, success: f64) -> MetricsRow {
+        MetricsRow {
+            decision_steps: step,
+            events: step / 10,
+            episodes: step / 100,
+            success_rate: Some(success),
+            failure_rate: Some(1.0 - success),
+            collision_rate: Some(0.0),
+            abandonment_rate: Some(0.0),
+            episode_reward: None,
+            decision_steps_per_event: Some(12.0),
+            events_per_episode: Some(60.0),
+            policy_loss: None,
+            value_loss: None,
+            entropy: None,
+            epsilon: None,
+            wall_s: step as f64,
+            env_share: 0.9,
+            learn_share: 0.1,
+            copy_share: 0.0,
+            steps_per_s: 100.0,
+        }
+    }
+
+    /// Writes one finished trial: `successes` of 100 per load pair, the rest failures.
+    fn trial(results: &Path, variant: &str, seed: u64, successes: u64) {
+        let dir = results
+            .join("trials")
+            .join(variant)
+            .join(format!("seed-{seed}"));
+        let eval = dir.join("eval/unshielded");
+        std::fs::create_dir_all(&eval).unwrap();
+        std::fs::write(
+            dir.join("trained.json"),
+            r#"{"wall_s": 3600.0, "decision_steps": 1000}"#,
+        )
+        .unwrap();
+        std::fs::write(dir.join("learn.toml"), "").unwrap();
+        std::fs::write(dir.join("policy-last.blob"), "").unwrap();
+        let mut metrics = csv::Writer::from_writer(Vec::new());
+        for (i, s) in [0.2, 0.6, 0.9].into_iter().enumerate() {
+            metrics.serialize(row(100 * (i as u64 + 1), s)).unwrap();
+        }
+        std::fs::write(dir.join("metrics.csv"), metrics.into_inner().unwrap()).unwrap();
+        let loads: Vec<serde_json::Value> = [(500, 500), (500, 2000)]
+            .iter()
+            .map(|&(m, p)| {
+                serde_json::json!({
+                    "load": {"mixed_veh_per_h": m, "platoon_veh_per_h": p},
+                    "counts": {"success": successes, "failure": 100 - successes, "collision": 0,
+                               "abandoned": 0, "fault": 0, "interrupted": 0},
+                    "world": {"sumo_joiner_collisions": 0}
+                })
+            })
+            .collect();
+        std::fs::write(
+            eval.join("summary.json"),
+            serde_json::json!({ "loads": loads }).to_string(),
+        )
+        .unwrap();
+        let mut events = String::from(
+            "load_mixed_veh_per_h,load_platoon_veh_per_h,outcome,decision_steps,join_distance_m,landing_speed_mps\n",
+        );
+        for (m, p) in [(500, 500), (500, 2000)] {
+            for i in 0..100 {
+                let outcome = if i < successes { "success" } else { "failure" };
+                let distance = if i < successes { "15.0" } else { "" };
+                events.push_str(&format!(
+                    "{m},{p},{outcome},{},{distance},25.0\n",
+                    10 + i % 7
+                ));
+            }
+        }
+        std::fs::write(eval.join("events.csv"), events).unwrap();
+    }
+
+    #[test]
+    fn aggregates_claims_and_figures_come_from_the_finished_trials() {
+        let tmp = tempfile::tempdir().unwrap();
+        let results = tmp.path().join("results");
+        let mut s = study(THREE).unwrap();
+        s.results = Some(results.clone());
+        for (variant, seed, successes) in [
+            ("dqn", 1, 80),
+            ("dqn", 2, 82),
+            ("ddqn", 1, 85),
+            ("ddqn", 2, 86),
+            ("ppo", 1, 98),
+        ] {
+            trial(&results, variant, seed, successes);
+        }
+        let out = tmp.path().join("study");
+        let data = report::StudyData::collect(&s, &out).unwrap();
+        assert_eq!(data.trials.len(), 5);
+        assert_eq!(data.missing, ["ppo/seed-2"]);
+        let ppo = report::aggregate(
+            &data,
+            "ppo",
+            "unshielded",
+            crate::report::OutcomeKind::Success,
+        );
+        assert_eq!((ppo.seeds, ppo.iqm), (1, Some(0.98)));
+        let dqn = report::aggregate(
+            &data,
+            "dqn",
+            "unshielded",
+            crate::report::OutcomeKind::Success,
+        );
+        assert!((dqn.mean.unwrap() - 0.81).abs() < 1e-12);
+        assert!(dqn.mean_low.unwrap() >= 0.80 && dqn.mean_high.unwrap() <= 0.82);
+
+        let dir = tmp.path().join("report");
+        let written = report::write(&s, &out, &dir).unwrap();
+        assert_eq!((written.trials, written.missing), (5, 1));
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        assert!(md.contains("5 of 6 trials trained"), "{md}");
+        assert!(md.contains("**pending (1 of 2 seeds)**"), "{md}");
+        for name in [
+            "learning-curves",
+            "robustness",
+            "decision-steps",
+            "join-distance",
+        ] {
+            assert!(dir.join(format!("{name}.svg")).exists(), "{name}");
+            assert!(dir.join(format!("{name}.png")).exists(), "{name}");
+        }
+        let curves = std::fs::read_to_string(dir.join("curves.csv")).unwrap();
+        assert!(
+            curves
+                .lines()
+                .any(|l| l.starts_with("ppo,success_rate,300,1,0.9")),
+            "{curves}"
+        );
+
+        // Every seed in: PPO's interval lies above both others', the claim is reproduced.
+        trial(&results, "ppo", 2, 99);
+        report::write(&s, &out, &dir).unwrap();
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        let claim = md
+            .lines()
+            .find(|l| l.contains("PPO completes more joins than DQN and DDQN"))
+            .unwrap();
+        assert!(claim.ends_with("**reproduced**."), "{claim}");
+        assert!(md.contains("| ppo | dqn | 2 x 2 | 1.00 |"), "{md}");
+        // The paper's reversal rule: DQN ahead of PPO would read reversed.
+        trial(&results, "ppo", 1, 50);
+        std::fs::remove_dir_all(results.join("trials/ppo/seed-2")).unwrap();
+        trial(&results, "ppo", 2, 52);
+        report::write(&s, &out, &dir).unwrap();
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        assert!(md.contains("and DDQN** (paper: PPO about 98 %, the others lower). Ours, IQM over seeds x pairs without a shield: PPO 51.0 %, dqn 81.0 %, ddqn 85.5 %. **reversed**."), "{md}");
+    }
+}

@@ -1,0 +1,722 @@
+//! The study's report: every trained trial read back (from the study's results folder, or
+//! the study folder when the results do not keep it), aggregated over training seeds, with
+//! the paper's numbers beside ours (docs/RESULTS.md, "The paper's study").
+//!
+//! Contract: the report is a pure function of the files it reads; a trial not trained yet
+//! is listed as missing and left out of every aggregate, an evaluation not finished is left
+//! out of its condition's, so a study cut short reports what it has and says how much that
+//! is. Rates are shares of finished events (`crate::report`'s rule). Aggregates over seeds
+//! treat each load pair as a task (`stats`: the interquartile mean over seeds x load pairs,
+//! stratified bootstrap intervals over seeds within each pair, the probability of
+//! improvement); the bootstrap's seed is fixed, so a report is reproducible.
+//!
+//! Outputs, in one folder: `report.md`, `aggregates.csv` (per variant and condition),
+//! `per-load.csv` (per variant, condition and load pair, means over seeds), `curves.csv`
+//! (training curves, mean and range over seeds) and the figures ([`super::figures`]).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sim_bridge::scenario::LoadPair;
+
+use super::claims;
+use super::figures;
+use super::stats;
+use super::{evaluation_finished, trial_files, Study, Trial};
+use crate::learn::metrics::MetricsRow;
+use crate::report::output::OutputDir;
+use crate::report::{OutcomeCounts, OutcomeKind, ReportError};
+
+/// Bootstrap resamples of every interval.
+const BOOTSTRAP_REPS: usize = 2000;
+/// The bootstrap's seed (fixed: the same files give the same report).
+const BOOTSTRAP_SEED: u64 = 20_261_223;
+
+/// One load pair of an evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadResult {
+    /// The pair.
+    pub load: LoadPair,
+    /// Its outcomes.
+    pub counts: OutcomeCounts,
+    /// Collisions of the joiner in SUMO's own collision output.
+    pub sumo_joiner_collisions: u64,
+}
+
+/// One row of an evaluation's `events.csv`, as far as the report reads it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct EventRow {
+    /// Mixed-lane load, veh/h.
+    pub load_mixed_veh_per_h: u32,
+    /// Platoon-lane load, veh/h.
+    pub load_platoon_veh_per_h: u32,
+    /// `success`, `failure`, ...
+    pub outcome: String,
+    /// Decisions the event took.
+    pub decision_steps: u32,
+    /// Gap to the target at the join (successes), m.
+    pub join_distance_m: Option<f64>,
+    /// Speed at the landing on the platoon lane (landed events), m/s.
+    pub landing_speed_mps: Option<f64>,
+}
+
+impl EventRow {
+    /// Its load pair.
+    pub fn load(&self) -> LoadPair {
+        LoadPair::new(self.load_mixed_veh_per_h, self.load_platoon_veh_per_h)
+    }
+}
+
+/// A finished evaluation of one trial under one condition.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluated {
+    /// Per load pair, in the summary's order.
+    pub loads: Vec<LoadResult>,
+    /// Every finished event.
+    pub events: Vec<EventRow>,
+}
+
+impl Evaluated {
+    /// The counts of `load`.
+    pub fn counts(&self, load: LoadPair) -> Option<&OutcomeCounts> {
+        self.loads
+            .iter()
+            .find(|l| l.load == load)
+            .map(|l| &l.counts)
+    }
+
+    /// Every pair's counts together.
+    pub fn total(&self) -> OutcomeCounts {
+        let mut total = OutcomeCounts::default();
+        for l in &self.loads {
+            total.add_counts(&l.counts);
+        }
+        total
+    }
+}
+
+/// One trained trial.
+#[derive(Debug, Clone)]
+pub struct TrialResult {
+    /// The variant.
+    pub variant: String,
+    /// The training seed.
+    pub seed: u64,
+    /// Wall time of its learning run, s.
+    pub wall_s: Option<f64>,
+    /// Decision steps it trained for.
+    pub decision_steps: Option<u64>,
+    /// Its training curves.
+    pub curve: Vec<MetricsRow>,
+    /// Its finished evaluations by condition.
+    pub evals: BTreeMap<String, Evaluated>,
+}
+
+/// What a variant is, for grouping: its learner and reward.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VariantInfo {
+    /// Its name.
+    pub name: String,
+    /// `dqn`, `ddqn` or `ppo`.
+    pub algo: String,
+    /// Trained with the TTC penalty in the reward.
+    pub ttc_penalty: bool,
+    /// The shield it trained under (`off` for the paper's variants).
+    pub training_shield: String,
+}
+
+/// Everything the report shows.
+#[derive(Debug, Clone)]
+pub struct StudyData {
+    /// The study's variants, in file order.
+    pub variants: Vec<VariantInfo>,
+    /// The conditions, in file order, with the variants each applies to.
+    pub conditions: Vec<(String, Vec<String>)>,
+    /// The study's seeds.
+    pub seeds: Vec<u64>,
+    /// The trained trials, in plan order.
+    pub trials: Vec<TrialResult>,
+    /// The trials not trained yet (`variant/seed-S`).
+    pub missing: Vec<String>,
+}
+
+#[derive(Deserialize)]
+struct TrainedFile {
+    #[serde(default)]
+    wall_s: Option<f64>,
+    #[serde(default)]
+    decision_steps: Option<u64>,
+}
+
+#[derive(Deserialize)]
+struct SummaryFile {
+    loads: Vec<SummaryLoad>,
+}
+
+#[derive(Deserialize)]
+struct SummaryLoad {
+    load: LoadPair,
+    counts: OutcomeCounts,
+    #[serde(default)]
+    world: SummaryWorld,
+}
+
+#[derive(Deserialize, Default)]
+struct SummaryWorld {
+    #[serde(default)]
+    sumo_joiner_collisions: u64,
+}
+
+fn unreadable(path: &Path, message: impl std::fmt::Display) -> ReportError {
+    ReportError::Unreadable {
+        path: path.to_path_buf(),
+        message: message.to_string(),
+    }
+}
+
+fn read_text(path: &Path) -> Result<String, ReportError> {
+    std::fs::read_to_string(path).map_err(|source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, ReportError> {
+    let text = read_text(path)?;
+    csv::Reader::from_reader(text.as_bytes())
+        .deserialize()
+        .collect::<Result<Vec<T>, _>>()
+        .map_err(|e| unreadable(path, e))
+}
+
+fn read_evaluation(dir: &Path) -> Result<Evaluated, ReportError> {
+    let path = dir.join("summary.json");
+    let summary: SummaryFile =
+        serde_json::from_str(&read_text(&path)?).map_err(|e| unreadable(&path, e))?;
+    Ok(Evaluated {
+        loads: summary
+            .loads
+            .into_iter()
+            .map(|l| LoadResult {
+                load: l.load,
+                counts: l.counts,
+                sumo_joiner_collisions: l.world.sumo_joiner_collisions,
+            })
+            .collect(),
+        events: read_csv(&dir.join("events.csv"))?,
+    })
+}
+
+fn read_trial(
+    study: &Study,
+    out: &Path,
+    trial: &Trial,
+) -> Result<Option<TrialResult>, ReportError> {
+    let Some(files) = trial_files(study, out, trial) else {
+        return Ok(None);
+    };
+    let trained: TrainedFile = serde_json::from_str(&read_text(&files.trained)?)
+        .map_err(|e| unreadable(&files.trained, e))?;
+    let mut evals = BTreeMap::new();
+    for condition in &study.file.evaluation.conditions {
+        let dir = files.eval.join(&condition.name);
+        if condition.applies_to(&trial.variant) && evaluation_finished(&dir) {
+            evals.insert(condition.name.clone(), read_evaluation(&dir)?);
+        }
+    }
+    Ok(Some(TrialResult {
+        variant: trial.variant.clone(),
+        seed: trial.seed,
+        wall_s: trained.wall_s,
+        decision_steps: trained.decision_steps,
+        curve: read_csv(&files.metrics)?,
+        evals,
+    }))
+}
+
+impl StudyData {
+    /// Reads every trained trial of `study` (its results, else the study folder `out`).
+    pub fn collect(study: &Study, out: &Path) -> Result<StudyData, ReportError> {
+        let mut trials = Vec::new();
+        let mut missing = Vec::new();
+        for trial in &study.trials {
+            match read_trial(study, out, trial)? {
+                Some(t) => trials.push(t),
+                None => missing.push(trial.folder().display().to_string()),
+            }
+        }
+        let variants = study
+            .file
+            .variants
+            .iter()
+            .map(|v| {
+                let config = study
+                    .trials
+                    .iter()
+                    .find(|t| t.variant == v.name)
+                    .map(|t| &t.config.env);
+                VariantInfo {
+                    name: v.name.clone(),
+                    algo: v.algo.name().to_string(),
+                    ttc_penalty: config.is_some_and(|c| c.ttc_penalty),
+                    training_shield: config.map_or_else(|| "off".into(), |c| c.shield.clone()),
+                }
+            })
+            .collect::<Vec<_>>();
+        let conditions = study
+            .file
+            .evaluation
+            .conditions
+            .iter()
+            .map(|c| {
+                let applies = variants
+                    .iter()
+                    .filter(|v| c.applies_to(&v.name))
+                    .map(|v| v.name.clone())
+                    .collect();
+                (c.name.clone(), applies)
+            })
+            .collect();
+        Ok(StudyData {
+            variants,
+            conditions,
+            seeds: study.file.seeds.clone(),
+            trials,
+            missing,
+        })
+    }
+
+    /// The trials of `variant` with a finished evaluation under `condition`.
+    pub fn evaluated<'a>(
+        &'a self,
+        variant: &'a str,
+        condition: &'a str,
+    ) -> impl Iterator<Item = (&'a TrialResult, &'a Evaluated)> + 'a {
+        self.trials
+            .iter()
+            .filter(move |t| t.variant == variant)
+            .filter_map(move |t| t.evals.get(condition).map(|e| (t, e)))
+    }
+
+    /// The variant named `name`.
+    pub fn variant(&self, name: &str) -> Option<&VariantInfo> {
+        self.variants.iter().find(|v| v.name == name)
+    }
+
+    /// The paper's variant of `algo`: trained without a shield, with or without the
+    /// penalty.
+    pub fn paper_variant(&self, algo: &str, ttc_penalty: bool) -> Option<&VariantInfo> {
+        self.variants
+            .iter()
+            .find(|v| v.algo == algo && v.ttc_penalty == ttc_penalty && v.training_shield == "off")
+    }
+
+    /// The load pairs of `condition`'s evaluations, sorted.
+    pub fn loads(&self, condition: &str) -> Vec<LoadPair> {
+        let mut loads: Vec<LoadPair> = self
+            .trials
+            .iter()
+            .filter_map(|t| t.evals.get(condition))
+            .flat_map(|e| e.loads.iter().map(|l| l.load))
+            .collect();
+        loads.sort();
+        loads.dedup();
+        loads
+    }
+
+    /// The `runs x load pairs` matrix of `kind`'s rate for `variant` under `condition`
+    /// (a trial missing a pair, or with no finished event there, is left out).
+    pub fn scores(&self, variant: &str, condition: &str, kind: OutcomeKind) -> Vec<Vec<f64>> {
+        let loads = self.loads(condition);
+        self.evaluated(variant, condition)
+            .filter_map(|(_, e)| {
+                loads
+                    .iter()
+                    .map(|&l| e.counts(l).and_then(|c| c.rate(kind)))
+                    .collect::<Option<Vec<f64>>>()
+            })
+            .collect()
+    }
+
+    /// The mean over seeds of `kind`'s rate at `load`.
+    pub fn mean_rate(
+        &self,
+        variant: &str,
+        condition: &str,
+        load: LoadPair,
+        kind: OutcomeKind,
+    ) -> Option<f64> {
+        let rates: Vec<f64> = self
+            .evaluated(variant, condition)
+            .filter_map(|(_, e)| e.counts(load).and_then(|c| c.rate(kind)))
+            .collect();
+        (!rates.is_empty()).then(|| rates.iter().sum::<f64>() / rates.len() as f64)
+    }
+
+    /// Every finished event of `variant` under `condition`, all seeds.
+    pub fn events<'a>(
+        &'a self,
+        variant: &'a str,
+        condition: &'a str,
+    ) -> impl Iterator<Item = &'a EventRow> + 'a {
+        self.evaluated(variant, condition)
+            .flat_map(|(_, e)| e.events.iter())
+    }
+}
+
+/// One aggregate: a variant's rate of one outcome under one condition, over its seeds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Aggregate {
+    /// The variant.
+    pub variant: String,
+    /// The condition.
+    pub condition: String,
+    /// `success`, `collision`, ...
+    pub outcome: &'static str,
+    /// Seeds aggregated.
+    pub seeds: usize,
+    /// Interquartile mean over seeds x load pairs.
+    pub iqm: Option<f64>,
+    /// Its stratified bootstrap 95 % interval.
+    pub iqm_low: Option<f64>,
+    /// Upper end.
+    pub iqm_high: Option<f64>,
+    /// Mean over seeds x load pairs.
+    pub mean: Option<f64>,
+    /// Its stratified bootstrap 95 % interval.
+    pub mean_low: Option<f64>,
+    /// Upper end.
+    pub mean_high: Option<f64>,
+}
+
+/// The aggregate of `kind` for `variant` under `condition`.
+pub fn aggregate(data: &StudyData, variant: &str, condition: &str, kind: OutcomeKind) -> Aggregate {
+    let scores = data.scores(variant, condition, kind);
+    let ci = |f: fn(&[Vec<f64>]) -> Option<f64>| {
+        stats::stratified_bootstrap_ci(&scores, f, BOOTSTRAP_REPS, 0.95, BOOTSTRAP_SEED)
+    };
+    let (iqm_ci, mean_ci) = (ci(stats::iqm), ci(stats::mean));
+    Aggregate {
+        variant: variant.into(),
+        condition: condition.into(),
+        outcome: kind.name(),
+        seeds: scores.len(),
+        iqm: stats::iqm(&scores),
+        iqm_low: iqm_ci.map(|c| c.0),
+        iqm_high: iqm_ci.map(|c| c.1),
+        mean: stats::mean(&scores),
+        mean_low: mean_ci.map(|c| c.0),
+        mean_high: mean_ci.map(|c| c.1),
+    }
+}
+
+/// The outcomes every aggregate table shows.
+const AGGREGATED: [OutcomeKind; 4] = [
+    OutcomeKind::Success,
+    OutcomeKind::Failure,
+    OutcomeKind::Collision,
+    OutcomeKind::Abandoned,
+];
+
+/// A rate as a percentage with one decimal; `-` when there is none.
+pub fn pct(rate: Option<f64>) -> String {
+    rate.map_or_else(|| "-".into(), |r| format!("{:.1}", 100.0 * r))
+}
+
+fn pct_ci(value: Option<f64>, low: Option<f64>, high: Option<f64>) -> String {
+    match (value, low, high) {
+        (Some(v), Some(l), Some(h)) => {
+            format!("{:.1} [{:.1}, {:.1}]", 100.0 * v, 100.0 * l, 100.0 * h)
+        }
+        (v, _, _) => pct(v),
+    }
+}
+
+/// What the report wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReportOutputs {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Trained trials read.
+    pub trials: usize,
+    /// Trials not trained yet.
+    pub missing: usize,
+}
+
+#[derive(Serialize)]
+struct PerLoadRow<'a> {
+    variant: &'a str,
+    condition: &'a str,
+    load_mixed_veh_per_h: u32,
+    load_platoon_veh_per_h: u32,
+    seeds: usize,
+    success: Option<f64>,
+    failure: Option<f64>,
+    collision: Option<f64>,
+    abandoned: Option<f64>,
+    sumo_joiner_collisions: u64,
+}
+
+fn csv_bytes<T: Serialize>(rows: &[T]) -> Result<Vec<u8>, String> {
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    for row in rows {
+        writer.serialize(row).map_err(|e| e.to_string())?;
+    }
+    writer.into_inner().map_err(|e| e.to_string())
+}
+
+/// Writes the report of `study` (its trials read from its results or the study folder
+/// `out`) into `dir`, replacing what was there.
+pub fn write(study: &Study, out: &Path, dir: &Path) -> Result<ReportOutputs, ReportError> {
+    let data = StudyData::collect(study, out)?;
+    let folder = OutputDir::prepare(dir)?;
+    let csv_error = |name: &str, message: String| ReportError::Plot {
+        path: dir.join(name),
+        message,
+    };
+    let aggregates: Vec<Aggregate> = data
+        .conditions
+        .iter()
+        .flat_map(|(condition, variants)| {
+            let data = &data;
+            variants.iter().flat_map(move |v| {
+                AGGREGATED
+                    .iter()
+                    .map(move |&kind| aggregate(data, v, condition, kind))
+            })
+        })
+        .collect();
+    let mut per_load = Vec::new();
+    for (condition, variants) in &data.conditions {
+        for v in variants {
+            for load in data.loads(condition) {
+                let rate = |kind| data.mean_rate(v, condition, load, kind);
+                per_load.push(PerLoadRow {
+                    variant: v,
+                    condition,
+                    load_mixed_veh_per_h: load.mixed_veh_per_h,
+                    load_platoon_veh_per_h: load.platoon_veh_per_h,
+                    seeds: data.evaluated(v, condition).count(),
+                    success: rate(OutcomeKind::Success),
+                    failure: rate(OutcomeKind::Failure),
+                    collision: rate(OutcomeKind::Collision),
+                    abandoned: rate(OutcomeKind::Abandoned),
+                    sumo_joiner_collisions: data
+                        .evaluated(v, condition)
+                        .flat_map(|(_, e)| e.loads.iter().filter(|l| l.load == load))
+                        .map(|l| l.sumo_joiner_collisions)
+                        .sum(),
+                });
+            }
+        }
+    }
+    let curves = figures::curve_bands(&data);
+    let aggregates_csv = csv_bytes(&aggregates).map_err(|m| csv_error("aggregates.csv", m))?;
+    let per_load_csv = csv_bytes(&per_load).map_err(|m| csv_error("per-load.csv", m))?;
+    let curves_csv = csv_bytes(&curves).map_err(|m| csv_error("curves.csv", m))?;
+    let drawn = figures::render_all(&data, &curves, dir)?;
+    let names: Vec<String> = drawn.iter().map(|f| f.name.clone()).collect();
+    let markdown = markdown(study, &data, &aggregates, &names);
+    let svg_names: Vec<String> = names.iter().map(|n| format!("{n}.svg")).collect();
+    let png_names: Vec<String> = names.iter().map(|n| format!("{n}.png")).collect();
+    let mut files: Vec<(&str, &[u8])> = vec![
+        ("report.md", markdown.as_bytes()),
+        ("aggregates.csv", &aggregates_csv),
+        ("per-load.csv", &per_load_csv),
+        ("curves.csv", &curves_csv),
+    ];
+    for (i, f) in drawn.iter().enumerate() {
+        files.push((&svg_names[i], f.svg.as_bytes()));
+        files.push((&png_names[i], &f.png));
+    }
+    folder.write_set(&files)?;
+    Ok(ReportOutputs {
+        dir: dir.to_path_buf(),
+        trials: data.trials.len(),
+        missing: data.missing.len(),
+    })
+}
+
+fn markdown(
+    study: &Study,
+    data: &StudyData,
+    aggregates: &[Aggregate],
+    figures: &[String],
+) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# Study report: {}\n", study.path.display());
+    let planned = study.trials.len();
+    let _ = writeln!(
+        md,
+        "{} of {planned} trials trained ({} seeds x {} variants, {} decision steps each, \
+         policy chosen: {}); missing: {}.\n",
+        data.trials.len(),
+        data.seeds.len(),
+        data.variants.len(),
+        study.file.decision_steps,
+        match study.file.selection {
+            super::Selection::Last => "the last",
+        },
+        if data.missing.is_empty() {
+            "none".to_string()
+        } else {
+            data.missing.join(", ")
+        }
+    );
+    trials_table(&mut md, data);
+    for (condition, _) in &data.conditions {
+        let _ = writeln!(
+            md,
+            "## Over seeds, condition `{condition}`\n\nRates in % of finished events; IQM and \
+             mean over seeds x load pairs with stratified bootstrap 95 % intervals; joiner \
+             collisions summed over seeds (ours / SUMO's collision output).\n"
+        );
+        md.push_str("| variant | seeds | completed IQM | completed mean | failure mean | collision mean | abandoned mean | joiner collisions (ours / SUMO) |\n|---|---:|---:|---:|---:|---:|---:|---:|\n");
+        for v in data
+            .conditions
+            .iter()
+            .find(|c| &c.0 == condition)
+            .map_or(&[][..], |c| &c.1[..])
+        {
+            let find = |kind: OutcomeKind| {
+                aggregates.iter().find(|a| {
+                    &a.variant == v && &a.condition == condition && a.outcome == kind.name()
+                })
+            };
+            let Some(success) = find(OutcomeKind::Success).filter(|a| a.seeds > 0) else {
+                continue;
+            };
+            let mean_of = |kind| {
+                find(kind).map_or_else(|| "-".into(), |a| pct_ci(a.mean, a.mean_low, a.mean_high))
+            };
+            let (ours, sumo) = data.evaluated(v, condition).fold((0, 0), |(o, s), (_, e)| {
+                (
+                    o + e.total().collision,
+                    s + e
+                        .loads
+                        .iter()
+                        .map(|l| l.sumo_joiner_collisions)
+                        .sum::<u64>(),
+                )
+            });
+            let _ = writeln!(
+                md,
+                "| {v} | {} | {} | {} | {} | {} | {} | {ours} / {sumo} |",
+                success.seeds,
+                pct_ci(success.iqm, success.iqm_low, success.iqm_high),
+                pct_ci(success.mean, success.mean_low, success.mean_high),
+                mean_of(OutcomeKind::Failure),
+                mean_of(OutcomeKind::Collision),
+                mean_of(OutcomeKind::Abandoned),
+            );
+        }
+        md.push('\n');
+    }
+    improvement_table(&mut md, data);
+    claims::shield_table(&mut md, data);
+    if !figures.is_empty() {
+        md.push_str("## Figures\n\n");
+        for name in figures {
+            let _ = writeln!(md, "![{name}]({name}.svg)\n");
+        }
+    }
+    claims::claims(&mut md, data);
+    md
+}
+
+fn trials_table(md: &mut String, data: &StudyData) {
+    md.push_str("## Trials\n\n| variant | algorithm | TTC penalty | trained under shield | seeds trained | wall time per trial, h | total, h |\n|---|---|---|---|---:|---:|---:|\n");
+    let mut total = 0.0;
+    for v in &data.variants {
+        let walls: Vec<f64> = data
+            .trials
+            .iter()
+            .filter(|t| t.variant == v.name)
+            .filter_map(|t| t.wall_s)
+            .collect();
+        let sum: f64 = walls.iter().sum();
+        total += sum;
+        let per = if walls.is_empty() {
+            "-".into()
+        } else {
+            walls
+                .iter()
+                .map(|w| format!("{:.2}", w / 3600.0))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} of {} | {per} | {} |",
+            v.name,
+            v.algo,
+            if v.ttc_penalty { "yes" } else { "no" },
+            v.training_shield,
+            data.trials.iter().filter(|t| t.variant == v.name).count(),
+            data.seeds.len(),
+            if walls.is_empty() {
+                "-".into()
+            } else {
+                format!("{:.2}", sum / 3600.0)
+            }
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nLearning wall time of the trained trials: {:.1} h (evaluations not included).\n",
+        total / 3600.0
+    );
+}
+
+/// P(X > Y) on completed joins without a shield, for the pairs of algorithms and for each
+/// algorithm with against without the penalty.
+fn improvement_table(md: &mut String, data: &StudyData) {
+    let condition = "unshielded";
+    let mut pairs: Vec<(String, String)> = Vec::new();
+    for (x, y) in [("ppo", "dqn"), ("ppo", "ddqn"), ("ddqn", "dqn")] {
+        for ttc in [true, false] {
+            if let (Some(a), Some(b)) = (data.paper_variant(x, ttc), data.paper_variant(y, ttc)) {
+                pairs.push((a.name.clone(), b.name.clone()));
+            }
+        }
+    }
+    for algo in ["dqn", "ddqn", "ppo"] {
+        if let (Some(a), Some(b)) = (
+            data.paper_variant(algo, true),
+            data.paper_variant(algo, false),
+        ) {
+            pairs.push((a.name.clone(), b.name.clone()));
+        }
+    }
+    let rows: Vec<String> = pairs
+        .iter()
+        .filter_map(|(x, y)| {
+            let (sx, sy) = (
+                data.scores(x, condition, OutcomeKind::Success),
+                data.scores(y, condition, OutcomeKind::Success),
+            );
+            let p = stats::probability_of_improvement(&sx, &sy)?;
+            Some(format!(
+                "| {x} | {y} | {} x {} | {p:.2} |",
+                sx.len(),
+                sy.len()
+            ))
+        })
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Probability of improvement (completed joins, `{condition}`)\n\nP(X > Y): the chance \
+         that a run of X completes more joins than a run of Y at a load pair drawn at random \
+         (ties half), over every pair of their seeds.\n\n| X | Y | seeds | P(X > Y) |\n|---|---|---|---:|"
+    );
+    for row in rows {
+        md.push_str(&row);
+        md.push('\n');
+    }
+    md.push('\n');
+}
