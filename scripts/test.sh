@@ -45,11 +45,15 @@ echo "==> tests"
 cargo test --workspace --locked
 
 echo "==> the Python package's tests on SUMO"
-.venv/bin/python -m pytest -q python/tests
+.venv/bin/python -m pytest -q python/tests -m "not training"
 
 echo "==> learners (tch on the venv's libtorch): lints, unit tests, toy and SUMO runs"
 bash scripts/cargo-training.sh clippy -p train --features training --all-targets --locked -- -D warnings
 bash scripts/cargo-training.sh test -p train --features training --locked --lib --test learners --test learn_sumo --test study_sumo
+
+echo "==> a study on a local Ray cluster (two worker nodes, a lost worker's trial resumed)"
+# The binary the tests above built (target/training/debug/train).
+PLATOON_TRAIN="$PWD/target/training/debug/train" .venv/bin/python -m pytest -q python/tests -m training
 
 echo "==> mutation testing: controller mutants in the lines changed since .ci/mutants-base"
 MUTANTS_JOBS=${MUTANTS_JOBS:-2} bash scripts/mutants.sh diff

@@ -195,6 +195,14 @@ pub struct StudyArgs {
     /// with it too.
     #[arg(long, conflicts_with = "plan")]
     pub report: bool,
+    /// Run only this trial (`VARIANT/seed-S`, as `--plan` names them), no report: for a
+    /// scheduler that places the trials itself (the Ray driver, docs/CLI.md)
+    #[arg(long, value_name = "VARIANT/seed-S", conflicts_with_all = ["plan", "report"])]
+    pub trial: Option<String>,
+    /// Stop (as on SIGTERM: the running child checkpoints) when the process that started
+    /// this one ends, so a scheduler's lost worker leaves no trial running behind it
+    #[arg(long)]
+    pub with_parent: bool,
 }
 
 /// `train bench-learn` arguments.

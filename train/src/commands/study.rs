@@ -13,6 +13,9 @@ use super::{stop_flag_on_signals, CommandResult, Context, Failure, NO_TRAINING};
 /// Runs `train study`; stopped by a signal, its failure is [`Failure::Stopped`].
 pub fn run(args: &StudyArgs, _: &Context) -> CommandResult {
     let stop = stop_flag_on_signals()?;
+    if args.with_parent {
+        stop_with_parent(&stop);
+    }
     study(args, &stop).map_err(|message| {
         if stop.load(Ordering::Relaxed) {
             Failure::Stopped(message)
@@ -58,13 +61,14 @@ fn study(
         let opts = train::study::RunOptions {
             out: args.out.clone(),
             exe,
+            only: args.trial.clone(),
         };
         train::study::run(&study, &opts, stop).map_err(|e| e.to_string())?
     };
     for (trial, state) in &progress.trials {
         println!("{trial:<28} {state:?}");
     }
-    if !args.plan && !progress.stopped {
+    if !args.plan && !progress.stopped && args.trial.is_none() {
         write_report()?;
     }
     if progress.stopped {
@@ -75,4 +79,24 @@ fn study(
         ));
     }
     serde_json::to_value(&progress).map_err(|e| e.to_string())
+}
+
+/// Asks the kernel for SIGTERM when the parent ends (which sets `stop` through the
+/// signal handler); a parent already gone by then sets `stop` at once.
+#[cfg(target_os = "linux")]
+fn stop_with_parent(stop: &std::sync::atomic::AtomicBool) {
+    let parent = std::os::unix::process::parent_id();
+    if let Err(e) =
+        rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM))
+    {
+        tracing::warn!(error = %e, "cannot follow the parent process; --with-parent has no effect");
+    }
+    if std::os::unix::process::parent_id() != parent {
+        stop.store(true, Ordering::Relaxed);
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn stop_with_parent(_: &std::sync::atomic::AtomicBool) {
+    tracing::warn!("--with-parent needs Linux; it has no effect here");
 }

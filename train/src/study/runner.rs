@@ -38,6 +38,9 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// The `train` binary with the learners.
     pub exe: PathBuf,
+    /// Only this trial (`VARIANT/seed-S`); `None`: every trial. A scheduler that places
+    /// trials itself (Ray) runs one per process.
+    pub only: Option<String>,
 }
 
 /// How far a trial is.
@@ -274,7 +277,25 @@ pub fn run(
             .as_bytes(),
     )
     .map_err(|e| StudyError::Run(e.to_string()))?;
-    for trial in &study.trials {
+    if let Some(only) = &opts.only {
+        if !study.trials.iter().any(|t| &t.folder().display().to_string() == only) {
+            let names: Vec<String> = study
+                .trials
+                .iter()
+                .map(|t| t.folder().display().to_string())
+                .collect();
+            return Err(StudyError::Run(format!(
+                "no trial `{only}` in the study; its trials: {}",
+                names.join(", ")
+            )));
+        }
+    }
+    let chosen = study.trials.iter().filter(|t| {
+        opts.only
+            .as_ref()
+            .is_none_or(|only| &t.folder().display().to_string() == only)
+    });
+    for trial in chosen {
         if stop.load(Ordering::Relaxed) {
             break;
         }
