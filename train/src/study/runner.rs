@@ -278,7 +278,11 @@ pub fn run(
     )
     .map_err(|e| StudyError::Run(e.to_string()))?;
     if let Some(only) = &opts.only {
-        if !study.trials.iter().any(|t| &t.folder().display().to_string() == only) {
+        if !study
+            .trials
+            .iter()
+            .any(|t| &t.folder().display().to_string() == only)
+        {
             let names: Vec<String> = study
                 .trials
                 .iter()
