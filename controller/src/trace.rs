@@ -561,8 +561,9 @@ mod tests {
             TraceReader::new(b"NOTATRACE!").unwrap_err(),
             TraceError::NotATrace
         );
-        // A version 1 trace (before the shield's DRAC settings) and a future one.
-        for version in [1, 3] {
+        // A version 1 trace (before the shield's DRAC settings), a version 2 one (before
+        // the join's grace period) and a future one.
+        for version in [1, 2, 4] {
             let mut other = bytes;
             other[8] = version;
             assert_eq!(
