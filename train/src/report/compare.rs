@@ -159,14 +159,7 @@ pub fn compare_markdown(evaluations: &[Evaluation]) -> String {
 /// interval as a whisker.
 pub fn compare_svg(evaluations: &[Evaluation], title: &str) -> Result<String, String> {
     use plotters::prelude::*;
-    const COLOURS: [RGBColor; 6] = [
-        RGBColor(46, 139, 87),
-        RGBColor(90, 90, 90),
-        RGBColor(230, 159, 0),
-        RGBColor(120, 120, 200),
-        RGBColor(213, 44, 44),
-        RGBColor(160, 100, 60),
-    ];
+    const COLOURS: [RGBColor; 8] = crate::report::figure::SERIES_COLOURS;
     let loads = all_loads(evaluations);
     let groups = loads.len().max(1);
     // Rates near 1 differ by a few points: the axis starts at the tenth below the lowest

@@ -40,6 +40,22 @@ fn fonts() -> &'static std::sync::Arc<usvg::fontdb::Database> {
     })
 }
 
+/// Colours of a figure's series (policies, variants) in order: Okabe and Ito's palette,
+/// which colour-blind readers tell apart, grey and yellow last.
+pub const SERIES_COLOURS: [plotters::style::RGBColor; 8] = {
+    use plotters::style::RGBColor;
+    [
+        RGBColor(0, 114, 178),
+        RGBColor(213, 94, 0),
+        RGBColor(0, 158, 115),
+        RGBColor(204, 121, 167),
+        RGBColor(230, 159, 0),
+        RGBColor(86, 180, 233),
+        RGBColor(90, 90, 90),
+        RGBColor(240, 228, 66),
+    ]
+};
+
 /// The x-axis label of a bar chart with one category per integer position: `labels[i]`
 /// at `x == i`, nothing between.
 pub fn category_label(labels: &[String], x: f64) -> String {

@@ -14,20 +14,10 @@ use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 
 use super::report::{StudyData, VariantInfo};
-use crate::report::figure::{category_label, legend_entry, svg_to_png, LegendMark};
+use crate::report::figure::{
+    category_label, legend_entry, svg_to_png, LegendMark, SERIES_COLOURS as PALETTE,
+};
 use crate::report::{OutcomeKind, ReportError};
-
-/// Colours of the variants, in study order.
-const PALETTE: [RGBColor; 8] = [
-    RGBColor(0, 114, 178),
-    RGBColor(213, 94, 0),
-    RGBColor(0, 158, 115),
-    RGBColor(204, 121, 167),
-    RGBColor(230, 159, 0),
-    RGBColor(86, 180, 233),
-    RGBColor(90, 90, 90),
-    RGBColor(240, 228, 66),
-];
 
 /// A drawn figure.
 pub struct Figure {
