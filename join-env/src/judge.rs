@@ -437,14 +437,24 @@ pub struct LoggedCounts {
     pub joiner: u64,
     /// Other collisions within `radius_m` of an event's joiner during the event.
     pub near: u64,
+    /// Collisions an event's joiner was in within [`AFTERMATH_S`] after its event ended
+    /// (and not during another event of its own): the joiner released into traffic it
+    /// left no room in, or hit by traffic its maneuver disturbed.
+    pub after: u64,
     /// Every collision of the world.
     pub total: u64,
 }
 
+/// How long after its event a joiner's collisions still count as the event's aftermath
+/// ([`LoggedCounts::after`]), s: long enough for the released joiner's ACC, or the
+/// traffic behind it, to have settled.
+pub const AFTERMATH_S: f64 = 10.0;
+
 /// Reads SUMO's collision output against the events of its world: a collision belongs to
 /// an event when it happened during it (to within `step_s`, SUMO's time stamp being the
 /// step's) and involved its joiner; it is near the event when it happened during it
-/// within `radius_m` of where the joiner was.
+/// within `radius_m` of where the joiner was; it is an event's aftermath when it involved
+/// the event's joiner within [`AFTERMATH_S`] after the event ended.
 pub fn attribute(
     collisions: &[LoggedCollision],
     tracks: &[EventTrack],
@@ -466,11 +476,20 @@ pub fn attribute(
             .any(|t| c.involves(&t.joiner_id))
         {
             counts.joiner += 1;
-        } else if tracks.iter().filter(during).any(|t| {
+            continue;
+        }
+        if tracks.iter().filter(during).any(|t| {
             t.position_at(c.time_s)
                 .is_some_and(|x| (c.pos as f32 - x).abs() <= radius_m)
         }) {
             counts.near += 1;
+        }
+        if tracks.iter().any(|t| {
+            c.involves(&t.joiner_id)
+                && t.span()
+                    .is_some_and(|(_, end)| c.time_s > end && c.time_s <= end + AFTERMATH_S)
+        }) {
+            counts.after += 1;
         }
     }
     counts
@@ -534,7 +553,8 @@ mod tests {
             logged(110.0, "hdv.1", "hdv.0", 600.0),       // near cav.3 (at 500 m then)
             logged(209.5, "cav.21", "hdv.6", 1300.0),     // 400 m away: not near
             logged(150.0, "cav.3", "hdv.7", 1200.0),      // cav.3, after its event
-            logged(300.0, "cav.9", "hdv.8", 1200.0),      // cav.9, after its event
+            logged(300.0, "cav.9", "hdv.8", 1200.0),      // cav.9, long after its event
+            logged(214.0, "hdv.9", "cav.9", 1100.0),      // cav.9 hit 4 s after its event
         ];
         let counts = attribute(&list, &tracks, 200.0, 0.1);
         assert_eq!(
@@ -542,10 +562,12 @@ mod tests {
             LoggedCounts {
                 joiner: 2,
                 near: 2,
-                total: 7
+                after: 1,
+                total: 8
             }
         );
-        assert_eq!(attribute(&list, &[], 200.0, 0.1).total, 7);
+        assert_eq!(attribute(&list, &[], 200.0, 0.1).total, 8);
+        assert_eq!(attribute(&list, &[], 200.0, 0.1).after, 0);
         assert_eq!(attribute(&list, &[], 200.0, 0.1).near, 0);
     }
 }

@@ -128,6 +128,7 @@ impl WorldLedger {
                 }
                 self.logged.joiner += logged.joiner;
                 self.logged.near += logged.near;
+                self.logged.after += logged.after;
                 self.logged.total += logged.total;
             }
             Err(error) => {
@@ -161,6 +162,7 @@ impl WorldLedger {
         counts.sumo_error_lines = self.sumo_error_lines;
         counts.sumo_joiner_collisions = self.logged.joiner;
         counts.sumo_near_collisions = self.logged.near;
+        counts.sumo_after_collisions = self.logged.after;
         counts.sumo_collisions = self.logged.total;
     }
 

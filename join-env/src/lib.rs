@@ -97,7 +97,7 @@ pub use config::{EnvConfig, EnvConfigError, LoadSchedule};
 pub use files::write_atomic;
 pub use judge::{
     attribute, EventTrack, Judge, Judgement, LandingFacts, LoggedCounts, ManeuverFacts,
-    ManeuverSettings,
+    ManeuverSettings, AFTERMATH_S,
 };
 pub use outcome::{EventCounts, FailureReason, Outcome};
 pub use settings::EnvSettings;

@@ -120,6 +120,9 @@ pub struct EventCounts {
     /// SUMO's record: other collisions within the communication radius of an event's
     /// joiner during the event.
     pub sumo_near_collisions: u64,
+    /// SUMO's record: collisions an event's joiner was in within
+    /// [`AFTERMATH_S`](crate::judge::AFTERMATH_S) after its event ended.
+    pub sumo_after_collisions: u64,
     /// SUMO's record: every collision.
     pub sumo_collisions: u64,
 }
@@ -161,6 +164,7 @@ impl EventCounts {
             near_collisions,
             sumo_joiner_collisions,
             sumo_near_collisions,
+            sumo_after_collisions,
             sumo_collisions,
         } = *o;
         for (a, b) in self.failure_by_reason.iter_mut().zip(failure_by_reason) {
@@ -186,6 +190,7 @@ impl EventCounts {
         self.near_collisions += near_collisions;
         self.sumo_joiner_collisions += sumo_joiner_collisions;
         self.sumo_near_collisions += sumo_near_collisions;
+        self.sumo_after_collisions += sumo_after_collisions;
         self.sumo_collisions += sumo_collisions;
     }
 
@@ -258,6 +263,7 @@ mod tests {
             near_collisions: 17,
             sumo_joiner_collisions: 18,
             sumo_near_collisions: 19,
+            sumo_after_collisions: 21,
             sumo_collisions: 20,
         };
         let mut sum = a;
@@ -285,6 +291,7 @@ mod tests {
                 near_collisions: 34,
                 sumo_joiner_collisions: 36,
                 sumo_near_collisions: 38,
+                sumo_after_collisions: 42,
                 sumo_collisions: 40,
                 ..EventCounts::default()
             }

@@ -49,6 +49,7 @@ struct SummaryRow {
     near_collisions: u64,
     sumo_joiner_collisions: u64,
     sumo_near_collisions: u64,
+    sumo_after_collisions: u64,
     sumo_collisions: u64,
     landing_speed_median_mps: Option<f64>,
     landing_speed_p5_mps: Option<f64>,
@@ -96,6 +97,7 @@ impl From<&LoadSummary> for SummaryRow {
             near_collisions: s.maneuver.near_collisions,
             sumo_joiner_collisions: s.world.sumo_joiner_collisions,
             sumo_near_collisions: s.world.sumo_near_collisions,
+            sumo_after_collisions: s.world.sumo_after_collisions,
             sumo_collisions: s.world.sumo_collisions,
             landing_speed_median_mps: s.maneuver.landing_speed_mps.median,
             landing_speed_p5_mps: s.maneuver.landing_speed_mps.p5,
@@ -250,13 +252,13 @@ fn number(value: Option<f64>, decimals: usize) -> String {
 /// collision output, landing speeds, the follower's DRAC, time to platooning.
 fn maneuver_markdown(summaries: &[LoadSummary]) -> String {
     let mut table = String::from(
-        "\n| load (mixed, platoon) veh/h | completed joins | lane change (paper) | joiner collisions (ours / SUMO) | near the maneuver (ours / SUMO) | all SUMO collisions | landing speed median (p5), m/s | below the platoon lane's speed, median m/s | follower DRAC max (p95), m/s² | selection to platooning, median s | traffic time loss within R, median veh·s |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "\n| load (mixed, platoon) veh/h | completed joins | lane change (paper) | joiner collisions (ours / SUMO) | near the maneuver (ours / SUMO) | joiner collisions after the event (SUMO) | all SUMO collisions | landing speed median (p5), m/s | below the platoon lane's speed, median m/s | follower DRAC max (p95), m/s² | selection to platooning, median s | traffic time loss within R, median veh·s |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in summaries {
         let m = &s.maneuver;
         table.push_str(&format!(
-            "| {} | {} | {} | {} / {} | {} / {} | {} | {} ({}) | {} | {} ({}) | {} | {} |\n",
+            "| {} | {} | {} | {} / {} | {} / {} | {} | {} | {} ({}) | {} | {} ({}) | {} | {} |\n",
             s.load,
             percent(s.rate(OutcomeKind::Success)),
             percent(s.lane_change_rate()),
@@ -264,6 +266,7 @@ fn maneuver_markdown(summaries: &[LoadSummary]) -> String {
             s.world.sumo_joiner_collisions,
             m.near_collisions,
             s.world.sumo_near_collisions,
+            s.world.sumo_after_collisions,
             s.world.sumo_collisions,
             number(m.landing_speed_mps.median, 1),
             number(m.landing_speed_mps.p5, 1),

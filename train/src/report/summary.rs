@@ -135,6 +135,9 @@ pub struct WorldHealth {
     pub sumo_joiner_collisions: u64,
     /// SUMO's own collision output: other collisions near an event's joiner.
     pub sumo_near_collisions: u64,
+    /// SUMO's own collision output: collisions an event's joiner was in within
+    /// [`join_env::AFTERMATH_S`] after its event ended.
+    pub sumo_after_collisions: u64,
     /// SUMO's own collision output: every collision.
     pub sumo_collisions: u64,
 }
@@ -150,6 +153,7 @@ impl WorldHealth {
             joiner_overspeed_max_mps,
             sumo_joiner_collisions,
             sumo_near_collisions,
+            sumo_after_collisions,
             sumo_collisions,
         } = *other;
         self.other_collisions += other_collisions;
@@ -158,6 +162,7 @@ impl WorldHealth {
         self.joiner_overspeed_max_mps = self.joiner_overspeed_max_mps.max(joiner_overspeed_max_mps);
         self.sumo_joiner_collisions += sumo_joiner_collisions;
         self.sumo_near_collisions += sumo_near_collisions;
+        self.sumo_after_collisions += sumo_after_collisions;
         self.sumo_collisions += sumo_collisions;
     }
 
@@ -170,6 +175,7 @@ impl WorldHealth {
             joiner_overspeed_max_mps: f64::from(counts.joiner_overspeed_max_mps.max(0.0)),
             sumo_joiner_collisions: counts.sumo_joiner_collisions,
             sumo_near_collisions: counts.sumo_near_collisions,
+            sumo_after_collisions: counts.sumo_after_collisions,
             sumo_collisions: counts.sumo_collisions,
         }
     }

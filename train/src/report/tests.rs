@@ -331,7 +331,7 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
     );
     let row = table.lines().last().unwrap();
     assert!(
-        row.starts_with("| (500, 2000) | 50.0 % | 75.0 % | 1 / 0 | 3 / 0 | 0 | 24.0 (10.0) | 6.0 | 6.00 (6.00) | 30.0 | 0 |"),
+        row.starts_with("| (500, 2000) | 50.0 % | 75.0 % | 1 / 0 | 3 / 0 | 0 | 0 | 24.0 (10.0) | 6.0 | 6.00 (6.00) | 30.0 | 0 |"),
         "{row}"
     );
     let card = card_table(&summaries);

@@ -43,6 +43,9 @@ pub struct LoadResult {
     pub counts: OutcomeCounts,
     /// Collisions of the joiner in SUMO's own collision output.
     pub sumo_joiner_collisions: u64,
+    /// SUMO's: collisions of a joiner within `join_env::AFTERMATH_S` after its event
+    /// (0 in summaries written before it was counted).
+    pub sumo_after_collisions: u64,
 }
 
 /// One row of an evaluation's `events.csv`, as far as the report reads it.
@@ -167,6 +170,8 @@ struct SummaryLoad {
 struct SummaryWorld {
     #[serde(default)]
     sumo_joiner_collisions: u64,
+    #[serde(default)]
+    sumo_after_collisions: u64,
 }
 
 fn unreadable(path: &Path, message: impl std::fmt::Display) -> ReportError {
@@ -203,6 +208,7 @@ fn read_evaluation(dir: &Path) -> Result<Evaluated, ReportError> {
                 load: l.load,
                 counts: l.counts,
                 sumo_joiner_collisions: l.world.sumo_joiner_collisions,
+                sumo_after_collisions: l.world.sumo_after_collisions,
             })
             .collect(),
         events: read_csv(&dir.join("events.csv"))?,
@@ -571,9 +577,11 @@ fn markdown(
             md,
             "## Over seeds, condition `{condition}`\n\nRates in % of finished events; IQM and \
              mean over seeds x load pairs with stratified bootstrap 95 % intervals; joiner \
-             collisions summed over seeds (ours / SUMO's collision output).\n"
+             collisions summed over seeds (ours / SUMO's collision output during the \
+             event / SUMO's within 10 s after it, 0 in evaluations written before that was \
+             counted).\n"
         );
-        md.push_str("| variant | seeds | completed IQM | completed mean | failure mean | collision mean | abandoned mean | joiner collisions (ours / SUMO) |\n|---|---:|---:|---:|---:|---:|---:|---:|\n");
+        md.push_str("| variant | seeds | completed IQM | completed mean | failure mean | collision mean | abandoned mean | joiner collisions (ours / SUMO / after) |\n|---|---:|---:|---:|---:|---:|---:|---:|\n");
         for v in data
             .conditions
             .iter()
@@ -591,19 +599,19 @@ fn markdown(
             let mean_of = |kind| {
                 find(kind).map_or_else(|| "-".into(), |a| pct_ci(a.mean, a.mean_low, a.mean_high))
             };
-            let (ours, sumo) = data.evaluated(v, condition).fold((0, 0), |(o, s), (_, e)| {
-                (
-                    o + e.total().collision,
-                    s + e
-                        .loads
-                        .iter()
-                        .map(|l| l.sumo_joiner_collisions)
-                        .sum::<u64>(),
-                )
-            });
+            let (ours, sumo, after) =
+                data.evaluated(v, condition)
+                    .fold((0, 0, 0), |(o, s, a), (_, e)| {
+                        let sum = |f: fn(&LoadResult) -> u64| e.loads.iter().map(f).sum::<u64>();
+                        (
+                            o + e.total().collision,
+                            s + sum(|l| l.sumo_joiner_collisions),
+                            a + sum(|l| l.sumo_after_collisions),
+                        )
+                    });
             let _ = writeln!(
                 md,
-                "| {v} | {} | {} | {} | {} | {} | {} | {ours} / {sumo} |",
+                "| {v} | {} | {} | {} | {} | {} | {} | {ours} / {sumo} / {after} |",
                 success.seeds,
                 pct_ci(success.iqm, success.iqm_low, success.iqm_high),
                 pct_ci(success.mean, success.mean_low, success.mean_high),
