@@ -48,13 +48,15 @@ pub struct CurveBand {
     pub max: f64,
 }
 
-/// The curves the paper draws, with their axis labels.
-const CURVES: [(&str, &str); 5] = [
+/// The curves the paper draws (its learning metrics and its reward figure), with their
+/// axis labels.
+const CURVES: [(&str, &str); 6] = [
     ("success_rate", "success rate"),
     ("failure_rate", "failure rate"),
     ("collision_rate", "collision rate"),
     ("decision_steps_per_event", "decision steps per event"),
     ("events_per_episode", "events per episode"),
+    ("episode_reward", "episode reward (unscaled)"),
 ];
 
 fn metric(row: &crate::learn::metrics::MetricsRow, name: &str) -> Option<f64> {
@@ -64,6 +66,7 @@ fn metric(row: &crate::learn::metrics::MetricsRow, name: &str) -> Option<f64> {
         "collision_rate" => row.collision_rate,
         "decision_steps_per_event" => row.decision_steps_per_event,
         "events_per_episode" => row.events_per_episode,
+        "episode_reward" => row.episode_reward,
         _ => None,
     }
 }
@@ -229,11 +232,18 @@ fn learning_curves_svg(data: &StudyData, curves: &[CurveBand]) -> Result<Option<
             } else {
                 y_max * 1.05 + 1e-9
             };
+            // Rewards are mostly negative.
+            let y_min = curves
+                .iter()
+                .filter(|c| c.metric == name)
+                .map(|c| c.min)
+                .fold(0.0, f64::min)
+                * 1.05;
             let mut chart = ChartBuilder::on(panel)
                 .margin(8)
                 .x_label_area_size(35)
                 .y_label_area_size(50)
-                .build_cartesian_2d(0f64..x_max, 0f64..y_max)
+                .build_cartesian_2d(0f64..x_max, y_min..y_max)
                 .map_err(err)?;
             chart
                 .configure_mesh()
@@ -241,6 +251,13 @@ fn learning_curves_svg(data: &StudyData, curves: &[CurveBand]) -> Result<Option<
                 .x_desc("decision steps")
                 .y_desc(label)
                 .x_label_formatter(&|x| format!("{:.0}k", x / 1000.0))
+                .y_label_formatter(&|y| {
+                    if y.abs() >= 1000.0 {
+                        format!("{:.0}k", y / 1000.0)
+                    } else {
+                        format!("{y:.1}")
+                    }
+                })
                 .draw()
                 .map_err(err)?;
             for v in &variants {
