@@ -12,7 +12,7 @@
 //!
 //! Outputs, in one folder: `report.md`, `aggregates.csv` (per variant and condition),
 //! `per-load.csv` (per variant, condition and load pair, means over seeds), `curves.csv`
-//! (training curves, mean and range over seeds) and the figures ([`super::figures`]).
+//! (training curves, mean and range over seeds) and the figures (the private `figures` module).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
