@@ -524,6 +524,9 @@ fn every_relative_link_resolves() {
 #[test]
 fn the_docs_train_commands_exist_with_their_flags() {
     let root = root();
+    // Quoted paths (`--scenario scenarios/eidm.toml`, read while the arguments are parsed)
+    // are the repository's, as a reader runs them; the other tests here use absolute paths.
+    std::env::set_current_dir(&root).unwrap();
     let mut checked = 0;
     let mut problems = Vec::new();
     for file in markdown_files(&root) {
