@@ -30,6 +30,7 @@ use std::time::Duration;
 use serde::Serialize;
 
 use super::{Selection, Study, StudyError, Trial};
+use crate::learn::LearnConfig;
 
 /// Where and with what a study runs.
 #[derive(Debug, Clone)]
@@ -389,10 +390,17 @@ fn pin_config(dir: &Path, trial: &Trial) -> Result<(), StudyError> {
         .map_err(|e| StudyError::Run(e.to_string()))
 }
 
-/// Checks that the learn configuration pinned at `path`, if any, is the trial's.
+/// Checks that the learn configuration pinned at `path`, if any, is the trial's. The
+/// configurations are compared, not their text: a later build that writes new keys with
+/// their defaults pins the same configuration.
 fn check_pinned(path: &Path, trial: &Trial) -> Result<(), StudyError> {
+    let same = |text: &str| {
+        text == trial.config.to_toml()
+            || LearnConfig::from_toml(text, &path.display().to_string())
+                .is_ok_and(|pinned| pinned == trial.config)
+    };
     match std::fs::read_to_string(path) {
-        Ok(existing) if existing != trial.config.to_toml() => Err(StudyError::Run(format!(
+        Ok(existing) if !same(&existing) => Err(StudyError::Run(format!(
             "{}: the study file now gives this trial another learn configuration than the \
              one it ran with; restore the study file or remove the trial's folder",
             path.display()
@@ -484,4 +492,40 @@ fn last_json_line(text: &str) -> Option<String> {
         .rev()
         .find(|l| l.trim_start().starts_with('{'))
         .map(|l| l.trim().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A configuration pinned by an earlier build, without the keys added since (their
+    /// defaults), is the same configuration; a changed value is not.
+    #[test]
+    fn a_pinned_configuration_is_compared_by_value() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies/paper.toml");
+        let study = Study::load(&path).unwrap();
+        let trial = &study.trials[0];
+        let text = trial.config.to_toml();
+        let start = text.find("\n[scenario]").unwrap();
+        let end = text[start + 1..]
+            .find("\n[scenario.platoons]")
+            .map(|i| start + 1 + i)
+            .unwrap();
+        let after = text[end + 1..]
+            .find("\n[")
+            .map_or(text.len(), |i| end + 1 + i);
+        let older = format!("{}{}", &text[..start], &text[after..]);
+        assert!(!older.contains("[scenario"), "{older}");
+        let dir = tempfile::tempdir().unwrap();
+        let pinned = dir.path().join("learn.toml");
+        std::fs::write(&pinned, &older).unwrap();
+        check_pinned(&pinned, trial).unwrap();
+        std::fs::write(
+            &pinned,
+            older.replace("decision_steps = 500000", "decision_steps = 400000"),
+        )
+        .unwrap();
+        let err = check_pinned(&pinned, trial).unwrap_err().to_string();
+        assert!(err.contains("another learn configuration"), "{err}");
+    }
 }
