@@ -389,13 +389,8 @@ fn robustness_svg(data: &StudyData, condition: &str) -> Result<Option<String>, S
 /// median, q3, high whisker), numpy's linear percentiles.
 pub fn box_stats(values: &mut [f64]) -> Option<[f64; 5]> {
     values.sort_by(f64::total_cmp);
-    let last = values.len().checked_sub(1)?;
-    let q = |p: f64| {
-        let at = p * last as f64;
-        let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
-        values[lo] + (values[hi] - values[lo]) * (at - lo as f64)
-    };
-    let (q1, median, q3) = (q(0.25), q(0.5), q(0.75));
+    let q = |p| super::stats::percentile(values, p);
+    let (q1, median, q3) = (q(0.25)?, q(0.5)?, q(0.75)?);
     let reach = 1.5 * (q3 - q1);
     let low = values
         .iter()

@@ -197,9 +197,7 @@ fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, Repor
 }
 
 fn read_evaluation(dir: &Path) -> Result<Evaluated, ReportError> {
-    let path = dir.join("summary.json");
-    let summary: SummaryFile =
-        serde_json::from_str(&read_text(&path)?).map_err(|e| unreadable(&path, e))?;
+    let summary: SummaryFile = crate::report::compare::read_summary(dir)?;
     Ok(Evaluated {
         loads: summary
             .loads

@@ -63,7 +63,7 @@ pub fn stratified_bootstrap_ci(
 }
 
 /// Linear-interpolation percentile of sorted values (numpy's default), `q` in [0, 1].
-fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
+pub fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
     let last = sorted.len().checked_sub(1)?;
     let at = q.clamp(0.0, 1.0) * last as f64;
     let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
