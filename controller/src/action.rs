@@ -67,11 +67,25 @@ impl Action {
     pub const fn keeps_lane(self) -> bool {
         !matches!(self, Action::ChangeLane)
     }
+
+    /// The strongest deceleration any action imposes, m/s² (positive): all the joiner
+    /// can count on, while a policy drives it, to stay behind the vehicle ahead.
+    pub fn strongest_braking() -> f32 {
+        Action::ALL
+            .iter()
+            .filter_map(|a| a.acceleration())
+            .fold(0.0, |strongest, a| strongest.max(-a))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_strongest_braking_is_the_brake2_action() {
+        assert_eq!(Action::strongest_braking(), 2.0);
+    }
 
     #[test]
     fn index_round_trips_and_out_of_range_is_none() {

@@ -21,6 +21,13 @@
 //!     against the joiner's speed at the end of the action. Ending events at the landing
 //!     hid what the TTC rule lets through: a joiner that slipped in at 9 m/s in front of
 //!     a platoon leader at 22 m/s, 2 s of TTC away, was rear-ended after its "success".
+//!   - and the joiner itself must be able to stay behind the vehicle ahead on its lane
+//!     (`pm`) with its own strongest braking action ([`Action::strongest_braking`],
+//!     2 m/s²): its DRAC after the engine lag, at its speed at the end of the action, at
+//!     most that. The 1 s TTC rule alone let a policy close in until no action passed;
+//!     the ACC that takes over then brakes harder than any action, but from there it
+//!     could not stop the car either (SUMO's collision output: the ex-joiner into `pm`
+//!     within 1.5 s of giving up).
 //! - **[`RuleSet::PaperTtc`]** (the paper's rules, kept to reproduce it): the same
 //!   keep-lane rule, but the lane change is checked against `target` and `lf`, with
 //!   positive gaps. Those are
@@ -56,7 +63,8 @@
 //!   requested lane-keeping action itself when its own acceleration clears the conflict
 //!   within the interval. When none passes, no action is admissible and substitute mode
 //!   vetoes like veto mode: the attempt is given up and the car's ACC, which brakes up to
-//!   the vType's limit (harder than the -2 m/s² action), takes over. (Taking the action
+//!   the vType's limit (harder than the -2 m/s² action), takes over; the braking rule
+//!   keeps the joiner where that is still enough when `pm` holds its speed. (Taking the action
 //!   with the best predicted margin instead let a random policy rear-end a slower car on
 //!   the mixed lane: -2 m/s² through the engine lag could not shed a 3 m/s closing speed.)
 
@@ -366,6 +374,9 @@ pub enum Rule {
     /// Keep lane: the vehicle behind on the mixed lane would need to brake harder than
     /// allowed (m/s²).
     KeepLaneDrac,
+    /// Keep lane: the joiner would need to brake harder than its strongest braking
+    /// action to stay behind the vehicle ahead on the mixed lane (m/s²).
+    KeepLaneBraking,
     /// The joiner's (`vehicle == None`) or a vehicle's state is not finite.
     InvalidInput,
 }
@@ -381,6 +392,7 @@ impl Rule {
             Rule::KeepLaneRss => "keep-lane RSS distance",
             Rule::LaneChangeDrac => "lane-change DRAC",
             Rule::KeepLaneDrac => "keep-lane DRAC",
+            Rule::KeepLaneBraking => "keep-lane braking",
             Rule::InvalidInput => "invalid input",
         }
     }
@@ -423,6 +435,14 @@ impl core::fmt::Display for Verdict {
             Rule::LaneChangeDrac | Rule::KeepLaneDrac => write!(
                 f,
                 "{} of {}: {:.2} m/s² > {:.2} m/s²",
+                self.rule.name(),
+                who,
+                self.measured,
+                self.required
+            ),
+            Rule::KeepLaneBraking => write!(
+                f,
+                "{} to {}: {:.2} m/s² > {:.2} m/s²",
                 self.rule.name(),
                 who,
                 self.measured,
@@ -505,6 +525,9 @@ enum Check {
     /// The vehicle behind the landing brakes at most [`DracParams::max_decel`] to stay
     /// behind the joiner at the slower of its speed and `pp`'s.
     DracLanding,
+    /// The joiner, at its speed at the end of the action, brakes at most
+    /// [`Action::strongest_braking`] to stay behind the vehicle ahead.
+    BrakingKeepLane,
 }
 
 /// One rule of the shield: for which action kind and rule sets it applies, what it checks
@@ -535,13 +558,14 @@ const RSS_LANE_CHANGE_ROLES: &[Role] = &[
 /// checked against the rows of its kind whose `sets` hold the configured [`RuleSet`], in
 /// this order, vehicle by vehicle; the first failure is the verdict.
 #[rustfmt::skip]
-const RULES: [RuleRow; 11] = [
+const RULES: [RuleRow; 12] = [
     // Keep lane: the mixed-lane neighbours, behind first, TTC then RSS for each.
     RuleRow { rule: Rule::KeepLaneTtc,    lane_change: false, check: Check::KeepLaneTtc,   roles: &[Role::FollowerMixed],    sets: TTC_SETS },
     RuleRow { rule: Rule::KeepLaneRss,    lane_change: false, check: Check::Rss,           roles: &[Role::FollowerMixed],    sets: RSS_SETS },
     RuleRow { rule: Rule::KeepLaneTtc,    lane_change: false, check: Check::KeepLaneTtc,   roles: &[Role::PredecessorMixed], sets: TTC_SETS },
     RuleRow { rule: Rule::KeepLaneRss,    lane_change: false, check: Check::Rss,           roles: &[Role::PredecessorMixed], sets: RSS_SETS },
     RuleRow { rule: Rule::KeepLaneDrac,   lane_change: false, check: Check::DracKeepLane,  roles: &[Role::FollowerMixed],    sets: LANDING_SETS },
+    RuleRow { rule: Rule::KeepLaneBraking, lane_change: false, check: Check::BrakingKeepLane, roles: &[Role::PredecessorMixed], sets: LANDING_SETS },
     // Lane change: the joiner projected onto the platoon lane; gaps, then TTC, then the
     // vehicle behind the landing, then RSS.
     RuleRow { rule: Rule::LaneChangeGap,  lane_change: true,  check: Check::PositiveGap,   roles: PAPER_ROLES,               sets: PAPER },
@@ -683,6 +707,19 @@ impl Shield {
                 let accel = action.acceleration().unwrap_or(0.0);
                 let speed = (ego.speed + accel * self.look_ahead_s).max(0.0);
                 let v = self.drac_verdict(row.rule, role, other, ego, speed);
+                (v, v.measured <= v.required)
+            }
+            Check::BrakingKeepLane => {
+                let accel = action.acceleration().unwrap_or(0.0);
+                let mut joiner = *ego;
+                joiner.speed = (ego.speed + accel * self.look_ahead_s).max(0.0);
+                let needed = drac_after(
+                    &joiner,
+                    other.speed,
+                    gap_between(ego, other),
+                    self.config.drac.response_time,
+                );
+                let v = verdict(needed, Action::strongest_braking());
                 (v, v.measured <= v.required)
             }
             Check::DracLanding => {
@@ -1182,6 +1219,40 @@ mod tests {
             // The lane-keeping rule ignores platoon-lane vehicles and vice versa.
             assert_eq!(s.check(&p, Action::ChangeLane), Ok(()));
         }
+    }
+
+    /// The joiner must be able to stay behind the vehicle ahead with its own strongest
+    /// braking action: the TTC rule alone let it close to where only more than -2 m/s²
+    /// could stop it, and the car's ACC took over too late. The paper's set has no such
+    /// rule.
+    #[test]
+    fn the_joiner_must_be_able_to_brake_behind_the_vehicle_ahead() {
+        let mut p = Perception::alone(VehicleState::car(1000.0, 30.0, 0));
+        // pm 10 m ahead (bumper to bumper) at 25 m/s: TTC 2 s passes.
+        p.predecessor_mixed = Some(VehicleState::car(1014.0, 25.0, 0));
+        let s = shield(ShieldMode::Veto, RuleSet::Ttc);
+        // Hold: Δv 5 over 10 - 2.5 m after the engine lag: 25 / 15 = 1.67 m/s².
+        assert_eq!(s.check(&p, Action::Hold), Ok(()));
+        // Accelerate1: 30.5 m/s at the end, Δv 5.5: 30.25 / (2 (10 - 2.75)) = 2.09.
+        let v = s.check(&p, Action::Accelerate1).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle),
+            (Rule::KeepLaneBraking, Some(Role::PredecessorMixed))
+        );
+        assert!((v.measured - 30.25 / 14.5).abs() < 1e-5, "{}", v.measured);
+        assert_eq!(v.required, Action::strongest_braking());
+        assert!(text(&v).contains("keep-lane braking to pm"), "{}", text(&v));
+        assert_eq!(
+            shield(ShieldMode::Veto, RuleSet::PaperTtc).check(&p, Action::Accelerate1),
+            Ok(())
+        );
+        // Substitute: after 0.5 s of Hold the gap is 7.5 m at Δv 5 (25 / 10 = 2.5, out);
+        // after Brake1 it is 7.625 m at Δv 4.5, and Brake1 again needs 16 / 11.25 = 1.42.
+        let sub = shield(ShieldMode::Substitute, RuleSet::Ttc);
+        assert!(matches!(
+            sub.filter(&p, Action::Accelerate2),
+            ShieldOutcome::Substituted(Action::Brake1, v) if v.rule == Rule::KeepLaneBraking
+        ));
     }
 
     /// The vehicle behind the joiner must not need more than the DRAC threshold: on the

@@ -160,6 +160,9 @@ pub struct EventTrack {
     /// `(simulation time s, lane position m)` after every round trip of the event, in
     /// time order, the first when it began.
     pub samples: Vec<(f64, f32)>,
+    /// How the event ended (`None` while it runs, and for an event cut off by the end of
+    /// its episode).
+    pub outcome: Option<Outcome>,
 }
 
 impl EventTrack {
@@ -515,6 +518,7 @@ mod tests {
         EventTrack {
             joiner_id: id.into(),
             samples: samples.to_vec(),
+            outcome: None,
         }
     }
 

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use sim_bridge::world::{World, WorldTiming};
 
-use super::{attribute, EventCounts, EventTrack, Judge, LoggedCounts, ManeuverFacts};
+use super::{attribute, EventCounts, EventTrack, Judge, LoggedCounts, ManeuverFacts, Outcome};
 
 /// A world's own running counters; cheap to read (they are read after every step).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -76,15 +76,17 @@ pub(crate) struct WorldLedger {
 
 impl WorldLedger {
     /// Books the end of a finished event of the live world: its landing and the
-    /// collisions near it into `counts`, its track for SUMO's collision output; returns
-    /// its facts.
+    /// collisions near it into `counts`, its track (with its `outcome`) for SUMO's
+    /// collision output (`None`: interrupted); returns its facts.
     pub(crate) fn end_event(
         &mut self,
         judge: Judge,
+        outcome: Option<Outcome>,
         world: Option<&World>,
         counts: &mut EventCounts,
     ) -> ManeuverFacts {
-        let (facts, track) = judge.finish(world);
+        let (facts, mut track) = judge.finish(world);
+        track.outcome = outcome;
         if facts.landing.is_some() {
             counts.landed += 1;
         }
@@ -124,7 +126,7 @@ impl WorldLedger {
                     .iter()
                     .filter(|t| list.iter().any(|c| c.involves(&t.joiner_id)))
                 {
-                    tracing::debug!(joiner = %t.joiner_id, span = ?t.span(), "an event of a joiner in SUMO's collisions");
+                    tracing::debug!(joiner = %t.joiner_id, span = ?t.span(), outcome = ?t.outcome, "an event of a joiner in SUMO's collisions");
                 }
                 self.logged.joiner += logged.joiner;
                 self.logged.near += logged.near;

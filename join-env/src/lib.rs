@@ -469,7 +469,7 @@ impl Env {
         let mut maneuver = None;
         if let Some(o) = &outcome {
             self.counts.record(o);
-            maneuver = Some(self.finish_event(event.judge));
+            maneuver = Some(self.finish_event(event.judge, Some(*o)));
         } else {
             self.event = Some(event);
         }
@@ -502,7 +502,7 @@ impl Env {
                         // The running event lost its observation: a fault of the simulator.
                         self.counts.record(&Outcome::Fault);
                         outcome = Some(Outcome::Fault);
-                        maneuver = Some(self.finish_event(lost.judge));
+                        maneuver = Some(self.finish_event(lost.judge, Some(Outcome::Fault)));
                     } else {
                         self.counts.sumo_failures += 1;
                     }
@@ -548,9 +548,9 @@ impl Env {
     }
 
     /// Books the end of an event (see [`WorldLedger::end_event`]).
-    fn finish_event(&mut self, judge: Judge) -> ManeuverFacts {
+    fn finish_event(&mut self, judge: Judge, outcome: Option<Outcome>) -> ManeuverFacts {
         self.ledger
-            .end_event(judge, self.world.as_ref(), &mut self.counts)
+            .end_event(judge, outcome, self.world.as_ref(), &mut self.counts)
     }
 
     fn current_observation(&self) -> Option<Observation> {

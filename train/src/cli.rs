@@ -425,8 +425,10 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]
     pub shield: ShieldMode,
     /// The shield's rules: ttc (TTC and at least --lane-change-min-gap to the landing
-    /// neighbours pp and fp before a lane change), paper-ttc (the paper's: to the target and
-    /// lf), rss, or both (ttc and rss). Keep-lane rules are the same TTC rule in all but rss.
+    /// neighbours pp and fp before a lane change; keep-lane TTC, and the DRAC of the vehicle
+    /// behind and of the joiner behind pm; docs/MDP.md section 7), paper-ttc (the paper's:
+    /// lane change against the target and lf, keep-lane TTC only), rss, or both (ttc and
+    /// rss).
     #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
     pub shield_rules: RuleSet,
     /// Least TTC before a lane change, s.

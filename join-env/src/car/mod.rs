@@ -662,9 +662,9 @@ impl<P: Policy> CarRun<P> {
     /// Books the end of `event`: the judge's facts, and the joiner's track for reading
     /// SUMO's collision output.
     fn finish(&mut self, mut event: CarEvent, judge: Judge) -> CarEvent {
-        event.maneuver = self
-            .ledger
-            .end_event(judge, self.world.as_ref(), &mut self.counts);
+        event.maneuver =
+            self.ledger
+                .end_event(judge, event.outcome, self.world.as_ref(), &mut self.counts);
         event
     }
 }
