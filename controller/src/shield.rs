@@ -703,16 +703,13 @@ impl Shield {
                 (v, v.measured >= v.required)
             }
             Check::DracKeepLane => {
-                // The joiner's speed at the end of the action.
-                let accel = action.acceleration().unwrap_or(0.0);
-                let speed = (ego.speed + accel * self.look_ahead_s).max(0.0);
+                let speed = self.speed_after(ego, action);
                 let v = self.drac_verdict(row.rule, role, other, ego, speed);
                 (v, v.measured <= v.required)
             }
             Check::BrakingKeepLane => {
-                let accel = action.acceleration().unwrap_or(0.0);
                 let mut joiner = *ego;
-                joiner.speed = (ego.speed + accel * self.look_ahead_s).max(0.0);
+                joiner.speed = self.speed_after(ego, action);
                 let needed = drac_after(
                     &joiner,
                     other.speed,
@@ -733,6 +730,13 @@ impl Shield {
                 (v, v.measured <= v.required)
             }
         }
+    }
+
+    /// The joiner's speed at the end of a lane-keeping `action` (its current speed for a
+    /// lane change), never below 0.
+    fn speed_after(&self, ego: &VehicleState, action: Action) -> f32 {
+        let accel = action.acceleration().unwrap_or(0.0);
+        (ego.speed + accel * self.look_ahead_s).max(0.0)
     }
 
     /// The DRAC of `behind` following the joiner `ego` that drives at `speed`, after the
