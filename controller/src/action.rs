@@ -71,10 +71,10 @@ impl Action {
     /// The strongest deceleration any action imposes, m/s² (positive): all the joiner
     /// can count on, while a policy drives it, to stay behind the vehicle ahead.
     pub fn strongest_braking() -> f32 {
-        Action::ALL
+        -Action::ALL
             .iter()
             .filter_map(|a| a.acceleration())
-            .fold(0.0, |strongest, a| strongest.max(-a))
+            .fold(0.0, f32::min)
     }
 }
 

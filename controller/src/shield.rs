@@ -1245,7 +1245,7 @@ mod tests {
         );
         assert!((v.measured - 30.25 / 14.5).abs() < 1e-5, "{}", v.measured);
         assert_eq!(v.required, Action::strongest_braking());
-        assert!(text(&v).contains("keep-lane braking to pm"), "{}", text(&v));
+        assert_eq!(text(&v), "keep-lane braking to pm: 2.09 m/s² > 2.00 m/s²");
         assert_eq!(
             shield(ShieldMode::Veto, RuleSet::PaperTtc).check(&p, Action::Accelerate1),
             Ok(())
