@@ -12,4 +12,5 @@ pub mod machine;
 pub mod progress;
 pub mod quantise;
 pub mod report;
+pub mod revision;
 pub mod study;

@@ -99,6 +99,7 @@ pub(super) fn eval(
         model: model_summary,
         out,
         started,
+        source_revision: train::revision::source_revision(),
     };
     let loads = &args.loads.0;
     let bar = train::progress::bar(args.events * loads.len() as u64, "events", show_progress);

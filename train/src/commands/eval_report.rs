@@ -24,6 +24,8 @@ use super::RunError;
 pub struct EvalReport {
     /// "eval".
     pub command: &'static str,
+    /// The git revision of the checkout it ran in ([`train::revision`]).
+    pub source_revision: String,
     /// The policy evaluated.
     pub policy: EvalPolicy,
     /// What ran the joins.
@@ -79,6 +81,8 @@ pub(super) struct Saver<'a> {
     pub(super) model: Option<ModelSummary>,
     pub(super) out: OutputDir,
     pub(super) started: Instant,
+    /// Read once when the run starts: every save names the same source.
+    pub(super) source_revision: String,
 }
 
 impl Saver<'_> {
@@ -101,6 +105,7 @@ impl Saver<'_> {
         }
         let mut eval_report = EvalReport {
             command: "eval",
+            source_revision: self.source_revision.clone(),
             policy: args.policy.clone(),
             runtime: args.runtime,
             gap_closing_s: self.base.maneuver.gap_closing_limit_s,

@@ -182,7 +182,7 @@ pub fn policy_blob(mlp: &Mlp, algo: Algo, name: &str, steps: u64) -> Result<Vec<
         }
         short.push(c);
     }
-    let revision = source_revision();
+    let revision = crate::revision::source_revision();
     let info = ModelInfo {
         kind,
         name: controller::blob::ModelName::try_from(short.as_str()).unwrap_or_default(),
@@ -193,17 +193,6 @@ pub fn policy_blob(mlp: &Mlp, algo: Algo, name: &str, steps: u64) -> Result<Vec<
         },
     };
     controller::blob::to_vec(mlp, &info).map_err(|e| format!("{e:?}"))
-}
-
-/// `git rev-parse --short HEAD` of the working directory, or `unknown`.
-pub fn source_revision() -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "--short=12", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".to_string())
 }
 
 /// An RNG's position, for checkpoints.

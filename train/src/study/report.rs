@@ -79,6 +79,9 @@ pub struct Evaluated {
     pub loads: Vec<LoadResult>,
     /// Every finished event.
     pub events: Vec<EventRow>,
+    /// The source revision that evaluated it (`None` in summaries written before it was
+    /// recorded).
+    pub source_revision: Option<String>,
 }
 
 impl Evaluated {
@@ -156,6 +159,8 @@ struct TrainedFile {
 #[derive(Deserialize)]
 struct SummaryFile {
     loads: Vec<SummaryLoad>,
+    #[serde(default)]
+    source_revision: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -210,6 +215,7 @@ fn read_evaluation(dir: &Path) -> Result<Evaluated, ReportError> {
             })
             .collect(),
         events: read_csv(&dir.join("events.csv"))?,
+        source_revision: summary.source_revision,
     })
 }
 
@@ -618,6 +624,7 @@ fn markdown(
                 mean_of(OutcomeKind::Abandoned),
             );
         }
+        revisions_line(&mut md, data, condition);
         md.push('\n');
     }
     improvement_table(&mut md, data);
@@ -673,6 +680,30 @@ fn trials_table(md: &mut String, data: &StudyData) {
         md,
         "\nLearning wall time of the trained trials: {:.1} h (evaluations not included).\n",
         total / 3600.0
+    );
+}
+
+/// Which source revisions ran the evaluations of `condition`, with how many each, so a
+/// condition evaluated across code changes says so.
+fn revisions_line(md: &mut String, data: &StudyData, condition: &str) {
+    let mut revisions: BTreeMap<&str, usize> = BTreeMap::new();
+    for trial in &data.trials {
+        if let Some(e) = trial.evals.get(condition) {
+            let name = e.source_revision.as_deref().unwrap_or("not recorded");
+            *revisions.entry(name).or_default() += 1;
+        }
+    }
+    if revisions.is_empty() {
+        return;
+    }
+    let list: Vec<String> = revisions
+        .iter()
+        .map(|(name, n)| format!("{name} ({n})"))
+        .collect();
+    let _ = writeln!(
+        md,
+        "\nEvaluated by source revision (evaluations): {}.",
+        list.join(", ")
     );
 }
 

@@ -273,11 +273,12 @@ algo = "ppo"
                 })
             })
             .collect();
-        std::fs::write(
-            eval.join("summary.json"),
-            serde_json::json!({ "loads": loads }).to_string(),
-        )
-        .unwrap();
+        // Seed 1 evaluated by a build that records its revision, seed 2 by an older one.
+        let mut summary = serde_json::json!({ "loads": loads });
+        if seed == 1 {
+            summary["source_revision"] = "0123abcd4567".into();
+        }
+        std::fs::write(eval.join("summary.json"), summary.to_string()).unwrap();
         let mut events = String::from(
             "load_mixed_veh_per_h,load_platoon_veh_per_h,outcome,decision_steps,join_distance_m,landing_speed_mps\n",
         );
@@ -335,6 +336,12 @@ algo = "ppo"
         let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
         assert!(md.contains("5 of 6 trials trained"), "{md}");
         assert!(md.contains("**pending (1 of 2 seeds)**"), "{md}");
+        assert!(
+            md.contains(
+                "Evaluated by source revision (evaluations): 0123abcd4567 (3), not recorded (2)."
+            ),
+            "{md}"
+        );
         for name in [
             "learning-curves",
             "robustness",
