@@ -682,3 +682,38 @@ fn an_episode_ends_when_its_demand_is_over() {
         Err(join_env::EnvError::NeedsReset)
     ));
 }
+
+/// A policy that only ever accelerates, behind the substitute shield: with the default
+/// rules (the keep-lane braking rule among them) SUMO records no collision at all, not
+/// even of a joiner right after the shield gave it up; with the paper's rules, which only
+/// ask for 1 s of TTC to the vehicle ahead, the same drive runs joiners into it.
+#[test]
+fn behind_the_substitute_shield_a_joiner_is_never_left_unable_to_stop() {
+    use controller::shield::{RuleSet, ShieldMode};
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let run = |rules: RuleSet| {
+        let mut cfg = EnvConfig {
+            loads: LoadPair::new(2000, 1500),
+            seed: 3,
+            episode_decision_steps: None,
+            ..EnvConfig::default()
+        };
+        cfg.controller.shield.mode = ShieldMode::Substitute;
+        cfg.controller.shield.rules = rules;
+        let mut e = Env::new(cfg).unwrap();
+        e.reset().unwrap();
+        while e.counters().finished() < 30 {
+            let s = e.step(Action::Accelerate2).unwrap();
+            assert!(!s.truncated);
+        }
+        e.close();
+        *e.counters()
+    };
+    let ours = run(RuleSet::Ttc);
+    let paper = run(RuleSet::PaperTtc);
+    // The shield did give joiners up (no lane-keeping action passed), and the ACC that
+    // took over stopped each of them.
+    assert!(ours.abandoned > 0, "{ours:?}");
+    assert_eq!(ours.sumo_collisions, 0, "{ours:?}");
+    assert!(paper.sumo_after_collisions > 0, "{paper:?}");
+}
