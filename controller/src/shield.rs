@@ -64,9 +64,10 @@
 //!   within the interval. When none passes, no action is admissible and substitute mode
 //!   vetoes like veto mode: the attempt is given up and the car's ACC, which brakes up to
 //!   the vType's limit (harder than the -2 m/s² action), takes over; the braking rule
-//!   keeps the joiner where that is still enough when `pm` holds its speed. (Taking the action
-//!   with the best predicted margin instead let a random policy rear-end a slower car on
-//!   the mixed lane: -2 m/s² through the engine lag could not shed a 3 m/s closing speed.)
+//!   keeps the joiner where that is still enough when `pm` holds its speed. (Taking the
+//!   action with the best predicted margin instead let a random policy rear-end a slower
+//!   car on the mixed lane: -2 m/s² through the engine lag could not shed a 3 m/s closing
+//!   speed.)
 
 use crate::action::Action;
 use crate::perception::{Perception, Role, VehicleState};
