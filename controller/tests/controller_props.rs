@@ -12,6 +12,7 @@
 use controller::longitudinal::{acc, cacc, cc, engine_lag, limit_command, LongitudinalParams};
 use controller::policy::Policy;
 use controller::shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
+use controller::ttc::{drac_after, gap_between};
 use controller::{
     Action, Baseline, Controller, ControllerConfig, JoinState, Message, Mlp, Observation,
     Perception, PlatoonInfo, Reason, Role, SensorRole, VehicleState,
@@ -359,10 +360,24 @@ proptest! {
             passes(RuleSet::Ttc) && passes(RuleSet::Rss)
         );
         // Lane keeping: both TTC sets apply the same TTC rule; the default adds the DRAC
-        // rule, so it passes only what the paper's passes, and exactly that without it.
+        // rule of the vehicle behind and the joiner's braking rule behind pm, so it passes
+        // only what the paper's passes, and without the first exactly what the paper's and
+        // the second (computed here from its definition) pass.
         if action.keeps_lane() {
             prop_assert!(!passes(RuleSet::Ttc) || passes(RuleSet::PaperTtc));
-            prop_assert_eq!(passes_with(RuleSet::Ttc, f32::INFINITY), passes(RuleSet::PaperTtc));
+            let interval = ControllerConfig::DEFAULT.decision_interval_s();
+            let braking_ok = p.get(Role::PredecessorMixed).is_none_or(|pm| {
+                let mut joiner = p.ego;
+                let accel = action.acceleration().unwrap_or(0.0);
+                joiner.speed = (p.ego.speed + accel * interval).max(0.0);
+                let response = ShieldConfig::DEFAULT.drac.response_time;
+                drac_after(&joiner, pm.speed, gap_between(&p.ego, pm), response)
+                    <= Action::strongest_braking()
+            });
+            prop_assert_eq!(
+                passes_with(RuleSet::Ttc, f32::INFINITY),
+                passes(RuleSet::PaperTtc) && braking_ok
+            );
         }
     }
 
