@@ -1,14 +1,16 @@
 //! The study's aggregates against `rliable` itself (PyPI, in the project venv:
 //! `bash scripts/setup-python.sh`) on random scores: the interquartile mean, the mean and
-//! the probability of improvement exactly, the stratified bootstrap intervals within the
-//! resampling noise.
+//! the probability of improvement exactly, the stratified bootstrap intervals (of the IQM
+//! and of the probability of improvement) within the resampling noise.
 
 use std::path::PathBuf;
 use std::process::Command;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use train::study::stats::{iqm, mean, probability_of_improvement, stratified_bootstrap_ci};
+use train::study::stats::{
+    iqm, mean, probability_of_improvement, probability_of_improvement_ci, stratified_bootstrap_ci,
+};
 
 const SCRIPT: &str = r#"
 import json, sys
@@ -19,11 +21,15 @@ x, y = np.array(d["x"]), np.array(d["y"])
 _, ci = rly.get_interval_estimates(
     {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=20000,
     random_state=np.random.RandomState(0))
+_, poi_ci = rly.get_interval_estimates(
+    {"xy": (x, y)}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
+    reps=2000, random_state=np.random.RandomState(0))
 print(json.dumps({
     "iqm": float(metrics.aggregate_iqm(x)),
     "mean": float(metrics.aggregate_mean(x)),
     "poi": float(metrics.probability_of_improvement(x, y)),
     "ci": [float(ci["x"][0][0]), float(ci["x"][1][0])],
+    "poi_ci": [float(poi_ci["xy"][0][0]), float(poi_ci["xy"][1][0])],
 }))
 "#;
 
@@ -90,4 +96,13 @@ fn our_aggregates_are_rliables() {
         "ours [{lo}, {hi}], rliable [{tlo}, {thi}]"
     );
     assert!(hi - lo > 0.01, "a real interval: [{lo}, {hi}]");
+    // The probability of improvement's interval, X's and Y's runs resampled independently.
+    let (lo, hi) = probability_of_improvement_ci(&x, &y, 20_000, 0.95, 0).unwrap();
+    let ci = theirs["poi_ci"].as_array().unwrap();
+    let (tlo, thi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
+    assert!(
+        (lo - tlo).abs() < 0.01 && (hi - thi).abs() < 0.01,
+        "P(X > Y): ours [{lo}, {hi}], rliable [{tlo}, {thi}]"
+    );
+    assert!(hi - lo > 0.02, "a real interval: [{lo}, {hi}]");
 }

@@ -735,8 +735,16 @@ fn improvement_table(md: &mut String, data: &StudyData) {
                 data.scores(y, condition, OutcomeKind::Success),
             );
             let p = stats::probability_of_improvement(&sx, &sy)?;
+            let ci = stats::probability_of_improvement_ci(
+                &sx,
+                &sy,
+                BOOTSTRAP_REPS,
+                0.95,
+                BOOTSTRAP_SEED,
+            )
+            .map_or_else(|| "-".into(), |(lo, hi)| format!("[{lo:.2}, {hi:.2}]"));
             Some(format!(
-                "| {x} | {y} | {} x {} | {p:.2} |",
+                "| {x} | {y} | {} x {} | {p:.2} {ci} |",
                 sx.len(),
                 sy.len()
             ))
@@ -749,7 +757,10 @@ fn improvement_table(md: &mut String, data: &StudyData) {
         md,
         "## Probability of improvement (completed joins, `{condition}`)\n\nP(X > Y): the chance \
          that a run of X completes more joins than a run of Y at a load pair drawn at random \
-         (ties half), over every pair of their seeds.\n\n| X | Y | seeds | P(X > Y) |\n|---|---|---|---:|"
+         (ties half), over every pair of their seeds, with its stratified bootstrap 95 % \
+         interval (each algorithm's seeds resampled within every load pair, independently); \
+         an interval above 0.5 means X is better beyond the spread of the seeds.\n\n| X | Y \
+         | seeds | P(X > Y) [95 % interval] |\n|---|---|---|---:|"
     );
     for row in rows {
         md.push_str(&row);

@@ -49,14 +49,55 @@ pub fn stratified_bootstrap_ci(
     let mut resample = vec![vec![0.0; tasks]; runs];
     let mut values = Vec::with_capacity(reps);
     for _ in 0..reps {
-        for task in 0..tasks {
-            for row in resample.iter_mut() {
-                let pick = rng.gen_range(0..runs);
-                row[task] = scores[pick][task];
-            }
-        }
+        resample_within_tasks(scores, &mut resample, &mut rng);
         values.extend(aggregate(&resample));
     }
+    percentile_interval(values, level)
+}
+
+/// A percentile interval of [`probability_of_improvement`] over `reps` resamples, X's
+/// and Y's runs each resampled within every task, independently of each other
+/// (`rliable`'s `StratifiedIndependentBootstrap`, which its probability-of-improvement
+/// plots use). `x` and `y` need the same tasks.
+pub fn probability_of_improvement_ci(
+    x: &[Vec<f64>],
+    y: &[Vec<f64>],
+    reps: usize,
+    level: f64,
+    seed: u64,
+) -> Option<(f64, f64)> {
+    let tasks = x.first()?.len();
+    if tasks == 0 || reps == 0 || y.first()?.len() != tasks {
+        return None;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut rx, mut ry) = (
+        vec![vec![0.0; tasks]; x.len()],
+        vec![vec![0.0; tasks]; y.len()],
+    );
+    let mut values = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        resample_within_tasks(x, &mut rx, &mut rng);
+        resample_within_tasks(y, &mut ry, &mut rng);
+        values.extend(probability_of_improvement(&rx, &ry));
+    }
+    percentile_interval(values, level)
+}
+
+/// Fills `into` (the shape of `scores`) with a stratified resample: each task's column
+/// drawn from the runs with replacement, independently of the other tasks.
+fn resample_within_tasks(scores: &[Vec<f64>], into: &mut [Vec<f64>], rng: &mut ChaCha8Rng) {
+    let (runs, tasks) = (scores.len(), into.first().map_or(0, Vec::len));
+    for task in 0..tasks {
+        for row in into.iter_mut() {
+            let pick = rng.gen_range(0..runs);
+            row[task] = scores[pick][task];
+        }
+    }
+}
+
+/// The central `level` interval of bootstrap values.
+fn percentile_interval(mut values: Vec<f64>, level: f64) -> Option<(f64, f64)> {
     values.sort_by(f64::total_cmp);
     let tail = (1.0 - level) / 2.0;
     Some((percentile(&values, tail)?, percentile(&values, 1.0 - tail)?))
@@ -165,5 +206,31 @@ mod tests {
         let q = probability_of_improvement(&y, &x).unwrap();
         assert!((p + q - 1.0).abs() < 1e-12);
         assert_eq!(probability_of_improvement(&x, &[vec![1.0]]), None);
+    }
+
+    #[test]
+    fn the_improvement_interval_brackets_the_estimate_and_is_certain_only_when_runs_separate() {
+        // X above Y on every task in every run: every resample gives 1.
+        let high = vec![vec![0.9, 0.8], vec![0.95, 0.85]];
+        let low = vec![vec![0.5, 0.4], vec![0.6, 0.3], vec![0.55, 0.35]];
+        assert_eq!(
+            probability_of_improvement_ci(&high, &low, 500, 0.95, 3),
+            Some((1.0, 1.0))
+        );
+        assert_eq!(
+            probability_of_improvement_ci(&low, &high, 500, 0.95, 3),
+            Some((0.0, 0.0))
+        );
+        // Overlapping runs: the interval holds the estimate and is not a point.
+        let x = vec![vec![0.9, 0.2], vec![0.4, 0.7], vec![0.6, 0.5]];
+        let y = vec![vec![0.5, 0.6], vec![0.8, 0.1], vec![0.3, 0.4]];
+        let p = probability_of_improvement(&x, &y).unwrap();
+        let (lo, hi) = probability_of_improvement_ci(&x, &y, 2_000, 0.95, 3).unwrap();
+        assert!(lo < p && p < hi && lo >= 0.0 && hi <= 1.0, "{lo} {p} {hi}");
+        // Different tasks: no interval.
+        assert_eq!(
+            probability_of_improvement_ci(&x, &[vec![0.5]], 10, 0.95, 3),
+            None
+        );
     }
 }
