@@ -82,6 +82,8 @@ pub struct Evaluated {
     /// The source revision that evaluated it (`None` in summaries written before it was
     /// recorded).
     pub source_revision: Option<String>,
+    /// Its wall time, s (`None` in summaries without it).
+    pub wall_s: Option<f64>,
 }
 
 impl Evaluated {
@@ -161,6 +163,8 @@ struct SummaryFile {
     loads: Vec<SummaryLoad>,
     #[serde(default)]
     source_revision: Option<String>,
+    #[serde(default)]
+    wall_s: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -216,6 +220,7 @@ fn read_evaluation(dir: &Path) -> Result<Evaluated, ReportError> {
             .collect(),
         events: read_csv(&dir.join("events.csv"))?,
         source_revision: summary.source_revision,
+        wall_s: summary.wall_s,
     })
 }
 
@@ -640,8 +645,8 @@ fn markdown(
 }
 
 fn trials_table(md: &mut String, data: &StudyData) {
-    md.push_str("## Trials\n\n| variant | algorithm | TTC penalty | trained under shield | seeds trained | wall time per trial, h | total, h |\n|---|---|---|---|---:|---:|---:|\n");
-    let mut total = 0.0;
+    md.push_str("## Trials\n\n| variant | algorithm | TTC penalty | trained under shield | seeds trained | learning wall time per trial, h | learning total, h | evaluations total, h |\n|---|---|---|---|---:|---:|---:|---:|\n");
+    let (mut total, mut eval_total) = (0.0, 0.0);
     for v in &data.variants {
         let walls: Vec<f64> = data
             .trials
@@ -651,6 +656,21 @@ fn trials_table(md: &mut String, data: &StudyData) {
             .collect();
         let sum: f64 = walls.iter().sum();
         total += sum;
+        let evals: Vec<f64> = data
+            .trials
+            .iter()
+            .filter(|t| t.variant == v.name)
+            .flat_map(|t| t.evals.values().filter_map(|e| e.wall_s))
+            .collect();
+        let eval_sum: f64 = evals.iter().sum();
+        eval_total += eval_sum;
+        let hours = |values: &[f64], sum: f64| {
+            if values.is_empty() {
+                "-".into()
+            } else {
+                format!("{:.2}", sum / 3600.0)
+            }
+        };
         let per = if walls.is_empty() {
             "-".into()
         } else {
@@ -662,24 +682,24 @@ fn trials_table(md: &mut String, data: &StudyData) {
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} of {} | {per} | {} |",
+            "| {} | {} | {} | {} | {} of {} | {per} | {} | {} |",
             v.name,
             v.algo,
             if v.ttc_penalty { "yes" } else { "no" },
             v.training_shield,
             data.trials.iter().filter(|t| t.variant == v.name).count(),
             data.seeds.len(),
-            if walls.is_empty() {
-                "-".into()
-            } else {
-                format!("{:.2}", sum / 3600.0)
-            }
+            hours(&walls, sum),
+            hours(&evals, eval_sum),
         );
     }
     let _ = writeln!(
         md,
-        "\nLearning wall time of the trained trials: {:.1} h (evaluations not included).\n",
-        total / 3600.0
+        "\nWall time of the trained trials on the machine that ran them: learning {:.1} h, \
+         their evaluations {:.1} h, together {:.1} h.\n",
+        total / 3600.0,
+        eval_total / 3600.0,
+        (total + eval_total) / 3600.0
     );
 }
 

@@ -273,10 +273,12 @@ algo = "ppo"
                 })
             })
             .collect();
-        // Seed 1 evaluated by a build that records its revision, seed 2 by an older one.
+        // Seed 1 evaluated by a build that records its revision and wall time, seed 2 by
+        // an older one.
         let mut summary = serde_json::json!({ "loads": loads });
         if seed == 1 {
             summary["source_revision"] = "0123abcd4567".into();
+            summary["wall_s"] = 720.0.into();
         }
         std::fs::write(eval.join("summary.json"), summary.to_string()).unwrap();
         let mut events = String::from(
@@ -342,6 +344,15 @@ algo = "ppo"
             ),
             "{md}"
         );
+        // Wall time: 5 learning runs of 1 h, 3 evaluations of 0.2 h that recorded theirs.
+        assert!(
+            md.contains("| dqn | dqn | yes | off | 2 of 2 | 1.00, 1.00 | 2.00 | 0.20 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("learning 5.0 h, their evaluations 0.6 h, together 5.6 h."),
+            "{md}"
+        );
         for name in [
             "learning-curves",
             "robustness",
@@ -368,7 +379,10 @@ algo = "ppo"
             .find(|l| l.contains("PPO completes more joins than DQN and DDQN"))
             .unwrap();
         assert!(claim.ends_with("**reproduced**."), "{claim}");
-        assert!(md.contains("| ppo | dqn | 2 x 2 | 1.00 |"), "{md}");
+        assert!(
+            md.contains("| ppo | dqn | 2 x 2 | 1.00 [1.00, 1.00] |"),
+            "{md}"
+        );
         // The paper's reversal rule: DQN ahead of PPO would read reversed.
         trial(&results, "ppo", 1, 50);
         std::fs::remove_dir_all(results.join("trials/ppo/seed-2")).unwrap();
