@@ -74,6 +74,8 @@ pub enum LegendMark {
     Box,
     /// A short line (curves).
     Line,
+    /// A short dashed line (dashed curves).
+    DashedLine,
 }
 
 /// Draws legend entry number `row` (from the top) into a figure's legend column.
@@ -95,6 +97,12 @@ pub fn legend_entry(
             vec![(6, y), (26, y)],
             colour.stroke_width(2),
         )),
+        LegendMark::DashedLine => [(6, 14), (18, 26)].into_iter().try_for_each(|(a, b)| {
+            area.draw(&PathElement::new(
+                vec![(a, y), (b, y)],
+                colour.stroke_width(2),
+            ))
+        }),
     }
     .map_err(|e| e.to_string())?;
     area.draw(&Text::new(

@@ -105,11 +105,19 @@ pub fn curve_bands(data: &StudyData) -> Vec<CurveBand> {
     bands
 }
 
+/// A variant's colour: one per learner and training shield, so a variant and its twin
+/// without the TTC penalty share it (the twin is drawn dashed).
 fn colour(data: &StudyData, variant: &str) -> RGBColor {
+    let family = |v: &VariantInfo| (v.algo.clone(), v.training_shield.clone());
+    let mut families: Vec<(String, String)> = Vec::new();
+    for v in &data.variants {
+        if !families.contains(&family(v)) {
+            families.push(family(v));
+        }
+    }
     let i = data
-        .variants
-        .iter()
-        .position(|v| v.name == variant)
+        .variant(variant)
+        .and_then(|v| families.iter().position(|f| *f == family(v)))
         .unwrap_or(0);
     PALETTE[i % PALETTE.len()]
 }
@@ -191,7 +199,12 @@ type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
 
 fn legend(data: &StudyData, area: &Area<'_>, variants: &[&VariantInfo]) -> Result<(), String> {
     for (row, v) in variants.iter().enumerate() {
-        legend_entry(area, row, LegendMark::Line, colour(data, &v.name), &v.name)?;
+        let mark = if v.ttc_penalty {
+            LegendMark::Line
+        } else {
+            LegendMark::DashedLine
+        };
+        legend_entry(area, row, mark, colour(data, &v.name), &v.name)?;
     }
     Ok(())
 }
