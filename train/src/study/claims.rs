@@ -3,17 +3,21 @@
 //! evidence). A verdict needs every seed of the variants it compares; until then it says
 //! how many it has and shows the numbers so far.
 //!
-//! The rules, decided before any result was seen: a comparison of completed joins is
-//! reproduced when the stratified bootstrap 95 % intervals of the two interquartile means
-//! do not overlap in the paper's direction, reversed when they do not overlap the other
-//! way, not reproduced otherwise; a threshold claim ("above 97.5 % at every load pair") is
-//! checked on the per-pair means over seeds.
+//! The rules (docs/DESIGN.md, "The study's verdicts", says when they were set): a
+//! comparison is reproduced when the stratified bootstrap 95 % intervals over seeds of the
+//! two sides do not overlap in the paper's direction, reversed when they do not overlap
+//! the other way, not reproduced when they overlap (partly reproduced when a claim covers
+//! several learners and they differ). Completed joins compare interquartile means over
+//! seeds x load pairs; collision rates, decision steps and join distances compare means
+//! over seeds x load pairs (decision steps and join distance first averaged over each
+//! trial's completed joins at each pair). A threshold claim ("above 97.5 % at every load
+//! pair") is checked on the per-pair means over seeds.
 
 use std::fmt::Write as _;
 
 use sim_bridge::scenario::LoadPair;
 
-use super::report::{aggregate, pct, StudyData};
+use super::report::{aggregate, mean_with_ci, pct, pct_ci, EventRow, StudyData};
 use crate::report::OutcomeKind;
 
 /// The load pairs of the paper's safety-shield table.
@@ -116,12 +120,61 @@ pub fn shield_table(md: &mut String, data: &StudyData) {
     md.push('\n');
 }
 
+/// Where one interval lies against another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    /// Wholly above.
+    Above,
+    /// Wholly below.
+    Below,
+    /// They overlap (or one is missing).
+    Overlap,
+}
+
+fn side(a: Option<(f64, f64)>, b: Option<(f64, f64)>) -> Side {
+    match (a, b) {
+        (Some(a), Some(b)) if a.0 > b.1 => Side::Above,
+        (Some(a), Some(b)) if a.1 < b.0 => Side::Below,
+        _ => Side::Overlap,
+    }
+}
+
+/// The verdict of a claim that one side lies `wanted` of the other for each of several
+/// comparisons, from where their intervals lie.
+fn directional(sides: &[Side], wanted: Side) -> String {
+    let opposite = match wanted {
+        Side::Above => Side::Below,
+        _ => Side::Above,
+    };
+    let hits = sides.iter().filter(|s| **s == wanted).count();
+    let against = sides.iter().filter(|s| **s == opposite).count();
+    match (hits, against) {
+        _ if sides.is_empty() => "not reproduced (no data)".into(),
+        (h, _) if h == sides.len() => "reproduced".into(),
+        (_, a) if a == sides.len() => "reversed".into(),
+        (0, 0) => "not reproduced (the intervals overlap)".into(),
+        (h, a) => format!(
+            "partly reproduced ({h} of {} as the paper says, {a} the other way)",
+            sides.len()
+        ),
+    }
+}
+
+/// A value with its interval, one decimal.
+fn num_ci(value: Option<f64>, ci: Option<(f64, f64)>) -> String {
+    match (value, ci) {
+        (Some(v), Some((l, h))) => format!("{v:.1} [{l:.1}, {h:.1}]"),
+        (Some(v), None) => format!("{v:.1}"),
+        _ => "-".into(),
+    }
+}
+
 /// A verdict, or how many seeds it still waits for.
-fn verdict(
+fn verdict<S: Into<String>>(
     data: &StudyData,
     variants: &[&str],
     condition: &str,
-    decide: impl FnOnce() -> &'static str,
+    decide: impl FnOnce() -> S,
 ) -> String {
     let have: usize = variants
         .iter()
@@ -131,7 +184,7 @@ fn verdict(
     if have < data.seeds.len() {
         format!("pending ({have} of {} seeds)", data.seeds.len())
     } else {
-        decide().to_string()
+        decide().into()
     }
 }
 
@@ -160,18 +213,15 @@ pub fn claims(md: &mut String, data: &StudyData) {
     // 1. PPO completes more joins than DQN and DDQN.
     let (p_iqm, p_ci) = success_ci(data, &ppo);
     let mut evidence = format!("PPO {} %", pct(p_iqm));
-    let mut outcome = "reproduced";
+    let mut sides = Vec::new();
     for other in [&dqn, &ddqn] {
         let (o_iqm, o_ci) = success_ci(data, other);
         let _ = write!(evidence, ", {other} {} %", pct(o_iqm));
-        match (p_ci, o_ci) {
-            (Some(p), Some(o)) if p.0 > o.1 => {}
-            (Some(p), Some(o)) if p.1 < o.0 => outcome = "reversed",
-            _ if outcome == "reproduced" => outcome = "not reproduced (the intervals overlap)",
-            _ => {}
-        }
+        sides.push(side(p_ci, o_ci));
     }
-    let v = verdict(data, &[&ppo, &dqn, &ddqn], UNSHIELDED, || outcome);
+    let v = verdict(data, &[&ppo, &dqn, &ddqn], UNSHIELDED, || {
+        directional(&sides, Side::Above)
+    });
     let _ = writeln!(
         md,
         "- **PPO completes more joins than DQN and DDQN** (paper: PPO about 98 %, the others \
@@ -251,34 +301,36 @@ pub fn claims(md: &mut String, data: &StudyData) {
 
     // 4. The TTC penalty lowers the collision rate.
     let mut parts = Vec::new();
-    let (mut lower, mut count) = (0, 0);
+    let mut sides = Vec::new();
     let mut involved = Vec::new();
     for algo in ["dqn", "ddqn", "ppo"] {
         let (Some(with), Some(without)) = (name(algo, true), name(algo, false)) else {
             continue;
         };
-        let a = aggregate(data, &with, UNSHIELDED, OutcomeKind::Collision).mean;
-        let b = aggregate(data, &without, UNSHIELDED, OutcomeKind::Collision).mean;
-        if let (Some(a), Some(b)) = (a, b) {
-            count += 1;
-            if a < b {
-                lower += 1;
-            }
+        let collisions = |variant: &str| {
+            let a = aggregate(data, variant, UNSHIELDED, OutcomeKind::Collision);
+            (a.mean, a.mean_low.zip(a.mean_high))
+        };
+        let ((a, a_ci), (b, b_ci)) = (collisions(&with), collisions(&without));
+        if a.is_some() && b.is_some() {
+            sides.push(side(a_ci, b_ci));
         }
-        parts.push(format!("{algo} {} % with, {} % without", pct(a), pct(b)));
+        let show =
+            |v: Option<f64>, ci: Option<(f64, f64)>| pct_ci(v, ci.map(|c| c.0), ci.map(|c| c.1));
+        parts.push(format!(
+            "{algo} {} % with, {} % without",
+            show(a, a_ci),
+            show(b, b_ci)
+        ));
         involved.push(with);
         involved.push(without);
     }
     let refs: Vec<&str> = involved.iter().map(String::as_str).collect();
-    let v = verdict(data, &refs, UNSHIELDED, || match lower {
-        0 => "reversed",
-        l if l == count => "reproduced",
-        _ => "partly reproduced",
-    });
+    let v = verdict(data, &refs, UNSHIELDED, || directional(&sides, Side::Below));
     let _ = writeln!(
         md,
         "- **The TTC penalty in the reward lowers the collision rate** (paper). Ours, mean \
-         collision rate without a shield: {}. **{v}**.",
+         collision rate without a shield over seeds x pairs, with its 95 % interval: {}. **{v}**.",
         parts.join("; ")
     );
 
@@ -323,57 +375,82 @@ pub fn claims(md: &mut String, data: &StudyData) {
     );
 
     // 6. and 7. PPO is more conservative: more decision steps, longer join distance.
-    let successes = |variant: &str| {
-        data.events(variant, UNSHIELDED)
-            .filter(|e| e.outcome == OutcomeKind::Success.name())
-            .cloned()
-            .collect::<Vec<_>>()
-    };
-    let steps = |variant: &str| {
-        mean_of(
-            successes(variant)
-                .iter()
-                .map(|e| f64::from(e.decision_steps)),
-        )
-    };
-    let distance =
-        |variant: &str| mean_of(successes(variant).iter().filter_map(|e| e.join_distance_m));
-    let (ps, qs, ds) = (steps(&ppo), steps(&dqn), steps(&ddqn));
+    let steps = |e: &EventRow| Some(f64::from(e.decision_steps));
+    let distance = |e: &EventRow| e.join_distance_m;
+    let per_success =
+        |variant: &str, value| mean_with_ci(&data.success_means(variant, UNSHIELDED, value));
+    let (ps, qs, ds) = (
+        per_success(&ppo, steps),
+        per_success(&dqn, steps),
+        per_success(&ddqn, steps),
+    );
     let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b - 1.0);
-    let (r1, r2) = (ratio(ps, qs), ratio(ps, ds));
-    let v = verdict(data, &[&ppo, &dqn, &ddqn], UNSHIELDED, || match (r1, r2) {
-        (Some(a), Some(b)) if a > 0.0 && b > 0.0 => "reproduced",
-        (Some(a), Some(b)) if a < 0.0 && b < 0.0 => "reversed",
-        _ => "not reproduced",
+    let (r1, r2) = (ratio(ps.0, qs.0), ratio(ps.0, ds.0));
+    let v = verdict(data, &[&ppo, &dqn, &ddqn], UNSHIELDED, || {
+        directional(&[side(ps.1, qs.1), side(ps.1, ds.1)], Side::Above)
     });
     let fmt = |x: Option<f64>| x.map_or_else(|| "-".into(), |x| format!("{x:.1}"));
     let signed = |x: Option<f64>| x.map_or_else(|| "-".into(), |x| format!("{:+.0} %", 100.0 * x));
     let _ = writeln!(
         md,
         "- **PPO takes more decision steps per completed join than DQN and DDQN (about +10 %)** \
-         (paper). Ours, mean over completed joins: PPO {}, {dqn} {}, {ddqn} {} (PPO {} and {}). **{v}**.",
-        fmt(ps),
-        fmt(qs),
-        fmt(ds),
+         (paper). Ours, mean over seeds x pairs of the mean per completed join, with its 95 % \
+         interval: PPO {}, {dqn} {}, {ddqn} {} (PPO {} and {}). **{v}**.",
+        num_ci(ps.0, ps.1),
+        num_ci(qs.0, qs.1),
+        num_ci(ds.0, ds.1),
         signed(r1),
         signed(r2)
     );
-    let (pd, qd, dd) = (distance(&ppo), distance(&dqn), distance(&ddqn));
+    let (pd, qd, dd) = (
+        per_success(&ppo, distance),
+        per_success(&dqn, distance),
+        per_success(&ddqn, distance),
+    );
     let diff = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a - b);
-    let (d1, d2) = (diff(pd, qd), diff(pd, dd));
-    let v = verdict(data, &[&ppo, &dqn, &ddqn], UNSHIELDED, || match (d1, d2) {
-        (Some(a), Some(b)) if a > 0.0 && b > 0.0 => "reproduced",
-        (Some(a), Some(b)) if a < 0.0 && b < 0.0 => "reversed",
-        _ => "not reproduced",
+    let (d1, d2) = (diff(pd.0, qd.0), diff(pd.0, dd.0));
+    let v = verdict(data, &[&ppo, &dqn, &ddqn], UNSHIELDED, || {
+        directional(&[side(pd.1, qd.1), side(pd.1, dd.1)], Side::Above)
     });
     let _ = writeln!(
         md,
         "- **PPO joins farther behind its target (+0.9 to 1.2 m), all within 10-20 m** \
-         (paper). Ours, mean join distance: PPO {} m, {dqn} {} m, {ddqn} {} m (PPO {} and {} m). **{v}**.\n",
-        fmt(pd),
-        fmt(qd),
-        fmt(dd),
+         (paper). Ours, mean join distance over seeds x pairs, with its 95 % interval: PPO {} \
+         m, {dqn} {} m, {ddqn} {} m (PPO {} and {} m). **{v}**.\n",
+        num_ci(pd.0, pd.1),
+        num_ci(qd.0, qd.1),
+        num_ci(dd.0, dd.1),
         fmt(d1),
         fmt(d2)
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn intervals_decide_by_where_they_lie() {
+        assert_eq!(side(Some((0.6, 0.7)), Some((0.4, 0.5))), Side::Above);
+        assert_eq!(side(Some((0.4, 0.5)), Some((0.6, 0.7))), Side::Below);
+        assert_eq!(side(Some((0.4, 0.6)), Some((0.5, 0.7))), Side::Overlap);
+        // Touching is overlapping; no interval decides nothing.
+        assert_eq!(side(Some((0.5, 0.6)), Some((0.4, 0.5))), Side::Overlap);
+        assert_eq!(side(None, Some((0.4, 0.5))), Side::Overlap);
+
+        use Side::{Above, Below, Overlap};
+        assert_eq!(directional(&[Above, Above], Above), "reproduced");
+        assert_eq!(directional(&[Below, Below], Above), "reversed");
+        assert_eq!(directional(&[Below], Below), "reproduced");
+        assert_eq!(directional(&[Above], Below), "reversed");
+        assert_eq!(
+            directional(&[Overlap, Overlap], Above),
+            "not reproduced (the intervals overlap)"
+        );
+        assert_eq!(
+            directional(&[Above, Overlap, Below], Above),
+            "partly reproduced (1 of 3 as the paper says, 1 the other way)"
+        );
+        assert_eq!(directional(&[], Above), "not reproduced (no data)");
+    }
 }

@@ -355,6 +355,36 @@ impl StudyData {
             .collect()
     }
 
+    /// The `runs x load pairs` matrix of the mean of `value` over the completed joins of
+    /// each trial of `variant` at each pair under `condition` (a trial with no completed
+    /// join with a value at some pair is left out, as in [`StudyData::scores`]).
+    pub fn success_means(
+        &self,
+        variant: &str,
+        condition: &str,
+        value: fn(&EventRow) -> Option<f64>,
+    ) -> Vec<Vec<f64>> {
+        let loads = self.loads(condition);
+        let success = OutcomeKind::Success.name();
+        self.evaluated(variant, condition)
+            .filter_map(|(_, e)| {
+                loads
+                    .iter()
+                    .map(|&l| {
+                        let values: Vec<f64> = e
+                            .events
+                            .iter()
+                            .filter(|row| row.load() == l && row.outcome == success)
+                            .filter_map(value)
+                            .collect();
+                        (!values.is_empty())
+                            .then(|| values.iter().sum::<f64>() / values.len() as f64)
+                    })
+                    .collect::<Option<Vec<f64>>>()
+            })
+            .collect()
+    }
+
     /// The mean over seeds of `kind`'s rate at `load`.
     pub fn mean_rate(
         &self,
@@ -406,6 +436,15 @@ pub struct Aggregate {
     pub mean_high: Option<f64>,
 }
 
+/// The mean of a `runs x load pairs` matrix with its stratified bootstrap 95 % interval
+/// (the report's resamples and seed).
+pub fn mean_with_ci(scores: &[Vec<f64>]) -> (Option<f64>, Option<(f64, f64)>) {
+    (
+        stats::mean(scores),
+        stats::stratified_bootstrap_ci(scores, stats::mean, BOOTSTRAP_REPS, 0.95, BOOTSTRAP_SEED),
+    )
+}
+
 /// The aggregate of `kind` for `variant` under `condition`.
 pub fn aggregate(data: &StudyData, variant: &str, condition: &str, kind: OutcomeKind) -> Aggregate {
     let scores = data.scores(variant, condition, kind);
@@ -440,7 +479,8 @@ pub fn pct(rate: Option<f64>) -> String {
     rate.map_or_else(|| "-".into(), |r| format!("{:.1}", 100.0 * r))
 }
 
-fn pct_ci(value: Option<f64>, low: Option<f64>, high: Option<f64>) -> String {
+/// A rate with its interval, in %: `v [low, high]`, or `v` alone without an interval.
+pub fn pct_ci(value: Option<f64>, low: Option<f64>, high: Option<f64>) -> String {
     match (value, low, high) {
         (Some(v), Some(l), Some(h)) => {
             format!("{:.1} [{:.1}, {:.1}]", 100.0 * v, 100.0 * l, 100.0 * h)

@@ -379,6 +379,28 @@ algo = "ppo"
             .find(|l| l.contains("PPO completes more joins than DQN and DDQN"))
             .unwrap();
         assert!(claim.ends_with("**reproduced**."), "{claim}");
+        // Decision steps 10 + i % 7 for the i-th join: PPO's 98-99 joins per pair average
+        // a little more than DQN's 80-82 and DDQN's 85-86, and no seed spreads it: the
+        // intervals lie apart, however small the difference.
+        let claim = md
+            .lines()
+            .find(|l| l.contains("PPO takes more decision steps"))
+            .unwrap();
+        assert!(
+            claim.contains("PPO 13.0 [13.0, 13.0], dqn 12.9 [12.9, 12.9]")
+                && claim.ends_with("**reproduced**."),
+            "{claim}"
+        );
+        // Every join distance is 15 m: the intervals coincide.
+        let claim = md
+            .lines()
+            .find(|l| l.contains("PPO joins farther behind"))
+            .unwrap();
+        assert!(
+            claim.contains("PPO 15.0 [15.0, 15.0] m")
+                && claim.ends_with("**not reproduced (the intervals overlap)**."),
+            "{claim}"
+        );
         assert!(
             md.contains("| ppo | dqn | 2 x 2 | 1.00 [1.00, 1.00] |"),
             "{md}"
