@@ -203,6 +203,11 @@ pub struct StudyArgs {
     /// this one ends, so a scheduler's lost worker leaves no trial running behind it
     #[arg(long)]
     pub with_parent: bool,
+    /// Trials run at once, taken in plan order: each is its learning run's environments
+    /// (`envs` SUMO processes) and learner, which leave CPU idle while the environments
+    /// wait for each other, so 2 on a 2-core machine finish a study sooner (docs/PERFORMANCE.md)
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64), value_name = "N", conflicts_with_all = ["plan", "report", "trial"])]
+    pub jobs: u16,
 }
 
 /// `train bench-learn` arguments.

@@ -1,7 +1,7 @@
 //! A small study on the real SUMO through the `train` binary: two variants, one seed,
-//! stopped by SIGTERM during its first run, resumed, finished with every evaluation, then
-//! skipped when run again, also from its results folder alone; a study file that changes
-//! a trial's configuration is refused.
+//! stopped by SIGTERM during its first run, resumed and finished two trials at a time with
+//! every evaluation, then skipped when run again, also from its results folder alone; a
+//! study file that changes a trial's configuration is refused.
 #![cfg(feature = "training")]
 
 use std::path::Path;
@@ -96,8 +96,25 @@ fn a_study_stops_resumes_finishes_and_skips_what_is_done() {
         text(&plan)
     );
 
-    // Resumed and finished.
-    let done = study(&file, &out, &["--json"]).output().unwrap();
+    // Resumed and finished, both trials at once: the second has started before the first,
+    // resumed, has finished.
+    let second = out.join("trials/ppo-no-ttc/seed-1");
+    let child = study(&file, &out, &["--json", "--jobs", "2"])
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    while !second.join("learn.log").exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "the second trial did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        !first.join("trained.json").exists(),
+        "the second trial waited for the first"
+    );
+    let done = child.wait_with_output().unwrap();
     assert!(done.status.success(), "{}", text(&done));
     let log = std::fs::read_to_string(first.join("learn.log")).unwrap();
     assert!(log.contains("resumed from the checkpoint"), "{log}");

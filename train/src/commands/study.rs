@@ -62,6 +62,7 @@ fn study(
             out: args.out.clone(),
             exe,
             only: args.trial.clone(),
+            jobs: usize::from(args.jobs),
         };
         train::study::run(&study, &opts, stop).map_err(|e| e.to_string())?
     };

@@ -19,12 +19,21 @@
 //! the one evaluated.
 //!
 //! What is finished is skipped, a run with a checkpoint is resumed, an evaluation cut
-//! short runs again. A stop request ends the running child with SIGTERM (the learner then
-//! checkpoints, an evaluation keeps its finished load pairs) and returns.
+//! short runs again. A stop request ends the running children with SIGTERM (the learner
+//! then checkpoints, an evaluation keeps its finished load pairs) and returns.
+//!
+//! `jobs` trials run at once, taken in plan order. A trial runs only while its process
+//! holds the trial folder's lock (`trials/VARIANT/seed-S/lock`, an exclusive `flock`,
+//! released by the kernel when the process ends however it ends), so two study processes
+//! on one folder, or a scheduler's retry beside a worker that is still running, never
+//! run one trial twice: a trial locked elsewhere is skipped. A trial that fails stops the
+//! others (at their next checkpoint) and the run returns its error.
 
+use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::Duration;
 
 use serde::Serialize;
@@ -42,6 +51,8 @@ pub struct RunOptions {
     /// Only this trial (`VARIANT/seed-S`); `None`: every trial. A scheduler that places
     /// trials itself (Ray) runs one per process.
     pub only: Option<String>,
+    /// Trials run at once (at least one).
+    pub jobs: usize,
 }
 
 /// How far a trial is.
@@ -260,7 +271,8 @@ pub fn progress(study: &Study, out: &Path) -> StudyProgress {
     }
 }
 
-/// Runs what is missing of `study`, in plan order, until done or `stop` is set.
+/// Runs what is missing of `study`, `opts.jobs` trials at a time taken in plan order,
+/// until done or `stop` is set; a trial's error stops the others and is returned.
 pub fn run(
     study: &Study,
     opts: &RunOptions,
@@ -295,89 +307,172 @@ pub fn run(
             )));
         }
     }
-    let chosen = study.trials.iter().filter(|t| {
-        opts.only
-            .as_ref()
-            .is_none_or(|only| &t.folder().display().to_string() == only)
-    });
-    for trial in chosen {
-        if stop.load(Ordering::Relaxed) {
-            break;
-        }
-        let dir = trial_dir(&opts.out, trial);
-        std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
-        pin_config(&dir, trial)?;
-        if let Some(kept) = results_dir(study, trial) {
-            check_pinned(&kept.join("learn.toml"), trial)?;
-        }
-        keep_results(study, &opts.out, trial)?;
-        let learned = state(study, &opts.out, trial);
-        if let TrialState::New | TrialState::Learning(_) = learned {
-            let resume = matches!(learned, TrialState::Learning(_));
-            tracing::info!(trial = %trial.folder().display(), resume, "learning");
-            let mut cmd = Command::new(&opts.exe);
-            cmd.arg("learn")
-                .arg("--algo")
-                .arg(trial.algo.name())
-                .arg("--config")
-                .arg(dir.join("learn.toml"))
-                .arg("--out")
-                .arg(dir.join("run"))
-                .arg("--json");
-            if resume {
-                cmd.arg("--resume");
-            }
-            let Some(stdout) = run_child(cmd, &dir.join("learn.log"), stop)? else {
+    let chosen: Vec<&Trial> = study
+        .trials
+        .iter()
+        .filter(|t| {
+            opts.only
+                .as_ref()
+                .is_none_or(|only| &t.folder().display().to_string() == only)
+        })
+        .collect();
+    let halt = Halt {
+        stop,
+        failed: AtomicBool::new(false),
+    };
+    let next = AtomicUsize::new(0);
+    let first_error: Mutex<Option<StudyError>> = Mutex::new(None);
+    let worker = || {
+        while !halt.requested() {
+            let Some(trial) = chosen.get(next.fetch_add(1, Ordering::Relaxed)) else {
                 break;
             };
-            let summary = last_json_line(&stdout).ok_or_else(|| {
-                StudyError::Run(format!(
-                    "{}: `train learn` printed no summary (see learn.log)",
-                    dir.display()
-                ))
-            })?;
-            join_env::write_atomic(&dir.join("trained.json"), summary.as_bytes())
-                .map_err(|e| StudyError::Run(e.to_string()))?;
-            keep_results(study, &opts.out, trial)?;
+            if let Err(e) = run_trial(study, opts, trial, &halt) {
+                tracing::error!(trial = %trial.folder().display(), error = %e, "the trial failed; stopping the others");
+                halt.failed.store(true, Ordering::Relaxed);
+                let mut slot = first_error.lock().unwrap_or_else(|p| p.into_inner());
+                slot.get_or_insert(e);
+            }
         }
-        let policy = chosen_policy(study, &opts.out, trial);
-        let p = &study.file.evaluation;
-        for c in p.conditions.iter().filter(|c| c.applies_to(&trial.variant)) {
-            let out = eval_dir(&opts.out, trial, &c.name);
-            if evaluated(study, &opts.out, trial, &c.name) || stop.load(Ordering::Relaxed) {
-                continue;
-            }
-            tracing::info!(trial = %trial.folder().display(), condition = %c.name, "evaluating");
-            let mut cmd = Command::new(&opts.exe);
-            cmd.arg("eval")
-                .arg("--policy")
-                .arg(format!("model:{}", policy.display()))
-                .arg("--loads")
-                .arg(c.loads.as_deref().unwrap_or(&p.loads))
-                .arg("--events")
-                .arg(p.events_per_load.to_string())
-                .arg("--seed")
-                .arg(p.seed.to_string())
-                .arg("--envs")
-                .arg(p.envs.to_string())
-                .arg("--shield")
-                .arg(&c.shield)
-                .arg("--out")
-                .arg(&out);
-            if let Some(rules) = &c.rules {
-                cmd.arg("--shield-rules").arg(rules);
-            }
-            let parent = out.parent().unwrap_or(&dir).to_path_buf();
-            std::fs::create_dir_all(&parent).map_err(|e| io(&parent, e))?;
-            if run_child(cmd, &out.with_extension("log"), stop)?.is_none() {
-                break;
-            }
-            keep_results(study, &opts.out, trial)?;
+    };
+    std::thread::scope(|scope| {
+        for _ in 0..opts.jobs.clamp(1, chosen.len().max(1)) {
+            scope.spawn(worker);
         }
+    });
+    if let Some(e) = first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(e);
     }
     let mut progress = progress(study, &opts.out);
     progress.stopped = stop.load(Ordering::Relaxed);
     Ok(progress)
+}
+
+/// Why the running trials should stop: a stop request, or another trial's failure.
+struct Halt<'a> {
+    stop: &'a AtomicBool,
+    failed: AtomicBool,
+}
+
+impl Halt<'_> {
+    fn requested(&self) -> bool {
+        self.stop.load(Ordering::Relaxed) || self.failed.load(Ordering::Relaxed)
+    }
+}
+
+/// The name of a trial folder's lock file.
+pub const LOCK_FILE: &str = "lock";
+
+/// Takes the lock of the trial folder `dir` (exclusive, not waiting): `None` when another
+/// process (or another open of it) holds it. The lock lasts as long as the file.
+pub fn lock_trial(dir: &Path) -> Result<Option<File>, StudyError> {
+    let path = dir.join(LOCK_FILE);
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|source| StudyError::Read {
+            path: path.clone(),
+            source,
+        })?;
+    match rustix::fs::flock(&file, rustix::fs::FlockOperation::NonBlockingLockExclusive) {
+        Ok(()) => Ok(Some(file)),
+        Err(rustix::io::Errno::WOULDBLOCK) => Ok(None),
+        Err(e) => Err(StudyError::Run(format!("locking {}: {e}", path.display()))),
+    }
+}
+
+/// Runs what is missing of one trial: its learning run, then its evaluations. Returns
+/// early (`Ok`) when `halt` is requested, or when another process holds the trial.
+fn run_trial(
+    study: &Study,
+    opts: &RunOptions,
+    trial: &Trial,
+    halt: &Halt,
+) -> Result<(), StudyError> {
+    let io = |path: &Path, e: std::io::Error| StudyError::Read {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let dir = trial_dir(&opts.out, trial);
+    std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+    let Some(_lock) = lock_trial(&dir)? else {
+        tracing::warn!(trial = %trial.folder().display(), "another process runs this trial; skipped");
+        return Ok(());
+    };
+    pin_config(&dir, trial)?;
+    if let Some(kept) = results_dir(study, trial) {
+        check_pinned(&kept.join("learn.toml"), trial)?;
+    }
+    keep_results(study, &opts.out, trial)?;
+    let learned = state(study, &opts.out, trial);
+    if let TrialState::New | TrialState::Learning(_) = learned {
+        let resume = matches!(learned, TrialState::Learning(_));
+        tracing::info!(trial = %trial.folder().display(), resume, "learning");
+        let mut cmd = Command::new(&opts.exe);
+        cmd.arg("learn")
+            .arg("--algo")
+            .arg(trial.algo.name())
+            .arg("--config")
+            .arg(dir.join("learn.toml"))
+            .arg("--out")
+            .arg(dir.join("run"))
+            .arg("--json");
+        if resume {
+            cmd.arg("--resume");
+        }
+        let Some(stdout) = run_child(cmd, &dir.join("learn.log"), halt)? else {
+            return Ok(());
+        };
+        let summary = last_json_line(&stdout).ok_or_else(|| {
+            StudyError::Run(format!(
+                "{}: `train learn` printed no summary (see learn.log)",
+                dir.display()
+            ))
+        })?;
+        join_env::write_atomic(&dir.join("trained.json"), summary.as_bytes())
+            .map_err(|e| StudyError::Run(e.to_string()))?;
+        keep_results(study, &opts.out, trial)?;
+    }
+    let policy = chosen_policy(study, &opts.out, trial);
+    let p = &study.file.evaluation;
+    for c in p.conditions.iter().filter(|c| c.applies_to(&trial.variant)) {
+        let out = eval_dir(&opts.out, trial, &c.name);
+        if evaluated(study, &opts.out, trial, &c.name) {
+            continue;
+        }
+        if halt.requested() {
+            return Ok(());
+        }
+        tracing::info!(trial = %trial.folder().display(), condition = %c.name, "evaluating");
+        let mut cmd = Command::new(&opts.exe);
+        cmd.arg("eval")
+            .arg("--policy")
+            .arg(format!("model:{}", policy.display()))
+            .arg("--loads")
+            .arg(c.loads.as_deref().unwrap_or(&p.loads))
+            .arg("--events")
+            .arg(p.events_per_load.to_string())
+            .arg("--seed")
+            .arg(p.seed.to_string())
+            .arg("--envs")
+            .arg(p.envs.to_string())
+            .arg("--shield")
+            .arg(&c.shield)
+            .arg("--out")
+            .arg(&out);
+        if let Some(rules) = &c.rules {
+            cmd.arg("--shield-rules").arg(rules);
+        }
+        let parent = out.parent().unwrap_or(&dir).to_path_buf();
+        std::fs::create_dir_all(&parent).map_err(|e| io(&parent, e))?;
+        if run_child(cmd, &out.with_extension("log"), halt)?.is_none() {
+            return Ok(());
+        }
+        keep_results(study, &opts.out, trial)?;
+    }
+    Ok(())
 }
 
 /// Writes the trial's `learn.toml`, or checks that the one there is the same.
@@ -413,11 +508,7 @@ fn check_pinned(path: &Path, trial: &Trial) -> Result<(), StudyError> {
 /// stdout when it succeeded. A stop request sends the child SIGTERM and waits for it
 /// (`None` unless it finished anyway); a child that fails otherwise is an error naming
 /// the log.
-fn run_child(
-    mut cmd: Command,
-    log: &Path,
-    stop: &AtomicBool,
-) -> Result<Option<String>, StudyError> {
+fn run_child(mut cmd: Command, log: &Path, halt: &Halt) -> Result<Option<String>, StudyError> {
     let err_file = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -437,11 +528,11 @@ fn run_child(
         .stderr(err_file)
         .spawn()
         .map_err(|e| StudyError::Run(format!("cannot start {:?}: {e}", cmd.get_program())))?;
-    let status = wait(&mut child, stop)?;
+    let status = wait(&mut child, halt)?;
     if status.success() {
         return Ok(Some(std::fs::read_to_string(&out_path).unwrap_or_default()));
     }
-    if stop.load(Ordering::Relaxed) {
+    if halt.requested() {
         return Ok(None);
     }
     Err(StudyError::Run(format!(
@@ -455,7 +546,7 @@ fn run_child(
     )))
 }
 
-fn wait(child: &mut Child, stop: &AtomicBool) -> Result<std::process::ExitStatus, StudyError> {
+fn wait(child: &mut Child, halt: &Halt) -> Result<std::process::ExitStatus, StudyError> {
     let mut signalled = false;
     loop {
         if let Some(status) = child
@@ -464,7 +555,7 @@ fn wait(child: &mut Child, stop: &AtomicBool) -> Result<std::process::ExitStatus
         {
             return Ok(status);
         }
-        if stop.load(Ordering::Relaxed) && !signalled {
+        if halt.requested() && !signalled {
             terminate(child);
             signalled = true;
         }
@@ -497,6 +588,46 @@ fn last_json_line(text: &str) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A trial whose folder another process holds is skipped: nothing of it runs (the
+    /// binary here does not exist, so starting it would fail), and the run succeeds.
+    #[test]
+    fn a_trial_locked_elsewhere_is_skipped() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies/paper.toml");
+        let study = Study::load(&path).unwrap();
+        let trial = study
+            .trials
+            .iter()
+            .find(|t| t.folder() == Path::new("ppo/seed-2"))
+            .unwrap();
+        let out = tempfile::tempdir().unwrap();
+        let dir = trial_dir(out.path(), trial);
+        std::fs::create_dir_all(&dir).unwrap();
+        let held = lock_trial(&dir).unwrap().expect("the first lock");
+        assert!(
+            lock_trial(&dir).unwrap().is_none(),
+            "a second lock while held"
+        );
+        let opts = RunOptions {
+            out: out.path().to_path_buf(),
+            exe: out.path().join("no-such-train"),
+            only: Some("ppo/seed-2".into()),
+            jobs: 2,
+        };
+        let stop = AtomicBool::new(false);
+        let progress = run(&study, &opts, &stop).unwrap();
+        let state = progress
+            .trials
+            .iter()
+            .find(|t| t.0 == "ppo/seed-2")
+            .unwrap();
+        assert_eq!(state.1, TrialState::New);
+        assert!(!dir.join("learn.log").exists() && !dir.join("learn.toml").exists());
+        // Released, the trial runs (and fails here, naming the missing binary).
+        drop(held);
+        let err = run(&study, &opts, &stop).unwrap_err().to_string();
+        assert!(err.contains("no-such-train"), "{err}");
+    }
 
     /// A configuration pinned by an earlier build, without the keys added since (their
     /// defaults), is the same configuration; a changed value is not.
