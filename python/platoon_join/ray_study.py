@@ -8,7 +8,8 @@ task whose node or worker is lost is simply run again by Ray (``max_retries``), 
 node, and continues from its last checkpoint; a trial whose process fails is retried the
 same way (``retry_exceptions``). ``--with-parent`` makes the trial's process stop (and
 checkpoint) when the Ray worker that started it dies, so a lost worker leaves nothing
-running behind it.
+running behind it; a retry that starts while that process is still checkpointing waits
+for the trial folder's lock it holds, so one trial never runs twice at once.
 
 Every node must see the same study folder (this machine, or a shared file system such as
 NFS mounted at the same path) and have the ``train`` binary built with the ``training``

@@ -26,8 +26,10 @@
 //! holds the trial folder's lock (`trials/VARIANT/seed-S/lock`, an exclusive `flock`,
 //! released by the kernel when the process ends however it ends), so two study processes
 //! on one folder, or a scheduler's retry beside a worker that is still running, never
-//! run one trial twice: a trial locked elsewhere is skipped. A trial that fails stops the
-//! others (at their next checkpoint) and the run returns its error.
+//! run one trial twice: running the whole study, a trial locked elsewhere is skipped;
+//! running one trial (`only`), the process waits for the lock, then goes on from what
+//! the other left. A trial that fails stops the others (at their next checkpoint) and the
+//! run returns its error.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -383,8 +385,43 @@ pub fn lock_trial(dir: &Path) -> Result<Option<File>, StudyError> {
     }
 }
 
+/// How often a run of one trial looks again at a lock another process holds.
+const LOCK_POLL: Duration = Duration::from_secs(1);
+
+/// The trial folder's lock, or `None` when the trial is to be left alone: locked
+/// elsewhere while running the whole study (that process runs it), or `halt` requested
+/// while waiting. Run as the only trial (`wait`), the trial is what this process is for:
+/// it waits for the other process (a scheduler's retry beside a worker still
+/// checkpointing) rather than end as if the trial were done.
+fn hold_trial(
+    dir: &Path,
+    trial: &Trial,
+    wait: bool,
+    halt: &Halt,
+) -> Result<Option<File>, StudyError> {
+    let mut warned = false;
+    loop {
+        if let Some(lock) = lock_trial(dir)? {
+            return Ok(Some(lock));
+        }
+        if !wait {
+            tracing::warn!(trial = %trial.folder().display(), "another process runs this trial; skipped");
+            return Ok(None);
+        }
+        if !warned {
+            tracing::warn!(trial = %trial.folder().display(), "another process runs this trial; waiting for it to end");
+            warned = true;
+        }
+        if halt.requested() {
+            return Ok(None);
+        }
+        std::thread::sleep(LOCK_POLL);
+    }
+}
+
 /// Runs what is missing of one trial: its learning run, then its evaluations. Returns
-/// early (`Ok`) when `halt` is requested, or when another process holds the trial.
+/// early (`Ok`) when `halt` is requested, or when another process holds the trial and
+/// the whole study is running.
 fn run_trial(
     study: &Study,
     opts: &RunOptions,
@@ -397,8 +434,7 @@ fn run_trial(
     };
     let dir = trial_dir(&opts.out, trial);
     std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
-    let Some(_lock) = lock_trial(&dir)? else {
-        tracing::warn!(trial = %trial.folder().display(), "another process runs this trial; skipped");
+    let Some(_lock) = hold_trial(&dir, trial, opts.only.is_some(), halt)? else {
         return Ok(());
     };
     pin_config(&dir, trial)?;
@@ -589,44 +625,79 @@ fn last_json_line(text: &str) -> Option<String> {
 mod tests {
     use super::*;
 
-    /// A trial whose folder another process holds is skipped: nothing of it runs (the
-    /// binary here does not exist, so starting it would fail), and the run succeeds.
+    /// A two-seed study whose trials, if started, fail at once: its binary does not exist.
+    fn locked_study() -> (tempfile::TempDir, Study, RunOptions) {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("study.toml");
+        std::fs::write(
+            &file,
+            "seeds = [1, 2]\ndecision_steps = 1024\n\
+             [evaluation]\nloads = \"2000,2000\"\nevents_per_load = 1\nseed = 1\nenvs = 1\n\
+             [[evaluation.condition]]\nname = \"unshielded\"\nshield = \"off\"\n\
+             [[variant]]\nname = \"ppo\"\nalgo = \"ppo\"\n",
+        )
+        .unwrap();
+        let study = Study::load(&file).unwrap();
+        let opts = RunOptions {
+            out: dir.path().join("out"),
+            exe: dir.path().join("no-such-train"),
+            only: None,
+            jobs: 1,
+        };
+        (dir, study, opts)
+    }
+
+    /// Running the whole study, a trial whose folder another process holds is skipped:
+    /// nothing of it runs, and the next trial is taken.
     #[test]
-    fn a_trial_locked_elsewhere_is_skipped() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies/paper.toml");
-        let study = Study::load(&path).unwrap();
-        let trial = study
-            .trials
-            .iter()
-            .find(|t| t.folder() == Path::new("ppo/seed-2"))
-            .unwrap();
-        let out = tempfile::tempdir().unwrap();
-        let dir = trial_dir(out.path(), trial);
-        std::fs::create_dir_all(&dir).unwrap();
-        let held = lock_trial(&dir).unwrap().expect("the first lock");
+    fn a_trial_locked_elsewhere_is_skipped_by_the_whole_study() {
+        let (_dir, study, opts) = locked_study();
+        let first = opts.out.join("trials/ppo/seed-1");
+        std::fs::create_dir_all(&first).unwrap();
+        let _held = lock_trial(&first).unwrap().expect("the first lock");
         assert!(
-            lock_trial(&dir).unwrap().is_none(),
+            lock_trial(&first).unwrap().is_none(),
             "a second lock while held"
         );
-        let opts = RunOptions {
-            out: out.path().to_path_buf(),
-            exe: out.path().join("no-such-train"),
-            only: Some("ppo/seed-2".into()),
-            jobs: 2,
-        };
+        let err = run(&study, &opts, &AtomicBool::new(false)).unwrap_err();
+        assert!(err.to_string().contains("no-such-train"), "{err}");
+        assert!(!first.join("learn.toml").exists(), "the locked trial ran");
+        assert!(opts.out.join("trials/ppo/seed-2/learn.toml").exists());
+    }
+
+    /// Running one trial, its process waits for the lock (a stop request ends the wait)
+    /// and runs the trial once the other process lets go.
+    #[test]
+    fn a_single_trial_waits_for_its_lock() {
+        let (_dir, study, mut opts) = locked_study();
+        opts.only = Some("ppo/seed-1".into());
+        let first = opts.out.join("trials/ppo/seed-1");
+        std::fs::create_dir_all(&first).unwrap();
+        let held = lock_trial(&first).unwrap().expect("the first lock");
+
         let stop = AtomicBool::new(false);
-        let progress = run(&study, &opts, &stop).unwrap();
-        let state = progress
-            .trials
-            .iter()
-            .find(|t| t.0 == "ppo/seed-2")
-            .unwrap();
-        assert_eq!(state.1, TrialState::New);
-        assert!(!dir.join("learn.log").exists() && !dir.join("learn.toml").exists());
-        // Released, the trial runs (and fails here, naming the missing binary).
-        drop(held);
-        let err = run(&study, &opts, &stop).unwrap_err().to_string();
+        let stopped = std::thread::scope(|s| {
+            let waiting = s.spawn(|| run(&study, &opts, &stop));
+            std::thread::sleep(LOCK_POLL * 2);
+            assert!(!waiting.is_finished(), "it did not wait");
+            stop.store(true, Ordering::Relaxed);
+            waiting.join().unwrap()
+        })
+        .unwrap();
+        assert!(stopped.stopped);
+        assert!(!first.join("learn.toml").exists());
+
+        let stop = AtomicBool::new(false);
+        let ran = std::thread::scope(|s| {
+            let waiting = s.spawn(|| run(&study, &opts, &stop));
+            std::thread::sleep(LOCK_POLL * 2);
+            assert!(!waiting.is_finished(), "it did not wait");
+            drop(held);
+            waiting.join().unwrap()
+        });
+        let err = ran.unwrap_err().to_string();
         assert!(err.contains("no-such-train"), "{err}");
+        assert!(first.join("learn.toml").exists());
     }
 
     /// A configuration pinned by an earlier build, without the keys added since (their
