@@ -56,8 +56,8 @@ use serde::{Deserialize, Serialize};
 use crate::learn::{Algo, LearnConfig};
 
 pub use runner::{
-    eval_dir, evaluation_finished, progress, run, state, trial_dir, trial_files, RunOptions,
-    StudyProgress, TrialFiles, TrialState,
+    check_trials, eval_dir, evaluation_finished, progress, run, state, trial_dir, trial_files,
+    RunOptions, StudyProgress, TrialFiles, TrialState,
 };
 
 /// Why a study file cannot be used.

@@ -254,6 +254,10 @@ fn read_trial(
 impl StudyData {
     /// Reads every trained trial of `study` (its results, else the study folder `out`).
     pub fn collect(study: &Study, out: &Path) -> Result<StudyData, ReportError> {
+        super::check_trials(study, out).map_err(|e| ReportError::Unreadable {
+            path: out.to_path_buf(),
+            message: e.to_string(),
+        })?;
         let mut trials = Vec::new();
         let mut missing = Vec::new();
         for trial in &study.trials {

@@ -309,6 +309,7 @@ pub fn run(
             )));
         }
     }
+    check_trials(study, &opts.out)?;
     let chosen: Vec<&Trial> = study
         .trials
         .iter()
@@ -438,9 +439,6 @@ fn run_trial(
         return Ok(());
     };
     pin_config(&dir, trial)?;
-    if let Some(kept) = results_dir(study, trial) {
-        check_pinned(&kept.join("learn.toml"), trial)?;
-    }
     keep_results(study, &opts.out, trial)?;
     let learned = state(study, &opts.out, trial);
     if let TrialState::New | TrialState::Learning(_) = learned {
@@ -507,6 +505,21 @@ fn run_trial(
             return Ok(());
         }
         keep_results(study, &opts.out, trial)?;
+    }
+    Ok(())
+}
+
+/// Checks every trial's pinned configuration, in the study folder `out` and in the
+/// results folder: a folder that ran under another configuration (another budget, say)
+/// is refused naming it, so it is never counted, planned or reported as this study's.
+pub fn check_trials(study: &Study, out: &Path) -> Result<(), StudyError> {
+    for trial in &study.trials {
+        let kept = results_dir(study, trial).map(|r| r.join("learn.toml"));
+        for path in std::iter::once(trial_dir(out, trial).join("learn.toml")).chain(kept) {
+            if path.exists() {
+                check_pinned(&path, trial)?;
+            }
+        }
     }
     Ok(())
 }
@@ -665,6 +678,37 @@ mod tests {
         assert!(opts.out.join("trials/ppo/seed-2/learn.toml").exists());
     }
 
+    /// A trial folder pinned to another configuration (here another budget) is refused
+    /// by the run, the plan and the report alike, naming its file.
+    #[test]
+    fn a_folder_of_another_configuration_is_refused() {
+        let (_dir, study, opts) = locked_study();
+        assert!(
+            check_trials(&study, &opts.out).is_ok(),
+            "nothing pinned yet"
+        );
+        let trial = &study.trials[1];
+        let mut other = trial.config.clone();
+        other.decision_steps *= 2;
+        let dir = trial_dir(&opts.out, trial);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("learn.toml"), other.to_toml()).unwrap();
+        let err = check_trials(&study, &opts.out).unwrap_err().to_string();
+        assert!(err.contains("seed-2/learn.toml"), "{err}");
+        let err = run(&study, &opts, &AtomicBool::new(false))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("seed-2/learn.toml"), "the run: {err}");
+        assert!(!trial_dir(&opts.out, &study.trials[0])
+            .join("learn.toml")
+            .exists());
+        let Err(err) = super::super::report::StudyData::collect(&study, &opts.out) else {
+            panic!("the report counted it");
+        };
+        let err = err.to_string();
+        assert!(err.contains("seed-2/learn.toml"), "the report: {err}");
+    }
+
     /// Running one trial, its process waits for the lock (a stop request ends the wait)
     /// and runs the trial once the other process lets go.
     #[test]
@@ -724,7 +768,7 @@ mod tests {
         check_pinned(&pinned, trial).unwrap();
         std::fs::write(
             &pinned,
-            older.replace("decision_steps = 500000", "decision_steps = 400000"),
+            older.replace("decision_steps = 1000000", "decision_steps = 400000"),
         )
         .unwrap();
         let err = check_pinned(&pinned, trial).unwrap_err().to_string();

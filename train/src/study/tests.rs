@@ -68,19 +68,35 @@ fn the_studys_set_comes_before_the_variants() {
     );
 }
 
+/// The paper's study at its budget, and its pilot at half of it: the same trials but for
+/// the budget and DQN's exploration, which takes the same share of it.
 #[test]
 fn the_paper_study_loads() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies/paper.toml");
-    let s = Study::load(&path).unwrap();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies");
+    let half = Study::load(&dir.join("paper-half.toml")).unwrap();
+    let s = Study::load(&dir.join("paper.toml")).unwrap();
+    for (study, budget, exploration) in [(&s, 1_000_000, 600_000), (&half, 500_000, 300_000)] {
+        assert!(study
+            .trials
+            .iter()
+            .all(|t| t.config.decision_steps == budget));
+        assert!(study
+            .trials
+            .iter()
+            .filter(|t| t.variant.starts_with("dqn") || t.variant.starts_with("ddqn"))
+            .all(|t| t.config.dqn.epsilon_decay_steps == exploration));
+    }
+    let names = |study: &Study| -> Vec<String> {
+        study
+            .trials
+            .iter()
+            .map(|t| t.folder().display().to_string())
+            .collect()
+    };
+    assert_eq!(names(&s), names(&half));
+    assert_ne!(s.results, half.results, "each keeps its own trials");
     assert_eq!(s.file.seeds.len(), 3);
     assert_eq!(s.trials.len(), 7 * 3);
-    // Half the paper's budget, and DQN's exploration over the same share of it.
-    assert!(s.trials.iter().all(|t| t.config.decision_steps == 500_000));
-    assert!(s
-        .trials
-        .iter()
-        .filter(|t| t.variant.starts_with("dqn") || t.variant.starts_with("ddqn"))
-        .all(|t| t.config.dqn.epsilon_decay_steps == 300_000));
     assert!(s.trials.iter().all(|t| t.config.evaluation.every == 0));
     let no_ttc = s
         .trials
@@ -242,12 +258,17 @@ algo = "ppo"
         }
     }
 
-    /// Writes one finished trial: `successes` of 100 per load pair, the rest failures.
-    fn trial(results: &Path, variant: &str, seed: u64, successes: u64) {
-        let dir = results
-            .join("trials")
-            .join(variant)
-            .join(format!("seed-{seed}"));
+    /// Writes one finished trial of `study` into its results folder: `successes` of 100
+    /// per load pair, the rest failures.
+    fn trial(study: &Study, variant: &str, seed: u64, successes: u64) {
+        let folder = Path::new(variant).join(format!("seed-{seed}"));
+        let config = &study
+            .trials
+            .iter()
+            .find(|t| t.folder() == folder)
+            .expect("a trial of the study")
+            .config;
+        let dir = study.results.as_ref().unwrap().join("trials").join(folder);
         let eval = dir.join("eval/unshielded");
         std::fs::create_dir_all(&eval).unwrap();
         std::fs::write(
@@ -255,7 +276,7 @@ algo = "ppo"
             r#"{"wall_s": 3600.0, "decision_steps": 1000}"#,
         )
         .unwrap();
-        std::fs::write(dir.join("learn.toml"), "").unwrap();
+        std::fs::write(dir.join("learn.toml"), config.to_toml()).unwrap();
         std::fs::write(dir.join("policy-last.blob"), "").unwrap();
         let mut metrics = csv::Writer::from_writer(Vec::new());
         for (i, s) in [0.2, 0.6, 0.9].into_iter().enumerate() {
@@ -310,7 +331,7 @@ algo = "ppo"
             ("ddqn", 2, 86),
             ("ppo", 1, 98),
         ] {
-            trial(&results, variant, seed, successes);
+            trial(&s, variant, seed, successes);
         }
         let out = tmp.path().join("study");
         let data = report::StudyData::collect(&s, &out).unwrap();
@@ -371,7 +392,7 @@ algo = "ppo"
         );
 
         // Every seed in: PPO's interval lies above both others', the claim is reproduced.
-        trial(&results, "ppo", 2, 99);
+        trial(&s, "ppo", 2, 99);
         report::write(&s, &out, &dir).unwrap();
         let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
         let claim = md
@@ -406,9 +427,9 @@ algo = "ppo"
             "{md}"
         );
         // The paper's reversal rule: DQN ahead of PPO would read reversed.
-        trial(&results, "ppo", 1, 50);
+        trial(&s, "ppo", 1, 50);
         std::fs::remove_dir_all(results.join("trials/ppo/seed-2")).unwrap();
-        trial(&results, "ppo", 2, 52);
+        trial(&s, "ppo", 2, 52);
         report::write(&s, &out, &dir).unwrap();
         let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
         assert!(md.contains("and DDQN** (paper: PPO about 98 %, the others lower). Ours, IQM over seeds x pairs without a shield: PPO 51.0 %, dqn 81.0 %, ddqn 85.5 %. **reversed**."), "{md}");
