@@ -52,8 +52,7 @@ fn study(
         return serde_json::to_value(write_report()?).map_err(|e| e.to_string());
     }
     let progress = if args.plan {
-        train::study::check_trials(&study, &args.out).map_err(|e| e.to_string())?;
-        train::study::progress(&study, &args.out)
+        train::study::progress(&study, &args.out).map_err(|e| e.to_string())?
     } else {
         if !cfg!(feature = "training") {
             return Err(NO_TRAINING.into());

@@ -206,6 +206,14 @@ fn keep_results(study: &Study, out: &Path, trial: &Trial) -> Result<(), StudyErr
     Ok(())
 }
 
+/// Creates the folder `dir` and its parents, an error naming it.
+fn create_dir(dir: &Path) -> Result<(), StudyError> {
+    std::fs::create_dir_all(dir).map_err(|source| StudyError::Read {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
 /// Copies `from` to `to` (atomically) when `from` exists and `to` does not.
 fn copy_missing(from: &Path, to: &Path) -> Result<(), StudyError> {
     if to.exists() || !from.exists() {
@@ -216,10 +224,7 @@ fn copy_missing(from: &Path, to: &Path) -> Result<(), StudyError> {
         source,
     })?;
     if let Some(parent) = to.parent() {
-        std::fs::create_dir_all(parent).map_err(|source| StudyError::Read {
-            path: parent.to_path_buf(),
-            source,
-        })?;
+        create_dir(parent)?;
     }
     join_env::write_atomic(to, &bytes).map_err(|e| StudyError::Run(e.to_string()))
 }
@@ -261,8 +266,15 @@ pub fn evaluation_finished(dir: &Path) -> bool {
         .is_none_or(Vec::is_empty)
 }
 
-/// Every trial's state, nothing run.
-pub fn progress(study: &Study, out: &Path) -> StudyProgress {
+/// Every trial's state, nothing run; a trial folder of another configuration is refused
+/// ([`check_trials`]).
+pub fn progress(study: &Study, out: &Path) -> Result<StudyProgress, StudyError> {
+    check_trials(study, out)?;
+    Ok(states(study, out))
+}
+
+/// Every trial's state, the folders already checked.
+fn states(study: &Study, out: &Path) -> StudyProgress {
     StudyProgress {
         trials: study
             .trials
@@ -280,11 +292,7 @@ pub fn run(
     opts: &RunOptions,
     stop: &AtomicBool,
 ) -> Result<StudyProgress, StudyError> {
-    let io = |path: &Path, e: std::io::Error| StudyError::Read {
-        path: path.to_path_buf(),
-        source: e,
-    };
-    std::fs::create_dir_all(&opts.out).map_err(|e| io(&opts.out, e))?;
+    create_dir(&opts.out)?;
     join_env::write_atomic(
         &opts.out.join("study.toml"),
         toml::to_string_pretty(&study.file)
@@ -346,7 +354,7 @@ pub fn run(
     if let Some(e) = first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
         return Err(e);
     }
-    let mut progress = progress(study, &opts.out);
+    let mut progress = states(study, &opts.out);
     progress.stopped = stop.load(Ordering::Relaxed);
     Ok(progress)
 }
@@ -364,11 +372,11 @@ impl Halt<'_> {
 }
 
 /// The name of a trial folder's lock file.
-pub const LOCK_FILE: &str = "lock";
+const LOCK_FILE: &str = "lock";
 
 /// Takes the lock of the trial folder `dir` (exclusive, not waiting): `None` when another
 /// process (or another open of it) holds it. The lock lasts as long as the file.
-pub fn lock_trial(dir: &Path) -> Result<Option<File>, StudyError> {
+fn lock_trial(dir: &Path) -> Result<Option<File>, StudyError> {
     let path = dir.join(LOCK_FILE);
     let file = std::fs::OpenOptions::new()
         .create(true)
@@ -429,12 +437,8 @@ fn run_trial(
     trial: &Trial,
     halt: &Halt,
 ) -> Result<(), StudyError> {
-    let io = |path: &Path, e: std::io::Error| StudyError::Read {
-        path: path.to_path_buf(),
-        source: e,
-    };
     let dir = trial_dir(&opts.out, trial);
-    std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+    create_dir(&dir)?;
     let Some(_lock) = hold_trial(&dir, trial, opts.only.is_some(), halt)? else {
         return Ok(());
     };
@@ -499,8 +503,7 @@ fn run_trial(
         if let Some(rules) = &c.rules {
             cmd.arg("--shield-rules").arg(rules);
         }
-        let parent = out.parent().unwrap_or(&dir).to_path_buf();
-        std::fs::create_dir_all(&parent).map_err(|e| io(&parent, e))?;
+        create_dir(out.parent().unwrap_or(&dir))?;
         if run_child(cmd, &out.with_extension("log"), halt)?.is_none() {
             return Ok(());
         }
