@@ -5,9 +5,10 @@
 //!   bits) is the host's tick for tick, from the same trace through the same controller
 //!   and model, and every decision's 15 inputs and 6 network outputs are the host's bit
 //!   for bit.
-//! - The image's text, data and bss (GNU `size`) are the ones in
-//!   `hil/firmware/budget.json`: a change of image size is made on purpose, by running
-//!   this test with `BLESS_FIRMWARE=1`, which writes the measured sizes there.
+//! - The image's data and bss (GNU `size`) are the ones in `hil/firmware/budget.json`,
+//!   its text within [`TEXT_CHECKOUT_SLACK`] bytes of the one there: a change of image
+//!   size is made on purpose, by running this test with `BLESS_FIRMWARE=1`, which writes
+//!   the measured sizes there.
 //! - The stack high-water mark (stack painting) and the instructions per tick with and
 //!   without a policy decision stay within the budgets of that file.
 
@@ -18,6 +19,14 @@ use std::process::Command;
 use controller::trace::Replayer;
 use controller::{blob, quant, Policy};
 use serde_json::Value;
+
+/// How far the image's text may lie from the blessed one without a change of source. The
+/// firmware's workspace is `hil/firmware`, so cargo hashes the absolute path of the
+/// `controller`, `can` and `models` crates into their symbol names, and LLVM's layout of
+/// the one LTO unit follows the names: clones at different paths build texts a few bytes
+/// apart (4 B between the paths measured, docs/TESTING.md). Eight words is far below any
+/// change of code worth a look.
+const TEXT_CHECKOUT_SLACK: u64 = 32;
 
 const TRACE: &[u8] = include_bytes!("../../hil/firmware/traces/ppo-ttc-veto-2000-2000.pjt");
 
@@ -285,10 +294,24 @@ fn the_firmware_decides_like_the_host_within_its_budgets() {
         std::fs::write(&tmp, body).unwrap();
         std::fs::rename(&tmp, &budget_path).unwrap();
     } else {
+        let blessed = |key: &str| {
+            budget["image"][key]
+                .as_u64()
+                .unwrap_or_else(|| panic!("budget.json: no image.{key}"))
+        };
+        let bless = "if on purpose, run this test with BLESS_FIRMWARE=1 to write the new \
+                     sizes into hil/firmware/budget.json";
+        assert!(
+            text.abs_diff(blessed("text")) <= TEXT_CHECKOUT_SLACK,
+            "the firmware image's text changed size: {text} B, blessed {} B ({} B of \
+             slack for the checkout's path): {bless}",
+            blessed("text"),
+            TEXT_CHECKOUT_SLACK
+        );
         assert_eq!(
-            budget["image"], measured,
-            "the firmware image changed size: if on purpose, run this test with \
-             BLESS_FIRMWARE=1 to write the new sizes into hil/firmware/budget.json"
+            [data, bss],
+            [blessed("data"), blessed("bss")],
+            "the firmware image's data or bss changed size: {bless}"
         );
     }
 }
