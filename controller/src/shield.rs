@@ -23,11 +23,15 @@
 //!     a platoon leader at 22 m/s, 2 s of TTC away, was rear-ended after its "success".
 //!   - and the joiner itself must be able to stay behind the vehicle ahead on its lane
 //!     (`pm`) with its own strongest braking action ([`Action::strongest_braking`],
-//!     2 m/s²): its DRAC after the engine lag, at its speed at the end of the action, at
+//!     2 m/s²): the deceleration it needs after the engine lag, at its speed at the end
+//!     of the action, behind `pm` braking as it does now until it stops
+//!     ([`crate::ttc::decel_to_stay_behind`]; `pm`'s DRAC when `pm` holds its speed), at
 //!     most that. The 1 s TTC rule alone let a policy close in until no action passed;
 //!     the ACC that takes over then brakes harder than any action, but from there it
 //!     could not stop the car either (SUMO's collision output: the ex-joiner into `pm`
-//!     within 1.5 s of giving up).
+//!     within 1.5 s of giving up). Judged as if `pm` held its speed, the rule still gave
+//!     up too late behind a `pm` braking into a queue (the ex-joiner into it 0.6-3.1 s
+//!     later, at walking speed).
 //! - **[`RuleSet::PaperTtc`]** (the paper's rules, kept to reproduce it): the same
 //!   keep-lane rule, but the lane change is checked against `target` and `lf`, with
 //!   positive gaps. Those are
@@ -64,14 +68,14 @@
 //!   within the interval. When none passes, no action is admissible and substitute mode
 //!   vetoes like veto mode: the attempt is given up and the car's ACC, which brakes up to
 //!   the vType's limit (harder than the -2 m/s² action), takes over; the braking rule
-//!   keeps the joiner where that is still enough when `pm` holds its speed. (Taking the
+//!   keeps the joiner where that is still enough while `pm` goes on braking as it does. (Taking the
 //!   action with the best predicted margin instead let a random policy rear-end a slower
 //!   car on the mixed lane: -2 m/s² through the engine lag could not shed a 3 m/s closing
 //!   speed.)
 
 use crate::action::Action;
 use crate::perception::{Perception, Role, VehicleState};
-use crate::ttc::{drac_after, gap_between, ttc_between};
+use crate::ttc::{decel_to_stay_behind, drac_after, gap_between, ttc_between};
 
 /// What the shield does with a refused action (docs/MDP.md, Safety shield).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -527,7 +531,7 @@ enum Check {
     /// behind the joiner at the slower of its speed and `pp`'s.
     DracLanding,
     /// The joiner, at its speed at the end of the action, brakes at most
-    /// [`Action::strongest_braking`] to stay behind the vehicle ahead.
+    /// [`Action::strongest_braking`] to stay behind the vehicle ahead braking as it does.
     BrakingKeepLane,
 }
 
@@ -711,9 +715,12 @@ impl Shield {
             Check::BrakingKeepLane => {
                 let mut joiner = *ego;
                 joiner.speed = self.speed_after(ego, action);
-                let needed = drac_after(
+                // Behind a `pm` that brakes (into a queue), holding its speed is not
+                // the worst case: the joiner must stay behind it braking as it does.
+                let needed = decel_to_stay_behind(
                     &joiner,
                     other.speed,
+                    -other.acceleration,
                     gap_between(ego, other),
                     self.config.drac.response_time,
                 );
@@ -1258,6 +1265,40 @@ mod tests {
             sub.filter(&p, Action::Accelerate2),
             ShieldOutcome::Substituted(Action::Brake1, v) if v.rule == Rule::KeepLaneBraking
         ));
+    }
+
+    /// Behind a `pm` braking into a queue, holding its speed is not the worst case: the
+    /// joiner must be able to stay behind it while it goes on braking to a stop, or the
+    /// attempt is given up while the ACC can still stop the car.
+    #[test]
+    fn the_joiner_must_be_able_to_brake_behind_a_braking_vehicle_ahead() {
+        let mut p = Perception::alone(VehicleState::car(1000.0, 20.0, 0));
+        // pm 20 m ahead (bumper to bumper) at the joiner's 20 m/s: no DRAC at all.
+        let mut pm = VehicleState::car(1024.0, 20.0, 0);
+        p.predecessor_mixed = Some(pm);
+        let s = shield(ShieldMode::Veto, RuleSet::Ttc);
+        assert_eq!(s.check(&p, Action::Hold), Ok(()));
+        // Braking at 3 m/s² it stops 66.7 m on; the joiner, braking after the 0.5 s
+        // engine lag, must stop within 20 + 66.7 - 10 m: 400 / 153.3 = 2.61 m/s².
+        pm.acceleration = -3.0;
+        p.predecessor_mixed = Some(pm);
+        let v = s.check(&p, Action::Hold).unwrap_err();
+        assert_eq!(
+            (v.rule, v.vehicle),
+            (Rule::KeepLaneBraking, Some(Role::PredecessorMixed))
+        );
+        assert!((v.measured - 400.0 / (2.0 * (10.0 + 400.0 / 6.0))).abs() < 1e-4);
+        // No lane-keeping action is enough after the interval either: given up, to the
+        // ACC, which brakes harder than any action.
+        let sub = shield(ShieldMode::Substitute, RuleSet::Ttc);
+        assert!(matches!(
+            sub.filter(&p, Action::Hold),
+            ShieldOutcome::Vetoed(v) if v.rule == Rule::KeepLaneBraking
+        ));
+        // Braking gently (1 m/s²) it stops 200 m on: 400 / 420 = 0.95 m/s², Hold passes.
+        pm.acceleration = -1.0;
+        p.predecessor_mixed = Some(pm);
+        assert_eq!(s.check(&p, Action::Hold), Ok(()));
     }
 
     /// The vehicle behind the joiner must not need more than the DRAC threshold: on the

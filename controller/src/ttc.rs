@@ -66,6 +66,67 @@ pub fn drac_after(follower: &VehicleState, leader_speed: f32, gap: f32, response
     }
 }
 
+/// The constant deceleration a follower needs to stay behind a leader that **brakes**:
+/// [`drac_after`] generalised to a leader at `leader_speed` decelerating at
+/// `leader_decel` m/s² (0 or less: it holds its speed) until it stops. The follower at
+/// `follower.speed` starts braking after `response_s`, `gap` m behind. The answer is the
+/// smallest constant deceleration that keeps the gap positive throughout:
+///
+/// - it must stop behind the point where the leader stops:
+///   `v² / (2 (gap + u² / (2 d) - v ρ))`;
+/// - and where the two would reach the same speed while the leader still moves, it must
+///   shed the closing speed left after the response time within the room left:
+///   `d + c² / (2 room)`. That binds only when the speeds meet before the leader stops
+///   (`2 room / c` at most the leader's time to stop after the response time): behind a
+///   leader about to stop, stopping behind it is all that is needed.
+///
+/// With `leader_decel` 0 this is [`drac_after`]. Infinity when no deceleration is enough
+/// or for non-finite input; 0 when nothing closes.
+pub fn decel_to_stay_behind(
+    follower: &VehicleState,
+    leader_speed: f32,
+    leader_decel: f32,
+    gap: f32,
+    response_s: f32,
+) -> f32 {
+    let (v, u, d) = (follower.speed, leader_speed, leader_decel);
+    if !(v.is_finite() && u.is_finite() && d.is_finite() && gap.is_finite()) {
+        return f32::INFINITY;
+    }
+    if d <= 0.0 {
+        return drac_after(follower, leader_speed, gap, response_s);
+    }
+    if !response_s.is_finite() {
+        return f32::INFINITY;
+    }
+    let (v, u) = (v.max(0.0), u.max(0.0));
+    let mut needed = 0.0_f32;
+    // While both move: over the response time the leader slows and the follower does not.
+    let leader_after = u - d * response_s;
+    if leader_after > 0.0 {
+        let closing = v - leader_after;
+        if closing > 0.0 {
+            let room = gap - (v - u) * response_s - 0.5 * d * response_s * response_s;
+            if room <= 0.0 {
+                return f32::INFINITY;
+            }
+            let leader_stops_in = leader_after / d;
+            if 2.0 * room / closing <= leader_stops_in {
+                needed = d + closing * closing / (2.0 * room);
+            }
+        }
+    }
+    // Stopping behind where the leader stops.
+    if v > 0.0 {
+        let room = gap + u * u / (2.0 * d) - v * response_s;
+        if room <= 0.0 {
+            return f32::INFINITY;
+        }
+        needed = needed.max(v * v / (2.0 * room));
+    }
+    needed
+}
+
 /// TTC between two vehicles whose order is not known: the one farther ahead (by front
 /// position; `a` on a tie) is the leader.
 pub fn ttc_between(a: &VehicleState, b: &VehicleState) -> f32 {
@@ -114,6 +175,49 @@ mod tests {
         assert_eq!(drac_after(&f, 10.0, 10.0, 0.5), f32::INFINITY);
         assert_eq!(drac_after(&f, f32::NAN, 40.0, 0.5), f32::INFINITY);
         assert_eq!(drac_after(&f, 31.0, 40.0, 0.5), 0.0);
+    }
+
+    /// A braking leader: the larger of stopping behind it and shedding the closing
+    /// speed while both move, the latter only where the speeds meet before it stops.
+    #[test]
+    fn decel_to_stay_behind_a_braking_leader_by_hand() {
+        let f = car(0.0, 11.0);
+        // Holding its speed it is the DRAC after the response time.
+        assert_eq!(
+            decel_to_stay_behind(&f, 10.0, 0.0, 20.0, 0.5),
+            drac_after(&f, 10.0, 20.0, 0.5)
+        );
+        assert_eq!(
+            decel_to_stay_behind(&f, 10.0, -1.0, 20.0, 0.5),
+            drac_after(&f, 10.0, 20.0, 0.5)
+        );
+        // Leader 10 m/s braking at 4 (stops 12.5 m on, 2 s after the response time),
+        // 20 m ahead: the speeds would meet only after it stops, so stopping behind it
+        // binds: 121 / (2 (20 + 12.5 - 5.5)) = 2.24.
+        let b = decel_to_stay_behind(&f, 10.0, 4.0, 20.0, 0.5);
+        assert!((b - 121.0 / 54.0).abs() < 1e-6, "{b}");
+        // Braking at 0.5 from 25 m/s, the follower at 30 m/s 30 m behind: after 0.5 s
+        // the leader is at 24.75, closing at 5.25 with 30 - 2.5 - 0.0625 m left; the
+        // speeds meet 10.5 s later, before the leader stops (49.5 s): 0.5 + 5.25² / 54.875.
+        let b = decel_to_stay_behind(&car(0.0, 30.0), 25.0, 0.5, 30.0, 0.5);
+        assert!((b - (0.5 + 5.25 * 5.25 / 54.875)).abs() < 1e-5, "{b}");
+        // Behind a stopped leader it is the stopping distance.
+        let b = decel_to_stay_behind(&f, 0.0, 4.0, 30.0, 0.5);
+        assert!((b - 121.0 / 49.0).abs() < 1e-6, "{b}");
+        // No room at all, standing still, bad input.
+        assert_eq!(decel_to_stay_behind(&f, 0.0, 4.0, 5.0, 0.5), f32::INFINITY);
+        assert_eq!(
+            decel_to_stay_behind(&car(0.0, 0.0), 0.0, 4.0, 1.0, 0.5),
+            0.0
+        );
+        assert_eq!(
+            decel_to_stay_behind(&f, 10.0, f32::NAN, 20.0, 0.5),
+            f32::INFINITY
+        );
+        assert_eq!(
+            decel_to_stay_behind(&f, 10.0, 4.0, 20.0, f32::INFINITY),
+            f32::INFINITY
+        );
     }
 
     #[test]

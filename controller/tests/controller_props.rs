@@ -12,7 +12,7 @@
 use controller::longitudinal::{acc, cacc, cc, engine_lag, limit_command, LongitudinalParams};
 use controller::policy::Policy;
 use controller::shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
-use controller::ttc::{drac_after, gap_between};
+use controller::ttc::{decel_to_stay_behind, drac_after, gap_between};
 use controller::{
     Action, Baseline, Controller, ControllerConfig, JoinState, Message, Mlp, Observation,
     Perception, PlatoonInfo, Reason, Role, SensorRole, VehicleState,
@@ -607,4 +607,52 @@ fn driven_scenes_reach_every_state() {
         visited |= drive_scene(&case.0, &case.1, case.2).unwrap();
     }
     assert_eq!(visited, 0b11_1111, "states visited: {visited:06b}");
+}
+
+/// The smallest bumper-to-bumper gap, by sampling, of a follower at `v` that holds its
+/// speed for `response_s` and then brakes at `b` to a stop, behind a leader `gap` m ahead
+/// at `u` braking at `d` to a stop: the kinematics written out, independent of the
+/// closed form under test.
+fn smallest_gap(v: f64, u: f64, d: f64, gap: f64, response_s: f64, b: f64) -> f64 {
+    let follower = |t: f64| {
+        let braking = (t - response_s).max(0.0);
+        let braking = if b > 0.0 { braking.min(v / b) } else { braking };
+        v * t.min(response_s) + v * braking - 0.5 * b * braking * braking
+    };
+    let leader = |t: f64| {
+        let moving = if d > 0.0 { t.min(u / d) } else { t };
+        gap + u * moving - 0.5 * d.max(0.0) * moving * moving
+    };
+    let end = response_s + if b > 0.0 { v / b } else { 60.0 } + 1.0;
+    let samples = 40_000;
+    (0..=samples)
+        .map(|i| end * f64::from(i) / f64::from(samples))
+        .map(|t| leader(t) - follower(t))
+        .fold(f64::INFINITY, f64::min)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    /// The deceleration to stay behind a braking leader is the least that keeps the gap
+    /// open: 2 % more keeps it, 2 % less closes it.
+    #[test]
+    fn decel_to_stay_behind_is_the_least_that_keeps_the_gap(
+        v in 0.0f32..40.0,
+        u in 0.0f32..40.0,
+        d in 0.0f32..8.0,
+        gap in 0.5f32..120.0,
+        response_s in 0.0f32..1.0,
+    ) {
+        let needed = decel_to_stay_behind(&VehicleState::car(0.0, v, 0), u, d, gap, response_s);
+        prop_assume!(needed.is_finite() && needed < 30.0);
+        let (v, u, d, gap, rho) = (f64::from(v), f64::from(u), f64::from(d), f64::from(gap), f64::from(response_s));
+        let needed = f64::from(needed);
+        let kept = smallest_gap(v, u, d, gap, rho, needed * 1.02 + 1e-3);
+        prop_assert!(kept > -1e-3, "needed {needed}: {kept} m at 2 % more");
+        if needed > 0.05 {
+            let closed = smallest_gap(v, u, d, gap, rho, needed * 0.98);
+            prop_assert!(closed < 1e-3, "needed {needed}: {closed} m at 2 % less");
+        }
+    }
 }
