@@ -96,7 +96,8 @@ pub fn decel_to_stay_behind(
     if d <= 0.0 {
         return drac_after(follower, leader_speed, gap, response_s);
     }
-    if !response_s.is_finite() {
+    // No gap behind a braking leader (or no finite response time): nothing is enough.
+    if gap <= 0.0 || !response_s.is_finite() {
         return f32::INFINITY;
     }
     let (v, u) = (v.max(0.0), u.max(0.0));
@@ -204,8 +205,13 @@ mod tests {
         // Behind a stopped leader it is the stopping distance.
         let b = decel_to_stay_behind(&f, 0.0, 4.0, 30.0, 0.5);
         assert!((b - 121.0 / 49.0).abs() < 1e-6, "{b}");
-        // No room at all, standing still, bad input.
+        // No room at all, no gap, standing still, bad input.
         assert_eq!(decel_to_stay_behind(&f, 0.0, 4.0, 5.0, 0.5), f32::INFINITY);
+        assert_eq!(decel_to_stay_behind(&f, 12.0, 4.0, 0.0, 0.5), f32::INFINITY);
+        assert_eq!(
+            decel_to_stay_behind(&car(0.0, 0.0), 1.0, 4.0, -0.1, 0.5),
+            f32::INFINITY
+        );
         assert_eq!(
             decel_to_stay_behind(&car(0.0, 0.0), 0.0, 4.0, 1.0, 0.5),
             0.0
