@@ -100,6 +100,8 @@ pub fn decel_to_stay_behind(
     if gap <= 0.0 || !response_s.is_finite() {
         return f32::INFINITY;
     }
+    // A negative response time would brake before now.
+    let response_s = response_s.max(0.0);
     let (v, u) = (v.max(0.0), u.max(0.0));
     let mut needed = 0.0_f32;
     // While both move: over the response time the leader slows and the follower does not.
@@ -115,6 +117,9 @@ pub fn decel_to_stay_behind(
             if 2.0 * room / closing <= leader_stops_in {
                 needed = d + closing * closing / (2.0 * room);
             }
+            if needed.is_nan() {
+                return f32::INFINITY;
+            }
         }
     }
     // Stopping behind where the leader stops.
@@ -123,7 +128,12 @@ pub fn decel_to_stay_behind(
         if room <= 0.0 {
             return f32::INFINITY;
         }
-        needed = needed.max(v * v / (2.0 * room));
+        let stop = v * v / (2.0 * room);
+        // Speeds so large that the squares overflow: not a car, refused.
+        if stop.is_nan() {
+            return f32::INFINITY;
+        }
+        needed = needed.max(stop);
     }
     needed
 }
@@ -222,6 +232,17 @@ mod tests {
         );
         assert_eq!(
             decel_to_stay_behind(&f, 10.0, 4.0, 20.0, f32::INFINITY),
+            f32::INFINITY
+        );
+        // A negative response time counts as none.
+        assert_eq!(
+            decel_to_stay_behind(&f, 10.0, 4.0, 20.0, -1.0),
+            decel_to_stay_behind(&f, 10.0, 4.0, 20.0, 0.0)
+        );
+        // Squares that overflow: refused, not 0 or NaN.
+        let fast = car(0.0, 2e19);
+        assert_eq!(
+            decel_to_stay_behind(&fast, 2e19, 1.0, 20.0, 0.5),
             f32::INFINITY
         );
     }

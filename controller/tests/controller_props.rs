@@ -635,18 +635,24 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
 
     /// The deceleration to stay behind a braking leader is the least that keeps the gap
-    /// open: 2 % more keeps it, 2 % less closes it.
+    /// open: 2 % more keeps it, 2 % less closes it, and where it is infinite no braking
+    /// keeps it. A leader not braking (d <= 0) holds its speed.
     #[test]
     fn decel_to_stay_behind_is_the_least_that_keeps_the_gap(
         v in 0.0f32..40.0,
         u in 0.0f32..40.0,
-        d in 0.0f32..8.0,
+        d in -2.0f32..8.0,
         gap in 0.5f32..120.0,
         response_s in 0.0f32..1.0,
     ) {
         let needed = decel_to_stay_behind(&VehicleState::car(0.0, v, 0), u, d, gap, response_s);
-        prop_assume!(needed.is_finite() && needed < 30.0);
         let (v, u, d, gap, rho) = (f64::from(v), f64::from(u), f64::from(d), f64::from(gap), f64::from(response_s));
+        if needed == f32::INFINITY {
+            let best = smallest_gap(v, u, d, gap, rho, 1e6);
+            prop_assert!(best <= 1e-3, "infinite, yet {best} m left braking at 1e6 m/s²");
+            return Ok(());
+        }
+        prop_assume!(needed < 100.0);
         let needed = f64::from(needed);
         let kept = smallest_gap(v, u, d, gap, rho, needed * 1.02 + 1e-3);
         prop_assert!(kept > -1e-3, "needed {needed}: {kept} m at 2 % more");

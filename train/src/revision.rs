@@ -17,14 +17,21 @@ pub fn source_revision() -> String {
 
 #[cfg(test)]
 mod tests {
+    /// The build's commit is the checkout's HEAD (cargo rebuilds when HEAD moves, so a
+    /// commit made between building and running this test is the one way it can differ);
+    /// outside a git checkout (a cargo-mutants copy without `.git`) it is `unknown`.
     #[test]
     fn the_revision_is_the_commit_this_test_was_built_from() {
         let head = std::process::Command::new("git")
             .args(["rev-parse", "HEAD"])
             .current_dir(env!("CARGO_MANIFEST_DIR"))
             .output()
-            .expect("git runs");
-        let head = String::from_utf8_lossy(&head.stdout);
-        assert_eq!(super::source_revision(), head.trim()[..12]);
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+        match head {
+            Some(head) => assert_eq!(super::source_revision(), head.get(..12).unwrap_or("")),
+            None => assert_eq!(super::source_revision(), "unknown"),
+        }
     }
 }
