@@ -234,6 +234,19 @@ mod tests {
             decel_to_stay_behind(&f, 10.0, 4.0, 20.0, f32::INFINITY),
             f32::INFINITY
         );
+        // Infinite speeds or gap: refused (an infinite gap would otherwise need nothing).
+        assert_eq!(
+            decel_to_stay_behind(&car(0.0, f32::INFINITY), 10.0, 4.0, 20.0, 0.5),
+            f32::INFINITY
+        );
+        assert_eq!(
+            decel_to_stay_behind(&f, f32::INFINITY, 4.0, 20.0, 0.5),
+            f32::INFINITY
+        );
+        assert_eq!(
+            decel_to_stay_behind(&f, 10.0, 4.0, f32::INFINITY, 0.5),
+            f32::INFINITY
+        );
         // A negative response time counts as none.
         assert_eq!(
             decel_to_stay_behind(&f, 10.0, 4.0, 20.0, -1.0),
