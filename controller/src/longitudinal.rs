@@ -45,7 +45,7 @@
 //! panics on a bad range), so a misconfigured limit gives a wrong number, not a crash.
 
 use crate::perception::VehicleState;
-use crate::ttc::gap;
+use crate::ttc::{decel_to_stay_behind, gap};
 
 /// Gains and limits of the longitudinal controllers (SUMO's CC-model defaults).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -141,6 +141,58 @@ pub fn acc(
         cruise
     } else {
         follow
+    }
+}
+
+/// How much room the collision-avoidance floor of [`guarded_acc`] keeps to the front car
+/// when both have stopped, m (bumper to bumper).
+pub const FLOOR_MARGIN_M: f32 = 1.0;
+
+/// The deceleration, m/s² (>= 0; infinity when none is enough), that keeps `ego` at least
+/// [`FLOOR_MARGIN_M`] behind `front` should `front` go on braking as it does now until it
+/// stops ([`decel_to_stay_behind`]). The engine lag counts as a response time of `τ`
+/// (a first-order lag from 0 reaches a held command like a dead time of `τ` would), at the
+/// speed the current acceleration reaches through it when that is positive.
+pub fn decel_to_keep_behind(
+    ego: &VehicleState,
+    front: &VehicleState,
+    params: &LongitudinalParams,
+) -> f32 {
+    let mut follower = *ego;
+    follower.speed = ego.speed + params.engine_tau * ego.acceleration.max(0.0);
+    decel_to_stay_behind(
+        &follower,
+        front.speed,
+        -front.acceleration,
+        gap(ego, front) - FLOOR_MARGIN_M,
+        params.engine_tau,
+    )
+}
+
+/// [`acc`] with a collision-avoidance floor, the car's own cruise law: SUMO's ACC has
+/// none (behind a queue it can brake far less than it takes to stop; docs/DESIGN.md). Once
+/// staying behind `front` ([`decel_to_keep_behind`]) takes more than CC's comfortable
+/// deceleration `ccDecel`, the command brakes at least that much, up to the vType's
+/// deceleration limit (when nothing is enough, the limit). Below that onset the command is
+/// SUMO's ACC unchanged, so the floor binds only where the ACC would run out of room:
+/// the deceleration needed grows continuously as a pair closes, and at the onset it is
+/// still one the car has.
+pub fn guarded_acc(
+    ego: &VehicleState,
+    front: Option<&VehicleState>,
+    desired_speed: f32,
+    params: &LongitudinalParams,
+) -> f32 {
+    let law = acc(ego, front, desired_speed, params);
+    let Some(front) = front else {
+        return law;
+    };
+    let needed = decel_to_keep_behind(ego, front, params);
+    // NaN (a broken state) compares false: the law alone.
+    if needed > params.cc_decel {
+        law.min(-needed.min(params.max_decel))
+    } else {
+        law
     }
 }
 
@@ -313,6 +365,94 @@ mod tests {
             acc_law(30.0, 10.0, 250.0, &P),
         );
         assert!(acc_law(30.0, 10.0, 250.0, &P) < 1.5);
+    }
+
+    /// The smallest gap of a follower under `law` (SUMO's engine: command, lag, speed >= 0)
+    /// behind a leader braking at `leader_decel` until it stops, over 60 s.
+    fn smallest_gap(
+        law: fn(&VehicleState, Option<&VehicleState>, f32, &LongitudinalParams) -> f32,
+        (speed, gap0): (f32, f32),
+        (leader_speed, leader_decel): (f32, f32),
+    ) -> f32 {
+        let mut ego = car(0.0, speed, 0.0);
+        let mut front = car(gap0 + 4.0, leader_speed, -leader_decel);
+        let mut smallest = gap(&ego, &front);
+        for _ in 0..600 {
+            let u = law(&ego, Some(&front), 30.0, &P);
+            let (v, a) = sumo_step(ego.speed, ego.acceleration, u);
+            ego.position += v * P.step;
+            (ego.speed, ego.acceleration) = (v, a);
+            front.speed = (front.speed - leader_decel * P.step).max(0.0);
+            front.position += front.speed * P.step;
+            if front.speed == 0.0 {
+                front.acceleration = 0.0;
+            }
+            smallest = smallest.min(gap(&ego, &front));
+        }
+        smallest
+    }
+
+    #[test]
+    fn the_floor_stops_the_car_where_sumos_acc_runs_into_the_queue() {
+        // 20 m/s, 25 m behind a car at 20 m/s that brakes at 4 m/s² to a stop: SUMO's ACC
+        // starts at -0.47 m/s² and runs into it; the floor keeps the margin.
+        close(acc_law(20.0, 20.0, 25.0, &P), -0.7 / 1.5);
+        assert!(smallest_gap(acc, (20.0, 25.0), (20.0, 4.0)) < 0.0);
+        assert!(smallest_gap(guarded_acc, (20.0, 25.0), (20.0, 4.0)) > 0.0);
+
+        // In a queue: 8 m behind at 8 m/s when the car ahead brakes at 4 m/s², and 3 m
+        // behind at 3 m/s when it brakes at 2 m/s². The floor stops the car about the
+        // ACC's 2 m standstill distance behind.
+        for (speed, gap0, decel) in [(8.0, 8.0, 4.0), (3.0, 3.0, 2.0)] {
+            assert!(smallest_gap(acc, (speed, gap0), (speed, decel)) < 0.0);
+            assert!(smallest_gap(guarded_acc, (speed, gap0), (speed, decel)) > FLOOR_MARGIN_M);
+        }
+    }
+
+    #[test]
+    fn the_floor_leaves_the_acc_alone_below_its_onset() {
+        // Far behind a slower car: a little braking would do, so the ACC law decides.
+        let ego = car(0.0, 30.0, 0.0);
+        let front = car(104.0, 28.0, 0.0);
+        assert!(decel_to_keep_behind(&ego, &front, &P) < P.cc_decel);
+        assert_eq!(
+            guarded_acc(&ego, Some(&front), 30.0, &P),
+            acc(&ego, Some(&front), 30.0, &P)
+        );
+        assert_eq!(guarded_acc(&ego, None, 25.0, &P), acc(&ego, None, 25.0, &P));
+        // By hand: 20 m/s, 30 m behind a stopped car, no acceleration: room
+        // 30 - 1 - 20 * 0.5 = 19, 400 / 38 = 10.53 m/s², more than the car has; the ACC
+        // law asks more still, -(20 + 0.1 (-30 + 30 + 2)) / 1.5 = -13.4667: the law.
+        let queue = car(34.0, 0.0, 0.0);
+        let ego = car(0.0, 20.0, 0.0);
+        close(decel_to_keep_behind(&ego, &queue, &P), 400.0 / 38.0);
+        close(guarded_acc(&ego, Some(&queue), 30.0, &P), -20.2 / 1.5);
+        // 10 m/s, 30 m behind it, accelerating at 1 m/s²: counted at 10.5 m/s, room
+        // 29 - 5.25 = 23.75, 110.25 / 47.5 = 2.3211; the ACC law asks
+        // -(10 + 0.1 (-30 + 15 + 2)) / 1.5 = -5.8, more: the law.
+        let ego = car(0.0, 10.0, 1.0);
+        close(decel_to_keep_behind(&ego, &queue, &P), 110.25 / 47.5);
+        close(guarded_acc(&ego, Some(&queue), 30.0, &P), -5.8);
+        // The worked case of the ACC's weakness: 1.9 m/s, 3 m behind a car at 1.66 m/s
+        // braking at 1 m/s²: the law asks -(0.24 + 0.1 (-3 + 2.85 + 2)) / 1.5 = -0.2833;
+        // stopping 1 m behind it takes 3.61 / (2 (2 + 1.3778 - 0.95)) = 0.7437, below the
+        // onset, so the law. At 1.5 m behind, the speeds meet while both move: after the
+        // 0.5 s response the leader is at 1.16 m/s, closing 0.74 m/s with
+        // 0.5 - 0.24 * 0.5 - 0.5 * 0.25 = 0.255 m of room, met in 0.689 s, before it
+        // stops (1.16 s): 1 + 0.74² / 0.51 = 2.0737, above the onset.
+        let ego = car(0.0, 1.9, 0.0);
+        close(
+            acc(&ego, Some(&car(7.0, 1.66, -1.0)), 30.0, &P),
+            -0.425 / 1.5,
+        );
+        close(
+            guarded_acc(&ego, Some(&car(7.0, 1.66, -1.0)), 30.0, &P),
+            -0.425 / 1.5,
+        );
+        let close_in = car(5.5, 1.66, -1.0);
+        let needed = 1.0 + 0.74 * 0.74 / 0.51;
+        close(decel_to_keep_behind(&ego, &close_in, &P), needed);
+        close(guarded_acc(&ego, Some(&close_in), 30.0, &P), -needed);
     }
 
     #[test]

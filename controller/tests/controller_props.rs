@@ -9,7 +9,9 @@
     clippy::panic
 )]
 
-use controller::longitudinal::{acc, cacc, cc, engine_lag, limit_command, LongitudinalParams};
+use controller::longitudinal::{
+    acc, cacc, cc, decel_to_keep_behind, engine_lag, guarded_acc, limit_command, LongitudinalParams,
+};
 use controller::policy::Policy;
 use controller::shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
 use controller::ttc::{decel_to_stay_behind, drac_after, gap_between};
@@ -661,4 +663,83 @@ proptest! {
             prop_assert!(closed < 1e-3, "needed {needed}: {closed} m at 2 % less");
         }
     }
+}
+
+/// The smallest gap, m, of a follower driven by [`guarded_acc`] through SUMO's engine
+/// (command, first-order lag, speed >= 0) behind a leader braking at `d` m/s² until it
+/// stops, stepped at the controller's 0.1 s for 40 s.
+fn guarded_smallest_gap(ego: VehicleState, mut leader: VehicleState, d: f32) -> f32 {
+    let p = LongitudinalParams::DEFAULT;
+    let mut ego = ego;
+    leader.acceleration = -d;
+    let mut smallest = controller::ttc::gap(&ego, &leader);
+    for _ in 0..400 {
+        let u = guarded_acc(&ego, Some(&leader), 30.0, &p);
+        let a = engine_lag(ego.acceleration, u.max(-p.max_decel).min(p.max_accel), &p);
+        ego.speed = (ego.speed + p.step * a).max(0.0);
+        ego.acceleration = a;
+        ego.position += ego.speed * p.step;
+        leader.speed = (leader.speed - d * p.step).max(0.0);
+        leader.position += leader.speed * p.step;
+        if leader.speed == 0.0 {
+            leader.acceleration = 0.0;
+        }
+        smallest = smallest.min(controller::ttc::gap(&ego, &leader));
+    }
+    smallest
+}
+
+proptest! {
+    // About a third of the sampled states are past the floor's onset and skipped.
+    #![proptest_config(ProptestConfig {
+        cases: 1024,
+        max_global_rejects: 1 << 20,
+        ..ProptestConfig::default()
+    })]
+
+    /// Under the ACC's collision-avoidance floor, a car that starts where the floor has not
+    /// set in (staying behind takes at most `ccDecel`) never reaches the car ahead, however
+    /// hard that car brakes within the car's own limit; SUMO's bare ACC does, in a share of
+    /// these cases (the test below).
+    #[test]
+    fn the_guarded_acc_never_runs_into_a_braking_car(
+        v in 0.0f32..36.0,
+        a in -2.0f32..2.5,
+        u in 0.0f32..36.0,
+        d in 0.0f32..4.0,
+        gap in 0.5f32..150.0,
+    ) {
+        let p = LongitudinalParams::DEFAULT;
+        let ego = VehicleState { acceleration: a, ..VehicleState::car(0.0, v, 0) };
+        let leader = VehicleState { acceleration: -d, ..VehicleState::car(gap + 4.0, u, 0) };
+        prop_assume!(decel_to_keep_behind(&ego, &leader, &p) <= p.cc_decel);
+        let smallest = guarded_smallest_gap(ego, leader, d);
+        prop_assert!(smallest > 0.0, "{smallest} m: v {v} a {a} behind u {u} braking {d}, {gap} m");
+    }
+}
+
+/// The cases above are not trivial: SUMO's ACC alone runs into the car ahead in some.
+#[test]
+fn the_bare_acc_runs_into_a_braking_car_in_the_guarded_cases() {
+    let p = LongitudinalParams::DEFAULT;
+    // 12 m/s, 10 m behind a car at 12 m/s that brakes at 1 m/s² to a stop.
+    let ego = VehicleState::car(0.0, 12.0, 0);
+    let leader = VehicleState {
+        acceleration: -1.0,
+        ..VehicleState::car(14.0, 12.0, 0)
+    };
+    assert!(decel_to_keep_behind(&ego, &leader, &p) <= p.cc_decel);
+    let (mut e, mut l) = (ego, leader);
+    let mut smallest = f32::INFINITY;
+    for _ in 0..400 {
+        let u = acc(&e, Some(&l), 30.0, &p);
+        e.acceleration = engine_lag(e.acceleration, u.max(-p.max_decel).min(p.max_accel), &p);
+        e.speed = (e.speed + p.step * e.acceleration).max(0.0);
+        e.position += e.speed * p.step;
+        l.speed = (l.speed - p.step).max(0.0);
+        l.position += l.speed * p.step;
+        smallest = smallest.min(controller::ttc::gap(&e, &l));
+    }
+    assert!(smallest < 0.0, "{smallest}");
+    assert!(guarded_smallest_gap(ego, leader, 1.0) > 0.0);
 }

@@ -57,6 +57,9 @@ pub struct EnvConfig {
     /// Overrides the world's [`WorldConfig::max_coarse_steps`] (1: exact single
     /// stepping); `None` keeps the world's.
     pub max_coarse_steps: Option<u32>,
+    /// Overrides the world's [`WorldConfig::release_guard_s`] (0: SUMO's ACC takes a
+    /// released joiner at once); `None` keeps the world's.
+    pub release_guard_s: Option<f64>,
     /// When an event is a completed join, and how long gap closing may take
     /// (docs/MDP.md, Events).
     pub maneuver: ManeuverSettings,
@@ -134,6 +137,11 @@ impl EnvConfig {
                 return invalid("max_coarse_steps", format!("{n} is not in 1..={limit}"));
             }
         }
+        if let Some(s) = self.release_guard_s {
+            if !(s.is_finite() && s >= 0.0) {
+                return invalid("release_guard_s", format!("must be >= 0 s, got {s}"));
+            }
+        }
         self.maneuver
             .validate()
             .or_else(|e| invalid("maneuver", e))?;
@@ -173,6 +181,7 @@ impl Default for EnvConfig {
             prefetch_episode: true,
             pin_cpu: None,
             max_coarse_steps: None,
+            release_guard_s: None,
             maneuver: ManeuverSettings::DEFAULT,
             gui: None,
         }

@@ -93,6 +93,9 @@ pub(crate) fn prepare_world(
     if let Some(n) = cfg.max_coarse_steps {
         world_cfg.max_coarse_steps = n;
     }
+    if let Some(s) = cfg.release_guard_s {
+        world_cfg.release_guard_s = s;
+    }
     if let Some(gui) = &cfg.gui {
         world_cfg.gui = Some(gui.clone());
     }

@@ -48,6 +48,10 @@ pub struct EnvSettings {
     pub gap_closing_limit_s: f32,
     /// How long the joiner must hold the platoon's gap and speed for a completed join, s.
     pub settle_s: f32,
+    /// The world's release guard, s (`sim_bridge::world::WorldConfig::release_guard_s`):
+    /// how long at most a released joiner is driven by the car's cruise law before SUMO's
+    /// ACC takes it back; 0 (default): SUMO's ACC at once, the paper's world.
+    pub release_guard_s: f32,
 }
 
 impl Default for EnvSettings {
@@ -67,6 +71,7 @@ impl Default for EnvSettings {
             coarse_steps: WorldConfig::DEFAULT_MAX_COARSE_STEPS,
             gap_closing_limit_s: ManeuverSettings::DEFAULT.gap_closing_limit_s,
             settle_s: ManeuverSettings::DEFAULT.settle_s,
+            release_guard_s: 0.0,
         }
     }
 }
@@ -110,6 +115,7 @@ impl EnvSettings {
             ("ttc_lane_change_s", self.ttc_lane_change_s),
             ("ttc_keep_lane_s", self.ttc_keep_lane_s),
             ("lane_change_min_gap_m", self.lane_change_min_gap_m),
+            ("release_guard_s", self.release_guard_s),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(invalid(field, format!("must be >= 0, got {value}")));
@@ -127,6 +133,7 @@ impl EnvSettings {
             loads,
             episode_decision_steps: self.episode_decision_steps,
             max_coarse_steps: Some(self.coarse_steps),
+            release_guard_s: Some(f64::from(self.release_guard_s)),
             maneuver: ManeuverSettings {
                 gap_closing_limit_s: self.gap_closing_limit_s,
                 settle_s: self.settle_s,
@@ -201,6 +208,7 @@ mod tests {
             coarse_steps: 1,
             gap_closing_limit_s: 30.0,
             settle_s: 1.0,
+            release_guard_s: 8.0,
         };
         let c = s
             .config(&ScenarioConfig::default(), 1, LoadPair::new(500, 500))
@@ -217,12 +225,13 @@ mod tests {
         assert_eq!(c.max_coarse_steps, Some(1));
         assert_eq!(c.maneuver.gap_closing_limit_s, 30.0);
         assert_eq!(c.maneuver.settle_s, 1.0);
+        assert_eq!(c.release_guard_s, Some(8.0));
     }
 
     #[test]
     fn a_wrong_setting_is_named() {
         type Spoil = fn(&mut EnvSettings);
-        let cases: [(&str, Spoil); 10] = [
+        let cases: [(&str, Spoil); 11] = [
             ("jerk_source", |s| s.jerk_source = "measured".into()),
             ("shield", |s| s.shield = "on".into()),
             ("shield_rules", |s| s.shield_rules = "ttc2".into()),
@@ -231,6 +240,7 @@ mod tests {
                 s.lane_change_min_gap_m = f32::NAN
             }),
             ("coarse_steps", |s| s.coarse_steps = 0),
+            ("release_guard_s", |s| s.release_guard_s = -1.0),
             ("coarse_steps", |s| {
                 s.coarse_steps = WorldConfig::MAX_COARSE_STEPS_LIMIT + 1
             }),

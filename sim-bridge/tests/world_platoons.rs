@@ -816,3 +816,69 @@ fn how_a_join_ends_decides_what_the_joiner_becomes() {
     assert_eq!(w.fleet().platoon(own).unwrap().leader(), Some(join.joiner));
     assert_eq!(v.released_at, None, "not a mixed-lane release");
 }
+
+/// A joiner close behind its mixed-lane predecessor when that one brakes hard to a stop,
+/// released in that instant, with the release guard for `guard_s` (0: SUMO's ACC at
+/// once). Returns whether the ex-joiner survived the next 20 s, and the steps the guard
+/// drove it (in single steps) before SUMO's ACC took it back.
+fn released_behind_a_braking_predecessor(guard_s: f64) -> (bool, u32) {
+    let mut w = world_with(1500, 1500, 11, |c| c.release_guard_s = guard_s);
+    w.run_steps(WARMUP).unwrap();
+    let join = start_a_join(&mut w);
+    let id = w.fleet().vehicle(join.joiner).unwrap().id.clone();
+    // Close in on the predecessor to 8 m at its speed (within 0.5 m and 0.5 m/s).
+    let mut leader = None;
+    for _ in 0..600 {
+        let ahead = w.client().vehicle_leader(&id, 200.0).unwrap();
+        let Some((pm, gap)) = ahead else {
+            w.accelerate_joiner(1.0);
+            w.step().unwrap();
+            continue;
+        };
+        let v = w.client().vehicle_speed(&id).unwrap();
+        let u = w.client().vehicle_speed(&pm).unwrap();
+        if gap < 8.5 && (v - u).abs() < 0.5 {
+            leader = Some((pm, u));
+            break;
+        }
+        // Towards 8 m, the speed difference following the gap error.
+        let wanted = u + 0.3 * (gap - 8.0);
+        w.accelerate_joiner(((wanted - v) as f32).clamp(-2.0, 1.5));
+        let r = w.step().unwrap();
+        assert!(!r.joiner_collided && !r.joiner_left, "{r:?}");
+    }
+    let (pm, u) = leader.expect("the joiner never got 8 m behind its predecessor");
+    // It brakes at about 3 m/s² to a stop, and the join is given up right then.
+    w.client().slow_down(&pm, 0.0, u / 3.0).unwrap();
+    w.finish_join(JoinEnd::Released);
+    let mut guarded_steps = 0;
+    for _ in 0..200 {
+        let guarded = w.guarded() == Some(join.joiner);
+        let advance = w.advance(5).unwrap();
+        if guarded {
+            guarded_steps += 1;
+            assert_eq!(advance.steps, 1, "a guarded vehicle is driven every step");
+        }
+        if w.fleet().slot(&id).is_none() {
+            return (false, guarded_steps);
+        }
+    }
+    (true, guarded_steps)
+}
+
+/// The release guard: a joiner given up close behind a predecessor braking to a stop runs
+/// into it under SUMO's ACC, and stops behind it under the car's cruise law, which hands
+/// it back to SUMO's ACC within the guard's time.
+#[test]
+fn the_release_guard_stops_an_ex_joiner_that_sumos_acc_runs_into_a_queue() {
+    let _g = one_sumo();
+    let (survived, guarded) = released_behind_a_braking_predecessor(0.0);
+    assert_eq!(guarded, 0);
+    assert!(
+        !survived,
+        "SUMO's ACC stopped in time: the scene tests nothing"
+    );
+    let (survived, guarded) = released_behind_a_braking_predecessor(10.0);
+    assert!(survived, "the guarded ex-joiner ran into its predecessor");
+    assert!((1..=100).contains(&guarded), "guarded for {guarded} steps");
+}

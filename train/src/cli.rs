@@ -459,6 +459,12 @@ pub struct EvalArgs {
     /// Most simulation steps per TraCI round trip (1: exact single stepping).
     #[arg(long, default_value_t = WorldConfig::DEFAULT_MAX_COARSE_STEPS, value_parser = clap::value_parser!(u32).range(1..=i64::from(WorldConfig::MAX_COARSE_STEPS_LIMIT)), value_name = "N")]
     pub coarse_steps: u32,
+    /// The world's release guard: for at most S seconds (within the 10 s release cooldown)
+    /// a joiner released on the mixed lane is driven by the car's cruise law, SUMO's ACC
+    /// with a collision-avoidance floor, before SUMO's ACC takes it back (docs/MDP.md,
+    /// Road and traffic). 0: SUMO's ACC at once, the paper's world.
+    #[arg(long, default_value_t = 0.0, value_parser = parse_seconds, value_name = "S")]
+    pub release_guard: f32,
     /// Master seed (SUMO seeds, joiner choice, random policy).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

@@ -10,7 +10,8 @@
 //!                         target lost, cancel, persistent data fault
 //! ```
 //!
-//! - **Cruising**: ACC ([`crate::longitudinal::acc`]) towards the cruise speed behind the
+//! - **Cruising**: ACC with its collision-avoidance floor
+//!   ([`crate::longitudinal::guarded_acc`]) towards the cruise speed behind the
 //!   predecessor on the current lane.
 //! - **Joining**: on the first tick and then every `decision_every` ticks the policy
 //!   decides on [`crate::observe`]'s observation; the [`Shield`] filters the action. A
@@ -71,7 +72,7 @@ use inputs::{store_latest, Freshness, Stamped, V2vEntry};
 use heapless::Vec;
 
 use crate::action::Action;
-use crate::longitudinal::{acc, cacc, cc, limit_command, LongitudinalParams};
+use crate::longitudinal::{cacc, cc, guarded_acc, limit_command, LongitudinalParams};
 use crate::messages::{Message, MessageError, Millis, SensorRole};
 use crate::observation::observe;
 use crate::perception::{Perception, Role, VehicleState};
@@ -379,7 +380,7 @@ impl<P: Policy> Controller<P> {
         match self.front_on_lane(now, ego) {
             Freshness::Fresh((_, front)) => Command::keep_lane(
                 JoinState::Cruising,
-                acc(
+                guarded_acc(
                     ego,
                     front.as_ref(),
                     self.desired_speed(ego),
@@ -572,12 +573,12 @@ impl<P: Policy> Controller<P> {
         let params = &self.config.longitudinal;
         let desired = self.desired_speed(ego);
         match self.front_on_lane(now, ego) {
-            Freshness::Fresh((_, front)) => acc(ego, front.as_ref(), desired, params),
+            Freshness::Fresh((_, front)) => guarded_acc(ego, front.as_ref(), desired, params),
             Freshness::Stale((time_ms, Some(front))) => {
                 let age = now.saturating_sub(time_ms) as f32 / 1000.0;
                 let mut reckoned = front;
                 reckoned.position += front.speed * age;
-                acc(ego, Some(&reckoned), desired, params).min(0.0)
+                guarded_acc(ego, Some(&reckoned), desired, params).min(0.0)
             }
             Freshness::Stale((_, None)) | Freshness::Unknown => {
                 cc(ego.speed, desired, params).min(0.0)

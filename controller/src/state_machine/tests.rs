@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::baseline::Baseline;
+use crate::longitudinal::acc;
 use crate::messages::PlatoonInfo;
 use crate::policy::Decision;
 use crate::shield::{Rule, ShieldMode};
@@ -683,6 +684,46 @@ fn without_jerk_limit() -> ControllerConfig {
 }
 
 #[test]
+fn cruising_brakes_at_least_what_staying_behind_a_braking_predecessor_takes() {
+    let config = without_jerk_limit();
+    let params = config.longitudinal;
+    let mut c = Controller::new(config, Baseline::default());
+    // 12 m/s, 6 m behind a car at 12 m/s braking at 2 m/s²: SUMO's ACC asks only
+    // -(0.1 (-6 + 18 + 2)) / 1.5 = -0.933; the floor asks for more.
+    let ego = VehicleState::car(1000.0, 12.0, 0);
+    let pm = VehicleState {
+        acceleration: -2.0,
+        ..VehicleState::car(1010.0, 12.0, 0)
+    };
+    c.receive(Message::EgoState {
+        time_ms: 0,
+        state: ego,
+    })
+    .unwrap();
+    for role in SensorRole::ALL {
+        let state = (role == SensorRole::PredecessorMixed).then_some(pm);
+        c.receive(Message::Sensor {
+            time_ms: 0,
+            role,
+            state,
+        })
+        .unwrap();
+    }
+    let command = c.tick(0);
+    assert_eq!(command.reason, Reason::Cruise);
+    let needed = crate::longitudinal::decel_to_keep_behind(&ego, &pm, &params);
+    assert!(
+        needed > params.cc_decel && needed < params.max_decel,
+        "{needed}"
+    );
+    close(
+        acc(&ego, Some(&pm), config.cruise_speed, &params),
+        -0.1 * 14.0 / 1.5,
+    );
+    close(command.acceleration, -needed);
+}
+
+#[test]
 fn the_controller_keeps_the_configuration_it_was_given() {
     let mut config = without_jerk_limit();
     config.max_decisions = 7;
@@ -719,8 +760,8 @@ fn a_stale_predecessor_is_dead_reckoned_and_only_ever_brakes() {
     // Where it would be now at its last speed: 1030 + 20 m/s x 0.5 s.
     let mut reckoned = front;
     reckoned.position = 1040.0;
-    let expected = acc(&ego, Some(&reckoned), config.cruise_speed, &params).min(0.0);
-    let unreckoned = acc(&ego, Some(&front), config.cruise_speed, &params).min(0.0);
+    let expected = guarded_acc(&ego, Some(&reckoned), config.cruise_speed, &params).min(0.0);
+    let unreckoned = guarded_acc(&ego, Some(&front), config.cruise_speed, &params).min(0.0);
     assert!(
         expected < -1.0 && expected > -params.max_decel,
         "{expected}"

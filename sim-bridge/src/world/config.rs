@@ -50,6 +50,11 @@ pub struct WorldConfig {
     pub mixed_cav_stand_in: bool,
     /// Run in sumo-gui, the join's roles in colour (see `world::gui`); `None`: headless.
     pub gui: Option<GuiConfig>,
+    /// The release guard (see `world::guard`): for at most this long, s, a joiner released
+    /// on the mixed lane is driven by the car's cruise law (SUMO's ACC with the
+    /// collision-avoidance floor) before SUMO's ACC takes it back; 0 (default): SUMO's ACC
+    /// at once, the paper's world. At most the release cooldown counts.
+    pub release_guard_s: f64,
 }
 
 impl WorldConfig {
@@ -96,6 +101,7 @@ impl WorldConfig {
             max_coarse_steps: Self::DEFAULT_MAX_COARSE_STEPS,
             mixed_cav_stand_in: s.cav.safe_insertion,
             gui: None,
+            release_guard_s: 0.0,
         }
     }
 }

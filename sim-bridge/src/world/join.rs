@@ -360,6 +360,17 @@ impl World {
         let Some(state) = self.fleet.state(j.joiner).copied() else {
             return;
         };
+        let on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
+        let member = self.fleet.vehicle(j.joiner).and_then(|v| v.platoon) == Some(j.platoon);
+        let joins = end == JoinEnd::Joined && (member || self.fleet.platoon(j.platoon).is_some());
+        // A released joiner that goes on cruising may stay under the guard, which keeps
+        // its context subscription.
+        if !joins && !member && !on_platoon_lane && self.start_release_guard(j.joiner) {
+            if let Some(v) = self.fleet.vehicle_mut(j.joiner) {
+                v.released_at = Some(self.time_steps);
+            }
+            return;
+        }
         if let Some(v) = self.fleet.vehicle(j.joiner) {
             self.batch.subscribe_context(
                 cmd::SUBSCRIBE_VEHICLE_CONTEXT,
@@ -369,8 +380,6 @@ impl World {
                 &[],
             );
         }
-        let on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
-        let member = self.fleet.vehicle(j.joiner).and_then(|v| v.platoon) == Some(j.platoon);
         if member && end == JoinEnd::Released {
             self.fleet.leave_platoon(j.joiner, &mut self.controls);
         }

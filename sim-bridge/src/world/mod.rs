@@ -75,6 +75,7 @@ mod cc;
 mod config;
 mod controls;
 mod fleet;
+mod guard;
 mod gui;
 mod join;
 mod select;
@@ -91,6 +92,7 @@ use rand_chacha::ChaCha8Rng;
 
 pub use config::WorldConfig;
 pub use fleet::{Control, Fleet, Platoon, PlatoonId, Slot, Vehicle, VehicleKind};
+pub use guard::CALM_S as RELEASE_GUARD_CALM_S;
 pub use gui::{GuiConfig, Highlight, Screenshot};
 pub use join::{GapReading, Join, JoinEnd, JoinReport, Landing};
 pub use select::SelectionRules;
@@ -204,6 +206,8 @@ pub struct World {
     collision_log: PathBuf,
     /// What sumo-gui shows, when the world runs in it ([`WorldConfig::gui`]).
     gui: Option<gui::GuiView>,
+    /// The released joiner the car's cruise law still drives ([`WorldConfig::release_guard_s`]).
+    guard: Option<guard::ReleaseGuard>,
 }
 
 impl World {
@@ -262,6 +266,7 @@ impl World {
             joiner_overspeed_max: 0.0,
             collision_log,
             gui: None,
+            guard: None,
         };
         if let Some(gui) = world.cfg.gui.clone() {
             let view = gui::GuiView::new(gui);

@@ -43,7 +43,10 @@ impl World {
     /// True when `window` steps in one round trip lose nothing the join depends on.
     fn can_coarsen(&self, window: u32) -> bool {
         let scenario = self.scenario.config();
-        if scenario.collision_action != CollisionAction::Remove || self.lane_change_pending {
+        if scenario.collision_action != CollisionAction::Remove
+            || self.lane_change_pending
+            || self.release_guard_active()
+        {
             return false;
         }
         let Some(join) = self.join else {
@@ -202,6 +205,7 @@ impl World {
         }
         self.scratch_joiner_id = joiner_id;
         self.update_joiner_flags();
+        self.drive_release_guard();
         self.timing.steps += u64::from(steps);
         self.timing.step_round_trips += 1;
         Ok(traci_time)

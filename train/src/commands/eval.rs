@@ -224,6 +224,7 @@ fn env_settings(args: &EvalArgs) -> EnvSettings {
         lane_change_min_gap_m: args.lane_change_min_gap,
         coarse_steps: args.coarse_steps,
         gap_closing_limit_s: args.gap_closing_s,
+        release_guard_s: args.release_guard,
         ..EnvSettings::default()
     }
 }

@@ -51,6 +51,10 @@ pub struct EvalReport {
     /// Most simulation steps per TraCI round trip (`null`: the car's runtime, one step per
     /// tick; in summaries written before it was recorded, the world's default, 5).
     pub coarse_steps: Option<u32>,
+    /// The world's release guard, s (`--release-guard`; 0, also in summaries written
+    /// before it was recorded: SUMO's ACC takes a released joiner at once).
+    #[serde(default)]
+    pub release_guard_s: f32,
     /// Results per load pair.
     pub loads: Vec<LoadSummary>,
     /// Load pairs asked for but not (yet) run: empty once the evaluation is complete.
@@ -118,6 +122,7 @@ impl Saver<'_> {
             envs: args.envs,
             // The car's runtime steps the simulation once per tick.
             coarse_steps: (!args.runtime.is_car()).then_some(args.coarse_steps),
+            release_guard_s: args.release_guard,
             loads: summaries,
             unfinished_loads: args
                 .loads

@@ -150,6 +150,7 @@ fn cell_eval_args(
         envs: args.envs,
         out: PathBuf::from(out),
         coarse_steps: sim_bridge::world::WorldConfig::DEFAULT_MAX_COARSE_STEPS,
+        release_guard: 0.0,
         seed: args.seed,
         gui: false,
         gui_delay_ms: None,
