@@ -420,6 +420,13 @@ mod tests {
             acc(&ego, Some(&front), 30.0, &P)
         );
         assert_eq!(guarded_acc(&ego, None, 25.0, &P), acc(&ego, None, 25.0, &P));
+        // Exactly at the onset the law still decides: 2 m/s, 2.5 m behind a car at
+        // 0.5 m/s: 1.5² / (2 (1.5 - 1.5 * 0.5)) = 1.5 = ccDecel, while the law asks
+        // -(1.5 + 0.1 (-2.5 + 3 + 2)) / 1.5 = -1.1667.
+        let ego = car(0.0, 2.0, 0.0);
+        let front = car(6.5, 0.5, 0.0);
+        assert_eq!(decel_to_keep_behind(&ego, &front, &P), P.cc_decel);
+        close(guarded_acc(&ego, Some(&front), 30.0, &P), -1.75 / 1.5);
         // By hand: 20 m/s, 30 m behind a stopped car, no acceleration: room
         // 30 - 1 - 20 * 0.5 = 19, 400 / 38 = 10.53 m/s², more than the car has; the ACC
         // law asks more still, -(20 + 0.1 (-30 + 30 + 2)) / 1.5 = -13.4667: the law.
