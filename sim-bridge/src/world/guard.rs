@@ -28,8 +28,8 @@ use controller::perception::VehicleState;
 
 use super::cc::CcSetting;
 use super::select::nearest_on_lane;
-use super::{Control, Slot, World, CONTEXT_VARS};
-use crate::traci::ids::{cmd, vehicle as var};
+use super::{watch_surroundings, Control, Slot, World};
+use crate::traci::ids::vehicle as var;
 use crate::traci::VarValues;
 
 /// How long the floor must have stayed off before SUMO's ACC takes the vehicle back, s.
@@ -69,15 +69,8 @@ impl World {
         let Some(v) = self.fleet.vehicle(slot).filter(|v| v.alive) else {
             return false;
         };
+        // The joiner's context subscription stays on: the caller does not cancel it.
         let id = v.id.clone();
-        // The joiner's context subscription stays on (the caller does not cancel it).
-        self.batch.subscribe_context(
-            cmd::SUBSCRIBE_VEHICLE_CONTEXT,
-            &id,
-            cmd::GET_VEHICLE_VARIABLE,
-            self.cfg.context_range,
-            &CONTEXT_VARS,
-        );
         self.guard = Some(ReleaseGuard {
             slot,
             id,
@@ -108,13 +101,7 @@ impl World {
         if !alive {
             return;
         }
-        self.batch.subscribe_context(
-            cmd::SUBSCRIBE_VEHICLE_CONTEXT,
-            &g.id,
-            cmd::GET_VEHICLE_VARIABLE,
-            self.cfg.context_range,
-            &[],
-        );
+        watch_surroundings(&mut self.batch, &g.id, self.cfg.context_range, false);
         self.controls.push(Control::Cruise(g.slot));
     }
 

@@ -12,8 +12,8 @@ use super::controls::queue_control;
 use super::fleet::{Control, Fleet, PlatoonId, Slot, VehicleKind};
 use super::select::{available, beacons, choose_join, nearest_on_lane, perceive};
 use super::stepping::update_states;
-use super::{World, WorldError, CONTEXT_VARS, DEFAULT_SPEED_MODE};
-use crate::traci::ids::{cmd, vehicle as var};
+use super::{watch_surroundings, World, WorldError, DEFAULT_SPEED_MODE};
+use crate::traci::ids::vehicle as var;
 use crate::traci::Answer;
 /// What the current join is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -175,13 +175,7 @@ impl World {
         CcSetting::FixedAcceleration(Some(0.0)).queue(&mut self.batch, &id);
         self.joiner_order = Some(0.0);
         self.joiner_sent = Some(0.0);
-        self.batch.subscribe_context(
-            cmd::SUBSCRIBE_VEHICLE_CONTEXT,
-            &id,
-            cmd::GET_VEHICLE_VARIABLE,
-            self.cfg.context_range,
-            &CONTEXT_VARS,
-        );
+        watch_surroundings(&mut self.batch, &id, self.cfg.context_range, true);
         let started = Instant::now();
         let replies = self.client.execute(&self.batch);
         self.timing.traci += started.elapsed();
@@ -372,13 +366,7 @@ impl World {
             return;
         }
         if let Some(v) = self.fleet.vehicle(j.joiner) {
-            self.batch.subscribe_context(
-                cmd::SUBSCRIBE_VEHICLE_CONTEXT,
-                &v.id,
-                cmd::GET_VEHICLE_VARIABLE,
-                self.cfg.context_range,
-                &[],
-            );
+            watch_surroundings(&mut self.batch, &v.id, self.cfg.context_range, false);
         }
         if member && end == JoinEnd::Released {
             self.fleet.leave_platoon(j.joiner, &mut self.controls);

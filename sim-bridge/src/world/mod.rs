@@ -111,6 +111,19 @@ const CONTEXT_VARS: [(u8, Option<traci::Arg<'static>>); 4] = [
     (var::LANE_INDEX, None),
     (var::ACCELERATION, None),
 ];
+/// Queues the context subscription around vehicle `id` ([`CONTEXT_VARS`] within `range`
+/// m), or its cancellation (`on` false).
+fn watch_surroundings(batch: &mut Batch, id: &str, range: f64, on: bool) {
+    let vars: &[(u8, Option<traci::Arg<'static>>)] = if on { &CONTEXT_VARS } else { &[] };
+    batch.subscribe_context(
+        cmd::SUBSCRIBE_VEHICLE_CONTEXT,
+        id,
+        cmd::GET_VEHICLE_VARIABLE,
+        range,
+        vars,
+    );
+}
+
 /// SUMO's default speed mode (all checks on).
 const DEFAULT_SPEED_MODE: i32 = 31;
 
