@@ -174,7 +174,8 @@ pub fn decel_to_keep_behind(
 /// staying behind `front` ([`decel_to_keep_behind`]) takes more than CC's comfortable
 /// deceleration `ccDecel`, the command brakes at least that much, up to the vType's
 /// deceleration limit (when nothing is enough, the limit). Below that onset the command is
-/// SUMO's ACC unchanged, so the floor binds only where the ACC would run out of room:
+/// SUMO's ACC unchanged (and so is it beyond radar range), so the floor binds only where
+/// the ACC would run out of room:
 /// the deceleration needed grows continuously as a pair closes, and at the onset it is
 /// still one the car has.
 pub fn guarded_acc(
@@ -187,8 +188,12 @@ pub fn guarded_acc(
     let Some(front) = front else {
         return law;
     };
+    // Beyond radar range SUMO's ACC does not see the car, and neither does the floor.
+    if gap(ego, front) > params.radar_range {
+        return law;
+    }
+    // Non-finite input makes `needed` infinite: the vType's limit.
     let needed = decel_to_keep_behind(ego, front, params);
-    // NaN (a broken state) compares false: the law alone.
     if needed > params.cc_decel {
         law.min(-needed.min(params.max_decel))
     } else {
@@ -427,6 +432,23 @@ mod tests {
         let front = car(6.5, 0.5, 0.0);
         assert_eq!(decel_to_keep_behind(&ego, &front, &P), P.cc_decel);
         close(guarded_acc(&ego, Some(&front), 30.0, &P), -1.75 / 1.5);
+        // No room left behind a braking car: the vType's limit, where the law asks for
+        // only -(0.1 (-0.5 + 15 + 2)) / 1.5 = -1.1.
+        let ego = car(0.0, 10.0, 0.0);
+        let front = car(4.5, 10.0, -4.0);
+        assert_eq!(decel_to_keep_behind(&ego, &front, &P), f32::INFINITY);
+        close(acc(&ego, Some(&front), 30.0, &P), -1.1);
+        close(guarded_acc(&ego, Some(&front), 30.0, &P), -P.max_decel);
+        // Non-finite input: the limit too, not the law's NaN (`f32::min` drops it).
+        let broken = car(4.5, f32::NAN, -4.0);
+        assert!(acc(&ego, Some(&broken), 30.0, &P).is_nan());
+        assert_eq!(guarded_acc(&ego, Some(&broken), 30.0, &P), -P.max_decel);
+        // Beyond radar range the floor, like SUMO's ACC, does not see a stopped car
+        // (36 m/s, 260 m: stopping would take 2.7 m/s²): CC alone.
+        let fast = car(0.0, 36.0, 0.0);
+        let far = car(264.0, 0.0, 0.0);
+        assert!(decel_to_keep_behind(&fast, &far, &P) > P.cc_decel);
+        assert_eq!(guarded_acc(&fast, Some(&far), 30.0, &P), cc(36.0, 30.0, &P));
         // By hand: 20 m/s, 30 m behind a stopped car, no acceleration: room
         // 30 - 1 - 20 * 0.5 = 19, 400 / 38 = 10.53 m/s², more than the car has; the ACC
         // law asks more still, -(20 + 0.1 (-30 + 30 + 2)) / 1.5 = -13.4667: the law.

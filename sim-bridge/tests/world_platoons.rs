@@ -819,10 +819,14 @@ fn how_a_join_ends_decides_what_the_joiner_becomes() {
 
 /// A joiner close behind its mixed-lane predecessor when that one brakes hard to a stop,
 /// released in that instant, with the release guard for `guard_s` (0: SUMO's ACC at
-/// once). Returns whether the ex-joiner survived the next 20 s, and the steps the guard
-/// drove it (in single steps) before SUMO's ACC took it back.
-fn released_behind_a_braking_predecessor(guard_s: f64) -> (bool, u32) {
-    let mut w = world_with(1500, 1500, 11, |c| c.release_guard_s = guard_s);
+/// once; the release cooldown raised to 30 s so that only the guard's own rule ends it).
+/// Returns whether the ex-joiner survived, the steps the guard drove it (in single steps)
+/// before SUMO's ACC took it back, and its speed 30 s after that.
+fn released_behind_a_braking_predecessor(guard_s: f64) -> (bool, u32, f64) {
+    let mut w = world_with(1500, 1500, 11, |c| {
+        c.release_guard_s = guard_s;
+        c.selection.release_cooldown_steps = 300;
+    });
     w.run_steps(WARMUP).unwrap();
     let join = start_a_join(&mut w);
     let id = w.fleet().vehicle(join.joiner).unwrap().id.clone();
@@ -848,37 +852,44 @@ fn released_behind_a_braking_predecessor(guard_s: f64) -> (bool, u32) {
         assert!(!r.joiner_collided && !r.joiner_left, "{r:?}");
     }
     let (pm, u) = leader.expect("the joiner never got 8 m behind its predecessor");
-    // It brakes at about 3 m/s² to a stop, and the join is given up right then.
-    w.client().slow_down(&pm, 0.0, u / 3.0).unwrap();
+    // It brakes at about 3.5 m/s² to a stop, and the join is given up right then.
+    w.client().slow_down(&pm, 0.0, u / 3.5).unwrap();
     w.finish_join(JoinEnd::Released);
     let mut guarded_steps = 0;
-    for _ in 0..200 {
-        let guarded = w.guarded() == Some(join.joiner);
+    while w.guarded().any(|s| s == join.joiner) {
         let advance = w.advance(5).unwrap();
-        if guarded {
-            guarded_steps += 1;
-            assert_eq!(advance.steps, 1, "a guarded vehicle is driven every step");
-        }
+        guarded_steps += 1;
+        assert_eq!(advance.steps, 1, "a guarded vehicle is driven every step");
+    }
+    // SUMO's ACC again: it follows the predecessor when that one drives off.
+    for _ in 0..300 {
+        w.step().unwrap();
         if w.fleet().slot(&id).is_none() {
-            return (false, guarded_steps);
+            return (false, guarded_steps, 0.0);
         }
     }
-    (true, guarded_steps)
+    let speed = w.client().vehicle_speed(&id).unwrap();
+    (true, guarded_steps, speed)
 }
 
 /// The release guard: a joiner given up close behind a predecessor braking to a stop runs
 /// into it under SUMO's ACC, and stops behind it under the car's cruise law, which hands
-/// it back to SUMO's ACC within the guard's time.
+/// it back to SUMO's ACC once it is calm, well within the guard's time; SUMO's ACC then
+/// drives it off again (its fixed acceleration released).
 #[test]
 fn the_release_guard_stops_an_ex_joiner_that_sumos_acc_runs_into_a_queue() {
     let _g = one_sumo();
-    let (survived, guarded) = released_behind_a_braking_predecessor(0.0);
+    let (survived, guarded, _) = released_behind_a_braking_predecessor(0.0);
     assert_eq!(guarded, 0);
     assert!(
         !survived,
         "SUMO's ACC stopped in time: the scene tests nothing"
     );
-    let (survived, guarded) = released_behind_a_braking_predecessor(10.0);
+    let (survived, guarded, speed) = released_behind_a_braking_predecessor(20.0);
     assert!(survived, "the guarded ex-joiner ran into its predecessor");
-    assert!((1..=100).contains(&guarded), "guarded for {guarded} steps");
+    assert!((1..200).contains(&guarded), "guarded for {guarded} steps");
+    assert!(
+        speed > 5.0,
+        "30 s after the hand-over it drives at {speed} m/s"
+    );
 }

@@ -1,7 +1,7 @@
 //! The release guard ([`WorldConfig::release_guard_s`]): a joiner released on the mixed
 //! lane is driven by the car's own cruise law, SUMO's ACC with a collision-avoidance floor
-//! ([`controller::longitudinal::guarded_acc`]), until SUMO's ACC alone can be trusted with
-//! it, and only then handed back to SUMO's ACC.
+//! ([`controller::longitudinal::guarded_acc`]), until it is in a state SUMO's ACC copes
+//! with, and only then handed back to SUMO's ACC.
 //!
 //! Why: SUMO's ACC (Plexe's) has no collision avoidance. A join given up close behind a
 //! vehicle braking into a queue leaves the ex-joiner in a state from which that ACC brakes
@@ -10,16 +10,19 @@
 //! law has the floor; the guard makes the simulated ex-joiner do the same.
 //!
 //! Contract:
-//! - One vehicle at a time: a new release ends the guard of the previous one (SUMO's ACC
-//!   takes it back at once).
-//! - Each simulation step the guard reads the vehicle's context subscription (the one it
-//!   had as the joiner, kept on), takes the nearest vehicle ahead on its lane, and sends
-//!   the law's command as a fixed acceleration; no coarse windows while it runs.
-//! - It ends, and SUMO's ACC takes over, once staying behind the vehicle ahead has not
-//!   needed more than CC's comfortable deceleration (the floor's onset) for
-//!   [`CALM_S`], or after [`WorldConfig::release_guard_s`] at most (never beyond the
-//!   release cooldown, so a guarded vehicle is never chosen as a joiner); it simply ends
-//!   when the vehicle leaves the road.
+//! - Every vehicle released on the mixed lane after simulated time under the agent is
+//!   guarded, several at once if need be; a joiner released in the instant it was chosen
+//!   (refused before any step) is still in SUMO's ACC's own state and goes straight back.
+//! - Each simulation step the guard reads each guarded vehicle's context subscription (the
+//!   one it had as the joiner, kept on), takes the nearest vehicle ahead on its lane, and
+//!   sends the law's command as a fixed acceleration; no coarse windows while one runs.
+//! - A step is calm when staying behind the vehicle ahead needs no more than CC's
+//!   comfortable deceleration (the floor's onset) and that vehicle is not braking (or has
+//!   stopped, or there is none): below the onset SUMO's ACC may still run into a car that
+//!   keeps braking. After [`CALM_S`] of calm steps SUMO's ACC takes the vehicle back; after
+//!   [`WorldConfig::release_guard_s`] it does in any case (never beyond the release
+//!   cooldown, so a guarded vehicle is never chosen as a joiner). A guard simply ends when
+//!   its vehicle leaves the road.
 //! - The guard's context results are read on their own and never enter the fleet's
 //!   snapshot, so the next joiner's perception is what it would be without the guard.
 
@@ -28,12 +31,16 @@ use controller::perception::VehicleState;
 
 use super::cc::CcSetting;
 use super::select::nearest_on_lane;
-use super::{watch_surroundings, Control, Slot, World};
+use super::{watch_surroundings, Control, Slot, World, WorldConfig};
 use crate::traci::ids::vehicle as var;
 use crate::traci::VarValues;
 
-/// How long the floor must have stayed off before SUMO's ACC takes the vehicle back, s.
+/// How long the guarded vehicle's steps must have been calm before SUMO's ACC takes it
+/// back, s.
 pub const CALM_S: f64 = 1.0;
+
+/// The vehicle ahead counts as braking below this acceleration, m/s².
+const BRAKING_MPS2: f32 = -0.1;
 
 /// A released joiner under the guard.
 #[derive(Debug, Clone)]
@@ -42,118 +49,131 @@ pub(super) struct ReleaseGuard {
     id: String,
     /// The step the guard began.
     since: u64,
-    /// The first step of the current run of steps without the floor's need.
+    /// The first step of the current run of calm steps.
     calm_since: Option<u64>,
     /// The fixed acceleration last sent.
     sent: Option<f32>,
 }
 
+/// What a guard does after a step.
+enum Next {
+    /// Drive on with this command, the calm run starting at this step (if calm).
+    Drive(f32, Option<u64>),
+    /// SUMO's ACC takes the vehicle back.
+    HandOver,
+    /// The vehicle is not reported (it left the road, or no step has run).
+    Gone,
+}
+
 impl World {
     /// Whether a release guard runs (no coarse windows then).
     pub(super) fn release_guard_active(&self) -> bool {
-        self.guard.is_some()
+        !self.guards.is_empty()
     }
 
-    /// The released joiner the guard drives now, if any.
-    pub fn guarded(&self) -> Option<Slot> {
-        self.guard.as_ref().map(|g| g.slot)
+    /// The released joiners the guard drives now.
+    pub fn guarded(&self) -> impl Iterator<Item = Slot> + '_ {
+        self.guards.iter().map(|g| g.slot)
     }
 
     /// Puts the just released `slot` under the guard (when the configuration asks for
-    /// one) and returns true, or returns false: the caller hands it to SUMO's ACC.
-    pub(super) fn start_release_guard(&mut self, slot: Slot) -> bool {
-        if self.cfg.release_guard_s <= 0.0 {
+    /// one and the agent drove it for at least a step) and returns true, or returns false:
+    /// the caller hands it to SUMO's ACC.
+    pub(super) fn start_release_guard(&mut self, slot: Slot, driven: bool) -> bool {
+        if self.cfg.release_guard_s <= 0.0 || !driven {
             return false;
         }
-        self.end_release_guard();
         let Some(v) = self.fleet.vehicle(slot).filter(|v| v.alive) else {
             return false;
         };
         // The joiner's context subscription stays on: the caller does not cancel it.
-        let id = v.id.clone();
-        self.guard = Some(ReleaseGuard {
+        let mut guard = ReleaseGuard {
             slot,
-            id,
+            id: v.id.clone(),
             since: self.time_steps,
             calm_since: None,
             sent: None,
-        });
+        };
         // The fleet's snapshot is the joiner's surroundings at the last step: the first
         // command goes with the next step, not one step late.
         if let Some(ego) = self.fleet.state(slot).copied() {
             let front = nearest_on_lane(&self.fleet, ego.lane, ego.position, true, &[slot]);
-            tracing::debug!(?ego, front = ?front.map(|(_, f)| f), "release guard starts");
-            self.send_guarded_command(&ego, front.map(|(_, f)| f).as_ref());
+            let front = front.map(|(_, f)| f);
+            tracing::debug!(id = %guard.id, ?ego, ?front, "release guard starts");
+            let command = guarded_acc(
+                &ego,
+                front.as_ref(),
+                self.cfg.mixed_cav_speed as f32,
+                &self.cfg.cav_longitudinal,
+            );
+            send(&mut self.batch, &mut guard, command);
         }
+        self.guards.push(guard);
         true
     }
 
-    /// Ends the guard: SUMO's ACC takes the vehicle (if still on the road) and its context
-    /// subscription is cancelled.
-    pub(super) fn end_release_guard(&mut self) {
-        let Some(g) = self.guard.take() else {
-            return;
-        };
-        let alive = self
-            .fleet
-            .vehicle(g.slot)
-            .is_some_and(|v| v.alive && v.id == g.id);
-        if !alive {
-            return;
-        }
-        watch_surroundings(&mut self.batch, &g.id, self.cfg.context_range, false);
-        self.controls.push(Control::Cruise(g.slot));
+    /// After a step: each guarded vehicle's next command, or the end of its guard.
+    pub(super) fn drive_release_guard(&mut self) {
+        let mut guards = std::mem::take(&mut self.guards);
+        guards.retain_mut(|g| match self.next_for(g) {
+            Next::Drive(command, calm_since) => {
+                g.calm_since = calm_since;
+                send(&mut self.batch, g, command);
+                true
+            }
+            Next::HandOver => {
+                self.hand_over(g);
+                false
+            }
+            Next::Gone => {
+                // Not reported with the vehicle still on the road: SUMO's ACC rather than
+                // an acceleration held unwatched.
+                self.hand_over(g);
+                false
+            }
+        });
+        self.guards = guards;
     }
 
-    /// After a step: the guarded vehicle's next command, or the end of the guard.
-    pub(super) fn drive_release_guard(&mut self) {
-        let Some(g) = self.guard.as_ref() else {
-            return;
-        };
+    /// What guard `g` does after this step.
+    fn next_for(&self, g: &ReleaseGuard) -> Next {
         let step_s = self.scenario.config().step_length_s;
-        let limit_s = self
-            .cfg
-            .release_guard_s
-            .min(self.cfg.selection.release_cooldown_steps as f64 * step_s);
+        let limit_s = guard_limit_s(&self.cfg, step_s);
         let elapsed_s = self.time_steps.saturating_sub(g.since) as f64 * step_s;
         let Some((ego, front)) = self.guarded_pair(&g.id) else {
             tracing::debug!(id = %g.id, elapsed_s, "release guard: the vehicle is not reported");
-            // Gone (arrived, removed after a collision): nothing to drive; not reported
-            // (no step yet): SUMO's ACC rather than an acceleration held unwatched.
-            self.end_release_guard();
-            return;
+            return Next::Gone;
         };
         let params = &self.cfg.cav_longitudinal;
         let needed = front.map_or(0.0, |f| decel_to_keep_behind(&ego, &f, params));
-        let calm_since = if needed > params.cc_decel {
-            None
-        } else {
-            Some(g.calm_since.unwrap_or(self.time_steps))
-        };
+        let calm = calm(needed, front.as_ref(), params.cc_decel);
+        let calm_since = calm.then(|| g.calm_since.unwrap_or(self.time_steps));
         let calm_s =
             calm_since.map_or(0.0, |at| self.time_steps.saturating_sub(at) as f64 * step_s);
         if calm_s >= CALM_S || elapsed_s >= limit_s {
-            tracing::debug!(id = %g.id, elapsed_s, calm_s, "release guard hands over to SUMO's ACC");
-            self.end_release_guard();
-            return;
+            tracing::debug!(id = %g.id, elapsed_s, calm_s, needed, "release guard hands over to SUMO's ACC");
+            return Next::HandOver;
         }
-        tracing::trace!(id = %g.id, elapsed_s, needed, speed = ego.speed, front = ?front, "release guard");
-        if let Some(g) = self.guard.as_mut() {
-            g.calm_since = calm_since;
-        }
-        self.send_guarded_command(&ego, front.as_ref());
+        tracing::trace!(id = %g.id, elapsed_s, needed, speed = ego.speed, ?front, "release guard");
+        let command = guarded_acc(
+            &ego,
+            front.as_ref(),
+            self.cfg.mixed_cav_speed as f32,
+            params,
+        );
+        Next::Drive(command, calm_since)
     }
 
-    /// Queues the car's cruise law for the guarded vehicle at `ego` behind `front`.
-    fn send_guarded_command(&mut self, ego: &VehicleState, front: Option<&VehicleState>) {
-        let params = &self.cfg.cav_longitudinal;
-        let command = guarded_acc(ego, front, self.cfg.mixed_cav_speed as f32, params);
-        let Some(g) = self.guard.as_mut() else {
-            return;
-        };
-        if g.sent != Some(command) && command.is_finite() {
-            g.sent = Some(command);
-            CcSetting::FixedAcceleration(Some(command)).queue(&mut self.batch, &g.id);
+    /// SUMO's ACC takes `g`'s vehicle back (if still on the road, the same vehicle) and
+    /// its context subscription is cancelled.
+    fn hand_over(&mut self, g: &ReleaseGuard) {
+        let same = self
+            .fleet
+            .vehicle(g.slot)
+            .is_some_and(|v| v.alive && v.id == g.id);
+        if same {
+            watch_surroundings(&mut self.batch, &g.id, self.cfg.context_range, false);
+            self.controls.push(Control::Cruise(g.slot));
         }
     }
 
@@ -189,5 +209,60 @@ impl World {
             .filter(|s| s.lane == ego.lane && s.position > ego.position)
             .min_by(|a, b| a.position.total_cmp(&b.position));
         Some((ego, front))
+    }
+}
+
+/// The longest a guard runs, s: the configured time, but never past the release cooldown.
+fn guard_limit_s(cfg: &WorldConfig, step_s: f64) -> f64 {
+    cfg.release_guard_s
+        .min(cfg.selection.release_cooldown_steps as f64 * step_s)
+}
+
+/// Whether a guarded step is calm (see the module docs): staying behind `front` needs at
+/// most `onset` and `front` is not braking, has stopped, or is not there.
+fn calm(needed: f32, front: Option<&VehicleState>, onset: f32) -> bool {
+    needed <= onset && front.is_none_or(|f| f.acceleration >= BRAKING_MPS2 || f.speed <= 0.0)
+}
+
+/// Queues `command` as the guarded vehicle's fixed acceleration, unless it was sent last.
+fn send(batch: &mut crate::traci::Batch, g: &mut ReleaseGuard, command: f32) {
+    if g.sent != Some(command) && command.is_finite() {
+        g.sent = Some(command);
+        CcSetting::FixedAcceleration(Some(command)).queue(batch, &g.id);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn car(speed: f32, acceleration: f32) -> VehicleState {
+        VehicleState {
+            acceleration,
+            ..VehicleState::car(100.0, speed, 0)
+        }
+    }
+
+    #[test]
+    fn a_step_is_calm_only_below_the_onset_behind_a_car_that_does_not_brake() {
+        assert!(calm(0.0, None, 1.5));
+        assert!(calm(1.5, Some(&car(20.0, 0.0)), 1.5));
+        assert!(!calm(1.6, Some(&car(20.0, 0.0)), 1.5));
+        // Below the onset, but the car ahead brakes: SUMO's ACC may not cope.
+        assert!(!calm(0.5, Some(&car(20.0, -1.0)), 1.5));
+        assert!(calm(0.5, Some(&car(20.0, -0.1)), 1.5));
+        // A car that has stopped brakes no more.
+        assert!(calm(0.5, Some(&car(0.0, -1.0)), 1.5));
+        assert!(!calm(f32::NAN, None, 1.5));
+    }
+
+    #[test]
+    fn a_guard_never_outlasts_the_release_cooldown() {
+        let mut cfg = WorldConfig::from_scenario(&crate::scenario::ScenarioConfig::default());
+        cfg.release_guard_s = 30.0;
+        let cooldown = cfg.selection.release_cooldown_steps as f64 * 0.1;
+        assert!((guard_limit_s(&cfg, 0.1) - cooldown).abs() < 1e-9);
+        cfg.release_guard_s = 3.0;
+        assert_eq!(guard_limit_s(&cfg, 0.1), 3.0);
     }
 }

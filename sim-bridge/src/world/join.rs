@@ -165,6 +165,7 @@ impl World {
             target,
         };
         self.join = Some(join);
+        self.join_started_step = self.time_steps;
         let Some(id) = self.fleet.vehicle(joiner).map(|v| v.id.clone()) else {
             return Ok(None);
         };
@@ -359,7 +360,8 @@ impl World {
         let joins = end == JoinEnd::Joined && (member || self.fleet.platoon(j.platoon).is_some());
         // A released joiner that goes on cruising may stay under the guard, which keeps
         // its context subscription.
-        if !joins && !member && !on_platoon_lane && self.start_release_guard(j.joiner) {
+        let driven = self.time_steps > self.join_started_step;
+        if !joins && !member && !on_platoon_lane && self.start_release_guard(j.joiner, driven) {
             if let Some(v) = self.fleet.vehicle_mut(j.joiner) {
                 v.released_at = Some(self.time_steps);
             }

@@ -219,8 +219,11 @@ pub struct World {
     collision_log: PathBuf,
     /// What sumo-gui shows, when the world runs in it ([`WorldConfig::gui`]).
     gui: Option<gui::GuiView>,
-    /// The released joiner the car's cruise law still drives ([`WorldConfig::release_guard_s`]).
-    guard: Option<guard::ReleaseGuard>,
+    /// The released joiners the car's cruise law still drives
+    /// ([`WorldConfig::release_guard_s`]).
+    guards: Vec<guard::ReleaseGuard>,
+    /// The step the current join started at.
+    join_started_step: u64,
 }
 
 impl World {
@@ -279,7 +282,8 @@ impl World {
             joiner_overspeed_max: 0.0,
             collision_log,
             gui: None,
-            guard: None,
+            guards: Vec::new(),
+            join_started_step: 0,
         };
         if let Some(gui) = world.cfg.gui.clone() {
             let view = gui::GuiView::new(gui);
