@@ -449,6 +449,12 @@ mod tests {
         let far = car(264.0, 0.0, 0.0);
         assert!(decel_to_keep_behind(&fast, &far, &P) > P.cc_decel);
         assert_eq!(guarded_acc(&fast, Some(&far), 30.0, &P), cc(36.0, 30.0, &P));
+        // At exactly radar range it does, as SUMO's ACC: a car at 36 m/s braking at
+        // 4 m/s² stops 162 m on; 1296 / (2 (249 + 162 - 18)) = 1.6489, more than the
+        // CC's -1.5 that the law gives there.
+        let edge = car(254.0, 36.0, -4.0);
+        close(acc(&fast, Some(&edge), 30.0, &P), -1.5);
+        close(guarded_acc(&fast, Some(&edge), 30.0, &P), -1296.0 / 786.0);
         // By hand: 20 m/s, 30 m behind a stopped car, no acceleration: room
         // 30 - 1 - 20 * 0.5 = 19, 400 / 38 = 10.53 m/s², more than the car has; the ACC
         // law asks more still, -(20 + 0.1 (-30 + 30 + 2)) / 1.5 = -13.4667: the law.
