@@ -856,12 +856,37 @@ fn released_behind_a_braking_predecessor(guard_s: f64) -> (bool, u32, f64) {
     w.client().slow_down(&pm, 0.0, u / 3.5).unwrap();
     w.finish_join(JoinEnd::Released);
     let mut guarded_steps = 0;
-    while w.guarded().any(|s| s == join.joiner) {
+    let mut predecessor_stopped = None;
+    for step in 0..400 {
+        if !w.guarded().any(|s| s == join.joiner) {
+            break;
+        }
         let advance = w.advance(5).unwrap();
         guarded_steps += 1;
         assert_eq!(advance.steps, 1, "a guarded vehicle is driven every step");
+        if w.fleet().slot(&id).is_none() {
+            return (false, guarded_steps, 0.0);
+        }
+        if predecessor_stopped.is_none() && w.client().vehicle_speed(&pm).unwrap() <= 0.0 {
+            predecessor_stopped = Some(step);
+        }
     }
-    // SUMO's ACC again: it follows the predecessor when that one drives off.
+    assert!(!w.guarded().any(|s| s == join.joiner), "guarded for 40 s");
+    if guard_s > 0.0 {
+        // Calm only once the predecessor stopped braking, and then for a whole second.
+        let stopped = predecessor_stopped.expect("handed over before the predecessor stopped");
+        assert!(
+            guarded_steps >= stopped + 11,
+            "handed over {guarded_steps} steps in, the predecessor stopped at {stopped}"
+        );
+    }
+    // SUMO's ACC again: its context subscription cancelled, it follows the predecessor
+    // when that one drives off.
+    w.step().unwrap();
+    assert!(
+        w.client().step_results().vehicle_context(&id).is_none(),
+        "still watched"
+    );
     for _ in 0..300 {
         w.step().unwrap();
         if w.fleet().slot(&id).is_none() {
@@ -888,8 +913,35 @@ fn the_release_guard_stops_an_ex_joiner_that_sumos_acc_runs_into_a_queue() {
     let (survived, guarded, speed) = released_behind_a_braking_predecessor(20.0);
     assert!(survived, "the guarded ex-joiner ran into its predecessor");
     assert!((1..200).contains(&guarded), "guarded for {guarded} steps");
+    // (A fixed acceleration left in place would hold it far below the lane's speed.)
     assert!(
-        speed > 5.0,
+        speed > 20.0,
         "30 s after the hand-over it drives at {speed} m/s"
     );
+}
+
+/// A guarded ex-joiner that leaves the road (moved to its end here) simply ends its guard:
+/// nothing is sent for the vehicle that is gone.
+#[test]
+fn a_guarded_vehicle_that_leaves_ends_its_guard_quietly() {
+    let _g = one_sumo();
+    let mut w = world_with(1000, 1000, 5, |c| c.release_guard_s = 10.0);
+    w.run_steps(WARMUP).unwrap();
+    let join = start_a_join(&mut w);
+    // One step under the agent, so the release is guarded.
+    w.step().unwrap();
+    let id = w.fleet().vehicle(join.joiner).unwrap().id.clone();
+    w.finish_join(JoinEnd::Released);
+    assert!(w.guarded().any(|s| s == join.joiner));
+    let end = w.scenario().config().road_length_m;
+    w.client()
+        .move_to(&id, &format!("{EDGE_ID}_0"), end - 1.0)
+        .unwrap();
+    let refused = w.refused_commands();
+    for _ in 0..20 {
+        w.step().unwrap();
+    }
+    assert!(w.fleet().slot(&id).is_none(), "{id} is still on the road");
+    assert_eq!(w.guarded().count(), 0, "the guard outlived its vehicle");
+    assert_eq!(w.refused_commands(), refused, "commands for the vehicle that left");
 }
