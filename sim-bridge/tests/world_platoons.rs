@@ -943,5 +943,9 @@ fn a_guarded_vehicle_that_leaves_ends_its_guard_quietly() {
     }
     assert!(w.fleet().slot(&id).is_none(), "{id} is still on the road");
     assert_eq!(w.guarded().count(), 0, "the guard outlived its vehicle");
-    assert_eq!(w.refused_commands(), refused, "commands for the vehicle that left");
+    assert_eq!(
+        w.refused_commands(),
+        refused,
+        "commands for the vehicle that left"
+    );
 }
