@@ -461,8 +461,8 @@ pub struct EvalArgs {
     pub coarse_steps: u32,
     /// The world's release guard: for at most S seconds (within the 10 s release cooldown)
     /// a joiner released on the mixed lane is driven by the car's cruise law, SUMO's ACC
-    /// with a collision-avoidance floor, before SUMO's ACC takes it back (docs/MDP.md,
-    /// Road and traffic). 0: SUMO's ACC at once, the paper's world.
+    /// with a collision-avoidance floor, until it is calm; then SUMO's ACC takes it back
+    /// (docs/MDP.md, Road and traffic). 0: SUMO's ACC at once, the paper's world.
     #[arg(long, default_value_t = 0.0, value_parser = parse_seconds, value_name = "S")]
     pub release_guard: f32,
     /// Master seed (SUMO seeds, joiner choice, random policy).
