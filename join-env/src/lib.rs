@@ -573,6 +573,16 @@ impl Env {
             return Ok(Decided::fault(None, false));
         };
         let outcome = self.shield.filter(&before, requested);
+        // What a collision during an event is traced back with (`RUST_LOG=join_env=trace`).
+        tracing::trace!(
+            time_s = world.time(),
+            ?requested,
+            ?outcome,
+            ego = ?before.ego,
+            pm = ?before.predecessor_mixed,
+            fm = ?before.follower_mixed,
+            "decision"
+        );
         self.step_verdict = match outcome {
             ShieldOutcome::Allowed => None,
             ShieldOutcome::Substituted(_, v) | ShieldOutcome::Vetoed(v) => Some(v),
