@@ -665,16 +665,19 @@ proptest! {
     }
 }
 
-/// The smallest gap, m, of a follower driven by [`guarded_acc`] through SUMO's engine
-/// (command, first-order lag, speed >= 0) behind a leader braking at `d` m/s² until it
-/// stops, stepped at the controller's 0.1 s for 40 s.
-fn guarded_smallest_gap(ego: VehicleState, mut leader: VehicleState, d: f32) -> f32 {
+/// A cruise law: `acc` or `guarded_acc`.
+type Law = fn(&VehicleState, Option<&VehicleState>, f32, &LongitudinalParams) -> f32;
+
+/// The smallest gap, m, of a follower driven by `law` through SUMO's engine (command,
+/// first-order lag, speed >= 0) behind a leader braking at `d` m/s² until it stops,
+/// stepped at the controller's 0.1 s for 40 s.
+fn smallest_gap_driven(law: Law, ego: VehicleState, mut leader: VehicleState, d: f32) -> f32 {
     let p = LongitudinalParams::DEFAULT;
     let mut ego = ego;
     leader.acceleration = -d;
     let mut smallest = controller::ttc::gap(&ego, &leader);
     for _ in 0..400 {
-        let u = guarded_acc(&ego, Some(&leader), 30.0, &p);
+        let u = law(&ego, Some(&leader), 30.0, &p);
         let a = engine_lag(ego.acceleration, u.max(-p.max_decel).min(p.max_accel), &p);
         ego.speed = (ego.speed + p.step * a).max(0.0);
         ego.acceleration = a;
@@ -713,7 +716,7 @@ proptest! {
         let ego = VehicleState { acceleration: a, ..VehicleState::car(0.0, v, 0) };
         let leader = VehicleState { acceleration: -d, ..VehicleState::car(gap + 4.0, u, 0) };
         prop_assume!(decel_to_keep_behind(&ego, &leader, &p) <= p.cc_decel);
-        let smallest = guarded_smallest_gap(ego, leader, d);
+        let smallest = smallest_gap_driven(guarded_acc, ego, leader, d);
         prop_assert!(smallest > 0.0, "{smallest} m: v {v} a {a} behind u {u} braking {d}, {gap} m");
     }
 }
@@ -729,17 +732,7 @@ fn the_bare_acc_runs_into_a_braking_car_in_the_guarded_cases() {
         ..VehicleState::car(14.0, 12.0, 0)
     };
     assert!(decel_to_keep_behind(&ego, &leader, &p) <= p.cc_decel);
-    let (mut e, mut l) = (ego, leader);
-    let mut smallest = f32::INFINITY;
-    for _ in 0..400 {
-        let u = acc(&e, Some(&l), 30.0, &p);
-        e.acceleration = engine_lag(e.acceleration, u.max(-p.max_decel).min(p.max_accel), &p);
-        e.speed = (e.speed + p.step * e.acceleration).max(0.0);
-        e.position += e.speed * p.step;
-        l.speed = (l.speed - p.step).max(0.0);
-        l.position += l.speed * p.step;
-        smallest = smallest.min(controller::ttc::gap(&e, &l));
-    }
+    let smallest = smallest_gap_driven(acc, ego, leader, 1.0);
     assert!(smallest < 0.0, "{smallest}");
-    assert!(guarded_smallest_gap(ego, leader, 1.0) > 0.0);
+    assert!(smallest_gap_driven(guarded_acc, ego, leader, 1.0) > 0.0);
 }

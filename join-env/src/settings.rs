@@ -115,7 +115,6 @@ impl EnvSettings {
             ("ttc_lane_change_s", self.ttc_lane_change_s),
             ("ttc_keep_lane_s", self.ttc_keep_lane_s),
             ("lane_change_min_gap_m", self.lane_change_min_gap_m),
-            ("release_guard_s", self.release_guard_s),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(invalid(field, format!("must be >= 0, got {value}")));

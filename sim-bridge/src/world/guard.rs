@@ -31,8 +31,8 @@ use controller::perception::VehicleState;
 
 use super::cc::CcSetting;
 use super::select::nearest_on_lane;
+use super::stepping::apply_values;
 use super::{watch_surroundings, Control, Slot, World, WorldConfig};
-use crate::traci::ids::vehicle as var;
 use crate::traci::VarValues;
 
 /// How long the guarded vehicle's steps must have been calm before SUMO's ACC takes it
@@ -53,16 +53,6 @@ pub(super) struct ReleaseGuard {
     calm_since: Option<u64>,
     /// The fixed acceleration last sent.
     sent: Option<f32>,
-}
-
-/// What a guard does after a step.
-enum Next {
-    /// Drive on with this command, the calm run starting at this step (if calm).
-    Drive(f32, Option<u64>),
-    /// SUMO's ACC takes the vehicle back.
-    HandOver,
-    /// The vehicle is not reported (it left the road, or no step has run).
-    Gone,
 }
 
 impl World {
@@ -100,12 +90,7 @@ impl World {
             let front = nearest_on_lane(&self.fleet, ego.lane, ego.position, true, &[slot]);
             let front = front.map(|(_, f)| f);
             tracing::debug!(id = %guard.id, ?ego, ?front, "release guard starts");
-            let command = guarded_acc(
-                &ego,
-                front.as_ref(),
-                self.cfg.mixed_cav_speed as f32,
-                &self.cfg.cav_longitudinal,
-            );
+            let command = self.cruise_command(&ego, front.as_ref());
             send(&mut self.batch, &mut guard, command);
         }
         self.guards.push(guard);
@@ -116,18 +101,12 @@ impl World {
     pub(super) fn drive_release_guard(&mut self) {
         let mut guards = std::mem::take(&mut self.guards);
         guards.retain_mut(|g| match self.next_for(g) {
-            Next::Drive(command, calm_since) => {
+            Some((command, calm_since)) => {
                 g.calm_since = calm_since;
                 send(&mut self.batch, g, command);
                 true
             }
-            Next::HandOver => {
-                self.hand_over(g);
-                false
-            }
-            Next::Gone => {
-                // Not reported with the vehicle still on the road: SUMO's ACC rather than
-                // an acceleration held unwatched.
+            None => {
                 self.hand_over(g);
                 false
             }
@@ -135,14 +114,16 @@ impl World {
         self.guards = guards;
     }
 
-    /// What guard `g` does after this step.
-    fn next_for(&self, g: &ReleaseGuard) -> Next {
+    /// Guard `g`'s next command and the start of its run of calm steps (if calm), or
+    /// `None`: SUMO's ACC takes the vehicle back. That includes a vehicle not reported
+    /// while still on the road: SUMO's ACC rather than an acceleration held unwatched.
+    fn next_for(&self, g: &ReleaseGuard) -> Option<(f32, Option<u64>)> {
         let step_s = self.scenario.config().step_length_s;
         let limit_s = guard_limit_s(&self.cfg, step_s);
         let elapsed_s = self.time_steps.saturating_sub(g.since) as f64 * step_s;
         let Some((ego, front)) = self.guarded_pair(&g.id) else {
             tracing::debug!(id = %g.id, elapsed_s, "release guard: the vehicle is not reported");
-            return Next::Gone;
+            return None;
         };
         let params = &self.cfg.cav_longitudinal;
         let needed = front.map_or(0.0, |f| decel_to_keep_behind(&ego, &f, params));
@@ -152,16 +133,20 @@ impl World {
             calm_since.map_or(0.0, |at| self.time_steps.saturating_sub(at) as f64 * step_s);
         if calm_s >= CALM_S || elapsed_s >= limit_s {
             tracing::debug!(id = %g.id, elapsed_s, calm_s, needed, "release guard hands over to SUMO's ACC");
-            return Next::HandOver;
+            return None;
         }
         tracing::trace!(id = %g.id, elapsed_s, needed, speed = ego.speed, ?front, "release guard");
-        let command = guarded_acc(
-            &ego,
-            front.as_ref(),
+        Some((self.cruise_command(&ego, front.as_ref()), calm_since))
+    }
+
+    /// The car's cruise law for a guarded vehicle at `ego` behind `front`.
+    fn cruise_command(&self, ego: &VehicleState, front: Option<&VehicleState>) -> f32 {
+        guarded_acc(
+            ego,
+            front,
             self.cfg.mixed_cav_speed as f32,
-            params,
-        );
-        Next::Drive(command, calm_since)
+            &self.cfg.cav_longitudinal,
+        )
     }
 
     /// SUMO's ACC takes `g`'s vehicle back (if still on the road, the same vehicle) and
@@ -188,13 +173,12 @@ impl World {
                 .and_then(|s| self.fleet.vehicle(s))?
                 .state
                 .length;
-            Some(VehicleState {
-                position: values.f64(var::LANE_POSITION)? as f32,
-                speed: values.f64(var::SPEED)? as f32,
-                acceleration: values.f64(var::ACCELERATION)? as f32,
+            let mut st = VehicleState {
                 length,
-                lane: u8::try_from(values.i32(var::LANE_INDEX)?).ok()?,
-            })
+                ..VehicleState::default()
+            };
+            apply_values(&mut st, values);
+            Some(st)
         };
         let ego = ctx
             .objects

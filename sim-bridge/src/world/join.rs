@@ -357,36 +357,37 @@ impl World {
         };
         let on_platoon_lane = state.lane == self.cfg.road.platoon_lane;
         let member = self.fleet.vehicle(j.joiner).and_then(|v| v.platoon) == Some(j.platoon);
-        let joins = end == JoinEnd::Joined && (member || self.fleet.platoon(j.platoon).is_some());
-        // A released joiner that goes on cruising may stay under the guard, which keeps
-        // its context subscription.
-        let driven = self.time_steps > self.join_started_step;
-        if !joins && !member && !on_platoon_lane && self.start_release_guard(j.joiner, driven) {
-            if let Some(v) = self.fleet.vehicle_mut(j.joiner) {
-                v.released_at = Some(self.time_steps);
-            }
-            return;
-        }
-        if let Some(v) = self.fleet.vehicle(j.joiner) {
-            watch_surroundings(&mut self.batch, &v.id, self.cfg.context_range, false);
-        }
         if member && end == JoinEnd::Released {
             self.fleet.leave_platoon(j.joiner, &mut self.controls);
         }
-        match end {
-            JoinEnd::Joined if member => {}
+        let guarded = match end {
+            JoinEnd::Joined if member => false,
             JoinEnd::Joined if self.fleet.platoon(j.platoon).is_some() => {
                 self.fleet.append(j.platoon, j.joiner, &mut self.controls);
+                false
             }
             _ if on_platoon_lane => {
                 let lane = self.cfg.road.platoon_lane;
                 release_on_platoon_lane(&mut self.fleet, j.joiner, lane, &mut self.controls);
+                false
             }
             _ => {
                 if let Some(v) = self.fleet.vehicle_mut(j.joiner) {
                     v.released_at = Some(self.time_steps);
                 }
-                self.controls.push(Control::Cruise(j.joiner));
+                // It goes on cruising: under the guard (which keeps its context
+                // subscription) or SUMO's ACC.
+                let driven = self.time_steps > self.join_started_step;
+                let guarded = self.start_release_guard(j.joiner, driven);
+                if !guarded {
+                    self.controls.push(Control::Cruise(j.joiner));
+                }
+                guarded
+            }
+        };
+        if !guarded {
+            if let Some(v) = self.fleet.vehicle(j.joiner) {
+                watch_surroundings(&mut self.batch, &v.id, self.cfg.context_range, false);
             }
         }
     }

@@ -11,6 +11,7 @@ use super::{World, WorldError};
 use crate::scenario::CollisionAction;
 use crate::traci::ids::{simulation as sim, vehicle as var};
 use crate::traci::{self, Answer, Value};
+use controller::perception::VehicleState;
 /// What one [`World::advance`] ran.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Advance {
@@ -420,20 +421,24 @@ pub(super) fn update_states<'a>(
         let Some(v) = fleet.vehicle_mut(slot) else {
             continue;
         };
-        let st = &mut v.state;
-        if let Some(x) = values.f64(var::SPEED) {
-            st.speed = x as f32;
-        }
-        if let Some(x) = values.f64(var::LANE_POSITION) {
-            st.position = x as f32;
-        }
-        if let Some(x) = values.i32(var::LANE_INDEX) {
-            st.lane = u8::try_from(x).unwrap_or(u8::MAX);
-        }
-        if let Some(x) = values.f64(var::ACCELERATION) {
-            st.acceleration = x as f32;
-        }
+        apply_values(&mut v.state, values);
         v.stamp = Some(stamp);
+    }
+}
+
+/// Copies what `values` holds of the context variables (`CONTEXT_VARS`) onto `st`.
+pub(super) fn apply_values(st: &mut VehicleState, values: &traci::VarValues) {
+    if let Some(x) = values.f64(var::SPEED) {
+        st.speed = x as f32;
+    }
+    if let Some(x) = values.f64(var::LANE_POSITION) {
+        st.position = x as f32;
+    }
+    if let Some(x) = values.i32(var::LANE_INDEX) {
+        st.lane = u8::try_from(x).unwrap_or(u8::MAX);
+    }
+    if let Some(x) = values.f64(var::ACCELERATION) {
+        st.acceleration = x as f32;
     }
 }
 
