@@ -38,8 +38,8 @@ for s in "${settings[@]}"; do
 done
 python3 - "$out/campaign.md" "${dirs[@]}" <<'PY'
 import json, sys
-rows = ["| faults | events | success | failure | joiner collisions | other collisions | abandoned | fault | fallback ticks (by reason) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+rows = ["| faults | events | success | failure | joiner collisions, ours | other collisions, ours | SUMO's record: joiner during / after its event / all | abandoned | fault | fallback ticks (by reason) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
 for d in sys.argv[2:]:
     s = json.load(open(f"{d}/summary.json"))
     total = {k: 0 for k in ["success", "failure", "collision", "abandoned", "fault"]}
@@ -50,7 +50,9 @@ for d in sys.argv[2:]:
     car = s.get("car", {})
     fb = ", ".join(f"{k}: {v}" for k, v in sorted(car.get("fallback_ticks", {}).items(), key=lambda kv: -kv[1])) or "none"
     pct = lambda k: f"{100 * total[k] / n:.1f} %" if n else "-"
-    rows.append(f"| {car.get('faults', '?')} | {n} | {pct('success')} | {pct('failure')} | {total['collision']} | {s['other_collisions']} | {pct('abandoned')} | {total['fault']} | {fb} |")
+    w = s.get("world", {})
+    sumo = " / ".join(str(w.get(k, "?")) for k in ["sumo_joiner_collisions", "sumo_after_collisions", "sumo_collisions"])
+    rows.append(f"| {car.get('faults', '?')} | {n} | {pct('success')} | {pct('failure')} | {total['collision']} | {s['other_collisions']} | {sumo} | {pct('abandoned')} | {total['fault']} | {fb} |")
 open(sys.argv[1], "w").write("\n".join(rows) + "\n")
 print("\n".join(rows))
 PY

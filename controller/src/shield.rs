@@ -49,6 +49,30 @@
 //! - **[`RuleSet::Both`]**: [`RuleSet::Ttc`] and [`RuleSet::Rss`]; an action must pass
 //!   every rule of both.
 //!
+//! **The lagged braking model** ([`BrakingModel::Lagged`], opt-in; the default
+//! [`BrakingModel::Immediate`] is the rule the paper's study ran). The immediate model puts
+//! the joiner at its end-of-action speed now and lets it brake after the lag `τ`, from the
+//! gap now: it misses the distance the action closes and an acceleration still building
+//! in the engine, so a joiner tailgating `pm` at its speed passed with +2 m/s² and could
+//! not stop in time by the next decision. The lagged model bounds the joiner's position
+//! through the action (command `a` for the look-ahead `T`) and after it (command `-b`,
+//! the strongest braking action), with SUMO's first-order lag:
+//!
+//! - while a command `c` is held, the acceleration stays between `a0` and `c`, so
+//!   `v(t) <= v0 + max(a0, c) t`;
+//! - the settling speed `v + τ a` moves by exactly `c t`
+//!   ([`crate::longitudinal`]'s invariant), so after the action it is
+//!   `v0 + τ a0 + a T`, and braking at `b` from there the speed is at most that plus
+//!   `τ b` (or the end-of-action bound, while the engine still brakes harder than `b`);
+//! - `pm` brakes as it does now until it stops (holds its speed if it is not braking).
+//!
+//! The action passes when that bound can stay behind `pm` braking at `b`
+//! ([`crate::ttc::decel_to_stay_behind`], no further response time). Since the bound
+//! after the action is the same one the next decision's strongest braking gets, a joiner
+//! that passes can still brake behind `pm` at the next decision, as long as `pm` brakes
+//! no harder than it did. It is judged on the state the action starts from, also for a
+//! substitute candidate (whose other rules look at the predicted state).
+//!
 //! A missing vehicle passes every rule. Non-finite data fails (TTC gives 0 s for it,
 //! and a NaN comparison never passes); a non-finite joiner state fails with
 //! [`Rule::InvalidInput`].
@@ -74,6 +98,7 @@
 //!   speed.)
 
 use crate::action::Action;
+use crate::longitudinal::FLOOR_MARGIN_M;
 use crate::perception::{Perception, Role, VehicleState};
 use crate::ttc::{decel_to_stay_behind, drac_after, gap_between, ttc_between};
 
@@ -171,6 +196,56 @@ impl core::str::FromStr for RuleSet {
     }
 }
 
+/// How the keep-lane braking rule ([`Rule::KeepLaneBraking`]) models the joiner
+/// (docs/MDP.md section 7); both judge `pm` braking as it does now until it stops.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
+pub enum BrakingModel {
+    /// The joiner at its speed at the end of the action from now on, braking after the
+    /// engine lag, from the gap now. What the paper's study was evaluated with; it misses
+    /// the distance the action itself closes and an acceleration still building in the
+    /// engine, so a joiner tailgating at `pm`'s speed may accelerate.
+    #[default]
+    Immediate,
+    /// The action runs its course through the engine lag, then the strongest braking
+    /// action through the lag ([`Shield`]'s module docs give the bounds); a joiner that
+    /// passes can still stay behind `pm` with that action at the next decision.
+    Lagged,
+}
+
+impl BrakingModel {
+    /// All models, in declaration order.
+    pub const ALL: [BrakingModel; 2] = [BrakingModel::Immediate, BrakingModel::Lagged];
+
+    /// The command-line spelling: `"immediate"` or `"lagged"` (what [`str::parse`]
+    /// accepts).
+    pub const fn name(self) -> &'static str {
+        match self {
+            BrakingModel::Immediate => "immediate",
+            BrakingModel::Lagged => "lagged",
+        }
+    }
+}
+
+impl core::fmt::Display for BrakingModel {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl core::str::FromStr for BrakingModel {
+    type Err = ParseNameError;
+
+    /// Parses a [`BrakingModel::name`] (exact, case-sensitive).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        BrakingModel::ALL
+            .into_iter()
+            .find(|model| model.name() == s)
+            .ok_or_else(|| ParseNameError::new(NameKind::BrakingModel, s))
+    }
+}
+
 /// How many bytes of a refused name a [`ParseNameError`] keeps (longer ones are cut at a
 /// character boundary and shown with `...`).
 const SHOWN_NAME_LEN: usize = 32;
@@ -180,6 +255,7 @@ const SHOWN_NAME_LEN: usize = 32;
 enum NameKind {
     ShieldMode,
     RuleSet,
+    BrakingModel,
 }
 
 /// A string that is not the name of a [`ShieldMode`] or [`RuleSet`]. Its message names
@@ -218,6 +294,7 @@ impl ParseNameError {
         match self.kind {
             NameKind::ShieldMode => &SHIELD_MODE_NAMES,
             NameKind::RuleSet => &RULE_SET_NAMES,
+            NameKind::BrakingModel => &BRAKING_MODEL_NAMES,
         }
     }
 }
@@ -227,6 +304,9 @@ const SHIELD_MODE_NAMES: [&str; 3] = [
     ShieldMode::Veto.name(),
     ShieldMode::Substitute.name(),
 ];
+
+const BRAKING_MODEL_NAMES: [&str; 2] =
+    [BrakingModel::Immediate.name(), BrakingModel::Lagged.name()];
 
 const RULE_SET_NAMES: [&str; 4] = [
     RuleSet::PaperTtc.name(),
@@ -240,6 +320,7 @@ impl core::fmt::Display for ParseNameError {
         let what = match self.kind {
             NameKind::ShieldMode => "shield mode",
             NameKind::RuleSet => "shield rule set",
+            NameKind::BrakingModel => "shield braking model",
         };
         let ellipsis = if self.truncated { "..." } else { "" };
         write!(f, "unknown {what} \"{}{ellipsis}\" (expected ", self.value)?;
@@ -339,6 +420,10 @@ pub struct ShieldConfig {
     pub lane_change_min_gap: f32,
     /// The DRAC rules of [`RuleSet::Ttc`] and [`RuleSet::Both`].
     pub drac: DracParams,
+    /// How the keep-lane braking rule of [`RuleSet::Ttc`] and [`RuleSet::Both`] models
+    /// the joiner.
+    #[serde(default)]
+    pub braking: BrakingModel,
 }
 
 impl ShieldConfig {
@@ -351,6 +436,7 @@ impl ShieldConfig {
         rss: RssParams::DEFAULT,
         lane_change_min_gap: 5.0,
         drac: DracParams::DEFAULT,
+        braking: BrakingModel::Immediate,
     };
 }
 
@@ -630,12 +716,19 @@ impl Shield {
     /// Checks one action against the current state with the configured rules (the mode
     /// is ignored); `Err` names the first rule and vehicle that failed.
     pub fn check(&self, perception: &Perception, action: Action) -> Result<(), Verdict> {
-        self.evaluate(perception, action)
+        self.evaluate(perception, perception, action)
     }
 
     /// Runs every row of [`RULES`] that applies to `action` under the configured rule set,
-    /// in table order, and returns the first failure.
-    fn evaluate(&self, perception: &Perception, action: Action) -> Result<(), Verdict> {
+    /// in table order, and returns the first failure. `perception` is the state the rules
+    /// look at (predicted, for a substitute candidate); `now` is the state the action
+    /// starts from, which [`BrakingModel::Lagged`] predicts through the action itself.
+    fn evaluate(
+        &self,
+        perception: &Perception,
+        now: &Perception,
+        action: Action,
+    ) -> Result<(), Verdict> {
         if let Err(vehicle) = perception.check_finite() {
             return Err(Verdict {
                 rule: Rule::InvalidInput,
@@ -654,7 +747,7 @@ impl Shield {
                 let Some(other) = perception.get(role) else {
                     continue;
                 };
-                let (verdict, passed) = self.measure(row, role, other, perception, action);
+                let (verdict, passed) = self.measure(row, role, other, perception, now, action);
                 if !passed {
                     return Err(verdict);
                 }
@@ -670,6 +763,7 @@ impl Shield {
         role: Role,
         other: &VehicleState,
         perception: &Perception,
+        now: &Perception,
         action: Action,
     ) -> (Verdict, bool) {
         let ego = &perception.ego;
@@ -713,17 +807,29 @@ impl Shield {
                 (v, v.measured <= v.required)
             }
             Check::BrakingKeepLane => {
-                let mut joiner = *ego;
-                joiner.speed = self.speed_after(ego, action);
-                // Behind a `pm` that brakes (into a queue), holding its speed is not
-                // the worst case: the joiner must stay behind it braking as it does.
-                let needed = decel_to_stay_behind(
-                    &joiner,
-                    other.speed,
-                    -other.acceleration,
-                    gap_between(ego, other),
-                    self.config.drac.response_time,
-                );
+                let needed = match self.config.braking {
+                    BrakingModel::Immediate => {
+                        let mut joiner = *ego;
+                        joiner.speed = self.speed_after(ego, action);
+                        // Behind a `pm` that brakes (into a queue), holding its speed is
+                        // not the worst case: the joiner must stay behind it braking as it
+                        // does.
+                        decel_to_stay_behind(
+                            &joiner,
+                            other.speed,
+                            -other.acceleration,
+                            gap_between(ego, other),
+                            self.config.drac.response_time,
+                        )
+                    }
+                    // From the state the action starts in, whatever state the other rules
+                    // look at: this model predicts the action itself.
+                    BrakingModel::Lagged => self.lagged_braking_needed(
+                        &now.ego,
+                        now.get(role).unwrap_or(other),
+                        action.acceleration().unwrap_or(0.0),
+                    ),
+                };
                 let v = verdict(needed, Action::strongest_braking());
                 (v, v.measured <= v.required)
             }
@@ -738,6 +844,47 @@ impl Shield {
                 (v, v.measured <= v.required)
             }
         }
+    }
+
+    /// [`BrakingModel::Lagged`]: the constant deceleration the joiner needs to stay behind
+    /// `ahead` (braking as it does now until it stops) once it has driven `accel` for the
+    /// look-ahead `T` through its engine lag `τ` ([`DracParams::response_time`]) and the
+    /// strongest braking action `b` has then been commanded. The joiner's position is
+    /// bounded from above (module docs, the lagged braking model); the answer is at most
+    /// `b` exactly when that bound stays behind `ahead`.
+    fn lagged_braking_needed(&self, ego: &VehicleState, ahead: &VehicleState, accel: f32) -> f32 {
+        let lag = self.config.drac.response_time.max(0.0);
+        let horizon = self.look_ahead_s;
+        let brake = Action::strongest_braking();
+        let ahead_decel = (-ahead.acceleration).max(0.0);
+        let ahead_speed = ahead.speed.max(0.0);
+        let gap_now = gap_between(ego, ahead);
+        // Through the lag the acceleration stays between a0 and the command, so during
+        // the action v(t) <= v0 + max(a0, a) t; against a braking `ahead` the bound may
+        // brake no harder than `ahead` does, which keeps the closing speed rising and the
+        // gap smallest at the end of the action.
+        let speed = ego.speed.max(0.0);
+        let most_accel = ego.acceleration.max(accel);
+        let gap = gap_now + distance_covered(ahead_speed, -ahead_decel, horizon)
+            - distance_covered(speed, most_accel.max(-ahead_decel), horizon);
+        if !(gap_now > 0.0 && gap > 0.0) {
+            return f32::INFINITY;
+        }
+        // Braking at b from there, the speed is at most the settling speed `v + τ a`
+        // (which moves by exactly `command × t` through the lag) plus `τ b`, or, while
+        // the engine still brakes harder than b, the speed bound at the end of the action.
+        let settling = speed + lag * ego.acceleration + accel * horizon;
+        let mut joiner = *ego;
+        joiner.speed = (settling + lag * brake)
+            .max(speed + most_accel * horizon)
+            .max(0.0);
+        decel_to_stay_behind(
+            &joiner,
+            (ahead_speed - ahead_decel * horizon).max(0.0),
+            ahead_decel,
+            gap - FLOOR_MARGIN_M,
+            0.0,
+        )
     }
 
     /// The joiner's speed at the end of a lane-keeping `action` (its current speed for a
@@ -824,11 +971,22 @@ impl Shield {
                 continue;
             };
             let predicted = predict(perception, accel, self.look_ahead_s);
-            if self.evaluate(&predicted, candidate).is_ok() {
+            if self.evaluate(&predicted, perception, candidate).is_ok() {
                 return Some(candidate);
             }
         }
         None
+    }
+}
+
+/// How far a vehicle at `speed` goes in `horizon` s at constant `accel`, stopping rather
+/// than reversing (then `v² / (2 |a|)`).
+fn distance_covered(speed: f32, accel: f32, horizon: f32) -> f32 {
+    let end_speed = speed + accel * horizon;
+    if end_speed >= 0.0 {
+        (speed + end_speed) * 0.5 * horizon
+    } else {
+        speed * speed / (2.0 * -accel)
     }
 }
 
@@ -837,15 +995,8 @@ impl Shield {
 fn predict(perception: &Perception, ego_accel: f32, horizon: f32) -> Perception {
     let advance = |v: &VehicleState, accel: f32| -> VehicleState {
         let mut next = *v;
-        let end_speed = v.speed + accel * horizon;
-        if end_speed >= 0.0 {
-            next.position = v.position + (v.speed + end_speed) * 0.5 * horizon;
-            next.speed = end_speed;
-        } else {
-            // Stops within the horizon: distance v² / (2 |a|).
-            next.position = v.position + v.speed * v.speed / (2.0 * -accel);
-            next.speed = 0.0;
-        }
+        next.position = v.position + distance_covered(v.speed, accel, horizon);
+        next.speed = (v.speed + accel * horizon).max(0.0);
         next.acceleration = accel;
         next
     };
@@ -914,6 +1065,132 @@ mod tests {
         let fm = q.follower_mixed.unwrap();
         assert_eq!((fm.speed, fm.position), (25.5, 992.375));
         assert!(q.target.is_none());
+    }
+
+    /// [`BrakingModel::Lagged`] in mode `mode` with the default rules.
+    fn lagged(mode: ShieldMode) -> Shield {
+        Shield::new(
+            ShieldConfig {
+                mode,
+                braking: BrakingModel::Lagged,
+                ..ShieldConfig::DEFAULT
+            },
+            0.5,
+        )
+    }
+
+    /// A joiner at 17.8 m/s with acceleration `a0`, `gap` m behind `pm` at `pm_speed`
+    /// braking at `pm_decel`.
+    fn behind_pm(a0: f32, gap: f32, pm_speed: f32, pm_decel: f32) -> Perception {
+        let mut p = Perception::alone(VehicleState {
+            acceleration: a0,
+            ..VehicleState::car(0.0, 17.8, 0)
+        });
+        p.predecessor_mixed = Some(VehicleState {
+            acceleration: -pm_decel,
+            ..VehicleState::car(gap + 4.0, pm_speed, 0)
+        });
+        p
+    }
+
+    fn braking_needed(shield: &Shield, p: &Perception, action: Action) -> f32 {
+        match shield.check(p, action) {
+            Ok(()) => 0.0,
+            Err(v) => {
+                assert_eq!(v.rule, Rule::KeepLaneBraking);
+                v.measured
+            }
+        }
+    }
+
+    /// The lagged braking model's figures worked out by hand (T = τ = 0.5 s, b = 2 m/s²,
+    /// 1 m margin): 2 m behind `pm` at the joiner's 17.8 m/s, +2 m/s² goes 0.25 m further
+    /// than `pm` (gap 1.75 m), its settling speed becomes 18.8 m/s, braking from 19.8 m/s
+    /// it needs 2² / (2 × 0.75) m/s²; holding needs 1² / (2 × 1), and with +1 still in
+    /// the engine 1.5² / (2 × 0.875).
+    #[test]
+    fn lagged_braking_by_hand() {
+        let s = lagged(ShieldMode::Veto);
+        let p = behind_pm(0.0, 2.0, 17.8, 0.0);
+        let needed = braking_needed(&s, &p, Action::Accelerate2);
+        assert!((needed - 4.0 / 1.5).abs() < 1e-3, "{needed}");
+        assert_eq!(s.check(&p, Action::Hold), Ok(()));
+        // Holding: braking from 18.8 m/s, 1² / (2 × 1).
+        let hold = s.lagged_braking_needed(&p.ego, &p.predecessor_mixed.unwrap(), 0.0);
+        assert!((hold - 0.5).abs() < 1e-3, "{hold}");
+        let still = behind_pm(1.0, 2.0, 17.8, 0.0);
+        let hold = s.lagged_braking_needed(&still.ego, &still.predecessor_mixed.unwrap(), 0.0);
+        assert!((hold - 2.25 / 1.75).abs() < 1e-3, "{hold}");
+        // The immediate model passes the +2 m/s² (nothing closes now).
+        assert_eq!(default_shield().check(&p, Action::Accelerate2), Ok(()));
+    }
+
+    /// Behind a braking `pm` (20 m/s at 2 m/s², 20 m ahead of a joiner at 20 m/s), the
+    /// strongest braking action: `pm` covers 9.75 m in the 0.5 s, the joiner's bound 10 m
+    /// (it brakes no harder than `pm` in the bound), so 19.75 m; from 20 m/s behind `pm` at
+    /// 19 m/s stopping at 2 m/s², stopping 1 m behind where `pm` stops takes
+    /// 20² / (2 (18.75 + 19² / 4)).
+    #[test]
+    fn lagged_braking_behind_a_braking_pm_by_hand() {
+        let s = lagged(ShieldMode::Veto);
+        let mut p = Perception::alone(VehicleState::car(0.0, 20.0, 0));
+        p.predecessor_mixed = Some(VehicleState {
+            acceleration: -2.0,
+            ..VehicleState::car(24.0, 20.0, 0)
+        });
+        let pm = p.predecessor_mixed.unwrap();
+        let needed = s.lagged_braking_needed(&p.ego, &pm, -2.0);
+        let expected = 400.0 / (2.0 * (18.75 + 361.0 / 4.0));
+        assert!((needed - expected).abs() < 1e-4, "{needed} vs {expected}");
+        // An engine braking harder than b: the end-of-action bound, not the settling
+        // speed, is the speed to brake from (20 m/s, not 20 - 2 + 1).
+        let mut hard = p;
+        hard.ego.acceleration = -4.0;
+        hard.predecessor_mixed = Some(VehicleState::car(14.0, 10.0, 0));
+        let pm = hard.predecessor_mixed.unwrap();
+        // Gap 10 + 5 - 10 = 5 m; closing 10 m/s with 4 m of room.
+        let needed = s.lagged_braking_needed(&hard.ego, &pm, 0.0);
+        assert!((needed - 100.0 / 8.0).abs() < 1e-3, "{needed}");
+    }
+
+    /// No room now, or none left by the end of the action: nothing is enough.
+    #[test]
+    fn lagged_braking_without_room_is_infinite() {
+        let s = lagged(ShieldMode::Veto);
+        let touching = behind_pm(0.0, 0.0, 17.8, 0.0);
+        let pm = touching.predecessor_mixed.unwrap();
+        assert_eq!(
+            s.lagged_braking_needed(&touching.ego, &pm, -2.0),
+            f32::INFINITY
+        );
+        // 0.2 m behind a stopped car at 17.8 m/s: gone by the end of the action.
+        let stopped = behind_pm(0.0, 0.2, 0.0, 0.0);
+        let pm = stopped.predecessor_mixed.unwrap();
+        assert_eq!(
+            s.lagged_braking_needed(&stopped.ego, &pm, -2.0),
+            f32::INFINITY
+        );
+    }
+
+    /// A substitute candidate is judged by the lagged model from the state now, not from
+    /// its predicted state (where the model would predict the action a second time): 2 m
+    /// behind `pm`, +2 is refused and +1 passes from now (1.5² / (2 × 0.875) m/s²), though
+    /// from its own predicted state it would not.
+    #[test]
+    fn a_lagged_substitute_is_judged_from_the_state_now() {
+        let s = lagged(ShieldMode::Substitute);
+        let p = behind_pm(0.0, 2.0, 17.8, 0.0);
+        let plus_one = s.lagged_braking_needed(&p.ego, &p.predecessor_mixed.unwrap(), 1.0);
+        assert!((plus_one - 2.25 / 1.75).abs() < 1e-3, "{plus_one}");
+        let predicted = predict(&p, 1.0, 0.5);
+        assert!(
+            s.lagged_braking_needed(&predicted.ego, &predicted.predecessor_mixed.unwrap(), 1.0)
+                > 2.0
+        );
+        assert!(matches!(
+            s.filter(&p, Action::Accelerate2),
+            ShieldOutcome::Substituted(Action::Accelerate1, _)
+        ));
     }
 
     /// The substitute is the admissible lane-keeping action closest to the requested

@@ -13,7 +13,7 @@ use controller::longitudinal::{
     acc, cacc, cc, decel_to_keep_behind, engine_lag, guarded_acc, limit_command, LongitudinalParams,
 };
 use controller::policy::Policy;
-use controller::shield::{RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
+use controller::shield::{BrakingModel, RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
 use controller::ttc::{decel_to_stay_behind, drac_after, gap_between};
 use controller::{
     Action, Baseline, Controller, ControllerConfig, JoinState, Message, Mlp, Observation,
@@ -735,4 +735,111 @@ fn the_bare_acc_runs_into_a_braking_car_in_the_guarded_cases() {
     let smallest = smallest_gap_driven(acc, ego, leader, 1.0);
     assert!(smallest < 0.0, "{smallest}");
     assert!(smallest_gap_driven(guarded_acc, ego, leader, 1.0) > 0.0);
+}
+
+/// The smallest gap, m, of a joiner that drives `accel` for one decision interval through
+/// SUMO's engine (first-order lag, Euler positions, speed >= 0) and then its strongest
+/// braking action, behind a `pm` braking at `d` m/s² until it stops; 0.1 s steps for 40 s.
+fn smallest_gap_after_action(ego: VehicleState, mut pm: VehicleState, d: f32, accel: f32) -> f32 {
+    let p = LongitudinalParams::DEFAULT;
+    let interval = ControllerConfig::DEFAULT.decision_interval_s();
+    let action_steps = (interval / p.step).round() as usize;
+    let mut ego = ego;
+    let mut smallest = controller::ttc::gap(&ego, &pm);
+    for step in 0..400 {
+        let command = match step < action_steps {
+            true => accel,
+            false => -Action::strongest_braking(),
+        };
+        let a = engine_lag(ego.acceleration, command, &p);
+        ego.speed = (ego.speed + p.step * a).max(0.0);
+        ego.acceleration = a;
+        ego.position += ego.speed * p.step;
+        pm.speed = (pm.speed - d * p.step).max(0.0);
+        pm.position += pm.speed * p.step;
+        smallest = smallest.min(controller::ttc::gap(&ego, &pm));
+    }
+    smallest
+}
+
+/// The lagged braking model's shield ([`BrakingModel::Lagged`]) behind `pm` alone.
+fn lagged_shield(mode: ShieldMode) -> Shield {
+    let config = ShieldConfig {
+        mode,
+        braking: BrakingModel::Lagged,
+        ..ShieldConfig::DEFAULT
+    };
+    Shield::new(config, ControllerConfig::DEFAULT.decision_interval_s())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2048))]
+
+    /// With the lagged braking model, whatever lane-keeping action the shield lets the
+    /// joiner drive (allowed or substituted), the joiner can still stay behind `pm` with
+    /// its strongest braking action from the next decision on, through SUMO's engine,
+    /// however it was accelerating before and however hard `pm` brakes (as it does now).
+    #[test]
+    fn after_a_lagged_check_the_strongest_braking_stays_behind_pm(
+        v in 0.0f32..36.0,
+        a0 in -4.0f32..2.5,
+        u in 0.0f32..36.0,
+        d in 0.0f32..4.0,
+        gap in 0.05f32..80.0,
+        requested in 1usize..6,
+        substitute in any::<bool>(),
+    ) {
+        let ego = VehicleState { acceleration: a0, ..VehicleState::car(0.0, v, 0) };
+        let pm = VehicleState { acceleration: -d, ..VehicleState::car(gap + 4.0, u, 0) };
+        let mut perception = Perception::alone(ego);
+        perception.predecessor_mixed = Some(pm);
+        let mode = if substitute { ShieldMode::Substitute } else { ShieldMode::Veto };
+        let requested = Action::from_index(requested).unwrap();
+        let Some(applied) = lagged_shield(mode).filter(&perception, requested).applied(requested) else {
+            return Ok(());
+        };
+        let accel = applied.acceleration().unwrap();
+        let smallest = smallest_gap_after_action(ego, pm, d, accel);
+        prop_assert!(
+            smallest > 0.0,
+            "{smallest} m: v {v} a0 {a0} drives {accel} behind u {u} braking {d}, {gap} m"
+        );
+    }
+}
+
+/// The cases above are not trivial: the immediate model lets a joiner tailgating `pm` at
+/// its speed (the traced pilot DQN: 0.8 m behind at 17.8 m/s, still accelerating) take
+/// +2 m/s², after which its strongest braking cannot keep it behind `pm`; the lagged
+/// model refuses that, and the substitute it picks stays behind.
+#[test]
+fn the_immediate_model_lets_a_tailgating_joiner_accelerate_into_pm() {
+    let ego = VehicleState {
+        acceleration: 1.0,
+        ..VehicleState::car(0.0, 17.8, 0)
+    };
+    let pm = VehicleState::car(0.8 + 4.0, 17.8, 0);
+    let mut perception = Perception::alone(ego);
+    perception.predecessor_mixed = Some(pm);
+    let immediate = Shield::new(
+        ShieldConfig::DEFAULT,
+        ControllerConfig::DEFAULT.decision_interval_s(),
+    );
+    assert_eq!(immediate.check(&perception, Action::Accelerate2), Ok(()));
+    assert!(smallest_gap_after_action(ego, pm, 0.0, 2.0) < 0.0);
+    // 0.8 m is inside the lagged model's 1 m margin and the engine still accelerates:
+    // no lane-keeping action keeps its bound behind `pm`, the attempt is given up and the
+    // car's ACC takes over.
+    let lagged = lagged_shield(ShieldMode::Substitute);
+    match lagged.filter(&perception, Action::Accelerate2) {
+        ShieldOutcome::Vetoed(verdict) => {
+            assert_eq!(verdict.rule, controller::shield::Rule::KeepLaneBraking);
+        }
+        other => panic!("expected a veto, got {other:?}"),
+    }
+    // 2 m behind, the same joiner may hold its speed, not accelerate.
+    let mut roomier = perception;
+    roomier.predecessor_mixed = Some(VehicleState::car(2.0 + 4.0, 17.8, 0));
+    assert!(lagged.check(&roomier, Action::Accelerate2).is_err());
+    assert_eq!(lagged.check(&roomier, Action::Hold), Ok(()));
+    assert!(smallest_gap_after_action(ego, roomier.predecessor_mixed.unwrap(), 0.0, 0.0) > 0.0);
 }

@@ -8,7 +8,7 @@
 //! `EnvConfig::default()` also is, with the shield off; a configuration built here has
 //! passed [`EnvConfig::validate`].
 
-use controller::shield::{RuleSet, ShieldMode, TtcThresholds};
+use controller::shield::{BrakingModel, RuleSet, ShieldMode, TtcThresholds};
 use serde::{Deserialize, Serialize};
 use sim_bridge::scenario::{LoadPair, ScenarioConfig};
 use sim_bridge::world::WorldConfig;
@@ -36,6 +36,9 @@ pub struct EnvSettings {
     pub shield: String,
     /// The shield's rules: `ttc`, `paper-ttc`, `rss` or `both` (`controller::shield::RuleSet`).
     pub shield_rules: String,
+    /// How the keep-lane braking rule models the joiner: `immediate` (the paper's study)
+    /// or `lagged` (`controller::shield::BrakingModel`).
+    pub shield_braking: String,
     /// Least TTC before a lane change, s.
     pub ttc_lane_change_s: f32,
     /// Least TTC to the mixed-lane neighbours before a lane-keeping action, s.
@@ -65,6 +68,7 @@ impl Default for EnvSettings {
             abandonment_reward: FAILURE_REWARD,
             shield: ShieldMode::Off.name().into(),
             shield_rules: shield.rules.name().into(),
+            shield_braking: shield.braking.name().into(),
             ttc_lane_change_s: shield.ttc.lane_change,
             ttc_keep_lane_s: shield.ttc.keep_lane,
             lane_change_min_gap_m: shield.lane_change_min_gap,
@@ -111,6 +115,10 @@ impl EnvSettings {
             .shield_rules
             .parse()
             .map_err(|e| invalid("shield_rules", format!("{e}")))?;
+        let braking: BrakingModel = self
+            .shield_braking
+            .parse()
+            .map_err(|e| invalid("shield_braking", format!("{e}")))?;
         for (field, value) in [
             ("ttc_lane_change_s", self.ttc_lane_change_s),
             ("ttc_keep_lane_s", self.ttc_keep_lane_s),
@@ -147,6 +155,7 @@ impl EnvSettings {
         let shield = &mut cfg.controller.shield;
         shield.mode = mode;
         shield.rules = rules;
+        shield.braking = braking;
         shield.ttc = TtcThresholds {
             lane_change: self.ttc_lane_change_s,
             keep_lane: self.ttc_keep_lane_s,
@@ -201,6 +210,7 @@ mod tests {
             abandonment_reward: -3.0,
             shield: "substitute".into(),
             shield_rules: "paper-ttc".into(),
+            shield_braking: "lagged".into(),
             ttc_lane_change_s: 3.5,
             ttc_keep_lane_s: 1.5,
             lane_change_min_gap_m: 7.0,
@@ -218,6 +228,7 @@ mod tests {
         assert_eq!(c.reward.abandonment, -3.0);
         assert_eq!(c.controller.shield.mode, ShieldMode::Substitute);
         assert_eq!(c.controller.shield.rules, RuleSet::PaperTtc);
+        assert_eq!(c.controller.shield.braking, BrakingModel::Lagged);
         assert_eq!(c.controller.shield.ttc.lane_change, 3.5);
         assert_eq!(c.controller.shield.ttc.keep_lane, 1.5);
         assert_eq!(c.controller.shield.lane_change_min_gap, 7.0);
@@ -230,10 +241,11 @@ mod tests {
     #[test]
     fn a_wrong_setting_is_named() {
         type Spoil = fn(&mut EnvSettings);
-        let cases: [(&str, Spoil); 11] = [
+        let cases: [(&str, Spoil); 12] = [
             ("jerk_source", |s| s.jerk_source = "measured".into()),
             ("shield", |s| s.shield = "on".into()),
             ("shield_rules", |s| s.shield_rules = "ttc2".into()),
+            ("shield_braking", |s| s.shield_braking = "late".into()),
             ("ttc_lane_change_s", |s| s.ttc_lane_change_s = -1.0),
             ("lane_change_min_gap_m", |s| {
                 s.lane_change_min_gap_m = f32::NAN

@@ -132,6 +132,8 @@ def test_bad_arguments_are_named():
             PlatoonJoinEnv(coarse_steps=coarse)
     with pytest.raises(ValueError, match=r"coarse_steps: invalid value: integer `-1`"):
         PlatoonJoinEnv(coarse_steps=-1)
+    with pytest.raises(ValueError, match=r"shield_braking.*\"late\""):
+        PlatoonJoinEnv(shield_braking="late")
     with pytest.raises(ValueError, match=r"release_guard_s.*must be >= 0"):
         PlatoonJoinEnv(release_guard_s=-1.0)
     with pytest.raises(ValueError, match=r"ttc_keep_lane_s: invalid type: string"):

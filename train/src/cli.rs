@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use controller::shield::{RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
+use controller::shield::{BrakingModel, RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
 use join_env::loads::{parse_load, parse_loads, LoadSelection};
 use sim_bridge::scenario::{LoadPair, ScenarioFile};
 use sim_bridge::world::WorldConfig;
@@ -436,6 +436,13 @@ pub struct EvalArgs {
     /// rss).
     #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
     pub shield_rules: RuleSet,
+    /// How the keep-lane braking rule (ttc and both rule sets) models the joiner:
+    /// immediate (at its end-of-action speed now, braking after the engine lag; what the
+    /// paper's study ran) or lagged (the action runs its course through the engine lag,
+    /// then the strongest braking, with 1 m to spare; a tailgating joiner may not
+    /// accelerate; docs/MDP.md section 7).
+    #[arg(long, default_value_t = BrakingModel::Immediate, value_name = "immediate|lagged")]
+    pub shield_braking: BrakingModel,
     /// Least TTC before a lane change, s.
     #[arg(long, default_value_t = TtcThresholds::DEFAULT.lane_change, value_parser = parse_seconds, value_name = "S")]
     pub ttc_lane_change: f32,

@@ -144,6 +144,7 @@ fn cell_eval_args(
         can_log: None,
         shield: args.shield,
         shield_rules: args.shield_rules,
+        shield_braking: controller::shield::BrakingModel::Immediate,
         ttc_lane_change: shield.ttc.lane_change,
         lane_change_min_gap: shield.lane_change_min_gap,
         ttc_keep_lane: shield.ttc.keep_lane,

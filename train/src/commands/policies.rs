@@ -189,6 +189,8 @@ pub struct ShieldSettings {
     pub mode: &'static str,
     /// The rule set (ttc, paper-ttc, rss, both).
     pub rules: &'static str,
+    /// The keep-lane braking rule's model of the joiner (immediate, lagged).
+    pub braking: &'static str,
     /// Least TTC before a lane change, s.
     pub ttc_lane_change_s: f32,
     /// Least TTC before a lane-keeping action, s.
@@ -203,6 +205,7 @@ impl ShieldSettings {
         ShieldSettings {
             mode: config.mode.name(),
             rules: config.rules.name(),
+            braking: config.braking.name(),
             ttc_lane_change_s: config.ttc.lane_change,
             ttc_keep_lane_s: config.ttc.keep_lane,
             lane_change_min_gap_m: config.lane_change_min_gap,
