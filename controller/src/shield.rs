@@ -67,11 +67,14 @@
 //! - `pm` brakes as it does now until it stops (holds its speed if it is not braking).
 //!
 //! The action passes when that bound can stay behind `pm` braking at `b`
-//! ([`crate::ttc::decel_to_stay_behind`], no further response time). Since the bound
-//! after the action is the same one the next decision's strongest braking gets, a joiner
-//! that passes can still brake behind `pm` at the next decision, as long as `pm` brakes
-//! no harder than it did. It is judged on the state the action starts from, also for a
-//! substitute candidate (whose other rules look at the predicted state).
+//! ([`crate::ttc::decel_to_stay_behind`], no further response time), 1 m to spare
+//! ([`FLOOR_MARGIN_M`], the car's floor's; SUMO's Euler positions need some). A joiner
+//! whose bound has stopped passes. With the decision interval no longer than the lag, the
+//! bound after the action contains the next decision's bound for the strongest braking,
+//! so a joiner that passes still passes with that action at the next decision while `pm`
+//! brakes no harder than it did (property-tested through SUMO's engine, up to its Euler
+//! steps). It is judged on the state the action starts from, also for a substitute
+//! candidate (whose other rules look at the predicted state).
 //!
 //! A missing vehicle passes every rule. Non-finite data fails (TTC gives 0 s for it,
 //! and a NaN comparison never passes); a non-finite joiner state fails with
@@ -878,6 +881,10 @@ impl Shield {
         joiner.speed = (settling + lag * brake)
             .max(speed + most_accel * horizon)
             .max(0.0);
+        // A joiner whose bound has stopped stays where it is, behind `ahead`.
+        if joiner.speed <= 0.0 {
+            return 0.0;
+        }
         decel_to_stay_behind(
             &joiner,
             (ahead_speed - ahead_decel * horizon).max(0.0),
@@ -1153,6 +1160,23 @@ mod tests {
         assert!((needed - 100.0 / 8.0).abs() < 1e-3, "{needed}");
     }
 
+    /// A stopped joiner stays behind: it passes the strongest braking even within the
+    /// 1 m margin of a `pm` that brakes to a stop (0.5 m ahead, at 1 m/s, 3 m/s²).
+    #[test]
+    fn a_stopped_joiner_passes_the_lagged_braking_rule() {
+        let s = lagged(ShieldMode::Veto);
+        let mut p = Perception::alone(VehicleState::car(0.0, 0.0, 0));
+        p.predecessor_mixed = Some(VehicleState {
+            acceleration: -3.0,
+            ..VehicleState::car(4.5, 1.0, 0)
+        });
+        let pm = p.predecessor_mixed.unwrap();
+        assert_eq!(s.lagged_braking_needed(&p.ego, &pm, -2.0), 0.0);
+        // Rolling at 1 m/s instead, the bound is not stopped and 0.5 m is inside the margin.
+        p.ego.speed = 1.0;
+        assert_eq!(s.lagged_braking_needed(&p.ego, &pm, -2.0), f32::INFINITY);
+    }
+
     /// No room now, or none left by the end of the action: nothing is enough.
     #[test]
     fn lagged_braking_without_room_is_infinite() {
@@ -1163,6 +1187,11 @@ mod tests {
             s.lagged_braking_needed(&touching.ego, &pm, -2.0),
             f32::INFINITY
         );
+        // Touching now, even behind a `pm` pulling away (20 against 10 m/s).
+        let mut away = Perception::alone(VehicleState::car(0.0, 10.0, 0));
+        away.predecessor_mixed = Some(VehicleState::car(4.0, 20.0, 0));
+        let pm = away.predecessor_mixed.unwrap();
+        assert_eq!(s.lagged_braking_needed(&away.ego, &pm, -2.0), f32::INFINITY);
         // 0.2 m behind a stopped car at 17.8 m/s: gone by the end of the action.
         let stopped = behind_pm(0.0, 0.2, 0.0, 0.0);
         let pm = stopped.predecessor_mixed.unwrap();
@@ -1763,6 +1792,17 @@ mod tests {
             assert_eq!(mode.name().parse::<ShieldMode>(), Ok(mode));
             assert_eq!(text(&mode).as_str(), mode.name());
         }
+        let braking_names: [&str; 2] = BrakingModel::ALL.map(BrakingModel::name);
+        assert_eq!(braking_names, ["immediate", "lagged"]);
+        for model in BrakingModel::ALL {
+            assert_eq!(model.name().parse::<BrakingModel>(), Ok(model));
+            assert_eq!(text(&model).as_str(), model.name());
+        }
+        let e = "late".parse::<BrakingModel>().unwrap_err();
+        assert_eq!(
+            text(&e),
+            r#"unknown shield braking model "late" (expected "immediate", "lagged")"#
+        );
     }
 
     #[test]

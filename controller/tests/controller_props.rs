@@ -13,7 +13,9 @@ use controller::longitudinal::{
     acc, cacc, cc, decel_to_keep_behind, engine_lag, guarded_acc, limit_command, LongitudinalParams,
 };
 use controller::policy::Policy;
-use controller::shield::{BrakingModel, RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome};
+use controller::shield::{
+    BrakingModel, Rule, RuleSet, Shield, ShieldConfig, ShieldMode, ShieldOutcome,
+};
 use controller::ttc::{decel_to_stay_behind, drac_after, gap_between};
 use controller::{
     Action, Baseline, Controller, ControllerConfig, JoinState, Message, Mlp, Observation,
@@ -832,7 +834,7 @@ fn the_immediate_model_lets_a_tailgating_joiner_accelerate_into_pm() {
     let lagged = lagged_shield(ShieldMode::Substitute);
     match lagged.filter(&perception, Action::Accelerate2) {
         ShieldOutcome::Vetoed(verdict) => {
-            assert_eq!(verdict.rule, controller::shield::Rule::KeepLaneBraking);
+            assert_eq!(verdict.rule, Rule::KeepLaneBraking);
         }
         other => panic!("expected a veto, got {other:?}"),
     }
@@ -842,4 +844,73 @@ fn the_immediate_model_lets_a_tailgating_joiner_accelerate_into_pm() {
     assert!(lagged.check(&roomier, Action::Accelerate2).is_err());
     assert_eq!(lagged.check(&roomier, Action::Hold), Ok(()));
     assert!(smallest_gap_after_action(ego, roomier.predecessor_mixed.unwrap(), 0.0, 0.0) > 0.0);
+}
+
+/// `ego` and `pm` one decision interval on: the joiner driving `accel` through SUMO's
+/// engine, `pm` braking at `d` until it stops.
+fn one_interval_on(
+    ego: VehicleState,
+    pm: VehicleState,
+    d: f32,
+    accel: f32,
+) -> (VehicleState, VehicleState) {
+    let p = LongitudinalParams::DEFAULT;
+    let steps = (ControllerConfig::DEFAULT.decision_interval_s() / p.step).round() as usize;
+    let (mut ego, mut pm) = (ego, pm);
+    for _ in 0..steps {
+        let a = engine_lag(ego.acceleration, accel, &p);
+        ego.speed = (ego.speed + p.step * a).max(0.0);
+        ego.acceleration = a;
+        ego.position += ego.speed * p.step;
+        pm.speed = (pm.speed - d * p.step).max(0.0);
+        pm.position += pm.speed * p.step;
+    }
+    if pm.speed == 0.0 {
+        pm.acceleration = 0.0;
+    }
+    (ego, pm)
+}
+
+proptest! {
+    // About half of the sampled actions are refused and skipped.
+    #![proptest_config(ProptestConfig {
+        cases: 2048,
+        max_global_rejects: 1 << 20,
+        ..ProptestConfig::default()
+    })]
+
+    /// No trap: when the lagged braking model lets an action pass, the strongest braking
+    /// action passes it at the next decision (SUMO's engine in between, `pm` braking as it
+    /// did), so the joiner is not left where only the ACC's harder braking could help.
+    #[test]
+    fn after_a_lagged_pass_the_strongest_braking_passes_next(
+        v in 0.0f32..36.0,
+        a0 in -4.0f32..2.5,
+        u in 0.0f32..36.0,
+        d in 0.0f32..4.0,
+        gap in 0.05f32..80.0,
+        action in 1usize..6,
+    ) {
+        let ego = VehicleState { acceleration: a0, ..VehicleState::car(0.0, v, 0) };
+        let pm = VehicleState { acceleration: -d, ..VehicleState::car(gap + 4.0, u, 0) };
+        let mut now = Perception::alone(ego);
+        now.predecessor_mixed = Some(pm);
+        let shield = lagged_shield(ShieldMode::Veto);
+        let action = Action::from_index(action).unwrap();
+        prop_assume!(shield.check(&now, action).is_ok());
+        let (ego, pm) = one_interval_on(ego, pm, d, action.acceleration().unwrap());
+        let mut next = Perception::alone(ego);
+        next.predecessor_mixed = Some(pm);
+        // Up to SUMO's Euler steps, which the model's continuous bounds do not follow to
+        // the centimetre: right at the limit the next check can need a little more (7 of
+        // 1.77 M sampled passes, at most 2.05 m/s² for the 2 m/s² action, deterministic
+        // sampling; up to 2.11 seen), so within an eighth of the action.
+        match shield.check(&next, Action::Brake2) {
+            Ok(()) => {}
+            Err(v) => prop_assert!(
+                v.rule == Rule::KeepLaneBraking && v.measured <= v.required * 1.125,
+                "{v:?}: {ego:?} then {pm:?}"
+            ),
+        }
+    }
 }
