@@ -870,7 +870,8 @@ impl Shield {
         let most_accel = ego.acceleration.max(accel);
         let gap = gap_now + distance_covered(ahead_speed, -ahead_decel, horizon)
             - distance_covered(speed, most_accel.max(-ahead_decel), horizon);
-        if !(gap_now > 0.0 && gap > 0.0) {
+        // No room now, or none left by the end of the action.
+        if gap_now <= 0.0 || !(gap > 0.0) {
             return f32::INFINITY;
         }
         // Braking at b from there, the speed is at most the settling speed `v + τ a`
@@ -1149,15 +1150,17 @@ mod tests {
         let needed = s.lagged_braking_needed(&p.ego, &pm, -2.0);
         let expected = 400.0 / (2.0 * (18.75 + 361.0 / 4.0));
         assert!((needed - expected).abs() < 1e-4, "{needed} vs {expected}");
-        // An engine braking harder than b: the end-of-action bound, not the settling
-        // speed, is the speed to brake from (20 m/s, not 20 - 2 + 1).
+        // An engine braking harder than b, asked for -1: the end-of-action bound, not the
+        // settling speed plus τ b, is the speed to brake from (20 - 0.5, not
+        // 20 - 2 - 0.5 + 1).
         let mut hard = p;
         hard.ego.acceleration = -4.0;
         hard.predecessor_mixed = Some(VehicleState::car(14.0, 10.0, 0));
         let pm = hard.predecessor_mixed.unwrap();
-        // Gap 10 + 5 - 10 = 5 m; closing 10 m/s with 4 m of room.
-        let needed = s.lagged_braking_needed(&hard.ego, &pm, 0.0);
-        assert!((needed - 100.0 / 8.0).abs() < 1e-3, "{needed}");
+        // Gap 10 + 5 - 10 = 5 m (the bound brakes no harder than `pm`); closing 9.5 m/s
+        // with 4 m of room.
+        let needed = s.lagged_braking_needed(&hard.ego, &pm, -1.0);
+        assert!((needed - 9.5 * 9.5 / 8.0).abs() < 1e-3, "{needed}");
     }
 
     /// A stopped joiner stays behind: it passes the strongest braking even within the
