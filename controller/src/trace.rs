@@ -2,7 +2,7 @@
 //! their timestamps, so that a run can be replayed elsewhere (a firmware image, a later
 //! build) and checked command for command.
 //!
-//! # Format, version 3
+//! # Format, version 4
 //!
 //! - The file starts with [`MAGIC`] (8 bytes) and [`VERSION`] (`u16`, little endian).
 //! - Then frames: a `u16` little-endian length and that many bytes of one [`Record`] in
@@ -13,7 +13,8 @@
 //!   [`Record::Tick`] per tick with the command that tick returned.
 //! - A change of layout (a field, a record kind, the framing) is a new version; readers
 //!   refuse versions they do not know. Version 2: the controller configuration's shield
-//!   has the DRAC settings; version 3: the configuration has `target_grace_ms`.
+//!   has the DRAC settings; version 3: the configuration has `target_grace_ms`; version
+//!   4: the shield has its braking model.
 //!
 //! Reading needs neither `std` nor an allocator ([`TraceReader`] iterates over a byte
 //! slice); writing a record takes a caller's buffer ([`encode_record`]). [`replay`] runs
@@ -30,7 +31,7 @@ use crate::state_machine::{Command, Controller, ControllerConfig, LastDecision};
 /// The first 8 bytes of a trace.
 pub const MAGIC: [u8; 8] = *b"PJTRACE\0";
 /// The format version this code reads and writes.
-pub const VERSION: u16 = 3;
+pub const VERSION: u16 = 4;
 /// Bytes before the first frame: the magic and the version.
 pub const FILE_HEADER_LEN: usize = MAGIC.len() + 2;
 /// The longest record [`encode_record`] writes, bytes (far more than the largest record
@@ -562,8 +563,9 @@ mod tests {
             TraceError::NotATrace
         );
         // A version 1 trace (before the shield's DRAC settings), a version 2 one (before
-        // the join's grace period) and a future one.
-        for version in [1, 2, 4] {
+        // the join's grace period), a version 3 one (before the shield's braking model)
+        // and a future one.
+        for version in [1, 2, 3, 5] {
             let mut other = bytes;
             other[8] = version;
             assert_eq!(
@@ -653,8 +655,8 @@ mod tests {
         let texts = [
             (TraceError::NotATrace, "not a trace (no PJTRACE magic)"),
             (
-                TraceError::Version(4),
-                "trace format version 4; this build reads version 3",
+                TraceError::Version(5),
+                "trace format version 5; this build reads version 4",
             ),
             (
                 TraceError::Truncated { at: 12 },
