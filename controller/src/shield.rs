@@ -870,8 +870,9 @@ impl Shield {
         let most_accel = ego.acceleration.max(accel);
         let gap = gap_now + distance_covered(ahead_speed, -ahead_decel, horizon)
             - distance_covered(speed, most_accel.max(-ahead_decel), horizon);
-        // No room now, or none left by the end of the action.
-        if gap_now <= 0.0 || !(gap > 0.0) {
+        // No room now, or none left by the end of the action (NaN from speeds too large
+        // to square counts as none).
+        if gap_now.min(gap) <= 0.0 || gap.is_nan() {
             return f32::INFINITY;
         }
         // Braking at b from there, the speed is at most the settling speed `v + τ a`

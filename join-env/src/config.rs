@@ -60,6 +60,10 @@ pub struct EnvConfig {
     /// Overrides the world's [`WorldConfig::release_guard_s`] (0: SUMO's ACC takes a
     /// released joiner at once); `None` keeps the world's.
     pub release_guard_s: Option<f64>,
+    /// Equip every vehicle with SUMO's SSM device (`sim_bridge::ssm_log`) and read its
+    /// conflicts against the events, beside the collision output; off by default (it
+    /// slows SUMO down).
+    pub ssm: bool,
     /// When an event is a completed join, and how long gap closing may take
     /// (docs/MDP.md, Events).
     pub maneuver: ManeuverSettings,
@@ -182,6 +186,7 @@ impl Default for EnvConfig {
             pin_cpu: None,
             max_coarse_steps: None,
             release_guard_s: None,
+            ssm: false,
             maneuver: ManeuverSettings::DEFAULT,
             gui: None,
         }

@@ -26,6 +26,7 @@
 use controller::ttc::drac;
 use controller::ControllerConfig;
 use sim_bridge::collision_log::LoggedCollision;
+use sim_bridge::ssm_log::SsmConflict;
 use sim_bridge::world::{JoinReport, Landing, World};
 
 use super::{FailureReason, Outcome};
@@ -498,6 +499,69 @@ pub fn attribute(
     counts
 }
 
+/// What SUMO's SSM device says about a world's events' joiners.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct ConflictCounts {
+    /// Conflicts of an event's joiner that overlap its event.
+    pub joiner: u64,
+    /// Conflicts of an event's joiner that begin within [`AFTERMATH_S`] after its event
+    /// ended (and do not overlap another event of its own).
+    pub after: u64,
+    /// The smallest TTC of those conflicts, s (`None`: none had one).
+    pub min_ttc_s: Option<f64>,
+    /// The largest DRAC of those conflicts, m/s² (0: none had one).
+    pub max_drac_mps2: f64,
+}
+
+impl ConflictCounts {
+    /// Adds another world's counts (counts add up, the extremes are the extremes).
+    pub fn add(&mut self, other: &ConflictCounts) {
+        self.joiner += other.joiner;
+        self.after += other.after;
+        self.min_ttc_s = match (self.min_ttc_s, other.min_ttc_s) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        self.max_drac_mps2 = self.max_drac_mps2.max(other.max_drac_mps2);
+    }
+}
+
+/// Reads SUMO's SSM conflicts against the events of its world, as [`attribute`] reads
+/// its collisions: a conflict of the event's joiner that overlaps the event (to within
+/// `step_s`) is the event's; one that begins within [`AFTERMATH_S`] after it ended is
+/// its aftermath.
+pub fn attribute_conflicts(
+    conflicts: &[SsmConflict],
+    tracks: &[EventTrack],
+    step_s: f64,
+) -> ConflictCounts {
+    let mut counts = ConflictCounts::default();
+    for c in conflicts {
+        let mine = |t: &&EventTrack| c.involves(&t.joiner_id);
+        let during = tracks.iter().filter(mine).any(|t| {
+            t.span()
+                .is_some_and(|(a, b)| c.overlaps(a - step_s, b + step_s))
+        });
+        let after = !during
+            && tracks.iter().filter(mine).any(|t| {
+                t.span()
+                    .is_some_and(|(_, end)| c.begin_s > end && c.begin_s <= end + AFTERMATH_S)
+            });
+        match (during, after) {
+            (true, _) => counts.joiner += 1,
+            (false, true) => counts.after += 1,
+            (false, false) => continue,
+        }
+        if let Some((_, ttc)) = c.min_ttc {
+            counts.min_ttc_s = Some(counts.min_ttc_s.map_or(ttc, |m| m.min(ttc)));
+        }
+        if let Some((_, drac)) = c.max_drac {
+            counts.max_drac_mps2 = counts.max_drac_mps2.max(drac);
+        }
+    }
+    counts
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -573,5 +637,57 @@ mod tests {
         assert_eq!(attribute(&list, &[], 200.0, 0.1).total, 8);
         assert_eq!(attribute(&list, &[], 200.0, 0.1).after, 0);
         assert_eq!(attribute(&list, &[], 200.0, 0.1).near, 0);
+    }
+
+    fn conflict(
+        begin_s: f64,
+        end_s: f64,
+        ego: &str,
+        foe: &str,
+        ttc: f64,
+        drac: f64,
+    ) -> SsmConflict {
+        SsmConflict {
+            begin_s,
+            end_s,
+            ego: ego.into(),
+            foe: foe.into(),
+            min_ttc: Some((begin_s, ttc)),
+            max_drac: Some((begin_s, drac)),
+        }
+    }
+
+    /// A joiner's conflict overlapping its event is the event's, one beginning within the
+    /// aftermath its aftermath; others' conflicts and the joiner's before its event, or
+    /// later, are neither, and do not count towards the extremes.
+    #[test]
+    fn ssm_conflicts_are_attributed_to_events_and_their_aftermath() {
+        let tracks = [track("cav.1", &[(100.0, 0.0), (160.0, 900.0)])];
+        let conflicts = [
+            // Overlapping the event's start, the joiner as the foe.
+            conflict(95.0, 100.5, "hdv.3", "cav.1", 2.1, 1.0),
+            // After it, within 10 s.
+            conflict(165.0, 170.0, "cav.1", "hdv.4", 0.8, 4.5),
+            // Before the event, and long after it: not the event's.
+            conflict(50.0, 60.0, "cav.1", "hdv.5", 0.1, 9.0),
+            conflict(171.0, 175.0, "cav.1", "hdv.5", 0.2, 8.0),
+            // Someone else's during the event.
+            conflict(120.0, 125.0, "hdv.6", "hdv.7", 0.3, 7.0),
+        ];
+        let counts = attribute_conflicts(&conflicts, &tracks, 0.1);
+        assert_eq!((counts.joiner, counts.after), (1, 1));
+        assert_eq!(counts.min_ttc_s, Some(0.8));
+        assert_eq!(counts.max_drac_mps2, 4.5);
+        // A conflict without measured extremes still counts.
+        let mut bare = conflict(130.0, 131.0, "cav.1", "hdv.8", 0.0, 0.0);
+        (bare.min_ttc, bare.max_drac) = (None, None);
+        let counts = attribute_conflicts(&[bare], &tracks, 0.1);
+        assert_eq!(
+            (counts.joiner, counts.min_ttc_s, counts.max_drac_mps2),
+            (1, None, 0.0)
+        );
+        // Within a step of the event's end counts as during it.
+        let edge = conflict(160.05, 161.0, "cav.1", "hdv.9", 2.0, 1.0);
+        assert_eq!(attribute_conflicts(&[edge], &tracks, 0.1).joiner, 1);
     }
 }

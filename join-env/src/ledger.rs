@@ -12,7 +12,10 @@ use std::time::Duration;
 
 use sim_bridge::world::{World, WorldTiming};
 
-use super::{attribute, EventCounts, EventTrack, Judge, LoggedCounts, ManeuverFacts, Outcome};
+use super::{
+    attribute, attribute_conflicts, ConflictCounts, EventCounts, EventTrack, Judge, LoggedCounts,
+    ManeuverFacts, Outcome,
+};
 
 /// A world's own running counters; cheap to read (they are read after every step).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -72,6 +75,8 @@ pub(crate) struct WorldLedger {
     tracks: Vec<EventTrack>,
     /// What SUMO's collision outputs of the closed worlds said.
     logged: LoggedCounts,
+    /// What SUMO's SSM outputs of the closed worlds said (worlds with the device).
+    conflicts: ConflictCounts,
 }
 
 impl WorldLedger {
@@ -116,8 +121,9 @@ impl WorldLedger {
         let radius = world.config().road.comm_radius;
         let step_s = world.scenario().config().step_length_s;
         let tracks = std::mem::take(&mut self.tracks);
-        match world.close_reading_collisions() {
-            Ok(list) => {
+        match world.close_reading_records() {
+            Ok(records) => {
+                let list = records.collisions;
                 let logged = attribute(&list, &tracks, radius, step_s);
                 for c in &list {
                     tracing::debug!(?c, tracks = tracks.len(), "SUMO's collision");
@@ -132,6 +138,10 @@ impl WorldLedger {
                 self.logged.near += logged.near;
                 self.logged.after += logged.after;
                 self.logged.total += logged.total;
+                if let Some(conflicts) = records.conflicts {
+                    self.conflicts
+                        .add(&attribute_conflicts(&conflicts, &tracks, step_s));
+                }
             }
             Err(error) => {
                 tracing::warn!(%error, "SUMO's collision output could not be read");
@@ -166,6 +176,7 @@ impl WorldLedger {
         counts.sumo_near_collisions = self.logged.near;
         counts.sumo_after_collisions = self.logged.after;
         counts.sumo_collisions = self.logged.total;
+        counts.ssm = self.conflicts;
     }
 
     /// The cost of the closed worlds and the `live` one.

@@ -96,8 +96,8 @@ mod vec;
 pub use config::{EnvConfig, EnvConfigError, LoadSchedule};
 pub use files::write_atomic;
 pub use judge::{
-    attribute, EventTrack, Judge, Judgement, LandingFacts, LoggedCounts, ManeuverFacts,
-    ManeuverSettings, AFTERMATH_S,
+    attribute, attribute_conflicts, ConflictCounts, EventTrack, Judge, Judgement, LandingFacts,
+    LoggedCounts, ManeuverFacts, ManeuverSettings, AFTERMATH_S,
 };
 pub use outcome::{EventCounts, FailureReason, Outcome};
 pub use settings::EnvSettings;

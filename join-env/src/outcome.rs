@@ -1,5 +1,7 @@
 //! How events end, and the counts of them.
 
+use crate::judge::ConflictCounts;
+
 /// Why a join failed (docs/MDP.md, Events).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FailureReason {
@@ -125,6 +127,9 @@ pub struct EventCounts {
     pub sumo_after_collisions: u64,
     /// SUMO's record: every collision.
     pub sumo_collisions: u64,
+    /// SUMO's SSM device (with [`EnvConfig::ssm`](crate::EnvConfig::ssm)) of the closed
+    /// worlds: the conflicts of the events' joiners.
+    pub ssm: ConflictCounts,
 }
 
 impl EventCounts {
@@ -166,6 +171,7 @@ impl EventCounts {
             sumo_near_collisions,
             sumo_after_collisions,
             sumo_collisions,
+            ssm,
         } = *o;
         for (a, b) in self.failure_by_reason.iter_mut().zip(failure_by_reason) {
             *a += b;
@@ -192,6 +198,7 @@ impl EventCounts {
         self.sumo_near_collisions += sumo_near_collisions;
         self.sumo_after_collisions += sumo_after_collisions;
         self.sumo_collisions += sumo_collisions;
+        self.ssm.add(&ssm);
     }
 
     pub(crate) fn record(&mut self, outcome: &Outcome) {
@@ -265,6 +272,12 @@ mod tests {
             sumo_near_collisions: 19,
             sumo_after_collisions: 21,
             sumo_collisions: 20,
+            ssm: ConflictCounts {
+                joiner: 22,
+                after: 23,
+                min_ttc_s: Some(0.7),
+                max_drac_mps2: 4.5,
+            },
         };
         let mut sum = a;
         sum.add(&a);
@@ -272,6 +285,13 @@ mod tests {
             failure_by_reason: [2, 0, 4, 0, 0, 6],
             joiner_overspeed_max_mps: 0.5,
             join_distance_sum: 30.0,
+            // Counts add up, the SSM extremes stay the extremes.
+            ssm: ConflictCounts {
+                joiner: 44,
+                after: 46,
+                min_ttc_s: Some(0.7),
+                max_drac_mps2: 4.5,
+            },
             ..EventCounts {
                 started: 2,
                 success: 4,
@@ -300,5 +320,13 @@ mod tests {
         let mut faster = EventCounts::default();
         faster.add(&a);
         assert_eq!(faster, a, "adding to zero gives the other");
+        let mut lower = a;
+        lower.ssm.min_ttc_s = Some(0.2);
+        lower.ssm.max_drac_mps2 = 1.0;
+        faster.add(&lower);
+        assert_eq!(
+            (faster.ssm.min_ttc_s, faster.ssm.max_drac_mps2),
+            (Some(0.2), 4.5)
+        );
     }
 }

@@ -96,6 +96,7 @@ pub(crate) fn prepare_world(
     if let Some(s) = cfg.release_guard_s {
         world_cfg.release_guard_s = s;
     }
+    world_cfg.ssm |= cfg.ssm;
     if let Some(gui) = &cfg.gui {
         world_cfg.gui = Some(gui.clone());
     }

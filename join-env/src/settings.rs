@@ -55,6 +55,9 @@ pub struct EnvSettings {
     /// how long at most a released joiner is driven by the car's cruise law before SUMO's
     /// ACC takes it back; 0 (default): SUMO's ACC at once, the paper's world.
     pub release_guard_s: f32,
+    /// Equip every vehicle with SUMO's SSM device and count the joiners' conflicts
+    /// (`EnvConfig::ssm`); off by default (it slows SUMO down).
+    pub ssm: bool,
 }
 
 impl Default for EnvSettings {
@@ -76,6 +79,7 @@ impl Default for EnvSettings {
             gap_closing_limit_s: ManeuverSettings::DEFAULT.gap_closing_limit_s,
             settle_s: ManeuverSettings::DEFAULT.settle_s,
             release_guard_s: 0.0,
+            ssm: false,
         }
     }
 }
@@ -141,6 +145,7 @@ impl EnvSettings {
             episode_decision_steps: self.episode_decision_steps,
             max_coarse_steps: Some(self.coarse_steps),
             release_guard_s: Some(f64::from(self.release_guard_s)),
+            ssm: self.ssm,
             maneuver: ManeuverSettings {
                 gap_closing_limit_s: self.gap_closing_limit_s,
                 settle_s: self.settle_s,
@@ -218,6 +223,7 @@ mod tests {
             gap_closing_limit_s: 30.0,
             settle_s: 1.0,
             release_guard_s: 8.0,
+            ssm: true,
         };
         let c = s
             .config(&ScenarioConfig::default(), 1, LoadPair::new(500, 500))
@@ -236,6 +242,7 @@ mod tests {
         assert_eq!(c.maneuver.gap_closing_limit_s, 30.0);
         assert_eq!(c.maneuver.settle_s, 1.0);
         assert_eq!(c.release_guard_s, Some(8.0));
+        assert!(c.ssm);
     }
 
     #[test]

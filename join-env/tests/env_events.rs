@@ -717,3 +717,54 @@ fn behind_the_substitute_shield_a_joiner_is_never_left_unable_to_stop() {
     assert_eq!(ours.sumo_collisions, 0, "{ours:?}");
     assert!(paper.sumo_after_collisions > 0, "{paper:?}");
 }
+
+/// SUMO's SSM device reads against the events: a policy that only ever accelerates, with
+/// the shield off, closes in on the vehicles ahead of its joiners, and the device records
+/// their conflicts (TTC under its 3 s, DRAC over its 3 m/s²); without the device the counts
+/// stay empty.
+#[test]
+fn the_ssm_device_records_the_conflicts_of_an_accelerating_joiner() {
+    let _g = SUMO.lock().unwrap_or_else(|e| e.into_inner());
+    let run = |ssm: bool| {
+        let cfg = EnvConfig {
+            loads: LoadPair::new(2000, 1500),
+            seed: 3,
+            episode_decision_steps: None,
+            ssm,
+            ..EnvConfig::default()
+        };
+        let mut e = Env::new(cfg).unwrap();
+        e.reset().unwrap();
+        while e.counters().finished() < 8 {
+            let s = e.step(Action::Accelerate2).unwrap();
+            assert!(!s.truncated);
+        }
+        e.close();
+        *e.counters()
+    };
+    let with = run(true);
+    assert!(with.ssm.joiner > 0, "{:?}", with.ssm);
+    let min_ttc = with.ssm.min_ttc_s.unwrap_or(f64::INFINITY);
+    assert!(
+        min_ttc < sim_bridge::ssm_log::TTC_THRESHOLD_S,
+        "{:?}",
+        with.ssm
+    );
+    let without = run(false);
+    assert_eq!(without.ssm, join_env::ConflictCounts::default());
+    // The device only observes: the same drive, event for event.
+    assert_eq!(
+        (
+            with.success,
+            with.failure,
+            with.collision,
+            with.decision_steps
+        ),
+        (
+            without.success,
+            without.failure,
+            without.collision,
+            without.decision_steps
+        )
+    );
+}

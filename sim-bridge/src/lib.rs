@@ -14,6 +14,7 @@ pub mod collision_log;
 mod leftovers;
 pub mod scenario;
 pub mod sil;
+pub mod ssm_log;
 pub mod sumo;
 pub mod traci;
 pub mod world;

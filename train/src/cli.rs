@@ -472,6 +472,11 @@ pub struct EvalArgs {
     /// (docs/MDP.md, Road and traffic). 0: SUMO's ACC at once, the paper's world.
     #[arg(long, default_value_t = 0.0, value_parser = parse_seconds, value_name = "S")]
     pub release_guard: f32,
+    /// Equip every vehicle with SUMO's SSM device (TTC and DRAC, SSM's thresholds 3 s and
+    /// 3 m/s²) and count the conflicts of the events' joiners, during and after their
+    /// events, beside SUMO's collision output (docs/MDP.md, Events). Slows SUMO down.
+    #[arg(long)]
+    pub ssm: bool,
     /// Master seed (SUMO seeds, joiner choice, random policy).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

@@ -55,6 +55,9 @@ pub struct WorldConfig {
     /// collision-avoidance floor) before SUMO's ACC takes it back; 0 (default): SUMO's ACC
     /// at once, the paper's world. At most the release cooldown counts.
     pub release_guard_s: f64,
+    /// Equip every vehicle with SUMO's SSM device ([`crate::ssm_log`]), read with the
+    /// collision output when the world closes; off by default (it slows SUMO down).
+    pub ssm: bool,
 }
 
 impl WorldConfig {
@@ -102,6 +105,7 @@ impl WorldConfig {
             mixed_cav_stand_in: s.cav.safe_insertion,
             gui: None,
             release_guard_s: 0.0,
+            ssm: false,
         }
     }
 }

@@ -100,6 +100,7 @@ pub use stepping::Advance;
 
 use crate::collision_log::{self, CollisionLogError, LoggedCollision, COLLISION_OUTPUT_FILE};
 use crate::scenario::Scenario;
+use crate::ssm_log::{self, SsmConflict, SsmLogError, SSM_OUTPUT_FILE};
 use crate::sumo::FindError;
 use crate::traci::ids::{cmd, simulation as sim, vehicle as var};
 use crate::traci::{self, Answer, Batch, Client};
@@ -139,6 +140,9 @@ pub enum WorldError {
     /// SUMO's collision output could not be read.
     #[error(transparent)]
     CollisionLog(#[from] CollisionLogError),
+    /// SUMO's SSM output could not be read.
+    #[error(transparent)]
+    SsmLog(#[from] SsmLogError),
     /// sumo-gui, asked for by [`WorldConfig::gui`], is not installed.
     #[error("the world's window: {0}")]
     Gui(FindError),
@@ -226,6 +230,15 @@ pub struct World {
     join_started_step: u64,
 }
 
+/// What SUMO itself recorded of a world ([`World::close_reading_records`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SumoRecords {
+    /// Every collision (`--collision-output`).
+    pub collisions: Vec<LoggedCollision>,
+    /// The SSM device's conflicts; `None` when the world ran without it.
+    pub conflicts: Option<Vec<SsmConflict>>,
+}
+
 impl World {
     /// Starts SUMO on `scenario` as the scenario configures it (its sumocfg: seed, step
     /// length, collision handling), in sumo-gui with [`WorldConfig::gui`]; joiner selection
@@ -243,6 +256,10 @@ impl World {
         let collision_log = scenario.files().dir.join(COLLISION_OUTPUT_FILE);
         sumo.extra_args.push("--collision-output".into());
         sumo.extra_args.push(collision_log.clone().into());
+        if cfg.ssm {
+            let file = scenario.files().dir.join(SSM_OUTPUT_FILE);
+            sumo.extra_args.extend(ssm_log::sumo_args(&file));
+        }
         let step_length_s = scenario.config().step_length_s;
         if let Some(gui) = &cfg.gui {
             sumo.binary = Some(crate::sumo::find_sumo_gui().map_err(WorldError::Gui)?);
@@ -444,16 +461,26 @@ impl World {
         Ok(self.client.close()?)
     }
 
-    /// Closes SUMO politely, so that it completes its output files, and reads the
-    /// collisions SUMO itself recorded (`--collision-output`, see [`crate::collision_log`]).
-    pub fn close_reading_collisions(self) -> Result<Vec<LoggedCollision>, WorldError> {
+    /// Closes SUMO politely, so that it completes its output files, and reads what SUMO
+    /// itself recorded: the collisions (`--collision-output`, see
+    /// [`crate::collision_log`]) and, with [`WorldConfig::ssm`], the SSM device's
+    /// conflicts ([`crate::ssm_log`]).
+    pub fn close_reading_records(self) -> Result<SumoRecords, WorldError> {
         let path = self.collision_log.clone();
+        let ssm = self
+            .cfg
+            .ssm
+            .then(|| self.scenario.files().dir.join(SSM_OUTPUT_FILE));
         let scenario = self.scenario;
         self.client.close()?;
-        let list = collision_log::read(&path)?;
-        // The scenario folder (and the file) go only now.
+        let collisions = collision_log::read(&path)?;
+        let conflicts = ssm.map(|file| ssm_log::read(&file)).transpose()?;
+        // The scenario folder (and the files) go only now.
         drop(scenario);
-        Ok(list)
+        Ok(SumoRecords {
+            collisions,
+            conflicts,
+        })
     }
 }
 

@@ -55,6 +55,10 @@ pub struct EvalReport {
     /// before it was recorded: SUMO's ACC takes a released joiner at once).
     #[serde(default)]
     pub release_guard_s: f32,
+    /// Whether SUMO's SSM device ran (`--ssm`; false in summaries written before it was
+    /// recorded): the `ssm` figures of `world` are its.
+    #[serde(default)]
+    pub ssm: bool,
     /// Results per load pair.
     pub loads: Vec<LoadSummary>,
     /// Load pairs asked for but not (yet) run: empty once the evaluation is complete.
@@ -123,6 +127,7 @@ impl Saver<'_> {
             // The car's runtime steps the simulation once per tick.
             coarse_steps: (!args.runtime.is_car()).then_some(args.coarse_steps),
             release_guard_s: args.release_guard,
+            ssm: args.ssm,
             loads: summaries,
             unfinished_loads: args
                 .loads

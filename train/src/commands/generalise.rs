@@ -152,6 +152,7 @@ fn cell_eval_args(
         out: PathBuf::from(out),
         coarse_steps: sim_bridge::world::WorldConfig::DEFAULT_MAX_COARSE_STEPS,
         release_guard: 0.0,
+        ssm: false,
         seed: args.seed,
         gui: false,
         gui_delay_ms: None,

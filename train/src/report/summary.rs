@@ -140,6 +140,9 @@ pub struct WorldHealth {
     pub sumo_after_collisions: u64,
     /// SUMO's own collision output: every collision.
     pub sumo_collisions: u64,
+    /// SUMO's SSM device (`train eval --ssm`; zeros without it): the conflicts of the
+    /// events' joiners during and after their events, and their extremes.
+    pub ssm: join_env::ConflictCounts,
 }
 
 impl WorldHealth {
@@ -155,6 +158,7 @@ impl WorldHealth {
             sumo_near_collisions,
             sumo_after_collisions,
             sumo_collisions,
+            ssm,
         } = *other;
         self.other_collisions += other_collisions;
         self.refused_commands += refused_commands;
@@ -164,6 +168,7 @@ impl WorldHealth {
         self.sumo_near_collisions += sumo_near_collisions;
         self.sumo_after_collisions += sumo_after_collisions;
         self.sumo_collisions += sumo_collisions;
+        self.ssm.add(&ssm);
     }
 
     /// The health figures of an environment's counters.
@@ -177,6 +182,7 @@ impl WorldHealth {
             sumo_near_collisions: counts.sumo_near_collisions,
             sumo_after_collisions: counts.sumo_after_collisions,
             sumo_collisions: counts.sumo_collisions,
+            ssm: counts.ssm,
         }
     }
 }
