@@ -670,6 +670,18 @@ proptest! {
 /// A cruise law: `acc` or `guarded_acc`.
 type Law = fn(&VehicleState, Option<&VehicleState>, f32, &LongitudinalParams) -> f32;
 
+/// One 0.1 s step of SUMO's engine (first-order lag, speed >= 0, Euler positions): `ego`
+/// under `command`, `leader` braking at `d` m/s² until it stops.
+fn sumo_step(ego: &mut VehicleState, command: f32, leader: &mut VehicleState, d: f32) {
+    let p = LongitudinalParams::DEFAULT;
+    let a = engine_lag(ego.acceleration, command, &p);
+    ego.speed = (ego.speed + p.step * a).max(0.0);
+    ego.acceleration = a;
+    ego.position += ego.speed * p.step;
+    leader.speed = (leader.speed - d * p.step).max(0.0);
+    leader.position += leader.speed * p.step;
+}
+
 /// The smallest gap, m, of a follower driven by `law` through SUMO's engine (command,
 /// first-order lag, speed >= 0) behind a leader braking at `d` m/s² until it stops,
 /// stepped at the controller's 0.1 s for 40 s.
@@ -680,12 +692,12 @@ fn smallest_gap_driven(law: Law, ego: VehicleState, mut leader: VehicleState, d:
     let mut smallest = controller::ttc::gap(&ego, &leader);
     for _ in 0..400 {
         let u = law(&ego, Some(&leader), 30.0, &p);
-        let a = engine_lag(ego.acceleration, u.max(-p.max_decel).min(p.max_accel), &p);
-        ego.speed = (ego.speed + p.step * a).max(0.0);
-        ego.acceleration = a;
-        ego.position += ego.speed * p.step;
-        leader.speed = (leader.speed - d * p.step).max(0.0);
-        leader.position += leader.speed * p.step;
+        sumo_step(
+            &mut ego,
+            u.max(-p.max_decel).min(p.max_accel),
+            &mut leader,
+            d,
+        );
         if leader.speed == 0.0 {
             leader.acceleration = 0.0;
         }
@@ -753,12 +765,7 @@ fn smallest_gap_after_action(ego: VehicleState, mut pm: VehicleState, d: f32, ac
             true => accel,
             false => -Action::strongest_braking(),
         };
-        let a = engine_lag(ego.acceleration, command, &p);
-        ego.speed = (ego.speed + p.step * a).max(0.0);
-        ego.acceleration = a;
-        ego.position += ego.speed * p.step;
-        pm.speed = (pm.speed - d * p.step).max(0.0);
-        pm.position += pm.speed * p.step;
+        sumo_step(&mut ego, command, &mut pm, d);
         smallest = smallest.min(controller::ttc::gap(&ego, &pm));
     }
     smallest
@@ -858,12 +865,7 @@ fn one_interval_on(
     let steps = (ControllerConfig::DEFAULT.decision_interval_s() / p.step).round() as usize;
     let (mut ego, mut pm) = (ego, pm);
     for _ in 0..steps {
-        let a = engine_lag(ego.acceleration, accel, &p);
-        ego.speed = (ego.speed + p.step * a).max(0.0);
-        ego.acceleration = a;
-        ego.position += ego.speed * p.step;
-        pm.speed = (pm.speed - d * p.step).max(0.0);
-        pm.position += pm.speed * p.step;
+        sumo_step(&mut ego, accel, &mut pm, d);
     }
     if pm.speed == 0.0 {
         pm.acceleration = 0.0;

@@ -8,7 +8,9 @@
 //! their speeds; a file that is not well-formed or lacks one of those attributes is an
 //! error naming the attribute.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use crate::sumo_output::{self, number, Output, OutputError, ParseError};
 
 /// The name of SUMO's collision output in a scenario's folder.
 pub const COLLISION_OUTPUT_FILE: &str = "collisions.xml";
@@ -39,63 +41,15 @@ impl LoggedCollision {
     }
 }
 
-/// Reading the collision output failed.
-#[derive(Debug, thiserror::Error)]
-pub enum CollisionLogError {
-    /// The file could not be read.
-    #[error("cannot read SUMO's collision output {path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The file is not well-formed XML.
-    #[error("SUMO's collision output {path} is not well-formed XML: {source}")]
-    Xml {
-        /// The file.
-        path: PathBuf,
-        /// The parser's complaint.
-        source: roxmltree::Error,
-    },
-    /// A `<collision>` lacks an attribute, or it does not parse.
-    #[error("SUMO's collision output {path}: collision {index} has no valid `{attribute}`")]
-    Attribute {
-        /// The file.
-        path: PathBuf,
-        /// The collision's index in the file (0 first).
-        index: usize,
-        /// The attribute.
-        attribute: &'static str,
-    },
-}
-
 /// Reads the collisions of a collision output file.
-pub fn read(path: &Path) -> Result<Vec<LoggedCollision>, CollisionLogError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CollisionLogError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    parse(&text).map_err(|e| match e {
-        ParseError::Xml(source) => CollisionLogError::Xml {
-            path: path.to_path_buf(),
-            source,
-        },
-        ParseError::Attribute { index, attribute } => CollisionLogError::Attribute {
-            path: path.to_path_buf(),
-            index,
-            attribute,
-        },
-    })
+pub fn read(path: &Path) -> Result<Vec<LoggedCollision>, OutputError> {
+    sumo_output::read(path, OUTPUT, parse)
 }
 
-enum ParseError {
-    Xml(roxmltree::Error),
-    Attribute {
-        index: usize,
-        attribute: &'static str,
-    },
-}
+const OUTPUT: Output = Output {
+    name: "collision output",
+    element: "collision",
+};
 
 fn parse(text: &str) -> Result<Vec<LoggedCollision>, ParseError> {
     let doc = roxmltree::Document::parse(text).map_err(ParseError::Xml)?;
@@ -108,12 +62,7 @@ fn parse(text: &str) -> Result<Vec<LoggedCollision>, ParseError> {
                     .ok_or(ParseError::Attribute { index, attribute })
             };
             let number = |attribute: &'static str| {
-                text(attribute)?
-                    .trim()
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|x| x.is_finite())
-                    .ok_or(ParseError::Attribute { index, attribute })
+                number(text(attribute)?).ok_or(ParseError::Attribute { index, attribute })
             };
             Ok(LoggedCollision {
                 time_s: number("time")?,

@@ -16,5 +16,6 @@ pub mod scenario;
 pub mod sil;
 pub mod ssm_log;
 pub mod sumo;
+pub mod sumo_output;
 pub mod traci;
 pub mod world;

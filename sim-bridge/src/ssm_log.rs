@@ -12,7 +12,9 @@
 //! not well-formed, or a conflict without its vehicles or times, is an error naming it.
 
 use std::ffi::OsString;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use crate::sumo_output::{self, number, Output, OutputError, ParseError};
 
 /// The name of SUMO's SSM output in a scenario's folder.
 pub const SSM_OUTPUT_FILE: &str = "ssm.xml";
@@ -77,68 +79,15 @@ impl SsmConflict {
     }
 }
 
-/// Reading the SSM output failed.
-#[derive(Debug, thiserror::Error)]
-pub enum SsmLogError {
-    /// The file could not be read.
-    #[error("cannot read SUMO's SSM output {path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The file is not well-formed XML.
-    #[error("SUMO's SSM output {path} is not well-formed XML: {source}")]
-    Xml {
-        /// The file.
-        path: PathBuf,
-        /// The parser's complaint.
-        source: roxmltree::Error,
-    },
-    /// A `<conflict>` lacks an attribute, or it does not parse.
-    #[error("SUMO's SSM output {path}: conflict {index} has no valid `{attribute}`")]
-    Attribute {
-        /// The file.
-        path: PathBuf,
-        /// The conflict's index in the file (0 first).
-        index: usize,
-        /// The attribute.
-        attribute: &'static str,
-    },
-}
-
 /// Reads the conflicts of an SSM output file.
-pub fn read(path: &Path) -> Result<Vec<SsmConflict>, SsmLogError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SsmLogError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    parse(&text).map_err(|e| match e {
-        ParseError::Xml(source) => SsmLogError::Xml {
-            path: path.to_path_buf(),
-            source,
-        },
-        ParseError::Attribute { index, attribute } => SsmLogError::Attribute {
-            path: path.to_path_buf(),
-            index,
-            attribute,
-        },
-    })
+pub fn read(path: &Path) -> Result<Vec<SsmConflict>, OutputError> {
+    sumo_output::read(path, OUTPUT, parse)
 }
 
-enum ParseError {
-    Xml(roxmltree::Error),
-    Attribute {
-        index: usize,
-        attribute: &'static str,
-    },
-}
-
-/// A finite number, or `None` (SSM writes `NA` for an undefined value).
-fn number(text: &str) -> Option<f64> {
-    text.trim().parse::<f64>().ok().filter(|x| x.is_finite())
-}
+const OUTPUT: Output = Output {
+    name: "SSM output",
+    element: "conflict",
+};
 
 fn parse(text: &str) -> Result<Vec<SsmConflict>, ParseError> {
     let doc = roxmltree::Document::parse(text).map_err(ParseError::Xml)?;

@@ -98,10 +98,11 @@ pub use join::{GapReading, Join, JoinEnd, JoinReport, Landing};
 pub use select::SelectionRules;
 pub use stepping::Advance;
 
-use crate::collision_log::{self, CollisionLogError, LoggedCollision, COLLISION_OUTPUT_FILE};
+use crate::collision_log::{self, LoggedCollision, COLLISION_OUTPUT_FILE};
 use crate::scenario::Scenario;
-use crate::ssm_log::{self, SsmConflict, SsmLogError, SSM_OUTPUT_FILE};
+use crate::ssm_log::{self, SsmConflict, SSM_OUTPUT_FILE};
 use crate::sumo::FindError;
+use crate::sumo_output::OutputError;
 use crate::traci::ids::{cmd, simulation as sim, vehicle as var};
 use crate::traci::{self, Answer, Batch, Client};
 
@@ -137,12 +138,9 @@ pub enum WorldError {
     /// Talking to SUMO failed (it died, timed out or sent garbage).
     #[error(transparent)]
     Traci(#[from] traci::Error),
-    /// SUMO's collision output could not be read.
+    /// One of SUMO's outputs (collisions, SSM) could not be read.
     #[error(transparent)]
-    CollisionLog(#[from] CollisionLogError),
-    /// SUMO's SSM output could not be read.
-    #[error(transparent)]
-    SsmLog(#[from] SsmLogError),
+    Output(#[from] OutputError),
     /// sumo-gui, asked for by [`WorldConfig::gui`], is not installed.
     #[error("the world's window: {0}")]
     Gui(FindError),
