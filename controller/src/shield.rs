@@ -732,7 +732,8 @@ impl Shield {
         now: &Perception,
         action: Action,
     ) -> Result<(), Verdict> {
-        if let Err(vehicle) = perception.check_finite() {
+        // `now` too: the lagged braking model reads the joiner's acceleration there.
+        if let Err(vehicle) = perception.check_finite().and_then(|()| now.check_finite()) {
             return Err(Verdict {
                 rule: Rule::InvalidInput,
                 vehicle,
@@ -863,16 +864,28 @@ impl Shield {
         let ahead_speed = ahead.speed.max(0.0);
         let gap_now = gap_between(ego, ahead);
         // Through the lag the acceleration stays between a0 and the command, so during
-        // the action v(t) <= v0 + max(a0, a) t; against a braking `ahead` the bound may
-        // brake no harder than `ahead` does, which keeps the closing speed rising and the
-        // gap smallest at the end of the action.
+        // the action v(t) <= v0 + max(a0, a) t.
         let speed = ego.speed.max(0.0);
         let most_accel = ego.acceleration.max(accel);
-        let gap = gap_now + distance_covered(ahead_speed, -ahead_decel, horizon)
-            - distance_covered(speed, most_accel.max(-ahead_decel), horizon);
-        // No room now, or none left by the end of the action (NaN from speeds too large
-        // to square counts as none).
-        if gap_now.min(gap) <= 0.0 || gap.is_nan() {
+        let gap_at = |t: f32| {
+            gap_now + distance_covered(ahead_speed, -ahead_decel, t)
+                - distance_covered(speed, most_accel, t)
+        };
+        let gap = gap_at(horizon);
+        // The gap's smallest value over the action: at its end, or where the bound, closing
+        // in and braking harder than `ahead`, comes down to its speed (once either has
+        // stopped the gap only grows or only shrinks).
+        let mut smallest = gap;
+        let converging = -(most_accel + ahead_decel);
+        if converging > 0.0 && speed > ahead_speed {
+            let meet = (speed - ahead_speed) / converging;
+            if meet < horizon {
+                smallest = smallest.min(gap_at(meet));
+            }
+        }
+        // No room now, or none at some time of the action (NaN from speeds too large to
+        // square counts as none).
+        if gap_now.min(smallest) <= 0.0 || smallest.is_nan() {
             return f32::INFINITY;
         }
         // Braking at b from there, the speed is at most the settling speed `v + τ a`
@@ -1136,7 +1149,7 @@ mod tests {
 
     /// Behind a braking `pm` (20 m/s at 2 m/s², 20 m ahead of a joiner at 20 m/s), the
     /// strongest braking action: `pm` covers 9.75 m in the 0.5 s, the joiner's bound 10 m
-    /// (it brakes no harder than `pm` in the bound), so 19.75 m; from 20 m/s behind `pm` at
+    /// (its engine is still at 0 m/s²), so 19.75 m; from 20 m/s behind `pm` at
     /// 19 m/s stopping at 2 m/s², stopping 1 m behind where `pm` stops takes
     /// 20² / (2 (18.75 + 19² / 4)).
     #[test]
@@ -1158,10 +1171,10 @@ mod tests {
         hard.ego.acceleration = -4.0;
         hard.predecessor_mixed = Some(VehicleState::car(14.0, 10.0, 0));
         let pm = hard.predecessor_mixed.unwrap();
-        // Gap 10 + 5 - 10 = 5 m (the bound brakes no harder than `pm`); closing 9.5 m/s
-        // with 4 m of room.
+        // Gap 10 + 5 - (10 - 0.125) = 5.125 m (the bound at -1); closing 9.5 m/s with
+        // 4.125 m of room.
         let needed = s.lagged_braking_needed(&hard.ego, &pm, -1.0);
-        assert!((needed - 9.5 * 9.5 / 8.0).abs() < 1e-3, "{needed}");
+        assert!((needed - 9.5 * 9.5 / 8.25).abs() < 1e-3, "{needed}");
     }
 
     /// A stopped joiner stays behind: it passes the strongest braking even within the
@@ -1178,6 +1191,26 @@ mod tests {
         assert_eq!(s.lagged_braking_needed(&p.ego, &pm, -2.0), 0.0);
         // Rolling at 1 m/s instead, the bound is not stopped and 0.5 m is inside the margin.
         p.ego.speed = 1.0;
+        assert_eq!(s.lagged_braking_needed(&p.ego, &pm, -2.0), f32::INFINITY);
+    }
+
+    /// A gap that closes and opens again within the action: behind a `pm` holding
+    /// 19.5 m/s, a joiner at 20 m/s already braking at 2 m/s² comes down to `pm`'s speed
+    /// after 0.25 s, 0.0625 m closer, and is back at its first gap at the end, where it no
+    /// longer closes in (so the end alone would pass it from any gap): 0.07 m is enough,
+    /// 0.05 m is not.
+    #[test]
+    fn lagged_braking_looks_at_the_whole_action() {
+        let s = lagged(ShieldMode::Veto);
+        let mut p = Perception::alone(VehicleState {
+            acceleration: -2.0,
+            ..VehicleState::car(0.0, 20.0, 0)
+        });
+        p.predecessor_mixed = Some(VehicleState::car(4.07, 19.5, 0));
+        let pm = p.predecessor_mixed.unwrap();
+        assert_eq!(s.lagged_braking_needed(&p.ego, &pm, -2.0), 0.0);
+        p.predecessor_mixed = Some(VehicleState::car(4.05, 19.5, 0));
+        let pm = p.predecessor_mixed.unwrap();
         assert_eq!(s.lagged_braking_needed(&p.ego, &pm, -2.0), f32::INFINITY);
     }
 

@@ -1,6 +1,6 @@
 //! What an environment is configured with.
 
-use controller::shield::{ShieldConfig, ShieldMode};
+use controller::shield::{BrakingModel, ShieldConfig, ShieldMode};
 use controller::ControllerConfig;
 use sim_bridge::scenario::{FieldDraw, LoadPair, ScenarioConfig};
 use sim_bridge::world::{GuiConfig, WorldConfig};
@@ -146,6 +146,22 @@ impl EnvConfig {
                 return invalid("release_guard_s", format!("must be >= 0 s, got {s}"));
             }
         }
+        // The lagged braking model bounds the joiner through its engine lag: a shorter
+        // lag than the engine's would not bound it.
+        let shield = &self.controller.shield;
+        let engine_lag = self.scenario.cav.engine_tau_s;
+        if shield.braking == BrakingModel::Lagged
+            && f64::from(shield.drac.response_time) < engine_lag
+        {
+            return invalid(
+                "controller.shield.drac.response_time",
+                format!(
+                    "{} s is below the CAVs' engine lag ({engine_lag} s): the lagged braking \
+                     model needs at least that lag",
+                    shield.drac.response_time
+                ),
+            );
+        }
         self.maneuver
             .validate()
             .or_else(|e| invalid("maneuver", e))?;
@@ -211,7 +227,7 @@ mod tests {
     /// Every setting out of range is refused with its field named.
     #[test]
     fn bad_settings_name_their_field() {
-        let cases: [(&str, Breakage); 7] = [
+        let cases: [(&str, Breakage); 8] = [
             ("controller.tick_ms", |c| c.controller.tick_ms = 50),
             ("controller.decision_every", |c| {
                 c.controller.decision_every = 0
@@ -225,6 +241,10 @@ mod tests {
                 c.max_coarse_steps = Some(WorldConfig::MAX_COARSE_STEPS_LIMIT + 1)
             }),
             ("maneuver", |c| c.maneuver.gap_closing_limit_s = 0.0),
+            ("controller.shield.drac.response_time", |c| {
+                c.controller.shield.braking = BrakingModel::Lagged;
+                c.controller.shield.drac.response_time = 0.25;
+            }),
         ];
         for (field, break_it) in cases {
             let mut cfg = EnvConfig::default();
@@ -236,6 +256,10 @@ mod tests {
         let mut cfg = EnvConfig::default();
         cfg.scenario.demand_duration_s = 0.0;
         assert_eq!(cfg.validate().unwrap_err().field, "scenario");
+        // The immediate model does not bound through the lag: any response time is its.
+        let mut cfg = EnvConfig::default();
+        cfg.controller.shield.drac.response_time = 0.25;
+        assert_eq!(cfg.validate(), Ok(()));
         // The scenario's step and the controller's tick move together.
         let mut cfg = EnvConfig::default();
         cfg.controller.tick_ms = 50;

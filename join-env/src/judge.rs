@@ -502,14 +502,15 @@ pub fn attribute(
 /// What SUMO's SSM device says about a world's events' joiners.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct ConflictCounts {
-    /// Conflicts of an event's joiner that overlap its event.
+    /// Conflicts of an event's joiner whose worst moment (its smallest TTC or largest
+    /// DRAC) came during its event.
     pub joiner: u64,
-    /// Conflicts of an event's joiner that begin within [`AFTERMATH_S`] after its event
-    /// ended (and do not overlap another event of its own).
+    /// Conflicts of an event's joiner whose worst moment came within [`AFTERMATH_S`]
+    /// after its event ended (and none during one of its events).
     pub after: u64,
-    /// The smallest TTC of those conflicts, s (`None`: none had one).
+    /// The smallest TTC at those moments, s (`None`: none had one).
     pub min_ttc_s: Option<f64>,
-    /// The largest DRAC of those conflicts, m/s² (0: none had one).
+    /// The largest DRAC at those moments, m/s² (0: none had one).
     pub max_drac_mps2: f64,
 }
 
@@ -526,10 +527,14 @@ impl ConflictCounts {
     }
 }
 
-/// Reads SUMO's SSM conflicts against the events of its world, as [`attribute`] reads
-/// its collisions: a conflict of the event's joiner that overlaps the event (to within
-/// `step_s`) is the event's; one that begins within [`AFTERMATH_S`] after it ended is
-/// its aftermath.
+/// Reads SUMO's SSM conflicts against the events of its world. SSM writes an encounter
+/// from when the other vehicle comes into range until it leaves, so a conflict is placed
+/// by its worst moments, the times of its smallest TTC and largest DRAC: it is the
+/// event's when one of them falls within the event (to within `step_s`), its aftermath
+/// when one falls within [`AFTERMATH_S`] after it and none within an event of that
+/// joiner. Every vehicle carries the device, so each pair is written twice, once by each;
+/// the joiner's own record (the joiner as `ego`) is the one counted. The extremes are
+/// taken at the moments that placed the conflict.
 pub fn attribute_conflicts(
     conflicts: &[SsmConflict],
     tracks: &[EventTrack],
@@ -537,25 +542,28 @@ pub fn attribute_conflicts(
 ) -> ConflictCounts {
     let mut counts = ConflictCounts::default();
     for c in conflicts {
-        let mine = |t: &&EventTrack| c.involves(&t.joiner_id);
-        let during = tracks.iter().filter(mine).any(|t| {
-            t.span()
-                .is_some_and(|(a, b)| c.overlaps(a - step_s, b + step_s))
-        });
-        let after = !during
-            && tracks.iter().filter(mine).any(|t| {
-                t.span()
-                    .is_some_and(|(_, end)| c.begin_s > end && c.begin_s <= end + AFTERMATH_S)
-            });
-        match (during, after) {
-            (true, _) => counts.joiner += 1,
-            (false, true) => counts.after += 1,
-            (false, false) => continue,
+        let spans = || {
+            tracks
+                .iter()
+                .filter(|t| t.joiner_id == c.ego)
+                .filter_map(EventTrack::span)
+        };
+        let during = |time: f64| spans().any(|(a, b)| time >= a - step_s && time <= b + step_s);
+        let after = |time: f64| spans().any(|(_, b)| time > b && time <= b + AFTERMATH_S);
+        let moments = [c.min_ttc.map(|(t, _)| t), c.max_drac.map(|(t, _)| t)];
+        let is_during = moments.into_iter().flatten().any(during);
+        if is_during {
+            counts.joiner += 1;
+        } else if moments.into_iter().flatten().any(after) {
+            counts.after += 1;
+        } else {
+            continue;
         }
-        if let Some((_, ttc)) = c.min_ttc {
+        let placed = |time: f64| if is_during { during(time) } else { after(time) };
+        if let Some((_, ttc)) = c.min_ttc.filter(|&(t, _)| placed(t)) {
             counts.min_ttc_s = Some(counts.min_ttc_s.map_or(ttc, |m| m.min(ttc)));
         }
-        if let Some((_, drac)) = c.max_drac {
+        if let Some((_, drac)) = c.max_drac.filter(|&(t, _)| placed(t)) {
             counts.max_drac_mps2 = counts.max_drac_mps2.max(drac);
         }
     }
@@ -639,55 +647,61 @@ mod tests {
         assert_eq!(attribute(&list, &[], 200.0, 0.1).near, 0);
     }
 
-    fn conflict(
-        begin_s: f64,
-        end_s: f64,
-        ego: &str,
-        foe: &str,
-        ttc: f64,
-        drac: f64,
-    ) -> SsmConflict {
+    /// A conflict of `ego` with `foe`, its smallest TTC `ttc` at `at` and its largest
+    /// DRAC `drac` at the same moment.
+    fn conflict(at: f64, ego: &str, foe: &str, ttc: f64, drac: f64) -> SsmConflict {
         SsmConflict {
-            begin_s,
-            end_s,
+            begin_s: at - 20.0,
+            end_s: at + 20.0,
             ego: ego.into(),
             foe: foe.into(),
-            min_ttc: Some((begin_s, ttc)),
-            max_drac: Some((begin_s, drac)),
+            min_ttc: Some((at, ttc)),
+            max_drac: Some((at, drac)),
         }
     }
 
-    /// A joiner's conflict overlapping its event is the event's, one beginning within the
-    /// aftermath its aftermath; others' conflicts and the joiner's before its event, or
-    /// later, are neither, and do not count towards the extremes.
+    /// A joiner's conflict is placed by its worst moment: during its event it is the
+    /// event's, within the aftermath its aftermath; before the event, later, someone
+    /// else's, or the other vehicle's copy of the pair, it is neither and does not count
+    /// towards the extremes.
     #[test]
-    fn ssm_conflicts_are_attributed_to_events_and_their_aftermath() {
+    fn ssm_conflicts_are_placed_by_their_worst_moment() {
         let tracks = [track("cav.1", &[(100.0, 0.0), (160.0, 900.0)])];
         let conflicts = [
-            // Overlapping the event's start, the joiner as the foe.
-            conflict(95.0, 100.5, "hdv.3", "cav.1", 2.1, 1.0),
+            // During the event, though the encounter began before it.
+            conflict(101.0, "cav.1", "hdv.3", 2.1, 1.0),
+            // The same pair as the foe's device wrote it: not counted again.
+            conflict(101.0, "hdv.3", "cav.1", 2.1, 1.0),
             // After it, within 10 s.
-            conflict(165.0, 170.0, "cav.1", "hdv.4", 0.8, 4.5),
-            // Before the event, and long after it: not the event's.
-            conflict(50.0, 60.0, "cav.1", "hdv.5", 0.1, 9.0),
-            conflict(171.0, 175.0, "cav.1", "hdv.5", 0.2, 8.0),
+            conflict(165.0, "cav.1", "hdv.4", 0.8, 4.5),
+            // Before the event, and long after it.
+            conflict(60.0, "cav.1", "hdv.5", 0.1, 9.0),
+            conflict(171.0, "cav.1", "hdv.5", 0.2, 8.0),
             // Someone else's during the event.
-            conflict(120.0, 125.0, "hdv.6", "hdv.7", 0.3, 7.0),
+            conflict(120.0, "hdv.6", "hdv.7", 0.3, 7.0),
         ];
         let counts = attribute_conflicts(&conflicts, &tracks, 0.1);
         assert_eq!((counts.joiner, counts.after), (1, 1));
         assert_eq!(counts.min_ttc_s, Some(0.8));
         assert_eq!(counts.max_drac_mps2, 4.5);
-        // A conflict without measured extremes still counts.
-        let mut bare = conflict(130.0, 131.0, "cav.1", "hdv.8", 0.0, 0.0);
-        (bare.min_ttc, bare.max_drac) = (None, None);
-        let counts = attribute_conflicts(&[bare], &tracks, 0.1);
+        // A worst TTC before the event with a worst DRAC in it: the event's, and only the
+        // DRAC counts towards its extremes.
+        let mut split = conflict(130.0, "cav.1", "hdv.8", 0.05, 3.5);
+        split.min_ttc = Some((90.0, 0.05));
+        let counts = attribute_conflicts(&[split], &tracks, 0.1);
         assert_eq!(
             (counts.joiner, counts.min_ttc_s, counts.max_drac_mps2),
-            (1, None, 0.0)
+            (1, None, 3.5)
+        );
+        // Without measured extremes a conflict cannot be placed.
+        let mut bare = conflict(130.0, "cav.1", "hdv.8", 0.0, 0.0);
+        (bare.min_ttc, bare.max_drac) = (None, None);
+        assert_eq!(
+            attribute_conflicts(&[bare], &tracks, 0.1),
+            ConflictCounts::default()
         );
         // Within a step of the event's end counts as during it.
-        let edge = conflict(160.05, 161.0, "cav.1", "hdv.9", 2.0, 1.0);
+        let edge = conflict(160.05, "cav.1", "hdv.9", 2.0, 1.0);
         assert_eq!(attribute_conflicts(&[edge], &tracks, 0.1).joiner, 1);
     }
 }

@@ -138,9 +138,15 @@ impl WorldLedger {
                 self.logged.near += logged.near;
                 self.logged.after += logged.after;
                 self.logged.total += logged.total;
-                if let Some(conflicts) = records.conflicts {
-                    self.conflicts
-                        .add(&attribute_conflicts(&conflicts, &tracks, step_s));
+                match records.conflicts {
+                    Some(Ok(conflicts)) => self
+                        .conflicts
+                        .add(&attribute_conflicts(&conflicts, &tracks, step_s)),
+                    Some(Err(error)) => {
+                        tracing::warn!(%error, "SUMO's SSM output could not be read");
+                        error_lines += 1;
+                    }
+                    None => {}
                 }
             }
             Err(error) => {

@@ -229,12 +229,13 @@ pub struct World {
 }
 
 /// What SUMO itself recorded of a world ([`World::close_reading_records`]).
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug)]
 pub struct SumoRecords {
     /// Every collision (`--collision-output`).
     pub collisions: Vec<LoggedCollision>,
-    /// The SSM device's conflicts; `None` when the world ran without it.
-    pub conflicts: Option<Vec<SsmConflict>>,
+    /// The SSM device's conflicts, or why its output could not be read (the collisions
+    /// are kept either way); `None` when the world ran without the device.
+    pub conflicts: Option<Result<Vec<SsmConflict>, OutputError>>,
 }
 
 impl World {
@@ -472,7 +473,7 @@ impl World {
         let scenario = self.scenario;
         self.client.close()?;
         let collisions = collision_log::read(&path)?;
-        let conflicts = ssm.map(|file| ssm_log::read(&file)).transpose()?;
+        let conflicts = ssm.map(|file| ssm_log::read(&file));
         // The scenario folder (and the files) go only now.
         drop(scenario);
         Ok(SumoRecords {
