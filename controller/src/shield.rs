@@ -59,21 +59,27 @@
 //! the strongest braking action), with SUMO's first-order lag:
 //!
 //! - while a command `c` is held, the acceleration stays between `a0` and `c`, so
-//!   `v(t) <= v0 + max(a0, c) t`;
+//!   `v(t) <= v0 + max(a0, c) t`; the gap must stay positive over the whole action (its
+//!   smallest value is at the end, or where a joiner braking harder than `pm` comes down
+//!   to its speed);
 //! - the settling speed `v + τ a` moves by exactly `c t`
 //!   ([`crate::longitudinal`]'s invariant), so after the action it is
-//!   `v0 + τ a0 + a T`, and braking at `b` from there the speed is at most that plus
-//!   `τ b` (or the end-of-action bound, while the engine still brakes harder than `b`);
+//!   `v0 + τ a0 + a T`, and with the joiner braking at `b` from there its speed is at
+//!   most that plus `τ b`; while the engine still brakes harder than `b`, or once the
+//!   speed floor at 0 has cut the invariant, the end-of-action bound is the larger;
 //! - `pm` brakes as it does now until it stops (holds its speed if it is not braking).
 //!
-//! The action passes when that bound can stay behind `pm` braking at `b`
-//! ([`crate::ttc::decel_to_stay_behind`], no further response time), 1 m to spare
-//! ([`FLOOR_MARGIN_M`], the car's floor's; SUMO's Euler positions need some). A joiner
-//! whose bound has stopped passes. With the decision interval no longer than the lag, the
-//! bound after the action contains the next decision's bound for the strongest braking,
-//! so a joiner that passes still passes with that action at the next decision while `pm`
-//! brakes no harder than it did (property-tested through SUMO's engine, up to its Euler
-//! steps). It is judged on the state the action starts from, also for a substitute
+//! The action passes when that bound, braking at `b`, stays behind `pm`
+//! ([`crate::ttc::decel_to_stay_behind`], no further response time) with 1 m to spare
+//! ([`FLOOR_MARGIN_M`], the car's floor's; SUMO's Euler positions need some) whenever it
+//! closes in or `pm` brakes; a bound that neither closes in nor has a braking `pm` ahead
+//! needs no margin, and a bound that has stopped passes. `τ` is
+//! [`DracParams::response_time`], which must be at least the engine's lag (the
+//! environment checks it). Since the bound after the action contains the next decision's
+//! bound for the strongest braking (for a decision interval no longer than the lag), a
+//! joiner that passes nearly always passes with that action at the next decision while
+//! `pm` brakes no harder than it did (property-tested through SUMO's engine, up to its
+//! Euler steps). It is judged on the state the action starts from, also for a substitute
 //! candidate (whose other rules look at the predicted state).
 //!
 //! A missing vehicle passes every rule. Non-finite data fails (TTC gives 0 s for it,
@@ -619,8 +625,10 @@ enum Check {
     /// The vehicle behind the landing brakes at most [`DracParams::max_decel`] to stay
     /// behind the joiner at the slower of its speed and `pp`'s.
     DracLanding,
-    /// The joiner, at its speed at the end of the action, brakes at most
-    /// [`Action::strongest_braking`] to stay behind the vehicle ahead braking as it does.
+    /// The joiner brakes at most [`Action::strongest_braking`] to stay behind the vehicle
+    /// ahead braking as it does: at its speed at the end of the action
+    /// ([`BrakingModel::Immediate`]), or after the action through its engine lag
+    /// ([`BrakingModel::Lagged`]).
     BrakingKeepLane,
 }
 
@@ -855,7 +863,8 @@ impl Shield {
     /// look-ahead `T` through its engine lag `τ` ([`DracParams::response_time`]) and the
     /// strongest braking action `b` has then been commanded. The joiner's position is
     /// bounded from above (module docs, the lagged braking model); the answer is at most
-    /// `b` exactly when that bound stays behind `ahead`.
+    /// `b` when that bound stays behind `ahead` (by the margin, when it closes in or
+    /// `ahead` brakes).
     fn lagged_braking_needed(&self, ego: &VehicleState, ahead: &VehicleState, accel: f32) -> f32 {
         let lag = self.config.drac.response_time.max(0.0);
         let horizon = self.look_ahead_s;

@@ -670,7 +670,8 @@ proptest! {
 /// A cruise law: `acc` or `guarded_acc`.
 type Law = fn(&VehicleState, Option<&VehicleState>, f32, &LongitudinalParams) -> f32;
 
-/// One 0.1 s step of SUMO's engine (first-order lag, speed >= 0, Euler positions): `ego`
+/// One 0.1 s step of SUMO's engine as the CC model runs it (first-order lag, speed floored
+/// at 0 with the lagged acceleration kept, Euler positions): `ego`
 /// under `command`, `leader` braking at `d` m/s² until it stops.
 fn sumo_step(ego: &mut VehicleState, command: f32, leader: &mut VehicleState, d: f32) {
     let p = LongitudinalParams::DEFAULT;
@@ -904,9 +905,9 @@ proptest! {
         let mut next = Perception::alone(ego);
         next.predecessor_mixed = Some(pm);
         // Up to SUMO's Euler steps, which the model's continuous bounds do not follow to
-        // the centimetre: right at the limit the next check can need a little more (7 of
-        // 1.77 M sampled passes, at most 2.05 m/s² for the 2 m/s² action, deterministic
-        // sampling; up to 2.11 seen), so within an eighth of the action.
+        // the centimetre: right at the limit the next check can need a little more (2 of
+        // 1.77 M passes in a deterministic sampling, at most 2.001 m/s² for the 2 m/s²
+        // action), so within an eighth of the action.
         match shield.check(&next, Action::Brake2) {
             Ok(()) => {}
             Err(v) => prop_assert!(

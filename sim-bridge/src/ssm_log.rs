@@ -4,12 +4,14 @@
 //!
 //! A world started with [`crate::world::WorldConfig::ssm`] equips every vehicle with the
 //! device ([`sumo_args`]): time-to-collision and the deceleration rate to avoid a crash
-//! against every vehicle within [`RANGE_M`], a conflict recorded while TTC is below
-//! [`TTC_THRESHOLD_S`] or DRAC above [`DRAC_THRESHOLD_MPS2`] (SSM's own defaults). SUMO
-//! completes the file when it closes. One `<conflict>` element per encounter, with its
-//! begin and end, the two vehicles (`ego` is the follower) and, when the measure was
-//! defined, its extreme: `<minTTC time value>` and `<maxDRAC time value>`. A file that is
-//! not well-formed, or a conflict without its vehicles or times, is an error naming it.
+//! against every vehicle within [`RANGE_M`], an encounter kept when its TTC came below
+//! [`TTC_THRESHOLD_S`] or its DRAC above [`DRAC_THRESHOLD_MPS2`] (SSM's own defaults).
+//! SUMO completes the file when it closes. One `<conflict>` element per encounter and
+//! device: `ego` is the vehicle whose device wrote it (every vehicle carrying one, each
+//! pair appears twice), `begin` and `end` span the whole encounter (from coming into
+//! range until leaving it), and, when the measure was defined, its worst moment:
+//! `<minTTC time value>` and `<maxDRAC time value>`. A file that is not well-formed, or a
+//! conflict without its vehicles or times, is an error naming it.
 
 use std::ffi::OsString;
 use std::path::Path;
@@ -57,7 +59,7 @@ pub struct SsmConflict {
     pub begin_s: f64,
     /// Simulation time it ended, s.
     pub end_s: f64,
-    /// The vehicle that carries the device (the follower in a car-following conflict).
+    /// The vehicle whose device wrote the record.
     pub ego: String,
     /// The other vehicle.
     pub foe: String,
