@@ -1223,6 +1223,29 @@ mod tests {
         assert_eq!(s.lagged_braking_needed(&p.ego, &pm, -2.0), f32::INFINITY);
     }
 
+    /// With a 2 s look-ahead the gap can close and open again by more than the margin:
+    /// 0.1 m behind a `pm` at 19.5 m/s braking at 1 m/s², a joiner at 20 m/s braking at
+    /// 2 m/s² meets its speed after 0.5 s 0.125 m closer (it touches), and is 1.1 m behind
+    /// at the end; from 0.2 m it passes.
+    #[test]
+    fn lagged_braking_with_a_braking_pm_looks_at_the_whole_action() {
+        let s = Shield::new(lagged(ShieldMode::Veto).config, 2.0);
+        let mut p = Perception::alone(VehicleState {
+            acceleration: -2.0,
+            ..VehicleState::car(0.0, 20.0, 0)
+        });
+        let pm = |gap: f32| VehicleState {
+            acceleration: -1.0,
+            ..VehicleState::car(gap + 4.0, 19.5, 0)
+        };
+        p.predecessor_mixed = Some(pm(0.1));
+        assert_eq!(
+            s.lagged_braking_needed(&p.ego, &pm(0.1), -2.0),
+            f32::INFINITY
+        );
+        assert!(s.lagged_braking_needed(&p.ego, &pm(0.2), -2.0) < 1.0);
+    }
+
     /// No room now, or none left by the end of the action: nothing is enough.
     #[test]
     fn lagged_braking_without_room_is_infinite() {
