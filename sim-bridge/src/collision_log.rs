@@ -3,7 +3,7 @@
 //!
 //! Every world starts SUMO with `--collision-output` into its scenario folder
 //! ([`COLLISION_OUTPUT_FILE`]); SUMO completes the file when it closes, so it is read
-//! after a polite close ([`crate::world::World::close_reading_collisions`]). One
+//! after a polite close ([`crate::world::World::close_reading_records`]). One
 //! `<collision>` element per collision, with its time, lane, position, the two vehicles and
 //! their speeds; a file that is not well-formed or lacks one of those attributes is an
 //! error naming the attribute.
