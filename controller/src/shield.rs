@@ -716,7 +716,12 @@ impl Shield {
         };
         match self.config.mode {
             ShieldMode::Off => ShieldOutcome::Allowed,
+            // Nothing is substituted on data that is not finite: the prediction would
+            // overwrite the joiner's acceleration and hide it.
             ShieldMode::Veto => ShieldOutcome::Vetoed(verdict),
+            ShieldMode::Substitute if verdict.rule == Rule::InvalidInput => {
+                ShieldOutcome::Vetoed(verdict)
+            }
             ShieldMode::Substitute => match self.substitute(perception, requested) {
                 Some(action) => ShieldOutcome::Substituted(action, verdict),
                 None => ShieldOutcome::Vetoed(verdict),
@@ -740,8 +745,7 @@ impl Shield {
         now: &Perception,
         action: Action,
     ) -> Result<(), Verdict> {
-        // `now` too: the lagged braking model reads the joiner's acceleration there.
-        if let Err(vehicle) = perception.check_finite().and_then(|()| now.check_finite()) {
+        if let Err(vehicle) = perception.check_finite() {
             return Err(Verdict {
                 rule: Rule::InvalidInput,
                 vehicle,
@@ -1244,6 +1248,18 @@ mod tests {
             f32::INFINITY
         );
         assert!(s.lagged_braking_needed(&p.ego, &pm(0.2), -2.0) < 1.0);
+    }
+
+    /// Substitute mode does not work around data that is not finite: a NaN acceleration of
+    /// the joiner (which the prediction would overwrite) vetoes.
+    #[test]
+    fn a_substitute_is_not_made_from_data_that_is_not_finite() {
+        let s = lagged(ShieldMode::Substitute);
+        let p = behind_pm(f32::NAN, 2.0, 17.8, 0.0);
+        match s.filter(&p, Action::Accelerate2) {
+            ShieldOutcome::Vetoed(verdict) => assert_eq!(verdict.rule, Rule::InvalidInput),
+            other => panic!("expected a veto, got {other:?}"),
+        }
     }
 
     /// No room now, or none left by the end of the action: nothing is enough.
