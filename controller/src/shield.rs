@@ -185,6 +185,14 @@ impl RuleSet {
             RuleSet::Both => "both",
         }
     }
+
+    /// Whether `rule` is one of this set's rules (from the rule table, the one place the
+    /// sets are defined), e.g. the keep-lane braking rule that [`BrakingModel`] shapes.
+    pub fn applies(self, rule: Rule) -> bool {
+        RULES
+            .iter()
+            .any(|row| row.rule == rule && row.sets.contains(&self))
+    }
 }
 
 impl core::fmt::Display for RuleSet {
@@ -1888,6 +1896,18 @@ mod tests {
             text(&e),
             r#"unknown shield braking model "late" (expected "immediate", "lagged")"#
         );
+    }
+
+    #[test]
+    fn the_keep_lane_braking_rule_belongs_to_the_ttc_and_both_sets_only() {
+        let with: Vec<RuleSet> = RuleSet::ALL
+            .into_iter()
+            .filter(|set| set.applies(Rule::KeepLaneBraking))
+            .collect();
+        assert_eq!(with, [RuleSet::Ttc, RuleSet::Both]);
+        assert!(RuleSet::PaperTtc.applies(Rule::LaneChangeTtc));
+        assert!(!RuleSet::PaperTtc.applies(Rule::LaneChangeRss));
+        assert!(RuleSet::Rss.applies(Rule::KeepLaneRss));
     }
 
     #[test]

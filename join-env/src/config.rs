@@ -1,6 +1,6 @@
 //! What an environment is configured with.
 
-use controller::shield::{BrakingModel, ShieldConfig, ShieldMode};
+use controller::shield::{BrakingModel, Rule, ShieldConfig, ShieldMode};
 use controller::ControllerConfig;
 use sim_bridge::scenario::{FieldDraw, LoadPair, ScenarioConfig};
 use sim_bridge::world::{GuiConfig, WorldConfig};
@@ -146,9 +146,22 @@ impl EnvConfig {
                 return invalid("release_guard_s", format!("must be >= 0 s, got {s}"));
             }
         }
+        // The lagged braking model shapes the keep-lane braking rule: asked for with a rule
+        // set that has no such rule it would silently change nothing.
+        let shield = &self.controller.shield;
+        if shield.braking == BrakingModel::Lagged && !shield.rules.applies(Rule::KeepLaneBraking)
+        {
+            return invalid(
+                "controller.shield.braking",
+                format!(
+                    "the lagged braking model shapes the keep-lane braking rule, which the \
+                     `{}` rule set does not have (it belongs to `ttc` and `both`)",
+                    shield.rules
+                ),
+            );
+        }
         // The lagged braking model bounds the joiner through its engine lag: a shorter
         // lag than the engine's would not bound it.
-        let shield = &self.controller.shield;
         let engine_lag = self.scenario.cav.engine_tau_s;
         if shield.braking == BrakingModel::Lagged
             && f64::from(shield.drac.response_time) < engine_lag
@@ -227,7 +240,7 @@ mod tests {
     /// Every setting out of range is refused with its field named.
     #[test]
     fn bad_settings_name_their_field() {
-        let cases: [(&str, Breakage); 8] = [
+        let cases: [(&str, Breakage); 10] = [
             ("controller.tick_ms", |c| c.controller.tick_ms = 50),
             ("controller.decision_every", |c| {
                 c.controller.decision_every = 0
@@ -244,6 +257,14 @@ mod tests {
             ("controller.shield.drac.response_time", |c| {
                 c.controller.shield.braking = BrakingModel::Lagged;
                 c.controller.shield.drac.response_time = 0.25;
+            }),
+            ("controller.shield.braking", |c| {
+                c.controller.shield.braking = BrakingModel::Lagged;
+                c.controller.shield.rules = controller::shield::RuleSet::PaperTtc;
+            }),
+            ("controller.shield.braking", |c| {
+                c.controller.shield.braking = BrakingModel::Lagged;
+                c.controller.shield.rules = controller::shield::RuleSet::Rss;
             }),
         ];
         for (field, break_it) in cases {

@@ -440,7 +440,8 @@ pub struct EvalArgs {
     /// immediate (at its end-of-action speed now, braking after the engine lag; what the
     /// paper's study ran) or lagged (the action runs its course through the engine lag,
     /// then the strongest braking, with 1 m to spare; a tailgating joiner may not
-    /// accelerate; docs/MDP.md section 7).
+    /// accelerate; refused with paper-ttc and rss, which have no braking rule; docs/MDP.md
+    /// section 7).
     #[arg(long, default_value_t = BrakingModel::Immediate, value_name = "immediate|lagged")]
     pub shield_braking: BrakingModel,
     /// Least TTC before a lane change, s.
@@ -525,6 +526,9 @@ pub struct GeneraliseArgs {
     /// The shield's rules (as `train eval`'s).
     #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
     pub shield_rules: RuleSet,
+    /// The keep-lane braking rule's model of the joiner (as `train eval`'s).
+    #[arg(long, default_value_t = BrakingModel::Immediate, value_name = "immediate|lagged")]
+    pub shield_braking: BrakingModel,
     /// Environments in parallel per load pair.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), default_value_t = 1, value_name = "K")]
     pub envs: u16,

@@ -950,6 +950,16 @@ fn generalise_runs_a_grid_and_resumes() {
         written,
         "a finished cell ran again"
     );
+    // Another braking model is another evaluation: the cell runs again, and says so.
+    let mut lagged: Vec<&str> = args.to_vec();
+    lagged[4] = "mixed_cav_share=0.25";
+    lagged[6] = "hdv.car_following=idm";
+    lagged.extend(["--shield-braking", "lagged"]);
+    run(&lagged);
+    let cell = out.join("cells/mixed_cav_share=0.25_hdv.car_following=idm/scripted/summary.json");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cell).unwrap()).unwrap();
+    assert_eq!(summary["shield"]["braking"], "lagged", "{summary}");
 
     let output = Command::new(env!("CARGO_BIN_EXE_train"))
         .args(["generalise", "--policy", "scripted", "--events", "1"])

@@ -65,9 +65,10 @@ fn generalise(
         (_, None) => ", the car's controller".into(),
     };
     let title = format!(
-        "completed joins, shield {} ({}), {} events per load pair{runtime}",
+        "completed joins, shield {} ({}, {} braking), {} events per load pair{runtime}",
         args.shield.name(),
         args.shield_rules.name(),
+        args.shield_braking.name(),
         args.events
     );
     for cell in &cells {
@@ -144,7 +145,7 @@ fn cell_eval_args(
         can_log: None,
         shield: args.shield,
         shield_rules: args.shield_rules,
-        shield_braking: controller::shield::BrakingModel::Immediate,
+        shield_braking: args.shield_braking,
         ttc_lane_change: shield.ttc.lane_change,
         lane_change_min_gap: shield.lane_change_min_gap,
         ttc_keep_lane: shield.ttc.keep_lane,
@@ -197,6 +198,12 @@ fn complete(dir: &Path, eval: &EvalArgs) -> bool {
         && summary["seed"] == eval.seed
         && summary["shield"]["mode"] == eval.shield.name()
         && summary["shield"]["rules"] == eval.shield_rules.name()
+        // Summaries from before the braking model was recorded ran the immediate one.
+        && summary["shield"]
+            .get("braking")
+            .and_then(|b| b.as_str())
+            .unwrap_or(controller::shield::BrakingModel::Immediate.name())
+            == eval.shield_braking.name()
         && summary.get("unfinished_loads").is_none()
         && Some(&summary["scenario"]["config"]) == scenario.as_ref()
         && done == loads

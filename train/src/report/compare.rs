@@ -23,6 +23,9 @@ pub struct Evaluation {
     pub label: String,
     /// The shield mode it ran with.
     pub shield: String,
+    /// The shield's rule set and braking model, where they are not the defaults (`ttc`,
+    /// `immediate`), e.g. `["paper-ttc"]`; empty for summaries that do not record them.
+    pub shield_variant: Vec<String>,
     /// Outcome counts per load pair.
     pub loads: Vec<(LoadPair, OutcomeCounts)>,
 }
@@ -47,6 +50,11 @@ struct ModelName {
 #[derive(Deserialize)]
 struct ShieldName {
     mode: String,
+    #[serde(default)]
+    rules: Option<String>,
+    /// Absent in summaries written before the braking model could be chosen (immediate).
+    #[serde(default)]
+    braking: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -78,6 +86,7 @@ impl Evaluation {
                 Some("controller") => format!("{name} via controller"),
                 _ => name,
             },
+            shield_variant: shield_variant(&file.shield),
             shield: file.shield.mode,
             loads: file.loads.into_iter().map(|l| (l.load, l.counts)).collect(),
         })
@@ -95,14 +104,34 @@ impl Evaluation {
         total
     }
 
-    /// The column heading: label, and the shield unless it is off.
+    /// The column heading: label, and the shield unless it is off, with its rule set and
+    /// braking model where they are not the defaults.
     fn heading(&self) -> String {
         if self.shield == "off" {
             self.label.clone()
         } else {
-            format!("{} (shield {})", self.label, self.shield)
+            let mut shield = vec![format!("shield {}", self.shield)];
+            shield.extend(self.shield_variant.iter().cloned());
+            format!("{} ({})", self.label, shield.join(", "))
         }
     }
+}
+
+/// The shield's settings that are not the defaults, as headings show them.
+fn shield_variant(shield: &ShieldName) -> Vec<String> {
+    let default = controller::shield::ShieldConfig::DEFAULT;
+    let mut variant = Vec::new();
+    if let Some(rules) = shield.rules.as_ref().filter(|r| *r != default.rules.name()) {
+        variant.push(rules.clone());
+    }
+    if let Some(braking) = shield
+        .braking
+        .as_ref()
+        .filter(|b| *b != default.braking.name())
+    {
+        variant.push(format!("{braking} braking"));
+    }
+    variant
 }
 
 /// The load pairs of all evaluations, sorted, each once.
@@ -318,6 +347,7 @@ mod tests {
         let model = Evaluation {
             label: "ppo-ttc".into(),
             shield: "off".into(),
+            shield_variant: Vec::new(),
             loads: vec![
                 (load(500, 500), counts(98, 1, 1)),
                 (load(2000, 2000), counts(9, 1, 0)),
@@ -326,6 +356,7 @@ mod tests {
         let baseline = Evaluation {
             label: "scripted".into(),
             shield: "veto".into(),
+            shield_variant: Vec::new(),
             loads: vec![(load(2000, 2000), counts(19, 1, 0))],
         };
         let table = compare_markdown(&[model, baseline]);
@@ -362,6 +393,16 @@ mod tests {
         let e = Evaluation::read(dir.path()).unwrap();
         assert_eq!(e.label, "ppo-ttc");
         assert_eq!(e.shield, "veto");
+        assert!(e.shield_variant.is_empty());
+        // Another rule set or braking model is named in the heading.
+        let mut variant = summary.clone();
+        variant["shield"] = serde_json::json!(
+            {"mode": "substitute", "rules": "both", "braking": "lagged"});
+        std::fs::write(dir.path().join("summary.json"), variant.to_string()).unwrap();
+        assert_eq!(
+            Evaluation::read(dir.path()).unwrap().heading(),
+            "ppo-ttc (shield substitute, both, lagged braking)"
+        );
         // The same run through the car's controller says so in its label.
         let mut through_car = summary.clone();
         through_car["runtime"] = "controller".into();
