@@ -149,8 +149,7 @@ impl EnvConfig {
         // The lagged braking model shapes the keep-lane braking rule: asked for with a rule
         // set that has no such rule it would silently change nothing.
         let shield = &self.controller.shield;
-        if shield.braking == BrakingModel::Lagged && !shield.rules.applies(Rule::KeepLaneBraking)
-        {
+        if shield.braking == BrakingModel::Lagged && !shield.rules.applies(Rule::KeepLaneBraking) {
             return invalid(
                 "controller.shield.braking",
                 format!(

@@ -31,10 +31,12 @@ fn scripted_eval_writes_consistent_outputs() {
         "2000,2000;1000,500",
         "--events",
         "4",
+        "--ssm",
         "--out",
         out.to_str().unwrap(),
     ]);
     assert_eq!(json["command"], "eval");
+    assert_eq!(json["ssm"], true);
     let loads = json["loads"].as_array().unwrap();
     assert_eq!(loads.len(), 2);
     for load in loads {
@@ -57,6 +59,8 @@ fn scripted_eval_writes_consistent_outputs() {
             assert_eq!(world[key], 0, "{key}: {load}");
         }
         assert!(world["joiner_overspeed_max_mps"].as_f64().unwrap() < 1e-3);
+        // SUMO's SSM device ran: its counts are there.
+        assert!(world["ssm"]["joiner"].is_u64(), "{load}");
     }
     assert_eq!(json["shield"]["mode"], "off");
     assert_eq!(json["shield"]["rules"], "ttc");
@@ -65,8 +69,23 @@ fn scripted_eval_writes_consistent_outputs() {
     let table = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(stdout.contains(&table));
     assert!(table.contains("| (1000, 500) | 4 |") && table.contains("| (2000, 2000) | 4 |"));
+    assert!(
+        table.contains("joiners' conflicts in SUMO's SSM"),
+        "{table}"
+    );
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3);
+    let ssm_column = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|h| h == "ssm_joiner_conflicts")
+        .unwrap();
+    for row in csv.lines().skip(1) {
+        let value = row.split(',').nth(ssm_column).unwrap();
+        assert!(value.parse::<u64>().is_ok(), "{row}");
+    }
     let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
     assert!(events.lines().count() >= 9);
     let svg = std::fs::read_to_string(out.join("rates.svg")).unwrap();

@@ -99,7 +99,7 @@ pub fn evaluate_policy(
             counts.add(&run.counts);
             records.extend(run.agent.records);
         }
-        health.push((load, report::WorldHealth::of(&counts)));
+        health.push((load, report::WorldHealth::of(&counts, env.ssm)));
     }
     let mut summaries = report::summarize(&records);
     for s in &mut summaries {

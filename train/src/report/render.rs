@@ -51,6 +51,12 @@ struct SummaryRow {
     sumo_near_collisions: u64,
     sumo_after_collisions: u64,
     sumo_collisions: u64,
+    /// SUMO's SSM device (empty when it did not run): the joiners' conflicts during and
+    /// after their events, the smallest TTC and largest DRAC among them.
+    ssm_joiner_conflicts: Option<u64>,
+    ssm_after_conflicts: Option<u64>,
+    ssm_min_ttc_s: Option<f64>,
+    ssm_max_drac_mps2: Option<f64>,
     landing_speed_median_mps: Option<f64>,
     landing_speed_p5_mps: Option<f64>,
     landing_speed_deficit_median_mps: Option<f64>,
@@ -99,6 +105,10 @@ impl From<&LoadSummary> for SummaryRow {
             sumo_near_collisions: s.world.sumo_near_collisions,
             sumo_after_collisions: s.world.sumo_after_collisions,
             sumo_collisions: s.world.sumo_collisions,
+            ssm_joiner_conflicts: s.world.ssm.map(|c| c.joiner),
+            ssm_after_conflicts: s.world.ssm.map(|c| c.after),
+            ssm_min_ttc_s: s.world.ssm.and_then(|c| c.min_ttc_s),
+            ssm_max_drac_mps2: s.world.ssm.map(|c| c.max_drac_mps2),
             landing_speed_median_mps: s.maneuver.landing_speed_mps.median,
             landing_speed_p5_mps: s.maneuver.landing_speed_mps.p5,
             landing_speed_deficit_median_mps: s.maneuver.landing_speed_deficit_mps.median,
@@ -240,6 +250,31 @@ pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
         ));
     }
     table.push_str(&maneuver_markdown(summaries));
+    table.push_str(&ssm_markdown(summaries));
+    table
+}
+
+/// SUMO's SSM device's figures, one row per load pair, or nothing when it did not run.
+fn ssm_markdown(summaries: &[LoadSummary]) -> String {
+    if summaries.iter().all(|s| s.world.ssm.is_none()) {
+        return String::new();
+    }
+    let mut table = format!(
+        "\n| load (mixed, platoon) veh/h | joiners' conflicts in SUMO's SSM, during the event | within {} s after it | smallest TTC, s | largest DRAC, m/s² |\n\
+         |---|---:|---:|---:|---:|\n",
+        join_env::AFTERMATH_S
+    );
+    for s in summaries {
+        let Some(c) = s.world.ssm else { continue };
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {:.2} |\n",
+            s.load,
+            c.joiner,
+            c.after,
+            number(c.min_ttc_s, 2),
+            c.max_drac_mps2,
+        ));
+    }
     table
 }
 

@@ -140,9 +140,9 @@ pub struct WorldHealth {
     pub sumo_after_collisions: u64,
     /// SUMO's own collision output: every collision.
     pub sumo_collisions: u64,
-    /// SUMO's SSM device (`train eval --ssm`; zeros without it): the conflicts of the
+    /// SUMO's SSM device (`train eval --ssm`; `None` without it): the conflicts of the
     /// events' joiners during and after their events, and their extremes.
-    pub ssm: join_env::ConflictCounts,
+    pub ssm: Option<join_env::ConflictCounts>,
 }
 
 impl WorldHealth {
@@ -168,11 +168,16 @@ impl WorldHealth {
         self.sumo_near_collisions += sumo_near_collisions;
         self.sumo_after_collisions += sumo_after_collisions;
         self.sumo_collisions += sumo_collisions;
-        self.ssm.add(&ssm);
+        match (&mut self.ssm, ssm) {
+            (Some(mine), Some(theirs)) => mine.add(&theirs),
+            (None, theirs) => self.ssm = theirs,
+            (Some(_), None) => {}
+        }
     }
 
-    /// The health figures of an environment's counters.
-    pub fn of(counts: &EventCounts) -> WorldHealth {
+    /// The health figures of an environment's counters; `ssm`: whether SUMO's SSM device
+    /// ran (its counters are zeros otherwise, which would read as no conflict).
+    pub fn of(counts: &EventCounts, ssm: bool) -> WorldHealth {
         WorldHealth {
             other_collisions: counts.other_collisions,
             refused_commands: counts.refused_commands,
@@ -182,7 +187,7 @@ impl WorldHealth {
             sumo_near_collisions: counts.sumo_near_collisions,
             sumo_after_collisions: counts.sumo_after_collisions,
             sumo_collisions: counts.sumo_collisions,
-            ssm: counts.ssm,
+            ssm: ssm.then_some(counts.ssm),
         }
     }
 }

@@ -357,3 +357,69 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
         "{csv}"
     );
 }
+
+/// SUMO's SSM figures appear in the markdown and the CSV when the device ran, and are
+/// blank (not zeros, which would read as no conflict) when it did not.
+#[test]
+fn the_ssm_figures_are_reported_only_when_the_device_ran() {
+    let mut summaries = summarize(&sample());
+    let without = summary_markdown(&summaries);
+    assert!(!without.contains("SSM"), "{without}");
+    let csv = summary_csv(&summaries).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let column = header
+        .iter()
+        .position(|h| *h == "ssm_joiner_conflicts")
+        .unwrap();
+    assert_eq!(
+        header.get(column..column + 4).unwrap(),
+        [
+            "ssm_joiner_conflicts",
+            "ssm_after_conflicts",
+            "ssm_min_ttc_s",
+            "ssm_max_drac_mps2"
+        ]
+    );
+    let row: Vec<String> = csv
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect();
+    assert_eq!(row.get(column..column + 4).unwrap(), ["", "", "", ""]);
+
+    summaries[1].world.ssm = Some(join_env::ConflictCounts {
+        joiner: 7,
+        after: 2,
+        min_ttc_s: Some(0.08),
+        max_drac_mps2: 9.05,
+    });
+    summaries[0].world.ssm = Some(join_env::ConflictCounts::default());
+    let with = summary_markdown(&summaries);
+    let line = with
+        .lines()
+        .find(|l| l.starts_with(&format!("| {} | 7 |", summaries[1].load)))
+        .unwrap_or_else(|| panic!("{with}"));
+    assert_eq!(
+        line,
+        format!("| {} | 7 | 2 | 0.08 | 9.05 |", summaries[1].load)
+    );
+    assert!(
+        with.contains(&format!("| {} | 0 | 0 | - | 0.00 |", summaries[0].load)),
+        "{with}"
+    );
+    let csv = summary_csv(&summaries).unwrap();
+    let row: Vec<&str> = csv.lines().nth(2).unwrap().split(',').collect();
+    assert_eq!(
+        row.get(column..column + 4).unwrap(),
+        ["7", "2", "0.08", "9.05"]
+    );
+    // Over the load pairs: counts add up, the extremes are the extremes.
+    let mut all = WorldHealth::default();
+    for s in &summaries {
+        all.add(&s.world);
+    }
+    let c = all.ssm.unwrap();
+    assert_eq!((c.joiner, c.after, c.min_ttc_s), (7, 2, Some(0.08)));
+}
