@@ -830,28 +830,7 @@ fn released_behind_a_braking_predecessor(guard_s: f64) -> (bool, u32, f64) {
     w.run_steps(WARMUP).unwrap();
     let join = start_a_join(&mut w);
     let id = w.fleet().vehicle(join.joiner).unwrap().id.clone();
-    // Close in on the predecessor to 8 m at its speed (within 0.5 m and 0.5 m/s).
-    let mut leader = None;
-    for _ in 0..600 {
-        let ahead = w.client().vehicle_leader(&id, 200.0).unwrap();
-        let Some((pm, gap)) = ahead else {
-            w.accelerate_joiner(1.0);
-            w.step().unwrap();
-            continue;
-        };
-        let v = w.client().vehicle_speed(&id).unwrap();
-        let u = w.client().vehicle_speed(&pm).unwrap();
-        if gap < 8.5 && (v - u).abs() < 0.5 {
-            leader = Some((pm, u));
-            break;
-        }
-        // Towards 8 m, the speed difference following the gap error.
-        let wanted = u + 0.3 * (gap - 8.0);
-        w.accelerate_joiner(((wanted - v) as f32).clamp(-2.0, 1.5));
-        let r = w.step().unwrap();
-        assert!(!r.joiner_collided && !r.joiner_left, "{r:?}");
-    }
-    let (pm, u) = leader.expect("the joiner never got 8 m behind its predecessor");
+    let (pm, u) = close_in_behind_the_predecessor(&mut w, &id);
     // It brakes at about 3.5 m/s² to a stop, and the join is given up right then.
     w.client().slow_down(&pm, 0.0, u / 3.5).unwrap();
     w.finish_join(JoinEnd::Released);
@@ -897,6 +876,32 @@ fn released_behind_a_braking_predecessor(guard_s: f64) -> (bool, u32, f64) {
     (true, guarded_steps, speed)
 }
 
+/// Drives joiner `id` to 8 m behind its mixed-lane predecessor at its speed (within 0.5 m
+/// and 0.5 m/s); returns the predecessor and its speed.
+fn close_in_behind_the_predecessor(w: &mut World, id: &str) -> (String, f64) {
+    let mut leader = None;
+    for _ in 0..600 {
+        let ahead = w.client().vehicle_leader(id, 200.0).unwrap();
+        let Some((pm, gap)) = ahead else {
+            w.accelerate_joiner(1.0);
+            w.step().unwrap();
+            continue;
+        };
+        let v = w.client().vehicle_speed(id).unwrap();
+        let u = w.client().vehicle_speed(&pm).unwrap();
+        if gap < 8.5 && (v - u).abs() < 0.5 {
+            leader = Some((pm, u));
+            break;
+        }
+        // Towards 8 m, the speed difference following the gap error.
+        let wanted = u + 0.3 * (gap - 8.0);
+        w.accelerate_joiner(((wanted - v) as f32).clamp(-2.0, 1.5));
+        let r = w.step().unwrap();
+        assert!(!r.joiner_collided && !r.joiner_left, "{r:?}");
+    }
+    leader.expect("the joiner never got 8 m behind its predecessor")
+}
+
 /// The release guard: a joiner given up close behind a predecessor braking to a stop runs
 /// into it under SUMO's ACC, and stops behind it under the car's cruise law, which hands
 /// it back to SUMO's ACC once it is calm, well within the guard's time; SUMO's ACC then
@@ -918,6 +923,140 @@ fn the_release_guard_stops_an_ex_joiner_that_sumos_acc_runs_into_a_queue() {
         speed > 20.0,
         "30 s after the hand-over it drives at {speed} m/s"
     );
+}
+
+/// The vehicles in each of `ids`' context subscriptions at the last step, other than
+/// itself, with their positions (`None`: no subscription answered). Read before any other
+/// command, which would replace the step's results.
+fn watched_by(w: &mut World, ids: &[String]) -> Vec<Option<Vec<(String, f64)>>> {
+    let contexts: Vec<_> = ids
+        .iter()
+        .map(|id| w.client().step_results().vehicle_context(id).cloned())
+        .collect();
+    ids.iter()
+        .zip(contexts)
+        .map(|(id, ctx)| {
+            let ctx = ctx?;
+            let others = ctx.objects.iter().filter(|(other, _)| other != id);
+            Some(
+                others
+                    .map(|(other, _)| {
+                        (
+                            other.clone(),
+                            w.client().vehicle_lane_position(other).unwrap(),
+                        )
+                    })
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+/// The floor for every mixed-lane CAV, in one world each way:
+/// - every mixed-lane CAV under SUMO's ACC watches the vehicle right ahead of it (SUMO's
+///   own leader), besides at most its follower;
+/// - a joiner's subscription is the full one, with vehicles behind it, and once it is
+///   released on the mixed lane it watches its neighbours only again;
+/// - released close behind a predecessor braking to a stop, the ex-joiner runs into it
+///   under SUMO's ACC alone (the release guard's scene), and with the floor the car's
+///   cruise law takes over and stops it, hands it back to SUMO's ACC once calm, and SUMO's
+///   ACC drives it off again.
+#[test]
+fn the_floor_watches_every_mixed_lane_cav_and_stops_one_that_sumos_acc_runs_into_a_queue() {
+    let _g = one_sumo();
+    let run = |floor: bool| {
+        let mut w = world_with(1500, 1500, 11, |c| {
+            c.mixed_cav_floor = floor;
+            c.selection.release_cooldown_steps = 300;
+        });
+        w.run_steps(WARMUP).unwrap();
+        if floor {
+            let cruising: Vec<String> = w
+                .fleet()
+                .alive()
+                .filter(|(_, v)| v.platoon.is_none() && v.id.starts_with("cav."))
+                .map(|(_, v)| v.id.clone())
+                .collect();
+            assert!(cruising.len() > 5, "{cruising:?}");
+            let views = watched_by(&mut w, &cruising);
+            for (id, view) in cruising.iter().zip(views) {
+                let view = view.unwrap_or_else(|| panic!("{id} is not watched"));
+                let x = w.client().vehicle_lane_position(id).unwrap();
+                let ahead: Vec<&str> = view
+                    .iter()
+                    .filter(|(_, other)| *other > x)
+                    .map(|(other, _)| other.as_str())
+                    .collect();
+                // At most the one behind besides.
+                assert!(view.len() <= ahead.len() + 1, "{id} at {x}: {view:?}");
+                match w.client().vehicle_leader(id, 150.0).unwrap() {
+                    Some((leader, gap)) if gap < 140.0 => assert_eq!(ahead, [leader], "{id}"),
+                    _ => assert!(ahead.len() <= 1, "{id} at {x}: {view:?}"),
+                }
+            }
+        }
+        let join = start_a_join(&mut w);
+        let id = w.fleet().vehicle(join.joiner).unwrap().id.clone();
+        w.step().unwrap();
+        let around = watched_by(&mut w, std::slice::from_ref(&id))
+            .remove(0)
+            .unwrap();
+        let x = w.client().vehicle_lane_position(&id).unwrap();
+        assert!(
+            around.len() > 2 && around.iter().any(|(_, other)| *other < x),
+            "the joiner's view: {around:?}"
+        );
+        let (pm, u) = close_in_behind_the_predecessor(&mut w, &id);
+        w.client().slow_down(&pm, 0.0, u / 3.5).unwrap();
+        w.finish_join(JoinEnd::Released);
+        // Until the predecessor has stopped and the floor (if any) handed back.
+        let mut floor_steps = 0;
+        for _ in 0..400 {
+            w.step().unwrap();
+            if w.fleet().slot(&id).is_none() {
+                return (false, floor_steps, 0.0);
+            }
+            let guarded = w.guarded().any(|s| s == join.joiner);
+            floor_steps += u32::from(guarded);
+            if floor_steps > 0 && !guarded {
+                break;
+            }
+        }
+        assert!(
+            !w.guarded().any(|s| s == join.joiner),
+            "under the floor for 40 s"
+        );
+        if floor {
+            let watched = watched_by(&mut w, std::slice::from_ref(&id))
+                .remove(0)
+                .expect("the ex-joiner is not watched");
+            assert!(watched.len() <= 2, "{watched:?}");
+        }
+        // SUMO's ACC drives it off again once the predecessor does.
+        for _ in 0..300 {
+            w.step().unwrap();
+            if w.fleet().slot(&id).is_none() {
+                return (false, floor_steps, 0.0);
+            }
+        }
+        (true, floor_steps, w.client().vehicle_speed(&id).unwrap())
+    };
+    let (survived, steps, _) = run(false);
+    assert!(
+        !survived,
+        "SUMO's ACC stopped in time: the scene tests nothing"
+    );
+    assert_eq!(steps, 0);
+    let (survived, steps, speed) = run(true);
+    assert!(
+        survived,
+        "the ex-joiner under the floor ran into its predecessor"
+    );
+    assert!(
+        (1..300).contains(&steps),
+        "under the floor for {steps} steps"
+    );
+    assert!(speed > 20.0, "after the floor it drives at {speed} m/s");
 }
 
 /// A guarded ex-joiner that leaves the road (moved to its end here) simply ends its guard:

@@ -55,6 +55,13 @@ pub struct WorldConfig {
     /// collision-avoidance floor) before SUMO's ACC takes it back; 0 (default): SUMO's ACC
     /// at once, the paper's world. At most the release cooldown counts.
     pub release_guard_s: f64,
+    /// The floor for every mixed-lane CAV (see `world::guard`): each one under SUMO's ACC
+    /// watches the vehicle ahead of it, and whenever staying behind it takes more than
+    /// CC's comfortable deceleration the car's cruise law (SUMO's ACC with the
+    /// collision-avoidance floor) drives it until it is calm, as the car's own controller
+    /// would; off (default): SUMO's ACC alone, the paper's world. On, every step is single
+    /// (no coarse windows).
+    pub mixed_cav_floor: bool,
     /// Equip every vehicle with SUMO's SSM device ([`crate::ssm_log`]), read with the
     /// collision output when the world closes; off by default (it slows SUMO down).
     pub ssm: bool,
@@ -105,6 +112,7 @@ impl WorldConfig {
             mixed_cav_stand_in: s.cav.safe_insertion,
             gui: None,
             release_guard_s: 0.0,
+            mixed_cav_floor: false,
             ssm: false,
         }
     }

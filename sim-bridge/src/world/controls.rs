@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 
 use super::cc::{ActiveController, CcSetting};
-use super::{Control, Fleet, Slot, VehicleKind, WorldConfig};
+use super::{watch_ahead, Control, Fleet, Slot, VehicleKind, WorldConfig};
 use crate::scenario::{PlatoonMemberId, HDV_FLOW_ID, MIXED_CAV_TYPE};
 use crate::traci::Batch;
 
@@ -60,6 +60,9 @@ pub(super) fn on_departure(
                 Control::DrivingMinGap(slot)
             });
             controls.push(Control::Cruise(slot));
+            if cfg.mixed_cav_floor {
+                controls.push(Control::WatchAhead(slot));
+            }
         }
     }
 }
@@ -130,6 +133,11 @@ pub(super) fn queue_control(batch: &mut Batch, fleet: &Fleet, cfg: &WorldConfig,
         Control::CcType(s) => {
             if let Some(v) = id(s) {
                 batch.set_type(v, MIXED_CAV_TYPE);
+            }
+        }
+        Control::WatchAhead(s) => {
+            if let Some(v) = id(s) {
+                watch_ahead(batch, v);
             }
         }
         Control::ChangeToPlatoonLane(s) => {

@@ -115,6 +115,10 @@ pub enum Control {
     /// it drives as (see `scenario` on insertion). Sent before its CC settings, which
     /// SUMO ignores on another model.
     CcType(Slot),
+    /// A mixed-lane CAV under SUMO's ACC, with the floor on: watch the vehicle ahead of it
+    /// (see `world::guard`). Queued where it has no context subscription (at departure,
+    /// or right after the one it had was cancelled).
+    WatchAhead(Slot),
 }
 
 /// Vehicles and platoons.

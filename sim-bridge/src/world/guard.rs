@@ -1,15 +1,21 @@
-//! The release guard ([`WorldConfig::release_guard_s`]): a joiner released on the mixed
-//! lane is driven by the car's own cruise law, SUMO's ACC with a collision-avoidance floor
-//! ([`controller::longitudinal::guarded_acc`]), until it is in a state SUMO's ACC copes
-//! with, and only then handed back to SUMO's ACC.
+//! The world's guards: a vehicle under SUMO's ACC is driven by the car's own cruise law,
+//! SUMO's ACC with a collision-avoidance floor ([`controller::longitudinal::guarded_acc`]),
+//! until it is in a state SUMO's ACC copes with, and only then handed back to SUMO's ACC.
+//! Two kinds:
+//! - the release guard ([`WorldConfig::release_guard_s`]): a joiner released on the mixed
+//!   lane, from its release on;
+//! - the floor ([`WorldConfig::mixed_cav_floor`]): any mixed-lane CAV under SUMO's ACC,
+//!   from the step staying behind the vehicle ahead of it needs more than the floor's onset.
 //!
 //! Why: SUMO's ACC (Plexe's) has no collision avoidance. A join given up close behind a
 //! vehicle braking into a queue leaves the ex-joiner in a state from which that ACC brakes
 //! far less than it takes to stop, and SUMO's collision output shows it running into the
-//! queue seconds later. The car itself would go on under its own controller, whose cruise
-//! law has the floor; the guard makes the simulated ex-joiner do the same.
+//! queue seconds later; mixed-lane CAVs that never joined run into the stop-and-go queues
+//! that slow joiners leave on a busy mixed lane the same way. The car itself would go on
+//! under its own controller, whose cruise law has the floor; the guards make the simulated
+//! CAVs do the same.
 //!
-//! Contract:
+//! Contract of the release guard:
 //! - Every vehicle released on the mixed lane after simulated time under the agent is
 //!   guarded, several at once if need be; a joiner released in the instant it was chosen
 //!   (refused before any step) is still in SUMO's ACC's own state and goes straight back.
@@ -25,6 +31,16 @@
 //!   its vehicle leaves the road.
 //! - The guard's context results are read on their own and never enter the fleet's
 //!   snapshot, so the next joiner's perception is what it would be without the guard.
+//!
+//! Contract of the floor:
+//! - Every mixed-lane CAV under SUMO's ACC keeps a context subscription of its own and of
+//!   the vehicle right ahead of it on its lane (within [`super::FLOOR_WATCH_M`]), from its
+//!   departure on, except while it is the joiner or under the release guard (which use
+//!   the joiner's subscription); that is why no window may be coarse with the floor on.
+//! - After each step, a CAV whose staying behind that vehicle needs more than CC's
+//!   comfortable deceleration gets a guard, which ends by the release guard's calm rule
+//!   alone (no time limit) and leaves the subscription on.
+//! - A vehicle a guard drives is never chosen as a joiner.
 
 use controller::longitudinal::{decel_to_keep_behind, guarded_acc};
 use controller::perception::VehicleState;
@@ -32,7 +48,7 @@ use controller::perception::VehicleState;
 use super::cc::CcSetting;
 use super::select::nearest_on_lane;
 use super::stepping::apply_values;
-use super::{watch_surroundings, Control, Slot, World, WorldConfig};
+use super::{watch_surroundings, Control, Slot, VehicleKind, World, WorldConfig};
 use crate::traci::VarValues;
 
 /// How long the guarded vehicle's steps must have been calm before SUMO's ACC takes it
@@ -42,11 +58,21 @@ pub const CALM_S: f64 = 1.0;
 /// The vehicle ahead counts as braking below this acceleration, m/s².
 const BRAKING_MPS2: f32 = -0.1;
 
-/// A released joiner under the guard.
+/// Why a guard drives its vehicle (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GuardKind {
+    /// A released joiner, on the joiner's context subscription.
+    Release,
+    /// A mixed-lane CAV whose ACC needed the floor, on the floor's subscription.
+    Floor,
+}
+
+/// A vehicle under a guard.
 #[derive(Debug, Clone)]
-pub(super) struct ReleaseGuard {
+pub(super) struct Guard {
     slot: Slot,
     id: String,
+    kind: GuardKind,
     /// The step the guard began.
     since: u64,
     /// The first step of the current run of calm steps.
@@ -56,12 +82,12 @@ pub(super) struct ReleaseGuard {
 }
 
 impl World {
-    /// Whether a release guard runs (no coarse windows then).
-    pub(super) fn release_guard_active(&self) -> bool {
+    /// Whether a guard runs (no coarse windows then).
+    pub(super) fn guard_active(&self) -> bool {
         !self.guards.is_empty()
     }
 
-    /// The released joiners the guard drives now.
+    /// The vehicles the guards drive now (released joiners, CAVs under the floor).
     pub fn guarded(&self) -> impl Iterator<Item = Slot> + '_ {
         self.guards.iter().map(|g| g.slot)
     }
@@ -77,9 +103,10 @@ impl World {
             return false;
         };
         // The joiner's context subscription stays on: the caller does not cancel it.
-        let mut guard = ReleaseGuard {
+        let mut guard = Guard {
             slot,
             id: v.id.clone(),
+            kind: GuardKind::Release,
             since: self.time_steps,
             calm_since: None,
             sent: None,
@@ -98,7 +125,7 @@ impl World {
     }
 
     /// After a step: each guarded vehicle's next command, or the end of its guard.
-    pub(super) fn drive_release_guard(&mut self) {
+    pub(super) fn drive_guards(&mut self) {
         let mut guards = std::mem::take(&mut self.guards);
         guards.retain_mut(|g| match self.next_for(g) {
             Some((command, calm_since)) => {
@@ -117,7 +144,7 @@ impl World {
     /// Guard `g`'s next command and the start of its run of calm steps (if calm), or
     /// `None`: SUMO's ACC takes the vehicle back. That includes a vehicle not reported
     /// while still on the road: SUMO's ACC rather than an acceleration held unwatched.
-    fn next_for(&self, g: &ReleaseGuard) -> Option<(f32, Option<u64>)> {
+    fn next_for(&self, g: &Guard) -> Option<(f32, Option<u64>)> {
         let step_s = self.scenario.config().step_length_s;
         let limit_s = guard_limit_s(&self.cfg, step_s);
         let elapsed_s = self.time_steps.saturating_sub(g.since) as f64 * step_s;
@@ -131,7 +158,8 @@ impl World {
         let calm_since = calm.then(|| g.calm_since.unwrap_or(self.time_steps));
         let calm_s =
             calm_since.map_or(0.0, |at| self.time_steps.saturating_sub(at) as f64 * step_s);
-        if calm_s >= CALM_S || elapsed_s >= limit_s {
+        let timed_out = g.kind == GuardKind::Release && elapsed_s >= limit_s;
+        if calm_s >= CALM_S || timed_out {
             tracing::debug!(id = %g.id, elapsed_s, calm_s, needed, "release guard hands over to SUMO's ACC");
             return None;
         }
@@ -149,23 +177,75 @@ impl World {
         )
     }
 
-    /// SUMO's ACC takes `g`'s vehicle back (if still on the road, the same vehicle) and
-    /// its context subscription is cancelled.
-    fn hand_over(&mut self, g: &ReleaseGuard) {
+    /// SUMO's ACC takes `g`'s vehicle back (if still on the road, the same vehicle); a
+    /// released joiner's context subscription is cancelled (and, with the floor on,
+    /// replaced by the floor's), the floor's stays.
+    fn hand_over(&mut self, g: &Guard) {
         let same = self
             .fleet
             .vehicle(g.slot)
             .is_some_and(|v| v.alive && v.id == g.id);
-        if same {
+        if !same {
+            return;
+        }
+        if g.kind == GuardKind::Release {
             watch_surroundings(&mut self.batch, &g.id, self.cfg.context_range, false);
-            self.controls.push(Control::Cruise(g.slot));
+        }
+        self.controls.push(Control::Cruise(g.slot));
+        if g.kind == GuardKind::Release && self.cfg.mixed_cav_floor {
+            self.controls.push(Control::WatchAhead(g.slot));
+        }
+    }
+
+    /// With the floor on, after a step: a guard for each mixed-lane CAV under SUMO's ACC
+    /// whose staying behind the vehicle ahead of it needs more than the floor's onset.
+    pub(super) fn start_floor_guards(&mut self) {
+        if !self.cfg.mixed_cav_floor {
+            return;
+        }
+        let joiner = self.join.map(|j| j.joiner);
+        let params = &self.cfg.cav_longitudinal;
+        let mut taken = Vec::new();
+        for (slot, v) in self.fleet.alive() {
+            if v.kind != VehicleKind::Cav
+                || v.platoon.is_some()
+                || Some(slot) == joiner
+                || self.guards.iter().any(|g| g.slot == slot)
+            {
+                continue;
+            }
+            let Some((ego, Some(front))) = self.guarded_pair(&v.id) else {
+                continue;
+            };
+            if ego.lane != self.cfg.road.mixed_lane {
+                continue;
+            }
+            let needed = decel_to_keep_behind(&ego, &front, params);
+            if needed > params.cc_decel {
+                tracing::debug!(id = %v.id, ?ego, ?front, needed, "the floor takes over from SUMO's ACC");
+                taken.push((slot, v.id.clone(), self.cruise_command(&ego, Some(&front))));
+            }
+        }
+        for (slot, id, command) in taken {
+            let mut guard = Guard {
+                slot,
+                id,
+                kind: GuardKind::Floor,
+                since: self.time_steps,
+                calm_since: None,
+                sent: None,
+            };
+            send(&mut self.batch, &mut guard, command);
+            self.guards.push(guard);
         }
     }
 
     /// The guarded vehicle and the nearest vehicle ahead of it on its lane, from its
-    /// context subscription's last answer.
+    /// context subscription's last answer (and, for the floor's, which leaves the ego out,
+    /// its own variable subscription's).
     fn guarded_pair(&self, id: &str) -> Option<(VehicleState, Option<VehicleState>)> {
-        let ctx = self.client.step_results().vehicle_context(id)?;
+        let results = self.client.step_results();
+        let ctx = results.vehicle_context(id)?;
         let state = |id: &str, values: &VarValues| {
             let length = self
                 .fleet
@@ -184,7 +264,9 @@ impl World {
             .objects
             .iter()
             .find(|(other, _)| other == id)
-            .and_then(|(other, values)| state(other, values))?;
+            .map(|(_, values)| values)
+            .or_else(|| results.vehicle(id))
+            .and_then(|values| state(id, values))?;
         let front = ctx
             .objects
             .iter()
@@ -209,7 +291,7 @@ fn calm(needed: f32, front: Option<&VehicleState>, onset: f32) -> bool {
 }
 
 /// Queues `command` as the guarded vehicle's fixed acceleration, unless it was sent last.
-fn send(batch: &mut crate::traci::Batch, g: &mut ReleaseGuard, command: f32) {
+fn send(batch: &mut crate::traci::Batch, g: &mut Guard, command: f32) {
     if g.sent != Some(command) && command.is_finite() {
         g.sent = Some(command);
         CcSetting::FixedAcceleration(Some(command)).queue(batch, &g.id);

@@ -149,9 +149,11 @@ impl World {
             return Ok(None);
         }
         self.poll_selection()?;
+        let driven: Vec<Slot> = self.guarded().collect();
         let Some((joiner, platoon, target)) = choose_join(
             &self.fleet,
             &self.cfg.selection,
+            &driven,
             &mut self.rng,
             &mut self.scratch_candidates,
             &mut self.scratch_platoons,
@@ -176,6 +178,11 @@ impl World {
         CcSetting::FixedAcceleration(Some(0.0)).queue(&mut self.batch, &id);
         self.joiner_order = Some(0.0);
         self.joiner_sent = Some(0.0);
+        if self.cfg.mixed_cav_floor {
+            // Its floor's subscription goes first: the joiner's is a fresh one, without the
+            // floor's filters.
+            watch_surroundings(&mut self.batch, &id, self.cfg.context_range, false);
+        }
         watch_surroundings(&mut self.batch, &id, self.cfg.context_range, true);
         let started = Instant::now();
         let replies = self.client.execute(&self.batch);
@@ -381,6 +388,10 @@ impl World {
                 let guarded = self.start_release_guard(j.joiner, driven);
                 if !guarded {
                     self.controls.push(Control::Cruise(j.joiner));
+                    if self.cfg.mixed_cav_floor {
+                        // After the cancellation below: the controls go with the next step.
+                        self.controls.push(Control::WatchAhead(j.joiner));
+                    }
                 }
                 guarded
             }

@@ -126,6 +126,36 @@ fn watch_surroundings(batch: &mut Batch, id: &str, range: f64, on: bool) {
     );
 }
 
+/// How far ahead a mixed-lane CAV watches for the floor ([`WorldConfig::mixed_cav_floor`]),
+/// m. Farther ahead SUMO's ACC needs no floor: a stopped car that far ahead makes its law's
+/// closing-speed term ask for full braking, which stops it from the mixed lane's speed
+/// within about 110 m.
+pub const FLOOR_WATCH_M: f64 = 150.0;
+
+/// Queues the floor's subscriptions on mixed-lane CAV `id`: a context subscription of
+/// [`CONTEXT_VARS`] of the vehicles right ahead of it on its lane within [`FLOOR_WATCH_M`]
+/// and right behind it (SUMO's lead/follow filter keeps the follower too, and leaves the
+/// ego vehicle out), and a variable subscription of the same variables of its own (which
+/// stays for the vehicle's life: renewing it changes nothing).
+fn watch_ahead(batch: &mut Batch, id: &str) {
+    let own: [u8; 4] = CONTEXT_VARS.map(|(var, _)| var);
+    batch.subscribe_vehicle(id, &own);
+    batch.subscribe_context(
+        cmd::SUBSCRIBE_VEHICLE_CONTEXT,
+        id,
+        cmd::GET_VEHICLE_VARIABLE,
+        FLOOR_WATCH_M,
+        &CONTEXT_VARS,
+    );
+    for filter in [
+        traci::ContextFilter::Lanes(&[0]),
+        traci::ContextFilter::Downstream(FLOOR_WATCH_M),
+        traci::ContextFilter::LeadFollow,
+    ] {
+        batch.add_context_filter(filter);
+    }
+}
+
 /// SUMO's default speed mode (all checks on).
 const DEFAULT_SPEED_MODE: i32 = 31;
 
@@ -221,9 +251,10 @@ pub struct World {
     collision_log: PathBuf,
     /// What sumo-gui shows, when the world runs in it ([`WorldConfig::gui`]).
     gui: Option<gui::GuiView>,
-    /// The released joiners the car's cruise law still drives
-    /// ([`WorldConfig::release_guard_s`]).
-    guards: Vec<guard::ReleaseGuard>,
+    /// The vehicles the car's cruise law drives now: released joiners
+    /// ([`WorldConfig::release_guard_s`]) and CAVs under the floor
+    /// ([`WorldConfig::mixed_cav_floor`]).
+    guards: Vec<guard::Guard>,
     /// The step the current join started at.
     join_started_step: u64,
 }

@@ -63,13 +63,15 @@ fn tail_in_window(fleet: &Fleet, platoon: &Platoon, x: f32, rules: &SelectionRul
         })
 }
 
-/// Picks a joiner uniformly among the candidates (mixed-lane CAVs outside platoons with at
-/// least one available platoon whose tail is in the window), then one of its available
-/// platoons uniformly. `scratch` buffers are reused to keep the step loop allocation-free.
-/// Returns the joiner, the platoon and its tail (the target).
+/// Picks a joiner uniformly among the candidates (mixed-lane CAVs outside platoons, not in
+/// `driven`, with at least one available platoon whose tail is in the window), then one of
+/// its available platoons uniformly. `driven`: the vehicles the world's guards drive. The
+/// `scratch` buffers are reused to keep the step loop allocation-free. Returns the joiner,
+/// the platoon and its tail (the target).
 pub(crate) fn choose_join(
     fleet: &Fleet,
     rules: &SelectionRules,
+    driven: &[Slot],
     rng: &mut impl Rng,
     candidates: &mut Vec<Slot>,
     platoons: &mut Vec<PlatoonId>,
@@ -78,6 +80,9 @@ pub(crate) fn choose_join(
     let open = |p: &&Platoon| available(p, rules);
     for (slot, v) in fleet.in_snapshot() {
         if v.kind != VehicleKind::Cav || v.platoon.is_some() || v.state.lane != rules.mixed_lane {
+            continue;
+        }
+        if driven.contains(&slot) {
             continue;
         }
         if fleet.snapshot().saturating_sub(v.departed) < rules.min_cruise_steps {
@@ -275,10 +280,10 @@ mod tests {
             f.set_snapshot(step);
         };
         at(&mut f, 59);
-        assert!(choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).is_none());
+        assert!(choose_join(&f, &rules, &[], &mut rng, &mut cand, &mut plat).is_none());
         at(&mut f, 60);
         assert_eq!(
-            choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).map(|x| x.0),
+            choose_join(&f, &rules, &[], &mut rng, &mut cand, &mut plat).map(|x| x.0),
             Some(j)
         );
     }
@@ -295,9 +300,27 @@ mod tests {
             last_start_m,
             ..RULES
         };
-        assert!(choose_join(&f, &rules(1099.0), &mut rng, &mut cand, &mut plat).is_none());
+        assert!(choose_join(&f, &rules(1099.0), &[], &mut rng, &mut cand, &mut plat).is_none());
         assert_eq!(
-            choose_join(&f, &rules(1100.0), &mut rng, &mut cand, &mut plat).map(|x| x.0),
+            choose_join(&f, &rules(1100.0), &[], &mut rng, &mut cand, &mut plat).map(|x| x.0),
+            Some(j)
+        );
+    }
+
+    #[test]
+    fn a_cav_a_guard_drives_is_no_candidate() {
+        let (mut f, _, _, mut slots) = scene();
+        let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 1100.0, 27.0);
+        slots.push(j);
+        for &s in &slots {
+            f.vehicle_mut(s).unwrap().stamp = Some(300);
+        }
+        f.set_snapshot(300);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut cand, mut plat) = (Vec::new(), Vec::new());
+        assert!(choose_join(&f, &RULES, &[j], &mut rng, &mut cand, &mut plat).is_none());
+        assert_eq!(
+            choose_join(&f, &RULES, &[], &mut rng, &mut cand, &mut plat).map(|x| x.0),
             Some(j)
         );
     }
@@ -321,10 +344,10 @@ mod tests {
             f.set_snapshot(step);
         };
         at(&mut f, 299);
-        assert!(choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).is_none());
+        assert!(choose_join(&f, &rules, &[], &mut rng, &mut cand, &mut plat).is_none());
         at(&mut f, 300);
         assert_eq!(
-            choose_join(&f, &rules, &mut rng, &mut cand, &mut plat).map(|x| x.0),
+            choose_join(&f, &rules, &[], &mut rng, &mut cand, &mut plat).map(|x| x.0),
             Some(j)
         );
     }
@@ -342,7 +365,7 @@ mod tests {
         let mut seen = std::collections::HashSet::new();
         for _ in 0..50 {
             let (joiner, p, target) =
-                choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).unwrap();
+                choose_join(&f, &RULES, &[], &mut rng, &mut cand, &mut plat).unwrap();
             assert_eq!(joiner, j);
             assert_eq!(target, f.platoon(p).unwrap().tail().unwrap());
             seen.insert(p);
@@ -363,10 +386,10 @@ mod tests {
             f.append(pb, m, &mut c);
         }
         assert_eq!(f.platoon(pb).unwrap().members.len(), 8);
-        assert!(choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).is_none());
+        assert!(choose_join(&f, &RULES, &[], &mut rng, &mut cand, &mut plat).is_none());
         f.set_busy(pa, false);
         assert_eq!(
-            choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).map(|x| x.1),
+            choose_join(&f, &RULES, &[], &mut rng, &mut cand, &mut plat).map(|x| x.1),
             Some(pa)
         );
         let _ = s;
@@ -379,19 +402,19 @@ mod tests {
         let j = put(&mut f, "cav.1", VehicleKind::Cav, 0, 995.0, 27.0);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let (mut cand, mut plat) = (Vec::new(), Vec::new());
-        let got = choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat);
+        let got = choose_join(&f, &RULES, &[], &mut rng, &mut cand, &mut plat);
         assert_eq!(got.map(|g| (g.0, g.1)), Some((j, pa)));
         f.vehicle_mut(j).unwrap().state.position = 994.9;
         // B's tail (951) is still in [844.9, 999.9].
         assert_ne!(
-            choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).map(|g| g.1),
+            choose_join(&f, &RULES, &[], &mut rng, &mut cand, &mut plat).map(|g| g.1),
             Some(pa)
         );
         f.vehicle_mut(j).unwrap().state.position = 1150.0; // A's tail exactly 150 behind
-        let got = choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat);
+        let got = choose_join(&f, &RULES, &[], &mut rng, &mut cand, &mut plat);
         assert_eq!(got.map(|g| g.1), Some(pa));
         f.vehicle_mut(j).unwrap().state.position = 1150.1;
-        assert!(choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).is_none());
+        assert!(choose_join(&f, &RULES, &[], &mut rng, &mut cand, &mut plat).is_none());
     }
 
     #[test]
@@ -472,7 +495,7 @@ mod tests {
         put(&mut f, "cav.1", VehicleKind::Cav, 1, 1100.0, 27.0);
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let (mut cand, mut plat) = (Vec::new(), Vec::new());
-        assert!(choose_join(&f, &RULES, &mut rng, &mut cand, &mut plat).is_none());
+        assert!(choose_join(&f, &RULES, &[], &mut rng, &mut cand, &mut plat).is_none());
     }
 
     #[test]

@@ -46,7 +46,8 @@ impl World {
         let scenario = self.scenario.config();
         if scenario.collision_action != CollisionAction::Remove
             || self.lane_change_pending
-            || self.release_guard_active()
+            || self.guard_active()
+            || self.cfg.mixed_cav_floor
         {
             return false;
         }
@@ -206,7 +207,8 @@ impl World {
         }
         self.scratch_joiner_id = joiner_id;
         self.update_joiner_flags();
-        self.drive_release_guard();
+        self.drive_guards();
+        self.start_floor_guards();
         self.timing.steps += u64::from(steps);
         self.timing.step_round_trips += 1;
         Ok(traci_time)
