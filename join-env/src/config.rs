@@ -60,6 +60,11 @@ pub struct EnvConfig {
     /// Overrides the world's [`WorldConfig::release_guard_s`] (0: SUMO's ACC takes a
     /// released joiner at once); `None` keeps the world's.
     pub release_guard_s: Option<f64>,
+    /// Turns on the world's floor for every mixed-lane CAV
+    /// ([`WorldConfig::mixed_cav_floor`]): the car's cruise law drives one under SUMO's ACC
+    /// whenever staying behind the vehicle ahead needs it; off by default (the paper's
+    /// world; on, the world steps singly).
+    pub mixed_cav_floor: bool,
     /// Equip every vehicle with SUMO's SSM device (`sim_bridge::ssm_log`) and read its
     /// conflicts against the events, beside the collision output; off by default (it
     /// slows SUMO down).
@@ -214,6 +219,7 @@ impl Default for EnvConfig {
             pin_cpu: None,
             max_coarse_steps: None,
             release_guard_s: None,
+            mixed_cav_floor: false,
             ssm: false,
             maneuver: ManeuverSettings::DEFAULT,
             gui: None,

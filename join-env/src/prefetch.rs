@@ -97,6 +97,7 @@ pub(crate) fn prepare_world(
         world_cfg.release_guard_s = s;
     }
     world_cfg.ssm |= cfg.ssm;
+    world_cfg.mixed_cav_floor |= cfg.mixed_cav_floor;
     if let Some(gui) = &cfg.gui {
         world_cfg.gui = Some(gui.clone());
     }

@@ -55,6 +55,10 @@ pub struct EnvSettings {
     /// how long at most a released joiner is driven by the car's cruise law before SUMO's
     /// ACC takes it back; 0 (default): SUMO's ACC at once, the paper's world.
     pub release_guard_s: f32,
+    /// The world's floor for every mixed-lane CAV (`EnvConfig::mixed_cav_floor`): the
+    /// car's cruise law drives one under SUMO's ACC whenever staying behind the vehicle
+    /// ahead needs it; off (default): SUMO's ACC alone, the paper's world.
+    pub mixed_cav_floor: bool,
     /// Equip every vehicle with SUMO's SSM device and count the joiners' conflicts
     /// (`EnvConfig::ssm`); off by default (it slows SUMO down).
     pub ssm: bool,
@@ -79,6 +83,7 @@ impl Default for EnvSettings {
             gap_closing_limit_s: ManeuverSettings::DEFAULT.gap_closing_limit_s,
             settle_s: ManeuverSettings::DEFAULT.settle_s,
             release_guard_s: 0.0,
+            mixed_cav_floor: false,
             ssm: false,
         }
     }
@@ -145,6 +150,7 @@ impl EnvSettings {
             episode_decision_steps: self.episode_decision_steps,
             max_coarse_steps: Some(self.coarse_steps),
             release_guard_s: Some(f64::from(self.release_guard_s)),
+            mixed_cav_floor: self.mixed_cav_floor,
             ssm: self.ssm,
             maneuver: ManeuverSettings {
                 gap_closing_limit_s: self.gap_closing_limit_s,
@@ -223,6 +229,7 @@ mod tests {
             gap_closing_limit_s: 30.0,
             settle_s: 1.0,
             release_guard_s: 8.0,
+            mixed_cav_floor: true,
             ssm: true,
         };
         let c = s
@@ -242,6 +249,7 @@ mod tests {
         assert_eq!(c.maneuver.gap_closing_limit_s, 30.0);
         assert_eq!(c.maneuver.settle_s, 1.0);
         assert_eq!(c.release_guard_s, Some(8.0));
+        assert!(c.mixed_cav_floor);
         assert!(c.ssm);
     }
 

@@ -136,6 +136,8 @@ def test_bad_arguments_are_named():
         PlatoonJoinEnv(shield_braking="late")
     with pytest.raises(ValueError, match=r"release_guard_s.*must be >= 0"):
         PlatoonJoinEnv(release_guard_s=-1.0)
+    with pytest.raises(ValueError, match=r"mixed_cav_floor: invalid type: string"):
+        PlatoonJoinEnv(mixed_cav_floor="yes")
     with pytest.raises(ValueError, match=r"ttc_keep_lane_s: invalid type: string"):
         PlatoonJoinEnv(ttc_keep_lane_s="2")
     with pytest.raises(ValueError, match=r"unknown field `ttc_treshold`"):

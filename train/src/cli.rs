@@ -473,6 +473,12 @@ pub struct EvalArgs {
     /// (docs/MDP.md, Road and traffic). 0: SUMO's ACC at once, the paper's world.
     #[arg(long, default_value_t = 0.0, value_parser = parse_seconds, value_name = "S")]
     pub release_guard: f32,
+    /// The world's floor for every mixed-lane CAV: one under SUMO's ACC is driven by the
+    /// car's cruise law whenever staying behind the vehicle ahead needs more than CC's
+    /// comfortable deceleration, until it is calm (docs/MDP.md, Road and traffic). Off:
+    /// SUMO's ACC alone, the paper's world. On, the world steps singly (slower).
+    #[arg(long)]
+    pub mixed_cav_floor: bool,
     /// Equip every vehicle with SUMO's SSM device (TTC and DRAC, SSM's thresholds 3 s and
     /// 3 m/s²) and count the conflicts of the events' joiners, during and after their
     /// events, beside SUMO's collision output (docs/MDP.md, Events). Slows SUMO down.

@@ -226,6 +226,7 @@ fn env_settings(args: &EvalArgs) -> EnvSettings {
         coarse_steps: args.coarse_steps,
         gap_closing_limit_s: args.gap_closing_s,
         release_guard_s: args.release_guard,
+        mixed_cav_floor: args.mixed_cav_floor,
         ssm: args.ssm,
         ..EnvSettings::default()
     }

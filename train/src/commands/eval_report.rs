@@ -55,6 +55,10 @@ pub struct EvalReport {
     /// before it was recorded: SUMO's ACC takes a released joiner at once).
     #[serde(default)]
     pub release_guard_s: f32,
+    /// Whether the world's floor for every mixed-lane CAV was on (`--mixed-cav-floor`;
+    /// false, also in summaries written before it was recorded: SUMO's ACC alone).
+    #[serde(default)]
+    pub mixed_cav_floor: bool,
     /// Whether SUMO's SSM device ran (`--ssm`; false in summaries written before it was
     /// recorded): the `ssm` figures of `world` are its.
     #[serde(default)]
@@ -127,6 +131,7 @@ impl Saver<'_> {
             // The car's runtime steps the simulation once per tick.
             coarse_steps: (!args.runtime.is_car()).then_some(args.coarse_steps),
             release_guard_s: args.release_guard,
+            mixed_cav_floor: args.mixed_cav_floor,
             ssm: args.ssm,
             loads: summaries,
             unfinished_loads: args

@@ -153,6 +153,7 @@ fn cell_eval_args(
         out: PathBuf::from(out),
         coarse_steps: sim_bridge::world::WorldConfig::DEFAULT_MAX_COARSE_STEPS,
         release_guard: 0.0,
+        mixed_cav_floor: false,
         ssm: false,
         seed: args.seed,
         gui: false,
