@@ -26,6 +26,8 @@ pub(crate) struct WorldCounts {
     pub(crate) refused_commands: u64,
     /// The joiner's largest speed above its lane's limit, m/s.
     pub(crate) joiner_overspeed_max_mps: f32,
+    /// Times the floor took a mixed-lane CAV over from SUMO's ACC.
+    pub(crate) floor_takeovers: u64,
 }
 
 impl WorldCounts {
@@ -35,6 +37,7 @@ impl WorldCounts {
             other_collisions: world.other_collisions(),
             refused_commands: world.refused_commands(),
             joiner_overspeed_max_mps: world.joiner_overspeed_max(),
+            floor_takeovers: world.floor_takeovers(),
         }
     }
 }
@@ -160,6 +163,7 @@ impl WorldLedger {
     fn add_closed(&mut self, counts: WorldCounts, cost: WorldCost, error_lines: u64) {
         self.closed.other_collisions += counts.other_collisions;
         self.closed.refused_commands += counts.refused_commands;
+        self.closed.floor_takeovers += counts.floor_takeovers;
         self.closed.joiner_overspeed_max_mps = self
             .closed
             .joiner_overspeed_max_mps
@@ -173,6 +177,7 @@ impl WorldLedger {
         let live = live.unwrap_or_default();
         counts.other_collisions = self.closed.other_collisions + live.other_collisions;
         counts.refused_commands = self.closed.refused_commands + live.refused_commands;
+        counts.floor_takeovers = self.closed.floor_takeovers + live.floor_takeovers;
         counts.joiner_overspeed_max_mps = self
             .closed
             .joiner_overspeed_max_mps
@@ -204,6 +209,7 @@ mod tests {
             other_collisions: other,
             refused_commands: refused,
             joiner_overspeed_max_mps: overspeed,
+            floor_takeovers: refused + 1,
         }
     }
 
@@ -234,6 +240,7 @@ mod tests {
         ledger.sync(Some(counts(19, 23, 0.5)), &mut c);
         assert_eq!(c.other_collisions, 2 + 7 + 19);
         assert_eq!(c.refused_commands, 3 + 11 + 23);
+        assert_eq!(c.floor_takeovers, 4 + 12 + 24);
         assert_eq!(c.joiner_overspeed_max_mps, 0.5);
         assert_eq!(c.sumo_error_lines, 5 + 13);
         assert_eq!(c.started, 17, "event counters are not the ledger's");

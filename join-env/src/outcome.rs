@@ -130,6 +130,10 @@ pub struct EventCounts {
     /// SUMO's SSM device (with [`EnvConfig::ssm`](crate::EnvConfig::ssm)) of the closed
     /// worlds: the conflicts of the events' joiners.
     pub ssm: ConflictCounts,
+    /// Times the world's floor took a mixed-lane CAV over from SUMO's ACC (with
+    /// [`EnvConfig::mixed_cav_floor`](crate::EnvConfig::mixed_cav_floor); see
+    /// `World::floor_takeovers`).
+    pub floor_takeovers: u64,
 }
 
 impl EventCounts {
@@ -172,6 +176,7 @@ impl EventCounts {
             sumo_after_collisions,
             sumo_collisions,
             ssm,
+            floor_takeovers,
         } = *o;
         for (a, b) in self.failure_by_reason.iter_mut().zip(failure_by_reason) {
             *a += b;
@@ -199,6 +204,7 @@ impl EventCounts {
         self.sumo_after_collisions += sumo_after_collisions;
         self.sumo_collisions += sumo_collisions;
         self.ssm.add(&ssm);
+        self.floor_takeovers += floor_takeovers;
     }
 
     pub(crate) fn record(&mut self, outcome: &Outcome) {
@@ -278,6 +284,7 @@ mod tests {
                 min_ttc_s: Some(0.7),
                 max_drac_mps2: 4.5,
             },
+            floor_takeovers: 24,
         };
         let mut sum = a;
         sum.add(&a);
@@ -312,6 +319,7 @@ mod tests {
                 sumo_joiner_collisions: 36,
                 sumo_near_collisions: 38,
                 sumo_after_collisions: 42,
+                floor_takeovers: 48,
                 sumo_collisions: 40,
                 ..EventCounts::default()
             }

@@ -220,7 +220,7 @@ mod tests {
             jerk_source: "realised".into(),
             abandonment_reward: -3.0,
             shield: "substitute".into(),
-            shield_rules: "paper-ttc".into(),
+            shield_rules: "both".into(),
             shield_braking: "lagged".into(),
             ttc_lane_change_s: 3.5,
             ttc_keep_lane_s: 1.5,
@@ -240,7 +240,7 @@ mod tests {
         assert_eq!(c.reward.jerk_source, JerkSource::Realised);
         assert_eq!(c.reward.abandonment, -3.0);
         assert_eq!(c.controller.shield.mode, ShieldMode::Substitute);
-        assert_eq!(c.controller.shield.rules, RuleSet::PaperTtc);
+        assert_eq!(c.controller.shield.rules, RuleSet::Both);
         assert_eq!(c.controller.shield.braking, BrakingModel::Lagged);
         assert_eq!(c.controller.shield.ttc.lane_change, 3.5);
         assert_eq!(c.controller.shield.ttc.keep_lane, 1.5);

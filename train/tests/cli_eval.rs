@@ -123,6 +123,41 @@ fn scripted_eval_writes_consistent_outputs() {
         .starts_with(b"\x89PNG"));
 }
 
+/// `--mixed-cav-floor`: the summary says the floor was on and counts its takeovers per
+/// load pair, in the JSON, the markdown and the CSV.
+#[test]
+fn an_eval_with_the_floor_records_it_and_its_takeovers() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let (json, _) = run(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--loads",
+        "2000,2000",
+        "--events",
+        "2",
+        "--mixed-cav-floor",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(json["mixed_cav_floor"], true);
+    assert!(json["loads"][0]["world"]["floor_takeovers"].is_u64(), "{json}");
+    assert!(json["world"]["floor_takeovers"].is_u64(), "{json}");
+    let table = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(table.contains("the floor took over"), "{table}");
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let column = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|h| h == "floor_takeovers")
+        .unwrap();
+    let value = csv.lines().nth(1).unwrap().split(',').nth(column).unwrap();
+    assert!(value.parse::<u64>().is_ok(), "{csv}");
+}
+
 /// The same command through the car's controller: the events asked for, each judged once,
 /// and the report says which runtime ran them.
 #[test]

@@ -237,6 +237,7 @@ impl World {
             };
             send(&mut self.batch, &mut guard, command);
             self.guards.push(guard);
+            self.floor_takeovers += 1;
         }
     }
 

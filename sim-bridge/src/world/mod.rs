@@ -257,6 +257,8 @@ pub struct World {
     guards: Vec<guard::Guard>,
     /// The step the current join started at.
     join_started_step: u64,
+    /// Guards the floor began ([`World::floor_takeovers`]).
+    floor_takeovers: u64,
 }
 
 /// What SUMO itself recorded of a world ([`World::close_reading_records`]).
@@ -326,6 +328,7 @@ impl World {
             joiner_order: None,
             joiner_sent: None,
             refused_commands: 0,
+            floor_takeovers: 0,
             joiner_overspeed_max: 0.0,
             collision_log,
             gui: None,
@@ -394,6 +397,13 @@ impl World {
     /// ([`World::sumo_error_lines`]).
     pub fn refused_commands(&self) -> u64 {
         self.refused_commands
+    }
+
+    /// How often the floor ([`WorldConfig::mixed_cav_floor`]) took a mixed-lane CAV over
+    /// from SUMO's ACC: each time staying behind the vehicle ahead needed more than CC's
+    /// comfortable deceleration (0 with the floor off).
+    pub fn floor_takeovers(&self) -> u64 {
+        self.floor_takeovers
     }
 
     /// The lines of SUMO's log (stdout and stderr) so far that report an error (they start

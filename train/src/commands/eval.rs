@@ -176,7 +176,10 @@ pub(super) fn eval(
         check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)
             .map_err(|e| unfinished(e, index))?;
         decision_steps += counts.decision_steps;
-        health.push((load, WorldHealth::of(&counts, args.ssm)));
+        health.push((
+            load,
+            WorldHealth::of(&counts, args.ssm, args.mixed_cav_floor),
+        ));
         last_saved = Some(saver.save(&records, &health, decision_steps, &car_report)?);
         tracing::info!(%load, decision_steps = counts.decision_steps, episodes = counts.episodes, "load pair done");
     }

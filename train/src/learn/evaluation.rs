@@ -99,7 +99,10 @@ pub fn evaluate_policy(
             counts.add(&run.counts);
             records.extend(run.agent.records);
         }
-        health.push((load, report::WorldHealth::of(&counts, env.ssm)));
+        health.push((
+            load,
+            report::WorldHealth::of(&counts, env.ssm, env.mixed_cav_floor),
+        ));
     }
     let mut summaries = report::summarize(&records);
     for s in &mut summaries {

@@ -57,6 +57,8 @@ struct SummaryRow {
     ssm_after_conflicts: Option<u64>,
     ssm_min_ttc_s: Option<f64>,
     ssm_max_drac_mps2: Option<f64>,
+    /// Times the world's floor took a mixed-lane CAV over (empty when it was off).
+    floor_takeovers: Option<u64>,
     landing_speed_median_mps: Option<f64>,
     landing_speed_p5_mps: Option<f64>,
     landing_speed_deficit_median_mps: Option<f64>,
@@ -109,6 +111,7 @@ impl From<&LoadSummary> for SummaryRow {
             ssm_after_conflicts: s.world.ssm.map(|c| c.after),
             ssm_min_ttc_s: s.world.ssm.and_then(|c| c.min_ttc_s),
             ssm_max_drac_mps2: s.world.ssm.map(|c| c.max_drac_mps2),
+            floor_takeovers: s.world.floor_takeovers,
             landing_speed_median_mps: s.maneuver.landing_speed_mps.median,
             landing_speed_p5_mps: s.maneuver.landing_speed_mps.p5,
             landing_speed_deficit_median_mps: s.maneuver.landing_speed_deficit_mps.median,
@@ -251,6 +254,24 @@ pub fn summary_markdown(summaries: &[LoadSummary]) -> String {
     }
     table.push_str(&maneuver_markdown(summaries));
     table.push_str(&ssm_markdown(summaries));
+    table.push_str(&floor_markdown(summaries));
+    table
+}
+
+/// How often the world's floor took a mixed-lane CAV over, one row per load pair, or
+/// nothing when it was off.
+fn floor_markdown(summaries: &[LoadSummary]) -> String {
+    if summaries.iter().all(|s| s.world.floor_takeovers.is_none()) {
+        return String::new();
+    }
+    let mut table = String::from(
+        "\n| load (mixed, platoon) veh/h | mixed-lane CAVs the floor took over from SUMO's ACC |\n|---|---:|\n",
+    );
+    for s in summaries {
+        if let Some(n) = s.world.floor_takeovers {
+            table.push_str(&format!("| {} | {n} |\n", s.load));
+        }
+    }
     table
 }
 

@@ -143,6 +143,9 @@ pub struct WorldHealth {
     /// SUMO's SSM device (`train eval --ssm`; `None` without it): the conflicts of the
     /// events' joiners during and after their events, and their extremes.
     pub ssm: Option<join_env::ConflictCounts>,
+    /// Times the world's floor took a mixed-lane CAV over from SUMO's ACC
+    /// (`train eval --mixed-cav-floor`; `None` without it).
+    pub floor_takeovers: Option<u64>,
 }
 
 impl WorldHealth {
@@ -159,6 +162,7 @@ impl WorldHealth {
             sumo_after_collisions,
             sumo_collisions,
             ssm,
+            floor_takeovers,
         } = *other;
         self.other_collisions += other_collisions;
         self.refused_commands += refused_commands;
@@ -173,11 +177,16 @@ impl WorldHealth {
             (None, theirs) => self.ssm = theirs,
             (Some(_), None) => {}
         }
+        self.floor_takeovers = match (self.floor_takeovers, floor_takeovers) {
+            (Some(mine), Some(theirs)) => Some(mine + theirs),
+            (mine, theirs) => mine.or(theirs),
+        };
     }
 
-    /// The health figures of an environment's counters; `ssm`: whether SUMO's SSM device
-    /// ran (its counters are zeros otherwise, which would read as no conflict).
-    pub fn of(counts: &EventCounts, ssm: bool) -> WorldHealth {
+    /// The health figures of an environment's counters; `ssm`, `floor`: whether SUMO's SSM
+    /// device and the world's floor ran (their counters are zeros otherwise, which would
+    /// read as no conflict and no takeover).
+    pub fn of(counts: &EventCounts, ssm: bool, floor: bool) -> WorldHealth {
         WorldHealth {
             other_collisions: counts.other_collisions,
             refused_commands: counts.refused_commands,
@@ -188,6 +197,7 @@ impl WorldHealth {
             sumo_after_collisions: counts.sumo_after_collisions,
             sumo_collisions: counts.sumo_collisions,
             ssm: ssm.then_some(counts.ssm),
+            floor_takeovers: floor.then_some(counts.floor_takeovers),
         }
     }
 }

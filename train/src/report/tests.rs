@@ -423,3 +423,46 @@ fn the_ssm_figures_are_reported_only_when_the_device_ran() {
     let c = all.ssm.unwrap();
     assert_eq!((c.joiner, c.after, c.min_ttc_s), (7, 2, Some(0.08)));
 }
+
+/// The floor's takeovers appear when it ran (zero included), and nowhere when it did not.
+#[test]
+fn the_floor_takeovers_are_reported_only_when_the_floor_ran() {
+    let mut summaries = summarize(&sample());
+    assert!(!summary_markdown(&summaries).contains("the floor took over"));
+    let csv = summary_csv(&summaries).unwrap();
+    let column = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|h| h == "floor_takeovers")
+        .unwrap();
+    let cell = |csv: &str, row: usize| {
+        csv.lines()
+            .nth(row)
+            .unwrap()
+            .split(',')
+            .nth(column)
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(cell(&csv, 1), "");
+    summaries[0].world.floor_takeovers = Some(0);
+    summaries[1].world.floor_takeovers = Some(12);
+    let table = summary_markdown(&summaries);
+    assert!(
+        table.contains(&format!("| {} | 0 |\n", summaries[0].load)),
+        "{table}"
+    );
+    assert!(
+        table.contains(&format!("| {} | 12 |\n", summaries[1].load)),
+        "{table}"
+    );
+    let csv = summary_csv(&summaries).unwrap();
+    assert_eq!((cell(&csv, 1), cell(&csv, 2)), ("0".into(), "12".into()));
+    let mut all = WorldHealth::default();
+    for s in &summaries {
+        all.add(&s.world);
+    }
+    assert_eq!(all.floor_takeovers, Some(12));
+}
