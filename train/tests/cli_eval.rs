@@ -75,16 +75,8 @@ fn scripted_eval_writes_consistent_outputs() {
     );
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3);
-    let ssm_column = csv
-        .lines()
-        .next()
-        .unwrap()
-        .split(',')
-        .position(|h| h == "ssm_joiner_conflicts")
-        .unwrap();
-    for row in csv.lines().skip(1) {
-        let value = row.split(',').nth(ssm_column).unwrap();
-        assert!(value.parse::<u64>().is_ok(), "{row}");
+    for value in csv_column(&csv, "ssm_joiner_conflicts") {
+        assert!(value.parse::<u64>().is_ok(), "{csv}");
     }
     let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
     assert!(events.lines().count() >= 9);
@@ -142,20 +134,30 @@ fn an_eval_with_the_floor_records_it_and_its_takeovers() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(json["mixed_cav_floor"], true);
-    assert!(json["loads"][0]["world"]["floor_takeovers"].is_u64(), "{json}");
+    assert!(
+        json["loads"][0]["world"]["floor_takeovers"].is_u64(),
+        "{json}"
+    );
     assert!(json["world"]["floor_takeovers"].is_u64(), "{json}");
     let table = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(table.contains("the floor took over"), "{table}");
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
-    let column = csv
-        .lines()
-        .next()
-        .unwrap()
+    for value in csv_column(&csv, "floor_takeovers") {
+        assert!(value.parse::<u64>().is_ok(), "{csv}");
+    }
+}
+
+/// The values of the column named `name` of a CSV without quoted commas, row by row.
+fn csv_column(csv: &str, name: &str) -> Vec<String> {
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    let column = header
         .split(',')
-        .position(|h| h == "floor_takeovers")
-        .unwrap();
-    let value = csv.lines().nth(1).unwrap().split(',').nth(column).unwrap();
-    assert!(value.parse::<u64>().is_ok(), "{csv}");
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header}"));
+    lines
+        .map(|row| row.split(',').nth(column).unwrap().to_string())
+        .collect()
 }
 
 /// The same command through the car's controller: the events asked for, each judged once,

@@ -358,6 +358,22 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
     );
 }
 
+/// The values of the columns `names` of a CSV without quoted commas, row by row.
+fn csv_columns(csv: &str, names: &[&str]) -> Vec<Vec<String>> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at: Vec<usize> = names
+        .iter()
+        .map(|name| header.iter().position(|h| h == name).unwrap())
+        .collect();
+    lines
+        .map(|row| {
+            let cells: Vec<&str> = row.split(',').collect();
+            at.iter().map(|&i| cells[i].to_string()).collect()
+        })
+        .collect()
+}
+
 /// SUMO's SSM figures appear in the markdown and the CSV when the device ran, and are
 /// blank (not zeros, which would read as no conflict) when it did not.
 #[test]
@@ -365,29 +381,14 @@ fn the_ssm_figures_are_reported_only_when_the_device_ran() {
     let mut summaries = summarize(&sample());
     let without = summary_markdown(&summaries);
     assert!(!without.contains("SSM"), "{without}");
-    let csv = summary_csv(&summaries).unwrap();
-    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
-    let column = header
-        .iter()
-        .position(|h| *h == "ssm_joiner_conflicts")
-        .unwrap();
-    assert_eq!(
-        header.get(column..column + 4).unwrap(),
-        [
-            "ssm_joiner_conflicts",
-            "ssm_after_conflicts",
-            "ssm_min_ttc_s",
-            "ssm_max_drac_mps2"
-        ]
-    );
-    let row: Vec<String> = csv
-        .lines()
-        .nth(1)
-        .unwrap()
-        .split(',')
-        .map(String::from)
-        .collect();
-    assert_eq!(row.get(column..column + 4).unwrap(), ["", "", "", ""]);
+    const SSM: [&str; 4] = [
+        "ssm_joiner_conflicts",
+        "ssm_after_conflicts",
+        "ssm_min_ttc_s",
+        "ssm_max_drac_mps2",
+    ];
+    let columns = |summaries: &[LoadSummary]| csv_columns(&summary_csv(summaries).unwrap(), &SSM);
+    assert_eq!(columns(&summaries)[0], ["", "", "", ""]);
 
     summaries[1].world.ssm = Some(join_env::ConflictCounts {
         joiner: 7,
@@ -409,12 +410,7 @@ fn the_ssm_figures_are_reported_only_when_the_device_ran() {
         with.contains(&format!("| {} | 0 | 0 | - | 0.00 |", summaries[0].load)),
         "{with}"
     );
-    let csv = summary_csv(&summaries).unwrap();
-    let row: Vec<&str> = csv.lines().nth(2).unwrap().split(',').collect();
-    assert_eq!(
-        row.get(column..column + 4).unwrap(),
-        ["7", "2", "0.08", "9.05"]
-    );
+    assert_eq!(columns(&summaries)[1], ["7", "2", "0.08", "9.05"]);
     // Over the load pairs: counts add up, the extremes are the extremes.
     let mut all = WorldHealth::default();
     for s in &summaries {
@@ -429,24 +425,10 @@ fn the_ssm_figures_are_reported_only_when_the_device_ran() {
 fn the_floor_takeovers_are_reported_only_when_the_floor_ran() {
     let mut summaries = summarize(&sample());
     assert!(!summary_markdown(&summaries).contains("the floor took over"));
-    let csv = summary_csv(&summaries).unwrap();
-    let column = csv
-        .lines()
-        .next()
-        .unwrap()
-        .split(',')
-        .position(|h| h == "floor_takeovers")
-        .unwrap();
-    let cell = |csv: &str, row: usize| {
-        csv.lines()
-            .nth(row)
-            .unwrap()
-            .split(',')
-            .nth(column)
-            .unwrap()
-            .to_string()
+    let column = |summaries: &[LoadSummary]| {
+        csv_columns(&summary_csv(summaries).unwrap(), &["floor_takeovers"])
     };
-    assert_eq!(cell(&csv, 1), "");
+    assert_eq!(column(&summaries)[0], [""]);
     summaries[0].world.floor_takeovers = Some(0);
     summaries[1].world.floor_takeovers = Some(12);
     let table = summary_markdown(&summaries);
@@ -458,8 +440,7 @@ fn the_floor_takeovers_are_reported_only_when_the_floor_ran() {
         table.contains(&format!("| {} | 12 |\n", summaries[1].load)),
         "{table}"
     );
-    let csv = summary_csv(&summaries).unwrap();
-    assert_eq!((cell(&csv, 1), cell(&csv, 2)), ("0".into(), "12".into()));
+    assert_eq!(column(&summaries)[..2], [["0"], ["12"]]);
     let mut all = WorldHealth::default();
     for s in &summaries {
         all.add(&s.world);
