@@ -971,10 +971,13 @@ fn the_floor_watches_every_mixed_lane_cav_and_stops_one_that_sumos_acc_runs_into
         });
         w.run_steps(WARMUP).unwrap();
         if floor {
+            // Those that departed in the last step have their subscription still queued.
+            let now = w.steps();
             let cruising: Vec<String> = w
                 .fleet()
                 .alive()
                 .filter(|(_, v)| v.platoon.is_none() && v.id.starts_with("cav."))
+                .filter(|(_, v)| v.departed + 1 < now)
                 .map(|(_, v)| v.id.clone())
                 .collect();
             assert!(cruising.len() > 5, "{cruising:?}");
@@ -1039,6 +1042,12 @@ fn the_floor_watches_every_mixed_lane_cav_and_stops_one_that_sumos_acc_runs_into
                 return (false, floor_steps, 0.0);
             }
         }
+        assert_eq!(
+            w.floor_takeovers() > 0,
+            floor,
+            "{} takeovers",
+            w.floor_takeovers()
+        );
         (true, floor_steps, w.client().vehicle_speed(&id).unwrap())
     };
     let (survived, steps, _) = run(false);

@@ -207,9 +207,16 @@ impl World {
         let params = &self.cfg.cav_longitudinal;
         let mut taken = Vec::new();
         for (slot, v) in self.fleet.alive() {
+            // A vehicle handed back to SUMO's ACC in this pass has its `Cruise` still
+            // queued, which would undo a command sent now: it is looked at next step.
+            let handed_back = self
+                .controls
+                .iter()
+                .any(|c| matches!(c, Control::Cruise(s) if *s == slot));
             if v.kind != VehicleKind::Cav
                 || v.platoon.is_some()
                 || Some(slot) == joiner
+                || handed_back
                 || self.guards.iter().any(|g| g.slot == slot)
             {
                 continue;

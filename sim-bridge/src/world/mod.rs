@@ -18,7 +18,9 @@
 //! - the joiner (if any) is on the mixed lane and has not been ordered to change lanes, or
 //!   a step already reported it on the platoon lane (the landing is judged on the step it
 //!   gets there, so that step is always single), and it cannot reach the end of the road
-//!   within the window, so its arrival can only be a collision.
+//!   within the window, so its arrival can only be a collision;
+//! - no guard drives a vehicle and the floor for mixed-lane CAVs is off (`world::guard`):
+//!   both need every step's answers.
 //!
 //! Collisions away from the joiner are counted from SUMO's running count (simulation
 //! parameter [`COLLISION_COUNT_KEY`](crate::traci::ids::simulation::COLLISION_COUNT_KEY),
@@ -28,7 +30,9 @@
 //!
 //! What the world sees, and why: SUMO's cost of variable subscriptions grows with every
 //! subscribed vehicle and variable (subscribing all of them made SUMO several times
-//! slower, see docs/DESIGN.md). So no vehicle is subscribed on its own:
+//! slower, see docs/DESIGN.md). So no vehicle is subscribed on its own, unless the floor
+//! for mixed-lane CAVs is on ([`WorldConfig::mixed_cav_floor`]: each of them, see
+//! `world::guard`):
 //! - during a join, a context subscription around the joiner
 //!   ([`WorldConfig::context_range`], more than the communication radius) delivers speed,
 //!   lane position, lane index and acceleration of every vehicle near it, every step;
