@@ -964,9 +964,10 @@ fn watched_by(w: &mut World, ids: &[String]) -> Vec<Option<Vec<(String, f64)>>> 
 #[test]
 fn the_floor_watches_every_mixed_lane_cav_and_stops_one_that_sumos_acc_runs_into_a_queue() {
     let _g = one_sumo();
-    let run = |floor: bool| {
+    let run = |floor: bool, release_guard_s: f64| {
         let mut w = world_with(1500, 1500, 11, |c| {
             c.mixed_cav_floor = floor;
+            c.release_guard_s = release_guard_s;
             c.selection.release_cooldown_steps = 300;
         });
         w.run_steps(WARMUP).unwrap();
@@ -1012,8 +1013,8 @@ fn the_floor_watches_every_mixed_lane_cav_and_stops_one_that_sumos_acc_runs_into
         let (pm, u) = close_in_behind_the_predecessor(&mut w, &id);
         w.client().slow_down(&pm, 0.0, u / 3.5).unwrap();
         w.finish_join(JoinEnd::Released);
-        // Until the predecessor has stopped and the floor (if any) handed back.
-        let mut floor_steps = 0;
+        // Until the predecessor has stopped and the guards (if any) handed back.
+        let (mut floor_steps, mut stopped) = (0, false);
         for _ in 0..400 {
             w.step().unwrap();
             if w.fleet().slot(&id).is_none() {
@@ -1021,7 +1022,8 @@ fn the_floor_watches_every_mixed_lane_cav_and_stops_one_that_sumos_acc_runs_into
             }
             let guarded = w.guarded().any(|s| s == join.joiner);
             floor_steps += u32::from(guarded);
-            if floor_steps > 0 && !guarded {
+            stopped = stopped || w.client().vehicle_speed(&pm).unwrap() <= 0.0;
+            if floor_steps > 0 && !guarded && stopped {
                 break;
             }
         }
@@ -1029,6 +1031,8 @@ fn the_floor_watches_every_mixed_lane_cav_and_stops_one_that_sumos_acc_runs_into
             !w.guarded().any(|s| s == join.joiner),
             "under the floor for 40 s"
         );
+        // The hand-over's subscription changes go with the next step.
+        w.step().unwrap();
         if floor {
             let watched = watched_by(&mut w, std::slice::from_ref(&id))
                 .remove(0)
@@ -1050,13 +1054,13 @@ fn the_floor_watches_every_mixed_lane_cav_and_stops_one_that_sumos_acc_runs_into
         );
         (true, floor_steps, w.client().vehicle_speed(&id).unwrap())
     };
-    let (survived, steps, _) = run(false);
+    let (survived, steps, _) = run(false, 0.0);
     assert!(
         !survived,
         "SUMO's ACC stopped in time: the scene tests nothing"
     );
     assert_eq!(steps, 0);
-    let (survived, steps, speed) = run(true);
+    let (survived, steps, speed) = run(true, 0.0);
     assert!(
         survived,
         "the ex-joiner under the floor ran into its predecessor"
@@ -1066,6 +1070,14 @@ fn the_floor_watches_every_mixed_lane_cav_and_stops_one_that_sumos_acc_runs_into
         "under the floor for {steps} steps"
     );
     assert!(speed > 20.0, "after the floor it drives at {speed} m/s");
+    // A release guard that runs out while the predecessor still brakes hands the ex-joiner
+    // to SUMO's ACC, and the floor takes it over from there.
+    let (survived, _, speed) = run(true, 1.0);
+    assert!(
+        survived,
+        "the floor did not take over after the release guard"
+    );
+    assert!(speed > 20.0, "{speed} m/s");
 }
 
 /// A guarded ex-joiner that leaves the road (moved to its end here) simply ends its guard:
