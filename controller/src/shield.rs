@@ -1900,11 +1900,9 @@ mod tests {
 
     #[test]
     fn the_keep_lane_braking_rule_belongs_to_the_ttc_and_both_sets_only() {
-        let with: Vec<RuleSet> = RuleSet::ALL
-            .into_iter()
-            .filter(|set| set.applies(Rule::KeepLaneBraking))
-            .collect();
-        assert_eq!(with, [RuleSet::Ttc, RuleSet::Both]);
+        // In `RuleSet::ALL`'s order: paper-ttc, ttc, rss, both.
+        let with = RuleSet::ALL.map(|set| set.applies(Rule::KeepLaneBraking));
+        assert_eq!(with, [false, true, false, true]);
         assert!(RuleSet::PaperTtc.applies(Rule::LaneChangeTtc));
         assert!(!RuleSet::PaperTtc.applies(Rule::LaneChangeRss));
         assert!(RuleSet::Rss.applies(Rule::KeepLaneRss));
