@@ -197,8 +197,11 @@ impl World {
         }
     }
 
-    /// With the floor on, after a step: a guard for each mixed-lane CAV under SUMO's ACC
-    /// whose staying behind the vehicle ahead of it needs more than the floor's onset.
+    /// With the floor on, after a step and before [`World::drive_guards`] (which sends
+    /// the first command): a guard for each mixed-lane CAV under SUMO's ACC whose staying
+    /// behind the vehicle ahead of it needs more than the floor's onset. A guard that
+    /// `drive_guards` then ends hands its vehicle back with a queued `Cruise`, so that
+    /// vehicle is looked at again only after the next step, once SUMO's ACC has it.
     pub(super) fn start_floor_guards(&mut self) {
         if !self.cfg.mixed_cav_floor {
             return;
@@ -207,16 +210,9 @@ impl World {
         let params = &self.cfg.cav_longitudinal;
         let mut taken = Vec::new();
         for (slot, v) in self.fleet.alive() {
-            // A vehicle handed back to SUMO's ACC in this pass has its `Cruise` still
-            // queued, which would undo a command sent now: it is looked at next step.
-            let handed_back = self
-                .controls
-                .iter()
-                .any(|c| matches!(c, Control::Cruise(s) if *s == slot));
             if v.kind != VehicleKind::Cav
                 || v.platoon.is_some()
                 || Some(slot) == joiner
-                || handed_back
                 || self.guards.iter().any(|g| g.slot == slot)
             {
                 continue;
@@ -230,22 +226,19 @@ impl World {
             let needed = decel_to_keep_behind(&ego, &front, params);
             if needed > params.cc_decel {
                 tracing::debug!(id = %v.id, ?ego, ?front, needed, "the floor takes over from SUMO's ACC");
-                taken.push((slot, v.id.clone(), self.cruise_command(&ego, Some(&front))));
+                taken.push((slot, v.id.clone()));
             }
         }
-        for (slot, id, command) in taken {
-            let mut guard = Guard {
+        self.floor_takeovers += taken.len() as u64;
+        self.guards
+            .extend(taken.into_iter().map(|(slot, id)| Guard {
                 slot,
                 id,
                 kind: GuardKind::Floor,
                 since: self.time_steps,
                 calm_since: None,
                 sent: None,
-            };
-            send(&mut self.batch, &mut guard, command);
-            self.guards.push(guard);
-            self.floor_takeovers += 1;
-        }
+            }));
     }
 
     /// The guarded vehicle and the nearest vehicle ahead of it on its lane, from its

@@ -149,15 +149,19 @@ impl World {
             return Ok(None);
         }
         self.poll_selection()?;
-        let driven: Vec<Slot> = self.guarded().collect();
-        let Some((joiner, platoon, target)) = choose_join(
+        let mut driven = std::mem::take(&mut self.scratch_driven);
+        driven.clear();
+        driven.extend(self.guarded());
+        let chosen = choose_join(
             &self.fleet,
             &self.cfg.selection,
             &driven,
             &mut self.rng,
             &mut self.scratch_candidates,
             &mut self.scratch_platoons,
-        ) else {
+        );
+        self.scratch_driven = driven;
+        let Some((joiner, platoon, target)) = chosen else {
             return Ok(None);
         };
         self.fleet.set_busy(platoon, true);

@@ -235,6 +235,8 @@ pub struct World {
     time_steps: u64,
     timing: WorldTiming,
     scratch_candidates: Vec<Slot>,
+    /// Reused by [`World::start_join`]: the vehicles the guards drive.
+    scratch_driven: Vec<Slot>,
     scratch_platoons: Vec<PlatoonId>,
     /// Ids that departed in the last round trip.
     scratch_ids: Vec<String>,
@@ -323,6 +325,7 @@ impl World {
             time_steps: 0,
             timing: WorldTiming::default(),
             scratch_candidates: Vec::new(),
+            scratch_driven: Vec::new(),
             scratch_platoons: Vec::new(),
             scratch_ids: Vec::new(),
             scratch_polled: Vec::new(),

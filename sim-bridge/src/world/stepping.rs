@@ -207,8 +207,8 @@ impl World {
         }
         self.scratch_joiner_id = joiner_id;
         self.update_joiner_flags();
-        self.drive_guards();
         self.start_floor_guards();
+        self.drive_guards();
         self.timing.steps += u64::from(steps);
         self.timing.step_round_trips += 1;
         Ok(traci_time)
