@@ -454,47 +454,108 @@ pub struct LoggedCounts {
 /// traffic behind it, to have settled.
 pub const AFTERMATH_S: f64 = 10.0;
 
-/// Reads SUMO's collision output against the events of its world: a collision belongs to
-/// an event when it happened during it (to within `step_s`, SUMO's time stamp being the
-/// step's) and involved its joiner; it is near the event when it happened during it
-/// within `radius_m` of where the joiner was; it is an event's aftermath when it involved
-/// the event's joiner within [`AFTERMATH_S`] after the event ended.
-pub fn attribute(
+/// Where one collision of SUMO's record stands to the events of its world (see
+/// [`place_collision`]): at most one of `joiner` and `near`, and `after` with either.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CollisionPlace {
+    /// An event's joiner was in it, during the event.
+    pub joiner: bool,
+    /// Other vehicles, during an event within the radius of where its joiner was.
+    pub near: bool,
+    /// An event's joiner was in it within [`AFTERMATH_S`] after the event ended (and not
+    /// during another event of its own).
+    pub after: bool,
+    /// The joiner of the event it is placed by (during, near, after: the first that
+    /// applies), `None` for a collision away from every event.
+    pub event_joiner: Option<String>,
+    /// How that event ended (`None` also for an event cut off by its episode's end).
+    pub event_outcome: Option<Outcome>,
+}
+
+/// One collision of SUMO's record with its place among the world's events.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacedCollision {
+    /// The collision as SUMO wrote it.
+    pub collision: LoggedCollision,
+    /// Where it stands to the events.
+    pub place: CollisionPlace,
+}
+
+/// Places a collision among the events of its world: it belongs to an event when it
+/// happened during it (to within `step_s`, SUMO's time stamp being the step's) and
+/// involved its joiner; it is near the event when it happened during it within
+/// `radius_m` of where the joiner was; it is an event's aftermath when it involved the
+/// event's joiner within [`AFTERMATH_S`] after the event ended.
+pub fn place_collision(
+    c: &LoggedCollision,
+    tracks: &[EventTrack],
+    radius_m: f32,
+    step_s: f64,
+) -> CollisionPlace {
+    let during = |t: &&EventTrack| {
+        t.span()
+            .is_some_and(|(a, b)| c.time_s >= a - step_s && c.time_s <= b + step_s)
+    };
+    let event = |t: &EventTrack| (Some(t.joiner_id.clone()), t.outcome);
+    let own = tracks
+        .iter()
+        .filter(during)
+        .find(|t| c.involves(&t.joiner_id));
+    if let Some(t) = own {
+        let (event_joiner, event_outcome) = event(t);
+        return CollisionPlace {
+            joiner: true,
+            event_joiner,
+            event_outcome,
+            ..CollisionPlace::default()
+        };
+    }
+    let near = tracks.iter().filter(during).find(|t| {
+        t.position_at(c.time_s)
+            .is_some_and(|x| (c.pos as f32 - x).abs() <= radius_m)
+    });
+    let after = tracks.iter().find(|t| {
+        c.involves(&t.joiner_id)
+            && t.span()
+                .is_some_and(|(_, end)| c.time_s > end && c.time_s <= end + AFTERMATH_S)
+    });
+    let (event_joiner, event_outcome) = near.or(after).map_or((None, None), event);
+    CollisionPlace {
+        joiner: false,
+        near: near.is_some(),
+        after: after.is_some(),
+        event_joiner,
+        event_outcome,
+    }
+}
+
+/// Reads SUMO's collision output against the events of its world ([`place_collision`]):
+/// every collision with its place.
+pub fn place_collisions(
     collisions: &[LoggedCollision],
     tracks: &[EventTrack],
     radius_m: f32,
     step_s: f64,
-) -> LoggedCounts {
+) -> Vec<PlacedCollision> {
+    collisions
+        .iter()
+        .map(|c| PlacedCollision {
+            collision: c.clone(),
+            place: place_collision(c, tracks, radius_m, step_s),
+        })
+        .collect()
+}
+
+/// Counts placed collisions by their place; every one counts in the total.
+pub fn count_collisions(placed: &[PlacedCollision]) -> LoggedCounts {
     let mut counts = LoggedCounts {
-        total: collisions.len() as u64,
+        total: placed.len() as u64,
         ..LoggedCounts::default()
     };
-    for c in collisions {
-        let during = |t: &&EventTrack| {
-            t.span()
-                .is_some_and(|(a, b)| c.time_s >= a - step_s && c.time_s <= b + step_s)
-        };
-        if tracks
-            .iter()
-            .filter(during)
-            .any(|t| c.involves(&t.joiner_id))
-        {
-            counts.joiner += 1;
-            continue;
-        }
-        if tracks.iter().filter(during).any(|t| {
-            t.position_at(c.time_s)
-                .is_some_and(|x| (c.pos as f32 - x).abs() <= radius_m)
-        }) {
-            counts.near += 1;
-        }
-        if tracks.iter().any(|t| {
-            c.involves(&t.joiner_id)
-                && t.span()
-                    .is_some_and(|(_, end)| c.time_s > end && c.time_s <= end + AFTERMATH_S)
-        }) {
-            counts.after += 1;
-        }
+    for p in placed {
+        counts.joiner += u64::from(p.place.joiner);
+        counts.near += u64::from(p.place.near);
+        counts.after += u64::from(p.place.after);
     }
     counts
 }
@@ -620,7 +681,10 @@ mod tests {
     fn sumo_collisions_are_read_against_the_events() {
         let tracks = [
             track("cav.3", &[(100.0, 500.0), (130.0, 1100.0)]),
-            track("cav.9", &[(200.0, 800.0), (205.0, 900.0), (210.0, 1000.0)]),
+            EventTrack {
+                outcome: Some(Outcome::Collision),
+                ..track("cav.9", &[(200.0, 800.0), (205.0, 900.0), (210.0, 1000.0)])
+            },
         ];
         let list = [
             logged(120.0, "platoon4.0", "cav.3", 1000.0), // the joiner, as victim
@@ -628,13 +692,13 @@ mod tests {
             logged(209.0, "cav.20", "hdv.5", 1050.0),     // near cav.9 (at 900 m then)
             logged(110.0, "hdv.1", "hdv.0", 600.0),       // near cav.3 (at 500 m then)
             logged(209.5, "cav.21", "hdv.6", 1300.0),     // 400 m away: not near
-            logged(150.0, "cav.3", "hdv.7", 1200.0),      // cav.3, after its event
+            logged(150.0, "cav.3", "hdv.7", 1200.0),      // cav.3, 20 s after: past the aftermath
             logged(300.0, "cav.9", "hdv.8", 1200.0),      // cav.9, long after its event
             logged(214.0, "hdv.9", "cav.9", 1100.0),      // cav.9 hit 4 s after its event
         ];
-        let counts = attribute(&list, &tracks, 200.0, 0.1);
+        let placed = place_collisions(&list, &tracks, 200.0, 0.1);
         assert_eq!(
-            counts,
+            count_collisions(&placed),
             LoggedCounts {
                 joiner: 2,
                 near: 2,
@@ -642,9 +706,39 @@ mod tests {
                 total: 8
             }
         );
-        assert_eq!(attribute(&list, &[], 200.0, 0.1).total, 8);
-        assert_eq!(attribute(&list, &[], 200.0, 0.1).after, 0);
-        assert_eq!(attribute(&list, &[], 200.0, 0.1).near, 0);
+        // Each is placed by the event it belongs to, with that event's outcome.
+        let places: Vec<_> = placed
+            .iter()
+            .map(|p| {
+                let q = &p.place;
+                (q.joiner, q.near, q.after, q.event_joiner.as_deref())
+            })
+            .collect();
+        assert_eq!(
+            places,
+            [
+                (true, false, false, Some("cav.3")),
+                (true, false, false, Some("cav.9")),
+                (false, true, false, Some("cav.9")),
+                (false, true, false, Some("cav.3")),
+                (false, false, false, None),
+                (false, false, false, None),
+                (false, false, false, None),
+                (false, false, true, Some("cav.9")),
+            ]
+        );
+        assert_eq!(placed[1].place.event_outcome, Some(Outcome::Collision));
+        assert_eq!(placed[0].place.event_outcome, None);
+        assert_eq!(placed[7].collision, list[7]);
+        assert_eq!(placed[7].place.event_outcome, Some(Outcome::Collision));
+        let away = count_collisions(&place_collisions(&list, &[], 200.0, 0.1));
+        assert_eq!(
+            away,
+            LoggedCounts {
+                total: 8,
+                ..LoggedCounts::default()
+            }
+        );
     }
 
     /// A conflict of `ego` with `foe`, its smallest TTC `ttc` at `at` and its largest

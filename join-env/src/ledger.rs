@@ -13,8 +13,8 @@ use std::time::Duration;
 use sim_bridge::world::{World, WorldTiming};
 
 use super::{
-    attribute, attribute_conflicts, ConflictCounts, EventCounts, EventTrack, Judge, LoggedCounts,
-    ManeuverFacts, Outcome,
+    attribute_conflicts, count_collisions, place_collisions, ConflictCounts, EventCounts,
+    EventTrack, Judge, LoggedCounts, ManeuverFacts, Outcome, PlacedCollision,
 };
 
 /// A world's own running counters; cheap to read (they are read after every step).
@@ -78,6 +78,9 @@ pub(crate) struct WorldLedger {
     tracks: Vec<EventTrack>,
     /// What SUMO's collision outputs of the closed worlds said.
     logged: LoggedCounts,
+    /// Those collisions one by one, each with its place among its world's events, in the
+    /// order the worlds closed.
+    collisions: Vec<PlacedCollision>,
     /// What SUMO's SSM outputs of the closed worlds said (worlds with the device).
     conflicts: ConflictCounts,
 }
@@ -126,17 +129,12 @@ impl WorldLedger {
         let tracks = std::mem::take(&mut self.tracks);
         match world.close_reading_records() {
             Ok(records) => {
-                let list = records.collisions;
-                let logged = attribute(&list, &tracks, radius, step_s);
-                for c in &list {
-                    tracing::debug!(?c, tracks = tracks.len(), "SUMO's collision");
+                let placed = place_collisions(&records.collisions, &tracks, radius, step_s);
+                let logged = count_collisions(&placed);
+                for c in &placed {
+                    tracing::debug!(?c, "SUMO's collision");
                 }
-                for t in tracks
-                    .iter()
-                    .filter(|t| list.iter().any(|c| c.involves(&t.joiner_id)))
-                {
-                    tracing::debug!(joiner = %t.joiner_id, span = ?t.span(), outcome = ?t.outcome, "an event of a joiner in SUMO's collisions");
-                }
+                self.collisions.extend(placed);
                 self.logged.joiner += logged.joiner;
                 self.logged.near += logged.near;
                 self.logged.after += logged.after;
@@ -188,6 +186,12 @@ impl WorldLedger {
         counts.sumo_after_collisions = self.logged.after;
         counts.sumo_collisions = self.logged.total;
         counts.ssm = self.conflicts;
+    }
+
+    /// SUMO's collisions in the closed worlds, each placed among its world's events (the
+    /// live world's are known only when it closes).
+    pub(crate) fn collisions(&self) -> &[PlacedCollision] {
+        &self.collisions
     }
 
     /// The cost of the closed worlds and the `live` one.

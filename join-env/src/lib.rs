@@ -96,8 +96,9 @@ mod vec;
 pub use config::{EnvConfig, EnvConfigError, LoadSchedule};
 pub use files::write_atomic;
 pub use judge::{
-    attribute, attribute_conflicts, ConflictCounts, EventTrack, Judge, Judgement, LandingFacts,
-    LoggedCounts, ManeuverFacts, ManeuverSettings, AFTERMATH_S,
+    attribute_conflicts, count_collisions, place_collision, place_collisions, CollisionPlace,
+    ConflictCounts, EventTrack, Judge, Judgement, LandingFacts, LoggedCounts, ManeuverFacts,
+    ManeuverSettings, PlacedCollision, AFTERMATH_S,
 };
 pub use outcome::{EventCounts, FailureReason, Outcome};
 pub use settings::EnvSettings;
@@ -253,6 +254,13 @@ impl Env {
     /// The counts so far.
     pub fn counters(&self) -> &EventCounts {
         &self.counts
+    }
+
+    /// SUMO's own record of the collisions in the worlds closed so far, each placed among
+    /// its world's events ([`crate::place_collision`]); the running world's join them when
+    /// it closes (after [`Self::close`], every world's are here).
+    pub fn sumo_collisions(&self) -> &[crate::PlacedCollision] {
+        self.ledger.collisions()
     }
 
     /// The world of the running episode (for tests and tools).

@@ -19,7 +19,7 @@ use controller::{Action, Observation};
 
 use crate::seed::{derive, Stream};
 
-use super::{Env, EnvConfig, EnvError, EventCounts, Step, Timing};
+use super::{Env, EnvConfig, EnvError, EventCounts, PlacedCollision, Step, Timing};
 
 /// Decides the actions of one environment.
 pub trait Agent: Send {
@@ -96,6 +96,8 @@ pub struct EnvRun<A> {
     pub counts: EventCounts,
     /// Where its time went.
     pub timing: Timing,
+    /// SUMO's record of the collisions in its worlds, each placed among their events.
+    pub collisions: Vec<PlacedCollision>,
     /// Wall time of its run (start-up and resets included).
     pub wall: Duration,
 }
@@ -196,6 +198,7 @@ fn run_one<A: Agent>(
         agent,
         counts: *env.counters(),
         timing: env.timing(),
+        collisions: env.sumo_collisions().to_vec(),
         wall: started.elapsed(),
     })
 }

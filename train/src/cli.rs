@@ -595,6 +595,13 @@ pub struct BenchArgs {
     /// Most simulation steps per TraCI round trip (1: exact single stepping).
     #[arg(long, default_value_t = WorldConfig::DEFAULT_MAX_COARSE_STEPS, value_parser = clap::value_parser!(u32).range(1..=i64::from(WorldConfig::MAX_COARSE_STEPS_LIMIT)), value_name = "N")]
     pub coarse_steps: u32,
+    /// The world's release guard, s, as `train eval --release-guard` (0: the paper's world).
+    #[arg(long, default_value_t = 0.0, value_parser = parse_seconds, value_name = "S")]
+    pub release_guard: f32,
+    /// The world's floor for every mixed-lane CAV, as `train eval --mixed-cav-floor` (the
+    /// world then steps singly, so this times the floor with its single steps).
+    #[arg(long)]
+    pub mixed_cav_floor: bool,
 }
 
 /// Parses a threshold in seconds: finite and not negative.

@@ -147,6 +147,62 @@ fn an_eval_with_the_floor_records_it_and_its_takeovers() {
     }
 }
 
+/// `collisions.csv` is SUMO's record row by row: as many rows as the summary counts
+/// collisions, placed as the summary counts them, each joiner's own in an event that
+/// ended in a collision. A random policy in heavy traffic, shield off, collides.
+#[test]
+fn sumo_collisions_are_listed_one_per_row_as_the_summary_counts_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("eval");
+    let (json, _) = run(&[
+        "eval",
+        "--policy",
+        "random",
+        "--loads",
+        "2000,2000",
+        "--events",
+        "10",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let world = &json["world"];
+    let csv = std::fs::read_to_string(out.join("collisions.csv")).unwrap();
+    let places = csv_column(&csv, "place");
+    assert_eq!(
+        places.len() as u64,
+        world["sumo_collisions"].as_u64().unwrap(),
+        "{csv}"
+    );
+    assert!(
+        !places.is_empty(),
+        "a random policy in heavy traffic collided: {json}"
+    );
+    let count = |word: &str| places.iter().filter(|p| p.as_str() == word).count() as u64;
+    assert_eq!(
+        count("joiner"),
+        world["sumo_joiner_collisions"].as_u64().unwrap()
+    );
+    assert_eq!(
+        count("after") + count("near+after"),
+        world["sumo_after_collisions"].as_u64().unwrap()
+    );
+    assert_eq!(
+        count("near") + count("near+after"),
+        world["sumo_near_collisions"].as_u64().unwrap()
+    );
+    let outcomes = csv_column(&csv, "event_outcome");
+    for (place, outcome) in places.iter().zip(&outcomes) {
+        if place == "joiner" {
+            assert_eq!(outcome, "collision", "{csv}");
+        }
+    }
+    for load in csv_column(&csv, "load_mixed_veh_per_h") {
+        assert_eq!(load, "2000");
+    }
+}
+
 /// The values of the column named `name` of a CSV without quoted commas, row by row.
 fn csv_column(csv: &str, name: &str) -> Vec<String> {
     let mut lines = csv.lines();
@@ -339,6 +395,9 @@ fn bench_env_reports_rates_and_bare_sumo() {
         "50",
     ]);
     assert_eq!(json["decision_steps"], 50);
+    // The world's options the run had: the paper's world unless asked.
+    assert_eq!(json["release_guard_s"], 0.0);
+    assert_eq!(json["mixed_cav_floor"], false);
     let sim_steps = json["sim_steps"].as_u64().unwrap();
     // The warm-up alone is 1200 steps; decision steps add up to 5 each.
     assert!(
@@ -381,7 +440,7 @@ fn usage_errors_exit_with_2_and_say_why() {
 }
 
 /// `--coarse-steps 1` (exact single stepping) runs one round trip per simulation step,
-/// the default far fewer; 0 is refused with the allowed range.
+/// the default far fewer, the floor one again; 0 is refused with the allowed range.
 #[test]
 fn coarse_steps_select_round_trips_per_step() {
     let round_trips = |extra: &[&str]| {
@@ -409,6 +468,11 @@ fn coarse_steps_select_round_trips_per_step() {
     // The default is recorded as the value it is.
     assert_eq!(flag, 5);
     assert!(trips * 2.0 < steps, "{trips} round trips for {steps} steps");
+    // The floor watches every mixed-lane CAV each step: the world steps singly under it
+    // whatever `--coarse-steps` says, so bench-env times the floor with its single steps.
+    let (flag, trips, steps) = round_trips(&["--mixed-cav-floor"]);
+    assert_eq!(flag, 5);
+    assert!((trips - steps).abs() < 1e-9, "{trips} vs {steps}");
 
     let output = Command::new(env!("CARGO_BIN_EXE_train"))
         .args(["bench-env", "--loads", "1000,1000", "--decision-steps", "5"])

@@ -409,6 +409,13 @@ impl<P: Policy> CarRun<P> {
         &self.counts
     }
 
+    /// SUMO's own record of the collisions in the worlds closed so far, each placed among
+    /// its world's events ([`crate::place_collision`]); the running world's join them when
+    /// it closes (after [`Self::close`], every world's are here).
+    pub fn sumo_collisions(&self) -> &[crate::PlacedCollision] {
+        self.ledger.collisions()
+    }
+
     /// The world of the current episode, if one runs.
     pub fn world(&self) -> Option<&World> {
         self.world.as_ref()

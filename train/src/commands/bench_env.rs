@@ -58,6 +58,8 @@ fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, RunEr
     let scenario = args.scenario.clone().unwrap_or_else(ScenarioFile::paper);
     let settings = EnvSettings {
         coarse_steps: args.coarse_steps,
+        release_guard_s: args.release_guard,
+        mixed_cav_floor: args.mixed_cav_floor,
         ..EnvSettings::default()
     };
     let config = EnvConfig {
@@ -171,6 +173,8 @@ fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, RunEr
         pinned: args.pin,
         prefetch: !args.no_prefetch,
         coarse_steps: Some(args.coarse_steps),
+        release_guard_s: args.release_guard,
+        mixed_cav_floor: args.mixed_cav_floor,
         decision_steps,
         sim_steps,
         wall_s: wall.as_secs_f64(),

@@ -68,6 +68,10 @@ pub struct BenchReport {
     /// Most simulation steps per TraCI round trip (`null` in summaries written before it was
     /// always recorded: the world's default, 5).
     pub coarse_steps: Option<u32>,
+    /// The world's release guard, s (0: none, the paper's world).
+    pub release_guard_s: f32,
+    /// Whether the world's floor for every mixed-lane CAV was on (it steps singly then).
+    pub mixed_cav_floor: bool,
     /// Decision steps run, all environments.
     pub decision_steps: u64,
     /// Simulation steps run by environment 0.

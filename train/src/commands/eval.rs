@@ -13,9 +13,9 @@ use join_env::{run_parallel_until, Budget, EnvConfig, EnvJob, EnvSettings, Event
 use sim_bridge::scenario::{LoadPair, ScenarioFile};
 use train::cli::{EvalArgs, EvalPolicy, Runtime};
 use train::report::output::OutputDir;
-use train::report::{self, EventRecord, OutcomeKind, WorldHealth};
+use train::report::{self, CollisionRecord, EventRecord, OutcomeKind, WorldHealth};
 
-use super::eval_car::{gui_settings, run_car_pair, socket_settings, CarSettings};
+use super::eval_car::{gui_settings, run_car_pair, socket_settings, CarSettings, PairOutput};
 use super::eval_report::{print_car_report, CarReport, EvalReport, Saver};
 use super::policies::{load_model, FixedPolicy, Model, Recorder};
 use super::{stop_flag_on_signals, to_json, CommandResult, Context, Failure, RunError};
@@ -104,6 +104,7 @@ pub(super) fn eval(
     let loads = &args.loads.0;
     let bar = train::progress::bar(args.events * loads.len() as u64, "events", show_progress);
     let mut records = Vec::new();
+    let mut collisions = Vec::new();
     let mut decision_steps = 0;
     let mut health = Vec::new();
     let unfinished = |source: RunError, saved: usize| RunError::Unfinished {
@@ -144,7 +145,7 @@ pub(super) fn eval(
             bar: &bar,
             cancel,
         };
-        let (pair_records, counts, pair_car) = match args.runtime {
+        let pair_output = match args.runtime {
             Runtime::Env => pair.run_env(jobs).map_err(|e| unfinished(e, index))?,
             Runtime::Controller | Runtime::Can | Runtime::Vcan => {
                 let car = CarSettings {
@@ -170,7 +171,14 @@ pub(super) fn eval(
                 dir: saver.out.path().to_path_buf(),
             });
         }
+        let PairOutput {
+            records: pair_records,
+            counts,
+            car: pair_car,
+            collisions: pair_collisions,
+        } = pair_output;
         car_report.add(&pair_car);
+        collisions.extend(pair_collisions);
         let first = records.len();
         records.extend(pair_records);
         check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)
@@ -180,13 +188,14 @@ pub(super) fn eval(
             load,
             WorldHealth::of(&counts, args.ssm, args.mixed_cav_floor),
         ));
-        last_saved = Some(saver.save(&records, &health, decision_steps, &car_report)?);
+        last_saved =
+            Some(saver.save(&records, &collisions, &health, decision_steps, &car_report)?);
         tracing::info!(%load, decision_steps = counts.decision_steps, episodes = counts.episodes, "load pair done");
     }
     bar.finish_and_clear();
     match last_saved {
         Some(report) => Ok(report),
-        None => saver.save(&records, &health, decision_steps, &car_report),
+        None => saver.save(&records, &collisions, &health, decision_steps, &car_report),
     }
 }
 
@@ -248,10 +257,7 @@ struct PairRun<'a> {
 impl PairRun<'_> {
     /// Runs `jobs` in parallel, the policy of environment i on the i-th policy seed; the
     /// records of every finished event and the environments' counters together.
-    fn run_env(
-        &self,
-        jobs: Vec<EnvJob>,
-    ) -> Result<(Vec<EventRecord>, EventCounts, CarReport), RunError> {
+    fn run_env(&self, jobs: Vec<EnvJob>) -> Result<PairOutput, RunError> {
         let runs = run_parallel_until(
             jobs,
             |i| Recorder {
@@ -270,13 +276,14 @@ impl PairRun<'_> {
             },
             self.cancel,
         )?;
-        let mut counts = EventCounts::default();
-        let mut records = Vec::new();
-        for run in runs {
-            counts.add(&run.counts);
-            records.extend(run.agent.records);
+        let mut pair = PairOutput::default();
+        for (i, run) in runs.into_iter().enumerate() {
+            pair.counts.add(&run.counts);
+            pair.records.extend(run.agent.records);
+            pair.collisions
+                .extend(CollisionRecord::of_env(self.load, i, &run.collisions));
         }
-        Ok((records, counts, CarReport::default()))
+        Ok(pair)
     }
 }
 

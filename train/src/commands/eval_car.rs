@@ -14,12 +14,12 @@ use join_env::car::frame_faults::FrameFaultSpec;
 use join_env::car::socket::SocketSettings;
 use join_env::car::CarRun;
 use join_env::seed::{derive, Stream};
-use join_env::{Budget, EnvConfig, EnvError, EnvJob, EventCounts, Outcome};
+use join_env::{Budget, EnvConfig, EnvError, EnvJob, EventCounts, Outcome, PlacedCollision};
 use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::SilConfig;
 use sim_bridge::world::{GuiConfig, Screenshot};
 use train::cli::{EvalArgs, EvalPolicy};
-use train::report::{self, EventRecord, OutcomeKind};
+use train::report::{self, CollisionRecord, EventRecord, OutcomeKind};
 
 use super::eval_report::CarReport;
 use super::policies::{FixedPolicy, Model};
@@ -128,6 +128,19 @@ pub struct CarSettings<'a> {
     pub can_log: Option<&'a std::path::Path>,
 }
 
+/// What one load pair's evaluation gave, over its environments.
+#[derive(Debug, Default)]
+pub struct PairOutput {
+    /// Every event, finished or cut off.
+    pub records: Vec<EventRecord>,
+    /// The environments' counters, added up.
+    pub counts: EventCounts,
+    /// What the car-in-the-loop runtimes add (empty for the environment's).
+    pub car: CarReport,
+    /// SUMO's record of the collisions, environment by environment.
+    pub collisions: Vec<CollisionRecord>,
+}
+
 /// One load pair through the car's controller: environment `i` of `jobs` runs its
 /// scenarios (its seed) in its own thread until its budget of finished events.
 pub fn run_car_pair(
@@ -137,7 +150,7 @@ pub fn run_car_pair(
     load: LoadPair,
     bar: &ProgressBar,
     cancel: &AtomicBool,
-) -> Result<(Vec<EventRecord>, EventCounts, CarReport), RunError> {
+) -> Result<PairOutput, RunError> {
     let results = std::thread::scope(|scope| {
         let handles: Vec<_> = jobs
             .into_iter()
@@ -161,16 +174,16 @@ pub fn run_car_pair(
             .map(|(i, h)| h.join().unwrap_or(Err(RunError::Env(EnvError::Worker(i)))))
             .collect::<Vec<_>>()
     });
-    let mut records = Vec::new();
-    let mut counts = EventCounts::default();
-    let mut car_report = CarReport::default();
-    for result in results {
-        let (r, c, car) = result?;
-        records.extend(r);
-        counts.add(&c);
-        car_report.add(&car);
+    let mut pair = PairOutput::default();
+    for (i, result) in results.into_iter().enumerate() {
+        let (env, collisions) = result?;
+        pair.records.extend(env.records);
+        pair.counts.add(&env.counts);
+        pair.car.add(&env.car);
+        pair.collisions
+            .extend(CollisionRecord::of_env(load, i, &collisions));
     }
-    Ok((records, counts, car_report))
+    Ok(pair)
 }
 
 /// One environment of [`run_car_pair`]: events until its budget of finished ones, each
@@ -182,7 +195,7 @@ fn run_car_env(
     load: LoadPair,
     bar: &ProgressBar,
     cancel: &AtomicBool,
-) -> Result<(Vec<EventRecord>, EventCounts, CarReport), RunError> {
+) -> Result<(PairOutput, Vec<PlacedCollision>), RunError> {
     let policy = FixedPolicy::for_eval(car.policy, car.model, policy_seed);
     let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
     run.set_faults(car.faults);
@@ -248,5 +261,11 @@ fn run_car_env(
         frame_faults: (car.bus || car.socket.is_some()).then(|| car.frame_faults.to_string()),
         socket: car.socket.is_some().then(|| run.socket_counts()),
     };
-    Ok((records, *run.counters(), car_report))
+    let pair = PairOutput {
+        records,
+        counts: *run.counters(),
+        car: car_report,
+        collisions: Vec::new(),
+    };
+    Ok((pair, run.sumo_collisions().to_vec()))
 }

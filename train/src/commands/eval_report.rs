@@ -14,7 +14,7 @@ use serde::Serialize;
 use sim_bridge::scenario::{LoadPair, ScenarioFile};
 use train::cli::{EvalArgs, EvalPolicy, Runtime};
 use train::report::output::OutputDir;
-use train::report::{self, EvalOutputs, EventRecord, LoadSummary, WorldHealth};
+use train::report::{self, CollisionRecord, EvalOutputs, EventRecord, LoadSummary, WorldHealth};
 
 use super::policies::{ModelSummary, ShieldSettings};
 use super::RunError;
@@ -102,6 +102,7 @@ impl Saver<'_> {
     pub(super) fn save(
         &self,
         records: &[EventRecord],
+        collisions: &[CollisionRecord],
         health: &[(LoadPair, WorldHealth)],
         decision_steps: u64,
         car: &CarReport,
@@ -156,6 +157,7 @@ impl Saver<'_> {
         let outputs = report::write_eval_outputs(
             &self.out,
             records,
+            collisions,
             &eval_report.loads,
             &eval_report,
             &title,

@@ -79,6 +79,7 @@ pub fn evaluate_policy(
     } = *protocol;
     use join_env::{run_parallel, Budget, EnvJob};
     let mut records = Vec::new();
+    let mut collisions = Vec::new();
     let mut health = Vec::new();
     for (index, &load) in loads.iter().enumerate() {
         let mut env = env_config(cfg, derive(seed, Stream::LoadPair, index as u64))?;
@@ -95,9 +96,10 @@ pub fn evaluate_policy(
             |_, _| {},
         )?;
         let mut counts = EventCounts::default();
-        for run in runs {
+        for (i, run) in runs.into_iter().enumerate() {
             counts.add(&run.counts);
             records.extend(run.agent.records);
+            collisions.extend(report::CollisionRecord::of_env(load, i, &run.collisions));
         }
         health.push((
             load,
@@ -124,6 +126,7 @@ pub fn evaluate_policy(
     report::write_eval_outputs(
         &crate::report::output::OutputDir::prepare(out)?,
         &records,
+        &collisions,
         &summaries,
         &summary,
         &format!("{policy}: outcome rates"),

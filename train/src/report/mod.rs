@@ -7,7 +7,8 @@
 //! [`summarize`] turns one [`EventRecord`] per finished join attempt into a
 //! [`LoadSummary`] per load pair (pure, no I/O). [`write_eval_outputs`] writes them into an
 //! output folder: `summary.csv`, `summary.md` (a markdown table), `summary.json`,
-//! `events.csv` (one row per event) and `rates.svg` (stacked outcome rates per load pair).
+//! `events.csv` (one row per event), `collisions.csv` (SUMO's record of the collisions,
+//! one row each, [`collisions`]) and `rates.svg` (stacked outcome rates per load pair).
 //! Every file is written atomically: into a temporary file in the same folder, then renamed,
 //! so a reader never sees half a file and an interrupted run leaves the old one intact.
 //!
@@ -26,6 +27,7 @@
 //! the first three are 0.
 
 pub mod bench;
+pub mod collisions;
 pub mod compare;
 pub mod figure;
 pub mod generalise;
@@ -42,8 +44,10 @@ use serde::Serialize;
 
 use output::OutputDir;
 
+pub use collisions::CollisionRecord;
 pub use render::{
-    card_table, events_csv, percent_with_interval, rates_svg, summary_csv, summary_markdown,
+    card_table, collisions_csv, events_csv, percent_with_interval, rates_svg, summary_csv,
+    summary_markdown,
 };
 pub use summary::{
     summarize, veto_text, wilson, EventRecord, FailureCounts, LoadSummary, ManeuverSummary,
@@ -106,6 +110,8 @@ pub struct EvalOutputs {
     pub summary_json: PathBuf,
     /// `events.csv`.
     pub events_csv: PathBuf,
+    /// `collisions.csv`: SUMO's record of the collisions, one row each.
+    pub collisions_csv: PathBuf,
     /// `rates.svg`.
     pub plot: PathBuf,
     /// `rates.png`, the same figure rasterised.
@@ -118,6 +124,7 @@ pub struct EvalOutputs {
 pub fn write_eval_outputs(
     out: &OutputDir,
     records: &[EventRecord],
+    collisions: &[CollisionRecord],
     summaries: &[LoadSummary],
     summary_json: &impl Serialize,
     plot_title: &str,
@@ -128,6 +135,7 @@ pub fn write_eval_outputs(
         summary_markdown: out.file("summary.md"),
         summary_json: out.file("summary.json"),
         events_csv: out.file("events.csv"),
+        collisions_csv: out.file("collisions.csv"),
         plot: out.file("rates.svg"),
         plot_png: out.file("rates.png"),
     };
@@ -136,6 +144,7 @@ pub fn write_eval_outputs(
     let mut json = serde_json::to_vec_pretty(summary_json)?;
     json.push(b'\n');
     let events = events_csv(records)?;
+    let collisions = collisions_csv(collisions)?;
     let svg = rates_svg(summaries, plot_title).map_err(|message| ReportError::Plot {
         path: outputs.plot.clone(),
         message,
@@ -149,6 +158,7 @@ pub fn write_eval_outputs(
         ("summary.md", markdown.as_bytes()),
         ("summary.json", &json),
         ("events.csv", events.as_bytes()),
+        ("collisions.csv", collisions.as_bytes()),
         ("rates.svg", svg.as_bytes()),
         ("rates.png", &png),
     ])?;

@@ -1,13 +1,16 @@
-//! The summaries as text and pictures: CSV rows, the markdown table, the model card's
-//! table, and the stacked-rate figure.
+//! The summaries as text and pictures: CSV rows (load pairs, events, SUMO's collisions),
+//! the markdown table, the model card's table, and the stacked-rate figure.
 
 use std::path::Path;
 
 use serde::Serialize;
 
+use super::collisions::{CollisionRecord, CollisionRow};
 use super::summary::{wilson, EventRecord, LoadSummary, OutcomeCounts, OutcomeKind, Stats};
 use super::ReportError;
-use join_env::FailureReason;
+use join_env::{CollisionPlace, FailureReason, PlacedCollision};
+use sim_bridge::collision_log::LoggedCollision;
+use sim_bridge::scenario::LoadPair;
 
 /// One flat CSV row of a [`LoadSummary`].
 #[derive(Debug, Serialize)]
@@ -180,6 +183,36 @@ pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
         }),
         Path::new("events.csv"),
     )
+}
+
+/// SUMO's collisions, one row each; the header alone when there was none (a reader
+/// tells "no collision" from "not written").
+pub fn collisions_csv(records: &[CollisionRecord]) -> Result<String, ReportError> {
+    let name = Path::new("collisions.csv");
+    if records.is_empty() {
+        // The header is the rows' field names: written from a blank row, its data line
+        // dropped.
+        let blank = CollisionRecord {
+            load: LoadPair::new(0, 0),
+            env: 0,
+            placed: PlacedCollision {
+                collision: LoggedCollision {
+                    time_s: 0.0,
+                    collider: String::new(),
+                    victim: String::new(),
+                    collider_speed: 0.0,
+                    victim_speed: 0.0,
+                    lane: String::new(),
+                    pos: 0.0,
+                },
+                place: CollisionPlace::default(),
+            },
+        };
+        let text = to_csv(std::iter::once(CollisionRow::from(&blank)), name)?;
+        let header = text.lines().next().unwrap_or_default();
+        return Ok(format!("{header}\n"));
+    }
+    to_csv(records.iter().map(CollisionRow::from), name)
 }
 
 fn to_csv<T: Serialize>(rows: impl Iterator<Item = T>, name: &Path) -> Result<String, ReportError> {

@@ -44,6 +44,17 @@ impl OutcomeKind {
         OutcomeKind::Fault,
     ];
 
+    /// The kind of a finished event's outcome.
+    pub fn of(outcome: &Outcome) -> OutcomeKind {
+        match outcome {
+            Outcome::Success { .. } => OutcomeKind::Success,
+            Outcome::Failure(_) => OutcomeKind::Failure,
+            Outcome::Collision => OutcomeKind::Collision,
+            Outcome::Abandoned => OutcomeKind::Abandoned,
+            Outcome::Fault => OutcomeKind::Fault,
+        }
+    }
+
     /// Lower-case name used in files.
     pub fn name(self) -> &'static str {
         match self {
@@ -80,18 +91,14 @@ pub struct EventRecord {
 impl EventRecord {
     /// The record of an event that ended with `outcome` after `decision_steps`.
     pub fn of(load: LoadPair, outcome: &Outcome, decision_steps: u32) -> EventRecord {
-        let (kind, join_distance_m, failure_reason) = match *outcome {
-            Outcome::Success { join_distance } => {
-                (OutcomeKind::Success, Some(f64::from(join_distance)), None)
-            }
-            Outcome::Failure(reason) => (OutcomeKind::Failure, None, Some(reason)),
-            Outcome::Collision => (OutcomeKind::Collision, None, None),
-            Outcome::Abandoned => (OutcomeKind::Abandoned, None, None),
-            Outcome::Fault => (OutcomeKind::Fault, None, None),
+        let (join_distance_m, failure_reason) = match *outcome {
+            Outcome::Success { join_distance } => (Some(f64::from(join_distance)), None),
+            Outcome::Failure(reason) => (None, Some(reason)),
+            Outcome::Collision | Outcome::Abandoned | Outcome::Fault => (None, None),
         };
         EventRecord {
             load,
-            outcome: kind,
+            outcome: OutcomeKind::of(outcome),
             decision_steps,
             join_distance_m,
             failure_reason,

@@ -222,7 +222,23 @@ fn outputs_are_written_atomically_and_replace_old_files() {
     let records = sample();
     let summaries = summarize(&records);
     let out = OutputDir::prepare(&out).unwrap();
-    let outputs = write_eval_outputs(&out, &records, &summaries, &summaries, "test").unwrap();
+    let collisions = [collision_record()];
+    let outputs =
+        write_eval_outputs(&out, &records, &collisions, &summaries, &summaries, "test").unwrap();
+    let csv = std::fs::read_to_string(&outputs.collisions_csv).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some(
+            "load_mixed_veh_per_h,load_platoon_veh_per_h,env,time_s,collider,victim,\
+             collider_speed_mps,victim_speed_mps,lane,pos_m,place,event_joiner,event_outcome"
+        )
+    );
+    assert_eq!(
+        lines.next(),
+        Some("1500,2000,1,412.5,cav.7,hdv.31,9.25,0.5,mixed_0,1830.0,after,cav.7,success")
+    );
+    assert_eq!(lines.next(), None);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&outputs.summary_json).unwrap()).unwrap();
     assert_eq!(json[0]["counts"]["success"], 2);
@@ -238,11 +254,23 @@ fn outputs_are_written_atomically_and_replace_old_files() {
     let svg = std::fs::read_to_string(&outputs.plot).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("(500, 2000)") && svg.contains("collision"));
     // Second write replaces, and no temporary files are left behind.
-    write_eval_outputs(&out, &records[..1], &summarize(&records[..1]), &(), "test").unwrap();
+    write_eval_outputs(
+        &out,
+        &records[..1],
+        &[],
+        &summarize(&records[..1]),
+        &(),
+        "test",
+    )
+    .unwrap();
     assert_eq!(
         std::fs::read_to_string(&outputs.summary_json).unwrap(),
         "null\n"
     );
+    // No collision: the header alone, so "none" reads apart from "not written".
+    let csv = std::fs::read_to_string(&outputs.collisions_csv).unwrap();
+    assert_eq!(csv.lines().count(), 1);
+    assert!(csv.starts_with("load_mixed_veh_per_h,"), "{csv}");
     let mut names: Vec<String> = std::fs::read_dir(out.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -251,6 +279,7 @@ fn outputs_are_written_atomically_and_replace_old_files() {
     assert_eq!(
         names,
         [
+            "collisions.csv",
             "events.csv",
             "rates.png",
             "rates.svg",
@@ -259,6 +288,56 @@ fn outputs_are_written_atomically_and_replace_old_files() {
             "summary.md"
         ]
     );
+}
+
+/// A mixed-lane ex-joiner running into a human driver 10 s after its join.
+fn collision_record() -> CollisionRecord {
+    CollisionRecord {
+        load: LoadPair::new(1500, 2000),
+        env: 1,
+        placed: join_env::PlacedCollision {
+            collision: sim_bridge::collision_log::LoggedCollision {
+                time_s: 412.5,
+                collider: "cav.7".into(),
+                victim: "hdv.31".into(),
+                collider_speed: 9.25,
+                victim_speed: 0.5,
+                lane: "mixed_0".into(),
+                pos: 1830.0,
+            },
+            place: join_env::CollisionPlace {
+                after: true,
+                event_joiner: Some("cav.7".into()),
+                event_outcome: Some(join_env::Outcome::Success {
+                    join_distance: 20.0,
+                }),
+                ..join_env::CollisionPlace::default()
+            },
+        },
+    }
+}
+
+/// Each place has its word, the joiner's own first.
+#[test]
+fn collision_places_have_one_word_each() {
+    use super::collisions::place_name;
+    let place = |joiner, near, after| join_env::CollisionPlace {
+        joiner,
+        near,
+        after,
+        ..join_env::CollisionPlace::default()
+    };
+    let words: Vec<_> = [
+        place(true, false, true),
+        place(false, true, true),
+        place(false, true, false),
+        place(false, false, true),
+        place(false, false, false),
+    ]
+    .iter()
+    .map(place_name)
+    .collect();
+    assert_eq!(words, ["joiner", "near+after", "near", "after", "away"]);
 }
 
 /// The nearest-rank spread by hand: median, 5th and 95th percentiles, maximum.

@@ -14,7 +14,7 @@
 //! With the study file's `results` folder, what the report needs of a trial is copied
 //! there as each part finishes: `learn.toml`, `trained.json`, the curves
 //! (`metrics.csv`), the chosen policy and `machine.txt` when the run is trained, and
-//! `eval/CONDITION/{summary.json,events.csv}` when an evaluation is. A trial part found
+//! `eval/CONDITION/{summary.json,events.csv,collisions.csv}` when an evaluation is. A trial part found
 //! there counts as finished even when the study folder is gone, and its kept policy is
 //! the one evaluated.
 //!
@@ -138,8 +138,9 @@ const KEPT_TRAINED: [&str; 4] = [
     "policy-last.blob",
     "learn.toml",
 ];
-/// The files of a finished evaluation that its results keep.
-const KEPT_EVAL: [&str; 2] = ["summary.json", "events.csv"];
+/// The files of a finished evaluation that its results keep (`collisions.csv` where the
+/// evaluation wrote one; evaluations before it did count as finished without it).
+const KEPT_EVAL: [&str; 3] = ["summary.json", "events.csv", "collisions.csv"];
 
 /// Whether `trial` is trained, in its folder or in the results.
 fn trained(study: &Study, out: &Path, trial: &Trial) -> bool {
