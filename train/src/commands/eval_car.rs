@@ -14,7 +14,7 @@ use join_env::car::frame_faults::FrameFaultSpec;
 use join_env::car::socket::SocketSettings;
 use join_env::car::CarRun;
 use join_env::seed::{derive, Stream};
-use join_env::{Budget, EnvConfig, EnvError, EnvJob, EventCounts, Outcome, PlacedCollision};
+use join_env::{Budget, EnvConfig, EnvError, EnvJob, EventCounts, Outcome};
 use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::SilConfig;
 use sim_bridge::world::{GuiConfig, Screenshot};
@@ -175,13 +175,12 @@ pub fn run_car_pair(
             .collect::<Vec<_>>()
     });
     let mut pair = PairOutput::default();
-    for (i, result) in results.into_iter().enumerate() {
-        let (env, collisions) = result?;
+    for result in results {
+        let env = result?;
         pair.records.extend(env.records);
         pair.counts.add(&env.counts);
         pair.car.add(&env.car);
-        pair.collisions
-            .extend(CollisionRecord::of_env(load, i, &collisions));
+        pair.collisions.extend(env.collisions);
     }
     Ok(pair)
 }
@@ -195,7 +194,7 @@ fn run_car_env(
     load: LoadPair,
     bar: &ProgressBar,
     cancel: &AtomicBool,
-) -> Result<(PairOutput, Vec<PlacedCollision>), RunError> {
+) -> Result<PairOutput, RunError> {
     let policy = FixedPolicy::for_eval(car.policy, car.model, policy_seed);
     let mut run = CarRun::new(job.config, SilConfig::DEFAULT, policy);
     run.set_faults(car.faults);
@@ -261,11 +260,10 @@ fn run_car_env(
         frame_faults: (car.bus || car.socket.is_some()).then(|| car.frame_faults.to_string()),
         socket: car.socket.is_some().then(|| run.socket_counts()),
     };
-    let pair = PairOutput {
+    Ok(PairOutput {
         records,
         counts: *run.counters(),
         car: car_report,
-        collisions: Vec::new(),
-    };
-    Ok((pair, run.sumo_collisions().to_vec()))
+        collisions: CollisionRecord::of_env(load, env_index, run.sumo_collisions()),
+    })
 }
