@@ -230,8 +230,15 @@ def test_ctrl_c_stops_python_and_its_sumo(tmp_path):
         "    if term or trunc:\n"
         "        env.reset()\n"
     )
+    # A launcher that runs this suite with SIGINT ignored (`nohup ... &` from a script does)
+    # passes that on, and a Python started so never raises KeyboardInterrupt; the child
+    # starts with the default disposition a user's terminal gives it.
     child = subprocess.Popen(
-        [sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, str(script)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         assert child.stdout.readline().strip() == "stepping"
