@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use controller::shield::{BrakingModel, RuleSet, ShieldConfig, ShieldMode, TtcThresholds};
 use join_env::loads::{parse_load, parse_loads, LoadSelection};
+use join_env::EnvSettings;
 use sim_bridge::scenario::{LoadPair, ScenarioFile};
 use sim_bridge::world::WorldConfig;
 
@@ -464,21 +465,9 @@ pub struct EvalArgs {
     /// later (exit code 130) keeps the pairs already done.
     #[arg(long, default_value = "out/eval", value_name = "DIR")]
     pub out: PathBuf,
-    /// Most simulation steps per TraCI round trip (1: exact single stepping).
-    #[arg(long, default_value_t = WorldConfig::DEFAULT_MAX_COARSE_STEPS, value_parser = clap::value_parser!(u32).range(1..=i64::from(WorldConfig::MAX_COARSE_STEPS_LIMIT)), value_name = "N")]
-    pub coarse_steps: u32,
-    /// The world's release guard: for at most S seconds (within the 10 s release cooldown)
-    /// a joiner released on the mixed lane is driven by the car's cruise law, SUMO's ACC
-    /// with a collision-avoidance floor, until it is calm; then SUMO's ACC takes it back
-    /// (docs/MDP.md, Road and traffic). 0: SUMO's ACC at once, the paper's world.
-    #[arg(long, default_value_t = 0.0, value_parser = parse_seconds, value_name = "S")]
-    pub release_guard: f32,
-    /// The world's floor for every mixed-lane CAV: one under SUMO's ACC is driven by the
-    /// car's cruise law whenever staying behind the vehicle ahead needs more than CC's
-    /// comfortable deceleration, until it is calm (docs/MDP.md, Road and traffic). Off:
-    /// SUMO's ACC alone, the paper's world. On, the world steps singly (slower).
-    #[arg(long)]
-    pub mixed_cav_floor: bool,
+    /// The world's options.
+    #[command(flatten)]
+    pub world: WorldArgs,
     /// Equip every vehicle with SUMO's SSM device (TTC and DRAC, SSM's thresholds 3 s and
     /// 3 m/s²) and count the conflicts of the events' joiners, during and after their
     /// events, beside SUMO's collision output (docs/MDP.md, Events). Slows SUMO down.
@@ -592,16 +581,56 @@ pub struct BenchArgs {
     /// Do not prepare the next episode in the background (one SUMO per env strictly).
     #[arg(long)]
     pub no_prefetch: bool,
+    /// The world's options, as `train eval`'s.
+    #[command(flatten)]
+    pub world: WorldArgs,
+}
+
+/// The world's options: how the world steps SUMO and what it adds to SUMO's control of the
+/// mixed-lane CAVs; one definition for every command that builds a world (`train eval`,
+/// `train bench-env`). The defaults are the paper's world.
+#[derive(Debug, Clone, Copy, PartialEq, Args)]
+pub struct WorldArgs {
     /// Most simulation steps per TraCI round trip (1: exact single stepping).
     #[arg(long, default_value_t = WorldConfig::DEFAULT_MAX_COARSE_STEPS, value_parser = clap::value_parser!(u32).range(1..=i64::from(WorldConfig::MAX_COARSE_STEPS_LIMIT)), value_name = "N")]
     pub coarse_steps: u32,
-    /// The world's release guard, s, as `train eval --release-guard` (0: the paper's world).
+    /// The world's release guard: for at most S seconds (within the 10 s release cooldown)
+    /// a joiner released on the mixed lane is driven by the car's cruise law, SUMO's ACC
+    /// with a collision-avoidance floor, until it is calm; then SUMO's ACC takes it back
+    /// (docs/MDP.md, Road and traffic). 0: SUMO's ACC at once, the paper's world.
     #[arg(long, default_value_t = 0.0, value_parser = parse_seconds, value_name = "S")]
     pub release_guard: f32,
-    /// The world's floor for every mixed-lane CAV, as `train eval --mixed-cav-floor` (the
-    /// world then steps singly, so this times the floor with its single steps).
+    /// The world's floor for every mixed-lane CAV: one under SUMO's ACC is driven by the
+    /// car's cruise law whenever staying behind the vehicle ahead needs more than CC's
+    /// comfortable deceleration, until it is calm (docs/MDP.md, Road and traffic). Off:
+    /// SUMO's ACC alone, the paper's world. On, the world steps singly (slower).
     #[arg(long)]
     pub mixed_cav_floor: bool,
+}
+
+impl WorldArgs {
+    /// The paper's world: coarse steps at their default, no release guard, no floor.
+    pub const PAPER: Self = Self {
+        coarse_steps: WorldConfig::DEFAULT_MAX_COARSE_STEPS,
+        release_guard: 0.0,
+        mixed_cav_floor: false,
+    };
+
+    /// `settings` with these options in place of its own.
+    pub fn apply(self, settings: EnvSettings) -> EnvSettings {
+        EnvSettings {
+            coarse_steps: self.coarse_steps,
+            release_guard_s: self.release_guard,
+            mixed_cav_floor: self.mixed_cav_floor,
+            ..settings
+        }
+    }
+}
+
+impl Default for WorldArgs {
+    fn default() -> Self {
+        Self::PAPER
+    }
 }
 
 /// Parses a threshold in seconds: finite and not negative.
@@ -671,6 +700,56 @@ mod tests {
         assert_eq!(args.events, 20);
         assert_eq!(args.loads.0.len(), 16);
         assert_eq!(args.out, PathBuf::from("out/eval"));
+    }
+
+    #[test]
+    fn eval_and_bench_env_read_the_world_options_alike_and_default_to_the_papers_world() {
+        let world = |words: &[&str]| match Cli::try_parse_from(words).unwrap().command {
+            Command::Eval(args) => args.world,
+            Command::BenchEnv(args) => args.world,
+            _ => panic!("neither eval nor bench-env"),
+        };
+        let eval = [
+            "train", "eval", "--policy", "random", "--loads", "all", "--events", "1",
+        ];
+        let bench = [
+            "train",
+            "bench-env",
+            "--loads",
+            "500,500",
+            "--decision-steps",
+            "1",
+        ];
+        let options = [
+            "--coarse-steps",
+            "1",
+            "--release-guard",
+            "10",
+            "--mixed-cav-floor",
+        ];
+        let set = WorldArgs {
+            coarse_steps: 1,
+            release_guard: 10.0,
+            mixed_cav_floor: true,
+        };
+        assert_eq!(world(&[&eval[..], &options].concat()), set);
+        assert_eq!(world(&[&bench[..], &options].concat()), set);
+        assert_eq!(world(&eval), WorldArgs::PAPER);
+        assert_eq!(world(&bench), WorldArgs::PAPER);
+        // The paper's world is the environment's own default, field for field.
+        assert_eq!(
+            WorldArgs::PAPER.apply(EnvSettings::default()),
+            EnvSettings::default()
+        );
+        let applied = set.apply(EnvSettings::default());
+        assert_eq!(
+            (
+                applied.coarse_steps,
+                applied.release_guard_s,
+                applied.mixed_cav_floor
+            ),
+            (1, 10.0, true)
+        );
     }
 
     #[test]

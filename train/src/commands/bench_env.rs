@@ -56,12 +56,7 @@ fn bench_controller_loop(
 /// Runs `train bench-env`.
 fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, RunError> {
     let scenario = args.scenario.clone().unwrap_or_else(ScenarioFile::paper);
-    let settings = EnvSettings {
-        coarse_steps: args.coarse_steps,
-        release_guard_s: args.release_guard,
-        mixed_cav_floor: args.mixed_cav_floor,
-        ..EnvSettings::default()
-    };
+    let settings = args.world.apply(EnvSettings::default());
     let config = EnvConfig {
         prefetch_episode: !args.no_prefetch,
         ..settings
@@ -172,9 +167,9 @@ fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, RunEr
         envs: args.envs,
         pinned: args.pin,
         prefetch: !args.no_prefetch,
-        coarse_steps: Some(args.coarse_steps),
-        release_guard_s: args.release_guard,
-        mixed_cav_floor: args.mixed_cav_floor,
+        coarse_steps: Some(args.world.coarse_steps),
+        release_guard_s: args.world.release_guard,
+        mixed_cav_floor: args.world.mixed_cav_floor,
         decision_steps,
         sim_steps,
         wall_s: wall.as_secs_f64(),

@@ -186,7 +186,7 @@ pub(super) fn eval(
         decision_steps += counts.decision_steps;
         health.push((
             load,
-            WorldHealth::of(&counts, args.ssm, args.mixed_cav_floor),
+            WorldHealth::of(&counts, args.ssm, args.world.mixed_cav_floor),
         ));
         last_saved =
             Some(saver.save(&records, &collisions, &health, decision_steps, &car_report)?);
@@ -235,12 +235,9 @@ fn env_settings(args: &EvalArgs) -> EnvSettings {
         ttc_lane_change_s: args.ttc_lane_change,
         ttc_keep_lane_s: args.ttc_keep_lane,
         lane_change_min_gap_m: args.lane_change_min_gap,
-        coarse_steps: args.coarse_steps,
         gap_closing_limit_s: args.gap_closing_s,
-        release_guard_s: args.release_guard,
-        mixed_cav_floor: args.mixed_cav_floor,
         ssm: args.ssm,
-        ..EnvSettings::default()
+        ..args.world.apply(EnvSettings::default())
     }
 }
 

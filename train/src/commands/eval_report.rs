@@ -130,9 +130,9 @@ impl Saver<'_> {
             events_per_load: args.events,
             envs: args.envs,
             // The car's runtime steps the simulation once per tick.
-            coarse_steps: (!args.runtime.is_car()).then_some(args.coarse_steps),
-            release_guard_s: args.release_guard,
-            mixed_cav_floor: args.mixed_cav_floor,
+            coarse_steps: (!args.runtime.is_car()).then_some(args.world.coarse_steps),
+            release_guard_s: args.world.release_guard,
+            mixed_cav_floor: args.world.mixed_cav_floor,
             ssm: args.ssm,
             loads: summaries,
             unfinished_loads: args

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
 use sim_bridge::scenario::ScenarioFile;
-use train::cli::{EvalArgs, EvalPolicy, GeneraliseArgs, Runtime};
+use train::cli::{EvalArgs, EvalPolicy, GeneraliseArgs, Runtime, WorldArgs};
 use train::report::generalise::{self, Cell, CellResult};
 use train::report::ReportError;
 
@@ -151,9 +151,7 @@ fn cell_eval_args(
         ttc_keep_lane: shield.ttc.keep_lane,
         envs: args.envs,
         out: PathBuf::from(out),
-        coarse_steps: sim_bridge::world::WorldConfig::DEFAULT_MAX_COARSE_STEPS,
-        release_guard: 0.0,
-        mixed_cav_floor: false,
+        world: WorldArgs::PAPER,
         ssm: false,
         seed: args.seed,
         gui: false,
