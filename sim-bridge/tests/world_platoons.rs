@@ -817,6 +817,39 @@ fn how_a_join_ends_decides_what_the_joiner_becomes() {
     assert_eq!(v.released_at, None, "not a mixed-lane release");
 }
 
+/// With the floor on, a CAV that ends its join on the platoon lane (joined behind its
+/// target, or released there as a platoon of its own) is no longer the floor's: after the
+/// next step SUMO reports neither its floor's variable subscription nor a context
+/// subscription around it, while it had the first as a cruising mixed-lane CAV.
+#[test]
+fn the_floor_stops_watching_a_cav_that_ends_its_join_on_the_platoon_lane() {
+    let _g = one_sumo();
+    let mut w = world_with(1500, 1500, 11, |c| c.mixed_cav_floor = true);
+    w.run_steps(WARMUP).unwrap();
+    for end in [JoinEnd::Joined, JoinEnd::Released] {
+        let join = start_a_join(&mut w);
+        let id = w.fleet().vehicle(join.joiner).unwrap().id.clone();
+        w.step().unwrap();
+        assert!(
+            w.client().step_results().vehicle(&id).is_some(),
+            "{id} as the joiner lacks the floor's own subscription"
+        );
+        change_lane(&mut w);
+        w.finish_join(end);
+        w.step().unwrap();
+        assert!(w.fleet().vehicle(join.joiner).unwrap().platoon.is_some());
+        let results = w.client().step_results();
+        assert!(
+            results.vehicle(&id).is_none(),
+            "{end:?}: {id} still subscribed"
+        );
+        assert!(
+            results.vehicle_context(&id).is_none(),
+            "{end:?}: {id} still watched"
+        );
+    }
+}
+
 /// A joiner close behind its mixed-lane predecessor when that one brakes hard to a stop,
 /// released in that instant, with the release guard for `guard_s` (0: SUMO's ACC at
 /// once; the release cooldown raised to 30 s so that only the guard's own rule ends it).

@@ -36,7 +36,8 @@
 //! - Every mixed-lane CAV under SUMO's ACC keeps a context subscription of its own and of
 //!   the vehicle right ahead of it on its lane (within [`super::FLOOR_WATCH_M`]), from its
 //!   departure on, except while it is the joiner or under the release guard (which use
-//!   the joiner's subscription); that is why no window may be coarse with the floor on.
+//!   the joiner's subscription) and once a join put it on the platoon lane (both
+//!   cancelled); that is why no window may be coarse with the floor on.
 //! - After each step, a CAV whose staying behind that vehicle needs more than CC's
 //!   comfortable deceleration gets a guard, which ends by the release guard's calm rule
 //!   alone (no time limit) and leaves the subscription on.

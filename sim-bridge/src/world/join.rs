@@ -403,6 +403,11 @@ impl World {
         if !guarded {
             if let Some(v) = self.fleet.vehicle(j.joiner) {
                 watch_surroundings(&mut self.batch, &v.id, self.cfg.context_range, false);
+                // On the platoon lane it is no longer the floor's: its own variable
+                // subscription would only cost SUMO time for the rest of its trip.
+                if self.cfg.mixed_cav_floor && on_platoon_lane {
+                    self.batch.unsubscribe_vehicle(&v.id);
+                }
             }
         }
     }

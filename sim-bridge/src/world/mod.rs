@@ -140,7 +140,8 @@ pub const FLOOR_WATCH_M: f64 = 150.0;
 /// [`CONTEXT_VARS`] of the vehicles right ahead of it on its lane within [`FLOOR_WATCH_M`]
 /// and right behind it (SUMO's lead/follow filter keeps the follower too, and leaves the
 /// ego vehicle out), and a variable subscription of the same variables of its own (which
-/// stays for the vehicle's life: renewing it changes nothing).
+/// stays while it is on the mixed lane, as the joiner too: renewing it changes nothing;
+/// a join that ends on the platoon lane cancels both).
 fn watch_ahead(batch: &mut Batch, id: &str) {
     let own: [u8; 4] = CONTEXT_VARS.map(|(var, _)| var);
     batch.subscribe_vehicle(id, &own);
