@@ -365,6 +365,30 @@ pub enum Runtime {
     Vcan,
 }
 
+impl EvalArgs {
+    /// The load pairs to run, in `--loads` order, each with its place in `--loads` (which
+    /// gives its seed): all of them, or those `--only` names; an `--only` pair that is not
+    /// among `--loads` is an error naming it.
+    pub fn pairs_to_run(&self) -> Result<Vec<(usize, LoadPair)>, String> {
+        let Some(only) = &self.only else {
+            return Ok(self.loads.0.iter().copied().enumerate().collect());
+        };
+        if let Some(missing) = only.0.iter().find(|l| !self.loads.0.contains(l)) {
+            return Err(format!(
+                "--only {missing}: not among --loads, whose places give the pairs their seeds"
+            ));
+        }
+        Ok(self
+            .loads
+            .0
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(_, l)| only.0.contains(l))
+            .collect())
+    }
+}
+
 impl Runtime {
     /// True for the runtimes with the car's controller in the loop.
     pub fn is_car(self) -> bool {
@@ -388,6 +412,11 @@ pub struct EvalArgs {
     /// Join events to finish per load pair.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..), value_name = "N")]
     pub events: u64,
+    /// Run only these pairs of `--loads`, each on the seed of its place there: the same
+    /// rows as in the whole run, without the others (e.g. `--loads all --only 1500,1000`
+    /// to trace one row of an evaluation of all 16). Each must be among `--loads`.
+    #[arg(long, value_parser = parse_loads, value_name = "M,P[;M,P...]")]
+    pub only: Option<LoadSelection>,
     /// What runs the joins: env (the RL environment), controller (the car's controller
     /// in the loop, one simulation step per tick; `--coarse-steps` does not apply) or can
     /// (the same behind the CAN codec: frames in process) or vcan (an ECU program on a

@@ -654,6 +654,85 @@ fn an_eval_behind_the_can_bus_decides_as_the_direct_controller() {
     assert!(stderr.contains("needs --runtime can"), "{stderr}");
 }
 
+/// `--only`: the pairs named run on the seeds of their places in `--loads`, so their rows
+/// are the whole run's, event for event; a pair not among `--loads` is refused before any
+/// output exists.
+#[test]
+fn only_reruns_some_rows_of_a_larger_evaluation_event_for_event() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, part) = (dir.path().join("whole"), dir.path().join("part"));
+    let eval = |out: &std::path::Path, only: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--policy",
+            "random",
+            "--loads",
+            "500,500;2000,2000",
+            "--events",
+            "3",
+            "--seed",
+            "5",
+            "--out",
+        ];
+        args.push(out.to_str().unwrap());
+        args.extend_from_slice(only);
+        run(&args).0
+    };
+    eval(&whole, &[]);
+    let json = eval(&part, &["--only", "2000,2000"]);
+    let loads = json["loads"].as_array().unwrap();
+    assert_eq!(loads.len(), 1, "{json}");
+    assert_eq!(loads[0]["load"]["mixed_veh_per_h"], 2000);
+    assert!(json.get("unfinished_loads").is_none(), "{json}");
+    assert_eq!(json["seeds_from_loads"].as_array().unwrap().len(), 2);
+    let rows = |out: &std::path::Path| -> Vec<String> {
+        let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
+        events
+            .lines()
+            .skip(1)
+            .filter(|l| l.starts_with("2000,2000,"))
+            .map(str::to_owned)
+            .collect()
+    };
+    let expected = rows(&whole);
+    assert_eq!(expected.len(), 3);
+    assert_eq!(rows(&part), expected);
+    // Without `--only` the same pair alone, first in `--loads`, runs on another seed.
+    let alone = dir.path().join("alone");
+    run(&[
+        "eval",
+        "--policy",
+        "random",
+        "--loads",
+        "2000,2000",
+        "--events",
+        "3",
+        "--seed",
+        "5",
+        "--out",
+        alone.to_str().unwrap(),
+    ]);
+    assert_ne!(rows(&alone), expected);
+
+    let refused = dir.path().join("refused");
+    let (code, _, stderr) = run_failing(&[
+        "eval",
+        "--policy",
+        "random",
+        "--loads",
+        "500,500",
+        "--events",
+        "1",
+        "--only",
+        "1000,1000",
+        "--out",
+        refused.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("not among --loads"), "{stderr}");
+    assert!(!refused.exists());
+}
+
 fn run_failing(args: &[&str]) -> (i32, String, String) {
     let output = Command::new(env!("CARGO_BIN_EXE_train"))
         .args(args)

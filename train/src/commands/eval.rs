@@ -49,6 +49,7 @@ pub(super) fn eval(
 ) -> Result<EvalReport, RunError> {
     let started = Instant::now();
     check_runtime_flags(args)?;
+    let pairs = args.pairs_to_run().map_err(RunError::Arguments)?;
     let socket = if args.runtime == Runtime::Vcan {
         Some(socket_settings(args)?)
     } else {
@@ -101,15 +102,14 @@ pub(super) fn eval(
         started,
         source_revision: train::revision::source_revision(),
     };
-    let loads = &args.loads.0;
-    let bar = train::progress::bar(args.events * loads.len() as u64, "events", show_progress);
+    let bar = train::progress::bar(args.events * pairs.len() as u64, "events", show_progress);
     let mut records = Vec::new();
     let mut collisions = Vec::new();
     let mut decision_steps = 0;
     let mut health = Vec::new();
     let unfinished = |source: RunError, saved: usize| RunError::Unfinished {
         saved,
-        total: loads.len(),
+        total: pairs.len(),
         dir: saver.out.path().to_path_buf(),
         source: Box::new(source),
     };
@@ -118,7 +118,7 @@ pub(super) fn eval(
         faults: args.faults.unwrap_or(FaultSpec::NONE).to_string(),
         ..CarReport::default()
     };
-    for (index, &load) in loads.iter().enumerate() {
+    for (done, &(index, load)) in pairs.iter().enumerate() {
         bar.set_message(load.to_string());
         let seed = derive(args.seed, Stream::LoadPair, index as u64);
         let config = EnvConfig {
@@ -132,7 +132,7 @@ pub(super) fn eval(
         if let (Some(gui), Some(first)) = (&gui, jobs.first_mut()) {
             let mut gui = gui.clone();
             // One picture: of the first load pair's first join.
-            if index > 0 {
+            if done > 0 {
                 gui.screenshot = None;
             }
             first.config.gui = Some(gui);
@@ -146,7 +146,7 @@ pub(super) fn eval(
             cancel,
         };
         let pair_output = match args.runtime {
-            Runtime::Env => pair.run_env(jobs).map_err(|e| unfinished(e, index))?,
+            Runtime::Env => pair.run_env(jobs).map_err(|e| unfinished(e, done))?,
             Runtime::Controller | Runtime::Can | Runtime::Vcan => {
                 let car = CarSettings {
                     policy: &args.policy,
@@ -159,15 +159,15 @@ pub(super) fn eval(
                     can_log: args.can_log.as_deref(),
                 };
                 run_car_pair(jobs, &car, seed, load, &bar, cancel)
-                    .map_err(|e| unfinished(e, index))?
+                    .map_err(|e| unfinished(e, done))?
             }
         };
         if cancel.load(Ordering::Relaxed) {
             // This pair was cut short: only the finished ones count.
             bar.finish_and_clear();
             return Err(RunError::Interrupted {
-                saved: index,
-                total: loads.len(),
+                saved: done,
+                total: pairs.len(),
                 dir: saver.out.path().to_path_buf(),
             });
         }
@@ -182,7 +182,7 @@ pub(super) fn eval(
         let first = records.len();
         records.extend(pair_records);
         check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)
-            .map_err(|e| unfinished(e, index))?;
+            .map_err(|e| unfinished(e, done))?;
         decision_steps += counts.decision_steps;
         health.push((
             load,

@@ -68,6 +68,10 @@ pub struct EvalReport {
     /// Load pairs asked for but not (yet) run: empty once the evaluation is complete.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub unfinished_loads: Vec<LoadPair>,
+    /// With `--only`: the whole `--loads` list, each pair run on the seed of its place in
+    /// it (absent: the pairs asked for are `--loads` itself).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub seeds_from_loads: Vec<LoadPair>,
     /// Decision steps run, all load pairs.
     pub decision_steps: u64,
     /// Collisions between vehicles other than the joiner, all load pairs.
@@ -136,11 +140,18 @@ impl Saver<'_> {
             ssm: args.ssm,
             loads: summaries,
             unfinished_loads: args
-                .loads
-                .0
+                .pairs_to_run()
+                .unwrap_or_default()
                 .get(health.len()..)
                 .unwrap_or_default()
-                .to_vec(),
+                .iter()
+                .map(|&(_, load)| load)
+                .collect(),
+            seeds_from_loads: if args.only.is_some() {
+                args.loads.0.clone()
+            } else {
+                Vec::new()
+            },
             decision_steps,
             other_collisions: world.other_collisions,
             world,

@@ -135,6 +135,7 @@ fn cell_eval_args(
         loads: args.loads.clone(),
         scenario: Some(scenario.clone()),
         events: args.events,
+        only: None,
         runtime: args.runtime,
         gap_closing_s: join_env::ManeuverSettings::DEFAULT.gap_closing_limit_s,
         trace: None,
