@@ -419,13 +419,26 @@ fn judge_landing(fleet: &Fleet, join: &Join, platoon_lane: u8) -> Option<Landing
     let ego = fleet.state(join.joiner)?;
     let target = fleet.state(join.target);
     let leader = nearest_on_lane(fleet, platoon_lane, ego.position, true, &[join.joiner]);
-    Some(match (leader, target) {
+    let landing = match (leader, target) {
         (Some((slot, t)), _) if slot == join.target => {
             Landing::BehindTarget(t.position - ego.position)
         }
         (_, Some(t)) if ego.position > t.position => Landing::AheadOfTarget,
         _ => Landing::BehindOther,
-    })
+    };
+    if !matches!(landing, Landing::BehindTarget(_)) {
+        let id = |slot: Slot| fleet.vehicle(slot).map(|v| v.id.as_str());
+        tracing::debug!(
+            ?landing,
+            joiner = ?id(join.joiner),
+            at = ego.position,
+            target = ?id(join.target),
+            target_at = ?target.map(|t| t.position),
+            ahead = ?leader.map(|(slot, v)| (id(slot), v.position, v.speed)),
+            "the joiner landed elsewhere than behind its target"
+        );
+    }
+    Some(landing)
 }
 
 /// A released joiner on the platoon lane leads a platoon of its own; a platoon it cut
