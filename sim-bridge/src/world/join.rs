@@ -175,6 +175,24 @@ impl World {
         let Some(id) = self.fleet.vehicle(joiner).map(|v| v.id.clone()) else {
             return Ok(None);
         };
+        if tracing::enabled!(tracing::Level::DEBUG) {
+            let name = |slot: Slot| self.fleet.vehicle(slot).map_or("?", |v| v.id.as_str());
+            let at = |slot: Slot| self.fleet.state(slot).map(|s| (s.position, s.speed));
+            let tails: Vec<_> = self
+                .fleet
+                .platoons()
+                .iter()
+                .filter_map(|p| p.tail().map(|t| (name(t), at(t), p.busy)))
+                .collect();
+            tracing::debug!(
+                joiner = id,
+                joiner_at = ?at(joiner),
+                target = name(target),
+                target_at = ?at(target),
+                ?tails,
+                "a join starts"
+            );
+        }
         // Queued controls (e.g. of this step's departures) go along.
         self.queue_controls();
         self.batch.set_speed_mode(&id, 0);
