@@ -177,7 +177,8 @@ impl World {
         };
         if tracing::enabled!(tracing::Level::DEBUG) {
             let name = |slot: Slot| self.fleet.vehicle(slot).map_or("?", |v| v.id.as_str());
-            let at = |slot: Slot| self.fleet.state(slot).map(|s| (s.position, s.speed));
+            // Positions only: the selection's poll reads no speeds.
+            let at = |slot: Slot| self.fleet.state(slot).map(|s| s.position);
             let tails: Vec<_> = self
                 .fleet
                 .platoons()
