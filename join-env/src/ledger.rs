@@ -83,6 +83,8 @@ pub(crate) struct WorldLedger {
     collisions: Vec<PlacedCollision>,
     /// What SUMO's SSM outputs of the closed worlds said (worlds with the device).
     conflicts: ConflictCounts,
+    /// The SUMO id of the joiner of the event booked last (ended or cut off).
+    last_joiner: String,
 }
 
 impl WorldLedger {
@@ -108,9 +110,15 @@ impl WorldLedger {
 
     /// Keeps where an event of the live world had its joiner.
     pub(crate) fn track(&mut self, track: EventTrack) {
+        self.last_joiner.clone_from(&track.joiner_id);
         if !track.samples.is_empty() {
             self.tracks.push(track);
         }
+    }
+
+    /// The SUMO id of the joiner of the event booked last (ended or cut off), if any.
+    pub(crate) fn last_joiner(&self) -> Option<&str> {
+        Some(self.last_joiner.as_str()).filter(|id| !id.is_empty())
     }
 
     /// Takes `world`'s counters, cost and log's error lines, then closes it politely (SUMO
@@ -227,6 +235,24 @@ mod tests {
             },
             sumo_cpu: Duration::from_millis(cpu_ms),
         }
+    }
+
+    /// The last joiner is that of the event booked last, ended or cut off before its first
+    /// step (no samples, not kept for SUMO's collision output).
+    #[test]
+    fn the_last_joiner_is_the_last_booked_events() {
+        let mut ledger = WorldLedger::default();
+        assert_eq!(ledger.last_joiner(), None);
+        let track = |id: &str, samples: Vec<(f64, f32)>| EventTrack {
+            joiner_id: id.into(),
+            samples,
+            outcome: None,
+        };
+        ledger.track(track("cav.3", vec![(1.0, 10.0)]));
+        assert_eq!(ledger.last_joiner(), Some("cav.3"));
+        ledger.track(track("cav.12", Vec::new()));
+        assert_eq!(ledger.last_joiner(), Some("cav.12"));
+        assert_eq!(ledger.tracks.len(), 1);
     }
 
     /// Closed worlds add up, the live one is added on top without being kept, and the

@@ -256,6 +256,13 @@ impl Env {
         &self.counts
     }
 
+    /// The SUMO id of the joiner of the event that ended last (or was cut off by the end of
+    /// its episode), to find that event again in SUMO's outputs and the logs; `None` before
+    /// the first.
+    pub fn last_event_joiner(&self) -> Option<&str> {
+        self.ledger.last_joiner()
+    }
+
     /// SUMO's own record of the collisions in the worlds closed so far, each placed among
     /// its world's events ([`crate::place_collision`]); the running world's join them when
     /// it closes (after [`Self::close`], every world's are here).

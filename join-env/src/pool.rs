@@ -25,8 +25,9 @@ use super::{Env, EnvConfig, EnvError, EventCounts, PlacedCollision, Step, Timing
 pub trait Agent: Send {
     /// The action for `observation`.
     fn act(&mut self, observation: &Observation) -> Action;
-    /// Sees every step result of its environment (records, learning); nothing by default.
-    fn observe(&mut self, _step: &Step) {}
+    /// Sees every step result of its environment, and the environment after it (records,
+    /// learning); nothing by default.
+    fn observe(&mut self, _step: &Step, _env: &Env) {}
 }
 
 impl<F: FnMut(&Observation) -> Action + Send> Agent for F {
@@ -183,7 +184,7 @@ fn run_one<A: Agent>(
             let step = env.step(agent.act(&observation))?;
             steps += 1;
             events += u64::from(step.outcome.is_some());
-            agent.observe(&step);
+            agent.observe(&step, &env);
             on_step(&step);
             observation = if step.truncated && !done(steps, events) {
                 env.reset()?

@@ -201,6 +201,33 @@ fn sumo_collisions_are_listed_one_per_row_as_the_summary_counts_them() {
     for load in csv_column(&csv, "load_mixed_veh_per_h") {
         assert_eq!(load, "2000");
     }
+    // Every event names its environment, its joiner and its end, and a joiner's own
+    // collision is found again among the events by its joiner, as one that collided.
+    let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
+    let (joiners, ends) = (
+        csv_column(&events, "joiner"),
+        csv_column(&events, "ended_at_s"),
+    );
+    let event_outcomes = csv_column(&events, "outcome");
+    assert!(
+        csv_column(&events, "env").iter().all(|e| e == "0"),
+        "{events}"
+    );
+    assert!(joiners.iter().all(|j| j.starts_with("cav.")), "{events}");
+    assert!(
+        ends.iter().all(|t| t.parse::<f64>().unwrap() > 0.0),
+        "{events}"
+    );
+    let collided = csv_column(&csv, "event_joiner");
+    for (place, joiner) in places.iter().zip(&collided) {
+        if place == "joiner" {
+            let mut theirs = joiners.iter().zip(&event_outcomes);
+            assert!(
+                theirs.any(|(j, outcome)| j == joiner && outcome == "collision"),
+                "{joiner} collided in none of\n{events}"
+            );
+        }
+    }
 }
 
 /// The values of the column named `name` of a CSV without quoted commas, row by row.
@@ -252,6 +279,16 @@ fn an_eval_through_the_cars_controller_reports_its_runtime() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["runtime"], "controller");
+    // Its events name their joiners and ends as the environment's do.
+    let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
+    let joiners = csv_column(&events, "joiner");
+    assert!(
+        !joiners.is_empty() && joiners.iter().all(|j| j.starts_with("cav.")),
+        "{events}"
+    );
+    for end in csv_column(&events, "ended_at_s") {
+        assert!(end.parse::<f64>().unwrap() > 0.0, "{events}");
+    }
 
     // The trace replays to the same commands, with the policy it names...
     let trace = traces.join("trace-1500-1500-env0.pjt");

@@ -81,6 +81,10 @@ pub struct CarEvent {
     pub veto: Option<controller::shield::Verdict>,
     /// What the whole maneuver looked like (the judge's facts).
     pub maneuver: ManeuverFacts,
+    /// The joiner's SUMO id.
+    pub joiner: String,
+    /// When it ended (or was cut off), s of simulation time.
+    pub ended_at_s: f64,
 }
 
 /// Events of one environment's worth of scenarios, driven by the car's controller.
@@ -561,6 +565,8 @@ impl<P: Policy> CarRun<P> {
             decisions: Vec::new(),
             veto: None,
             maneuver: ManeuverFacts::default(),
+            joiner: String::new(),
+            ended_at_s: 0.0,
         };
         let mut judge = Judge::new(self.cfg.maneuver, &config, world);
         let mut requested = false;
@@ -672,6 +678,8 @@ impl<P: Policy> CarRun<P> {
         event.maneuver =
             self.ledger
                 .end_event(judge, event.outcome, self.world.as_ref(), &mut self.counts);
+        event.joiner = self.ledger.last_joiner().unwrap_or_default().to_owned();
+        event.ended_at_s = self.world.as_ref().map_or(0.0, World::time);
         event
     }
 }

@@ -264,6 +264,7 @@ impl PairRun<'_> {
                     derive(self.seed, Stream::Policy, i as u64),
                 ),
                 load: self.load,
+                env: u16::try_from(i).unwrap_or(u16::MAX),
                 records: Vec::new(),
             },
             |_, step| {

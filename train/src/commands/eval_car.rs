@@ -19,7 +19,7 @@ use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::SilConfig;
 use sim_bridge::world::{GuiConfig, Screenshot};
 use train::cli::{EvalArgs, EvalPolicy};
-use train::report::{self, CollisionRecord, EventRecord, OutcomeKind};
+use train::report::{self, CollisionRecord, EventOrigin, EventRecord, OutcomeKind};
 
 use super::eval_report::CarReport;
 use super::policies::{FixedPolicy, Model};
@@ -216,6 +216,11 @@ fn run_car_env(
         Budget::Events(n) => n,
         Budget::DecisionSteps(_) => u64::MAX,
     };
+    let origin = |event: &join_env::car::CarEvent| EventOrigin {
+        env: u16::try_from(env_index).unwrap_or(u16::MAX),
+        joiner: event.joiner.clone(),
+        ended_at_s: event.ended_at_s,
+    };
     let mut records = Vec::new();
     let mut finished = 0u64;
     while finished < wanted && !cancel.load(Ordering::Relaxed) {
@@ -228,6 +233,7 @@ fn run_car_env(
                     record.veto = event.veto.as_ref().map(report::veto_text);
                 }
                 record.maneuver = Some(event.maneuver);
+                record.origin = Some(origin(&event));
                 records.push(record);
                 finished += 1;
                 bar.inc(1);
@@ -241,6 +247,7 @@ fn run_car_env(
                 failure_reason: None,
                 veto: None,
                 maneuver: Some(event.maneuver),
+                origin: Some(origin(&event)),
             }),
         }
     }

@@ -7,13 +7,13 @@
 use controller::policy::Policy;
 use controller::shield::ShieldConfig;
 use controller::{Action, Observation};
-use join_env::{Agent, Step};
+use join_env::{Agent, Env, Step};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 use train::cli::{EvalPolicy, PolicyKind};
-use train::report::{EventRecord, OutcomeKind};
+use train::report::{EventOrigin, EventRecord, OutcomeKind};
 
 use super::RunError;
 
@@ -102,6 +102,8 @@ pub struct Recorder {
     pub policy: FixedPolicy,
     /// The load pair its events run in.
     pub load: LoadPair,
+    /// Its environment's index among its load pair's (`--envs`).
+    pub env: u16,
     /// The events so far.
     pub records: Vec<EventRecord>,
 }
@@ -111,9 +113,13 @@ impl Agent for Recorder {
         self.policy.decide(observation).action
     }
 
-    fn observe(&mut self, step: &Step) {
+    fn observe(&mut self, step: &Step, env: &Env) {
+        let origin = || EventOrigin::last_of(self.env, env, step.info.sim_time);
         if let Some(record) = EventRecord::of_step(self.load, step) {
-            self.records.push(record);
+            self.records.push(EventRecord {
+                origin: origin(),
+                ..record
+            });
         } else if step.truncated {
             // The episode ended with this event still running (docs/MDP.md: counted, never
             // dropped); it is not one of the N finished events.
@@ -125,6 +131,7 @@ impl Agent for Recorder {
                 failure_reason: None,
                 veto: None,
                 maneuver: step.info.maneuver,
+                origin: origin(),
             });
         }
     }

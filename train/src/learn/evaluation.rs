@@ -88,9 +88,10 @@ pub fn evaluate_policy(
         let jobs = EnvJob::split(&env, cfg.envs, Budget::Events(events));
         let runs = run_parallel(
             jobs,
-            |_| EvalAgent {
+            |i| EvalAgent {
                 mlp: mlp.clone(),
                 load,
+                env: u16::try_from(i).unwrap_or(u16::MAX),
                 records: Vec::new(),
             },
             |_, _| {},
@@ -137,6 +138,7 @@ pub fn evaluate_policy(
 struct EvalAgent {
     mlp: Mlp,
     load: LoadPair,
+    env: u16,
     records: Vec<report::EventRecord>,
 }
 
@@ -145,9 +147,13 @@ impl join_env::Agent for EvalAgent {
         use controller::Policy as _;
         self.mlp.decide(observation).action
     }
-    fn observe(&mut self, step: &join_env::Step) {
-        self.records
-            .extend(report::EventRecord::of_step(self.load, step));
+    fn observe(&mut self, step: &join_env::Step, env: &join_env::Env) {
+        if let Some(record) = report::EventRecord::of_step(self.load, step) {
+            self.records.push(report::EventRecord {
+                origin: report::EventOrigin::last_of(self.env, env, step.info.sim_time),
+                ..record
+            });
+        }
     }
 }
 

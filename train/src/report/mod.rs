@@ -50,8 +50,8 @@ pub use render::{
     summary_markdown,
 };
 pub use summary::{
-    summarize, veto_text, wilson, EventRecord, FailureCounts, LoadSummary, ManeuverSummary,
-    OutcomeCounts, OutcomeKind, Spread, Stats, WorldHealth,
+    summarize, veto_text, wilson, EventOrigin, EventRecord, FailureCounts, LoadSummary,
+    ManeuverSummary, OutcomeCounts, OutcomeKind, Spread, Stats, WorldHealth,
 };
 
 /// Writing the outputs failed.

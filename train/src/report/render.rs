@@ -146,6 +146,12 @@ struct EventRow {
     duration_s: Option<f64>,
     /// The other vehicles' time loss within R during the event, vehicle-seconds.
     traffic_time_loss_s: Option<f64>,
+    /// Its environment among the load pair's (`--envs` index).
+    env: Option<u16>,
+    /// The joiner's SUMO id.
+    joiner: Option<String>,
+    /// When it ended, s of simulation time.
+    ended_at_s: Option<f64>,
 }
 
 /// The summary CSV.
@@ -180,6 +186,9 @@ pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
             near_collisions: r.maneuver.map(|m| m.near_collisions),
             duration_s: r.maneuver.map(|m| m.duration_s()),
             traffic_time_loss_s: r.maneuver.map(|m| m.traffic_time_loss_s),
+            env: r.origin.as_ref().map(|o| o.env),
+            joiner: r.origin.as_ref().map(|o| o.joiner.clone()),
+            ended_at_s: r.origin.as_ref().map(|o| o.ended_at_s),
         }),
         Path::new("events.csv"),
     )

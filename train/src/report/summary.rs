@@ -86,6 +86,32 @@ pub struct EventRecord {
     pub veto: Option<String>,
     /// What the whole maneuver looked like (`None`: not recorded).
     pub maneuver: Option<ManeuverFacts>,
+    /// Where to find it again (`None`: not recorded).
+    pub origin: Option<EventOrigin>,
+}
+
+/// Where an event happened, to find it again: in SUMO's outputs (the collisions'
+/// `event_joiner`), in the logs, and with `train eval --only` on the same seed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EventOrigin {
+    /// The environment of its load pair (the `--envs` index).
+    pub env: u16,
+    /// The joiner's SUMO id.
+    pub joiner: String,
+    /// When it ended (or was cut off), s of simulation time.
+    pub ended_at_s: f64,
+}
+
+impl EventOrigin {
+    /// The origin of the event that `env` (index `index`) booked last, which ended at
+    /// `ended_at_s`; `None` when the environment has booked none.
+    pub fn last_of(index: u16, env: &join_env::Env, ended_at_s: f64) -> Option<EventOrigin> {
+        Some(EventOrigin {
+            env: index,
+            joiner: env.last_event_joiner()?.to_owned(),
+            ended_at_s,
+        })
+    }
 }
 
 impl EventRecord {
@@ -104,6 +130,7 @@ impl EventRecord {
             failure_reason,
             veto: None,
             maneuver: None,
+            origin: None,
         }
     }
 

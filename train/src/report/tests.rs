@@ -18,6 +18,7 @@ fn record(
         failure_reason: (outcome == OutcomeKind::Failure).then_some(FailureReason::Timeout),
         veto: (outcome == OutcomeKind::Abandoned).then(|| "keep-lane TTC to pm".to_string()),
         maneuver: None,
+        origin: None,
     }
 }
 
@@ -109,7 +110,7 @@ fn failure_reasons_and_world_health_are_in_every_output() {
         .contains(",failure_reason,veto,landed,"));
     assert_eq!(
         events.lines().last(),
-        Some("500,2000,failure,3,,behind-other,,false,,,,,,")
+        Some("500,2000,failure,3,,behind-other,,false,,,,,,,,,")
     );
 }
 
@@ -196,10 +197,32 @@ fn csv_has_one_row_per_load_and_empty_missing_values() {
     assert!(lines[1].starts_with("500,2000,4,2,1,1,0,0,1,0.5,0.25,0.25,0.0,0.0,18.0,"));
     // One success: join distance mean 12, no std.
     assert!(lines[2].contains(",12.0,,0,"), "{}", lines[2]);
-    let events = events_csv(&sample()).unwrap();
+    let mut records = sample();
+    records[0].origin = Some(EventOrigin {
+        env: 1,
+        joiner: "cav.587".into(),
+        ended_at_s: 2456.8,
+    });
+    let events = events_csv(&records).unwrap();
+    assert!(
+        events
+            .lines()
+            .next()
+            .unwrap()
+            .ends_with(",env,joiner,ended_at_s"),
+        "{events}"
+    );
     assert_eq!(
         events.lines().nth(4),
-        Some("500,2000,failure,60,,timeout,,false,,,,,,")
+        Some("500,2000,failure,60,,timeout,,false,,,,,,,,,")
+    );
+    assert!(
+        events
+            .lines()
+            .nth(1)
+            .unwrap()
+            .ends_with(",1,cav.587,2456.8"),
+        "{events}"
     );
 }
 
@@ -417,7 +440,7 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
     assert!(card.contains("| 75.0 % |"), "{card}");
     let events = events_csv(&records).unwrap();
     let header = events.lines().next().unwrap();
-    assert!(header.ends_with("landed,landing_speed_mps,platoon_lane_speed_mps,follower_drac_max_mps2,near_collisions,duration_s,traffic_time_loss_s"), "{header}");
+    assert!(header.ends_with("landed,landing_speed_mps,platoon_lane_speed_mps,follower_drac_max_mps2,near_collisions,duration_s,traffic_time_loss_s,env,joiner,ended_at_s"), "{header}");
     assert!(
         events
             .lines()

@@ -13,6 +13,7 @@ fn bookkeeping_mismatch_is_an_error() {
         failure_reason: None,
         veto: None,
         maneuver: None,
+        origin: None,
     }];
     let mut counts = EventCounts {
         success: 1,
