@@ -13,7 +13,7 @@ use join_env::{run_parallel_until, Budget, EnvConfig, EnvJob, EnvSettings, Event
 use sim_bridge::scenario::{LoadPair, ScenarioFile};
 use train::cli::{EvalArgs, EvalPolicy, Runtime};
 use train::report::output::OutputDir;
-use train::report::{self, CollisionRecord, EventRecord, OutcomeKind, WorldHealth};
+use train::report::{self, CollisionRecord, EventOrigin, EventRecord, OutcomeKind, WorldHealth};
 
 use super::eval_car::{gui_settings, run_car_pair, socket_settings, CarSettings, PairOutput};
 use super::eval_report::{print_car_report, CarReport, EvalReport, Saver};
@@ -264,7 +264,7 @@ impl PairRun<'_> {
                     derive(self.seed, Stream::Policy, i as u64),
                 ),
                 load: self.load,
-                env: u16::try_from(i).unwrap_or(u16::MAX),
+                env: EventOrigin::env_index(i),
                 records: Vec::new(),
             },
             |_, step| {

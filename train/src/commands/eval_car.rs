@@ -19,7 +19,7 @@ use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::SilConfig;
 use sim_bridge::world::{GuiConfig, Screenshot};
 use train::cli::{EvalArgs, EvalPolicy};
-use train::report::{self, CollisionRecord, EventOrigin, EventRecord, OutcomeKind};
+use train::report::{self, CollisionRecord, EventOrigin, EventRecord};
 
 use super::eval_report::CarReport;
 use super::policies::{FixedPolicy, Model};
@@ -217,7 +217,7 @@ fn run_car_env(
         Budget::DecisionSteps(_) => u64::MAX,
     };
     let origin = |event: &join_env::car::CarEvent| EventOrigin {
-        env: u16::try_from(env_index).unwrap_or(u16::MAX),
+        env: EventOrigin::env_index(env_index),
         joiner: event.joiner.clone(),
         ended_at_s: event.ended_at_s,
     };
@@ -239,16 +239,12 @@ fn run_car_env(
                 bar.inc(1);
             }
             // Cut off by the episode's end: counted, never an outcome.
-            None => records.push(EventRecord {
+            None => records.push(EventRecord::interrupted(
                 load,
-                outcome: OutcomeKind::Interrupted,
-                decision_steps: steps,
-                join_distance_m: None,
-                failure_reason: None,
-                veto: None,
-                maneuver: Some(event.maneuver),
-                origin: Some(origin(&event)),
-            }),
+                steps,
+                Some(event.maneuver),
+                Some(origin(&event)),
+            )),
         }
     }
     run.close();

@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 use train::cli::{EvalPolicy, PolicyKind};
-use train::report::{EventOrigin, EventRecord, OutcomeKind};
+use train::report::{EventOrigin, EventRecord};
 
 use super::RunError;
 
@@ -114,25 +114,17 @@ impl Agent for Recorder {
     }
 
     fn observe(&mut self, step: &Step, env: &Env) {
-        let origin = || EventOrigin::last_of(self.env, env, step.info.sim_time);
-        if let Some(record) = EventRecord::of_step(self.load, step) {
-            self.records.push(EventRecord {
-                origin: origin(),
-                ..record
-            });
+        if let Some(record) = EventRecord::of_step(self.load, step, self.env, env) {
+            self.records.push(record);
         } else if step.truncated {
             // The episode ended with this event still running (docs/MDP.md: counted, never
             // dropped); it is not one of the N finished events.
-            self.records.push(EventRecord {
-                load: self.load,
-                outcome: OutcomeKind::Interrupted,
-                decision_steps: step.info.event_decision_step,
-                join_distance_m: None,
-                failure_reason: None,
-                veto: None,
-                maneuver: step.info.maneuver,
-                origin: origin(),
-            });
+            self.records.push(EventRecord::interrupted(
+                self.load,
+                step.info.event_decision_step,
+                step.info.maneuver,
+                EventOrigin::last_of(self.env, env, step.info.sim_time),
+            ));
         }
     }
 }

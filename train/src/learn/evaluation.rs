@@ -91,7 +91,7 @@ pub fn evaluate_policy(
             |i| EvalAgent {
                 mlp: mlp.clone(),
                 load,
-                env: u16::try_from(i).unwrap_or(u16::MAX),
+                env: report::EventOrigin::env_index(i),
                 records: Vec::new(),
             },
             |_, _| {},
@@ -148,11 +148,8 @@ impl join_env::Agent for EvalAgent {
         self.mlp.decide(observation).action
     }
     fn observe(&mut self, step: &join_env::Step, env: &join_env::Env) {
-        if let Some(record) = report::EventRecord::of_step(self.load, step) {
-            self.records.push(report::EventRecord {
-                origin: report::EventOrigin::last_of(self.env, env, step.info.sim_time),
-                ..record
-            });
+        if let Some(record) = report::EventRecord::of_step(self.load, step, self.env, env) {
+            self.records.push(record);
         }
     }
 }

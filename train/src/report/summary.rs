@@ -103,6 +103,11 @@ pub struct EventOrigin {
 }
 
 impl EventOrigin {
+    /// Environment `i`'s index as events record it (saturating: no run has that many).
+    pub fn env_index(i: usize) -> u16 {
+        u16::try_from(i).unwrap_or(u16::MAX)
+    }
+
     /// The origin of the event that `env` (index `index`) booked last, which ended at
     /// `ended_at_s`; `None` when the environment has booked none.
     pub fn last_of(index: u16, env: &join_env::Env, ended_at_s: f64) -> Option<EventOrigin> {
@@ -134,15 +139,42 @@ impl EventRecord {
         }
     }
 
-    /// The record of a step that ended an event, with the shield's verdict of a veto.
-    pub fn of_step(load: LoadPair, step: &join_env::Step) -> Option<EventRecord> {
+    /// The record of a step of `env` (index `env_index`) that ended an event, with the
+    /// shield's verdict of a veto and where it happened; `None` for any other step.
+    pub fn of_step(
+        load: LoadPair,
+        step: &join_env::Step,
+        env_index: u16,
+        env: &join_env::Env,
+    ) -> Option<EventRecord> {
         let outcome = step.outcome.as_ref()?;
         let mut record = EventRecord::of(load, outcome, step.info.event_decision_step);
         if *outcome == Outcome::Abandoned {
             record.veto = step.info.shield_verdict.as_ref().map(veto_text);
         }
         record.maneuver = step.info.maneuver;
+        record.origin = EventOrigin::last_of(env_index, env, step.info.sim_time);
         Some(record)
+    }
+
+    /// The record of an event the episode's end cut off after `decision_steps` (counted,
+    /// never an outcome: docs/MDP.md).
+    pub fn interrupted(
+        load: LoadPair,
+        decision_steps: u32,
+        maneuver: Option<ManeuverFacts>,
+        origin: Option<EventOrigin>,
+    ) -> EventRecord {
+        EventRecord {
+            load,
+            outcome: OutcomeKind::Interrupted,
+            decision_steps,
+            join_distance_m: None,
+            failure_reason: None,
+            veto: None,
+            maneuver,
+            origin,
+        }
     }
 }
 
