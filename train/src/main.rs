@@ -55,6 +55,9 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        // The environments run on threads named `env-<index>` (the `env` of events.csv), so
+        // a line of their logs is traced to its environment.
+        .with_thread_names(true)
         .with_ansi(std::io::stderr().is_terminal())
         .init();
     let ctx = Context {

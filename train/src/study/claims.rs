@@ -17,7 +17,9 @@ use std::fmt::Write as _;
 
 use sim_bridge::scenario::LoadPair;
 
-use super::report::{aggregate, mean_with_ci, pct, pct_ci, EventRow, StudyData};
+use super::report::{
+    aggregate, mean_of, mean_with_ci, num_ci, pct, pct_ci, EventRow, StudyData, UNSHIELDED,
+};
 use crate::report::OutcomeKind;
 
 /// The load pairs of the paper's safety-shield table.
@@ -71,7 +73,6 @@ const SHIELD_KINDS: [OutcomeKind; 4] = [
 /// The paper's condition for its shield table, and ours beside it.
 const PAPER_SHIELD_CONDITION: &str = "paper-shield";
 const OUR_SHIELD_CONDITION: &str = "substitute";
-const UNSHIELDED: &str = "unshielded";
 
 /// The safety-shield table: each variant trained without the penalty under the paper's
 /// rule and under ours, beside the paper's numbers.
@@ -161,14 +162,6 @@ fn directional(sides: &[Side], wanted: Side) -> String {
 }
 
 /// A value with its interval, one decimal.
-fn num_ci(value: Option<f64>, ci: Option<(f64, f64)>) -> String {
-    match (value, ci) {
-        (Some(v), Some((l, h))) => format!("{v:.1} [{l:.1}, {h:.1}]"),
-        (Some(v), None) => format!("{v:.1}"),
-        _ => "-".into(),
-    }
-}
-
 /// A verdict, or how many seeds it still waits for.
 fn verdict<S: Into<String>>(
     data: &StudyData,
@@ -192,11 +185,6 @@ fn verdict<S: Into<String>>(
 fn success_ci(data: &StudyData, variant: &str) -> (Option<f64>, Option<(f64, f64)>) {
     let a = aggregate(data, variant, UNSHIELDED, OutcomeKind::Success);
     (a.iqm, a.iqm_low.zip(a.iqm_high))
-}
-
-fn mean_of(values: impl Iterator<Item = f64>) -> Option<f64> {
-    let v: Vec<f64> = values.collect();
-    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 /// Every claim of the paper this study can check, with its verdict.

@@ -29,6 +29,9 @@ use crate::learn::metrics::MetricsRow;
 use crate::report::output::OutputDir;
 use crate::report::{OutcomeCounts, OutcomeKind, ReportError};
 
+/// The condition without a shield, which the comparisons between variants use.
+pub const UNSHIELDED: &str = "unshielded";
+
 /// Bootstrap resamples of every interval.
 const BOOTSTRAP_REPS: usize = 2000;
 /// The bootstrap's seed (fixed: the same files give the same report).
@@ -63,6 +66,10 @@ pub struct EventRow {
     pub join_distance_m: Option<f64>,
     /// Speed at the landing on the platoon lane (landed events), m/s.
     pub landing_speed_mps: Option<f64>,
+    /// The largest DRAC of the vehicle behind the joiner on the platoon lane from the
+    /// landing on (landed events), m/s² (absent in files written before it was recorded).
+    #[serde(default)]
+    pub follower_drac_max_mps2: Option<f64>,
 }
 
 impl EventRow {
@@ -359,34 +366,66 @@ impl StudyData {
             .collect()
     }
 
+    /// The `runs x load pairs` matrix of `of` over the finished events of each trial of
+    /// `variant` at each pair under `condition` (a trial for which `of` has no value at
+    /// some pair is left out, as in [`StudyData::scores`]).
+    pub fn per_pair(
+        &self,
+        variant: &str,
+        condition: &str,
+        of: impl Fn(&[&EventRow]) -> Option<f64>,
+    ) -> Vec<Vec<f64>> {
+        let loads = self.loads(condition);
+        let mut rows = Vec::new();
+        self.evaluated(variant, condition)
+            .filter_map(|(_, e)| {
+                loads
+                    .iter()
+                    .map(|&l| {
+                        rows.clear();
+                        rows.extend(e.events.iter().filter(|row| row.load() == l));
+                        of(&rows)
+                    })
+                    .collect::<Option<Vec<f64>>>()
+            })
+            .collect()
+    }
+
     /// The `runs x load pairs` matrix of the mean of `value` over the completed joins of
-    /// each trial of `variant` at each pair under `condition` (a trial with no completed
-    /// join with a value at some pair is left out, as in [`StudyData::scores`]).
+    /// each trial of `variant` at each pair under `condition` (see [`StudyData::per_pair`]).
     pub fn success_means(
         &self,
         variant: &str,
         condition: &str,
         value: fn(&EventRow) -> Option<f64>,
     ) -> Vec<Vec<f64>> {
-        let loads = self.loads(condition);
         let success = OutcomeKind::Success.name();
-        self.evaluated(variant, condition)
-            .filter_map(|(_, e)| {
-                loads
-                    .iter()
-                    .map(|&l| {
-                        let values: Vec<f64> = e
-                            .events
-                            .iter()
-                            .filter(|row| row.load() == l && row.outcome == success)
-                            .filter_map(value)
-                            .collect();
-                        (!values.is_empty())
-                            .then(|| values.iter().sum::<f64>() / values.len() as f64)
-                    })
-                    .collect::<Option<Vec<f64>>>()
-            })
-            .collect()
+        self.per_pair(variant, condition, |rows| {
+            mean_of(
+                rows.iter()
+                    .filter(|r| r.outcome == success)
+                    .filter_map(|r| value(r)),
+            )
+        })
+    }
+
+    /// The `runs x load pairs` matrix of the share of landings behind the target after
+    /// which the vehicle behind the joiner on the platoon lane needed more than
+    /// `decel_mps2` to stay clear (DRAC), for `variant` under `condition` (see
+    /// [`StudyData::per_pair`]).
+    pub fn hard_braking_shares(
+        &self,
+        variant: &str,
+        condition: &str,
+        decel_mps2: f64,
+    ) -> Vec<Vec<f64>> {
+        self.per_pair(variant, condition, |rows| {
+            mean_of(
+                rows.iter()
+                    .filter_map(|r| r.follower_drac_max_mps2)
+                    .map(|d| if d > decel_mps2 { 1.0 } else { 0.0 }),
+            )
+        })
     }
 
     /// The mean over seeds of `kind`'s rate at `load`.
@@ -397,11 +436,10 @@ impl StudyData {
         load: LoadPair,
         kind: OutcomeKind,
     ) -> Option<f64> {
-        let rates: Vec<f64> = self
-            .evaluated(variant, condition)
-            .filter_map(|(_, e)| e.counts(load).and_then(|c| c.rate(kind)))
-            .collect();
-        (!rates.is_empty()).then(|| rates.iter().sum::<f64>() / rates.len() as f64)
+        mean_of(
+            self.evaluated(variant, condition)
+                .filter_map(|(_, e)| e.counts(load).and_then(|c| c.rate(kind))),
+        )
     }
 
     /// Every finished event of `variant` under `condition`, all seeds.
@@ -413,6 +451,12 @@ impl StudyData {
         self.evaluated(variant, condition)
             .flat_map(|(_, e)| e.events.iter())
     }
+}
+
+/// The mean of `values`; `None` when there are none.
+pub fn mean_of(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let (sum, n) = values.fold((0.0, 0u32), |(s, n), v| (s + v, n + 1));
+    (n > 0).then(|| sum / f64::from(n))
 }
 
 /// One aggregate: a variant's rate of one outcome under one condition, over its seeds.
@@ -490,6 +534,16 @@ pub fn pct_ci(value: Option<f64>, low: Option<f64>, high: Option<f64>) -> String
             format!("{:.1} [{:.1}, {:.1}]", 100.0 * v, 100.0 * l, 100.0 * h)
         }
         (v, _, _) => pct(v),
+    }
+}
+
+/// A number with its interval and one decimal: `v [low, high]`, `v` alone without an
+/// interval, `-` without a value.
+pub fn num_ci(value: Option<f64>, ci: Option<(f64, f64)>) -> String {
+    match (value, ci) {
+        (Some(v), Some((l, h))) => format!("{v:.1} [{l:.1}, {h:.1}]"),
+        (Some(v), None) => format!("{v:.1}"),
+        _ => "-".into(),
     }
 }
 
@@ -678,6 +732,7 @@ fn markdown(
     }
     improvement_table(&mut md, data);
     claims::shield_table(&mut md, data);
+    follower_table(&mut md, data);
     if !figures.is_empty() {
         md.push_str("## Figures\n\n");
         for name in figures {
@@ -774,7 +829,7 @@ fn revisions_line(md: &mut String, data: &StudyData, condition: &str) {
 /// P(X > Y) on completed joins without a shield, for the pairs of algorithms and for each
 /// algorithm with against without the penalty.
 fn improvement_table(md: &mut String, data: &StudyData) {
-    let condition = "unshielded";
+    let condition = UNSHIELDED;
     let mut pairs: Vec<(String, String)> = Vec::new();
     for (x, y) in [("ppo", "dqn"), ("ppo", "ddqn"), ("ddqn", "dqn")] {
         for ttc in [true, false] {
@@ -831,4 +886,59 @@ fn improvement_table(md: &mut String, data: &StudyData) {
         md.push('\n');
     }
     md.push('\n');
+}
+
+/// How hard each variant's landings made the vehicle behind the joiner on the platoon lane
+/// brake, without a shield: a surrogate safety measure beside the collision counts (the
+/// cut-ins a penalty on small TTCs should discourage are the ones that pass without a
+/// collision as well).
+fn follower_table(md: &mut String, data: &StudyData) {
+    let threshold = f64::from(controller::shield::DracParams::DEFAULT.max_decel);
+    let mut rows = String::new();
+    for v in &data.variants {
+        let hard = data.hard_braking_shares(&v.name, UNSHIELDED, threshold);
+        if hard.is_empty() {
+            continue;
+        }
+        let landed: Vec<f64> = data
+            .events(&v.name, UNSHIELDED)
+            .filter_map(|e| e.follower_drac_max_mps2)
+            .collect();
+        let largest = landed.iter().copied().fold(f64::NAN, f64::max);
+        let speed = data.per_pair(&v.name, UNSHIELDED, |rows| {
+            mean_of(rows.iter().filter_map(|r| r.landing_speed_mps))
+        });
+        let (share, share_ci) = mean_with_ci(&hard);
+        let (speed, speed_ci) = mean_with_ci(&speed);
+        let _ = writeln!(
+            rows,
+            "| {} | {} | {} | {} | {} | {} |",
+            v.name,
+            hard.len(),
+            landed.len(),
+            pct_ci(share, share_ci.map(|c| c.0), share_ci.map(|c| c.1)),
+            if largest.is_nan() {
+                "-".into()
+            } else {
+                format!("{largest:.1}")
+            },
+            num_ci(speed, speed_ci),
+        );
+    }
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## The vehicle behind the landing (`{UNSHIELDED}`)\n\nHow hard the joiner's lane \
+         change made the vehicle behind it on the platoon lane brake, from the landing behind \
+         the target on: the share of landings after which that vehicle's DRAC exceeded \
+         {threshold} m/s² (SUMO's SSM conflict threshold, and the substitute shield's limit for \
+         a lane change), and the joiner's speed at the landing; means over seeds x load pairs \
+         of the per-pair values with stratified bootstrap 95 % intervals, the largest DRAC \
+         over every seed's landings. A cut-in that forces a hard brake is a conflict even \
+         when no collision follows.\n\n| variant | seeds | landings | DRAC above {threshold} \
+         m/s², % of landings | largest DRAC, m/s² | landing speed, m/s |\n\
+         |---|---:|---:|---:|---:|---:|\n{rows}"
+    );
 }

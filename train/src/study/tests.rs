@@ -302,17 +302,31 @@ algo = "ppo"
             summary["wall_s"] = 720.0.into();
         }
         std::fs::write(eval.join("summary.json"), summary.to_string()).unwrap();
+        // DDQN's files are as written before the follower's DRAC was recorded. Of the
+        // others' landings, the first `100 - successes` made the follower brake at 4 m/s².
+        let drac = variant != "ddqn";
         let mut events = String::from(
-            "load_mixed_veh_per_h,load_platoon_veh_per_h,outcome,decision_steps,join_distance_m,landing_speed_mps\n",
+            "load_mixed_veh_per_h,load_platoon_veh_per_h,outcome,decision_steps,join_distance_m,landing_speed_mps",
         );
+        events.push_str(if drac {
+            ",follower_drac_max_mps2\n"
+        } else {
+            "\n"
+        });
         for (m, p) in [(500, 500), (500, 2000)] {
             for i in 0..100 {
                 let outcome = if i < successes { "success" } else { "failure" };
                 let distance = if i < successes { "15.0" } else { "" };
-                events.push_str(&format!(
-                    "{m},{p},{outcome},{},{distance},25.0\n",
-                    10 + i % 7
-                ));
+                events.push_str(&format!("{m},{p},{outcome},{},{distance},25.0", 10 + i % 7));
+                if drac {
+                    let landed = match i {
+                        i if i < 100 - successes => ",4.0",
+                        i if i < successes => ",1.0",
+                        _ => ",",
+                    };
+                    events.push_str(landed);
+                }
+                events.push('\n');
             }
         }
         std::fs::write(eval.join("events.csv"), events).unwrap();
@@ -374,6 +388,23 @@ algo = "ppo"
             md.contains("learning 5.0 h, their evaluations 0.6 h, together 5.6 h."),
             "{md}"
         );
+        // DQN: 20 of 80 and 18 of 82 landings per pair with a hard brake (25 % and 22 %);
+        // DDQN's files record no DRAC, so it has no row.
+        let section = md
+            .split("## The vehicle behind the landing")
+            .nth(1)
+            .and_then(|rest| rest.split("\n## ").next())
+            .unwrap();
+        let dqn_row = section.lines().find(|l| l.starts_with("| dqn |")).unwrap();
+        assert!(
+            dqn_row.starts_with("| dqn | 2 | 324 | 23.5 [22.0, 25.0] | 4.0 | 25.0"),
+            "{dqn_row}"
+        );
+        assert!(
+            section.contains("| ppo | 1 | 196 | 2.0 [2.0, 2.0] | 4.0 |"),
+            "{section}"
+        );
+        assert!(!section.contains("| ddqn |"), "{section}");
         for name in [
             "learning-curves",
             "robustness",
