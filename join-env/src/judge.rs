@@ -24,7 +24,7 @@
 //! against the platoon lane's traffic, and the time from selection to platooning.
 
 use controller::ttc::drac;
-use controller::ControllerConfig;
+use controller::{Action, ControllerConfig};
 use sim_bridge::collision_log::LoggedCollision;
 use sim_bridge::ssm_log::SsmConflict;
 use sim_bridge::world::{JoinReport, Landing, World};
@@ -132,6 +132,10 @@ pub struct ManeuverFacts {
     /// Traffic is slow for other reasons too: it means something next to another policy's
     /// on the same seeds.
     pub traffic_time_loss_s: f64,
+    /// Decisions of the event whose action the shield replaced by a safe one.
+    pub shield_substitutions: u32,
+    /// Of those, the ones that asked for the lane change.
+    pub lane_changes_refused: u32,
 }
 
 impl ManeuverFacts {
@@ -234,6 +238,14 @@ impl Judge {
     /// What the event looked like so far (the end time is the last round trip's).
     pub fn facts(&self) -> ManeuverFacts {
         self.facts
+    }
+
+    /// Records that the shield replaced the `requested` action of a decision.
+    pub fn note_substitution(&mut self, requested: Action) {
+        self.facts.shield_substitutions += 1;
+        if requested == Action::ChangeLane {
+            self.facts.lane_changes_refused += 1;
+        }
     }
 
     /// Whether the joiner has landed behind the target.

@@ -604,7 +604,10 @@ impl Env {
         };
         let (applied, refused) = match outcome {
             ShieldOutcome::Allowed => (requested, false),
-            ShieldOutcome::Substituted(a, _) => (a, true),
+            ShieldOutcome::Substituted(a, _) => {
+                event.judge.note_substitution(requested);
+                (a, true)
+            }
             ShieldOutcome::Vetoed(_) => {
                 world.finish_join(JoinEnd::Released);
                 return Ok(Decided::ended(

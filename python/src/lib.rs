@@ -153,6 +153,8 @@ fn info<'py>(py: Python<'py>, step: &Step) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("near_collisions", m.map(|m| m.near_collisions))?;
     d.set_item("maneuver_s", m.map(|m| m.duration_s()))?;
     d.set_item("traffic_time_loss", m.map(|m| m.traffic_time_loss_s))?;
+    d.set_item("shield_substitutions", m.map(|m| m.shield_substitutions))?;
+    d.set_item("lane_changes_refused", m.map(|m| m.lane_changes_refused))?;
     let terms = PyDict::new(py);
     let t = &i.terms;
     for (name, value) in [

@@ -64,6 +64,8 @@ def test_an_event_is_an_episode_and_sumo_runs_on():
             assert info["join_distance"] > 0
             assert info["landed"] and info["landing_speed"] > 0 and info["maneuver_s"] > 2
         assert info["near_collisions"] is not None and info["near_collisions"] >= 0
+        # The one decision was let through as asked: nothing substituted.
+        assert info["shield_substitutions"] == 0 and info["lane_changes_refused"] == 0
         first_event = info["event"]
         sim_time = info["sim_time"]
         # reset() after the event: the next joiner, without a new SUMO.

@@ -243,6 +243,79 @@ fn csv_column(csv: &str, name: &str) -> Vec<String> {
         .collect()
 }
 
+/// The shield's substitutions are counted per event, as the decisions' own log lines show
+/// them, in the environment runtime, and the car's controller counts its own.
+#[test]
+fn the_shields_substitutions_are_counted_per_event() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("env");
+    let output = Command::new(env!("CARGO_BIN_EXE_train"))
+        .env("RUST_LOG", "join_env=trace")
+        .args(["eval", "--policy", "random", "--shield", "substitute"])
+        .args(["--loads", "2000,2000", "--events", "4", "--envs", "1"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{log}");
+    let decisions: Vec<&str> = log.lines().filter(|l| l.contains(" decision ")).collect();
+    let substituted = decisions
+        .iter()
+        .filter(|l| l.contains("outcome=Substituted("))
+        .count();
+    let refused = decisions
+        .iter()
+        .filter(|l| l.contains("requested=ChangeLane outcome=Substituted("))
+        .count();
+    assert!(refused > 0, "a random policy meets the shield: {log}");
+    let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
+    let sum = |name| -> usize {
+        csv_column(&events, name)
+            .iter()
+            .map(|v| v.parse::<usize>().unwrap())
+            .sum()
+    };
+    assert_eq!(sum("shield_substitutions"), substituted, "{events}");
+    assert_eq!(sum("lane_changes_refused"), refused, "{events}");
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    // The summary's count is over the finished events (not one cut off by its episode).
+    let total: usize = csv_column(&summary, "shield_substitutions")[0]
+        .parse()
+        .unwrap();
+    assert!(total > 0 && total <= substituted, "{summary}");
+
+    let car = dir.path().join("car");
+    run(&[
+        "eval",
+        "--policy",
+        "random",
+        "--shield",
+        "substitute",
+        "--loads",
+        "2000,2000",
+        "--events",
+        "4",
+        "--runtime",
+        "controller",
+        "--out",
+        car.to_str().unwrap(),
+    ]);
+    let events = std::fs::read_to_string(car.join("events.csv")).unwrap();
+    let column = |name| -> Vec<u32> {
+        csv_column(&events, name)
+            .iter()
+            .map(|v| v.parse().unwrap())
+            .collect()
+    };
+    let (all, lane) = (
+        column("shield_substitutions"),
+        column("lane_changes_refused"),
+    );
+    assert!(all.iter().zip(&lane).all(|(a, l)| l <= a), "{events}");
+    assert!(lane.iter().sum::<u32>() > 0, "{events}");
+}
+
 /// The same command through the car's controller: the events asked for, each judged once,
 /// and the report says which runtime ran them.
 #[test]

@@ -620,6 +620,9 @@ impl<P: Policy> CarRun<P> {
             };
             if let (Some(applied), Some(last)) = (applied, car.last_decision()) {
                 if last.time_ms == now {
+                    if matches!(command.reason, Reason::Substituted { .. }) {
+                        judge.note_substitution(last.requested);
+                    }
                     event.decisions.push(CarDecision {
                         time_ms: now,
                         observation: last.observation,

@@ -69,6 +69,10 @@ struct SummaryRow {
     follower_drac_p95_mps2: Option<f64>,
     time_to_platoon_median_s: Option<f64>,
     traffic_time_loss_median_s: Option<f64>,
+    /// Decisions whose action the shield replaced, over the finished events; of them,
+    /// lane changes.
+    shield_substitutions: u64,
+    lane_changes_refused: u64,
 }
 
 impl From<&LoadSummary> for SummaryRow {
@@ -122,6 +126,8 @@ impl From<&LoadSummary> for SummaryRow {
             follower_drac_p95_mps2: s.maneuver.follower_drac_max.p95,
             time_to_platoon_median_s: s.maneuver.time_to_platoon_s.median,
             traffic_time_loss_median_s: s.maneuver.traffic_time_loss_s.median,
+            shield_substitutions: s.maneuver.shield_substitutions,
+            lane_changes_refused: s.maneuver.lane_changes_refused,
         }
     }
 }
@@ -146,6 +152,9 @@ struct EventRow {
     duration_s: Option<f64>,
     /// The other vehicles' time loss within R during the event, vehicle-seconds.
     traffic_time_loss_s: Option<f64>,
+    /// Decisions whose action the shield replaced; of them, lane changes.
+    shield_substitutions: Option<u32>,
+    lane_changes_refused: Option<u32>,
     /// Its environment among the load pair's (`--envs` index).
     env: Option<u16>,
     /// The joiner's SUMO id.
@@ -186,6 +195,8 @@ pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
             near_collisions: r.maneuver.map(|m| m.near_collisions),
             duration_s: r.maneuver.map(|m| m.duration_s()),
             traffic_time_loss_s: r.maneuver.map(|m| m.traffic_time_loss_s),
+            shield_substitutions: r.maneuver.map(|m| m.shield_substitutions),
+            lane_changes_refused: r.maneuver.map(|m| m.lane_changes_refused),
             env: r.origin.as_ref().map(|o| o.env),
             joiner: r.origin.as_ref().map(|o| o.joiner.clone()),
             ended_at_s: r.origin.as_ref().map(|o| o.ended_at_s),
@@ -347,16 +358,17 @@ fn number(value: Option<f64>, decimals: usize) -> String {
 
 /// The whole maneuvers, one row per load pair: completed joins next to the paper's
 /// lane-change successes, collisions near the maneuver by our count and by SUMO's
-/// collision output, landing speeds, the follower's DRAC, time to platooning.
+/// collision output, landing speeds, the follower's DRAC, time to platooning, the
+/// shield's substitutions.
 fn maneuver_markdown(summaries: &[LoadSummary]) -> String {
     let mut table = String::from(
-        "\n| load (mixed, platoon) veh/h | completed joins | lane change (paper) | joiner collisions (ours / SUMO) | near the maneuver (ours / SUMO) | joiner collisions after the event (SUMO) | all SUMO collisions | landing speed median (p5), m/s | below the platoon lane's speed, median m/s | follower DRAC max (p95), m/s² | selection to platooning, median s | traffic time loss within R, median veh·s |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "\n| load (mixed, platoon) veh/h | completed joins | lane change (paper) | joiner collisions (ours / SUMO) | near the maneuver (ours / SUMO) | joiner collisions after the event (SUMO) | all SUMO collisions | landing speed median (p5), m/s | below the platoon lane's speed, median m/s | follower DRAC max (p95), m/s² | selection to platooning, median s | traffic time loss within R, median veh·s | shield substitutions (lane changes) |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in summaries {
         let m = &s.maneuver;
         table.push_str(&format!(
-            "| {} | {} | {} | {} / {} | {} / {} | {} | {} | {} ({}) | {} | {} ({}) | {} | {} |\n",
+            "| {} | {} | {} | {} / {} | {} / {} | {} | {} | {} ({}) | {} | {} ({}) | {} | {} | {} ({}) |\n",
             s.load,
             percent(s.rate(OutcomeKind::Success)),
             percent(s.lane_change_rate()),
@@ -373,6 +385,8 @@ fn maneuver_markdown(summaries: &[LoadSummary]) -> String {
             number(m.follower_drac_max.p95, 2),
             number(m.time_to_platoon_s.median, 1),
             number(m.traffic_time_loss_s.median, 0),
+            m.shield_substitutions,
+            m.lane_changes_refused,
         ));
     }
     table

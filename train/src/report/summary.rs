@@ -421,6 +421,10 @@ pub struct ManeuverSummary {
     pub time_to_platoon_s: Spread,
     /// The time the other vehicles within R lost during each event, vehicle-seconds.
     pub traffic_time_loss_s: Spread,
+    /// Decisions whose action the shield replaced by a safe one.
+    pub shield_substitutions: u64,
+    /// Of those, the ones that asked for the lane change.
+    pub lane_changes_refused: u64,
 }
 
 impl ManeuverSummary {
@@ -433,6 +437,8 @@ impl ManeuverSummary {
                 continue;
             };
             summary.near_collisions += u64::from(m.near_collisions);
+            summary.shield_substitutions += u64::from(m.shield_substitutions);
+            summary.lane_changes_refused += u64::from(m.lane_changes_refused);
             losses.push(m.traffic_time_loss_s);
             if let Some(l) = m.landing {
                 summary.landed += 1;

@@ -110,7 +110,7 @@ fn failure_reasons_and_world_health_are_in_every_output() {
         .contains(",failure_reason,veto,landed,"));
     assert_eq!(
         events.lines().last(),
-        Some("500,2000,failure,3,,behind-other,,false,,,,,,,,,")
+        Some("500,2000,failure,3,,behind-other,,false,,,,,,,,,,,")
     );
 }
 
@@ -214,7 +214,7 @@ fn csv_has_one_row_per_load_and_empty_missing_values() {
     );
     assert_eq!(
         events.lines().nth(4),
-        Some("500,2000,failure,60,,timeout,,false,,,,,,,,,")
+        Some("500,2000,failure,60,,timeout,,false,,,,,,,,,,,")
     );
     assert!(
         events
@@ -398,6 +398,8 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
         follower_drac_max: drac,
         near_collisions: near,
         traffic_time_loss_s: f64::from(near) * 10.0,
+        shield_substitutions: near + 1,
+        lane_changes_refused: near,
     };
     let mut records = vec![
         record((500, 2000), OutcomeKind::Success, 4, Some(12.0)),
@@ -413,6 +415,8 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
         started_s: 0.0,
         ended_s: 50.0,
         near_collisions: 2,
+        shield_substitutions: 4,
+        lane_changes_refused: 3,
         ..ManeuverFacts::default()
     });
     let summaries = summarize(&records);
@@ -425,6 +429,8 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
     assert_eq!(m.follower_drac_max.max, Some(6.0));
     assert_eq!(m.time_to_platoon_s.median, Some(30.0));
     assert_eq!(m.time_to_platoon_s.count, 2, "completed joins only");
+    // The shield's substitutions add up over every finished event: 1 + 2 + 1 + 4.
+    assert_eq!((m.shield_substitutions, m.lane_changes_refused), (8, 4));
 
     let table = summary_markdown(&summaries);
     assert!(
@@ -433,14 +439,14 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
     );
     let row = table.lines().last().unwrap();
     assert!(
-        row.starts_with("| (500, 2000) | 50.0 % | 75.0 % | 1 / 0 | 3 / 0 | 0 | 0 | 24.0 (10.0) | 6.0 | 6.00 (6.00) | 30.0 | 0 |"),
+        row.starts_with("| (500, 2000) | 50.0 % | 75.0 % | 1 / 0 | 3 / 0 | 0 | 0 | 24.0 (10.0) | 6.0 | 6.00 (6.00) | 30.0 | 0 | 8 (4) |"),
         "{row}"
     );
     let card = card_table(&summaries);
     assert!(card.contains("| 75.0 % |"), "{card}");
     let events = events_csv(&records).unwrap();
     let header = events.lines().next().unwrap();
-    assert!(header.ends_with("landed,landing_speed_mps,platoon_lane_speed_mps,follower_drac_max_mps2,near_collisions,duration_s,traffic_time_loss_s,env,joiner,ended_at_s"), "{header}");
+    assert!(header.ends_with("landed,landing_speed_mps,platoon_lane_speed_mps,follower_drac_max_mps2,near_collisions,duration_s,traffic_time_loss_s,shield_substitutions,lane_changes_refused,env,joiner,ended_at_s"), "{header}");
     assert!(
         events
             .lines()
@@ -448,6 +454,10 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
             .unwrap()
             .contains(",true,10.0,30.0,6.0,0,15.0,0.0"),
         "{events}"
+    );
+    assert_eq!(
+        csv_columns(&events, &["shield_substitutions", "lane_changes_refused"]),
+        [["1", "0"], ["2", "1"], ["1", "0"], ["4", "3"]]
     );
     assert_eq!(m.traffic_time_loss_s.max, Some(10.0));
     assert_eq!(m.traffic_time_loss_s.count, 4, "every finished event");
@@ -457,6 +467,10 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
             "lane_change_success,lane_change_success_rate,near_collisions,sumo_joiner_collisions"
         ),
         "{csv}"
+    );
+    assert_eq!(
+        csv_columns(&csv, &["shield_substitutions", "lane_changes_refused"]),
+        [["8", "4"]]
     );
 }
 
