@@ -427,6 +427,11 @@ pub struct EvalArgs {
     /// the event fails as gap-not-closed, s (every runtime; docs/MDP.md, Events).
     #[arg(long, default_value_t = join_env::ManeuverSettings::DEFAULT.gap_closing_limit_s, value_parser = parse_positive_seconds, value_name = "S")]
     pub gap_closing_s: f32,
+    /// Also write `decisions.csv`: every decision, with what the shield let through and
+    /// why not, the reward and the outcome on the decision that ended its event (the
+    /// environment runtime's; the car's controller records its own with `--trace`).
+    #[arg(long)]
+    pub decisions: bool,
     /// With `--runtime controller`: also record every message the car's controllers
     /// received and every command they returned, with timestamps, into DIR: one file per
     /// load pair and environment, `trace-M-P-envI.pjt` (format: `controller::trace`,

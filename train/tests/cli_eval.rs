@@ -243,15 +243,40 @@ fn csv_column(csv: &str, name: &str) -> Vec<String> {
         .collect()
 }
 
+/// The rows of a CSV as maps from its header's names.
+fn csv_rows(csv: &str) -> Vec<std::collections::HashMap<String, String>> {
+    let mut reader = csv::Reader::from_reader(csv.as_bytes());
+    let header = reader.headers().unwrap().clone();
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            header
+                .iter()
+                .zip(r.iter())
+                .map(|(h, v)| (h.to_owned(), v.to_owned()))
+                .collect()
+        })
+        .collect()
+}
+
 /// The shield's substitutions are counted per event, as the decisions' own log lines show
-/// them, in the environment runtime, and the car's controller counts its own.
+/// them, in the environment runtime, and the car's controller counts its own; with
+/// `--decisions` every decision is a row of `decisions.csv` that adds up to its event's.
 #[test]
-fn the_shields_substitutions_are_counted_per_event() {
+fn the_shields_substitutions_and_every_decision_are_recorded_per_event() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("env");
     let output = Command::new(env!("CARGO_BIN_EXE_train"))
         .env("RUST_LOG", "join_env=trace")
-        .args(["eval", "--policy", "random", "--shield", "substitute"])
+        .args([
+            "eval",
+            "--policy",
+            "random",
+            "--shield",
+            "substitute",
+            "--decisions",
+        ])
         .args(["--loads", "2000,2000", "--events", "4", "--envs", "1"])
         .arg("--out")
         .arg(&out)
@@ -284,6 +309,58 @@ fn the_shields_substitutions_are_counted_per_event() {
         .parse()
         .unwrap();
     assert!(total > 0 && total <= substituted, "{summary}");
+    // Each event's decisions: as many as its decision steps, in order, the last with its
+    // outcome, the substituted ones its count.
+    let decisions = csv_rows(&std::fs::read_to_string(out.join("decisions.csv")).unwrap());
+    let events = csv_rows(&events);
+    for e in &events {
+        let mine: Vec<_> = decisions
+            .iter()
+            .filter(|d| d["env"] == e["env"] && d["event"] == e["event"])
+            .collect();
+        assert_eq!(mine.len().to_string(), e["decision_steps"], "{e:?}");
+        for (i, d) in mine.iter().enumerate() {
+            assert_eq!(d["decision"], (i + 1).to_string(), "{d:?}");
+        }
+        let last = mine.last().unwrap();
+        let outcome = if e["outcome"] == "interrupted" {
+            ""
+        } else {
+            &e["outcome"]
+        };
+        assert_eq!(last["outcome"], outcome, "{e:?} {last:?}");
+        let swapped = mine
+            .iter()
+            .filter(|d| !d["applied"].is_empty() && d["applied"] != d["requested"])
+            .count();
+        assert_eq!(swapped.to_string(), e["shield_substitutions"], "{e:?}");
+    }
+    assert_eq!(
+        decisions.len(),
+        events
+            .iter()
+            .map(|e| e["decision_steps"].parse::<usize>().unwrap())
+            .sum::<usize>()
+    );
+    let (code, _, stderr) = run_failing(&[
+        "eval",
+        "--policy",
+        "random",
+        "--loads",
+        "2000,2000",
+        "--events",
+        "1",
+        "--runtime",
+        "controller",
+        "--decisions",
+        "--out",
+        dir.path().join("refused").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(
+        stderr.contains("--decisions") && stderr.contains("--runtime env"),
+        "{stderr}"
+    );
 
     let car = dir.path().join("car");
     run(&[

@@ -13,7 +13,9 @@ use join_env::{run_parallel_until, Budget, EnvConfig, EnvJob, EnvSettings, Event
 use sim_bridge::scenario::{LoadPair, ScenarioFile};
 use train::cli::{EvalArgs, EvalPolicy, Runtime};
 use train::report::output::OutputDir;
-use train::report::{self, CollisionRecord, EventOrigin, EventRecord, OutcomeKind, WorldHealth};
+use train::report::{
+    self, CollisionRecord, EvalRows, EventOrigin, EventRecord, OutcomeKind, WorldHealth,
+};
 
 use super::eval_car::{gui_settings, run_car_pair, socket_settings, CarSettings, PairOutput};
 use super::eval_report::{print_car_report, CarReport, EvalReport, Saver};
@@ -105,6 +107,7 @@ pub(super) fn eval(
     let bar = train::progress::bar(args.events * pairs.len() as u64, "events", show_progress);
     let mut records = Vec::new();
     let mut collisions = Vec::new();
+    let mut decisions = Vec::new();
     let mut decision_steps = 0;
     let mut health = Vec::new();
     let unfinished = |source: RunError, saved: usize| RunError::Unfinished {
@@ -138,6 +141,7 @@ pub(super) fn eval(
             first.config.gui = Some(gui);
         }
         let pair = PairRun {
+            decisions: args.decisions,
             policy: &args.policy,
             model: model.as_ref(),
             seed,
@@ -176,9 +180,11 @@ pub(super) fn eval(
             counts,
             car: pair_car,
             collisions: pair_collisions,
+            decisions: pair_decisions,
         } = pair_output;
         car_report.add(&pair_car);
         collisions.extend(pair_collisions);
+        decisions.extend(pair_decisions);
         let first = records.len();
         records.extend(pair_records);
         check_bookkeeping(load, records.get(first..).unwrap_or_default(), &counts)
@@ -188,14 +194,25 @@ pub(super) fn eval(
             load,
             WorldHealth::of(&counts, args.ssm, args.world.mixed_cav_floor),
         ));
-        last_saved =
-            Some(saver.save(&records, &collisions, &health, decision_steps, &car_report)?);
+        let rows = EvalRows {
+            events: &records,
+            collisions: &collisions,
+            decisions: args.decisions.then_some(&decisions[..]),
+        };
+        last_saved = Some(saver.save(rows, &health, decision_steps, &car_report)?);
         tracing::info!(%load, decision_steps = counts.decision_steps, episodes = counts.episodes, "load pair done");
     }
     bar.finish_and_clear();
     match last_saved {
         Some(report) => Ok(report),
-        None => saver.save(&records, &collisions, &health, decision_steps, &car_report),
+        None => {
+            let rows = EvalRows {
+                events: &records,
+                collisions: &collisions,
+                decisions: args.decisions.then_some(&decisions[..]),
+            };
+            saver.save(rows, &health, decision_steps, &car_report)
+        }
     }
 }
 
@@ -217,6 +234,13 @@ fn check_runtime_flags(args: &EvalArgs) -> Result<(), RunError> {
                 )));
             }
         }
+    }
+    if args.decisions && args.runtime.is_car() {
+        return Err(RunError::Arguments(
+            "--decisions records the environment runtime's decisions: it needs --runtime env \
+             (the car's controller records its own with --trace)"
+                .to_owned(),
+        ));
     }
     if args.frame_faults.is_some() && !matches!(args.runtime, Runtime::Can | Runtime::Vcan) {
         return Err(RunError::Arguments(
@@ -243,6 +267,8 @@ fn env_settings(args: &EvalArgs) -> EnvSettings {
 
 /// One load pair's run through the RL environment.
 struct PairRun<'a> {
+    /// Record every decision.
+    decisions: bool,
     policy: &'a EvalPolicy,
     model: Option<&'a Model>,
     seed: u64,
@@ -266,6 +292,7 @@ impl PairRun<'_> {
                 load: self.load,
                 env: EventOrigin::env_index(i),
                 records: Vec::new(),
+                decisions: self.decisions.then(Vec::new),
             },
             |_, step| {
                 if step.outcome.is_some() {
@@ -278,6 +305,8 @@ impl PairRun<'_> {
         for (i, run) in runs.into_iter().enumerate() {
             pair.counts.add(&run.counts);
             pair.records.extend(run.agent.records);
+            pair.decisions
+                .extend(run.agent.decisions.unwrap_or_default());
             pair.collisions
                 .extend(CollisionRecord::of_env(self.load, i, &run.collisions));
         }

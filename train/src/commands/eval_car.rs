@@ -19,7 +19,7 @@ use sim_bridge::scenario::LoadPair;
 use sim_bridge::sil::SilConfig;
 use sim_bridge::world::{GuiConfig, Screenshot};
 use train::cli::{EvalArgs, EvalPolicy};
-use train::report::{self, CollisionRecord, EventOrigin, EventRecord};
+use train::report::{self, CollisionRecord, DecisionRecord, EventOrigin, EventRecord};
 
 use super::eval_report::CarReport;
 use super::policies::{FixedPolicy, Model};
@@ -139,6 +139,8 @@ pub struct PairOutput {
     pub car: CarReport,
     /// SUMO's record of the collisions, environment by environment.
     pub collisions: Vec<CollisionRecord>,
+    /// Every decision, when recorded (the environment runtime's).
+    pub decisions: Vec<DecisionRecord>,
 }
 
 /// One load pair through the car's controller: environment `i` of `jobs` runs its
@@ -156,22 +158,29 @@ pub fn run_car_pair(
             .into_iter()
             .enumerate()
             .map(|(i, job)| {
-                scope.spawn(move || {
-                    run_car_env(
-                        job,
-                        car,
-                        (i, derive(seed, Stream::Policy, i as u64)),
-                        load,
-                        bar,
-                        cancel,
-                    )
-                })
+                // Named as the environment runtime's threads, so log lines name their
+                // environment.
+                std::thread::Builder::new()
+                    .name(format!("env-{i}"))
+                    .spawn_scoped(scope, move || {
+                        run_car_env(
+                            job,
+                            car,
+                            (i, derive(seed, Stream::Policy, i as u64)),
+                            load,
+                            bar,
+                            cancel,
+                        )
+                    })
             })
             .collect();
         handles
             .into_iter()
             .enumerate()
-            .map(|(i, h)| h.join().unwrap_or(Err(RunError::Env(EnvError::Worker(i)))))
+            .map(|(i, h)| match h {
+                Ok(h) => h.join().unwrap_or(Err(RunError::Env(EnvError::Worker(i)))),
+                Err(_) => Err(RunError::Env(EnvError::Worker(i))),
+            })
             .collect::<Vec<_>>()
     });
     let mut pair = PairOutput::default();
@@ -216,8 +225,11 @@ fn run_car_env(
         Budget::Events(n) => n,
         Budget::DecisionSteps(_) => u64::MAX,
     };
-    let origin = |event: &join_env::car::CarEvent| EventOrigin {
+    // The environment's events in order, one record each: the record's place is the
+    // event's.
+    let origin = |index: usize, event: &join_env::car::CarEvent| EventOrigin {
         env: EventOrigin::env_index(env_index),
+        event: index as u64,
         joiner: event.joiner.clone(),
         ended_at_s: event.ended_at_s,
     };
@@ -233,7 +245,7 @@ fn run_car_env(
                     record.veto = event.veto.as_ref().map(report::veto_text);
                 }
                 record.maneuver = Some(event.maneuver);
-                record.origin = Some(origin(&event));
+                record.origin = Some(origin(records.len(), &event));
                 records.push(record);
                 finished += 1;
                 bar.inc(1);
@@ -243,7 +255,7 @@ fn run_car_env(
                 load,
                 steps,
                 Some(event.maneuver),
-                Some(origin(&event)),
+                Some(origin(records.len(), &event)),
             )),
         }
     }
@@ -268,5 +280,6 @@ fn run_car_env(
         counts: *run.counters(),
         car: car_report,
         collisions: CollisionRecord::of_env(load, env_index, run.sumo_collisions()),
+        decisions: Vec::new(),
     })
 }

@@ -14,7 +14,7 @@ use serde::Serialize;
 use sim_bridge::scenario::{LoadPair, ScenarioFile};
 use train::cli::{EvalArgs, EvalPolicy, Runtime};
 use train::report::output::OutputDir;
-use train::report::{self, CollisionRecord, EvalOutputs, EventRecord, LoadSummary, WorldHealth};
+use train::report::{self, EvalOutputs, LoadSummary, WorldHealth};
 
 use super::policies::{ModelSummary, ShieldSettings};
 use super::RunError;
@@ -105,14 +105,13 @@ impl Saver<'_> {
     /// The report of the events so far, written to the output folder.
     pub(super) fn save(
         &self,
-        records: &[EventRecord],
-        collisions: &[CollisionRecord],
+        rows: report::EvalRows<'_>,
         health: &[(LoadPair, WorldHealth)],
         decision_steps: u64,
         car: &CarReport,
     ) -> Result<EvalReport, RunError> {
         let args = self.args;
-        let mut summaries = report::summarize(records);
+        let mut summaries = report::summarize(rows.events);
         let mut world = WorldHealth::default();
         for (load, h) in health {
             if let Some(s) = summaries.iter_mut().find(|s| s.load == *load) {
@@ -165,14 +164,8 @@ impl Saver<'_> {
             args.shield.name(),
             args.shield_rules.name()
         );
-        let outputs = report::write_eval_outputs(
-            &self.out,
-            records,
-            collisions,
-            &eval_report.loads,
-            &eval_report,
-            &title,
-        )?;
+        let outputs =
+            report::write_eval_outputs(&self.out, rows, &eval_report.loads, &eval_report, &title)?;
         eval_report.outputs = Some(outputs);
         Ok(eval_report)
     }

@@ -139,6 +139,7 @@ fn cell_eval_args(
         runtime: args.runtime,
         gap_closing_s: join_env::ManeuverSettings::DEFAULT.gap_closing_limit_s,
         trace: None,
+        decisions: false,
         faults: args.faults,
         frame_faults: None,
         can_interface: "vcan0".into(),

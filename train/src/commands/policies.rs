@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 use train::cli::{EvalPolicy, PolicyKind};
-use train::report::{EventOrigin, EventRecord};
+use train::report::{DecisionRecord, EventOrigin, EventRecord};
 
 use super::RunError;
 
@@ -106,6 +106,8 @@ pub struct Recorder {
     pub env: u16,
     /// The events so far.
     pub records: Vec<EventRecord>,
+    /// Every decision so far, when recorded.
+    pub decisions: Option<Vec<DecisionRecord>>,
 }
 
 impl Agent for Recorder {
@@ -114,6 +116,9 @@ impl Agent for Recorder {
     }
 
     fn observe(&mut self, step: &Step, env: &Env) {
+        if let Some(decisions) = &mut self.decisions {
+            decisions.push(DecisionRecord::of_step(self.load, self.env, step));
+        }
         if let Some(record) = EventRecord::of_step(self.load, step, self.env, env) {
             self.records.push(record);
         } else if step.truncated {
@@ -123,7 +128,7 @@ impl Agent for Recorder {
                 self.load,
                 step.info.event_decision_step,
                 step.info.maneuver,
-                EventOrigin::last_of(self.env, env, step.info.sim_time),
+                EventOrigin::last_of(self.env, env, step),
             ));
         }
     }

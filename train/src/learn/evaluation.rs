@@ -126,8 +126,11 @@ pub fn evaluate_policy(
     };
     report::write_eval_outputs(
         &crate::report::output::OutputDir::prepare(out)?,
-        &records,
-        &collisions,
+        report::EvalRows {
+            events: &records,
+            collisions: &collisions,
+            decisions: None,
+        },
         &summaries,
         &summary,
         &format!("{policy}: outcome rates"),

@@ -8,7 +8,8 @@
 //! [`LoadSummary`] per load pair (pure, no I/O). [`write_eval_outputs`] writes them into an
 //! output folder: `summary.csv`, `summary.md` (a markdown table), `summary.json`,
 //! `events.csv` (one row per event), `collisions.csv` (SUMO's record of the collisions,
-//! one row each, [`collisions`]) and `rates.svg` (stacked outcome rates per load pair).
+//! one row each, [`collisions`]), on request `decisions.csv` (one row per decision,
+//! [`decisions`]) and `rates.svg` (stacked outcome rates per load pair).
 //! Every file is written atomically: into a temporary file in the same folder, then renamed,
 //! so a reader never sees half a file and an interrupted run leaves the old one intact.
 //!
@@ -29,6 +30,7 @@
 pub mod bench;
 pub mod collisions;
 pub mod compare;
+pub mod decisions;
 pub mod figure;
 pub mod generalise;
 pub mod output;
@@ -45,6 +47,7 @@ use serde::Serialize;
 use output::OutputDir;
 
 pub use collisions::CollisionRecord;
+pub use decisions::{decisions_csv, DecisionRecord};
 pub use render::{
     card_table, collisions_csv, events_csv, percent_with_interval, rates_svg, summary_csv,
     summary_markdown,
@@ -112,10 +115,24 @@ pub struct EvalOutputs {
     pub events_csv: PathBuf,
     /// `collisions.csv`: SUMO's record of the collisions, one row each.
     pub collisions_csv: PathBuf,
+    /// `decisions.csv`, one row per decision, when asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decisions_csv: Option<PathBuf>,
     /// `rates.svg`.
     pub plot: PathBuf,
     /// `rates.png`, the same figure rasterised.
     pub plot_png: PathBuf,
+}
+
+/// The rows of an evaluation, one file each.
+#[derive(Debug, Clone, Copy)]
+pub struct EvalRows<'a> {
+    /// Every event, finished or cut off (`events.csv`).
+    pub events: &'a [EventRecord],
+    /// SUMO's collisions (`collisions.csv`).
+    pub collisions: &'a [CollisionRecord],
+    /// Every decision (`decisions.csv`), when asked for.
+    pub decisions: Option<&'a [DecisionRecord]>,
 }
 
 /// Writes all evaluation outputs into `out` as one set (see [`OutputDir::write_set`]).
@@ -123,8 +140,7 @@ pub struct EvalOutputs {
 /// the summaries).
 pub fn write_eval_outputs(
     out: &OutputDir,
-    records: &[EventRecord],
-    collisions: &[CollisionRecord],
+    rows: EvalRows<'_>,
     summaries: &[LoadSummary],
     summary_json: &impl Serialize,
     plot_title: &str,
@@ -136,6 +152,7 @@ pub fn write_eval_outputs(
         summary_json: out.file("summary.json"),
         events_csv: out.file("events.csv"),
         collisions_csv: out.file("collisions.csv"),
+        decisions_csv: rows.decisions.map(|_| out.file("decisions.csv")),
         plot: out.file("rates.svg"),
         plot_png: out.file("rates.png"),
     };
@@ -143,8 +160,9 @@ pub fn write_eval_outputs(
     let markdown = summary_markdown(summaries);
     let mut json = serde_json::to_vec_pretty(summary_json)?;
     json.push(b'\n');
-    let events = events_csv(records)?;
-    let collisions = collisions_csv(collisions)?;
+    let events = events_csv(rows.events)?;
+    let collisions = collisions_csv(rows.collisions)?;
+    let decisions = rows.decisions.map(decisions_csv).transpose()?;
     let svg = rates_svg(summaries, plot_title).map_err(|message| ReportError::Plot {
         path: outputs.plot.clone(),
         message,
@@ -153,7 +171,7 @@ pub fn write_eval_outputs(
         path: outputs.plot_png.clone(),
         message,
     })?;
-    out.write_set(&[
+    let mut files: Vec<(&str, &[u8])> = vec![
         ("summary.csv", csv.as_bytes()),
         ("summary.md", markdown.as_bytes()),
         ("summary.json", &json),
@@ -161,6 +179,13 @@ pub fn write_eval_outputs(
         ("collisions.csv", collisions.as_bytes()),
         ("rates.svg", svg.as_bytes()),
         ("rates.png", &png),
-    ])?;
+    ];
+    // An earlier run's decisions in the folder are not this run's.
+    let mut retired = Vec::new();
+    match &decisions {
+        Some(d) => files.push(("decisions.csv", d.as_bytes())),
+        None => retired.push("decisions.csv"),
+    }
+    out.write_set_retiring(&files, &retired)?;
     Ok(outputs)
 }

@@ -107,6 +107,17 @@ impl OutputDir {
 
     /// Replaces the folder's set of files with `files` (name, contents) as one change.
     pub fn write_set(&self, files: &[(&str, &[u8])]) -> Result<(), ReportError> {
+        self.write_set_retiring(files, &[])
+    }
+
+    /// [`OutputDir::write_set`], and the files named in `retired` (of an earlier run's
+    /// set, not of this one: an optional output not asked for this time) go with the old
+    /// set instead of staying beside the new one.
+    pub fn write_set_retiring(
+        &self,
+        files: &[(&str, &[u8])],
+        retired: &[&str],
+    ) -> Result<(), ReportError> {
         let staging =
             self.parent()
                 .join(format!("{}{}", self.staging_prefix(), std::process::id()));
@@ -129,20 +140,26 @@ impl OutputDir {
         }
         let result = if exchange(&staging, &self.dir).is_ok() {
             // `staging` now holds the previous contents: keep what is not part of the set.
-            self.move_back_others(&staging, files)
+            self.move_back_others(&staging, files, retired)
         } else {
-            self.rename_each(&staging, files)
+            self.rename_each(&staging, files, retired)
         };
         let _ = std::fs::remove_dir_all(&staging);
         result?;
         sync_dir(&self.parent())
     }
 
-    fn move_back_others(&self, old: &Path, files: &[(&str, &[u8])]) -> Result<(), ReportError> {
+    fn move_back_others(
+        &self,
+        old: &Path,
+        files: &[(&str, &[u8])],
+        retired: &[&str],
+    ) -> Result<(), ReportError> {
         let entries = std::fs::read_dir(old).map_err(io_error(old))?;
         for entry in entries.flatten() {
             let name = entry.file_name();
-            let in_set = files.iter().any(|(n, _)| name.to_str() == Some(*n));
+            let named = |n: &str| name.to_str() == Some(n);
+            let in_set = files.iter().any(|(n, _)| named(n)) || retired.iter().any(|n| named(n));
             if !in_set {
                 let to = self.dir.join(&name);
                 std::fs::rename(entry.path(), &to).map_err(io_error(&to))?;
@@ -151,10 +168,24 @@ impl OutputDir {
         Ok(())
     }
 
-    fn rename_each(&self, staging: &Path, files: &[(&str, &[u8])]) -> Result<(), ReportError> {
+    fn rename_each(
+        &self,
+        staging: &Path,
+        files: &[(&str, &[u8])],
+        retired: &[&str],
+    ) -> Result<(), ReportError> {
         for (name, _) in files {
             let to = self.dir.join(name);
             std::fs::rename(staging.join(name), &to).map_err(io_error(&to))?;
+        }
+        for name in retired {
+            let path = self.dir.join(name);
+            match std::fs::remove_file(&path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(io_error(&path)(e))
+                }
+                _ => {}
+            }
         }
         sync_dir(&self.dir)
     }
@@ -214,6 +245,20 @@ mod tests {
         // b.csv was not part of the new set: the folder keeps it like any other file.
         assert_eq!(std::fs::read(dir.join("notes.txt")).unwrap(), b"mine");
         // Nothing is left next to the folder.
+        assert_eq!(names(root.path()), ["out"]);
+    }
+
+    #[test]
+    fn a_retired_file_goes_with_the_old_set() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("out");
+        let out = OutputDir::prepare(&dir).unwrap();
+        out.write_set(&[("a.csv", b"old a"), ("extra.csv", b"old extra")])
+            .unwrap();
+        std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+        out.write_set_retiring(&[("a.csv", b"new a")], &["extra.csv", "never.csv"])
+            .unwrap();
+        assert_eq!(names(&dir), ["a.csv", "notes.txt"]);
         assert_eq!(names(root.path()), ["out"]);
     }
 

@@ -157,6 +157,8 @@ struct EventRow {
     lane_changes_refused: Option<u32>,
     /// Its environment among the load pair's (`--envs` index).
     env: Option<u16>,
+    /// Its event among the environment's (0-based, as `decisions.csv` numbers them).
+    event: Option<u64>,
     /// The joiner's SUMO id.
     joiner: Option<String>,
     /// When it ended, s of simulation time.
@@ -198,6 +200,7 @@ pub fn events_csv(records: &[EventRecord]) -> Result<String, ReportError> {
             shield_substitutions: r.maneuver.map(|m| m.shield_substitutions),
             lane_changes_refused: r.maneuver.map(|m| m.lane_changes_refused),
             env: r.origin.as_ref().map(|o| o.env),
+            event: r.origin.as_ref().map(|o| o.event),
             joiner: r.origin.as_ref().map(|o| o.joiner.clone()),
             ended_at_s: r.origin.as_ref().map(|o| o.ended_at_s),
         }),
@@ -235,7 +238,10 @@ pub fn collisions_csv(records: &[CollisionRecord]) -> Result<String, ReportError
     to_csv(records.iter().map(CollisionRow::from), name)
 }
 
-fn to_csv<T: Serialize>(rows: impl Iterator<Item = T>, name: &Path) -> Result<String, ReportError> {
+pub(super) fn to_csv<T: Serialize>(
+    rows: impl Iterator<Item = T>,
+    name: &Path,
+) -> Result<String, ReportError> {
     let csv_error = |source| ReportError::Csv {
         path: name.to_path_buf(),
         source,

@@ -96,6 +96,8 @@ pub struct EventRecord {
 pub struct EventOrigin {
     /// The environment of its load pair (the `--envs` index).
     pub env: u16,
+    /// Its place among the environment's events (0-based, every event counted).
+    pub event: u64,
     /// The joiner's SUMO id.
     pub joiner: String,
     /// When it ended (or was cut off), s of simulation time.
@@ -108,13 +110,14 @@ impl EventOrigin {
         u16::try_from(i).unwrap_or(u16::MAX)
     }
 
-    /// The origin of the event that `env` (index `index`) booked last, which ended at
-    /// `ended_at_s`; `None` when the environment has booked none.
-    pub fn last_of(index: u16, env: &join_env::Env, ended_at_s: f64) -> Option<EventOrigin> {
+    /// The origin of the event `step` ended (or cut off) in `env` (index `index`);
+    /// `None` when the environment has booked no event.
+    pub fn last_of(index: u16, env: &join_env::Env, step: &join_env::Step) -> Option<EventOrigin> {
         Some(EventOrigin {
             env: index,
+            event: step.info.event,
             joiner: env.last_event_joiner()?.to_owned(),
-            ended_at_s,
+            ended_at_s: step.info.sim_time,
         })
     }
 }
@@ -153,7 +156,7 @@ impl EventRecord {
             record.veto = step.info.shield_verdict.as_ref().map(veto_text);
         }
         record.maneuver = step.info.maneuver;
-        record.origin = EventOrigin::last_of(env_index, env, step.info.sim_time);
+        record.origin = EventOrigin::last_of(env_index, env, step);
         Some(record)
     }
 

@@ -110,7 +110,7 @@ fn failure_reasons_and_world_health_are_in_every_output() {
         .contains(",failure_reason,veto,landed,"));
     assert_eq!(
         events.lines().last(),
-        Some("500,2000,failure,3,,behind-other,,false,,,,,,,,,,,")
+        Some("500,2000,failure,3,,behind-other,,false,,,,,,,,,,,,")
     );
 }
 
@@ -200,6 +200,7 @@ fn csv_has_one_row_per_load_and_empty_missing_values() {
     let mut records = sample();
     records[0].origin = Some(EventOrigin {
         env: 1,
+        event: 7,
         joiner: "cav.587".into(),
         ended_at_s: 2456.8,
     });
@@ -209,19 +210,19 @@ fn csv_has_one_row_per_load_and_empty_missing_values() {
             .lines()
             .next()
             .unwrap()
-            .ends_with(",env,joiner,ended_at_s"),
+            .ends_with(",env,event,joiner,ended_at_s"),
         "{events}"
     );
     assert_eq!(
         events.lines().nth(4),
-        Some("500,2000,failure,60,,timeout,,false,,,,,,,,,,,")
+        Some("500,2000,failure,60,,timeout,,false,,,,,,,,,,,,")
     );
     assert!(
         events
             .lines()
             .nth(1)
             .unwrap()
-            .ends_with(",1,cav.587,2456.8"),
+            .ends_with(",1,7,cav.587,2456.8"),
         "{events}"
     );
 }
@@ -246,8 +247,20 @@ fn outputs_are_written_atomically_and_replace_old_files() {
     let summaries = summarize(&records);
     let out = OutputDir::prepare(&out).unwrap();
     let collisions = [collision_record()];
-    let outputs =
-        write_eval_outputs(&out, &records, &collisions, &summaries, &summaries, "test").unwrap();
+    let decisions = [decision_record()];
+    let rows = EvalRows {
+        events: &records,
+        collisions: &collisions,
+        decisions: Some(&decisions),
+    };
+    let outputs = write_eval_outputs(&out, rows, &summaries, &summaries, "test").unwrap();
+    let csv = std::fs::read_to_string(outputs.decisions_csv.as_ref().unwrap()).unwrap();
+    assert_eq!(
+        csv,
+        "load_mixed_veh_per_h,load_platoon_veh_per_h,env,event,decision,sim_time_s,requested,\
+         applied,shield_rule,shield_vehicle,shield_measured,shield_required,reward,outcome\n\
+         1500,2000,1,3,12,418.5,ChangeLane,Hold,lane-change DRAC,fp,4.25,3.0,-1.5,\n"
+    );
     let csv = std::fs::read_to_string(&outputs.collisions_csv).unwrap();
     let mut lines = csv.lines();
     assert_eq!(
@@ -277,15 +290,13 @@ fn outputs_are_written_atomically_and_replace_old_files() {
     let svg = std::fs::read_to_string(&outputs.plot).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("(500, 2000)") && svg.contains("collision"));
     // Second write replaces, and no temporary files are left behind.
-    write_eval_outputs(
-        &out,
-        &records[..1],
-        &[],
-        &summarize(&records[..1]),
-        &(),
-        "test",
-    )
-    .unwrap();
+    // Without decisions asked for, the set has no decisions.csv.
+    let rows = EvalRows {
+        events: &records[..1],
+        collisions: &[],
+        decisions: None,
+    };
+    write_eval_outputs(&out, rows, &summarize(&records[..1]), &(), "test").unwrap();
     assert_eq!(
         std::fs::read_to_string(&outputs.summary_json).unwrap(),
         "null\n"
@@ -311,6 +322,29 @@ fn outputs_are_written_atomically_and_replace_old_files() {
             "summary.md"
         ]
     );
+}
+
+/// A lane change the substitute shield turned into holding the speed: the platoon-lane
+/// follower would have needed 4.25 m/s².
+fn decision_record() -> DecisionRecord {
+    use controller::shield::{Rule, Verdict};
+    DecisionRecord {
+        load: LoadPair::new(1500, 2000),
+        env: 1,
+        event: 3,
+        decision: 12,
+        sim_time_s: 418.5,
+        requested: controller::Action::ChangeLane,
+        applied: Some(controller::Action::Hold),
+        verdict: Some(Verdict {
+            rule: Rule::LaneChangeDrac,
+            vehicle: Some(controller::Role::FollowerPlatoon),
+            measured: 4.25,
+            required: 3.0,
+        }),
+        reward: -1.5,
+        outcome: None,
+    }
 }
 
 /// A mixed-lane ex-joiner running into a human driver 10 s after its join.
@@ -446,7 +480,7 @@ fn the_whole_maneuver_is_in_the_summary_and_the_tables() {
     assert!(card.contains("| 75.0 % |"), "{card}");
     let events = events_csv(&records).unwrap();
     let header = events.lines().next().unwrap();
-    assert!(header.ends_with("landed,landing_speed_mps,platoon_lane_speed_mps,follower_drac_max_mps2,near_collisions,duration_s,traffic_time_loss_s,shield_substitutions,lane_changes_refused,env,joiner,ended_at_s"), "{header}");
+    assert!(header.ends_with("landed,landing_speed_mps,platoon_lane_speed_mps,follower_drac_max_mps2,near_collisions,duration_s,traffic_time_loss_s,shield_substitutions,lane_changes_refused,env,event,joiner,ended_at_s"), "{header}");
     assert!(
         events
             .lines()
