@@ -205,11 +205,12 @@ pub(super) fn eval(
     bar.finish_and_clear();
     match last_saved {
         Some(report) => Ok(report),
+        // No pair to run: the empty set.
         None => {
             let rows = EvalRows {
-                events: &records,
-                collisions: &collisions,
-                decisions: args.decisions.then_some(&decisions[..]),
+                events: &[],
+                collisions: &[],
+                decisions: args.decisions.then_some(&[]),
             };
             saver.save(rows, &health, decision_steps, &car_report)
         }
