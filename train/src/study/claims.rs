@@ -161,7 +161,6 @@ fn directional(sides: &[Side], wanted: Side) -> String {
     }
 }
 
-/// A value with its interval, one decimal.
 /// A verdict, or how many seeds it still waits for.
 fn verdict<S: Into<String>>(
     data: &StudyData,
