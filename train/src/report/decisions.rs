@@ -9,7 +9,7 @@
 //! rows whose `applied` differs from `requested` are its `shield_substitutions`.
 
 use controller::shield::Verdict;
-use controller::{Action, Role};
+use controller::Action;
 use serde::Serialize;
 use sim_bridge::scenario::LoadPair;
 
@@ -93,9 +93,7 @@ impl From<&DecisionRecord> for DecisionRow {
             requested: r.requested,
             applied: r.applied,
             shield_rule: r.verdict.map(|v| v.rule.name()),
-            shield_vehicle: r
-                .verdict
-                .map(|v| v.vehicle.map_or("joiner", Role::short_name)),
+            shield_vehicle: r.verdict.as_ref().map(super::summary::vehicle_text),
             shield_measured: r.verdict.map(|v| v.measured),
             shield_required: r.verdict.map(|v| v.required),
             reward: r.reward,
