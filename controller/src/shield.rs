@@ -520,9 +520,20 @@ pub struct Verdict {
     pub required: f32,
 }
 
+impl Verdict {
+    /// The vehicle it failed against as logs and outputs name it: its role's short name
+    /// (`pp`, `fm`, ...), `joiner` for the joiner's own state.
+    pub const fn vehicle_name(&self) -> &'static str {
+        match self.vehicle {
+            Some(role) => role.short_name(),
+            None => "joiner",
+        }
+    }
+}
+
 impl core::fmt::Display for Verdict {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        let who = self.vehicle.map_or("joiner", Role::short_name);
+        let who = self.vehicle_name();
         match self.rule {
             Rule::InvalidInput => write!(f, "{}: state of {} is not finite", self.rule.name(), who),
             Rule::LaneChangeGap if self.required > 0.0 => write!(
@@ -1411,6 +1422,12 @@ mod tests {
         assert!(t.contains("not finite") && t.contains("target"), "{t}");
         let joiner = Verdict { vehicle: None, ..v };
         assert!(text(&joiner).contains("state of joiner is not finite"));
+        assert_eq!(joiner.vehicle_name(), "joiner");
+        let fp = Verdict {
+            vehicle: Some(Role::FollowerPlatoon),
+            ..v
+        };
+        assert_eq!(fp.vehicle_name(), "fp");
     }
 
     #[test]

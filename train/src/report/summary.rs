@@ -181,16 +181,9 @@ impl EventRecord {
     }
 }
 
-/// The vehicle a verdict failed against as the outputs name it: its role's short name
-/// (`pp`, `fm`, ...), `joiner` for the joiner's own state.
-pub fn vehicle_text(v: &controller::shield::Verdict) -> &'static str {
-    v.vehicle.map_or("joiner", controller::Role::short_name)
-}
-
 /// A veto as the tables name it: the rule and the vehicle it failed against.
 pub fn veto_text(v: &controller::shield::Verdict) -> String {
-    let who = vehicle_text(v);
-    format!("{} to {who}", v.rule.name())
+    format!("{} to {}", v.rule.name(), v.vehicle_name())
 }
 
 /// Whether the simulated world behaved during the events of a load pair (from the

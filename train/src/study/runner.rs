@@ -16,7 +16,12 @@
 //! (`metrics.csv`), the chosen policy and `machine.txt` when the run is trained, and
 //! `eval/CONDITION/{summary.json,events.csv,collisions.csv}` when an evaluation is. A trial part found
 //! there counts as finished even when the study folder is gone, and its kept policy is
-//! the one evaluated.
+//! the one evaluated. A learning run that stops before its end (a stop request, a failure)
+//! leaves its latest checkpoint there too, in `resume/` (the run folder's
+//! `checkpoints/latest`, the checkpoint it names, `metrics.jsonl`, `machine.txt`): a
+//! study folder without a checkpoint, or with an older one, takes it back before the run
+//! resumes, so a cut-off trial goes on from where it stopped on another machine. `resume/`
+//! is removed once the trial is trained.
 //!
 //! What is finished is skipped, a run with a checkpoint is resumed, an evaluation cut
 //! short runs again. A stop request ends the running children with SIGTERM (the learner
@@ -142,6 +147,110 @@ const KEPT_TRAINED: [&str; 4] = [
 /// evaluation wrote one; evaluations before it did count as finished without it).
 const KEPT_EVAL: [&str; 3] = ["summary.json", "events.csv", "collisions.csv"];
 
+/// The folder in a trial's results that keeps the latest checkpoint of its cut-off
+/// learning run (a run folder's part: the checkpoint and what a resume reads beside it).
+const KEPT_RESUME: &str = "resume";
+/// The run folder's files that a resume reads besides its checkpoint (`machine.txt` is
+/// not required).
+const RESUME_FILES: [&str; 2] = ["metrics.jsonl", "machine.txt"];
+
+/// The latest checkpoint of the run folder `run`: its folder's name and its decision steps.
+fn latest_checkpoint(run: &Path) -> Option<(String, u64)> {
+    let name = std::fs::read_to_string(run.join("checkpoints/latest")).ok()?;
+    let name = name.trim().to_string();
+    let steps = name.strip_prefix("step-")?.parse().ok()?;
+    Some((name, steps))
+}
+
+/// Copies the run folder `from`'s checkpoint `name`, and the files a resume reads beside
+/// it, into the run folder `to`; `checkpoints/latest` last, so `to` never names a
+/// checkpoint it does not hold.
+fn copy_resume_point(from: &Path, to: &Path, name: &str) -> Result<(), StudyError> {
+    let read = |path: &Path| {
+        std::fs::read(path).map_err(|source| StudyError::Read {
+            path: path.to_path_buf(),
+            source,
+        })
+    };
+    let write = |path: &Path, bytes: &[u8]| {
+        if let Some(parent) = path.parent() {
+            create_dir(parent)?;
+        }
+        join_env::write_atomic(path, bytes).map_err(|e| StudyError::Run(e.to_string()))
+    };
+    let checkpoint = Path::new("checkpoints").join(name);
+    let entries = std::fs::read_dir(from.join(&checkpoint)).map_err(|source| StudyError::Read {
+        path: from.join(&checkpoint),
+        source,
+    })?;
+    for entry in entries {
+        let entry = entry.map_err(|source| StudyError::Read {
+            path: from.join(&checkpoint),
+            source,
+        })?;
+        let part = checkpoint.join(entry.file_name());
+        write(&to.join(&part), &read(&from.join(&part))?)?;
+    }
+    for file in RESUME_FILES {
+        if from.join(file).exists() {
+            write(&to.join(file), &read(&from.join(file))?)?;
+        }
+    }
+    write(&to.join("checkpoints/latest"), name.as_bytes())
+}
+
+/// Keeps the latest checkpoint of `trial`'s run folder in its results (`resume/`), unless
+/// the results keep one at least as far; built beside and then put in place of the old.
+fn keep_checkpoint(out: &Path, trial: &Trial, kept: &Path) -> Result<(), StudyError> {
+    let run = trial_dir(out, trial).join("run");
+    let Some((name, steps)) = latest_checkpoint(&run) else {
+        return Ok(());
+    };
+    let target = kept.join(KEPT_RESUME);
+    if latest_checkpoint(&target).is_some_and(|(_, s)| s >= steps) {
+        return Ok(());
+    }
+    let building = kept.join(format!("{KEPT_RESUME}.tmp"));
+    remove_dir(&building)?;
+    copy_resume_point(&run, &building, &name)?;
+    remove_dir(&target)?;
+    std::fs::rename(&building, &target).map_err(|source| StudyError::Read {
+        path: target.clone(),
+        source,
+    })?;
+    tracing::info!(trial = %trial.folder().display(), steps, "checkpoint kept in the results");
+    Ok(())
+}
+
+/// Puts the checkpoint the results keep of `trial` into its run folder when the run folder
+/// has none or an older one (a new checkout, another machine), so the run resumes from it.
+fn restore_checkpoint(study: &Study, out: &Path, trial: &Trial) -> Result<(), StudyError> {
+    let Some(kept) = results_dir(study, trial).map(|r| r.join(KEPT_RESUME)) else {
+        return Ok(());
+    };
+    let Some((name, steps)) = latest_checkpoint(&kept) else {
+        return Ok(());
+    };
+    let run = trial_dir(out, trial).join("run");
+    if latest_checkpoint(&run).is_some_and(|(_, s)| s >= steps) {
+        return Ok(());
+    }
+    copy_resume_point(&kept, &run, &name)?;
+    tracing::info!(trial = %trial.folder().display(), steps, "checkpoint taken from the results");
+    Ok(())
+}
+
+/// Removes the folder `dir` and what it holds; a folder that is not there is no error.
+fn remove_dir(dir: &Path) -> Result<(), StudyError> {
+    match std::fs::remove_dir_all(dir) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(StudyError::Read {
+            path: dir.to_path_buf(),
+            source: e,
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Whether `trial` is trained, in its folder or in the results.
 fn trained(study: &Study, out: &Path, trial: &Trial) -> bool {
     trial_dir(out, trial).join("trained.json").exists()
@@ -172,7 +281,8 @@ fn chosen_policy(study: &Study, out: &Path, trial: &Trial) -> PathBuf {
     }
 }
 
-/// Copies what the results keep of `trial` and is finished but not kept yet.
+/// Copies what the results keep of `trial` and is finished but not kept yet; of a trial
+/// not trained, its learn configuration and latest checkpoint ([`keep_checkpoint`]).
 fn keep_results(study: &Study, out: &Path, trial: &Trial) -> Result<(), StudyError> {
     let Some(kept) = results_dir(study, trial) else {
         return Ok(());
@@ -186,6 +296,10 @@ fn keep_results(study: &Study, out: &Path, trial: &Trial) -> Result<(), StudyErr
             };
             copy_missing(&from, &kept.join(name))?;
         }
+        remove_dir(&kept.join(KEPT_RESUME))?;
+    } else {
+        copy_missing(&dir.join("learn.toml"), &kept.join("learn.toml"))?;
+        keep_checkpoint(out, trial, &kept)?;
     }
     for c in study
         .file
@@ -234,11 +348,13 @@ fn copy_missing(from: &Path, to: &Path) -> Result<(), StudyError> {
 pub fn state(study: &Study, out: &Path, trial: &Trial) -> TrialState {
     let dir = trial_dir(out, trial);
     if !trained(study, out, trial) {
-        let latest = std::fs::read_to_string(dir.join("run/checkpoints/latest")).ok();
-        return match latest.and_then(|l| l.trim().strip_prefix("step-")?.parse().ok()) {
-            Some(steps) => TrialState::Learning(steps),
-            None => TrialState::New,
-        };
+        let kept = results_dir(study, trial).and_then(|r| latest_checkpoint(&r.join(KEPT_RESUME)));
+        let steps = latest_checkpoint(&dir.join("run"))
+            .into_iter()
+            .chain(kept)
+            .map(|(_, steps)| steps)
+            .max();
+        return steps.map_or(TrialState::New, TrialState::Learning);
     }
     let evaluated = study
         .file
@@ -347,9 +463,17 @@ pub fn run(
             }
         }
     };
+    // Named, so that log lines say which of the parallel trials they come from.
     std::thread::scope(|scope| {
-        for _ in 0..opts.jobs.clamp(1, chosen.len().max(1)) {
-            scope.spawn(worker);
+        for slot in 0..opts.jobs.clamp(1, chosen.len().max(1)) {
+            let started = std::thread::Builder::new()
+                .name(format!("trial-{slot}"))
+                .spawn_scoped(scope, worker);
+            if let Err(e) = started {
+                halt.failed.store(true, Ordering::Relaxed);
+                let mut first = first_error.lock().unwrap_or_else(|p| p.into_inner());
+                first.get_or_insert(StudyError::Run(format!("cannot start a trial thread: {e}")));
+            }
         }
     });
     if let Some(e) = first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
@@ -444,6 +568,7 @@ fn run_trial(
         return Ok(());
     };
     pin_config(&dir, trial)?;
+    restore_checkpoint(study, &opts.out, trial)?;
     keep_results(study, &opts.out, trial)?;
     let learned = state(study, &opts.out, trial);
     if let TrialState::New | TrialState::Learning(_) = learned {
@@ -461,8 +586,16 @@ fn run_trial(
         if resume {
             cmd.arg("--resume");
         }
-        let Some(stdout) = run_child(cmd, &dir.join("learn.log"), halt)? else {
-            return Ok(());
+        let stdout = match run_child(cmd, &dir.join("learn.log"), halt) {
+            Ok(Some(stdout)) => stdout,
+            stopped_or_failed => {
+                // Whatever ended it, the run's last checkpoint goes to the results; the
+                // learner's error comes first.
+                let kept = keep_results(study, &opts.out, trial);
+                stopped_or_failed?;
+                kept?;
+                return Ok(());
+            }
         };
         let summary = last_json_line(&stdout).ok_or_else(|| {
             StudyError::Run(format!(
@@ -662,6 +795,108 @@ mod tests {
             jobs: 1,
         };
         (dir, study, opts)
+    }
+
+    /// A run folder with a checkpoint at `steps` (tensors, state, curves), of `trial`.
+    fn checkpointed(out: &Path, trial: &Trial, steps: u64) {
+        let run = trial_dir(out, trial).join("run");
+        let point = run.join(format!("checkpoints/step-{steps}"));
+        std::fs::create_dir_all(&point).unwrap();
+        std::fs::write(point.join("tensors.ot"), format!("tensors {steps}")).unwrap();
+        std::fs::write(point.join("state.json"), format!("{{\"steps\": {steps}}}")).unwrap();
+        std::fs::write(run.join("metrics.jsonl"), format!("rows to {steps}\n")).unwrap();
+        std::fs::write(run.join("machine.txt"), "here\n").unwrap();
+        std::fs::write(run.join("checkpoints/latest"), format!("step-{steps}")).unwrap();
+    }
+
+    /// A cut-off learning run's checkpoint goes to the results when its learner ends
+    /// without finishing (here it cannot start), comes back into a new study folder, is
+    /// replaced by a later one only, and is removed once the trial is trained.
+    #[test]
+    fn a_cut_off_runs_checkpoint_is_kept_in_the_results() {
+        let (dir, _, opts) = locked_study();
+        let file = dir.path().join("study.toml");
+        let text = std::fs::read_to_string(&file).unwrap();
+        std::fs::write(
+            &file,
+            text.replace("seeds = [1, 2]", "seeds = [1]\nresults = \"kept\""),
+        )
+        .unwrap();
+        let study = Study::load(&file).unwrap();
+        let trial = &study.trials[0];
+        let kept = dir.path().join("kept/trials/ppo/seed-1");
+        checkpointed(&opts.out, trial, 100);
+
+        let err = run(&study, &opts, &AtomicBool::new(false)).unwrap_err();
+        assert!(err.to_string().contains("no-such-train"), "{err}");
+        let resume = kept.join("resume");
+        assert_eq!(
+            std::fs::read_to_string(resume.join("checkpoints/latest")).unwrap(),
+            "step-100"
+        );
+        for part in [
+            "checkpoints/step-100/tensors.ot",
+            "checkpoints/step-100/state.json",
+            "metrics.jsonl",
+            "machine.txt",
+        ] {
+            assert_eq!(
+                std::fs::read(resume.join(part)).unwrap(),
+                std::fs::read(trial_dir(&opts.out, trial).join("run").join(part)).unwrap(),
+                "{part}"
+            );
+        }
+        assert!(
+            kept.join("learn.toml").exists(),
+            "the configuration it ran with"
+        );
+        assert!(!kept.join("resume.tmp").exists());
+
+        // A new study folder: the kept checkpoint is where the trial stands and resumes.
+        let elsewhere = dir.path().join("elsewhere");
+        assert_eq!(state(&study, &elsewhere, trial), TrialState::Learning(100));
+        restore_checkpoint(&study, &elsewhere, trial).unwrap();
+        let run_there = trial_dir(&elsewhere, trial).join("run");
+        assert_eq!(
+            latest_checkpoint(&run_there),
+            Some(("step-100".into(), 100))
+        );
+        assert_eq!(
+            std::fs::read_to_string(run_there.join("checkpoints/step-100/tensors.ot")).unwrap(),
+            "tensors 100"
+        );
+        assert_eq!(
+            std::fs::read_to_string(run_there.join("metrics.jsonl")).unwrap(),
+            "rows to 100\n"
+        );
+
+        // Only a later checkpoint replaces the kept one, in either direction.
+        checkpointed(&elsewhere, trial, 200);
+        keep_results(&study, &elsewhere, trial).unwrap();
+        assert_eq!(latest_checkpoint(&resume), Some(("step-200".into(), 200)));
+        assert!(
+            !resume.join("checkpoints/step-100").exists(),
+            "only the latest is kept"
+        );
+        keep_results(&study, &opts.out, trial).unwrap();
+        assert_eq!(
+            latest_checkpoint(&resume),
+            Some(("step-200".into(), 200)),
+            "an older run folder"
+        );
+        restore_checkpoint(&study, &opts.out, trial).unwrap();
+        let run_here = trial_dir(&opts.out, trial).join("run");
+        assert_eq!(latest_checkpoint(&run_here), Some(("step-200".into(), 200)));
+        assert_eq!(
+            std::fs::read_to_string(run_here.join("metrics.jsonl")).unwrap(),
+            "rows to 200\n"
+        );
+
+        // Trained: what the results keep of a trained trial replaces the checkpoint.
+        std::fs::write(trial_dir(&opts.out, trial).join("trained.json"), "{}").unwrap();
+        keep_results(&study, &opts.out, trial).unwrap();
+        assert!(!resume.exists());
+        assert!(kept.join("trained.json").exists());
     }
 
     /// Running the whole study, a trial whose folder another process holds is skipped:
