@@ -1,5 +1,6 @@
 //! A small study on the real SUMO through the `train` binary: two variants, one seed,
-//! stopped by SIGTERM during its first run, resumed and finished two trials at a time with
+//! stopped by SIGTERM during its first run, resumed (from the checkpoint its results keep,
+//! the study folder removed) and finished two trials at a time with
 //! every evaluation, then skipped when run again, also from its results folder alone; a
 //! study file that changes a trial's configuration is refused.
 #![cfg(feature = "training")]
@@ -96,6 +97,16 @@ fn a_study_stops_resumes_finishes_and_skips_what_is_done() {
         text(&plan)
     );
 
+    // The stopped run's checkpoint is also in the results: with the study folder gone (a
+    // new checkout), the run below resumes from it.
+    let kept_resume = dir.path().join("kept/trials/ppo/seed-1/resume");
+    let latest = std::fs::read_to_string(first.join("run/checkpoints/latest")).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(kept_resume.join("checkpoints/latest")).unwrap(),
+        latest
+    );
+    std::fs::remove_dir_all(&out).unwrap();
+
     // Resumed and finished, both trials at once: the second has started before the first,
     // resumed, has finished.
     let second = out.join("trials/ppo-no-ttc/seed-1");
@@ -118,6 +129,10 @@ fn a_study_stops_resumes_finishes_and_skips_what_is_done() {
     assert!(done.status.success(), "{}", text(&done));
     let log = std::fs::read_to_string(first.join("learn.log")).unwrap();
     assert!(log.contains("resumed from the checkpoint"), "{log}");
+    assert!(
+        !kept_resume.exists(),
+        "the checkpoint stayed beside the trained trial"
+    );
     for (variant, conditions) in [
         ("ppo", &["unshielded"][..]),
         ("ppo-no-ttc", &["unshielded", "paper-shield"][..]),
