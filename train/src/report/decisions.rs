@@ -93,10 +93,7 @@ impl From<&DecisionRecord> for DecisionRow {
             requested: r.requested,
             applied: r.applied,
             shield_rule: r.verdict.map(|v| v.rule.name()),
-            shield_vehicle: r
-                .verdict
-                .as_ref()
-                .map(controller::shield::Verdict::vehicle_name),
+            shield_vehicle: r.verdict.as_ref().map(Verdict::vehicle_name),
             shield_measured: r.verdict.map(|v| v.measured),
             shield_required: r.verdict.map(|v| v.required),
             reward: r.reward,

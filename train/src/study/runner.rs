@@ -166,18 +166,6 @@ fn latest_checkpoint(run: &Path) -> Option<(String, u64)> {
 /// it, into the run folder `to`; `checkpoints/latest` last, so `to` never names a
 /// checkpoint it does not hold.
 fn copy_resume_point(from: &Path, to: &Path, name: &str) -> Result<(), StudyError> {
-    let read = |path: &Path| {
-        std::fs::read(path).map_err(|source| StudyError::Read {
-            path: path.to_path_buf(),
-            source,
-        })
-    };
-    let write = |path: &Path, bytes: &[u8]| {
-        if let Some(parent) = path.parent() {
-            create_dir(parent)?;
-        }
-        join_env::write_atomic(path, bytes).map_err(|e| StudyError::Run(e.to_string()))
-    };
     let checkpoint = Path::new("checkpoints").join(name);
     let entries = std::fs::read_dir(from.join(&checkpoint)).map_err(|source| StudyError::Read {
         path: from.join(&checkpoint),
@@ -189,14 +177,14 @@ fn copy_resume_point(from: &Path, to: &Path, name: &str) -> Result<(), StudyErro
             source,
         })?;
         let part = checkpoint.join(entry.file_name());
-        write(&to.join(&part), &read(&from.join(&part))?)?;
+        copy_file(&from.join(&part), &to.join(&part))?;
     }
     for file in RESUME_FILES {
         if from.join(file).exists() {
-            write(&to.join(file), &read(&from.join(file))?)?;
+            copy_file(&from.join(file), &to.join(file))?;
         }
     }
-    write(&to.join("checkpoints/latest"), name.as_bytes())
+    write_file(&to.join("checkpoints/latest"), name.as_bytes())
 }
 
 /// Keeps the latest checkpoint of `trial`'s run folder in its results (`resume/`), unless
@@ -334,14 +322,24 @@ fn copy_missing(from: &Path, to: &Path) -> Result<(), StudyError> {
     if to.exists() || !from.exists() {
         return Ok(());
     }
+    copy_file(from, to)
+}
+
+/// Copies `from` to `to` atomically, creating `to`'s folder.
+fn copy_file(from: &Path, to: &Path) -> Result<(), StudyError> {
     let bytes = std::fs::read(from).map_err(|source| StudyError::Read {
         path: from.to_path_buf(),
         source,
     })?;
-    if let Some(parent) = to.parent() {
+    write_file(to, &bytes)
+}
+
+/// Writes `bytes` to `path` atomically, creating its folder.
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), StudyError> {
+    if let Some(parent) = path.parent() {
         create_dir(parent)?;
     }
-    join_env::write_atomic(to, &bytes).map_err(|e| StudyError::Run(e.to_string()))
+    join_env::write_atomic(path, bytes).map_err(|e| StudyError::Run(e.to_string()))
 }
 
 /// The state of `trial` as its folder (and the study's results) show it.
@@ -409,14 +407,12 @@ pub fn run(
     opts: &RunOptions,
     stop: &AtomicBool,
 ) -> Result<StudyProgress, StudyError> {
-    create_dir(&opts.out)?;
-    join_env::write_atomic(
+    write_file(
         &opts.out.join("study.toml"),
         toml::to_string_pretty(&study.file)
             .map_err(|e| StudyError::Run(e.to_string()))?
             .as_bytes(),
-    )
-    .map_err(|e| StudyError::Run(e.to_string()))?;
+    )?;
     if let Some(only) = &opts.only {
         if !study
             .trials
@@ -603,8 +599,7 @@ fn run_trial(
                 dir.display()
             ))
         })?;
-        join_env::write_atomic(&dir.join("trained.json"), summary.as_bytes())
-            .map_err(|e| StudyError::Run(e.to_string()))?;
+        write_file(&dir.join("trained.json"), summary.as_bytes())?;
         keep_results(study, &opts.out, trial)?;
     }
     let policy = chosen_policy(study, &opts.out, trial);
@@ -667,8 +662,7 @@ fn pin_config(dir: &Path, trial: &Trial) -> Result<(), StudyError> {
     if path.exists() {
         return check_pinned(&path, trial);
     }
-    join_env::write_atomic(&path, trial.config.to_toml().as_bytes())
-        .map_err(|e| StudyError::Run(e.to_string()))
+    write_file(&path, trial.config.to_toml().as_bytes())
 }
 
 /// Checks that the learn configuration pinned at `path`, if any, is the trial's. The
