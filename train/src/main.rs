@@ -86,7 +86,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(failure) => {
-            fail(cli.json, failure.message());
+            fail(cli.json, &failure);
             match failure {
                 Failure::Failed(_) => ExitCode::FAILURE,
                 Failure::Stopped(_) => ExitCode::from(130),
@@ -106,9 +106,14 @@ fn log_filter(flag: &str) -> Result<EnvFilter, String> {
     }
 }
 
-/// Logs the failure and, with `--json`, prints it as the `{"error": ...}` line.
-fn fail(json: bool, message: &str) {
-    tracing::error!("{message}");
+/// Logs the failure (a stop asked for by a signal as a warning: no fault, what was done
+/// is kept) and, with `--json`, prints it as the `{"error": ...}` line.
+fn fail(json: bool, failure: &Failure) {
+    let message = failure.message();
+    match failure {
+        Failure::Failed(_) => tracing::error!("{message}"),
+        Failure::Stopped(_) => tracing::warn!("{message}"),
+    }
     if json {
         println!("{}", serde_json::json!({ "error": message }));
     }

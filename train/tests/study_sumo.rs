@@ -2,7 +2,7 @@
 //! stopped by SIGTERM during its first run, resumed (from the checkpoint its results keep,
 //! the study folder removed) and finished two trials at a time with
 //! every evaluation, then skipped when run again, also from its results folder alone; a
-//! study file that changes a trial's configuration is refused.
+//! study file that changes a trial's configuration or an evaluation's world is refused.
 #![cfg(feature = "training")]
 
 use std::path::Path;
@@ -25,9 +25,12 @@ events_per_load = 2
 seed = 11
 envs = 1
 
+# Another world than the paper's, which the runner passes to `train eval` as it is.
 [[evaluation.condition]]
 name = "unshielded"
 shield = "off"
+braking = "lagged"
+release_guard_s = 10.0
 
 [[evaluation.condition]]
 name = "paper-shield"
@@ -153,12 +156,15 @@ fn a_study_stops_resumes_finishes_and_skips_what_is_done() {
                 summary["model"]["decision_steps"], 6144,
                 "the trial's last policy"
             );
-            let (mode, rules) = match *c {
-                "paper-shield" => ("veto", "paper-ttc"),
-                _ => ("off", "ttc"),
+            let (mode, rules, braking, guard) = match *c {
+                "paper-shield" => ("veto", "paper-ttc", "immediate", 0.0),
+                _ => ("off", "ttc", "lagged", 10.0),
             };
             assert_eq!(summary["shield"]["mode"], mode, "{variant}/{c}");
             assert_eq!(summary["shield"]["rules"], rules, "{variant}/{c}");
+            assert_eq!(summary["shield"]["braking"], braking, "{variant}/{c}");
+            assert_eq!(summary["release_guard_s"], guard, "{variant}/{c}");
+            assert_eq!(summary["mixed_cav_floor"], false, "{variant}/{c}");
         }
         let not_applied = trial.join("eval/paper-shield");
         assert_eq!(not_applied.exists(), variant == "ppo-no-ttc");
@@ -229,4 +235,18 @@ fn a_study_stops_resumes_finishes_and_skips_what_is_done() {
     let changed = study(&file, &out, &[]).output().unwrap();
     assert!(!changed.status.success());
     assert!(text(&changed).contains("learn.toml"), "{}", text(&changed));
+
+    // So is one that evaluates in another world than the evaluations kept.
+    std::fs::write(
+        &file,
+        STUDY.replace("release_guard_s = 10.0", "release_guard_s = 5.0"),
+    )
+    .unwrap();
+    let changed = study(&file, &out, &["--plan"]).output().unwrap();
+    assert!(!changed.status.success());
+    let said = text(&changed);
+    assert!(
+        said.contains("unshielded/summary.json") && said.contains("release_guard_s"),
+        "{said}"
+    );
 }

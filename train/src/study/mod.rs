@@ -19,6 +19,9 @@
 //! [[evaluation.condition]]      # one evaluation per condition
 //! name = "unshielded"
 //! shield = "off"
+//! braking = "immediate"         # the world, as given whatever `train eval`'s defaults:
+//! release_guard_s = 0.0         # these three are the defaults, the paper's
+//! mixed_cav_floor = false
 //!
 //! [[evaluation.condition]]
 //! name = "paper-shield"
@@ -40,7 +43,11 @@
 //! loaded, before anything runs. Unknown keys of the study file are refused. Variant and
 //! condition names are unique and name folders (`[a-z0-9-]`). The plan is a pure function of the file:
 //! trials in seed-major order (every variant's first seed before any second seed), so a
-//! study cut short has comparable runs of every variant.
+//! study cut short has comparable runs of every variant. An evaluation runs with its
+//! condition's shield mode, rules and world and its protocol's seed, events and
+//! environments passed explicitly, and one found recorded under other values is refused
+//! ([`check_trials`]), so a change of `train eval`'s defaults never reaches a study's
+//! results.
 
 mod claims;
 mod figures;
@@ -124,6 +131,10 @@ fn default_envs() -> u8 {
     2
 }
 
+fn paper_braking() -> String {
+    controller::shield::BrakingModel::Immediate.name().into()
+}
+
 /// One evaluation condition: a shield (mode and rules), on the protocol's load pairs or
 /// its own, for every variant or the named ones.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -136,6 +147,19 @@ pub struct Condition {
     /// Shield rules (`train eval --shield-rules`); none: the default.
     #[serde(default)]
     pub rules: Option<String>,
+    /// The keep-lane braking rule's model of the joiner (`train eval --shield-braking`):
+    /// `immediate` (the default here, whatever `train eval`'s: the paper's study) or
+    /// `lagged` (only with rules that have the braking rule).
+    #[serde(default = "paper_braking")]
+    pub braking: String,
+    /// The world's release guard, s (`train eval --release-guard`); 0, the default: none,
+    /// the paper's world.
+    #[serde(default)]
+    pub release_guard_s: f32,
+    /// The world's floor for every mixed-lane CAV (`train eval --mixed-cav-floor`); off,
+    /// the default: SUMO's ACC alone, the paper's world.
+    #[serde(default)]
+    pub mixed_cav_floor: bool,
     /// Load pairs of this condition; none: the protocol's.
     #[serde(default)]
     pub loads: Option<String>,
@@ -145,6 +169,13 @@ pub struct Condition {
 }
 
 impl Condition {
+    /// Its shield rules' name: `rules`, or the default rule set's.
+    pub fn rules_name(&self) -> &str {
+        self.rules
+            .as_deref()
+            .unwrap_or(controller::shield::ShieldConfig::DEFAULT.rules.name())
+    }
+
     /// Whether `variant` is evaluated under this condition.
     pub fn applies_to(&self, variant: &str) -> bool {
         self.variants.is_empty() || self.variants.iter().any(|v| v == variant)
@@ -340,10 +371,30 @@ fn check_protocol(p: &EvaluationProtocol, variants: &[Variant]) -> Result<(), (S
         c.shield
             .parse::<controller::shield::ShieldMode>()
             .map_err(|e| (at("shield"), format!("{:?}: {e}", c.shield)))?;
-        if let Some(rules) = &c.rules {
-            rules
-                .parse::<controller::shield::RuleSet>()
-                .map_err(|e| (at("rules"), format!("{rules:?}: {e}")))?;
+        let rules = c
+            .rules_name()
+            .parse::<controller::shield::RuleSet>()
+            .map_err(|e| (at("rules"), format!("{:?}: {e}", c.rules_name())))?;
+        let braking = c
+            .braking
+            .parse::<controller::shield::BrakingModel>()
+            .map_err(|e| (at("braking"), format!("{:?}: {e}", c.braking)))?;
+        if braking == controller::shield::BrakingModel::Lagged
+            && !rules.applies(controller::shield::Rule::KeepLaneBraking)
+        {
+            return Err((
+                at("braking"),
+                format!(
+                    "\"lagged\" models the keep-lane braking rule, which the rules {:?} do not have",
+                    rules.name()
+                ),
+            ));
+        }
+        if !(c.release_guard_s.is_finite() && c.release_guard_s >= 0.0) {
+            return Err((
+                at("release_guard_s"),
+                format!("must be finite and not negative, got {}", c.release_guard_s),
+            ));
         }
         if let Some(loads) = &c.loads {
             join_env::loads::parse_loads(loads).map_err(|e| (at("loads"), e.to_string()))?;

@@ -627,10 +627,16 @@ fn run_trial(
             .arg(p.envs.to_string())
             .arg("--shield")
             .arg(&c.shield)
+            .arg("--shield-rules")
+            .arg(c.rules_name())
+            .arg("--shield-braking")
+            .arg(&c.braking)
+            .arg("--release-guard")
+            .arg(c.release_guard_s.to_string())
             .arg("--out")
             .arg(&out);
-        if let Some(rules) = &c.rules {
-            cmd.arg("--shield-rules").arg(rules);
+        if c.mixed_cav_floor {
+            cmd.arg("--mixed-cav-floor");
         }
         create_dir(out.parent().unwrap_or(&dir))?;
         if run_child(cmd, &out.with_extension("log"), halt)?.is_none() {
@@ -641,19 +647,125 @@ fn run_trial(
     Ok(())
 }
 
-/// Checks every trial's pinned configuration, in the study folder `out` and in the
-/// results folder: a folder that ran under another configuration (another budget, say)
-/// is refused naming it, so it is never counted, planned or reported as this study's.
+/// Checks every trial's pinned configuration and its evaluations' protocol, in the study
+/// folder `out` and in the results folder: a folder that ran under another configuration
+/// (another budget, say) or was evaluated otherwise (another shield, world or seed) is
+/// refused naming it, so it is never counted, planned or reported as this study's.
 pub fn check_trials(study: &Study, out: &Path) -> Result<(), StudyError> {
+    let protocol = &study.file.evaluation;
     for trial in &study.trials {
-        let kept = results_dir(study, trial).map(|r| r.join("learn.toml"));
-        for path in std::iter::once(trial_dir(out, trial).join("learn.toml")).chain(kept) {
+        let run = trial_dir(out, trial);
+        let kept = results_dir(study, trial);
+        for path in std::iter::once(run.join("learn.toml"))
+            .chain(kept.as_ref().map(|r| r.join("learn.toml")))
+        {
             if path.exists() {
                 check_pinned(&path, trial)?;
             }
         }
+        for c in protocol
+            .conditions
+            .iter()
+            .filter(|c| c.applies_to(&trial.variant))
+        {
+            let kept_eval = kept.as_ref().map(|r| r.join("eval").join(&c.name));
+            for dir in std::iter::once(eval_dir(out, trial, &c.name)).chain(kept_eval) {
+                let summary = dir.join("summary.json");
+                if summary.exists() {
+                    check_evaluated(&summary, protocol, c)?;
+                }
+            }
+        }
     }
     Ok(())
+}
+
+/// What an evaluation's `summary.json` records of its protocol; a summary written before
+/// a field was recorded reads as the paper's world (no guard, no floor, `immediate`).
+#[derive(Debug, PartialEq, serde::Deserialize)]
+struct RecordedProtocol {
+    shield: RecordedShield,
+    seed: u64,
+    events_per_load: u64,
+    envs: u64,
+    #[serde(default)]
+    release_guard_s: f32,
+    #[serde(default)]
+    mixed_cav_floor: bool,
+}
+
+#[derive(Debug, PartialEq, serde::Deserialize)]
+struct RecordedShield {
+    mode: String,
+    rules: String,
+    #[serde(default = "super::paper_braking")]
+    braking: String,
+}
+
+impl RecordedProtocol {
+    /// What `condition` of `protocol` records.
+    fn of(protocol: &super::EvaluationProtocol, condition: &super::Condition) -> Self {
+        Self {
+            shield: RecordedShield {
+                mode: condition.shield.clone(),
+                rules: condition.rules_name().into(),
+                braking: condition.braking.clone(),
+            },
+            seed: protocol.seed,
+            events_per_load: u64::from(protocol.events_per_load),
+            envs: u64::from(protocol.envs),
+            release_guard_s: condition.release_guard_s,
+            mixed_cav_floor: condition.mixed_cav_floor,
+        }
+    }
+
+    /// Each field by its summary key, as text.
+    fn fields(&self) -> [(&'static str, String); 8] {
+        [
+            ("shield.mode", self.shield.mode.clone()),
+            ("shield.rules", self.shield.rules.clone()),
+            ("shield.braking", self.shield.braking.clone()),
+            ("release_guard_s", self.release_guard_s.to_string()),
+            ("mixed_cav_floor", self.mixed_cav_floor.to_string()),
+            ("seed", self.seed.to_string()),
+            ("events_per_load", self.events_per_load.to_string()),
+            ("envs", self.envs.to_string()),
+        ]
+    }
+}
+
+/// Checks that the evaluation whose `summary.json` is at `path` ran under `condition` of
+/// `protocol`: its shield, world, seed, events and environments.
+fn check_evaluated(
+    path: &Path,
+    protocol: &super::EvaluationProtocol,
+    condition: &super::Condition,
+) -> Result<(), StudyError> {
+    let text = std::fs::read_to_string(path).map_err(|source| StudyError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let found: RecordedProtocol = serde_json::from_str(&text).map_err(|e| {
+        StudyError::Run(format!(
+            "{}: not an evaluation summary: {e}",
+            path.display()
+        ))
+    })?;
+    let wanted = RecordedProtocol::of(protocol, condition);
+    let differing = found
+        .fields()
+        .into_iter()
+        .zip(wanted.fields())
+        .find(|(f, w)| f != w);
+    match differing {
+        Some(((field, found), (_, wanted))) => Err(StudyError::Run(format!(
+            "{}: evaluated with {field} = {found}, where the study's condition `{}` gives \
+             {wanted}; restore the study file or remove the evaluation's folder",
+            path.display(),
+            condition.name
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// Writes the trial's `learn.toml`, or checks that the one there is the same.
@@ -940,6 +1052,49 @@ mod tests {
         };
         let err = err.to_string();
         assert!(err.contains("seed-2/learn.toml"), "the report: {err}");
+    }
+
+    /// An evaluation recorded under another protocol than its condition's (another
+    /// braking model, release guard, floor or seed) is refused, naming the field; one
+    /// written before the world's fields were recorded reads as the paper's world.
+    #[test]
+    fn an_evaluation_of_another_world_is_refused() {
+        let (_dir, study, opts) = locked_study();
+        let trial = &study.trials[0];
+        let summary = eval_dir(&opts.out, trial, "unshielded").join("summary.json");
+        std::fs::create_dir_all(summary.parent().unwrap()).unwrap();
+        let write = |json: serde_json::Value| std::fs::write(&summary, json.to_string()).unwrap();
+        let old = serde_json::json!({
+            "shield": {"mode": "off", "rules": "ttc"},
+            "seed": 1, "events_per_load": 1, "envs": 1,
+        });
+        write(old.clone());
+        check_trials(&study, &opts.out).unwrap();
+        let mut recorded = old.clone();
+        recorded["shield"]["braking"] = "immediate".into();
+        recorded["release_guard_s"] = 0.0.into();
+        recorded["mixed_cav_floor"] = false.into();
+        write(recorded.clone());
+        check_trials(&study, &opts.out).unwrap();
+        for (field, value) in [
+            ("braking", serde_json::json!("lagged")),
+            ("release_guard_s", 10.0.into()),
+            ("mixed_cav_floor", true.into()),
+            ("seed", 2.into()),
+            ("mode", "substitute".into()),
+        ] {
+            let mut other = recorded.clone();
+            match field {
+                "braking" | "mode" => other["shield"][field] = value,
+                _ => other[field] = value,
+            }
+            write(other);
+            let err = check_trials(&study, &opts.out).unwrap_err().to_string();
+            assert!(
+                err.contains("unshielded/summary.json") && err.contains(field),
+                "{field}: {err}"
+            );
+        }
     }
 
     /// Running one trial, its process waits for the lock (a stop request ends the wait)

@@ -114,12 +114,34 @@ fn the_paper_study_loads() {
         .find(|c| c.name == "paper-shield");
     let paper_shield = paper_shield.unwrap();
     assert!(paper_shield.applies_to("ppo-no-ttc") && !paper_shield.applies_to("ppo"));
+    // Every condition evaluates in the paper's world, whatever `train eval`'s defaults.
+    assert!(s
+        .file
+        .evaluation
+        .conditions
+        .iter()
+        .all(|c| c.braking == "immediate" && c.release_guard_s == 0.0 && !c.mixed_cav_floor));
 }
 
 /// Every bad value is refused with its key named.
 #[test]
 fn bad_studies_are_refused_naming_the_key() {
-    let cases: [(&str, &str, &str); 10] = [
+    let cases: [(&str, &str, &str); 13] = [
+        (
+            "shield = \"off\"",
+            "shield = \"off\"\nbraking = \"late\"",
+            "evaluation.condition[0].braking",
+        ),
+        (
+            "shield = \"off\"",
+            "shield = \"veto\"\nrules = \"paper-ttc\"\nbraking = \"lagged\"",
+            "evaluation.condition[0].braking",
+        ),
+        (
+            "shield = \"off\"",
+            "shield = \"off\"\nrelease_guard_s = -1.0",
+            "evaluation.condition[0].release_guard_s",
+        ),
         ("seeds = [1, 2]", "seeds = []", "seeds"),
         ("seeds = [1, 2]", "seeds = [1, 1]", "seeds"),
         (
@@ -296,7 +318,11 @@ algo = "ppo"
             .collect();
         // Seed 1 evaluated by a build that records its revision and wall time, seed 2 by
         // an older one.
-        let mut summary = serde_json::json!({ "loads": loads });
+        let mut summary = serde_json::json!({
+            "loads": loads,
+            "shield": {"mode": "off", "rules": "ttc"},
+            "seed": 9, "events_per_load": 100, "envs": 2,
+        });
         if seed == 1 {
             summary["source_revision"] = "0123abcd4567".into();
             summary["wall_s"] = 720.0.into();
