@@ -49,6 +49,9 @@ pub struct LoadResult {
     /// SUMO's: collisions of a joiner within `join_env::AFTERMATH_S` after its event
     /// (0 in summaries written before it was counted).
     pub sumo_after_collisions: u64,
+    /// Lane changes the shield refused, all events of the pair (`None` in summaries
+    /// written before they were counted).
+    pub lane_changes_refused: Option<u64>,
 }
 
 /// One row of an evaluation's `events.csv`, as far as the report reads it.
@@ -180,6 +183,14 @@ struct SummaryLoad {
     counts: OutcomeCounts,
     #[serde(default)]
     world: SummaryWorld,
+    #[serde(default)]
+    maneuver: SummaryManeuver,
+}
+
+#[derive(Deserialize, Default)]
+struct SummaryManeuver {
+    #[serde(default)]
+    lane_changes_refused: Option<u64>,
 }
 
 #[derive(Deserialize, Default)]
@@ -223,6 +234,7 @@ fn read_evaluation(dir: &Path) -> Result<Evaluated, ReportError> {
                 counts: l.counts,
                 sumo_joiner_collisions: l.world.sumo_joiner_collisions,
                 sumo_after_collisions: l.world.sumo_after_collisions,
+                lane_changes_refused: l.maneuver.lane_changes_refused,
             })
             .collect(),
         events: read_csv(&dir.join("events.csv"))?,
@@ -686,9 +698,20 @@ fn markdown(
              mean over seeds x load pairs with stratified bootstrap 95 % intervals; joiner \
              collisions summed over seeds (ours / SUMO's collision output during the \
              event / SUMO's within 10 s after it, 0 in evaluations written before that was \
-             counted).\n"
+             counted); behind the substitute shield, the lane changes it refused per event \
+             (cut-off events included; `-` where every evaluation predates that count).\n"
         );
-        md.push_str("| variant | seeds | completed IQM | completed mean | failure mean | collision mean | abandoned mean | joiner collisions (ours / SUMO / after) |\n|---|---:|---:|---:|---:|---:|---:|---:|\n");
+        // A refused lane change goes on as another action only behind the substitute
+        // shield (behind a veto it abandons the event, counted as such).
+        let shielded = study.file.evaluation.conditions.iter().any(|c| {
+            &c.name == condition && c.shield == controller::shield::ShieldMode::Substitute.name()
+        });
+        md.push_str("| variant | seeds | completed IQM | completed mean | failure mean | collision mean | abandoned mean | joiner collisions (ours / SUMO / after) |");
+        md.push_str(if shielded {
+            " lane changes refused per event |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+        } else {
+            "\n|---|---:|---:|---:|---:|---:|---:|---:|\n"
+        });
         for v in data
             .conditions
             .iter()
@@ -716,7 +739,7 @@ fn markdown(
                             a + sum(|l| l.sumo_after_collisions),
                         )
                     });
-            let _ = writeln!(
+            let _ = write!(
                 md,
                 "| {v} | {} | {} | {} | {} | {} | {} | {ours} / {sumo} / {after} |",
                 success.seeds,
@@ -726,6 +749,10 @@ fn markdown(
                 mean_of(OutcomeKind::Collision),
                 mean_of(OutcomeKind::Abandoned),
             );
+            if shielded {
+                let _ = write!(md, " {} |", refusals_cell(data, v, condition));
+            }
+            md.push('\n');
         }
         revisions_line(&mut md, data, condition);
         md.push('\n');
@@ -824,6 +851,31 @@ fn revisions_line(md: &mut String, data: &StudyData, condition: &str) {
         "\nEvaluated by source revision (evaluations): {}.",
         list.join(", ")
     );
+}
+
+/// Lane changes the shield refused per event of `variant` under `condition` (the cut-off
+/// events included), over the evaluations that counted them, and how many those are
+/// when not all.
+fn refusals_cell(data: &StudyData, variant: &str, condition: &str) -> String {
+    let (mut refused, mut events, mut counted, mut all) = (0, 0, 0, 0);
+    for (_, e) in data.evaluated(variant, condition) {
+        all += 1;
+        let per_load: Option<Vec<u64>> = e.loads.iter().map(|l| l.lane_changes_refused).collect();
+        if let Some(per_load) = per_load {
+            counted += 1;
+            refused += per_load.iter().sum::<u64>();
+            let total = e.total();
+            events += total.finished() + total.interrupted;
+        }
+    }
+    match (counted, events) {
+        (0, _) | (_, 0) => "-".into(),
+        _ if counted == all => format!("{:.2}", refused as f64 / events as f64),
+        _ => format!(
+            "{:.2} ({counted} of {all} seeds)",
+            refused as f64 / events as f64
+        ),
+    }
 }
 
 /// P(X > Y) on completed joins without a shield, for the pairs of algorithms and for each
@@ -941,4 +993,60 @@ fn follower_table(md: &mut String, data: &StudyData) {
          m/s², % of landings | largest DRAC, m/s² | landing speed, m/s |\n\
          |---|---:|---:|---:|---:|---:|\n{rows}"
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An evaluation of one pair: `success` and `interrupted` events, `refused` lane changes
+    /// if counted.
+    fn evaluated(success: u64, interrupted: u64, refused: Option<u64>) -> Evaluated {
+        Evaluated {
+            loads: vec![LoadResult {
+                load: LoadPair::new(500, 2000),
+                counts: OutcomeCounts {
+                    success,
+                    interrupted,
+                    ..OutcomeCounts::default()
+                },
+                sumo_joiner_collisions: 0,
+                sumo_after_collisions: 0,
+                lane_changes_refused: refused,
+            }],
+            events: Vec::new(),
+            source_revision: None,
+            wall_s: None,
+        }
+    }
+
+    /// Refusals per event count the cut-off events, and only the evaluations that counted
+    /// refusals, saying so when not all did.
+    #[test]
+    fn refused_lane_changes_per_event_over_the_evaluations_that_counted_them() {
+        let trial = |seed, eval: Evaluated| TrialResult {
+            variant: "dqn".into(),
+            seed,
+            wall_s: None,
+            decision_steps: None,
+            curve: Vec::new(),
+            evals: BTreeMap::from([("substitute".to_string(), eval)]),
+        };
+        let mut data = StudyData {
+            variants: Vec::new(),
+            conditions: vec![("substitute".into(), vec!["dqn".into()])],
+            seeds: vec![1, 2],
+            trials: vec![trial(1, evaluated(90, 10, None))],
+            missing: Vec::new(),
+        };
+        assert_eq!(refusals_cell(&data, "dqn", "substitute"), "-");
+        data.trials.push(trial(2, evaluated(96, 4, Some(50))));
+        assert_eq!(
+            refusals_cell(&data, "dqn", "substitute"),
+            "0.50 (1 of 2 seeds)"
+        );
+        data.trials[0] = trial(1, evaluated(90, 10, Some(150)));
+        assert_eq!(refusals_cell(&data, "dqn", "substitute"), "1.00");
+        assert_eq!(refusals_cell(&data, "ppo", "substitute"), "-");
+    }
 }
