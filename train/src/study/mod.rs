@@ -135,8 +135,9 @@ fn paper_braking() -> String {
     controller::shield::BrakingModel::Immediate.name().into()
 }
 
-/// One evaluation condition: a shield (mode and rules), on the protocol's load pairs or
-/// its own, for every variant or the named ones.
+/// One evaluation condition: a shield (mode, rules, braking model) and the world's
+/// release guard and floor, on the protocol's load pairs or its own, for every variant or
+/// the named ones.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Condition {

@@ -703,11 +703,11 @@ fn markdown(
         );
         // A refused lane change goes on as another action only behind the substitute
         // shield (behind a veto it abandons the event, counted as such).
-        let shielded = study.file.evaluation.conditions.iter().any(|c| {
+        let substituting = study.file.evaluation.conditions.iter().any(|c| {
             &c.name == condition && c.shield == controller::shield::ShieldMode::Substitute.name()
         });
         md.push_str("| variant | seeds | completed IQM | completed mean | failure mean | collision mean | abandoned mean | joiner collisions (ours / SUMO / after) |");
-        md.push_str(if shielded {
+        md.push_str(if substituting {
             " lane changes refused per event |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"
         } else {
             "\n|---|---:|---:|---:|---:|---:|---:|---:|\n"
@@ -749,7 +749,7 @@ fn markdown(
                 mean_of(OutcomeKind::Collision),
                 mean_of(OutcomeKind::Abandoned),
             );
-            if shielded {
+            if substituting {
                 let _ = write!(md, " {} |", refusals_cell(data, v, condition));
             }
             md.push('\n');
