@@ -49,8 +49,9 @@
 //! - **[`RuleSet::Both`]**: [`RuleSet::Ttc`] and [`RuleSet::Rss`]; an action must pass
 //!   every rule of both.
 //!
-//! **The lagged braking model** ([`BrakingModel::Lagged`], opt-in; the default
-//! [`BrakingModel::Immediate`] is the rule the paper's study ran). The immediate model puts
+//! **The lagged braking model** ([`BrakingModel::Lagged`], the default; the learning
+//! environment keeps [`BrakingModel::Immediate`], the rule the paper's study ran and
+//! trained under). The immediate model puts
 //! the joiner at its end-of-action speed now and lets it brake after the lag `τ`, from the
 //! gap now: it misses the distance the action closes and an acceleration still building
 //! in the engine, so a joiner tailgating `pm` at its speed passed with +2 m/s² and could
@@ -220,14 +221,16 @@ impl core::str::FromStr for RuleSet {
 )]
 pub enum BrakingModel {
     /// The joiner at its speed at the end of the action from now on, braking after the
-    /// engine lag, from the gap now. What the paper's study was evaluated with; it misses
-    /// the distance the action itself closes and an acceleration still building in the
-    /// engine, so a joiner tailgating at `pm`'s speed may accelerate.
-    #[default]
+    /// engine lag, from the gap now. What the paper's study was evaluated with, and the
+    /// learning environment's default; it misses the distance the action itself closes
+    /// and an acceleration still building in the engine, so a joiner tailgating at `pm`'s
+    /// speed may accelerate.
     Immediate,
     /// The action runs its course through the engine lag, then the strongest braking
     /// action through the lag ([`Shield`]'s module docs give the bounds); a joiner that
-    /// passes can still stay behind `pm` with that action at the next decision.
+    /// passes can still stay behind `pm` with that action at the next decision. The
+    /// car's default.
+    #[default]
     Lagged,
 }
 
@@ -241,6 +244,17 @@ impl BrakingModel {
         match self {
             BrakingModel::Immediate => "immediate",
             BrakingModel::Lagged => "lagged",
+        }
+    }
+
+    /// The default model with `rules`: [`ShieldConfig::DEFAULT`]'s where the set has the
+    /// keep-lane braking rule the model shapes, else [`BrakingModel::Immediate`] (the
+    /// model then shapes nothing, and asking for the lagged one is a mistake).
+    pub fn default_for(rules: RuleSet) -> BrakingModel {
+        if rules.applies(Rule::KeepLaneBraking) {
+            ShieldConfig::DEFAULT.braking
+        } else {
+            BrakingModel::Immediate
         }
     }
 }
@@ -444,8 +458,9 @@ pub struct ShieldConfig {
 }
 
 impl ShieldConfig {
-    /// Veto mode, the landing-neighbour TTC rules ([`RuleSet::Ttc`]), docs/MDP.md thresholds.
-    /// The paper's shield is this with [`RuleSet::PaperTtc`].
+    /// Veto mode, the landing-neighbour TTC rules ([`RuleSet::Ttc`]), docs/MDP.md
+    /// thresholds, the lagged braking model. The paper's shield is this with
+    /// [`RuleSet::PaperTtc`] and [`BrakingModel::Immediate`].
     pub const DEFAULT: ShieldConfig = ShieldConfig {
         mode: ShieldMode::Veto,
         rules: RuleSet::Ttc,
@@ -453,7 +468,7 @@ impl ShieldConfig {
         rss: RssParams::DEFAULT,
         lane_change_min_gap: 5.0,
         drac: DracParams::DEFAULT,
-        braking: BrakingModel::Immediate,
+        braking: BrakingModel::Lagged,
     };
 }
 
@@ -1069,11 +1084,14 @@ mod tests {
     use super::*;
     use core::fmt::Write;
 
+    /// A shield of `mode` and `rules` with the immediate braking model, whose figures the
+    /// tests below work out by hand ([`lagged`] for the lagged model).
     fn shield(mode: ShieldMode, rules: RuleSet) -> Shield {
         Shield::new(
             ShieldConfig {
                 mode,
                 rules,
+                braking: BrakingModel::Immediate,
                 ..ShieldConfig::DEFAULT
             },
             crate::ControllerConfig::DEFAULT.decision_interval_s(),
@@ -1176,7 +1194,8 @@ mod tests {
         let hold = s.lagged_braking_needed(&still.ego, &still.predecessor_mixed.unwrap(), 0.0);
         assert!((hold - 2.25 / 1.75).abs() < 1e-3, "{hold}");
         // The immediate model passes the +2 m/s² (nothing closes now).
-        assert_eq!(default_shield().check(&p, Action::Accelerate2), Ok(()));
+        let immediate = shield(ShieldMode::Veto, RuleSet::Ttc);
+        assert_eq!(immediate.check(&p, Action::Accelerate2), Ok(()));
     }
 
     /// Behind a braking `pm` (20 m/s at 2 m/s², 20 m ahead of a joiner at 20 m/s), the
@@ -1923,6 +1942,16 @@ mod tests {
         assert!(RuleSet::PaperTtc.applies(Rule::LaneChangeTtc));
         assert!(!RuleSet::PaperTtc.applies(Rule::LaneChangeRss));
         assert!(RuleSet::Rss.applies(Rule::KeepLaneRss));
+    }
+
+    #[test]
+    fn the_default_braking_model_is_lagged_where_the_rules_have_the_braking_rule() {
+        // In `RuleSet::ALL`'s order: paper-ttc, ttc, rss, both.
+        let defaults = RuleSet::ALL.map(BrakingModel::default_for);
+        use BrakingModel::{Immediate, Lagged};
+        assert_eq!(defaults, [Immediate, Lagged, Immediate, Lagged]);
+        assert_eq!(ShieldConfig::DEFAULT.braking, Lagged);
+        assert_eq!(BrakingModel::default(), Lagged);
     }
 
     #[test]

@@ -831,7 +831,10 @@ fn the_immediate_model_lets_a_tailgating_joiner_accelerate_into_pm() {
     let mut perception = Perception::alone(ego);
     perception.predecessor_mixed = Some(pm);
     let immediate = Shield::new(
-        ShieldConfig::DEFAULT,
+        ShieldConfig {
+            braking: BrakingModel::Immediate,
+            ..ShieldConfig::DEFAULT
+        },
         ControllerConfig::DEFAULT.decision_interval_s(),
     );
     assert_eq!(immediate.check(&perception, Action::Accelerate2), Ok(()));

@@ -78,6 +78,12 @@ pub struct EnvConfig {
 }
 
 impl EnvConfig {
+    /// The learning environment's braking model for the shield's keep-lane braking rule:
+    /// the immediate one, which the paper's study trained and was evaluated under, while
+    /// the car's default ([`ShieldConfig::DEFAULT`]) is the lagged one. Kept so that a
+    /// learn configuration pinned without the key reads the rule it was trained under.
+    pub const LEARNING_BRAKING: BrakingModel = BrakingModel::Immediate;
+
     /// Simulation steps per decision step: the controller's `decision_every` ticks, one
     /// simulation step each (docs/MDP.md: 5). The controller's configuration owns the
     /// decision period; [`EnvConfig::validate`] holds the scenario's step length to its tick.
@@ -210,6 +216,7 @@ impl Default for EnvConfig {
             controller: ControllerConfig {
                 shield: ShieldConfig {
                     mode: ShieldMode::Off,
+                    braking: Self::LEARNING_BRAKING,
                     ..ShieldConfig::DEFAULT
                 },
                 ..ControllerConfig::DEFAULT

@@ -36,8 +36,9 @@ pub struct EnvSettings {
     pub shield: String,
     /// The shield's rules: `ttc`, `paper-ttc`, `rss` or `both` (`controller::shield::RuleSet`).
     pub shield_rules: String,
-    /// How the keep-lane braking rule models the joiner: `immediate` (the paper's study)
-    /// or `lagged` (`controller::shield::BrakingModel`).
+    /// How the keep-lane braking rule models the joiner: `immediate` (the default here,
+    /// `EnvConfig::LEARNING_BRAKING`: the paper's study) or `lagged`
+    /// (`controller::shield::BrakingModel`; the car's default).
     pub shield_braking: String,
     /// Least TTC before a lane change, s.
     pub ttc_lane_change_s: f32,
@@ -75,7 +76,7 @@ impl Default for EnvSettings {
             abandonment_reward: FAILURE_REWARD,
             shield: ShieldMode::Off.name().into(),
             shield_rules: shield.rules.name().into(),
-            shield_braking: shield.braking.name().into(),
+            shield_braking: EnvConfig::LEARNING_BRAKING.name().into(),
             ttc_lane_change_s: shield.ttc.lane_change,
             ttc_keep_lane_s: shield.ttc.keep_lane,
             lane_change_min_gap_m: shield.lane_change_min_gap,

@@ -366,6 +366,12 @@ pub enum Runtime {
 }
 
 impl EvalArgs {
+    /// The braking model to run: `--shield-braking`, or the default of `--shield-rules`.
+    pub fn braking(&self) -> BrakingModel {
+        self.shield_braking
+            .unwrap_or_else(|| BrakingModel::default_for(self.shield_rules))
+    }
+
     /// The load pairs to run, in `--loads` order, each with its place in `--loads` (which
     /// gives its seed): all of them, or those `--only` names; an `--only` pair that is not
     /// among `--loads` is an error naming it.
@@ -386,6 +392,14 @@ impl EvalArgs {
             .enumerate()
             .filter(|(_, l)| only.0.contains(l))
             .collect())
+    }
+}
+
+impl GeneraliseArgs {
+    /// The braking model to run: `--shield-braking`, or the default of `--shield-rules`.
+    pub fn braking(&self) -> BrakingModel {
+        self.shield_braking
+            .unwrap_or_else(|| BrakingModel::default_for(self.shield_rules))
     }
 }
 
@@ -471,14 +485,14 @@ pub struct EvalArgs {
     /// rss).
     #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
     pub shield_rules: RuleSet,
-    /// How the keep-lane braking rule (ttc and both rule sets) models the joiner:
-    /// immediate (at its end-of-action speed now, braking after the engine lag; what the
-    /// paper's study ran) or lagged (the action runs its course through the engine lag,
+    /// How the keep-lane braking rule (ttc and both rule sets) models the joiner: lagged
+    /// (the default with those sets: the action runs its course through the engine lag,
     /// then the strongest braking, with 1 m to spare; a tailgating joiner may not
-    /// accelerate; refused with paper-ttc and rss, which have no braking rule; docs/MDP.md
-    /// section 7).
-    #[arg(long, default_value_t = BrakingModel::Immediate, value_name = "immediate|lagged")]
-    pub shield_braking: BrakingModel,
+    /// accelerate) or immediate (at its end-of-action speed now, braking after the engine
+    /// lag; what the paper's study ran, and the default with paper-ttc and rss, which
+    /// have no braking rule and refuse lagged; docs/MDP.md section 7).
+    #[arg(long, value_name = "immediate|lagged")]
+    pub shield_braking: Option<BrakingModel>,
     /// Least TTC before a lane change, s.
     #[arg(long, default_value_t = TtcThresholds::DEFAULT.lane_change, value_parser = parse_seconds, value_name = "S")]
     pub ttc_lane_change: f32,
@@ -555,9 +569,10 @@ pub struct GeneraliseArgs {
     /// The shield's rules (as `train eval`'s).
     #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
     pub shield_rules: RuleSet,
-    /// The keep-lane braking rule's model of the joiner (as `train eval`'s).
-    #[arg(long, default_value_t = BrakingModel::Immediate, value_name = "immediate|lagged")]
-    pub shield_braking: BrakingModel,
+    /// The keep-lane braking rule's model of the joiner (as `train eval`'s; by default
+    /// lagged with ttc and both, immediate with paper-ttc and rss).
+    #[arg(long, value_name = "immediate|lagged")]
+    pub shield_braking: Option<BrakingModel>,
     /// Environments in parallel per load pair.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), default_value_t = 1, value_name = "K")]
     pub envs: u16,
@@ -728,6 +743,10 @@ mod tests {
         assert!(parse_policy("greedy").unwrap_err().contains("\"greedy\""));
         assert_eq!(args.shield, ShieldMode::Veto);
         assert_eq!(args.shield_rules, RuleSet::Ttc);
+        assert_eq!(
+            (args.shield_braking, args.braking()),
+            (None, BrakingModel::Lagged)
+        );
         assert_eq!(args.ttc_lane_change, 2.0);
         assert_eq!(args.ttc_keep_lane, 1.0);
         assert_eq!(args.lane_change_min_gap, 5.0);
@@ -845,6 +864,16 @@ mod tests {
         };
         assert_eq!(args.shield, ShieldMode::Substitute);
         assert_eq!(args.shield_rules, RuleSet::PaperTtc);
+        assert_eq!(
+            args.braking(),
+            BrakingModel::Immediate,
+            "paper-ttc has no braking rule"
+        );
+        let Command::Eval(asked) = parse(&["--shield-braking", "immediate"]).unwrap().command
+        else {
+            panic!("not eval")
+        };
+        assert_eq!(asked.braking(), BrakingModel::Immediate, "asked for");
         assert_eq!((args.ttc_lane_change, args.ttc_keep_lane), (3.5, 0.5));
         let err = parse(&["--shield-rules", "paper"]).unwrap_err().to_string();
         assert!(

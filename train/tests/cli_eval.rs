@@ -1329,6 +1329,12 @@ fn generalise_runs_a_grid_and_resumes() {
     let scenario = sim_bridge::scenario::ScenarioFile::read(&cell.join("scenario.toml")).unwrap();
     assert_eq!(scenario.config.mixed_cav_share, 0.75);
     let summary = cell.join("scripted/summary.json");
+    let recorded: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(
+        recorded["shield"]["braking"], "lagged",
+        "the default: {recorded}"
+    );
     let written = std::fs::metadata(&summary).unwrap().modified().unwrap();
     run(&args);
     assert_eq!(
@@ -1337,15 +1343,15 @@ fn generalise_runs_a_grid_and_resumes() {
         "a finished cell ran again"
     );
     // Another braking model is another evaluation: the cell runs again, and says so.
-    let mut lagged: Vec<&str> = args.to_vec();
-    lagged[4] = "mixed_cav_share=0.25";
-    lagged[6] = "hdv.car_following=idm";
-    lagged.extend(["--shield-braking", "lagged"]);
-    run(&lagged);
+    let mut immediate: Vec<&str> = args.to_vec();
+    immediate[4] = "mixed_cav_share=0.25";
+    immediate[6] = "hdv.car_following=idm";
+    immediate.extend(["--shield-braking", "immediate"]);
+    run(&immediate);
     let cell = out.join("cells/mixed_cav_share=0.25_hdv.car_following=idm/scripted/summary.json");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&cell).unwrap()).unwrap();
-    assert_eq!(summary["shield"]["braking"], "lagged", "{summary}");
+    assert_eq!(summary["shield"]["braking"], "immediate", "{summary}");
 
     let output = Command::new(env!("CARGO_BIN_EXE_train"))
         .args(["generalise", "--policy", "scripted", "--events", "1"])

@@ -68,7 +68,7 @@ fn generalise(
         "completed joins, shield {} ({}, {} braking), {} events per load pair{runtime}",
         args.shield.name(),
         args.shield_rules.name(),
-        args.shield_braking.name(),
+        args.braking().name(),
         args.events
     );
     for cell in &cells {
@@ -147,7 +147,7 @@ fn cell_eval_args(
         can_log: None,
         shield: args.shield,
         shield_rules: args.shield_rules,
-        shield_braking: args.shield_braking,
+        shield_braking: Some(args.braking()),
         ttc_lane_change: shield.ttc.lane_change,
         lane_change_min_gap: shield.lane_change_min_gap,
         ttc_keep_lane: shield.ttc.keep_lane,
@@ -204,7 +204,7 @@ fn complete(dir: &Path, eval: &EvalArgs) -> bool {
             .get("braking")
             .and_then(|b| b.as_str())
             .unwrap_or(controller::shield::BrakingModel::Immediate.name())
-            == eval.shield_braking.name()
+            == eval.braking().name()
         && summary.get("unfinished_loads").is_none()
         && Some(&summary["scenario"]["config"]) == scenario.as_ref()
         && done == loads

@@ -24,7 +24,8 @@ pub struct Evaluation {
     /// The shield mode it ran with.
     pub shield: String,
     /// The shield's rule set and braking model, where they are not the defaults (`ttc`,
-    /// `immediate`), e.g. `["paper-ttc"]`; empty for summaries that do not record them.
+    /// and the set's default model), e.g. `["paper-ttc"]`; empty for summaries that do
+    /// not record them.
     pub shield_variant: Vec<String>,
     /// Outcome counts per load pair.
     pub loads: Vec<(LoadPair, OutcomeCounts)>,
@@ -117,18 +118,27 @@ impl Evaluation {
     }
 }
 
-/// The shield's settings that are not the defaults, as headings show them.
+/// The shield's settings that are not the defaults, as headings show them: the rule set,
+/// and the braking model where it is not the default of that set (a summary that does not
+/// record it ran the immediate one).
 fn shield_variant(shield: &ShieldName) -> Vec<String> {
-    let default = controller::shield::ShieldConfig::DEFAULT;
+    use controller::shield::{BrakingModel, RuleSet, ShieldConfig};
     let mut variant = Vec::new();
-    if let Some(rules) = shield.rules.as_ref().filter(|r| *r != default.rules.name()) {
+    let Some(rules) = &shield.rules else {
+        return variant;
+    };
+    if *rules != ShieldConfig::DEFAULT.rules.name() {
         variant.push(rules.clone());
     }
-    if let Some(braking) = shield
+    let braking = shield
         .braking
-        .as_ref()
-        .filter(|b| *b != default.braking.name())
-    {
+        .as_deref()
+        .unwrap_or(BrakingModel::Immediate.name());
+    let default = rules
+        .parse::<RuleSet>()
+        .map(BrakingModel::default_for)
+        .unwrap_or_default();
+    if braking != default.name() {
         variant.push(format!("{braking} braking"));
     }
     variant
@@ -393,15 +403,32 @@ mod tests {
         let e = Evaluation::read(dir.path()).unwrap();
         assert_eq!(e.label, "ppo-ttc");
         assert_eq!(e.shield, "veto");
-        assert!(e.shield_variant.is_empty());
-        // Another rule set or braking model is named in the heading.
-        let mut variant = summary.clone();
-        variant["shield"] = serde_json::json!(
-            {"mode": "substitute", "rules": "both", "braking": "lagged"});
-        std::fs::write(dir.path().join("summary.json"), variant.to_string()).unwrap();
+        // Written before the braking model was recorded: the immediate one, now not the
+        // default of its rules.
+        assert_eq!(e.shield_variant, ["immediate braking"]);
+        // Another rule set or braking model is named in the heading; the default of the
+        // rule set is not.
+        let heading = |shield: serde_json::Value| {
+            let mut variant = summary.clone();
+            variant["shield"] = shield;
+            std::fs::write(dir.path().join("summary.json"), variant.to_string()).unwrap();
+            Evaluation::read(dir.path()).unwrap().heading()
+        };
         assert_eq!(
-            Evaluation::read(dir.path()).unwrap().heading(),
-            "ppo-ttc (shield substitute, both, lagged braking)"
+            heading(
+                serde_json::json!({"mode": "substitute", "rules": "both", "braking": "immediate"})
+            ),
+            "ppo-ttc (shield substitute, both, immediate braking)"
+        );
+        assert_eq!(
+            heading(serde_json::json!({"mode": "substitute", "rules": "ttc", "braking": "lagged"})),
+            "ppo-ttc (shield substitute)"
+        );
+        assert_eq!(
+            heading(
+                serde_json::json!({"mode": "veto", "rules": "paper-ttc", "braking": "immediate"})
+            ),
+            "ppo-ttc (shield veto, paper-ttc)"
         );
         // The same run through the car's controller says so in its label.
         let mut through_car = summary.clone();
@@ -426,7 +453,7 @@ mod tests {
         let written = write_comparison(out.path(), &[e]).unwrap();
         assert!(std::fs::read_to_string(&written.svg)
             .unwrap()
-            .contains("ppo-ttc (shield veto)"));
+            .contains("ppo-ttc (shield veto, immediate braking)"));
         assert!(std::fs::read(&written.png).unwrap().starts_with(b"\x89PNG"));
     }
 
