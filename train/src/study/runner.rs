@@ -246,14 +246,18 @@ fn trained(study: &Study, out: &Path, trial: &Trial) -> bool {
             .is_some_and(|r| KEPT_TRAINED.iter().all(|f| r.join(f).exists()))
 }
 
+/// Where the results keep `trial`'s evaluation under `condition`, if the study keeps
+/// results.
+fn kept_eval_dir(study: &Study, trial: &Trial, condition: &str) -> Option<PathBuf> {
+    results_dir(study, trial).map(|r| r.join("eval").join(condition))
+}
+
 /// Whether `trial`'s evaluation under `condition` is finished, in its folder or in the
 /// results.
 fn evaluated(study: &Study, out: &Path, trial: &Trial, condition: &str) -> bool {
     evaluation_finished(&eval_dir(out, trial, condition))
-        || results_dir(study, trial).is_some_and(|r| {
-            let kept = r.join("eval").join(condition);
-            evaluation_finished(&kept) && kept.join("events.csv").exists()
-        })
+        || kept_eval_dir(study, trial, condition)
+            .is_some_and(|kept| evaluation_finished(&kept) && kept.join("events.csv").exists())
 }
 
 /// The policy `trial` contributes under the study's selection rule: its run's, or the
@@ -668,7 +672,7 @@ pub fn check_trials(study: &Study, out: &Path) -> Result<(), StudyError> {
             .iter()
             .filter(|c| c.applies_to(&trial.variant))
         {
-            let kept_eval = kept.as_ref().map(|r| r.join("eval").join(&c.name));
+            let kept_eval = kept_eval_dir(study, trial, &c.name);
             for dir in std::iter::once(eval_dir(out, trial, &c.name)).chain(kept_eval) {
                 let summary = dir.join("summary.json");
                 if summary.exists() {
