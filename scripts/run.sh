@@ -8,7 +8,7 @@
 # out/eval/scripted/, the comparison in out/eval/compare/.
 # Extra arguments go to both `train eval` runs; one that names --loads, --events or
 # --shield replaces that default (e.g. `--events 100`, `--shield off` for the policies
-# alone, `--loads all`).
+# alone, `--loads all`). `--out DIR` moves the three folders under DIR instead of out/eval.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup-sumo.sh
@@ -25,7 +25,29 @@ default() { # FLAG VALUE
   done
   DEFAULTS+=("$1" "$2")
 }
-EXTRA=("$@")
+# `--out` is the script's own: each run writes to its folder under it.
+OUT=out/eval
+EXTRA=()
+while (($#)); do
+  case $1 in
+    --out)
+      if (($# < 2)); then
+        echo "scripts/run.sh: --out needs a folder" >&2
+        exit 2
+      fi
+      OUT=$2
+      shift 2
+      ;;
+    --out=*)
+      OUT=${1#--out=}
+      shift
+      ;;
+    *)
+      EXTRA+=("$1")
+      shift
+      ;;
+  esac
+done
 default --loads '500,500;500,2000;2000,500;2000,2000'
 default --events 20
 default --shield substitute
@@ -33,9 +55,9 @@ default --shield substitute
 cargo build --release --locked -q -p train
 echo "== shipped PPO policy (models/ppo-ttc-veto.blob; card: models/ppo-ttc-veto.md)"
 ./target/release/train eval --policy model:models/ppo-ttc-veto.blob \
-  --out out/eval/ppo-ttc-veto "${DEFAULTS[@]}" "$@"
+  --out "$OUT/ppo-ttc-veto" "${DEFAULTS[@]}" "${EXTRA[@]}"
 echo "== rule-based baseline"
 ./target/release/train eval --policy scripted \
-  --out out/eval/scripted "${DEFAULTS[@]}" "$@"
-echo "== side by side (figure: out/eval/compare/compare.png)"
-./target/release/train compare out/eval/ppo-ttc-veto out/eval/scripted --out out/eval/compare
+  --out "$OUT/scripted" "${DEFAULTS[@]}" "${EXTRA[@]}"
+echo "== side by side (figure: $OUT/compare/compare.png)"
+./target/release/train compare "$OUT/ppo-ttc-veto" "$OUT/scripted" --out "$OUT/compare"
