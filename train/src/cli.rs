@@ -591,6 +591,9 @@ pub struct GeneraliseArgs {
     /// finishes and not run again when complete) and `report/`.
     #[arg(long, default_value = "out/generalise", value_name = "DIR")]
     pub out: PathBuf,
+    /// The world's options (as `train eval`'s).
+    #[command(flatten)]
+    pub world: WorldArgs,
 }
 
 /// `train bench-env` arguments.
@@ -637,7 +640,8 @@ pub struct BenchArgs {
 
 /// The world's options: how the world steps SUMO and what it adds to SUMO's control of the
 /// mixed-lane CAVs; one definition for every command that builds a world (`train eval`,
-/// `train bench-env`). The defaults are the paper's world.
+/// `train generalise`, `train bench-env`). The defaults are the paper's world, but for the
+/// release guard of the commands that judge a policy ([`EVALUATION_RELEASE_GUARD_S`]).
 #[derive(Debug, Clone, Copy, PartialEq, Args)]
 pub struct WorldArgs {
     /// Most simulation steps per TraCI round trip (1: exact single stepping).
@@ -646,9 +650,11 @@ pub struct WorldArgs {
     /// The world's release guard: for at most S seconds (within the 10 s release cooldown)
     /// a joiner released on the mixed lane is driven by the car's cruise law, SUMO's ACC
     /// with a collision-avoidance floor, until it is calm; then SUMO's ACC takes it back
-    /// (docs/MDP.md, Road and traffic). 0: SUMO's ACC at once, the paper's world.
-    #[arg(long, default_value_t = 0.0, value_parser = parse_seconds, value_name = "S")]
-    pub release_guard: f32,
+    /// (docs/MDP.md, Road and traffic). 0: SUMO's ACC at once, the paper's world. Default:
+    /// 10 (the whole cooldown) in `train eval` and `train generalise`, which judge the car
+    /// as it drives after a release; 0 in `train bench-env`, which times the learning world.
+    #[arg(long, value_parser = parse_seconds, value_name = "S")]
+    pub release_guard: Option<f32>,
     /// The world's floor for every mixed-lane CAV: one under SUMO's ACC is driven by the
     /// car's cruise law whenever staying behind the vehicle ahead needs more than CC's
     /// comfortable deceleration, until it is calm (docs/MDP.md, Road and traffic). Off:
@@ -657,28 +663,40 @@ pub struct WorldArgs {
     pub mixed_cav_floor: bool,
 }
 
+/// The release guard of the commands that judge a policy (`train eval`, `train
+/// generalise`) unless `--release-guard` says otherwise, s: the whole release cooldown,
+/// so an ex-joiner drives under the car's own cruise law until it is calm, as the car
+/// would (docs/DESIGN.md). Learning keeps the paper's world (0).
+pub const EVALUATION_RELEASE_GUARD_S: f32 =
+    sim_bridge::world::SelectionRules::RELEASE_COOLDOWN_S as f32;
+
 impl WorldArgs {
-    /// The paper's world: coarse steps at their default, no release guard, no floor.
+    /// The paper's world, every option given: coarse steps at their default, no release
+    /// guard, no floor.
     pub const PAPER: Self = Self {
         coarse_steps: WorldConfig::DEFAULT_MAX_COARSE_STEPS,
-        release_guard: 0.0,
+        release_guard: Some(0.0),
         mixed_cav_floor: false,
     };
 
-    /// `settings` with these options in place of its own.
+    /// The options of a command that judges a policy: an absent release guard is
+    /// [`EVALUATION_RELEASE_GUARD_S`].
+    pub fn for_evaluation(self) -> Self {
+        Self {
+            release_guard: Some(self.release_guard.unwrap_or(EVALUATION_RELEASE_GUARD_S)),
+            ..self
+        }
+    }
+
+    /// `settings` with these options in place of its own (a release guard not given keeps
+    /// `settings`' own).
     pub fn apply(self, settings: EnvSettings) -> EnvSettings {
         EnvSettings {
             coarse_steps: self.coarse_steps,
-            release_guard_s: self.release_guard,
+            release_guard_s: self.release_guard.unwrap_or(settings.release_guard_s),
             mixed_cav_floor: self.mixed_cav_floor,
             ..settings
         }
-    }
-}
-
-impl Default for WorldArgs {
-    fn default() -> Self {
-        Self::PAPER
     }
 }
 
@@ -756,14 +774,25 @@ mod tests {
     }
 
     #[test]
-    fn eval_and_bench_env_read_the_world_options_alike_and_default_to_the_papers_world() {
+    fn eval_generalise_and_bench_env_read_the_world_options_alike() {
         let world = |words: &[&str]| match Cli::try_parse_from(words).unwrap().command {
             Command::Eval(args) => args.world,
+            Command::Generalise(args) => args.world,
             Command::BenchEnv(args) => args.world,
-            _ => panic!("neither eval nor bench-env"),
+            _ => panic!("neither eval, generalise nor bench-env"),
         };
         let eval = [
             "train", "eval", "--policy", "random", "--loads", "all", "--events", "1",
+        ];
+        let generalise = [
+            "train",
+            "generalise",
+            "--policy",
+            "scripted",
+            "--axis",
+            "mixed_cav_share=0.25,0.5",
+            "--events",
+            "1",
         ];
         let bench = [
             "train",
@@ -777,19 +806,36 @@ mod tests {
             "--coarse-steps",
             "1",
             "--release-guard",
-            "10",
+            "4.5",
             "--mixed-cav-floor",
         ];
         let set = WorldArgs {
             coarse_steps: 1,
-            release_guard: 10.0,
+            release_guard: Some(4.5),
             mixed_cav_floor: true,
         };
-        assert_eq!(world(&[&eval[..], &options].concat()), set);
-        assert_eq!(world(&[&bench[..], &options].concat()), set);
-        assert_eq!(world(&eval), WorldArgs::PAPER);
-        assert_eq!(world(&bench), WorldArgs::PAPER);
-        // The paper's world is the environment's own default, field for field.
+        for command in [&eval[..], &generalise, &bench] {
+            assert_eq!(world(&[command, &options].concat()), set);
+            // A guard given is kept as given, 0 (the paper's world) too.
+            assert_eq!(set.for_evaluation(), set);
+            let none = world(&[command, &["--release-guard", "0"]].concat());
+            assert_eq!(none, WorldArgs::PAPER);
+            assert_eq!(none.for_evaluation(), WorldArgs::PAPER);
+            // Not given: the paper's world but for the guard, which the command decides.
+            let unset = world(command);
+            assert_eq!(unset.release_guard, None);
+            assert_eq!(
+                unset.for_evaluation(),
+                WorldArgs {
+                    release_guard: Some(EVALUATION_RELEASE_GUARD_S),
+                    ..WorldArgs::PAPER
+                }
+            );
+            // Applied as it is (`train bench-env`), an unset guard keeps the learning
+            // environment's own: the paper's world, field for field.
+            assert_eq!(unset.apply(EnvSettings::default()), EnvSettings::default());
+        }
+        assert_eq!(EVALUATION_RELEASE_GUARD_S, 10.0);
         assert_eq!(
             WorldArgs::PAPER.apply(EnvSettings::default()),
             EnvSettings::default()
@@ -801,7 +847,7 @@ mod tests {
                 applied.release_guard_s,
                 applied.mixed_cav_floor
             ),
-            (1, 10.0, true)
+            (1, 4.5, true)
         );
     }
 

@@ -65,6 +65,10 @@ fn scripted_eval_writes_consistent_outputs() {
     assert_eq!(json["shield"]["mode"], "off");
     assert_eq!(json["shield"]["rules"], "ttc");
     assert_eq!(json["shield"]["ttc_lane_change_s"], 2.0);
+    // The world an evaluation runs unless told: the release guard over the whole release
+    // cooldown, no floor.
+    assert_eq!(json["release_guard_s"], 10.0);
+    assert_eq!(json["mixed_cav_floor"], false);
     // The markdown table went to stdout and into the folder, with the CSV and the plot.
     let table = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(stdout.contains(&table));
@@ -1335,6 +1339,7 @@ fn generalise_runs_a_grid_and_resumes() {
         recorded["shield"]["braking"], "lagged",
         "the default: {recorded}"
     );
+    assert_eq!(recorded["release_guard_s"], 10.0, "the default: {recorded}");
     let written = std::fs::metadata(&summary).unwrap().modified().unwrap();
     run(&args);
     assert_eq!(
@@ -1352,6 +1357,19 @@ fn generalise_runs_a_grid_and_resumes() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&cell).unwrap()).unwrap();
     assert_eq!(summary["shield"]["braking"], "immediate", "{summary}");
+    // So is another world: the paper's, without the release guard.
+    let mut unguarded: Vec<&str> = args.to_vec();
+    unguarded[4] = "mixed_cav_share=0.75";
+    unguarded[6] = "hdv.car_following=krauss";
+    unguarded.extend(["--release-guard", "0"]);
+    let summary =
+        out.join("cells/mixed_cav_share=0.75_hdv.car_following=krauss/scripted/summary.json");
+    run(&unguarded);
+    let recorded: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(recorded["release_guard_s"], 0.0, "{recorded}");
+    let figure = std::fs::read_to_string(out.join("report/generalisation.svg")).unwrap();
+    assert!(figure.contains("release guard 0 s"), "the figure's title");
 
     let output = Command::new(env!("CARGO_BIN_EXE_train"))
         .args(["generalise", "--policy", "scripted", "--events", "1"])

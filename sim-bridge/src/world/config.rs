@@ -88,7 +88,8 @@ impl WorldConfig {
                 window_ahead: 5.0,
                 max_platoon_size: usize::from(s.platoons.max_size),
                 min_cruise_steps: (5.0 / s.step_length_s).round() as u64,
-                release_cooldown_steps: (10.0 / s.step_length_s).round() as u64,
+                release_cooldown_steps: (SelectionRules::RELEASE_COOLDOWN_S / s.step_length_s)
+                    .round() as u64,
                 last_start_m: (s.road_length_m as f32 - SelectionRules::ROAD_AHEAD_M).max(0.0),
             },
             platoon_speed: s.platoon_lane_speed_mps,

@@ -45,6 +45,10 @@ impl SelectionRules {
     /// whole, most of them under 60 s in all; 2,000 m leave the first 3 km of the
     /// 5 km road to start from.
     pub const ROAD_AHEAD_M: f32 = 2000.0;
+
+    /// The release cooldown, s ([`SelectionRules::release_cooldown_steps`] in simulated
+    /// time): also the longest a release guard can run.
+    pub const RELEASE_COOLDOWN_S: f64 = 10.0;
 }
 
 /// A platoon is available when it is complete (all members departed), no join or split is

@@ -168,7 +168,7 @@ fn bench_env(args: &BenchArgs, show_progress: bool) -> Result<BenchReport, RunEr
         pinned: args.pin,
         prefetch: !args.no_prefetch,
         coarse_steps: Some(args.world.coarse_steps),
-        release_guard_s: args.world.release_guard,
+        release_guard_s: config.release_guard_s.unwrap_or_default() as f32,
         mixed_cav_floor: args.world.mixed_cav_floor,
         decision_steps,
         sim_steps,

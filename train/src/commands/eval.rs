@@ -262,7 +262,7 @@ fn env_settings(args: &EvalArgs) -> EnvSettings {
         lane_change_min_gap_m: args.lane_change_min_gap,
         gap_closing_limit_s: args.gap_closing_s,
         ssm: args.ssm,
-        ..args.world.apply(EnvSettings::default())
+        ..args.world.for_evaluation().apply(EnvSettings::default())
     }
 }
 

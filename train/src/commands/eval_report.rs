@@ -51,8 +51,8 @@ pub struct EvalReport {
     /// Most simulation steps per TraCI round trip (`null`: the car's runtime, one step per
     /// tick; in summaries written before it was recorded, the world's default, 5).
     pub coarse_steps: Option<u32>,
-    /// The world's release guard, s (`--release-guard`; 0, also in summaries written
-    /// before it was recorded: SUMO's ACC takes a released joiner at once).
+    /// The world's release guard, s (`--release-guard`; a summary written before it was
+    /// recorded ran 0: SUMO's ACC takes a released joiner at once).
     #[serde(default)]
     pub release_guard_s: f32,
     /// Whether the world's floor for every mixed-lane CAV was on (`--mixed-cav-floor`;
@@ -134,7 +134,7 @@ impl Saver<'_> {
             envs: args.envs,
             // The car's runtime steps the simulation once per tick.
             coarse_steps: (!args.runtime.is_car()).then_some(args.world.coarse_steps),
-            release_guard_s: args.world.release_guard,
+            release_guard_s: self.base.release_guard_s.unwrap_or_default() as f32,
             mixed_cav_floor: args.world.mixed_cav_floor,
             ssm: args.ssm,
             loads: summaries,

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
 use sim_bridge::scenario::ScenarioFile;
-use train::cli::{EvalArgs, EvalPolicy, GeneraliseArgs, Runtime, WorldArgs};
+use train::cli::{EvalArgs, EvalPolicy, GeneraliseArgs, Runtime};
 use train::report::generalise::{self, Cell, CellResult};
 use train::report::ReportError;
 
@@ -64,11 +64,14 @@ fn generalise(
         (_, Some(faults)) => format!(", the car's controller with faults {faults}"),
         (_, None) => ", the car's controller".into(),
     };
+    let world = args.world.for_evaluation();
     let title = format!(
-        "completed joins, shield {} ({}, {} braking), {} events per load pair{runtime}",
+        "completed joins, shield {} ({}, {} braking), release guard {} s{}, {} events per load pair{runtime}",
         args.shield.name(),
         args.shield_rules.name(),
         args.braking().name(),
+        world.release_guard.unwrap_or_default(),
+        if world.mixed_cav_floor { ", the floor" } else { "" },
         args.events
     );
     for cell in &cells {
@@ -153,7 +156,7 @@ fn cell_eval_args(
         ttc_keep_lane: shield.ttc.keep_lane,
         envs: args.envs,
         out: PathBuf::from(out),
-        world: WorldArgs::PAPER,
+        world: args.world,
         ssm: false,
         seed: args.seed,
         gui: false,
@@ -164,7 +167,7 @@ fn cell_eval_args(
 }
 
 /// The folder already holds this evaluation, finished: same policy, scenario, load pairs,
-/// events, shield, seed, runtime and faults, no load pair left.
+/// events, shield, world, seed, runtime and faults, no load pair left.
 fn complete(dir: &Path, eval: &EvalArgs) -> bool {
     let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else {
         return false;
@@ -205,7 +208,23 @@ fn complete(dir: &Path, eval: &EvalArgs) -> bool {
             .and_then(|b| b.as_str())
             .unwrap_or(controller::shield::BrakingModel::Immediate.name())
             == eval.braking().name()
+        && world_matches(&summary, eval)
         && summary.get("unfinished_loads").is_none()
         && Some(&summary["scenario"]["config"]) == scenario.as_ref()
         && done == loads
+}
+
+/// The summary's world is the one `eval` runs: release guard, floor and (in the
+/// environment's runtime) coarse steps. A summary written before a field was recorded ran
+/// the paper's world: no guard, no floor, the default coarse steps.
+fn world_matches(summary: &serde_json::Value, eval: &EvalArgs) -> bool {
+    let world = eval.world.for_evaluation();
+    let guard = summary["release_guard_s"].as_f64().unwrap_or(0.0);
+    let floor = summary["mixed_cav_floor"].as_bool().unwrap_or(false);
+    let coarse = summary["coarse_steps"].as_u64().unwrap_or(u64::from(
+        sim_bridge::world::WorldConfig::DEFAULT_MAX_COARSE_STEPS,
+    ));
+    Some(guard as f32) == world.release_guard
+        && floor == world.mixed_cav_floor
+        && (eval.runtime.is_car() || coarse == u64::from(world.coarse_steps))
 }

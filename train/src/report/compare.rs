@@ -27,6 +27,9 @@ pub struct Evaluation {
     /// and the set's default model), e.g. `["paper-ttc"]`; empty for summaries that do
     /// not record them.
     pub shield_variant: Vec<String>,
+    /// The world's options that are not the evaluation defaults (a release guard of
+    /// [`crate::cli::EVALUATION_RELEASE_GUARD_S`], no floor), e.g. `["no release guard"]`.
+    pub world_variant: Vec<String>,
     /// Outcome counts per load pair.
     pub loads: Vec<(LoadPair, OutcomeCounts)>,
 }
@@ -40,6 +43,12 @@ struct SummaryFile {
     #[serde(default)]
     model: Option<ModelName>,
     shield: ShieldName,
+    /// Absent in summaries written before the guard could be chosen (none).
+    #[serde(default)]
+    release_guard_s: f32,
+    /// Absent in summaries written before the floor could be chosen (off).
+    #[serde(default)]
+    mixed_cav_floor: bool,
     loads: Vec<LoadCounts>,
 }
 
@@ -88,6 +97,7 @@ impl Evaluation {
                 _ => name,
             },
             shield_variant: shield_variant(&file.shield),
+            world_variant: world_variant(file.release_guard_s, file.mixed_cav_floor),
             shield: file.shield.mode,
             loads: file.loads.into_iter().map(|l| (l.load, l.counts)).collect(),
         })
@@ -106,14 +116,19 @@ impl Evaluation {
     }
 
     /// The column heading: label, and the shield unless it is off, with its rule set and
-    /// braking model where they are not the defaults.
+    /// braking model where they are not the defaults, then the world's options that are
+    /// not.
     fn heading(&self) -> String {
-        if self.shield == "off" {
+        let mut parts = Vec::new();
+        if self.shield != "off" {
+            parts.push(format!("shield {}", self.shield));
+            parts.extend(self.shield_variant.iter().cloned());
+        }
+        parts.extend(self.world_variant.iter().cloned());
+        if parts.is_empty() {
             self.label.clone()
         } else {
-            let mut shield = vec![format!("shield {}", self.shield)];
-            shield.extend(self.shield_variant.iter().cloned());
-            format!("{} ({})", self.label, shield.join(", "))
+            format!("{} ({})", self.label, parts.join(", "))
         }
     }
 }
@@ -140,6 +155,20 @@ fn shield_variant(shield: &ShieldName) -> Vec<String> {
         .unwrap_or_default();
     if braking != default.name() {
         variant.push(format!("{braking} braking"));
+    }
+    variant
+}
+
+/// The world's options that are not an evaluation's defaults, as headings show them.
+fn world_variant(release_guard_s: f32, mixed_cav_floor: bool) -> Vec<String> {
+    let mut variant = Vec::new();
+    if release_guard_s == 0.0 {
+        variant.push("no release guard".to_owned());
+    } else if release_guard_s != crate::cli::EVALUATION_RELEASE_GUARD_S {
+        variant.push(format!("release guard {release_guard_s} s"));
+    }
+    if mixed_cav_floor {
+        variant.push("the floor".to_owned());
     }
     variant
 }
@@ -358,6 +387,7 @@ mod tests {
             label: "ppo-ttc".into(),
             shield: "off".into(),
             shield_variant: Vec::new(),
+            world_variant: Vec::new(),
             loads: vec![
                 (load(500, 500), counts(98, 1, 1)),
                 (load(2000, 2000), counts(9, 1, 0)),
@@ -367,6 +397,7 @@ mod tests {
             label: "scripted".into(),
             shield: "veto".into(),
             shield_variant: Vec::new(),
+            world_variant: Vec::new(),
             loads: vec![(load(2000, 2000), counts(19, 1, 0))],
         };
         let table = compare_markdown(&[model, baseline]);
@@ -406,10 +437,14 @@ mod tests {
         // Written before the braking model was recorded: the immediate one, now not the
         // default of its rules.
         assert_eq!(e.shield_variant, ["immediate braking"]);
+        // ... and before the release guard was recorded: none, not the default either.
+        assert_eq!(e.world_variant, ["no release guard"]);
         // Another rule set or braking model is named in the heading; the default of the
         // rule set is not.
+        let mut guarded = summary.clone();
+        guarded["release_guard_s"] = crate::cli::EVALUATION_RELEASE_GUARD_S.into();
         let heading = |shield: serde_json::Value| {
-            let mut variant = summary.clone();
+            let mut variant = guarded.clone();
             variant["shield"] = shield;
             std::fs::write(dir.path().join("summary.json"), variant.to_string()).unwrap();
             Evaluation::read(dir.path()).unwrap().heading()
@@ -430,6 +465,22 @@ mod tests {
             ),
             "ppo-ttc (shield veto, paper-ttc)"
         );
+        // The world's options are named where they are not the evaluation's defaults,
+        // with the shield off too.
+        let world = |guard: f32, floor: bool| {
+            let mut variant = guarded.clone();
+            variant["shield"] = serde_json::json!({"mode": "off", "rules": "ttc"});
+            variant["release_guard_s"] = guard.into();
+            variant["mixed_cav_floor"] = floor.into();
+            std::fs::write(dir.path().join("summary.json"), variant.to_string()).unwrap();
+            Evaluation::read(dir.path()).unwrap().heading()
+        };
+        assert_eq!(
+            world(crate::cli::EVALUATION_RELEASE_GUARD_S, false),
+            "ppo-ttc"
+        );
+        assert_eq!(world(0.0, false), "ppo-ttc (no release guard)");
+        assert_eq!(world(4.5, true), "ppo-ttc (release guard 4.5 s, the floor)");
         // The same run through the car's controller says so in its label.
         let mut through_car = summary.clone();
         through_car["runtime"] = "controller".into();
@@ -453,7 +504,7 @@ mod tests {
         let written = write_comparison(out.path(), &[e]).unwrap();
         assert!(std::fs::read_to_string(&written.svg)
             .unwrap()
-            .contains("ppo-ttc (shield veto, immediate braking)"));
+            .contains("ppo-ttc (shield veto, immediate braking, no release guard)"));
         assert!(std::fs::read(&written.png).unwrap().starts_with(b"\x89PNG"));
     }
 

@@ -271,7 +271,11 @@ pub fn heat_map_svg(
     let panel_w = LEFT + CELL_W * columns.len() as i32 + 30;
     let panel_h = TOP + CELL_H * rows.len() as i32;
     let panel_rows = policies.len().div_ceil(PER_ROW).max(1) as i32;
-    let width = (panel_w * policies.len().clamp(1, PER_ROW) as i32).max(360) as u32;
+    // Wide enough for the title too (about 8 px a character at 16 px).
+    let title_w = 8 * title.chars().count() as i32 + 20;
+    let width = (panel_w * policies.len().clamp(1, PER_ROW) as i32)
+        .max(360)
+        .max(title_w) as u32;
     let height = (20 + panel_h * panel_rows + 50) as u32;
     let mut svg = String::new();
     {
