@@ -814,13 +814,13 @@ mod tests {
             release_guard: Some(4.5),
             mixed_cav_floor: true,
         };
+        // A guard given is kept as given, 0 (the paper's world) too.
+        assert_eq!(set.for_evaluation(), set);
+        assert_eq!(WorldArgs::PAPER.for_evaluation(), WorldArgs::PAPER);
         for command in [&eval[..], &generalise, &bench] {
             assert_eq!(world(&[command, &options].concat()), set);
-            // A guard given is kept as given, 0 (the paper's world) too.
-            assert_eq!(set.for_evaluation(), set);
             let none = world(&[command, &["--release-guard", "0"]].concat());
             assert_eq!(none, WorldArgs::PAPER);
-            assert_eq!(none.for_evaluation(), WorldArgs::PAPER);
             // Not given: the paper's world but for the guard, which the command decides.
             let unset = world(command);
             assert_eq!(unset.release_guard, None);
