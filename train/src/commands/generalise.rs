@@ -7,10 +7,11 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
+use serde::Deserialize;
 use sim_bridge::scenario::ScenarioFile;
 use train::cli::{EvalArgs, EvalPolicy, GeneraliseArgs, Runtime};
 use train::report::generalise::{self, Cell, CellResult};
-use train::report::ReportError;
+use train::report::{RecordedWorld, ReportError};
 
 use super::{stop_flag_on_signals, to_json, CommandResult, Context, Failure, RunError};
 
@@ -200,31 +201,24 @@ fn complete(dir: &Path, eval: &EvalArgs) -> bool {
         && summary["policy"] == eval.policy.name()
         && summary["events_per_load"] == eval.events
         && summary["seed"] == eval.seed
-        && summary["shield"]["mode"] == eval.shield.name()
-        && summary["shield"]["rules"] == eval.shield_rules.name()
-        // Summaries from before the braking model was recorded ran the immediate one.
-        && summary["shield"]
-            .get("braking")
-            .and_then(|b| b.as_str())
-            .unwrap_or(controller::shield::BrakingModel::Immediate.name())
-            == eval.braking().name()
         && world_matches(&summary, eval)
         && summary.get("unfinished_loads").is_none()
         && Some(&summary["scenario"]["config"]) == scenario.as_ref()
         && done == loads
 }
 
-/// The summary's world is the one `eval` runs: release guard, floor and (in the
-/// environment's runtime) coarse steps. A summary written before a field was recorded ran
-/// the paper's world: no guard, no floor, the default coarse steps.
+/// The summary's world is the one `eval` runs: shield (mode, rules, braking model),
+/// release guard, floor and (in the environment's runtime) coarse steps, read as
+/// [`RecordedWorld`] reads them.
 fn world_matches(summary: &serde_json::Value, eval: &EvalArgs) -> bool {
+    let Ok(recorded) = RecordedWorld::deserialize(summary) else {
+        return false;
+    };
     let world = eval.world.for_evaluation();
-    let guard = summary["release_guard_s"].as_f64().unwrap_or(0.0);
-    let floor = summary["mixed_cav_floor"].as_bool().unwrap_or(false);
-    let coarse = summary["coarse_steps"].as_u64().unwrap_or(u64::from(
-        sim_bridge::world::WorldConfig::DEFAULT_MAX_COARSE_STEPS,
-    ));
-    Some(guard as f32) == world.release_guard
-        && floor == world.mixed_cav_floor
-        && (eval.runtime.is_car() || coarse == u64::from(world.coarse_steps))
+    recorded.shield.mode == eval.shield.name()
+        && recorded.shield.rules.as_deref() == Some(eval.shield_rules.name())
+        && recorded.shield.braking() == eval.braking().name()
+        && Some(recorded.release_guard_s) == world.release_guard
+        && recorded.mixed_cav_floor == world.mixed_cav_floor
+        && (eval.runtime.is_car() || recorded.coarse_steps == Some(world.coarse_steps))
 }

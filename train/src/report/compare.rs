@@ -14,7 +14,9 @@ use sim_bridge::scenario::LoadPair;
 
 use crate::report::figure;
 use crate::report::output::OutputDir;
-use crate::report::{percent_with_interval, wilson, OutcomeCounts, ReportError};
+use crate::report::{
+    percent_with_interval, wilson, OutcomeCounts, RecordedShield, RecordedWorld, ReportError,
+};
 
 /// What is read from one evaluation's `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -42,29 +44,14 @@ struct SummaryFile {
     runtime: Option<String>,
     #[serde(default)]
     model: Option<ModelName>,
-    shield: ShieldName,
-    /// Absent in summaries written before the guard could be chosen (none).
-    #[serde(default)]
-    release_guard_s: f32,
-    /// Absent in summaries written before the floor could be chosen (off).
-    #[serde(default)]
-    mixed_cav_floor: bool,
+    #[serde(flatten)]
+    world: RecordedWorld,
     loads: Vec<LoadCounts>,
 }
 
 #[derive(Deserialize)]
 struct ModelName {
     name: String,
-}
-
-#[derive(Deserialize)]
-struct ShieldName {
-    mode: String,
-    #[serde(default)]
-    rules: Option<String>,
-    /// Absent in summaries written before the braking model could be chosen (immediate).
-    #[serde(default)]
-    braking: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -96,9 +83,9 @@ impl Evaluation {
                 Some("controller") => format!("{name} via controller"),
                 _ => name,
             },
-            shield_variant: shield_variant(&file.shield),
-            world_variant: world_variant(file.release_guard_s, file.mixed_cav_floor),
-            shield: file.shield.mode,
+            shield_variant: shield_variant(&file.world.shield),
+            world_variant: world_variant(&file.world),
+            shield: file.world.shield.mode,
             loads: file.loads.into_iter().map(|l| (l.load, l.counts)).collect(),
         })
     }
@@ -136,7 +123,7 @@ impl Evaluation {
 /// The shield's settings that are not the defaults, as headings show them: the rule set,
 /// and the braking model where it is not the default of that set (a summary that does not
 /// record it ran the immediate one).
-fn shield_variant(shield: &ShieldName) -> Vec<String> {
+fn shield_variant(shield: &RecordedShield) -> Vec<String> {
     use controller::shield::{BrakingModel, RuleSet, ShieldConfig};
     let mut variant = Vec::new();
     let Some(rules) = &shield.rules else {
@@ -145,10 +132,7 @@ fn shield_variant(shield: &ShieldName) -> Vec<String> {
     if *rules != ShieldConfig::DEFAULT.rules.name() {
         variant.push(rules.clone());
     }
-    let braking = shield
-        .braking
-        .as_deref()
-        .unwrap_or(BrakingModel::Immediate.name());
+    let braking = shield.braking();
     let default = rules
         .parse::<RuleSet>()
         .map(BrakingModel::default_for)
@@ -160,14 +144,15 @@ fn shield_variant(shield: &ShieldName) -> Vec<String> {
 }
 
 /// The world's options that are not an evaluation's defaults, as headings show them.
-fn world_variant(release_guard_s: f32, mixed_cav_floor: bool) -> Vec<String> {
+fn world_variant(world: &RecordedWorld) -> Vec<String> {
+    let release_guard_s = world.release_guard_s;
     let mut variant = Vec::new();
     if release_guard_s == 0.0 {
         variant.push("no release guard".to_owned());
     } else if release_guard_s != crate::cli::EVALUATION_RELEASE_GUARD_S {
         variant.push(format!("release guard {release_guard_s} s"));
     }
-    if mixed_cav_floor {
+    if world.mixed_cav_floor {
         variant.push("the floor".to_owned());
     }
     variant

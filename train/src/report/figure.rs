@@ -1,6 +1,8 @@
 //! Figures as SVG and PNG from one drawing: every plot is drawn once by plotters into an
 //! SVG document, and the PNG is that document rasterised by resvg at twice its size, so
-//! the two files never disagree.
+//! the two files never disagree. Lines of no length (plotters' dashed series can end in a
+//! dash whose ends round to one pixel) are dropped from the document before either file is
+//! written: they draw nothing, and resvg cannot stroke them.
 //!
 //! Text in the PNG needs a system font: fontconfig's usual folders are searched and
 //! `sans-serif` is mapped to DejaVu Sans (Debian's `fonts-dejavu-core`) when it is there,
@@ -135,12 +137,42 @@ pub fn svg_to_png(svg: &str) -> Result<Vec<u8>, String> {
         .map_err(|e| format!("PNG encoding: {e}"))
 }
 
+/// `svg` without its polylines of no length: every point of the line the same. plotters'
+/// SVG backend writes one element per line, so the document is filtered line by line.
+fn without_empty_lines(svg: &str) -> String {
+    let empty = |line: &str| {
+        let Some(points) = line
+            .trim_start()
+            .strip_prefix("<polyline ")
+            .and_then(|rest| rest.split_once("points=\""))
+            .and_then(|(_, rest)| rest.split_once('"'))
+            .map(|(points, _)| points)
+        else {
+            return false;
+        };
+        let mut points = points.split_whitespace();
+        points
+            .next()
+            .is_some_and(|first| points.all(|point| point == first))
+    };
+    let mut kept: String = svg
+        .lines()
+        .filter(|line| !empty(line))
+        .collect::<Vec<_>>()
+        .join("\n");
+    if svg.ends_with('\n') {
+        kept.push('\n');
+    }
+    kept
+}
+
 /// Writes `svg` to `svg_path` and its rasterised copy next to it (same name, `.png`),
-/// each atomically; returns the PNG's path.
+/// each atomically, without lines of no length; returns the PNG's path.
 pub fn write_svg_and_png(svg_path: &Path, svg: &str) -> Result<PathBuf, ReportError> {
+    let svg = without_empty_lines(svg);
     write_atomic(svg_path, svg.as_bytes())?;
     let png_path = svg_path.with_extension("png");
-    let png = svg_to_png(svg).map_err(|message| ReportError::Plot {
+    let png = svg_to_png(&svg).map_err(|message| ReportError::Plot {
         path: png_path.clone(),
         message,
     })?;
@@ -187,6 +219,30 @@ mod tests {
         };
         assert_eq!(dark(blank), 0);
         assert!(dark(text) > 100, "the text left {} dark pixels", dark(text));
+    }
+
+    /// A polyline whose points are all one is dropped from both files; every other element,
+    /// a line of two distinct points included, is kept as it was.
+    #[test]
+    fn lines_of_no_length_are_dropped() {
+        let svg = r##"<svg xmlns="http://www.w3.org/2000/svg" width="40" height="30">
+<polyline fill="none" stroke="#009E73" points="10,5 14,9 "/>
+<polyline fill="none" stroke="#009E73" points="20,7 20,7 "/>
+<polyline fill="none" stroke="#009E73" points="22,7 "/>
+<rect x="0" y="0" width="4" height="4" fill="#ffffff"/>
+</svg>
+"##;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("lines.svg");
+        write_svg_and_png(&path, svg).unwrap();
+        let written = std::fs::read_to_string(&path).unwrap();
+        let expected: String = svg
+            .lines()
+            .filter(|l| !l.contains("20,7 20,7") && !l.contains("\"22,7 \""))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_eq!(written, expected);
+        assert!(path.with_extension("png").exists());
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! evaluation statistics and the files `train eval` writes (here), result folders that are
 //! swapped in whole ([`output`]), figures as SVG and PNG ([`figure`]), evaluations side by
 //! side ([`compare`]), `train bench-env`'s arithmetic ([`bench`](mod@bench)) and one event drawn from
-//! a trace ([`show`]). The learning curves are drawn by `learn::plot` through [`figure`].
+//! a trace ([`show`]), and what a summary records of its world ([`RecordedWorld`]). The learning curves are drawn by `learn::plot` through [`figure`].
 //!
 //! [`summarize`] turns one [`EventRecord`] per finished join attempt into a
 //! [`LoadSummary`] per load pair (pure, no I/O). [`write_eval_outputs`] writes them into an
@@ -34,6 +34,7 @@ pub mod decisions;
 pub mod figure;
 pub mod generalise;
 pub mod output;
+mod recorded;
 mod render;
 pub mod show;
 mod summary;
@@ -48,6 +49,7 @@ use output::OutputDir;
 
 pub use collisions::CollisionRecord;
 pub use decisions::{decisions_csv, DecisionRecord};
+pub use recorded::{RecordedShield, RecordedWorld};
 pub use render::{
     card_table, collisions_csv, events_csv, percent_with_interval, rates_svg, summary_csv,
     summary_markdown,

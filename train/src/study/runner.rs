@@ -47,6 +47,7 @@ use serde::Serialize;
 
 use super::{Selection, Study, StudyError, Trial};
 use crate::learn::LearnConfig;
+use crate::report::{RecordedShield, RecordedWorld};
 
 /// Where and with what a study runs.
 #[derive(Debug, Clone)]
@@ -684,53 +685,55 @@ pub fn check_trials(study: &Study, out: &Path) -> Result<(), StudyError> {
     Ok(())
 }
 
-/// What an evaluation's `summary.json` records of its protocol; a summary written before
-/// a field was recorded reads as the paper's world (no guard, no floor, `immediate`).
+/// What an evaluation's `summary.json` records of its protocol: its world
+/// ([`RecordedWorld`], where a field a summary lacks reads as the paper's world) and the
+/// protocol's seed, events and environments.
 #[derive(Debug, PartialEq, serde::Deserialize)]
 struct RecordedProtocol {
-    shield: RecordedShield,
+    #[serde(flatten)]
+    world: RecordedWorld,
     seed: u64,
     events_per_load: u64,
     envs: u64,
-    #[serde(default)]
-    release_guard_s: f32,
-    #[serde(default)]
-    mixed_cav_floor: bool,
-}
-
-#[derive(Debug, PartialEq, serde::Deserialize)]
-struct RecordedShield {
-    mode: String,
-    rules: String,
-    #[serde(default = "super::paper_braking")]
-    braking: String,
 }
 
 impl RecordedProtocol {
     /// What `condition` of `protocol` records.
     fn of(protocol: &super::EvaluationProtocol, condition: &super::Condition) -> Self {
         Self {
-            shield: RecordedShield {
-                mode: condition.shield.clone(),
-                rules: condition.rules_name().into(),
-                braking: condition.braking.clone(),
+            world: RecordedWorld {
+                shield: RecordedShield::new(
+                    &condition.shield,
+                    condition.rules_name(),
+                    &condition.braking,
+                ),
+                release_guard_s: condition.release_guard_s,
+                mixed_cav_floor: condition.mixed_cav_floor,
+                // The study's evaluations step the world at its default coarseness; it is
+                // not one of the fields compared.
+                coarse_steps: Some(sim_bridge::world::WorldConfig::DEFAULT_MAX_COARSE_STEPS),
             },
             seed: protocol.seed,
             events_per_load: u64::from(protocol.events_per_load),
             envs: u64::from(protocol.envs),
-            release_guard_s: condition.release_guard_s,
-            mixed_cav_floor: condition.mixed_cav_floor,
         }
     }
 
     /// Each field by its summary key, as text.
     fn fields(&self) -> [(&'static str, String); 8] {
         [
-            ("shield.mode", self.shield.mode.clone()),
-            ("shield.rules", self.shield.rules.clone()),
-            ("shield.braking", self.shield.braking.clone()),
-            ("release_guard_s", self.release_guard_s.to_string()),
-            ("mixed_cav_floor", self.mixed_cav_floor.to_string()),
+            ("shield.mode", self.world.shield.mode.clone()),
+            (
+                "shield.rules",
+                self.world
+                    .shield
+                    .rules
+                    .clone()
+                    .unwrap_or_else(|| "(not recorded)".into()),
+            ),
+            ("shield.braking", self.world.shield.braking().to_owned()),
+            ("release_guard_s", self.world.release_guard_s.to_string()),
+            ("mixed_cav_floor", self.world.mixed_cav_floor.to_string()),
             ("seed", self.seed.to_string()),
             ("events_per_load", self.events_per_load.to_string()),
             ("envs", self.envs.to_string()),
