@@ -366,12 +366,6 @@ pub enum Runtime {
 }
 
 impl EvalArgs {
-    /// The braking model to run: `--shield-braking`, or the default of `--shield-rules`.
-    pub fn braking(&self) -> BrakingModel {
-        self.shield_braking
-            .unwrap_or_else(|| BrakingModel::default_for(self.shield_rules))
-    }
-
     /// The load pairs to run, in `--loads` order, each with its place in `--loads` (which
     /// gives its seed): all of them, or those `--only` names; an `--only` pair that is not
     /// among `--loads` is an error naming it.
@@ -395,7 +389,7 @@ impl EvalArgs {
     }
 }
 
-impl GeneraliseArgs {
+impl ShieldRuleArgs {
     /// The braking model to run: `--shield-braking`, or the default of `--shield-rules`.
     pub fn braking(&self) -> BrakingModel {
         self.shield_braking
@@ -478,21 +472,9 @@ pub struct EvalArgs {
     /// or substitute (the safest admissible action replaces it).
     #[arg(long, default_value_t = ShieldMode::Off, value_name = "off|veto|substitute")]
     pub shield: ShieldMode,
-    /// The shield's rules: ttc (TTC and at least --lane-change-min-gap to the landing
-    /// neighbours pp and fp before a lane change; keep-lane TTC, and the DRAC of the vehicle
-    /// behind and of the joiner behind pm; docs/MDP.md section 7), paper-ttc (the paper's:
-    /// lane change against the target and lf, keep-lane TTC only), rss, or both (ttc and
-    /// rss).
-    #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
-    pub shield_rules: RuleSet,
-    /// How the keep-lane braking rule (ttc and both rule sets) models the joiner: lagged
-    /// (the default with those sets: the action runs its course through the engine lag,
-    /// then the strongest braking, with 1 m to spare; a tailgating joiner may not
-    /// accelerate) or immediate (at its end-of-action speed now, braking after the engine
-    /// lag; what the paper's study ran, and the default with paper-ttc and rss, which
-    /// have no braking rule and refuse lagged; docs/MDP.md section 7).
-    #[arg(long, value_name = "immediate|lagged")]
-    pub shield_braking: Option<BrakingModel>,
+    /// The shield's rule set and braking model.
+    #[command(flatten)]
+    pub rules: ShieldRuleArgs,
     /// Least TTC before a lane change, s.
     #[arg(long, default_value_t = TtcThresholds::DEFAULT.lane_change, value_parser = parse_seconds, value_name = "S")]
     pub ttc_lane_change: f32,
@@ -566,13 +548,9 @@ pub struct GeneraliseArgs {
     /// Safety shield mode (as `train eval`'s).
     #[arg(long, default_value_t = ShieldMode::Substitute, value_name = "off|veto|substitute")]
     pub shield: ShieldMode,
-    /// The shield's rules (as `train eval`'s).
-    #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
-    pub shield_rules: RuleSet,
-    /// The keep-lane braking rule's model of the joiner (as `train eval`'s; by default
-    /// lagged with ttc and both, immediate with paper-ttc and rss).
-    #[arg(long, value_name = "immediate|lagged")]
-    pub shield_braking: Option<BrakingModel>,
+    /// The shield's rule set and braking model (as `train eval`'s).
+    #[command(flatten)]
+    pub rules: ShieldRuleArgs,
     /// Environments in parallel per load pair.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64), default_value_t = 1, value_name = "K")]
     pub envs: u16,
@@ -636,6 +614,27 @@ pub struct BenchArgs {
     /// The world's options, as `train eval`'s.
     #[command(flatten)]
     pub world: WorldArgs,
+}
+
+/// The shield's rule set and braking model; one definition for the commands that run a
+/// shield (`train eval`, `train generalise`, whose shield modes default differently).
+#[derive(Debug, Clone, Copy, PartialEq, Args)]
+pub struct ShieldRuleArgs {
+    /// The shield's rules: ttc (TTC and at least --lane-change-min-gap to the landing
+    /// neighbours pp and fp before a lane change; keep-lane TTC, and the DRAC of the vehicle
+    /// behind and of the joiner behind pm; docs/MDP.md section 7), paper-ttc (the paper's:
+    /// lane change against the target and lf, keep-lane TTC only), rss, or both (ttc and
+    /// rss).
+    #[arg(long, default_value_t = RuleSet::Ttc, value_name = "ttc|paper-ttc|rss|both")]
+    pub shield_rules: RuleSet,
+    /// How the keep-lane braking rule (ttc and both rule sets) models the joiner: lagged
+    /// (the default with those sets: the action runs its course through the engine lag,
+    /// then the strongest braking, with 1 m to spare; a tailgating joiner may not
+    /// accelerate) or immediate (at its end-of-action speed now, braking after the engine
+    /// lag; what the paper's study ran, and the default with paper-ttc and rss, which
+    /// have no braking rule and refuse lagged; docs/MDP.md section 7).
+    #[arg(long, value_name = "immediate|lagged")]
+    pub shield_braking: Option<BrakingModel>,
 }
 
 /// The world's options: how the world steps SUMO and what it adds to SUMO's control of the
@@ -760,9 +759,9 @@ mod tests {
         assert!(parse_policy("model:").unwrap_err().contains("model:PATH"));
         assert!(parse_policy("greedy").unwrap_err().contains("\"greedy\""));
         assert_eq!(args.shield, ShieldMode::Veto);
-        assert_eq!(args.shield_rules, RuleSet::Ttc);
+        assert_eq!(args.rules.shield_rules, RuleSet::Ttc);
         assert_eq!(
-            (args.shield_braking, args.braking()),
+            (args.rules.shield_braking, args.rules.braking()),
             (None, BrakingModel::Lagged)
         );
         assert_eq!(args.ttc_lane_change, 2.0);
@@ -909,9 +908,9 @@ mod tests {
             panic!("not eval")
         };
         assert_eq!(args.shield, ShieldMode::Substitute);
-        assert_eq!(args.shield_rules, RuleSet::PaperTtc);
+        assert_eq!(args.rules.shield_rules, RuleSet::PaperTtc);
         assert_eq!(
-            args.braking(),
+            args.rules.braking(),
             BrakingModel::Immediate,
             "paper-ttc has no braking rule"
         );
@@ -919,7 +918,7 @@ mod tests {
         else {
             panic!("not eval")
         };
-        assert_eq!(asked.braking(), BrakingModel::Immediate, "asked for");
+        assert_eq!(asked.rules.braking(), BrakingModel::Immediate, "asked for");
         assert_eq!((args.ttc_lane_change, args.ttc_keep_lane), (3.5, 0.5));
         let err = parse(&["--shield-rules", "paper"]).unwrap_err().to_string();
         assert!(

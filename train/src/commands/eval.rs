@@ -255,8 +255,8 @@ fn check_runtime_flags(args: &EvalArgs) -> Result<(), RunError> {
 fn env_settings(args: &EvalArgs) -> EnvSettings {
     EnvSettings {
         shield: args.shield.name().into(),
-        shield_rules: args.shield_rules.name().into(),
-        shield_braking: args.braking().name().into(),
+        shield_rules: args.rules.shield_rules.name().into(),
+        shield_braking: args.rules.braking().name().into(),
         ttc_lane_change_s: args.ttc_lane_change,
         ttc_keep_lane_s: args.ttc_keep_lane,
         lane_change_min_gap_m: args.lane_change_min_gap,

@@ -162,7 +162,7 @@ impl Saver<'_> {
             "{} policy, shield {} ({}): outcome rates",
             args.policy.name(),
             args.shield.name(),
-            args.shield_rules.name()
+            args.rules.shield_rules.name()
         );
         let outputs =
             report::write_eval_outputs(&self.out, rows, &eval_report.loads, &eval_report, &title)?;

@@ -9,7 +9,7 @@ use std::sync::atomic::AtomicBool;
 
 use serde::Deserialize;
 use sim_bridge::scenario::ScenarioFile;
-use train::cli::{EvalArgs, EvalPolicy, GeneraliseArgs, Runtime};
+use train::cli::{EvalArgs, EvalPolicy, GeneraliseArgs, Runtime, ShieldRuleArgs};
 use train::report::generalise::{self, Cell, CellResult};
 use train::report::{RecordedWorld, ReportError};
 
@@ -69,8 +69,8 @@ fn generalise(
     let title = format!(
         "completed joins, shield {} ({}, {} braking), release guard {} s{}, {} events per load pair{runtime}",
         args.shield.name(),
-        args.shield_rules.name(),
-        args.braking().name(),
+        args.rules.shield_rules.name(),
+        args.rules.braking().name(),
         world.release_guard.unwrap_or_default(),
         if world.mixed_cav_floor { ", the floor" } else { "" },
         args.events
@@ -150,8 +150,10 @@ fn cell_eval_args(
         ecu: None,
         can_log: None,
         shield: args.shield,
-        shield_rules: args.shield_rules,
-        shield_braking: Some(args.braking()),
+        rules: ShieldRuleArgs {
+            shield_braking: Some(args.rules.braking()),
+            ..args.rules
+        },
         ttc_lane_change: shield.ttc.lane_change,
         lane_change_min_gap: shield.lane_change_min_gap,
         ttc_keep_lane: shield.ttc.keep_lane,
@@ -216,8 +218,8 @@ fn world_matches(summary: &serde_json::Value, eval: &EvalArgs) -> bool {
     };
     let world = eval.world.for_evaluation();
     recorded.shield.mode == eval.shield.name()
-        && recorded.shield.rules.as_deref() == Some(eval.shield_rules.name())
-        && recorded.shield.braking() == eval.braking().name()
+        && recorded.shield.rules.as_deref() == Some(eval.rules.shield_rules.name())
+        && recorded.shield.braking() == eval.rules.braking().name()
         && Some(recorded.release_guard_s) == world.release_guard
         && recorded.mixed_cav_floor == world.mixed_cav_floor
         && (eval.runtime.is_car() || recorded.coarse_steps == Some(world.coarse_steps))
